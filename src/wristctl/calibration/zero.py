@@ -1,0 +1,1146 @@
+"""Homing (``wristctl calibrate zero``): each motor's zero offset, measured on the rig.
+
+A motor's **zero offset** is the joint coordinate [rad at the capstan, m of nut travel]
+at which the tendons have the rest lengths configured in ``wrist.yaml``
+(``transmission.corrections.<motor>.zero_offset_rad | zero_offset_m``, read into
+:attr:`~wristctl.kinematics.ActuationMap.zero`).  Homing finds a landmark on the rig,
+finds the same landmark in the statics model, and reads the offset off the two::
+
+    offset = measured landmark − (model landmark − model zero)
+
+so the model's own zero (nominal or an earlier calibration) only sets where the search
+starts; the result does not depend on it.  The landmarks, in this order:
+
+* **M3, take-up** (capstans held where they are): back off until the screw's |Iq|
+  falls below ``take_up_current_A`` (the tendons nearly slack), then advance in steps
+  of ``step_m`` until it rises through the threshold; the crossing is interpolated
+  between the two settled readings that bracket it.  The model's crossing is where its
+  predicted Iq reaches the same threshold: tendon tensions → nut force
+  ``pulley_ratio·ΣT`` → motor torque ``force·lead/(2π)`` → ``/ Kt``
+  (``torque_constant_Nm_per_A``).  M3 then returns to the zero it found.
+* **M1, M2, centre**: where the antagonistic pair is balanced (Iq = 0), or, with a
+  pose source, where the palm's tilt about the capstan's axis is zero (swing–twist).
+  Both capstans are searched together by a bounded secant that starts from the
+  model's slope and keeps its sign.  Once the capstans are known, the M3 model
+  crossing is recomputed with the capstans where they really were during the M3
+  search (a micrometre-sized correction).
+
+Every move is a position ramp no faster than ``speed_rad_s`` / ``speed_m_s``, streamed
+at ``rate_hz`` in closed-loop position control (the drives' watchdog stays fed); after
+each move the drives settle for ``settle_s``, then Iq (requested by RTR every tick)
+and the pose are averaged over ``average_s``.  Every tick checks the travel window,
+``max_current_A``, drive faults, the axis state and the freshness of position and Iq
+feedback; any violation, and any other exception, ends in a controlled stop (hold the
+last setpoints for ``hold_s``, then disable every drive) and a
+:class:`~wristctl.errors.CalibrationError` naming the motor, the limit and what was
+observed.  Settings: the ``zero:`` section of ``config/calibration.yaml``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+from numpy.typing import NDArray
+
+from wristctl.canbus.driver import MotorDriver, MotorState
+from wristctl.canbus.odrive import AxisState, ControlMode
+from wristctl.canbus.units import motor_torque_from_joint_effort
+from wristctl.clock import Clock, RealClock, SimClock
+from wristctl.config._schema import Where, as_float, as_int, as_mapping, load_yaml
+from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
+from wristctl.config.paths import default_config_file
+from wristctl.config.wrist import load_wrist_config
+from wristctl.control.recorder import RecordingBus
+from wristctl.errors import CalibrationError, CommunicationError, EquilibriumError
+from wristctl.kinematics.actuation import ActuationMap
+from wristctl.sim.pose import PoseSource
+from wristctl.statics import EquilibriumResult, WristModel
+from wristctl.statics.rotations import swing_twist
+
+FloatArray = NDArray[np.float64]
+PathLike = str | Path
+Progress = Callable[[str], None]
+
+# Step of the model's own search for its take-up crossing [m], then bisected.
+_MODEL_COARSE_STEP_M = 5e-4
+_MODEL_BISECTIONS = 24
+# A capstan reading that moves against the model's slope by more than this many
+# tolerances is a sign error, not noise.
+_AGAINST_SLOPE_TOLERANCES = 3.0
+
+# ---------------------------------------------------------------------- settings
+
+_POSITIVE_FLOATS = (
+    "step_rad", "step_m", "backoff_margin_m", "settle_s", "average_s", "rate_hz",
+    "speed_rad_s", "speed_m_s", "max_travel_rad", "max_travel_m", "max_current_A",
+    "take_up_current_A", "balance_tolerance_A", "tilt_tolerance_rad",
+    "torque_constant_Nm_per_A",
+)
+_KEYS = (*_POSITIVE_FLOATS, "hold_s", "max_centring_steps")
+
+
+@dataclass(frozen=True)
+class ZeroSettings:
+    """The ``zero:`` section of ``calibration.yaml`` (SI units; see the file's comments).
+
+    Attributes
+    ----------
+    step_rad : float
+        Capstans: the smallest move [rad] over which the measured slope replaces the
+        model's in the secant (and the model's finite-difference step).
+    step_m : float
+        M3: advance step of the take-up search [m].
+    backoff_margin_m : float
+        M3: how far past the predicted take-up point to back off, and the back-off
+        step when still above the threshold there [m].
+    settle_s, average_s : float
+        Wait after each move, then the averaging window of Iq and pose [s].
+    rate_hz : float
+        Setpoint stream rate [Hz].
+    speed_rad_s, speed_m_s : float
+        Ramp speed of every capstan [rad/s] and screw [m/s] move.
+    max_travel_rad, max_travel_m : float
+        Search window either side of each motor's start position [rad, m].
+    max_current_A : float
+        Any |Iq| above this aborts [A].
+    take_up_current_A : float
+        M3 |Iq| threshold of the take-up landmark [A].
+    balance_tolerance_A, tilt_tolerance_rad : float
+        Capstan centring tolerance on |Iq| [A] or, with a pose source, on tilt [rad].
+    torque_constant_Nm_per_A : float
+        The drives' Kt, to predict the model's Iq [N·m/A].
+    hold_s : float
+        Controlled stop: hold the last setpoints this long before disabling [s].
+    max_centring_steps : int
+        Moves the capstan search may take.
+    source : str
+        The file the settings came from.
+    """
+
+    step_rad: float
+    step_m: float
+    backoff_margin_m: float
+    settle_s: float
+    average_s: float
+    rate_hz: float
+    speed_rad_s: float
+    speed_m_s: float
+    max_travel_rad: float
+    max_travel_m: float
+    max_current_A: float
+    take_up_current_A: float
+    balance_tolerance_A: float
+    tilt_tolerance_rad: float
+    torque_constant_Nm_per_A: float
+    hold_s: float
+    max_centring_steps: int
+    source: str
+
+    def travel(self, kind: str) -> float:
+        """Search window half-width for a motor kind (``capstan`` [rad] or ``screw`` [m])."""
+        return self.max_travel_rad if kind == "capstan" else self.max_travel_m
+
+    def speed(self, kind: str) -> float:
+        """Ramp speed for a motor kind [rad/s or m/s]."""
+        return self.speed_rad_s if kind == "capstan" else self.speed_m_s
+
+
+def load_zero_settings(path: PathLike | None = None) -> ZeroSettings:
+    """Load the ``zero:`` section of ``calibration.yaml`` (built-in when None).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A calibration settings file; its other top-level sections are not read.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the key: a missing or unknown key, a non-number, a value
+        that must be > 0, or a take-up threshold not below ``max_current_A``.
+    """
+    data, where = load_yaml(default_config_file("calibration.yaml") if path is None else path)
+    return parse_zero_settings(data, where)
+
+
+def parse_zero_settings(data: Any, where: Where) -> ZeroSettings:
+    """Validate the ``zero:`` section of a parsed ``calibration.yaml`` document."""
+    top = as_mapping(data, where, required=("zero",), open_keys=True)
+    zw = where.key("zero")
+    spec = as_mapping(top["zero"], zw, required=_KEYS)
+    values: dict[str, Any] = {k: as_float(spec[k], zw.key(k), positive=True)
+                              for k in _POSITIVE_FLOATS}
+    values["hold_s"] = as_float(spec["hold_s"], zw.key("hold_s"), nonnegative=True)
+    values["max_centring_steps"] = as_int(spec["max_centring_steps"],
+                                          zw.key("max_centring_steps"), low=1)
+    if values["take_up_current_A"] >= values["max_current_A"]:
+        raise zw.key("take_up_current_A").error(
+            f"must be below max_current_A = {values['max_current_A']} A, got "
+            f"{values['take_up_current_A']} A")
+    return ZeroSettings(**values, source=where.source)
+
+
+# ---------------------------------------------------------------------- results
+
+@dataclass(frozen=True)
+class TakeUp:
+    """The M3 landmark: where the screw's |Iq| rises through the threshold.
+
+    Attributes
+    ----------
+    motor : str
+    position_m : float
+        Measured crossing, interpolated [m of nut travel, joint coordinate].
+    model_position_m : float
+        The model's crossing in its own joint coordinates [m], with the capstans
+        where they really were during the search.
+    current_threshold_A : float
+    below_m, below_A, above_m, above_A : float
+        The settled readings that bracket the crossing: position [m] and |Iq| [A].
+    deepest_m : float
+        The furthest back-off position [m].
+    moves : int
+        Settled readings taken in the M3 search.
+    """
+
+    motor: str
+    position_m: float
+    model_position_m: float
+    current_threshold_A: float
+    below_m: float
+    below_A: float
+    above_m: float
+    above_A: float
+    deepest_m: float
+    moves: int
+
+
+@dataclass(frozen=True)
+class Centre:
+    """A capstan landmark: the balance angle (Iq = 0) or the zero-tilt angle.
+
+    Attributes
+    ----------
+    motor : str
+    method : str
+        ``"iq"`` or ``"pose"``.
+    position_rad : float
+        The landmark [rad]: the last settled angle corrected linearly by the residual
+        over the slope (a fraction of the tolerance).
+    measured_at_rad : float
+        The last settled angle [rad].
+    model_position_rad : float
+        The model's landmark in its own joint coordinates [rad].
+    residual : float
+        Signal at ``measured_at_rad``: Iq [A] or tilt [rad].
+    slope : float
+        Signal per capstan angle used last [A/rad or rad/rad].
+    moves : int
+        Settled readings taken after the first.
+    """
+
+    motor: str
+    method: str
+    position_rad: float
+    measured_at_rad: float
+    model_position_rad: float
+    residual: float
+    slope: float
+    moves: int
+
+
+@dataclass(frozen=True)
+class ZeroResult:
+    """What homing found.
+
+    Attributes
+    ----------
+    offsets : mapping str -> float
+        Per motor, the joint coordinate at which the tendons have their configured
+        rest lengths [rad for a capstan, m for the screw].
+    kinds : mapping str -> str
+        ``"capstan"`` or ``"screw"`` per motor.
+    take_up : TakeUp
+    centres : mapping str -> Centre
+    start : mapping str -> float
+        Measured positions when homing began [rad, m].
+    max_abs_iq_A : mapping str -> float
+        Largest |Iq| seen per motor [A].
+    final_iq_A : mapping str -> float
+        Settled Iq at the zero found, per motor [A].
+    final_tilt_rad : tuple of 2 float or None
+        Settled palm tilt ``(rx, ry)`` at the zero found, when a pose source exists.
+    duration_s : float
+        Clock time from the enable request to the disable [s].
+    """
+
+    offsets: Mapping[str, float]
+    kinds: Mapping[str, str]
+    take_up: TakeUp
+    centres: Mapping[str, Centre]
+    start: Mapping[str, float]
+    max_abs_iq_A: Mapping[str, float]
+    final_iq_A: Mapping[str, float]
+    final_tilt_rad: tuple[float, float] | None
+    duration_s: float
+
+    def overlay(self) -> dict[str, Any]:
+        """The ``wrist.yaml`` overlay carrying the offsets (gains are left alone)."""
+        return {"transmission": {"corrections": {
+            name: {_offset_key(self.kinds[name]): float(value)}
+            for name, value in self.offsets.items()
+        }}}
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON document of the result (SI units in every key)."""
+        t = self.take_up
+        return {
+            "offsets": self.overlay()["transmission"]["corrections"],
+            "take_up": {
+                "motor": t.motor, "position_m": t.position_m,
+                "model_position_m": t.model_position_m,
+                "current_threshold_A": t.current_threshold_A,
+                "below": {"position_m": t.below_m, "iq_A": t.below_A},
+                "above": {"position_m": t.above_m, "iq_A": t.above_A},
+                "deepest_m": t.deepest_m, "moves": t.moves,
+            },
+            "centres": {
+                n: {"method": c.method, "position_rad": c.position_rad,
+                    "measured_at_rad": c.measured_at_rad,
+                    "model_position_rad": c.model_position_rad,
+                    ("residual_A" if c.method == "iq" else "residual_rad"): c.residual,
+                    ("slope_A_per_rad" if c.method == "iq" else "slope_rad_per_rad"): c.slope,
+                    "moves": c.moves}
+                for n, c in self.centres.items()
+            },
+            "start": {n: {_unit_key("position", self.kinds[n]): v}
+                      for n, v in self.start.items()},
+            "max_abs_iq_A": dict(self.max_abs_iq_A),
+            "final_iq_A": dict(self.final_iq_A),
+            "final_tilt_rad": None if self.final_tilt_rad is None else list(self.final_tilt_rad),
+            "duration_s": self.duration_s,
+        }
+
+
+def _offset_key(kind: str) -> str:
+    return "zero_offset_rad" if kind == "capstan" else "zero_offset_m"
+
+
+def _unit_key(stem: str, kind: str) -> str:
+    return f"{stem}_rad" if kind == "capstan" else f"{stem}_m"
+
+
+# ---------------------------------------------------------------------- pure maths
+
+def offset_from_landmark(measured: float, model_landmark: float, model_zero: float) -> float:
+    """Zero offset from one landmark seen on the rig and in the model.
+
+    The tendons are in the same state at the measured landmark and at the model's, so
+    the rig's zero lies as far from its landmark as the model's zero from its own.
+
+    Parameters
+    ----------
+    measured : float
+        The landmark on the rig, joint coordinate [rad or m].
+    model_landmark : float
+        The same landmark in the model's joint coordinates [rad or m].
+    model_zero : float
+        The model's zero offset (:attr:`ActuationMap.zero`) [rad or m].
+
+    Returns
+    -------
+    float
+        The joint coordinate [rad or m] at which the rig's tendons have their
+        configured rest lengths.
+    """
+    return float(measured - (model_landmark - model_zero))
+
+
+def interpolate_crossing(x0: float, y0: float, x1: float, y1: float, level: float) -> float:
+    """Where the line through ``(x0, y0)`` and ``(x1, y1)`` reaches ``level``.
+
+    Parameters
+    ----------
+    x0, x1 : float
+        Positions [any unit], distinct.
+    y0, y1 : float
+        Readings there, on opposite sides of (or at) ``level``.
+    level : float
+
+    Raises
+    ------
+    ValueError
+        The readings do not bracket ``level`` or the points coincide.
+    """
+    if not (min(y0, y1) <= level <= max(y0, y1)) or y0 == y1 or x0 == x1:
+        raise ValueError(f"({x0}, {y0}) and ({x1}, {y1}) do not bracket the level {level}")
+    return float(x0 + (level - y0) * (x1 - x0) / (y1 - y0))
+
+
+def iq_from_efforts(efforts: Sequence[float], specs: Sequence[MotorSpec],
+                    torque_constant_Nm_per_A: float) -> FloatArray:
+    """The Iq [A] each drive needs to hold the joint efforts.
+
+    Parameters
+    ----------
+    efforts : sequence of float
+        Per motor [N·m at the capstan, N on the nut] (:meth:`WristPlant.joint_efforts`).
+    specs : sequence of MotorSpec
+        The motors, same order (gear ratio or lead, sign).
+    torque_constant_Nm_per_A : float
+        Kt [N·m/A].
+    """
+    return np.array([float(motor_torque_from_joint_effort(s, float(e)))
+                     for s, e in zip(specs, efforts, strict=True)]) / torque_constant_Nm_per_A
+
+
+@dataclass(frozen=True)
+class ModelLandmarks:
+    """The landmarks in the statics model, in its joint coordinates.
+
+    Attributes
+    ----------
+    zero : mapping str -> float
+        The model's zero offsets [rad, m] (:attr:`ActuationMap.zero`).
+    take_up_m : float
+        Screw position [m] at which the predicted |Iq| equals the threshold, capstans
+        at the model's zero.
+    centre_rad : mapping str -> float
+        Per capstan, where the signal (Iq or tilt) is zero, the others at zero.
+    slope : mapping str -> float
+        Per capstan, the signal's slope there [A/rad or rad/rad].
+    tilt_axis : mapping str -> int
+        Per capstan, the tilt component it drives (0: rx, 1: ry).
+    method : str
+        ``"iq"`` or ``"pose"``.
+    """
+
+    zero: Mapping[str, float]
+    take_up_m: float
+    centre_rad: Mapping[str, float]
+    slope: Mapping[str, float]
+    tilt_axis: Mapping[str, int]
+    method: str
+
+
+class _ModelProbe:
+    """Predicted Iq and tilt of the model at motor coordinates, warm-started."""
+
+    def __init__(self, model: WristModel, actuation: ActuationMap,
+                 motors: MotorsConfig, kt: float) -> None:
+        self.model = model
+        self.actuation = actuation
+        missing = [n for n in actuation.motor_names if n not in motors.names]
+        if missing:
+            raise ValueError(f"the model's motors {missing} are not in {motors.source}")
+        self.specs = [motors.motor(n) for n in actuation.motor_names]
+        self.kt = kt
+        self._last: EquilibriumResult | None = None
+
+    def solve(self, joint: FloatArray) -> EquilibriumResult:
+        rest = self.actuation.rest_lengths_from_motors(joint)
+        self._last = self.model.equilibrium(rest, start=self._last)
+        return self._last
+
+    def iq(self, joint: FloatArray) -> FloatArray:
+        efforts = -(self.actuation.matrix.T @ self.solve(joint).tendon_tensions)
+        return iq_from_efforts(efforts, self.specs, self.kt)
+
+    def tilt(self, joint: FloatArray) -> FloatArray:
+        return swing_twist(self.solve(joint).palm_quaternion)[0]
+
+
+def model_take_up(model: WristModel, actuation: ActuationMap, motors: MotorsConfig,
+                  settings: ZeroSettings, capstans: Mapping[str, float] | None = None) -> float:
+    """Screw position [m] at which the model's predicted |Iq| falls to the threshold.
+
+    Walks from the model's zero towards slack in 0.5 mm steps (warm-started), then
+    bisects the bracketing step to below a nanometre.
+
+    Parameters
+    ----------
+    model : WristModel
+    actuation : ActuationMap
+        The model's motor → rest-length map (its ``zero`` is where the walk starts).
+    motors : MotorsConfig
+        Lead, gear ratio and sign of each motor, for the Iq prediction.
+    settings : ZeroSettings
+        ``take_up_current_A`` and ``torque_constant_Nm_per_A``.
+    capstans : mapping str -> float, optional
+        Capstan coordinates [rad] in the model's joint coordinates; its zero when None.
+
+    Returns
+    -------
+    float
+        The crossing, model joint coordinate [m].
+
+    Raises
+    ------
+    CalibrationError
+        The model's |Iq| at its zero is already below the threshold, or does not fall
+        below it before the model stops converging (or the carried tendons' rest
+        lengths have doubled).
+    """
+    probe = _ModelProbe(model, actuation, motors, settings.torque_constant_Nm_per_A)
+    j = _screw_index(actuation)
+    name = actuation.motor_names[j]
+    joint = actuation.zero.astype(float).copy()
+    for n, v in (capstans or {}).items():
+        joint[actuation.motor_names.index(n)] = v
+    threshold = settings.take_up_current_A
+
+    def excess(d: float) -> float:
+        joint[j] = d
+        return abs(float(probe.iq(joint)[j])) - threshold
+
+    hi = float(actuation.zero[j])
+    f_hi = excess(hi)
+    if f_hi <= 0.0:
+        raise CalibrationError(
+            f"{name}: the model's |Iq| at its zero is {f_hi + threshold:.4g} A, not above "
+            f"take_up_current_A = {threshold} A: the threshold must lie below the neutral load")
+    lo = hi
+    # The model's own range, not the rig's travel: no further than the travel that
+    # doubles the carried tendons' rest lengths.
+    carried = actuation.matrix[:, j] < 0.0
+    rest = actuation.rest_lengths_from_motors(actuation.zero)
+    reach = float(np.min(rest[carried] / -actuation.matrix[carried, j]))
+    bottom = hi - reach
+    try:
+        while True:
+            lo = max(hi - _MODEL_COARSE_STEP_M, bottom)
+            if excess(lo) <= 0.0:
+                break
+            if lo <= bottom:
+                raise CalibrationError(
+                    f"{name}: the model's |Iq| stays above take_up_current_A = {threshold} A "
+                    f"over {reach:.4g} m below its zero (the tendons' rest lengths doubled)")
+            hi = lo
+        for _ in range(_MODEL_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            if excess(mid) > 0.0:
+                hi = mid
+            else:
+                lo = mid
+    except EquilibriumError as exc:
+        raise CalibrationError(
+            f"{name}: the model found no equilibrium near {joint[j]:.6g} m while looking for "
+            f"its take-up point (|Iq| = {threshold} A): {exc}") from exc
+    return 0.5 * (lo + hi)
+
+
+def model_landmarks(model: WristModel, actuation: ActuationMap, motors: MotorsConfig,
+                    settings: ZeroSettings, method: str) -> ModelLandmarks:
+    """Every landmark homing needs, computed in the model before anything moves.
+
+    Parameters
+    ----------
+    model, actuation, motors, settings
+        As for :func:`model_take_up`.
+    method : str
+        ``"iq"`` (balance) or ``"pose"`` (zero tilt) for the capstans.
+
+    Raises
+    ------
+    CalibrationError
+        The model has no take-up point, or a capstan does not move its signal.
+    ValueError
+        An unknown method, or a mechanism without exactly one screw.
+    """
+    if method not in ("iq", "pose"):
+        raise ValueError(f"method must be 'iq' or 'pose', got {method!r}")
+    probe = _ModelProbe(model, actuation, motors, settings.torque_constant_Nm_per_A)
+    zero = actuation.zero.astype(float)
+    h = settings.step_rad
+    centre, slope, axis = {}, {}, {}
+    for j, (name, kind) in enumerate(zip(actuation.motor_names, actuation.motor_kinds,
+                                         strict=True)):
+        if kind != "capstan":
+            continue
+        joint = zero.copy()
+        tilt0 = probe.tilt(joint)
+        joint[j] += h
+        axis[name] = int(np.argmax(np.abs(probe.tilt(joint) - tilt0)))
+
+        def signal(theta: float, j: int = j, a: int = axis[name]) -> float:
+            m = zero.copy()
+            m[j] = theta
+            return float(probe.iq(m)[j]) if method == "iq" else float(probe.tilt(m)[a])
+
+        x0, x1 = float(zero[j]), float(zero[j]) + h
+        f0, f1 = signal(x0), signal(x1)
+        for _ in range(8):  # secant on a smooth, nearly linear signal
+            if f1 == f0:
+                raise CalibrationError(
+                    f"{name}: the model's {_signal_name(method)} does not change with the "
+                    f"capstan angle near {x1:.6g} rad")
+            x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
+            x0, f0 = x1, f1
+            x1, f1 = x2, signal(x2)
+            if abs(x1 - x0) < 1e-10:
+                break
+        fa, fb = signal(x1 - 0.5 * h), signal(x1 + 0.5 * h)
+        centre[name], slope[name] = x1, (fb - fa) / h
+    take_up = model_take_up(model, actuation, motors, settings)
+    zero_map = dict(zip(actuation.motor_names, zero.tolist(), strict=True))
+    return ModelLandmarks(zero_map, take_up, centre, slope, axis, method)
+
+
+def _screw_index(actuation: ActuationMap) -> int:
+    screws = [j for j, k in enumerate(actuation.motor_kinds) if k == "screw"]
+    if len(screws) != 1:
+        raise ValueError(f"homing needs exactly one screw motor, the model has {len(screws)}")
+    return screws[0]
+
+
+def _signal_name(method: str) -> str:
+    return "Iq" if method == "iq" else "tilt"
+
+
+def homing_motors_config(motors: MotorsConfig, settings: ZeroSettings) -> MotorsConfig:
+    """``motors`` with each position window widened by the homing search's travel.
+
+    The search may leave the operating range (M3 backs off towards slack), by at most
+    ``max_travel`` from a start inside that range; the driver refuses setpoints
+    outside its motors' limits, so the homing driver gets these wider ones.
+    :func:`find_zero` itself keeps every move within ``max_travel`` of the start.
+    """
+    wide = []
+    for m in motors.motors:
+        travel = settings.travel(m.transmission)
+        wide.append(dataclasses.replace(m, position_min=m.position_min - travel,
+                                        position_max=m.position_max + travel))
+    return dataclasses.replace(motors, motors=tuple(wide))
+
+
+# ---------------------------------------------------------------------- the bus loop
+
+@dataclass(frozen=True)
+class _Reading:
+    position: FloatArray  # measured joint positions, averaged [rad, m]
+    iq: FloatArray  # measured Iq, averaged [A]
+    tilt: FloatArray | None  # palm tilt (rx, ry), averaged [rad]
+
+
+class _Homing:
+    """The procedure's moves and checks on one driver (the state of one run)."""
+
+    def __init__(self, driver: MotorDriver, clock: Clock, settings: ZeroSettings,
+                 actuation: ActuationMap, pose_source: PoseSource | None,
+                 progress: Progress | None) -> None:
+        self.driver = driver
+        self.clock = clock
+        self.s = settings
+        self.names = driver.names
+        self.specs = [driver.config.motor(n) for n in self.names]
+        kinds = dict(zip(actuation.motor_names, actuation.motor_kinds, strict=True))
+        self.kinds = [kinds[n] for n in self.names]
+        self.travel = np.array([settings.travel(k) for k in self.kinds])
+        self.speed = np.array([settings.speed(k) for k in self.kinds])
+        self.pose_source = pose_source
+        self.progress = progress
+        self.dt = 1.0 / settings.rate_hz
+        n = len(self.names)
+        self.sp = np.zeros(n)
+        self.start = np.zeros(n)
+        self.max_abs_iq = np.zeros(n)
+        self.phase = "enable"
+        self.streaming = False
+        self._t = clock.now()
+        self.t_enable = self._t
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def say(self, phase: str, text: str) -> None:
+        self.phase = phase
+        if self.progress is not None:
+            self.progress(text)
+
+    # -- enable and stop -------------------------------------------------------
+    def enable(self) -> None:
+        self.say("enable", "enabling the drives (closed-loop position control)")
+        cfg = self.driver.config
+        if cfg.control_mode != ControlMode.POSITION_CONTROL:
+            raise CalibrationError(
+                f"homing moves in closed-loop position control; {cfg.source} enables "
+                f"{cfg.control_mode.name}")
+        others = [s.name for s in self.specs if s.protocol != "odrive"]
+        if others:
+            raise CalibrationError(
+                f"homing reads Iq over ODrive CANSimple; {others} use another protocol")
+        self.t_enable = self._t = self.clock.now()
+        self.driver.request_enable()
+        deadline = self._t + cfg.enable_timeout_s
+        while True:
+            self._t += self.dt
+            self.clock.sleep_until(self._t)
+            self.driver.poll(1024)
+            status = self.driver.enable_status()  # DriveFault on error bits
+            if all(status.values()) and not self.driver.stale():
+                break
+            if self.clock.now() > deadline:
+                missing = [n for n, ok in status.items() if not ok] or list(self.driver.stale())
+                raise CalibrationError(
+                    f"{', '.join(missing)}: not in closed loop with fresh feedback within "
+                    f"enable_timeout_s = {cfg.enable_timeout_s} s")
+        self.driver.start_streaming(self.s.rate_hz)
+        self.streaming = True
+        states = self.driver.states()
+        self.sp = np.array([states[n].position for n in self.names], dtype=float)
+        self.start = self.sp.copy()
+        for j, spec in enumerate(self.specs):
+            lo, hi = self.start[j] - self.travel[j], self.start[j] + self.travel[j]
+            if lo < spec.position_min or hi > spec.position_max:
+                u = spec.joint_unit
+                raise CalibrationError(
+                    f"{spec.name}: the search window [{lo:.6g}, {hi:.6g}] {u} (start ± "
+                    f"max travel) leaves the driver's limits [{spec.position_min:.6g}, "
+                    f"{spec.position_max:.6g}] {u}; build the driver with "
+                    "homing_motors_config()")
+
+    def controlled_stop(self) -> None:
+        """Hold the last setpoints for ``hold_s``, then disable (e-stop if the bus fails)."""
+        try:
+            if self.streaming:
+                t_end = self.clock.now() + self.s.hold_s
+                while self.clock.now() < t_end - 1e-12:
+                    self.driver.send_setpoints(self.sp)
+                    self._t = max(self._t, self.clock.now()) + self.dt
+                    self.clock.sleep_until(self._t)
+                    self.driver.poll(1024)  # nothing raises while stopping
+            self.driver.disable()
+        except CommunicationError:
+            self.driver.estop()
+            raise
+        finally:
+            self.streaming = False
+        self._await_idle()
+
+    def _await_idle(self) -> None:
+        """Wait (bounded) for a heartbeat in IDLE from every drive still talking."""
+        t_disable = self.clock.now()
+        deadline = t_disable + self.driver.config.enable_timeout_s
+        while self.clock.now() < deadline:
+            self._t = max(self._t, self.clock.now()) + self.dt
+            self.clock.sleep_until(self._t)
+            self.driver.poll(1024)
+            states = self.driver.states()
+            if all(s.stale or (s.t_heartbeat is not None and s.t_heartbeat > t_disable
+                               and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
+                   for s in states.values()):
+                return
+
+    # -- ticks, moves, readings -------------------------------------------------
+    def tick(self, velocity: FloatArray | None = None) -> None:
+        self.driver.send_setpoints(self.sp, velocity)
+        self.driver.request_feedback(("iq",))
+        self._t += self.dt
+        self.clock.sleep_until(self._t)
+        self.driver.poll(1024)
+        self._check()
+
+    def _check(self) -> None:
+        now = self.clock.now()
+        for j, name in enumerate(self.names):
+            s: MotorState = self.driver.state(name, now)
+            spec = self.specs[j]
+            u = spec.joint_unit
+            during = f"during {self.phase}"
+            if s.faulted:
+                raise CalibrationError(f"{name}: drive fault {during}: {s.error_text}")
+            if s.stale:
+                age = "never" if s.t_position is None else f"{now - s.t_position:.3g} s ago"
+                raise CalibrationError(
+                    f"{name}: position feedback stale {during} (last {age}; "
+                    f"feedback_timeout_s = {spec.feedback_timeout_s} s)")
+            if s.axis_state is not None and s.axis_state != AxisState.CLOSED_LOOP_CONTROL:
+                raise CalibrationError(f"{name}: left closed loop {during} (axis state "
+                                       f"{getattr(s.axis_state, 'name', s.axis_state)})")
+            if s.t_iq is None or now - s.t_iq > spec.feedback_timeout_s:
+                age = "never" if s.t_iq is None else f"{now - s.t_iq:.3g} s ago"
+                raise CalibrationError(
+                    f"{name}: no Iq answer {during} (last {age}; "
+                    f"feedback_timeout_s = {spec.feedback_timeout_s} s)")
+            iq = abs(float(s.iq_measured_A))
+            self.max_abs_iq[j] = max(self.max_abs_iq[j], iq)
+            if iq > self.s.max_current_A:
+                raise CalibrationError(
+                    f"{name}: |Iq| = {iq:.4g} A exceeds max_current_A = "
+                    f"{self.s.max_current_A} A {during} (at {s.position:.6g} {u})")
+            # Guard against a runaway: the setpoints never leave the window, so the
+            # measured position may only overshoot it by a tenth of its width.
+            off = abs(float(s.position) - self.start[j]) - 1.1 * self.travel[j]
+            if off > 0.0:
+                raise CalibrationError(
+                    f"{name}: at {s.position:.6g} {u}, beyond the max travel "
+                    f"{self.travel[j]:.6g} {u} from the start {self.start[j]:.6g} {u} {during}")
+
+    def move_to(self, target: FloatArray) -> None:
+        target = np.asarray(target, dtype=float)
+        for j, name in enumerate(self.names):
+            if abs(target[j] - self.start[j]) > self.travel[j] * (1.0 + 1e-9):
+                u = self.specs[j].joint_unit
+                raise CalibrationError(
+                    f"{name}: a move to {target[j]:.6g} {u} would exceed the max travel "
+                    f"{self.travel[j]:.6g} {u} from the start {self.start[j]:.6g} {u}")
+        delta = target - self.sp
+        duration = float(np.max(np.abs(delta) / self.speed))
+        n = max(1, math.ceil(duration / self.dt - 1e-9))
+        velocity = delta / (n * self.dt)
+        origin = self.sp.copy()
+        for i in range(1, n + 1):
+            self.sp = origin + delta * (i / n)
+            self.tick(velocity if i < n else None)
+
+    def read(self) -> _Reading:
+        """Settle, then average measured position, Iq and tilt."""
+        for _ in range(max(0, round(self.s.settle_s / self.dt))):
+            self.tick()
+        t0 = self.clock.now()
+        pos, iq = [], []
+        for _ in range(max(1, round(self.s.average_s / self.dt))):
+            self.tick()
+            states = self.driver.states()
+            pos.append([states[n].position for n in self.names])
+            iq.append([states[n].iq_measured_A for n in self.names])
+        tilt = None
+        if self.pose_source is not None:
+            samples = self.pose_source.samples(t0, self.clock.now())
+            if not samples:
+                raise CalibrationError(
+                    f"pose source: no sample captured in the {self.clock.now() - t0:.3g} s "
+                    f"averaging window during {self.phase}")
+            tilt = np.mean([swing_twist(p.quaternion_wxyz)[0] for p in samples], axis=0)
+        return _Reading(np.mean(pos, axis=0), np.mean(iq, axis=0), tilt)
+
+    # -- the landmarks -----------------------------------------------------------
+    def take_up(self, j: int, predicted: float) -> tuple[TakeUp, list[_Reading]]:
+        """Back off below the threshold, then step up through it (M3)."""
+        s, name = self.s, self.names[j]
+        thr = s.take_up_current_A
+        self.say(f"{name} back-off", f"{name}: backing off until |Iq| < {thr:g} A")
+        lo_bound = self.start[j] - self.travel[j]
+        hi_bound = self.start[j] + self.travel[j]
+        readings = [self.read()]
+        lowest = abs(readings[-1].iq[j])
+        target = min(predicted, self.sp[j]) - s.backoff_margin_m
+        while abs(readings[-1].iq[j]) >= thr:
+            if self.sp[j] <= lo_bound + 1e-12:
+                raise CalibrationError(
+                    f"{name}: |Iq| stayed at or above take_up_current_A = {thr} A over the "
+                    f"max_travel_m = {s.max_travel_m} m back-off (from {self.start[j]:.6g} m "
+                    f"to {self.sp[j]:.6g} m; lowest |Iq| {lowest:.4g} A): the tendons never "
+                    "went slack")
+            goal = self.sp.copy()
+            goal[j] = max(target, lo_bound)
+            self.move_to(goal)
+            readings.append(self.read())
+            lowest = min(lowest, abs(readings[-1].iq[j]))
+            target = self.sp[j] - s.backoff_margin_m
+        deepest = float(self.sp[j])
+        self.say(f"{name} take-up", f"{name}: advancing in {s.step_m * 1e3:g} mm steps "
+                                    f"until |Iq| > {thr:g} A")
+        below = readings[-1]
+        highest = abs(below.iq[j])
+        while True:
+            if self.sp[j] + s.step_m > hi_bound + 1e-12:
+                raise CalibrationError(
+                    f"{name}: |Iq| stayed below take_up_current_A = {thr} A while advancing "
+                    f"to the max_travel_m = {s.max_travel_m} m from the start "
+                    f"({self.start[j]:.6g} m; reached {self.sp[j]:.6g} m, highest |Iq| "
+                    f"{highest:.4g} A): no take-up found")
+            goal = self.sp.copy()
+            goal[j] += s.step_m
+            self.move_to(goal)
+            above = self.read()
+            readings.append(above)
+            highest = max(highest, abs(above.iq[j]))
+            if abs(above.iq[j]) >= thr:
+                break
+            below = above
+        x0, y0 = float(below.position[j]), abs(float(below.iq[j]))
+        x1, y1 = float(above.position[j]), abs(float(above.iq[j]))
+        d = interpolate_crossing(x0, y0, x1, y1, thr)
+        return TakeUp(name, d, math.nan, thr, x0, y0, x1, y1, deepest,
+                      len(readings)), readings
+
+    def centre(self, model: ModelLandmarks) -> tuple[dict[str, Centre], _Reading]:
+        """Bounded secant on every capstan at once, towards signal 0."""
+        s = self.s
+        method = model.method
+        capstans = [n for n in self.names if n in model.centre_rad]
+        tol = s.balance_tolerance_A if method == "iq" else s.tilt_tolerance_rad
+        unit = "A" if method == "iq" else "rad"
+        self.say("capstan centring", f"{', '.join(capstans)}: centring on "
+                 f"{'balanced Iq' if method == 'iq' else 'zero tilt'}")
+
+        def signal(r: _Reading, name: str) -> float:
+            if method == "iq":
+                return float(r.iq[self.index(name)])
+            assert r.tilt is not None
+            return float(r.tilt[model.tilt_axis[name]])
+
+        slope = {n: model.slope[n] for n in capstans}
+        prev: dict[str, tuple[float, float]] = {}
+        side: dict[str, dict[bool, float]] = {n: {} for n in capstans}  # sign → angle
+        reading = self.read()
+        for step in range(s.max_centring_steps + 1):
+            f = {n: signal(reading, n) for n in capstans}
+            x = {n: float(reading.position[self.index(n)]) for n in capstans}
+            if all(abs(f[n]) < tol for n in capstans):
+                break
+            if step == s.max_centring_steps:
+                worst = max(capstans, key=lambda n: abs(f[n]))
+                raise CalibrationError(
+                    f"{worst}: not centred after max_centring_steps = {s.max_centring_steps}: "
+                    f"{_signal_name(method)} = {f[worst]:.4g} {unit} at {x[worst]:.6g} rad "
+                    f"(tolerance {tol} {unit})")
+            goal = self.sp.copy()
+            for n in capstans:
+                j = self.index(n)
+                side[n][f[n] > 0.0] = x[n]
+                if abs(f[n]) < tol:
+                    continue  # hold it; the other axis may still move it
+                if n in prev and abs(x[n] - prev[n][0]) >= s.step_rad:
+                    measured = (f[n] - prev[n][1]) / (x[n] - prev[n][0])
+                    if measured * model.slope[n] > 0.0:
+                        slope[n] = measured
+                    elif abs(f[n] - prev[n][1]) > _AGAINST_SLOPE_TOLERANCES * tol:
+                        raise CalibrationError(
+                            f"{n}: {_signal_name(method)} went from {prev[n][1]:.4g} to "
+                            f"{f[n]:.4g} {unit} between {prev[n][0]:.6g} and {x[n]:.6g} rad, "
+                            f"against the model's slope {model.slope[n]:.4g} {unit}/rad "
+                            "(check the motor's sign in motors.yaml)")
+                nxt = x[n] - f[n] / slope[n]
+                if len(side[n]) == 2:  # bracketed: stay strictly inside, else bisect
+                    a, b = sorted(side[n].values())
+                    if not a < nxt < b:
+                        nxt = 0.5 * (a + b)
+                lo, hi = self.start[j] - self.travel[j], self.start[j] + self.travel[j]
+                at_lo, at_hi = self.sp[j] <= lo + 1e-12, self.sp[j] >= hi - 1e-12
+                if (nxt < lo and at_lo) or (nxt > hi and at_hi):
+                    raise CalibrationError(
+                        f"{n}: no {'balance' if method == 'iq' else 'zero tilt'} within "
+                        f"max_travel_rad = {s.max_travel_rad} rad of the start "
+                        f"{self.start[j]:.6g} rad: {_signal_name(method)} = {f[n]:.4g} {unit} "
+                        f"at {x[n]:.6g} rad")
+                goal[j] = min(max(nxt, lo), hi)
+            prev = {n: (x[n], f[n]) for n in capstans}
+            self.move_to(goal)
+            reading = self.read()
+        out = {}
+        for n in capstans:
+            j = self.index(n)
+            xn, fn = float(reading.position[j]), signal(reading, n)
+            out[n] = Centre(n, method, xn - fn / slope[n], xn, model.centre_rad[n], fn,
+                            slope[n], step)
+        return out, reading
+
+
+def find_zero(driver: MotorDriver, clock: Clock, model: WristModel, actuation: ActuationMap,
+              settings: ZeroSettings, pose_source: PoseSource | None = None,
+              progress: Progress | None = None) -> ZeroResult:
+    """Home the wrist: find every motor's zero offset, leave it there and disable.
+
+    Parameters
+    ----------
+    driver : MotorDriver
+        The drives, on an open bus, not yet enabled.  Its position limits must cover
+        each motor's start ± max travel (:func:`homing_motors_config`).
+    clock : Clock
+        Paces the stream (a :class:`~wristctl.clock.SimClock` in tests); the same
+        clock should stamp the driver's feedback.
+    model : WristModel
+        The statics model (nominal or calibrated) the landmarks are compared with.
+    actuation : ActuationMap
+        The model's actuation map; its ``zero`` is the prior offsets.
+    settings : ZeroSettings
+    pose_source : PoseSource, optional
+        Palm poses (motion capture): the capstans are centred on zero tilt instead
+        of balanced Iq.
+    progress : callable, optional
+        ``progress(text)`` once per phase.
+
+    Returns
+    -------
+    ZeroResult
+        Offsets in joint units [rad, rad, m] and the landmarks behind them.
+
+    Raises
+    ------
+    CalibrationError
+        A limit (travel, current), a drive fault, stale feedback, or no landmark within
+        the travel: after a controlled stop (hold, disable).  Other exceptions are
+        re-raised after the same stop.
+    """
+    method = "pose" if pose_source is not None else "iq"
+    landmarks = model_landmarks(model, actuation, driver.config, settings, method)
+    homing = _Homing(driver, clock, settings, actuation, pose_source, progress)
+    try:
+        result = _run(homing, model, actuation, landmarks)
+    except BaseException as exc:
+        homing.say("controlled stop", f"stopping: {exc}")
+        homing.controlled_stop()  # raises (chained to exc) only if the stop itself fails
+        if isinstance(exc, CalibrationError) or not isinstance(exc, Exception):
+            raise
+        raise CalibrationError(f"homing stopped during {homing.phase}: {exc}") from exc
+    return result
+
+
+def _run(h: _Homing, model: WristModel, actuation: ActuationMap,
+         lm: ModelLandmarks) -> ZeroResult:
+    h.enable()
+    j3 = _screw_index(actuation)
+    screw = actuation.motor_names[j3]
+    k3 = h.index(screw)
+    # M3: the model's crossing, shifted to the rig by the prior offsets, predicts
+    # where back-off reaches the threshold.
+    take_up, readings = h.take_up(k3, lm.take_up_m)
+    offsets = {screw: offset_from_landmark(take_up.position_m, lm.take_up_m, lm.zero[screw])}
+    h.say(f"{screw} to zero", f"{screw}: to its zero {offsets[screw] * 1e3:.4f} mm")
+    goal = h.sp.copy()
+    goal[k3] = offsets[screw]
+    h.move_to(goal)
+
+    centres, _ = h.centre(lm)
+    for n, c in centres.items():
+        offsets[n] = offset_from_landmark(c.position_rad, c.model_position_rad, lm.zero[n])
+    # The capstans were held at their start during the M3 search, not at their zero:
+    # redo the model's crossing with the tendons as they really were.
+    held = {n: float(np.mean([r.position[h.index(n)] for r in readings]))
+            for n in centres}
+    in_model = {n: lm.zero[n] + held[n] - offsets[n] for n in centres}
+    settings = h.s
+    model_d = model_take_up(model, actuation, h.driver.config, settings, in_model)
+    offsets[screw] = offset_from_landmark(take_up.position_m, model_d, lm.zero[screw])
+    take_up = dataclasses.replace(take_up, model_position_m=model_d)
+
+    h.say("to zero", "all motors to the zero found")
+    h.move_to(np.array([offsets[n] for n in h.names]))
+    final = h.read()
+    h.say("disable", "holding, then disabling")
+    h.controlled_stop()
+    duration = h.clock.now() - h.t_enable
+    kinds = dict(zip(actuation.motor_names, actuation.motor_kinds, strict=True))
+    return ZeroResult(
+        offsets={n: float(offsets[n]) for n in h.names},
+        kinds={n: kinds[n] for n in h.names},
+        take_up=take_up,
+        centres=centres,
+        start=dict(zip(h.names, h.start.tolist(), strict=True)),
+        max_abs_iq_A=dict(zip(h.names, h.max_abs_iq.tolist(), strict=True)),
+        final_iq_A=dict(zip(h.names, final.iq.tolist(), strict=True)),
+        final_tilt_rad=None if final.tilt is None else (float(final.tilt[0]),
+                                                        float(final.tilt[1])),
+        duration_s=float(duration),
+    )
+
+
+# ---------------------------------------------------------------------- the session
+
+def zero_session(
+    *,
+    bus: can.BusABC | None = None,
+    clock: Clock | None = None,
+    plant: Sequence[PathLike] = (),
+    calibration: Sequence[PathLike] = (),
+    use_pose: bool = True,
+    pose_source: PoseSource | None = None,
+    settings_path: PathLike | None = None,
+    settings: ZeroSettings | None = None,
+    motors_path: PathLike | None = None,
+    record_dir: PathLike | None = None,
+    progress: Progress | None = None,
+    on_start: Callable[[Any], None] | None = None,
+) -> ZeroResult:
+    """Build model, bus (or the virtual wrist), driver, and home (``calibrate zero``).
+
+    Parameters
+    ----------
+    bus : can.BusABC, optional
+        The drives' bus.  None homes the built-in virtual wrist on a SimClock.
+    clock : Clock, optional
+        Default: a SimClock for the virtual wrist, a RealClock for a real bus.
+    plant : sequence of paths
+        Overlays on the built-in ``wrist.yaml`` that make the virtual wrist differ from
+        the model (``--plant``), e.g. true zero offsets.
+    calibration : sequence of paths
+        Calibration overlays for the model (``--calibration``).
+    use_pose : bool
+        Centre the capstans on the pose (the virtual wrist's motion capture, or
+        ``pose_source``) rather than on balanced Iq.
+    pose_source : PoseSource, optional
+        Motion capture on a real bus.
+    settings_path : str or Path, optional
+        ``calibration.yaml`` (built-in when None).
+    settings : ZeroSettings, optional
+        Ready settings instead of ``settings_path``.
+    motors_path : str or Path, optional
+        ``motors.yaml`` (built-in when None).
+    record_dir : str or Path, optional
+        Writes ``can.asc`` (every frame) and, on success, ``zero.json``.
+    progress : callable, optional
+        ``progress(text)`` once per phase.
+    on_start : callable, optional
+        ``on_start(virtual_wrist_or_None)`` before enabling (tests inject faults).
+
+    Returns
+    -------
+    ZeroResult
+
+    Raises
+    ------
+    ConfigError
+        A bad settings, motors or wrist file.
+    CalibrationError
+        See :func:`find_zero`.
+    """
+    if settings is None:
+        settings = load_zero_settings(settings_path)
+    config = load_wrist_config(None, tuple(calibration))
+    model = WristModel.from_wrist_config(config)
+    actuation = ActuationMap.from_config(config)
+    motors = load_motors_config(motors_path)
+    with contextlib.ExitStack() as stack:
+        wrist = None
+        if bus is None:
+            from wristctl.sim import VirtualWrist
+            from wristctl.sim.loopback import LoopbackChannel
+
+            clock = clock or SimClock()
+            channel = LoopbackChannel(f"wristctl-zero-{uuid.uuid4().hex[:8]}")
+            bus = stack.enter_context(channel.connect())
+            dev_bus = stack.enter_context(channel.connect())
+            wrist = stack.enter_context(VirtualWrist(
+                dev_bus, load_wrist_config(None, tuple(plant)), None, clock, motors=motors))
+            pose_source = wrist.pose_source
+        else:
+            clock = clock or RealClock()
+        directory = None if record_dir is None else Path(record_dir)
+        if directory is not None:
+            directory.mkdir(parents=True, exist_ok=True)
+            logger = can.Logger(str(directory / "can.asc"))
+            stack.callback(logger.stop)
+            bus = RecordingBus(bus, logger, clock.now)
+            stack.callback(bus.shutdown)
+        driver = MotorDriver(bus, homing_motors_config(motors, settings), clock=clock.now)
+        if on_start is not None:
+            on_start(wrist)
+        result = find_zero(driver, clock, model, actuation, settings,
+                           pose_source=pose_source if use_pose else None, progress=progress)
+        if directory is not None:
+            (directory / "zero.json").write_text(
+                json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n",
+                encoding="utf-8")
+        return result
