@@ -1,0 +1,298 @@
+"""Homing (``calibrate zero``) on the virtual wrist, whose true zero offsets differ.
+
+The plant overlay gives the virtual wrist zero offsets the model does not know
+(M1 +0.05 rad, M2 −0.035 rad, M3 +0.5 mm); homing must recover them from Iq (and the
+pose).  Everything runs on a SimClock: about 15 s of simulated homing in ~2 s.
+
+Tolerances (measured with the built-in settings, settle_s = 0.3 s):
+
+* capstans: 0.1° (the brief); measured errors are below 1e-5 rad with either method,
+  because the landmark is symmetric and both signals are smooth.
+* M3: 2 µm; measured 0.24 µm.  The residual is the Iq integrator still settling
+  (settle_s = 0.15 s gives 12 µm, 0.4 s gives 0.01 µm); 2 µm of nut travel is 4 µm of
+  tendon, 0.08 N of tension, far below what the controller can tell apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from wristctl.calibration.zero import (
+    ZeroSettings,
+    interpolate_crossing,
+    load_zero_settings,
+    model_landmarks,
+    model_take_up,
+    offset_from_landmark,
+    zero_session,
+)
+from wristctl.canbus.odrive import AxisState, ProcedureResult
+from wristctl.config.motors import load_motors_config
+from wristctl.config.paths import default_config_file
+from wristctl.config.wrist import load_wrist_config
+from wristctl.errors import CalibrationError, ConfigError
+from wristctl.kinematics import ActuationMap
+from wristctl.statics import WristModel
+
+TRUE = {"M1": 0.05, "M2": -0.035, "M3": 0.0005}
+CAPSTAN_TOL_RAD = math.radians(0.1)
+M3_TOL_M = 2e-6
+
+
+def _write(path: Path, data: Any) -> Path:
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def _plant(tmp_path: Path, gain: float = 1.0, tendon_stiffness: float | None = None,
+           spring_stiffness: float | None = None, offsets: dict[str, float] = TRUE) -> Path:
+    data: dict[str, Any] = {"transmission": {"corrections": {
+        "M1": {"gain": gain, "zero_offset_rad": offsets["M1"]},
+        "M2": {"gain": gain, "zero_offset_rad": offsets["M2"]},
+        "M3": {"gain": gain, "zero_offset_m": offsets["M3"]},
+    }}}
+    elements = []
+    if tendon_stiffness is not None:
+        elements += [{"name": f"q{i}", "stiffness_N_per_m": tendon_stiffness} for i in range(1, 5)]
+    if spring_stiffness is not None:
+        elements += [{"name": f"q{i}", "stiffness_N_per_m": spring_stiffness}
+                     for i in range(5, 21)]
+    if elements:
+        data["elements"] = elements
+    return _write(tmp_path / f"plant-{gain}-{tendon_stiffness}-{spring_stiffness}.yaml", data)
+
+
+class Wrist:
+    """Keeps the virtual wrist a session built, to inspect it afterwards."""
+
+    def __init__(self, fault: Any = None) -> None:
+        self.wrist: Any = None
+        self.fault = fault
+
+    def __call__(self, wrist: Any) -> None:
+        self.wrist = wrist
+        if self.fault is not None:
+            self.fault(wrist)
+
+    def assert_stopped(self, *, except_: str | None = None) -> None:
+        """Every drive disabled on request (IDLE, not disarmed by a watchdog)."""
+        for name, drive in self.wrist.drives.items():
+            assert drive.state is AxisState.IDLE, name
+            if name != except_:
+                assert drive.counters.watchdog_trips == 0, name
+                assert drive.procedure_result is ProcedureResult.SUCCESS, name
+
+
+def _errors(offsets: dict[str, float]) -> dict[str, float]:
+    return {n: offsets[n] - TRUE[n] for n in TRUE}
+
+
+# ---------------------------------------------------------------------- pure maths
+
+def test_interpolate_crossing_and_offset() -> None:
+    assert interpolate_crossing(0.0, 1.0, 2.0, 3.0, 2.5) == pytest.approx(1.5)
+    assert interpolate_crossing(2.0, 3.0, 0.0, 1.0, 1.0) == pytest.approx(0.0)
+    with pytest.raises(ValueError, match="do not bracket"):
+        interpolate_crossing(0.0, 1.0, 1.0, 2.0, 3.0)
+    # The rig's landmark 1 mm above the model's, whose zero is at 0.2 mm.
+    assert offset_from_landmark(-0.007, -0.008, 0.0002) == pytest.approx(0.0012)
+
+
+def test_model_landmarks_nominal() -> None:
+    config = load_wrist_config()
+    model = WristModel.from_wrist_config(config)
+    actuation = ActuationMap.from_config(config)
+    motors = load_motors_config()
+    settings = load_zero_settings()
+    for method in ("iq", "pose"):
+        lm = model_landmarks(model, actuation, motors, settings, method)
+        # The mechanism is symmetric: both capstans centre at their zero, rising.
+        assert lm.centre_rad["M1"] == pytest.approx(0.0, abs=1e-9)
+        assert lm.centre_rad["M2"] == pytest.approx(0.0, abs=1e-9)
+        assert lm.slope["M1"] > 0.0 and lm.slope["M2"] > 0.0
+        assert lm.tilt_axis == {"M1": 0, "M2": 1}
+    # The take-up point: predicted |Iq| equals the threshold there.
+    d = lm.take_up_m
+    assert -0.0095 < d < -0.0075
+    rest = actuation.rest_lengths_from_motors([0.0, 0.0, d])
+    tensions = model.equilibrium(rest).tendon_tensions
+    force = 2.0 * tensions.sum()  # pulley ratio 2 on the nut
+    iq = force * 0.002 / (2.0 * math.pi) / settings.torque_constant_Nm_per_A
+    assert iq == pytest.approx(settings.take_up_current_A, rel=1e-6)
+
+
+# ---------------------------------------------------------------------- homing
+
+def test_zero_with_pose(tmp_path: Path) -> None:
+    texts: list[str] = []
+    keep = Wrist()
+    result = zero_session(plant=[_plant(tmp_path)], use_pose=True, progress=texts.append,
+                          record_dir=tmp_path / "rec", on_start=keep)
+    err = _errors(result.offsets)
+    assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
+    assert abs(err["M3"]) < M3_TOL_M
+    assert {c.method for c in result.centres.values()} == {"pose"}
+    assert result.final_tilt_rad is not None
+    assert np.max(np.abs(result.final_tilt_rad)) < load_zero_settings().tilt_tolerance_rad
+    # The take-up reading brackets the threshold, and the search stayed bounded.
+    t = result.take_up
+    assert t.below_A < t.current_threshold_A <= t.above_A
+    assert t.below_m < t.position_m <= t.above_m
+    assert max(result.max_abs_iq_A.values()) < load_zero_settings().max_current_A
+    assert any("M3" in s for s in texts) and any("tilt" in s for s in texts)
+    keep.assert_stopped()
+    # The true joint positions at the end are the offsets found (the wrist rests there).
+    true_joint = keep.wrist.joint_positions()
+    assert true_joint["M3"] == pytest.approx(TRUE["M3"], abs=M3_TOL_M)
+    # Outputs: JSON on disk, and an overlay that loads into wrist.yaml.
+    doc = json.loads((tmp_path / "rec" / "zero.json").read_text())
+    assert doc["offsets"]["M3"]["zero_offset_m"] == pytest.approx(result.offsets["M3"])
+    assert (tmp_path / "rec" / "can.asc").stat().st_size > 0
+    overlay = _write(tmp_path / "zero.yaml", result.overlay())
+    loaded = load_wrist_config(None, (overlay,)).transmission
+    assert dict(loaded.zero_offsets) == pytest.approx(result.offsets)
+    assert dict(loaded.gains) == {"M1": 1.0, "M2": 1.0, "M3": 1.0}
+
+
+def test_zero_by_iq_balance_from_a_wrong_prior(tmp_path: Path) -> None:
+    """No pose source; the model's prior offsets are wrong and must not matter."""
+    prior = _write(tmp_path / "prior.yaml", {"transmission": {"corrections": {
+        "M1": {"zero_offset_rad": 0.02}, "M3": {"zero_offset_m": 0.001}}}})
+    result = zero_session(plant=[_plant(tmp_path)], calibration=[prior], use_pose=False)
+    err = _errors(result.offsets)
+    assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
+    assert abs(err["M3"]) < M3_TOL_M
+    assert {c.method for c in result.centres.values()} == {"iq"}
+    tol = load_zero_settings().balance_tolerance_A
+    assert all(abs(c.residual) < tol for c in result.centres.values())
+    assert result.final_tilt_rad is None
+
+
+def test_gain_and_stiffness_move_the_take_up_as_the_statics_predict(tmp_path: Path) -> None:
+    """A plant with 15 % lower gains and other stiffnesses than the nominal model.
+
+    The capstan landmarks are symmetric, so they stay exact.  The M3 landmark is a
+    current, which the gain turns into a different tension and travel: the offset
+    error is what the plant's own statics put between its crossing and its zero
+    (measured: −1.28 mm, of which the gain alone is −0.77 mm, the softer tendons
+    +0.05 mm).  The test holds the measurement to that prediction within the same
+    2 µm as the nominal case.
+    """
+    plant = _plant(tmp_path, gain=0.85, tendon_stiffness=10000.0, spring_stiffness=880.0)
+    result = zero_session(plant=[plant], use_pose=True)
+    err = _errors(result.offsets)
+    assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
+
+    settings = load_zero_settings()
+    motors = load_motors_config()
+    plant_config = load_wrist_config(None, (plant,))
+    plant_model = WristModel.from_wrist_config(plant_config)
+    plant_map = ActuationMap.from_config(plant_config)
+    held = {n: result.start[n] for n in ("M1", "M2")}
+    d_plant = model_take_up(plant_model, plant_map, motors, settings, held)
+    nominal = load_wrist_config()
+    d_model = model_take_up(WristModel.from_wrist_config(nominal),
+                            ActuationMap.from_config(nominal), motors, settings)
+    predicted = d_plant - d_model - TRUE["M3"]
+    assert err["M3"] == pytest.approx(predicted, abs=M3_TOL_M)
+    assert -1.5e-3 < err["M3"] < -1.0e-3
+
+
+# ---------------------------------------------------------------------- aborts
+
+def _settings(**changes: Any) -> ZeroSettings:
+    return dataclasses.replace(load_zero_settings(), **changes)
+
+
+def test_no_take_up_within_max_travel(tmp_path: Path) -> None:
+    keep = Wrist()
+    with pytest.raises(CalibrationError, match=r"M3: .*max_travel_m = 0\.001 m") as info:
+        zero_session(plant=[_plant(tmp_path)], use_pose=False,
+                     settings=_settings(max_travel_m=0.001), on_start=keep)
+    assert "never went slack" in str(info.value)
+    keep.assert_stopped()
+    # The search stopped at the end of its window.
+    assert keep.wrist.joint_positions()["M3"] == pytest.approx(-0.001, abs=5e-5)
+
+
+def test_current_limit(tmp_path: Path) -> None:
+    keep = Wrist()
+    with pytest.raises(CalibrationError, match=r"M3: \|Iq\| = 0\.2\d+ A exceeds max_current_A"
+                                               r" = 0\.2 A"):
+        zero_session(plant=[_plant(tmp_path)], use_pose=False,
+                     settings=_settings(max_current_A=0.2), on_start=keep)
+    keep.assert_stopped()
+
+
+def test_drive_error_stops_the_others(tmp_path: Path) -> None:
+    keep = Wrist(lambda w: w.clock.call_at(1.0, lambda: w.raise_error("M2")))
+    with pytest.raises(CalibrationError, match=r"M2: drive fault during M3 back-off: DRV_FAULT"):
+        zero_session(plant=[_plant(tmp_path)], use_pose=False, on_start=keep)
+    keep.assert_stopped(except_="M2")
+    assert keep.wrist.drive("M2").procedure_result is ProcedureResult.DISARMED
+
+
+def test_silent_drive_stops_the_others(tmp_path: Path) -> None:
+    keep = Wrist(lambda w: w.clock.call_at(1.0, lambda: w.silence("M1")))
+    with pytest.raises(CalibrationError, match=r"M1: position feedback stale during M3 back-off"):
+        zero_session(plant=[_plant(tmp_path)], use_pose=True, on_start=keep)
+    # M1 is cut off the bus: its own watchdog disarms it; the others were disabled.
+    keep.assert_stopped(except_="M1")
+    assert keep.wrist.drive("M1").counters.watchdog_trips == 1
+
+
+# ---------------------------------------------------------------------- settings
+
+def _builtin() -> dict[str, Any]:
+    return yaml.safe_load(default_config_file("calibration.yaml").read_text(encoding="utf-8"))
+
+
+def test_builtin_settings() -> None:
+    s = load_zero_settings()
+    assert s.take_up_current_A < s.max_current_A
+    assert s.travel("screw") == s.max_travel_m and s.speed("capstan") == s.speed_rad_s
+    assert s.source.endswith("calibration.yaml")
+
+
+def test_other_sections_are_not_read(tmp_path: Path) -> None:
+    data = {"zero": _builtin()["zero"], "sweep": "anything", "fit": [1, 2]}
+    assert load_zero_settings(_write(tmp_path / "c.yaml", data)).rate_hz > 0.0
+
+
+@pytest.mark.parametrize(("change", "key", "problem"), [
+    ({"rate_hz": None}, "zero", r"missing required key\(s\) \['rate_hz'\]"),
+    ({"speed": 1.0}, "zero.speed", "unknown key"),
+    ({"max_current_A": "6"}, "zero.max_current_A", "expected a number"),
+    ({"settle_s": -0.1}, "zero.settle_s", "must be > 0"),
+    ({"max_travel_m": 0.0}, "zero.max_travel_m", "must be > 0"),
+    ({"hold_s": -1.0}, "zero.hold_s", "must be >= 0"),
+    ({"max_centring_steps": 0}, "zero.max_centring_steps", "must be >= 1"),
+    ({"max_centring_steps": 2.5}, "zero.max_centring_steps", "expected an integer"),
+    ({"take_up_current_A": 7.0}, "zero.take_up_current_A", "below max_current_A"),
+])
+def test_bad_settings(tmp_path: Path, change: dict[str, Any], key: str, problem: str) -> None:
+    data = _builtin()
+    for k, v in change.items():
+        if v is None:
+            del data["zero"][k]
+        else:
+            data["zero"][k] = v
+    path = _write(tmp_path / "calibration.yaml", data)
+    with pytest.raises(ConfigError, match=problem) as info:
+        load_zero_settings(path)
+    assert info.value.source == str(path)
+    assert info.value.key == key
+
+
+def test_missing_zero_section(tmp_path: Path) -> None:
+    path = _write(tmp_path / "c.yaml", {"sweep": {}})
+    with pytest.raises(ConfigError, match=r"missing required key\(s\) \['zero'\]"):
+        load_zero_settings(path)
