@@ -92,6 +92,13 @@ transmission:
     M2: [q4, q2]
   screw:
     M3: [q1, q2, q3, q4]     # positive nut travel shortens all four (stiffer)
+  # What `wristctl calibrate fit` measures per motor: gain scales the motor's nominal
+  # effect on its tendons (effective capstan radius, pulley ratio); zero_offset is the
+  # joint coordinate [rad | m] at which the tendons have the rest lengths above.
+  corrections:
+    M1: {gain: 1.0, zero_offset_rad: 0.0}
+    M2: {gain: 1.0, zero_offset_rad: 0.0}
+    M3: {gain: 1.0, zero_offset_m: 0.0}
 
 limits:
   min_remaining_tendon_length_m: 0.003  # paper 5.2: keep 3 mm so palm and forearm never touch

@@ -108,12 +108,20 @@ class TransmissionSpec:
         Per capstan motor the tendon a positive angle shortens, then the one it lengthens.
     screw : mapping str -> tuple of str
         Per screw motor the tendons a positive nut travel shortens.
+    gains : mapping str -> float
+        Per motor, the factor on its nominal effect on the tendons (1 when not
+        configured): what calibration measures as the transmission gain.
+    zero_offsets : mapping str -> float
+        Per motor, the joint coordinate [rad for a capstan, m for the screw] at which
+        the tendons have their configured rest lengths (0 when not configured).
     """
 
     capstan_radius_m: float
     pulley_ratio: float
     capstans: Mapping[str, tuple[str, str]]
     screw: Mapping[str, tuple[str, ...]]
+    gains: Mapping[str, float]
+    zero_offsets: Mapping[str, float]
 
 
 @dataclass(frozen=True)
@@ -341,7 +349,8 @@ def _parse_transmission(
     value: Any, where: Where, elements: tuple[ElementSpec, ...]
 ) -> TransmissionSpec:
     spec = as_mapping(
-        value, where, required=("capstan_radius_m", "pulley_ratio", "capstans", "screw")
+        value, where, required=("capstan_radius_m", "pulley_ratio", "capstans", "screw"),
+        optional=("corrections",),
     )
     tendons = [e.name for e in elements if e.kind == "tendon"]
 
@@ -367,13 +376,38 @@ def _parse_transmission(
     clash = set(capstans) & set(screw)
     if clash:
         raise where.error(f"motor(s) {sorted(clash)} listed both as capstan and as screw")
+    gains, zero_offsets = _parse_corrections(spec.get("corrections", {}),
+                                             where.key("corrections"), capstans, screw)
     return TransmissionSpec(
         capstan_radius_m=as_float(spec["capstan_radius_m"], where.key("capstan_radius_m"),
                                   positive=True),
         pulley_ratio=as_float(spec["pulley_ratio"], where.key("pulley_ratio"), positive=True),
         capstans=capstans,  # type: ignore[arg-type]
         screw=screw,
+        gains=gains,
+        zero_offsets=zero_offsets,
     )
+
+
+def _parse_corrections(value: Any, where: Where, capstans: Mapping[str, Any],
+                       screw: Mapping[str, Any]) -> tuple[dict[str, float], dict[str, float]]:
+    """``corrections: {M1: {gain: 1.0, zero_offset_rad: 0.0}, M3: {gain, zero_offset_m}}``.
+
+    The offset's unit follows the motor's kind, so a capstan offset cannot be read
+    as metres by mistake.
+    """
+    motors = {**{m: "zero_offset_rad" for m in capstans}, **{m: "zero_offset_m" for m in screw}}
+    gains = dict.fromkeys(motors, 1.0)
+    offsets = dict.fromkeys(motors, 0.0)
+    for name, item in as_mapping(value, where, optional=tuple(motors)).items():
+        w = where.key(name)
+        offset_key = motors[name]
+        entry = as_mapping(item, w, optional=("gain", offset_key))
+        if "gain" in entry:
+            gains[name] = as_float(entry["gain"], w.key("gain"), positive=True)
+        if offset_key in entry:
+            offsets[name] = as_float(entry[offset_key], w.key(offset_key))
+    return gains, offsets
 
 
 def _parse_limits(value: Any, where: Where) -> LimitsSpec:

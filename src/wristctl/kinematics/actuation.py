@@ -7,7 +7,9 @@ capstan radius r and the pulley ratio p from ``transmission`` in ``wrist.yaml``:
     L0[shortened] = L0n − r·θ,   L0[lengthened] = L0n + r·θ     (per capstan)
     L0[t]        −= p·d            for every tendon the screw carries
 
-so ``L0 = L0n + A·m`` with a constant matrix ``A``.  Conversion to motor turns
+and, with the per-motor ``corrections`` (gain ``g`` and zero offset ``o``, measured by
+``wristctl calibrate``), ``L0 = L0n + A·diag(g)·(m − o)``: still affine, stored as
+``L0 = neutral + matrix·m``.  Conversion to motor turns
 (gear ratio, screw lead, sign, zero offset) belongs to the drive layer
 (``motors.yaml``).
 """
@@ -40,6 +42,9 @@ class ActuationMap:
         Rest lengths at zero motor coordinates [m].
     matrix : ndarray, shape (n_tendons, n_motors)
         ∂L0/∂m: [m/rad] for capstans, [m/m] for screws.
+    zero : ndarray, shape (n_motors,)
+        The motor coordinates at which the tendons have their configured rest lengths
+        (the calibrated zero offsets; zeros when uncalibrated) [rad, rad, m].
     """
 
     motor_names: tuple[str, ...]
@@ -47,6 +52,7 @@ class ActuationMap:
     tendon_names: tuple[str, ...]
     neutral: FloatArray
     matrix: FloatArray
+    zero: FloatArray
 
     @classmethod
     def from_config(cls, config: WristConfig) -> ActuationMap:
@@ -63,8 +69,11 @@ class ActuationMap:
         for j, carried in enumerate(tr.screw.values(), start=len(tr.capstans)):
             for t in carried:
                 A[row[t], j] -= tr.pulley_ratio
-        neutral = np.array([e.rest_length_m for e in config.tendons])
-        return cls(names, kinds, tendons, neutral, A)
+        gains = np.array([tr.gains[m] for m in names])
+        offsets = np.array([tr.zero_offsets[m] for m in names])
+        matrix = A * gains
+        neutral = np.array([e.rest_length_m for e in config.tendons]) - matrix @ offsets
+        return cls(names, kinds, tendons, neutral, matrix, offsets)
 
     @property
     def n_motors(self) -> int:

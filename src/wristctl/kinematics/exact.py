@@ -177,7 +177,7 @@ class ExactSolver:
     def neutral(self) -> State:
         """The state at zero motor coordinates."""
         if self._neutral is None:
-            self._neutral = self.evaluate(np.zeros(self.actuation.n_motors), self.model.neutral)
+            self._neutral = self.evaluate(self.actuation.zero.copy(), self.model.neutral)
         return self._neutral
 
     def reach(self, motors: FloatArray, start: State, depth: int = 0) -> State:
@@ -284,14 +284,15 @@ class ExactSolver:
             d3s, logs = [0.0], [self.neutral.log_k]
             # Positive travel ends where a carried rest length would reach zero.
             carried = self.actuation.matrix[:, j] < 0.0
-            top = float(np.min(self.actuation.neutral[carried]
-                               / -self.actuation.matrix[carried, j]))
+            zero = self.actuation.zero
+            rest = self.actuation.rest_lengths_from_motors(zero)
+            top = float(np.min(rest[carried] / -self.actuation.matrix[carried, j]))
             ups = np.append(np.arange(1e-3, 0.97 * top, 1e-3), [0.97 * top, 0.99 * top])
             for steps in (ups, -1e-3 * np.arange(1, 40)):
                 st = self.neutral
                 for d in steps:
-                    m = np.zeros(self.actuation.n_motors)
-                    m[j] = d
+                    m = zero.copy()
+                    m[j] += d
                     try:
                         st = self.evaluate(m, st.eq)
                     except NoSolution:
@@ -359,7 +360,8 @@ class ExactSolver:
         if self._d3_window is None:
             d3s, _ = self._zero_tilt_profile()
             j = self._screw[0]
-            lo = max(1.5 * float(d3s[0]), float(self.limits.motor_lower[j]))
+            zero = float(self.actuation.zero[j])
+            lo = max(zero + 1.5 * (float(d3s[0]) - zero), float(self.limits.motor_lower[j]))
             hi = min(float(d3s[-1]), float(self.limits.motor_upper[j]))
             self._d3_window = (lo, hi)
         return self._d3_window
