@@ -298,6 +298,12 @@ def run_scene(
         with _stop_on_signals(controller) if handle_signals else contextlib.nullcontext():
             summary = controller.run()
         summary["plan"] = plan_summary(p)
+        # What the model of this recording needs besides the motors (calibrate fit).
+        summary["mount"] = {
+            "gravity_m_s2": list(p.scene.gravity_m_s2),
+            "load": None if p.scene.load is None else {
+                "mass_kg": p.scene.load.mass_kg, "point_m": list(p.scene.load.point_m)},
+        }
         if wrist is not None:
             summary["virtual_wrist"] = {
                 "plant_solves": wrist.plant.solves,
