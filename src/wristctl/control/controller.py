@@ -298,10 +298,12 @@ class Controller:
         start = self.start_task if task else self._sp.copy()
         traj = OnlineTrajectory(limits, self.dt, start, synchronization=s.synchronization,
                                 enabled=mask)
-        self._traj = traj
         self._t_start = self.clock.now()
         self._k = 0
         self._consecutive = 0
+        if task and not self._approach(self.to_motors(self.start_task)):
+            return False
+        self._traj = traj
         for index, seg in enumerate(self.segments):
             if seg.kind == "move":
                 traj.set_target(seg.target)
@@ -315,6 +317,21 @@ class Controller:
                 if not self._cone(index, seg):
                     return False
         return True
+
+    def _approach(self, target: FloatArray) -> bool:
+        """Move in motor space from where the drives are to a task scene's start.
+
+        With calibrated zero offsets the task start (neutral) is not at motor
+        coordinate 0, where the drives power up; without this the first task tick
+        would step the setpoint there at once.
+        """
+        if np.max(np.abs(target - self._sp)) <= 1e-9:
+            return True
+        motor = OnlineTrajectory(self.settings.motor_limits, self.dt, self._sp.copy(),
+                                 synchronization="time")
+        motor.set_target(target)
+        self._traj = motor
+        return self._loop(0, motor.step, task=False)
 
     def _hold(self, index: int, duration: float, task: bool) -> bool:
         end = self._k + round(duration * self.rate_hz)
@@ -428,7 +445,10 @@ class Controller:
         self._spv[:] = (self._sp - self._sp_prev) * self.rate_hz if task else traj.velocity
         self._check_limits(now)
         t5 = clock()
-        d.send_setpoints(self._sp, self._spv)
+        try:
+            d.send_setpoints(self._sp, self._spv)
+        except ValueError as exc:  # the driver's own range/velocity guard
+            raise SafetyFault(f"setpoint refused by the driver: {exc}") from exc
         self._sp_sent[:] = self._sp
         self._spv_sent[:] = self._spv
         t6 = clock()
