@@ -41,5 +41,5 @@ fit:
   max_clock_mismatch_s: 0.5       # telemetry and mocap must overlap to within this
   orientation_weight_per_deg: 1.0 # residual weights: 1 deg of tilt counts as
   position_weight_per_mm: 1.0     # 1 mm of palm position
-  identifiability_threshold: 1.0e-6  # relative singular value below which a direction is unidentifiable
+  identifiability_threshold: 0.01 # a parameter whose Jacobian column lies within this sine (0.6 deg) of the earlier ones is held
   max_relative_uncertainty: 0.5   # a parameter known worse than this is reported as unidentifiable

@@ -28,6 +28,7 @@ _COMMAND_MODULES = (
     "wristctl.cli.workspace_cmd",
     "wristctl.cli.bus_check_cmd",
     "wristctl.cli.sim_cmd",
+    "wristctl.cli.calibrate_cmd",
 )
 
 

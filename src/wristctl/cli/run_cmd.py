@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
-        _print_summary(summary)
+        print_summary(summary)
     return 0 if not summary["faults"] else 1
 
 
@@ -99,7 +99,8 @@ def _print_plan(s: dict) -> None:
         print(f"  {name}: {a * scale:8.3f} .. {b * scale:8.3f} {unit}")
 
 
-def _print_summary(s: dict) -> None:
+def print_summary(s: dict) -> None:
+    """Print a run summary in a few lines (also used by `calibrate sweep`)."""
     print(f"scene {s['scene']}: {s['duration_s']:.2f} s, final state {s['final_state']}, "
           f"{s['ticks']} ticks at {s['rate_hz']:g} Hz")
     tr = s.get("tracking_error_deg")

@@ -1,0 +1,207 @@
+"""``wristctl calibrate zero|sweep|fit``: measure the rig and write what the model needs."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from wristctl.cli.bus_options import add_bus_options, bus_config, open_bus
+from wristctl.cli.common import print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``calibrate`` subcommand and its three steps."""
+    p = sub.add_parser(
+        "calibrate",
+        help="home the motors, record an excitation sweep, fit the model to recordings",
+        description=(
+            "Calibration in three steps: `zero` finds each motor's neutral without free "
+            "spinning, `sweep` records a grid of tilts x stiffness levels, `fit` identifies "
+            "the model's parameters from recordings and writes a --calibration overlay. "
+            "Without bus options zero and sweep run on the built-in virtual wrist."
+        ),
+    )
+    steps = p.add_subparsers(dest="step", metavar="STEP", required=True,
+                             parser_class=type(p))
+
+    z = steps.add_parser("zero", help="find each motor's zero offset (M3 by tension take-up, "
+                         "M1/M2 by load balance or zero tilt)")
+    add_bus_options(z)
+    _common(z)
+    z.add_argument("--no-pose", action="store_true",
+                   help="centre M1/M2 by Iq balance even when a pose source exists")
+    z.add_argument("--out", metavar="CAL.yaml",
+                   help="write the offsets (with any --calibration given) as an overlay")
+    z.add_argument("--record", metavar="DIR", help="write can.asc and zero.json into DIR")
+    z.set_defaults(handler=zero)
+
+    s = steps.add_parser("sweep", help="run the excitation grid and record it like `run`")
+    add_bus_options(s)
+    _common(s)
+    s.add_argument("--record", metavar="DIR", required=True,
+                   help="write telemetry.csv, can.asc, summary.json and scene.yaml into DIR")
+    s.set_defaults(handler=sweep)
+
+    f = steps.add_parser("fit", help="identify the parameters that explain recordings")
+    f.add_argument("recordings", nargs="+", metavar="DIR",
+                   help="recording directories (from `calibrate sweep` or `run --record`)")
+    f.add_argument("--mocap", metavar="CSV", action="append", default=[],
+                   help="motion capture (t, px, py, pz, qw, qx, qy, qz) per recording, in "
+                        "the same order; default: the telemetry's palm_* columns")
+    f.add_argument("--out", metavar="CAL.yaml", required=True,
+                   help="where to write the calibration overlay")
+    f.add_argument("--calibration", metavar="PATH", action="append", default=[],
+                   help="start from this calibration (e.g. the one `zero` wrote); repeatable")
+    f.add_argument("--params", metavar="NAMES",
+                   help="comma-separated parameters to fit (default: all; see the report)")
+    f.add_argument("--node-offsets", action="store_true",
+                   help="also fit x-y offsets of the palm's tendon nodes N5..N8")
+    f.add_argument("--settings", metavar="PATH",
+                   help="calibration settings (default: the built-in calibration.yaml)")
+    f.add_argument("--json", action="store_true", help="print the report as JSON")
+    f.set_defaults(handler=fit)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plant", metavar="PATH", action="append", default=[],
+                   help="overlay making the built-in virtual wrist differ from the model")
+    p.add_argument("--calibration", metavar="PATH", action="append", default=[],
+                   help="calibration overlay for the model (repeatable)")
+    p.add_argument("--settings", metavar="PATH",
+                   help="calibration settings (default: the built-in calibration.yaml)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _check_plant(args: argparse.Namespace) -> bool:
+    from wristctl.cli import UsageError
+
+    real = bus_config(args) is not None
+    if real and args.plant:
+        raise UsageError("--plant changes the built-in virtual wrist; it has no meaning on a "
+                         "real bus (drop the bus options or --plant)")
+    return real
+
+
+def _say(quiet: bool) -> Callable[[str], None] | None:
+    if quiet:
+        return None
+    return lambda text: print(f"  {text}", file=sys.stderr, flush=True)
+
+
+def zero(args: argparse.Namespace) -> int:
+    """Handle ``wristctl calibrate zero``."""
+    from wristctl.calibration.overlay import combine, read_overlays, write_overlay
+    from wristctl.calibration.settings import load_calibration_settings
+
+    real = _check_plant(args)
+    settings = load_calibration_settings(args.settings).zero
+    from wristctl.calibration.zero import zero_session
+
+    kwargs = dict(plant=args.plant, calibration=args.calibration, use_pose=not args.no_pose,
+                  settings=settings, record_dir=args.record, progress=_say(args.json))
+    if real:
+        with open_bus(args) as bus:
+            result = zero_session(bus=bus, **kwargs)
+    else:
+        result = zero_session(**kwargs)
+    if args.out:
+        overlay = combine(read_overlays(args.calibration), result.overlay())
+        write_overlay(args.out, overlay, [
+            "wristctl calibration overlay: zero offsets from `wristctl calibrate zero`.",
+            "Valid while the drives keep their encoder zero (incremental encoders: until "
+            "they reboot).",
+        ])
+    if args.json:
+        print_json(result.to_json())
+    else:
+        for name, value in result.offsets.items():
+            unit, k = ("mm", 1e3) if result.kinds[name] == "screw" else ("deg", 180 / math.pi)
+            print(f"{name} zero offset {value * k:10.4f} {unit}")
+        if args.out:
+            print(f"wrote {args.out}")
+    return 0
+
+
+def sweep(args: argparse.Namespace) -> int:
+    """Handle ``wristctl calibrate sweep``."""
+    from wristctl.calibration.settings import load_calibration_settings
+    from wristctl.calibration.sweep import run_sweep
+    from wristctl.cli.run_cmd import print_summary
+    from wristctl.control.session import print_progress
+
+    real = _check_plant(args)
+    settings = load_calibration_settings(args.settings).sweep
+    progress = None if args.json or not sys.stderr.isatty() else print_progress
+    kwargs = dict(settings=settings, plant=args.plant, calibration=args.calibration,
+                  progress=progress)
+    if real:
+        with open_bus(args) as bus:
+            summary = run_sweep(args.record, bus=bus, **kwargs)
+    else:
+        summary = run_sweep(args.record, **kwargs)
+    if progress is not None:
+        sys.stderr.write("\n")
+    if args.json:
+        print_json(summary)
+    else:
+        print_summary(summary)
+        print(f"recorded into {args.record}")
+    return 0 if not summary["faults"] else 1
+
+
+def fit(args: argparse.Namespace) -> int:
+    """Handle ``wristctl calibrate fit``."""
+    from wristctl.calibration.dwells import extract_dwells, load_mocap
+    from wristctl.calibration.fit import fit as run_fit
+    from wristctl.calibration.overlay import read_overlays, write_overlay
+    from wristctl.calibration.settings import load_calibration_settings
+    from wristctl.cli import UsageError
+    from wristctl.config.wrist import load_wrist_config
+    from wristctl.kinematics.actuation import ActuationMap
+
+    if args.mocap and len(args.mocap) != len(args.recordings):
+        raise UsageError(f"give one --mocap per recording: {len(args.recordings)} recording(s), "
+                         f"{len(args.mocap)} --mocap file(s)")
+    for r in args.recordings:
+        if not (Path(r) / "telemetry.csv").is_file():
+            raise UsageError(f"{r}: not a recording directory (no telemetry.csv)")
+    settings = load_calibration_settings(args.settings)
+    base = load_wrist_config(None, tuple(args.calibration))
+    amap = ActuationMap.from_config(base)
+    say = _say(args.json)
+    recordings = []
+    for i, r in enumerate(args.recordings):
+        mocap = load_mocap(args.mocap[i]) if args.mocap else None
+        recordings.append(extract_dwells(
+            r, amap.motor_names, amap.motor_kinds, base.gravity_m_s2, mocap=mocap,
+            settle_fraction=settings.sweep.settle_fraction,
+            min_pose_samples=settings.min_pose_samples_per_dwell,
+            max_clock_mismatch_s=settings.max_clock_mismatch_s))
+    names = None
+    if args.params:
+        names = [n.strip() for n in args.params.split(",") if n.strip()]
+    try:
+        result = run_fit(recordings, base, options=settings.fit, names=names,
+                         node_offsets=args.node_offsets, progress=say,
+                         base_overlay=read_overlays(args.calibration))
+    except ValueError as exc:  # an unknown --params name
+        raise UsageError(str(exc)) from exc
+    a = result.after
+    write_overlay(args.out, result.overlay, [
+        "wristctl calibration overlay from `wristctl calibrate fit` "
+        f"({result.dwells} dwells of {', '.join(result.recordings)}).",
+        f"Residual after the fit: orientation rms {a.orientation_rms_deg:.4g} deg, "
+        f"position rms {a.position_rms_mm:.4g} mm.",
+        "Held (not identifiable from these data): "
+        + (", ".join(p.name for p in result.unidentifiable) or "none") + ".",
+        "Load with --calibration on run, ik, statics.",
+    ])
+    if args.json:
+        print_json(result.to_json())
+    else:
+        print(result.table())
+        print(f"wrote {args.out}")
+    return 0
