@@ -335,7 +335,8 @@ def screen(J: FloatArray, names: Sequence[str], threshold: float
             coef, *_ = np.linalg.lstsq(J[:, accepted], c, rcond=None)
             weights = np.abs(coef) * norms[accepted]
             order = np.argsort(weights)[::-1]
-            partners = [names[accepted[i]] for i in order[:3] if weights[i] > 0.05 * top]
+            partners = [names[accepted[i]] for i in order[:3]
+                        if weights[i] > 0.1 * weights[order[0]]]
             rejected[j] = ("its effect on the poses is a combination of "
                            f"{', '.join(partners) or 'the parameters fitted before it'}")
             continue

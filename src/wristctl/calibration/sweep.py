@@ -100,9 +100,12 @@ def sweep_waypoints(model: WristModel, motors: MotorsConfig, settings: SweepSett
                 f"no grid at m3 = {d3 * 1e3:.3g} mm keeps the limits with tension_margin "
                 f"{settings.tension_margin}: drop this level from sweep.m3_levels_m")
         levels.append({"m3_m": float(m3), "amplitude_rad": float(amp)})
+        level = []
         for i, a in enumerate(unit):
             row = unit if i % 2 == 0 else unit[::-1]  # snake: neighbours are one step apart
-            points.extend((zero[0] + a * amp, zero[1] + b * amp, m3) for b in row)
+            level.extend((zero[0] + a * amp, zero[1] + b * amp, m3) for b in row)
+        # Every other level backwards, so that a level starts where the last one ended.
+        points.extend(level if len(levels) % 2 == 1 else level[::-1])
     return points, levels
 
 

@@ -1,0 +1,258 @@
+"""calibrate fit: identification properties, and the acceptance run on the virtual wrist.
+
+The acceptance test follows the issue: a virtual wrist whose true plant differs from
+the model (screw gain −15 %, capstan gains −8 % / +5 %, zero offsets of 2.9°, −2.0°
+and 0.5 mm, springs +10 %, tendons halved) is homed, swept and fitted; every
+identifiable parameter must come back within 2 % (capstan offsets within 0.1°), and
+the ``square`` scene's tracking error must fall at least 5× with the calibration.
+(A −15 % *capstan* gain with halved tendons would need 61° of capstan for the
+square's 20° tilts, beyond the ±60° range of motors.yaml; the −15 % is on the screw.)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap
+from wristctl.calibration.fit import FitOptions, _uncertainty, fit, screen
+from wristctl.calibration.overlay import read_overlays, write_overlay
+from wristctl.calibration.settings import load_calibration_settings
+from wristctl.calibration.sweep import run_sweep, sweep_waypoints
+from wristctl.calibration.zero import zero_session
+from wristctl.cli import main
+from wristctl.config.motors import load_motors_config
+from wristctl.config.wrist import load_wrist_config
+from wristctl.control.session import run_scene
+from wristctl.kinematics import ActuationMap
+from wristctl.sim.pose import PoseSample, write_pose_csv
+from wristctl.statics import WristModel
+
+TRUE_PLANT = {
+    "transmission": {"corrections": {
+        "M1": {"gain": 0.92, "zero_offset_rad": 0.05},
+        "M2": {"gain": 1.05, "zero_offset_rad": -0.035},
+        "M3": {"gain": 0.85, "zero_offset_m": 0.0005},
+    }},
+    "elements": [{"name": f"q{i}", "stiffness_N_per_m": 10000.0} for i in range(1, 5)]
+    + [{"name": f"q{i}", "stiffness_N_per_m": 880.0} for i in range(5, 21)],
+}
+TRUE_VALUES = {
+    "M1.gain": 0.92, "M2.gain": 1.05, "M3.gain": 0.85,
+    "springs.stiffness": 880.0, "tendons.stiffness": 10000.0, "springs.free_length": 0.015,
+}
+TRUE_OFFSETS = {"M1.zero_offset": 0.05, "M2.zero_offset": -0.035, "M3.zero_offset": 0.0005}
+
+
+def _synthetic(overlay: dict, motors: np.ndarray, *, noise_deg: float = 0.0,
+               noise_mm: float = 0.0, seed: int = 0, tmp_path=None) -> Dwells:
+    """Dwells as a perfect (or noisy) pose measurement of a true mechanism would give."""
+    path = tmp_path / "true.yaml"
+    write_overlay(path, overlay, ["true plant"])
+    config = load_wrist_config(None, (path,))
+    model = WristModel.from_wrist_config(config)
+    amap = ActuationMap.from_config(config)
+    rng = np.random.default_rng(seed)
+    pos, quat, state = [], [], None
+    for m in motors:
+        state = model.equilibrium(amap.rest_lengths_from_motors(m), start=state)
+        pos.append(state.palm_position + rng.normal(0.0, noise_mm * 1e-3, 3))
+        half = np.radians(rng.normal(0.0, noise_deg, 3)) / 2.0
+        dq = np.array([1.0, *half]) / np.linalg.norm([1.0, *half])
+        w1, x1, y1, z1 = dq
+        w2, x2, y2, z2 = state.palm_quaternion
+        quat.append([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    n = len(motors)
+    return Dwells("synthetic", np.array(config.gravity_m_s2), None, np.asarray(motors),
+                  np.array(pos), np.array(quat), np.zeros((n, 2)), np.full(n, 30),
+                  np.zeros((n, 3)))
+
+
+def _grid(amplitude: float = 0.5, levels=(-0.002, 0.004), n: int = 3) -> np.ndarray:
+    unit = np.linspace(-1.0, 1.0, n)
+    return np.array([[a * amplitude, b * amplitude, d] for d in levels for a in unit
+                     for b in unit])
+
+
+# ------------------------------------------------------------------ pure parts
+def test_screen_rejects_a_combination_and_names_its_partners() -> None:
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(40, 3))
+    J = np.column_stack([J, 2.0 * J[:, 0] - 0.5 * J[:, 2], np.zeros(40)])
+    accepted, rejected = screen(J, ["alpha", "beta", "gamma", "delta", "eps"], 1e-3)
+    assert accepted == [0, 1, 2]
+    assert "alpha" in rejected[3] and "gamma" in rejected[3] and "beta" not in rejected[3]
+    assert "below" in rejected[4]
+
+
+def test_uncertainty_matches_the_linear_least_squares_covariance() -> None:
+    rng = np.random.default_rng(2)
+    J = rng.normal(size=(60, 4)) * np.array([1.0, 10.0, 0.1, 3.0])
+    sigma2 = 0.3
+    expected = np.sqrt(np.diag(np.linalg.inv(J.T @ J)) * sigma2)
+    assert np.allclose(_uncertainty(J, sigma2), expected, rtol=1e-10)
+    # A direction with no information: the parameters in it are not "exactly known".
+    J[:, 3] = J[:, 1]
+    std = _uncertainty(J, sigma2)
+    assert std[1] > 1e6 and std[3] > 1e6 and std[0] < 1.0
+
+
+def test_fit_recovers_a_perturbed_mechanism_from_exact_poses(tmp_path) -> None:
+    data = _synthetic(TRUE_PLANT, _grid(), tmp_path=tmp_path)
+    result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
+    for name, true in TRUE_VALUES.items():
+        assert result.value(name) == pytest.approx(true, rel=1e-4), name
+    for name, true in TRUE_OFFSETS.items():
+        assert result.value(name) == pytest.approx(true, abs=1e-6), name
+    assert result.after.orientation_rms_deg < 1e-4 < result.before.orientation_rms_deg
+    held = {p.name: p.reason for p in result.unidentifiable}
+    # Poses alone fix the springs' and tendons' stiffness only relative to the masses.
+    assert "palm.mass" in held and "combination" in held["palm.mass"]
+    assert "springs.stiffness" in held["palm.mass"]
+
+
+def test_fit_uncertainties_cover_the_truth_under_noise(tmp_path) -> None:
+    """With seeded mocap noise (0.05°, 0.05 mm) the estimates scatter as their σ says."""
+    data = _synthetic(TRUE_PLANT, _grid(n=5), noise_deg=0.05, noise_mm=0.05, seed=3,
+                      tmp_path=tmp_path)
+    result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8),
+                 names=["M1.gain", "M2.gain", "M3.gain", "M1.zero_offset",
+                        "M2.zero_offset", "M3.zero_offset", "springs.stiffness",
+                        "tendons.stiffness"])
+    truth = {**TRUE_VALUES, **TRUE_OFFSETS}
+    for p in result.identified:
+        assert p.std is not None and p.std > 0.0
+        assert abs(p.value - truth[p.name]) < 5.0 * p.std, (p.name, p.value, p.std)
+    # The residual is the noise: per-axis 0.05 deg → rms of the 3-vector ≈ 0.087 deg.
+    assert 0.05 < result.after.orientation_rms_deg < 0.12
+
+
+def test_fit_refuses_too_few_dwells(tmp_path) -> None:
+    data = _synthetic(TRUE_PLANT, _grid()[:4], tmp_path=tmp_path)
+    with pytest.raises(Exception, match="4 dwell"):
+        fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
+
+
+def test_sweep_grid_keeps_the_limits_and_centres_on_the_calibrated_zero(tmp_path) -> None:
+    overlay = tmp_path / "zero.yaml"
+    write_overlay(overlay, {"transmission": {"corrections": {
+        "M1": {"zero_offset_rad": 0.05}, "M3": {"zero_offset_m": 0.001}}}}, ["zero"])
+    model = WristModel.from_wrist_config(load_wrist_config(None, (overlay,)))
+    settings = load_calibration_settings().sweep
+    points, levels = sweep_waypoints(model, load_motors_config(), settings)
+    pts = np.array(points)
+    n = settings.grid_points
+    assert len(pts) == n * n * len(settings.m3_levels_m)
+    assert np.allclose(sorted({round(p, 9) for p in pts[:, 2]}),
+                       [0.001 + d for d in settings.m3_levels_m])
+    for lv in levels:
+        sel = np.isclose(pts[:, 2], lv["m3_m"])
+        assert pts[sel, 0].mean() == pytest.approx(0.05, abs=1e-12)
+        assert pts[sel, 1].mean() == pytest.approx(0.0, abs=1e-12)
+        assert lv["amplitude_rad"] <= settings.capstan_amplitude_rad
+    steps = np.abs(np.diff(pts[:, :2], axis=0)).max(axis=1)
+    assert np.all(steps <= 2.0 * max(lv["amplitude_rad"] for lv in levels) / (n - 1) + 1e-9)
+
+
+# --------------------------------------------------- acceptance on the virtual wrist
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """Home, sweep (3 x 3 grid at three levels) and fit a perturbed virtual wrist."""
+    d = tmp_path_factory.mktemp("calibration")
+    plant = write_overlay(d / "plant.yaml", TRUE_PLANT, ["the true rig"])
+    zero = zero_session(plant=[plant])
+    zero_path = write_overlay(d / "zero.yaml", zero.overlay(), ["zero"])
+    settings = load_calibration_settings()
+    sweep = dataclasses.replace(settings.sweep, grid_points=3)
+    summary = run_sweep(d / "sweep", settings=sweep, plant=[plant], calibration=[zero_path])
+    assert not summary["faults"]
+    base = load_wrist_config(None, (zero_path,))
+    amap = ActuationMap.from_config(base)
+    dwells = extract_dwells(d / "sweep", amap.motor_names, amap.motor_kinds,
+                            base.gravity_m_s2, settle_fraction=sweep.settle_fraction)
+    result = fit([dwells], base, options=settings.fit, base_overlay=read_overlays([zero_path]))
+    cal = write_overlay(d / "cal.yaml", result.overlay, ["fitted"])
+    return {"dir": d, "plant": plant, "zero": zero_path, "result": result, "cal": cal,
+            "dwells": dwells}
+
+
+def test_sweep_then_fit_recovers_every_identifiable_parameter(calibrated) -> None:
+    result = calibrated["result"]
+    identified = {p.name for p in result.identified}
+    assert set(TRUE_VALUES) | set(TRUE_OFFSETS) <= identified
+    for name, true in TRUE_VALUES.items():
+        assert result.value(name) == pytest.approx(true, rel=0.02), name
+    for name in ("M1.zero_offset", "M2.zero_offset"):
+        assert abs(math.degrees(result.value(name) - TRUE_OFFSETS[name])) < 0.1, name
+    assert result.value("M3.zero_offset") == pytest.approx(0.0005, abs=0.02 * 0.0005)
+    # What is held is named with a reason, and left at the configured value.
+    for p in result.unidentifiable:
+        assert p.reason and p.value == p.nominal
+    assert result.after.orientation_rms_deg < 0.01 * result.before.orientation_rms_deg
+
+
+def test_square_tracks_at_least_five_times_better_with_the_calibration(calibrated) -> None:
+    before = run_scene("square", plant=[calibrated["plant"]])
+    after = run_scene("square", plant=[calibrated["plant"]], calibration=[calibrated["cal"]])
+    assert not before["faults"] and not after["faults"]
+    b, a = before["tracking_error_deg"], after["tracking_error_deg"]
+    assert a["rms"] * 5.0 <= b["rms"]
+    assert a["max_at_dwell"] * 5.0 <= b["max_at_dwell"]
+    assert a["max_at_dwell"] < 0.05
+
+
+def test_fit_from_a_mocap_csv_matches_the_telemetry_pose(calibrated, tmp_path) -> None:
+    """The same sweep fitted from a separate motion-capture file gives the same answer."""
+    sweep_dir = calibrated["dir"] / "sweep"
+    import csv
+
+    with open(sweep_dir / "telemetry.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    seen, samples = set(), []
+    for r in rows:
+        t = float(r["pose_t_s"])
+        if t in seen or not math.isfinite(t):
+            continue
+        seen.add(t)
+        samples.append(PoseSample(t, tuple(float(r[k]) for k in ("palm_px_m", "palm_py_m",
+                                                                  "palm_pz_m")),
+                                  tuple(float(r[k]) for k in ("palm_qw", "palm_qx", "palm_qy",
+                                                              "palm_qz"))))
+    mocap_path = tmp_path / "mocap.csv"
+    write_pose_csv(samples, mocap_path)
+    base = load_wrist_config(None, (calibrated["zero"],))
+    amap = ActuationMap.from_config(base)
+    dwells = extract_dwells(sweep_dir, amap.motor_names, amap.motor_kinds, base.gravity_m_s2,
+                            mocap=load_mocap(mocap_path))
+    ref = calibrated["dwells"]
+    assert np.allclose(dwells.position_m, ref.position_m, atol=1e-12)
+    assert np.allclose(dwells.quaternion_wxyz, ref.quaternion_wxyz, atol=1e-12)
+
+
+def test_cli_fit_writes_an_overlay_that_run_ik_and_statics_load(calibrated, tmp_path,
+                                                                 capsys) -> None:
+    out = tmp_path / "cal.yaml"
+    code = main(["calibrate", "fit", str(calibrated["dir"] / "sweep"), "--calibration",
+                 str(calibrated["zero"]), "--out", str(out), "--json",
+                 "--params", "M1.gain,M2.gain,M3.gain,M1.zero_offset,M2.zero_offset,"
+                 "M3.zero_offset,springs.stiffness,tendons.stiffness"])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    fitted = {p["name"]: p["value"] for p in report["parameters"]}
+    assert fitted["M3.gain"] == pytest.approx(0.85, rel=0.02)
+    text = out.read_text()
+    assert text.startswith("# wristctl calibration overlay")
+    doc = yaml.safe_load(text)
+    assert doc["transmission"]["corrections"]["M3"]["gain"] == pytest.approx(0.85, rel=0.02)
+    assert main(["statics", "--calibration", str(out), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["ik", "--tilt-deg", "5", "0", "--stiffness", "800", "--calibration",
+                 str(out), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["run", "square", "--dry-run", "--calibration", str(out)]) == 0
