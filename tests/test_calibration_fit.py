@@ -5,8 +5,9 @@ the model (screw gain −15 %, capstan gains −8 % / +5 %, zero offsets of 2.9�
 and 0.5 mm, springs +10 %, tendons halved) is homed, swept and fitted; every
 identifiable parameter must come back within 2 % (capstan offsets within 0.1°), and
 the ``square`` scene's tracking error must fall at least 5× with the calibration.
-(A −15 % *capstan* gain with halved tendons would need 61° of capstan for the
-square's 20° tilts, beyond the ±60° range of motors.yaml; the −15 % is on the screw.)
+The true plant is ``config/plants/perturbed.yaml``.  (A −15 % *capstan* gain with
+halved tendons would need 61° of capstan for the square's 20° tilts, beyond the ±60°
+range of motors.yaml; the −15 % is on the screw.)
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap
+from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap, synthetic_dwells
 from wristctl.calibration.fit import FitOptions, _uncertainty, fit, screen
 from wristctl.calibration.overlay import read_overlays, write_overlay
 from wristctl.calibration.settings import load_calibration_settings
@@ -27,21 +28,14 @@ from wristctl.calibration.sweep import run_sweep, sweep_waypoints
 from wristctl.calibration.zero import zero_session
 from wristctl.cli import main
 from wristctl.config.motors import load_motors_config
+from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
 from wristctl.control.session import run_scene
 from wristctl.kinematics import ActuationMap
 from wristctl.sim.pose import PoseSample, write_pose_csv
 from wristctl.statics import WristModel
 
-TRUE_PLANT = {
-    "transmission": {"corrections": {
-        "M1": {"gain": 0.92, "zero_offset_rad": 0.05},
-        "M2": {"gain": 1.05, "zero_offset_rad": -0.035},
-        "M3": {"gain": 0.85, "zero_offset_m": 0.0005},
-    }},
-    "elements": [{"name": f"q{i}", "stiffness_N_per_m": 10000.0} for i in range(1, 5)]
-    + [{"name": f"q{i}", "stiffness_N_per_m": 880.0} for i in range(5, 21)],
-}
+PLANT = default_config_dir() / "plants" / "perturbed.yaml"
 TRUE_VALUES = {
     "M1.gain": 0.92, "M2.gain": 1.05, "M3.gain": 0.85,
     "springs.stiffness": 880.0, "tendons.stiffness": 10000.0, "springs.free_length": 0.015,
@@ -49,29 +43,8 @@ TRUE_VALUES = {
 TRUE_OFFSETS = {"M1.zero_offset": 0.05, "M2.zero_offset": -0.035, "M3.zero_offset": 0.0005}
 
 
-def _synthetic(overlay: dict, motors: np.ndarray, *, noise_deg: float = 0.0,
-               noise_mm: float = 0.0, seed: int = 0, tmp_path=None) -> Dwells:
-    """Dwells as a perfect (or noisy) pose measurement of a true mechanism would give."""
-    path = tmp_path / "true.yaml"
-    write_overlay(path, overlay, ["true plant"])
-    config = load_wrist_config(None, (path,))
-    model = WristModel.from_wrist_config(config)
-    amap = ActuationMap.from_config(config)
-    rng = np.random.default_rng(seed)
-    pos, quat, state = [], [], None
-    for m in motors:
-        state = model.equilibrium(amap.rest_lengths_from_motors(m), start=state)
-        pos.append(state.palm_position + rng.normal(0.0, noise_mm * 1e-3, 3))
-        half = np.radians(rng.normal(0.0, noise_deg, 3)) / 2.0
-        dq = np.array([1.0, *half]) / np.linalg.norm([1.0, *half])
-        w1, x1, y1, z1 = dq
-        w2, x2, y2, z2 = state.palm_quaternion
-        quat.append([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
-    n = len(motors)
-    return Dwells("synthetic", np.array(config.gravity_m_s2), None, np.asarray(motors),
-                  np.array(pos), np.array(quat), np.zeros((n, 2)), np.full(n, 30),
-                  np.zeros((n, 3)))
+def _synthetic(motors: np.ndarray, **noise: float) -> Dwells:
+    return synthetic_dwells(load_wrist_config(None, (PLANT,)), motors, **noise)
 
 
 def _grid(amplitude: float = 0.5, levels=(-0.002, 0.004), n: int = 3) -> np.ndarray:
@@ -103,8 +76,8 @@ def test_uncertainty_matches_the_linear_least_squares_covariance() -> None:
     assert std[1] > 1e6 and std[3] > 1e6 and std[0] < 1.0
 
 
-def test_fit_recovers_a_perturbed_mechanism_from_exact_poses(tmp_path) -> None:
-    data = _synthetic(TRUE_PLANT, _grid(), tmp_path=tmp_path)
+def test_fit_recovers_a_perturbed_mechanism_from_exact_poses() -> None:
+    data = _synthetic(_grid())
     result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
     for name, true in TRUE_VALUES.items():
         assert result.value(name) == pytest.approx(true, rel=1e-4), name
@@ -117,10 +90,9 @@ def test_fit_recovers_a_perturbed_mechanism_from_exact_poses(tmp_path) -> None:
     assert "springs.stiffness" in held["palm.mass"]
 
 
-def test_fit_uncertainties_cover_the_truth_under_noise(tmp_path) -> None:
+def test_fit_uncertainties_cover_the_truth_under_noise() -> None:
     """With seeded mocap noise (0.05°, 0.05 mm) the estimates scatter as their σ says."""
-    data = _synthetic(TRUE_PLANT, _grid(n=5), noise_deg=0.05, noise_mm=0.05, seed=3,
-                      tmp_path=tmp_path)
+    data = _synthetic(_grid(n=5), noise_deg=0.05, noise_mm=0.05, seed=3)
     result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8),
                  names=["M1.gain", "M2.gain", "M3.gain", "M1.zero_offset",
                         "M2.zero_offset", "M3.zero_offset", "springs.stiffness",
@@ -133,8 +105,8 @@ def test_fit_uncertainties_cover_the_truth_under_noise(tmp_path) -> None:
     assert 0.05 < result.after.orientation_rms_deg < 0.12
 
 
-def test_fit_refuses_too_few_dwells(tmp_path) -> None:
-    data = _synthetic(TRUE_PLANT, _grid()[:4], tmp_path=tmp_path)
+def test_fit_refuses_too_few_dwells() -> None:
+    data = _synthetic(_grid()[:4])
     with pytest.raises(Exception, match="4 dwell"):
         fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
 
@@ -165,7 +137,7 @@ def test_sweep_grid_keeps_the_limits_and_centres_on_the_calibrated_zero(tmp_path
 def calibrated(tmp_path_factory):
     """Home, sweep (3 x 3 grid at three levels) and fit a perturbed virtual wrist."""
     d = tmp_path_factory.mktemp("calibration")
-    plant = write_overlay(d / "plant.yaml", TRUE_PLANT, ["the true rig"])
+    plant = PLANT
     zero = zero_session(plant=[plant])
     zero_path = write_overlay(d / "zero.yaml", zero.overlay(), ["zero"])
     settings = load_calibration_settings()

@@ -203,10 +203,15 @@ class PoseModel:
         The parameters ``x`` holds, in order.
     recordings : sequence of Dwells
     options : FitOptions
+    warm_start : bool
+        Start each dwell's equilibrium from its previous solution (False: from the
+        assembly pose every time, the benchmark's baseline).
     """
 
     def __init__(self, base: WristConfig, parameters: Sequence[Parameter],
-                 recordings: Sequence[Dwells], options: FitOptions) -> None:
+                 recordings: Sequence[Dwells], options: FitOptions,
+                 warm_start: bool = True) -> None:
+        self.warm_start = warm_start
         self.base = base
         self.parameters = list(parameters)
         self.recordings = list(recordings)
@@ -238,7 +243,8 @@ class PoseModel:
             for i, m in enumerate(rec.motors):
                 rest = amap.rest_lengths_from_motors(m)
                 try:
-                    eq = model.equilibrium(rest, rec.gravity_m_s2, start=self._warm[k][i])
+                    eq = model.equilibrium(rest, rec.gravity_m_s2,
+                                           start=self._warm[k][i] if self.warm_start else None)
                 except (EquilibriumError, ValueError) as exc:
                     raise CalibrationError(
                         f"the statics has no equilibrium for dwell {i} of {rec.source} "
@@ -355,6 +361,7 @@ def fit(
     node_offsets: bool = False,
     progress: Progress | None = None,
     base_overlay: dict[str, Any] | None = None,
+    warm_start: bool = True,
 ) -> FitResult:
     """Identify the parameters that explain the recorded dwells.
 
@@ -374,6 +381,8 @@ def fit(
     base_overlay : dict, optional
         The calibration overlay ``base`` was built with; the result's overlay
         contains it, updated by the fit, so that one file holds the calibration.
+    warm_start : bool
+        Warm-start the equilibria from the previous evaluation (see :class:`PoseModel`).
 
     Returns
     -------
@@ -396,7 +405,7 @@ def fit(
     params = select(catalogue(base, node_offsets=node_offsets), names)
     x0 = np.array([p.nominal for p in params])
     scale = np.array([p.scale for p in params])
-    model = PoseModel(base, params, recordings, opts)
+    model = PoseModel(base, params, recordings, opts, warm_start)
 
     def x_of(z: FloatArray, free: list[int]) -> FloatArray:
         x = x0.copy()
