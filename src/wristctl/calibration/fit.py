@@ -175,6 +175,10 @@ class FitResult:
             else:
                 lines.append(f"{p.name:<20s} {p.nominal * d:12.6g} {'held':>12s} "
                              f"{'':>10s}  {p.unit}  ({p.reason})")
+        if self.unidentifiable:
+            lines.append("held parameters keep their configured values; where those are "
+                         "wrong, the identified ones absorb the error (a denser sweep, or "
+                         "measuring them directly, helps)")
         return "\n".join(lines)
 
 
