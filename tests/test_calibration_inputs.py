@@ -501,10 +501,6 @@ def test_a_malformed_mount_gravity_is_a_calibration_error(tmp_path: Path) -> Non
         _extract(rec)
 
 
-@pytest.mark.xfail(strict=True, raises=KeyError, reason=(
-    "dwells._read_mount: a summary.json mount.load without 'point_m' (or 'mass_kg') "
-    "raises a bare KeyError, not CalibrationError; `calibrate fit` then dies with a "
-    "traceback instead of exit 1"))
 def test_a_malformed_mount_load_is_a_calibration_error(tmp_path: Path) -> None:
     rec = write_recording(tmp_path / "rec", synthetic_columns(2),
                           mount={"gravity_m_s2": [0.0, 0.0, -9.81], "load": {"mass_kg": 0.2}})
@@ -555,10 +551,6 @@ def test_telemetry_without_pose_and_no_mocap_points_to_mocap(tmp_path: Path) -> 
         _extract(write_recording(tmp_path / "rec", cols))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "dwells.extract_dwells: telemetry lacking the palm_*/pose_t_s columns altogether "
-    "(no --mocap) fails in read_telemetry with a generic 'missing column(s)' message "
-    "that never mentions --mocap, unlike telemetry with empty pose cells"))
 def test_telemetry_lacking_pose_columns_and_no_mocap_points_to_mocap(tmp_path: Path) -> None:
     rec = write_recording(tmp_path / "rec", synthetic_columns(2), drop=POSE_COLUMNS)
     with pytest.raises(CalibrationError, match="--mocap"):
@@ -977,11 +969,6 @@ def test_fit_with_unknown_params_names_the_known_ones(
     assert not out.exists()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "calibrate_cmd.fit: --params that names nothing (' , ') becomes names=[]; fit.fit "
-    "then solves the statics for every dwell and fails in fit.jacobian's "
-    "np.column_stack([]), and the CLI's blanket `except ValueError` reports numpy's "
-    "'need at least one array to concatenate' as the usage error"))
 def test_fit_with_params_naming_nothing_says_so(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rec = write_recording(tmp_path / "sweep", synthetic_columns(9))
@@ -1012,3 +999,16 @@ def test_sweep_refuses_a_plant_on_a_real_bus(tmp_path: Path,
     line = _one_line(capsys.readouterr().err)
     assert "--plant" in line
     assert not record.exists(), "nothing may be recorded"
+
+
+def test_a_calibration_applies_to_a_wrist_yaml_without_corrections(tmp_path: Path) -> None:
+    """Files written before corrections existed take a calibration overlay too."""
+    doc = yaml.safe_load(default_config_file("wrist.yaml").read_text())
+    del doc["transmission"]["corrections"]
+    base = tmp_path / "old_wrist.yaml"
+    base.write_text(yaml.safe_dump(doc, sort_keys=False))
+    overlay = tmp_path / "cal.yaml"
+    overlay.write_text("transmission:\n  corrections:\n    M3: {gain: 0.9, zero_offset_m: 0.001}\n")
+    config = load_wrist_config(base, (overlay,))
+    assert config.transmission.gains == {"M1": 1.0, "M2": 1.0, "M3": 0.9}
+    assert config.transmission.zero_offsets["M3"] == 0.001

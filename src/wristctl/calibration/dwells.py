@@ -154,7 +154,18 @@ def _read_mount(directory: Path, default_gravity: Sequence[float]) -> tuple[
         raise CalibrationError(f"{summary}: mount.gravity_m_s2 must be 3 finite numbers")
     load = mount.get("load")
     if load is not None:
-        load = (float(load["mass_kg"]), tuple(float(x) for x in load["point_m"]))
+        try:
+            mass = float(load["mass_kg"])
+            point = tuple(float(x) for x in load["point_m"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CalibrationError(
+                f"{summary}: mount.load must be {{mass_kg: number, point_m: [x, y, z]}}, "
+                f"got {load!r}") from exc
+        if len(point) != 3 or not all(math.isfinite(v) for v in (mass, *point)) \
+                or mass <= 0.0:
+            raise CalibrationError(f"{summary}: mount.load needs mass_kg > 0 and a finite "
+                                   f"3-vector point_m, got {load!r}")
+        load = (mass, point)
     return g, load
 
 
@@ -228,9 +239,14 @@ def extract_dwells(
     telemetry_path = directory / "telemetry.csv" if path.is_dir() else path
     fb_cols = feedback_columns(motor_names, motor_kinds)
     required = ["t_s", "segment", "dwell", *fb_cols]
-    if mocap is None:
-        required += list(POSE_COLUMNS)
     tel = read_telemetry(telemetry_path, required)
+    if mocap is None:
+        missing = [c for c in POSE_COLUMNS if c not in tel]
+        if missing:
+            raise CalibrationError(
+                f"{telemetry_path}: no pose in the telemetry (missing {missing}); give the "
+                "motion capture with --mocap CSV"
+            )
     gravity, load = _read_mount(directory, default_gravity)
     t = tel["t_s"]
     # A waypoint without a dwell is flagged for a single tick: nothing to average.

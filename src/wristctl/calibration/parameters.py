@@ -178,11 +178,14 @@ def select(params: Sequence[Parameter], names: Sequence[str] | None) -> list[Par
     Raises
     ------
     ValueError
-        A name the catalogue does not have (the message lists the known names).
+        A name the catalogue does not have, or an empty list (the message lists the
+        known names).
     """
     if names is None:
         return list(params)
     known = {p.name: p for p in params}
+    if not names:
+        raise ValueError(f"no calibration parameter named; known: {list(known)}")
     unknown = [n for n in names if n not in known]
     if unknown:
         raise ValueError(f"unknown calibration parameter(s) {unknown}; known: {list(known)}")

@@ -157,6 +157,7 @@ def fit(args: argparse.Namespace) -> int:
     from wristctl.calibration.dwells import extract_dwells, load_mocap
     from wristctl.calibration.fit import fit as run_fit
     from wristctl.calibration.overlay import read_overlays, write_overlay
+    from wristctl.calibration.parameters import catalogue, select
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.cli import UsageError
     from wristctl.config.wrist import load_wrist_config
@@ -172,6 +173,13 @@ def fit(args: argparse.Namespace) -> int:
     base = load_wrist_config(None, tuple(args.calibration))
     amap = ActuationMap.from_config(base)
     say = _say(args.json)
+    names = None
+    if args.params is not None:
+        names = [n.strip() for n in args.params.split(",") if n.strip()]
+        try:
+            select(catalogue(base, node_offsets=args.node_offsets), names)
+        except ValueError as exc:
+            raise UsageError(f"--params: {exc}") from exc
     recordings = []
     for i, r in enumerate(args.recordings):
         mocap = load_mocap(args.mocap[i]) if args.mocap else None
@@ -180,15 +188,9 @@ def fit(args: argparse.Namespace) -> int:
             settle_fraction=settings.sweep.settle_fraction,
             min_pose_samples=settings.min_pose_samples_per_dwell,
             max_clock_mismatch_s=settings.max_clock_mismatch_s))
-    names = None
-    if args.params:
-        names = [n.strip() for n in args.params.split(",") if n.strip()]
-    try:
-        result = run_fit(recordings, base, options=settings.fit, names=names,
-                         node_offsets=args.node_offsets, progress=say,
-                         base_overlay=read_overlays(args.calibration))
-    except ValueError as exc:  # an unknown --params name
-        raise UsageError(str(exc)) from exc
+    result = run_fit(recordings, base, options=settings.fit, names=names,
+                     node_offsets=args.node_offsets, progress=say,
+                     base_overlay=read_overlays(args.calibration))
     a = result.after
     write_overlay(args.out, result.overlay, [
         "wristctl calibration overlay from `wristctl calibrate fit` "

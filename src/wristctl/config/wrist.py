@@ -200,12 +200,31 @@ def load_wrist_config(
         Naming the file, the key and what is allowed.
     """
     data, where = load_yaml(default_config_file("wrist.yaml") if path is None else path)
+    data = _with_default_corrections(data)
     sources = [where.source]
     for overlay in overlays:
         odata, owhere = load_yaml(overlay)
         data = merge_overlay(data, odata, owhere)
         sources.append(owhere.source)
     return parse_wrist_config(data, Where(" + ".join(sources)))
+
+
+def _with_default_corrections(data: Any) -> Any:
+    """Spell out the default ``transmission.corrections`` when a file omits them.
+
+    An overlay may only change keys its base has; a calibration must also apply to a
+    ``wrist.yaml`` written before corrections existed.  Anything malformed is left
+    for the parser to report.
+    """
+    tr = data.get("transmission") if isinstance(data, dict) else None
+    if not isinstance(tr, dict) or "corrections" in tr:
+        return data
+    capstans, screw = tr.get("capstans"), tr.get("screw")
+    if not isinstance(capstans, dict) or not isinstance(screw, dict):
+        return data
+    corrections = {**{str(m): {"gain": 1.0, "zero_offset_rad": 0.0} for m in capstans},
+                   **{str(m): {"gain": 1.0, "zero_offset_m": 0.0} for m in screw}}
+    return {**data, "transmission": {**tr, "corrections": corrections}}
 
 
 def parse_wrist_config(data: Any, where: Where) -> WristConfig:
