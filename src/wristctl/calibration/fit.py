@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from wristctl.calibration.dwells import Dwells
 from wristctl.calibration.parameters import Parameter, catalogue, overlay_for, select
 from wristctl.config._schema import Where, merge_overlay
-from wristctl.config.wrist import WristConfig, parse_wrist_config
+from wristctl.config.wrist import WristConfig, palm_with_load, parse_wrist_config
 from wristctl.errors import CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
@@ -285,12 +285,8 @@ def _with_load(config: WristConfig, load: tuple[float, tuple[float, float, float
     """The configuration with a hung load folded into the palm (as ``run`` does)."""
     if load is None:
         return config
-    mass, point = load
-    palm = config.body("palm")
-    m = palm.mass_kg + mass
-    com = (np.asarray(palm.com_m) * palm.mass_kg + np.asarray(point) * mass) / m
-    data = merge_overlay(config.raw, {"bodies": {"palm": {"mass_kg": m, "com_m": com.tolist()}}},
-                         Where("recording load"))
+    palm = palm_with_load(config, *load)
+    data = merge_overlay(config.raw, {"bodies": {"palm": palm}}, Where("recording load"))
     return parse_wrist_config(data, Where(f"{config.source} + load"))
 
 

@@ -8,7 +8,7 @@ done by :meth:`wristctl.statics.WristModel.from_config`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -207,6 +207,30 @@ def load_wrist_config(
         data = merge_overlay(data, odata, owhere)
         sources.append(owhere.source)
     return parse_wrist_config(data, Where(" + ".join(sources)))
+
+
+def palm_with_load(config: WristConfig, mass_kg: float,
+                   point_m: Sequence[float]) -> dict[str, Any]:
+    """The ``bodies.palm`` overlay of a mass hung on the palm at a palm-frame point.
+
+    Parameters
+    ----------
+    config : WristConfig
+    mass_kg : float
+        The hung mass [kg].
+    point_m : sequence of 3 floats
+        Where it hangs, palm frame [m].
+
+    Returns
+    -------
+    dict
+        ``{"mass_kg": …, "com_m": […]}``: the palm and load as one body.
+    """
+    palm = config.body("palm")
+    m = palm.mass_kg + mass_kg
+    com = [(c * palm.mass_kg + p * mass_kg) / m
+           for c, p in zip(palm.com_m, point_m, strict=True)]
+    return {"mass_kg": m, "com_m": com}
 
 
 def _with_default_corrections(data: Any) -> Any:

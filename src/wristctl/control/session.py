@@ -23,7 +23,12 @@ from wristctl.canbus.driver import MotorDriver
 from wristctl.clock import Clock, RealClock, SimClock
 from wristctl.config._schema import Where, load_yaml, merge_overlay
 from wristctl.config.motors import MotorsConfig, load_motors_config
-from wristctl.config.wrist import WristConfig, load_wrist_config, parse_wrist_config
+from wristctl.config.wrist import (
+    WristConfig,
+    load_wrist_config,
+    palm_with_load,
+    parse_wrist_config,
+)
 from wristctl.control.controller import STATE_NAMES, Controller
 from wristctl.control.plan import PlanCheck, build_segments, check_plan
 from wristctl.control.predictor import StaticsPredictor
@@ -31,7 +36,7 @@ from wristctl.control.recorder import Recorder, RecordingBus
 from wristctl.control.settings import ControllerSettings, load_controller_settings
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
-from wristctl.scenes import Load, Scene, load_scene
+from wristctl.scenes import Scene, load_scene
 from wristctl.statics import WristModel
 from wristctl.trajectory import plan
 
@@ -45,16 +50,10 @@ def with_scene(config: WristConfig, scene: Scene) -> WristConfig:
     raw = dict(config.raw)
     overlay: dict[str, Any] = {"gravity_m_s2": list(scene.gravity_m_s2)}
     if scene.load is not None:
-        overlay["bodies"] = {"palm": _palm_with_load(config, scene.load)}
+        overlay["bodies"] = {"palm": palm_with_load(config, scene.load.mass_kg,
+                                                    scene.load.point_m)}
     data = merge_overlay(raw, overlay, Where(f"scene {scene.name}"))
     return parse_wrist_config(data, Where(f"{config.source} + scene {scene.name}"))
-
-
-def _palm_with_load(config: WristConfig, load: Load) -> dict[str, Any]:
-    palm = config.body("palm")
-    m = palm.mass_kg + load.mass_kg
-    com = (np.asarray(palm.com_m) * palm.mass_kg + np.asarray(load.point_m) * load.mass_kg) / m
-    return {"mass_kg": m, "com_m": com.tolist()}
 
 
 def _overlaid(config: WristConfig, overlays: Sequence[PathLike]) -> WristConfig:
