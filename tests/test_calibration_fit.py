@@ -228,3 +228,22 @@ def test_cli_fit_writes_an_overlay_that_run_ik_and_statics_load(calibrated, tmp_
                  str(out), "--json"]) == 0
     capsys.readouterr()
     assert main(["run", "square", "--dry-run", "--calibration", str(out)]) == 0
+
+
+def test_node_offsets_that_couple_the_axes_are_identified(tmp_path) -> None:
+    """Palm nodes off their nominal place couple tilt about x into y (the paper's
+    cross-talk); with ``node_offsets`` the fit finds them and explains the coupling."""
+    true = write_overlay(tmp_path / "nodes.yaml", {"nodes": {
+        "N5": {"position_m": [0.0008, 0.025, 0.0]},
+        "N8": {"position_m": [0.025, -0.0006, 0.0]}}}, ["asymmetric palm"])
+    data = synthetic_dwells(load_wrist_config(None, (true,)), _grid())
+    nominal = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
+    result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8),
+                 node_offsets=True)
+    assert result.value("N5.x") == pytest.approx(0.0008, abs=1e-8)
+    assert result.value("N8.y") == pytest.approx(-0.0006, abs=1e-8)
+    for name in ("N6.x", "N7.y", "N5.y"):
+        p = next(p for p in result.parameters if p.name == name)
+        assert result.value(name) == pytest.approx(p.nominal, abs=1e-8)
+    # Without node offsets the symmetric model cannot explain the data.
+    assert result.after.orientation_rms_deg < 1e-5 < 1e-3 < nominal.after.orientation_rms_deg
