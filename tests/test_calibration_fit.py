@@ -247,3 +247,14 @@ def test_node_offsets_that_couple_the_axes_are_identified(tmp_path) -> None:
         assert result.value(name) == pytest.approx(p.nominal, abs=1e-8)
     # Without node offsets the symmetric model cannot explain the data.
     assert result.after.orientation_rms_deg < 1e-5 < 1e-3 < nominal.after.orientation_rms_deg
+
+
+def test_rehoming_with_the_fitted_model_finds_the_screw_zero(calibrated) -> None:
+    """After a reboot, `zero` against the calibrated model lands M3 on its true zero:
+    the take-up landmark no longer carries the unknown gain's error."""
+    first = zero_session(plant=[calibrated["plant"]])
+    again = zero_session(plant=[calibrated["plant"]], calibration=[calibrated["cal"]])
+    assert abs(first.offsets["M3"] - 0.0005) > 5e-4  # nominal model: off by the gain
+    assert again.offsets["M3"] == pytest.approx(0.0005, abs=5e-6)
+    for name in ("M1", "M2"):
+        assert abs(math.degrees(again.offsets[name] - TRUE_OFFSETS[f"{name}.zero_offset"])) < 0.01
