@@ -258,3 +258,13 @@ def test_rehoming_with_the_fitted_model_finds_the_screw_zero(calibrated) -> None
     assert again.offsets["M3"] == pytest.approx(0.0005, abs=5e-6)
     for name in ("M1", "M2"):
         assert abs(math.degrees(again.offsets[name] - TRUE_OFFSETS[f"{name}.zero_offset"])) < 0.01
+
+
+def test_cli_zero_writes_offsets_that_load(tmp_path, capsys) -> None:
+    out = tmp_path / "zero.yaml"
+    assert main(["calibrate", "zero", "--plant", str(PLANT), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "M1 zero offset" in printed and f"wrote {out}" in printed
+    zero = ActuationMap.from_config(load_wrist_config(None, (out,))).zero
+    assert math.degrees(zero[0]) == pytest.approx(math.degrees(0.05), abs=0.01)
+    assert math.degrees(zero[1]) == pytest.approx(math.degrees(-0.035), abs=0.01)
