@@ -24,14 +24,15 @@ from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap, synt
 from wristctl.calibration.fit import FitOptions, _uncertainty, fit, screen
 from wristctl.calibration.overlay import read_overlays, write_overlay
 from wristctl.calibration.settings import load_calibration_settings
-from wristctl.calibration.sweep import run_sweep, sweep_waypoints
+from wristctl.calibration.sweep import run_sweep, sweep_scene, sweep_waypoints
 from wristctl.calibration.zero import zero_session
 from wristctl.cli import main
 from wristctl.config.motors import load_motors_config
 from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
-from wristctl.control.session import run_scene
+from wristctl.control.session import plant_for_scene, run_scene
 from wristctl.kinematics import ActuationMap
+from wristctl.scenes import load_scene
 from wristctl.sim.pose import PoseSample, write_pose_csv
 from wristctl.statics import WristModel
 
@@ -268,3 +269,39 @@ def test_cli_zero_writes_offsets_that_load(tmp_path, capsys) -> None:
     zero = ActuationMap.from_config(load_wrist_config(None, (out,))).zero
     assert math.degrees(zero[0]) == pytest.approx(math.degrees(0.05), abs=0.01)
     assert math.degrees(zero[1]) == pytest.approx(math.degrees(-0.035), abs=0.01)
+
+
+def test_a_loaded_sweep_makes_the_palm_mass_identifiable(tmp_path) -> None:
+    """Poses fix stiffness only relative to mass; a known hung mass fixes the scale."""
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text(PLANT.read_text() + "bodies:\n  palm: {mass_kg: 0.2}\n")
+    true = load_wrist_config(None, (heavy,))
+    unloaded = synthetic_dwells(true, _grid())
+    loaded = synthetic_dwells(true, _grid(), load=(0.3, (0.0, 0.0, 0.015)), source="loaded")
+    options = FitOptions(min_dwells=8)
+    alone = fit([unloaded], load_wrist_config(), options=options)
+    assert "palm.mass" in {p.name for p in alone.unidentifiable}
+    # Held at the configured 0.163 kg, the mass drags the stiffnesses with it.
+    assert abs(alone.value("springs.stiffness") / 880.0 - 1.0) > 0.05
+    both = fit([unloaded, loaded], load_wrist_config(), options=options)
+    assert both.value("palm.mass") == pytest.approx(0.2, rel=1e-4)
+    assert both.value("springs.stiffness") == pytest.approx(880.0, rel=1e-4)
+    assert both.value("tendons.stiffness") == pytest.approx(10000.0, rel=1e-4)
+
+
+def test_a_loaded_sweep_scene_carries_its_load() -> None:
+    model = WristModel.from_config()
+    settings = dataclasses.replace(load_calibration_settings().sweep, grid_points=3)
+    scene, doc = sweep_scene(model, load_motors_config(), settings, (0.3, (0.0, 0.0, 0.015)))
+    assert scene.load is not None and scene.load.mass_kg == 0.3
+    assert doc["load"] == {"mass_kg": 0.3, "point_m": [0.0, 0.0, 0.015]}
+
+
+def test_the_plant_keeps_its_own_palm_under_a_scene_load(tmp_path) -> None:
+    """A plant overlay that changes the palm, plus a scene's hung load: both count."""
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text("bodies:\n  palm: {mass_kg: 0.2}\n")
+    scene = load_scene("loaded-wave")
+    config = plant_for_scene(scene, [heavy])
+    assert config.body("palm").mass_kg == pytest.approx(0.2 + scene.load.mass_kg)
+    assert config.gravity_m_s2 == scene.gravity_m_s2

@@ -20,9 +20,14 @@ import numpy as np
 import yaml
 
 from wristctl.calibration.settings import SweepSettings
-from wristctl.config._schema import Where
+from wristctl.config._schema import Where, merge_overlay
 from wristctl.config.motors import MotorsConfig, load_motors_config
-from wristctl.config.wrist import WristConfig, load_wrist_config
+from wristctl.config.wrist import (
+    WristConfig,
+    load_wrist_config,
+    palm_with_load,
+    parse_wrist_config,
+)
 from wristctl.errors import CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.scenes import Scene, parse_scene
@@ -110,8 +115,29 @@ def sweep_waypoints(model: WristModel, motors: MotorsConfig, settings: SweepSett
 
 
 def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings,
+                load: tuple[float, Sequence[float]] | None = None,
                 ) -> tuple[Scene, dict[str, Any]]:
-    """The sweep as a motor-space scene, and its document (written next to the recording)."""
+    """The sweep as a motor-space scene, and its document (written next to the recording).
+
+    Parameters
+    ----------
+    model : WristModel
+        The (calibrated) model; the grid is centred on its zero and checked on it.
+    motors : MotorsConfig
+    settings : SweepSettings
+    load : (mass [kg], point [m] in the palm frame), optional
+        A known mass hung on the palm during the sweep.  The scene carries it, so the
+        recording's ``summary.json`` names it and ``fit`` models it: a loaded sweep
+        next to an unloaded one fixes the absolute scale of stiffness and mass, which
+        poses alone cannot (the palm mass becomes identifiable).
+    """
+    if load is not None:
+        loaded = parse_wrist_config(
+            merge_overlay(model.config.raw,
+                          {"bodies": {"palm": palm_with_load(model.config, *load)}},
+                          Where("sweep load")),
+            Where(f"{model.config.source} + sweep load"))
+        model = WristModel.from_wrist_config(loaded)
     points, levels = sweep_waypoints(model, motors, settings)
     zero = ActuationMap.from_config(model.config).zero
     def waypoint(p: Sequence[float], dwell: float) -> dict[str, float]:
@@ -132,6 +158,9 @@ def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings
         "stiffness_changes": True,
         "waypoints": waypoints,
     }
+    if load is not None:
+        doc["load"] = {"mass_kg": float(load[0]), "point_m": [float(x) for x in load[1]]}
+        doc["description"] += f"; {load[0]:g} kg hung on the palm"
     return parse_scene(doc, Where("calibration sweep")), doc
 
 
@@ -145,6 +174,7 @@ def run_sweep(
     motors_path: PathLike | None = None,
     progress: Callable[[float, float, str], None] | None = None,
     clock: Any = None,
+    load: tuple[float, Sequence[float]] | None = None,
 ) -> dict[str, Any]:
     """Build the sweep for the (calibrated) model and run it, recording to ``record_dir``.
 
@@ -163,6 +193,8 @@ def run_sweep(
     progress : callable, optional
         As for :func:`wristctl.control.session.run_scene`.
     clock : Clock, optional
+    load : (mass [kg], point [m] in the palm frame), optional
+        A known mass hung on the palm (see :func:`sweep_scene`).
 
     Returns
     -------
@@ -173,7 +205,7 @@ def run_sweep(
 
     model = WristModel.from_wrist_config(load_wrist_config(None, tuple(calibration)))
     motors = load_motors_config(motors_path)
-    scene, doc = sweep_scene(model, motors, settings)
+    scene, doc = sweep_scene(model, motors, settings, load)
     directory = Path(record_dir)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "scene.yaml").write_text(

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from wristctl.cli.bus_options import add_bus_options, bus_config, open_bus
-from wristctl.cli.common import print_json
+from wristctl.cli.common import finite_float, positive_float, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,6 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(s)
     s.add_argument("--record", metavar="DIR", required=True,
                    help="write telemetry.csv, can.asc, summary.json and scene.yaml into DIR")
+    s.add_argument("--load-kg", type=positive_float, metavar="KG",
+                   help="a known mass hung on the palm during this sweep (with an unloaded "
+                        "sweep it makes the palm mass identifiable)")
+    s.add_argument("--load-point-mm", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
+                   default=[0.0, 0.0, 15.0],
+                   help="where the mass hangs, palm frame, mm (default 0 0 15)")
     s.set_defaults(handler=sweep)
 
     f = steps.add_parser("fit", help="identify the parameters that explain recordings")
@@ -135,8 +141,11 @@ def sweep(args: argparse.Namespace) -> int:
     real = _check_plant(args)
     settings = load_calibration_settings(args.settings).sweep
     progress = None if args.json or not sys.stderr.isatty() else print_progress
+    load = None
+    if args.load_kg is not None:
+        load = (args.load_kg, [v * 1e-3 for v in args.load_point_mm])
     kwargs = dict(settings=settings, plant=args.plant, calibration=args.calibration,
-                  progress=progress)
+                  progress=progress, load=load)
     if real:
         with open_bus(args) as bus:
             summary = run_sweep(args.record, bus=bus, **kwargs)

@@ -56,6 +56,16 @@ def with_scene(config: WristConfig, scene: Scene) -> WristConfig:
     return parse_wrist_config(data, Where(f"{config.source} + scene {scene.name}"))
 
 
+def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = ()) -> WristConfig:
+    """The virtual wrist's true mechanism for a scene: ``wrist.yaml``, the ``--plant``
+    overlays, then the scene's mount and load.
+
+    The overlays come first so that a load hung on a plant whose palm differs adds to
+    that palm instead of being overwritten by it; the mount is the scene's.
+    """
+    return with_scene(_overlaid(load_wrist_config(), plant), scene)
+
+
 def _overlaid(config: WristConfig, overlays: Sequence[PathLike]) -> WristConfig:
     data, sources = config.raw, [config.source]
     for path in overlays:
@@ -262,7 +272,7 @@ def run_scene(
             channel = LoopbackChannel(f"wristctl-run-{uuid.uuid4().hex[:8]}")
             host_bus = stack.enter_context(channel.connect())
             dev_bus = stack.enter_context(channel.connect())
-            plant_config = _overlaid(with_scene(load_wrist_config(), p.scene), plant)
+            plant_config = plant_for_scene(p.scene, plant)
             sim = load_sim_config()
             if not skip_unneeded:
                 sim = dataclasses.replace(sim, plant=dataclasses.replace(
