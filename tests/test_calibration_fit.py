@@ -62,7 +62,7 @@ def test_screen_rejects_a_combination_and_names_its_partners() -> None:
     accepted, rejected = screen(J, ["alpha", "beta", "gamma", "delta", "eps"], 1e-3)
     assert accepted == [0, 1, 2]
     assert "alpha" in rejected[3] and "gamma" in rejected[3] and "beta" not in rejected[3]
-    assert "below" in rejected[4]
+    assert "do not depend" in rejected[4]
 
 
 def test_uncertainty_matches_the_linear_least_squares_covariance() -> None:
@@ -289,12 +289,14 @@ def test_a_loaded_sweep_makes_the_palm_mass_identifiable(tmp_path) -> None:
     assert both.value("tendons.stiffness") == pytest.approx(10000.0, rel=1e-4)
 
 
-def test_a_loaded_sweep_scene_carries_its_load() -> None:
+def test_a_loaded_horizontal_sweep_scene_carries_its_load_and_mount() -> None:
     model = WristModel.from_config()
     settings = dataclasses.replace(load_calibration_settings().sweep, grid_points=3)
-    scene, doc = sweep_scene(model, load_motors_config(), settings, (0.3, (0.0, 0.0, 0.015)))
+    scene, doc = sweep_scene(model, load_motors_config(), settings, (0.3, (0.0, 0.0, 0.015)),
+                             gravity_m_s2=(0.0, -9.81, 0.0))
     assert scene.load is not None and scene.load.mass_kg == 0.3
     assert doc["load"] == {"mass_kg": 0.3, "point_m": [0.0, 0.0, 0.015]}
+    assert scene.gravity_m_s2 == (0.0, -9.81, 0.0)
 
 
 def test_the_plant_keeps_its_own_palm_under_a_scene_load(tmp_path) -> None:
@@ -305,3 +307,22 @@ def test_the_plant_keeps_its_own_palm_under_a_scene_load(tmp_path) -> None:
     config = plant_for_scene(scene, [heavy])
     assert config.body("palm").mass_kg == pytest.approx(0.2 + scene.load.mass_kg)
     assert config.gravity_m_s2 == scene.gravity_m_s2
+
+
+def test_upright_loaded_and_horizontal_sweeps_identify_mass_and_centre_of_mass(
+        tmp_path) -> None:
+    """The paper's sag experiment as calibration data: with the mount turned
+    horizontal the palm's centre of mass shows, with a known load its mass."""
+    heavy = tmp_path / "heavy.yaml"
+    heavy.write_text(PLANT.read_text()
+                     + "bodies:\n  palm: {mass_kg: 0.2, com_m: [0.001, -0.0008, 0.018]}\n")
+    true = load_wrist_config(None, (heavy,))
+    sets = [synthetic_dwells(true, _grid()),
+            synthetic_dwells(true, _grid(), load=(0.3, (0.0, 0.0, 0.015)), source="loaded"),
+            synthetic_dwells(true, _grid(), gravity_m_s2=(0.0, -9.81, 0.0),
+                             source="horizontal")]
+    result = fit(sets, load_wrist_config(), options=FitOptions(min_dwells=8))
+    assert not result.unidentifiable
+    assert result.value("palm.mass") == pytest.approx(0.2, rel=1e-4)
+    for name, true_m in (("palm.com_x", 0.001), ("palm.com_y", -0.0008), ("palm.com_z", 0.018)):
+        assert result.value(name) == pytest.approx(true_m, abs=1e-7), name

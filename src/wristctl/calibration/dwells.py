@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.config.wrist import WristConfig
+from wristctl.config._schema import Where, merge_overlay
+from wristctl.config.wrist import WristConfig, palm_with_load, parse_wrist_config
 from wristctl.errors import CalibrationError, ConfigError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.sim.pose import CsvPoseSource
@@ -333,7 +334,8 @@ def load_mocap(path: str | Path) -> CsvPoseSource:
 def synthetic_dwells(config: WristConfig, motors: NDArray[np.float64], *,
                      noise_deg: float = 0.0, noise_mm: float = 0.0, seed: int = 0,
                      source: str = "synthetic",
-                     load: tuple[float, tuple[float, float, float]] | None = None) -> Dwells:
+                     load: tuple[float, tuple[float, float, float]] | None = None,
+                     gravity_m_s2: Sequence[float] | None = None) -> Dwells:
     """The dwells a pose measurement of the mechanism ``config`` would give.
 
     For judging a planned sweep before running it (what can it identify, how well
@@ -354,17 +356,17 @@ def synthetic_dwells(config: WristConfig, motors: NDArray[np.float64], *,
         Name of the data set.
     load : (mass [kg], point [m] in the palm frame), optional
         A mass hung on the palm while measuring.
+    gravity_m_s2 : sequence of 3 floats, optional
+        The mount while measuring; the configuration's when None.
     """
+    overlay: dict = {}
     if load is not None:
-        from wristctl.config._schema import Where, merge_overlay
-        from wristctl.config.wrist import palm_with_load, parse_wrist_config
-
-        data = merge_overlay(config.raw, {"bodies": {"palm": palm_with_load(config, *load)}},
-                             Where("synthetic load"))
-        loaded = parse_wrist_config(data, Where(f"{config.source} + load"))
-    else:
-        loaded = config
-    model = WristModel.from_wrist_config(loaded)
+        overlay["bodies"] = {"palm": palm_with_load(config, *load)}
+    if gravity_m_s2 is not None:
+        overlay["gravity_m_s2"] = [float(g) for g in gravity_m_s2]
+    mounted = parse_wrist_config(merge_overlay(config.raw, overlay, Where("synthetic mount")),
+                                 Where(f"{config.source} + mount")) if overlay else config
+    model = WristModel.from_wrist_config(mounted)
     amap = ActuationMap.from_config(config)
     rng = np.random.default_rng(seed)
     motors = np.asarray(motors, dtype=float)
@@ -376,6 +378,6 @@ def synthetic_dwells(config: WristConfig, motors: NDArray[np.float64], *,
         dq = np.array([1.0, *half]) / math.sqrt(1.0 + float(half @ half))
         quat.append(quaternion_multiply(dq, state.palm_quaternion))
     n = len(motors)
-    return Dwells(source, np.asarray(config.gravity_m_s2, dtype=float), load, motors,
+    return Dwells(source, np.asarray(mounted.gravity_m_s2, dtype=float), load, motors,
                   np.array(pos), np.array(quat), np.zeros((n, 2)),
                   np.zeros(n, dtype=int), np.zeros((n, motors.shape[1])))

@@ -14,8 +14,9 @@ Identifiability is decided twice:
 * before the fit, geometrically: in priority order (see
   :mod:`wristctl.calibration.parameters`) a parameter whose Jacobian column lies
   within ``identifiability_threshold`` (the sine of the angle) of the span of the
-  columns already accepted, or has no effect at all, is held at its configured value
-  and named together with the parameters it cannot be told apart from;
+  columns already accepted, or that the poses do not depend on at all, is held at its
+  configured value and named together with the parameters it cannot be told apart
+  from;
 * after the fit, statistically: the covariance ``σ² (JᵀJ)⁻¹`` (σ² from the residual)
   gives each parameter's standard uncertainty; one known worse than
   ``max_relative_uncertainty`` of its scale is held and the fit repeated.
@@ -47,6 +48,9 @@ Progress = Callable[[str], None]
 
 #: Finite-difference step in scaled coordinates (1e-5 of each parameter's scale).
 _FD_STEP = 1e-5
+#: A Jacobian column this much smaller than the largest is no dependence at all (the
+#: finite-difference noise floor); a small but real effect is judged by its uncertainty.
+_NO_EFFECT = 1e-7
 
 
 @dataclass(frozen=True)
@@ -330,9 +334,8 @@ def screen(J: FloatArray, names: Sequence[str], threshold: float
     basis = np.zeros((J.shape[0], 0))
     for j in range(J.shape[1]):
         c = J[:, j]
-        if top == 0.0 or norms[j] <= threshold * top:
-            rejected[j] = (f"its effect on the poses is below {threshold:g} of the largest "
-                           "parameter's")
+        if top == 0.0 or norms[j] <= _NO_EFFECT * top:
+            rejected[j] = "the recorded poses do not depend on it"
             continue
         u = c / norms[j]
         rest = u - basis @ (basis.T @ u)

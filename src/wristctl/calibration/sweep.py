@@ -116,6 +116,7 @@ def sweep_waypoints(model: WristModel, motors: MotorsConfig, settings: SweepSett
 
 def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings,
                 load: tuple[float, Sequence[float]] | None = None,
+                gravity_m_s2: Sequence[float] | None = None,
                 ) -> tuple[Scene, dict[str, Any]]:
     """The sweep as a motor-space scene, and its document (written next to the recording).
 
@@ -130,14 +131,20 @@ def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings
         recording's ``summary.json`` names it and ``fit`` models it: a loaded sweep
         next to an unloaded one fixes the absolute scale of stiffness and mass, which
         poses alone cannot (the palm mass becomes identifiable).
+    gravity_m_s2 : sequence of 3 floats, optional
+        The mount during the sweep [m/s², forearm frame]; the configuration's when
+        None.  A horizontal mount makes the palm's centre of mass visible (its sag).
     """
+    overlay: dict[str, Any] = {}
     if load is not None:
-        loaded = parse_wrist_config(
-            merge_overlay(model.config.raw,
-                          {"bodies": {"palm": palm_with_load(model.config, *load)}},
-                          Where("sweep load")),
-            Where(f"{model.config.source} + sweep load"))
-        model = WristModel.from_wrist_config(loaded)
+        overlay["bodies"] = {"palm": palm_with_load(model.config, *load)}
+    if gravity_m_s2 is not None:
+        overlay["gravity_m_s2"] = [float(g) for g in gravity_m_s2]
+    if overlay:
+        mounted = parse_wrist_config(
+            merge_overlay(model.config.raw, overlay, Where("sweep mount and load")),
+            Where(f"{model.config.source} + sweep mount and load"))
+        model = WristModel.from_wrist_config(mounted)
     points, levels = sweep_waypoints(model, motors, settings)
     zero = ActuationMap.from_config(model.config).zero
     def waypoint(p: Sequence[float], dwell: float) -> dict[str, float]:
@@ -161,6 +168,9 @@ def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings
     if load is not None:
         doc["load"] = {"mass_kg": float(load[0]), "point_m": [float(x) for x in load[1]]}
         doc["description"] += f"; {load[0]:g} kg hung on the palm"
+    if gravity_m_s2 is not None:
+        doc["mount"] = {"gravity_m_s2": [float(g) for g in gravity_m_s2]}
+        doc["description"] += f"; gravity {doc['mount']['gravity_m_s2']} m/s²"
     return parse_scene(doc, Where("calibration sweep")), doc
 
 
@@ -175,6 +185,7 @@ def run_sweep(
     progress: Callable[[float, float, str], None] | None = None,
     clock: Any = None,
     load: tuple[float, Sequence[float]] | None = None,
+    gravity_m_s2: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """Build the sweep for the (calibrated) model and run it, recording to ``record_dir``.
 
@@ -195,6 +206,8 @@ def run_sweep(
     clock : Clock, optional
     load : (mass [kg], point [m] in the palm frame), optional
         A known mass hung on the palm (see :func:`sweep_scene`).
+    gravity_m_s2 : sequence of 3 floats, optional
+        The mount (see :func:`sweep_scene`).
 
     Returns
     -------
@@ -205,7 +218,7 @@ def run_sweep(
 
     model = WristModel.from_wrist_config(load_wrist_config(None, tuple(calibration)))
     motors = load_motors_config(motors_path)
-    scene, doc = sweep_scene(model, motors, settings, load)
+    scene, doc = sweep_scene(model, motors, settings, load, gravity_m_s2)
     directory = Path(record_dir)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "scene.yaml").write_text(

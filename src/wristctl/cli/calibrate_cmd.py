@@ -49,6 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--load-point-mm", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
                    default=[0.0, 0.0, 15.0],
                    help="where the mass hangs, palm frame, mm (default 0 0 15)")
+    s.add_argument("--gravity", type=finite_float, nargs=3, metavar=("GX", "GY", "GZ"),
+                   help="the mount during this sweep, m/s^2 in the forearm frame (e.g. "
+                        "0 -9.81 0 horizontal: makes the palm's centre of mass visible)")
     s.set_defaults(handler=sweep)
 
     f = steps.add_parser("fit", help="identify the parameters that explain recordings")
@@ -145,7 +148,7 @@ def sweep(args: argparse.Namespace) -> int:
     if args.load_kg is not None:
         load = (args.load_kg, [v * 1e-3 for v in args.load_point_mm])
     kwargs = dict(settings=settings, plant=args.plant, calibration=args.calibration,
-                  progress=progress, load=load)
+                  progress=progress, load=load, gravity_m_s2=args.gravity)
     if real:
         with open_bus(args) as bus:
             summary = run_sweep(args.record, bus=bus, **kwargs)
