@@ -334,3 +334,24 @@ def test_cli_workspace_at_tilt_and_plot(tmp_path, capsys) -> None:
     doc = json.loads(capsys.readouterr().out)
     assert doc["reachable"] and doc["k_min_N_per_m"] < doc["k_max_N_per_m"]
     assert out.stat().st_size > 1000
+
+
+def test_table_u_interpolation_is_scipys_monotone_cubic() -> None:
+    """The table's inverse along the stiffness axis is the PCHIP of its nodes (scipy's
+    PchipInterpolator as the reference), inverted exactly for log K."""
+    from scipy.interpolate import PchipInterpolator
+
+    from wristctl.kinematics.table import _pchip_inverse
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        n = int(rng.integers(3, 12))
+        u = np.sort(rng.random(n))
+        u[0], u[-1] = 0.0, 1.0
+        lk = np.cumsum(rng.random(n) + 0.01)
+        motors = rng.normal(size=(3, n)).cumsum(axis=1)
+        target = float(rng.uniform(lk[0], lk[-1]))
+        us, m = _pchip_inverse(u, lk, motors, target, 0.0, 1.0)
+        # The root is found to 1e-11 in log K (a relative stiffness error of 1e-11).
+        assert float(PchipInterpolator(u, lk)(us)) == pytest.approx(target, abs=2e-11)
+        assert np.allclose(PchipInterpolator(u, motors, axis=1)(us), m, rtol=0, atol=1e-12)

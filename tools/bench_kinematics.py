@@ -167,6 +167,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         table = tik.table
         loaded = time.perf_counter() - t0
+        # Baseline first, same table: linear interpolation along the stiffness axis.
+        table.u_interpolation = "linear"
+        r = run_method(tik, "table", targets, reference)
+        r["label"] = f"table {a}x{a}x{b} (linear u)"
+        rows.append(r)
+        table.u_interpolation = "pchip"
         r = run_method(tik, "table", targets, reference)
         r["label"] = f"table {a}x{a}x{b}"
         r["table_build_s"] = table.build_time_s

@@ -161,6 +161,9 @@ class KinematicsTable:
             np.moveaxis(data, 3, 2).reshape(n, n, _N_FIELDS * self._nu)
         )
         self._valid = valid.tolist()
+        #: Along ``u``: ``"pchip"`` (shape-preserving cubic, default) or ``"linear"``
+        #: (the benchmark's baseline).  Either way the tilt blend is bilinear.
+        self.u_interpolation = "pchip"
 
     # -- construction ----------------------------------------------------------
     @classmethod
@@ -369,12 +372,15 @@ class KinematicsTable:
                 f"{near:.6g} N/m",
                 {"tilt_rad": t.tolist(), "radial_stiffness_N_per_m": near},
             )
-        us = min(max(float(np.interp(target, lk, u)), u_lo), u_hi)  # log K rises along u
-        # All three coordinates at once: interpolate the stacked profiles at ``us``.
-        i = min(int(np.searchsorted(u, us, side="right")) - 1, self._nu - 2)
-        w = (us - u[i]) / (u[i + 1] - u[i])
-        m = (1.0 - w) * np.array((th1[i], th2[i], d3[i])) + w * np.array(
-            (th1[i + 1], th2[i + 1], d3[i + 1]))
+        if self.u_interpolation == "pchip":
+            us, m = _pchip_inverse(u, lk, np.stack((th1, th2, d3)), target, u_lo, u_hi)
+        else:
+            us = min(max(float(np.interp(target, lk, u)), u_lo), u_hi)  # log K rises along u
+            # All three coordinates at once: interpolate the stacked profiles at ``us``.
+            i = min(int(np.searchsorted(u, us, side="right")) - 1, self._nu - 2)
+            w = (us - u[i]) / (u[i + 1] - u[i])
+            m = (1.0 - w) * np.array((th1[i], th2[i], d3[i])) + w * np.array(
+                (th1[i + 1], th2[i + 1], d3[i + 1]))
         if screw != 2:
             caps = [j for j in range(3) if j != screw]
             out = np.empty(3)
@@ -418,6 +424,99 @@ class KinematicsTable:
             f"{np.degrees(lo_s * tilt).round(4).tolist()} deg",
             {"tilt_rad": (lo_s * tilt).tolist(), "radial_stiffness_N_per_m": k0},
         )
+
+
+def _pchip_slope(h0: float, h1: float, d0: float, d1: float) -> float:
+    """Fritsch–Carlson slope at an interior node between secants ``d0`` (left, width
+    ``h0``) and ``d1`` (right, width ``h1``): a weighted harmonic mean, 0 at extrema."""
+    if d0 * d1 <= 0.0:
+        return 0.0
+    w1, w2 = 2.0 * h1 + h0, h1 + 2.0 * h0
+    return (w1 + w2) / (w1 / d0 + w2 / d1)
+
+
+def _pchip_end(h0: float, h1: float, d0: float, d1: float) -> float:
+    """One-sided three-point slope at an end node (``d0`` the end secant), limited so
+    that the cubic stays monotone (as scipy's PchipInterpolator)."""
+    d = ((2.0 * h0 + h1) * d0 - h0 * d1) / (h0 + h1)
+    if d * d0 <= 0.0:
+        return 0.0
+    if d0 * d1 < 0.0 and abs(d) > 3.0 * abs(d0):
+        return 3.0 * d0
+    return d
+
+
+def _segment_slopes(h: list[float], y: list[float], off: int, first: bool, last: bool
+                    ) -> tuple[float, float]:
+    """Monotone-cubic slopes at the window's nodes ``off`` and ``off + 1``.
+
+    ``h`` are the window's node spacings, ``y`` its values (nodes ``i − 1 … i + 2`` of
+    the profile, clipped at its ends); ``first`` / ``last``: node ``off`` is the
+    profile's first node / node ``off + 1`` its last.
+    """
+    d = [(y[k + 1] - y[k]) / h[k] for k in range(len(h))]
+    if first:
+        s0 = _pchip_end(h[0], h[1], d[0], d[1]) if len(h) > 1 else d[0]
+    else:
+        s0 = _pchip_slope(h[off - 1], h[off], d[off - 1], d[off])
+    if last:
+        s1 = _pchip_end(h[-1], h[-2], d[-1], d[-2]) if len(h) > 1 else d[-1]
+    else:
+        s1 = _pchip_slope(h[off], h[off + 1], d[off], d[off + 1])
+    return s0, s1
+
+
+def _hermite(t: float, h: float, y0: float, y1: float, s0: float, s1: float) -> float:
+    t2 = t * t
+    t3 = t2 * t
+    return ((2 * t3 - 3 * t2 + 1) * y0 + (t3 - 2 * t2 + t) * h * s0
+            + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * h * s1)
+
+
+def _pchip_inverse(u: FloatArray, lk: FloatArray, motors: FloatArray, target: float,
+                   u_lo: float, u_hi: float) -> tuple[float, FloatArray]:
+    """``u`` where the monotone cubic through ``lk`` reaches ``target``, and the motors
+    there (each row of ``motors`` a monotone cubic over ``u`` too).
+
+    ``log K`` rises steeply and with curvature towards the remaining-length limit;
+    linear interpolation there cost up to 1.5 % in stiffness (``tools/bench_kinematics``).
+    Scalar code: a query touches four nodes per profile, and numpy's per-call overhead
+    would dominate.
+    """
+    n = u.size
+    i = min(max(int(lk.searchsorted(target, side="right")) - 1, 0), n - 2)
+    lo_k, hi_k = max(i - 1, 0), min(i + 3, n)
+    x = u[lo_k:hi_k].tolist()
+    hs = [x[k + 1] - x[k] for k in range(len(x) - 1)]
+    first, last = i == 0, i + 1 == n - 1
+    yk = lk[lo_k:hi_k].tolist()
+    off = i - lo_k
+    h = hs[off]
+    y0, y1 = yk[off], yk[off + 1]
+    s0, s1 = _segment_slopes(hs, yk, off, first, last)
+    # Solve H(t) = target on [0, 1]: Newton from the linear guess, kept in a bracket.
+    t = 0.5 if y1 == y0 else min(max((target - y0) / (y1 - y0), 0.0), 1.0)
+    lo, hi = 0.0, 1.0
+    for _ in range(12):
+        r = _hermite(t, h, y0, y1, s0, s1) - target
+        if abs(r) < 1e-11:  # in log K: a relative stiffness error of 1e-11
+            break
+        if r > 0.0:
+            hi = t
+        else:
+            lo = t
+        t2 = t * t
+        dH = ((6 * t2 - 6 * t) * y0 + (3 * t2 - 4 * t + 1) * h * s0
+              + (-6 * t2 + 6 * t) * y1 + (3 * t2 - 2 * t) * h * s1)
+        step = t - r / dH if dH > 0.0 else 0.5 * (lo + hi)
+        t = step if lo < step < hi else 0.5 * (lo + hi)
+    us = min(max(x[off] + t * h, u_lo), u_hi)
+    t = (us - x[off]) / h
+    out = []
+    for ym in motors[:, lo_k:hi_k].tolist():
+        m0, m1 = _segment_slopes(hs, ym, off, first, last)
+        out.append(_hermite(t, h, ym[off], ym[off + 1], m0, m1))
+    return float(us), np.array(out)
 
 
 def _code(name: str) -> int:
