@@ -6,9 +6,10 @@ constraint at that tilt (exact :meth:`ExactSolver.stiffness_range`, no motor
 limits).  Normalising the screw travel this way puts the steep rise of the stiffness
 near the remaining-length limit at the same ``u`` in every column, so bilinear
 interpolation in the tilt stays accurate.  Every node stores the exact
-``(θ1, θ2, d3, log K)``.  A query interpolates a profile along ``u``, applies the
-motor limits (so one table serves any motor limits), and inverts ``log K`` along it —
-numpy only, no statics solve.
+``(θ1, θ2, d3, log K)``.  A query blends the four surrounding columns into a profile
+along ``u``, applies the motor limits (so one table serves any motor limits), and
+inverts ``log K`` on the monotone cubic (PCHIP) through the profile's nodes, taking the
+motors from the same kind of cubic — no statics solve.
 
 The table is cached on disk (``.npz``) under ``$WRISTCTL_CACHE_DIR`` or
 ``~/.cache/wristctl``, named by a SHA-256 of the configuration's content
