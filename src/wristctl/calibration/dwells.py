@@ -26,8 +26,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.config._schema import Where, merge_overlay
-from wristctl.config.wrist import WristConfig, palm_with_load, parse_wrist_config
+from wristctl.config.wrist import WristConfig, mounted
 from wristctl.errors import CalibrationError, ConfigError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.sim.pose import CsvPoseSource
@@ -359,14 +358,9 @@ def synthetic_dwells(config: WristConfig, motors: NDArray[np.float64], *,
     gravity_m_s2 : sequence of 3 floats, optional
         The mount while measuring; the configuration's when None.
     """
-    overlay: dict = {}
-    if load is not None:
-        overlay["bodies"] = {"palm": palm_with_load(config, *load)}
-    if gravity_m_s2 is not None:
-        overlay["gravity_m_s2"] = [float(g) for g in gravity_m_s2]
-    mounted = parse_wrist_config(merge_overlay(config.raw, overlay, Where("synthetic mount")),
-                                 Where(f"{config.source} + mount")) if overlay else config
-    model = WristModel.from_wrist_config(mounted)
+    as_mounted = mounted(config, gravity_m_s2=gravity_m_s2, load=load,
+                         label="synthetic mount")
+    model = WristModel.from_wrist_config(as_mounted)
     amap = ActuationMap.from_config(config)
     rng = np.random.default_rng(seed)
     motors = np.asarray(motors, dtype=float)
@@ -378,6 +372,6 @@ def synthetic_dwells(config: WristConfig, motors: NDArray[np.float64], *,
         dq = np.array([1.0, *half]) / math.sqrt(1.0 + float(half @ half))
         quat.append(quaternion_multiply(dq, state.palm_quaternion))
     n = len(motors)
-    return Dwells(source, np.asarray(mounted.gravity_m_s2, dtype=float), load, motors,
+    return Dwells(source, np.asarray(as_mounted.gravity_m_s2, dtype=float), load, motors,
                   np.array(pos), np.array(quat), np.zeros((n, 2)),
                   np.zeros(n, dtype=int), np.zeros((n, motors.shape[1])))

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from wristctl.calibration.dwells import Dwells
 from wristctl.calibration.parameters import Parameter, catalogue, overlay_for, select
 from wristctl.config._schema import Where, merge_overlay
-from wristctl.config.wrist import WristConfig, palm_with_load, parse_wrist_config
+from wristctl.config.wrist import WristConfig, mounted, parse_wrist_config
 from wristctl.errors import CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
@@ -247,7 +247,8 @@ class PoseModel:
         for k, rec in enumerate(self.recordings):
             model = models.get(rec.load)
             if model is None:
-                model = models[rec.load] = WristModel(_with_load(config, rec.load))
+                model = models[rec.load] = WristModel(
+                    mounted(config, load=rec.load, label="recording load"))
             for i, m in enumerate(rec.motors):
                 rest = amap.rest_lengths_from_motors(m)
                 try:
@@ -284,25 +285,23 @@ class PoseModel:
                          for p, v in zip(self.parameters, values, strict=True))
 
 
-def _with_load(config: WristConfig, load: tuple[float, tuple[float, float, float]] | None
-               ) -> WristConfig:
-    """The configuration with a hung load folded into the palm (as ``run`` does)."""
-    if load is None:
-        return config
-    palm = palm_with_load(config, *load)
-    data = merge_overlay(config.raw, {"bodies": {"palm": palm}}, Where("recording load"))
-    return parse_wrist_config(data, Where(f"{config.source} + load"))
-
-
 # ------------------------------------------------------------------- identifiability
-def jacobian(fun: Callable[[FloatArray], FloatArray], z: FloatArray, step: float = 1e-4
-             ) -> FloatArray:
-    """Central-difference Jacobian of ``fun`` at ``z`` (scaled coordinates)."""
+def jacobian(fun: Callable[[FloatArray], FloatArray], z: FloatArray,
+             r0: FloatArray | None = None, upper: FloatArray | None = None,
+             step: float = _FD_STEP) -> FloatArray:
+    """Forward-difference Jacobian of ``fun`` at ``z`` (scaled coordinates).
+
+    The step is absolute in scaled coordinates: a step relative to ``z`` (scipy's)
+    vanishes for parameters at zero (the zero offsets) and drowns their columns in the
+    solver's 1e-9 noise.  ``r0`` is ``fun(z)`` when already known; a coordinate that
+    would step past ``upper`` steps backwards.
+    """
+    r0 = fun(z) if r0 is None else r0
     cols = []
     for j in range(len(z)):
         e = np.zeros_like(z)
-        e[j] = step
-        cols.append((fun(z + e) - fun(z - e)) / (2.0 * step))
+        e[j] = -step if upper is not None and z[j] + step > upper[j] else step
+        cols.append((fun(z + e) - r0) / e[j])
     return np.column_stack(cols)
 
 
@@ -483,16 +482,8 @@ def _solve(model: PoseModel, start: FloatArray, scale: FloatArray, free: list[in
         return last["r"]
 
     def jac(z: FloatArray) -> FloatArray:
-        # Forward differences with an absolute step in scaled coordinates: scipy's own
-        # step is relative to z, which vanishes for parameters starting at zero (the
-        # zero offsets) and drowns their columns in the solver's 1e-9 noise.
-        r0 = last["r"] if "z" in last and np.array_equal(last["z"], z) else fun(z)
-        cols = []
-        for j in range(len(z)):
-            e = np.zeros_like(z)
-            e[j] = _FD_STEP if z[j] + _FD_STEP <= hi[j] else -_FD_STEP
-            cols.append((fun(z + e) - r0) / e[j])
-        return np.column_stack(cols)
+        known = "z" in last and np.array_equal(last["z"], z)
+        return jacobian(fun, z, last["r"] if known else None, hi)
 
     if not free:
         return start.copy(), np.zeros(0)

@@ -20,14 +20,9 @@ import numpy as np
 import yaml
 
 from wristctl.calibration.settings import SweepSettings
-from wristctl.config._schema import Where, merge_overlay
+from wristctl.config._schema import Where
 from wristctl.config.motors import MotorsConfig, load_motors_config
-from wristctl.config.wrist import (
-    WristConfig,
-    load_wrist_config,
-    palm_with_load,
-    parse_wrist_config,
-)
+from wristctl.config.wrist import WristConfig, load_wrist_config, mounted
 from wristctl.errors import CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.scenes import Scene, parse_scene
@@ -135,16 +130,9 @@ def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings
         The mount during the sweep [m/s², forearm frame]; the configuration's when
         None.  A horizontal mount makes the palm's centre of mass visible (its sag).
     """
-    overlay: dict[str, Any] = {}
-    if load is not None:
-        overlay["bodies"] = {"palm": palm_with_load(model.config, *load)}
-    if gravity_m_s2 is not None:
-        overlay["gravity_m_s2"] = [float(g) for g in gravity_m_s2]
-    if overlay:
-        mounted = parse_wrist_config(
-            merge_overlay(model.config.raw, overlay, Where("sweep mount and load")),
-            Where(f"{model.config.source} + sweep mount and load"))
-        model = WristModel.from_wrist_config(mounted)
+    if load is not None or gravity_m_s2 is not None:
+        model = WristModel.from_wrist_config(mounted(
+            model.config, gravity_m_s2=gravity_m_s2, load=load, label="sweep mount and load"))
     points, levels = sweep_waypoints(model, motors, settings)
     zero = ActuationMap.from_config(model.config).zero
     def waypoint(p: Sequence[float], dwell: float) -> dict[str, float]:

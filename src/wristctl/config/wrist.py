@@ -233,6 +233,37 @@ def palm_with_load(config: WristConfig, mass_kg: float,
     return {"mass_kg": m, "com_m": com}
 
 
+def mounted(config: WristConfig, *, gravity_m_s2: Sequence[float] | None = None,
+            load: tuple[float, Sequence[float]] | None = None,
+            label: str = "mount") -> WristConfig:
+    """The mechanism as mounted for a run: another gravity, a mass hung on the palm.
+
+    Parameters
+    ----------
+    config : WristConfig
+    gravity_m_s2 : sequence of 3 floats, optional
+        [m/s², forearm frame]; unchanged when None.
+    load : (mass [kg], point [m] in the palm frame), optional
+        Folded into the palm's mass and centre of mass (:func:`palm_with_load`).
+    label : str
+        Names the change in the configuration's source (error messages).
+
+    Returns
+    -------
+    WristConfig
+        ``config`` itself when nothing changes.
+    """
+    overlay: dict[str, Any] = {}
+    if gravity_m_s2 is not None:
+        overlay["gravity_m_s2"] = [float(g) for g in gravity_m_s2]
+    if load is not None:
+        overlay["bodies"] = {"palm": palm_with_load(config, *load)}
+    if not overlay:
+        return config
+    data = merge_overlay(config.raw, overlay, Where(label))
+    return parse_wrist_config(data, Where(f"{config.source} + {label}"))
+
+
 def _with_default_corrections(data: Any) -> Any:
     """Spell out the default ``transmission.corrections`` when a file omits them.
 

@@ -26,7 +26,7 @@ from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (
     WristConfig,
     load_wrist_config,
-    palm_with_load,
+    mounted,
     parse_wrist_config,
 )
 from wristctl.control.controller import STATE_NAMES, Controller
@@ -47,13 +47,9 @@ PathLike = str | Path
 def with_scene(config: WristConfig, scene: Scene) -> WristConfig:
     """The mechanism as the scene mounts and loads it: its gravity, and a hung load
     folded into the palm's mass and centre of mass (nothing changes without one)."""
-    raw = dict(config.raw)
-    overlay: dict[str, Any] = {"gravity_m_s2": list(scene.gravity_m_s2)}
-    if scene.load is not None:
-        overlay["bodies"] = {"palm": palm_with_load(config, scene.load.mass_kg,
-                                                    scene.load.point_m)}
-    data = merge_overlay(raw, overlay, Where(f"scene {scene.name}"))
-    return parse_wrist_config(data, Where(f"{config.source} + scene {scene.name}"))
+    load = None if scene.load is None else (scene.load.mass_kg, scene.load.point_m)
+    return mounted(config, gravity_m_s2=scene.gravity_m_s2, load=load,
+                   label=f"scene {scene.name}")
 
 
 def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = ()) -> WristConfig:
