@@ -133,3 +133,28 @@ def open_bus(
     except (can.CanError, OSError, ValueError) as exc:
         where = f"{config.get('interface')}:{config.get('channel')}"
         raise CommunicationError(f"cannot open CAN bus {where}: {exc}") from exc
+
+
+def add_plant_options(parser: argparse.ArgumentParser,
+                      calibration_help: str = "calibration overlay for the model "
+                                              "(repeatable)") -> None:
+    """``--plant`` (the built-in virtual wrist's true mechanism) and ``--calibration``."""
+    parser.add_argument("--plant", metavar="PATH", action="append", default=[],
+                        help="overlay making the built-in virtual wrist differ from the model")
+    parser.add_argument("--calibration", metavar="PATH", action="append", default=[],
+                        help=calibration_help)
+
+
+def uses_real_bus(args: argparse.Namespace) -> bool:
+    """True when the options select a real bus, which ``--plant`` cannot change.
+
+    Raises
+    ------
+    UsageError
+        ``--plant`` given together with a real bus.
+    """
+    real = bus_config(args) is not None
+    if real and args.plant:
+        raise UsageError("--plant changes the built-in virtual wrist; it has no meaning on a "
+                         "real bus (drop the bus options or --plant)")
+    return real

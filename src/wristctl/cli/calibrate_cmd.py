@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from wristctl.cli.bus_options import add_bus_options, bus_config, open_bus
+from wristctl.cli.bus_options import add_bus_options, add_plant_options, open_bus, uses_real_bus
 from wristctl.cli.common import finite_float, positive_float, print_json
 
 
@@ -75,23 +75,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plant", metavar="PATH", action="append", default=[],
-                   help="overlay making the built-in virtual wrist differ from the model")
-    p.add_argument("--calibration", metavar="PATH", action="append", default=[],
-                   help="calibration overlay for the model (repeatable)")
+    add_plant_options(p)
     p.add_argument("--settings", metavar="PATH",
                    help="calibration settings (default: the built-in calibration.yaml)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-
-
-def _check_plant(args: argparse.Namespace) -> bool:
-    from wristctl.cli import UsageError
-
-    real = bus_config(args) is not None
-    if real and args.plant:
-        raise UsageError("--plant changes the built-in virtual wrist; it has no meaning on a "
-                         "real bus (drop the bus options or --plant)")
-    return real
 
 
 def _say(quiet: bool) -> Callable[[str], None] | None:
@@ -105,7 +92,7 @@ def zero(args: argparse.Namespace) -> int:
     from wristctl.calibration.overlay import combine, read_overlays, write_overlay
     from wristctl.calibration.settings import load_calibration_settings
 
-    real = _check_plant(args)
+    real = uses_real_bus(args)
     settings = load_calibration_settings(args.settings).zero
     from wristctl.calibration.zero import zero_session
 
@@ -141,7 +128,7 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.cli.run_cmd import print_summary
     from wristctl.control.session import print_progress
 
-    real = _check_plant(args)
+    real = uses_real_bus(args)
     settings = load_calibration_settings(args.settings).sweep
     progress = None if args.json or not sys.stderr.isatty() else print_progress
     load = None

@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from wristctl.cli.bus_options import add_bus_options, bus_config, open_bus
+from wristctl.cli.bus_options import add_bus_options, add_plant_options, open_bus, uses_real_bus
 from wristctl.cli.common import positive_float, print_json
 
 
@@ -32,10 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="draw Figure 13/14-style PNGs into the record folder (needs --record)")
     p.add_argument("--dry-run", action="store_true",
                    help="plan offline and check every limit, without a bus")
-    p.add_argument("--plant", metavar="PATH", action="append", default=[],
-                   help="overlay making the built-in virtual wrist differ from the model")
-    p.add_argument("--calibration", metavar="PATH", action="append", default=[],
-                   help="calibration overlay for the controller's model (repeatable)")
+    add_plant_options(p, "calibration overlay for the controller's model (repeatable)")
     p.add_argument("--realtime", action="store_true",
                    help="run the built-in virtual wrist in real time instead of simulated time")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -49,10 +46,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.plot and not args.record:
         raise UsageError("--plot draws into the record folder: add --record DIR")
-    real_bus = bus_config(args) is not None
-    if real_bus and args.plant:
-        raise UsageError("--plant changes the built-in virtual wrist; it has no meaning on a "
-                         "real bus (drop the bus options or --plant)")
+    real_bus = uses_real_bus(args)
     if real_bus and args.realtime:
         raise UsageError("--realtime applies to the built-in virtual wrist; a real bus is "
                          "always real time")
