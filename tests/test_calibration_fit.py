@@ -31,6 +31,7 @@ from wristctl.config.motors import load_motors_config
 from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
 from wristctl.control.session import plant_for_scene, run_scene
+from wristctl.errors import CalibrationError
 from wristctl.kinematics import ActuationMap
 from wristctl.scenes import load_scene
 from wristctl.sim.pose import PoseSample, write_pose_csv
@@ -108,7 +109,7 @@ def test_fit_uncertainties_cover_the_truth_under_noise() -> None:
 
 def test_fit_refuses_too_few_dwells() -> None:
     data = _synthetic(_grid()[:4])
-    with pytest.raises(Exception, match="4 dwell"):
+    with pytest.raises(CalibrationError, match="4 dwell"):
         fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
 
 
