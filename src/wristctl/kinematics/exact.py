@@ -238,13 +238,92 @@ class ExactSolver:
         """
         target = np.asarray(tilt, dtype=float)
         state = start if start is not None else (self._last or self.neutral)
+        try:
+            return self._solve_from(target, log_k, state, guess, self._k_row)
+        except NoSolution:
+            if start is not None:
+                raise
+        # A warm start with its Broyden row can circle a kink of log K (a contact
+        # closing) without converging; the answer must not depend on what was solved
+        # before: retry once from neutral with a fresh row, then bracket on the screw.
+        if state is not self.neutral:
+            with contextlib.suppress(NoSolution):
+                return self._solve_from(target, log_k, self.neutral, guess, None)
+        state = self._solve_on_screw(target, log_k)
+        self._last, self._k_row = state, None
+        return state
+
+    def _solve_on_screw(self, target: FloatArray, log_k: float) -> State:
+        """The tilt held at each screw position, and an Illinois search on the screw.
+
+        The fallback of :meth:`solve` where Newton does not converge: log K rises
+        steeply where a contact closes (the contact's penalty stiffness), so a secant
+        row can step over the target for ever; at a fixed tilt log K rises with the
+        screw travel, so a bracket found by marching cannot miss.
+        """
+        j = self._screw[0]
+        lo, hi = self.d3_window()
+        # March from the tilt at the neutral screw position towards the target's side
+        # in 1 mm steps (halved where a step fails) until log K crosses the target.
+        here = self.solve_tilt(target, float(self.neutral.motors[j]), self.neutral)
+        up = here.log_k < log_k
+        step = 1e-3 if up else -1e-3
+        sa = sb = here
+        while True:
+            d = float(sa.motors[j]) + step
+            if not lo <= d <= hi:
+                raise NoSolution("no screw position reaches the stiffness at this tilt")
+            try:
+                sb = self.solve_tilt(target, d, sa)
+            except NoSolution:
+                step *= 0.5
+                if abs(step) < 1e-9:
+                    raise NoSolution("no screw position reaches the stiffness at this "
+                                     "tilt") from None
+                continue
+            if (sb.log_k >= log_k) == up:
+                break
+            sa = sb
+        if not up:
+            sa, sb = sb, sa
+        # Illinois on the bracket [sa, sb]; fa, fb are the (possibly halved) weights.
+        fa, fb = sa.log_k - log_k, sb.log_k - log_k
+        side = 0
+        for _ in range(100):
+            if abs(sa.log_k - log_k) <= LOG_STIFFNESS_TOLERANCE:
+                return sa
+            if abs(sb.log_k - log_k) <= LOG_STIFFNESS_TOLERANCE:
+                return sb
+            a, b = float(sa.motors[j]), float(sb.motors[j])
+            if abs(b - a) < 1e-13:
+                break
+            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+            if not min(a, b) < c < max(a, b):
+                c = 0.5 * (a + b)
+            sc = self.solve_tilt(target, c, sa)
+            fc = sc.log_k - log_k
+            if fc <= 0.0:
+                sa, fa = sc, fc
+                if side == -1:
+                    fb *= 0.5
+                side = -1
+            else:
+                sb, fb = sc, fc
+                if side == 1:
+                    fa *= 0.5
+                side = 1
+        raise NoSolution("no screw position reaches the stiffness at this tilt")
+
+    def _solve_from(self, target: FloatArray, log_k: float, state: State,
+                    guess: ArrayLike | None, k_row: FloatArray | None) -> State:
+        """Newton from ``state`` (see :meth:`solve`)."""
         if guess is None:
             guess = self.predict(target, log_k, state)
         # If the guess cannot be reached, Newton's damped steps from ``state`` are
         # the continuation.
         with contextlib.suppress(NoSolution):
             state = self.reach(np.asarray(guess, dtype=float), state)
-        k_row = self._k_row if self._k_row is not None else self._initial_k_row(state)
+        k_row = k_row if k_row is not None else self._initial_k_row(state)
         for _ in range(_MAX_ITERATIONS):
             r = np.concatenate([state.tilt - target, [state.log_k - log_k]])
             if (np.max(np.abs(r[:2])) <= TILT_TOLERANCE_RAD
@@ -372,7 +451,13 @@ class ExactSolver:
         """The radial stiffness reachable at ``tilt`` [rad] (every constraint holding)."""
         t = np.asarray(tilt, dtype=float)
         lo, hi = self.d3_window()
-        rng = self._range_on(t, lo, hi, samples, self._last or self.neutral)
+        start = self._last or self.neutral
+        rng = self._range_on(t, lo, hi, samples, start)
+        if rng is None and start is not self.neutral:
+            # The march from the last solution can land on a branch that is not the
+            # mechanism's (e.g. from a tilt resting on a contact back to zero tilt);
+            # the answer must not depend on what was solved before: retry from neutral.
+            rng = self._range_on(t, lo, hi, samples, self.neutral)
         if rng is None:
             return StiffnessRange(math.nan, math.nan, math.nan, math.nan,
                                   self._why_empty, self._why_empty)

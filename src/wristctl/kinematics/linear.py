@@ -132,8 +132,12 @@ class LinearMethod:
         else:
             k = stiffness.resolve(*self.stiffness_range(t))
         goal = math.log(k) - self.fit.log_k_tilt * s
-        # p is increasing on the fitted range: Newton from the middle, clamped.
-        d = 0.5 * (self._d3_lo + self._d3_hi)
+        # p is increasing on the fitted range (the zero-tilt feasible screw travel,
+        # which contains the neutral d3 = 0): Newton from neutral, clamped.  The
+        # middle of the search window is no start: the window can reach far below the
+        # fitted data (a soft mechanism stays stable at long rest lengths), where the
+        # cubic turns over.
+        d = min(max(0.0, self._d3_lo), self._d3_hi)
         for _ in range(30):
             f = float(np.polyval(self._p, d)) - goal
             df = float(np.polyval(self._dp, d))
