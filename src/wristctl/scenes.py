@@ -9,17 +9,24 @@ the simulator compute nothing else (README *Scenes*):
 * ``moves`` — which axes move (``M1``, ``M2``, ``M3``); the others are never
   replanned; waypoints that move an undeclared axis are an error;
 * ``mount`` gravity, and an optional ``load`` hung on the palm (simulation);
-* ``waypoints`` with dwell times, or a ``pattern`` (the paper's conical motion).
+* ``waypoints`` with dwell times, or a ``pattern`` (the paper's conical motion);
+* a task waypoint gives its tilt either as ``tilt_deg`` or, for the paper's "limit
+  angle" (section 5.2 b-c), as ``limit_azimuth_deg``: the tilt direction, with the
+  tilt a stated fraction of the model's limit there (the scene's
+  ``tilt_fraction_of_limit``).  Such a scene is resolved against the model that
+  runs it (:func:`resolve_limits`), so its amplitudes follow the mechanism.
 
 Units at this edge are labelled: degrees, millimetres, N/m, seconds.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from wristctl.config._schema import (
     Where,
@@ -32,6 +39,9 @@ from wristctl.config._schema import (
 )
 from wristctl.config.paths import scene_dirs
 
+if TYPE_CHECKING:
+    from wristctl.statics import WristModel
+
 SPACES = ("task", "motor")
 MOTOR_AXES = ("M1", "M2", "M3")
 IK_METHODS = ("path", "exact", "table", "linear")
@@ -39,11 +49,24 @@ IK_METHODS = ("path", "exact", "table", "linear")
 
 @dataclass(frozen=True)
 class TaskWaypoint:
-    """A palm target: tilt rotation vector ``(rx, ry)`` [rad] and radial stiffness [N/m]."""
+    """A palm target: tilt rotation vector ``(rx, ry)`` [rad] and radial stiffness [N/m].
+
+    A waypoint written with ``limit_azimuth_deg`` carries its direction in
+    ``limit_azimuth_rad`` (0 tilts about +x, π/2 about +y) and NaN tilts until
+    :func:`resolve_limits` sets them from the model; ``limit_tilt_rad`` is then the
+    model's limit along that direction at the waypoint's stiffness.
+    """
 
     tilt_rad: tuple[float, float]
     stiffness_N_per_m: float
     dwell_s: float
+    limit_azimuth_rad: float | None = None
+    limit_tilt_rad: float | None = None
+
+    @property
+    def resolved(self) -> bool:
+        """False for a limit waypoint whose tilt is not yet set from a model."""
+        return not (math.isnan(self.tilt_rad[0]) or math.isnan(self.tilt_rad[1]))
 
 
 @dataclass(frozen=True)
@@ -91,6 +114,7 @@ class Scene:
     ik_method: str
     waypoints: tuple[TaskWaypoint, ...] | tuple[MotorWaypoint, ...]
     pattern: ConePattern | None
+    tilt_fraction_of_limit: float | None = None
 
     @property
     def moving_mask(self) -> tuple[bool, bool, bool]:
@@ -98,9 +122,9 @@ class Scene:
         return tuple(m in self.moves for m in MOTOR_AXES)  # type: ignore[return-value]
 
     @property
-    def dwell_count(self) -> int:
-        """Number of waypoints with a dwell."""
-        return sum(1 for w in self.waypoints if w.dwell_s > 0)
+    def needs_limits(self) -> bool:
+        """True while a limit waypoint waits for :func:`resolve_limits`."""
+        return any(isinstance(w, TaskWaypoint) and not w.resolved for w in self.waypoints)
 
 
 def builtin_scene_names() -> tuple[str, ...]:
@@ -137,7 +161,7 @@ def parse_scene(data: Any, where: Where) -> Scene:
         data, where,
         required=("name", "space", "moves"),
         optional=("description", "stiffness_changes", "mount", "load", "ik_method",
-                  "waypoints", "pattern"),
+                  "waypoints", "pattern", "tilt_fraction_of_limit"),
     )
     name = as_str(top["name"], where.key("name"))
     space = as_str(top["space"], where.key("space"), choices=SPACES)
@@ -174,6 +198,7 @@ def parse_scene(data: Any, where: Where) -> Scene:
         waypoints = _parse_task_waypoints(top["waypoints"], where.key("waypoints"))
     else:
         waypoints = _parse_motor_waypoints(top["waypoints"], where.key("waypoints"))
+    fraction = _parse_fraction(top, waypoints, where)
     scene = Scene(
         name=name,
         description=str(top.get("description", "")),
@@ -186,9 +211,29 @@ def parse_scene(data: Any, where: Where) -> Scene:
         ik_method=ik_method,
         waypoints=waypoints,
         pattern=pattern,
+        tilt_fraction_of_limit=fraction,
     )
     _check_declarations(scene, where)
     return scene
+
+
+def _parse_fraction(top: Mapping[str, Any], waypoints: tuple, where: Where) -> float | None:
+    """``tilt_fraction_of_limit``: required by, and only allowed with, limit waypoints."""
+    uses = any(isinstance(w, TaskWaypoint) and w.limit_azimuth_rad is not None
+               for w in waypoints)
+    fw = where.key("tilt_fraction_of_limit")
+    if "tilt_fraction_of_limit" not in top:
+        if uses:
+            raise fw.error("a waypoint gives limit_azimuth_deg: say how far towards the "
+                           "limit it goes, a number in (0, 1] (e.g. 0.8)")
+        return None
+    if not uses:
+        raise fw.error("no waypoint gives limit_azimuth_deg; remove the key or give "
+                       "limit_azimuth_deg instead of tilt_deg")
+    f = as_float(top["tilt_fraction_of_limit"], fw, positive=True)
+    if f > 1.0:
+        raise fw.error(f"a fraction of the limit must be in (0, 1], got {f}")
+    return f
 
 
 def _parse_task_waypoints(value: Any, where: Where) -> tuple[TaskWaypoint, ...]:
@@ -197,20 +242,31 @@ def _parse_task_waypoints(value: Any, where: Where) -> tuple[TaskWaypoint, ...]:
     stiffness = None
     for i, item in enumerate(items):
         w = where.key(i)
-        spec = as_mapping(item, w, required=("tilt_deg",),
-                          optional=("stiffness_N_per_m", "dwell_s"))
-        rx, ry = as_vector(spec["tilt_deg"], w.key("tilt_deg"), 2)
-        if math.hypot(rx, ry) >= 90.0:
-            raise w.key("tilt_deg").error(f"a tilt must be below 90 deg, got {math.hypot(rx, ry)}")
+        spec = as_mapping(item, w, optional=("tilt_deg", "limit_azimuth_deg",
+                                             "stiffness_N_per_m", "dwell_s"))
+        azimuth = None
+        if ("tilt_deg" in spec) == ("limit_azimuth_deg" in spec):
+            raise w.error("give exactly one of 'tilt_deg' [rx, ry] (deg) or "
+                          "'limit_azimuth_deg' (the direction of a limit tilt, deg)")
+        if "tilt_deg" in spec:
+            rx, ry = as_vector(spec["tilt_deg"], w.key("tilt_deg"), 2)
+            if math.hypot(rx, ry) >= 90.0:
+                raise w.key("tilt_deg").error(
+                    f"a tilt must be below 90 deg, got {math.hypot(rx, ry)}")
+            tilt = (math.radians(rx), math.radians(ry))
+        else:
+            azimuth = math.radians(as_float(spec["limit_azimuth_deg"],
+                                            w.key("limit_azimuth_deg")))
+            tilt = (math.nan, math.nan)
         if "stiffness_N_per_m" in spec:
             stiffness = as_float(spec["stiffness_N_per_m"], w.key("stiffness_N_per_m"),
                                  positive=True)
         if stiffness is None:
             raise w.key("stiffness_N_per_m").error(
                 "the first waypoint must give a stiffness (later ones inherit it)")
-        out.append(TaskWaypoint((math.radians(rx), math.radians(ry)), stiffness,
+        out.append(TaskWaypoint(tilt, stiffness,
                                 as_float(spec.get("dwell_s", 0.0), w.key("dwell_s"),
-                                         nonnegative=True)))
+                                         nonnegative=True), azimuth))
     return tuple(out)
 
 
@@ -258,7 +314,11 @@ def _check_declarations(scene: Scene, where: Where) -> None:
             prev = wp.motors
         stiffness_moves = "M3" in moved
     else:
-        tilts = {wp.tilt_rad for wp in scene.waypoints} | {(0.0, 0.0)}
+        # A limit waypoint moves the axes its direction has a component along.
+        tilts = {wp.tilt_rad if wp.limit_azimuth_rad is None else
+                 (round(math.cos(wp.limit_azimuth_rad), 12),
+                  round(math.sin(wp.limit_azimuth_rad), 12))
+                 for wp in scene.waypoints} | {(0.0, 0.0)}
         stiffs = {wp.stiffness_N_per_m for wp in scene.waypoints}
         stiffness_moves = len(stiffs) > 1
         if any(t[0] != 0.0 for t in tilts):
@@ -328,6 +388,11 @@ def scene_key(scene: Scene, index: int, axis: int) -> SceneKey:
     wp = wps[index]
     if scene.space == "task" and axis < 2:
         rx, ry = (f"{math.degrees(a):.6g}" for a in wp.tilt_rad)  # type: ignore[union-attr]
+        az = wp.limit_azimuth_rad  # type: ignore[union-attr]
+        if az is not None:
+            return SceneKey(scene.source, f"waypoints[{index}].limit_azimuth_deg",
+                            f"{math.degrees(az):.6g} deg (tilt_fraction_of_limit "
+                            f"{scene.tilt_fraction_of_limit:.6g}: [{rx}, {ry}] deg)")
         return SceneKey(scene.source, f"waypoints[{index}].tilt_deg", f"[{rx}, {ry}] deg")
 
     def value(w: TaskWaypoint | MotorWaypoint) -> float:
@@ -343,3 +408,79 @@ def scene_key(scene: Scene, index: int, axis: int) -> SceneKey:
     else:
         name, text = f"m{axis + 1}_deg", f"{math.degrees(wp.motors[axis]):.6g} deg"
     return SceneKey(scene.source, f"waypoints[{first}].{name}", text)
+
+
+#: Largest tilt [rad] a limit search looks at (a limit beyond it is taken as this).
+LIMIT_SEARCH_RAD = math.radians(60.0)
+
+
+def resolve_limits(scene: Scene, limit_tilt: Callable[[float, float], float]) -> Scene:
+    """Set the tilts of a scene's limit waypoints from a model's limits.
+
+    Each waypoint written with ``limit_azimuth_deg`` gets the tilt
+    ``f · limit · (cos a, sin a)``, where ``a`` is its azimuth, ``f`` the scene's
+    ``tilt_fraction_of_limit`` and ``limit = limit_tilt(a, k)`` the largest tilt [rad]
+    reachable along ``a`` at the waypoint's radial stiffness ``k`` [N/m] with every
+    constraint holding (see :func:`limit_finder`).  Other scenes come back unchanged.
+
+    Raises
+    ------
+    UnreachableTarget
+        A waypoint's stiffness is not reachable even at zero tilt (``limit_tilt``
+        returned NaN), or the limit is zero; the error names the scene keys as written.
+    """
+    from wristctl.errors import UnreachableTarget
+
+    if not scene.needs_limits:
+        return scene
+    f = scene.tilt_fraction_of_limit
+    assert f is not None  # parse_scene requires it with limit waypoints
+    out = []
+    for i, w in enumerate(scene.waypoints):
+        assert isinstance(w, TaskWaypoint)
+        if w.limit_azimuth_rad is None:
+            out.append(w)
+            continue
+        a = w.limit_azimuth_rad
+        limit = float(limit_tilt(a, w.stiffness_N_per_m))
+        if not math.isfinite(limit) or limit <= 0.0:
+            az_key, k_key = scene_key(scene, i, 0), scene_key(scene, i, 2)
+            raise UnreachableTarget(
+                "limit tilt",
+                f"{scene.source}: waypoint {i} ({az_key.key} = "
+                f"{math.degrees(a):.6g} deg, {k_key.key} = {k_key.value}): no tilt along "
+                "that direction is reachable at that stiffness on this model, not even "
+                "zero; give a stiffness reachable at zero tilt (wristctl workspace "
+                "--tilt-deg 0 0)")
+        s = f * limit
+        # cos 90 deg is 6e-17, not 0: a tilt about one axis stays about that axis.
+        c, n = (0.0 if abs(v) < 1e-12 else v for v in (math.cos(a), math.sin(a)))
+        out.append(dataclasses.replace(w, tilt_rad=(s * c, s * n), limit_tilt_rad=limit))
+    return dataclasses.replace(scene, waypoints=tuple(out))
+
+
+def limit_finder(model: WristModel,
+                 motor_limits: Mapping[str, tuple[float, float]] | None = None,
+                 iterations: int = 12) -> Callable[[float, float], float]:
+    """``limit_tilt(azimuth [rad], stiffness [N/m]) -> tilt [rad]`` for :func:`resolve_limits`.
+
+    The largest tilt along the azimuth at that radial stiffness with every constraint
+    of the inverse kinematics holding (tensions, remaining tendon length, body
+    contact, stability, and the motor ranges when given), by bisection to
+    ``LIMIT_SEARCH_RAD / 2**iterations`` (0.015 deg at 12).  Each query starts from
+    neutral on a fresh solver, so the answer does not depend on the order of queries.
+    Results are cached per (azimuth, stiffness).
+    """
+    from wristctl.kinematics import InverseKinematics
+
+    cache: dict[tuple[float, float], float] = {}
+
+    def limit_tilt(azimuth_rad: float, stiffness_N_per_m: float) -> float:
+        key = (azimuth_rad, stiffness_N_per_m)
+        if key not in cache:
+            ik = InverseKinematics(model, motor_limits=motor_limits, progress=False)
+            cache[key] = ik.max_tilt(azimuth_rad, stiffness_N_per_m,
+                                     limit_rad=LIMIT_SEARCH_RAD, iterations=iterations)
+        return cache[key]
+
+    return limit_tilt
