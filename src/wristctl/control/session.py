@@ -43,7 +43,7 @@ from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
-from wristctl.scenes import Scene, load_scene
+from wristctl.scenes import Scene, limit_finder, load_scene, resolve_limits
 from wristctl.sim.pose import PoseSource
 from wristctl.statics import WristModel
 
@@ -123,6 +123,9 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
         raise ConfigError(motors.source, "motors", f"the controller drives M1, M2, M3 in this "
                           f"order; the file names {list(motors.names)}")
     ranges = np.array([[m.position_min, m.position_max] for m in motors.motors])
+    # Limit waypoints (the paper's "limit angle") take their tilt from this model.
+    scene = resolve_limits(scene, limit_finder(
+        model, {m.name: (m.position_min, m.position_max) for m in motors.motors}))
     predictor = StaticsPredictor(model, amap, settings.tension_model_radius_m)
     segments = build_segments(scene)
     ik = None
