@@ -5,6 +5,15 @@
 # turns_per_joint_unit = gear_ratio / (2 pi) for a capstan and 1 / lead_m_per_rev for
 # the screw (docs/canbus.md).  SI units throughout; every key carries its unit.
 # YAML 1.1 (PyYAML) reads 2.0e4 as a string: write 20000.0 or 2.0e+4.
+#
+# Ranges, derived from the workspace of the default wrist.yaml (the identified Table 2
+# model; `wristctl workspace` without motor limits): the mechanism's own limits (body
+# contact, minimum tension, 3 mm of tendon) bind before the motors do.  The largest
+# capstan angle on that boundary is 89 deg (tilt about x at 250 N/m, where the range
+# of motion is widest: 31 deg); +-100 deg leaves 11 deg of margin (1.9 mm of tendon).
+# The screw spans the zero-tilt stiffness range, -4.8 mm (183 N/m, minimum tension)
+# to +9.9 mm (684 N/m, palm-forearm contact), with 1.2 and 2.1 mm of margin; at
+# +12 mm the tendons keep 30 - 2 x 12 = 6 mm of rest length.
 
 bus:
   bitrate_bit_s: 1000000
@@ -26,7 +35,7 @@ motors:
     gear_ratio: 1.0
     sign: 1
     zero_offset_turns: 0.0
-    position_limits_rad: [-1.0471975512, 1.0471975512]   # +-60 deg at the capstan
+    position_limits_rad: [-1.745329252, 1.745329252]   # +-100 deg: see "Ranges" below
     velocity_limit_rad_s: 12.0
     current_limit_A: 10.0
     feedback_timeout_s: 0.1
@@ -40,7 +49,7 @@ motors:
     gear_ratio: 1.0
     sign: 1
     zero_offset_turns: 0.0
-    position_limits_rad: [-1.0471975512, 1.0471975512]
+    position_limits_rad: [-1.745329252, 1.745329252]    # +-100 deg, as M1
     velocity_limit_rad_s: 12.0
     current_limit_A: 10.0
     feedback_timeout_s: 0.1
@@ -54,7 +63,7 @@ motors:
     lead_m_per_rev: 0.002
     sign: 1
     zero_offset_turns: 0.0
-    position_limits_m: [-0.006, 0.012]
+    position_limits_m: [-0.006, 0.012]   # see "Ranges" above
     velocity_limit_m_s: 0.02     # 10 rev/s at the motor
     current_limit_A: 10.0
     feedback_timeout_s: 0.1

@@ -121,7 +121,7 @@ def test_model_landmarks_nominal() -> None:
         assert lm.tilt_axis == {"M1": 0, "M2": 1}
     # The take-up point: predicted |Iq| equals the threshold there.
     d = lm.take_up_m
-    assert -0.0095 < d < -0.0075
+    assert -0.0045 < d < -0.0035  # the default wrist.yaml: 0.65 N per tendon at -3.8 mm
     rest = actuation.rest_lengths_from_motors([0.0, 0.0, d])
     tensions = model.equilibrium(rest).tendon_tensions
     force = 2.0 * tensions.sum()  # pulley ratio 2 on the nut
@@ -182,11 +182,11 @@ def test_gain_and_stiffness_move_the_take_up_as_the_statics_predict(tmp_path: Pa
     The capstan landmarks are symmetric, so they stay exact.  The M3 landmark is a
     current, which the gain turns into a different tension and travel: the offset
     error is what the plant's own statics put between its crossing and its zero
-    (measured: −1.28 mm, of which the gain alone is −0.77 mm, the softer tendons
-    +0.05 mm).  The test holds the measurement to that prediction within the same
-    2 µm as the nominal case.
+    (measured on the default wrist.yaml with tendons −20 %: −0.36 mm; −1.28 mm on
+    DESIGN.md's stiffer mechanism, whose take-up lay 8 mm below neutral).  The test
+    holds the measurement to that prediction within the same 2 µm as the nominal case.
     """
-    plant = _plant(tmp_path, gain=0.85, tendon_stiffness=10000.0, spring_stiffness=880.0)
+    plant = _plant(tmp_path, gain=0.85, tendon_stiffness=433.2, spring_stiffness=880.0)
     result = zero_session(plant=[plant], use_pose=True)
     err = _errors(result.offsets)
     assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
@@ -203,7 +203,7 @@ def test_gain_and_stiffness_move_the_take_up_as_the_statics_predict(tmp_path: Pa
                             ActuationMap.from_config(nominal), motors, settings)
     predicted = d_plant - d_model - TRUE["M3"]
     assert err["M3"] == pytest.approx(predicted, abs=M3_TOL_M)
-    assert -1.5e-3 < err["M3"] < -1.0e-3
+    assert -0.5e-3 < err["M3"] < -0.2e-3
 
 
 # ---------------------------------------------------------------------- aborts
@@ -225,10 +225,12 @@ def test_no_take_up_within_max_travel(tmp_path: Path) -> None:
 
 def test_current_limit(tmp_path: Path) -> None:
     keep = Wrist()
-    with pytest.raises(CalibrationError, match=r"M3: \|Iq\| = 0\.2\d+ A exceeds max_current_A"
-                                               r" = 0\.2 A"):
+    # The screw carries about 0.07 A at neutral (0.073 A in wrist.yaml, 0.065 A on the
+    # offset plant): a 0.05 A limit trips at once.
+    with pytest.raises(CalibrationError, match=r"M3: \|Iq\| = 0\.0[67]\d+ A exceeds max_current_A"
+                                               r" = 0\.05 A"):
         zero_session(plant=[_plant(tmp_path)], use_pose=False,
-                     settings=_settings(max_current_A=0.2), on_start=keep)
+                     settings=_settings(max_current_A=0.05), on_start=keep)
     keep.assert_stopped()
 
 

@@ -235,7 +235,7 @@ def test_a_heavy_palm_on_soft_springs_is_rejected_as_unstable(tmp_path) -> None:
     assert "not stable" in err.problem and err.key == "elements"
 
 
-PAPER = default_config_file("wrist_paper.yaml")
+PAPER = default_config_file("wrist.yaml")  # the identified Table 2 model
 
 
 @pytest.mark.parametrize(
@@ -265,10 +265,10 @@ def test_invalid_contact_shapes_name_the_key_and_the_rule(tmp_path, mutate, key,
     assert phrase in err.problem
 
 
-def test_the_paper_config_reads_table_2_and_carries_contact() -> None:
+def test_the_default_config_reads_table_2_and_carries_contact() -> None:
     cfg = load_wrist_config(PAPER)
     assert cfg.contact is not None and cfg.contact.section in ("round", "square")
     assert [p.body for p in cfg.contact.plates] == ["forearm", "palm"]
     assert cfg.contact.plates[0].width_m == 0.05 and cfg.contact.plates[0].thickness_m == 0.03
     assert (cfg.contact.carpal.width_m, cfg.contact.carpal.height_m) == (0.02, 0.06)
-    assert load_wrist_config().contact is None  # the default has no body shapes yet
+    assert load_wrist_config().source == cfg.source  # the default is the paper's model

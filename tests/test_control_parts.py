@@ -34,14 +34,20 @@ def amap(model) -> ActuationMap:
 def test_predictor_matches_exact_statics_within_its_radius(model, amap) -> None:
     pred = StaticsPredictor(model, amap, radius_m=3e-4)
     rng = np.random.default_rng(3)
-    centres = rng.uniform([-0.9, -0.9, 0.0], [0.9, 0.9, 0.006], size=(15, 3))
+    # Centres in the smooth part of the workspace of the default mechanism (no body
+    # contact within 2 mm there: see test_kinematics' validity box); across a contact's
+    # closing the statics has a kink and no second-order prediction holds.
+    centres = rng.uniform([-0.5, -0.5, -0.003], [0.5, 0.5, 0.003], size=(15, 3))
     pred.prime(centres)
     for c in centres:
         m = c + rng.uniform(-1, 1, 3) * [0.02, 0.02, 1e-4]  # within 0.3 mm of rest length
         T, L = pred.predict(m)
         exact = model.equilibrium(amap.rest_lengths_from_motors(m))
         assert np.max(np.abs(T - exact.tendon_tensions)) < 2e-3  # N, second order
-        assert np.max(np.abs(L - exact.tendon_lengths)) < 1e-7  # m
+        # m, second order: the identified tendons (541 N/m) follow their rest lengths,
+        # so 0.3 mm off the linearisation costs up to 0.16 um (120 samples); 1e-7 held
+        # for the 20 kN/m tendons of DESIGN.md.  The remaining-length rule is 3 mm.
+        assert np.max(np.abs(L - exact.tendon_lengths)) < 3e-7
         p, q = pred.palm_pose(m)
         assert np.linalg.norm(p - exact.palm_position) < 1e-6  # m, second order
         assert np.degrees(angle_between(q, exact.palm_quaternion)) < 2e-3
@@ -80,7 +86,7 @@ def test_plan_check_rejects_a_tension_limit_before_motion(model, amap) -> None:
     s = load_controller_settings()
     segs = build_segments(scene)
     pred = StaticsPredictor(model, amap, s.tension_model_radius_m)
-    ranges = np.array([[-1.05, 1.05], [-1.05, 1.05], [-0.006, 0.012]])
+    ranges = np.array([[-1.75, 1.75], [-1.75, 1.75], [-0.006, 0.012]])
     check = check_plan(segs, scene, np.zeros(3), s.motor_limits, s.motor_limits,
                        s.synchronization, lambda x: x, pred, ranges, (0.2, 60.0), 0.003,
                        0.010)
@@ -88,7 +94,7 @@ def test_plan_check_rejects_a_tension_limit_before_motion(model, amap) -> None:
     assert check.duration_s > sum(w.dwell_s for w in scene.waypoints)
     with pytest.raises(UnreachableTarget, match="tendon tension") as info:
         check_plan(segs, scene, np.zeros(3), s.motor_limits, s.motor_limits,
-                   s.synchronization, lambda x: x, pred, ranges, (0.2, 12.0), 0.003, 0.010)
+                   s.synchronization, lambda x: x, pred, ranges, (0.2, 5.0), 0.003, 0.010)
     assert info.value.constraint == "tendon tension"
     with pytest.raises(UnreachableTarget, match="motor range M3"):
         check_plan(segs, scene, np.zeros(3), s.motor_limits, s.motor_limits,

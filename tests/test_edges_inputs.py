@@ -133,13 +133,14 @@ def _scene_file(tmp_path, name: str, old: str, new: str):
 
 @pytest.mark.parametrize(("name", "old", "new", "named"), [
     # 1e8 N/m made Ruckig fail with "-101 is not a valid Result" (a traceback).
-    ("square", "800.0", "100000000.0",
-     "waypoint 0 (waypoints[0].tilt_deg = [0, 0] deg, waypoints[0].stiffness_N_per_m = "
+    # A limit waypoint at an unreachable stiffness has no limit tilt to go to.
+    ("square", "250.0", "100000000.0",
+     "waypoint 1 (waypoints[1].limit_azimuth_deg = 0 deg, waypoints[0].stiffness_N_per_m = "
      "1e+08 N/m)"),
     ("stiffen", "m3_mm: 8.4", "m3_mm: 84000.0",
      "waypoints[4].m3_mm = 84000 mm needs M3 = 84000 mm; allowed [-6, 12] mm"),
     ("cone", "amplitude_mm: 8.0", "amplitude_mm: 80.0",
-     "pattern.amplitude_mm = 80 mm needs M1 = 458.366 deg; allowed [-60, 60] deg"),
+     "pattern.amplitude_mm = 80 mm needs M1 = 458.366 deg; allowed [-100, 100] deg"),
 ])
 def test_an_unreachable_waypoint_is_named_with_the_value_written(tmp_path, name, old, new,
                                                                  named, capsys) -> None:
@@ -159,23 +160,27 @@ def test_ruckig_failures_name_the_axis_and_the_scene_key(tmp_path) -> None:
     with pytest.raises(TrajectoryError, match="ErrorTrajectoryDuration") as info:
         plan(limits, [0.0, 0.0, 0.0], [0.0, 0.0, 1e5])  # -101 in ruckig's enum gap
     assert info.value.axis == 2 and "needs at least 1e+05 s" in str(info.value)
-    scene = load_scene(_scene_file(tmp_path, "square", "800.0", "100000000.0"))
+    # The edited square keeps its limit waypoints; their tilt does not matter here.
+    from wristctl.scenes import resolve_limits
+
+    scene = resolve_limits(load_scene(_scene_file(tmp_path, "square", "250.0", "100000000.0")),
+                           lambda azimuth, k: 0.4)
     first = build_segments(scene)[1]  # inherits its stiffness from waypoint 0
     with pytest.raises(ConfigError) as info:
-        plan_move(first, limits, [0.0, 0.0, 800.0])
+        plan_move(first, limits, [0.0, 0.0, 250.0])
     assert info.value.key == "waypoints[0].stiffness_N_per_m"
     assert info.value.problem.startswith("1e+08 N/m cannot be reached by a planned move")
 
 
 def test_a_quaternion_near_unit_norm_is_normalised_with_a_note(capsys) -> None:
     # cos/sin of 5 deg to four decimals: norm 1.0000 +- 1e-4, refused before.
-    assert main(["ik", "--quat", "0.9962", "0.0872", "0", "0", "--stiffness", "800",
+    assert main(["ik", "--quat", "0.9962", "0.0872", "0", "0", "--stiffness", "300",
                  "--json"]) == 0
     captured = capsys.readouterr()
     assert ("wristctl ik: note: --quat had norm 1.00000914; normalised to (w, x, y, z)"
             in captured.err)
     assert '"method": "exact"' in captured.out
-    assert main(["ik", "--quat", "0.99", "0.0872", "0", "0", "--stiffness", "800"]) == 2
+    assert main(["ik", "--quat", "0.99", "0.0872", "0", "0", "--stiffness", "300"]) == 2
     err = _error(capsys)
     assert "has norm 0.993833; allowed: a unit quaternion (w, x, y, z), |norm - 1| <= 0.001" \
         in err

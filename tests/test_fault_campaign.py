@@ -26,8 +26,13 @@ def test_fault_reaction_and_recording(case, diagonal, tmp_path) -> None:
     assert r["faulted"]
     assert r["final_state"] == "FAULT"
     # Detected within the feedback timeout plus one heartbeat period, safe within a
-    # controlled stop (deceleration and the 0.2 s hold) after that.
-    assert r["detection_s"] <= 0.35
+    # controlled stop (deceleration and the 0.2 s hold) after that.  Corrupted
+    # commands have no timeout: they are caught when a flipped bit moves a drive past
+    # the following-error threshold, and when the (seeded) flips first do that depends
+    # on where the scene is; on the diagonal to the identified model's limits that was
+    # 0.386 s (0.35 s held for the fixed +-14 deg diagonal before issue 12).
+    bound = 0.5 if case.name == "corrupt commands" else 0.35
+    assert r["detection_s"] <= bound
     assert r["safe_s"] <= 1.0
     communication = r["summary"]["faults"][0]["kind"] == "communication"
     if communication:

@@ -135,7 +135,9 @@ def test_energy_gradient_and_hessian_equal_the_reference(pairs, name, seed) -> N
     eq = km.equilibrium(np.array([0.0, 30.0, 60.0, 30.0]) * MM if name == "contact"
                         else km.neutral_rest_lengths + rng.uniform(-3, 3, 4) * MM)
     positions = eq.positions + rng.uniform(-0.5, 0.5, (2, 3)) * MM
-    positions[geom.palm, 2] -= 1 * MM
+    # 2 mm presses at least two contact points at every seed on the default mechanism
+    # (the identified model of issue 12 sits higher on its springs than 1 mm reaches).
+    positions[geom.palm, 2] -= (2.0 if name == "contact" else 1.0) * MM
     rotations = matrix_from_rotation_vector(rng.uniform(-0.05, 0.05, (2, 3))) @ eq.rotations
     rest = eq.rest_length_all
     gravity = rng.normal(size=3) * 5.0

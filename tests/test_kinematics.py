@@ -63,13 +63,13 @@ def test_twist_is_rejected_by_name_or_projected(ik: InverseKinematics) -> None:
     twist = np.array([math.cos(2.5 * DEG), 0.0, 0.0, math.sin(2.5 * DEG)])  # 5 deg
     q = quaternion_multiply(quaternion_from_tilt(0.1, 0.05), twist)
     with pytest.raises(TwistError, match="twist") as info:
-        ik.solve(q, 800.0)
+        ik.solve(q, 300.0)
     assert info.value.constraint == "twist"
     assert info.value.twist_rad == pytest.approx(5 * DEG)
     tgt = orientation_from_quaternion(q, project_twist=True)
     assert tgt.dropped_twist_rad == pytest.approx(5 * DEG)
     np.testing.assert_allclose(tgt.tilt, [0.1, 0.05], atol=1e-12)
-    r = ik.solve(q, 800.0, project_twist=True)
+    r = ik.solve(q, 300.0, project_twist=True)
     assert r.dropped_twist_rad == pytest.approx(5 * DEG)
     assert r.tilt_error_rad <= 1e-6
 
@@ -112,7 +112,7 @@ def test_tilt_jacobian_matches_finite_differences(model: WristModel, amap: Actua
 # -- exact --------------------------------------------------------------------------
 
 reachable_motors = st.tuples(
-    st.floats(-0.9, 0.9), st.floats(-0.9, 0.9), st.floats(-0.006, 0.006)
+    st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-0.003, 0.003)
 )
 
 
@@ -120,11 +120,13 @@ reachable_motors = st.tuples(
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(reachable_motors)
 def test_exact_inverts_forward(ik: InverseKinematics, motors: tuple[float, float, float]) -> None:
-    # Validity rule: |θ| ≤ 0.9 rad and |d3| ≤ 6 mm keep every constraint satisfied with
-    # the default geometry (tendon lengths ≥ 13 mm, tensions 2..20 N); asserted here.
+    # Validity rule: |θ| ≤ 0.5 rad and |d3| ≤ 3 mm keep every constraint satisfied with
+    # the default (identified Table 2) mechanism: tendon lengths ≥ 26 mm, tensions
+    # ≥ 0.6 N, no contact within 2 mm (on a 7 x 7 x 5 grid of that box); asserted here.
     m = np.array(motors)
     eq = forward(ik.model, m)
-    assert np.min(eq.tendon_lengths) > 0.01 and np.min(eq.tendon_tensions) > 1.0
+    assert np.min(eq.tendon_lengths) > 0.02 and np.min(eq.tendon_tensions) > 0.5
+    assert np.min(eq.contact_gaps) > 1e-3
     r = ik.solve(eq.palm_quaternion, eq.radial_stiffness, method="exact")
     assert r.tilt_error_rad <= 1e-6
     assert abs(r.stiffness_error) <= 1e-6
@@ -133,19 +135,20 @@ def test_exact_inverts_forward(ik: InverseKinematics, motors: tuple[float, float
 
 def test_exact_far_target_from_neutral(model: WristModel) -> None:
     fresh = InverseKinematics(model, progress=False)
-    r = fresh.solve(np.array([35 * DEG, -25 * DEG]), 1500.0)
+    # 23 deg, near the edge of the workspace at 260 N/m (limit ~31 deg about x).
+    r = fresh.solve(np.array([20 * DEG, -12 * DEG]), 260.0)
     assert r.tilt_error_rad <= 1e-6
     assert abs(r.stiffness_error) <= 1e-8
     assert np.all(r.tensions_N >= model.config.limits.tension_min_N)
 
 
 def test_symmetric_targets_give_symmetric_motors(ik: InverseKinematics) -> None:
-    a = ik.solve(np.array([0.3, 0.0]), 900.0).motors
-    b = ik.solve(np.array([-0.3, 0.0]), 900.0).motors
+    a = ik.solve(np.array([0.25, 0.0]), 300.0).motors
+    b = ik.solve(np.array([-0.25, 0.0]), 300.0).motors
     np.testing.assert_allclose([b[0], b[1], b[2]], [-a[0], a[1], a[2]], atol=1e-7)
     assert abs(a[1]) < 1e-7
-    c = ik.solve(np.array([0.25, 0.1]), 1200.0).motors
-    d = ik.solve(np.array([0.1, 0.25]), 1200.0).motors
+    c = ik.solve(np.array([0.2, 0.1]), 280.0).motors
+    d = ik.solve(np.array([0.1, 0.2]), 280.0).motors
     np.testing.assert_allclose([d[1], d[0], d[2]], c, atol=1e-7)
 
 
@@ -163,56 +166,73 @@ def test_levels_span_the_reachable_range(ik: InverseKinematics) -> None:
 # -- constraints --------------------------------------------------------------------
 
 
-def _assert_nearest_is_reachable(ik: InverseKinematics, err: UnreachableTarget) -> None:
+def _assert_nearest_is_reachable(ik: InverseKinematics, err: UnreachableTarget,
+                                 upper: bool) -> None:
+    """The nearest target an error names is reachable (a hair inside its bound)."""
     near = err.nearest
     assert isinstance(near, dict)
-    r = ik.solve(np.array(near["tilt_rad"]), near["radial_stiffness_N_per_m"] * (1 - 1e-9)
-                 if near["radial_stiffness_N_per_m"] > 1000 else
-                 near["radial_stiffness_N_per_m"] * (1 + 1e-9))
+    r = ik.solve(np.array(near["tilt_rad"]),
+                 near["radial_stiffness_N_per_m"] * (1 - 1e-9 if upper else 1 + 1e-9))
     assert r.tilt_error_rad <= 1e-6
 
 
-def test_too_stiff_violates_remaining_length(ik: InverseKinematics) -> None:
+def test_too_stiff_closes_the_body_contact(ik: InverseKinematics) -> None:
+    # Shortening the tendons pulls the palm onto the forearm: on the default mechanism
+    # the plates touch (tendons ~23 mm node to node) long before 3 mm of tendon remain.
     with pytest.raises(UnreachableTarget) as info:
         ik.solve(np.array([0.2, 0.0]), 1e5)
+    assert info.value.constraint == "body contact"
+    _assert_nearest_is_reachable(ik, info.value, upper=True)
+
+
+def test_too_stiff_violates_remaining_length_when_it_binds(tmp_path) -> None:
+    # The rule is on the node-to-node length, and the plates touch at 2 x 11.5 mm of
+    # node inset: with 25 mm to remain, the rule binds before the contact.
+    overlay = tmp_path / "long_remainder.yaml"
+    overlay.write_text("limits: {min_remaining_tendon_length_m: 0.025}\n")
+    rl = InverseKinematics(WristModel.from_config(overlays=(overlay,)), progress=False)
+    with pytest.raises(UnreachableTarget) as info:
+        rl.solve(np.array([0.2, 0.0]), 1e5)
     assert info.value.constraint == "remaining tendon length"
-    _assert_nearest_is_reachable(ik, info.value)
+    _assert_nearest_is_reachable(rl, info.value, upper=True)
 
 
 def test_too_soft_violates_minimum_tension(ik: InverseKinematics) -> None:
     with pytest.raises(UnreachableTarget) as info:
         ik.solve(np.array([0.2, 0.0]), 5.0)
     assert info.value.constraint == "minimum tendon tension"
-    _assert_nearest_is_reachable(ik, info.value)
+    _assert_nearest_is_reachable(ik, info.value, upper=False)
 
 
 def test_maximum_tension(tmp_path) -> None:
     overlay = tmp_path / "low_tension.yaml"
-    overlay.write_text("limits: {tension_max_N: 12.0}\n")
+    # The default's tendons carry a few newtons; 3 N binds before the contact does.
+    overlay.write_text("limits: {tension_max_N: 3.0}\n")
     m = WristModel.from_config(overlays=(overlay,))
     low = InverseKinematics(m, progress=False)
     with pytest.raises(UnreachableTarget) as info:
-        low.solve(np.array([0.1, 0.0]), 3000.0)
+        low.solve(np.array([0.1, 0.0]), 600.0)
     assert info.value.constraint == "maximum tendon tension"
     k = info.value.nearest["radial_stiffness_N_per_m"]
     r = low.solve(np.array([0.1, 0.0]), k * (1 - 1e-9))
-    assert np.max(r.tensions_N) <= 12.0 + 1e-6
+    assert np.max(r.tensions_N) <= 3.0 + 1e-6
 
 
 def test_motor_range(model: WristModel) -> None:
     limited = InverseKinematics(model, motor_limits={"M1": (-0.5, 0.5)}, progress=False)
     with pytest.raises(UnreachableTarget) as info:
-        limited.solve(np.array([0.3, 0.0]), 800.0)
+        limited.solve(np.array([0.3, 0.0]), 250.0)
     assert info.value.constraint == "motor range M1"
     near = info.value.nearest
     assert 0.1 < near["tilt_rad"][0] < 0.3
-    r = limited.solve(np.array(near["tilt_rad"]) * (1 - 1e-6), 800.0)
+    r = limited.solve(np.array(near["tilt_rad"]) * (1 - 1e-6), 250.0)
     assert r.motors[0] <= 0.5
 
 
 def test_every_result_is_checked_on_the_statics(ik: InverseKinematics, monkeypatch) -> None:
-    # A method that commands a state beyond the remaining-length limit (14.5 mm of nut
-    # travel leaves ~1 mm rest lengths) is caught by the forward check in solve().
+    # A method that commands a state beyond the limits (14.5 mm of nut travel leaves
+    # ~1 mm rest lengths and pulls the palm onto the forearm) is caught by the forward
+    # check in solve(); the contact is the first constraint it names.
     linear = ik.linear
     monkeypatch.setattr(linear, "motors", lambda tilt, st: (np.array([0.0, 0.0, 0.0145]),
                                                             1000.0))
@@ -220,14 +240,15 @@ def test_every_result_is_checked_on_the_statics(ik: InverseKinematics, monkeypat
     assert m[2] == 0.0145
     with pytest.raises(UnreachableTarget) as info:
         ik.solve(np.zeros(2), 1000.0, method="linear")
-    assert info.value.constraint == "remaining tendon length"
+    assert info.value.constraint == "body contact"
 
 
 def test_reachable_tilt_shrinks_as_stiffness_rises(ik: InverseKinematics) -> None:
-    # Along x the stiffest reachable state falls from ~28 kN/m upright to ~3.8 kN/m at
-    # 57 deg (remaining tendon length binds), so the ROM shrinks over that band.
+    # Along x the stiffest reachable state falls from 684 N/m upright to ~270 N/m at
+    # 30 deg (the plates touch), so the ROM shrinks over that band (Fig. 10's trade-off:
+    # about 26, 16 and 9 deg at these stiffnesses).
     tilts = [ik.max_tilt(0.0, k, limit_rad=1.0, iterations=8)
-             for k in (4000.0, 8000.0, 15000.0)]
+             for k in (300.0, 400.0, 500.0)]
     assert tilts[0] > tilts[1] > tilts[2] > 0.0
 
 
@@ -237,8 +258,9 @@ def test_reachable_tilt_shrinks_as_stiffness_rises(ik: InverseKinematics) -> Non
 def test_table_against_exact(ik: InverseKinematics) -> None:
     rng = np.random.default_rng(7)
     for _ in range(8):
-        tilt = rng.uniform(-0.3, 0.3, 2)
-        k = float(np.exp(rng.uniform(np.log(300.0), np.log(3000.0))))
+        # |tilt| ≤ 16 deg, where 230..330 N/m are reachable on the default mechanism
+        tilt = rng.uniform(-0.2, 0.2, 2)
+        k = float(np.exp(rng.uniform(np.log(230.0), np.log(330.0))))
         t = ik.solve(tilt, k, method="table")
         e = ik.solve(tilt, k, method="exact")
         # coarse 5 x 5 x 7 test table: a few tenths of a degree, a few percent
@@ -250,9 +272,9 @@ def test_table_against_exact(ik: InverseKinematics) -> None:
 def test_table_fast_path_reports_unreachable(ik: InverseKinematics) -> None:
     with pytest.raises(UnreachableTarget) as info:
         ik.motors(np.array([0.1, 0.0]), 1e6, method="table")
-    assert info.value.constraint == "remaining tendon length"
+    assert info.value.constraint == "body contact"
     with pytest.raises(UnreachableTarget, match="tilt"):
-        ik.motors(np.array([0.9, 0.0]), 800.0, method="table")
+        ik.motors(np.array([0.9, 0.0]), 250.0, method="table")
 
 
 def test_table_cache_is_keyed_by_configuration(model: WristModel, amap: ActuationMap,
@@ -289,7 +311,7 @@ def test_table_build_shows_progress(model: WristModel, amap: ActuationMap, capsy
 
 
 def test_linear_round_trip_within_its_tolerance(ik: InverseKinematics) -> None:
-    for tilt, k in (((0.15, -0.1), 700.0), ((-0.3, 0.2), 1500.0), ((0.0, 0.35), 400.0)):
+    for tilt, k in (((0.15, -0.1), 300.0), ((-0.2, 0.15), 260.0), ((0.0, 0.3), 250.0)):
         r = ik.solve(np.array(tilt), k, method="linear")
         assert r.tilt_error_rad <= 1.0 * DEG
         assert abs(r.stiffness_error) <= 0.15
@@ -299,11 +321,11 @@ def test_linear_round_trip_within_its_tolerance(ik: InverseKinematics) -> None:
 
 
 def test_cli_ik_json(capsys) -> None:
-    assert main(["ik", "--tilt-deg", "8", "-4", "--stiffness", "900", "--json"]) == 0
+    assert main(["ik", "--tilt-deg", "8", "-4", "--stiffness", "300", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert set(doc["motors"]) == {"m1_rad", "m2_rad", "m3_m"}
     assert doc["method"] == "exact"
-    assert doc["achieved"]["radial_stiffness_N_per_m"] == pytest.approx(900.0, rel=1e-8)
+    assert doc["achieved"]["radial_stiffness_N_per_m"] == pytest.approx(300.0, rel=1e-8)
     assert len(doc["rest_lengths_m"]) == 4 and len(doc["tensions_N"]) == 4
     assert doc["orientation_error_deg"] < 1e-2 and abs(doc["stiffness_error_pct"]) < 1e-6
     assert doc["motors"]["m1_rad"] > 0 > doc["motors"]["m2_rad"]
@@ -324,7 +346,23 @@ def test_cli_ik_bad_arguments_exit_2(argv: list[str], capsys) -> None:
 
 
 def test_cli_ik_unreachable_exits_1(capsys) -> None:
-    assert main(["ik", "--tilt-deg", "40", "0", "--stiffness", "800"]) == 1
+    # 600 N/m at 20 deg: the plates touch first (reachable there: ~225..330 N/m).
+    assert main(["ik", "--tilt-deg", "20", "0", "--stiffness", "600"]) == 1
+    err = capsys.readouterr().err
+    assert "body contact" in err and "nearest reachable" in err
+
+
+def test_cli_ik_motor_range_exits_1(tmp_path, capsys) -> None:
+    import yaml
+
+    from wristctl.config.paths import default_config_file
+
+    doc = yaml.safe_load(default_config_file("motors.yaml").read_text())
+    doc["motors"][0]["position_limits_rad"] = [-0.5, 0.5]
+    narrow = tmp_path / "motors.yaml"
+    narrow.write_text(yaml.safe_dump(doc))
+    assert main(["ik", "--tilt-deg", "20", "0", "--stiffness", "250",
+                 "--motors", str(narrow)]) == 1
     assert "motor range M1" in capsys.readouterr().err
 
 

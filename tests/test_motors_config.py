@@ -46,7 +46,8 @@ def test_defaults():
     assert (cfg.control_mode, cfg.input_mode) == (ControlMode.POSITION_CONTROL,
                                                   InputMode.PASSTHROUGH)
     m1, _, m3 = cfg.motors
-    assert m1.position_max == pytest.approx(math.radians(60))
+    # +-100 deg: derived from the default wrist.yaml's workspace (motors.yaml comment)
+    assert m1.position_max == pytest.approx(math.radians(100))
     assert m1.turns_per_joint_unit == pytest.approx(1 / (2 * math.pi))
     assert m3.lead_m_per_rev == 0.002
     assert m3.turns_per_joint_unit == pytest.approx(500.0)

@@ -28,7 +28,7 @@ MM = 1e-3
 
 @pytest.fixture(scope="module")
 def model() -> WristModel:
-    return WristModel.from_config(default_config_file("wrist_paper.yaml"))
+    return WristModel.from_config()  # the default: the identified Table 2 model
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,7 @@ def test_cli_paper_json_is_the_reproduction(rep, capsys) -> None:
 
 def test_statics_plot_draws_any_state(tmp_path, capsys) -> None:
     out = tmp_path / "state.png"
-    assert cli_main(["statics", "--config", str(default_config_file("wrist_paper.yaml")),
+    assert cli_main(["statics", "--config", str(default_config_file("wrist.yaml")),
                      "--tendons", "0", "30", "60", "30", "--plot", str(out)]) == 0
     text = capsys.readouterr().out
     assert "active contacts" in text and f"plot written to {out}" in text
@@ -134,14 +134,16 @@ def test_inverse_kinematics_reports_a_contact_as_the_limit(model) -> None:
     assert _bound_by(ik, 0.0, 0.25, r.k_max_N_per_m, 1.0, "exact") == "body contact"
 
 
-# The targets of issue 12 on the shipped config/wrist_paper.yaml.  A target this
+# The targets of issue 12 on the shipped default config/wrist.yaml.  A target this
 # model does not reach is a strict xfail naming the conflict (README, *Reproducing
 # the paper*): it fails the suite the day it is reached, so the table gets updated.
 MISSED = {
     "cone_deflection_deg": "the contact that stops the single limit also clips the cone; "
                            "cone and single limit cannot both sit 1 deg from the paper",
     "double_limit_deg": "rigid round plates stop single and double at one rim contact; "
-                        "the paper's 2.4 deg spread needs a compliant or non-round stop",
+                        "the paper's 2.4 deg spread needs a compliant or non-round stop "
+                        "(a 12-gon outline meets it, 34.09 deg, but moves the cone to "
+                        "34.69 deg)",
     "axial_10_N_per_m": "at 10 mm the carpal end rests on the forearm: radial growth and axial "
                         "stiffness at 10 mm conflict without a lateral carpal contact",
     "radial_35_N_per_m": "traded against the sag and the radial growth (23 % high)",

@@ -110,7 +110,7 @@ def test_calibrate_zero_json_reports_its_phases_on_stderr(capsys) -> None:
 
 
 def test_ik_linear_says_it_fits_first(capsys) -> None:
-    assert main(["ik", "--tilt-deg", "5", "0", "--stiffness", "800", "--method", "linear",
+    assert main(["ik", "--tilt-deg", "5", "0", "--stiffness", "300", "--method", "linear",
                  "--json"]) == 0
     captured = capsys.readouterr()
     assert json.loads(captured.out)["method"] == "linear"

@@ -11,8 +11,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wristctl.config._schema import Where
-from wristctl.errors import ConfigError
-from wristctl.scenes import builtin_scene_names, load_scene, parse_scene
+from wristctl.errors import ConfigError, UnreachableTarget
+from wristctl.scenes import (
+    builtin_scene_names,
+    limit_finder,
+    load_scene,
+    parse_scene,
+    resolve_limits,
+    scene_key,
+)
 
 
 def test_every_experiment_of_the_paper_has_a_scene() -> None:
@@ -42,6 +49,17 @@ def _scene(**overrides) -> dict:
     return doc
 
 
+def _limit_scene(drop: str | None = None, **overrides) -> dict:
+    """A task scene that goes to the limit about +x and about +y."""
+    doc = {"name": "t", "space": "task", "moves": ["M1", "M2", "M3"],
+           "tilt_fraction_of_limit": 0.8,
+           "waypoints": [{"tilt_deg": [0.0, 0.0], "stiffness_N_per_m": 250.0},
+                         {"limit_azimuth_deg": 0.0}, {"limit_azimuth_deg": 90.0}]}
+    doc.update(overrides)
+    doc.pop(drop, None)
+    return doc
+
+
 @pytest.mark.parametrize(
     ("doc", "key", "phrase"),
     [
@@ -67,6 +85,21 @@ def _scene(**overrides) -> dict:
         (_scene(mount={"gravity_m_s2": [0, 0]}), "mount.gravity_m_s2", "expected 3 numbers"),
         (_scene(load={"mass_kg": 0}), "load.mass_kg", "must be > 0"),
         (_scene(ik_method="fast"), "ik_method", "choose one of"),
+        (_limit_scene(drop="tilt_fraction_of_limit"), "tilt_fraction_of_limit",
+         "a number in (0, 1]"),
+        (_limit_scene(tilt_fraction_of_limit=1.5), "tilt_fraction_of_limit",
+         "must be in (0, 1], got 1.5"),
+        (_limit_scene(tilt_fraction_of_limit=0.0), "tilt_fraction_of_limit", "must be > 0"),
+        (_limit_scene(waypoints=[{"tilt_deg": [0.0, 0.0], "stiffness_N_per_m": 250.0}]),
+         "tilt_fraction_of_limit", "no waypoint gives limit_azimuth_deg"),
+        (_limit_scene(waypoints=[{"tilt_deg": [0.0, 0.0], "limit_azimuth_deg": 0.0,
+                                  "stiffness_N_per_m": 250.0}]),
+         "waypoints[0]", "exactly one of 'tilt_deg'"),
+        (_limit_scene(waypoints=[{"stiffness_N_per_m": 250.0}]), "waypoints[0]",
+         "exactly one of 'tilt_deg'"),
+        (_limit_scene(waypoints=[{"limit_azimuth_deg": "x", "stiffness_N_per_m": 250.0}]),
+         "waypoints[0].limit_azimuth_deg", "expected a number"),
+        (_limit_scene(moves=["M1", "M3"]), "moves", "the waypoints move ['M2']"),
     ],
 )
 def test_bad_scene_names_the_key(tmp_path, doc, key, phrase) -> None:
@@ -108,3 +141,51 @@ def test_valid_motor_scenes_round_trip(points) -> None:
     for wp, (a, b, c, d) in zip(scene.waypoints, points, strict=True):
         assert wp.motors == pytest.approx((math.radians(a), math.radians(b), c * 1e-3))
         assert wp.dwell_s == d
+
+
+def test_limit_waypoints_take_their_tilt_from_the_model_limit() -> None:
+    scene = load_scene("square")
+    assert scene.needs_limits and scene.tilt_fraction_of_limit == 0.8
+    asked = []
+
+    def limit(azimuth: float, k: float) -> float:
+        asked.append((round(math.degrees(azimuth), 9), k))
+        return 0.5 if abs(math.sin(azimuth)) < 0.5 else 0.4  # rad: x and y limits differ
+
+    done = resolve_limits(scene, limit)
+    assert not done.needs_limits
+    assert asked == [(0.0, 250.0), (90.0, 250.0), (180.0, 250.0), (270.0, 250.0)]
+    tilts = [w.tilt_rad for w in done.waypoints]
+    assert tilts[0] == (0.0, 0.0) and tilts[-1] == (0.0, 0.0)
+    for got, want in zip(tilts[1:5], [(0.4, 0.0), (0.0, 0.32), (-0.4, 0.0), (0.0, -0.32)],
+                         strict=True):
+        assert got == pytest.approx(want, rel=1e-15, abs=0.0)
+    assert done.waypoints[2].limit_tilt_rad == 0.4
+    key = scene_key(done, 2, 0)
+    assert key.key == "waypoints[2].limit_azimuth_deg"
+    assert key.value == "90 deg (tilt_fraction_of_limit 0.8: [0, 18.3346] deg)"
+    assert resolve_limits(done, limit) is done  # nothing left to resolve
+    with pytest.raises(UnreachableTarget, match=r"waypoint 1 .*limit_azimuth_deg = 0 deg"):
+        resolve_limits(scene, lambda a, k: math.nan)
+
+
+def test_the_limit_scenes_follow_the_default_model() -> None:
+    # The amplitudes are the model's limits, not numbers in the files: on the default
+    # mechanism the square goes to 0.8 of the ~31 deg limit about x at 250 N/m, and
+    # the wave's amplitudes fall as its stiffness rises (paper 5.2 b-d).
+    from wristctl.config.motors import load_motors_config
+    from wristctl.statics import WristModel
+
+    model = WristModel.from_config()
+    motors = load_motors_config()
+    finder = limit_finder(model, {m.name: (m.position_min, m.position_max)
+                                  for m in motors.motors}, iterations=8)
+    square = resolve_limits(load_scene("square"), finder)
+    rx = math.degrees(square.waypoints[1].tilt_rad[0])
+    assert 20.0 < rx < 27.0
+    assert square.waypoints[1].tilt_rad[0] == pytest.approx(
+        0.8 * square.waypoints[1].limit_tilt_rad, rel=1e-12)
+    wave = resolve_limits(load_scene("wave"), finder)
+    amplitudes = [w.tilt_rad[1] for w in wave.waypoints if w.limit_azimuth_rad is not None
+                  and w.tilt_rad[1] > 0]
+    assert len(amplitudes) == 4 and amplitudes == sorted(amplitudes, reverse=True)

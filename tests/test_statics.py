@@ -28,8 +28,10 @@ def model() -> WristModel:
 def independent_residuals(doc: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Net force and moment on each free body, rebuilt from the JSON alone.
 
-    Uses only element endpoints and tensions, masses, centres of mass, gravity and the
-    wrench — none of the solver's gradient code.
+    Uses only element endpoints and tensions, contact points, normals and forces,
+    masses, centres of mass, gravity and the wrench — none of the solver's gradient
+    code.  A contact pushes its point body along the normal and the plane body back,
+    both at the contact point.
     """
     g = np.array(doc["gravity_m_s2"])
     out = {}
@@ -45,6 +47,12 @@ def independent_residuals(doc: dict) -> dict[str, tuple[np.ndarray, np.ndarray]]
                     force = el["tension_N"] * direction  # a cable pulls its end inward
                     f = f + force
                     m = m + np.cross(point - origin, force)
+        for c in (doc.get("contacts") or {}).get("points", []):
+            for name, sign in ((c["point_body"], 1.0), (c["plane_body"], -1.0)):
+                if name == body:
+                    force = sign * c["force_N"] * np.array(c["normal_world"])
+                    f = f + force
+                    m = m + np.cross(np.array(c["point_world_m"]) - origin, force)
         if body == "palm":
             f = f + np.array(doc["wrench"]["force_N"])
             m = m + np.array(doc["wrench"]["torque_Nm"])
@@ -371,8 +379,25 @@ def _with_contact(model: WristModel, inset_m: float, section: str = "round") -> 
     return WristModel.from_wrist_config(parse_wrist_config(doc, Where("<test contact>")))
 
 
-@pytest.mark.parametrize(("seed", "section"), [(0, "round"), (1, "square")])
-def test_contact_gradient_and_hessian_match_finite_differences(model, seed, section) -> None:
+def _without_contact(model: WristModel) -> WristModel:
+    """The default mechanism with its body shapes removed (no contact at all)."""
+    import copy
+
+    from wristctl.config._schema import Where
+    from wristctl.config.wrist import parse_wrist_config
+
+    doc = copy.deepcopy(dict(model.config.raw))
+    doc.pop("contact", None)
+    return WristModel.from_wrist_config(parse_wrist_config(doc, Where("<no contact>")))
+
+
+# The press is chosen per case so that no contact point sits within 0.1 mm of its
+# kink (gap 0) on the default mechanism; 2 mm put a rim point 0.04 mm from it on the
+# identified model of issue 12.
+@pytest.mark.parametrize(("seed", "section", "press_mm"), [(0, "round", 3.0),
+                                                           (1, "square", 2.0)])
+def test_contact_gradient_and_hessian_match_finite_differences(model, seed, section,
+                                                               press_mm) -> None:
     # Plates 13 mm deep into the 30 mm gap: pressing the palm down and tilting it
     # closes palm-forearm and carpal contacts, with the bodies rotated (the
     # plane-normal rotation terms of the Hessian matter).
@@ -380,7 +405,7 @@ def test_contact_gradient_and_hessian_match_finite_differences(model, seed, sect
     rng = np.random.default_rng(seed)
     eq = m.equilibrium([20 * MM, 30 * MM, 40 * MM, 30 * MM])
     positions = eq.positions + rng.uniform(-0.5, 0.5, (2, 3)) * MM
-    positions[1, 2] -= 2 * MM
+    positions[1, 2] -= press_mm * MM
     rotations = matrix_from_rotation_vector(rng.uniform(-0.08, 0.08, (2, 3))) @ eq.rotations
     rest, gravity, wrench = eq.rest_length_all, m.default_gravity, np.zeros(6)
     ev = evaluate(m.geometry, positions, rotations, rest, gravity, wrench[:3], wrench[3:])
@@ -392,7 +417,7 @@ def test_contact_gradient_and_hessian_match_finite_differences(model, seed, sect
 
 
 def test_contact_limits_the_tilt_and_reports_itself(model) -> None:
-    free = model.equilibrium([0.0, 30 * MM, 60 * MM, 30 * MM])
+    free = _without_contact(model).equilibrium([0.0, 30 * MM, 60 * MM, 30 * MM])
     m = _with_contact(model, 0.012)
     eq = m.equilibrium([0.0, 30 * MM, 60 * MM, 30 * MM])
     tilt = lambda e: np.linalg.norm(e.palm_tilt_twist[0])  # noqa: E731
@@ -407,11 +432,5 @@ def test_contact_limits_the_tilt_and_reports_itself(model) -> None:
     assert sum(doc["contacts"]["pair_force_N"].values()) == pytest.approx(f.sum())
     # Equilibrium including the contact forces, rebuilt from the JSON.
     for body, (force, moment) in independent_residuals(doc).items():
-        for p in doc["contacts"]["points"]:
-            n, x = np.array(p["normal_world"]), np.array(p["point_world_m"])
-            sign = (body == p["point_body"]) - (body == p["plane_body"])
-            force = force + sign * p["force_N"] * n
-            moment = moment + sign * np.cross(x - np.array(doc[body]["position_m"]),
-                                              p["force_N"] * n)
         assert np.abs(force).max() < 1e-6 and np.abs(moment).max() < 1e-7, body
     assert eq.stable

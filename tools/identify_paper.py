@@ -12,7 +12,14 @@ tolerance.  Identifiability with the calibration machinery: the greedy column sc
 of :func:`wristctl.calibration.fit.screen` and the standard uncertainties
 ``sqrt(diag((JᵀJ)⁻¹))`` (residuals in tolerance units, so σ = 1 tolerance).
 
-Usage: ``python tools/identify_paper.py [--starts N] [--out FILE] [--write-config FILE]``
+The identified model is the default mechanism: ``--write-config`` (no argument)
+rewrites ``config/wrist.yaml``, the one source of these values, with a provenance
+comment per value.  ``--no-fit`` skips the search and the least squares and re-renders
+the configuration (values, uncertainties, identifiability) at the parameters of the
+current ``wrist.yaml`` (or ``--start``), e.g. after editing the comments here.
+
+Usage: ``python tools/identify_paper.py [--starts N] [--out FILE] [--write-config [FILE]]
+[--no-fit]``
 """
 
 from __future__ import annotations
@@ -63,32 +70,51 @@ def evaluate(base: dict, section: str, x: np.ndarray) -> tuple[np.ndarray, dict 
     return residuals_of(values), values
 
 
+def unstated_of(doc: dict) -> Unstated:
+    """The unstated parameters of a Table 2 document (e.g. the default ``wrist.yaml``)."""
+    if not doc.get("contact"):
+        raise ValueError("the configuration has no contact section: not a Table 2 model")
+    el = {e["name"]: e for e in doc["elements"]}
+    return Unstated(doc["contact"]["section"], float(el["q1"]["stiffness_N_per_m"]),
+                    float(el["q5"]["rest_length_m"]),
+                    float(doc["nodes"]["N13"]["position_m"][2]),
+                    float(doc["contact"]["plates"]["palm"]["node_inset_m"]),
+                    float(doc["contact"]["stiffness_N_per_m"]))
+
+
 def identify(base: dict, section: str, starts: int, seed: int, say,
-             start: np.ndarray | None = None, max_nfev: int = 12) -> dict:
+             start: np.ndarray | None = None, max_nfev: int = 12,
+             fit: bool = True) -> dict:
     rng = np.random.default_rng(seed)
     best = None
     if start is not None:
         r, _ = evaluate(base, section, start)
         best = (float(r @ r), start)
         say(f"{section} given start: cost {best[0]:.1f}")
-    for i in range(starts):
+    for i in range(starts if fit else 0):
         x = LOWER + rng.uniform(size=LOWER.size) * (UPPER - LOWER)
         r, _ = evaluate(base, section, x)
         cost = float(r @ r)
         say(f"{section} start {i}: cost {cost:.1f}")
         if best is None or cost < best[0]:
             best = (cost, x)
+    if best is None:
+        raise ValueError("--no-fit needs a start (--start, or the current wrist.yaml)")
     z0 = best[1] / SCALE
 
     def fun(z: np.ndarray) -> np.ndarray:
         return evaluate(base, section, np.clip(z * SCALE, LOWER, UPPER))[0]
 
     t0 = time.perf_counter()
-    res = least_squares(fun, z0, bounds=(LOWER / SCALE, UPPER / SCALE), x_scale=1.0,
-                        diff_step=2e-2, max_nfev=max_nfev)
-    x = np.clip(res.x * SCALE, LOWER, UPPER)
+    if fit:
+        res = least_squares(fun, z0, bounds=(LOWER / SCALE, UPPER / SCALE), x_scale=1.0,
+                            diff_step=2e-2, max_nfev=max_nfev)
+        z, nfev = res.x, int(res.nfev)
+    else:
+        z, nfev = z0, 1
+    x = np.clip(z * SCALE, LOWER, UPPER)
     r, values = evaluate(base, section, x)
-    J = jacobian(fun, res.x, r, UPPER / SCALE, step=2e-2)
+    J = jacobian(fun, z, r, UPPER / SCALE, step=2e-2)
     accepted, rejected = screen(J, list(FREE), 0.05)
     # The screen speaks of calibration poses; here the data are the paper's numbers.
     rejected = {j: why.replace("the poses", "the paper's numbers").replace(
@@ -104,7 +130,7 @@ def identify(base: dict, section: str, starts: int, seed: int, say,
         "residuals_in_tolerances": dict(zip([t.key for t in JUDGED] + ["double_above_single"],
                                             r.tolist(), strict=True)),
         "values": values,
-        "evaluations": int(res.nfev),
+        "evaluations": nfev,
         "fit_s": time.perf_counter() - t0,
         # Normalised sensitivity: change of each target (in tolerances) per scale step.
         "sensitivity": {FREE[j]: dict(zip([t.key for t in JUDGED] + ["double_above_single"],
@@ -123,42 +149,66 @@ def _vec(v) -> str:
     return "[" + ", ".join(_num(float(c)) for c in v) + "]"
 
 
-def write_config(path: Path, base: dict, fit: dict) -> None:
-    """Write the identified Table 2 configuration with a provenance comment per value."""
-    import yaml
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "config" / "wrist.yaml"
 
+
+def write_config(path: Path, base: dict, fit: dict) -> None:
+    """Write the identified Table 2 configuration with a provenance comment per value.
+
+    This is how ``config/wrist.yaml``, the default mechanism, is made: edit the
+    comments here, then ``python tools/identify_paper.py --no-fit --write-config``.
+    """
     p = Unstated(fit["section"], **fit["parameters"])
     doc = table2_document(base, p)
     std = fit["std"]
     reading = "diameters" if p.section == "round" else "square sides"
     R, rc = p.node_radii_m()
     ident = "identified by tools/identify_paper.py from"
+    v = fit["values"] or {}
     lines = [
-        "# The paper's Table 2 mechanism with the parameters it does not state identified",
-        "# from the paper's own numbers (section 4's NTRT results with the stiffness read as",
-        "# N/cm, and the 9.5 mm sag of section 5.2) by tools/identify_paper.py; every value",
-        "# carries its provenance.  Uncertainties (±) are standard uncertainties with each",
-        "# target's tolerance as its σ.  'wristctl paper' compares this model with the paper.",
-        f"# Reading of Table 2's w, w_c: {reading} (section: {p.section}; the other reading",
-        "# fits worse, see the README).  SI units: m, kg, N, N/m.",
+        "# wristctl default mechanism: the 3-motor suspended-tubercle tensegrity wrist of the",
+        "# paper, its Table 2 with the parameters the paper does not state identified from the",
+        "# paper's own numbers (section 4's NTRT results with the stiffness labels of 4.3 read",
+        "# as N/cm, and the 9.5 mm self-weight sag of section 5.2) by tools/identify_paper.py,",
+        "# which writes this file: do not edit the values by hand, re-run the tool.  Every",
+        "# value carries its provenance: paper (Table 2 or a section), identified (from which",
+        "# numbers, ± a standard uncertainty with each target's tolerance as its σ), or",
+        "# assumed.  This supersedes the guesses of DESIGN.md (README, Configuration",
+        "# reference); `wristctl paper` compares this model with the paper.",
+        f"# Table 2's w, w_c read as {reading} (section: {p.section}; the other reading fits",
+        "# worse, see the README).  Calibration (`wristctl calibrate fit`) overlays measured",
+        "# values on top of this file.",
+        "#",
+        "# SI units throughout: m, kg, N, N/m, N s/m, m/s^2.  Node coordinates are in the",
+        "# frame of the body that carries them; see the README's Conventions for the frames.",
         "",
-        f"gravity_m_s2: {_vec(doc['gravity_m_s2'])}   # NTRT's vertical joint axis",
+        f"gravity_m_s2: {_vec(doc['gravity_m_s2'])}"
+        "   # default mount: joint axis vertical, palm up (NTRT's set-up)",
         "",
+        "# assembly_*: the pose each body has when assembled at neutral; the statics solver",
+        "# starts from it when no warm start is given.  The forearm is the world frame.",
         "bodies:",
     ]
     notes = {"forearm": "assumed; a fixed body's mass does not enter the statics",
              "carpal": "Table 2, m_c", "palm": "Table 2, m_p"}
     com_note = {"forearm": "plate centre: node inset - h/2 (Table 2 h, identified inset)",
-                "carpal": "its centre", "palm": "plate centre: h/2 - node inset"}
+                "carpal": "its centre (symmetric body)",
+                "palm": "plate centre: h/2 - node inset (Table 2 h, identified inset)"}
     for name, b in doc["bodies"].items():
         lines += [f"  {name}:",
                   f"    fixed: {str(b['fixed']).lower()}",
                   f"    mass_kg: {_num(b['mass_kg'])}   # {notes[name]}",
                   f"    com_m: {_vec(b['com_m'])}   # {com_note[name]}",
                   f"    assembly_position_m: {_vec(b['assembly_position_m'])}"
-                  "   # solver cold start",
+                  "   # solver cold start (any nearby pose)",
                   f"    assembly_quaternion_wxyz: {_vec(b['assembly_quaternion_wxyz'])}"]
-    lines += ["", "nodes:"]
+    lines += [
+        "",
+        "# Tendon nodes on the plates' rims: N1 +y, N2 -x, N3 -y, N4 +x (forearm) and N5..N8",
+        "# above them on the palm, in each plate's node plane.  Carpal nodes at 45, 135, 225,",
+        "# 315 deg: N9..N12 below its centre, N13..N16 above (paper Fig. 3 topology).",
+        "nodes:",
+    ]
     for name, n in doc["nodes"].items():
         i = int(name[1:])
         root2 = " x sqrt 2" if p.section == "square" else ""
@@ -166,11 +216,18 @@ def write_config(path: Path, base: dict, fit: dict) -> None:
             note = f"radius {R * 1e3:.4g} mm = w/2{root2} (Table 2)"
         else:
             note = (f"radius {rc * 1e3:.4g} mm = w_c/2{root2}"
-                    f" (Table 2) at 45 deg; height {ident} the stiffness "
+                    f" (Table 2); height {ident} the stiffness "
                     f"(± {std['carpal_node_height_m'] * 1e3:.2g} mm)")
         lines.append(f"  {name}: {{body: {n['body']}, position_m: {_vec(n['position_m'])}}}"
                      f"   # {note}")
-    lines += ["", "elements:"]
+    lines += [
+        "",
+        "# q1..q4: active tendons, forearm node to the palm node above it; the rest length is",
+        "# the neutral q_n and is what the motors change.  q5..q12: forearm node to the two",
+        "# lower carpal nodes 45 deg either side of it; q13..q20: palm node to the two upper",
+        "# carpal nodes likewise.  damping is for dynamics only.",
+        "elements:",
+    ]
     for e in doc["elements"]:
         if e["kind"] == "tendon":
             note = (f"stiffness {ident} axial stiffness and sag (± "
@@ -208,9 +265,57 @@ def write_config(path: Path, base: dict, fit: dict) -> None:
         f"  carpal: {{body: {ca['body']}, width_m: {_num(ca['width_m'])}, "
         f"height_m: {_num(ca['height_m'])}, corner_angle_deg: {_num(ca['corner_angle_deg'])}}}"
         "   # w_c, h_c: Table 2")
-    rest = {k: doc[k] for k in ("transmission", "limits", "solver") if k in doc}
-    lines += ["", "# Transmission, limits and solver: as in wrist.yaml (assumed; not in Table 2)."]
-    lines.append(yaml.safe_dump(rest, sort_keys=False, default_flow_style=None, width=100))
+    t = doc["transmission"]
+    caps = t["capstans"]
+    corr = t["corrections"]
+    lim = doc["limits"]
+    sol = doc["solver"]
+    lines += [
+        "",
+        "# Joint-side transmission (paper section 5.1, Fig. 11).  The motor-side units (gear",
+        "# ratio, screw lead, sign, zero offset) are per drive in motors.yaml, whose ranges",
+        "# are derived from this model's workspace (see its comment).",
+        "transmission:",
+        f"  capstan_radius_m: {_num(t['capstan_radius_m'])}"
+        "   # assumed (not stated in the paper)",
+        f"  pulley_ratio: {_num(t['pulley_ratio'])}"
+        "   # paper 5.1, Fig. 11(b): movable pulley, nut travel d shortens each tendon by 2 d",
+        "  # A positive capstan angle shortens the first tendon and lengthens the second, so a",
+        "  # positive M1 tilts the palm positively about +x and a positive M2 about +y.",
+        "  capstans:",
+        *[f"    {m}: [{', '.join(q)}]   # paper 5.1: antagonistic pair on one capstan"
+          for m, q in caps.items()],
+        "  screw:",
+        *[f"    {m}: [{', '.join(q)}]   # paper 5.1: positive nut travel shortens all four"
+          for m, q in t["screw"].items()],
+        "  # What `wristctl calibrate fit` measures per motor: gain scales the motor's nominal",
+        "  # effect on its tendons (effective capstan radius, pulley ratio); zero_offset is the",
+        "  # joint coordinate [rad | m] at which the tendons have the rest lengths above.",
+        "  corrections:   # nominal (no calibration); a calibration overlay replaces them",
+    ]
+    for m, cv in corr.items():
+        items = ", ".join(f"{k}: {_num(float(x))}" for k, x in cv.items())
+        lines.append(f"    {m}: {{{items}}}")
+    lines += [
+        "",
+        "limits:",
+        f"  min_remaining_tendon_length_m: {_num(lim['min_remaining_tendon_length_m'])}"
+        "   # paper 5.2(d): keep 3 mm so palm and forearm never touch",
+        f"  tension_min_N: {_num(lim['tension_min_N'])}"
+        "   # assumed: no tendon may go slack while the joint is driven",
+        f"  tension_max_N: {_num(lim['tension_max_N'])}"
+        "   # assumed: rope and printed anchors",
+        "",
+        "solver:   # numerical settings (not physics)",
+        f"  force_tolerance_N: {_num(sol['force_tolerance_N'])}",
+        f"  moment_tolerance_Nm: {_num(sol['moment_tolerance_Nm'])}",
+        f"  max_iterations: {sol['max_iterations']}",
+        "",
+    ]
+    if v:
+        lines.insert(12, f"# At these values: cone {v['cone_deflection_deg']:.4g} deg, limits "
+                     f"{v['single_limit_deg']:.4g} / {v['double_limit_deg']:.4g} deg, sag "
+                     f"{v['sag_mm']:.4g} mm (all: wristctl paper).")
     path.write_text("\n".join(lines))
 
 
@@ -224,17 +329,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-nfev", type=int, default=12,
                     help="least-squares iterations' function evaluations (default 12)")
     ap.add_argument("--out", type=Path, default=Path("bench-results/identify_paper.json"))
-    ap.add_argument("--write-config", type=Path, metavar="FILE",
-                    help="write the best reading's configuration (with provenance comments)")
+    ap.add_argument("--write-config", type=Path, metavar="FILE", nargs="?",
+                    const=DEFAULT_CONFIG,
+                    help="write the best reading's configuration with provenance comments "
+                         "(default FILE: config/wrist.yaml, the default mechanism)")
+    ap.add_argument("--no-fit", action="store_true",
+                    help="no search, no least squares: evaluate and render at --start or "
+                         "at the current wrist.yaml's parameters")
     args = ap.parse_args(argv)
     base = dict(load_wrist_config().raw)
+    if args.no_fit and args.start is None:
+        cur = unstated_of(base)
+        args.start = [getattr(cur, n) for n in FREE]
+        args.sections = [cur.section]
 
     def say(msg: str) -> None:
         print(f"... {msg}", file=sys.stderr, flush=True)
 
     start = None if args.start is None else np.array(args.start)
-    fits = [identify(base, s, args.starts, args.seed, say, start, args.max_nfev)
-            for s in args.sections]
+    fits = [identify(base, s, args.starts, args.seed, say, start, args.max_nfev,
+                     fit=not args.no_fit) for s in args.sections]
     fits.sort(key=lambda f: f["cost"])
     print(f"{'reading':8s} {'cost':>8s}  " + "  ".join(f"{n:>26s}" for n in FREE))
     for f in fits:

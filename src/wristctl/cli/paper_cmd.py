@@ -34,7 +34,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--config", metavar="PATH",
-                   help="wrist configuration (default: the built-in paper configuration)")
+                   help="wrist configuration (default: the built-in wrist.yaml, the identified "
+                        "Table 2 model)")
     p.add_argument("--calibration", metavar="PATH", action="append", default=[],
                    help="overlay applied on top of the config (repeatable)")
     p.add_argument("--plot", metavar="DIR", help="write Fig. 5/6/7/9/10-style PNGs into DIR")
@@ -44,12 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl paper``; exit code 0 also when targets are missed (see table)."""
-    from wristctl.config.paths import default_config_file
     from wristctl.paper import reproduce
     from wristctl.statics import WristModel
 
-    path = args.config if args.config else default_config_file("wrist_paper.yaml")
-    model = WristModel.from_config(path, tuple(args.calibration))
+    # The default wrist.yaml is the identified Table 2 model (tools/identify_paper.py).
+    model = WristModel.from_config(args.config, tuple(args.calibration))
     rep = reproduce(model, progress=None if args.json else _progress)
     rows = rep.rows()
     doc: dict[str, Any] = {"config": model.config.source, "rows": rows,
