@@ -74,6 +74,10 @@ class InputError(WristError, ValueError):
     """
 
 
+class UsageError(InputError):
+    """A command-line argument is invalid; the message says what is allowed."""
+
+
 class OutputError(WristError):
     """A result was computed but could not be written (the message names the path)."""
 

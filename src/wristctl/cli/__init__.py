@@ -22,7 +22,9 @@ from pathlib import Path
 from typing import NoReturn
 
 from wristctl import __version__
-from wristctl.errors import ConfigError, InputError, Interrupted, WristError
+from wristctl.errors import ConfigError, InputError, Interrupted, UsageError, WristError
+
+__all__ = ["UsageError", "build_parser", "main"]
 
 # Subcommand modules, in the order ``wristctl --help`` lists them.
 _COMMAND_MODULES = (
@@ -37,10 +39,6 @@ _COMMAND_MODULES = (
     "wristctl.cli.calibrate_cmd",
     "wristctl.cli.config_cmd",
 )
-
-
-class UsageError(InputError):
-    """A command-line argument is invalid; the message says what is allowed."""
 
 
 class _Parser(argparse.ArgumentParser):

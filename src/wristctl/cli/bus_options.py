@@ -25,8 +25,7 @@ from typing import Any
 import can
 import can.util
 
-from wristctl.cli import UsageError
-from wristctl.errors import CommunicationError
+from wristctl.errors import CommunicationError, UsageError
 
 BUS_OPTIONS = ("interface", "channel", "bitrate")
 

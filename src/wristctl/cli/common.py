@@ -8,6 +8,8 @@ import math
 import sys
 from typing import Any
 
+from wristctl.errors import UsageError
+
 
 def finite_float(text: str) -> float:
     """argparse type: a finite real number (NaN and infinities are rejected)."""
@@ -42,7 +44,6 @@ def require_plotting() -> None:
     UsageError
         Saying how to install the plotting extra.
     """
-    from wristctl.cli import UsageError
 
     try:
         import matplotlib  # noqa: F401

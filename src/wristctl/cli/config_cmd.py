@@ -22,6 +22,7 @@ from wristctl.config.paths import (
     scene_dirs,
     user_config_dir,
 )
+from wristctl.errors import UsageError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -89,7 +90,6 @@ def path(args: argparse.Namespace) -> int:
 
 def show(args: argparse.Namespace) -> int:
     """Handle ``wristctl config show``."""
-    from wristctl.cli import UsageError
 
     unknown = [n for n in args.names if n not in CONFIG_FILES]
     if unknown:
@@ -104,7 +104,6 @@ def show(args: argparse.Namespace) -> int:
 
 def init(args: argparse.Namespace) -> int:
     """Handle ``wristctl config init DIR``."""
-    from wristctl.cli import UsageError
 
     target = Path(args.directory)
     if target.exists() and not target.is_dir():

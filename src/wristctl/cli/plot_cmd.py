@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from wristctl.errors import UsageError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``plot`` subcommand."""
@@ -16,7 +18,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl plot``."""
-    from wristctl.cli import UsageError
     from wristctl.plotting import RecordingFormatError, plot_recording
 
     try:

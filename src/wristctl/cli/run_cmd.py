@@ -18,6 +18,7 @@ from wristctl.cli.bus_options import (
     uses_real_bus,
 )
 from wristctl.cli.common import positive_float, print_json, require_plotting
+from wristctl.errors import UsageError
 from wristctl.interrupts import exit_code
 from wristctl.progress import SceneProgress
 
@@ -57,7 +58,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
-    from wristctl.cli import UsageError
     from wristctl.cli.config_cmd import announce
     from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene

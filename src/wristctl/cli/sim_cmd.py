@@ -27,6 +27,7 @@ from typing import Any, TextIO
 from wristctl.cli.bus_options import add_bus_options, open_bus
 from wristctl.cli.common import positive_float
 from wristctl.cli.config_cmd import announce
+from wristctl.errors import UsageError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -154,7 +155,6 @@ def run(args: argparse.Namespace) -> int:
                                  motors=args.motors, sim=args.sim_config)
             unknown = [m for _a, _k, m in args.fault if m not in wrist.drives]
             if unknown:
-                from wristctl.cli import UsageError
 
                 raise UsageError(f"--fault names unknown motor(s) {unknown}; configured: "
                                  f"{list(wrist.drives)}")
@@ -228,7 +228,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _open_new(path: str, overwrite: bool) -> TextIO:
     """Open ``path`` for writing, refusing an existing file unless ``overwrite``."""
-    from wristctl.cli import UsageError
 
     try:
         return open(path, "w" if overwrite else "x", newline="", encoding="utf-8")
