@@ -123,8 +123,8 @@ def stream_schedule(config: MotorsConfig) -> tuple[list[FrameSpec], list[tuple[f
                     dlc = odrive.DLC[odrive.CYCLIC_COMMANDS[kind]]
                     background.append((rate, FrameSpec(dlc)))
         else:
-            per_cycle.append(FrameSpec(8))  # command
-            per_cycle.append(FrameSpec(8))  # its reply (≤ 8 bytes)
+            per_cycle.append(FrameSpec(mit.COMMAND_DLC))
+            per_cycle.append(FrameSpec(mit.REPLY_DLC_MAX))  # its reply
     return per_cycle, background
 
 
@@ -621,7 +621,7 @@ class MotorDriver:
                 return None
             want = axis.spec.node_id
             if model.reply_layout is mit.ReplyLayout.DAMIAO:
-                want &= 0x0F
+                want &= mit.DAMIAO_REPLY_ID_MASK
             if rid != want:
                 continue
             try:

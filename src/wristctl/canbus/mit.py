@@ -48,6 +48,13 @@ DAMIAO_ID_MAX = 0x7FE
 """DAMIAO ESC_ID / MST_ID registers take 0..0x7FF; 0x7FF is the register-frame id
 every DAMIAO motor listens on, so it is no motor's and no host's id."""
 SPECIAL_PREFIX = b"\xff" * 7
+COMMAND_DLC = 8
+"""Every MIT command and special frame carries 8 bytes."""
+REPLY_DLC_MAX = 8
+"""The longest MIT reply [bytes] (CubeMars 6–8, DAMIAO 8)."""
+DAMIAO_REPLY_ID_MASK = 0x0F
+"""A DAMIAO reply's byte 0 is ``status << 4 | (motor id & 0xF)``: only the id's low
+nibble comes back."""
 CUBEMARS_TEMPERATURE_OFFSET_C = 40
 """CubeMars reply byte 6 is the driver temperature + 40 °C (range −40..215 °C)."""
 
@@ -276,23 +283,11 @@ def _check_id(motor_id: int) -> int:
     return motor_id
 
 
-@dataclass(frozen=True)
-class MitAddress:
-    """An MIT motor: the id it listens on and the id its replies carry."""
-
-    motor_id: int
-    host_id: int = 0
-
-    def __post_init__(self) -> None:
-        _check_id(self.motor_id)
-        _check_id(self.host_id)
-
-
 def _special(motor_id: int, cmd: SpecialCommand) -> can.Message:
     return can.Message(
         arbitration_id=_check_id(motor_id),
         is_extended_id=False,
-        dlc=8,
+        dlc=COMMAND_DLC,
         data=SPECIAL_PREFIX + bytes([int(cmd)]),
     )
 
@@ -334,7 +329,7 @@ def decode_special(msg: can.Message) -> SpecialCommand:
     ``FF×8`` is no special frame: it is a command with every field at its maximum.
     """
     data = bytes(msg.data)
-    if msg.dlc != 8 or len(data) != 8 or data[:7] != SPECIAL_PREFIX:
+    if msg.dlc != COMMAND_DLC or len(data) != COMMAND_DLC or data[:7] != SPECIAL_PREFIX:
         raise ValueError(f"expected 8 bytes FF×7 then FB/FC/FD/FE, got {data.hex(' ')}")
     try:
         return SpecialCommand(data[7])
@@ -454,7 +449,8 @@ def encode_command(
         raw["position"] -= 1  # 0xFFFF -> 0xFFFE: one position LSB, the least effect
         data = _pack_command(*(raw[n] for n in COMMAND_FIELDS))
         nudged = ("position",)
-    msg = can.Message(arbitration_id=_check_id(motor_id), is_extended_id=False, dlc=8, data=data)
+    msg = can.Message(arbitration_id=_check_id(motor_id), is_extended_id=False, dlc=COMMAND_DLC,
+                      data=data)
     return MitCommandEncoding(msg, tuple(clamped), nudged)
 
 
@@ -465,7 +461,7 @@ def decode_command(msg: can.Message, ranges: MitRanges) -> MitCommand:
     command, ``FF×8`` included.
     """
     data = bytes(msg.data)
-    if msg.is_remote_frame or msg.dlc != 8 or len(data) != 8:
+    if msg.is_remote_frame or msg.dlc != COMMAND_DLC or len(data) != COMMAND_DLC:
         raise ValueError(f"expected an 8-byte MIT command data frame, got DLC {msg.dlc}")
     special = special_command(data, ranges.reply_layout)
     if special is not None:
@@ -523,7 +519,7 @@ def reply_motor_id(msg: can.Message, layout: ReplyLayout) -> int:
     if len(msg.data) < 1:
         raise ValueError("an MIT reply has at least 6 bytes, got 0")
     b0 = msg.data[0]
-    return b0 & 0x0F if ReplyLayout(layout) is ReplyLayout.DAMIAO else b0
+    return b0 & DAMIAO_REPLY_ID_MASK if ReplyLayout(layout) is ReplyLayout.DAMIAO else b0
 
 
 def decode_reply(msg: can.Message, ranges: MitRanges) -> MitReply:
@@ -552,7 +548,8 @@ def decode_reply(msg: can.Message, ranges: MitRanges) -> MitReply:
             status: DamiaoStatus | int = DamiaoStatus(nibble)
         except ValueError:
             status = nibble
-        return MitReply(data[0] & 0x0F, pos, vel, trq, status, float(data[6]), float(data[7]))
+        return MitReply(data[0] & DAMIAO_REPLY_ID_MASK, pos, vel, trq, status, float(data[6]),
+                        float(data[7]))
     temperature = (float(data[6] - CUBEMARS_TEMPERATURE_OFFSET_C) if len(data) >= 7 else None)
     error: CubeMarsError | int | None = None
     if len(data) == 8:

@@ -29,6 +29,10 @@ NODE_ID_MAX = 0x3F
 
 CMD_ID_BITS = 5
 CMD_ID_MASK = (1 << CMD_ID_BITS) - 1
+STANDARD_ID_MAX = 0x7FF
+"""Largest standard (11-bit) CAN arbitration id."""
+FLOAT32_MAX = 3.4028234663852886e38
+"""Largest finite IEEE-754 float32, the range of every float field of CANSimple."""
 
 FF_SCALE = 0.001
 """Scale of the int16 feed-forward fields of Set_Input_Pos [rev/s or N·m per LSB]."""
@@ -357,7 +361,7 @@ def arbitration_id(node_id: int, cmd: Command) -> int:
 
 def split_arbitration_id(arbitration_id: int) -> tuple[int, int]:
     """Split a standard id into ``(node_id, cmd_id)``; ``cmd_id`` may be unknown."""
-    if not 0 <= arbitration_id <= 0x7FF:
+    if not 0 <= arbitration_id <= STANDARD_ID_MAX:
         raise ValueError(f"expected an 11-bit arbitration id, got 0x{arbitration_id:X}")
     return arbitration_id >> CMD_ID_BITS, arbitration_id & CMD_ID_MASK
 
@@ -375,7 +379,7 @@ def _finite(name: str, value: float) -> float:
 def _float32(name: str, value: float) -> float:
     x = _finite(name, value)
     # struct would raise OverflowError; say what is allowed instead.
-    if abs(x) > 3.4028234663852886e38:
+    if abs(x) > FLOAT32_MAX:
         raise ValueError(f"{name} = {x} does not fit an IEEE-754 float32")
     return x
 

@@ -12,11 +12,12 @@ Each tick (README *Controller*):
 7. record the tick.
 
 States: DISCONNECTED → ENABLING → READY → RUNNING → STOPPING → READY, and FAULT
-(latched until :meth:`Controller.reset`).  Every transition is recorded with its
-reason.  A fault, :meth:`Controller.request_stop` (Ctrl-C, SIGTERM) or the end of
-the scene leads to a controlled stop: decelerate to rest with Ruckig's velocity
-interface within the stop limits, hold, disable.  The recorder is closed on every
-path out of :meth:`Controller.run`, so nothing recorded is lost.
+(final: a controller runs one scene; the next run is a new controller).  Every
+transition is recorded with its reason.  A fault, :meth:`Controller.request_stop`
+(Ctrl-C, SIGTERM) or the end of the scene leads to a controlled stop: decelerate
+to rest with Ruckig's velocity interface within the stop limits, hold, disable.
+The recorder is closed on every path out of :meth:`Controller.run`, so nothing
+recorded is lost.
 """
 
 from __future__ import annotations
@@ -220,11 +221,6 @@ class Controller:
         if self._stop_reason is None:
             self._stop_reason = reason
             self._stop_signal = signum
-
-    def reset(self) -> None:
-        """Clear a latched FAULT (back to DISCONNECTED)."""
-        if self.state == State.FAULT:
-            self._transition(State.DISCONNECTED, "reset by the operator")
 
     def _transition(self, new: State, reason: str) -> None:
         self.transitions.append(Transition(self._now(), self.state.name, new.name, reason))

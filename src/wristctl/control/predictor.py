@@ -4,7 +4,7 @@ The safety check runs every tick, a statics solve costs about 0.3 ms: so the
 predictor keeps *linearisation points* (exact equilibria with their sensitivities
 ``dT/du`` and ``dL/du``) and answers from the nearest one to first order.  When the
 commanded rest lengths are further than ``radius_m`` from every point it solves
-(warm-started) and adds one.  :meth:`TensionPredictor.prime` places points along a
+(warm-started) and adds one.  :meth:`StaticsPredictor.prime` places points along a
 planned trajectory before motion, so a run normally solves nothing in the loop.
 The first-order error within the radius is second order in the distance; the
 benchmark and tests measure it against exact solves.

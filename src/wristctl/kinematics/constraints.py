@@ -138,23 +138,6 @@ class Margins:
     motor: FloatArray
     contact_gap_m: float = math.inf
 
-    def violations(self, motor_names: Sequence[str]) -> list[str]:
-        """Names of the violated constraints, most basic first."""
-        out = []
-        if not self.stable:
-            out.append(STABILITY)
-        if self.contact_gap_m < 0.0:
-            out.append(CONTACT)
-        if self.remaining_length_m < 0.0:
-            out.append(REMAINING_LENGTH)
-        if self.tension_min_N < 0.0:
-            out.append(TENSION_MIN)
-        if self.tension_max_N < 0.0:
-            out.append(TENSION_MAX)
-        out.extend(f"{MOTOR_RANGE} {n}"
-                   for n, g in zip(motor_names, self.motor, strict=True) if g < 0.0)
-        return out
-
     def scaled_min(self, motor_scale: FloatArray) -> float:
         """The smallest margin in units of 1 mm, 1 N and ``motor_scale`` (negative outside).
 

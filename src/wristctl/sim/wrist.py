@@ -93,16 +93,23 @@ class WristCounters:
 
     Attributes
     ----------
-    rx, tx : int
-        Frames received from / sent to the bus.
+    rx : int
+        Frames taken from the bus, before an injected fault drops or delays them.
+    tx : int
+        Frames the bus accepted (a frame an injected fault dropped, or the bus
+        refused, is not counted).
     unowned : int
-        Received frames no virtual drive is addressed by (the host's own traffic
-        for other nodes, other devices).
+        Received frames, as delivered after injected faults, that no virtual drive is
+        addressed by (the host's own traffic for other nodes, other devices).
     tx_failed : int
         Sends the bus refused (any ``can.CanError``); a real drive's frame is lost
         then too, so the simulation goes on.
+    last_tx_error : str
+        The text of the last refused send ("" when none).
     plant_faults : int
         Times the plant could not follow the drives (see the module docstring).
+    last_plant_fault : str
+        When and why the last plant fault happened ("" when none).
     """
 
     rx: int = 0
