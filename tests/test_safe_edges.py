@@ -311,6 +311,16 @@ def test_the_asc_trigger_block_is_dated_by_the_run(stiffen, tmp_path) -> None:
     assert str(datetime.date.today().year) in begin and "1970" not in begin
 
 
+def test_planning_and_loop_solves_are_counted_apart(stiffen) -> None:
+    # The predictor is shared by the plan check and every run of a Prepared: each
+    # count is its own part, not the cumulative total.
+    before = stiffen.predictor.solves
+    summary = run_scene("stiffen", prepared=stiffen, handle_signals=False)
+    assert summary["plan"]["statics_solves_in_planning"] == stiffen.planning_solves > 0
+    assert summary["statics_solves_in_loop"] == stiffen.predictor.solves - before
+    assert stiffen.planning_solves <= before
+
+
 def test_no_env_leak() -> None:
     # main() applies --config-dir for its process; the suite must not inherit one.
     assert "WRISTCTL_CONFIG_DIR" not in os.environ

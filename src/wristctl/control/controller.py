@@ -180,6 +180,7 @@ class Controller:
         self.total_s = total_s
         self.progress = progress
         self.replan_all_axes = replan_all_axes
+        self._solves_before = predictor.solves  # the loop's own solves are counted from here
         self.state = State.DISCONNECTED
         self.transitions: list[Transition] = []
         self.faults: list[dict[str, Any]] = []
@@ -791,7 +792,7 @@ class Controller:
             "stalls": st.stalls,
             "skipped_cycles": st.skipped_cycles,
             "longest_stall_s": st.longest_stall_s,
-            "statics_solves_in_loop": self.predictor.solves,
+            "statics_solves_in_loop": self.predictor.solves - self._solves_before,
             "stop_time_s": self.stop_time_s,
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},

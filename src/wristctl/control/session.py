@@ -95,6 +95,8 @@ class Prepared:
     start_task: FloatArray | None
     check: PlanCheck
     ik: InverseKinematics | None = None
+    planning_solves: int = 0
+    """Statics solves the offline checks made (the predictor's count after them)."""
     info: dict[str, Any] = field(default_factory=dict)
 
 
@@ -157,7 +159,7 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
                        (lim.tension_min_N, lim.tension_max_N),
                        lim.min_remaining_tendon_length_m, config.transmission.capstan_radius_m)
     return Prepared(scene, config, model, amap, settings, motors, ranges, predictor, segments,
-                    to_motors, start_task, check, ik)
+                    to_motors, start_task, check, ik, planning_solves=predictor.solves)
 
 
 def task_path_samples(segments: list, start: FloatArray, limits: Any, synchronization: str,
@@ -185,7 +187,7 @@ def plan_summary(p: Prepared) -> dict[str, Any]:
         "min_tendon_length_m": c.min_tendon_length_m,
         "motor_range_used": {n: [float(c.motor_min[j]), float(c.motor_max[j])]
                              for j, n in enumerate(p.motors.names)},
-        "statics_solves_in_planning": p.predictor.solves,
+        "statics_solves_in_planning": p.planning_solves,
     }
 
 
