@@ -1,4 +1,9 @@
-"""Joint units ↔ motor units, from a :class:`~wristctl.config.motors.MotorSpec`.
+"""Joint units ↔ motor units: the function spelling of the ``MotorSpec`` methods.
+
+The conversions live on :class:`~wristctl.config.motors.MotorSpec`
+(:meth:`~wristctl.config.motors.MotorSpec.turns_from_joint` and its siblings), where
+the transmission they describe is; these functions only call them, so the CAN layer
+needs nothing from the configuration package at import time.
 
 Joint units (the driver's API): rad at the capstan for M1, M2; m of nut travel for
 M3.  Motor units (the wire): turns [rev] and rev/s for ODrive, rad and rad/s at the
@@ -19,62 +24,42 @@ lossless one (power in = power out).  All functions accept scalars or numpy arra
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from wristctl.config.motors import MotorSpec
+if TYPE_CHECKING:
+    from wristctl.config.motors import MotorSpec
 
 TWO_PI = 2.0 * math.pi
 
 
-def _out(x: np.ndarray) -> float | np.ndarray:
-    return float(x) if x.ndim == 0 else x
-
-
 def motor_turns_from_joint(motor: MotorSpec, joint: ArrayLike) -> float | np.ndarray:
     """Motor position [turns] of joint position ``joint`` [rad or m]."""
-    if isinstance(joint, float):  # the control tick's scalar path, without numpy overhead
-        return motor.sign * motor.turns_per_joint_unit * joint + motor.zero_offset_turns
-    q = np.asarray(joint, dtype=float)
-    return _out(motor.sign * motor.turns_per_joint_unit * q + motor.zero_offset_turns)
+    return motor.turns_from_joint(joint)
 
 
 def joint_from_motor_turns(motor: MotorSpec, turns: ArrayLike) -> float | np.ndarray:
     """Joint position [rad or m] of motor position ``turns``."""
-    if isinstance(turns, float):
-        return motor.sign * (turns - motor.zero_offset_turns) / motor.turns_per_joint_unit
-    t = np.asarray(turns, dtype=float)
-    return _out(motor.sign * (t - motor.zero_offset_turns) / motor.turns_per_joint_unit)
+    return motor.joint_from_turns(turns)
 
 
 def motor_turns_s_from_joint_velocity(motor: MotorSpec, velocity: ArrayLike) -> float | np.ndarray:
     """Motor velocity [rev/s] of joint velocity [rad/s or m/s] (the offset drops out)."""
-    if isinstance(velocity, float):
-        return motor.sign * motor.turns_per_joint_unit * velocity
-    v = np.asarray(velocity, dtype=float)
-    return _out(motor.sign * motor.turns_per_joint_unit * v)
+    return motor.turns_s_from_joint_velocity(velocity)
 
 
 def joint_velocity_from_motor_turns_s(motor: MotorSpec, turns_s: ArrayLike) -> float | np.ndarray:
     """Joint velocity [rad/s or m/s] of motor velocity [rev/s]."""
-    if isinstance(turns_s, float):
-        return motor.sign * turns_s / motor.turns_per_joint_unit
-    v = np.asarray(turns_s, dtype=float)
-    return _out(motor.sign * v / motor.turns_per_joint_unit)
+    return motor.joint_velocity_from_turns_s(turns_s)
 
 
 def motor_torque_from_joint_effort(motor: MotorSpec, effort: ArrayLike) -> float | np.ndarray:
     """Motor torque [N·m] that balances joint effort [N·m at the capstan or N]."""
-    if isinstance(effort, float):
-        return motor.sign * effort / (TWO_PI * motor.turns_per_joint_unit)
-    e = np.asarray(effort, dtype=float)
-    return _out(motor.sign * e / (TWO_PI * motor.turns_per_joint_unit))
+    return motor.torque_from_effort(effort)
 
 
 def joint_effort_from_motor_torque(motor: MotorSpec, torque_Nm: ArrayLike) -> float | np.ndarray:
     """Joint effort [N·m at the capstan or N on the nut] of motor torque [N·m]."""
-    if isinstance(torque_Nm, float):
-        return motor.sign * torque_Nm * TWO_PI * motor.turns_per_joint_unit
-    t = np.asarray(torque_Nm, dtype=float)
-    return _out(motor.sign * t * TWO_PI * motor.turns_per_joint_unit)
+    return motor.effort_from_torque(torque_Nm)

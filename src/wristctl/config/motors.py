@@ -18,6 +18,9 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from wristctl.canbus.mit import MIT_ID_MAX, MitRanges, ReplyLayout, ZeroFrame, id_limit
 from wristctl.canbus.odrive import NODE_ID_MAX, ControlMode, InputMode
 from wristctl.config._schema import (
@@ -31,6 +34,8 @@ from wristctl.config._schema import (
     load_yaml,
 )
 from wristctl.config.paths import default_config_file
+
+FloatArray = NDArray[np.float64]
 
 PROTOCOLS = ("odrive", "mit")
 TRANSMISSIONS = ("capstan", "screw")
@@ -122,6 +127,60 @@ class MotorSpec:
             return self.gear_ratio / (2.0 * math.pi)
         assert self.lead_m_per_rev is not None
         return 1.0 / self.lead_m_per_rev
+
+    # Joint units ↔ motor units (README *Conventions*, ``docs/canbus.md``).  Scalars in,
+    # scalars out on the control tick's path; arrays elementwise.  The torque relation
+    # is the ideal, lossless one (power in = power out).
+
+    def turns_from_joint(self, joint: ArrayLike) -> float | FloatArray:
+        """Motor position [turns] of joint position ``joint`` [rad or m]."""
+        if isinstance(joint, float):
+            return self.sign * self.turns_per_joint_unit * joint + self.zero_offset_turns
+        q = np.asarray(joint, dtype=float)
+        return _out(self.sign * self.turns_per_joint_unit * q + self.zero_offset_turns)
+
+    def joint_from_turns(self, turns: ArrayLike) -> float | FloatArray:
+        """Joint position [rad or m] of motor position ``turns``."""
+        if isinstance(turns, float):
+            return self.sign * (turns - self.zero_offset_turns) / self.turns_per_joint_unit
+        t = np.asarray(turns, dtype=float)
+        return _out(self.sign * (t - self.zero_offset_turns) / self.turns_per_joint_unit)
+
+    def turns_s_from_joint_velocity(self, velocity: ArrayLike) -> float | FloatArray:
+        """Motor velocity [rev/s] of joint velocity [rad/s or m/s] (the offset drops out)."""
+        if isinstance(velocity, float):
+            return self.sign * self.turns_per_joint_unit * velocity
+        v = np.asarray(velocity, dtype=float)
+        return _out(self.sign * self.turns_per_joint_unit * v)
+
+    def joint_velocity_from_turns_s(self, turns_s: ArrayLike) -> float | FloatArray:
+        """Joint velocity [rad/s or m/s] of motor velocity [rev/s]."""
+        if isinstance(turns_s, float):
+            return self.sign * turns_s / self.turns_per_joint_unit
+        v = np.asarray(turns_s, dtype=float)
+        return _out(self.sign * v / self.turns_per_joint_unit)
+
+    def torque_from_effort(self, effort: ArrayLike) -> float | FloatArray:
+        """Motor torque [N·m] that balances joint effort [N·m at the capstan or N]."""
+        if isinstance(effort, float):
+            return self.sign * effort / (TWO_PI * self.turns_per_joint_unit)
+        e = np.asarray(effort, dtype=float)
+        return _out(self.sign * e / (TWO_PI * self.turns_per_joint_unit))
+
+    def effort_from_torque(self, torque_Nm: ArrayLike) -> float | FloatArray:
+        """Joint effort [N·m at the capstan or N on the nut] of motor torque [N·m]."""
+        if isinstance(torque_Nm, float):
+            return self.sign * torque_Nm * TWO_PI * self.turns_per_joint_unit
+        t = np.asarray(torque_Nm, dtype=float)
+        return _out(self.sign * t * TWO_PI * self.turns_per_joint_unit)
+
+
+TWO_PI = 2.0 * math.pi
+"""One turn [rad]."""
+
+
+def _out(x: FloatArray) -> float | FloatArray:
+    return float(x) if x.ndim == 0 else x
 
 
 @dataclass(frozen=True)
