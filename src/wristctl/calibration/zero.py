@@ -52,9 +52,8 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, MotorState
+from wristctl.canbus.driver import EnableTimeout, MotorDriver, MotorState
 from wristctl.canbus.odrive import AxisState, ControlMode
-from wristctl.canbus.units import motor_torque_from_joint_effort
 from wristctl.clock import Clock, RealClock, SimClock
 from wristctl.config._schema import Where, as_float, as_int, as_mapping, load_yaml
 from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
@@ -401,7 +400,7 @@ def iq_from_efforts(efforts: Sequence[float], specs: Sequence[MotorSpec],
     torque_constant_Nm_per_A : float
         Kt [N·m/A].
     """
-    return np.array([float(motor_torque_from_joint_effort(s, float(e)))
+    return np.array([float(s.torque_from_effort(float(e)))
                      for s, e in zip(specs, efforts, strict=True)]) / torque_constant_Nm_per_A
 
 
@@ -682,21 +681,18 @@ class _Homing:
             raise CalibrationError(
                 f"homing reads Iq over ODrive CANSimple; {others} use another protocol")
         self.t_enable = self._t = self.clock.now()
-        self.driver.request_enable()
-        deadline = self._t + cfg.enable_timeout_s
-        while True:
-            self._honour_stop()
-            self._t += self.dt
-            self.clock.sleep_until(self._t)
-            self.driver.poll(1024)
-            status = self.driver.enable_status()  # DriveFault on error bits
-            if all(status.values()) and not self.driver.stale():
-                break
-            if self.clock.now() > deadline:
-                missing = [n for n, ok in status.items() if not ok] or list(self.driver.stale())
-                raise CalibrationError(
-                    f"{', '.join(missing)}: not in closed loop with fresh feedback within "
-                    f"enable_timeout_s = {cfg.enable_timeout_s} s")
+        try:
+            t = self.driver.await_enabled(self.clock, self.dt, cfg.enable_timeout_s,
+                                          should_stop=lambda: bool(self.stop),
+                                          max_frames=1024, t=self._t)
+        except EnableTimeout as exc:
+            raise CalibrationError(
+                f"{', '.join(exc.missing)}: not in closed loop with fresh feedback within "
+                f"enable_timeout_s = {cfg.enable_timeout_s} s") from exc
+        if t is None:
+            self._honour_stop()  # raises Interrupted
+        assert t is not None
+        self._t = t
         self.driver.start_streaming(self.s.rate_hz)
         self.streaming = True
         states = self.driver.states()
@@ -728,21 +724,7 @@ class _Homing:
             raise
         finally:
             self.streaming = False
-        self._await_idle()
-
-    def _await_idle(self) -> None:
-        """Wait (bounded) for a heartbeat in IDLE from every drive still talking."""
-        t_disable = self.clock.now()
-        deadline = t_disable + self.driver.config.enable_timeout_s
-        while self.clock.now() < deadline:
-            self._t = max(self._t, self.clock.now()) + self.dt
-            self.clock.sleep_until(self._t)
-            self.driver.poll(1024)
-            states = self.driver.states()
-            if all(s.stale or (s.t_heartbeat is not None and s.t_heartbeat > t_disable
-                               and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
-                   for s in states.values()):
-                return
+        self._t = self.driver.await_idle(self.clock, self.dt, max_frames=1024, t=self._t)
 
     # -- ticks, moves, readings -------------------------------------------------
     def _honour_stop(self) -> None:

@@ -3,20 +3,20 @@
 * :mod:`wristctl.canbus.odrive` — ODrive CANSimple (firmware 0.6) frames;
 * :mod:`wristctl.canbus.mit` — MIT mini-cheetah frames (CubeMars AK, DAMIAO DM-J);
 * :mod:`wristctl.canbus.busload` — frame bit counts and bus load;
-* :mod:`wristctl.canbus.units` — joint units ↔ motor turns;
+* :mod:`wristctl.canbus.axes` — one adapter per protocol, and :class:`MotorState`;
+* :mod:`wristctl.canbus.units` — joint units ↔ motor turns (``MotorSpec`` methods);
 * :mod:`wristctl.canbus.driver` — :class:`MotorDriver` over any ``can.BusABC``;
 * :mod:`wristctl.canbus.dbc` — the DBC text of the ODrive frames used.
 
-The name ``can`` belongs to python-can; this package is ``canbus``.  The driver is
-imported lazily so that :mod:`wristctl.config.motors` can use the codecs' types
-without an import cycle.
+The name ``can`` belongs to python-can; this package is ``canbus``.  It needs nothing
+from :mod:`wristctl.config` at import time (the configuration's types are only
+annotations here), so :mod:`wristctl.config.motors` can use the codecs' types.
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 from wristctl.canbus.busload import FrameSpec, bus_load, frame_bits, max_rate_for_load
+from wristctl.canbus.driver import BusLoadError, DriverCounters, MotorDriver, MotorState
 
 __all__ = [
     "BusLoadError",
@@ -28,13 +28,3 @@ __all__ = [
     "frame_bits",
     "max_rate_for_load",
 ]
-
-_DRIVER_NAMES = {"BusLoadError", "DriverCounters", "MotorDriver", "MotorState"}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _DRIVER_NAMES:
-        from wristctl.canbus import driver
-
-        return getattr(driver, name)
-    raise AttributeError(f"module 'wristctl.canbus' has no attribute {name!r}")

@@ -2,7 +2,9 @@
 
 The driver is a thin layer over the pure codecs (:mod:`~wristctl.canbus.odrive`,
 :mod:`~wristctl.canbus.mit`) and the joint ↔ motor conversion
-(:mod:`~wristctl.canbus.units`).  It holds no bus of its own: the caller opens the
+(:meth:`~wristctl.config.motors.MotorSpec.turns_from_joint` and its siblings),
+with one adapter per protocol (:mod:`~wristctl.canbus.axes`) for every frame
+whose form depends on it.  It holds no bus of its own: the caller opens the
 bus (in a ``with`` block) and passes it in.
 
 Two layers:
@@ -31,30 +33,31 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING
 
 import can
 import numpy as np
 
-from wristctl.canbus import mit, odrive
+from wristctl.canbus import odrive
+from wristctl.canbus.axes import (
+    AxisAdapter,
+    MitAxis,
+    MotorState,
+    ODriveAxis,
+    adapter_class,
+)
 from wristctl.canbus.busload import FrameSpec, bus_load, max_rate_for_load
 from wristctl.canbus.endpoints import EndpointTable, load_endpoints
-from wristctl.canbus.odrive import AxisError, AxisState, Command
-from wristctl.canbus.units import (
-    TWO_PI,
-    joint_effort_from_motor_torque,
-    joint_from_motor_turns,
-    joint_velocity_from_motor_turns_s,
-    motor_torque_from_joint_effort,
-    motor_turns_from_joint,
-    motor_turns_s_from_joint_velocity,
-)
-from wristctl.config.motors import MotorsConfig, MotorSpec
+from wristctl.canbus.odrive import AxisState, Command
 from wristctl.errors import CommunicationError, DriveFault, InputError
 
-# The first heartbeat after a request may have left the drive before the request
-# arrived; only later ones are evidence.
-_HEARTBEATS_BEFORE_VERDICT = 2
+if TYPE_CHECKING:
+    from wristctl.clock import Clock
+    from wristctl.config.motors import MotorsConfig
+
+__all__ = ["BusLoadError", "DriverCounters", "EnableTimeout", "LoopRateError", "MotorDriver",
+           "MotorState", "check_loop_rate", "loop_rate_range", "stream_schedule"]
+
 
 class BusLoadError(CommunicationError):
     """Streaming at the requested rate would load the bus above the configured limit.
@@ -81,6 +84,23 @@ class BusLoadError(CommunicationError):
             f"refusing to stream at {rate_hz:g} Hz: worst-case bus load {load:.1%} exceeds "
             f"the limit {limit:.0%} at {bitrate} bit/s; at most {math.floor(max_rate_hz):d} Hz fits"
         )
+
+
+class EnableTimeout(CommunicationError):
+    """Drives not confirmed in closed loop with fresh feedback within the timeout.
+
+    Attributes
+    ----------
+    missing : tuple of str
+        The motors not confirmed (or, when all were, those whose feedback is stale).
+    timeout_s : float
+    """
+
+    def __init__(self, missing: Sequence[str], timeout_s: float) -> None:
+        self.missing = tuple(missing)
+        self.timeout_s = timeout_s
+        super().__init__(f"drives {list(self.missing)} not in closed loop with fresh "
+                         f"feedback within {timeout_s} s")
 
 
 class LoopRateError(InputError):
@@ -116,15 +136,9 @@ def stream_schedule(config: MotorsConfig) -> tuple[list[FrameSpec], list[tuple[f
     per_cycle: list[FrameSpec] = []
     background: list[tuple[float, FrameSpec]] = []
     for m in config.motors:
-        if m.protocol == "odrive":
-            per_cycle.append(FrameSpec(odrive.DLC[Command.SET_INPUT_POS]))
-            for kind, rate in m.cyclic_rates_hz.items():
-                if rate > 0.0:
-                    dlc = odrive.DLC[odrive.CYCLIC_COMMANDS[kind]]
-                    background.append((rate, FrameSpec(dlc)))
-        else:
-            per_cycle.append(FrameSpec(mit.COMMAND_DLC))
-            per_cycle.append(FrameSpec(mit.REPLY_DLC_MAX))  # its reply
+        adapter = adapter_class(m)
+        per_cycle.extend(adapter.cycle_frames(m))
+        background.extend(adapter.background_frames(m))
     return per_cycle, background
 
 
@@ -225,148 +239,6 @@ class DriverCounters:
                 + self.foreign_commands + self.unhandled + self.error_frames)
 
 
-@dataclass(frozen=True)
-class MotorState:
-    """A snapshot of one motor's feedback.
-
-    Joint quantities are in joint units (rad or m, see :mod:`wristctl.canbus.units`);
-    ``*_turns`` and ``*_Nm`` are motor-side.  ``t_*`` are the driver clock's time of
-    the last frame of each kind [s] (None: never received).
-
-    Attributes
-    ----------
-    name, protocol : str
-    position, velocity : float or None
-        Joint position and velocity.
-    position_turns, velocity_turns_s : float or None
-        Motor position [turns] and velocity [rev/s] as received (MIT: converted from rad).
-    iq_setpoint_A, iq_measured_A : float or None
-    torque_target_Nm, torque_estimate_Nm : float or None
-        Motor torque [N·m] (MIT: the reply's torque).
-    effort : float or None
-        ``torque_estimate_Nm`` at the joint [N·m at the capstan or N on the nut].
-    axis_state : AxisState or int or None
-        ODrive heartbeat state.
-    axis_error : AxisError
-        ODrive heartbeat error bits.
-    procedure_result : ProcedureResult or int or None
-    trajectory_done : bool or None
-    active_errors, disarm_reason : AxisError or None
-        From the last Get_Error answer.
-    mit_status : DamiaoStatus or int or None
-        DAMIAO status nibble.
-    mit_error : CubeMarsError or int or None
-        CubeMars error code (None until an 8-byte reply arrives; older firmware sends none).
-    temperature_C : float or None
-        CubeMars driver temperature [°C] (7- and 8-byte replies).
-    mos_temperature_C, rotor_temperature_C : float or None
-        DAMIAO temperatures [°C].
-    frames : int
-        Frames from this motor the driver parsed.
-    heartbeats, position_updates : int
-        Frames received of each kind.
-    stale : bool
-        No position feedback yet, or the newest is older than ``feedback_timeout_s``.
-    """
-
-    name: str
-    protocol: str
-    position: float | None = None
-    velocity: float | None = None
-    position_turns: float | None = None
-    velocity_turns_s: float | None = None
-    iq_setpoint_A: float | None = None
-    iq_measured_A: float | None = None
-    torque_target_Nm: float | None = None
-    torque_estimate_Nm: float | None = None
-    effort: float | None = None
-    axis_state: AxisState | int | None = None
-    axis_error: AxisError = AxisError.NONE
-    procedure_result: odrive.ProcedureResult | int | None = None
-    trajectory_done: bool | None = None
-    active_errors: AxisError | None = None
-    disarm_reason: AxisError | None = None
-    mit_status: mit.DamiaoStatus | int | None = None
-    mit_error: mit.CubeMarsError | int | None = None
-    temperature_C: float | None = None
-    mos_temperature_C: float | None = None
-    rotor_temperature_C: float | None = None
-    frames: int = 0
-    heartbeats: int = 0
-    position_updates: int = 0
-    t_position: float | None = None
-    t_heartbeat: float | None = None
-    t_iq: float | None = None
-    t_torques: float | None = None
-    t_error: float | None = None
-    stale: bool = True
-
-    @property
-    def faulted(self) -> bool:
-        """The drive reports an error (ODrive error bits, a DAMIAO fault status, an AK code)."""
-        return (bool(self.axis_error) or self.mit_status in mit.DAMIAO_FAULTS
-                or bool(self.mit_error))
-
-    @property
-    def error_text(self) -> str:
-        """Decoded errors.
-
-        ODrive: heartbeat bits, Get_Error's active errors and disarm reason.  MIT: the
-        DAMIAO status or the CubeMars error code, with the temperatures the reply
-        carries, e.g. ``"error 1: over temperature (driver 92 °C)"``.
-        """
-        if self.protocol == "mit":
-            return self._mit_error_text()
-        parts = [odrive.describe_errors(int(self.axis_error))]
-        if self.active_errors is not None and self.active_errors != self.axis_error:
-            parts.append(f"active: {odrive.describe_errors(int(self.active_errors))}")
-        if self.disarm_reason:
-            parts.append(f"disarm reason: {odrive.describe_errors(int(self.disarm_reason))}")
-        return "; ".join(parts)
-
-    def _mit_error_text(self) -> str:
-        temps = []
-        if self.temperature_C is not None:
-            temps.append(f"driver {self.temperature_C:g} °C")
-        if self.mos_temperature_C is not None:
-            temps.append(f"MOS {self.mos_temperature_C:g} °C")
-        if self.rotor_temperature_C is not None:
-            temps.append(f"rotor {self.rotor_temperature_C:g} °C")
-        suffix = f" ({', '.join(temps)})" if temps else ""
-        if self.mit_status is not None:  # DAMIAO
-            if self.mit_status not in mit.DAMIAO_FAULTS:
-                return "no error" + suffix
-            return mit.describe_damiao_status(int(self.mit_status)) + suffix
-        if self.mit_error is not None:  # CubeMars, 8-byte reply
-            return mit.describe_cubemars_error(int(self.mit_error)) + suffix
-        if self.position_updates == 0:
-            return "no status"
-        return "no error code (a 6- or 7-byte reply: older firmware)" + suffix
-
-
-class _Axis:
-    """Mutable per-motor record behind :class:`MotorState`."""
-
-    def __init__(self, spec: MotorSpec) -> None:
-        self.spec = spec
-        self.state = MotorState(spec.name, spec.protocol)
-        self.enable_mark: int | None = None  # heartbeats (ODrive) / replies (MIT) at request
-        self.last_send_s: float | None = None
-
-    def update(self, **changes: Any) -> None:
-        # The record is private to the driver and every snapshot handed out is a copy
-        # (state(), states(), feedback_into() copies the values), so it is updated in
-        # place: a dataclasses.replace of this 30-field record per received frame was
-        # most of the receive path's cost (48 µs of a 50 µs frame, measured).
-        record = self.state
-        for name, value in changes.items():
-            object.__setattr__(record, name, value)
-
-
-def _where(spec: MotorSpec) -> str:
-    return f"{spec.name} ({spec.protocol} id {spec.node_id})"
-
-
 class MotorDriver:
     """Drive the motors of a :class:`~wristctl.config.motors.MotorsConfig` over a bus.
 
@@ -434,16 +306,23 @@ class MotorDriver:
                                          timeout_value),
                     odrive.encode_rx_sdo(m.node_id, odrive.SdoOpcode.WRITE, enable_ep.id,
                                          enable_value)]
-        self._axes = {m.name: _Axis(m) for m in config.motors}
-        self._odrive_by_node = {m.node_id: self._axes[m.name]
-                                for m in config.motors if m.protocol == "odrive"}
-        self._mit_by_host: dict[int, list[_Axis]] = {}
-        self._mit_ids: set[int] = set()
+        self._axes: dict[str, AxisAdapter] = {}
         for m in config.motors:
-            if m.protocol == "mit":
-                assert m.host_id is not None
-                self._mit_by_host.setdefault(m.host_id, []).append(self._axes[m.name])
-                self._mit_ids.add(m.node_id)
+            if m.protocol == "odrive":
+                self._axes[m.name] = ODriveAxis(m, clock, config,
+                                                self._watchdog_frames.get(m.node_id, ()))
+            else:
+                self._axes[m.name] = MitAxis(m, clock)
+        self._axis_list = tuple(self._axes.values())
+        self._odrive_by_node = {a.spec.node_id: a for a in self._axis_list
+                                if isinstance(a, ODriveAxis)}
+        self._mit_by_host: dict[int, list[MitAxis]] = {}
+        self._mit_ids: set[int] = set()
+        for a in self._axis_list:
+            if isinstance(a, MitAxis):
+                assert a.spec.host_id is not None
+                self._mit_by_host.setdefault(a.spec.host_id, []).append(a)
+                self._mit_ids.add(a.spec.node_id)
         self._counters = DriverCounters()
         self._stream_rate_hz: float | None = None
 
@@ -500,7 +379,7 @@ class MotorDriver:
         stale: list[str] = []
         faulted: list[str] = []
         for j, axis in enumerate(self._axes.values()):
-            s = axis.state  # a frozen snapshot: read it without copying
+            s = axis.state  # the live record: read, never handed out
             if s.t_position is None or (t - s.t_position) > axis.spec.feedback_timeout_s:
                 stale.append(s.name)
             if s.faulted:
@@ -512,12 +391,12 @@ class MotorDriver:
 
     def check_faults(self) -> None:
         """Raise :class:`DriveFault` naming every motor that reports an error."""
-        bad = [f"{_where(a.spec)}: {a.state.error_text}"
+        bad = [f"{a.where}: {a.state.error_text}"
                for a in self._axes.values() if a.state.faulted]
         if bad:
             raise DriveFault("drive fault: " + " | ".join(bad))
 
-    def _axis(self, name: str) -> _Axis:
+    def _axis(self, name: str) -> AxisAdapter:
         try:
             return self._axes[name]
         except KeyError:
@@ -562,85 +441,24 @@ class MotorDriver:
         if cmd not in odrive.DRIVE_TO_HOST:
             c.foreign_commands += 1
             return None
-        if cmd not in _ODRIVE_HANDLERS:
+        if not axis.handles(cmd):
             c.unhandled += 1
             return None
         try:
-            _ODRIVE_HANDLERS[cmd](self, axis, msg)
+            axis.on_frame(cmd, msg)
         except ValueError:
             c.wrong_dlc += 1
             return None
-        axis.update(frames=axis.state.frames + 1)
         return axis.spec.name
 
-    def _on_heartbeat(self, axis: _Axis, msg: can.Message) -> None:
-        hb = odrive.decode_heartbeat(msg)
-        axis.update(axis_state=hb.axis_state, axis_error=hb.axis_error,
-                    procedure_result=hb.procedure_result, trajectory_done=hb.trajectory_done,
-                    heartbeats=axis.state.heartbeats + 1, t_heartbeat=self._clock())
-
-    def _on_encoder(self, axis: _Axis, msg: can.Message) -> None:
-        est = odrive.decode_encoder_estimates(msg)
-        self._set_position(axis, est.position_rev, est.velocity_rev_s)
-
-    def _set_position(self, axis: _Axis, turns: float, turns_s: float, **extra: Any) -> None:
-        spec = axis.spec
-        axis.update(
-            position_turns=turns, velocity_turns_s=turns_s,
-            position=joint_from_motor_turns(spec, turns),
-            velocity=joint_velocity_from_motor_turns_s(spec, turns_s),
-            position_updates=axis.state.position_updates + 1, t_position=self._clock(),
-            **extra,
-        )
-
-    def _on_error(self, axis: _Axis, msg: can.Message) -> None:
-        err = odrive.decode_error_status(msg)
-        axis.update(active_errors=err.active_errors, disarm_reason=err.disarm_reason,
-                    t_error=self._clock())
-
-    def _on_iq(self, axis: _Axis, msg: can.Message) -> None:
-        iq = odrive.decode_iq(msg)
-        axis.update(iq_setpoint_A=iq.iq_setpoint_A, iq_measured_A=iq.iq_measured_A,
-                    t_iq=self._clock())
-
-    def _on_torques(self, axis: _Axis, msg: can.Message) -> None:
-        tq = odrive.decode_torques(msg)
-        axis.update(torque_target_Nm=tq.torque_target_Nm,
-                    torque_estimate_Nm=tq.torque_estimate_Nm,
-                    effort=joint_effort_from_motor_torque(axis.spec, tq.torque_estimate_Nm),
-                    t_torques=self._clock())
-
-    def _handle_mit(self, msg: can.Message, candidates: list[_Axis]) -> str | None:
+    def _handle_mit(self, msg: can.Message, candidates: list[MitAxis]) -> str | None:
         for axis in candidates:
-            model = axis.spec.mit_model
-            assert model is not None
             try:
-                rid = mit.reply_motor_id(msg, model.reply_layout)
+                if not axis.on_reply(msg):
+                    continue
             except ValueError:
                 self._counters.wrong_dlc += 1
                 return None
-            want = axis.spec.node_id
-            if model.reply_layout is mit.ReplyLayout.DAMIAO:
-                want &= mit.DAMIAO_REPLY_ID_MASK
-            if rid != want:
-                continue
-            try:
-                reply = mit.decode_reply(msg, model)
-            except ValueError:
-                self._counters.wrong_dlc += 1
-                return None
-            self._set_position(
-                axis, reply.position_rad / TWO_PI, reply.velocity_rad_s / TWO_PI,
-                torque_estimate_Nm=reply.torque_Nm,
-                effort=joint_effort_from_motor_torque(axis.spec, reply.torque_Nm),
-                mit_status=reply.status,
-                mit_error=reply.error,
-                temperature_C=reply.temperature_C,
-                mos_temperature_C=reply.mos_temperature_C,
-                rotor_temperature_C=reply.rotor_temperature_C,
-                t_torques=self._clock(),
-                frames=axis.state.frames + 1,
-            )
             return axis.spec.name
         self._counters.unknown_id += 1
         return None
@@ -692,7 +510,7 @@ class MotorDriver:
             f"attempt(s) of {self.config.send_timeout_s:g} s: {type(last).__name__}: {last}"
         ) from last
 
-    def _selected(self, names: Iterable[str] | None) -> list[_Axis]:
+    def _selected(self, names: Iterable[str] | None) -> list[AxisAdapter]:
         return [self._axis(n) for n in (self.names if names is None else names)]
 
     def request_feedback(self, kinds: Iterable[str] = ("error",),
@@ -714,11 +532,8 @@ class MotorDriver:
                 )
             cmds.append(odrive.CYCLIC_COMMANDS[k])
         for axis in self._selected(names):
-            if axis.spec.protocol != "odrive":
-                continue
-            for cmd in cmds:
-                self._send(odrive.encode_request(axis.spec.node_id, cmd),
-                           f"{cmd.name} request to {_where(axis.spec)}")
+            for msg, what in axis.request_frames(cmds):
+                self._send(msg, f"{what} to {axis.where}")
 
     # ------------------------------------------------------------------ enable / disable
 
@@ -735,32 +550,8 @@ class MotorDriver:
         afterwards.
         """
         for axis in self._selected(names):
-            spec = axis.spec
-            where = _where(spec)
-            if spec.protocol == "odrive":
-                axis.enable_mark = axis.state.heartbeats
-                frames = [
-                    (odrive.encode_clear_errors(spec.node_id), "Clear_Errors"),
-                    (odrive.encode_set_controller_mode(
-                        spec.node_id, self.config.control_mode, self.config.input_mode),
-                     "Set_Controller_Mode"),
-                ]
-                if spec.current_limit_A is not None:
-                    vel = abs(motor_turns_s_from_joint_velocity(spec, spec.velocity_limit))
-                    frames.append((odrive.encode_set_limits(spec.node_id, vel,
-                                                            spec.current_limit_A),
-                                   "Set_Limits"))
-                frames.extend((m, "watchdog RxSdo")
-                              for m in self._watchdog_frames.get(spec.node_id, ()))
-                frames.append((odrive.encode_set_axis_state(
-                    spec.node_id, AxisState.CLOSED_LOOP_CONTROL), "Set_Axis_State"))
-                for msg, what in frames:
-                    self._send(msg, f"{what} to {where}")
-            else:
-                axis.enable_mark = axis.state.position_updates
-                if _is_damiao(spec):
-                    self._send(mit.encode_clear_error(spec.node_id), f"clear error to {where}")
-                self._send(mit.encode_enter(spec.node_id), f"enter motor mode to {where}")
+            for msg, what in axis.enable_frames():
+                self._send(msg, f"{what} to {axis.where}")
 
     def clear_faults(self, names: Iterable[str] | None = None) -> None:
         """Ask the drives to clear their errors, without enabling them.
@@ -770,12 +561,8 @@ class MotorDriver:
         enter frame, so nothing is sent to it.  The replies update the state.
         """
         for axis in self._selected(names):
-            spec = axis.spec
-            if spec.protocol == "odrive":
-                self._send(odrive.encode_clear_errors(spec.node_id),
-                           f"Clear_Errors to {_where(spec)}")
-            elif _is_damiao(spec):
-                self._send(mit.encode_clear_error(spec.node_id), f"clear error to {_where(spec)}")
+            for msg, what in axis.clear_frames():
+                self._send(msg, f"{what} to {axis.where}")
 
     def enable_status(self) -> dict[str, bool]:
         """Which motors with a pending enable request are confirmed enabled.
@@ -790,26 +577,7 @@ class MotorDriver:
         DriveFault
             A motor reports errors in the heartbeats after the request.
         """
-        out = {}
-        for axis in self._axes.values():
-            if axis.enable_mark is None:
-                continue
-            s = axis.state
-            spec = axis.spec
-            if spec.protocol == "odrive":
-                seen = s.heartbeats - axis.enable_mark
-                if seen >= _HEARTBEATS_BEFORE_VERDICT and s.axis_error:
-                    raise DriveFault(
-                        f"{_where(spec)} did not enter closed loop: {s.error_text}"
-                    )
-                out[spec.name] = (seen >= 1 and s.axis_state == AxisState.CLOSED_LOOP_CONTROL
-                                  and not s.axis_error)
-            else:
-                seen = s.position_updates - axis.enable_mark
-                if seen >= 1 and s.faulted:
-                    raise DriveFault(f"{_where(spec)} did not enable: {s.error_text}")
-                out[spec.name] = seen >= 1 and s.mit_status in (None, mit.DamiaoStatus.ENABLED)
-        return out
+        return {a.spec.name: a.enabled() for a in self._axis_list if a.enable_mark is not None}
 
     def enable(self, timeout_s: float | None = None, names: Iterable[str] | None = None) -> None:
         """Enable the motors and wait, within ``timeout_s`` of wall time, for confirmation.
@@ -845,36 +613,115 @@ class MotorDriver:
             if msg is not None:
                 self.handle(msg)
         pending = [self._axes[n] for n in selected if not status.get(n, False)]
-        silent = [a for a in pending if self._feedback_since_mark(a) == 0]
+        silent = [a for a in pending if a.feedback_since_mark() == 0]
         for a in self._selected(selected):
             a.enable_mark = None
         if silent:
-            who = ", ".join(_where(a.spec) for a in silent)
+            who = ", ".join(a.where for a in silent)
             raise CommunicationError(
                 f"no feedback within {timeout:.3g} s after the enable request from: {who}"
             )
-        why = " | ".join(
-            f"{_where(a.spec)} in state {_state_name(a.state.axis_state)}, {a.state.error_text}"
-            for a in pending
-        )
+        why = " | ".join(a.pending_text() for a in pending)
         raise DriveFault(f"not enabled within {timeout:.3g} s: {why}")
 
-    @staticmethod
-    def _feedback_since_mark(axis: _Axis) -> int:
-        s = axis.state
-        count = s.heartbeats if axis.spec.protocol == "odrive" else s.position_updates
-        return count - (axis.enable_mark or 0)
+    def await_enabled(self, clock: Clock, period_s: float, timeout_s: float | None = None, *,
+                      should_stop: Callable[[], bool] | None = None,
+                      max_frames: int = 256, t: float | None = None) -> float | None:
+        """Request enable and wait on ``clock``, one poll per period, for closed loop.
+
+        The loop a controller runs on any clock (a simulated one included): every
+        ``period_s`` it sleeps until the next deadline, drains the bus and judges the
+        enable; it ends when every motor is confirmed with fresh position feedback.
+
+        Parameters
+        ----------
+        clock : Clock
+            Real or simulated; the waits are :meth:`Clock.sleep_until`.
+        period_s : float
+            Time between polls [s] (the loop period).
+        timeout_s : float, optional
+            Default ``config.enable_timeout_s``.
+        should_stop : callable, optional
+            Asked before every wait; True ends the wait early (a stop request).
+        max_frames : int
+            Frames handled per poll.
+        t : float, optional
+            The schedule's last deadline [s] (default: now).
+
+        Returns
+        -------
+        float or None
+            The last deadline waited for [s]; None when ``should_stop`` ended the wait.
+
+        Raises
+        ------
+        EnableTimeout
+            Not every motor confirmed with fresh feedback within ``timeout_s``.
+        DriveFault
+            A motor reports errors after the request.
+        """
+        timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
+        self.request_enable()
+        now = clock.now()
+        deadline = now + timeout
+        t = now if t is None else t
+        while True:
+            if should_stop is not None and should_stop():
+                return None
+            t += period_s
+            clock.sleep_until(t)
+            self.poll(max_frames)
+            status = self.enable_status()  # raises DriveFault on error bits
+            if all(status.values()) and not self.stale():
+                return t
+            if clock.now() > deadline:
+                missing = [n for n, ok in status.items() if not ok] or list(self.stale())
+                raise EnableTimeout(missing, timeout)
+
+    def await_idle(self, clock: Clock, period_s: float, timeout_s: float | None = None, *,
+                   max_frames: int = 256, t: float | None = None) -> float:
+        """Wait (bounded) on ``clock`` for every drive still talking to leave closed loop.
+
+        After :meth:`disable`: an ODrive counts once a heartbeat newer than the call
+        reports a state other than CLOSED_LOOP_CONTROL; a motor whose feedback went
+        stale counts too.  The wait ends without an error at ``timeout_s``.
+
+        Parameters
+        ----------
+        clock : Clock
+        period_s : float
+            Time between polls [s].
+        timeout_s : float, optional
+            Default ``config.enable_timeout_s``.
+        max_frames : int
+            Frames handled per poll.
+        t : float, optional
+            The schedule's last deadline [s] (default: now).
+
+        Returns
+        -------
+        float
+            The last deadline waited for [s].
+        """
+        timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
+        t_disable = clock.now()
+        deadline = t_disable + timeout
+        t = t_disable if t is None else t
+        while clock.now() < deadline:
+            t = max(t, clock.now()) + period_s
+            clock.sleep_until(t)
+            self.poll(max_frames)
+            if all(s.stale or (s.t_heartbeat is not None and s.t_heartbeat > t_disable
+                               and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
+                   for s in self.states().values()):
+                break
+        return t
 
     def disable(self, names: Iterable[str] | None = None) -> None:
         """Put the motors in IDLE (ODrive) or exit motor mode (MIT); stops streaming."""
         self._stream_rate_hz = None
         for axis in self._selected(names):
-            spec = axis.spec
-            if spec.protocol == "odrive":
-                msg = odrive.encode_set_axis_state(spec.node_id, AxisState.IDLE)
-            else:
-                msg = mit.encode_exit(spec.node_id)
-            self._send(msg, f"disable to {_where(spec)}")
+            self._send(axis.disable_frame(), f"disable to {axis.where}")
 
     def estop(self) -> None:
         """Emergency stop every motor (ODrive Estop, MIT exit); tries all before raising.
@@ -886,12 +733,9 @@ class MotorDriver:
         """
         self._stream_rate_hz = None
         failures = []
-        for axis in self._axes.values():
-            spec = axis.spec
-            msg = (odrive.encode_estop(spec.node_id) if spec.protocol == "odrive"
-                   else mit.encode_exit(spec.node_id))
+        for axis in self._axis_list:
             try:
-                self._send(msg, f"e-stop to {_where(spec)}")
+                self._send(axis.estop_frame(), f"e-stop to {axis.where}")
             except CommunicationError as exc:
                 failures.append(str(exc))
         if failures:
@@ -1023,37 +867,13 @@ class MotorDriver:
         frames: list[tuple[can.Message, str]] = []
         clamps: dict[str, tuple[str, ...]] = {}
         nudges: list[tuple[str, str]] = []
-        for spec in self.config.motors:
-            p, v, e = pos[spec.name], vel[spec.name], eff[spec.name]
-            u = spec.joint_unit
-            if not spec.position_min <= p <= spec.position_max:
-                raise ValueError(
-                    f"position of {spec.name} = {p} {u} is outside its limits "
-                    f"[{spec.position_min}, {spec.position_max}] {u}"
-                )
-            if abs(v) > spec.velocity_limit:
-                raise ValueError(
-                    f"velocity of {spec.name} = {v} {u}/s exceeds its limit "
-                    f"±{spec.velocity_limit} {u}/s"
-                )
-            turns = float(motor_turns_from_joint(spec, p))
-            turns_s = float(motor_turns_s_from_joint_velocity(spec, v))
-            torque = float(motor_torque_from_joint_effort(spec, e))
-            if spec.protocol == "odrive":
-                msg = odrive.encode_set_input_pos(spec.node_id, turns, turns_s, torque)
-            else:
-                assert spec.mit_model is not None
-                assert spec.kp_Nm_per_rad is not None
-                assert spec.kd_Nm_s_per_rad is not None
-                enc = mit.encode_command(
-                    spec.node_id, spec.mit_model, turns * TWO_PI, turns_s * TWO_PI,
-                    spec.kp_Nm_per_rad, spec.kd_Nm_s_per_rad, torque,
-                )
-                msg = enc.message
-                if enc.clamped:
-                    clamps[spec.name] = enc.clamped
-                nudges.extend((spec.name, f) for f in enc.nudged)
-            frames.append((msg, f"setpoint to {_where(spec)}"))
+        for axis in self._axis_list:
+            name = axis.spec.name
+            msg, clamped, nudged = axis.setpoint(pos[name], vel[name], eff[name])
+            if clamped:
+                clamps[name] = clamped
+            nudges.extend((name, f) for f in nudged)
+            frames.append((msg, axis.setpoint_what))
         for name, fields in clamps.items():
             for f in fields:
                 key = (name, f)
@@ -1064,21 +884,3 @@ class MotorDriver:
             self._send(msg, what)
         return clamps
 
-
-def _is_damiao(spec: MotorSpec) -> bool:
-    return spec.mit_model is not None and spec.mit_model.reply_layout is mit.ReplyLayout.DAMIAO
-
-
-def _state_name(state: AxisState | int | None) -> str:
-    if state is None:
-        return "unknown (no heartbeat)"
-    return getattr(state, "name", str(state))
-
-
-_ODRIVE_HANDLERS: dict[Command, Callable[[MotorDriver, _Axis, can.Message], None]] = {
-    Command.HEARTBEAT: MotorDriver._on_heartbeat,
-    Command.GET_ENCODER_ESTIMATES: MotorDriver._on_encoder,
-    Command.GET_ERROR: MotorDriver._on_error,
-    Command.GET_IQ: MotorDriver._on_iq,
-    Command.GET_TORQUES: MotorDriver._on_torques,
-}

@@ -291,23 +291,9 @@ class Controller:
     def _enable(self) -> bool:
         """Enable every drive and wait for closed loop; False when a stop was requested."""
         self._transition(State.ENABLING, "enable the drives")
-        self.driver.request_enable()
-        deadline = self.clock.now() + self.settings.enable_timeout_s
-        t = self.clock.now()
-        while True:
-            if self._stop_reason is not None:
-                return False
-            t += self.dt
-            self.clock.sleep_until(t)
-            self.driver.poll()
-            status = self.driver.enable_status()  # raises DriveFault on error bits
-            if all(status.values()) and not self.driver.stale():
-                break
-            if self.clock.now() > deadline:
-                missing = [n for n, ok in status.items() if not ok] or list(self.driver.stale())
-                raise CommunicationError(
-                    f"drives {missing} not in closed loop with fresh feedback within "
-                    f"{self.settings.enable_timeout_s} s")
+        if self.driver.await_enabled(self.clock, self.dt, self.settings.enable_timeout_s,
+                                     should_stop=lambda: self._stop_reason is not None) is None:
+            return False
         self.driver.start_streaming(self.rate_hz)
         states = self.driver.states()
         self._sp[:] = [states[n].position for n in self.driver.names]

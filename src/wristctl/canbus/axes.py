@@ -1,0 +1,512 @@
+"""One adapter per protocol: the frames a drive speaks and how its feedback reads.
+
+:class:`~wristctl.canbus.driver.MotorDriver` holds one adapter per configured motor
+and asks it, never the protocol name, what to send: the enable sequence, disable,
+e-stop, clear-errors, feedback requests and the setpoint of every cycle.  The
+adapter also parses the drive's frames into its :class:`MotorState` and judges its
+own enable.  :class:`ODriveAxis` speaks CANSimple (firmware 0.6),
+:class:`MitAxis` the MIT mini-cheetah protocol (CubeMars AK, DAMIAO DM-J).
+
+The adapters hold no bus: they return frames (:mod:`~wristctl.canbus.odrive` and
+:mod:`~wristctl.canbus.mit` build them, purely) and the driver sends them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import can
+
+from wristctl.canbus import mit, odrive
+from wristctl.canbus.busload import FrameSpec
+from wristctl.canbus.odrive import AxisError, AxisState, Command
+from wristctl.errors import DriveFault
+
+if TYPE_CHECKING:
+    from wristctl.config.motors import MotorsConfig, MotorSpec
+
+TWO_PI = 2.0 * math.pi
+
+# The first heartbeat after a request may have left the drive before the request
+# arrived; only later ones are evidence.
+HEARTBEATS_BEFORE_VERDICT = 2
+
+
+@dataclass(slots=True)
+class MotorState:
+    """One motor's feedback.
+
+    The driver keeps one per motor and updates it in place as frames arrive; every
+    one it hands out (:meth:`~wristctl.canbus.driver.MotorDriver.state`,
+    :meth:`~wristctl.canbus.driver.MotorDriver.states`) is a snapshot copy.
+
+    Joint quantities are in joint units (rad or m, see
+    :meth:`~wristctl.config.motors.MotorSpec.joint_from_turns`); ``*_turns`` and
+    ``*_Nm`` are motor-side.  ``t_*`` are the driver clock's time of the last frame
+    of each kind [s] (None: never received).
+
+    Attributes
+    ----------
+    name, protocol : str
+    position, velocity : float or None
+        Joint position and velocity.
+    position_turns, velocity_turns_s : float or None
+        Motor position [turns] and velocity [rev/s] as received (MIT: converted from rad).
+    iq_setpoint_A, iq_measured_A : float or None
+    torque_target_Nm, torque_estimate_Nm : float or None
+        Motor torque [N·m] (MIT: the reply's torque).
+    effort : float or None
+        ``torque_estimate_Nm`` at the joint [N·m at the capstan or N on the nut].
+    axis_state : AxisState or int or None
+        ODrive heartbeat state.
+    axis_error : AxisError
+        ODrive heartbeat error bits.
+    procedure_result : ProcedureResult or int or None
+    trajectory_done : bool or None
+    active_errors, disarm_reason : AxisError or None
+        From the last Get_Error answer.
+    mit_status : DamiaoStatus or int or None
+        DAMIAO status nibble.
+    mit_error : CubeMarsError or int or None
+        CubeMars error code (None until an 8-byte reply arrives; older firmware sends none).
+    temperature_C : float or None
+        CubeMars driver temperature [°C] (7- and 8-byte replies).
+    mos_temperature_C, rotor_temperature_C : float or None
+        DAMIAO temperatures [°C].
+    frames : int
+        Frames from this motor the driver parsed.
+    heartbeats, position_updates : int
+        Frames received of each kind.
+    stale : bool
+        No position feedback yet, or the newest is older than ``feedback_timeout_s``.
+    """
+
+    name: str
+    protocol: str
+    position: float | None = None
+    velocity: float | None = None
+    position_turns: float | None = None
+    velocity_turns_s: float | None = None
+    iq_setpoint_A: float | None = None
+    iq_measured_A: float | None = None
+    torque_target_Nm: float | None = None
+    torque_estimate_Nm: float | None = None
+    effort: float | None = None
+    axis_state: AxisState | int | None = None
+    axis_error: AxisError = AxisError.NONE
+    procedure_result: odrive.ProcedureResult | int | None = None
+    trajectory_done: bool | None = None
+    active_errors: AxisError | None = None
+    disarm_reason: AxisError | None = None
+    mit_status: mit.DamiaoStatus | int | None = None
+    mit_error: mit.CubeMarsError | int | None = None
+    temperature_C: float | None = None
+    mos_temperature_C: float | None = None
+    rotor_temperature_C: float | None = None
+    frames: int = 0
+    heartbeats: int = 0
+    position_updates: int = 0
+    t_position: float | None = None
+    t_heartbeat: float | None = None
+    t_iq: float | None = None
+    t_torques: float | None = None
+    t_error: float | None = None
+    stale: bool = True
+
+    @property
+    def faulted(self) -> bool:
+        """The drive reports an error (ODrive error bits, a DAMIAO fault status, an AK code)."""
+        return (bool(self.axis_error) or self.mit_status in mit.DAMIAO_FAULTS
+                or bool(self.mit_error))
+
+    @property
+    def error_text(self) -> str:
+        """Decoded errors.
+
+        ODrive: heartbeat bits, Get_Error's active errors and disarm reason.  MIT: the
+        DAMIAO status or the CubeMars error code, with the temperatures the reply
+        carries, e.g. ``"error 1: over temperature (driver 92 °C)"``.
+        """
+        if self.protocol == "mit":
+            return self._mit_error_text()
+        parts = [odrive.describe_errors(int(self.axis_error))]
+        if self.active_errors is not None and self.active_errors != self.axis_error:
+            parts.append(f"active: {odrive.describe_errors(int(self.active_errors))}")
+        if self.disarm_reason:
+            parts.append(f"disarm reason: {odrive.describe_errors(int(self.disarm_reason))}")
+        return "; ".join(parts)
+
+    def _mit_error_text(self) -> str:
+        temps = []
+        if self.temperature_C is not None:
+            temps.append(f"driver {self.temperature_C:g} °C")
+        if self.mos_temperature_C is not None:
+            temps.append(f"MOS {self.mos_temperature_C:g} °C")
+        if self.rotor_temperature_C is not None:
+            temps.append(f"rotor {self.rotor_temperature_C:g} °C")
+        suffix = f" ({', '.join(temps)})" if temps else ""
+        if self.mit_status is not None:  # DAMIAO
+            if self.mit_status not in mit.DAMIAO_FAULTS:
+                return "no error" + suffix
+            return mit.describe_damiao_status(int(self.mit_status)) + suffix
+        if self.mit_error is not None:  # CubeMars, 8-byte reply
+            return mit.describe_cubemars_error(int(self.mit_error)) + suffix
+        if self.position_updates == 0:
+            return "no status"
+        return "no error code (a 6- or 7-byte reply: older firmware)" + suffix
+
+
+def where(spec: MotorSpec) -> str:
+    """``"M1 (odrive id 1)"``: how messages name a motor."""
+    return f"{spec.name} ({spec.protocol} id {spec.node_id})"
+
+
+def state_name(state: AxisState | int | None) -> str:
+    """An ODrive axis state by name (``"unknown (no heartbeat)"`` before the first)."""
+    if state is None:
+        return "unknown (no heartbeat)"
+    return getattr(state, "name", str(state))
+
+
+Setpoint = tuple[can.Message, tuple[str, ...], tuple[str, ...]]
+"""A setpoint frame, the MIT fields clamped and the fields nudged (empty for ODrive)."""
+
+
+class AxisAdapter:
+    """A motor on the bus, seen through its protocol (one subclass per protocol).
+
+    Parameters
+    ----------
+    spec : MotorSpec
+    clock : callable
+        Returns the current time [s]; stamps the feedback.
+    """
+
+    protocol = ""
+
+    def __init__(self, spec: MotorSpec, clock: object) -> None:
+        self.spec = spec
+        self.state = MotorState(spec.name, spec.protocol)
+        self.where = where(spec)
+        self.setpoint_what = f"setpoint to {self.where}"
+        self._clock = clock
+        self.enable_mark: int | None = None  # feedback count at the enable request
+
+    # -- the bus budget, known before a bus opens
+    @staticmethod
+    def cycle_frames(spec: MotorSpec) -> list[FrameSpec]:
+        """Frames per control cycle (the setpoint, and a reply where one answers it)."""
+        raise NotImplementedError
+
+    @staticmethod
+    def background_frames(spec: MotorSpec) -> list[tuple[float, FrameSpec]]:
+        """Frames the drive sends on its own, ``(rate_hz, frame)``."""
+        return []
+
+    # -- frames
+    def enable_frames(self) -> list[tuple[can.Message, str]]:
+        """The enable sequence, with what each frame is; marks the request."""
+        raise NotImplementedError
+
+    def clear_frames(self) -> list[tuple[can.Message, str]]:
+        """Frames that clear the drive's errors without enabling it."""
+        raise NotImplementedError
+
+    def disable_frame(self) -> can.Message:
+        """IDLE (ODrive) or exit motor mode (MIT)."""
+        raise NotImplementedError
+
+    def estop_frame(self) -> can.Message:
+        """The protocol's emergency stop."""
+        raise NotImplementedError
+
+    def request_frames(self, cmds: Iterable[Command]) -> list[tuple[can.Message, str]]:
+        """RTR feedback requests (only ODrive answers them)."""
+        return []
+
+    def setpoint(self, p: float, v: float, e: float) -> Setpoint:
+        """One cycle's setpoint frame, validated once.
+
+        Parameters
+        ----------
+        p, v, e : float
+            Joint position [rad or m], velocity [rad/s or m/s] and effort [N·m at
+            the capstan or N on the nut], finite.
+
+        Raises
+        ------
+        ValueError
+            Outside the motor's position or velocity limit, or overflowing a field.
+        """
+        spec = self.spec
+        if not spec.position_min <= p <= spec.position_max:
+            u = spec.joint_unit
+            raise ValueError(
+                f"position of {spec.name} = {p} {u} is outside its limits "
+                f"[{spec.position_min}, {spec.position_max}] {u}"
+            )
+        if abs(v) > spec.velocity_limit:
+            u = spec.joint_unit
+            raise ValueError(
+                f"velocity of {spec.name} = {v} {u}/s exceeds its limit "
+                f"±{spec.velocity_limit} {u}/s"
+            )
+        return self._encode(spec.turns_from_joint(p), spec.turns_s_from_joint_velocity(v),
+                            spec.torque_from_effort(e))
+
+    def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
+        raise NotImplementedError
+
+    # -- enable verdict
+    def feedback_count(self) -> int:
+        """Frames that show the drive is alive (heartbeats or replies)."""
+        raise NotImplementedError
+
+    def feedback_since_mark(self) -> int:
+        """Feedback frames since the enable request."""
+        return self.feedback_count() - (self.enable_mark or 0)
+
+    def enabled(self) -> bool:
+        """Whether the feedback since the enable request confirms it.
+
+        Raises
+        ------
+        DriveFault
+            The drive reports errors after the request.
+        """
+        raise NotImplementedError
+
+    def pending_text(self) -> str:
+        """Why the drive is not (yet) enabled, for the timeout's message."""
+        s = self.state
+        return f"{self.where} in state {state_name(s.axis_state)}, {s.error_text}"
+
+    # -- feedback
+    def _set_position(self, turns: float, turns_s: float) -> MotorState:
+        spec = self.spec
+        s = self.state
+        s.position_turns = turns
+        s.velocity_turns_s = turns_s
+        s.position = spec.joint_from_turns(turns)
+        s.velocity = spec.joint_velocity_from_turns_s(turns_s)
+        s.position_updates += 1
+        s.t_position = self._clock()  # type: ignore[operator]
+        return s
+
+
+class ODriveAxis(AxisAdapter):
+    """An ODrive on CANSimple.
+
+    Parameters
+    ----------
+    spec : MotorSpec
+    clock : callable
+    config : MotorsConfig
+        The controller and input modes sent at enable.
+    watchdog_frames : sequence of can.Message
+        The RxSdo writes that turn the drive's watchdog on at enable.
+    """
+
+    protocol = "odrive"
+
+    def __init__(self, spec: MotorSpec, clock: object, config: MotorsConfig,
+                 watchdog_frames: Sequence[can.Message] = ()) -> None:
+        super().__init__(spec, clock)
+        self._config = config
+        self._watchdog_frames = tuple(watchdog_frames)
+        self._handlers = {
+            Command.HEARTBEAT: self._on_heartbeat,
+            Command.GET_ENCODER_ESTIMATES: self._on_encoder,
+            Command.GET_ERROR: self._on_error,
+            Command.GET_IQ: self._on_iq,
+            Command.GET_TORQUES: self._on_torques,
+        }
+
+    @staticmethod
+    def cycle_frames(spec: MotorSpec) -> list[FrameSpec]:
+        return [FrameSpec(odrive.DLC[Command.SET_INPUT_POS])]
+
+    @staticmethod
+    def background_frames(spec: MotorSpec) -> list[tuple[float, FrameSpec]]:
+        return [(rate, FrameSpec(odrive.DLC[odrive.CYCLIC_COMMANDS[kind]]))
+                for kind, rate in spec.cyclic_rates_hz.items() if rate > 0.0]
+
+    def enable_frames(self) -> list[tuple[can.Message, str]]:
+        spec, cfg = self.spec, self._config
+        self.enable_mark = self.state.heartbeats
+        frames = [
+            (odrive.encode_clear_errors(spec.node_id), "Clear_Errors"),
+            (odrive.encode_set_controller_mode(spec.node_id, cfg.control_mode, cfg.input_mode),
+             "Set_Controller_Mode"),
+        ]
+        if spec.current_limit_A is not None:
+            vel = abs(spec.turns_s_from_joint_velocity(spec.velocity_limit))
+            frames.append((odrive.encode_set_limits(spec.node_id, vel, spec.current_limit_A),
+                           "Set_Limits"))
+        frames.extend((m, "watchdog RxSdo") for m in self._watchdog_frames)
+        frames.append((odrive.encode_set_axis_state(spec.node_id, AxisState.CLOSED_LOOP_CONTROL),
+                       "Set_Axis_State"))
+        return frames
+
+    def clear_frames(self) -> list[tuple[can.Message, str]]:
+        return [(odrive.encode_clear_errors(self.spec.node_id), "Clear_Errors")]
+
+    def disable_frame(self) -> can.Message:
+        return odrive.encode_set_axis_state(self.spec.node_id, AxisState.IDLE)
+
+    def estop_frame(self) -> can.Message:
+        return odrive.encode_estop(self.spec.node_id)
+
+    def request_frames(self, cmds: Iterable[Command]) -> list[tuple[can.Message, str]]:
+        return [(odrive.encode_request(self.spec.node_id, cmd), f"{cmd.name} request")
+                for cmd in cmds]
+
+    def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
+        return (odrive.encode_set_input_pos(self.spec.node_id, turns, turns_s, torque_Nm),
+                (), ())
+
+    def feedback_count(self) -> int:
+        return self.state.heartbeats
+
+    def enabled(self) -> bool:
+        s = self.state
+        seen = s.heartbeats - (self.enable_mark or 0)
+        if seen >= HEARTBEATS_BEFORE_VERDICT and s.axis_error:
+            raise DriveFault(f"{self.where} did not enter closed loop: {s.error_text}")
+        return seen >= 1 and s.axis_state == AxisState.CLOSED_LOOP_CONTROL and not s.axis_error
+
+    def handles(self, cmd: Command) -> bool:
+        """Whether this driver parses ``cmd`` (a drive → host frame)."""
+        return cmd in self._handlers
+
+    def on_frame(self, cmd: Command, msg: can.Message) -> None:
+        """Parse one of the drive's frames.
+
+        Raises
+        ------
+        ValueError
+            The codec rejected the frame (DLC, content).
+        """
+        self._handlers[cmd](msg)
+        self.state.frames += 1
+
+    def _on_heartbeat(self, msg: can.Message) -> None:
+        hb = odrive.decode_heartbeat(msg)
+        s = self.state
+        s.axis_state = hb.axis_state
+        s.axis_error = hb.axis_error
+        s.procedure_result = hb.procedure_result
+        s.trajectory_done = hb.trajectory_done
+        s.heartbeats += 1
+        s.t_heartbeat = self._clock()  # type: ignore[operator]
+
+    def _on_encoder(self, msg: can.Message) -> None:
+        est = odrive.decode_encoder_estimates(msg)
+        self._set_position(est.position_rev, est.velocity_rev_s)
+
+    def _on_error(self, msg: can.Message) -> None:
+        err = odrive.decode_error_status(msg)
+        s = self.state
+        s.active_errors = err.active_errors
+        s.disarm_reason = err.disarm_reason
+        s.t_error = self._clock()  # type: ignore[operator]
+
+    def _on_iq(self, msg: can.Message) -> None:
+        iq = odrive.decode_iq(msg)
+        s = self.state
+        s.iq_setpoint_A = iq.iq_setpoint_A
+        s.iq_measured_A = iq.iq_measured_A
+        s.t_iq = self._clock()  # type: ignore[operator]
+
+    def _on_torques(self, msg: can.Message) -> None:
+        tq = odrive.decode_torques(msg)
+        s = self.state
+        s.torque_target_Nm = tq.torque_target_Nm
+        s.torque_estimate_Nm = tq.torque_estimate_Nm
+        s.effort = self.spec.effort_from_torque(tq.torque_estimate_Nm)
+        s.t_torques = self._clock()  # type: ignore[operator]
+
+
+class MitAxis(AxisAdapter):
+    """An MIT-protocol motor (CubeMars AK or DAMIAO DM-J, by its model's reply layout)."""
+
+    protocol = "mit"
+
+    def __init__(self, spec: MotorSpec, clock: object) -> None:
+        super().__init__(spec, clock)
+        model = spec.mit_model
+        assert model is not None and spec.kp_Nm_per_rad is not None
+        assert spec.kd_Nm_s_per_rad is not None
+        self.model = model
+        self.damiao = model.reply_layout is mit.ReplyLayout.DAMIAO
+        # The id a reply carries: DAMIAO sends only the low nibble back.
+        self.reply_id = spec.node_id & mit.DAMIAO_REPLY_ID_MASK if self.damiao else spec.node_id
+
+    @staticmethod
+    def cycle_frames(spec: MotorSpec) -> list[FrameSpec]:
+        return [FrameSpec(mit.COMMAND_DLC), FrameSpec(mit.REPLY_DLC_MAX)]  # command, reply
+
+    def enable_frames(self) -> list[tuple[can.Message, str]]:
+        node = self.spec.node_id
+        self.enable_mark = self.state.position_updates
+        frames = [(mit.encode_clear_error(node), "clear error")] if self.damiao else []
+        frames.append((mit.encode_enter(node), "enter motor mode"))
+        return frames
+
+    def clear_frames(self) -> list[tuple[can.Message, str]]:
+        # CubeMars firmware has no clear frame; the next enter frame clears its code.
+        return [(mit.encode_clear_error(self.spec.node_id), "clear error")] if self.damiao else []
+
+    def disable_frame(self) -> can.Message:
+        return mit.encode_exit(self.spec.node_id)
+
+    def estop_frame(self) -> can.Message:
+        return mit.encode_exit(self.spec.node_id)
+
+    def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
+        spec = self.spec
+        enc = mit.encode_command(spec.node_id, self.model, turns * TWO_PI, turns_s * TWO_PI,
+                                 spec.kp_Nm_per_rad, spec.kd_Nm_s_per_rad,  # type: ignore[arg-type]
+                                 torque_Nm)
+        return enc.message, enc.clamped, enc.nudged
+
+    def feedback_count(self) -> int:
+        return self.state.position_updates
+
+    def enabled(self) -> bool:
+        s = self.state
+        seen = s.position_updates - (self.enable_mark or 0)
+        if seen >= 1 and s.faulted:
+            raise DriveFault(f"{self.where} did not enable: {s.error_text}")
+        return seen >= 1 and s.mit_status in (None, mit.DamiaoStatus.ENABLED)
+
+    def on_reply(self, msg: can.Message) -> bool:
+        """Parse a reply if it is this motor's; False when it carries another id.
+
+        Raises
+        ------
+        ValueError
+            The reply is malformed (DLC, layout).
+        """
+        if mit.reply_motor_id(msg, self.model.reply_layout) != self.reply_id:
+            return False
+        reply = mit.decode_reply(msg, self.model)
+        s = self._set_position(reply.position_rad / TWO_PI, reply.velocity_rad_s / TWO_PI)
+        s.torque_estimate_Nm = reply.torque_Nm
+        s.effort = self.spec.effort_from_torque(reply.torque_Nm)
+        s.mit_status = reply.status
+        s.mit_error = reply.error
+        s.temperature_C = reply.temperature_C
+        s.mos_temperature_C = reply.mos_temperature_C
+        s.rotor_temperature_C = reply.rotor_temperature_C
+        s.t_torques = self._clock()  # type: ignore[operator]
+        s.frames += 1
+        return True
+
+
+def adapter_class(spec: MotorSpec) -> type[AxisAdapter]:
+    """The adapter of ``spec.protocol``."""
+    return ODriveAxis if spec.protocol == "odrive" else MitAxis
