@@ -78,3 +78,18 @@ def test_bad_inputs_are_errors_before_motion() -> None:
         AxisLimits((1.0,), (0.0,), (1.0,))
     with pytest.raises(TrajectoryError, match="Ruckig could not plan"):
         plan(LIMITS, [0, 0, 0], [1, 0, 0], target_velocity=[5.0, 0, 0])  # above max_velocity
+
+
+def test_reset_continues_from_a_moving_state() -> None:
+    # From rest at 0.1 rad moving at +1 rad/s, braking ends past the start and at rest.
+    traj = OnlineTrajectory(LIMITS, 0.002, [0.0, 0.0, 0.0])
+    traj.reset([0.1, 0.0, 0.0], [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(traj.velocity, [1.0, 0.0, 0.0])
+    traj.brake()
+    for _ in range(2000):
+        if traj.step():
+            break
+    assert traj.finished and traj.position[0] > 0.1
+    np.testing.assert_allclose(traj.velocity, 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="velocity must be finite"):
+        traj.reset([0.0, 0.0, 0.0], [np.nan, 0.0, 0.0])

@@ -258,6 +258,23 @@ class OnlineTrajectory:
         self.braking = False
         self.finished = False
 
+    def reset(self, position: ArrayLike, velocity: ArrayLike | None = None) -> None:
+        """Continue from this state: ``position`` [axis units], ``velocity`` [units/s]
+        (zero by default) and zero acceleration; the target is kept.
+
+        Raises
+        ------
+        ValueError
+            A vector of the wrong shape or with non-finite values.
+        """
+        n = self.limits.dofs
+        self._inp.current_position = _vector(position, n, "position")
+        self._inp.current_velocity = _vector(velocity, n, "velocity")
+        self._inp.current_acceleration = [0.0] * n
+        self.position[:] = self._inp.current_position
+        self.velocity[:] = self._inp.current_velocity
+        self.acceleration[:] = 0.0
+
     def brake(self) -> None:
         """Decelerate every axis to rest within the limits (velocity interface)."""
         n = self.limits.dofs

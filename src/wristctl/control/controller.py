@@ -392,7 +392,7 @@ class Controller:
         p1, v1 = cone_reference(pat, self.capstan_radius_m, n * self.dt)
         leave = OnlineTrajectory(self.settings.motor_limits, self.dt, p1,
                                  synchronization="time")
-        leave._inp.current_velocity = v1.tolist()  # continue from the pattern's velocity
+        leave.reset(p1, v1)  # continue from the pattern's velocity
         leave.set_target(seg.target)
         self._traj = leave
         return self._loop(index, leave.step, task=False)
@@ -675,7 +675,7 @@ class Controller:
                                  self.dt, self._sp)
         v = np.clip(self._spv, -np.array(s.motor_limits.max_velocity),
                     np.array(s.motor_limits.max_velocity))
-        brake._inp.current_velocity = v.tolist()
+        brake.reset(self._sp, v)
         brake.brake()
         self._traj = brake
         t_fault = self.clock.now()
