@@ -415,3 +415,25 @@ def test_contact_limits_the_tilt_and_reports_itself(model) -> None:
                                               p["force_N"] * n)
         assert np.abs(force).max() < 1e-6 and np.abs(moment).max() < 1e-7, body
     assert eq.stable
+
+
+def test_rotate_and_mean_quaternion_agree_with_the_matrix_forms() -> None:
+    from wristctl.statics.rotations import (
+        matrix_from_quaternion,
+        mean_quaternion,
+        quaternion_from_matrix,
+        rotate_quaternion,
+    )
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        q = q if q[0] >= 0 else -q
+        phi = rng.normal(size=3) * 0.3
+        want = quaternion_from_matrix(matrix_from_rotation_vector(phi) @ matrix_from_quaternion(q))
+        np.testing.assert_allclose(rotate_quaternion(phi, q), want, atol=1e-12)
+        assert rotate_quaternion(np.zeros(3), q) is q
+        np.testing.assert_allclose(mean_quaternion(np.array([q, -q, q])), q, atol=1e-15)
+    with pytest.raises(ValueError, match=r"shape \(n, 4\)"):
+        mean_quaternion(np.zeros((0, 4)))

@@ -31,7 +31,7 @@ from wristctl.errors import CalibrationDataError, ConfigError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.sim.pose import CsvPoseSource
 from wristctl.statics import WristModel
-from wristctl.statics.rotations import quaternion_multiply
+from wristctl.statics.rotations import mean_quaternion, quaternion_multiply
 
 FloatArray = NDArray[np.float64]
 
@@ -179,13 +179,6 @@ def _read_mount(directory: Path, default_gravity: Sequence[float]) -> tuple[
     return g, load
 
 
-def _mean_quaternion(q: FloatArray) -> FloatArray:
-    """Mean of nearby unit quaternions (sign-aligned to the first, renormalised)."""
-    signs = np.where(q @ q[0] < 0.0, -1.0, 1.0)
-    m = (q * signs[:, None]).mean(axis=0)
-    return m / np.linalg.norm(m)
-
-
 def dwell_runs(dwell: FloatArray, segment: FloatArray) -> list[tuple[int, int]]:
     """Row ranges ``[start, stop)`` where ``dwell`` is 1, split where ``segment`` changes."""
     flag = np.nan_to_num(dwell) > 0.5
@@ -308,7 +301,7 @@ def extract_dwells(
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
             raise CalibrationDataError(f"{what}: NaN in the pose from {source}")
         positions.append(pos.mean(axis=0))
-        quats.append(_mean_quaternion(q))
+        quats.append(mean_quaternion(q))
         windows.append((lo, t1))
         counts.append(len(pos))
     return Dwells(str(recording), gravity, load, np.array(motors), np.array(positions),

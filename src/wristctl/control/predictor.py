@@ -12,14 +12,16 @@ benchmark and tests measure it against exact solves.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.kinematics import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
-from wristctl.statics.rotations import matrix_from_rotation_vector, quaternion_from_matrix
+from wristctl.statics.rotations import (
+    matrix_from_rotation_vector,
+    quaternion_from_matrix,
+    rotate_quaternion,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -146,7 +148,7 @@ class StaticsPredictor:
         i = self._nearest(u)
         self._hint = i
         du = u - self._u[i]
-        q = _rotate_quaternion(self._dphi[i] @ du, self._q[i])
+        q = rotate_quaternion(self._dphi[i] @ du, self._q[i])
         return (self._T[i] + self._dT[i] @ du, self._L[i] + self._dL[i] @ du,
                 self._r[i] + self._dr[i] @ du, q)
 
@@ -166,21 +168,3 @@ class StaticsPredictor:
             u = self.actuation.rest_lengths_from_motors(m)
             self._hint = self._nearest(u)
 
-
-def _rotate_quaternion(phi: FloatArray, q: FloatArray) -> FloatArray:
-    """``exp(φ) ⊗ q`` for a small world-frame rotation vector φ, in plain floats
-    (the control tick calls this; numpy's per-call overhead would dominate)."""
-    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
-    t = math.sqrt(x * x + y * y + z * z)
-    if t < 1e-12:
-        return q
-    s = math.sin(0.5 * t) / t
-    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
-    w2, x2, y2, z2 = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    out = np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
-    return -out if out[0] < 0 else out

@@ -6,6 +6,8 @@ or value received.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -186,3 +188,59 @@ def angle_between(p: ArrayLike, q: ArrayLike) -> float:
     """Rotation angle [rad] between two unit quaternions, in [0, π]."""
     d = abs(float(np.dot(np.asarray(p, dtype=float), np.asarray(q, dtype=float))))
     return 2.0 * float(np.arccos(min(1.0, d)))
+
+
+def rotate_quaternion(phi: ArrayLike, q: ArrayLike) -> FloatArray:
+    """``exp(φ) ⊗ q``: unit quaternion ``q`` turned by the world-frame rotation vector φ.
+
+    Plain float arithmetic (the control tick calls this; numpy's per-call overhead
+    would dominate).
+
+    Parameters
+    ----------
+    phi : array_like, shape (3,)
+        Rotation vector [rad].
+    q : array_like, shape (4,)
+        Unit quaternion (w, x, y, z).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        With w ≥ 0; ``q`` itself when ``|φ| < 1e-12``.
+    """
+    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])  # type: ignore[index]
+    t = math.sqrt(x * x + y * y + z * z)
+    if t < 1e-12:
+        return q  # type: ignore[return-value]
+    s = math.sin(0.5 * t) / t
+    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
+    w2, x2, y2, z2 = (float(q[0]), float(q[1]), float(q[2]),  # type: ignore[index]
+                      float(q[3]))  # type: ignore[index]
+    out = np.array([
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    ])
+    return -out if out[0] < 0 else out
+
+
+def mean_quaternion(q: ArrayLike) -> FloatArray:
+    """Mean of nearby unit quaternions (sign-aligned to the first, renormalised).
+
+    Parameters
+    ----------
+    q : array_like, shape (n, 4)
+        Unit quaternions (w, x, y, z), n ≥ 1, all within a quarter turn of each other.
+
+    Returns
+    -------
+    ndarray, shape (4,)
+    """
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != 4 or q.shape[0] == 0:
+        raise ValueError(f"expected quaternions of shape (n, 4), n ≥ 1, got {q.shape}")
+    signs = np.where(q @ q[0] < 0.0, -1.0, 1.0)
+    m = (q * signs[:, None]).mean(axis=0)
+    return m / np.linalg.norm(m)
+
