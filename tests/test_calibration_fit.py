@@ -33,8 +33,8 @@ from wristctl.config.wrist import load_wrist_config
 from wristctl.control.session import plant_for_scene, run_scene
 from wristctl.errors import CalibrationError
 from wristctl.kinematics import ActuationMap
+from wristctl.pose import PoseSample, write_pose_csv
 from wristctl.scenes import load_scene
-from wristctl.sim.pose import PoseSample, write_pose_csv
 from wristctl.statics import WristModel
 
 PLANT = default_config_dir() / "plants" / "perturbed.yaml"

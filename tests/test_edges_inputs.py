@@ -183,7 +183,7 @@ def test_a_quaternion_near_unit_norm_is_normalised_with_a_note(capsys) -> None:
 
 def test_a_mocap_quaternion_off_unit_norm_names_the_tolerance(tmp_path) -> None:
     from wristctl.errors import ConfigError
-    from wristctl.sim.pose import CsvPoseSource
+    from wristctl.pose import CsvPoseSource
 
     path = tmp_path / "mocap.csv"
     path.write_text("t,px,py,pz,qw,qx,qy,qz\n0.0,0,0,0.03,1.0004,0,0,0\n"
@@ -199,7 +199,7 @@ def test_sim_pose_csv_is_new_and_on_the_runs_time_base(tmp_path, capsys) -> None
     import can
 
     from wristctl.canbus import odrive
-    from wristctl.sim.pose import CsvPoseSource
+    from wristctl.pose import CsvPoseSource
 
     channel = f"edges-pose-{tmp_path.name}"
     csv_path = tmp_path / "poses.csv"

@@ -11,6 +11,7 @@ import threading
 import pytest
 
 from wristctl.cli import main
+from wristctl.pose import PoseSample
 from wristctl.pose_stream import (
     DATAGRAM_SIZE,
     PoseStreamPublisher,
@@ -19,7 +20,6 @@ from wristctl.pose_stream import (
     encode_pose,
     parse_address,
 )
-from wristctl.sim.pose import PoseSample
 
 SAMPLE = PoseSample(12.5, (0.001, -0.002, 0.03), (math.cos(0.1), math.sin(0.1), 0.0, 0.0))
 

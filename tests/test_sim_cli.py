@@ -11,7 +11,7 @@ import can
 import pytest
 
 from wristctl.cli import main
-from wristctl.sim.pose import CsvPoseSource
+from wristctl.pose import CsvPoseSource
 
 HAS_VCAN = Path("/sys/class/net/vcan0").exists()
 

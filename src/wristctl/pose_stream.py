@@ -3,7 +3,7 @@
 ``wristctl sim --pose-udp HOST:PORT`` publishes the virtual wrist's motion capture
 with :class:`PoseStreamPublisher`; ``wristctl run --pose-udp HOST:PORT`` (and
 ``calibrate zero``) read it with :class:`UdpPoseSource`, an ordinary
-:class:`~wristctl.sim.pose.PoseSource`.  A real motion-capture system feeds the same
+:class:`~wristctl.pose.PoseSource`.  A real motion-capture system feeds the same
 reader through a small adapter that sends the same datagrams.
 
 Datagram (72 bytes, little-endian)::
@@ -36,7 +36,7 @@ from collections import deque
 from collections.abc import Callable
 from types import TracebackType
 
-from wristctl.sim.pose import PoseSample
+from wristctl.pose import PoseSample
 
 MAGIC = b"WPOS"
 VERSION = 1
@@ -125,7 +125,7 @@ class PoseStreamPublisher:
 
 
 class UdpPoseSource:
-    """A :class:`~wristctl.sim.pose.PoseSource` fed by pose datagrams on a UDP port.
+    """A :class:`~wristctl.pose.PoseSource` fed by pose datagrams on a UDP port.
 
     A daemon thread receives with a bounded timeout (``poll_s``) and keeps the newest
     ``maxlen`` samples; :meth:`close` (or leaving the ``with`` block) stops and joins it.

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from wristctl.config.wrist import WristConfig, mounted
 from wristctl.errors import CalibrationDataError, ConfigError
 from wristctl.kinematics.actuation import ActuationMap
-from wristctl.sim.pose import CsvPoseSource
+from wristctl.pose import CsvPoseSource
 from wristctl.statics import WristModel
 from wristctl.statics.rotations import mean_quaternion, quaternion_multiply
 

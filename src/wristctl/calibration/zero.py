@@ -63,7 +63,7 @@ from wristctl.control.recorder import RecordingBus
 from wristctl.errors import CalibrationError, CommunicationError, EquilibriumError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
-from wristctl.sim.pose import PoseSource
+from wristctl.pose import PoseSource
 from wristctl.statics import EquilibriumResult, WristModel
 from wristctl.statics.rotations import swing_twist
 

@@ -126,9 +126,9 @@ def _address(text: str) -> tuple[str, int]:
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl sim``."""
     from wristctl.clock import RealClock
+    from wristctl.pose import CSV_COLUMNS
     from wristctl.pose_stream import PoseStreamPublisher
     from wristctl.sim import VirtualWrist
-    from wristctl.sim.pose import CSV_COLUMNS
 
     config = args.config
     plant = tuple(args.plant)

@@ -41,8 +41,8 @@ from wristctl.control.settings import ControllerSettings
 from wristctl.control.timing import TickTimes
 from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
+from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
-from wristctl.sim.pose import PoseSample, PoseSource
 from wristctl.statics.rotations import angle_between, quaternion_from_tilt, swing_twist
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 

@@ -43,8 +43,8 @@ from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
+from wristctl.pose import PoseSource
 from wristctl.scenes import Scene, load_scene
-from wristctl.sim.pose import PoseSource
 from wristctl.statics import WristModel
 
 FloatArray = NDArray[np.float64]
