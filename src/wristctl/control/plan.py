@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.errors import ConfigError, UnreachableTarget
+from wristctl.kinematics.constraints import Constraint
 from wristctl.scenes import ConePattern, Scene, SceneKey, scene_key
 from wristctl.trajectory import AxisLimits, PlannedMove, TrajectoryError, plan
 
@@ -281,7 +282,7 @@ def check_plan(
             )
         if L.min() < min_length_m:
             raise UnreachableTarget(
-                "remaining tendon length",
+                Constraint.REMAINING_LENGTH,
                 f"at t = {times[i]:.2f} s a tendon would be {L.min() * 1e3:.3f} mm long "
                 f"(at least {min_length_m * 1e3:.3f} mm must remain)",
                 nearest=min_length_m,

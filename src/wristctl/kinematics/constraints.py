@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from enum import Enum
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -30,12 +31,32 @@ from wristctl.statics.model import EquilibriumResult
 
 FloatArray = NDArray[np.float64]
 
-REMAINING_LENGTH = "remaining tendon length"
-TENSION_MIN = "minimum tendon tension"
-TENSION_MAX = "maximum tendon tension"
-STABILITY = "stability"
-CONTACT = "body contact"
-MOTOR_RANGE = "motor range"
+
+
+class Constraint(str, Enum):
+    """The constraints by name, as :class:`~wristctl.errors.UnreachableTarget` and the
+    binding-constraint reports spell them (a ``str``: compares equal to its text)."""
+
+    REMAINING_LENGTH = "remaining tendon length"
+    TENSION_MIN = "minimum tendon tension"
+    TENSION_MAX = "maximum tendon tension"
+    STABILITY = "stability"
+    CONTACT = "body contact"
+    MOTOR_RANGE = "motor range"
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+REMAINING_LENGTH = Constraint.REMAINING_LENGTH
+TENSION_MIN = Constraint.TENSION_MIN
+TENSION_MAX = Constraint.TENSION_MAX
+STABILITY = Constraint.STABILITY
+CONTACT = Constraint.CONTACT
+MOTOR_RANGE = Constraint.MOTOR_RANGE
 
 # Scales that make the margins comparable (one "unit" of margin each).
 _LENGTH_SCALE_M = 1e-3
