@@ -42,7 +42,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,12 +53,12 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import EnableTimeout, MotorDriver, MotorState
 from wristctl.canbus.odrive import AxisState, ControlMode
-from wristctl.clock import Clock, RealClock, SimClock
+from wristctl.clock import Clock
 from wristctl.config._schema import Where, as_float, as_int, as_mapping, load_yaml
 from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
 from wristctl.config.paths import default_config_file
 from wristctl.config.wrist import load_wrist_config
-from wristctl.control.recorder import RecordingBus
+from wristctl.control.rig import open_rig
 from wristctl.errors import CalibrationError, CommunicationError, EquilibriumError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
@@ -1111,28 +1110,17 @@ def zero_session(
     actuation = ActuationMap.from_config(config)
     motors = load_motors_config(motors_path)
     with contextlib.ExitStack() as stack:
-        wrist = None
-        if bus is None:
-            from wristctl.sim import VirtualWrist
-            from wristctl.sim.loopback import LoopbackChannel
-
-            clock = clock or SimClock()
-            channel = LoopbackChannel(f"wristctl-zero-{uuid.uuid4().hex[:8]}")
-            bus = stack.enter_context(channel.connect())
-            dev_bus = stack.enter_context(channel.connect())
-            wrist = stack.enter_context(VirtualWrist(
-                dev_bus, load_wrist_config(None, tuple(plant)), None, clock, motors=motors))
-            pose_source = wrist.pose_source
-        else:
-            clock = clock or RealClock()
         directory = None if record_dir is None else Path(record_dir)
+        logger = None
         if directory is not None:
             directory.mkdir(parents=True, exist_ok=True)
             logger = can.Logger(str(directory / "can.asc"))
             stack.callback(logger.stop)
-            bus = RecordingBus(bus, logger, clock.now)
-            stack.callback(bus.shutdown)
-        driver = MotorDriver(bus, homing_motors_config(motors, settings), clock=clock.now)
+        rig = open_rig(stack, motors, bus=bus, clock=clock,
+                       plant=load_wrist_config(None, tuple(plant)) if bus is None else None,
+                       logger=logger, driver_motors=homing_motors_config(motors, settings),
+                       pose_source=pose_source, name="wristctl-zero")
+        driver, clock, wrist, pose_source = rig.driver, rig.clock, rig.wrist, rig.pose_source
         if on_start is not None:
             on_start(wrist)
         result = find_zero(driver, clock, model, actuation, settings,

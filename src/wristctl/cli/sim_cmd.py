@@ -126,19 +126,17 @@ def _address(text: str) -> tuple[str, int]:
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl sim``."""
     from wristctl.clock import RealClock
+    from wristctl.config.wrist import load_wrist_config
     from wristctl.pose import CSV_COLUMNS
     from wristctl.pose_stream import PoseStreamPublisher
     from wristctl.sim import VirtualWrist
 
-    config = args.config
-    plant = tuple(args.plant)
+    plant = load_wrist_config(args.config, tuple(args.plant))
     if args.scene is not None:
-        from wristctl.config.wrist import load_wrist_config
         from wristctl.control.session import with_scene
         from wristctl.scenes import load_scene
 
-        config = with_scene(load_wrist_config(args.config, plant), load_scene(args.scene))
-        plant = ()
+        plant = with_scene(plant, load_scene(args.scene))
 
     stop = threading.Event()
 
@@ -151,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     publisher = None
     try:
         with open_bus(args) as bus:
-            wrist = VirtualWrist(bus, config, plant, RealClock(),
+            wrist = VirtualWrist(bus, plant=plant, clock=RealClock(),
                                  motors=args.motors, sim=args.sim_config)
             unknown = [m for _a, _k, m in args.fault if m not in wrist.drives]
             if unknown:

@@ -277,13 +277,43 @@ def load_wrist_config(
         Naming the file, the key and what is allowed.
     """
     data, where = load_yaml(default_config_file("wrist.yaml") if path is None else path)
-    data = _with_default_corrections(data)
-    sources = [where.source]
+    data, sources = _with_overlays(_with_default_corrections(data), [where.source], overlays)
+    return parse_wrist_config(data, Where(" + ".join(sources)))
+
+
+def overlaid(config: WristConfig, overlays: Sequence[str | Path]) -> WristConfig:
+    """``config`` with YAML overlays applied on top, in order (``--plant``, calibrations).
+
+    Parameters
+    ----------
+    config : WristConfig
+    overlays : sequence of str or Path
+        Files in the ``wrist.yaml`` schema; each may only change keys and named
+        elements the base has.
+
+    Returns
+    -------
+    WristConfig
+        ``config`` itself when there is no overlay; its source names every file.
+
+    Raises
+    ------
+    ConfigError
+        Naming the overlay, the key and what is allowed.
+    """
+    if not overlays:
+        return config
+    data, sources = _with_overlays(config.raw, [config.source], overlays)
+    return parse_wrist_config(data, Where(" + ".join(sources)))
+
+
+def _with_overlays(data: Any, sources: list[str],
+                   overlays: Sequence[str | Path]) -> tuple[Any, list[str]]:
     for overlay in overlays:
         odata, owhere = load_yaml(overlay)
         data = merge_overlay(data, odata, owhere)
         sources.append(owhere.source)
-    return parse_wrist_config(data, Where(" + ".join(sources)))
+    return data, sources
 
 
 def palm_with_load(config: WristConfig, mass_kg: float,

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -18,15 +17,14 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, check_loop_rate
-from wristctl.clock import Clock, RealClock, SimClock
-from wristctl.config._schema import Where, load_yaml, merge_overlay
+from wristctl.canbus.driver import check_loop_rate
+from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (
     WristConfig,
     load_wrist_config,
     mounted,
-    parse_wrist_config,
+    overlaid,
 )
 from wristctl.control.controller import STATE_NAMES, Controller
 from wristctl.control.plan import (
@@ -37,7 +35,8 @@ from wristctl.control.plan import (
     plan_move,
 )
 from wristctl.control.predictor import StaticsPredictor
-from wristctl.control.recorder import Recorder, RecordingBus
+from wristctl.control.recorder import Recorder
+from wristctl.control.rig import open_rig
 from wristctl.control.settings import ControllerSettings, load_controller_settings
 from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
@@ -66,16 +65,7 @@ def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = ()) -> WristConfig
     The overlays come first so that a load hung on a plant whose palm differs adds to
     that palm instead of being overwritten by it; the mount is the scene's.
     """
-    return with_scene(_overlaid(load_wrist_config(), plant), scene)
-
-
-def _overlaid(config: WristConfig, overlays: Sequence[PathLike]) -> WristConfig:
-    data, sources = config.raw, [config.source]
-    for path in overlays:
-        odata, owhere = load_yaml(path)
-        data = merge_overlay(data, odata, owhere)
-        sources.append(owhere.source)
-    return parse_wrist_config(data, Where(" + ".join(sources)))
+    return with_scene(overlaid(load_wrist_config(), plant), scene)
 
 
 @dataclass
@@ -264,33 +254,21 @@ def run_scene(
     recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES)
     with contextlib.ExitStack() as stack:
         stack.callback(recorder.close)
-        wrist = None
+        sim = None
         if bus is None:
-            from wristctl.sim import VirtualWrist, load_sim_config
-            from wristctl.sim.loopback import LoopbackChannel
+            from wristctl.sim import load_sim_config
 
-            clock = clock or (RealClock(p.settings.spin_s) if realtime else SimClock())
-            channel = LoopbackChannel(f"wristctl-run-{uuid.uuid4().hex[:8]}")
-            host_bus = stack.enter_context(channel.connect())
-            dev_bus = stack.enter_context(channel.connect())
-            plant_config = plant_for_scene(p.scene, plant)
             sim = load_sim_config()
             if not skip_unneeded:
                 sim = dataclasses.replace(sim, plant=dataclasses.replace(
                     sim.plant, recompute_threshold_m=0.0, pose_threshold_m=0.0,
                     min_solve_interval_s=0.0))
-            wrist = stack.enter_context(VirtualWrist(dev_bus, plant_config, None, clock,
-                                                     motors=p.motors, sim=sim))
-            pose_source = wrist.pose_source
-            bus = host_bus
-        else:
-            clock = clock or RealClock(p.settings.spin_s)
-        if wrap_bus is not None:
-            bus = wrap_bus(bus)
-            stack.callback(bus.shutdown)
-        rec_bus = RecordingBus(bus, recorder.can_logger, clock.now)
-        stack.callback(rec_bus.shutdown)
-        driver = MotorDriver(rec_bus, p.motors, clock=clock.now)
+        rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
+                       spin_s=p.settings.spin_s,
+                       plant=plant_for_scene(p.scene, plant) if bus is None else None,
+                       sim=sim, logger=recorder.can_logger, pose_source=pose_source,
+                       name="wristctl-run", wrap_bus=wrap_bus)
+        driver, clock, wrist, pose_source = rig.driver, rig.clock, rig.wrist, rig.pose_source
         lim = p.config.limits
         predictor = p.predictor if skip_unneeded else StaticsPredictor(
             p.model, p.actuation, p.settings.tension_model_radius_m, always_solve=True)

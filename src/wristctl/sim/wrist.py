@@ -49,9 +49,8 @@ from wristctl.canbus.units import (
     motor_turns_from_joint,
 )
 from wristctl.clock import Clock, RealClock, SimClock
-from wristctl.config._schema import Where, load_yaml, merge_overlay
 from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
-from wristctl.config.wrist import WristConfig, load_wrist_config, parse_wrist_config
+from wristctl.config.wrist import WristConfig, load_wrist_config, overlaid
 from wristctl.errors import ConfigError, EquilibriumError
 from wristctl.sim.config import SimConfig, load_sim_config
 from wristctl.sim.faults import FaultInjector
@@ -121,23 +120,11 @@ class WristCounters:
     last_plant_fault: str = ""
 
 
-def _wrist_model(config: PathLike | WristConfig | None, plant: PathLike | Sequence[PathLike] | None,
-                 ) -> WristModel:
-    overlays: tuple[PathLike, ...]
-    if plant is None:
-        overlays = ()
-    elif isinstance(plant, (str, Path)):
-        overlays = (plant,)
-    else:
-        overlays = tuple(plant)
-    if isinstance(config, WristConfig):
-        data, sources = config.raw, [config.source]
-        for overlay in overlays:
-            odata, owhere = load_yaml(overlay)
-            data = merge_overlay(data, odata, owhere)
-            sources.append(owhere.source)
-        return WristModel.from_wrist_config(parse_wrist_config(data, Where(" + ".join(sources))))
-    return WristModel.from_wrist_config(load_wrist_config(config, overlays))
+def _plant_config(plant: PathLike | Sequence[PathLike] | WristConfig | None) -> WristConfig:
+    if isinstance(plant, WristConfig):
+        return plant
+    overlays = () if plant is None else (plant,) if isinstance(plant, (str, Path)) else plant
+    return overlaid(load_wrist_config(), tuple(overlays))
 
 
 class VirtualWrist:
@@ -148,11 +135,10 @@ class VirtualWrist:
     bus : can.BusABC
         An open bus (python-can ``virtual``, a :class:`~wristctl.sim.medium.MediumBus`,
         SocketCAN ``vcan0`` …).  The wrist never closes it.
-    config : str, Path or WristConfig, optional
-        The mechanism (``wrist.yaml``; the built-in one when None).
-    plant : str, Path, sequence of them, or WristPlant, optional
-        ``--plant`` overlay(s) on ``config`` that make the true wrist differ from
-        the controller's model, or a ready plant.
+    plant : WristConfig, str, Path, sequence of them, or WristPlant, optional
+        The true mechanism: a configuration, ``--plant`` overlay(s) on the built-in
+        ``wrist.yaml`` that make it differ from the controller's model, or a ready
+        plant; the built-in ``wrist.yaml`` when None.
     clock : Clock, optional
         A :class:`~wristctl.clock.SimClock` (served as a pump, deterministic) or a
         real clock (served by a thread); a :class:`RealClock` when None.
@@ -187,10 +173,9 @@ class VirtualWrist:
     def __init__(
         self,
         bus: can.BusABC,
-        config: PathLike | WristConfig | None = None,
-        plant: PathLike | Sequence[PathLike] | WristPlant | None = None,
-        clock: Clock | None = None,
         *,
+        plant: WristConfig | PathLike | Sequence[PathLike] | WristPlant | None = None,
+        clock: Clock | None = None,
         motors: MotorsConfig | PathLike | None = None,
         sim: SimConfig | PathLike | None = None,
         faults: FaultInjector | None = None,
@@ -207,7 +192,7 @@ class VirtualWrist:
         if isinstance(plant, WristPlant):
             self.plant = plant
         else:
-            self.plant = WristPlant(_wrist_model(config, plant),
+            self.plant = WristPlant(WristModel.from_wrist_config(_plant_config(plant)),
                                     self.sim.plant.recompute_threshold_m,
                                     forced_threshold_m=self.sim.plant.pose_threshold_m,
                                     min_interval_s=self.sim.plant.min_solve_interval_s)
