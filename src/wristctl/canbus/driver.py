@@ -314,6 +314,7 @@ class MotorDriver:
             else:
                 self._axes[m.name] = MitAxis(m, clock)
         self._axis_list = tuple(self._axes.values())
+        self._zeros = [0.0] * len(self._axis_list)
         self._odrive_by_node = {a.spec.node_id: a for a in self._axis_list
                                 if isinstance(a, ODriveAxis)}
         self._mit_by_host: dict[int, list[MitAxis]] = {}
@@ -791,16 +792,23 @@ class MotorDriver:
         """The accepted loop rate, or None when not streaming."""
         return self._stream_rate_hz
 
-    def _per_motor(self, values: Mapping[str, float] | Sequence[float] | None,
-                   what: str) -> dict[str, float]:
+    def _values(self, values: Mapping[str, float] | Sequence[float] | None,
+                what: str) -> list[float]:
+        """One finite float per motor, in configuration order."""
         if values is None:
-            return dict.fromkeys(self.names, 0.0)
+            return self._zeros
         if isinstance(values, np.ndarray) and values.shape == (len(self.names),):
-            # The control tick's path: one vectorised finiteness check.
-            if not np.all(np.isfinite(values)):
-                bad = [n for n, v in zip(self.names, values, strict=True) if not math.isfinite(v)]
-                raise ValueError(f"{what} of {bad} must be finite, got {values.tolist()}")
-            return dict(zip(self.names, values.tolist(), strict=True))
+            # The control tick's path: plain floats, scalar finiteness checks.
+            out = values.tolist()
+            if not all(map(math.isfinite, out)):
+                bad = [n for n, v in zip(self.names, out, strict=True) if not math.isfinite(v)]
+                raise ValueError(f"{what} of {bad} must be finite, got {out}")
+            return out
+        d = self._per_motor(values, what)
+        return [d[n] for n in self.names]
+
+    def _per_motor(self, values: Mapping[str, float] | Sequence[float],
+                   what: str) -> dict[str, float]:
         if isinstance(values, Mapping):
             unknown = set(values) - set(self.names)
             missing = set(self.names) - set(values)
@@ -861,18 +869,18 @@ class MotorDriver:
         """
         if self._stream_rate_hz is None:
             raise RuntimeError("call start_streaming(rate_hz) before send_setpoints()")
-        pos = self._per_motor(positions, "positions")
-        vel = self._per_motor(velocities, "velocities")
-        eff = self._per_motor(efforts, "efforts")
+        pos = self._values(positions, "positions")
+        vel = self._values(velocities, "velocities")
+        eff = self._values(efforts, "efforts")
         frames: list[tuple[can.Message, str]] = []
         clamps: dict[str, tuple[str, ...]] = {}
         nudges: list[tuple[str, str]] = []
-        for axis in self._axis_list:
-            name = axis.spec.name
-            msg, clamped, nudged = axis.setpoint(pos[name], vel[name], eff[name])
+        for axis, p, v, e in zip(self._axis_list, pos, vel, eff):  # noqa: B905 (same length)
+            msg, clamped, nudged = axis.setpoint(p, v, e)
             if clamped:
-                clamps[name] = clamped
-            nudges.extend((name, f) for f in nudged)
+                clamps[axis.spec.name] = clamped
+            if nudged:
+                nudges.extend((axis.spec.name, f) for f in nudged)
             frames.append((msg, axis.setpoint_what))
         for name, fields in clamps.items():
             for f in fields:

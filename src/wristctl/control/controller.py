@@ -88,8 +88,8 @@ class RunStats:
     sent: int = 0
     times: TickTimes = field(default_factory=lambda: TickTimes(("compute", "lateness",
                                                                 *STAGES)))
-    following_max: FloatArray = field(default_factory=lambda: np.zeros(3))
-    following_sq: FloatArray = field(default_factory=lambda: np.zeros(3))
+    following_max: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    following_sq: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     tracking_sq: float = 0.0
     tracking_n: int = 0
     tracking_max: float = 0.0
@@ -169,6 +169,7 @@ class Controller:
         self.to_motors = to_motors
         self.predictor = predictor
         self.motor_ranges = np.asarray(motor_ranges, dtype=float)
+        self._ranges = tuple((float(lo), float(hi)) for lo, hi in self.motor_ranges)
         self.tension_window = tension_window
         self.min_length_m = min_length_m
         self.capstan_radius_m = capstan_radius_m
@@ -195,16 +196,23 @@ class Controller:
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
         self._t0 = 0.0
-        # Preallocated tick state.
-        self._sp = np.zeros(3)
+        # Preallocated tick state.  The telemetry row of the running tick, written
+        # into the recorder in one copy: the setpoint, feedback and Iq arrays the
+        # tick works in are views of it.
+        c = COLUMN
+        self._tel = np.full(len(COLUMN), np.nan)
+        self._sp = self._tel[c["sp_m1_rad"]:c["sp_m3_m"] + 1]
+        self._spv = self._tel[c["spv_m1_rad_s"]:c["spv_m3_m_s"] + 1]
+        self._fb = self._tel[c["fb_m1_rad"]:c["fb_m3_m"] + 1]
+        self._fbv = self._tel[c["fbv_m1_rad_s"]:c["fbv_m3_m_s"] + 1]
+        self._iq = self._tel[c["iq_m1_A"]:c["iq_m3_A"] + 1]
+        self._sp[:] = 0.0
+        self._spv[:] = 0.0
         self._sp_prev = np.zeros(3)
         self._sp_sent = np.zeros(3)  # the last setpoint that passed every check and left
         self._spv_sent = np.zeros(3)
-        self._spv = np.zeros(3)
         self._task = np.full(3, np.nan)
-        self._fb = np.full(3, np.nan)
-        self._fbv = np.full(3, np.nan)
-        self._iq = np.full(3, np.nan)
+        self._t_min = self._t_max = self._l_min = math.nan  # predicted, of the last check
         self._last_pose_t = -math.inf
         self._dwell = False
 
@@ -558,48 +566,61 @@ class Controller:
         if faulted:
             texts = [f"{n}: {self.driver.state(n, now).error_text}" for n in faulted]
             raise SafetyFault(f"drive error: {'; '.join(texts)}")
-        if not (np.all(np.isfinite(self._fb)) and np.all(np.isfinite(self._fbv))):
-            raise SafetyFault(f"non-finite feedback: positions {self._fb.tolist()}, "
-                              f"velocities {self._fbv.tolist()}")
-        err = np.abs(self._sp - self._fb)
-        np.maximum(self.stats.following_max, err, out=self.stats.following_max)
-        self.stats.following_sq += err * err
-        bad = err > self.settings.following_error
-        if np.any(bad):
-            j = int(np.argmax(bad))
+        # Scalar checks: numpy's per-call overhead dominates on three values.
+        fb, fbv, sp = self._fb.tolist(), self._fbv.tolist(), self._sp.tolist()
+        finite = math.isfinite
+        if not (all(map(finite, fb)) and all(map(finite, fbv))):
+            raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}")
+        st = self.stats
+        fmax, fsq = st.following_max, st.following_sq
+        bad = -1
+        for j, limit in enumerate(self.settings.following_error):
+            e = abs(sp[j] - fb[j])
+            if e > fmax[j]:
+                fmax[j] = e
+            fsq[j] += e * e
+            if e > limit and bad < 0:
+                bad, err = j, e
+        if bad >= 0:
             raise SafetyFault(
-                f"following error of {self.driver.names[j]}: {err[j]:.4g} exceeds "
-                f"{self.settings.following_error[j]:.4g} (joint units)")
+                f"following error of {self.driver.names[bad]}: {err:.4g} exceeds "
+                f"{self.settings.following_error[bad]:.4g} (joint units)")
 
     def _check_limits(self, now: float) -> None:
-        m = self._sp
-        if not np.all(np.isfinite(m)) or not np.all(np.isfinite(self._spv)):
-            raise SafetyFault(f"non-finite setpoint {m.tolist()}")
-        lo, hi = self.motor_ranges[:, 0], self.motor_ranges[:, 1]
-        if np.any(m < lo) or np.any(m > hi):
-            j = int(np.argmax((m < lo) | (m > hi)))
-            raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
-                              f"[{lo[j]:.6g}, {hi[j]:.6g}]")
-        T, L, self._p_pred, self._q_pred = self.predictor.evaluate(m)
-        self._tension = T
-        self._length = L
+        m = self._sp.tolist()
+        finite = math.isfinite
+        if not (all(map(finite, m)) and all(map(finite, self._spv.tolist()))):
+            raise SafetyFault(f"non-finite setpoint {m}")
+        for j, (lo, hi) in enumerate(self._ranges):
+            if not lo <= m[j] <= hi:
+                raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
+                                  f"[{lo:.6g}, {hi:.6g}]")
+        T, L, self._p_pred, self._q_pred = self.predictor.evaluate(self._sp)
         t_lo, t_hi = self.tension_window
-        if T.min() < t_lo or T.max() > t_hi:
+        Tl = T.tolist()
+        self._t_min, self._t_max, self._l_min = min(Tl), max(Tl), min(L.tolist())
+        if self._t_min < t_lo or self._t_max > t_hi:
             raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
                               f"[{t_lo}, {t_hi}] N")
-        if L.min() < self.min_length_m:
-            raise SafetyFault(f"predicted tendon length {L.min() * 1e3:.3f} mm below "
+        if self._l_min < self.min_length_m:
+            raise SafetyFault(f"predicted tendon length {self._l_min * 1e3:.3f} mm below "
                               f"{self.min_length_m * 1e3:.3f} mm")
 
     def _record(self, now: float, index: int) -> None:
-        """Fill this tick's telemetry row; :meth:`_commit_row` keeps it once timed."""
-        r = self._row = self.recorder.row()
+        """Fill this tick's telemetry and keep it as one row; :meth:`_commit_row`
+        commits it once timed.
+
+        The setpoint and feedback columns are views of the arrays the tick works in
+        (:attr:`_tel`), so only the other columns are written here.
+        """
+        r = self._tel
         c = COLUMN
         r[c["t_s"]] = now - self._t0
         r[c["state"]] = int(self.state)
         r[c["segment"]] = index
         r[c["dwell"]] = 1.0 if self._dwell else 0.0
-        if self.scene.space == "task":
+        task = self.scene.space == "task"
+        if task:
             r[c["cmd_rx_deg"]] = math.degrees(self._task[0])
             r[c["cmd_ry_deg"]] = math.degrees(self._task[1])
             r[c["cmd_stiffness_N_per_m"]] = self._task[2]
@@ -609,31 +630,25 @@ class Controller:
             p_cmd, q_cmd = self._p_pred, self._q_pred
         else:
             _, _, p_cmd, q_cmd = self.predictor.evaluate(self._sp)
-        if (self.scene.space == "task" and self.state == State.RUNNING
-                and math.isfinite(self._task[0])):
+        if task and self.state == State.RUNNING and math.isfinite(self._task[0]):
             q_cmd = quaternion_from_tilt(self._task[0], self._task[1])
         self._q_cmd = q_cmd
         r[c["cmd_px_m"]:c["cmd_pz_m"] + 1] = p_cmd
         r[c["cmd_qw"]:c["cmd_qz"] + 1] = q_cmd
-        r[c["sp_m1_rad"]:c["sp_m3_m"] + 1] = self._sp
-        r[c["spv_m1_rad_s"]:c["spv_m3_m_s"] + 1] = self._spv
-        r[c["fb_m1_rad"]:c["fb_m3_m"] + 1] = self._fb
-        r[c["fbv_m1_rad_s"]:c["fbv_m3_m_s"] + 1] = self._fbv
-        r[c["iq_m1_A"]:c["iq_m3_A"] + 1] = self._iq
-        T = getattr(self, "_tension", None)
-        if T is not None:
-            r[c["tension_min_N"]] = T.min()
-            r[c["tension_max_N"]] = T.max()
-            r[c["tendon_length_min_m"]] = self._length.min()
-        if self.pose_source is not None:
-            sample = self.pose_source.latest(now)
-            if sample is not None:
-                r[c["pose_t_s"]] = sample.t - self._t0
-                r[c["palm_px_m"]:c["palm_pz_m"] + 1] = sample.position_m
-                r[c["palm_qw"]:c["palm_qz"] + 1] = sample.quaternion_wxyz
-                if sample.t > self._last_pose_t:
-                    self._last_pose_t = sample.t
-                    self._track(sample)
+        r[c["tension_min_N"]] = self._t_min
+        r[c["tension_max_N"]] = self._t_max
+        r[c["tendon_length_min_m"]] = self._l_min
+        sample = None if self.pose_source is None else self.pose_source.latest(now)
+        if sample is not None:
+            r[c["pose_t_s"]] = sample.t - self._t0
+            r[c["palm_px_m"]:c["palm_pz_m"] + 1] = sample.position_m
+            r[c["palm_qw"]:c["palm_qz"] + 1] = sample.quaternion_wxyz
+            if sample.t > self._last_pose_t:
+                self._last_pose_t = sample.t
+                self._track(sample)
+        else:
+            r[c["pose_t_s"]:c["palm_qz"] + 1] = np.nan
+        self._row = self.recorder.put(r)
 
     def _track(self, sample: PoseSample) -> None:
         """Tracking error of a new pose sample against the commanded orientation.

@@ -62,6 +62,8 @@ class StaticsPredictor:
         self._r: list[FloatArray] = []
         self._q: list[FloatArray] = []
         self._dr: list[FloatArray] = []
+        self._base: list[FloatArray] = []
+        self._J: list[FloatArray] = []
         self._last: EquilibriumResult | None = None
         self._hint = 0
         self.solves = 0
@@ -87,13 +89,17 @@ class StaticsPredictor:
         self._r.append(res.positions[p].copy())
         self._q.append(res.quaternion("palm"))
         self._dr.append(res.state_sensitivity[6 * p : 6 * p + 3].copy())
+        # The tick's view of the point: one value vector and one Jacobian, so a
+        # prediction is a single matrix-vector product.
+        self._base.append(np.concatenate([self._T[-1], self._L[-1], self._r[-1], np.zeros(3)]))
+        self._J.append(np.vstack([self._dT[-1], self._dL[-1], self._dr[-1], self._dphi[-1]]))
         return len(self._T) - 1
 
     def _nearest(self, u: FloatArray) -> int:
         if self.always_solve:
             self._u = self._u[:0]
             for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
-                          self._r, self._q, self._dr):
+                          self._r, self._q, self._dr, self._base, self._J):
                 store.clear()
             return self._add(u)
         i = self._hint
@@ -147,10 +153,9 @@ class StaticsPredictor:
         u = a.neutral + a.matrix @ motors  # no re-validation in the tick
         i = self._nearest(u)
         self._hint = i
-        du = u - self._u[i]
-        q = rotate_quaternion(self._dphi[i] @ du, self._q[i])
-        return (self._T[i] + self._dT[i] @ du, self._L[i] + self._dL[i] @ du,
-                self._r[i] + self._dr[i] @ du, q)
+        y = self._base[i] + self._J[i] @ (u - self._u[i])
+        n = len(self._T[i])
+        return y[:n], y[n:2 * n], y[2 * n:2 * n + 3], rotate_quaternion(y[2 * n + 3:], self._q[i])
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
         """Palm orientation ``(w, x, y, z)`` predicted for joint motor coordinates."""

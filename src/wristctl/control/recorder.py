@@ -129,6 +129,7 @@ class Recorder:
         self.directory = directory
         self._block = RowBlock(flush_rows, len(TELEMETRY_COLUMNS), self._write)
         self.row = self._block.row
+        self.put = self._block.put
         self.commit = self._block.commit
         self.rows_written = 0
         self._states = state_names

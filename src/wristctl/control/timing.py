@@ -107,6 +107,12 @@ class RowBlock:
         r.fill(np.nan)
         return r
 
+    def put(self, values: np.ndarray) -> np.ndarray:
+        """Copy a whole row into the next slot and return it (commit it afterwards)."""
+        r = self._rows[self._n]
+        r[:] = values
+        return r
+
     def commit(self) -> None:
         """Keep the row; hands the block on when it is full."""
         self._n += 1
