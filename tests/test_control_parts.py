@@ -10,7 +10,7 @@ import can
 import numpy as np
 import pytest
 
-from wristctl.control.plan import build_segments, check_plan, cone_reference
+from wristctl.control.plan import SafetyLimits, build_segments, check_plan, cone_reference
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import COLUMN, TELEMETRY_COLUMNS, Recorder, RecordingBus
 from wristctl.control.settings import load_controller_settings
@@ -82,18 +82,20 @@ def test_plan_check_rejects_a_tension_limit_before_motion(model, amap) -> None:
     pred = StaticsPredictor(model, amap, s.tension_model_radius_m)
     ranges = np.array([[-1.05, 1.05], [-1.05, 1.05], [-0.006, 0.012]])
     check = check_plan(segs, scene, np.zeros(3), s.motor_limits, s.motor_limits,
-                       s.synchronization, lambda x: x, pred, ranges, (0.2, 60.0), 0.003,
-                       0.010)
+                       s.synchronization, lambda x: x, pred, ranges,
+                       SafetyLimits(0.2, 60.0, 0.003, 0.010))
     assert check.max_tension_N > check.min_tension_N > 0.2
     assert check.duration_s > sum(w.dwell_s for w in scene.waypoints)
     with pytest.raises(UnreachableTarget, match="tendon tension") as info:
         check_plan(segs, scene, np.zeros(3), s.motor_limits, s.motor_limits,
-                   s.synchronization, lambda x: x, pred, ranges, (0.2, 12.0), 0.003, 0.010)
+                   s.synchronization, lambda x: x, pred, ranges,
+                   SafetyLimits(0.2, 12.0, 0.003, 0.010))
     assert info.value.constraint == "tendon tension"
     with pytest.raises(UnreachableTarget, match="motor range M3"):
         check_plan(segs, scene, np.zeros(3), s.motor_limits, s.motor_limits,
                    s.synchronization, lambda x: x, pred,
-                   np.array([[-1, 1], [-1, 1], [-0.006, 0.005]]), (0.2, 60.0), 0.003, 0.010)
+                   np.array([[-1, 1], [-1, 1], [-0.006, 0.005]]),
+                   SafetyLimits(0.2, 60.0, 0.003, 0.010))
 
 
 def test_controller_settings_errors_name_the_key(tmp_path) -> None:

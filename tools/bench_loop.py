@@ -5,22 +5,31 @@ bus load, and what skipping unneeded work saves.
 Three parts, each measured in this run (the machine is noisy: medians and ratios):
 
 1. every built-in scene on the simulated clock: tick compute p50/p99/max, the
-   per-stage split, wall time and the factor faster than real time;
+   per-stage split, wall time and the factor faster than real time, beside the same
+   scenes run by *today's* code (``--baseline REV``, default ``main``: that revision's
+   ``src`` and ``config`` unpacked from git into a temporary folder and measured by
+   this script in a subprocess, so both columns come from one run on one machine);
 2. the same scenes with skipping off (Ruckig replans idle axes, the safety check
    solves the statics every tick, the virtual wrist re-solves at every step) side by
    side with skipping on;
 3. real-time lateness of the loop against the virtual wrist (real clock) at the
    default rate and at 1 kHz: p50/p99/max, overruns, command success rate.
 
-Usage: ``python tools/bench_loop.py [--realtime-scene NAME] [--skip-realtime] [--out FILE]``
+Usage: ``python tools/bench_loop.py [--baseline REV | --no-baseline] [--repeat N]
+[--realtime-scene NAME] [--skip-realtime] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import statistics
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,41 +45,98 @@ def _run(name: str, prepared, **kwargs) -> tuple[dict, float]:
     return summary, time.perf_counter() - t0
 
 
+STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
+
+
+def measure_scenes(repeat: int) -> list[dict]:
+    """Part 1 with the ``wristctl`` this interpreter imports: per scene, the medians
+    over ``repeat`` runs of tick compute p50/p99/max and stage p50s [s]."""
+    rows = []
+    for name in builtin_scene_names():
+        t0 = time.perf_counter()
+        p = prepare(name, table_progress=False)
+        prepare_s = time.perf_counter() - t0
+        runs = [_run(name, p) for _ in range(repeat)]
+        med = statistics.median
+        s = runs[-1][0]
+        rows.append({
+            "scene": name, "space": s["space"], "sim_s": s["duration_s"],
+            "wall_s": med(w for _, w in runs),
+            "realtime_factor": s["duration_s"] / med(w for _, w in runs),
+            "tick_compute_s": {k: med(r["tick_compute_s"][k] for r, _ in runs)
+                               for k in ("p50", "p99", "max")},
+            "stages_p50_s": {k: med(r["tick_stage_s"][k]["p50"] for r, _ in runs)
+                             for k in STAGES if k in s["tick_stage_s"]},
+            "bus_load": s["bus_load"], "faults": s["faults"], "prepare_s": prepare_s,
+        })
+    return rows
+
+
+def baseline_scenes(rev: str, repeat: int) -> tuple[str, list[dict]]:
+    """Part 1 measured on revision ``rev`` of this repository (its ``src`` and
+    ``config`` from ``git archive``), in a subprocess; returns (commit, rows)."""
+    repo = Path(__file__).resolve().parent.parent
+    commit = subprocess.run(["git", "rev-parse", "--short", rev], cwd=repo, check=True,
+                            capture_output=True, text=True).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="bench-loop-baseline-") as tmp:
+        archive = Path(tmp) / "tree.tar"
+        subprocess.run(["git", "archive", "-o", str(archive), commit, "src", "config"],
+                       cwd=repo, check=True)
+        with tarfile.open(archive) as tar:
+            tar.extractall(tmp)  # our own repository's files
+        out = Path(tmp) / "scenes.json"
+        env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
+        env["PYTHONPATH"] = str(Path(tmp) / "src")
+        subprocess.run([sys.executable, __file__, "--scenes-only", str(out),
+                        "--repeat", str(repeat)], cwd=tmp, env=env, check=True)
+        return commit, json.loads(out.read_text())
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--realtime-scene", default="diagonal",
                     help="scene for the real-time lateness runs (default diagonal)")
     ap.add_argument("--skip-realtime", action="store_true", help="leave out part 3")
     ap.add_argument("--out", default="bench-results/loop.json", help="JSON output file")
+    ap.add_argument("--baseline", default="main", metavar="REV",
+                    help="git revision whose code is 'today' in part 1 (default main)")
+    ap.add_argument("--no-baseline", action="store_true", help="leave out today's column")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs per scene in part 1; medians are reported (default 3)")
+    ap.add_argument("--scenes-only", metavar="JSON", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.scenes_only:  # the baseline's subprocess: part 1 only, as JSON
+        Path(args.scenes_only).write_text(json.dumps(measure_scenes(args.repeat)))
+        return 0
 
-    prepared = {}
-    for name in builtin_scene_names():
-        t0 = time.perf_counter()
-        prepared[name] = prepare(name, table_progress=False)
-        prepared[name].info["prepare_s"] = time.perf_counter() - t0
+    base_commit, base = None, {}
+    if not args.no_baseline:
+        print(f"1. measuring today's path ({args.baseline}) in a subprocess ...", flush=True)
+        base_commit, rows = baseline_scenes(args.baseline, args.repeat)
+        base = {r["scene"]: r for r in rows}
+    scenes = measure_scenes(args.repeat)
+    prepared = {name: prepare(name, table_progress=False)
+                for name in {"stiffen", "cone", "square", "wave", args.realtime_scene}}
 
-    print("1. scenes on the simulated clock (skipping on)")
-    hdr = (f"{'scene':12s} {'space':5s} {'sim s':>6s} {'wall s':>6s} {'x real':>6s} "
-           f"{'p50 us':>7s} {'p99 us':>7s} {'max us':>7s}  stage p50 us "
-           "(feedback/safety/trajectory/ik/limits/send/record)  bus load")
-    print(hdr)
-    scenes = []
-    for name, p in prepared.items():
-        s, wall = _run(name, p)
-        tc, st = s["tick_compute_s"], s["tick_stage_s"]
-        stages = {k: {kk: v[kk] for kk in ("p50", "p99", "max")} for k, v in st.items()}
-        row = {"scene": name, "space": s["space"], "sim_s": s["duration_s"], "wall_s": wall,
-               "realtime_factor": s["duration_s"] / wall, "tick_compute_s": tc,
-               "stages_s": stages, "bus_load": s["bus_load"], "faults": s["faults"],
-               "prepare_s": p.info["prepare_s"]}
-        scenes.append(row)
-        split = "/".join(f"{st[k]['p50'] * US:.0f}" if k in st else "-"
-                         for k in ("feedback", "safety", "trajectory", "ik", "limits", "send",
-                                   "record"))
-        print(f"{name:12s} {s['space']:5s} {s['duration_s']:6.2f} {wall:6.2f} "
-              f"{row['realtime_factor']:6.1f} {tc['p50'] * US:7.0f} {tc['p99'] * US:7.0f} "
-              f"{tc['max'] * US:7.0f}  {split:<44s} {s['bus_load'] * 100:5.1f} %")
+    print(f"1. scenes on the simulated clock, medians of {args.repeat} runs; tick compute "
+          f"today ({base_commit or '-'}) vs new")
+    print(f"{'scene':12s} {'space':5s} {'sim s':>6s} {'wall s':>6s} {'x real':>6s} "
+          f"{'p50 today':>9s} {'p50 new':>7s} {'p99 today':>9s} {'p99 new':>7s} "
+          f"{'max new':>7s}  stage p50 us new (feedback/safety/trajectory/ik/limits/send/"
+          "record)  bus load")
+    for row in scenes:
+        b = base.get(row["scene"])
+        tc, st = row["tick_compute_s"], row["stages_p50_s"]
+        if b is not None:
+            row["today"] = {"commit": base_commit, "tick_compute_s": b["tick_compute_s"],
+                            "stages_p50_s": b["stages_p50_s"], "wall_s": b["wall_s"]}
+        split = "/".join(f"{st[k] * US:.0f}" if k in st else "-" for k in STAGES)
+        today = (f"{b['tick_compute_s']['p50'] * US:9.0f}" if b else f"{'-':>9s}",
+                 f"{b['tick_compute_s']['p99'] * US:9.0f}" if b else f"{'-':>9s}")
+        print(f"{row['scene']:12s} {row['space']:5s} {row['sim_s']:6.2f} {row['wall_s']:6.2f} "
+              f"{row['realtime_factor']:6.1f} {today[0]} {tc['p50'] * US:7.0f} {today[1]} "
+              f"{tc['p99'] * US:7.0f} {tc['max'] * US:7.0f}  {split:<44s} "
+              f"{row['bus_load'] * 100:5.1f} %")
 
     print("\n2. skipping what a scene does not need: off vs on")
     print(f"{'scene':12s} {'wall off':>8s} {'wall on':>8s} {'ratio':>6s} {'p50 off':>8s} "
@@ -117,7 +183,9 @@ def main(argv: list[str] | None = None) -> int:
     out.write_text(json.dumps({
         "machine": {"python": sys.version.split()[0], "platform": platform.platform()},
         "scenes": scenes, "skipping": skipping, "realtime": realtime,
-        "targets": {"tick_p99_motor_space_s": 200e-6, "tick_p99_task_space_s": 300e-6,
+        "baseline": base_commit,
+        "targets": {"tick_p50_s": 50e-6, "tick_p99_s": 150e-6,
+                    "tick_p99_motor_space_s": 200e-6, "tick_p99_task_space_s": 300e-6,
                     "lateness_p99_s": 200e-6, "square_realtime_factor": 10.0},
     }, indent=2))
     print(f"\nwrote {out}")

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver, check_loop_rate
 from wristctl.clock import Clock
-from wristctl.control.plan import Segment, cone_reference
+from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import COLUMN, Recorder
 from wristctl.control.settings import ControllerSettings
@@ -62,6 +62,10 @@ class State(IntEnum):
 
 STATE_NAMES = tuple(s.name for s in State)
 STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
+TIMES = ("compute", "lateness", *STAGES)
+"""The columns of :attr:`RunStats.times`: the tick's compute and lateness, then its stages."""
+_COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECORD = (
+    TIMES.index(n) for n in TIMES)
 
 
 class SafetyFault(WristError):
@@ -86,8 +90,7 @@ class RunStats:
     overruns: int = 0
     max_consecutive_missed: int = 0
     sent: int = 0
-    times: TickTimes = field(default_factory=lambda: TickTimes(("compute", "lateness",
-                                                                *STAGES)))
+    times: TickTimes = field(default_factory=lambda: TickTimes(TIMES))
     following_max: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     following_sq: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     tracking_sq: float = 0.0
@@ -121,11 +124,8 @@ class Controller:
         Tensions, lengths and palm orientation for commanded motors (primed).
     motor_ranges : ndarray, shape (3, 2)
         Allowed joint range per motor (from motors.yaml).
-    tension_window : (float, float)
-        [T_min, T_max] per tendon [N].
-    min_length_m : float
-        Smallest remaining tendon length [m].
-    capstan_radius_m : float
+    safety : SafetyLimits
+        Tension window [N], smallest remaining tendon length [m], capstan radius [m].
     recorder : Recorder
     pose_source : PoseSource, optional
         Motion capture; tracking error is reported only when one exists.
@@ -149,9 +149,7 @@ class Controller:
         to_motors: Callable[[FloatArray], FloatArray],
         predictor: StaticsPredictor,
         motor_ranges: FloatArray,
-        tension_window: tuple[float, float],
-        min_length_m: float,
-        capstan_radius_m: float,
+        safety: SafetyLimits,
         recorder: Recorder,
         *,
         pose_source: PoseSource | None = None,
@@ -170,9 +168,7 @@ class Controller:
         self.predictor = predictor
         self.motor_ranges = np.asarray(motor_ranges, dtype=float)
         self._ranges = tuple((float(lo), float(hi)) for lo, hi in self.motor_ranges)
-        self.tension_window = tension_window
-        self.min_length_m = min_length_m
-        self.capstan_radius_m = capstan_radius_m
+        self.safety = safety
         self.recorder = recorder
         self.pose_source = pose_source
         self.start_task = start_task
@@ -196,6 +192,14 @@ class Controller:
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
         self._t0 = 0.0
+        self._t_start = 0.0  # clock time of tick 0 of the motion
+        self._k = 0  # ticks since _t_start
+        self._consecutive = 0  # consecutive missed cycles
+        self._traj = OnlineTrajectory(settings.motor_limits, self.dt, np.zeros(3))  # at rest
+        self._times_row = np.full(len(TIMES), np.nan)  # the running tick's durations
+        self._p_pred = np.full(3, np.nan)  # palm pose predicted for the last checked command
+        self._q_pred = np.full(4, np.nan)
+        self._q_cmd = np.full(4, np.nan)  # the commanded palm orientation of the last row
         # Preallocated tick state.  The telemetry row of the running tick, written
         # into the recorder in one copy: the setpoint, feedback and Iq arrays the
         # tick works in are views of it.
@@ -379,7 +383,7 @@ class Controller:
     def _cone(self, index: int, seg: Segment) -> bool:
         pat = seg.pattern
         assert pat is not None
-        p0, v0 = cone_reference(pat, self.capstan_radius_m, 0.0)
+        p0, v0 = cone_reference(pat, self.safety.capstan_radius_m, 0.0)
         motor = OnlineTrajectory(self.settings.motor_limits, self.dt, self._sp,
                                  synchronization="time")
         motor.set_target(p0, v0)
@@ -390,14 +394,14 @@ class Controller:
         n = round(pat.cycles * pat.period_s * self.rate_hz)
 
         def stream() -> bool:
-            p, v = cone_reference(pat, self.capstan_radius_m, (self._k - k0) * self.dt)
+            p, v = cone_reference(pat, self.safety.capstan_radius_m, (self._k - k0) * self.dt)
             motor.position[:] = p
             motor.velocity[:] = v
             return self._k - k0 >= n
 
         if not self._loop(index, stream, task=False):
             return False
-        p1, v1 = cone_reference(pat, self.capstan_radius_m, n * self.dt)
+        p1, v1 = cone_reference(pat, self.safety.capstan_radius_m, n * self.dt)
         leave = OnlineTrajectory(self.settings.motor_limits, self.dt, p1,
                                  synchronization="time")
         leave.reset(p1, v1)  # continue from the pattern's velocity
@@ -473,25 +477,35 @@ class Controller:
         lateness statistics), ``behind`` how late it still was after skipping cycles a
         stall missed (the miss rule); the same when nothing was skipped."""
         st = self.stats
-        st.ticks += 1
-        r = self._times_row
-        r[0] = compute
-        r[1] = late
-        st.times.commit()
-        self._commit_row(compute)
+        missed = self._book(compute, late, late if behind is None else behind)
         self._coasted = 0
         if self.progress is not None and st.ticks % max(1, round(self.rate_hz)) == 0:
             self.progress(self._now(), self.total_s or math.nan, self.state.name)
-        if self._missed(compute, late if behind is None else behind):
-            st.overruns += 1
+        if missed:
             self._consecutive += 1
             st.max_consecutive_missed = max(st.max_consecutive_missed, self._consecutive)
             if self._consecutive >= self.settings.max_consecutive_misses:
                 self._timing_fault = (f"{self._consecutive} consecutive missed cycles at "
                                       f"{self.rate_hz:g} Hz")
         else:
-            st.sent += 1
             self._consecutive = 0
+
+    def _book(self, compute: float, late: float, behind: float) -> bool:
+        """The bookkeeping every tick shares, stopping ones included: count it, keep its
+        durations and telemetry row, count the command as sent or missed (returned)."""
+        st = self.stats
+        st.ticks += 1
+        r = self._times_row
+        r[_COMPUTE] = compute
+        r[_LATENESS] = late
+        st.times.commit()
+        self._commit_row(compute)
+        missed = self._missed(compute, behind)
+        if missed:
+            st.overruns += 1
+        else:
+            st.sent += 1
+        return missed
 
     def _missed(self, compute: float, late: float) -> bool:
         """Did this cycle's command leave after the next deadline?
@@ -512,7 +526,7 @@ class Controller:
     # ------------------------------------------------------------------ tick
     def _tick(self, index: int, step: Callable[[], bool], task: bool, hold: bool) -> bool:
         d = self.driver
-        r = self._times_row = self.stats.times.row()  # compute, lateness, then STAGES
+        r = self._times_row = self.stats.times.row()
         clock = time.perf_counter
         t0 = clock()
         d.poll()
@@ -548,14 +562,14 @@ class Controller:
         t6 = clock()
         self._record(now, index)
         t7 = clock()
-        r[2] = t1 - t0
-        r[3] = t2 - t1
-        r[4] = t3 - t2
+        r[_FEEDBACK] = t1 - t0
+        r[_SAFETY] = t2 - t1
+        r[_TRAJECTORY] = t3 - t2
         if task:
-            r[5] = t4 - t3
-        r[6] = t5 - t4
-        r[7] = t6 - t5
-        r[8] = t7 - t6
+            r[_IK] = t4 - t3
+        r[_LIMITS] = t5 - t4
+        r[_SEND] = t6 - t5
+        r[_RECORD] = t7 - t6
         return done
 
     def _feedback(self, now: float) -> None:
@@ -596,15 +610,15 @@ class Controller:
                 raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
                                   f"[{lo:.6g}, {hi:.6g}]")
         T, L, self._p_pred, self._q_pred = self.predictor.evaluate(self._sp)
-        t_lo, t_hi = self.tension_window
+        t_lo, t_hi = self.safety.tension_window
         Tl = T.tolist()
         self._t_min, self._t_max, self._l_min = min(Tl), max(Tl), min(L.tolist())
         if self._t_min < t_lo or self._t_max > t_hi:
             raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
                               f"[{t_lo}, {t_hi}] N")
-        if self._l_min < self.min_length_m:
+        if self._l_min < self.safety.min_length_m:
             raise SafetyFault(f"predicted tendon length {self._l_min * 1e3:.3f} mm below "
-                              f"{self.min_length_m * 1e3:.3f} mm")
+                              f"{self.safety.min_length_m * 1e3:.3f} mm")
 
     def _record(self, now: float, index: int) -> None:
         """Fill this tick's telemetry and keep it as one row; :meth:`_commit_row`
@@ -701,6 +715,7 @@ class Controller:
                 self._k += 1
                 late = self._sleep_tick(self._k)
                 t_start = time.perf_counter()
+                self._times_row = self.stats.times.row()
                 self.driver.poll()
                 now = self.clock.now()
                 done = brake.step()
@@ -711,16 +726,7 @@ class Controller:
                 clipped = np.clip(self._sp, self.motor_ranges[:, 0], self.motor_ranges[:, 1])
                 self.driver.send_setpoints(clipped, self._spv)
                 self._record(now, -1)
-                r = self.stats.times.row()
-                r[0] = compute = time.perf_counter() - t_start
-                r[1] = late
-                self.stats.times.commit()
-                self._commit_row(compute)
-                self.stats.ticks += 1
-                if self._missed(compute, late):
-                    self.stats.overruns += 1
-                else:
-                    self.stats.sent += 1
+                self._book(time.perf_counter() - t_start, late, late)
                 if done and stopped_at is None:
                     stopped_at = self._k
                 if stopped_at is not None and self._k - stopped_at >= hold_ticks:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wristctl.config.wrist import WristConfig
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.errors import ConfigError, UnreachableTarget
 from wristctl.kinematics.constraints import Constraint
@@ -167,6 +168,38 @@ class PlanCheck:
     motor_max: FloatArray
 
 
+@dataclass(frozen=True)
+class SafetyLimits:
+    """The mechanism's limits the plan check and the controller enforce, together.
+
+    Attributes
+    ----------
+    tension_min_N, tension_max_N : float
+        Every tendon's tension stays in ``[tension_min_N, tension_max_N]`` [N].
+    min_length_m : float
+        Smallest remaining tendon length [m].
+    capstan_radius_m : float
+        Capstan radius [m] (the cone pattern's amplitude → capstan angle).
+    """
+
+    tension_min_N: float
+    tension_max_N: float
+    min_length_m: float
+    capstan_radius_m: float
+
+    @classmethod
+    def from_config(cls, config: WristConfig) -> SafetyLimits:
+        """From ``config.limits`` and ``config.transmission`` (``wrist.yaml``)."""
+        lim = config.limits
+        return cls(lim.tension_min_N, lim.tension_max_N, lim.min_remaining_tendon_length_m,
+                   config.transmission.capstan_radius_m)
+
+    @property
+    def tension_window(self) -> tuple[float, float]:
+        """``(tension_min_N, tension_max_N)`` [N]."""
+        return self.tension_min_N, self.tension_max_N
+
+
 def check_plan(
     segments: list[Segment],
     scene: Scene,
@@ -177,9 +210,7 @@ def check_plan(
     to_motors: Callable[[FloatArray], FloatArray],
     predictor: StaticsPredictor,
     motor_ranges: FloatArray,
-    tension_window: tuple[float, float],
-    min_length_m: float,
-    capstan_radius_m: float,
+    safety: SafetyLimits,
     sample_dt: float = 0.01,
 ) -> PlanCheck:
     """Plan every segment offline and check every limit along it.
@@ -202,11 +233,8 @@ def check_plan(
         Primed along the way.
     motor_ranges : ndarray, shape (3, 2)
         Allowed joint range per motor.
-    tension_window : (float, float)
-        [T_min, T_max] per tendon [N].
-    min_length_m : float
-        Smallest remaining tendon length [m].
-    capstan_radius_m : float
+    safety : SafetyLimits
+        Tension window, remaining length, capstan radius.
     sample_dt : float
         Sampling step along each move [s].
 
@@ -217,6 +245,8 @@ def check_plan(
     TrajectoryError
         Ruckig cannot plan a move.
     """
+    capstan_radius_m = safety.capstan_radius_m
+    min_length_m = safety.min_length_m
     samples: list[FloatArray] = []
     times: list[float] = []
     t0 = 0.0
@@ -268,7 +298,7 @@ def check_plan(
                 f"[{lo:.6g}, {hi:.6g}] joint units)",
                 nearest=float(np.clip(motors[i, j], lo, hi)),
             )
-    t_lo, t_hi = tension_window
+    t_lo, t_hi = safety.tension_window
     tmin, tmax, lmin = math.inf, -math.inf, math.inf
     for i, m in enumerate(motors):
         T, L = predictor.predict(m)

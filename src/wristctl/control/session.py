@@ -29,6 +29,7 @@ from wristctl.config.wrist import (
 from wristctl.control.controller import STATE_NAMES, Controller
 from wristctl.control.plan import (
     PlanCheck,
+    SafetyLimits,
     build_segments,
     check_plan,
     check_waypoints,
@@ -143,11 +144,9 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
             return np.asarray(x, dtype=float)
 
         limits, start = settings.motor_limits, np.zeros(3)
-    lim = config.limits
     check = check_plan(segments, scene, start, limits, settings.motor_limits,
                        settings.synchronization, to_motors, predictor, ranges,
-                       (lim.tension_min_N, lim.tension_max_N),
-                       lim.min_remaining_tendon_length_m, config.transmission.capstan_radius_m)
+                       SafetyLimits.from_config(config))
     return Prepared(scene, config, model, amap, settings, motors, ranges, predictor, segments,
                     to_motors, start_task, check, ik, planning_solves=predictor.solves)
 
@@ -269,14 +268,12 @@ def run_scene(
                        sim=sim, logger=recorder.can_logger, pose_source=pose_source,
                        name="wristctl-run", wrap_bus=wrap_bus)
         driver, clock, wrist, pose_source = rig.driver, rig.clock, rig.wrist, rig.pose_source
-        lim = p.config.limits
         predictor = p.predictor if skip_unneeded else StaticsPredictor(
             p.model, p.actuation, p.settings.tension_model_radius_m, always_solve=True)
         controller = Controller(
             driver, clock, p.settings, p.scene, p.segments, p.to_motors, predictor,
-            p.motor_ranges, (lim.tension_min_N, lim.tension_max_N),
-            lim.min_remaining_tendon_length_m, p.config.transmission.capstan_radius_m,
-            recorder, pose_source=pose_source, start_task=p.start_task, rate_hz=rate,
+            p.motor_ranges, SafetyLimits.from_config(p.config), recorder,
+            pose_source=pose_source, start_task=p.start_task, rate_hz=rate,
             total_s=p.check.duration_s, progress=progress,
             replan_all_axes=not skip_unneeded,
         )
