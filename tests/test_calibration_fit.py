@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap, synthetic_dwells
+from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap
 from wristctl.calibration.fit import FitOptions, _uncertainty, fit, screen
 from wristctl.calibration.overlay import read_overlays, write_overlay
 from wristctl.calibration.settings import load_calibration_settings
@@ -36,6 +36,7 @@ from wristctl.kinematics import ActuationMap
 from wristctl.pose import PoseSample, write_pose_csv
 from wristctl.scenes import load_scene
 from wristctl.statics import WristModel
+from wristctl.testing.dwells import synthetic_dwells
 
 PLANT = default_config_dir() / "plants" / "perturbed.yaml"
 TRUE_VALUES = {

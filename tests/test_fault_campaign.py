@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from wristctl.control.campaign import CASES, run_case
 from wristctl.control.session import prepare
+from wristctl.testing.campaign import CASES, run_case
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from wristctl.control.longrun import long_cone
+from wristctl.testing.longrun import long_cone
 
 
 def _check(r: dict, growth_mb: float) -> None:

@@ -5,6 +5,7 @@ Everything runs on the simulated clock: deterministic and faster than real time.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -15,7 +16,9 @@ import can
 import numpy as np
 import pytest
 
-from wristctl.control.session import prepare, run_scene
+from wristctl.clock import SimClock
+from wristctl.control.rig import start_virtual_wrist
+from wristctl.control.session import open_scene, plant_for_scene, prepare, run_scene
 from wristctl.kinematics import ActuationMap
 from wristctl.scenes import builtin_scene_names
 from wristctl.sim import FaultyBus
@@ -113,11 +116,9 @@ def test_stiffen_raises_the_measured_stiffness_at_every_step(prepared, tmp_path)
 
 
 def _fault_run(name, prepared, tmp_path, inject, **kwargs):
-    def on_start(controller, wrist):
-        inject(controller, wrist)
-
-    return run_scene(name, prepared=prepared(name), record_dir=tmp_path, on_start=on_start,
-                     **kwargs)
+    with open_scene(name, prepared=prepared(name), record_dir=tmp_path, **kwargs) as run:
+        inject(run.controller, run.rig.wrist)
+        return run.run()
 
 
 def _scheduled(t, action):
@@ -152,17 +153,16 @@ def test_drive_faults_end_in_a_controlled_stop_with_the_recording_intact(
 
 def test_failing_sends_end_in_an_emergency_stop_with_the_recording_intact(prepared,
                                                                           tmp_path) -> None:
-    holder = {}
-
-    def wrap(bus):
-        holder["bus"] = FaultyBus(bus)
-        return holder["bus"]
-
-    def inject(controller, wrist):
-        controller.clock.call_at(controller.clock.now() + 2.5,
-                                 lambda: holder["bus"].fail_sends(None))
-
-    summary = _fault_run("square", prepared, tmp_path, inject, wrap_bus=wrap)
+    # The built-in virtual wrist with a fault-injecting bus on the host's end.
+    p = prepared("square")
+    with contextlib.ExitStack() as stack:
+        clock = SimClock()
+        host, wrist = start_virtual_wrist(stack, p.motors, clock,
+                                          plant=plant_for_scene(p.scene))
+        faulty = stack.enter_context(FaultyBus(host))
+        clock.call_at(2.5, lambda: faulty.fail_sends(None))
+        summary = run_scene("square", prepared=p, record_dir=tmp_path, bus=faulty, clock=clock,
+                            pose_source=wrist.pose_source)
     assert summary["final_state"] == "FAULT"
     kinds = [f["kind"] for f in summary["faults"]]
     assert kinds[0] == "communication"

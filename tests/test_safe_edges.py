@@ -25,7 +25,7 @@ from wristctl.canbus.odrive import AxisState, Command
 from wristctl.cli import main
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
-from wristctl.control.session import prepare, run_scene
+from wristctl.control.session import open_scene, prepare, run_scene
 from wristctl.control.timing import DurationHistogram
 from wristctl.outputs import check_output_file, check_record_dir, partial_reason
 
@@ -88,8 +88,10 @@ def test_a_drive_fault_while_enabling_leaves_every_drive_idle(stiffen, tmp_path)
         controller.clock.call_at(controller.clock.now() + 0.003,
                                  lambda: wrist.raise_error("M2"))
 
-    with pytest.raises(Exception, match="M2"):
-        run_scene("stiffen", prepared=stiffen, record_dir=tmp_path, on_start=fault_m2)
+    with open_scene("stiffen", prepared=stiffen, record_dir=tmp_path) as run:
+        fault_m2(run.controller, run.rig.wrist)
+        with pytest.raises(Exception, match="M2"):
+            run.run()
     sent = _axis_states_sent(tmp_path)
     closed = [i for i, (_, s) in enumerate(sent) if s == AxisState.CLOSED_LOOP_CONTROL]
     idle_after = {n for n, s in sent[max(closed) + 1:] if s == AxisState.IDLE}
@@ -103,8 +105,9 @@ def test_a_stop_request_while_enabling_disarms_and_reports_the_signal(stiffen,
     def stop_at_once(controller, wrist):
         controller.request_stop("signal SIGTERM", signal.SIGTERM)
 
-    summary = run_scene("stiffen", prepared=stiffen, record_dir=tmp_path,
-                        on_start=stop_at_once)
+    with open_scene("stiffen", prepared=stiffen, record_dir=tmp_path) as run:
+        stop_at_once(run.controller, run.rig.wrist)
+        summary = run.run()
     assert summary["interrupted"]["signal"] == "SIGTERM"
     assert summary["complete"] is False and summary["final_state"] == "READY"
     assert {n for n, s in _axis_states_sent(tmp_path) if s == AxisState.IDLE} == {1, 2, 3}

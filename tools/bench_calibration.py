@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from wristctl.calibration.dwells import Dwells, synthetic_dwells
+from wristctl.calibration.dwells import Dwells
 from wristctl.calibration.fit import FitOptions, FitResult, fit
 from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
+from wristctl.testing.dwells import synthetic_dwells
 
 PLANT = default_config_dir() / "plants" / "perturbed.yaml"
 TRUTH = {"M1.gain": 0.92, "M2.gain": 1.05, "M3.gain": 0.85, "springs.stiffness": 880.0,

@@ -22,6 +22,7 @@ Usage: ``python tools/bench_loop.py [--baseline REV | --no-baseline] [--repeat N
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -33,7 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from wristctl.control.session import prepare, run_scene
+from wristctl.control.predictor import StaticsPredictor
+from wristctl.control.session import open_scene, prepare, run_scene
 from wristctl.scenes import builtin_scene_names
 
 US = 1e6
@@ -42,6 +44,39 @@ US = 1e6
 def _run(name: str, prepared, **kwargs) -> tuple[dict, float]:
     t0 = time.perf_counter()
     summary = run_scene(name, prepared=prepared, handle_signals=False, **kwargs)
+    return summary, time.perf_counter() - t0
+
+
+# ----------------------------------------------------------- part 2's baseline
+# Computing everything a run could compute, composed here from the public pieces so
+# that no production function carries a switch for it.
+
+class SolveEveryTick(StaticsPredictor):
+    """The safety check's baseline: solve the statics exactly at every query and
+    keep no linearisation point."""
+
+    def _nearest(self, u):
+        self._u = self._u[:0]
+        for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
+                      self._r, self._q, self._dr, self._base, self._J):
+            store.clear()
+        return self._add(u)
+
+
+def _run_everything(name: str, prepared) -> tuple[dict, float]:
+    """``name`` with skipping off: Ruckig replans idle axes, the safety check solves
+    the statics every tick, the virtual wrist re-solves its plant at every step."""
+    from wristctl.sim import load_sim_config
+
+    sim = load_sim_config()
+    sim = dataclasses.replace(sim, plant=dataclasses.replace(
+        sim.plant, recompute_threshold_m=0.0, pose_threshold_m=0.0, min_solve_interval_s=0.0))
+    p = dataclasses.replace(prepared, predictor=SolveEveryTick(
+        prepared.model, prepared.actuation, prepared.settings.tension_model_radius_m))
+    t0 = time.perf_counter()
+    with open_scene(name, prepared=p, sim=sim) as run:
+        run.controller._planned_axes = lambda task: None  # every axis, every move
+        summary = run.run(handle_signals=False)
     return summary, time.perf_counter() - t0
 
 
@@ -144,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     skipping = []
     for name in ("stiffen", "cone", "square", "wave"):
         on, w_on = _run(name, prepared[name])
-        off, w_off = _run(name, prepared[name], skip_unneeded=False)
+        off, w_off = _run_everything(name, prepared[name])
         solves_on = on["virtual_wrist"]["plant_solves"] + on["statics_solves_in_loop"]
         solves_off = off["virtual_wrist"]["plant_solves"] + off["statics_solves_in_loop"]
         row = {"scene": name, "wall_off_s": w_off, "wall_on_s": w_on,

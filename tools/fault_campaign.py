@@ -16,8 +16,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wristctl.control.campaign import CASES, run_case
 from wristctl.control.session import prepare
+from wristctl.testing.campaign import CASES, run_case
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from wristctl.control.longrun import long_cone
+from wristctl.testing.longrun import long_cone
 
 
 def main(argv: list[str] | None = None) -> int:

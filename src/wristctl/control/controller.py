@@ -135,8 +135,6 @@ class Controller:
         Overrides ``settings.rate_hz``.
     progress : callable, optional
         Called about once a second of scene time with (elapsed_s, total_s, state).
-    replan_all_axes : bool
-        Let Ruckig plan axes the scene does not move (the benchmark's baseline).
     """
 
     def __init__(
@@ -157,7 +155,6 @@ class Controller:
         rate_hz: float | None = None,
         total_s: float | None = None,
         progress: Callable[[float, float, str], None] | None = None,
-        replan_all_axes: bool = False,
     ) -> None:
         self.driver = driver
         self.clock = clock
@@ -176,7 +173,6 @@ class Controller:
         self.dt = 1.0 / self.rate_hz
         self.total_s = total_s
         self.progress = progress
-        self.replan_all_axes = replan_all_axes
         self._solves_before = predictor.solves  # the loop's own solves are counted from here
         self.state = State.DISCONNECTED
         self.transitions: list[Transition] = []
@@ -333,7 +329,7 @@ class Controller:
         s = self.settings
         task = self.scene.space == "task"
         limits = s.task_limits if task else s.motor_limits
-        mask = None if task or self.replan_all_axes else list(self.scene.moving_mask)
+        mask = self._planned_axes(task)
         start = self.start_task if task else self._sp.copy()
         traj = OnlineTrajectory(limits, self.dt, start, synchronization=s.synchronization,
                                 enabled=mask)
@@ -356,6 +352,11 @@ class Controller:
                 if not self._cone(index, seg):
                     return False
         return True
+
+    def _planned_axes(self, task: bool) -> list[bool] | None:
+        """The axes Ruckig plans: every task-space axis; in motor space only those the
+        scene moves (the others are never replanned)."""
+        return None if task else list(self.scene.moving_mask)
 
     def _approach(self, target: FloatArray) -> bool:
         """Move in motor space from where the drives are to a task scene's start.

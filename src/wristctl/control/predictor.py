@@ -38,13 +38,10 @@ class StaticsPredictor:
         Largest rest-length distance (∞-norm) answered from a linearisation [m].
     gravity : array_like, shape (3,), optional
         The scene's gravity [m/s²]; the model's default when None.
-    always_solve : bool
-        Solve the statics exactly at every query and keep nothing (the baseline the
-        loop benchmark compares the linearisation against).
     """
 
     def __init__(self, model: WristModel, actuation: ActuationMap, radius_m: float,
-                 gravity: ArrayLike | None = None, *, always_solve: bool = False) -> None:
+                 gravity: ArrayLike | None = None) -> None:
         if not radius_m > 0:
             raise ValueError(f"radius_m must be > 0, got {radius_m}")
         self.model = model
@@ -67,7 +64,6 @@ class StaticsPredictor:
         self._last: EquilibriumResult | None = None
         self._hint = 0
         self.solves = 0
-        self.always_solve = always_solve
 
     @property
     def points(self) -> int:
@@ -96,12 +92,6 @@ class StaticsPredictor:
         return len(self._T) - 1
 
     def _nearest(self, u: FloatArray) -> int:
-        if self.always_solve:
-            self._u = self._u[:0]
-            for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
-                          self._r, self._q, self._dr, self._base, self._J):
-                store.clear()
-            return self._add(u)
         i = self._hint
         if i < len(self._T) and np.max(np.abs(self._u[i] - u)) <= self.radius_m:
             return i  # motion is continuous: the last point usually still serves

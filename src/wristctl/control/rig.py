@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import uuid
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,8 +51,7 @@ def open_rig(stack: contextlib.ExitStack, motors: MotorsConfig, *,
              realtime: bool = False, spin_s: float | None = None,
              plant: WristConfig | None = None, sim: Any | None = None,
              logger: can.Listener | None = None, driver_motors: MotorsConfig | None = None,
-             pose_source: PoseSource | None = None, name: str = "wristctl",
-             wrap_bus: Callable[[can.BusABC], can.BusABC] | None = None) -> Rig:
+             pose_source: PoseSource | None = None, name: str = "wristctl") -> Rig:
     """Open a rig whose every resource ``stack`` closes.
 
     Parameters
@@ -84,33 +82,55 @@ def open_rig(stack: contextlib.ExitStack, motors: MotorsConfig, *,
         Motion capture on a real bus (the virtual wrist brings its own).
     name : str
         Prefix of the in-process channel's name.
-    wrap_bus : callable, optional
-        Wraps the driver's side of the bus before the recording (host-side fault
-        injection); the wrapper is shut down with the stack.
     """
     wrist = None
     if bus is None:
-        from wristctl.sim import VirtualWrist
-        from wristctl.sim.loopback import LoopbackChannel
-
         if clock is None:
             clock = _real_clock(spin_s) if realtime else SimClock()
-        channel = LoopbackChannel(f"{name}-{uuid.uuid4().hex[:8]}")
-        bus = stack.enter_context(channel.connect())
-        dev_bus = stack.enter_context(channel.connect())
-        wrist = stack.enter_context(VirtualWrist(dev_bus, plant=plant, clock=clock,
-                                                 motors=motors, sim=sim))
+        bus, wrist = start_virtual_wrist(stack, motors, clock, plant=plant, sim=sim, name=name)
         pose_source = wrist.pose_source
     elif clock is None:
         clock = _real_clock(spin_s)
-    if wrap_bus is not None:
-        bus = wrap_bus(bus)
-        stack.callback(bus.shutdown)
     if logger is not None:
         bus = RecordingBus(bus, logger, clock.now)
         stack.callback(bus.shutdown)
     driver = MotorDriver(bus, driver_motors or motors, clock=clock.now)
     return Rig(driver, clock, bus, wrist, pose_source)
+
+
+def start_virtual_wrist(stack: contextlib.ExitStack, motors: MotorsConfig, clock: Clock, *,
+                        plant: WristConfig | None = None, sim: Any | None = None,
+                        name: str = "wristctl") -> tuple[can.BusABC, Any]:
+    """The built-in virtual wrist on a fresh in-process channel.
+
+    Parameters
+    ----------
+    stack : contextlib.ExitStack
+        Closes the channel's two ends and the wrist.
+    motors : MotorsConfig
+    clock : Clock
+        Serves the wrist (a SimClock: deterministic, as a pump).
+    plant, sim
+        As for :func:`open_rig`.
+    name : str
+        Prefix of the channel's name.
+
+    Returns
+    -------
+    host_bus : can.BusABC
+        The host's end of the channel (wrap it, e.g. in a fault-injecting bus, and
+        pass it to :func:`open_rig` as ``bus``).
+    wrist : VirtualWrist
+    """
+    from wristctl.sim import VirtualWrist
+    from wristctl.sim.loopback import LoopbackChannel
+
+    channel = LoopbackChannel(f"{name}-{uuid.uuid4().hex[:8]}")
+    host_bus = stack.enter_context(channel.connect())
+    dev_bus = stack.enter_context(channel.connect())
+    wrist = stack.enter_context(VirtualWrist(dev_bus, plant=plant, clock=clock, motors=motors,
+                                             sim=sim))
+    return host_bus, wrist
 
 
 def _real_clock(spin_s: float | None) -> RealClock:

@@ -1,14 +1,14 @@
 """Run a scene end to end: model, kinematics, plan check, bus (or the virtual wrist),
 driver, controller and recording.  The ``wristctl run`` command is a thin shell on
-:func:`run_scene`; tests and tools call it directly.
+:func:`run_scene`; tests and tools call it directly, or :func:`open_scene` to arrange
+something on the controller or the virtual wrist before the run starts.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -37,7 +37,7 @@ from wristctl.control.plan import (
 )
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import Recorder
-from wristctl.control.rig import open_rig
+from wristctl.control.rig import Rig, open_rig
 from wristctl.control.settings import ControllerSettings, load_controller_settings
 from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
@@ -88,7 +88,6 @@ class Prepared:
     ik: InverseKinematics | None = None
     planning_solves: int = 0
     """Statics solves the offline checks made (the predictor's count after them)."""
-    info: dict[str, Any] = field(default_factory=dict)
 
 
 def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike] = (),
@@ -180,6 +179,115 @@ def plan_summary(p: Prepared) -> dict[str, Any]:
     }
 
 
+@dataclass
+class SceneRun:
+    """A scene ready to run on an open rig (made by :func:`open_scene`).
+
+    Attributes
+    ----------
+    prepared : Prepared
+    controller : Controller
+        Not yet enabled: anything a caller wants to arrange before the first frame
+        (a scheduled stop, a fault on the virtual wrist) goes here.
+    rig : Rig
+        The driver, the clock and, on the built-in virtual wrist, the wrist.
+    recorder : Recorder
+    calibration : tuple of str
+        The calibration overlays of the controller's model.
+    """
+
+    prepared: Prepared
+    controller: Controller
+    rig: Rig
+    recorder: Recorder
+    calibration: tuple[str, ...]
+
+    def run(self, *, handle_signals: bool = True) -> dict[str, Any]:
+        """Enable, run, stop; returns the summary (also ``record_dir/summary.json``).
+
+        Parameters
+        ----------
+        handle_signals : bool
+            Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
+            ``interrupted`` then names the signal).
+        """
+        p, controller, wrist = self.prepared, self.controller, self.rig.wrist
+
+        def on_signal(signum: int) -> None:
+            controller.request_stop(f"signal {signal_name(signum)}", signum)
+
+        started = datetime.now(timezone.utc)
+        with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
+            summary = controller.run()
+        summary["plan"] = plan_summary(p)
+        # What the plots' titles name besides the scene.
+        summary["started_utc"] = started.isoformat(timespec="seconds")
+        summary["calibration"] = list(self.calibration)
+        # What the model of this recording needs besides the motors (calibrate fit).
+        summary["mount"] = {
+            "gravity_m_s2": list(p.scene.gravity_m_s2),
+            "load": None if p.scene.load is None else {
+                "mass_kg": p.scene.load.mass_kg, "point_m": list(p.scene.load.point_m)},
+        }
+        if wrist is not None:
+            summary["virtual_wrist"] = {
+                "plant_solves": wrist.plant.solves,
+                "frames_rx": wrist.counters.rx,
+            }
+        self.recorder.write_summary(summary)
+        return summary
+
+
+@contextlib.contextmanager
+def open_scene(
+    scene_ref: str | PathLike | Scene,
+    *,
+    bus: can.BusABC | None = None,
+    clock: Clock | None = None,
+    realtime: bool = False,
+    rate_hz: float | None = None,
+    record_dir: PathLike | None = None,
+    plant: Sequence[PathLike] = (),
+    calibration: Sequence[PathLike] = (),
+    progress: Callable[[float, float, str], None] | None = None,
+    prepared: Prepared | None = None,
+    pose_source: PoseSource | None = None,
+    sim: Any | None = None,
+) -> Iterator[SceneRun]:
+    """Open the rig and the recording for a scene and build its controller.
+
+    The parameters are :func:`run_scene`'s (``sim``: the built-in virtual wrist's
+    drive and motion-capture models, a ``SimConfig``; ``sim.yaml`` when None).
+    Everything opened is closed when the ``with`` block ends, the recording
+    included.
+
+    Raises
+    ------
+    LoopRateError
+        ``rate_hz`` does not fit the bus load or the drives' watchdogs; nothing was
+        sent and nothing written.
+    """
+    p = prepared or prepare(scene_ref, calibration=calibration)
+    rate = float(rate_hz or p.settings.rate_hz)
+    check_loop_rate(p.motors, rate)  # before a bus, a drive or a file is touched
+    directory = Path(record_dir) if record_dir is not None else None
+    recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES)
+    with contextlib.ExitStack() as stack:
+        stack.callback(recorder.close)
+        rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
+                       spin_s=p.settings.spin_s,
+                       plant=plant_for_scene(p.scene, plant) if bus is None else None,
+                       sim=sim, logger=recorder.can_logger, pose_source=pose_source,
+                       name="wristctl-run")
+        controller = Controller(
+            rig.driver, rig.clock, p.settings, p.scene, p.segments, p.to_motors, p.predictor,
+            p.motor_ranges, SafetyLimits.from_config(p.config), recorder,
+            pose_source=rig.pose_source, start_task=p.start_task, rate_hz=rate,
+            total_s=p.check.duration_s, progress=progress,
+        )
+        yield SceneRun(p, controller, rig, recorder, tuple(str(c) for c in calibration))
+
+
 def run_scene(
     scene_ref: str | PathLike | Scene,
     *,
@@ -192,10 +300,7 @@ def run_scene(
     calibration: Sequence[PathLike] = (),
     progress: Callable[[float, float, str], None] | None = None,
     prepared: Prepared | None = None,
-    on_start: Callable[[Controller, Any], None] | None = None,
     handle_signals: bool = True,
-    wrap_bus: Callable[[can.BusABC], can.BusABC] | None = None,
-    skip_unneeded: bool = True,
     pose_source: PoseSource | None = None,
 ) -> dict[str, Any]:
     """Run a scene; returns the summary (also written to ``record_dir/summary.json``).
@@ -223,82 +328,25 @@ def run_scene(
         ``progress(elapsed_s, total_s, state)`` about once per simulated second.
     prepared : Prepared, optional
         The result of :func:`prepare` (to reuse its checks).
-    on_start : callable, optional
-        ``on_start(controller, virtual_wrist_or_None)`` before enabling: tests use it
-        to inject faults or schedule a stop.
     handle_signals : bool
         Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
         ``interrupted`` then names the signal).
+    pose_source : PoseSource, optional
+        Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
+        the built-in virtual wrist brings its own.
 
     Raises
     ------
     LoopRateError
         ``rate_hz`` does not fit the bus load or the drives' watchdogs; nothing was
         sent and nothing written.
-    wrap_bus : callable, optional
-        Wraps the controller's bus (fault injection on the host side, e.g.
-        :class:`wristctl.sim.FaultyBus`).
-    skip_unneeded : bool
-        False computes everything a run could compute (the benchmark's baseline):
-        Ruckig replans idle axes, the safety check solves the statics every tick,
-        and the virtual wrist re-solves its plant at every step.
-    pose_source : PoseSource, optional
-        Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
-        the built-in virtual wrist brings its own.
+
+    See Also
+    --------
+    open_scene : the same in two steps, to arrange things on the controller or the
+        virtual wrist before the run starts.
     """
-    p = prepared or prepare(scene_ref, calibration=calibration)
-    rate = float(rate_hz or p.settings.rate_hz)
-    check_loop_rate(p.motors, rate)  # before a bus, a drive or a file is touched
-    directory = Path(record_dir) if record_dir is not None else None
-    recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES)
-    with contextlib.ExitStack() as stack:
-        stack.callback(recorder.close)
-        sim = None
-        if bus is None:
-            from wristctl.sim import load_sim_config
-
-            sim = load_sim_config()
-            if not skip_unneeded:
-                sim = dataclasses.replace(sim, plant=dataclasses.replace(
-                    sim.plant, recompute_threshold_m=0.0, pose_threshold_m=0.0,
-                    min_solve_interval_s=0.0))
-        rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
-                       spin_s=p.settings.spin_s,
-                       plant=plant_for_scene(p.scene, plant) if bus is None else None,
-                       sim=sim, logger=recorder.can_logger, pose_source=pose_source,
-                       name="wristctl-run", wrap_bus=wrap_bus)
-        driver, clock, wrist, pose_source = rig.driver, rig.clock, rig.wrist, rig.pose_source
-        predictor = p.predictor if skip_unneeded else StaticsPredictor(
-            p.model, p.actuation, p.settings.tension_model_radius_m, always_solve=True)
-        controller = Controller(
-            driver, clock, p.settings, p.scene, p.segments, p.to_motors, predictor,
-            p.motor_ranges, SafetyLimits.from_config(p.config), recorder,
-            pose_source=pose_source, start_task=p.start_task, rate_hz=rate,
-            total_s=p.check.duration_s, progress=progress,
-            replan_all_axes=not skip_unneeded,
-        )
-        if on_start is not None:
-            on_start(controller, wrist)
-        def on_signal(signum: int) -> None:
-            controller.request_stop(f"signal {signal_name(signum)}", signum)
-
-        started = datetime.now(timezone.utc)
-        with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
-            summary = controller.run()
-        summary["plan"] = plan_summary(p)
-        # What the plots' titles name besides the scene.
-        summary["started_utc"] = started.isoformat(timespec="seconds")
-        summary["calibration"] = [str(c) for c in calibration]
-        # What the model of this recording needs besides the motors (calibrate fit).
-        summary["mount"] = {
-            "gravity_m_s2": list(p.scene.gravity_m_s2),
-            "load": None if p.scene.load is None else {
-                "mass_kg": p.scene.load.mass_kg, "point_m": list(p.scene.load.point_m)},
-        }
-        if wrist is not None:
-            summary["virtual_wrist"] = {
-                "plant_solves": wrist.plant.solves,
-                "frames_rx": wrist.counters.rx,
-            }
-        recorder.write_summary(summary)
-        return summary
+    with open_scene(scene_ref, bus=bus, clock=clock, realtime=realtime, rate_hz=rate_hz,
+                    record_dir=record_dir, plant=plant, calibration=calibration,
+                    progress=progress, prepared=prepared, pose_source=pose_source) as s:
+        return s.run(handle_signals=handle_signals)

@@ -6,6 +6,7 @@ same cases and checks each reaction.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 from collections.abc import Callable
@@ -16,7 +17,9 @@ from typing import Any
 import can
 
 from wristctl.canbus.odrive import Command, arbitration_id
-from wristctl.control.session import Prepared, run_scene
+from wristctl.clock import SimClock
+from wristctl.control.rig import start_virtual_wrist
+from wristctl.control.session import Prepared, open_scene, plant_for_scene
 from wristctl.sim import FaultyBus
 
 INJECT_AT_S = 2.0  # into the run: the first move of `diagonal` is under way
@@ -131,19 +134,23 @@ def run_case(case: FaultCase, prepared: Prepared, directory: Path) -> dict[str, 
     """
     holder: dict = {}
     t_inject: dict = {}
+    p = prepared
+    with contextlib.ExitStack() as stack:
+        # The built-in virtual wrist, with a fault-injecting bus on the host's end.
+        clock = SimClock()
+        host, wrist = start_virtual_wrist(stack, p.motors, clock,
+                                          plant=plant_for_scene(p.scene))
+        holder["bus"] = stack.enter_context(FaultyBus(host))
+        with open_scene(p.scene, prepared=p, record_dir=directory, bus=holder["bus"],
+                        clock=clock, pose_source=wrist.pose_source) as run:
+            controller = run.controller
 
-    def wrap(bus: can.BusABC) -> can.BusABC:
-        holder["bus"] = FaultyBus(bus)
-        return holder["bus"]
+            def fire() -> None:
+                t_inject["t"] = controller._now()
+                case.inject(controller, wrist, holder)
 
-    def on_start(controller: Any, wrist: Any) -> None:
-        def fire() -> None:
-            t_inject["t"] = controller._now()
-            case.inject(controller, wrist, holder)
-        controller.clock.call_at(controller.clock.now() + INJECT_AT_S, fire)
-
-    summary = run_scene(prepared.scene, prepared=prepared, record_dir=directory,
-                        on_start=on_start, wrap_bus=wrap, handle_signals=False)
+            clock.call_at(clock.now() + INJECT_AT_S, fire)
+            summary = run.run(handle_signals=False)
     t0 = t_inject.get("t")
     faults = [f for f in summary["faults"] if t0 is not None and f["t_s"] >= t0]
     final = summary["transitions"][-1]

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from wristctl.control.session import prepare, run_scene
+from wristctl.control.session import open_scene, prepare
 from wristctl.scenes import load_scene
 from wristctl.statics.rotations import angle_between
 
@@ -48,20 +48,16 @@ def long_cone(duration_s: float, rate_hz: float = 1000.0,
     scene = dataclasses.replace(base, name=f"cone-{duration_s:g}s",
                                 pattern=dataclasses.replace(base.pattern, cycles=cycles))
     prepared = prepare(scene)
-    holder: dict[str, Any] = {}
     rss: dict[str, float] = {}
-
-    def on_start(controller: Any, wrist: Any) -> None:
-        holder["controller"], holder["wrist"] = controller, wrist
 
     def progress(elapsed: float, _total: float, _state: str) -> None:
         if "warm" not in rss and elapsed >= min(warmup_s, 0.5 * duration_s):
             rss["warm"] = _rss_mb()
 
-    summary = run_scene(scene, prepared=prepared, rate_hz=rate_hz, on_start=on_start,
-                        progress=progress, handle_signals=False)
+    with open_scene(scene, prepared=prepared, rate_hz=rate_hz, progress=progress) as run:
+        summary = run.run(handle_signals=False)
     rss["end"] = _rss_mb()
-    wrist, controller = holder["wrist"], holder["controller"]
+    wrist, controller = run.rig.wrist, run.controller
     q_meas = np.asarray(wrist.plant.palm_quaternion, dtype=float)
     q_model = controller.predictor.palm_quaternion(controller._sp_sent)
     final_state = np.concatenate([controller._sp_sent, controller._fb, q_meas])
