@@ -25,15 +25,17 @@ import numpy as np
 import pytest
 import yaml
 
-from wristctl.calibration.zero import (
-    ZeroSettings,
+from wristctl.calibration.landmarks import (
+    BALANCED_IQ,
+    ZERO_TILT,
+    centring_signal,
     interpolate_crossing,
-    load_zero_settings,
     model_landmarks,
     model_take_up,
     offset_from_landmark,
-    zero_session,
 )
+from wristctl.calibration.settings import ZeroSettings, load_zero_settings
+from wristctl.calibration.zero import zero_session
 from wristctl.canbus.odrive import AxisState, ProcedureResult
 from wristctl.config.motors import load_motors_config
 from wristctl.config.paths import default_config_file
@@ -296,3 +298,15 @@ def test_missing_zero_section(tmp_path: Path) -> None:
     path = _write(tmp_path / "c.yaml", {"sweep": {}})
     with pytest.raises(ConfigError, match=r"missing required key\(s\) \['zero'\]"):
         load_zero_settings(path)
+
+
+def test_the_centring_signal_is_one_of_two_named_cases() -> None:
+    assert centring_signal("iq") is BALANCED_IQ and centring_signal("pose") is ZERO_TILT
+    s = load_zero_settings()
+    assert BALANCED_IQ.tolerance(s) == s.balance_tolerance_A
+    assert ZERO_TILT.tolerance(s) == s.tilt_tolerance_rad
+    assert BALANCED_IQ.measured(np.array([0.1, -0.2, 0.3]), None, 1, 0) == -0.2
+    assert ZERO_TILT.measured(np.zeros(3), np.array([0.01, 0.02]), 0, 1) == 0.02
+    with pytest.raises(ValueError, match="method must be 'iq' or 'pose'"):
+        centring_signal("tilt")
+

@@ -51,143 +51,38 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
+from wristctl.calibration.landmarks import (
+    BALANCED_IQ,
+    ZERO_TILT,
+    ModelLandmarks,
+    centring_signal,
+    interpolate_crossing,
+    model_landmarks,
+    model_take_up,
+    offset_from_landmark,
+    screw_index,
+)
+from wristctl.calibration.settings import ZeroSettings, load_zero_settings
 from wristctl.canbus.driver import EnableTimeout, MotorDriver, MotorState
 from wristctl.canbus.odrive import AxisState, ControlMode
 from wristctl.clock import Clock
-from wristctl.config._schema import Where, as_float, as_int, as_mapping, load_yaml
-from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
-from wristctl.config.paths import default_config_file
+from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
 from wristctl.control.rig import open_rig
-from wristctl.errors import CalibrationError, CommunicationError, EquilibriumError, Interrupted
+from wristctl.errors import CalibrationError, CommunicationError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.pose import PoseSource
-from wristctl.statics import EquilibriumResult, WristModel
+from wristctl.statics import WristModel
 from wristctl.statics.rotations import swing_twist
 
 FloatArray = NDArray[np.float64]
 PathLike = str | Path
 Progress = Callable[[str], None]
 
-# Step of the model's own search for its take-up crossing [m], then bisected.
-_MODEL_COARSE_STEP_M = 5e-4
-_MODEL_BISECTIONS = 24
 # A capstan reading that moves against the model's slope by more than this many
 # tolerances is a sign error, not noise.
 _AGAINST_SLOPE_TOLERANCES = 3.0
-
-# ---------------------------------------------------------------------- settings
-
-_POSITIVE_FLOATS = (
-    "step_rad", "step_m", "backoff_margin_m", "settle_s", "average_s", "rate_hz",
-    "speed_rad_s", "speed_m_s", "max_travel_rad", "max_travel_m", "max_current_A",
-    "take_up_current_A", "balance_tolerance_A", "tilt_tolerance_rad",
-    "torque_constant_Nm_per_A",
-)
-_KEYS = (*_POSITIVE_FLOATS, "hold_s", "max_centring_steps")
-
-
-@dataclass(frozen=True)
-class ZeroSettings:
-    """The ``zero:`` section of ``calibration.yaml`` (SI units; see the file's comments).
-
-    Attributes
-    ----------
-    step_rad : float
-        Capstans: the smallest move [rad] over which the measured slope replaces the
-        model's in the secant (and the model's finite-difference step).
-    step_m : float
-        M3: advance step of the take-up search [m].
-    backoff_margin_m : float
-        M3: how far past the predicted take-up point to back off, and the back-off
-        step when still above the threshold there [m].
-    settle_s, average_s : float
-        Wait after each move, then the averaging window of Iq and pose [s].
-    rate_hz : float
-        Setpoint stream rate [Hz].
-    speed_rad_s, speed_m_s : float
-        Ramp speed of every capstan [rad/s] and screw [m/s] move.
-    max_travel_rad, max_travel_m : float
-        Search window either side of each motor's start position [rad, m].
-    max_current_A : float
-        Any |Iq| above this aborts [A].
-    take_up_current_A : float
-        M3 |Iq| threshold of the take-up landmark [A].
-    balance_tolerance_A, tilt_tolerance_rad : float
-        Capstan centring tolerance on |Iq| [A] or, with a pose source, on tilt [rad].
-    torque_constant_Nm_per_A : float
-        The drives' Kt, to predict the model's Iq [N·m/A].
-    hold_s : float
-        Controlled stop: hold the last setpoints this long before disabling [s].
-    max_centring_steps : int
-        Moves the capstan search may take.
-    source : str
-        The file the settings came from.
-    """
-
-    step_rad: float
-    step_m: float
-    backoff_margin_m: float
-    settle_s: float
-    average_s: float
-    rate_hz: float
-    speed_rad_s: float
-    speed_m_s: float
-    max_travel_rad: float
-    max_travel_m: float
-    max_current_A: float
-    take_up_current_A: float
-    balance_tolerance_A: float
-    tilt_tolerance_rad: float
-    torque_constant_Nm_per_A: float
-    hold_s: float
-    max_centring_steps: int
-    source: str
-
-    def travel(self, kind: str) -> float:
-        """Search window half-width for a motor kind (``capstan`` [rad] or ``screw`` [m])."""
-        return self.max_travel_rad if kind == "capstan" else self.max_travel_m
-
-    def speed(self, kind: str) -> float:
-        """Ramp speed for a motor kind [rad/s or m/s]."""
-        return self.speed_rad_s if kind == "capstan" else self.speed_m_s
-
-
-def load_zero_settings(path: PathLike | None = None) -> ZeroSettings:
-    """Load the ``zero:`` section of ``calibration.yaml`` (built-in when None).
-
-    Parameters
-    ----------
-    path : str or Path, optional
-        A calibration settings file; its other top-level sections are not read.
-
-    Raises
-    ------
-    ConfigError
-        Naming the file and the key: a missing or unknown key, a non-number, a value
-        that must be > 0, or a take-up threshold not below ``max_current_A``.
-    """
-    data, where = load_yaml(default_config_file("calibration.yaml") if path is None else path)
-    return parse_zero_settings(data, where)
-
-
-def parse_zero_settings(data: Any, where: Where) -> ZeroSettings:
-    """Validate the ``zero:`` section of a parsed ``calibration.yaml`` document."""
-    top = as_mapping(data, where, required=("zero",), open_keys=True)
-    zw = where.key("zero")
-    spec = as_mapping(top["zero"], zw, required=_KEYS)
-    values: dict[str, Any] = {k: as_float(spec[k], zw.key(k), positive=True)
-                              for k in _POSITIVE_FLOATS}
-    values["hold_s"] = as_float(spec["hold_s"], zw.key("hold_s"), nonnegative=True)
-    values["max_centring_steps"] = as_int(spec["max_centring_steps"],
-                                          zw.key("max_centring_steps"), low=1)
-    if values["take_up_current_A"] >= values["max_current_A"]:
-        raise zw.key("take_up_current_A").error(
-            f"must be below max_current_A = {values['max_current_A']} A, got "
-            f"{values['take_up_current_A']} A")
-    return ZeroSettings(**values, source=where.source)
-
 
 # ---------------------------------------------------------------------- results
 
@@ -317,8 +212,8 @@ class ZeroResult:
                 n: {"method": c.method, "position_rad": c.position_rad,
                     "measured_at_rad": c.measured_at_rad,
                     "model_position_rad": c.model_position_rad,
-                    ("residual_A" if c.method == "iq" else "residual_rad"): c.residual,
-                    ("slope_A_per_rad" if c.method == "iq" else "slope_rad_per_rad"): c.slope,
+                    centring_signal(c.method).residual_key: c.residual,
+                    centring_signal(c.method).slope_key: c.slope,
                     "moves": c.moves}
                 for n, c in self.centres.items()
             },
@@ -337,273 +232,6 @@ def _offset_key(kind: str) -> str:
 
 def _unit_key(stem: str, kind: str) -> str:
     return f"{stem}_rad" if kind == "capstan" else f"{stem}_m"
-
-
-# ---------------------------------------------------------------------- pure maths
-
-def offset_from_landmark(measured: float, model_landmark: float, model_zero: float) -> float:
-    """Zero offset from one landmark seen on the rig and in the model.
-
-    The tendons are in the same state at the measured landmark and at the model's, so
-    the rig's zero lies as far from its landmark as the model's zero from its own.
-
-    Parameters
-    ----------
-    measured : float
-        The landmark on the rig, joint coordinate [rad or m].
-    model_landmark : float
-        The same landmark in the model's joint coordinates [rad or m].
-    model_zero : float
-        The model's zero offset (:attr:`ActuationMap.zero`) [rad or m].
-
-    Returns
-    -------
-    float
-        The joint coordinate [rad or m] at which the rig's tendons have their
-        configured rest lengths.
-    """
-    return float(measured - (model_landmark - model_zero))
-
-
-def interpolate_crossing(x0: float, y0: float, x1: float, y1: float, level: float) -> float:
-    """Where the line through ``(x0, y0)`` and ``(x1, y1)`` reaches ``level``.
-
-    Parameters
-    ----------
-    x0, x1 : float
-        Positions [any unit], distinct.
-    y0, y1 : float
-        Readings there, on opposite sides of (or at) ``level``.
-    level : float
-
-    Raises
-    ------
-    ValueError
-        The readings do not bracket ``level`` or the points coincide.
-    """
-    if not (min(y0, y1) <= level <= max(y0, y1)) or y0 == y1 or x0 == x1:
-        raise ValueError(f"({x0}, {y0}) and ({x1}, {y1}) do not bracket the level {level}")
-    return float(x0 + (level - y0) * (x1 - x0) / (y1 - y0))
-
-
-def iq_from_efforts(efforts: Sequence[float], specs: Sequence[MotorSpec],
-                    torque_constant_Nm_per_A: float) -> FloatArray:
-    """The Iq [A] each drive needs to hold the joint efforts.
-
-    Parameters
-    ----------
-    efforts : sequence of float
-        Per motor [N·m at the capstan, N on the nut] (:meth:`WristPlant.joint_efforts`).
-    specs : sequence of MotorSpec
-        The motors, same order (gear ratio or lead, sign).
-    torque_constant_Nm_per_A : float
-        Kt [N·m/A].
-    """
-    return np.array([float(s.torque_from_effort(float(e)))
-                     for s, e in zip(specs, efforts, strict=True)]) / torque_constant_Nm_per_A
-
-
-@dataclass(frozen=True)
-class ModelLandmarks:
-    """The landmarks in the statics model, in its joint coordinates.
-
-    Attributes
-    ----------
-    zero : mapping str -> float
-        The model's zero offsets [rad, m] (:attr:`ActuationMap.zero`).
-    take_up_m : float
-        Screw position [m] at which the predicted |Iq| equals the threshold, capstans
-        at the model's zero.
-    centre_rad : mapping str -> float
-        Per capstan, where the signal (Iq or tilt) is zero, the others at zero.
-    slope : mapping str -> float
-        Per capstan, the signal's slope there [A/rad or rad/rad].
-    tilt_axis : mapping str -> int
-        Per capstan, the tilt component it drives (0: rx, 1: ry).
-    method : str
-        ``"iq"`` or ``"pose"``.
-    """
-
-    zero: Mapping[str, float]
-    take_up_m: float
-    centre_rad: Mapping[str, float]
-    slope: Mapping[str, float]
-    tilt_axis: Mapping[str, int]
-    method: str
-
-
-class _ModelProbe:
-    """Predicted Iq and tilt of the model at motor coordinates, warm-started."""
-
-    def __init__(self, model: WristModel, actuation: ActuationMap,
-                 motors: MotorsConfig, kt: float) -> None:
-        self.model = model
-        self.actuation = actuation
-        missing = [n for n in actuation.motor_names if n not in motors.names]
-        if missing:
-            raise ValueError(f"the model's motors {missing} are not in {motors.source}")
-        self.specs = [motors.motor(n) for n in actuation.motor_names]
-        self.kt = kt
-        self._last: EquilibriumResult | None = None
-
-    def solve(self, joint: FloatArray) -> EquilibriumResult:
-        rest = self.actuation.rest_lengths_from_motors(joint)
-        self._last = self.model.equilibrium(rest, start=self._last)
-        return self._last
-
-    def iq(self, joint: FloatArray) -> FloatArray:
-        efforts = -(self.actuation.matrix.T @ self.solve(joint).tendon_tensions)
-        return iq_from_efforts(efforts, self.specs, self.kt)
-
-    def tilt(self, joint: FloatArray) -> FloatArray:
-        return swing_twist(self.solve(joint).palm_quaternion)[0]
-
-
-def model_take_up(model: WristModel, actuation: ActuationMap, motors: MotorsConfig,
-                  settings: ZeroSettings, capstans: Mapping[str, float] | None = None) -> float:
-    """Screw position [m] at which the model's predicted |Iq| falls to the threshold.
-
-    Walks from the model's zero towards slack in 0.5 mm steps (warm-started), then
-    bisects the bracketing step to below a nanometre.
-
-    Parameters
-    ----------
-    model : WristModel
-    actuation : ActuationMap
-        The model's motor → rest-length map (its ``zero`` is where the walk starts).
-    motors : MotorsConfig
-        Lead, gear ratio and sign of each motor, for the Iq prediction.
-    settings : ZeroSettings
-        ``take_up_current_A`` and ``torque_constant_Nm_per_A``.
-    capstans : mapping str -> float, optional
-        Capstan coordinates [rad] in the model's joint coordinates; its zero when None.
-
-    Returns
-    -------
-    float
-        The crossing, model joint coordinate [m].
-
-    Raises
-    ------
-    CalibrationError
-        The model's |Iq| at its zero is already below the threshold, or does not fall
-        below it before the model stops converging (or the carried tendons' rest
-        lengths have doubled).
-    """
-    probe = _ModelProbe(model, actuation, motors, settings.torque_constant_Nm_per_A)
-    j = _screw_index(actuation)
-    name = actuation.motor_names[j]
-    joint = actuation.zero.astype(float).copy()
-    for n, v in (capstans or {}).items():
-        joint[actuation.motor_names.index(n)] = v
-    threshold = settings.take_up_current_A
-
-    def excess(d: float) -> float:
-        joint[j] = d
-        return abs(float(probe.iq(joint)[j])) - threshold
-
-    hi = float(actuation.zero[j])
-    f_hi = excess(hi)
-    if f_hi <= 0.0:
-        raise CalibrationError(
-            f"{name}: the model's |Iq| at its zero is {f_hi + threshold:.4g} A, not above "
-            f"take_up_current_A = {threshold} A: the threshold must lie below the neutral load")
-    lo = hi
-    # The model's own range, not the rig's travel: no further than the travel that
-    # doubles the carried tendons' rest lengths.
-    carried = actuation.matrix[:, j] < 0.0
-    rest = actuation.rest_lengths_from_motors(actuation.zero)
-    reach = float(np.min(rest[carried] / -actuation.matrix[carried, j]))
-    bottom = hi - reach
-    try:
-        while True:
-            lo = max(hi - _MODEL_COARSE_STEP_M, bottom)
-            if excess(lo) <= 0.0:
-                break
-            if lo <= bottom:
-                raise CalibrationError(
-                    f"{name}: the model's |Iq| stays above take_up_current_A = {threshold} A "
-                    f"over {reach:.4g} m below its zero (the tendons' rest lengths doubled)")
-            hi = lo
-        for _ in range(_MODEL_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            if excess(mid) > 0.0:
-                hi = mid
-            else:
-                lo = mid
-    except EquilibriumError as exc:
-        raise CalibrationError(
-            f"{name}: the model found no equilibrium near {joint[j]:.6g} m while looking for "
-            f"its take-up point (|Iq| = {threshold} A): {exc}") from exc
-    return 0.5 * (lo + hi)
-
-
-def model_landmarks(model: WristModel, actuation: ActuationMap, motors: MotorsConfig,
-                    settings: ZeroSettings, method: str) -> ModelLandmarks:
-    """Every landmark homing needs, computed in the model before anything moves.
-
-    Parameters
-    ----------
-    model, actuation, motors, settings
-        As for :func:`model_take_up`.
-    method : str
-        ``"iq"`` (balance) or ``"pose"`` (zero tilt) for the capstans.
-
-    Raises
-    ------
-    CalibrationError
-        The model has no take-up point, or a capstan does not move its signal.
-    ValueError
-        An unknown method, or a mechanism without exactly one screw.
-    """
-    if method not in ("iq", "pose"):
-        raise ValueError(f"method must be 'iq' or 'pose', got {method!r}")
-    probe = _ModelProbe(model, actuation, motors, settings.torque_constant_Nm_per_A)
-    zero = actuation.zero.astype(float)
-    h = settings.step_rad
-    centre, slope, axis = {}, {}, {}
-    for j, (name, kind) in enumerate(zip(actuation.motor_names, actuation.motor_kinds,
-                                         strict=True)):
-        if kind != "capstan":
-            continue
-        joint = zero.copy()
-        tilt0 = probe.tilt(joint)
-        joint[j] += h
-        axis[name] = int(np.argmax(np.abs(probe.tilt(joint) - tilt0)))
-
-        def signal(theta: float, j: int = j, a: int = axis[name]) -> float:
-            m = zero.copy()
-            m[j] = theta
-            return float(probe.iq(m)[j]) if method == "iq" else float(probe.tilt(m)[a])
-
-        x0, x1 = float(zero[j]), float(zero[j]) + h
-        f0, f1 = signal(x0), signal(x1)
-        for _ in range(8):  # secant on a smooth, nearly linear signal
-            if f1 == f0:
-                raise CalibrationError(
-                    f"{name}: the model's {_signal_name(method)} does not change with the "
-                    f"capstan angle near {x1:.6g} rad")
-            x2 = x1 - f1 * (x1 - x0) / (f1 - f0)
-            x0, f0 = x1, f1
-            x1, f1 = x2, signal(x2)
-            if abs(x1 - x0) < 1e-10:
-                break
-        fa, fb = signal(x1 - 0.5 * h), signal(x1 + 0.5 * h)
-        centre[name], slope[name] = x1, (fb - fa) / h
-    take_up = model_take_up(model, actuation, motors, settings)
-    zero_map = dict(zip(actuation.motor_names, zero.tolist(), strict=True))
-    return ModelLandmarks(zero_map, take_up, centre, slope, axis, method)
-
-
-def _screw_index(actuation: ActuationMap) -> int:
-    screws = [j for j, k in enumerate(actuation.motor_kinds) if k == "screw"]
-    if len(screws) != 1:
-        raise ValueError(f"homing needs exactly one screw motor, the model has {len(screws)}")
-    return screws[0]
-
-
-def _signal_name(method: str) -> str:
-    return "Iq" if method == "iq" else "tilt"
 
 
 def homing_motors_config(motors: MotorsConfig, settings: ZeroSettings) -> MotorsConfig:
@@ -869,18 +497,14 @@ class _Homing:
     def centre(self, model: ModelLandmarks) -> tuple[dict[str, Centre], _Reading]:
         """Bounded secant on every capstan at once, towards signal 0."""
         s = self.s
-        method = model.method
+        sig = model.signal
         capstans = [n for n in self.names if n in model.centre_rad]
-        tol = s.balance_tolerance_A if method == "iq" else s.tilt_tolerance_rad
-        unit = "A" if method == "iq" else "rad"
-        self.say("capstan centring", f"{', '.join(capstans)}: centring on "
-                 f"{'balanced Iq' if method == 'iq' else 'zero tilt'}")
+        tol = sig.tolerance(s)
+        unit = sig.unit
+        self.say("capstan centring", f"{', '.join(capstans)}: centring on {sig.goal}")
 
         def signal(r: _Reading, name: str) -> float:
-            if method == "iq":
-                return float(r.iq[self.index(name)])
-            assert r.tilt is not None
-            return float(r.tilt[model.tilt_axis[name]])
+            return sig.measured(r.iq, r.tilt, self.index(name), model.tilt_axis[name])
 
         slope = {n: model.slope[n] for n in capstans}
         prev: dict[str, tuple[float, float]] = {}
@@ -895,7 +519,7 @@ class _Homing:
                 worst = max(capstans, key=lambda n: abs(f[n]))
                 raise CalibrationError(
                     f"{worst}: not centred after max_centring_steps = {s.max_centring_steps}: "
-                    f"{_signal_name(method)} = {f[worst]:.4g} {unit} at {x[worst]:.6g} rad "
+                    f"{sig.label} = {f[worst]:.4g} {unit} at {x[worst]:.6g} rad "
                     f"(tolerance {tol} {unit})")
             goal = self.sp.copy()
             for n in capstans:
@@ -909,7 +533,7 @@ class _Homing:
                         slope[n] = measured
                     elif abs(f[n] - prev[n][1]) > _AGAINST_SLOPE_TOLERANCES * tol:
                         raise CalibrationError(
-                            f"{n}: {_signal_name(method)} went from {prev[n][1]:.4g} to "
+                            f"{n}: {sig.label} went from {prev[n][1]:.4g} to "
                             f"{f[n]:.4g} {unit} between {prev[n][0]:.6g} and {x[n]:.6g} rad, "
                             f"against the model's slope {model.slope[n]:.4g} {unit}/rad "
                             "(check the motor's sign in motors.yaml)")
@@ -922,9 +546,9 @@ class _Homing:
                 at_lo, at_hi = self.sp[j] <= lo + 1e-12, self.sp[j] >= hi - 1e-12
                 if (nxt < lo and at_lo) or (nxt > hi and at_hi):
                     raise CalibrationError(
-                        f"{n}: no {'balance' if method == 'iq' else 'zero tilt'} within "
+                        f"{n}: no {sig.missed} within "
                         f"max_travel_rad = {s.max_travel_rad} rad of the start "
-                        f"{self.start[j]:.6g} rad: {_signal_name(method)} = {f[n]:.4g} {unit} "
+                        f"{self.start[j]:.6g} rad: {sig.label} = {f[n]:.4g} {unit} "
                         f"at {x[n]:.6g} rad")
                 goal[j] = min(max(nxt, lo), hi)
             prev = {n: (x[n], f[n]) for n in capstans}
@@ -934,7 +558,7 @@ class _Homing:
         for n in capstans:
             j = self.index(n)
             xn, fn = float(reading.position[j]), signal(reading, n)
-            out[n] = Centre(n, method, xn - fn / slope[n], xn, model.centre_rad[n], fn,
+            out[n] = Centre(n, sig.method, xn - fn / slope[n], xn, model.centre_rad[n], fn,
                             slope[n], step)
         return out, reading
 
@@ -978,8 +602,8 @@ def find_zero(driver: MotorDriver, clock: Clock, model: WristModel, actuation: A
         the travel: after a controlled stop (hold, disable).  Other exceptions are
         re-raised after the same stop.
     """
-    method = "pose" if pose_source is not None else "iq"
-    landmarks = model_landmarks(model, actuation, driver.config, settings, method)
+    signal = ZERO_TILT if pose_source is not None else BALANCED_IQ
+    landmarks = model_landmarks(model, actuation, driver.config, settings, signal.method)
     homing = _Homing(driver, clock, settings, actuation, pose_source, progress, stop)
     try:
         result = _run(homing, model, actuation, landmarks)
@@ -995,7 +619,7 @@ def find_zero(driver: MotorDriver, clock: Clock, model: WristModel, actuation: A
 def _run(h: _Homing, model: WristModel, actuation: ActuationMap,
          lm: ModelLandmarks) -> ZeroResult:
     h.enable()
-    j3 = _screw_index(actuation)
+    j3 = screw_index(actuation)
     screw = actuation.motor_names[j3]
     k3 = h.index(screw)
     # M3: the model's crossing, shifted to the rig by the prior offsets, predicts
