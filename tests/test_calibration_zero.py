@@ -35,7 +35,7 @@ from wristctl.calibration.landmarks import (
     offset_from_landmark,
 )
 from wristctl.calibration.settings import ZeroSettings, load_zero_settings
-from wristctl.calibration.zero import zero_session
+from wristctl.calibration.zero import open_homing, zero_session
 from wristctl.canbus.odrive import AxisState, ProcedureResult
 from wristctl.config.motors import load_motors_config
 from wristctl.config.paths import default_config_file
@@ -133,11 +133,18 @@ def test_model_landmarks_nominal() -> None:
 
 # ---------------------------------------------------------------------- homing
 
+def _zero(keep: Any, **kwargs: Any) -> Any:
+    """Home on the virtual wrist, handing it to ``keep`` before the first frame."""
+    with open_homing(**kwargs) as homing:
+        keep(homing.rig.wrist)
+        return homing.run()
+
+
 def test_zero_with_pose(tmp_path: Path) -> None:
     texts: list[str] = []
     keep = Wrist()
-    result = zero_session(plant=[_plant(tmp_path)], use_pose=True, progress=texts.append,
-                          record_dir=tmp_path / "rec", on_start=keep)
+    result = _zero(keep, plant=[_plant(tmp_path)], use_pose=True, progress=texts.append,
+                          record_dir=tmp_path / "rec")
     err = _errors(result.offsets)
     assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
     assert abs(err["M3"]) < M3_TOL_M
@@ -217,8 +224,8 @@ def _settings(**changes: Any) -> ZeroSettings:
 def test_no_take_up_within_max_travel(tmp_path: Path) -> None:
     keep = Wrist()
     with pytest.raises(CalibrationError, match=r"M3: .*max_travel_m = 0\.001 m") as info:
-        zero_session(plant=[_plant(tmp_path)], use_pose=False,
-                     settings=_settings(max_travel_m=0.001), on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False,
+                     settings=_settings(max_travel_m=0.001))
     assert "never went slack" in str(info.value)
     keep.assert_stopped()
     # The search stopped at the end of its window.
@@ -229,15 +236,15 @@ def test_current_limit(tmp_path: Path) -> None:
     keep = Wrist()
     with pytest.raises(CalibrationError, match=r"M3: \|Iq\| = 0\.2\d+ A exceeds max_current_A"
                                                r" = 0\.2 A"):
-        zero_session(plant=[_plant(tmp_path)], use_pose=False,
-                     settings=_settings(max_current_A=0.2), on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False,
+                     settings=_settings(max_current_A=0.2))
     keep.assert_stopped()
 
 
 def test_drive_error_stops_the_others(tmp_path: Path) -> None:
     keep = Wrist(lambda w: w.clock.call_at(1.0, lambda: w.raise_error("M2")))
     with pytest.raises(CalibrationError, match=r"M2: drive fault during M3 back-off: DRV_FAULT"):
-        zero_session(plant=[_plant(tmp_path)], use_pose=False, on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False)
     keep.assert_stopped(except_="M2")
     assert keep.wrist.drive("M2").procedure_result is ProcedureResult.DISARMED
 
@@ -245,7 +252,7 @@ def test_drive_error_stops_the_others(tmp_path: Path) -> None:
 def test_silent_drive_stops_the_others(tmp_path: Path) -> None:
     keep = Wrist(lambda w: w.clock.call_at(1.0, lambda: w.silence("M1")))
     with pytest.raises(CalibrationError, match=r"M1: position feedback stale during M3 back-off"):
-        zero_session(plant=[_plant(tmp_path)], use_pose=True, on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=True)
     # M1 is cut off the bus: its own watchdog disarms it; the others were disabled.
     keep.assert_stopped(except_="M1")
     assert keep.wrist.drive("M1").counters.watchdog_trips == 1

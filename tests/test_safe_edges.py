@@ -330,7 +330,7 @@ def test_no_env_leak() -> None:
 
 
 def test_an_interrupted_homing_stops_disarms_and_raises_interrupted(tmp_path) -> None:
-    from wristctl.calibration.zero import zero_session
+    from wristctl.calibration.zero import open_homing
     from wristctl.errors import Interrupted
     from wristctl.interrupts import StopFlag
 
@@ -339,8 +339,10 @@ def test_an_interrupted_homing_stops_disarms_and_raises_interrupted(tmp_path) ->
     def interrupt_soon(wrist):  # SIGTERM arrives while the drives are being enabled
         wrist.clock.call_at(wrist.clock.now() + 0.01, lambda: stop(signal.SIGTERM))
 
-    with pytest.raises(Interrupted) as err:
-        zero_session(record_dir=tmp_path, on_start=interrupt_soon, stop=stop)
+    with open_homing(record_dir=tmp_path, stop=stop) as homing:
+        interrupt_soon(homing.rig.wrist)
+        with pytest.raises(Interrupted) as err:
+            homing.run()
     assert err.value.exit_code == 143 and "SIGTERM" in str(err.value)
     sent = _axis_states_sent(tmp_path)
     assert {n for n, s in sent[-3:] if s == AxisState.IDLE} == {1, 2, 3}, sent

@@ -42,7 +42,7 @@ import contextlib
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -68,7 +68,7 @@ from wristctl.canbus.odrive import AxisState, ControlMode
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
-from wristctl.control.rig import open_rig
+from wristctl.control.rig import Rig, open_rig
 from wristctl.errors import CalibrationError, CommunicationError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
@@ -680,7 +680,6 @@ def zero_session(
     motors_path: PathLike | None = None,
     record_dir: PathLike | None = None,
     progress: Progress | None = None,
-    on_start: Callable[[Any], None] | None = None,
     stop: StopFlag | None = None,
 ) -> ZeroResult:
     """Build model, bus (or the virtual wrist), driver, and home (``calibrate zero``).
@@ -711,8 +710,6 @@ def zero_session(
         Writes ``can.asc`` (every frame) and, on success, ``zero.json``.
     progress : callable, optional
         ``progress(text)`` once per phase.
-    on_start : callable, optional
-        ``on_start(virtual_wrist_or_None)`` before enabling (tests inject faults).
     stop : StopFlag, optional
         A stop request (see :func:`find_zero`).
 
@@ -726,6 +723,73 @@ def zero_session(
         A bad settings, motors or wrist file.
     CalibrationError
         See :func:`find_zero`.
+    """
+    with open_homing(bus=bus, clock=clock, plant=plant, calibration=calibration,
+                     use_pose=use_pose, pose_source=pose_source, settings_path=settings_path,
+                     settings=settings, motors_path=motors_path, record_dir=record_dir,
+                     progress=progress, stop=stop) as homing:
+        return homing.run()
+
+
+@dataclass
+class HomingRun:
+    """A homing ready to run on an open rig (made by :func:`open_homing`).
+
+    Attributes
+    ----------
+    rig : Rig
+        The driver (with the homing's wider limits), the clock and, on the built-in
+        virtual wrist, the wrist: anything to arrange before the first frame goes here.
+    """
+
+    rig: Rig
+    model: WristModel
+    actuation: ActuationMap
+    settings: ZeroSettings
+    pose_source: PoseSource | None
+    progress: Progress | None
+    stop: StopFlag | None
+    directory: Path | None
+
+    def run(self) -> ZeroResult:
+        """Home (:func:`find_zero`); writes ``zero.json`` into the record folder.
+
+        Raises
+        ------
+        CalibrationError, Interrupted
+            As :func:`find_zero`.
+        """
+        r = self.rig
+        result = find_zero(r.driver, r.clock, self.model, self.actuation, self.settings,
+                           pose_source=self.pose_source, progress=self.progress,
+                           stop=self.stop)
+        if self.directory is not None:
+            (self.directory / "zero.json").write_text(
+                json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n",
+                encoding="utf-8")
+        return result
+
+
+@contextlib.contextmanager
+def open_homing(
+    *,
+    bus: can.BusABC | None = None,
+    clock: Clock | None = None,
+    plant: Sequence[PathLike] = (),
+    calibration: Sequence[PathLike] = (),
+    use_pose: bool = True,
+    pose_source: PoseSource | None = None,
+    settings_path: PathLike | None = None,
+    settings: ZeroSettings | None = None,
+    motors_path: PathLike | None = None,
+    record_dir: PathLike | None = None,
+    progress: Progress | None = None,
+    stop: StopFlag | None = None,
+) -> Iterator[HomingRun]:
+    """:func:`zero_session` in two steps: open the rig, then :meth:`HomingRun.run`.
+
+    The parameters are :func:`zero_session`'s; everything opened is closed when the
+    ``with`` block ends.
     """
     if settings is None:
         settings = load_zero_settings(settings_path)
@@ -744,14 +808,5 @@ def zero_session(
                        plant=load_wrist_config(None, tuple(plant)) if bus is None else None,
                        logger=logger, driver_motors=homing_motors_config(motors, settings),
                        pose_source=pose_source, name="wristctl-zero")
-        driver, clock, wrist, pose_source = rig.driver, rig.clock, rig.wrist, rig.pose_source
-        if on_start is not None:
-            on_start(wrist)
-        result = find_zero(driver, clock, model, actuation, settings,
-                           pose_source=pose_source if use_pose else None, progress=progress,
-                           stop=stop)
-        if directory is not None:
-            (directory / "zero.json").write_text(
-                json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n",
-                encoding="utf-8")
-        return result
+        yield HomingRun(rig, model, actuation, settings,
+                        rig.pose_source if use_pose else None, progress, stop, directory)
