@@ -1,8 +1,8 @@
-"""Homing settings: the ``zero:`` section of ``config/calibration.yaml``, validated once.
+"""``config/calibration.yaml``: the settings of homing, the sweep and the fit.
 
-:func:`load_zero_settings` reads it into a frozen :class:`ZeroSettings`; the homing
-(:mod:`wristctl.calibration.zero`) and the model's landmarks
-(:mod:`wristctl.calibration.landmarks`) read it.
+Validated once, at load, into frozen dataclasses: :class:`ZeroSettings` (the
+``zero:`` section: homing), :class:`SweepSettings` and the fit's options, together
+:class:`CalibrationSettings`.
 """
 
 from __future__ import annotations
@@ -11,10 +11,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wristctl.config._schema import Where, as_float, as_int, as_mapping, load_yaml
+from wristctl.calibration.fit import FitOptions
+from wristctl.config._schema import Where, as_float, as_int, as_list, as_mapping, load_yaml
 from wristctl.config.paths import default_config_file
 
 PathLike = str | Path
+
+# ---------------------------------------------------------------------- homing
 
 _POSITIVE_FLOATS = (
     "step_rad", "step_m", "backoff_margin_m", "settle_s", "average_s", "rate_hz",
@@ -124,3 +127,112 @@ def parse_zero_settings(data: Any, where: Where) -> ZeroSettings:
             f"must be below max_current_A = {values['max_current_A']} A, got "
             f"{values['take_up_current_A']} A")
     return ZeroSettings(**values, source=where.source)
+
+
+# ---------------------------------------------------------------------- sweep, fit
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """The excitation grid of ``calibrate sweep`` (``sweep:`` in calibration.yaml).
+
+    Attributes
+    ----------
+    m3_levels_m : tuple of float
+        Screw travel of each stiffness level, from the calibrated zero [m].
+    capstan_amplitude_rad : float
+        Largest capstan angle of the grid, from the calibrated zero [rad].
+    grid_points : int
+        Grid points per capstan axis (odd).
+    tension_margin : float
+        In (0, 1]: every grid point keeps tensions within
+        ``[T_min / margin, margin · T_max]`` and the remaining tendon length above
+        ``min_length / margin`` on the nominal model.
+    dwell_s : float
+        Hold time per grid point [s].
+    settle_fraction : float
+        In (0, 1]: the final fraction of a dwell the fit averages.
+    """
+
+    m3_levels_m: tuple[float, ...]
+    capstan_amplitude_rad: float
+    grid_points: int
+    tension_margin: float
+    dwell_s: float
+    settle_fraction: float
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """All of ``calibration.yaml``."""
+
+    source: str
+    zero: ZeroSettings
+    sweep: SweepSettings
+    fit: FitOptions
+    min_pose_samples_per_dwell: int
+    max_clock_mismatch_s: float
+
+
+def load_calibration_settings(path: str | Path | None = None) -> CalibrationSettings:
+    """Load and check ``calibration.yaml`` (the built-in one when None).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and key: unknown or missing keys, wrong types or signs.
+    """
+    data, where = load_yaml(default_config_file("calibration.yaml") if path is None else path)
+    return parse_calibration_settings(data, where)
+
+
+def parse_calibration_settings(data: Any, where: Where) -> CalibrationSettings:
+    """Validate a parsed ``calibration.yaml`` document."""
+    top = as_mapping(data, where, required=("zero", "sweep", "fit"))
+    zero = parse_zero_settings(data, where)
+    sw = where.key("sweep")
+    s = as_mapping(top["sweep"], sw, required=(
+        "m3_levels_m", "capstan_amplitude_rad", "grid_points", "tension_margin", "dwell_s",
+        "settle_fraction"))
+    levels = tuple(as_float(v, sw.key("m3_levels_m").key(i))
+                   for i, v in enumerate(as_list(s["m3_levels_m"], sw.key("m3_levels_m"),
+                                                 min_items=1)))
+    points = as_int(s["grid_points"], sw.key("grid_points"), low=1)
+    if points % 2 == 0:
+        raise sw.key("grid_points").error(
+            f"must be odd so that the grid contains the centre, got {points}")
+    margin = as_float(s["tension_margin"], sw.key("tension_margin"), positive=True)
+    settle = as_float(s["settle_fraction"], sw.key("settle_fraction"), positive=True)
+    for key, v in (("tension_margin", margin), ("settle_fraction", settle)):
+        if v > 1.0:
+            raise sw.key(key).error(f"must be in (0, 1], got {v}")
+    sweep = SweepSettings(
+        m3_levels_m=levels,
+        capstan_amplitude_rad=as_float(s["capstan_amplitude_rad"],
+                                       sw.key("capstan_amplitude_rad"), positive=True),
+        grid_points=points, tension_margin=margin,
+        dwell_s=as_float(s["dwell_s"], sw.key("dwell_s"), positive=True),
+        settle_fraction=settle,
+    )
+    fw = where.key("fit")
+    f = as_mapping(top["fit"], fw, required=(
+        "min_dwells", "min_pose_samples_per_dwell", "max_clock_mismatch_s",
+        "orientation_weight_per_deg", "position_weight_per_mm", "identifiability_threshold",
+        "max_relative_uncertainty"))
+    fit = FitOptions(
+        min_dwells=as_int(f["min_dwells"], fw.key("min_dwells"), low=1),
+        orientation_weight_per_deg=as_float(f["orientation_weight_per_deg"],
+                                            fw.key("orientation_weight_per_deg"), positive=True),
+        position_weight_per_mm=as_float(f["position_weight_per_mm"],
+                                        fw.key("position_weight_per_mm"), positive=True),
+        identifiability_threshold=as_float(f["identifiability_threshold"],
+                                           fw.key("identifiability_threshold"), positive=True),
+        max_relative_uncertainty=as_float(f["max_relative_uncertainty"],
+                                          fw.key("max_relative_uncertainty"), positive=True),
+    )
+    return CalibrationSettings(
+        source=where.source, zero=zero, sweep=sweep, fit=fit,
+        min_pose_samples_per_dwell=as_int(f["min_pose_samples_per_dwell"],
+                                          fw.key("min_pose_samples_per_dwell"), low=1),
+        max_clock_mismatch_s=as_float(f["max_clock_mismatch_s"], fw.key("max_clock_mismatch_s"),
+                                      nonnegative=True),
+    )

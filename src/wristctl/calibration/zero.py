@@ -667,51 +667,13 @@ def _run(h: _Homing, model: WristModel, actuation: ActuationMap,
 
 # ---------------------------------------------------------------------- the session
 
-def zero_session(
-    *,
-    bus: can.BusABC | None = None,
-    clock: Clock | None = None,
-    plant: Sequence[PathLike] = (),
-    calibration: Sequence[PathLike] = (),
-    use_pose: bool = True,
-    pose_source: PoseSource | None = None,
-    settings_path: PathLike | None = None,
-    settings: ZeroSettings | None = None,
-    motors_path: PathLike | None = None,
-    record_dir: PathLike | None = None,
-    progress: Progress | None = None,
-    stop: StopFlag | None = None,
-) -> ZeroResult:
+def zero_session(**options: Any) -> ZeroResult:
     """Build model, bus (or the virtual wrist), driver, and home (``calibrate zero``).
 
     Parameters
     ----------
-    bus : can.BusABC, optional
-        The drives' bus.  None homes the built-in virtual wrist on a SimClock.
-    clock : Clock, optional
-        Default: a SimClock for the virtual wrist, a RealClock for a real bus.
-    plant : sequence of paths
-        Overlays on the built-in ``wrist.yaml`` that make the virtual wrist differ from
-        the model (``--plant``), e.g. true zero offsets.
-    calibration : sequence of paths
-        Calibration overlays for the model (``--calibration``).
-    use_pose : bool
-        Centre the capstans on the pose (the virtual wrist's motion capture, or
-        ``pose_source``) rather than on balanced Iq.
-    pose_source : PoseSource, optional
-        Motion capture on a real bus.
-    settings_path : str or Path, optional
-        ``calibration.yaml`` (built-in when None).
-    settings : ZeroSettings, optional
-        Ready settings instead of ``settings_path``.
-    motors_path : str or Path, optional
-        ``motors.yaml`` (built-in when None).
-    record_dir : str or Path, optional
-        Writes ``can.asc`` (every frame) and, on success, ``zero.json``.
-    progress : callable, optional
-        ``progress(text)`` once per phase.
-    stop : StopFlag, optional
-        A stop request (see :func:`find_zero`).
+    **options
+        :func:`open_homing`'s keyword arguments.
 
     Returns
     -------
@@ -724,10 +686,7 @@ def zero_session(
     CalibrationError
         See :func:`find_zero`.
     """
-    with open_homing(bus=bus, clock=clock, plant=plant, calibration=calibration,
-                     use_pose=use_pose, pose_source=pose_source, settings_path=settings_path,
-                     settings=settings, motors_path=motors_path, record_dir=record_dir,
-                     progress=progress, stop=stop) as homing:
+    with open_homing(**options) as homing:
         return homing.run()
 
 
@@ -788,8 +747,41 @@ def open_homing(
 ) -> Iterator[HomingRun]:
     """:func:`zero_session` in two steps: open the rig, then :meth:`HomingRun.run`.
 
-    The parameters are :func:`zero_session`'s; everything opened is closed when the
-    ``with`` block ends.
+    Everything opened is closed when the ``with`` block ends.
+
+    Parameters
+    ----------
+    bus : can.BusABC, optional
+        The drives' bus.  None homes the built-in virtual wrist on a SimClock.
+    clock : Clock, optional
+        Default: a SimClock for the virtual wrist, a RealClock for a real bus.
+    plant : sequence of paths
+        Overlays on the built-in ``wrist.yaml`` that make the virtual wrist differ from
+        the model (``--plant``), e.g. true zero offsets.
+    calibration : sequence of paths
+        Calibration overlays for the model (``--calibration``).
+    use_pose : bool
+        Centre the capstans on the pose (the virtual wrist's motion capture, or
+        ``pose_source``) rather than on balanced Iq.
+    pose_source : PoseSource, optional
+        Motion capture on a real bus.
+    settings_path : str or Path, optional
+        ``calibration.yaml`` (built-in when None).
+    settings : ZeroSettings, optional
+        Ready settings instead of ``settings_path``.
+    motors_path : str or Path, optional
+        ``motors.yaml`` (built-in when None).
+    record_dir : str or Path, optional
+        Writes ``can.asc`` (every frame) and, on success, ``zero.json``.
+    progress : callable, optional
+        ``progress(text)`` once per phase.
+    stop : StopFlag, optional
+        A stop request (see :func:`find_zero`).
+
+    Raises
+    ------
+    ConfigError
+        A bad settings, motors or wrist file.
     """
     if settings is None:
         settings = load_zero_settings(settings_path)

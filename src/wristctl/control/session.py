@@ -256,10 +256,37 @@ def open_scene(
 ) -> Iterator[SceneRun]:
     """Open the rig and the recording for a scene and build its controller.
 
-    The parameters are :func:`run_scene`'s (``sim``: the built-in virtual wrist's
-    drive and motion-capture models, a ``SimConfig``; ``sim.yaml`` when None).
-    Everything opened is closed when the ``with`` block ends, the recording
-    included.
+    Everything opened is closed when the ``with`` block ends, the recording included.
+
+    Parameters
+    ----------
+    scene_ref : str, Path or Scene
+        A built-in scene name, a scene file, or a loaded scene.
+    bus : can.BusABC, optional
+        The drives' bus.  None runs on the built-in virtual wrist.
+    clock : Clock, optional
+        Defaults: a SimClock for the built-in virtual wrist (``realtime`` False),
+        otherwise a RealClock.
+    realtime : bool
+        Run the built-in virtual wrist in real time.
+    rate_hz : float, optional
+        Loop rate; ``controller.yaml`` when None.
+    record_dir : str or Path, optional
+        Where to write ``telemetry.csv``, ``can.asc`` and ``summary.json``.
+    plant : sequence of paths
+        Overlays that make the virtual wrist differ from the model (``--plant``).
+    calibration : sequence of paths
+        Calibration overlays for the controller's model (``--calibration``).
+    progress : callable, optional
+        ``progress(elapsed_s, total_s, state)`` about once per simulated second.
+    prepared : Prepared, optional
+        The result of :func:`prepare` (to reuse its checks).
+    pose_source : PoseSource, optional
+        Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
+        the built-in virtual wrist brings its own.
+    sim : SimConfig, optional
+        The built-in virtual wrist's drive and motion-capture models (``sim.yaml``
+        when None).
 
     Raises
     ------
@@ -288,52 +315,20 @@ def open_scene(
         yield SceneRun(p, controller, rig, recorder, tuple(str(c) for c in calibration))
 
 
-def run_scene(
-    scene_ref: str | PathLike | Scene,
-    *,
-    bus: can.BusABC | None = None,
-    clock: Clock | None = None,
-    realtime: bool = False,
-    rate_hz: float | None = None,
-    record_dir: PathLike | None = None,
-    plant: Sequence[PathLike] = (),
-    calibration: Sequence[PathLike] = (),
-    progress: Callable[[float, float, str], None] | None = None,
-    prepared: Prepared | None = None,
-    handle_signals: bool = True,
-    pose_source: PoseSource | None = None,
-) -> dict[str, Any]:
+def run_scene(scene_ref: str | PathLike | Scene, *, handle_signals: bool = True,
+              **options: Any) -> dict[str, Any]:
     """Run a scene; returns the summary (also written to ``record_dir/summary.json``).
 
     Parameters
     ----------
     scene_ref : str, Path or Scene
         A built-in scene name, a scene file, or a loaded scene.
-    bus : can.BusABC, optional
-        The drives' bus.  None runs on the built-in virtual wrist.
-    clock : Clock, optional
-        Defaults: a SimClock for the built-in virtual wrist (``realtime`` False),
-        otherwise a RealClock.
-    realtime : bool
-        Run the built-in virtual wrist in real time.
-    rate_hz : float, optional
-        Loop rate; ``controller.yaml`` when None.
-    record_dir : str or Path, optional
-        Where to write ``telemetry.csv``, ``can.asc`` and ``summary.json``.
-    plant : sequence of paths
-        Overlays that make the virtual wrist differ from the model (``--plant``).
-    calibration : sequence of paths
-        Calibration overlays for the controller's model (``--calibration``).
-    progress : callable, optional
-        ``progress(elapsed_s, total_s, state)`` about once per simulated second.
-    prepared : Prepared, optional
-        The result of :func:`prepare` (to reuse its checks).
     handle_signals : bool
         Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
         ``interrupted`` then names the signal).
-    pose_source : PoseSource, optional
-        Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
-        the built-in virtual wrist brings its own.
+    **options
+        :func:`open_scene`'s keyword arguments (bus, clock, rate, recording, plant,
+        calibration, progress, prepared, pose source).
 
     Raises
     ------
@@ -346,7 +341,5 @@ def run_scene(
     open_scene : the same in two steps, to arrange things on the controller or the
         virtual wrist before the run starts.
     """
-    with open_scene(scene_ref, bus=bus, clock=clock, realtime=realtime, rate_hz=rate_hz,
-                    record_dir=record_dir, plant=plant, calibration=calibration,
-                    progress=progress, prepared=prepared, pose_source=pose_source) as s:
-        return s.run(handle_signals=handle_signals)
+    with open_scene(scene_ref, **options) as run:
+        return run.run(handle_signals=handle_signals)
