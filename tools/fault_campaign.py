@@ -2,7 +2,7 @@
 """The fault campaign on the virtual wrist: fault → detection time → reaction → data lost.
 
 Runs the scene (default ``diagonal``) once per fault of
-:data:`wristctl.control.campaign.CASES`, injected 2 s into the run on the simulated
+:data:`wristctl.testing.campaign.CASES`, injected 2 s into the run on the simulated
 clock, prints the table the README carries and writes JSON.
 
 Usage: ``python tools/fault_campaign.py [--scene NAME] [--out FILE]``
