@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from wristctl.control.predictor import StaticsPredictor
-from wristctl.control.session import open_scene, prepare, run_scene
+from wristctl.control.session import prepare, run_scene
 from wristctl.scenes import builtin_scene_names
 
 US = 1e6
@@ -66,6 +66,7 @@ class SolveEveryTick(StaticsPredictor):
 def _run_everything(name: str, prepared) -> tuple[dict, float]:
     """``name`` with skipping off: Ruckig replans idle axes, the safety check solves
     the statics every tick, the virtual wrist re-solves its plant at every step."""
+    from wristctl.control.session import open_scene  # not in the baseline's tree
     from wristctl.sim import load_sim_config
 
     sim = load_sim_config()
