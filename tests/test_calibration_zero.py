@@ -25,15 +25,17 @@ import numpy as np
 import pytest
 import yaml
 
-from wristctl.calibration.zero import (
-    ZeroSettings,
+from wristctl.calibration.landmarks import (
+    BALANCED_IQ,
+    ZERO_TILT,
+    centring_signal,
     interpolate_crossing,
-    load_zero_settings,
     model_landmarks,
     model_take_up,
     offset_from_landmark,
-    zero_session,
 )
+from wristctl.calibration.settings import ZeroSettings, load_zero_settings
+from wristctl.calibration.zero import open_homing, zero_session
 from wristctl.canbus.odrive import AxisState, ProcedureResult
 from wristctl.config.motors import load_motors_config
 from wristctl.config.paths import default_config_file
@@ -131,11 +133,18 @@ def test_model_landmarks_nominal() -> None:
 
 # ---------------------------------------------------------------------- homing
 
+def _zero(keep: Any, **kwargs: Any) -> Any:
+    """Home on the virtual wrist, handing it to ``keep`` before the first frame."""
+    with open_homing(**kwargs) as homing:
+        keep(homing.rig.wrist)
+        return homing.run()
+
+
 def test_zero_with_pose(tmp_path: Path) -> None:
     texts: list[str] = []
     keep = Wrist()
-    result = zero_session(plant=[_plant(tmp_path)], use_pose=True, progress=texts.append,
-                          record_dir=tmp_path / "rec", on_start=keep)
+    result = _zero(keep, plant=[_plant(tmp_path)], use_pose=True, progress=texts.append,
+                          record_dir=tmp_path / "rec")
     err = _errors(result.offsets)
     assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
     assert abs(err["M3"]) < M3_TOL_M
@@ -215,8 +224,8 @@ def _settings(**changes: Any) -> ZeroSettings:
 def test_no_take_up_within_max_travel(tmp_path: Path) -> None:
     keep = Wrist()
     with pytest.raises(CalibrationError, match=r"M3: .*max_travel_m = 0\.001 m") as info:
-        zero_session(plant=[_plant(tmp_path)], use_pose=False,
-                     settings=_settings(max_travel_m=0.001), on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False,
+                     settings=_settings(max_travel_m=0.001))
     assert "never went slack" in str(info.value)
     keep.assert_stopped()
     # The search stopped at the end of its window.
@@ -229,15 +238,15 @@ def test_current_limit(tmp_path: Path) -> None:
     # offset plant): a 0.05 A limit trips at once.
     with pytest.raises(CalibrationError, match=r"M3: \|Iq\| = 0\.0[67]\d+ A exceeds max_current_A"
                                                r" = 0\.05 A"):
-        zero_session(plant=[_plant(tmp_path)], use_pose=False,
-                     settings=_settings(max_current_A=0.05), on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False,
+              settings=_settings(max_current_A=0.05))
     keep.assert_stopped()
 
 
 def test_drive_error_stops_the_others(tmp_path: Path) -> None:
     keep = Wrist(lambda w: w.clock.call_at(1.0, lambda: w.raise_error("M2")))
     with pytest.raises(CalibrationError, match=r"M2: drive fault during M3 back-off: DRV_FAULT"):
-        zero_session(plant=[_plant(tmp_path)], use_pose=False, on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False)
     keep.assert_stopped(except_="M2")
     assert keep.wrist.drive("M2").procedure_result is ProcedureResult.DISARMED
 
@@ -245,7 +254,7 @@ def test_drive_error_stops_the_others(tmp_path: Path) -> None:
 def test_silent_drive_stops_the_others(tmp_path: Path) -> None:
     keep = Wrist(lambda w: w.clock.call_at(1.0, lambda: w.silence("M1")))
     with pytest.raises(CalibrationError, match=r"M1: position feedback stale during M3 back-off"):
-        zero_session(plant=[_plant(tmp_path)], use_pose=True, on_start=keep)
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=True)
     # M1 is cut off the bus: its own watchdog disarms it; the others were disabled.
     keep.assert_stopped(except_="M1")
     assert keep.wrist.drive("M1").counters.watchdog_trips == 1
@@ -298,3 +307,15 @@ def test_missing_zero_section(tmp_path: Path) -> None:
     path = _write(tmp_path / "c.yaml", {"sweep": {}})
     with pytest.raises(ConfigError, match=r"missing required key\(s\) \['zero'\]"):
         load_zero_settings(path)
+
+
+def test_the_centring_signal_is_one_of_two_named_cases() -> None:
+    assert centring_signal("iq") is BALANCED_IQ and centring_signal("pose") is ZERO_TILT
+    s = load_zero_settings()
+    assert BALANCED_IQ.tolerance(s) == s.balance_tolerance_A
+    assert ZERO_TILT.tolerance(s) == s.tilt_tolerance_rad
+    assert BALANCED_IQ.measured(np.array([0.1, -0.2, 0.3]), None, 1, 0) == -0.2
+    assert ZERO_TILT.measured(np.zeros(3), np.array([0.01, 0.02]), 0, 1) == 0.02
+    with pytest.raises(ValueError, match="method must be 'iq' or 'pose'"):
+        centring_signal("tilt")
+

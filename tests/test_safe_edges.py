@@ -25,7 +25,7 @@ from wristctl.canbus.odrive import AxisState, Command
 from wristctl.cli import main
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
-from wristctl.control.session import prepare, run_scene
+from wristctl.control.session import open_scene, prepare, run_scene
 from wristctl.control.timing import DurationHistogram
 from wristctl.outputs import check_output_file, check_record_dir, partial_reason
 
@@ -88,8 +88,10 @@ def test_a_drive_fault_while_enabling_leaves_every_drive_idle(stiffen, tmp_path)
         controller.clock.call_at(controller.clock.now() + 0.003,
                                  lambda: wrist.raise_error("M2"))
 
-    with pytest.raises(Exception, match="M2"):
-        run_scene("stiffen", prepared=stiffen, record_dir=tmp_path, on_start=fault_m2)
+    with open_scene("stiffen", prepared=stiffen, record_dir=tmp_path) as run:
+        fault_m2(run.controller, run.rig.wrist)
+        with pytest.raises(Exception, match="M2"):
+            run.run()
     sent = _axis_states_sent(tmp_path)
     closed = [i for i, (_, s) in enumerate(sent) if s == AxisState.CLOSED_LOOP_CONTROL]
     idle_after = {n for n, s in sent[max(closed) + 1:] if s == AxisState.IDLE}
@@ -103,8 +105,9 @@ def test_a_stop_request_while_enabling_disarms_and_reports_the_signal(stiffen,
     def stop_at_once(controller, wrist):
         controller.request_stop("signal SIGTERM", signal.SIGTERM)
 
-    summary = run_scene("stiffen", prepared=stiffen, record_dir=tmp_path,
-                        on_start=stop_at_once)
+    with open_scene("stiffen", prepared=stiffen, record_dir=tmp_path) as run:
+        stop_at_once(run.controller, run.rig.wrist)
+        summary = run.run()
     assert summary["interrupted"]["signal"] == "SIGTERM"
     assert summary["complete"] is False and summary["final_state"] == "READY"
     assert {n for n, s in _axis_states_sent(tmp_path) if s == AxisState.IDLE} == {1, 2, 3}
@@ -311,13 +314,23 @@ def test_the_asc_trigger_block_is_dated_by_the_run(stiffen, tmp_path) -> None:
     assert str(datetime.date.today().year) in begin and "1970" not in begin
 
 
+def test_planning_and_loop_solves_are_counted_apart(stiffen) -> None:
+    # The predictor is shared by the plan check and every run of a Prepared: each
+    # count is its own part, not the cumulative total.
+    before = stiffen.predictor.solves
+    summary = run_scene("stiffen", prepared=stiffen, handle_signals=False)
+    assert summary["plan"]["statics_solves_in_planning"] == stiffen.planning_solves > 0
+    assert summary["statics_solves_in_loop"] == stiffen.predictor.solves - before
+    assert stiffen.planning_solves <= before
+
+
 def test_no_env_leak() -> None:
     # main() applies --config-dir for its process; the suite must not inherit one.
     assert "WRISTCTL_CONFIG_DIR" not in os.environ
 
 
 def test_an_interrupted_homing_stops_disarms_and_raises_interrupted(tmp_path) -> None:
-    from wristctl.calibration.zero import zero_session
+    from wristctl.calibration.zero import open_homing
     from wristctl.errors import Interrupted
     from wristctl.interrupts import StopFlag
 
@@ -326,8 +339,10 @@ def test_an_interrupted_homing_stops_disarms_and_raises_interrupted(tmp_path) ->
     def interrupt_soon(wrist):  # SIGTERM arrives while the drives are being enabled
         wrist.clock.call_at(wrist.clock.now() + 0.01, lambda: stop(signal.SIGTERM))
 
-    with pytest.raises(Interrupted) as err:
-        zero_session(record_dir=tmp_path, on_start=interrupt_soon, stop=stop)
+    with open_homing(record_dir=tmp_path, stop=stop) as homing:
+        interrupt_soon(homing.rig.wrist)
+        with pytest.raises(Interrupted) as err:
+            homing.run()
     assert err.value.exit_code == 143 and "SIGTERM" in str(err.value)
     sent = _axis_states_sent(tmp_path)
     assert {n for n, s in sent[-3:] if s == AxisState.IDLE} == {1, 2, 3}, sent

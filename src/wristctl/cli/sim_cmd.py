@@ -27,6 +27,7 @@ from typing import Any, TextIO
 from wristctl.cli.bus_options import add_bus_options, open_bus
 from wristctl.cli.common import positive_float
 from wristctl.cli.config_cmd import announce
+from wristctl.errors import UsageError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -125,19 +126,17 @@ def _address(text: str) -> tuple[str, int]:
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl sim``."""
     from wristctl.clock import RealClock
+    from wristctl.config.wrist import load_wrist_config
+    from wristctl.pose import CSV_COLUMNS
     from wristctl.pose_stream import PoseStreamPublisher
     from wristctl.sim import VirtualWrist
-    from wristctl.sim.pose import CSV_COLUMNS
 
-    config = args.config
-    plant = tuple(args.plant)
+    plant = load_wrist_config(args.config, tuple(args.plant))
     if args.scene is not None:
-        from wristctl.config.wrist import load_wrist_config
         from wristctl.control.session import with_scene
         from wristctl.scenes import load_scene
 
-        config = with_scene(load_wrist_config(args.config, plant), load_scene(args.scene))
-        plant = ()
+        plant = with_scene(plant, load_scene(args.scene))
 
     stop = threading.Event()
 
@@ -150,11 +149,10 @@ def run(args: argparse.Namespace) -> int:
     publisher = None
     try:
         with open_bus(args) as bus:
-            wrist = VirtualWrist(bus, config, plant, RealClock(),
+            wrist = VirtualWrist(bus, plant=plant, clock=RealClock(),
                                  motors=args.motors, sim=args.sim_config)
             unknown = [m for _a, _k, m in args.fault if m not in wrist.drives]
             if unknown:
-                from wristctl.cli import UsageError
 
                 raise UsageError(f"--fault names unknown motor(s) {unknown}; configured: "
                                  f"{list(wrist.drives)}")
@@ -228,7 +226,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _open_new(path: str, overwrite: bool) -> TextIO:
     """Open ``path`` for writing, refusing an existing file unless ``overwrite``."""
-    from wristctl.cli import UsageError
 
     try:
         return open(path, "w" if overwrite else "x", newline="", encoding="utf-8")

@@ -12,11 +12,12 @@ Each tick (README *Controller*):
 7. record the tick.
 
 States: DISCONNECTED → ENABLING → READY → RUNNING → STOPPING → READY, and FAULT
-(latched until :meth:`Controller.reset`).  Every transition is recorded with its
-reason.  A fault, :meth:`Controller.request_stop` (Ctrl-C, SIGTERM) or the end of
-the scene leads to a controlled stop: decelerate to rest with Ruckig's velocity
-interface within the stop limits, hold, disable.  The recorder is closed on every
-path out of :meth:`Controller.run`, so nothing recorded is lost.
+(final: a controller runs one scene; the next run is a new controller).  Every
+transition is recorded with its reason.  A fault, :meth:`Controller.request_stop`
+(Ctrl-C, SIGTERM) or the end of the scene leads to a controlled stop: decelerate
+to rest with Ruckig's velocity interface within the stop limits, hold, disable.
+The recorder is closed on every path out of :meth:`Controller.run`, so nothing
+recorded is lost.
 """
 
 from __future__ import annotations
@@ -33,15 +34,15 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver, check_loop_rate
 from wristctl.clock import Clock
-from wristctl.control.plan import Segment, cone_reference
+from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import COLUMN, Recorder
 from wristctl.control.settings import ControllerSettings
 from wristctl.control.timing import TickTimes
 from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
+from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
-from wristctl.sim.pose import PoseSample, PoseSource
 from wristctl.statics.rotations import angle_between, quaternion_from_tilt, swing_twist
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
@@ -61,6 +62,10 @@ class State(IntEnum):
 
 STATE_NAMES = tuple(s.name for s in State)
 STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
+TIMES = ("compute", "lateness", *STAGES)
+"""The columns of :attr:`RunStats.times`: the tick's compute and lateness, then its stages."""
+_COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECORD = (
+    TIMES.index(n) for n in TIMES)
 
 
 class SafetyFault(WristError):
@@ -85,10 +90,9 @@ class RunStats:
     overruns: int = 0
     max_consecutive_missed: int = 0
     sent: int = 0
-    times: TickTimes = field(default_factory=lambda: TickTimes(("compute", "lateness",
-                                                                *STAGES)))
-    following_max: FloatArray = field(default_factory=lambda: np.zeros(3))
-    following_sq: FloatArray = field(default_factory=lambda: np.zeros(3))
+    times: TickTimes = field(default_factory=lambda: TickTimes(TIMES))
+    following_max: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    following_sq: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     tracking_sq: float = 0.0
     tracking_n: int = 0
     tracking_max: float = 0.0
@@ -120,11 +124,8 @@ class Controller:
         Tensions, lengths and palm orientation for commanded motors (primed).
     motor_ranges : ndarray, shape (3, 2)
         Allowed joint range per motor (from motors.yaml).
-    tension_window : (float, float)
-        [T_min, T_max] per tendon [N].
-    min_length_m : float
-        Smallest remaining tendon length [m].
-    capstan_radius_m : float
+    safety : SafetyLimits
+        Tension window [N], smallest remaining tendon length [m], capstan radius [m].
     recorder : Recorder
     pose_source : PoseSource, optional
         Motion capture; tracking error is reported only when one exists.
@@ -134,8 +135,6 @@ class Controller:
         Overrides ``settings.rate_hz``.
     progress : callable, optional
         Called about once a second of scene time with (elapsed_s, total_s, state).
-    replan_all_axes : bool
-        Let Ruckig plan axes the scene does not move (the benchmark's baseline).
     """
 
     def __init__(
@@ -148,9 +147,7 @@ class Controller:
         to_motors: Callable[[FloatArray], FloatArray],
         predictor: StaticsPredictor,
         motor_ranges: FloatArray,
-        tension_window: tuple[float, float],
-        min_length_m: float,
-        capstan_radius_m: float,
+        safety: SafetyLimits,
         recorder: Recorder,
         *,
         pose_source: PoseSource | None = None,
@@ -158,7 +155,6 @@ class Controller:
         rate_hz: float | None = None,
         total_s: float | None = None,
         progress: Callable[[float, float, str], None] | None = None,
-        replan_all_axes: bool = False,
     ) -> None:
         self.driver = driver
         self.clock = clock
@@ -168,9 +164,8 @@ class Controller:
         self.to_motors = to_motors
         self.predictor = predictor
         self.motor_ranges = np.asarray(motor_ranges, dtype=float)
-        self.tension_window = tension_window
-        self.min_length_m = min_length_m
-        self.capstan_radius_m = capstan_radius_m
+        self._ranges = tuple((float(lo), float(hi)) for lo, hi in self.motor_ranges)
+        self.safety = safety
         self.recorder = recorder
         self.pose_source = pose_source
         self.start_task = start_task
@@ -178,7 +173,7 @@ class Controller:
         self.dt = 1.0 / self.rate_hz
         self.total_s = total_s
         self.progress = progress
-        self.replan_all_axes = replan_all_axes
+        self._solves_before = predictor.solves  # the loop's own solves are counted from here
         self.state = State.DISCONNECTED
         self.transitions: list[Transition] = []
         self.faults: list[dict[str, Any]] = []
@@ -193,16 +188,31 @@ class Controller:
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
         self._t0 = 0.0
-        # Preallocated tick state.
-        self._sp = np.zeros(3)
+        self._t_start = 0.0  # clock time of tick 0 of the motion
+        self._k = 0  # ticks since _t_start
+        self._consecutive = 0  # consecutive missed cycles
+        self._traj = OnlineTrajectory(settings.motor_limits, self.dt, np.zeros(3))  # at rest
+        self._times_row = np.full(len(TIMES), np.nan)  # the running tick's durations
+        self._p_pred = np.full(3, np.nan)  # palm pose predicted for the last checked command
+        self._q_pred = np.full(4, np.nan)
+        self._q_cmd = np.full(4, np.nan)  # the commanded palm orientation of the last row
+        # Preallocated tick state.  The telemetry row of the running tick, written
+        # into the recorder in one copy: the setpoint, feedback and Iq arrays the
+        # tick works in are views of it.
+        c = COLUMN
+        self._tel = np.full(len(COLUMN), np.nan)
+        self._sp = self._tel[c["sp_m1_rad"]:c["sp_m3_m"] + 1]
+        self._spv = self._tel[c["spv_m1_rad_s"]:c["spv_m3_m_s"] + 1]
+        self._fb = self._tel[c["fb_m1_rad"]:c["fb_m3_m"] + 1]
+        self._fbv = self._tel[c["fbv_m1_rad_s"]:c["fbv_m3_m_s"] + 1]
+        self._iq = self._tel[c["iq_m1_A"]:c["iq_m3_A"] + 1]
+        self._sp[:] = 0.0
+        self._spv[:] = 0.0
         self._sp_prev = np.zeros(3)
         self._sp_sent = np.zeros(3)  # the last setpoint that passed every check and left
         self._spv_sent = np.zeros(3)
-        self._spv = np.zeros(3)
         self._task = np.full(3, np.nan)
-        self._fb = np.full(3, np.nan)
-        self._fbv = np.full(3, np.nan)
-        self._iq = np.full(3, np.nan)
+        self._t_min = self._t_max = self._l_min = math.nan  # predicted, of the last check
         self._last_pose_t = -math.inf
         self._dwell = False
 
@@ -220,11 +230,6 @@ class Controller:
         if self._stop_reason is None:
             self._stop_reason = reason
             self._stop_signal = signum
-
-    def reset(self) -> None:
-        """Clear a latched FAULT (back to DISCONNECTED)."""
-        if self.state == State.FAULT:
-            self._transition(State.DISCONNECTED, "reset by the operator")
 
     def _transition(self, new: State, reason: str) -> None:
         self.transitions.append(Transition(self._now(), self.state.name, new.name, reason))
@@ -294,23 +299,9 @@ class Controller:
     def _enable(self) -> bool:
         """Enable every drive and wait for closed loop; False when a stop was requested."""
         self._transition(State.ENABLING, "enable the drives")
-        self.driver.request_enable()
-        deadline = self.clock.now() + self.settings.enable_timeout_s
-        t = self.clock.now()
-        while True:
-            if self._stop_reason is not None:
-                return False
-            t += self.dt
-            self.clock.sleep_until(t)
-            self.driver.poll()
-            status = self.driver.enable_status()  # raises DriveFault on error bits
-            if all(status.values()) and not self.driver.stale():
-                break
-            if self.clock.now() > deadline:
-                missing = [n for n, ok in status.items() if not ok] or list(self.driver.stale())
-                raise CommunicationError(
-                    f"drives {missing} not in closed loop with fresh feedback within "
-                    f"{self.settings.enable_timeout_s} s")
+        if self.driver.await_enabled(self.clock, self.dt, self.settings.enable_timeout_s,
+                                     should_stop=lambda: self._stop_reason is not None) is None:
+            return False
         self.driver.start_streaming(self.rate_hz)
         states = self.driver.states()
         self._sp[:] = [states[n].position for n in self.driver.names]
@@ -338,7 +329,7 @@ class Controller:
         s = self.settings
         task = self.scene.space == "task"
         limits = s.task_limits if task else s.motor_limits
-        mask = None if task or self.replan_all_axes else list(self.scene.moving_mask)
+        mask = self._planned_axes(task)
         start = self.start_task if task else self._sp.copy()
         traj = OnlineTrajectory(limits, self.dt, start, synchronization=s.synchronization,
                                 enabled=mask)
@@ -361,6 +352,11 @@ class Controller:
                 if not self._cone(index, seg):
                     return False
         return True
+
+    def _planned_axes(self, task: bool) -> list[bool] | None:
+        """The axes Ruckig plans: every task-space axis; in motor space only those the
+        scene moves (the others are never replanned)."""
+        return None if task else list(self.scene.moving_mask)
 
     def _approach(self, target: FloatArray) -> bool:
         """Move in motor space from where the drives are to a task scene's start.
@@ -388,7 +384,7 @@ class Controller:
     def _cone(self, index: int, seg: Segment) -> bool:
         pat = seg.pattern
         assert pat is not None
-        p0, v0 = cone_reference(pat, self.capstan_radius_m, 0.0)
+        p0, v0 = cone_reference(pat, self.safety.capstan_radius_m, 0.0)
         motor = OnlineTrajectory(self.settings.motor_limits, self.dt, self._sp,
                                  synchronization="time")
         motor.set_target(p0, v0)
@@ -399,17 +395,17 @@ class Controller:
         n = round(pat.cycles * pat.period_s * self.rate_hz)
 
         def stream() -> bool:
-            p, v = cone_reference(pat, self.capstan_radius_m, (self._k - k0) * self.dt)
+            p, v = cone_reference(pat, self.safety.capstan_radius_m, (self._k - k0) * self.dt)
             motor.position[:] = p
             motor.velocity[:] = v
             return self._k - k0 >= n
 
         if not self._loop(index, stream, task=False):
             return False
-        p1, v1 = cone_reference(pat, self.capstan_radius_m, n * self.dt)
+        p1, v1 = cone_reference(pat, self.safety.capstan_radius_m, n * self.dt)
         leave = OnlineTrajectory(self.settings.motor_limits, self.dt, p1,
                                  synchronization="time")
-        leave._inp.current_velocity = v1.tolist()  # continue from the pattern's velocity
+        leave.reset(p1, v1)  # continue from the pattern's velocity
         leave.set_target(seg.target)
         self._traj = leave
         return self._loop(index, leave.step, task=False)
@@ -482,25 +478,35 @@ class Controller:
         lateness statistics), ``behind`` how late it still was after skipping cycles a
         stall missed (the miss rule); the same when nothing was skipped."""
         st = self.stats
-        st.ticks += 1
-        r = self._times_row
-        r[0] = compute
-        r[1] = late
-        st.times.commit()
-        self._commit_row(compute)
+        missed = self._book(compute, late, late if behind is None else behind)
         self._coasted = 0
         if self.progress is not None and st.ticks % max(1, round(self.rate_hz)) == 0:
             self.progress(self._now(), self.total_s or math.nan, self.state.name)
-        if self._missed(compute, late if behind is None else behind):
-            st.overruns += 1
+        if missed:
             self._consecutive += 1
             st.max_consecutive_missed = max(st.max_consecutive_missed, self._consecutive)
             if self._consecutive >= self.settings.max_consecutive_misses:
                 self._timing_fault = (f"{self._consecutive} consecutive missed cycles at "
                                       f"{self.rate_hz:g} Hz")
         else:
-            st.sent += 1
             self._consecutive = 0
+
+    def _book(self, compute: float, late: float, behind: float) -> bool:
+        """The bookkeeping every tick shares, stopping ones included: count it, keep its
+        durations and telemetry row, count the command as sent or missed (returned)."""
+        st = self.stats
+        st.ticks += 1
+        r = self._times_row
+        r[_COMPUTE] = compute
+        r[_LATENESS] = late
+        st.times.commit()
+        self._commit_row(compute)
+        missed = self._missed(compute, behind)
+        if missed:
+            st.overruns += 1
+        else:
+            st.sent += 1
+        return missed
 
     def _missed(self, compute: float, late: float) -> bool:
         """Did this cycle's command leave after the next deadline?
@@ -521,7 +527,7 @@ class Controller:
     # ------------------------------------------------------------------ tick
     def _tick(self, index: int, step: Callable[[], bool], task: bool, hold: bool) -> bool:
         d = self.driver
-        r = self._times_row = self.stats.times.row()  # compute, lateness, then STAGES
+        r = self._times_row = self.stats.times.row()
         clock = time.perf_counter
         t0 = clock()
         d.poll()
@@ -557,14 +563,14 @@ class Controller:
         t6 = clock()
         self._record(now, index)
         t7 = clock()
-        r[2] = t1 - t0
-        r[3] = t2 - t1
-        r[4] = t3 - t2
+        r[_FEEDBACK] = t1 - t0
+        r[_SAFETY] = t2 - t1
+        r[_TRAJECTORY] = t3 - t2
         if task:
-            r[5] = t4 - t3
-        r[6] = t5 - t4
-        r[7] = t6 - t5
-        r[8] = t7 - t6
+            r[_IK] = t4 - t3
+        r[_LIMITS] = t5 - t4
+        r[_SEND] = t6 - t5
+        r[_RECORD] = t7 - t6
         return done
 
     def _feedback(self, now: float) -> None:
@@ -575,48 +581,61 @@ class Controller:
         if faulted:
             texts = [f"{n}: {self.driver.state(n, now).error_text}" for n in faulted]
             raise SafetyFault(f"drive error: {'; '.join(texts)}")
-        if not (np.all(np.isfinite(self._fb)) and np.all(np.isfinite(self._fbv))):
-            raise SafetyFault(f"non-finite feedback: positions {self._fb.tolist()}, "
-                              f"velocities {self._fbv.tolist()}")
-        err = np.abs(self._sp - self._fb)
-        np.maximum(self.stats.following_max, err, out=self.stats.following_max)
-        self.stats.following_sq += err * err
-        bad = err > self.settings.following_error
-        if np.any(bad):
-            j = int(np.argmax(bad))
+        # Scalar checks: numpy's per-call overhead dominates on three values.
+        fb, fbv, sp = self._fb.tolist(), self._fbv.tolist(), self._sp.tolist()
+        finite = math.isfinite
+        if not (all(map(finite, fb)) and all(map(finite, fbv))):
+            raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}")
+        st = self.stats
+        fmax, fsq = st.following_max, st.following_sq
+        bad = -1
+        for j, limit in enumerate(self.settings.following_error):
+            e = abs(sp[j] - fb[j])
+            if e > fmax[j]:
+                fmax[j] = e
+            fsq[j] += e * e
+            if e > limit and bad < 0:
+                bad, err = j, e
+        if bad >= 0:
             raise SafetyFault(
-                f"following error of {self.driver.names[j]}: {err[j]:.4g} exceeds "
-                f"{self.settings.following_error[j]:.4g} (joint units)")
+                f"following error of {self.driver.names[bad]}: {err:.4g} exceeds "
+                f"{self.settings.following_error[bad]:.4g} (joint units)")
 
     def _check_limits(self, now: float) -> None:
-        m = self._sp
-        if not np.all(np.isfinite(m)) or not np.all(np.isfinite(self._spv)):
-            raise SafetyFault(f"non-finite setpoint {m.tolist()}")
-        lo, hi = self.motor_ranges[:, 0], self.motor_ranges[:, 1]
-        if np.any(m < lo) or np.any(m > hi):
-            j = int(np.argmax((m < lo) | (m > hi)))
-            raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
-                              f"[{lo[j]:.6g}, {hi[j]:.6g}]")
-        T, L, self._p_pred, self._q_pred = self.predictor.evaluate(m)
-        self._tension = T
-        self._length = L
-        t_lo, t_hi = self.tension_window
-        if T.min() < t_lo or T.max() > t_hi:
+        m = self._sp.tolist()
+        finite = math.isfinite
+        if not (all(map(finite, m)) and all(map(finite, self._spv.tolist()))):
+            raise SafetyFault(f"non-finite setpoint {m}")
+        for j, (lo, hi) in enumerate(self._ranges):
+            if not lo <= m[j] <= hi:
+                raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
+                                  f"[{lo:.6g}, {hi:.6g}]")
+        T, L, self._p_pred, self._q_pred = self.predictor.evaluate(self._sp)
+        t_lo, t_hi = self.safety.tension_window
+        Tl = T.tolist()
+        self._t_min, self._t_max, self._l_min = min(Tl), max(Tl), min(L.tolist())
+        if self._t_min < t_lo or self._t_max > t_hi:
             raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
                               f"[{t_lo}, {t_hi}] N")
-        if L.min() < self.min_length_m:
-            raise SafetyFault(f"predicted tendon length {L.min() * 1e3:.3f} mm below "
-                              f"{self.min_length_m * 1e3:.3f} mm")
+        if self._l_min < self.safety.min_length_m:
+            raise SafetyFault(f"predicted tendon length {self._l_min * 1e3:.3f} mm below "
+                              f"{self.safety.min_length_m * 1e3:.3f} mm")
 
     def _record(self, now: float, index: int) -> None:
-        """Fill this tick's telemetry row; :meth:`_commit_row` keeps it once timed."""
-        r = self._row = self.recorder.row()
+        """Fill this tick's telemetry and keep it as one row; :meth:`_commit_row`
+        commits it once timed.
+
+        The setpoint and feedback columns are views of the arrays the tick works in
+        (:attr:`_tel`), so only the other columns are written here.
+        """
+        r = self._tel
         c = COLUMN
         r[c["t_s"]] = now - self._t0
         r[c["state"]] = int(self.state)
         r[c["segment"]] = index
         r[c["dwell"]] = 1.0 if self._dwell else 0.0
-        if self.scene.space == "task":
+        task = self.scene.space == "task"
+        if task:
             r[c["cmd_rx_deg"]] = math.degrees(self._task[0])
             r[c["cmd_ry_deg"]] = math.degrees(self._task[1])
             r[c["cmd_stiffness_N_per_m"]] = self._task[2]
@@ -626,31 +645,25 @@ class Controller:
             p_cmd, q_cmd = self._p_pred, self._q_pred
         else:
             _, _, p_cmd, q_cmd = self.predictor.evaluate(self._sp)
-        if (self.scene.space == "task" and self.state == State.RUNNING
-                and math.isfinite(self._task[0])):
+        if task and self.state == State.RUNNING and math.isfinite(self._task[0]):
             q_cmd = quaternion_from_tilt(self._task[0], self._task[1])
         self._q_cmd = q_cmd
         r[c["cmd_px_m"]:c["cmd_pz_m"] + 1] = p_cmd
         r[c["cmd_qw"]:c["cmd_qz"] + 1] = q_cmd
-        r[c["sp_m1_rad"]:c["sp_m3_m"] + 1] = self._sp
-        r[c["spv_m1_rad_s"]:c["spv_m3_m_s"] + 1] = self._spv
-        r[c["fb_m1_rad"]:c["fb_m3_m"] + 1] = self._fb
-        r[c["fbv_m1_rad_s"]:c["fbv_m3_m_s"] + 1] = self._fbv
-        r[c["iq_m1_A"]:c["iq_m3_A"] + 1] = self._iq
-        T = getattr(self, "_tension", None)
-        if T is not None:
-            r[c["tension_min_N"]] = T.min()
-            r[c["tension_max_N"]] = T.max()
-            r[c["tendon_length_min_m"]] = self._length.min()
-        if self.pose_source is not None:
-            sample = self.pose_source.latest(now)
-            if sample is not None:
-                r[c["pose_t_s"]] = sample.t - self._t0
-                r[c["palm_px_m"]:c["palm_pz_m"] + 1] = sample.position_m
-                r[c["palm_qw"]:c["palm_qz"] + 1] = sample.quaternion_wxyz
-                if sample.t > self._last_pose_t:
-                    self._last_pose_t = sample.t
-                    self._track(sample)
+        r[c["tension_min_N"]] = self._t_min
+        r[c["tension_max_N"]] = self._t_max
+        r[c["tendon_length_min_m"]] = self._l_min
+        sample = None if self.pose_source is None else self.pose_source.latest(now)
+        if sample is not None:
+            r[c["pose_t_s"]] = sample.t - self._t0
+            r[c["palm_px_m"]:c["palm_pz_m"] + 1] = sample.position_m
+            r[c["palm_qw"]:c["palm_qz"] + 1] = sample.quaternion_wxyz
+            if sample.t > self._last_pose_t:
+                self._last_pose_t = sample.t
+                self._track(sample)
+        else:
+            r[c["pose_t_s"]:c["palm_qz"] + 1] = np.nan
+        self._row = self.recorder.put(r)
 
     def _track(self, sample: PoseSample) -> None:
         """Tracking error of a new pose sample against the commanded orientation.
@@ -692,7 +705,7 @@ class Controller:
                                  self.dt, self._sp)
         v = np.clip(self._spv, -np.array(s.motor_limits.max_velocity),
                     np.array(s.motor_limits.max_velocity))
-        brake._inp.current_velocity = v.tolist()
+        brake.reset(self._sp, v)
         brake.brake()
         self._traj = brake
         t_fault = self.clock.now()
@@ -703,6 +716,7 @@ class Controller:
                 self._k += 1
                 late = self._sleep_tick(self._k)
                 t_start = time.perf_counter()
+                self._times_row = self.stats.times.row()
                 self.driver.poll()
                 now = self.clock.now()
                 done = brake.step()
@@ -713,16 +727,7 @@ class Controller:
                 clipped = np.clip(self._sp, self.motor_ranges[:, 0], self.motor_ranges[:, 1])
                 self.driver.send_setpoints(clipped, self._spv)
                 self._record(now, -1)
-                r = self.stats.times.row()
-                r[0] = compute = time.perf_counter() - t_start
-                r[1] = late
-                self.stats.times.commit()
-                self._commit_row(compute)
-                self.stats.ticks += 1
-                if self._missed(compute, late):
-                    self.stats.overruns += 1
-                else:
-                    self.stats.sent += 1
+                self._book(time.perf_counter() - t_start, late, late)
                 if done and stopped_at is None:
                     stopped_at = self._k
                 if stopped_at is not None and self._k - stopped_at >= hold_ticks:
@@ -795,7 +800,7 @@ class Controller:
             "stalls": st.stalls,
             "skipped_cycles": st.skipped_cycles,
             "longest_stall_s": st.longest_stall_s,
-            "statics_solves_in_loop": self.predictor.solves,
+            "statics_solves_in_loop": self.predictor.solves - self._solves_before,
             "stop_time_s": self.stop_time_s,
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},

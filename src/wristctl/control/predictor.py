@@ -4,7 +4,7 @@ The safety check runs every tick, a statics solve costs about 0.3 ms: so the
 predictor keeps *linearisation points* (exact equilibria with their sensitivities
 ``dT/du`` and ``dL/du``) and answers from the nearest one to first order.  When the
 commanded rest lengths are further than ``radius_m`` from every point it solves
-(warm-started) and adds one.  :meth:`TensionPredictor.prime` places points along a
+(warm-started) and adds one.  :meth:`StaticsPredictor.prime` places points along a
 planned trajectory before motion, so a run normally solves nothing in the loop.
 The first-order error within the radius is second order in the distance; the
 benchmark and tests measure it against exact solves.
@@ -12,14 +12,16 @@ benchmark and tests measure it against exact solves.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.kinematics import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
-from wristctl.statics.rotations import matrix_from_rotation_vector, quaternion_from_matrix
+from wristctl.statics.rotations import (
+    matrix_from_rotation_vector,
+    quaternion_from_matrix,
+    rotate_quaternion,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -36,13 +38,10 @@ class StaticsPredictor:
         Largest rest-length distance (∞-norm) answered from a linearisation [m].
     gravity : array_like, shape (3,), optional
         The scene's gravity [m/s²]; the model's default when None.
-    always_solve : bool
-        Solve the statics exactly at every query and keep nothing (the baseline the
-        loop benchmark compares the linearisation against).
     """
 
     def __init__(self, model: WristModel, actuation: ActuationMap, radius_m: float,
-                 gravity: ArrayLike | None = None, *, always_solve: bool = False) -> None:
+                 gravity: ArrayLike | None = None) -> None:
         if not radius_m > 0:
             raise ValueError(f"radius_m must be > 0, got {radius_m}")
         self.model = model
@@ -60,10 +59,11 @@ class StaticsPredictor:
         self._r: list[FloatArray] = []
         self._q: list[FloatArray] = []
         self._dr: list[FloatArray] = []
+        self._base: list[FloatArray] = []
+        self._J: list[FloatArray] = []
         self._last: EquilibriumResult | None = None
         self._hint = 0
         self.solves = 0
-        self.always_solve = always_solve
 
     @property
     def points(self) -> int:
@@ -85,15 +85,13 @@ class StaticsPredictor:
         self._r.append(res.positions[p].copy())
         self._q.append(res.quaternion("palm"))
         self._dr.append(res.state_sensitivity[6 * p : 6 * p + 3].copy())
+        # The tick's view of the point: one value vector and one Jacobian, so a
+        # prediction is a single matrix-vector product.
+        self._base.append(np.concatenate([self._T[-1], self._L[-1], self._r[-1], np.zeros(3)]))
+        self._J.append(np.vstack([self._dT[-1], self._dL[-1], self._dr[-1], self._dphi[-1]]))
         return len(self._T) - 1
 
     def _nearest(self, u: FloatArray) -> int:
-        if self.always_solve:
-            self._u = self._u[:0]
-            for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
-                          self._r, self._q, self._dr):
-                store.clear()
-            return self._add(u)
         i = self._hint
         if i < len(self._T) and np.max(np.abs(self._u[i] - u)) <= self.radius_m:
             return i  # motion is continuous: the last point usually still serves
@@ -145,10 +143,9 @@ class StaticsPredictor:
         u = a.neutral + a.matrix @ motors  # no re-validation in the tick
         i = self._nearest(u)
         self._hint = i
-        du = u - self._u[i]
-        q = _rotate_quaternion(self._dphi[i] @ du, self._q[i])
-        return (self._T[i] + self._dT[i] @ du, self._L[i] + self._dL[i] @ du,
-                self._r[i] + self._dr[i] @ du, q)
+        y = self._base[i] + self._J[i] @ (u - self._u[i])
+        n = len(self._T[i])
+        return y[:n], y[n:2 * n], y[2 * n:2 * n + 3], rotate_quaternion(y[2 * n + 3:], self._q[i])
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
         """Palm orientation ``(w, x, y, z)`` predicted for joint motor coordinates."""
@@ -166,21 +163,3 @@ class StaticsPredictor:
             u = self.actuation.rest_lengths_from_motors(m)
             self._hint = self._nearest(u)
 
-
-def _rotate_quaternion(phi: FloatArray, q: FloatArray) -> FloatArray:
-    """``exp(φ) ⊗ q`` for a small world-frame rotation vector φ, in plain floats
-    (the control tick calls this; numpy's per-call overhead would dominate)."""
-    x, y, z = float(phi[0]), float(phi[1]), float(phi[2])
-    t = math.sqrt(x * x + y * y + z * z)
-    if t < 1e-12:
-        return q
-    s = math.sin(0.5 * t) / t
-    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
-    w2, x2, y2, z2 = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    out = np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
-    return -out if out[0] < 0 else out

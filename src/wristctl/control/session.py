@@ -1,15 +1,14 @@
 """Run a scene end to end: model, kinematics, plan check, bus (or the virtual wrist),
 driver, controller and recording.  The ``wristctl run`` command is a thin shell on
-:func:`run_scene`; tests and tools call it directly.
+:func:`run_scene`; tests and tools call it directly, or :func:`open_scene` to arrange
+something on the controller or the virtual wrist before the run starts.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import uuid
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -18,33 +17,34 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, check_loop_rate
-from wristctl.clock import Clock, RealClock, SimClock
-from wristctl.config._schema import Where, load_yaml, merge_overlay
+from wristctl.canbus.driver import check_loop_rate
+from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (
     WristConfig,
     load_wrist_config,
     mounted,
-    parse_wrist_config,
+    overlaid,
 )
 from wristctl.control.controller import STATE_NAMES, Controller
 from wristctl.control.plan import (
     PlanCheck,
+    SafetyLimits,
     build_segments,
     check_plan,
     check_waypoints,
     plan_move,
 )
 from wristctl.control.predictor import StaticsPredictor
-from wristctl.control.recorder import Recorder, RecordingBus
+from wristctl.control.recorder import Recorder
+from wristctl.control.rig import Rig, open_rig
 from wristctl.control.settings import ControllerSettings, load_controller_settings
 from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
+from wristctl.pose import PoseSource
 from wristctl.scenes import Scene, limit_finder, load_scene, resolve_limits
-from wristctl.sim.pose import PoseSource
 from wristctl.statics import WristModel
 
 FloatArray = NDArray[np.float64]
@@ -66,16 +66,7 @@ def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = ()) -> WristConfig
     The overlays come first so that a load hung on a plant whose palm differs adds to
     that palm instead of being overwritten by it; the mount is the scene's.
     """
-    return with_scene(_overlaid(load_wrist_config(), plant), scene)
-
-
-def _overlaid(config: WristConfig, overlays: Sequence[PathLike]) -> WristConfig:
-    data, sources = config.raw, [config.source]
-    for path in overlays:
-        odata, owhere = load_yaml(path)
-        data = merge_overlay(data, odata, owhere)
-        sources.append(owhere.source)
-    return parse_wrist_config(data, Where(" + ".join(sources)))
+    return with_scene(overlaid(load_wrist_config(), plant), scene)
 
 
 @dataclass
@@ -95,7 +86,8 @@ class Prepared:
     start_task: FloatArray | None
     check: PlanCheck
     ik: InverseKinematics | None = None
-    info: dict[str, Any] = field(default_factory=dict)
+    planning_solves: int = 0
+    """Statics solves the offline checks made (the predictor's count after them)."""
 
 
 def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike] = (),
@@ -154,13 +146,11 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
             return np.asarray(x, dtype=float)
 
         limits, start = settings.motor_limits, np.zeros(3)
-    lim = config.limits
     check = check_plan(segments, scene, start, limits, settings.motor_limits,
                        settings.synchronization, to_motors, predictor, ranges,
-                       (lim.tension_min_N, lim.tension_max_N),
-                       lim.min_remaining_tendon_length_m, config.transmission.capstan_radius_m)
+                       SafetyLimits.from_config(config))
     return Prepared(scene, config, model, amap, settings, motors, ranges, predictor, segments,
-                    to_motors, start_task, check, ik)
+                    to_motors, start_task, check, ik, planning_solves=predictor.solves)
 
 
 def task_path_samples(segments: list, start: FloatArray, limits: Any, synchronization: str,
@@ -188,11 +178,71 @@ def plan_summary(p: Prepared) -> dict[str, Any]:
         "min_tendon_length_m": c.min_tendon_length_m,
         "motor_range_used": {n: [float(c.motor_min[j]), float(c.motor_max[j])]
                              for j, n in enumerate(p.motors.names)},
-        "statics_solves_in_planning": p.predictor.solves,
+        "statics_solves_in_planning": p.planning_solves,
     }
 
 
-def run_scene(
+@dataclass
+class SceneRun:
+    """A scene ready to run on an open rig (made by :func:`open_scene`).
+
+    Attributes
+    ----------
+    prepared : Prepared
+    controller : Controller
+        Not yet enabled: anything a caller wants to arrange before the first frame
+        (a scheduled stop, a fault on the virtual wrist) goes here.
+    rig : Rig
+        The driver, the clock and, on the built-in virtual wrist, the wrist.
+    recorder : Recorder
+    calibration : tuple of str
+        The calibration overlays of the controller's model.
+    """
+
+    prepared: Prepared
+    controller: Controller
+    rig: Rig
+    recorder: Recorder
+    calibration: tuple[str, ...]
+
+    def run(self, *, handle_signals: bool = True) -> dict[str, Any]:
+        """Enable, run, stop; returns the summary (also ``record_dir/summary.json``).
+
+        Parameters
+        ----------
+        handle_signals : bool
+            Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
+            ``interrupted`` then names the signal).
+        """
+        p, controller, wrist = self.prepared, self.controller, self.rig.wrist
+
+        def on_signal(signum: int) -> None:
+            controller.request_stop(f"signal {signal_name(signum)}", signum)
+
+        started = datetime.now(timezone.utc)
+        with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
+            summary = controller.run()
+        summary["plan"] = plan_summary(p)
+        # What the plots' titles name besides the scene.
+        summary["started_utc"] = started.isoformat(timespec="seconds")
+        summary["calibration"] = list(self.calibration)
+        # What the model of this recording needs besides the motors (calibrate fit).
+        summary["mount"] = {
+            "gravity_m_s2": list(p.scene.gravity_m_s2),
+            "load": None if p.scene.load is None else {
+                "mass_kg": p.scene.load.mass_kg, "point_m": list(p.scene.load.point_m)},
+        }
+        if wrist is not None:
+            summary["virtual_wrist"] = {
+                "plant_solves": wrist.plant.solves,
+                "frames_rx": wrist.counters.rx,
+            }
+        self.recorder.write_summary(summary)
+        return summary
+
+
+@contextlib.contextmanager
+def open_scene(
     scene_ref: str | PathLike | Scene,
     *,
     bus: can.BusABC | None = None,
@@ -204,13 +254,12 @@ def run_scene(
     calibration: Sequence[PathLike] = (),
     progress: Callable[[float, float, str], None] | None = None,
     prepared: Prepared | None = None,
-    on_start: Callable[[Controller, Any], None] | None = None,
-    handle_signals: bool = True,
-    wrap_bus: Callable[[can.BusABC], can.BusABC] | None = None,
-    skip_unneeded: bool = True,
     pose_source: PoseSource | None = None,
-) -> dict[str, Any]:
-    """Run a scene; returns the summary (also written to ``record_dir/summary.json``).
+    sim: Any | None = None,
+) -> Iterator[SceneRun]:
+    """Open the rig and the recording for a scene and build its controller.
+
+    Everything opened is closed when the ``with`` block ends, the recording included.
 
     Parameters
     ----------
@@ -235,28 +284,18 @@ def run_scene(
         ``progress(elapsed_s, total_s, state)`` about once per simulated second.
     prepared : Prepared, optional
         The result of :func:`prepare` (to reuse its checks).
-    on_start : callable, optional
-        ``on_start(controller, virtual_wrist_or_None)`` before enabling: tests use it
-        to inject faults or schedule a stop.
-    handle_signals : bool
-        Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
-        ``interrupted`` then names the signal).
+    pose_source : PoseSource, optional
+        Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
+        the built-in virtual wrist brings its own.
+    sim : SimConfig, optional
+        The built-in virtual wrist's drive and motion-capture models (``sim.yaml``
+        when None).
 
     Raises
     ------
     LoopRateError
         ``rate_hz`` does not fit the bus load or the drives' watchdogs; nothing was
         sent and nothing written.
-    wrap_bus : callable, optional
-        Wraps the controller's bus (fault injection on the host side, e.g.
-        :class:`wristctl.sim.FaultyBus`).
-    skip_unneeded : bool
-        False computes everything a run could compute (the benchmark's baseline):
-        Ruckig replans idle axes, the safety check solves the statics every tick,
-        and the virtual wrist re-solves its plant at every step.
-    pose_source : PoseSource, optional
-        Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
-        the built-in virtual wrist brings its own.
     """
     p = prepared or prepare(scene_ref, calibration=calibration)
     rate = float(rate_hz or p.settings.rate_hz)
@@ -265,66 +304,45 @@ def run_scene(
     recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES)
     with contextlib.ExitStack() as stack:
         stack.callback(recorder.close)
-        wrist = None
-        if bus is None:
-            from wristctl.sim import VirtualWrist, load_sim_config
-            from wristctl.sim.loopback import LoopbackChannel
-
-            clock = clock or (RealClock(p.settings.spin_s) if realtime else SimClock())
-            channel = LoopbackChannel(f"wristctl-run-{uuid.uuid4().hex[:8]}")
-            host_bus = stack.enter_context(channel.connect())
-            dev_bus = stack.enter_context(channel.connect())
-            plant_config = plant_for_scene(p.scene, plant)
-            sim = load_sim_config()
-            if not skip_unneeded:
-                sim = dataclasses.replace(sim, plant=dataclasses.replace(
-                    sim.plant, recompute_threshold_m=0.0, pose_threshold_m=0.0,
-                    min_solve_interval_s=0.0))
-            wrist = stack.enter_context(VirtualWrist(dev_bus, plant_config, None, clock,
-                                                     motors=p.motors, sim=sim))
-            pose_source = wrist.pose_source
-            bus = host_bus
-        else:
-            clock = clock or RealClock(p.settings.spin_s)
-        if wrap_bus is not None:
-            bus = wrap_bus(bus)
-            stack.callback(bus.shutdown)
-        rec_bus = RecordingBus(bus, recorder.can_logger, clock.now)
-        stack.callback(rec_bus.shutdown)
-        driver = MotorDriver(rec_bus, p.motors, clock=clock.now)
-        lim = p.config.limits
-        predictor = p.predictor if skip_unneeded else StaticsPredictor(
-            p.model, p.actuation, p.settings.tension_model_radius_m, always_solve=True)
+        rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
+                       spin_s=p.settings.spin_s,
+                       plant=plant_for_scene(p.scene, plant) if bus is None else None,
+                       sim=sim, logger=recorder.can_logger, pose_source=pose_source,
+                       name="wristctl-run")
         controller = Controller(
-            driver, clock, p.settings, p.scene, p.segments, p.to_motors, predictor,
-            p.motor_ranges, (lim.tension_min_N, lim.tension_max_N),
-            lim.min_remaining_tendon_length_m, p.config.transmission.capstan_radius_m,
-            recorder, pose_source=pose_source, start_task=p.start_task, rate_hz=rate,
+            rig.driver, rig.clock, p.settings, p.scene, p.segments, p.to_motors, p.predictor,
+            p.motor_ranges, SafetyLimits.from_config(p.config), recorder,
+            pose_source=rig.pose_source, start_task=p.start_task, rate_hz=rate,
             total_s=p.check.duration_s, progress=progress,
-            replan_all_axes=not skip_unneeded,
         )
-        if on_start is not None:
-            on_start(controller, wrist)
-        def on_signal(signum: int) -> None:
-            controller.request_stop(f"signal {signal_name(signum)}", signum)
+        yield SceneRun(p, controller, rig, recorder, tuple(str(c) for c in calibration))
 
-        started = datetime.now(timezone.utc)
-        with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
-            summary = controller.run()
-        summary["plan"] = plan_summary(p)
-        # What the plots' titles name besides the scene.
-        summary["started_utc"] = started.isoformat(timespec="seconds")
-        summary["calibration"] = [str(c) for c in calibration]
-        # What the model of this recording needs besides the motors (calibrate fit).
-        summary["mount"] = {
-            "gravity_m_s2": list(p.scene.gravity_m_s2),
-            "load": None if p.scene.load is None else {
-                "mass_kg": p.scene.load.mass_kg, "point_m": list(p.scene.load.point_m)},
-        }
-        if wrist is not None:
-            summary["virtual_wrist"] = {
-                "plant_solves": wrist.plant.solves,
-                "frames_rx": wrist.counters.rx,
-            }
-        recorder.write_summary(summary)
-        return summary
+
+def run_scene(scene_ref: str | PathLike | Scene, *, handle_signals: bool = True,
+              **options: Any) -> dict[str, Any]:
+    """Run a scene; returns the summary (also written to ``record_dir/summary.json``).
+
+    Parameters
+    ----------
+    scene_ref : str, Path or Scene
+        A built-in scene name, a scene file, or a loaded scene.
+    handle_signals : bool
+        Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
+        ``interrupted`` then names the signal).
+    **options
+        :func:`open_scene`'s keyword arguments (bus, clock, rate, recording, plant,
+        calibration, progress, prepared, pose source).
+
+    Raises
+    ------
+    LoopRateError
+        ``rate_hz`` does not fit the bus load or the drives' watchdogs; nothing was
+        sent and nothing written.
+
+    See Also
+    --------
+    open_scene : the same in two steps, to arrange things on the controller or the
+        virtual wrist before the run starts.
+    """
+    with open_scene(scene_ref, **options) as run:
+        return run.run(handle_signals=handle_signals)

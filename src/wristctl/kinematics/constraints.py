@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from enum import Enum
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -30,12 +31,32 @@ from wristctl.statics.model import EquilibriumResult
 
 FloatArray = NDArray[np.float64]
 
-REMAINING_LENGTH = "remaining tendon length"
-TENSION_MIN = "minimum tendon tension"
-TENSION_MAX = "maximum tendon tension"
-STABILITY = "stability"
-CONTACT = "body contact"
-MOTOR_RANGE = "motor range"
+
+
+class Constraint(str, Enum):
+    """The constraints by name, as :class:`~wristctl.errors.UnreachableTarget` and the
+    binding-constraint reports spell them (a ``str``: compares equal to its text)."""
+
+    REMAINING_LENGTH = "remaining tendon length"
+    TENSION_MIN = "minimum tendon tension"
+    TENSION_MAX = "maximum tendon tension"
+    STABILITY = "stability"
+    CONTACT = "body contact"
+    MOTOR_RANGE = "motor range"
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+REMAINING_LENGTH = Constraint.REMAINING_LENGTH
+TENSION_MIN = Constraint.TENSION_MIN
+TENSION_MAX = Constraint.TENSION_MAX
+STABILITY = Constraint.STABILITY
+CONTACT = Constraint.CONTACT
+MOTOR_RANGE = Constraint.MOTOR_RANGE
 
 # Scales that make the margins comparable (one "unit" of margin each).
 _LENGTH_SCALE_M = 1e-3
@@ -137,23 +158,6 @@ class Margins:
     stable: bool
     motor: FloatArray
     contact_gap_m: float = math.inf
-
-    def violations(self, motor_names: Sequence[str]) -> list[str]:
-        """Names of the violated constraints, most basic first."""
-        out = []
-        if not self.stable:
-            out.append(STABILITY)
-        if self.contact_gap_m < 0.0:
-            out.append(CONTACT)
-        if self.remaining_length_m < 0.0:
-            out.append(REMAINING_LENGTH)
-        if self.tension_min_N < 0.0:
-            out.append(TENSION_MIN)
-        if self.tension_max_N < 0.0:
-            out.append(TENSION_MAX)
-        out.extend(f"{MOTOR_RANGE} {n}"
-                   for n, g in zip(motor_names, self.motor, strict=True) if g < 0.0)
-        return out
 
     def scaled_min(self, motor_scale: FloatArray) -> float:
         """The smallest margin in units of 1 mm, 1 N and ``motor_scale`` (negative outside).
