@@ -74,7 +74,8 @@ def solver_for(geom: Geometry) -> SolveFunction:
 class KernelSolver:
     """:func:`~wristctl.statics.solver.solve_equilibrium` through the compiled kernel.
 
-    The geometry's flat arrays are packed once (:func:`wristctl.statics.kernel.pack`).
+    The geometry's flat arrays are packed once (:func:`wristctl.statics.kernel.pack`),
+    and so is the layout of the kernel's flat result buffer.
 
     Parameters
     ----------
@@ -85,12 +86,20 @@ class KernelSolver:
         from wristctl.statics import kernel
 
         self._kernel = kernel
+        self._solve = kernel.solve
         self.geometry = geom
         self.arrays = kernel.pack(geom)
         self.palm = int(geom.palm)
         self.kc = float(geom.contacts.stiffness)
-        n = 6 * geom.n_free
+        nb, E = geom.n_free, geom.n_elements
+        n = 6 * nb
         self._no_hint = np.zeros((n, n))
+        self._shapes = {"rest_length": (E,), "gravity": (3,), "force": (3,),
+                        "torque": (3,), "positions": (nb, 3), "rotations": (nb, 3, 3),
+                        "hessian_hint": (n, n)}
+        lay = kernel.layout(nb, E, int(geom.contacts.offset.shape[0]))
+        self._views = {name: (start, start + int(np.prod(shape)), shape)
+                       for name, (start, shape) in lay.items() if name != "_size"}
 
     def __call__(
         self,
@@ -117,34 +126,33 @@ class KernelSolver:
         """
         if geom is not self.geometry:
             raise ValueError("KernelSolver was built for another geometry")
-        nb, E = geom.n_free, geom.n_elements
-        rest = _array(rest_length, (E,), "rest_length")
-        g = _array(gravity, (3,), "gravity")
-        f = _array(force, (3,), "force")
-        t = _array(torque, (3,), "torque")
-        r0 = _array(positions, (nb, 3), "positions")
-        R0 = _array(rotations, (nb, 3, 3), "rotations")
+        sh = self._shapes
+        rest = _array(rest_length, sh["rest_length"], "rest_length")
+        g = _array(gravity, sh["gravity"], "gravity")
+        f = _array(force, sh["force"], "force")
+        t = _array(torque, sh["torque"], "torque")
+        r0 = _array(positions, sh["positions"], "positions")
+        R0 = _array(rotations, sh["rotations"], "rotations")
         if hessian_hint is None:
             hint, use_hint = self._no_hint, False
         else:
-            hint, use_hint = _array(hessian_hint, (6 * nb, 6 * nb), "hessian_hint"), True
-        (status, iterations, escapes, res_f, res_m, r, R, ev, H_ev, has_H_ev, H_last,
-         has_H_last) = self._kernel.solve(
+            hint, use_hint = _array(hessian_hint, sh["hessian_hint"], "hessian_hint"), True
+        (status, iterations, escapes, res_f, res_m, energy, has_H_ev, has_H_last, r, R,
+         buf) = self._solve(
             self.arrays, self.palm, self.kc, rest, g, f, t, r0, R0,
             float(options.force_tolerance_N), float(options.moment_tolerance_Nm),
             int(options.max_iterations), hint, use_hint, bool(escape_saddles),
         )
-        if status != self._kernel.STATUS_OK:
+        if status:
             raise EquilibriumError(_message(status, iterations, escapes, res_f, res_m, options))
-        evaluation = evaluation_from_kernel(geom, ev, H_ev if has_H_ev else None)
+        evaluation = KernelEvaluation(geom, energy, buf, self._views, has_H_ev)
         if not has_H_last:
             last = None
         elif use_hint and iterations == 0:
             last = hessian_hint  # no step taken: the hint itself, as the reference
         else:
-            last = H_last
-        return Solution(r, R, evaluation, int(iterations), float(res_f), float(res_m), last)
-
+            last = _view(buf, self._views["last_hessian"])
+        return Solution(r, R, evaluation, iterations, res_f, res_m, last)
 
     def condensed_stiffness(self, hessian: FloatArray) -> FloatArray:
         """Condensed 6×6 palm stiffness (Schur complement) of a Hessian, in the kernel.
@@ -162,15 +170,75 @@ class KernelSolver:
         return self._kernel.condensed_stiffness(_array(hessian, (n, n), "hessian"), self.palm)
 
 
-def evaluation_from_kernel(geom: Geometry, ev: tuple[Any, ...],
-                           hessian: FloatArray | None) -> Evaluation:
-    """An :class:`Evaluation` from the kernel's evaluation tuple (and its Hessian)."""
-    energy, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc = ev
-    out = Evaluation(geom, float(energy), grad, ends, arms, L, stretch, T, u, k_act, M,
-                     ContactKinematics(gap, normal, lever, y, rows), fc)
-    if hessian is not None:
-        out._H = hessian
-    return out
+def _view(buf: FloatArray, where: tuple[int, int, tuple[int, ...]]) -> FloatArray:
+    a, b, shape = where
+    return buf[a:b].reshape(shape)
+
+
+def _field(name: str) -> property:
+    def get(self: KernelEvaluation) -> FloatArray:
+        return _view(self._buf, self._views[name])
+
+    return property(get, doc=f"View of the kernel result buffer: ``{name}``.")
+
+
+class KernelEvaluation(Evaluation):
+    """An :class:`~wristctl.statics.energy.Evaluation` over the kernel's flat result
+    buffer: its arrays are views made on access (making all of them for every solve
+    costs more than the solve's arithmetic), with the same names, shapes and values
+    as the reference's.
+
+    Parameters
+    ----------
+    geom : Geometry
+    energy : float
+        [J]
+    buf : ndarray
+        :func:`wristctl.statics.kernel.solve`'s result buffer.
+    views : dict
+        ``name → (start, stop, shape)`` of the buffer's fields.
+    has_hessian : bool
+        The buffer holds the Hessian of this state.
+    """
+
+    __slots__ = ("_buf", "_has_H", "_views")
+
+    def __init__(self, geom: Geometry, energy: float, buf: FloatArray,
+                 views: dict[str, tuple[int, int, tuple[int, ...]]],
+                 has_hessian: bool) -> None:
+        self._geom = geom
+        self.energy = energy
+        self._buf = buf
+        self._views = views
+        self._has_H = has_hessian
+        self._B = None
+        self._H = None
+
+    gradient = _field("gradient")
+    ends_world = _field("ends")
+    _arms = _field("arms")
+    lengths = _field("lengths")
+    stretch = _field("stretch")
+    tensions = _field("tensions")
+    directions = _field("directions")
+    active_stiffness = _field("active_stiffness")
+    _M = _field("M")
+    contact_forces = _field("contact_forces")
+
+    @property
+    def contact(self) -> ContactKinematics:  # type: ignore[override]
+        """Gaps and their derivatives (views of the buffer)."""
+        b, v = self._buf, self._views
+        return ContactKinematics(_view(b, v["gap"]), _view(b, v["normal"]),
+                                 _view(b, v["lever"]), _view(b, v["y"]), _view(b, v["rows"]))
+
+    @property
+    def hessian(self) -> FloatArray:  # type: ignore[override]
+        """Exact Hessian, shape (6·n_free, 6·n_free): the kernel's, or the reference's
+        formula when the kernel did not compute one."""
+        if self._has_H:
+            return _view(self._buf, self._views["hessian"])
+        return Evaluation.hessian.fget(self)  # type: ignore[attr-defined]
 
 
 def _message(status: int, iteration: int, escapes: int, res_f: float, res_m: float,
@@ -206,9 +274,12 @@ def _array(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:
     numba types a read-only or strided array differently and would compile again).
     The kernel never writes to its inputs, so a conforming array is passed as is."""
     a = value
-    if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
+    if not (type(a) is np.ndarray and a.dtype == _F64 and a.flags.c_contiguous
             and a.flags.writeable):
         a = np.array(value, dtype=np.float64, order="C")
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
     return a
+
+
+_F64 = np.dtype(np.float64)

@@ -116,18 +116,6 @@ def _scaled(x, s):
 
 
 @njit(cache=True, error_model="numpy")
-def _matvec(A, x, offset):
-    """``offset + A x``."""
-    out = np.empty(A.shape[0])
-    for i in range(A.shape[0]):
-        s = offset[i]
-        for j in range(A.shape[1]):
-            s += A[i, j] * x[j]
-        out[i] = s
-    return out
-
-
-@njit(cache=True, error_model="numpy")
 def _is_positive_definite(A):
     """Cholesky factorisation of the lower triangle succeeds (``np.linalg.cholesky``)."""
     n = A.shape[0]
@@ -364,6 +352,7 @@ def _hessian(arrays, kc, ev):
     Be = np.zeros((3, n))
     K = np.empty((3, 3))
     KB = np.empty((3, n))
+    cols = np.empty(12, dtype=np.int64)
     for e in range(E):
         if k_act[e] == 0.0 and T[e] == 0.0:
             continue  # a slack element contributes nothing
@@ -373,7 +362,21 @@ def _hessian(arrays, kc, ev):
             for j in range(3):
                 K[i, j] = u[e, i] * u[e, j] * (k_act[e] - tl)
             K[i, i] += tl
-        Be[:, :] = 0.0
+        # Be is zero outside the 6 columns of each free end body: only those are
+        # touched (and cleared again), a fixed-body element costs a quarter.
+        nc = 0
+        ba = end_body[e]
+        bb = end_body[E + e]
+        if ba < nb:
+            for j in range(6):
+                cols[nc] = 6 * ba + j
+                nc += 1
+        if bb < nb and bb != ba:
+            for j in range(6):
+                cols[nc] = 6 * bb + j
+                nc += 1
+        if nc == 0:
+            continue
         for side in range(2):
             i_end = e if side == 0 else E + e
             b = end_body[i_end]
@@ -391,14 +394,22 @@ def _hessian(arrays, kc, ev):
             Be[2, 6 * b + 3] += -sgn * -a1
             Be[2, 6 * b + 4] += -sgn * a0
         for i in range(3):
-            for c in range(n):
+            for ic in range(nc):
+                c = cols[ic]
                 KB[i, c] = K[i, 0] * Be[0, c] + K[i, 1] * Be[1, c] + K[i, 2] * Be[2, c]
-        for a in range(n):
+        for ia in range(nc):
+            a = cols[ia]
             b0, b1, b2 = Be[0, a], Be[1, a], Be[2, a]
             if b0 == 0.0 and b1 == 0.0 and b2 == 0.0:
                 continue
-            for c in range(n):
+            for ic in range(nc):
+                c = cols[ic]
                 H[a, c] += b0 * KB[0, c] + b1 * KB[1, c] + b2 * KB[2, c]
+        for ic in range(nc):
+            c = cols[ic]
+            Be[0, c] = 0.0
+            Be[1, c] = 0.0
+            Be[2, c] = 0.0
     for b in range(nb):
         tr = M[b, 0, 0] + M[b, 1, 1] + M[b, 2, 2]
         o = 6 * b + 3
@@ -622,77 +633,101 @@ def _length_rows(arrays, ev, nb):
 @njit(cache=True, error_model="numpy")
 def _activation_step(arrays, kc, ev, J, step):
     """solver._activation_step: slack elements (and open contacts) that the step makes
-    taut enter the Newton model, taut ones it makes clearly slack leave it."""
+    taut enter the Newton model, taut ones it makes clearly slack leave it.
+
+    The constraint rows are the element length rows (:func:`_length_rows`) and the
+    negated contact rows of ``ev``; they are read in place (no stacked copy) and the
+    modified system is assembled only in a round that changes the active set."""
     stiffness, compressive = arrays[2], arrays[3]
     stretch_e, gap, crow, g = ev[5], ev[10], ev[14], ev[1]
     E = stretch_e.shape[0]
     C = gap.shape[0]
     n = g.shape[0]
     m = E + C
-    stretch = np.empty(m)
-    free = np.empty(m, dtype=np.bool_)
-    stiff = np.empty(m)
     any_open = False
     for e in range(E):
-        stretch[e] = stretch_e[e]
-        free[e] = not compressive[e]
-        stiff[e] = stiffness[e]
-    for c in range(C):
-        stretch[E + c] = -gap[c]
-        free[E + c] = True
-        stiff[E + c] = kc
-    taut = np.empty(m, dtype=np.bool_)
-    for i in range(m):
-        taut[i] = stretch[i] > 0.0 and free[i]
-        if free[i] and not taut[i]:
+        if not compressive[e] and not stretch_e[e] > 0.0:
             any_open = True
+            break
+    if not any_open:
+        for c in range(C):
+            if not -gap[c] > 0.0:
+                any_open = True
+                break
     if not any_open:
         return step
     lrows = _length_rows(arrays, ev, n // 6)
-    b_all = np.empty((m, n))
-    for e in range(E):
-        for j in range(n):
-            b_all[e, j] = lrows[e, j]
-    for c in range(C):
-        for j in range(n):
-            b_all[E + c, j] = -crow[c, j]
     p = step
+    pv = np.empty(m)
     predicted = np.empty(m, dtype=np.bool_)
     for _ in range(_MAX_ACTIVATION_ROUNDS):
-        pv = _matvec(b_all, p, stretch)
+        _constraint_values(lrows, crow, stretch_e, gap, p, pv)
         any_change = False
+        for i in range(m):
+            free = i >= E or not compressive[i]
+            s_i = stretch_e[i] if i < E else -gap[i - E]
+            predicted[i] = pv[i] > 0.0 and free
+            taut = s_i > 0.0 and free
+            if (predicted[i] and not taut) or (taut and not predicted[i] and pv[i] < -s_i):
+                any_change = True
+        if not any_change:
+            break
         A = J.copy()
         rhs = _scaled(g, -1.0)
         for i in range(m):
-            predicted[i] = pv[i] > 0.0 and free[i]
-            on = predicted[i] and not taut[i]
-            off = taut[i] and not predicted[i] and pv[i] < -stretch[i]
-            if on or off:
-                any_change = True
-                k = stiff[i] if on else -stiff[i]
-                for a in range(n):
-                    ba = k * b_all[i, a]
-                    if ba != 0.0:
-                        for c in range(n):
-                            A[a, c] += ba * b_all[i, c]
-                    rhs[a] -= k * stretch[i] * b_all[i, a]
-        if not any_change:
-            break
+            free = i >= E or not compressive[i]
+            s_i = stretch_e[i] if i < E else -gap[i - E]
+            taut = s_i > 0.0 and free
+            on = predicted[i] and not taut
+            off = taut and not predicted[i] and pv[i] < -s_i
+            if not (on or off):
+                continue
+            k_i = stiffness[i] if i < E else kc
+            k = k_i if on else -k_i
+            sg = 1.0 if i < E else -1.0  # contact rows enter negated
+            for a in range(n):
+                row_a = sg * (lrows[i, a] if i < E else crow[i - E, a])
+                ba = k * row_a
+                if ba != 0.0:
+                    for c in range(n):
+                        row_c = sg * (lrows[i, c] if i < E else crow[i - E, c])
+                        A[a, c] += ba * row_c
+                rhs[a] -= k * s_i * row_a
         q, ok = _lu_solve(A, rhs)
         if not ok:
             break
         if not (_all_finite(q) and _dot(g, q) < 0.0):
             break
-        qv = _matvec(b_all, q, stretch)
+        qv = np.empty(m)
+        _constraint_values(lrows, crow, stretch_e, gap, q, qv)
         same = True
         for i in range(m):
-            if predicted[i] != (qv[i] > 0.0 and free[i]):
+            free = i >= E or not compressive[i]
+            if predicted[i] != (qv[i] > 0.0 and free):
                 same = False
                 break
         p = q
         if same:
             break
     return p
+
+
+@njit(cache=True, error_model="numpy")
+def _constraint_values(lrows, crow, stretch_e, gap, p, out):
+    """Linearised stretch after step ``p`` of every element then every contact, in
+    ``out``: ``stretch + rows·p`` (contacts: ``−gap − crow·p``)."""
+    E = lrows.shape[0]
+    n = p.shape[0]
+    for e in range(E):
+        s = stretch_e[e]
+        for j in range(n):
+            s += lrows[e, j] * p[j]
+        out[e] = s
+    for c in range(crow.shape[0]):
+        s = -gap[c]
+        for j in range(n):
+            s -= crow[c, j] * p[j]
+        out[E + c] = s
 
 
 @njit(cache=True, error_model="numpy")
@@ -723,11 +758,11 @@ def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, 
           hint, use_hint, escape_saddles):
     """solver.solve_equilibrium as one compiled call.
 
-    Returns ``(status, iterations, escapes, res_f, res_m, r, R, ev, H_final,
-    has_H_final, H_last, has_H_last)``: ``ev`` the final evaluation
-    (:func:`_evaluate`'s tuple), ``H_final`` its Hessian (always on success),
-    ``H_last`` the Hessian of the last Newton step (the warm-start hint of the next
-    solve; the given ``hint`` when no step was taken).
+    Returns ``(status, iterations, escapes, res_f, res_m, energy, has_H_final,
+    has_H_last, r, R, buf)``: ``buf`` holds the final evaluation (:func:`_evaluate`'s
+    arrays), its Hessian ``H_final`` (always on success) and ``H_last``, the Hessian of
+    the last Newton step (the warm-start hint of the next solve; the given ``hint``
+    when no step was taken), flat in the order of :func:`layout`.
     """
     r = r0.copy()
     R = R0.copy()
@@ -843,7 +878,69 @@ def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, 
         # instead of the reference's Hessian in numpy.
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
-    return status, iterations, escapes, res_f, res_m, r, R, ev, H_ev, has_H_ev, H, has_H
+    return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H, r, R,
+            _pack_result(ev, H_ev, H))
+
+
+def layout(nb, E, C):
+    """Offsets of the fields in :func:`solve`'s flat result buffer: a dict ``name →
+    (start, shape)`` in the order :func:`_pack_result` writes them (plain Python, used
+    by the front end to make views)."""
+    n = 6 * nb
+    fields = (("gradient", (n,)), ("ends", (2 * E, 3)), ("arms", (2 * E, 3)),
+              ("lengths", (E,)), ("stretch", (E,)), ("tensions", (E,)),
+              ("directions", (E, 3)), ("active_stiffness", (E,)), ("M", (nb, 3, 3)),
+              ("gap", (C,)), ("normal", (C, 3)), ("lever", (C, 3)), ("y", (C, 3)),
+              ("rows", (C, n)), ("contact_forces", (C,)), ("hessian", (n, n)),
+              ("last_hessian", (n, n)))
+    out = {}
+    start = 0
+    for name, shape in fields:
+        size = 1
+        for d in shape:
+            size *= d
+        out[name] = (start, shape)
+        start += size
+    out["_size"] = (start, ())
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _put(buf, o, a):
+    """Copy the C-contiguous array ``a`` into ``buf[o:]``; returns the next offset."""
+    flat = a.ravel()
+    for i in range(flat.shape[0]):
+        buf[o + i] = flat[i]
+    return o + flat.shape[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _pack_result(ev, H_ev, H_last):
+    """The arrays of a solve result in one buffer (boxing one array for Python costs
+    about as much as boxing a scalar; the 17 separate arrays cost ~8 µs a call)."""
+    size = (ev[1].size + ev[2].size + ev[3].size + ev[4].size + ev[5].size + ev[6].size
+            + ev[7].size + ev[8].size + ev[9].size + ev[10].size + ev[11].size
+            + ev[12].size + ev[13].size + ev[14].size + ev[15].size + H_ev.size
+            + H_last.size)
+    buf = np.empty(size)
+    o = _put(buf, 0, ev[1])
+    o = _put(buf, o, ev[2])
+    o = _put(buf, o, ev[3])
+    o = _put(buf, o, ev[4])
+    o = _put(buf, o, ev[5])
+    o = _put(buf, o, ev[6])
+    o = _put(buf, o, ev[7])
+    o = _put(buf, o, ev[8])
+    o = _put(buf, o, ev[9])
+    o = _put(buf, o, ev[10])
+    o = _put(buf, o, ev[11])
+    o = _put(buf, o, ev[12])
+    o = _put(buf, o, ev[13])
+    o = _put(buf, o, ev[14])
+    o = _put(buf, o, ev[15])
+    o = _put(buf, o, H_ev)
+    o = _put(buf, o, H_last)
+    return buf
 
 
 # -- entry points for derived quantities and checks ------------------------------
