@@ -349,10 +349,10 @@ def _hessian(arrays, kc, ev):
     E = L.shape[0]
     n = 6 * nb
     H = np.zeros((n, n))
-    Be = np.zeros((3, n))
     K = np.empty((3, 3))
-    KB = np.empty((3, n))
-    cols = np.empty(12, dtype=np.int64)
+    # G[side] = K B_side, B_side = sgn [I, −[a]×] the 3×6 block of the end's body;
+    # H_(body_i, body_j) += B_iᵀ G_j = sgn_i [G_j; a_i × G_j] over the two ends.
+    G = np.empty((2, 3, 6))
     for e in range(E):
         if k_act[e] == 0.0 and T[e] == 0.0:
             continue  # a slack element contributes nothing
@@ -362,54 +362,41 @@ def _hessian(arrays, kc, ev):
             for j in range(3):
                 K[i, j] = u[e, i] * u[e, j] * (k_act[e] - tl)
             K[i, i] += tl
-        # Be is zero outside the 6 columns of each free end body: only those are
-        # touched (and cleared again), a fixed-body element costs a quarter.
-        nc = 0
-        ba = end_body[e]
-        bb = end_body[E + e]
-        if ba < nb:
-            for j in range(6):
-                cols[nc] = 6 * ba + j
-                nc += 1
-        if bb < nb and bb != ba:
-            for j in range(6):
-                cols[nc] = 6 * bb + j
-                nc += 1
-        if nc == 0:
-            continue
         for side in range(2):
             i_end = e if side == 0 else E + e
-            b = end_body[i_end]
-            if b >= nb:
+            if end_body[i_end] >= nb:
                 continue
-            sgn = -1.0 if side == 0 else 1.0
+            sg = -1.0 if side == 0 else 1.0
             a0, a1, a2 = arms[i_end, 0], arms[i_end, 1], arms[i_end, 2]
-            for j in range(3):
-                Be[j, 6 * b + j] += sgn
-            # rotation columns: −sgn·[a]× (d moves by −[a]× δφ at end b, + at end a)
-            Be[0, 6 * b + 4] += -sgn * -a2
-            Be[0, 6 * b + 5] += -sgn * a1
-            Be[1, 6 * b + 3] += -sgn * a2
-            Be[1, 6 * b + 5] += -sgn * -a0
-            Be[2, 6 * b + 3] += -sgn * -a1
-            Be[2, 6 * b + 4] += -sgn * a0
-        for i in range(3):
-            for ic in range(nc):
-                c = cols[ic]
-                KB[i, c] = K[i, 0] * Be[0, c] + K[i, 1] * Be[1, c] + K[i, 2] * Be[2, c]
-        for ia in range(nc):
-            a = cols[ia]
-            b0, b1, b2 = Be[0, a], Be[1, a], Be[2, a]
-            if b0 == 0.0 and b1 == 0.0 and b2 == 0.0:
+            for r in range(3):
+                k0, k1, k2 = K[r, 0], K[r, 1], K[r, 2]
+                G[side, r, 0] = sg * k0
+                G[side, r, 1] = sg * k1
+                G[side, r, 2] = sg * k2
+                G[side, r, 3] = -sg * (k1 * a2 - k2 * a1)
+                G[side, r, 4] = -sg * (k2 * a0 - k0 * a2)
+                G[side, r, 5] = -sg * (k0 * a1 - k1 * a0)
+        for si in range(2):
+            i_end = e if si == 0 else E + e
+            bi = end_body[i_end]
+            if bi >= nb:
                 continue
-            for ic in range(nc):
-                c = cols[ic]
-                H[a, c] += b0 * KB[0, c] + b1 * KB[1, c] + b2 * KB[2, c]
-        for ic in range(nc):
-            c = cols[ic]
-            Be[0, c] = 0.0
-            Be[1, c] = 0.0
-            Be[2, c] = 0.0
+            sgi = -1.0 if si == 0 else 1.0
+            a0, a1, a2 = arms[i_end, 0], arms[i_end, 1], arms[i_end, 2]
+            oi = 6 * bi
+            for sj in range(2):
+                bj = end_body[e if sj == 0 else E + e]
+                if bj >= nb:
+                    continue
+                oj = 6 * bj
+                for c in range(6):
+                    g0, g1, g2 = G[sj, 0, c], G[sj, 1, c], G[sj, 2, c]
+                    H[oi, oj + c] += sgi * g0
+                    H[oi + 1, oj + c] += sgi * g1
+                    H[oi + 2, oj + c] += sgi * g2
+                    H[oi + 3, oj + c] += sgi * (a1 * g2 - a2 * g1)
+                    H[oi + 4, oj + c] += sgi * (a2 * g0 - a0 * g2)
+                    H[oi + 5, oj + c] += sgi * (a0 * g1 - a1 * g0)
     for b in range(nb):
         tr = M[b, 0, 0] + M[b, 1, 1] + M[b, 2, 2]
         o = 6 * b + 3
@@ -580,10 +567,52 @@ def _all_finite(x):
 
 
 @njit(cache=True, error_model="numpy")
-def _newton_step(J, H, g):
+def _cholesky_solve(A, b):
+    """Solve ``A x = b`` for symmetric ``A`` by Cholesky (half the work of LU);
+    ``ok`` False when ``A`` is not positive definite."""
+    n = A.shape[0]
+    Lc = np.empty((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= Lc[j, k] * Lc[j, k]
+        if not d > 0.0:
+            return b, False
+        d = math.sqrt(d)
+        Lc[j, j] = d
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= Lc[i, k] * Lc[j, k]
+            Lc[i, j] = v / d
+    x = np.empty(n)
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= Lc[i, k] * x[k]
+        x[i] = v / Lc[i, i]
+    for i in range(n - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, n):
+            v -= Lc[k, i] * x[k]
+        x[i] = v / Lc[i, i]
+    return x, True
+
+
+@njit(cache=True, error_model="numpy")
+def _newton_step(J, H, g, symmetric):
     """``p = −J⁻¹ g``, regularised ``(H + μD) p = −g`` when not a descent direction.
-    Returns ``(p, ok)``; ok False only for a Hessian that no μ makes definite."""
+    Returns ``(p, ok)``; ok False only for a Hessian that no μ makes definite.
+
+    ``symmetric``: ``J`` is ``H`` (no external torque).  A positive definite ``H``
+    (the usual case near a stable equilibrium) is then solved by Cholesky, which
+    also proves the step a descent direction; otherwise LU as the reference's
+    ``np.linalg.solve``."""
     n = g.shape[0]
+    if symmetric:
+        p, ok = _cholesky_solve(J, _scaled(g, -1.0))
+        if ok and _all_finite(p):
+            return p, True
     p, ok = _lu_solve(J, _scaled(g, -1.0))
     if ok and _dot(g, p) < 0.0 and _all_finite(p):
         return p, True
@@ -839,7 +868,8 @@ def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, 
         has_H = True
         g = ev[1]
         J = _residual_jacobian(H, g, torque, palm)
-        step, ok = _newton_step(J, H, g)
+        unloaded = torque[0] == 0.0 and torque[1] == 0.0 and torque[2] == 0.0
+        step, ok = _newton_step(J, H, g, unloaded)
         if not ok:
             status = STATUS_REGULARISATION
             break

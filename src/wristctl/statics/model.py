@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -153,13 +154,18 @@ class WristModel:
         escape_saddles: bool = True,
     ) -> EquilibriumResult:
         """:meth:`equilibrium` with the solver's saddle escape selectable."""
-        u = self.neutral_rest_lengths if rest_lengths is None else _vector(
-            rest_lengths, len(self.tendon_names), "rest_lengths"
-        )
-        if np.any(u < 0.0):
-            raise ValueError(f"tendon rest lengths must be >= 0 m, got {u.tolist()}")
+        if rest_lengths is None:
+            u = self.neutral_rest_lengths
+        else:
+            u = _vector(rest_lengths, len(self.tendon_names), "rest_lengths")
+            if min(u.tolist()) < 0.0:
+                raise ValueError(f"tendon rest lengths must be >= 0 m, got {u.tolist()}")
         g = self.default_gravity if gravity is None else _vector(gravity, 3, "gravity")
-        w = np.zeros(6) if wrench is None else _vector(wrench, 6, "wrench")
+        if wrench is None:
+            w, force, torque = np.zeros(6), _ZERO3, _ZERO3
+        else:
+            w = _vector(wrench, 6, "wrench")
+            force, torque = w[:3], w[3:]
         rest = self.geometry.rest_length.copy()
         rest[self.geometry.tendons] = u
         if start is None:
@@ -168,7 +174,7 @@ class WristModel:
             r0, R0, hint = start.positions, start.rotations, start._sol.last_hessian
         try:
             sol = self._solve(
-                self.geometry, rest, g, w[:3], w[3:], r0, R0, self.options, hint,
+                self.geometry, rest, g, force, torque, r0, R0, self.options, hint,
                 # Only a cold start's saddle is an artefact of the assembly guess; a
                 # warm start follows a branch, and its loss of stability is news for
                 # the caller (the inverse kinematics' stability constraint).
@@ -536,9 +542,20 @@ class EquilibriumResult:
 
 
 def _vector(value: ArrayLike, n: int, name: str) -> FloatArray:
-    a = np.asarray(value, dtype=float)
+    """``value`` as a finite float array of shape ``(n,)`` (a scalar loop: numpy's
+    ``isfinite``/``all`` on 3–6 numbers cost more than the statics front end's
+    remaining work)."""
+    a = value if type(value) is np.ndarray and value.dtype == _F64 else np.asarray(
+        value, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    for x in a.tolist():
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be finite, got {a.tolist()}")
     return a
+
+
+_F64 = np.dtype(np.float64)
+# Shared read-only zero force and torque of an unloaded solve (never written: the
+# solvers copy their inputs).
+_ZERO3 = np.zeros(3)
