@@ -13,11 +13,20 @@ coordinates (absolute rotation vectors from the start pose), so its gradient is 
 mapped through the SO(3) left Jacobian and its Hessian is ``Jᵀ H J`` (exact at the
 solution, where the gradient term of the chain rule vanishes).
 
+MuJoCo's ``mujoco.minimize.least_squares`` (optional ``bench`` extra; the column is
+skipped with a message when mujoco is not installed) solves the same stationarity
+problem as least squares: the residual is scipy's fixed-coordinate gradient and its
+Jacobian the mapped Hessian (both from the numpy reference energy, as for scipy); it
+runs to its own tolerances (``xtol`` 1e-15) and the residual reached is reported.
+
+``--wrist FILE`` selects the mechanism (default the built-in ``config/wrist.yaml``;
+``config/wrist_paper.yaml`` has the body contacts active).
+
 Cases: neutral, tilted, stiff, near the 3 mm limit, horizontal gravity.  "cold" starts
 from the assembly pose; "warm" from the equilibrium of inputs 0.05 mm away (one
 control tick at 50 mm/s and 1 kHz).  Prints a table and writes JSON.
 
-Usage: ``python tools/bench_statics.py [--repeat N] [--out FILE]``
+Usage: ``python tools/bench_statics.py [--wrist FILE] [--repeat N] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -124,6 +133,44 @@ def solve_scipy(model, rest, gravity, r0, R0, method):
     return r, R, int(res.nit), residuals(ev.gradient)
 
 
+def solve_mujoco(model, rest, gravity, r0, R0):
+    """The same equilibrium by MuJoCo's least squares on the stationarity residual."""
+    from mujoco import minimize
+
+    prob = ScipyProblem(model, rest, gravity, r0, R0)
+    tol_f, tol_m = model.options.force_tolerance_N, model.options.moment_tolerance_Nm
+
+    def residual(x):
+        x = np.asarray(x)
+        if x.ndim == 1:
+            return prob.jac(x)
+        return np.stack([prob.jac(x[:, k]) for k in range(x.shape[1])], axis=1)
+
+    def jacobian(x, _r):
+        return prob.hess(np.asarray(x).ravel())
+
+    x0 = np.zeros(12)
+    if max(residuals(prob._state(x0)[0].gradient)) <= min(tol_f, tol_m):
+        return r0, R0, 0, residuals(prob._state(x0)[0].gradient)
+    x, trace = minimize.least_squares(x0, residual, jacobian=jacobian, verbose=0,
+                                      xtol=1e-15, gtol=1e-30, max_iter=200,
+                                      # the default mu_max (1e8) ends 2 of the 6 cold
+                                      # starts at the assembly pose ("insufficient
+                                      # reduction" before any step)
+                                      mu_max=1e14)
+    r, R = prob.final(np.asarray(x).ravel())
+    ev = evaluate(model.geometry, r, R, rest, gravity, prob.zero, prob.zero)
+    return r, R, len(trace), residuals(ev.gradient)
+
+
+def have_mujoco() -> bool:
+    try:
+        from mujoco import minimize  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def time_calls(fn, repeat: int) -> tuple[np.ndarray, object]:
     out = fn()
     ts = np.empty(repeat)
@@ -145,16 +192,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--numpy-repeat", type=int, default=60,
                     help="timed calls per case (numpy reference path)")
     ap.add_argument("--scipy-repeat", type=int, default=15, help="timed calls per case (scipy)")
+    ap.add_argument("--mujoco-repeat", type=int, default=10,
+                    help="timed calls per case (MuJoCo least_squares)")
     ap.add_argument("--method", default="trust-exact", choices=["trust-exact", "trust-krylov"])
+    ap.add_argument("--wrist", default=None,
+                    help="wrist configuration file (default: the built-in wrist.yaml)")
     ap.add_argument("--out", default="bench-results/statics.json", help="JSON output file")
     args = ap.parse_args(argv)
 
-    model = WristModel.from_config()
+    model = WristModel.from_config(args.wrist)
     kernel_name = backend_name()
+    mujoco = have_mujoco()
+    if not mujoco:
+        print("mujoco is not installed (pip install -e '.[bench]'): the MuJoCo column is "
+              "skipped")
     saved = os.environ.get(ENV_VAR)
     os.environ[ENV_VAR] = "numpy"
     try:
-        reference = WristModel.from_config()
+        reference = WristModel.from_config(args.wrist)
     finally:
         if saved is None:
             del os.environ[ENV_VAR]
@@ -187,6 +242,13 @@ def main(argv: list[str] | None = None) -> int:
                 model, rest, g, near.positions, near.rotations, args.method),
             args.scipy_repeat,
         )
+        if mujoco:
+            tm_cold, (r_m, _, nit_m, res_m) = time_calls(
+                lambda rest=rest, g=g: solve_mujoco(model, rest, g, r_asm, R_asm),
+                args.mujoco_repeat)
+            tm_warm, (_, _, nit_mw, res_mw) = time_calls(
+                lambda rest=rest, g=g, near=near: solve_mujoco(
+                    model, rest, g, near.positions, near.rotations), args.mujoco_repeat)
         p = geom.palm
         med_ms = lambda t: 1e3 * float(np.median(t))  # noqa: E731
         rows.append({
@@ -216,12 +278,27 @@ def main(argv: list[str] | None = None) -> int:
             "scipy_over_kernel_cold": float(np.median(ts_cold) / np.median(t_cold)),
             "scipy_over_kernel_warm": float(np.median(ts_warm) / np.median(t_warm)),
         })
+        if mujoco:
+            rows[-1].update({
+                "mujoco_cold_median_ms": med_ms(tm_cold),
+                "mujoco_warm_median_ms": med_ms(tm_warm),
+                "mujoco_iterations_cold": nit_m, "mujoco_iterations_warm": nit_mw,
+                "mujoco_residual_force_N": res_m[0], "mujoco_warm_residual_force_N": res_mw[0],
+                "mujoco_agreement_palm_m": float(np.linalg.norm(cold.positions[p] - r_m[p])),
+                "mujoco_over_kernel_cold": float(np.median(tm_cold) / np.median(t_cold)),
+                "mujoco_over_kernel_warm": float(np.median(tm_warm) / np.median(t_warm)),
+            })
 
     hdr = (f"{'case':19s} {'kernel cold µs':>14s} {'warm µs':>8s} {'it c/w':>6s} | "
            f"{'numpy cold µs':>13s} {'warm µs':>8s} | {'scipy cold µs':>13s} {'warm µs':>8s} | "
-           f"{'np/k cold':>9s} {'warm':>6s} {'sp/k cold':>9s} {'warm':>6s} {'Δ np m':>8s}")
-    print(f"statics benchmark: kernel = {kernel_name}, numpy reference, scipy {args.method}; "
-          f"medians of {args.repeat} / {args.numpy_repeat} / {args.scipy_repeat} calls")
+           f"{'np/k cold':>9s} {'warm':>6s} {'sp/k cold':>9s} {'warm':>6s} {'Δ np m':>8s}"
+           + (f" | {'mujoco cold µs':>14s} {'warm µs':>8s} {'mj/k cold':>9s} {'warm':>6s}"
+              if mujoco else ""))
+    print(f"statics benchmark ({args.wrist or 'built-in wrist.yaml'}): kernel = {kernel_name}, "
+          f"numpy reference, scipy {args.method}"
+          + (", MuJoCo least_squares" if mujoco else "")
+          + f"; medians of {args.repeat} / {args.numpy_repeat} / {args.scipy_repeat}"
+          + (f" / {args.mujoco_repeat}" if mujoco else "") + " calls")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
@@ -232,7 +309,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{1e3 * r['scipy_cold_median_ms']:13.1f} {1e3 * r['scipy_warm_median_ms']:8.1f} | "
               f"{r['numpy_over_kernel_cold']:9.1f} {r['numpy_over_kernel_warm']:6.1f} "
               f"{r['scipy_over_kernel_cold']:9.1f} {r['scipy_over_kernel_warm']:6.1f} "
-              f"{r['kernel_vs_numpy_palm_m']:8.1e}")
+              f"{r['kernel_vs_numpy_palm_m']:8.1e}"
+              + (f" | {1e3 * r['mujoco_cold_median_ms']:14.1f} "
+                 f"{1e3 * r['mujoco_warm_median_ms']:8.1f} "
+                 f"{r['mujoco_over_kernel_cold']:9.1f} {r['mujoco_over_kernel_warm']:6.1f}"
+                 if mujoco else ""))
     med = lambda k: float(np.median([r[k] for r in rows]))  # noqa: E731
     summary = {
         "kernel": kernel_name,
@@ -244,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
         "numpy_over_kernel_cold": med("numpy_over_kernel_cold"),
         "scipy_over_kernel_warm": med("scipy_over_kernel_warm"),
         "scipy_over_kernel_cold": med("scipy_over_kernel_cold"),
+        "mujoco_over_kernel_warm": med("mujoco_over_kernel_warm") if mujoco else None,
+        "mujoco_over_kernel_cold": med("mujoco_over_kernel_cold") if mujoco else None,
+        "wrist": args.wrist or "built-in",
         "load_average": list(os.getloadavg()),
         "targets": {"warm_median_us": 30.0, "numpy_over_kernel_warm": 30.0,
                     "cold_median_us": 150.0, "scipy_over_kernel": 50.0},
@@ -253,7 +337,10 @@ def main(argv: list[str] | None = None) -> int:
           f"warm {summary['numpy_over_kernel_warm']:.1f}x (target ≥ 30x), cold "
           f"{summary['numpy_over_kernel_cold']:.1f}x; scipy / kernel cold "
           f"{summary['scipy_over_kernel_cold']:.1f}x / warm "
-          f"{summary['scipy_over_kernel_warm']:.1f}x (target ≥ 50x); load average "
+          f"{summary['scipy_over_kernel_warm']:.1f}x (target ≥ 50x); "
+          + (f"MuJoCo / kernel cold {summary['mujoco_over_kernel_cold']:.1f}x / warm "
+             f"{summary['mujoco_over_kernel_warm']:.1f}x (target ≥ 50x); " if mujoco else "")
+          + "load average "
           f"{' '.join(f'{x:.2f}' for x in summary['load_average'])}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
