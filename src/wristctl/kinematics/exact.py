@@ -184,8 +184,9 @@ class ExactSolver:
     def reach(self, motors: FloatArray, start: State, depth: int = 0) -> State:
         """Evaluate ``motors`` from ``start`` by continuation.
 
-        The segment is walked in steps no longer than twice the Newton step limits
-        (0.7 rad per capstan, 4 mm of screw travel), each statics solve warm-started from the
+        The segment is walked in steps no longer than the Newton step limits
+        (``_MAX_CAPSTAN_STEP_RAD`` = 0.35 rad per capstan, ``_MAX_SCREW_STEP_M`` = 2 mm of
+        screw travel), each statics solve warm-started from the
         previous one, so the equilibrium follows the mechanism's own branch instead of
         jumping to another one; a step that fails is halved (up to 6 times).
         """

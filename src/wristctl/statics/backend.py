@@ -75,7 +75,9 @@ class KernelSolver:
     """:func:`~wristctl.statics.solver.solve_equilibrium` through the compiled kernel.
 
     The geometry's flat arrays are packed once (:func:`wristctl.statics.kernel.pack`),
-    and so is the layout of the kernel's flat result buffer.
+    and so is the layout of the kernel's flat result buffer.  :meth:`solve_prepared`
+    is the unchecked entry point of :class:`~wristctl.statics.model.WristModel`, whose
+    warm starts pass the previous result's buffer as is.
 
     Parameters
     ----------
@@ -88,12 +90,12 @@ class KernelSolver:
         self._kernel = kernel
         self._solve = kernel.solve
         self.geometry = geom
-        self.arrays = kernel.pack(geom)
+        self.packed = kernel.pack(geom)
+        self.arrays = kernel.arrays_of(self.packed)
         self.palm = int(geom.palm)
         self.kc = float(geom.contacts.stiffness)
         nb, E = geom.n_free, geom.n_elements
         n = 6 * nb
-        self._no_hint = np.zeros((n, n))
         self._shapes = {"rest_length": (E,), "gravity": (3,), "force": (3,),
                         "torque": (3,), "positions": (nb, 3), "rotations": (nb, 3, 3),
                         "hessian_hint": (n, n)}
@@ -133,26 +135,71 @@ class KernelSolver:
         t = _array(torque, sh["torque"], "torque")
         r0 = _array(positions, sh["positions"], "positions")
         R0 = _array(rotations, sh["rotations"], "rotations")
-        if hessian_hint is None:
-            hint, use_hint = self._no_hint, False
-        else:
-            hint, use_hint = _array(hessian_hint, sh["hessian_hint"], "hessian_hint"), True
-        (status, iterations, escapes, res_f, res_m, energy, has_H_ev, has_H_last, r, R,
+        hint = None if hessian_hint is None else _array(
+            hessian_hint, sh["hessian_hint"], "hessian_hint")
+        start = self._kernel.start_buffer(r0, R0, hint)
+        return self.solve_prepared(rest, g, f, t, start, hint is not None, options,
+                                   escape_saddles, hessian_hint)
+
+    def solve_prepared(self, rest: FloatArray, gravity: FloatArray, force: FloatArray,
+                       torque: FloatArray, start: FloatArray, use_hint: bool,
+                       options: SolverOptions, escape_saddles: bool,
+                       hint_object: FloatArray | None = None) -> Solution:
+        """The solve with arguments already in the kernel's form (no checks).
+
+        Parameters
+        ----------
+        rest, gravity, force, torque : ndarray
+            C-contiguous float64, shapes (E,), (3,), (3,), (3,) [m, m/s², N, N·m].
+        start : ndarray
+            :func:`wristctl.statics.kernel.start_buffer`, or the buffer of a previous
+            result of this solver (:meth:`start_of`).
+        use_hint : bool
+            ``start`` holds a Hessian hint to use for the first step.
+        options : SolverOptions
+        escape_saddles : bool
+        hint_object : ndarray, optional
+            Returned as ``last_hessian`` when no step is taken (the reference returns
+            the hint it was given); a view of ``start`` when None.
+
+        Raises
+        ------
+        EquilibriumError
+            As the reference (same messages).
+        """
+        (status, iterations, escapes, res_f, res_m, energy, has_H_ev, has_H_last,
          buf) = self._solve(
-            self.arrays, self.palm, self.kc, rest, g, f, t, r0, R0,
-            float(options.force_tolerance_N), float(options.moment_tolerance_Nm),
-            int(options.max_iterations), hint, use_hint, bool(escape_saddles),
+            self.packed[0], self.packed[1], self.palm, self.kc, rest, gravity, force, torque,
+            start, use_hint, float(options.force_tolerance_N),
+            float(options.moment_tolerance_Nm), int(options.max_iterations),
+            bool(escape_saddles),
         )
         if status:
             raise EquilibriumError(_message(status, iterations, escapes, res_f, res_m, options))
-        evaluation = KernelEvaluation(geom, energy, buf, self._views, has_H_ev)
+        v = self._views
+        evaluation = KernelEvaluation(self.geometry, energy, buf, v, has_H_ev)
         if not has_H_last:
             last = None
-        elif use_hint and iterations == 0:
-            last = hessian_hint  # no step taken: the hint itself, as the reference
+        elif use_hint and iterations == 0 and hint_object is not None:
+            last = hint_object  # no step taken: the hint itself, as the reference
         else:
-            last = _view(buf, self._views["last_hessian"])
-        return Solution(r, R, evaluation, iterations, res_f, res_m, last)
+            last = _view(buf, v["last_hessian"])
+        return Solution(_view(buf, v["positions"]), _view(buf, v["rotations"]), evaluation,
+                        iterations, res_f, res_m, last)
+
+    def start_of(self, solution: Solution | None) -> tuple[FloatArray, bool]:
+        """``(start, use_hint)`` for a warm start from ``solution``: its own buffer when
+        it is a kernel result (no copy), else a new start buffer."""
+        ev = solution.evaluation
+        if type(ev) is KernelEvaluation and ev._buf.shape[0] >= self._start_size:
+            return ev._buf, solution.last_hessian is not None
+        hint = solution.last_hessian
+        return (self._kernel.start_buffer(solution.positions, solution.rotations, hint),
+                hint is not None)
+
+    @property
+    def _start_size(self) -> int:
+        return self._views["last_hessian"][1]
 
     def condensed_stiffness(self, hessian: FloatArray) -> FloatArray:
         """Condensed 6×6 palm stiffness (Schur complement) of a Hessian, in the kernel.

@@ -19,7 +19,8 @@ Compile cost: every function is ``cache=True``; the solve entry point and the
 evaluation entry points used by tests and tools are separate dispatchers, so a
 process that only solves compiles (or loads) only the solve.
 
-Arrays of a model (:func:`pack`, built once per geometry), in this order::
+Arrays of a model (:func:`pack` builds them once per geometry as two flat buffers,
+:func:`_unpack` views them), in this order::
 
     end_body (2E,) int64, end_local (2E, 3), stiffness (E,), compressive (E,) bool,
     mass (nb,), com_local (nb, 3), c_point_body (C,) int64, c_plane_body (C,) int64,
@@ -783,21 +784,30 @@ def _norm(x):
 
 
 @njit(cache=True, error_model="numpy")
-def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, max_iter,
-          hint, use_hint, escape_saddles):
+def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f, tol_m,
+          max_iter, escape_saddles):
     """solver.solve_equilibrium as one compiled call.
 
+    ``mf``, ``mi``: the model (:func:`pack`).  ``start``: the start state and hint flat,
+    ``r (nb, 3), R (nb, 3, 3), hint (n, n)`` (:func:`start_buffer`, or the buffer of a
+    previous result, which begins with the same three fields); the hint is used only
+    with ``use_hint``.  Few arguments on purpose: numba unboxes every array argument of
+    a call from Python (~0.15 µs each), and the model alone is 11 arrays.
+
     Returns ``(status, iterations, escapes, res_f, res_m, energy, has_H_final,
-    has_H_last, r, R, buf)``: ``buf`` holds the final evaluation (:func:`_evaluate`'s
-    arrays), its Hessian ``H_final`` (always on success) and ``H_last``, the Hessian of
-    the last Newton step (the warm-start hint of the next solve; the given ``hint``
-    when no step was taken), flat in the order of :func:`layout`.
+    has_H_last, buf)``: ``buf`` holds the final state, ``H_last`` (the Hessian of the
+    last Newton step: the warm-start hint of the next solve; the given hint when no
+    step was taken), the final evaluation (:func:`_evaluate`'s arrays) and its Hessian
+    ``H_final`` (always on success), flat in the order of :func:`layout`.
     """
-    r = r0.copy()
-    R = R0.copy()
-    n = 6 * r.shape[0]
+    arrays = _unpack(mf, mi)
+    nb = arrays[4].shape[0]
+    n = 6 * nb
+    r = start[:3 * nb].copy().reshape((nb, 3))
+    R = start[3 * nb:12 * nb].copy().reshape((nb, 3, 3))
+    hint = start[12 * nb:12 * nb + n * n].copy().reshape((n, n))
     ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
-    H = hint.copy()
+    H = hint
     has_H = use_hint
     H_ev = np.zeros((n, n))
     has_H_ev = False
@@ -908,8 +918,8 @@ def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, 
         # instead of the reference's Hessian in numpy.
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
-    return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H, r, R,
-            _pack_result(ev, H_ev, H))
+    return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H,
+            _pack_result(r, R, H, ev, H_ev))
 
 
 def layout(nb, E, C):
@@ -917,12 +927,12 @@ def layout(nb, E, C):
     (start, shape)`` in the order :func:`_pack_result` writes them (plain Python, used
     by the front end to make views)."""
     n = 6 * nb
-    fields = (("gradient", (n,)), ("ends", (2 * E, 3)), ("arms", (2 * E, 3)),
+    fields = (("positions", (nb, 3)), ("rotations", (nb, 3, 3)), ("last_hessian", (n, n)),
+              ("gradient", (n,)), ("ends", (2 * E, 3)), ("arms", (2 * E, 3)),
               ("lengths", (E,)), ("stretch", (E,)), ("tensions", (E,)),
               ("directions", (E, 3)), ("active_stiffness", (E,)), ("M", (nb, 3, 3)),
               ("gap", (C,)), ("normal", (C, 3)), ("lever", (C, 3)), ("y", (C, 3)),
-              ("rows", (C, n)), ("contact_forces", (C,)), ("hessian", (n, n)),
-              ("last_hessian", (n, n)))
+              ("rows", (C, n)), ("contact_forces", (C,)), ("hessian", (n, n)))
     out = {}
     start = 0
     for name, shape in fields:
@@ -945,15 +955,18 @@ def _put(buf, o, a):
 
 
 @njit(cache=True, error_model="numpy")
-def _pack_result(ev, H_ev, H_last):
+def _pack_result(r, R, H_last, ev, H_ev):
     """The arrays of a solve result in one buffer (boxing one array for Python costs
-    about as much as boxing a scalar; the 17 separate arrays cost ~8 µs a call)."""
-    size = (ev[1].size + ev[2].size + ev[3].size + ev[4].size + ev[5].size + ev[6].size
-            + ev[7].size + ev[8].size + ev[9].size + ev[10].size + ev[11].size
-            + ev[12].size + ev[13].size + ev[14].size + ev[15].size + H_ev.size
-            + H_last.size)
+    about as much as boxing a scalar; the 19 separate arrays cost ~8 µs a call)."""
+    size = (r.size + R.size + H_last.size + ev[1].size + ev[2].size + ev[3].size
+            + ev[4].size + ev[5].size + ev[6].size + ev[7].size + ev[8].size + ev[9].size
+            + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
+            + ev[15].size + H_ev.size)
     buf = np.empty(size)
-    o = _put(buf, 0, ev[1])
+    o = _put(buf, 0, r)
+    o = _put(buf, o, R)
+    o = _put(buf, o, H_last)
+    o = _put(buf, o, ev[1])
     o = _put(buf, o, ev[2])
     o = _put(buf, o, ev[3])
     o = _put(buf, o, ev[4])
@@ -969,8 +982,40 @@ def _pack_result(ev, H_ev, H_last):
     o = _put(buf, o, ev[14])
     o = _put(buf, o, ev[15])
     o = _put(buf, o, H_ev)
-    o = _put(buf, o, H_last)
     return buf
+
+
+@njit(cache=True, error_model="numpy")
+def _unpack(mf, mi):
+    """The model arrays (module docstring order) as views of :func:`pack`'s two
+    buffers (plus the boolean ``compressive``)."""
+    E = mi[0]
+    nb = mi[1]
+    C = mi[2]
+    o = 3
+    end_body = mi[o:o + 2 * E]
+    o += 2 * E
+    compressive = mi[o:o + E] != 0
+    o += E
+    cpb = mi[o:o + C]
+    o += C
+    cqb = mi[o:o + C]
+    f = 0
+    end_local = mf[f:f + 6 * E].reshape((2 * E, 3))
+    f += 6 * E
+    stiffness = mf[f:f + E]
+    f += E
+    mass = mf[f:f + nb]
+    f += nb
+    com_local = mf[f:f + 3 * nb].reshape((nb, 3))
+    f += 3 * nb
+    cpl = mf[f:f + 3 * C].reshape((C, 3))
+    f += 3 * C
+    cnl = mf[f:f + 3 * C].reshape((C, 3))
+    f += 3 * C
+    coff = mf[f:f + C]
+    return (end_body, end_local, stiffness, compressive, mass, com_local, cpb, cqb, cpl,
+            cnl, coff)
 
 
 # -- entry points for derived quantities and checks ------------------------------
@@ -1018,20 +1063,39 @@ def condensed_stiffness(H, palm):
     return out
 
 
-def pack(geom) -> tuple:
-    """The flat arrays of a :class:`~wristctl.statics.energy.Geometry` in kernel order."""
+def pack(geom) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays of a :class:`~wristctl.statics.energy.Geometry` as the kernel's two
+    model buffers ``(mf float64, mi int64)``; :func:`_unpack` reads them."""
     cs = geom.contacts
-    i64 = np.int64
-    return (
-        np.ascontiguousarray(geom.end_body, dtype=i64),
-        np.ascontiguousarray(geom.end_local, dtype=float),
-        np.ascontiguousarray(geom.stiffness, dtype=float),
-        np.ascontiguousarray(geom.compressive, dtype=np.bool_),
-        np.ascontiguousarray(geom.mass, dtype=float),
-        np.ascontiguousarray(geom.com_local, dtype=float).reshape(-1, 3),
-        np.ascontiguousarray(cs.point_body, dtype=i64),
-        np.ascontiguousarray(cs.plane_body, dtype=i64),
-        np.ascontiguousarray(cs.point_local, dtype=float).reshape(-1, 3),
-        np.ascontiguousarray(cs.normal_local, dtype=float).reshape(-1, 3),
-        np.ascontiguousarray(cs.offset, dtype=float),
-    )
+    E, nb, C = int(geom.n_elements), int(geom.n_free), int(cs.offset.shape[0])
+    mi = np.concatenate((
+        np.array([E, nb, C], dtype=np.int64),
+        np.asarray(geom.end_body, dtype=np.int64).ravel(),
+        np.asarray(geom.compressive, dtype=np.int64).ravel(),
+        np.asarray(cs.point_body, dtype=np.int64).ravel(),
+        np.asarray(cs.plane_body, dtype=np.int64).ravel(),
+    ))
+    mf = np.concatenate((
+        np.asarray(geom.end_local, dtype=float).ravel(),
+        np.asarray(geom.stiffness, dtype=float).ravel(),
+        np.asarray(geom.mass, dtype=float).ravel(),
+        np.asarray(geom.com_local, dtype=float).ravel(),
+        np.asarray(cs.point_local, dtype=float).ravel(),
+        np.asarray(cs.normal_local, dtype=float).ravel(),
+        np.asarray(cs.offset, dtype=float).ravel(),
+    ))
+    return np.ascontiguousarray(mf), np.ascontiguousarray(mi)
+
+
+def arrays_of(packed: tuple[np.ndarray, np.ndarray]) -> tuple:
+    """The model arrays tuple of :func:`_evaluate` and friends, from :func:`pack`."""
+    return _unpack(*packed)
+
+
+def start_buffer(positions: np.ndarray, rotations: np.ndarray,
+                 hint: np.ndarray | None) -> np.ndarray:
+    """:func:`solve`'s ``start`` from a state and an optional Hessian hint."""
+    nb = positions.shape[0]
+    h = np.zeros(36 * nb * nb) if hint is None else np.asarray(hint, dtype=float).ravel()
+    return np.concatenate((np.asarray(positions, dtype=float).ravel(),
+                           np.asarray(rotations, dtype=float).ravel(), h))

@@ -59,6 +59,13 @@ class WristModel:
         self._assembly_rotations = np.array(
             [matrix_from_quaternion(b.assembly_quaternion_wxyz) for b in bodies]
         )
+        self._kernel: KernelSolver | None = (
+            self._solve if isinstance(self._solve, KernelSolver) else None)
+        if self._kernel is not None:
+            from wristctl.statics.kernel import start_buffer
+
+            self._assembly_start = start_buffer(self._assembly_positions,
+                                                self._assembly_rotations, None)
 
     @classmethod
     def from_config(
@@ -168,18 +175,29 @@ class WristModel:
             force, torque = w[:3], w[3:]
         rest = self.geometry.rest_length.copy()
         rest[self.geometry.tendons] = u
-        if start is None:
-            r0, R0, hint = self._assembly_positions, self._assembly_rotations, None
-        else:
-            r0, R0, hint = start.positions, start.rotations, start._sol.last_hessian
+        # Only a cold start's saddle is an artefact of the assembly guess; a warm start
+        # follows a branch, and its loss of stability is news for the caller (the
+        # inverse kinematics' stability constraint).
+        escape = escape_saddles and start is None
         try:
-            sol = self._solve(
-                self.geometry, rest, g, force, torque, r0, R0, self.options, hint,
-                # Only a cold start's saddle is an artefact of the assembly guess; a
-                # warm start follows a branch, and its loss of stability is news for
-                # the caller (the inverse kinematics' stability constraint).
-                escape_saddles=escape_saddles and start is None,
-            )
+            kernel = self._kernel
+            if kernel is not None:
+                # The compiled kernel's unchecked entry: the arrays here are already
+                # float64 and C-contiguous, and a warm start passes its buffer as is.
+                if start is None:
+                    buf, use_hint = self._assembly_start, False
+                else:
+                    buf, use_hint = kernel.start_of(start._sol)
+                sol = kernel.solve_prepared(
+                    rest, _contiguous(g), _contiguous(force), _contiguous(torque), buf,
+                    use_hint, self.options, escape,
+                    None if start is None else start._sol.last_hessian)
+            else:
+                r0, R0, hint = ((self._assembly_positions, self._assembly_rotations, None)
+                                if start is None else
+                                (start.positions, start.rotations, start._sol.last_hessian))
+                sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
+                                  self.options, hint, escape_saddles=escape)
         except EquilibriumError as exc:
             sol = None
             if start is None and escape_saddles and not self._in_continuation:
@@ -555,7 +573,14 @@ def _vector(value: ArrayLike, n: int, name: str) -> FloatArray:
     return a
 
 
+def _contiguous(a: FloatArray) -> FloatArray:
+    """``a`` itself when C-contiguous and writable (the kernel's one type signature:
+    numba types a read-only or strided array differently), else a copy."""
+    f = a.flags
+    return a if f.c_contiguous and f.writeable else np.array(a, order="C")
+
+
 _F64 = np.dtype(np.float64)
-# Shared read-only zero force and torque of an unloaded solve (never written: the
-# solvers copy their inputs).
+# Shared zero force and torque of an unloaded solve (never written: the solvers
+# copy their inputs).
 _ZERO3 = np.zeros(3)

@@ -2,9 +2,14 @@
 
 Each iteration linearises in re-centred coordinates (translation and world-frame
 rotation increments of every free body, see :mod:`wristctl.statics.energy`), solves
-the Newton system with a Cholesky factorisation, regularising the Hessian when it is
-not positive definite, caps the step, and line-searches on the energy.  Converged
+the Newton system (LU, ``np.linalg.solve``), regularising the Hessian when the step is
+not a descent direction, caps the step, and line-searches on the energy.  Converged
 means, on every free body, ‖force residual‖∞ ≤ tol_f and ‖moment residual‖∞ ≤ tol_m.
+
+This is the reference implementation; :mod:`wristctl.statics.kernel` is the same
+iteration compiled.  What the stress tool found in earlier versions of this solver,
+and why the activation step, the exact residual Jacobian, the saddle escape and the
+continuation fallback exist, is in ``docs/stress.md``.
 """
 
 from __future__ import annotations
@@ -199,17 +204,15 @@ def _escape_saddle(
     """Leave a converged saddle point along the direction of negative curvature.
 
     Newton finds stationary points, and from a cold start it can land on a saddle
-    (the stress tool found 18 of 3306 feasible cases converging with ``stable=False``
-    while a stable equilibrium inside every limit existed).  When the Hessian at a
-    converged point is not positive definite (Cholesky fails) and its smallest
-    eigenvalue is clearly negative, step along ± its eigenvector, starting at the step
-    cap and halving, and keep the first point that lowers the energy (torque work
-    included) beyond its rounding floor; Newton then goes on from there.  Returns None
-    at a minimum or when the energy is flat along that direction (a degenerate,
-    e.g. all-slack, state stays ``stable=False``).  A saddle reached with no
-    iterations or escapes left raises ``EquilibriumError`` in the caller (so that a
-    cold start falls back to the continuation) rather than being returned as
-    converged (stress case seed 1 / 7043 converged again exactly at iteration 60).
+    while a stable equilibrium exists.  When the Hessian at a converged point is not
+    positive definite (Cholesky fails) and its smallest eigenvalue is clearly
+    negative, step along ± its eigenvector, starting at the step cap and halving, and
+    keep the first point that lowers the energy (torque work included) beyond its
+    rounding floor; Newton then goes on from there.  Returns None at a minimum or
+    when the energy is flat along that direction (a degenerate, e.g. all-slack, state
+    stays ``stable=False``).  A saddle reached with no iterations or escapes left
+    raises ``EquilibriumError`` in the caller (so that a cold start falls back to the
+    continuation) rather than being returned as converged.
     """
     vec = _negative_curvature(ev.hessian)
     if vec is None:
@@ -239,9 +242,8 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
 
     ``V`` holds ``½ k max(0, s)²`` per element, so the Hessian of a slack element is
     zero and a step computed there ignores that the element becomes taut part of the
-    way along it.  With stiff tendons (the stress tool's 1e6–1e7 N/m) this made cold
-    starts chatter: a slack tendon next to its kink gave steps of metres that the line
-    search cut to nothing, iteration after iteration.  Here every slack element that
+    way along it (with stiff tendons, steps of metres that the line search cuts to
+    nothing).  Here every slack element that
     the linear prediction ``s + bᵀp`` (``b = Bᵀu``) says turns taut along the step
     enters the model as ``½ k (s + bᵀp)²``: the system becomes
     ``(J + Σ k b bᵀ) p = −(g + Σ k s b)``, which is exact for the piecewise model
@@ -316,8 +318,8 @@ def _residual_jacobian(H: FloatArray, g: FloatArray, torque: FloatArray,
     energy plus the skew term ``−½[m_b]×`` (``[u]×[v]× − [v]×[u]× = [u × v]×``).
     Without an external torque ``m_b → 0`` at the solution and the symmetric Hessian
     alone still converges quadratically; with a torque ``m_palm → τ`` and leaving the
-    term out makes Newton converge only linearly (the stress tool found cases stalling
-    at 1e-8 N·m after 60 iterations).  So without a torque ``H`` itself is returned:
+    term out makes Newton converge only linearly.  So without a torque ``H`` itself is
+    returned:
     the skew term shrinks with the residual and does not change the convergence
     order, and skipping it keeps the common warm solve cheap.
     """
