@@ -199,3 +199,92 @@ def test_without_numba_the_numpy_path_is_used_and_said_once(monkeypatch, capsys)
     assert backend.backend_name() == "numpy"
     err = capsys.readouterr().err
     assert err.count("numba is not available") == 1
+
+
+# -- batched solves and the calibration fit's batch --------------------------------
+
+
+def test_batched_solves_equal_one_solve_each(pairs) -> None:
+    for name in ("plain", "contact"):
+        km, _ = pairs[name]
+        ks, geom = km._solve, km.geometry
+        rng = np.random.default_rng(11)
+        tendon = km.neutral_rest_lengths + rng.uniform(-4, 4, (7, 4)) * MM
+        rest = np.repeat(geom.rest_length[None, :], 7, axis=0)
+        rest[:, geom.tendons] = tendon
+        starts = np.repeat(km._assembly_start[None, :], 7, axis=0)
+        status, iterations, has_hint, bufs = ks.solve_many(
+            rest, km.default_gravity, starts, np.zeros(7, dtype=bool), km.options, True)
+        assert (status == 0).all()
+        for i in range(7):
+            one = km.equilibrium(tendon[i])
+            assert np.array_equal(ks.view(bufs, "positions")[i], one.positions)
+            assert np.array_equal(ks.view(bufs, "rotations")[i], one.rotations)
+            assert iterations[i] == one.iterations
+        # Warm from the batch's own buffers, as the fit does.
+        tendon2 = tendon + rng.uniform(-0.05, 0.05, (7, 4)) * MM
+        rest[:, geom.tendons] = tendon2
+        status, _, _, bufs2 = ks.solve_many(rest, km.default_gravity, bufs, has_hint,
+                                            km.options, False)
+        assert (status == 0).all()
+        for i in range(7):
+            start = km.equilibrium(tendon[i])
+            one = km.equilibrium(tendon2[i], start=start)
+            assert np.array_equal(ks.view(bufs2, "positions")[i], one.positions)
+
+
+def test_quaternions_from_matrices_equal_the_scalar_conversion() -> None:
+    from wristctl.statics.rotations import quaternion_from_matrix, quaternions_from_matrices
+
+    rng = np.random.default_rng(5)
+    vecs = rng.normal(size=(400, 3)) * rng.uniform(0, math.pi, (400, 1))
+    vecs[:4] = [[math.pi, 0, 0], [0, math.pi, 0], [0, 0, math.pi], [0, 0, 0]]
+    Rs = matrix_from_rotation_vector(vecs)
+    got = quaternions_from_matrices(Rs)
+    want = np.array([quaternion_from_matrix(R) for R in Rs])
+    assert np.abs(got - want).max() <= 1e-15
+
+
+def test_the_fit_batch_predicts_the_per_dwell_poses_and_fits_the_same() -> None:
+    """The calibration fit's batch (one kernel call per recording) against its
+    one-``equilibrium``-per-dwell path: poses to 1e-12 m / 1e-10 in the quaternion over
+    a cold and a warm evaluation, and the same fitted parameters (relative 1e-6 of
+    each parameter's scale; the least-squares path only sees rounding differences)."""
+    from wristctl.calibration import fit as fit_module
+    from wristctl.calibration.dwells import synthetic_dwells
+    from wristctl.calibration.parameters import catalogue, select
+    from wristctl.config.paths import default_config_dir
+    from wristctl.config.wrist import load_wrist_config
+
+    base = load_wrist_config()
+    plant = load_wrist_config(None, (default_config_dir() / "plants" / "perturbed.yaml",))
+    unit = np.linspace(-1.0, 1.0, 3)
+    motors = np.array([[a * 0.6, b * 0.6, d] for d in (-0.002, 0.004) for a in unit
+                       for b in unit])
+    data = synthetic_dwells(plant, motors, source="grid 3x3x2")
+    names = ["M1.gain", "M2.gain", "M3.gain", "springs.stiffness"]
+    params = select(catalogue(base), names)
+    x0 = np.array([p.nominal for p in params])
+    opts = fit_module.FitOptions(min_dwells=8)
+
+    class PerDwell(fit_module.PoseModel):
+        def _predict_batch(self, k, rec, model, amap, values):
+            return self._predict_dwells(k, rec, model, amap, values)
+
+    batch = fit_module.PoseModel(base, params, [data], opts)
+    single = PerDwell(base, params, [data], opts)
+    for x in (x0, x0 * (1.0 + 1e-3 * np.arange(1, len(x0) + 1))):
+        pb, qb = batch.predict(x)
+        ps, qs = single.predict(x)
+        assert np.abs(pb - ps).max() <= 1e-12
+        assert np.abs(qb - qs).max() <= 1e-10
+    new = fit_module.fit([data], base, options=opts, names=names)
+    saved = fit_module.PoseModel
+    fit_module.PoseModel = PerDwell
+    try:
+        old = fit_module.fit([data], base, options=opts, names=names)
+    finally:
+        fit_module.PoseModel = saved
+    for a, b, p in zip(new.parameters, old.parameters, params, strict=True):
+        assert a.status == b.status
+        assert abs(a.value - b.value) <= 1e-6 * p.scale

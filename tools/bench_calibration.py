@@ -5,8 +5,10 @@ Dwells are made by the statics of a perturbed "true" mechanism
 (``config/plants/perturbed.yaml``, the acceptance test's: screw gain −15 %, capstan
 gains −8 % / +5 %, offsets 2.9°, −2.0°, 0.5 mm, springs +10 %, tendons halved) on
 the sweep's motor grid, exact or with seeded Gaussian motion-capture noise.  Each
-case is fitted with warm-started equilibria (what the tool does) and, as the
-baseline in the same run, with every equilibrium solved cold from the assembly pose.
+case is fitted with the tool's path (all dwells of a recording solved in one compiled
+kernel call, warm-started from the previous evaluation) and, as the baseline in the
+same run, with the previous path: one warm-started ``model.equilibrium`` per dwell
+(:meth:`PoseModel._predict_dwells`, swapped in by a subclass here).
 Reported: median wall time over the repeats, model evaluations, and the largest
 error of the identified parameters (gains and stiffnesses in %, capstan offsets in
 deg, the screw offset in mm).
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -26,8 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from wristctl.calibration import fit as fit_module
 from wristctl.calibration.dwells import Dwells, synthetic_dwells
-from wristctl.calibration.fit import FitOptions, FitResult, fit
+from wristctl.calibration.fit import FitOptions, FitResult, PoseModel, fit
 from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
 
@@ -37,6 +41,24 @@ TRUTH = {"M1.gain": 0.92, "M2.gain": 1.05, "M3.gain": 0.85, "springs.stiffness":
          "M1.zero_offset": 0.05, "M2.zero_offset": -0.035, "M3.zero_offset": 0.0005}
 FITTED = ["M1.gain", "M2.gain", "M3.gain", "M1.zero_offset", "M2.zero_offset",
           "M3.zero_offset", "springs.stiffness", "tendons.stiffness", "springs.free_length"]
+
+
+class PerDwellPoseModel(PoseModel):
+    """The previous prediction path: one ``model.equilibrium`` per dwell."""
+
+    def _predict_batch(self, k, rec, model, amap, values):
+        return self._predict_dwells(k, rec, model, amap, values)
+
+
+def run_fit(data: Dwells, base, per_dwell: bool) -> FitResult:
+    """One fit, on the batch path or (``per_dwell``) the previous one."""
+    saved = fit_module.PoseModel
+    if per_dwell:
+        fit_module.PoseModel = PerDwellPoseModel
+    try:
+        return fit([data], base, options=FitOptions(min_dwells=8), names=FITTED)
+    finally:
+        fit_module.PoseModel = saved
 
 
 def make_dwells(n: int, levels: tuple[float, ...], noise_deg: float, noise_mm: float,
@@ -80,33 +102,39 @@ def main() -> int:
     for name, n, levels, nd, nm in cases:
         data = make_dwells(n, levels, nd, nm, seed=7)
         row: dict = {"case": name, "dwells": len(data)}
-        for label, warm in (("warm", True), ("cold", False)):
-            times, result = [], None
-            for _ in range(args.repeat):
+        times_of: dict[str, list[float]] = {"new": [], "old": []}
+        results: dict[str, FitResult] = {}
+        for _ in range(args.repeat):  # alternating, so load changes hit both alike
+            for label, per_dwell in (("new", False), ("old", True)):
                 t0 = time.perf_counter()
-                result = fit([data], base, options=FitOptions(min_dwells=8), names=FITTED,
-                             warm_start=warm)
-                times.append(time.perf_counter() - t0)
+                results[label] = run_fit(data, base, per_dwell)
+                times_of[label].append(time.perf_counter() - t0)
+        for label in ("new", "old"):
+            times, result = times_of[label], results[label]
             row[label] = {"median_s": float(np.median(times)), "times_s": times,
                           "evaluations": result.evaluations,
                           "residual_after_deg": result.after.orientation_rms_deg,
                           **errors(result)}
-        row["speed_up"] = row["cold"]["median_s"] / row["warm"]["median_s"]
+        row["speed_up"] = row["old"]["median_s"] / row["new"]["median_s"]
+        row["max_parameter_difference_rel"] = max(
+            abs(a.value - b.value) / max(abs(b.value), 1e-12)
+            for a, b in zip(results["new"].parameters, results["old"].parameters, strict=True))
         rows.append(row)
-        print(f"  {name}: warm {row['warm']['median_s']:.2f} s, cold "
-              f"{row['cold']['median_s']:.2f} s", file=sys.stderr)
-    print("| case | dwells | warm median s | cold median s | speed-up | evaluations | "
-          "max rel. error % | capstan offset err ° | screw offset err mm | residual rms ° |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+        print(f"  {name}: new {row['new']['median_s']:.3f} s, old "
+              f"{row['old']['median_s']:.3f} s", file=sys.stderr)
+    print("| case | dwells | new median s | old (per dwell) median s | speed-up | evaluations | "
+          "max rel. error % | capstan offset err ° | screw offset err mm | residual rms ° | "
+          "new − old (rel.) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        w = r["warm"]
-        print(f"| {r['case']} | {r['dwells']} | {w['median_s']:.2f} | {r['cold']['median_s']:.2f}"
-              f" | {r['speed_up']:.1f}× | {w['evaluations']} | {w['max_rel_error_pct']:.3g} | "
-              f"{w['capstan_offset_error_deg']:.2g} | {w['screw_offset_error_mm']:.2g} | "
-              f"{w['residual_after_deg']:.3g} |")
-    agree = all(abs(r["warm"]["max_rel_error_pct"] - r["cold"]["max_rel_error_pct"]) < 0.05
-                for r in rows)
-    print(f"warm and cold starts reach the same estimates: {agree}")
+        w = r["new"]
+        print(f"| {r['case']} | {r['dwells']} | {w['median_s']:.3f} | "
+              f"{r['old']['median_s']:.3f} | {r['speed_up']:.1f}× | {w['evaluations']} | "
+              f"{w['max_rel_error_pct']:.3g} | {w['capstan_offset_error_deg']:.2g} | "
+              f"{w['screw_offset_error_mm']:.2g} | {w['residual_after_deg']:.3g} | "
+              f"{r['max_parameter_difference_rel']:.1e} |")
+    print(f"target: default fit (5x5x3) ≤ 0.5 s; load average "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"machine": platform.platform(), "python": sys.version,

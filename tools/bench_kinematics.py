@@ -25,6 +25,7 @@ import numpy as np
 from wristctl.errors import WristError
 from wristctl.kinematics import InverseKinematics, TableResolution
 from wristctl.kinematics.exact import NoSolution
+from wristctl.kinematics.table import KinematicsTable
 from wristctl.statics import WristModel
 from wristctl.statics.rotations import angle_between
 
@@ -131,6 +132,18 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
+class LinearUTable(KinematicsTable):
+    """The baseline: linear interpolation along the stiffness axis ``u`` (the table
+    interpolates with PCHIP; linear cost up to 1.5 % in stiffness)."""
+
+    def _along_u(self, lk, motors, target, u_lo, u_hi):
+        u = self.u_axis
+        us = min(max(float(np.interp(target, lk, u)), u_lo), u_hi)  # log K rises along u
+        i = min(int(np.searchsorted(u, us, side="right")) - 1, u.size - 2)
+        w = (us - u[i]) / (u[i + 1] - u[i])
+        return (1.0 - w) * motors[:, i] + w * motors[:, i + 1]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--targets", type=int, default=1000)
@@ -168,11 +181,11 @@ def main(argv: list[str] | None = None) -> int:
         table = tik.table
         loaded = time.perf_counter() - t0
         # Baseline first, same table: linear interpolation along the stiffness axis.
-        table.u_interpolation = "linear"
+        table.__class__ = LinearUTable
         r = run_method(tik, "table", targets, reference)
         r["label"] = f"table {a}x{a}x{b} (linear u)"
         rows.append(r)
-        table.u_interpolation = "pchip"
+        table.__class__ = KinematicsTable
         r = run_method(tik, "table", targets, reference)
         r["label"] = f"table {a}x{a}x{b}"
         r["table_build_s"] = table.build_time_s

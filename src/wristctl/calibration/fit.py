@@ -41,7 +41,7 @@ from wristctl.config.wrist import WristConfig, mounted, parse_wrist_config
 from wristctl.errors import CalibrationDataError, CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
-from wristctl.statics.rotations import quaternion_multiply
+from wristctl.statics.rotations import quaternions_from_matrices
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -196,12 +196,48 @@ def _rotation_vector(q: FloatArray) -> FloatArray:
     return q[:, 1:] * factor[:, None]
 
 
+def _multiply(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Row-wise Hamilton products ``p ⊗ q`` of quaternions, shape (n, 4) (the formula of
+    :func:`~wristctl.statics.rotations.quaternion_multiply`)."""
+    pw, px, py, pz = p.T
+    qw, qx, qy, qz = q.T
+    return np.stack([
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    ], axis=1)
+
+
+class _BufferStart:
+    """A warm start for ``model.equilibrium`` from one row of the kernel's batch
+    buffers (what the model reads of an :class:`EquilibriumResult` start)."""
+
+    def __init__(self, kern: Any, row: FloatArray, has_hint: bool) -> None:
+        from wristctl.statics.backend import KernelEvaluation, _view
+        from wristctl.statics.solver import Solution
+
+        v = kern._views
+        row = np.ascontiguousarray(row)
+        self.positions = _view(row, v["positions"])
+        self.rotations = _view(row, v["rotations"])
+        ev = KernelEvaluation(kern.geometry, 0.0, row, v, False)
+        self._sol = Solution(self.positions, self.rotations, ev, 0, 0.0, 0.0,
+                             _view(row, v["last_hessian"]) if has_hint else None)
+
+
 def _conjugate(q: FloatArray) -> FloatArray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
 class PoseModel:
     """Predicted dwell poses as a function of the parameter values.
+
+    Each dwell's equilibrium starts from its solution of the previous evaluation
+    (warm), and on the compiled statics kernel all dwells of a recording are solved in
+    one kernel call (:meth:`~wristctl.statics.backend.KernelSolver.solve_many`);
+    :meth:`_predict_dwells` is the same prediction one ``model.equilibrium`` per dwell
+    (the numpy path; ``tests/test_kernel.py`` holds the two to 1e-12).
 
     Parameters
     ----------
@@ -211,15 +247,10 @@ class PoseModel:
         The parameters ``x`` holds, in order.
     recordings : sequence of Dwells
     options : FitOptions
-    warm_start : bool
-        Start each dwell's equilibrium from its previous solution (False: from the
-        assembly pose every time, the benchmark's baseline).
     """
 
     def __init__(self, base: WristConfig, parameters: Sequence[Parameter],
-                 recordings: Sequence[Dwells], options: FitOptions,
-                 warm_start: bool = True) -> None:
-        self.warm_start = warm_start
+                 recordings: Sequence[Dwells], options: FitOptions) -> None:
         self.base = base
         self.parameters = list(parameters)
         self.recordings = list(recordings)
@@ -227,6 +258,10 @@ class PoseModel:
         self.evaluations = 0
         self._warm: list[list[EquilibriumResult | None]] = [[None] * len(r)
                                                             for r in self.recordings]
+        # Per recording, the kernel's result buffers of the previous evaluation and
+        # whether each holds a Hessian hint (the next batch's starts).
+        self._batch: list[tuple[FloatArray, NDArray[np.bool_]] | None] = [
+            None] * len(self.recordings)
         self.measured_position = np.concatenate([r.position_m for r in self.recordings])
         self.measured_quaternion = np.concatenate([r.quaternion_wxyz
                                                    for r in self.recordings])
@@ -249,27 +284,82 @@ class PoseModel:
             if model is None:
                 model = models[rec.load] = WristModel(
                     mounted(config, load=rec.load, label="recording load"))
-            for i, m in enumerate(rec.motors):
-                rest = amap.rest_lengths_from_motors(m)
-                try:
-                    eq = model.equilibrium(rest, rec.gravity_m_s2,
-                                           start=self._warm[k][i] if self.warm_start else None)
-                except (EquilibriumError, ValueError) as exc:
-                    raise CalibrationError(
-                        f"the statics has no equilibrium for dwell {i} of {rec.source} "
-                        f"(motors {np.round(m, 6).tolist()}) with parameters "
-                        f"{self.describe(values)}: {exc}"
-                    ) from exc
-                self._warm[k][i] = eq
-                positions.append(eq.palm_position)
-                quats.append(eq.palm_quaternion)
-        return np.array(positions), np.array(quats)
+            if model._kernel is None:
+                pos, quat = self._predict_dwells(k, rec, model, amap, values)
+            else:
+                pos, quat = self._predict_batch(k, rec, model, amap, values)
+            positions.append(pos)
+            quats.append(quat)
+        return np.concatenate(positions), np.concatenate(quats)
+
+    def _solve_one(self, model: WristModel, rest: FloatArray, rec: Dwells, i: int,
+                   m: FloatArray, values: FloatArray, start: Any) -> EquilibriumResult:
+        try:
+            return model.equilibrium(rest, rec.gravity_m_s2, start=start)
+        except (EquilibriumError, ValueError) as exc:
+            raise CalibrationError(
+                f"the statics has no equilibrium for dwell {i} of {rec.source} "
+                f"(motors {np.round(m, 6).tolist()}) with parameters "
+                f"{self.describe(values)}: {exc}"
+            ) from exc
+
+    def _predict_dwells(self, k: int, rec: Dwells, model: WristModel, amap: ActuationMap,
+                        values: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """One recording's palm poses, one warm-started ``model.equilibrium`` a dwell."""
+        positions, quats = [], []
+        for i, m in enumerate(rec.motors):
+            rest = amap.rest_lengths_from_motors(m)
+            eq = self._solve_one(model, rest, rec, i, m, values, self._warm[k][i])
+            self._warm[k][i] = eq
+            positions.append(eq.palm_position)
+            quats.append(eq.palm_quaternion)
+        return np.array(positions).reshape(-1, 3), np.array(quats).reshape(-1, 4)
+
+    def _predict_batch(self, k: int, rec: Dwells, model: WristModel, amap: ActuationMap,
+                       values: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """One recording's palm poses, all dwells in one compiled call."""
+        kern = model._kernel
+        assert kern is not None
+        geom = model.geometry
+        motors = np.asarray(rec.motors, dtype=float).reshape(-1, amap.n_motors)
+        n = motors.shape[0]
+        if np.isfinite(motors).all():
+            tendon_rest = amap.neutral + motors @ amap.matrix.T  # all dwells at once
+        else:  # the per-dwell call says which dwell is not finite
+            tendon_rest = np.array([amap.rest_lengths_from_motors(m) for m in motors])
+        rest = np.repeat(geom.rest_length[None, :], n, axis=0)
+        rest[:, geom.tendons] = tendon_rest
+        g = np.array(rec.gravity_m_s2, dtype=float).reshape(3)
+        warm = self._batch[k]
+        if warm is None or warm[0].shape[0] != n:
+            starts = np.repeat(model._assembly_start[None, :], n, axis=0)
+            hint = np.zeros(n, dtype=np.bool_)
+            cold = True
+        else:
+            starts, hint = warm
+            cold = False
+        status, _, has_hint, bufs = kern.solve_many(
+            rest, g, starts, hint, model.options, escape_saddles=cold)
+        bad = np.flatnonzero((status != 0) | (tendon_rest < 0.0).any(axis=1))
+        for i in bad.tolist():
+            # The per-dwell path's exact semantics (continuation, messages) for the
+            # few that fail here.
+            start = None if cold else _BufferStart(kern, starts[i], bool(hint[i]))
+            eq = self._solve_one(model, tendon_rest[i], rec, i, motors[i], values, start)
+            row, h = kern.start_of(eq._sol)
+            bufs[i] = 0.0
+            bufs[i, :row.shape[0]] = row[:bufs.shape[1]]
+            has_hint[i] = h
+        self._batch[k] = (bufs, has_hint)
+        p = geom.palm
+        pos = kern.view(bufs, "positions")[:, p]
+        quat = quaternions_from_matrices(kern.view(bufs, "rotations")[:, p])
+        return pos, quat
 
     def errors(self, values: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Per-dwell (orientation error [deg], position error [mm]), each (n, 3)."""
         pos, quat = self.predict(values)
-        dq = np.array([quaternion_multiply(qm, qc) for qm, qc
-                       in zip(self.measured_quaternion, _conjugate(quat), strict=True)])
+        dq = _multiply(self.measured_quaternion, _conjugate(quat))
         return np.degrees(_rotation_vector(dq)), (self.measured_position - pos) * 1e3
 
     def residual(self, values: FloatArray) -> FloatArray:
@@ -363,7 +453,6 @@ def fit(
     node_offsets: bool = False,
     progress: Progress | None = None,
     base_overlay: dict[str, Any] | None = None,
-    warm_start: bool = True,
 ) -> FitResult:
     """Identify the parameters that explain the recorded dwells.
 
@@ -383,8 +472,6 @@ def fit(
     base_overlay : dict, optional
         The calibration overlay ``base`` was built with; the result's overlay
         contains it, updated by the fit, so that one file holds the calibration.
-    warm_start : bool
-        Warm-start the equilibria from the previous evaluation (see :class:`PoseModel`).
 
     Returns
     -------
@@ -407,7 +494,7 @@ def fit(
     params = select(catalogue(base, node_offsets=node_offsets), names)
     x0 = np.array([p.nominal for p in params])
     scale = np.array([p.scale for p in params])
-    model = PoseModel(base, params, recordings, opts, warm_start)
+    model = PoseModel(base, params, recordings, opts)
 
     def x_of(z: FloatArray, free: list[int]) -> FloatArray:
         x = x0.copy()

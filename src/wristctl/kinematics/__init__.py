@@ -4,7 +4,7 @@ from wristctl.kinematics.actuation import ActuationMap
 from wristctl.kinematics.constraints import Limits, load_motor_limits
 from wristctl.kinematics.exact import StiffnessRange
 from wristctl.kinematics.forward import forward, tilt_motor_jacobian
-from wristctl.kinematics.inverse import METHODS, IKResult, InverseKinematics, solve_ik
+from wristctl.kinematics.inverse import METHODS, IKResult, InverseKinematics
 from wristctl.kinematics.table import KinematicsTable, TableResolution
 from wristctl.kinematics.targets import (
     OrientationTarget,
@@ -30,6 +30,5 @@ __all__ = [
     "load_motor_limits",
     "orientation_from_quaternion",
     "orientation_from_tilt",
-    "solve_ik",
     "tilt_motor_jacobian",
 ]

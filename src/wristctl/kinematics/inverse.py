@@ -500,15 +500,3 @@ def _violations(mg: Margins, limits: Limits) -> list[str]:
     out.extend(f"motor range {n}"
                for n, g in zip(limits.motor_names, mg.motor, strict=True) if g < -_TOL_MOTOR)
     return out
-
-
-def solve_ik(model: WristModel, orientation: ArrayLike,
-             stiffness: float | None = None, *, level: float | None = None,
-             method: str = "exact", **kwargs: Any) -> IKResult:
-    """One-shot :meth:`InverseKinematics.solve` (builds an :class:`InverseKinematics`).
-
-    ``kwargs`` go to :class:`InverseKinematics` (e.g. ``motor_limits``).
-    """
-    project = bool(kwargs.pop("project_twist", False))
-    ik = InverseKinematics(model, **kwargs)
-    return ik.solve(orientation, stiffness, level=level, method=method, project_twist=project)

@@ -29,7 +29,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -189,9 +188,6 @@ class KinematicsTable:
             np.moveaxis(data, 3, 2).reshape(n, n, _N_FIELDS * self._nu)
         )
         self._valid = valid.tolist()
-        #: Along ``u``: ``"pchip"`` (shape-preserving cubic, default) or ``"linear"``
-        #: (the benchmark's baseline).  Either way the tilt blend is bilinear.
-        self.u_interpolation = "pchip"
 
     # -- construction ----------------------------------------------------------
     @classmethod
@@ -426,21 +422,33 @@ class KinematicsTable:
                 f"{near:.6g} N/m",
                 {"tilt_rad": t.tolist(), "radial_stiffness_N_per_m": near},
             )
-        if self.u_interpolation == "pchip":
-            us, m = _pchip_inverse(u, lk, np.stack((th1, th2, d3)), target, u_lo, u_hi)
-        else:
-            us = min(max(float(np.interp(target, lk, u)), u_lo), u_hi)  # log K rises along u
-            # All three coordinates at once: interpolate the stacked profiles at ``us``.
-            i = min(int(np.searchsorted(u, us, side="right")) - 1, self._nu - 2)
-            w = (us - u[i]) / (u[i + 1] - u[i])
-            m = (1.0 - w) * np.array((th1[i], th2[i], d3[i])) + w * np.array(
-                (th1[i + 1], th2[i + 1], d3[i + 1]))
+        m = self._along_u(lk, np.stack((th1, th2, d3)), target, u_lo, u_hi)
         if screw != 2:
             caps = [j for j in range(3) if j != screw]
             out = np.empty(3)
             out[caps[0]], out[caps[1]], out[screw] = m
             m = out
         return m, k
+
+    def _along_u(self, lk: FloatArray, motors: FloatArray, target: float, u_lo: float,
+                 u_hi: float) -> FloatArray:
+        """The motors ``(θ1, θ2, d3)`` where the column's log K profile reaches
+        ``target`` within ``[u_lo, u_hi]``: the shape-preserving cubic (PCHIP) along
+        ``u`` (the tilt blend is bilinear).
+
+        Parameters
+        ----------
+        lk : ndarray, shape (n_u,)
+            log K [ln(N/m)] along :attr:`u_axis` at this tilt.
+        motors : ndarray, shape (3, n_u)
+            θ1 [rad], θ2 [rad], d3 [m] along :attr:`u_axis`.
+        target : float
+            log K to reach.
+        u_lo, u_hi : float
+            The feasible window of ``u``.
+        """
+        _, m = _pchip_inverse(self.u_axis, lk, motors, target, u_lo, u_hi)
+        return m
 
     def stiffness_range(self, tilt: ArrayLike, limits: Limits, screw: int = 2
                         ) -> tuple[float, float, str, str] | None:
@@ -604,16 +612,4 @@ def _tilt_extent(solver: ExactSolver, cap: float, directions: int = 8,
     return min(cap, 1.05 * extent)
 
 
-def describe(table: KinematicsTable) -> dict[str, Any]:
-    """A JSON-able summary of a table."""
-    return {
-        "key_sha256": table.key,
-        "n_tilt": int(table.tilt_axis.size),
-        "n_u": int(table.u_axis.size),
-        "tilt_limit_rad": float(table.tilt_axis[-1]),
-        "reachable_columns": int(table.valid.sum()),
-        "build_time_s": table.build_time_s,
-    }
-
-
-__all__ = ["KinematicsTable", "TableResolution", "cache_dir", "config_hash", "describe"]
+__all__ = ["KinematicsTable", "TableResolution", "cache_dir", "config_hash"]

@@ -91,7 +91,6 @@ class KernelSolver:
         self._solve = kernel.solve
         self.geometry = geom
         self.packed = kernel.pack(geom)
-        self.arrays = kernel.arrays_of(self.packed)
         self.palm = int(geom.palm)
         self.kc = float(geom.contacts.stiffness)
         nb, E = geom.n_free, geom.n_elements
@@ -186,6 +185,52 @@ class KernelSolver:
             last = _view(buf, v["last_hessian"])
         return Solution(_view(buf, v["positions"]), _view(buf, v["rotations"]), evaluation,
                         iterations, res_f, res_m, last)
+
+    def solve_many(self, rest: FloatArray, gravity: FloatArray, starts: FloatArray,
+                   use_hint: NDArray[np.bool_], options: SolverOptions,
+                   escape_saddles: bool) -> tuple[NDArray[np.int64], NDArray[np.int64],
+                                                  NDArray[np.bool_], FloatArray]:
+        """Many unloaded solves of this geometry in one kernel call (no checks).
+
+        Parameters
+        ----------
+        rest : ndarray, shape (N, E)
+            Rest length of every element per input [m], C-contiguous float64.
+        gravity : ndarray, shape (3,)
+            [m/s²], shared.
+        starts : ndarray, shape (N, S)
+            Start buffers (:func:`wristctl.statics.kernel.start_buffer` rows, or the
+            ``bufs`` of a previous call).
+        use_hint : ndarray of bool, shape (N,)
+        options : SolverOptions
+        escape_saddles : bool
+
+        Returns
+        -------
+        status, iterations : ndarray of int, shape (N,)
+            ``status`` 0 for a converged input; any other value is a failure, which
+            :meth:`solve_prepared` on that input raises with its message.
+        has_hint : ndarray of bool, shape (N,)
+        bufs : ndarray, shape (N, size)
+            Result buffers in :func:`wristctl.statics.kernel.layout` order (views:
+            :meth:`view`).
+        """
+        return self._kernel.solve_batch(
+            self.packed[0], self.packed[1], self.palm, self.kc, rest, gravity, _ZERO3,
+            _ZERO3, starts, use_hint, float(options.force_tolerance_N),
+            float(options.moment_tolerance_Nm), int(options.max_iterations),
+            bool(escape_saddles))
+
+    def view(self, bufs: FloatArray, name: str) -> FloatArray:
+        """Field ``name`` (:func:`wristctl.statics.kernel.layout`) of result buffers of
+        shape (N, size), shape (N, *field shape)."""
+        a, b, shape = self._views[name]
+        return bufs[:, a:b].reshape((bufs.shape[0], *shape))
+
+    @property
+    def arrays(self) -> tuple[FloatArray, ...]:
+        """The model arrays of :func:`wristctl.statics.kernel._evaluate` (tests, tools)."""
+        return self._kernel.arrays_of(self.packed)
 
     def start_of(self, solution: Solution | None) -> tuple[FloatArray, bool]:
         """``(start, use_hint)`` for a warm start from ``solution``: its own buffer when
@@ -330,3 +375,4 @@ def _array(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:
 
 
 _F64 = np.dtype(np.float64)
+_ZERO3 = np.zeros(3)

@@ -922,6 +922,37 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
             _pack_result(r, R, H, ev, H_ev))
 
 
+@njit(cache=True, error_model="numpy")
+def solve_batch(mf, mi, palm, kc, rest, gravity, force, torque, starts, use_hint, tol_f,
+                tol_m, max_iter, escape_saddles):
+    """:func:`solve` for many inputs of one model in one call (the calibration fit's
+    dwells): row ``i`` of ``rest`` (N, E), ``starts`` (N, S) and ``use_hint`` (N,)
+    with the shared ``gravity``, ``force`` and ``torque``.
+
+    Returns ``(status (N,), iterations (N,), has_hint (N,), bufs (N, size))``: row
+    ``i`` of ``bufs`` is :func:`solve`'s buffer for input ``i`` (undefined where
+    ``status[i] != 0``), so ``bufs`` is the ``starts`` of a warm-started next batch,
+    with ``has_hint`` its ``use_hint``.
+    """
+    N = rest.shape[0]
+    status = np.empty(N, dtype=np.int64)
+    iterations = np.empty(N, dtype=np.int64)
+    has_hint = np.empty(N, dtype=np.bool_)
+    out = np.empty((0, 0))
+    for i in range(N):
+        res = solve(mf, mi, palm, kc, rest[i], gravity, force, torque, starts[i],
+                    use_hint[i], tol_f, tol_m, max_iter, escape_saddles)
+        status[i] = res[0]
+        iterations[i] = res[1]
+        has_hint[i] = res[7]
+        buf = res[8]
+        if i == 0:
+            out = np.empty((N, buf.shape[0]))
+        for j in range(buf.shape[0]):
+            out[i, j] = buf[j]
+    return status, iterations, has_hint, out
+
+
 def layout(nb, E, C):
     """Offsets of the fields in :func:`solve`'s flat result buffer: a dict ``name →
     (start, shape)`` in the order :func:`_pack_result` writes them (plain Python, used

@@ -433,11 +433,6 @@ class EquilibriumResult:
         return float(1.0 / (n @ self._compliance @ n))
 
     @property
-    def axial_stiffness(self) -> float:
-        """Stiffness along z at the palm origin [N/m]."""
-        return 1.0 / float(self._compliance[2, 2])
-
-    @property
     def radial_stiffness(self) -> float:
         """Radial stiffness at the palm origin [N/m]: the mean over x, y and the bisector."""
         c = self._compliance

@@ -6,6 +6,8 @@ or value received.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -76,24 +78,59 @@ def quaternion_from_matrix(R: ArrayLike) -> FloatArray:
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"expected one 3x3 rotation matrix, got shape {R.shape}")
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    pivots = (tr, R[0, 0], R[1, 1], R[2, 2])
-    i = int(np.argmax(pivots))
+    R = R.tolist()  # plain floats: numpy scalar indexing and argmax cost more than the maths
+    tr = R[0][0] + R[1][1] + R[2][2]
+    pivots = (tr, R[0][0], R[1][1], R[2][2])
+    i = 0
+    for j in (1, 2, 3):
+        if pivots[j] > pivots[i]:  # the first largest, as np.argmax
+            i = j
     if i == 0:
-        s = 2.0 * np.sqrt(1.0 + tr)
-        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2][1] - R[1][2]) / s, (R[0][2] - R[2][0]) / s,
+             (R[1][0] - R[0][1]) / s]
     elif i == 1:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+        s = 2.0 * math.sqrt(1.0 + R[0][0] - R[1][1] - R[2][2])
+        q = [(R[2][1] - R[1][2]) / s, 0.25 * s, (R[0][1] + R[1][0]) / s,
+             (R[0][2] + R[2][0]) / s]
     elif i == 2:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+        s = 2.0 * math.sqrt(1.0 + R[1][1] - R[0][0] - R[2][2])
+        q = [(R[0][2] - R[2][0]) / s, (R[0][1] + R[1][0]) / s, 0.25 * s,
+             (R[1][2] + R[2][1]) / s]
     else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+        s = 2.0 * math.sqrt(1.0 + R[2][2] - R[0][0] - R[1][1])
+        q = [(R[1][0] - R[0][1]) / s, (R[0][2] + R[2][0]) / s, (R[1][2] + R[2][1]) / s,
+             0.25 * s]
     qa = np.array(q)
     qa /= np.linalg.norm(qa)
     return -qa if qa[0] < 0 else qa
+
+
+def quaternions_from_matrices(R: ArrayLike) -> FloatArray:
+    """:func:`quaternion_from_matrix` of many rotation matrices, shape (n, 3, 3) →
+    (n, 4), vectorised (the same pivot choice and formulas per matrix).
+    """
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    tr = r00 + r11 + r22
+    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
+    pivot = np.argmax(np.stack((tr, r00, r11, r22), axis=1), axis=1)
+    q = np.empty((R.shape[0], 4))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = 2.0 * np.sqrt(1.0 + tr)
+        cand = [np.stack((0.25 * s, d21 / s, d02 / s, d10 / s), axis=1)]
+        s = 2.0 * np.sqrt(1.0 + r00 - r11 - r22)
+        cand.append(np.stack((d21 / s, 0.25 * s, s01 / s, s02 / s), axis=1))
+        s = 2.0 * np.sqrt(1.0 + r11 - r00 - r22)
+        cand.append(np.stack((d02 / s, s01 / s, 0.25 * s, s12 / s), axis=1))
+        s = 2.0 * np.sqrt(1.0 + r22 - r00 - r11)
+        cand.append(np.stack((d10 / s, s02 / s, s12 / s, 0.25 * s), axis=1))
+    for i in range(4):
+        sel = pivot == i
+        q[sel] = cand[i][sel]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return np.where(q[:, :1] < 0.0, -q, q)
 
 
 USER_QUATERNION_NORM_TOLERANCE = 1e-3
