@@ -384,16 +384,20 @@ class EquilibriumResult:
     @cached_property
     def min_hessian_eigenvalue(self) -> float:
         """Smallest eigenvalue of the Hessian (mixed N/m and N·m/rad units)."""
-        return float(np.linalg.eigvalsh(self.hessian)[0])
+        return float(self._eigenvalues[0])
 
-    @property
+    @cached_property
+    def _eigenvalues(self) -> FloatArray:
+        return np.linalg.eigvalsh(self.hessian)
+
+    @cached_property
     def stable(self) -> bool:
         """True when the Hessian is positive definite (a strict local minimum).
 
         Active contacts are part of the energy (their penalty terms), so a state that
         rests on a contact is judged with the contact's stiffness in the Hessian.
         """
-        lam = np.linalg.eigvalsh(self.hessian)
+        lam = self._eigenvalues
         return bool(lam[0] > 1e-9 * max(abs(lam[-1]), 1.0))
 
     @cached_property
