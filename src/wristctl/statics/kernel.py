@@ -978,11 +978,10 @@ def layout(nb, E, C):
 
 @njit(cache=True, error_model="numpy")
 def _put(buf, o, a):
-    """Copy the C-contiguous array ``a`` into ``buf[o:]``; returns the next offset."""
-    flat = a.ravel()
-    for i in range(flat.shape[0]):
-        buf[o + i] = flat[i]
-    return o + flat.shape[0]
+    """Copy the 1-D array ``a`` into ``buf[o:]``; returns the next offset."""
+    for i in range(a.shape[0]):
+        buf[o + i] = a[i]
+    return o + a.shape[0]
 
 
 @njit(cache=True, error_model="numpy")
@@ -994,25 +993,27 @@ def _pack_result(r, R, H_last, ev, H_ev):
             + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
             + ev[15].size + H_ev.size)
     buf = np.empty(size)
-    o = _put(buf, 0, r)
-    o = _put(buf, o, R)
-    o = _put(buf, o, H_last)
+    # Every array flat (a view of a C-contiguous array): one _put specialisation
+    # instead of one per dimension (compile time).
+    o = _put(buf, 0, r.ravel())
+    o = _put(buf, o, R.ravel())
+    o = _put(buf, o, H_last.ravel())
     o = _put(buf, o, ev[1])
-    o = _put(buf, o, ev[2])
-    o = _put(buf, o, ev[3])
+    o = _put(buf, o, ev[2].ravel())
+    o = _put(buf, o, ev[3].ravel())
     o = _put(buf, o, ev[4])
     o = _put(buf, o, ev[5])
     o = _put(buf, o, ev[6])
-    o = _put(buf, o, ev[7])
+    o = _put(buf, o, ev[7].ravel())
     o = _put(buf, o, ev[8])
-    o = _put(buf, o, ev[9])
+    o = _put(buf, o, ev[9].ravel())
     o = _put(buf, o, ev[10])
-    o = _put(buf, o, ev[11])
-    o = _put(buf, o, ev[12])
-    o = _put(buf, o, ev[13])
-    o = _put(buf, o, ev[14])
+    o = _put(buf, o, ev[11].ravel())
+    o = _put(buf, o, ev[12].ravel())
+    o = _put(buf, o, ev[13].ravel())
+    o = _put(buf, o, ev[14].ravel())
     o = _put(buf, o, ev[15])
-    o = _put(buf, o, H_ev)
+    o = _put(buf, o, H_ev.ravel())
     return buf
 
 
