@@ -236,9 +236,14 @@ class KernelSolver:
         """``(start, use_hint)`` for a warm start from ``solution``: its own buffer when
         it is a kernel result (no copy), else a new start buffer."""
         ev = solution.evaluation
+        if solution.positions.shape != self._shapes["positions"]:
+            raise ValueError(f"a warm start needs positions of shape "
+                             f"{self._shapes['positions']}, got {solution.positions.shape}")
         if type(ev) is KernelEvaluation and ev._buf.shape[0] >= self._start_size:
             return ev._buf, solution.last_hessian is not None
         hint = solution.last_hessian
+        if hint is not None:
+            hint = _array(hint, self._shapes["hessian_hint"], "hessian_hint")
         return (self._kernel.start_buffer(solution.positions, solution.rotations, hint),
                 hint is not None)
 
