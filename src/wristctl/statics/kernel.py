@@ -19,7 +19,8 @@ Compile cost: every function is ``cache=True``; the solve entry point and the
 evaluation entry points used by tests and tools are separate dispatchers, so a
 process that only solves compiles (or loads) only the solve.
 
-Arrays of a model (:func:`pack`, built once per geometry), in this order::
+Arrays of a model (:func:`pack` builds them once per geometry as two flat buffers,
+:func:`_unpack` views them), in this order::
 
     end_body (2E,) int64, end_local (2E, 3), stiffness (E,), compressive (E,) bool,
     mass (nb,), com_local (nb, 3), c_point_body (C,) int64, c_plane_body (C,) int64,
@@ -112,18 +113,6 @@ def _scaled(x, s):
     out = np.empty(x.shape[0])
     for i in range(x.shape[0]):
         out[i] = s * x[i]
-    return out
-
-
-@njit(cache=True, error_model="numpy")
-def _matvec(A, x, offset):
-    """``offset + A x``."""
-    out = np.empty(A.shape[0])
-    for i in range(A.shape[0]):
-        s = offset[i]
-        for j in range(A.shape[1]):
-            s += A[i, j] * x[j]
-        out[i] = s
     return out
 
 
@@ -361,9 +350,10 @@ def _hessian(arrays, kc, ev):
     E = L.shape[0]
     n = 6 * nb
     H = np.zeros((n, n))
-    Be = np.zeros((3, n))
     K = np.empty((3, 3))
-    KB = np.empty((3, n))
+    # G[side] = K B_side, B_side = sgn [I, −[a]×] the 3×6 block of the end's body;
+    # H_(body_i, body_j) += B_iᵀ G_j = sgn_i [G_j; a_i × G_j] over the two ends.
+    G = np.empty((2, 3, 6))
     for e in range(E):
         if k_act[e] == 0.0 and T[e] == 0.0:
             continue  # a slack element contributes nothing
@@ -373,32 +363,41 @@ def _hessian(arrays, kc, ev):
             for j in range(3):
                 K[i, j] = u[e, i] * u[e, j] * (k_act[e] - tl)
             K[i, i] += tl
-        Be[:, :] = 0.0
         for side in range(2):
             i_end = e if side == 0 else E + e
-            b = end_body[i_end]
-            if b >= nb:
+            if end_body[i_end] >= nb:
                 continue
-            sgn = -1.0 if side == 0 else 1.0
+            sg = -1.0 if side == 0 else 1.0
             a0, a1, a2 = arms[i_end, 0], arms[i_end, 1], arms[i_end, 2]
-            for j in range(3):
-                Be[j, 6 * b + j] += sgn
-            # rotation columns: −sgn·[a]× (d moves by −[a]× δφ at end b, + at end a)
-            Be[0, 6 * b + 4] += -sgn * -a2
-            Be[0, 6 * b + 5] += -sgn * a1
-            Be[1, 6 * b + 3] += -sgn * a2
-            Be[1, 6 * b + 5] += -sgn * -a0
-            Be[2, 6 * b + 3] += -sgn * -a1
-            Be[2, 6 * b + 4] += -sgn * a0
-        for i in range(3):
-            for c in range(n):
-                KB[i, c] = K[i, 0] * Be[0, c] + K[i, 1] * Be[1, c] + K[i, 2] * Be[2, c]
-        for a in range(n):
-            b0, b1, b2 = Be[0, a], Be[1, a], Be[2, a]
-            if b0 == 0.0 and b1 == 0.0 and b2 == 0.0:
+            for r in range(3):
+                k0, k1, k2 = K[r, 0], K[r, 1], K[r, 2]
+                G[side, r, 0] = sg * k0
+                G[side, r, 1] = sg * k1
+                G[side, r, 2] = sg * k2
+                G[side, r, 3] = -sg * (k1 * a2 - k2 * a1)
+                G[side, r, 4] = -sg * (k2 * a0 - k0 * a2)
+                G[side, r, 5] = -sg * (k0 * a1 - k1 * a0)
+        for si in range(2):
+            i_end = e if si == 0 else E + e
+            bi = end_body[i_end]
+            if bi >= nb:
                 continue
-            for c in range(n):
-                H[a, c] += b0 * KB[0, c] + b1 * KB[1, c] + b2 * KB[2, c]
+            sgi = -1.0 if si == 0 else 1.0
+            a0, a1, a2 = arms[i_end, 0], arms[i_end, 1], arms[i_end, 2]
+            oi = 6 * bi
+            for sj in range(2):
+                bj = end_body[e if sj == 0 else E + e]
+                if bj >= nb:
+                    continue
+                oj = 6 * bj
+                for c in range(6):
+                    g0, g1, g2 = G[sj, 0, c], G[sj, 1, c], G[sj, 2, c]
+                    H[oi, oj + c] += sgi * g0
+                    H[oi + 1, oj + c] += sgi * g1
+                    H[oi + 2, oj + c] += sgi * g2
+                    H[oi + 3, oj + c] += sgi * (a1 * g2 - a2 * g1)
+                    H[oi + 4, oj + c] += sgi * (a2 * g0 - a0 * g2)
+                    H[oi + 5, oj + c] += sgi * (a0 * g1 - a1 * g0)
     for b in range(nb):
         tr = M[b, 0, 0] + M[b, 1, 1] + M[b, 2, 2]
         o = 6 * b + 3
@@ -569,10 +568,52 @@ def _all_finite(x):
 
 
 @njit(cache=True, error_model="numpy")
-def _newton_step(J, H, g):
+def _cholesky_solve(A, b):
+    """Solve ``A x = b`` for symmetric ``A`` by Cholesky (half the work of LU);
+    ``ok`` False when ``A`` is not positive definite."""
+    n = A.shape[0]
+    Lc = np.empty((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= Lc[j, k] * Lc[j, k]
+        if not d > 0.0:
+            return b, False
+        d = math.sqrt(d)
+        Lc[j, j] = d
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= Lc[i, k] * Lc[j, k]
+            Lc[i, j] = v / d
+    x = np.empty(n)
+    for i in range(n):
+        v = b[i]
+        for k in range(i):
+            v -= Lc[i, k] * x[k]
+        x[i] = v / Lc[i, i]
+    for i in range(n - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, n):
+            v -= Lc[k, i] * x[k]
+        x[i] = v / Lc[i, i]
+    return x, True
+
+
+@njit(cache=True, error_model="numpy")
+def _newton_step(J, H, g, symmetric):
     """``p = −J⁻¹ g``, regularised ``(H + μD) p = −g`` when not a descent direction.
-    Returns ``(p, ok)``; ok False only for a Hessian that no μ makes definite."""
+    Returns ``(p, ok)``; ok False only for a Hessian that no μ makes definite.
+
+    ``symmetric``: ``J`` is ``H`` (no external torque).  A positive definite ``H``
+    (the usual case near a stable equilibrium) is then solved by Cholesky, which
+    also proves the step a descent direction; otherwise LU as the reference's
+    ``np.linalg.solve``."""
     n = g.shape[0]
+    if symmetric:
+        p, ok = _cholesky_solve(J, _scaled(g, -1.0))
+        if ok and _all_finite(p):
+            return p, True
     p, ok = _lu_solve(J, _scaled(g, -1.0))
     if ok and _dot(g, p) < 0.0 and _all_finite(p):
         return p, True
@@ -622,77 +663,101 @@ def _length_rows(arrays, ev, nb):
 @njit(cache=True, error_model="numpy")
 def _activation_step(arrays, kc, ev, J, step):
     """solver._activation_step: slack elements (and open contacts) that the step makes
-    taut enter the Newton model, taut ones it makes clearly slack leave it."""
+    taut enter the Newton model, taut ones it makes clearly slack leave it.
+
+    The constraint rows are the element length rows (:func:`_length_rows`) and the
+    negated contact rows of ``ev``; they are read in place (no stacked copy) and the
+    modified system is assembled only in a round that changes the active set."""
     stiffness, compressive = arrays[2], arrays[3]
     stretch_e, gap, crow, g = ev[5], ev[10], ev[14], ev[1]
     E = stretch_e.shape[0]
     C = gap.shape[0]
     n = g.shape[0]
     m = E + C
-    stretch = np.empty(m)
-    free = np.empty(m, dtype=np.bool_)
-    stiff = np.empty(m)
     any_open = False
     for e in range(E):
-        stretch[e] = stretch_e[e]
-        free[e] = not compressive[e]
-        stiff[e] = stiffness[e]
-    for c in range(C):
-        stretch[E + c] = -gap[c]
-        free[E + c] = True
-        stiff[E + c] = kc
-    taut = np.empty(m, dtype=np.bool_)
-    for i in range(m):
-        taut[i] = stretch[i] > 0.0 and free[i]
-        if free[i] and not taut[i]:
+        if not compressive[e] and not stretch_e[e] > 0.0:
             any_open = True
+            break
+    if not any_open:
+        for c in range(C):
+            if not -gap[c] > 0.0:
+                any_open = True
+                break
     if not any_open:
         return step
     lrows = _length_rows(arrays, ev, n // 6)
-    b_all = np.empty((m, n))
-    for e in range(E):
-        for j in range(n):
-            b_all[e, j] = lrows[e, j]
-    for c in range(C):
-        for j in range(n):
-            b_all[E + c, j] = -crow[c, j]
     p = step
+    pv = np.empty(m)
     predicted = np.empty(m, dtype=np.bool_)
     for _ in range(_MAX_ACTIVATION_ROUNDS):
-        pv = _matvec(b_all, p, stretch)
+        _constraint_values(lrows, crow, stretch_e, gap, p, pv)
         any_change = False
+        for i in range(m):
+            free = i >= E or not compressive[i]
+            s_i = stretch_e[i] if i < E else -gap[i - E]
+            predicted[i] = pv[i] > 0.0 and free
+            taut = s_i > 0.0 and free
+            if (predicted[i] and not taut) or (taut and not predicted[i] and pv[i] < -s_i):
+                any_change = True
+        if not any_change:
+            break
         A = J.copy()
         rhs = _scaled(g, -1.0)
         for i in range(m):
-            predicted[i] = pv[i] > 0.0 and free[i]
-            on = predicted[i] and not taut[i]
-            off = taut[i] and not predicted[i] and pv[i] < -stretch[i]
-            if on or off:
-                any_change = True
-                k = stiff[i] if on else -stiff[i]
-                for a in range(n):
-                    ba = k * b_all[i, a]
-                    if ba != 0.0:
-                        for c in range(n):
-                            A[a, c] += ba * b_all[i, c]
-                    rhs[a] -= k * stretch[i] * b_all[i, a]
-        if not any_change:
-            break
+            free = i >= E or not compressive[i]
+            s_i = stretch_e[i] if i < E else -gap[i - E]
+            taut = s_i > 0.0 and free
+            on = predicted[i] and not taut
+            off = taut and not predicted[i] and pv[i] < -s_i
+            if not (on or off):
+                continue
+            k_i = stiffness[i] if i < E else kc
+            k = k_i if on else -k_i
+            sg = 1.0 if i < E else -1.0  # contact rows enter negated
+            for a in range(n):
+                row_a = sg * (lrows[i, a] if i < E else crow[i - E, a])
+                ba = k * row_a
+                if ba != 0.0:
+                    for c in range(n):
+                        row_c = sg * (lrows[i, c] if i < E else crow[i - E, c])
+                        A[a, c] += ba * row_c
+                rhs[a] -= k * s_i * row_a
         q, ok = _lu_solve(A, rhs)
         if not ok:
             break
         if not (_all_finite(q) and _dot(g, q) < 0.0):
             break
-        qv = _matvec(b_all, q, stretch)
+        qv = np.empty(m)
+        _constraint_values(lrows, crow, stretch_e, gap, q, qv)
         same = True
         for i in range(m):
-            if predicted[i] != (qv[i] > 0.0 and free[i]):
+            free = i >= E or not compressive[i]
+            if predicted[i] != (qv[i] > 0.0 and free):
                 same = False
                 break
         p = q
         if same:
             break
     return p
+
+
+@njit(cache=True, error_model="numpy")
+def _constraint_values(lrows, crow, stretch_e, gap, p, out):
+    """Linearised stretch after step ``p`` of every element then every contact, in
+    ``out``: ``stretch + rows·p`` (contacts: ``−gap − crow·p``)."""
+    E = lrows.shape[0]
+    n = p.shape[0]
+    for e in range(E):
+        s = stretch_e[e]
+        for j in range(n):
+            s += lrows[e, j] * p[j]
+        out[e] = s
+    for c in range(crow.shape[0]):
+        s = -gap[c]
+        for j in range(n):
+            s -= crow[c, j] * p[j]
+        out[E + c] = s
 
 
 @njit(cache=True, error_model="numpy")
@@ -719,21 +784,30 @@ def _norm(x):
 
 
 @njit(cache=True, error_model="numpy")
-def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, max_iter,
-          hint, use_hint, escape_saddles):
+def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f, tol_m,
+          max_iter, escape_saddles):
     """solver.solve_equilibrium as one compiled call.
 
-    Returns ``(status, iterations, escapes, res_f, res_m, r, R, ev, H_final,
-    has_H_final, H_last, has_H_last)``: ``ev`` the final evaluation
-    (:func:`_evaluate`'s tuple), ``H_final`` its Hessian (always on success),
-    ``H_last`` the Hessian of the last Newton step (the warm-start hint of the next
-    solve; the given ``hint`` when no step was taken).
+    ``mf``, ``mi``: the model (:func:`pack`).  ``start``: the start state and hint flat,
+    ``r (nb, 3), R (nb, 3, 3), hint (n, n)`` (:func:`start_buffer`, or the buffer of a
+    previous result, which begins with the same three fields); the hint is used only
+    with ``use_hint``.  Few arguments on purpose: numba unboxes every array argument of
+    a call from Python (~0.15 µs each), and the model alone is 11 arrays.
+
+    Returns ``(status, iterations, escapes, res_f, res_m, energy, has_H_final,
+    has_H_last, buf)``: ``buf`` holds the final state, ``H_last`` (the Hessian of the
+    last Newton step: the warm-start hint of the next solve; the given hint when no
+    step was taken), the final evaluation (:func:`_evaluate`'s arrays) and its Hessian
+    ``H_final`` (always on success), flat in the order of :func:`layout`.
     """
-    r = r0.copy()
-    R = R0.copy()
-    n = 6 * r.shape[0]
+    arrays = _unpack(mf, mi)
+    nb = arrays[4].shape[0]
+    n = 6 * nb
+    r = start[:3 * nb].copy().reshape((nb, 3))
+    R = start[3 * nb:12 * nb].copy().reshape((nb, 3, 3))
+    hint = start[12 * nb:12 * nb + n * n].copy().reshape((n, n))
     ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
-    H = hint.copy()
+    H = hint
     has_H = use_hint
     H_ev = np.zeros((n, n))
     has_H_ev = False
@@ -804,7 +878,8 @@ def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, 
         has_H = True
         g = ev[1]
         J = _residual_jacobian(H, g, torque, palm)
-        step, ok = _newton_step(J, H, g)
+        unloaded = torque[0] == 0.0 and torque[1] == 0.0 and torque[2] == 0.0
+        step, ok = _newton_step(J, H, g, unloaded)
         if not ok:
             status = STATUS_REGULARISATION
             break
@@ -843,7 +918,136 @@ def solve(arrays, palm, kc, rest, gravity, force, torque, r0, R0, tol_f, tol_m, 
         # instead of the reference's Hessian in numpy.
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
-    return status, iterations, escapes, res_f, res_m, r, R, ev, H_ev, has_H_ev, H, has_H
+    return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H,
+            _pack_result(r, R, H, ev, H_ev))
+
+
+@njit(cache=True, error_model="numpy")
+def solve_batch(mf, mi, palm, kc, rest, gravity, force, torque, starts, use_hint, tol_f,
+                tol_m, max_iter, escape_saddles):
+    """:func:`solve` for many inputs of one model in one call (the calibration fit's
+    dwells): row ``i`` of ``rest`` (N, E), ``starts`` (N, S) and ``use_hint`` (N,)
+    with the shared ``gravity``, ``force`` and ``torque``.
+
+    Returns ``(status (N,), iterations (N,), has_hint (N,), bufs (N, size))``: row
+    ``i`` of ``bufs`` is :func:`solve`'s buffer for input ``i`` (undefined where
+    ``status[i] != 0``), so ``bufs`` is the ``starts`` of a warm-started next batch,
+    with ``has_hint`` its ``use_hint``.
+    """
+    N = rest.shape[0]
+    status = np.empty(N, dtype=np.int64)
+    iterations = np.empty(N, dtype=np.int64)
+    has_hint = np.empty(N, dtype=np.bool_)
+    out = np.empty((0, 0))
+    for i in range(N):
+        res = solve(mf, mi, palm, kc, rest[i], gravity, force, torque, starts[i],
+                    use_hint[i], tol_f, tol_m, max_iter, escape_saddles)
+        status[i] = res[0]
+        iterations[i] = res[1]
+        has_hint[i] = res[7]
+        buf = res[8]
+        if i == 0:
+            out = np.empty((N, buf.shape[0]))
+        for j in range(buf.shape[0]):
+            out[i, j] = buf[j]
+    return status, iterations, has_hint, out
+
+
+def layout(nb, E, C):
+    """Offsets of the fields in :func:`solve`'s flat result buffer: a dict ``name →
+    (start, shape)`` in the order :func:`_pack_result` writes them (plain Python, used
+    by the front end to make views)."""
+    n = 6 * nb
+    fields = (("positions", (nb, 3)), ("rotations", (nb, 3, 3)), ("last_hessian", (n, n)),
+              ("gradient", (n,)), ("ends", (2 * E, 3)), ("arms", (2 * E, 3)),
+              ("lengths", (E,)), ("stretch", (E,)), ("tensions", (E,)),
+              ("directions", (E, 3)), ("active_stiffness", (E,)), ("M", (nb, 3, 3)),
+              ("gap", (C,)), ("normal", (C, 3)), ("lever", (C, 3)), ("y", (C, 3)),
+              ("rows", (C, n)), ("contact_forces", (C,)), ("hessian", (n, n)))
+    out = {}
+    start = 0
+    for name, shape in fields:
+        size = 1
+        for d in shape:
+            size *= d
+        out[name] = (start, shape)
+        start += size
+    out["_size"] = (start, ())
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _put(buf, o, a):
+    """Copy the 1-D array ``a`` into ``buf[o:]``; returns the next offset."""
+    for i in range(a.shape[0]):
+        buf[o + i] = a[i]
+    return o + a.shape[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _pack_result(r, R, H_last, ev, H_ev):
+    """The arrays of a solve result in one buffer (boxing one array for Python costs
+    about as much as boxing a scalar; the 19 separate arrays cost ~8 µs a call)."""
+    size = (r.size + R.size + H_last.size + ev[1].size + ev[2].size + ev[3].size
+            + ev[4].size + ev[5].size + ev[6].size + ev[7].size + ev[8].size + ev[9].size
+            + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
+            + ev[15].size + H_ev.size)
+    buf = np.empty(size)
+    # Every array flat (a view of a C-contiguous array): one _put specialisation
+    # instead of one per dimension (compile time).
+    o = _put(buf, 0, r.ravel())
+    o = _put(buf, o, R.ravel())
+    o = _put(buf, o, H_last.ravel())
+    o = _put(buf, o, ev[1])
+    o = _put(buf, o, ev[2].ravel())
+    o = _put(buf, o, ev[3].ravel())
+    o = _put(buf, o, ev[4])
+    o = _put(buf, o, ev[5])
+    o = _put(buf, o, ev[6])
+    o = _put(buf, o, ev[7].ravel())
+    o = _put(buf, o, ev[8])
+    o = _put(buf, o, ev[9].ravel())
+    o = _put(buf, o, ev[10])
+    o = _put(buf, o, ev[11].ravel())
+    o = _put(buf, o, ev[12].ravel())
+    o = _put(buf, o, ev[13].ravel())
+    o = _put(buf, o, ev[14].ravel())
+    o = _put(buf, o, ev[15])
+    o = _put(buf, o, H_ev.ravel())
+    return buf
+
+
+@njit(cache=True, error_model="numpy")
+def _unpack(mf, mi):
+    """The model arrays (module docstring order) as views of :func:`pack`'s two
+    buffers (plus the boolean ``compressive``)."""
+    E = mi[0]
+    nb = mi[1]
+    C = mi[2]
+    o = 3
+    end_body = mi[o:o + 2 * E]
+    o += 2 * E
+    compressive = mi[o:o + E] != 0
+    o += E
+    cpb = mi[o:o + C]
+    o += C
+    cqb = mi[o:o + C]
+    f = 0
+    end_local = mf[f:f + 6 * E].reshape((2 * E, 3))
+    f += 6 * E
+    stiffness = mf[f:f + E]
+    f += E
+    mass = mf[f:f + nb]
+    f += nb
+    com_local = mf[f:f + 3 * nb].reshape((nb, 3))
+    f += 3 * nb
+    cpl = mf[f:f + 3 * C].reshape((C, 3))
+    f += 3 * C
+    cnl = mf[f:f + 3 * C].reshape((C, 3))
+    f += 3 * C
+    coff = mf[f:f + C]
+    return (end_body, end_local, stiffness, compressive, mass, com_local, cpb, cqb, cpl,
+            cnl, coff)
 
 
 # -- entry points for derived quantities and checks ------------------------------
@@ -891,20 +1095,39 @@ def condensed_stiffness(H, palm):
     return out
 
 
-def pack(geom) -> tuple:
-    """The flat arrays of a :class:`~wristctl.statics.energy.Geometry` in kernel order."""
+def pack(geom) -> tuple[np.ndarray, np.ndarray]:
+    """The arrays of a :class:`~wristctl.statics.energy.Geometry` as the kernel's two
+    model buffers ``(mf float64, mi int64)``; :func:`_unpack` reads them."""
     cs = geom.contacts
-    i64 = np.int64
-    return (
-        np.ascontiguousarray(geom.end_body, dtype=i64),
-        np.ascontiguousarray(geom.end_local, dtype=float),
-        np.ascontiguousarray(geom.stiffness, dtype=float),
-        np.ascontiguousarray(geom.compressive, dtype=np.bool_),
-        np.ascontiguousarray(geom.mass, dtype=float),
-        np.ascontiguousarray(geom.com_local, dtype=float).reshape(-1, 3),
-        np.ascontiguousarray(cs.point_body, dtype=i64),
-        np.ascontiguousarray(cs.plane_body, dtype=i64),
-        np.ascontiguousarray(cs.point_local, dtype=float).reshape(-1, 3),
-        np.ascontiguousarray(cs.normal_local, dtype=float).reshape(-1, 3),
-        np.ascontiguousarray(cs.offset, dtype=float),
-    )
+    E, nb, C = int(geom.n_elements), int(geom.n_free), int(cs.offset.shape[0])
+    mi = np.concatenate((
+        np.array([E, nb, C], dtype=np.int64),
+        np.asarray(geom.end_body, dtype=np.int64).ravel(),
+        np.asarray(geom.compressive, dtype=np.int64).ravel(),
+        np.asarray(cs.point_body, dtype=np.int64).ravel(),
+        np.asarray(cs.plane_body, dtype=np.int64).ravel(),
+    ))
+    mf = np.concatenate((
+        np.asarray(geom.end_local, dtype=float).ravel(),
+        np.asarray(geom.stiffness, dtype=float).ravel(),
+        np.asarray(geom.mass, dtype=float).ravel(),
+        np.asarray(geom.com_local, dtype=float).ravel(),
+        np.asarray(cs.point_local, dtype=float).ravel(),
+        np.asarray(cs.normal_local, dtype=float).ravel(),
+        np.asarray(cs.offset, dtype=float).ravel(),
+    ))
+    return np.ascontiguousarray(mf), np.ascontiguousarray(mi)
+
+
+def arrays_of(packed: tuple[np.ndarray, np.ndarray]) -> tuple:
+    """The model arrays tuple of :func:`_evaluate` and friends, from :func:`pack`."""
+    return _unpack(*packed)
+
+
+def start_buffer(positions: np.ndarray, rotations: np.ndarray,
+                 hint: np.ndarray | None) -> np.ndarray:
+    """:func:`solve`'s ``start`` from a state and an optional Hessian hint."""
+    nb = positions.shape[0]
+    h = np.zeros(36 * nb * nb) if hint is None else np.asarray(hint, dtype=float).ravel()
+    return np.concatenate((np.asarray(positions, dtype=float).ravel(),
+                           np.asarray(rotations, dtype=float).ravel(), h))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,13 @@ class WristModel:
         self._assembly_rotations = np.array(
             [matrix_from_quaternion(b.assembly_quaternion_wxyz) for b in bodies]
         )
+        self._kernel: KernelSolver | None = (
+            self._solve if isinstance(self._solve, KernelSolver) else None)
+        if self._kernel is not None:
+            from wristctl.statics.kernel import start_buffer
+
+            self._assembly_start = start_buffer(self._assembly_positions,
+                                                self._assembly_rotations, None)
 
     @classmethod
     def from_config(
@@ -153,27 +161,43 @@ class WristModel:
         escape_saddles: bool = True,
     ) -> EquilibriumResult:
         """:meth:`equilibrium` with the solver's saddle escape selectable."""
-        u = self.neutral_rest_lengths if rest_lengths is None else _vector(
-            rest_lengths, len(self.tendon_names), "rest_lengths"
-        )
-        if np.any(u < 0.0):
-            raise ValueError(f"tendon rest lengths must be >= 0 m, got {u.tolist()}")
+        if rest_lengths is None:
+            u = self.neutral_rest_lengths
+        else:
+            u = _vector(rest_lengths, len(self.tendon_names), "rest_lengths")
+            if min(u.tolist()) < 0.0:
+                raise ValueError(f"tendon rest lengths must be >= 0 m, got {u.tolist()}")
         g = self.default_gravity if gravity is None else _vector(gravity, 3, "gravity")
-        w = np.zeros(6) if wrench is None else _vector(wrench, 6, "wrench")
+        if wrench is None:
+            w, force, torque = np.zeros(6), _ZERO3, _ZERO3
+        else:
+            w = _vector(wrench, 6, "wrench")
+            force, torque = w[:3], w[3:]
         rest = self.geometry.rest_length.copy()
         rest[self.geometry.tendons] = u
-        if start is None:
-            r0, R0, hint = self._assembly_positions, self._assembly_rotations, None
-        else:
-            r0, R0, hint = start.positions, start.rotations, start._sol.last_hessian
+        # Only a cold start's saddle is an artefact of the assembly guess; a warm start
+        # follows a branch, and its loss of stability is news for the caller (the
+        # inverse kinematics' stability constraint).
+        escape = escape_saddles and start is None
         try:
-            sol = self._solve(
-                self.geometry, rest, g, w[:3], w[3:], r0, R0, self.options, hint,
-                # Only a cold start's saddle is an artefact of the assembly guess; a
-                # warm start follows a branch, and its loss of stability is news for
-                # the caller (the inverse kinematics' stability constraint).
-                escape_saddles=escape_saddles and start is None,
-            )
+            kernel = self._kernel
+            if kernel is not None:
+                # The compiled kernel's unchecked entry: the arrays here are already
+                # float64 and C-contiguous, and a warm start passes its buffer as is.
+                if start is None:
+                    buf, use_hint = self._assembly_start, False
+                else:
+                    buf, use_hint = kernel.start_of(start._sol)
+                sol = kernel.solve_prepared(
+                    rest, _contiguous(g), _contiguous(force), _contiguous(torque), buf,
+                    use_hint, self.options, escape,
+                    None if start is None else start._sol.last_hessian)
+            else:
+                r0, R0, hint = ((self._assembly_positions, self._assembly_rotations, None)
+                                if start is None else
+                                (start.positions, start.rotations, start._sol.last_hessian))
+                sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
+                                  self.options, hint, escape_saddles=escape)
         except EquilibriumError as exc:
             sol = None
             if start is None and escape_saddles and not self._in_continuation:
@@ -360,16 +384,20 @@ class EquilibriumResult:
     @cached_property
     def min_hessian_eigenvalue(self) -> float:
         """Smallest eigenvalue of the Hessian (mixed N/m and N·m/rad units)."""
-        return float(np.linalg.eigvalsh(self.hessian)[0])
+        return float(self._eigenvalues[0])
 
-    @property
+    @cached_property
+    def _eigenvalues(self) -> FloatArray:
+        return np.linalg.eigvalsh(self.hessian)
+
+    @cached_property
     def stable(self) -> bool:
         """True when the Hessian is positive definite (a strict local minimum).
 
         Active contacts are part of the energy (their penalty terms), so a state that
         rests on a contact is judged with the contact's stiffness in the Hessian.
         """
-        lam = np.linalg.eigvalsh(self.hessian)
+        lam = self._eigenvalues
         return bool(lam[0] > 1e-9 * max(abs(lam[-1]), 1.0))
 
     @cached_property
@@ -407,11 +435,6 @@ class EquilibriumResult:
         n = _vector(direction, 3, "direction")
         n = n / np.linalg.norm(n)
         return float(1.0 / (n @ self._compliance @ n))
-
-    @property
-    def axial_stiffness(self) -> float:
-        """Stiffness along z at the palm origin [N/m]."""
-        return 1.0 / float(self._compliance[2, 2])
 
     @property
     def radial_stiffness(self) -> float:
@@ -536,9 +559,27 @@ class EquilibriumResult:
 
 
 def _vector(value: ArrayLike, n: int, name: str) -> FloatArray:
-    a = np.asarray(value, dtype=float)
+    """``value`` as a finite float array of shape ``(n,)`` (a scalar loop: numpy's
+    ``isfinite``/``all`` on 3–6 numbers cost more than the statics front end's
+    remaining work)."""
+    a = value if type(value) is np.ndarray and value.dtype == _F64 else np.asarray(
+        value, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
+    for x in a.tolist():
+        if not math.isfinite(x):
+            raise ValueError(f"{name} must be finite, got {a.tolist()}")
     return a
+
+
+def _contiguous(a: FloatArray) -> FloatArray:
+    """``a`` itself when C-contiguous and writable (the kernel's one type signature:
+    numba types a read-only or strided array differently), else a copy."""
+    f = a.flags
+    return a if f.c_contiguous and f.writeable else np.array(a, order="C")
+
+
+_F64 = np.dtype(np.float64)
+# Shared zero force and torque of an unloaded solve (never written: the solvers
+# copy their inputs).
+_ZERO3 = np.zeros(3)
