@@ -1,37 +1,153 @@
 #!/usr/bin/env python3
-"""Benchmark the virtual wrist on the simulated clock: how much faster than real time?
+"""Benchmark the virtual wrist on the simulated clock, today's path beside the old one.
 
-A host streams Set_Input_Pos to the three drives (M1, M2 tilting sinusoidally at
-0.25 Hz, ±0.5 rad; M3 ramping 3 mm in the first second and holding) at ``--rate`` Hz
-for ``--seconds`` of simulated time, reading every feedback frame, on two buses:
-python-can's ``virtual`` interface and the timing-model :class:`SimMedium` at
-1 Mbit/s.  Reports simulated seconds per wall second, equilibrium solves, frames
-carried per wall second and, for the medium, bus load and queueing delay.  Prints a
-table and writes JSON.
+Two parts, each run for the pre-issue-13 simulator (``tools/sim_baseline.py``) and
+today's, interleaved in one process (the machine is noisy: medians and ratios):
 
-Usage: ``python tools/bench_sim.py [--seconds 20] [--rate 500] [--out FILE]``
+1. ``run_scene`` of a built-in scene (``--scene``, default square) on the built-in
+   virtual wrist, as ``wristctl run`` does: wall time and the factor faster than real
+   time, end to end; then one instrumented run of each that splits the wall time
+   into the simulator's parts (drive models, loopback, plant, motion capture, the
+   wrist's own scheduling) and the rest (the controller), in µs per simulated ms;
+2. a scripted host (Set_Input_Pos to the three drives at ``--rate`` Hz, M1/M2
+   ±0.5 rad at 0.25 Hz, M3 ramping 3 mm in the first second) for ``--seconds`` of
+   simulated time on python-can's ``virtual`` interface and on the timing-model
+   :class:`SimMedium` at 1 Mbit/s: simulated seconds per wall second, equilibrium
+   solves, frames per wall second and, for the medium, bus load and queueing delay.
+
+The instrumentation wraps the methods it times (about half a microsecond per call),
+so its µs are a little high; the end-to-end factors come from runs without it.
+Prints tables and writes JSON.
+
+Usage: ``python tools/bench_sim.py [--scene square] [--repeat 3] [--seconds 20]
+[--rate 500] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import platform
+import statistics
 import sys
 import time
 import uuid
+from collections import defaultdict
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import can
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sim_baseline import OldVirtualWrist, baseline
 from wristctl.canbus import odrive
 from wristctl.canbus.odrive import AxisState
 from wristctl.clock import SimClock
 from wristctl.sim import SimMedium, VirtualWrist
 
+PATHS = ("old", "new")
+PARTS = ("drives", "loopback", "plant", "mocap", "wrist")
 
+
+@contextlib.contextmanager
+def _path(which: str) -> Iterator[None]:
+    with baseline() if which == "old" else contextlib.nullcontext():
+        yield
+
+
+# ----------------------------------------------------------------- 1. run_scene
+class Probe:
+    """Exclusive wall time per part of the methods it wraps (nested calls subtracted)."""
+
+    def __init__(self) -> None:
+        self.s: dict[str, float] = defaultdict(float)
+        self._stack: list[float] = []
+
+    def wrap(self, obj: object, attr: str, part: str) -> None:
+        """Time ``obj.attr`` (an instance attribute shadows the method) as ``part``."""
+        f = getattr(obj, attr)
+        stack, acc, clock = self._stack, self.s, time.perf_counter
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            t0 = clock()
+            stack.append(0.0)
+            try:
+                return f(*args, **kwargs)
+            finally:
+                dt = clock() - t0
+                acc[part] += dt - stack.pop()
+                if stack:
+                    stack[-1] += dt
+
+        setattr(obj, attr, timed)
+
+    def install(self, wrist: VirtualWrist) -> None:
+        """Wrap the virtual wrist's parts and both loopback endpoints."""
+        self.wrap(wrist, "_tick", "wrist")
+        for d in wrist.drives.values():
+            self.wrap(d, "advance", "drives")
+            self.wrap(d, "handle", "drives")
+        self.wrap(wrist, "_update_plant", "plant")
+        self.wrap(wrist.mocap, "capture", "mocap")
+        channel = wrist.bus._channel
+        self.wrap(channel, "_deliver", "loopback")
+        for bus in channel._buses:
+            self.wrap(bus, "recv", "loopback")
+
+
+def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
+                   probe: Probe | None = None) -> dict[str, Any]:
+    """One ``run_scene`` on the built-in virtual wrist with the ``which`` simulator."""
+    from wristctl.control.session import run_scene
+
+    on_start: Callable[[Any, Any], None] | None = None
+    if probe is not None:
+        def on_start(_controller: Any, wrist: Any) -> None:
+            probe.install(wrist)
+    with _path(which):
+        t0 = time.perf_counter()
+        s = run_scene(scene, prepared=prepared, rate_hz=rate, handle_signals=False,
+                      on_start=on_start)
+        wall = time.perf_counter() - t0
+    return {"path": which, "sim_s": s["duration_s"], "wall_s": wall,
+            "realtime_factor": s["duration_s"] / wall, "ticks": s["ticks"],
+            "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
+
+
+def part1(scene: str, repeat: int, rate: float | None) -> dict[str, Any]:
+    """End-to-end factors (medians) and the instrumented split, old and new."""
+    from wristctl.control.session import prepare
+
+    prepared = prepare(scene, table_progress=False)
+    for which in PATHS:  # warm both (imports, kernel cache, first-run allocations)
+        run_scene_case(which, prepared, scene, rate)
+    runs: dict[str, list[dict[str, Any]]] = {w: [] for w in PATHS}
+    for _ in range(repeat):
+        for which in PATHS:
+            runs[which].append(run_scene_case(which, prepared, scene, rate))
+    out: dict[str, Any] = {"scene": scene, "runs": runs, "median": {}, "split_us_per_ms": {}}
+    for which in PATHS:
+        walls = [r["wall_s"] for r in runs[which]]
+        sim_s = runs[which][0]["sim_s"]
+        out["median"][which] = {"wall_s": statistics.median(walls),
+                                "realtime_factor": sim_s / statistics.median(walls),
+                                "us_per_sim_ms": statistics.median(walls) / sim_s * 1e3}
+    for which in PATHS:
+        probe = Probe()
+        r = run_scene_case(which, prepared, scene, rate, probe)
+        per_ms = 1e3 / r["sim_s"]  # s of wall per s of sim -> us per sim ms
+        split = {p: probe.s[p] * per_ms for p in PARTS}
+        split["sim total"] = sum(split.values())
+        split["rest (controller)"] = r["wall_s"] * per_ms - split["sim total"]
+        split["wall"] = r["wall_s"] * per_ms
+        out["split_us_per_ms"][which] = split
+    return out
+
+
+# ----------------------------------------------------------------- 2. scripted host
 def _motion(host: can.BusABC, clock: SimClock, seconds: float, rate_hz: float) -> int:
     for n in (1, 2, 3):
         host.send(odrive.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
@@ -54,8 +170,8 @@ def _motion(host: can.BusABC, clock: SimClock, seconds: float, rate_hz: float) -
     return received
 
 
-def run_case(bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
-    """One benchmark run; returns its measurements."""
+def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
+    """One scripted-host run; returns its measurements."""
     clock = SimClock()
     medium = None
     if bus_kind == "virtual":
@@ -65,8 +181,9 @@ def run_case(bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
     else:
         medium = SimMedium(clock, 1_000_000, stuffing="actual")
         host, wbus = medium.connect(), medium.connect()
+    cls = OldVirtualWrist if which == "old" else VirtualWrist
     with host, wbus:
-        wrist = VirtualWrist(wbus, clock=clock)
+        wrist = cls(wbus, clock=clock)
         solves0 = wrist.plant.solves
         with wrist:
             start = time.perf_counter()
@@ -74,15 +191,12 @@ def run_case(bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
             wall = time.perf_counter() - start
         c = wrist.counters
         out: dict[str, Any] = {
-            "bus": bus_kind,
-            "sim_s": seconds,
-            "host_rate_hz": rate_hz,
-            "wall_s": wall,
-            "sim_s_per_wall_s": seconds / wall,
+            "path": which, "bus": bus_kind, "sim_s": seconds, "host_rate_hz": rate_hz,
+            "wall_s": wall, "sim_s_per_wall_s": seconds / wall,
+            "us_per_sim_ms": wall / seconds * 1e3,
             "solves": wrist.plant.solves - solves0,
             "solves_per_wall_s": (wrist.plant.solves - solves0) / wall,
-            "frames": c.rx + c.tx,
-            "frames_per_wall_s": (c.rx + c.tx) / wall,
+            "frames": c.rx + c.tx, "frames_per_wall_s": (c.rx + c.tx) / wall,
             "host_received": received,
         }
         if medium is not None:
@@ -92,25 +206,67 @@ def run_case(bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
     return out
 
 
+def part2(seconds: float, rate_hz: float, repeat: int) -> list[dict[str, Any]]:
+    """Medians over ``repeat`` interleaved runs of each path and bus."""
+    rows = []
+    for kind in ("virtual", "medium"):
+        runs: dict[str, list[dict[str, Any]]] = {w: [] for w in PATHS}
+        for _ in range(repeat):
+            for which in PATHS:
+                runs[which].append(scripted_case(which, kind, seconds, rate_hz))
+        for which in PATHS:
+            rs = sorted(runs[which], key=lambda r: r["wall_s"])
+            rows.append(rs[len(rs) // 2])
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark, print the table, write the JSON."""
+    """Run the benchmark, print the tables, write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=20.0, help="simulated motion [s]")
-    ap.add_argument("--rate", type=float, default=500.0, help="host setpoint rate [Hz]")
+    ap.add_argument("--scene", default="square", help="built-in scene of part 1")
+    ap.add_argument("--scene-rate", type=float, default=None,
+                    help="controller rate of part 1 [Hz] (default from controller.yaml)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per path (medians)")
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated motion of part 2 [s]")
+    ap.add_argument("--rate", type=float, default=500.0, help="host setpoint rate of part 2 [Hz]")
     ap.add_argument("--out", type=Path, default=Path("bench-results/sim.json"), help="JSON output")
     args = ap.parse_args(argv)
-    rows = [run_case(kind, args.seconds, args.rate) for kind in ("virtual", "medium")]
-    print(f"{args.seconds:g} s of simulated motion, host at {args.rate:g} Hz "
-          f"({platform.processor() or platform.machine()}, Python {platform.python_version()})")
-    print(f"{'bus':8s} {'wall s':>7s} {'sim s/wall s':>12s} {'solves':>7s} {'solves/s':>9s} "
-          f"{'frames':>7s} {'frames/s':>9s} {'load':>6s} {'max queue us':>12s}")
+    print(f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
+          f"old = tools/sim_baseline.py (before issue 13), new = today")
+
+    p1 = part1(args.scene, args.repeat, args.scene_rate)
+    old, new = p1["median"]["old"], p1["median"]["new"]
+    print(f"\n1. run_scene {args.scene} ({p1['runs']['new'][0]['sim_s']:.2f} s simulated), "
+          f"medians of {args.repeat}")
+    print(f"{'path':5s} {'wall s':>7s} {'x real':>7s} {'us/sim ms':>10s}")
+    for which, m in (("old", old), ("new", new)):
+        print(f"{which:5s} {m['wall_s']:7.2f} {m['realtime_factor']:7.1f} "
+              f"{m['us_per_sim_ms']:10.1f}")
+    print(f"new/old speed: {new['realtime_factor'] / old['realtime_factor']:.2f}x")
+    cols = [*PARTS, "sim total", "rest (controller)", "wall"]
+    print("\n   split of one instrumented run, us per simulated ms")
+    print(f"{'path':5s} " + " ".join(f"{c:>9s}" for c in
+                                     ("drives", "loopback", "plant", "mocap", "wrist",
+                                      "sim", "rest", "wall")))
+    for which in PATHS:
+        sp = p1["split_us_per_ms"][which]
+        print(f"{which:5s} " + " ".join(f"{sp[c]:9.1f}" for c in cols))
+    so, sn = p1["split_us_per_ms"]["old"]["sim total"], p1["split_us_per_ms"]["new"]["sim total"]
+    print(f"simulator's own cost new/old: {sn / so:.2f} ({so / sn:.1f}x less)")
+
+    rows = part2(args.seconds, args.rate, args.repeat)
+    print(f"\n2. scripted host: {args.seconds:g} s of simulated motion at {args.rate:g} Hz, "
+          f"medians of {args.repeat}")
+    print(f"{'bus':8s} {'path':4s} {'wall s':>7s} {'sim s/wall s':>12s} {'us/sim ms':>10s} "
+          f"{'solves':>7s} {'frames':>7s} {'frames/s':>9s} {'load':>6s} {'max queue us':>12s}")
     for r in rows:
         load = f"{r['bus_load']:.1%}" if "bus_load" in r else "-"
         q = f"{r['max_queue_delay_s'] * 1e6:.0f}" if "max_queue_delay_s" in r else "-"
-        print(f"{r['bus']:8s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} {r['solves']:7d} "
-              f"{r['solves_per_wall_s']:9.0f} {r['frames']:7d} {r['frames_per_wall_s']:9.0f} "
-              f"{load:>6s} {q:>12s}")
-    doc = {"python": sys.version.split()[0], "machine": platform.machine(), "cases": rows}
+        print(f"{r['bus']:8s} {r['path']:4s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} "
+              f"{r['us_per_sim_ms']:10.1f} {r['solves']:7d} {r['frames']:7d} "
+              f"{r['frames_per_wall_s']:9.0f} {load:>6s} {q:>12s}")
+    doc = {"python": sys.version.split()[0], "machine": platform.machine(),
+           "run_scene": p1, "scripted": rows}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {args.out}")

@@ -22,25 +22,25 @@ class LoopbackChannel:
 
     def __init__(self, name: str = "loopback") -> None:
         self.name = name
-        self._buses: list[LoopbackBus] = []
+        # Replaced, never mutated, so a sender can iterate it without the lock.
+        self._buses: tuple[LoopbackBus, ...] = ()
         self._lock = threading.Lock()
 
     def connect(self, *, receive_own_messages: bool = False) -> LoopbackBus:
         """A new endpoint on this channel (close it with ``shutdown`` or ``with``)."""
         bus = LoopbackBus(self, receive_own_messages)
         with self._lock:
-            self._buses.append(bus)
+            self._buses = (*self._buses, bus)
         return bus
 
     def _detach(self, bus: LoopbackBus) -> None:
         with self._lock:
-            if bus in self._buses:
-                self._buses.remove(bus)
+            self._buses = tuple(b for b in self._buses if b is not bus)
 
     def _deliver(self, sender: LoopbackBus, msg: can.Message) -> None:
-        with self._lock:
-            receivers = [b for b in self._buses if b is not sender or b.receive_own_messages]
-        for bus in receivers:
+        for bus in self._buses:
+            if bus is sender and not bus.receive_own_messages:
+                continue
             bus._put(can.Message(
                 timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
                 is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
@@ -57,14 +57,18 @@ class LoopbackBus(can.BusABC):
         self.receive_own_messages = receive_own_messages
         self._queue: collections.deque[can.Message] = collections.deque()
         self._ready = threading.Condition()
+        self._waiters = 0  # threads blocked in recv (only they need a notify)
         self._closed = False
         self.channel_info = f"loopback {channel.name}"
         super().__init__(channel=channel.name)
 
     def _put(self, msg: can.Message) -> None:
-        with self._ready:
-            self._queue.append(msg)
-            self._ready.notify()
+        # A reader counts itself as waiting (under the condition) before it checks the
+        # queue, so a reader that is not counted yet will see this frame.
+        self._queue.append(msg)
+        if self._waiters:
+            with self._ready:
+                self._ready.notify()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Deliver a copy of ``msg`` to every other endpoint."""
@@ -72,13 +76,23 @@ class LoopbackBus(can.BusABC):
             raise can.CanOperationError(f"{self.channel_info} is shut down")
         self._channel._deliver(self, msg)
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Next frame, waiting up to ``timeout`` s (``BusABC.recv`` when filters are set)."""
+        if self._queue and self._filters is None:
+            return self._queue.popleft()  # what BusABC.recv returns, minus its overhead
+        return super().recv(timeout)
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self._queue:
             return self._queue.popleft(), False
         if timeout == 0:
             return None, False
         with self._ready:
-            self._ready.wait_for(lambda: bool(self._queue) or self._closed, timeout)
+            self._waiters += 1
+            try:
+                self._ready.wait_for(lambda: bool(self._queue) or self._closed, timeout)
+            finally:
+                self._waiters -= 1
             return (self._queue.popleft() if self._queue else None), False
 
     def shutdown(self) -> None:

@@ -254,6 +254,7 @@ class VirtualODriveAxis:
         self.torque_Nm = 0.0
         self.encoder_offset_turns = 0.0
         self.silent = False
+        self._heat_k: dict[float, float] = {}  # heating factor of a step [s] (cached exp)
         self._t = float(t0)
         self._power_on(self._t)
 
@@ -616,11 +617,15 @@ class VirtualODriveAxis:
         """Earliest time [s] at which the axis sends a frame or changes state on its own."""
         if self._booting_until is not None:
             return self._booting_until  # a booting drive has no timers running
-        t = self._timers.earliest()
+        t = self._timers._earliest
+        if t is None:
+            t = self._timers.earliest()
         if self._procedure_end is not None and self._procedure_end < t:
             t = self._procedure_end
-        if self.watchdog_active:
-            t = min(t, self._last_feed + self.config.watchdog_timeout)
+        c = self.config
+        if (c.enable_watchdog and c.watchdog_timeout > 0.0
+                and self.state is AxisState.CLOSED_LOOP_CONTROL):
+            t = min(t, self._last_feed + c.watchdog_timeout)
         return t
 
     def advance(self, t: float) -> list[can.Message]:
@@ -631,7 +636,9 @@ class VirtualODriveAxis:
         """
         out: list[can.Message] = []
         while True:
-            t_next = min(t, self.next_event())
+            t_next = self.next_event()
+            if t < t_next:
+                t_next = t
             if t_next > self._t:
                 self._integrate(t_next)
                 self._t = t_next
@@ -653,6 +660,11 @@ class VirtualODriveAxis:
             self.counters.watchdog_trips += 1
             self._fault(AxisError.WATCHDOG_TIMER_EXPIRED)
         timers = self._timers
+        earliest = timers._earliest
+        if earliest is None:
+            earliest = timers.earliest()
+        if earliest > t + _TIME_EPS:
+            return  # no cyclic message is due (the common case between frames)
         for kind, rate in timers.rates.items():
             if timers.due(kind) <= t + _TIME_EPS:
                 # Catch up without a burst if the caller skipped periods (real-time lag).
@@ -663,6 +675,13 @@ class VirtualODriveAxis:
 
     # ----------------------------------------------------------------- motor model
     def _integrate(self, t_end: float) -> None:
+        """Advance the rotor from the axis's time to ``t_end`` [s] in sub-steps of at
+        most ``max_step_s``.
+
+        The cascade of :meth:`_control` is written out inline for the PASSTHROUGH input
+        mode (the one a streaming host uses): the same operations in the same order,
+        without two method calls and a dozen attribute look-ups per sub-step.
+        """
         m = self.model
         two_pi_j = 2.0 * math.pi * m.rotor_inertia_kg_m2
         h_max = m.max_step_s
@@ -670,6 +689,48 @@ class VirtualODriveAxis:
         self._heat(t_end - t)
         if self.state is not AxisState.CLOSED_LOOP_CONTROL and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
+            return
+        loop, cfg = self.loop, self.config
+        if self.state is AxisState.CLOSED_LOOP_CONTROL and cfg.input_mode == InputMode.PASSTHROUGH:
+            loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
+            loop.torque_setpoint = loop.input_torque
+            pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
+            pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
+            vlim = cfg.velocity_limit
+            limit = m.torque_constant_Nm_per_A * cfg.current_limit
+            b, load, offset = m.viscous_friction_Nm_per_rev_s, self.load_torque_Nm, \
+                self.encoder_offset_turns
+            overspeed = (m.overspeed_tolerance * vlim if m.overspeed_tolerance > 0.0
+                         else math.inf)
+            pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
+            tau = self.torque_Nm
+            while t < t_end:
+                h = min(h_max, t_end - t)
+                v_cmd = pos_gain * (pos_sp - (pos - offset))
+                v_cmd += vel_sp
+                v_cmd = v_cmd if v_cmd < vlim else vlim  # = max(-vlim, min(vlim, v_cmd))
+                v_cmd = v_cmd if v_cmd > -vlim else -vlim
+                v_err = v_cmd - vel
+                tau = vel_gain * v_err + integ + tau_sp
+                if abs(tau) > limit:
+                    tau = math.copysign(limit, tau)
+                else:
+                    integ += ki * v_err * h
+                vel += (tau - load - b * vel) / two_pi_j * h
+                if abs(vel) > overspeed:
+                    # Disarm; the remaining sub-steps are the disarmed rotor's.
+                    self.position_turns, self.velocity_turns_s = pos, vel
+                    self.torque_Nm, loop.integrator = tau, integ
+                    self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
+                    pos += vel * h
+                    t += h
+                    self.position_turns = pos
+                    self._integrate_disarmed(t, t_end)
+                    return
+                pos += vel * h
+                t += h
+            self.position_turns, self.velocity_turns_s = pos, vel
+            self.torque_Nm, loop.integrator = tau, integ
             return
         while t < t_end:
             h = min(h_max, t_end - t)
@@ -682,24 +743,44 @@ class VirtualODriveAxis:
                         > m.overspeed_tolerance * self.config.velocity_limit):
                     self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
             else:
-                self.torque_Nm = 0.0
-                dv = m.coulomb_friction_Nm / two_pi_j * h
-                v = self.velocity_turns_s
-                self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
+                self._coast(h, two_pi_j)
             self.position_turns += self.velocity_turns_s * h
             t += h
+
+    def _integrate_disarmed(self, t: float, t_end: float) -> None:
+        """The disarmed rotor's sub-steps from ``t`` to ``t_end`` [s]."""
+        two_pi_j = 2.0 * math.pi * self.model.rotor_inertia_kg_m2
+        h_max = self.model.max_step_s
+        while t < t_end:
+            h = min(h_max, t_end - t)
+            self._coast(h, two_pi_j)
+            self.position_turns += self.velocity_turns_s * h
+            t += h
+
+    def _coast(self, h: float, two_pi_j: float) -> None:
+        """One disarmed sub-step: Coulomb friction decelerates the rotor to rest."""
+        self.torque_Nm = 0.0
+        dv = self.model.coulomb_friction_Nm / two_pi_j * h
+        v = self.velocity_turns_s
+        self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
 
     def _heat(self, dt: float) -> None:
         """First-order heating of motor and inverter by the copper loss over ``dt``."""
         m = self.model
         if dt <= 0.0:
             return
-        k = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
-        loss = self.copper_loss_W
-        for attr, r_th in (("motor_temperature_C", m.motor_thermal_resistance_K_per_W),
-                           ("fet_temperature_C", m.fet_thermal_resistance_K_per_W)):
-            now = getattr(self, attr)
-            setattr(self, attr, now + k * (m.ambient_temperature_C + r_th * loss - now))
+        k = self._heat_k.get(dt)
+        if k is None:
+            if len(self._heat_k) > 64:
+                self._heat_k.clear()
+            k = self._heat_k[dt] = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
+        loss = 1.5 * m.phase_resistance_ohm * (self.torque_Nm / m.torque_constant_Nm_per_A) ** 2
+        amb = m.ambient_temperature_C
+        now = self.motor_temperature_C
+        self.motor_temperature_C = now + k * (amb + m.motor_thermal_resistance_K_per_W * loss
+                                              - now)
+        now = self.fet_temperature_C
+        self.fet_temperature_C = now + k * (amb + m.fet_thermal_resistance_K_per_W * loss - now)
 
     def _control(self, h: float) -> float:
         loop, cfg = self.loop, self.config

@@ -234,6 +234,8 @@ class VirtualWrist:
                               f"no drive for {', '.join(missing)}: the wrist's transmission "
                               f"needs drives named {list(self.plant.motor_names)}")
         self._plant_specs: list[MotorSpec] = [self.drives[n].spec for n in self.plant.motor_names]
+        self._drive_list: list[VirtualDrive] = list(self.drives.values())
+        self._solved_t = -math.inf  # time of the last plant solve at a known time [s]
         self._deaf: set[str] = set()
 
         m = self.sim.mocap
@@ -391,34 +393,49 @@ class VirtualWrist:
 
     def _tick(self, t: float, first: can.Message | None = None) -> None:
         with self._lock:
-            msg = first if first is not None else self.bus.recv(timeout=0.0)
+            recv = self.bus.recv
+            msg = first if first is not None else recv(timeout=0.0)
             received = msg is not None
+            now: list[can.Message] = []  # frames to dispatch at t, after the held ones
             while msg is not None:
-                self._receive(msg, t)
-                msg = self.bus.recv(timeout=0.0)
+                self._receive(msg, t, now)
+                msg = recv(timeout=0.0)
             if not received and t <= self._t and self._next_wakeup() > t:
                 # Pumps run again at the same instant for every clock event (the timing
                 # model schedules several per frame); with nothing new there is no work.
                 return
             out: list[can.Message] = []
             self._advance(t, out)
-            while self._held and self._held[0][0] <= t:
-                _rel, _seq, direction, held = heapq.heappop(self._held)
+            held = self._held
+            while held and held[0][0] <= t:
+                _rel, _seq, direction, frame = heapq.heappop(held)
                 if direction == "rx":
-                    self._dispatch(held, t, out)
+                    self._dispatch(frame, t, out)
                 else:
-                    self._send_now(held, t)
+                    self._send_now(frame, t)
+            for frame in now:
+                self._dispatch(frame, t, out)
             for frame in out:
                 self._send(frame, t)
             if isinstance(self.clock, SimClock):
                 self._schedule_wakeup()
 
-    def _receive(self, msg: can.Message, t: float) -> None:
+    def _receive(self, msg: can.Message, t: float, now: list[can.Message]) -> None:
+        """Count and log ``msg``; queue it for dispatch at ``t`` (in ``now``) or, if a
+        fault rule delays it, in the held frames.
+
+        Frames held from earlier all sort before the ones received now (their release
+        time is at most ``t``, their sequence number smaller), so dispatching the due
+        held frames first and then ``now`` is the order of one queue.
+        """
         self.counters.rx += 1
         if self.first_command_t is None and self._is_host_command(msg):
             self.first_command_t = t
         if self.record:
             self.frame_log.append(LoggedFrame.of(t, "rx", msg))
+        if not self.faults.rules:
+            now.append(msg)
+            return
         fate = self.faults.process(msg, t, "rx")
         if fate is not None:
             heapq.heappush(self._held, (fate[0], next(self._seq), "rx", fate[1]))
@@ -452,6 +469,9 @@ class VirtualWrist:
             self.counters.unowned += 1
 
     def _send(self, msg: can.Message, t: float) -> None:
+        if not self.faults.rules:
+            self._send_now(msg, t)
+            return
         fate = self.faults.process(msg, t, "tx")
         if fate is None:
             return
@@ -517,7 +537,12 @@ class VirtualWrist:
         return float(joint_from_motor_turns(d.spec, d.position_rad / TWO_PI))
 
     def _next_event(self) -> float:
-        return min([d.next_event() for d in self.drives.values()] + [self._next_pose_t])
+        t = self._next_pose_t
+        for d in self._drive_list:
+            e = d.next_event()
+            if e < t:
+                t = e
+        return t
 
     def _next_wakeup(self) -> float:
         t = self._next_event()
@@ -529,7 +554,8 @@ class VirtualWrist:
         if not isinstance(self.clock, SimClock) or not self._started:
             return
         now = self.clock.now()
-        self._wakeups = {w for w in self._wakeups if w > now}
+        if self._wakeups and min(self._wakeups) <= now:
+            self._wakeups = {w for w in self._wakeups if w > now}
         t = self._next_wakeup()
         if math.isfinite(t) and t not in self._wakeups:
             self._wakeups.add(t)
@@ -540,8 +566,10 @@ class VirtualWrist:
         sink: list[can.Message] = [] if out is None else out
         while True:
             t_next = max(self._t, min(t, self._next_event()))
-            for d in self.drives.values():
-                sink.extend(d.advance(t_next))
+            for d in self._drive_list:
+                frames = d.advance(t_next)
+                if frames:
+                    sink.extend(frames)
             self._t = t_next
             pose_due = t_next >= self._next_pose_t
             self._update_plant(force=pose_due, t=t_next)
@@ -557,6 +585,15 @@ class VirtualWrist:
         return np.array([self._joint_of(self.drives[n]) for n in self.plant.motor_names])
 
     def _update_plant(self, force: bool, t: float | None = None) -> None:
+        """Re-solve the plant if it would, and hand the drives its load torques.
+
+        Within the plant's ``min_solve_interval_s`` of the last solve and with no pose
+        sample due, :meth:`WristPlant.update` refuses before it looks at the joints,
+        so the wrist does not build them and ask.
+        """
+        if (not force and t is not None and self._loads_set
+                and t - self._solved_t < self.plant.min_interval_s):
+            return
         joint = self._plant_joint()
         try:
             solved = self.plant.update(joint, force=force, t=t)
@@ -565,6 +602,8 @@ class VirtualWrist:
                 raise  # the initial pose itself is impossible: a configuration error
             self._plant_fault(joint, exc, self._t if t is None else t)
             return
+        if solved and t is not None:
+            self._solved_t = t
         if solved or not self._loads_set:
             self._valid_joint = joint  # the last position the plant has solved
         if not solved and self._loads_set:
