@@ -11,7 +11,9 @@ today's, interleaved in one process (the machine is noisy: medians and ratios):
    wrist's own scheduling) and the rest (the controller), in µs per simulated ms;
 2. a scripted host (Set_Input_Pos to the three drives at ``--rate`` Hz, M1/M2
    ±0.5 rad at 0.25 Hz, M3 ramping 3 mm in the first second) for ``--seconds`` of
-   simulated time on python-can's ``virtual`` interface and on the timing-model
+   simulated time on the loopback channel ``wristctl run`` uses (the host costs
+   little here, so this is nearly the simulator alone), on python-can's ``virtual``
+   interface and on the timing-model
    :class:`SimMedium` at 1 Mbit/s: simulated seconds per wall second, equilibrium
    solves, frames per wall second and, for the medium, bus load and queueing delay.
 
@@ -42,11 +44,12 @@ from typing import Any
 import can
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sim_baseline import OldVirtualWrist, baseline
+from sim_baseline import OldLoopbackChannel, OldVirtualWrist, baseline
 from wristctl.canbus import odrive
 from wristctl.canbus.odrive import AxisState
 from wristctl.clock import SimClock
 from wristctl.sim import SimMedium, VirtualWrist
+from wristctl.sim.loopback import LoopbackChannel
 
 PATHS = ("old", "new")
 PARTS = ("drives", "loopback", "plant", "mocap", "wrist")
@@ -108,12 +111,13 @@ def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
         def on_start(_controller: Any, wrist: Any) -> None:
             probe.install(wrist)
     with _path(which):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         s = run_scene(scene, prepared=prepared, rate_hz=rate, handle_signals=False,
                       on_start=on_start)
-        wall = time.perf_counter() - t0
-    return {"path": which, "sim_s": s["duration_s"], "wall_s": wall,
-            "realtime_factor": s["duration_s"] / wall, "ticks": s["ticks"],
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"path": which, "sim_s": s["duration_s"], "wall_s": wall, "cpu_s": cpu,
+            "realtime_factor": s["duration_s"] / wall,
+            "cpu_realtime_factor": s["duration_s"] / cpu, "ticks": s["ticks"],
             "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
 
 
@@ -131,18 +135,23 @@ def part1(scene: str, repeat: int, rate: float | None) -> dict[str, Any]:
     out: dict[str, Any] = {"scene": scene, "runs": runs, "median": {}, "split_us_per_ms": {}}
     for which in PATHS:
         walls = [r["wall_s"] for r in runs[which]]
+        cpus = [r["cpu_s"] for r in runs[which]]
         sim_s = runs[which][0]["sim_s"]
         out["median"][which] = {"wall_s": statistics.median(walls),
+                                "cpu_s": statistics.median(cpus),
                                 "realtime_factor": sim_s / statistics.median(walls),
-                                "us_per_sim_ms": statistics.median(walls) / sim_s * 1e3}
+                                "cpu_realtime_factor": sim_s / statistics.median(cpus),
+                                "cpu_us_per_sim_ms": statistics.median(cpus) / sim_s * 1e3}
     for which in PATHS:
         probe = Probe()
         r = run_scene_case(which, prepared, scene, rate, probe)
-        per_ms = 1e3 / r["sim_s"]  # s of wall per s of sim -> us per sim ms
+        # The probe's wall-clock shares, scaled to the median CPU time of the plain
+        # runs: on a shared machine wall time also counts waiting for a core.
+        per_ms = out["median"][which]["cpu_us_per_sim_ms"] / r["wall_s"]
         split = {p: probe.s[p] * per_ms for p in PARTS}
         split["sim total"] = sum(split.values())
         split["rest (controller)"] = r["wall_s"] * per_ms - split["sim total"]
-        split["wall"] = r["wall_s"] * per_ms
+        split["total"] = r["wall_s"] * per_ms
         out["split_us_per_ms"][which] = split
     return out
 
@@ -178,6 +187,9 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
         channel = f"bench-{uuid.uuid4().hex}"
         host = can.Bus(interface="virtual", channel=channel)
         wbus = can.Bus(interface="virtual", channel=channel)
+    elif bus_kind == "loopback":
+        lc = (OldLoopbackChannel if which == "old" else LoopbackChannel)("bench")
+        host, wbus = lc.connect(), lc.connect()
     else:
         medium = SimMedium(clock, 1_000_000, stuffing="actual")
         host, wbus = medium.connect(), medium.connect()
@@ -186,14 +198,14 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
         wrist = cls(wbus, clock=clock)
         solves0 = wrist.plant.solves
         with wrist:
-            start = time.perf_counter()
+            start, c0 = time.perf_counter(), time.process_time()
             received = _motion(host, clock, seconds, rate_hz)
-            wall = time.perf_counter() - start
+            wall, cpu = time.perf_counter() - start, time.process_time() - c0
         c = wrist.counters
         out: dict[str, Any] = {
             "path": which, "bus": bus_kind, "sim_s": seconds, "host_rate_hz": rate_hz,
             "wall_s": wall, "sim_s_per_wall_s": seconds / wall,
-            "us_per_sim_ms": wall / seconds * 1e3,
+            "cpu_s": cpu, "cpu_us_per_sim_ms": cpu / seconds * 1e3,
             "solves": wrist.plant.solves - solves0,
             "solves_per_wall_s": (wrist.plant.solves - solves0) / wall,
             "frames": c.rx + c.tx, "frames_per_wall_s": (c.rx + c.tx) / wall,
@@ -209,13 +221,13 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
 def part2(seconds: float, rate_hz: float, repeat: int) -> list[dict[str, Any]]:
     """Medians over ``repeat`` interleaved runs of each path and bus."""
     rows = []
-    for kind in ("virtual", "medium"):
+    for kind in ("loopback", "virtual", "medium"):
         runs: dict[str, list[dict[str, Any]]] = {w: [] for w in PATHS}
         for _ in range(repeat):
             for which in PATHS:
                 runs[which].append(scripted_case(which, kind, seconds, rate_hz))
         for which in PATHS:
-            rs = sorted(runs[which], key=lambda r: r["wall_s"])
+            rs = sorted(runs[which], key=lambda r: r["cpu_s"])
             rows.append(rs[len(rs) // 2])
     return rows
 
@@ -238,16 +250,19 @@ def main(argv: list[str] | None = None) -> int:
     old, new = p1["median"]["old"], p1["median"]["new"]
     print(f"\n1. run_scene {args.scene} ({p1['runs']['new'][0]['sim_s']:.2f} s simulated), "
           f"medians of {args.repeat}")
-    print(f"{'path':5s} {'wall s':>7s} {'x real':>7s} {'us/sim ms':>10s}")
+    print(f"{'path':5s} {'wall s':>7s} {'x real':>7s} {'cpu s':>7s} {'x real cpu':>10s} "
+          f"{'cpu us/sim ms':>13s}")
     for which, m in (("old", old), ("new", new)):
-        print(f"{which:5s} {m['wall_s']:7.2f} {m['realtime_factor']:7.1f} "
-              f"{m['us_per_sim_ms']:10.1f}")
-    print(f"new/old speed: {new['realtime_factor'] / old['realtime_factor']:.2f}x")
-    cols = [*PARTS, "sim total", "rest (controller)", "wall"]
-    print("\n   split of one instrumented run, us per simulated ms")
+        print(f"{which:5s} {m['wall_s']:7.2f} {m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} "
+              f"{m['cpu_realtime_factor']:10.1f} {m['cpu_us_per_sim_ms']:13.1f}")
+    print(f"new/old: {new['realtime_factor'] / old['realtime_factor']:.2f}x wall, "
+          f"{new['cpu_realtime_factor'] / old['cpu_realtime_factor']:.2f}x cpu")
+    cols = [*PARTS, "sim total", "rest (controller)", "total"]
+    print("\n   split (one instrumented run's shares x the median cpu time), "
+          "us per simulated ms")
     print(f"{'path':5s} " + " ".join(f"{c:>9s}" for c in
                                      ("drives", "loopback", "plant", "mocap", "wrist",
-                                      "sim", "rest", "wall")))
+                                      "sim", "rest", "total")))
     for which in PATHS:
         sp = p1["split_us_per_ms"][which]
         print(f"{which:5s} " + " ".join(f"{sp[c]:9.1f}" for c in cols))
@@ -257,13 +272,13 @@ def main(argv: list[str] | None = None) -> int:
     rows = part2(args.seconds, args.rate, args.repeat)
     print(f"\n2. scripted host: {args.seconds:g} s of simulated motion at {args.rate:g} Hz, "
           f"medians of {args.repeat}")
-    print(f"{'bus':8s} {'path':4s} {'wall s':>7s} {'sim s/wall s':>12s} {'us/sim ms':>10s} "
+    print(f"{'bus':8s} {'path':4s} {'wall s':>7s} {'sim s/wall s':>12s} {'cpu us/sim ms':>13s} "
           f"{'solves':>7s} {'frames':>7s} {'frames/s':>9s} {'load':>6s} {'max queue us':>12s}")
     for r in rows:
         load = f"{r['bus_load']:.1%}" if "bus_load" in r else "-"
         q = f"{r['max_queue_delay_s'] * 1e6:.0f}" if "max_queue_delay_s" in r else "-"
         print(f"{r['bus']:8s} {r['path']:4s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} "
-              f"{r['us_per_sim_ms']:10.1f} {r['solves']:7d} {r['frames']:7d} "
+              f"{r['cpu_us_per_sim_ms']:13.1f} {r['solves']:7d} {r['frames']:7d} "
               f"{r['frames_per_wall_s']:9.0f} {load:>6s} {q:>12s}")
     doc = {"python": sys.version.split()[0], "machine": platform.machine(),
            "run_scene": p1, "scripted": rows}

@@ -41,12 +41,37 @@ class LoopbackChannel:
         for bus in self._buses:
             if bus is sender and not bus.receive_own_messages:
                 continue
-            bus._put(can.Message(
-                timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=msg.data,
-                is_rx=True, channel=self.name, check=False,
-            ))
+            bus._put(received_copy(msg, self.name))
+
+
+_new_message = can.Message.__new__
+
+
+def received_copy(msg: can.Message, channel: str) -> can.Message:
+    """What a receiver gets for ``msg``: a new ``can.Message`` with ``is_rx`` set, on
+    ``channel``, with the sender's timestamp and no FD flags.
+
+    Equal to ``can.Message(timestamp=..., ..., data=msg.data, is_rx=True,
+    channel=channel, check=False)`` (the payload array shared, as there), filled in
+    slot by slot: the constructor's keyword handling cost more than the rest of a
+    frame's trip through the channel.
+    """
+    out = _new_message(can.Message)
+    out.timestamp = msg.timestamp
+    out.arbitration_id = msg.arbitration_id
+    out.is_extended_id = msg.is_extended_id
+    out.is_remote_frame = msg.is_remote_frame
+    out.is_error_frame = msg.is_error_frame
+    out.channel = channel
+    out.is_fd = False
+    out.is_rx = True
+    out.bitrate_switch = False
+    out.error_state_indicator = False
+    data = msg.data
+    out.data = data if isinstance(data, bytearray) else (
+        bytearray() if data is None else bytearray(data))
+    out.dlc = msg.dlc
+    return out
 
 
 class LoopbackBus(can.BusABC):

@@ -111,6 +111,14 @@ _SUPPORTED_INPUT_MODES = frozenset({InputMode.PASSTHROUGH, InputMode.POS_FILTER,
                                     InputMode.TRAP_TRAJ})
 # Two times closer than this are the same instant [s] (float rounding of k / rate).
 _TIME_EPS = 1e-9
+# Command of each command id (a dict look-up instead of the enum's constructor).
+_COMMANDS = {int(c): c for c in Command}
+# Members the stepping compares against at every sub-step and frame (looking an enum
+# member up on its class costs as much as a dozen float operations on Python 3.11).
+_CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
+_PASSTHROUGH = InputMode.PASSTHROUGH
+_TRAP_TRAJ = InputMode.TRAP_TRAJ
+_SET_INPUT_POS = Command.SET_INPUT_POS
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
 _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
 
@@ -338,7 +346,7 @@ class VirtualODriveAxis:
         """The watchdog is enabled with a timeout > 0 and the axis is in closed loop."""
         c = self.config
         return (c.enable_watchdog and c.watchdog_timeout > 0.0
-                and self.state is AxisState.CLOSED_LOOP_CONTROL)
+                and self.state is _CLOSED_LOOP)
 
     def raise_error(self, bits: AxisError | int, t: float) -> None:
         """Set error ``bits`` at ``t`` [s] and disarm, as the firmware does on a fault."""
@@ -379,10 +387,8 @@ class VirtualODriveAxis:
             return []
         self.advance(t)
         self.counters.received += 1
-        cmd_id = msg.arbitration_id & odrive.CMD_ID_MASK
-        try:
-            cmd = Command(cmd_id)
-        except ValueError:
+        cmd = _COMMANDS.get(msg.arbitration_id & odrive.CMD_ID_MASK)
+        if cmd is None:
             self.counters.malformed += 1
             return []
         if odrive.is_request(msg):
@@ -421,12 +427,12 @@ class VirtualODriveAxis:
 
     def _command(self, cmd: Command, msg: can.Message, t: float) -> list[can.Message]:
         loop, cfg = self.loop, self.config
-        if cmd is Command.SET_INPUT_POS:
+        if cmd is _SET_INPUT_POS:
             sp = odrive.decode_set_input_pos(msg)
             loop.input_pos = sp.position_rev
             loop.input_vel = sp.velocity_ff_rev_s
             loop.input_torque = sp.torque_ff_Nm
-            if cfg.input_mode == InputMode.TRAP_TRAJ:
+            if cfg.input_mode == _TRAP_TRAJ:
                 self.trajectory_done = False
         elif cmd in odrive.FLOAT_COMMANDS:
             self._float_command(odrive.decode_float_command(msg))
@@ -623,8 +629,7 @@ class VirtualODriveAxis:
         if self._procedure_end is not None and self._procedure_end < t:
             t = self._procedure_end
         c = self.config
-        if (c.enable_watchdog and c.watchdog_timeout > 0.0
-                and self.state is AxisState.CLOSED_LOOP_CONTROL):
+        if c.enable_watchdog and c.watchdog_timeout > 0.0 and self.state is _CLOSED_LOOP:
             t = min(t, self._last_feed + c.watchdog_timeout)
         return t
 
@@ -634,6 +639,13 @@ class VirtualODriveAxis:
         Each frame carries the state at its due time and ``timestamp`` = that time.
         Times before the axis's current time are ignored (the axis never goes back).
         """
+        now = t if t > self._t else self._t
+        if now + _TIME_EPS < self.next_event():
+            # Nothing falls due up to t (the common case): only the motor moves.
+            if t > self._t:
+                self._integrate(t)
+                self._t = t
+            return []
         out: list[can.Message] = []
         while True:
             t_next = self.next_event()
@@ -687,11 +699,12 @@ class VirtualODriveAxis:
         h_max = m.max_step_s
         t = self._t
         self._heat(t_end - t)
-        if self.state is not AxisState.CLOSED_LOOP_CONTROL and self.velocity_turns_s == 0.0:
+        closed = self.state is _CLOSED_LOOP
+        if not closed and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
             return
         loop, cfg = self.loop, self.config
-        if self.state is AxisState.CLOSED_LOOP_CONTROL and cfg.input_mode == InputMode.PASSTHROUGH:
+        if closed and cfg.input_mode == _PASSTHROUGH:
             loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
             loop.torque_setpoint = loop.input_torque
             pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
@@ -734,7 +747,7 @@ class VirtualODriveAxis:
             return
         while t < t_end:
             h = min(h_max, t_end - t)
-            if self.state is AxisState.CLOSED_LOOP_CONTROL:
+            if self.state is _CLOSED_LOOP:
                 tau = self._control(h)
                 acc = (tau - self.load_torque_Nm
                        - m.viscous_friction_Nm_per_rev_s * self.velocity_turns_s) / two_pi_j

@@ -236,6 +236,18 @@ class VirtualWrist:
         self._plant_specs: list[MotorSpec] = [self.drives[n].spec for n in self.plant.motor_names]
         self._drive_list: list[VirtualDrive] = list(self.drives.values())
         self._solved_t = -math.inf  # time of the last plant solve at a known time [s]
+        # Joints of the plant's last solve (None until the wrist has seen one), and per
+        # joint the largest |d rest length / d joint| of the (linear) actuation map: a
+        # bound on how far the rest lengths have moved since, without numpy.
+        self._solved_joint: list[float] | None = None
+        # Per plant motor: its drive, whether it counts in turns (ODrive) or rad (MIT),
+        # and the transmission of units.joint_from_motor_turns, looked up once.
+        self._plant_axes = [(d, isinstance(d, VirtualODriveAxis), s.sign, s.zero_offset_turns,
+                             s.turns_per_joint_unit)
+                            for s, d in ((s, self.drives[s.name]) for s in self._plant_specs)]
+        self._rest_gain = [float(g) for g in np.max(np.abs(self.plant.actuation.matrix), axis=0)]
+        self._pose_result: object = None  # the plant result self._pose was taken from
+        self._pose: tuple[np.ndarray, np.ndarray] | None = None
         self._deaf: set[str] = set()
 
         m = self.sim.mocap
@@ -574,26 +586,49 @@ class VirtualWrist:
             pose_due = t_next >= self._next_pose_t
             self._update_plant(force=pose_due, t=t_next)
             if pose_due:
-                self.mocap.capture(self._next_pose_t, self.plant.palm_position,
-                                   self.plant.palm_quaternion)
+                result = self.plant.result
+                if self._pose is None or result is not self._pose_result:
+                    self._pose = (self.plant.palm_position, self.plant.palm_quaternion)
+                    self._pose_result = result
+                self.mocap.capture(self._next_pose_t, *self._pose)
                 self._next_pose_t = self.mocap.next_capture_time(
                     self._next_pose_t + 0.5 * self.mocap.period_s)
             if t_next >= t:
                 return
 
+    def _joints(self) -> list[float]:
+        """Joint positions of the plant's motors, in its order: the arithmetic of
+        :func:`~wristctl.canbus.units.joint_from_motor_turns` on floats."""
+        return [sign * ((d.position_turns if odrv else d.position_rad / TWO_PI) - off) / tpj
+                for d, odrv, sign, off, tpj in self._plant_axes]
+
     def _plant_joint(self) -> np.ndarray:
-        return np.array([self._joint_of(self.drives[n]) for n in self.plant.motor_names])
+        return np.array(self._joints())
 
     def _update_plant(self, force: bool, t: float | None = None) -> None:
         """Re-solve the plant if it would, and hand the drives its load torques.
 
-        Within the plant's ``min_solve_interval_s`` of the last solve and with no pose
-        sample due, :meth:`WristPlant.update` refuses before it looks at the joints,
-        so the wrist does not build them and ask.
+        The wrist does not ask when the plant would refuse anyway: within its
+        ``min_solve_interval_s`` of the last solve with no pose sample due (it refuses
+        before it looks at the joints), or when no rest length can have moved by more
+        than the plant's threshold since its last solve (a bound from the actuation
+        map's largest gains: a settling servo creeps by far less between solves).
+        ``plant.joint`` then keeps the joints of the last question.
         """
-        if (not force and t is not None and self._loads_set
-                and t - self._solved_t < self.plant.min_interval_s):
+        plant = self.plant
+        if not self._loads_set:
+            pass
+        elif not force and t is not None and t - self._solved_t < plant.min_interval_s:
             return
+        elif self._solved_joint is not None:
+            bound = 0.0
+            for g, ref, joint in zip(self._rest_gain, self._solved_joint, self._joints(),
+                                     strict=True):
+                bound += g * abs(joint - ref)
+            thr = plant.forced_threshold_m if force else plant.threshold_m
+            # Margin for the rounding of the plant's own rest-length arithmetic.
+            if bound == 0.0 or bound < thr * (1.0 - 1e-6) - 1e-15:
+                return
         joint = self._plant_joint()
         try:
             solved = self.plant.update(joint, force=force, t=t)
@@ -602,8 +637,10 @@ class VirtualWrist:
                 raise  # the initial pose itself is impossible: a configuration error
             self._plant_fault(joint, exc, self._t if t is None else t)
             return
-        if solved and t is not None:
-            self._solved_t = t
+        if solved:
+            self._solved_joint = [float(j) for j in joint]
+            if t is not None:
+                self._solved_t = t
         if solved or not self._loads_set:
             self._valid_joint = joint  # the last position the plant has solved
         if not solved and self._loads_set:
