@@ -27,6 +27,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import re
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -89,6 +90,74 @@ def stuff_bit_count(bits: list[int]) -> int:
     return count
 
 
+def _crc15_table() -> tuple[int, ...]:
+    table = []
+    for byte in range(256):
+        crc = byte << 7
+        for _ in range(8):
+            crc = ((crc << 1) ^ _CRC15_POLY) if crc & 0x4000 else crc << 1
+            crc &= 0x7FFF
+        table.append(crc)
+    return tuple(table)
+
+
+_CRC15_TABLE = _crc15_table()
+_RUNS = re.compile(r"0+|1+")
+
+
+def _stuff_count_fast(value: int, n: int) -> int:
+    """:func:`stuff_bit_count` of the ``n``-bit sequence ``value`` (MSB first), a run of
+    equal bits at a time instead of a bit at a time."""
+    prev, run, count = -1, 0, 0
+    for m in _RUNS.finditer(format(value, f"0{n}b")):
+        b = 1 if m.group()[0] == "1" else 0
+        length = m.end() - m.start()
+        start = run if b == prev else 0  # a run continues the stuff bit's value
+        first = 5 - start  # bits until the first stuff bit
+        if length < first:
+            prev, run = b, start + length
+            continue
+        extra = length - first
+        count += 1 + extra // 5
+        rest = extra % 5
+        # A stuff bit (the complement) right after the last bit starts the next run.
+        prev, run = (1 - b, 1) if rest == 0 else (b, rest)
+    return count
+
+
+def _actual_stuff_bits(msg: can.Message) -> int:
+    """``stuff_bit_count(stuffable_bits(msg))`` on integers: the frame's bits from SOF
+    through the data as one number, CRC-15 a byte at a time from a table."""
+    dlc = msg.dlc
+    rtr = 1 if msg.is_remote_frame else 0
+    a = msg.arbitration_id
+    if msg.is_extended_id:
+        # SOF, base id, SRR, IDE, id extension, RTR, r1, r0, DLC
+        value = ((((a >> 18) & 0x7FF) << 2 | 0b11) << 18 | (a & 0x3FFFF)) << 7 | rtr << 6 | dlc
+        n = 1 + 11 + 2 + 18 + 3 + 4
+    else:
+        # SOF, id, RTR, IDE, r0, DLC
+        value = (a & 0x7FF) << 7 | rtr << 6 | dlc
+        n = 1 + 11 + 3 + 4
+    if not msg.is_remote_frame and dlc:
+        data = bytes(msg.data)[:dlc]
+        value = value << (8 * len(data)) | int.from_bytes(data, "big")
+        n += 8 * len(data)
+    # CRC: the leading bits that do not fill a byte one by one, then whole bytes.
+    crc = 0
+    lead = n % 8
+    for i in range(lead):
+        bit = (value >> (n - 1 - i)) & 1
+        top = bit ^ ((crc >> 14) & 1)
+        crc = (crc << 1) & 0x7FFF
+        if top:
+            crc ^= _CRC15_POLY
+    for k in range(lead, n, 8):
+        byte = (value >> (n - 8 - k)) & 0xFF
+        crc = ((crc << 8) & 0x7FFF) ^ _CRC15_TABLE[((crc >> 7) ^ byte) & 0xFF]
+    return _stuff_count_fast(value << 15 | crc, n + 15)
+
+
 def message_bits(msg: can.Message, stuffing: Stuffing = "actual") -> int:
     """Bits ``msg`` occupies on the bus, intermission included.
 
@@ -109,7 +178,7 @@ def message_bits(msg: can.Message, stuffing: Stuffing = "actual") -> int:
                           stuffing=stuffing == "worst")
     base = frame_bits(dlc, extended=msg.is_extended_id, remote=msg.is_remote_frame,
                       stuffing=False)
-    return base + stuff_bit_count(stuffable_bits(msg))
+    return base + _actual_stuff_bits(msg)
 
 
 def arbitration_key(msg: can.Message) -> tuple[int, int, int, int]:
@@ -162,6 +231,7 @@ class _Pending:
     sender: MediumBus
     msg: can.Message
     submitted: float
+    bits: int
 
 
 class SimMedium:
@@ -224,8 +294,9 @@ class SimMedium:
         if self.pending_of(sender) >= self.tx_queue_len:
             raise can.CanOperationError(
                 f"transmit queue full ({self.tx_queue_len} frames pending)")
-        message_bits(msg, self.stuffing)  # reject frames the model cannot carry, now
-        p = _Pending(arbitration_key(msg), next(self._seq), sender, _copy(msg), self.clock.now())
+        bits = message_bits(msg, self.stuffing)  # rejects frames the model cannot carry, now
+        p = _Pending(arbitration_key(msg), next(self._seq), sender, _copy(msg), self.clock.now(),
+                     bits)
         heapq.heappush(self._pending, (p.key, p.seq, p))
         if self._on_wire is None and not self._arbitration_scheduled:
             # Arbitrate at the end of this instant, so that every frame submitted at
@@ -239,7 +310,7 @@ class SimMedium:
             return
         *_, p = heapq.heappop(self._pending)
         now = self.clock.now()
-        bits = message_bits(p.msg, self.stuffing)
+        bits = p.bits
         duration = bits / self.bitrate
         delay = now - p.submitted
         self._delay_sum += delay
@@ -362,13 +433,26 @@ class MediumBus(can.BusABC):
         super().shutdown()
 
 
+_new_message = can.Message.__new__
+
+
 def _copy(msg: can.Message) -> can.Message:
-    return can.Message(
-        timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-        is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-        is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytes(msg.data),
-        channel=msg.channel,
-    )
+    """``can.Message(timestamp=..., ..., data=bytes(msg.data), channel=msg.channel)``
+    (its own payload, ``is_rx`` True, no FD flags), filled in slot by slot."""
+    out = _new_message(can.Message)
+    out.timestamp = msg.timestamp
+    out.arbitration_id = msg.arbitration_id
+    out.is_extended_id = msg.is_extended_id
+    out.is_remote_frame = msg.is_remote_frame
+    out.is_error_frame = msg.is_error_frame
+    out.channel = msg.channel
+    out.is_fd = False
+    out.is_rx = True
+    out.bitrate_switch = False
+    out.error_state_indicator = False
+    out.data = bytearray(msg.data)
+    out.dlc = msg.dlc
+    return out
 
 
 def _noop() -> None:

@@ -717,20 +717,22 @@ class VirtualODriveAxis:
                          else math.inf)
             pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
             tau = self.torque_Nm
+            neg_vlim = -vlim
             while t < t_end:
-                h = min(h_max, t_end - t)
+                h = t_end - t
+                h = h if h < h_max else h_max  # = min(h_max, t_end - t)
                 v_cmd = pos_gain * (pos_sp - (pos - offset))
                 v_cmd += vel_sp
                 v_cmd = v_cmd if v_cmd < vlim else vlim  # = max(-vlim, min(vlim, v_cmd))
-                v_cmd = v_cmd if v_cmd > -vlim else -vlim
+                v_cmd = v_cmd if v_cmd > neg_vlim else neg_vlim
                 v_err = v_cmd - vel
                 tau = vel_gain * v_err + integ + tau_sp
-                if abs(tau) > limit:
+                if tau > limit or tau < -limit:  # = abs(tau) > limit
                     tau = math.copysign(limit, tau)
                 else:
                     integ += ki * v_err * h
                 vel += (tau - load - b * vel) / two_pi_j * h
-                if abs(vel) > overspeed:
+                if vel > overspeed or vel < -overspeed:  # = abs(vel) > overspeed
                     # Disarm; the remaining sub-steps are the disarmed rotor's.
                     self.position_turns, self.velocity_turns_s = pos, vel
                     self.torque_Nm, loop.integrator = tau, integ
