@@ -294,3 +294,34 @@ def test_real_clock_smoke(pair: tuple[can.BusABC, can.BusABC]) -> None:
         assert client.heartbeat[1] == (0, CLOSED_LOOP)
         assert wrist.pose_source.latest() is not None
     assert wrist._thread is None  # joined on exit
+
+
+def test_the_wrist_skips_only_plant_updates_the_plant_would_refuse() -> None:
+    """The wrist does not ask the plant when no rest length can have moved past its
+    threshold: whenever it skips, ``WristPlant.update`` itself says no (seeded creep
+    of the rotors around a solved pose, below, near and above the threshold)."""
+    from wristctl.sim.loopback import LoopbackChannel
+
+    rng = np.random.default_rng(13)
+    channel = LoopbackChannel("skip")
+    with channel.connect() as bus:
+        wrist = VirtualWrist(bus, clock=SimClock())
+        plant = wrist.plant
+        drives = [wrist.drives[n] for n in plant.motor_names]
+        for d, turns in zip(drives, (0.01, -0.02, 0.5), strict=True):
+            d.position_turns = turns
+        wrist._update_plant(force=True, t=1.0)
+        assert wrist._solved_joint is not None
+        base = [d.position_turns for d in drives]
+        skipped = 0
+        for k in range(400):
+            scale = 10.0 ** rng.uniform(-12, -5)
+            for d, b in zip(drives, base, strict=True):
+                d.position_turns = b + scale * rng.standard_normal()
+            force = bool(k % 2)
+            if wrist._plant_would_refuse(force, 2.0 + k):
+                skipped += 1
+                saved = plant.result
+                assert not plant.update(wrist._plant_joint(), force=force, t=2.0 + k)
+                assert plant.result is saved
+        assert 50 < skipped < 400  # both branches were exercised

@@ -195,6 +195,7 @@ class VirtualWrist:
             raise ValueError(f"poll_s must be finite and > 0 s, got {poll_s}")
         self.bus = bus
         self.clock: Clock = RealClock() if clock is None else clock
+        self._simulated = isinstance(self.clock, SimClock)
         self.sim = sim if isinstance(sim, SimConfig) else load_sim_config(sim)
         self.motors = motors if isinstance(motors, MotorsConfig) else load_motors_config(motors)
         if isinstance(plant, WristPlant):
@@ -429,7 +430,7 @@ class VirtualWrist:
                 self._dispatch(frame, t, out)
             for frame in out:
                 self._send(frame, t)
-            if isinstance(self.clock, SimClock):
+            if self._simulated:
                 self._schedule_wakeup()
 
     def _receive(self, msg: can.Message, t: float, now: list[can.Message]) -> None:
@@ -563,7 +564,7 @@ class VirtualWrist:
         return t
 
     def _schedule_wakeup(self) -> None:
-        if not isinstance(self.clock, SimClock) or not self._started:
+        if not self._simulated or not self._started:
             return
         now = self.clock.now()
         if self._wakeups and min(self._wakeups) <= now:
@@ -615,20 +616,8 @@ class VirtualWrist:
         map's largest gains: a settling servo creeps by far less between solves).
         ``plant.joint`` then keeps the joints of the last question.
         """
-        plant = self.plant
-        if not self._loads_set:
-            pass
-        elif not force and t is not None and t - self._solved_t < plant.min_interval_s:
+        if self._loads_set and self._plant_would_refuse(force, t):
             return
-        elif self._solved_joint is not None:
-            bound = 0.0
-            for g, ref, joint in zip(self._rest_gain, self._solved_joint, self._joints(),
-                                     strict=True):
-                bound += g * abs(joint - ref)
-            thr = plant.forced_threshold_m if force else plant.threshold_m
-            # Margin for the rounding of the plant's own rest-length arithmetic.
-            if bound == 0.0 or bound < thr * (1.0 - 1e-6) - 1e-15:
-                return
         joint = self._plant_joint()
         try:
             solved = self.plant.update(joint, force=force, t=t)
@@ -649,6 +638,22 @@ class VirtualWrist:
         for spec, effort in zip(self._plant_specs, self.plant.joint_efforts(), strict=True):
             self.drives[spec.name].load_torque_Nm = float(
                 motor_torque_from_joint_effort(spec, effort))
+
+
+    def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
+        """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
+        plant = self.plant
+        if not force and t is not None and t - self._solved_t < plant.min_interval_s:
+            return True
+        if self._solved_joint is None:
+            return False
+        bound = 0.0
+        for g, ref, joint in zip(self._rest_gain, self._solved_joint, self._joints(),
+                                 strict=True):
+            bound += g * abs(joint - ref)
+        thr = plant.forced_threshold_m if force else plant.threshold_m
+        # The margin covers the rounding of the plant's own rest-length arithmetic.
+        return bound == 0.0 or bound < thr * (1.0 - 1e-6) - 1e-15
 
 
 def _hard_stop(drive: VirtualDrive, spec: MotorSpec, joint: float) -> None:
