@@ -92,7 +92,8 @@ class Probe:
         self.wrap(wrist, "_tick", "wrist")
         for d in wrist.drives.values():
             self.wrap(d, "advance", "drives")
-            self.wrap(d, "handle", "drives")
+            self.wrap(d, "handle", "drives")  # the old wrist's entry
+            self.wrap(d, "handle_owned", "drives")  # today's
         self.wrap(wrist, "_update_plant", "plant")
         self.wrap(wrist.mocap, "capture", "mocap")
         channel = wrist.bus._channel

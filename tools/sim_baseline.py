@@ -157,6 +157,18 @@ class OldVirtualWrist(VirtualWrist):
         if fate is not None:
             heapq.heappush(self._held, (fate[0], next(self._seq), "rx", fate[1]))
 
+    def _dispatch(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
+        owned = False
+        for name, d in self.drives.items():
+            if not d.owns(msg):
+                continue
+            owned = True
+            if name in self._deaf:
+                continue
+            out.extend(d.handle(msg, t))
+        if not owned:
+            self.counters.unowned += 1
+
     def _send(self, msg: can.Message, t: float) -> None:
         fate = self.faults.process(msg, t, "tx")
         if fate is None:

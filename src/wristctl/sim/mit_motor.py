@@ -208,6 +208,11 @@ class VirtualMitMotor:
         if not self.owns(msg):
             return []
         self.advance(t)
+        return self.handle_owned(msg, t)
+
+    def handle_owned(self, msg: can.Message, t: float) -> list[can.Message]:
+        """:meth:`handle` for a frame :meth:`owns` accepted, with the motor already
+        advanced to ``t`` [s] (the virtual wrist's case)."""
         self.received += 1
         data = bytes(msg.data)
         if msg.arbitration_id != self.spec.node_id:

@@ -386,6 +386,14 @@ class VirtualODriveAxis:
         if not self.owns(msg) or self.booting:
             return []
         self.advance(t)
+        return self.handle_owned(msg, t)
+
+    def handle_owned(self, msg: can.Message, t: float) -> list[can.Message]:
+        """:meth:`handle` for a frame :meth:`owns` accepted, with the axis already
+        advanced to ``t`` [s] (the virtual wrist's case: it advances every drive to the
+        time of the frames it dispatches, and routes by ``owns``)."""
+        if self._booting_until is not None:
+            return []
         self.counters.received += 1
         cmd = _COMMANDS.get(msg.arbitration_id & odrive.CMD_ID_MASK)
         if cmd is None:

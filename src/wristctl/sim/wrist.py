@@ -470,6 +470,7 @@ class VirtualWrist:
         return False
 
     def _dispatch(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
+        """Hand ``msg`` to every drive that owns it; all are at ``t`` already."""
         owned = False
         for name, d in self.drives.items():
             if not d.owns(msg):
@@ -477,7 +478,7 @@ class VirtualWrist:
             owned = True
             if name in self._deaf:
                 continue
-            out.extend(d.handle(msg, t))
+            out.extend(d.handle_owned(msg, t))
         if not owned:
             self.counters.unowned += 1
 
