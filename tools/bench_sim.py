@@ -2,7 +2,9 @@
 """Benchmark the virtual wrist on the simulated clock, today's path beside the old one.
 
 Two parts, each run for the pre-issue-13 simulator (``tools/sim_baseline.py``) and
-today's, interleaved in one process (the machine is noisy: medians and ratios):
+today's, interleaved in one process (the machine is noisy: medians and ratios), and
+a third that times one sub-step of the drives' cascade for three axes as scalar
+Python, 3-element numpy arrays and a numba kernel:
 
 1. ``run_scene`` of a built-in scene (``--scene``, default square) on the built-in
    virtual wrist, as ``wristctl run`` does: wall time and the factor faster than real
@@ -233,6 +235,75 @@ def part2(seconds: float, rate_hz: float, repeat: int) -> list[dict[str, Any]]:
     return rows
 
 
+# ----------------------------------------------------------------- 3. three drives at once
+def part3(number: int = 20000) -> dict[str, float]:
+    """µs per sub-step of the position/velocity cascade for three axes: scalar Python
+    (as the drive models run it), 3-element numpy arrays, and a numba kernel called
+    from Python (its dispatch included), on the same numbers."""
+    import timeit
+
+    import numpy as np
+
+    g, vg, ki, vl, lim, b, ld, j, h = 40.0, 0.19, 5.7, 20.0, 0.83, 5e-4, 0.01, 6.28e-4, 1e-3
+    pos, vel, integ, sp = [0.1, 0.2, 0.3], [0.0, 0.1, -0.1], [0.0, 0.0, 0.0], [0.11, 0.19, 0.3]
+
+    def scalar() -> None:
+        for i in range(3):
+            v_cmd = g * (sp[i] - pos[i])
+            v_cmd = v_cmd if v_cmd < vl else vl
+            v_cmd = v_cmd if v_cmd > -vl else -vl
+            v_err = v_cmd - vel[i]
+            tau = vg * v_err + integ[i]
+            if tau > lim or tau < -lim:
+                tau = math.copysign(lim, tau)
+            else:
+                integ[i] += ki * v_err * h
+            vel[i] += (tau - ld - b * vel[i]) / j * h
+            pos[i] += vel[i] * h
+
+    st = np.array([pos, vel, integ, sp])
+
+    def vector() -> None:
+        v_cmd = np.clip(g * (st[3] - st[0]), -vl, vl)
+        v_err = v_cmd - st[1]
+        tau = vg * v_err + st[2]
+        sat = np.abs(tau) > lim
+        tau = np.where(sat, np.copysign(lim, tau), tau)
+        st[2] += np.where(sat, 0.0, ki * v_err * h)
+        st[1] += (tau - ld - b * st[1]) / j * h
+        st[0] += st[1] * h
+
+    out = {"scalar_us": 0.0, "numpy_us": 0.0}
+    cases: list[tuple[str, Callable[[], None]]] = [("scalar_us", scalar), ("numpy_us", vector)]
+    try:
+        import numba
+
+        @numba.njit(cache=False)
+        def _kernel(st: Any, p: Any) -> None:  # pragma: no cover - compiled
+            for i in range(3):
+                v_cmd = p[0] * (st[3, i] - st[0, i])
+                v_cmd = v_cmd if v_cmd < p[3] else p[3]
+                v_cmd = v_cmd if v_cmd > -p[3] else -p[3]
+                v_err = v_cmd - st[1, i]
+                tau = p[1] * v_err + st[2, i]
+                if tau > p[4] or tau < -p[4]:
+                    tau = math.copysign(p[4], tau)
+                else:
+                    st[2, i] += p[2] * v_err * p[8]
+                st[1, i] += (tau - p[6] - p[5] * st[1, i]) / p[7] * p[8]
+                st[0, i] += st[1, i] * p[8]
+
+        params = np.array([g, vg, ki, vl, lim, b, ld, j, h])
+        _kernel(st, params)  # compile
+        out["numba_us"] = 0.0
+        cases.append(("numba_us", lambda: _kernel(st, params)))
+    except ImportError:
+        pass
+    for key, f in cases:
+        out[key] = min(timeit.repeat(f, number=number, repeat=5)) / number * 1e6
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the tables, write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -281,8 +352,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['bus']:8s} {r['path']:4s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} "
               f"{r['cpu_us_per_sim_ms']:13.1f} {r['solves']:7d} {r['frames']:7d} "
               f"{r['frames_per_wall_s']:9.0f} {load:>6s} {q:>12s}")
+    p3 = part3()
+    print("\n3. one sub-step of the cascade for three axes, us: "
+          + ", ".join(f"{k.removesuffix('_us')} {v:.2f}" for k, v in p3.items())
+          + " (numba: the state already in arrays, dispatch included; the models would "
+          "also pay to move their state in and out)")
     doc = {"python": sys.version.split()[0], "machine": platform.machine(),
-           "run_scene": p1, "scripted": rows}
+           "run_scene": p1, "scripted": rows, "three_axis_substep_us": p3}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {args.out}")

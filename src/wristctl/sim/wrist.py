@@ -640,7 +640,6 @@ class VirtualWrist:
             self.drives[spec.name].load_torque_Nm = float(
                 motor_torque_from_joint_effort(spec, effort))
 
-
     def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
         """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
         plant = self.plant
