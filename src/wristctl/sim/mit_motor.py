@@ -319,30 +319,42 @@ class VirtualMitMotor:
         return []
 
     def _integrate(self, t_end: float) -> None:
+        """Advance the rotor to ``t_end`` [s] in sub-steps of at most ``max_step_s``
+        (the command and the load cannot change on the way, so they are read once)."""
         m = self.model
         J = m.rotor_inertia_kg_m2
         b = m.viscous_friction_Nm_per_rad_s
         tmax = self.ranges.t_max_Nm
-        while self._t < t_end:
-            h = min(m.max_step_s, t_end - self._t)
-            cmd = self._cmd if self.enabled else None
-            if cmd is None:
+        h_max = m.max_step_s
+        cmd = self._cmd if self.enabled else None
+        t = self._t
+        if cmd is None:
+            while t < t_end:
+                h = t_end - t
+                h = h if h < h_max else h_max  # = min(max_step_s, t_end - t)
                 self.torque_Nm = 0.0
                 self.velocity_rad_s = 0.0  # static friction holds the rotor
-            else:
-                kp, kd = cmd.kp_Nm_per_rad, cmd.kd_Nm_s_per_rad
-                p_err = cmd.position_rad - self.position_estimate
-                # Backward Euler on the linear impedance: solve for the new velocity.
-                rhs = J * self.velocity_rad_s + h * (kp * p_err + kd * cmd.velocity_rad_s
-                                                     + cmd.torque_ff_Nm - self.load_torque_Nm)
-                v_new = rhs / (J + h * (kd + b) + h * h * kp)
-                tau = (kp * (p_err - h * v_new) + kd * (cmd.velocity_rad_s - v_new)
-                       + cmd.torque_ff_Nm)
-                if abs(tau) > tmax:
-                    tau = math.copysign(tmax, tau)
-                    v_new = self.velocity_rad_s + h * (
-                        tau - self.load_torque_Nm - b * self.velocity_rad_s) / J
-                self.torque_Nm = tau
-                self.velocity_rad_s = v_new
-            self.position_rad += self.velocity_rad_s * h
-            self._t += h
+                self.position_rad += self.velocity_rad_s * h
+                t += h
+            self._t = t
+            return
+        kp, kd = cmd.kp_Nm_per_rad, cmd.kd_Nm_s_per_rad
+        p_cmd, v_cmd, tau_ff = cmd.position_rad, cmd.velocity_rad_s, cmd.torque_ff_Nm
+        load, zero = self.load_torque_Nm, self.zero_offset_rad
+        pos, vel, tau = self.position_rad, self.velocity_rad_s, self.torque_Nm
+        while t < t_end:
+            h = t_end - t
+            h = h if h < h_max else h_max
+            p_err = p_cmd - (pos - zero)
+            # Backward Euler on the linear impedance: solve for the new velocity.
+            rhs = J * vel + h * (kp * p_err + kd * v_cmd + tau_ff - load)
+            v_new = rhs / (J + h * (kd + b) + h * h * kp)
+            tau = kp * (p_err - h * v_new) + kd * (v_cmd - v_new) + tau_ff
+            if tau > tmax or tau < -tmax:  # = abs(tau) > tmax
+                tau = math.copysign(tmax, tau)
+                v_new = vel + h * (tau - load - b * vel) / J
+            vel = v_new
+            pos += vel * h
+            t += h
+        self.position_rad, self.velocity_rad_s, self.torque_Nm = pos, vel, tau
+        self._t = t

@@ -119,6 +119,9 @@ _CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
 _PASSTHROUGH = InputMode.PASSTHROUGH
 _TRAP_TRAJ = InputMode.TRAP_TRAJ
 _SET_INPUT_POS = Command.SET_INPUT_POS
+_HEARTBEAT = Command.HEARTBEAT
+_GET_ENCODER_ESTIMATES = Command.GET_ENCODER_ESTIMATES
+_GET_IQ = Command.GET_IQ
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
 _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
 
@@ -599,13 +602,13 @@ class VirtualODriveAxis:
     def _frame(self, cmd: Command, t: float) -> can.Message:
         n = self.node_id
         m = self.model
-        if cmd is Command.HEARTBEAT:
+        if cmd is _HEARTBEAT:
             msg = odrive.encode_heartbeat(n, int(self.axis_error), int(self.state),
                                           int(self.procedure_result), self.trajectory_done)
-        elif cmd is Command.GET_ENCODER_ESTIMATES:
+        elif cmd is _GET_ENCODER_ESTIMATES:
             msg = odrive.encode_encoder_estimates(n, self.position_estimate,
                                                   self.velocity_turns_s)
-        elif cmd is Command.GET_IQ:
+        elif cmd is _GET_IQ:
             msg = odrive.encode_iq(n, self.iq_A, self.iq_A)
         elif cmd is Command.GET_TORQUES:
             msg = odrive.encode_torques(n, self.torque_Nm, self.torque_Nm)
