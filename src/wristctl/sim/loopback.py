@@ -22,31 +22,56 @@ class LoopbackChannel:
 
     def __init__(self, name: str = "loopback") -> None:
         self.name = name
-        self._buses: list[LoopbackBus] = []
+        # Replaced, never mutated, so a sender can iterate it without the lock.
+        self._buses: tuple[LoopbackBus, ...] = ()
         self._lock = threading.Lock()
 
     def connect(self, *, receive_own_messages: bool = False) -> LoopbackBus:
         """A new endpoint on this channel (close it with ``shutdown`` or ``with``)."""
         bus = LoopbackBus(self, receive_own_messages)
         with self._lock:
-            self._buses.append(bus)
+            self._buses = (*self._buses, bus)
         return bus
 
     def _detach(self, bus: LoopbackBus) -> None:
         with self._lock:
-            if bus in self._buses:
-                self._buses.remove(bus)
+            self._buses = tuple(b for b in self._buses if b is not bus)
 
     def _deliver(self, sender: LoopbackBus, msg: can.Message) -> None:
-        with self._lock:
-            receivers = [b for b in self._buses if b is not sender or b.receive_own_messages]
-        for bus in receivers:
-            bus._put(can.Message(
-                timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-                is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=msg.data,
-                is_rx=True, channel=self.name, check=False,
-            ))
+        for bus in self._buses:
+            if bus is sender and not bus.receive_own_messages:
+                continue
+            bus._put(received_copy(msg, self.name))
+
+
+_new_message = can.Message.__new__
+
+
+def received_copy(msg: can.Message, channel: str) -> can.Message:
+    """What a receiver gets for ``msg``: a new ``can.Message`` with ``is_rx`` set, on
+    ``channel``, with the sender's timestamp and no FD flags.
+
+    Equal to ``can.Message(timestamp=..., ..., data=msg.data, is_rx=True,
+    channel=channel, check=False)`` (the payload array shared, as there), filled in
+    slot by slot: the constructor's keyword handling cost more than the rest of a
+    frame's trip through the channel.
+    """
+    out = _new_message(can.Message)
+    out.timestamp = msg.timestamp
+    out.arbitration_id = msg.arbitration_id
+    out.is_extended_id = msg.is_extended_id
+    out.is_remote_frame = msg.is_remote_frame
+    out.is_error_frame = msg.is_error_frame
+    out.channel = channel
+    out.is_fd = False
+    out.is_rx = True
+    out.bitrate_switch = False
+    out.error_state_indicator = False
+    data = msg.data
+    out.data = data if isinstance(data, bytearray) else (
+        bytearray() if data is None else bytearray(data))
+    out.dlc = msg.dlc
+    return out
 
 
 class LoopbackBus(can.BusABC):
@@ -57,14 +82,18 @@ class LoopbackBus(can.BusABC):
         self.receive_own_messages = receive_own_messages
         self._queue: collections.deque[can.Message] = collections.deque()
         self._ready = threading.Condition()
+        self._waiters = 0  # threads blocked in recv (only they need a notify)
         self._closed = False
         self.channel_info = f"loopback {channel.name}"
         super().__init__(channel=channel.name)
 
     def _put(self, msg: can.Message) -> None:
-        with self._ready:
-            self._queue.append(msg)
-            self._ready.notify()
+        # A reader counts itself as waiting (under the condition) before it checks the
+        # queue, so a reader that is not counted yet will see this frame.
+        self._queue.append(msg)
+        if self._waiters:
+            with self._ready:
+                self._ready.notify()
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Deliver a copy of ``msg`` to every other endpoint."""
@@ -72,13 +101,23 @@ class LoopbackBus(can.BusABC):
             raise can.CanOperationError(f"{self.channel_info} is shut down")
         self._channel._deliver(self, msg)
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Next frame, waiting up to ``timeout`` s (``BusABC.recv`` when filters are set)."""
+        if self._queue and self._filters is None:
+            return self._queue.popleft()  # what BusABC.recv returns, minus its overhead
+        return super().recv(timeout)
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         if self._queue:
             return self._queue.popleft(), False
         if timeout == 0:
             return None, False
         with self._ready:
-            self._ready.wait_for(lambda: bool(self._queue) or self._closed, timeout)
+            self._waiters += 1
+            try:
+                self._ready.wait_for(lambda: bool(self._queue) or self._closed, timeout)
+            finally:
+                self._waiters -= 1
             return (self._queue.popleft() if self._queue else None), False
 
     def shutdown(self) -> None:

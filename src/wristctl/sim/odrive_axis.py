@@ -111,6 +111,17 @@ _SUPPORTED_INPUT_MODES = frozenset({InputMode.PASSTHROUGH, InputMode.POS_FILTER,
                                     InputMode.TRAP_TRAJ})
 # Two times closer than this are the same instant [s] (float rounding of k / rate).
 _TIME_EPS = 1e-9
+# Command of each command id (a dict look-up instead of the enum's constructor).
+_COMMANDS = {int(c): c for c in Command}
+# Members the stepping compares against at every sub-step and frame (looking an enum
+# member up on its class costs as much as a dozen float operations on Python 3.11).
+_CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
+_PASSTHROUGH = InputMode.PASSTHROUGH
+_TRAP_TRAJ = InputMode.TRAP_TRAJ
+_SET_INPUT_POS = Command.SET_INPUT_POS
+_HEARTBEAT = Command.HEARTBEAT
+_GET_ENCODER_ESTIMATES = Command.GET_ENCODER_ESTIMATES
+_GET_IQ = Command.GET_IQ
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
 _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
 
@@ -254,6 +265,7 @@ class VirtualODriveAxis:
         self.torque_Nm = 0.0
         self.encoder_offset_turns = 0.0
         self.silent = False
+        self._heat_k: dict[float, float] = {}  # heating factor of a step [s] (cached exp)
         self._t = float(t0)
         self._power_on(self._t)
 
@@ -337,7 +349,7 @@ class VirtualODriveAxis:
         """The watchdog is enabled with a timeout > 0 and the axis is in closed loop."""
         c = self.config
         return (c.enable_watchdog and c.watchdog_timeout > 0.0
-                and self.state is AxisState.CLOSED_LOOP_CONTROL)
+                and self.state is _CLOSED_LOOP)
 
     def raise_error(self, bits: AxisError | int, t: float) -> None:
         """Set error ``bits`` at ``t`` [s] and disarm, as the firmware does on a fault."""
@@ -377,11 +389,17 @@ class VirtualODriveAxis:
         if not self.owns(msg) or self.booting:
             return []
         self.advance(t)
+        return self.handle_owned(msg, t)
+
+    def handle_owned(self, msg: can.Message, t: float) -> list[can.Message]:
+        """:meth:`handle` for a frame :meth:`owns` accepted, with the axis already
+        advanced to ``t`` [s] (the virtual wrist's case: it advances every drive to the
+        time of the frames it dispatches, and routes by ``owns``)."""
+        if self._booting_until is not None:
+            return []
         self.counters.received += 1
-        cmd_id = msg.arbitration_id & odrive.CMD_ID_MASK
-        try:
-            cmd = Command(cmd_id)
-        except ValueError:
+        cmd = _COMMANDS.get(msg.arbitration_id & odrive.CMD_ID_MASK)
+        if cmd is None:
             self.counters.malformed += 1
             return []
         if odrive.is_request(msg):
@@ -420,12 +438,12 @@ class VirtualODriveAxis:
 
     def _command(self, cmd: Command, msg: can.Message, t: float) -> list[can.Message]:
         loop, cfg = self.loop, self.config
-        if cmd is Command.SET_INPUT_POS:
+        if cmd is _SET_INPUT_POS:
             sp = odrive.decode_set_input_pos(msg)
             loop.input_pos = sp.position_rev
             loop.input_vel = sp.velocity_ff_rev_s
             loop.input_torque = sp.torque_ff_Nm
-            if cfg.input_mode == InputMode.TRAP_TRAJ:
+            if cfg.input_mode == _TRAP_TRAJ:
                 self.trajectory_done = False
         elif cmd in odrive.FLOAT_COMMANDS:
             self._float_command(odrive.decode_float_command(msg))
@@ -584,13 +602,13 @@ class VirtualODriveAxis:
     def _frame(self, cmd: Command, t: float) -> can.Message:
         n = self.node_id
         m = self.model
-        if cmd is Command.HEARTBEAT:
+        if cmd is _HEARTBEAT:
             msg = odrive.encode_heartbeat(n, int(self.axis_error), int(self.state),
                                           int(self.procedure_result), self.trajectory_done)
-        elif cmd is Command.GET_ENCODER_ESTIMATES:
+        elif cmd is _GET_ENCODER_ESTIMATES:
             msg = odrive.encode_encoder_estimates(n, self.position_estimate,
                                                   self.velocity_turns_s)
-        elif cmd is Command.GET_IQ:
+        elif cmd is _GET_IQ:
             msg = odrive.encode_iq(n, self.iq_A, self.iq_A)
         elif cmd is Command.GET_TORQUES:
             msg = odrive.encode_torques(n, self.torque_Nm, self.torque_Nm)
@@ -616,11 +634,14 @@ class VirtualODriveAxis:
         """Earliest time [s] at which the axis sends a frame or changes state on its own."""
         if self._booting_until is not None:
             return self._booting_until  # a booting drive has no timers running
-        t = self._timers.earliest()
+        t = self._timers._earliest
+        if t is None:
+            t = self._timers.earliest()
         if self._procedure_end is not None and self._procedure_end < t:
             t = self._procedure_end
-        if self.watchdog_active:
-            t = min(t, self._last_feed + self.config.watchdog_timeout)
+        c = self.config
+        if c.enable_watchdog and c.watchdog_timeout > 0.0 and self.state is _CLOSED_LOOP:
+            t = min(t, self._last_feed + c.watchdog_timeout)
         return t
 
     def advance(self, t: float) -> list[can.Message]:
@@ -629,9 +650,18 @@ class VirtualODriveAxis:
         Each frame carries the state at its due time and ``timestamp`` = that time.
         Times before the axis's current time are ignored (the axis never goes back).
         """
+        now = t if t > self._t else self._t
+        if now + _TIME_EPS < self.next_event():
+            # Nothing falls due up to t (the common case): only the motor moves.
+            if t > self._t:
+                self._integrate(t)
+                self._t = t
+            return []
         out: list[can.Message] = []
         while True:
-            t_next = min(t, self.next_event())
+            t_next = self.next_event()
+            if t < t_next:
+                t_next = t
             if t_next > self._t:
                 self._integrate(t_next)
                 self._t = t_next
@@ -653,6 +683,11 @@ class VirtualODriveAxis:
             self.counters.watchdog_trips += 1
             self._fault(AxisError.WATCHDOG_TIMER_EXPIRED)
         timers = self._timers
+        earliest = timers._earliest
+        if earliest is None:
+            earliest = timers.earliest()
+        if earliest > t + _TIME_EPS:
+            return  # no cyclic message is due (the common case between frames)
         for kind, rate in timers.rates.items():
             if timers.due(kind) <= t + _TIME_EPS:
                 # Catch up without a burst if the caller skipped periods (real-time lag).
@@ -663,17 +698,69 @@ class VirtualODriveAxis:
 
     # ----------------------------------------------------------------- motor model
     def _integrate(self, t_end: float) -> None:
+        """Advance the rotor from the axis's time to ``t_end`` [s] in sub-steps of at
+        most ``max_step_s``.
+
+        The cascade of :meth:`_control` is written out inline for the PASSTHROUGH input
+        mode (the one a streaming host uses): the same operations in the same order,
+        without two method calls and a dozen attribute look-ups per sub-step.
+        """
         m = self.model
         two_pi_j = 2.0 * math.pi * m.rotor_inertia_kg_m2
         h_max = m.max_step_s
         t = self._t
         self._heat(t_end - t)
-        if self.state is not AxisState.CLOSED_LOOP_CONTROL and self.velocity_turns_s == 0.0:
+        closed = self.state is _CLOSED_LOOP
+        if not closed and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
+            return
+        loop, cfg = self.loop, self.config
+        if closed and cfg.input_mode == _PASSTHROUGH:
+            loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
+            loop.torque_setpoint = loop.input_torque
+            pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
+            pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
+            vlim = cfg.velocity_limit
+            limit = m.torque_constant_Nm_per_A * cfg.current_limit
+            b, load, offset = m.viscous_friction_Nm_per_rev_s, self.load_torque_Nm, \
+                self.encoder_offset_turns
+            overspeed = (m.overspeed_tolerance * vlim if m.overspeed_tolerance > 0.0
+                         else math.inf)
+            pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
+            tau = self.torque_Nm
+            neg_vlim = -vlim
+            while t < t_end:
+                h = t_end - t
+                h = h if h < h_max else h_max  # = min(h_max, t_end - t)
+                v_cmd = pos_gain * (pos_sp - (pos - offset))
+                v_cmd += vel_sp
+                v_cmd = v_cmd if v_cmd < vlim else vlim  # = max(-vlim, min(vlim, v_cmd))
+                v_cmd = v_cmd if v_cmd > neg_vlim else neg_vlim
+                v_err = v_cmd - vel
+                tau = vel_gain * v_err + integ + tau_sp
+                if tau > limit or tau < -limit:  # = abs(tau) > limit
+                    tau = math.copysign(limit, tau)
+                else:
+                    integ += ki * v_err * h
+                vel += (tau - load - b * vel) / two_pi_j * h
+                if vel > overspeed or vel < -overspeed:  # = abs(vel) > overspeed
+                    # Disarm; the remaining sub-steps are the disarmed rotor's.
+                    self.position_turns, self.velocity_turns_s = pos, vel
+                    self.torque_Nm, loop.integrator = tau, integ
+                    self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
+                    pos += vel * h
+                    t += h
+                    self.position_turns = pos
+                    self._integrate_disarmed(t, t_end)
+                    return
+                pos += vel * h
+                t += h
+            self.position_turns, self.velocity_turns_s = pos, vel
+            self.torque_Nm, loop.integrator = tau, integ
             return
         while t < t_end:
             h = min(h_max, t_end - t)
-            if self.state is AxisState.CLOSED_LOOP_CONTROL:
+            if self.state is _CLOSED_LOOP:
                 tau = self._control(h)
                 acc = (tau - self.load_torque_Nm
                        - m.viscous_friction_Nm_per_rev_s * self.velocity_turns_s) / two_pi_j
@@ -682,24 +769,44 @@ class VirtualODriveAxis:
                         > m.overspeed_tolerance * self.config.velocity_limit):
                     self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
             else:
-                self.torque_Nm = 0.0
-                dv = m.coulomb_friction_Nm / two_pi_j * h
-                v = self.velocity_turns_s
-                self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
+                self._coast(h, two_pi_j)
             self.position_turns += self.velocity_turns_s * h
             t += h
+
+    def _integrate_disarmed(self, t: float, t_end: float) -> None:
+        """The disarmed rotor's sub-steps from ``t`` to ``t_end`` [s]."""
+        two_pi_j = 2.0 * math.pi * self.model.rotor_inertia_kg_m2
+        h_max = self.model.max_step_s
+        while t < t_end:
+            h = min(h_max, t_end - t)
+            self._coast(h, two_pi_j)
+            self.position_turns += self.velocity_turns_s * h
+            t += h
+
+    def _coast(self, h: float, two_pi_j: float) -> None:
+        """One disarmed sub-step: Coulomb friction decelerates the rotor to rest."""
+        self.torque_Nm = 0.0
+        dv = self.model.coulomb_friction_Nm / two_pi_j * h
+        v = self.velocity_turns_s
+        self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
 
     def _heat(self, dt: float) -> None:
         """First-order heating of motor and inverter by the copper loss over ``dt``."""
         m = self.model
         if dt <= 0.0:
             return
-        k = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
-        loss = self.copper_loss_W
-        for attr, r_th in (("motor_temperature_C", m.motor_thermal_resistance_K_per_W),
-                           ("fet_temperature_C", m.fet_thermal_resistance_K_per_W)):
-            now = getattr(self, attr)
-            setattr(self, attr, now + k * (m.ambient_temperature_C + r_th * loss - now))
+        k = self._heat_k.get(dt)
+        if k is None:
+            if len(self._heat_k) > 64:
+                self._heat_k.clear()
+            k = self._heat_k[dt] = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
+        loss = 1.5 * m.phase_resistance_ohm * (self.torque_Nm / m.torque_constant_Nm_per_A) ** 2
+        amb = m.ambient_temperature_C
+        now = self.motor_temperature_C
+        self.motor_temperature_C = now + k * (amb + m.motor_thermal_resistance_K_per_W * loss
+                                              - now)
+        now = self.fet_temperature_C
+        self.fet_temperature_C = now + k * (amb + m.fet_thermal_resistance_K_per_W * loss - now)
 
     def _control(self, h: float) -> float:
         loop, cfg = self.loop, self.config

@@ -187,6 +187,7 @@ class VirtualWrist:
             raise ValueError(f"poll_s must be finite and > 0 s, got {poll_s}")
         self.bus = bus
         self.clock: Clock = RealClock() if clock is None else clock
+        self._simulated = isinstance(self.clock, SimClock)
         self.sim = sim if isinstance(sim, SimConfig) else load_sim_config(sim)
         self.motors = motors if isinstance(motors, MotorsConfig) else load_motors_config(motors)
         if isinstance(plant, WristPlant):
@@ -226,6 +227,20 @@ class VirtualWrist:
                               f"no drive for {', '.join(missing)}: the wrist's transmission "
                               f"needs drives named {list(self.plant.motor_names)}")
         self._plant_specs: list[MotorSpec] = [self.drives[n].spec for n in self.plant.motor_names]
+        self._drive_list: list[VirtualDrive] = list(self.drives.values())
+        self._solved_t = -math.inf  # time of the last plant solve at a known time [s]
+        # Joints of the plant's last solve (None until the wrist has seen one), and per
+        # joint the largest |d rest length / d joint| of the (linear) actuation map: a
+        # bound on how far the rest lengths have moved since, without numpy.
+        self._solved_joint: list[float] | None = None
+        # Per plant motor: its drive, whether it counts in turns (ODrive) or rad (MIT),
+        # and the transmission of units.joint_from_motor_turns, looked up once.
+        self._plant_axes = [(d, isinstance(d, VirtualODriveAxis), s.sign, s.zero_offset_turns,
+                             s.turns_per_joint_unit)
+                            for s, d in ((s, self.drives[s.name]) for s in self._plant_specs)]
+        self._rest_gain = [float(g) for g in np.max(np.abs(self.plant.actuation.matrix), axis=0)]
+        self._pose_result: object = None  # the plant result self._pose was taken from
+        self._pose: tuple[np.ndarray, np.ndarray] | None = None
         self._deaf: set[str] = set()
 
         m = self.sim.mocap
@@ -383,34 +398,49 @@ class VirtualWrist:
 
     def _tick(self, t: float, first: can.Message | None = None) -> None:
         with self._lock:
-            msg = first if first is not None else self.bus.recv(timeout=0.0)
+            recv = self.bus.recv
+            msg = first if first is not None else recv(timeout=0.0)
             received = msg is not None
+            now: list[can.Message] = []  # frames to dispatch at t, after the held ones
             while msg is not None:
-                self._receive(msg, t)
-                msg = self.bus.recv(timeout=0.0)
+                self._receive(msg, t, now)
+                msg = recv(timeout=0.0)
             if not received and t <= self._t and self._next_wakeup() > t:
                 # Pumps run again at the same instant for every clock event (the timing
                 # model schedules several per frame); with nothing new there is no work.
                 return
             out: list[can.Message] = []
             self._advance(t, out)
-            while self._held and self._held[0][0] <= t:
-                _rel, _seq, direction, held = heapq.heappop(self._held)
+            held = self._held
+            while held and held[0][0] <= t:
+                _rel, _seq, direction, frame = heapq.heappop(held)
                 if direction == "rx":
-                    self._dispatch(held, t, out)
+                    self._dispatch(frame, t, out)
                 else:
-                    self._send_now(held, t)
+                    self._send_now(frame, t)
+            for frame in now:
+                self._dispatch(frame, t, out)
             for frame in out:
                 self._send(frame, t)
-            if isinstance(self.clock, SimClock):
+            if self._simulated:
                 self._schedule_wakeup()
 
-    def _receive(self, msg: can.Message, t: float) -> None:
+    def _receive(self, msg: can.Message, t: float, now: list[can.Message]) -> None:
+        """Count and log ``msg``; queue it for dispatch at ``t`` (in ``now``) or, if a
+        fault rule delays it, in the held frames.
+
+        Frames held from earlier all sort before the ones received now (their release
+        time is at most ``t``, their sequence number smaller), so dispatching the due
+        held frames first and then ``now`` is the order of one queue.
+        """
         self.counters.rx += 1
         if self.first_command_t is None and self._is_host_command(msg):
             self.first_command_t = t
         if self.record:
             self.frame_log.append(LoggedFrame.of(t, "rx", msg))
+        if not self.faults.rules:
+            now.append(msg)
+            return
         fate = self.faults.process(msg, t, "rx")
         if fate is not None:
             heapq.heappush(self._held, (fate[0], next(self._seq), "rx", fate[1]))
@@ -432,6 +462,7 @@ class VirtualWrist:
         return False
 
     def _dispatch(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
+        """Hand ``msg`` to every drive that owns it; all are at ``t`` already."""
         owned = False
         for name, d in self.drives.items():
             if not d.owns(msg):
@@ -439,11 +470,14 @@ class VirtualWrist:
             owned = True
             if name in self._deaf:
                 continue
-            out.extend(d.handle(msg, t))
+            out.extend(d.handle_owned(msg, t))
         if not owned:
             self.counters.unowned += 1
 
     def _send(self, msg: can.Message, t: float) -> None:
+        if not self.faults.rules:
+            self._send_now(msg, t)
+            return
         fate = self.faults.process(msg, t, "tx")
         if fate is None:
             return
@@ -509,7 +543,12 @@ class VirtualWrist:
         return float(joint_from_motor_turns(d.spec, d.position_rad / TWO_PI))
 
     def _next_event(self) -> float:
-        return min([d.next_event() for d in self.drives.values()] + [self._next_pose_t])
+        t = self._next_pose_t
+        for d in self._drive_list:
+            e = d.next_event()
+            if e < t:
+                t = e
+        return t
 
     def _next_wakeup(self) -> float:
         t = self._next_event()
@@ -518,10 +557,11 @@ class VirtualWrist:
         return t
 
     def _schedule_wakeup(self) -> None:
-        if not isinstance(self.clock, SimClock) or not self._started:
+        if not self._simulated or not self._started:
             return
         now = self.clock.now()
-        self._wakeups = {w for w in self._wakeups if w > now}
+        if self._wakeups and min(self._wakeups) <= now:
+            self._wakeups = {w for w in self._wakeups if w > now}
         t = self._next_wakeup()
         if math.isfinite(t) and t not in self._wakeups:
             self._wakeups.add(t)
@@ -532,23 +572,45 @@ class VirtualWrist:
         sink: list[can.Message] = [] if out is None else out
         while True:
             t_next = max(self._t, min(t, self._next_event()))
-            for d in self.drives.values():
-                sink.extend(d.advance(t_next))
+            for d in self._drive_list:
+                frames = d.advance(t_next)
+                if frames:
+                    sink.extend(frames)
             self._t = t_next
             pose_due = t_next >= self._next_pose_t
             self._update_plant(force=pose_due, t=t_next)
             if pose_due:
-                self.mocap.capture(self._next_pose_t, self.plant.palm_position,
-                                   self.plant.palm_quaternion)
+                result = self.plant.result
+                if self._pose is None or result is not self._pose_result:
+                    self._pose = (self.plant.palm_position, self.plant.palm_quaternion)
+                    self._pose_result = result
+                self.mocap.capture(self._next_pose_t, *self._pose)
                 self._next_pose_t = self.mocap.next_capture_time(
                     self._next_pose_t + 0.5 * self.mocap.period_s)
             if t_next >= t:
                 return
 
+    def _joints(self) -> list[float]:
+        """Joint positions of the plant's motors, in its order: the arithmetic of
+        :func:`~wristctl.canbus.units.joint_from_motor_turns` on floats."""
+        return [sign * ((d.position_turns if odrv else d.position_rad / TWO_PI) - off) / tpj
+                for d, odrv, sign, off, tpj in self._plant_axes]
+
     def _plant_joint(self) -> np.ndarray:
-        return np.array([self._joint_of(self.drives[n]) for n in self.plant.motor_names])
+        return np.array(self._joints())
 
     def _update_plant(self, force: bool, t: float | None = None) -> None:
+        """Re-solve the plant if it would, and hand the drives its load torques.
+
+        The wrist does not ask when the plant would refuse anyway: within its
+        ``min_solve_interval_s`` of the last solve with no pose sample due (it refuses
+        before it looks at the joints), or when no rest length can have moved by more
+        than the plant's threshold since its last solve (a bound from the actuation
+        map's largest gains: a settling servo creeps by far less between solves).
+        ``plant.joint`` then keeps the joints of the last question.
+        """
+        if self._loads_set and self._plant_would_refuse(force, t):
+            return
         joint = self._plant_joint()
         try:
             solved = self.plant.update(joint, force=force, t=t)
@@ -557,6 +619,10 @@ class VirtualWrist:
                 raise  # the initial pose itself is impossible: a configuration error
             self._plant_fault(joint, exc, self._t if t is None else t)
             return
+        if solved:
+            self._solved_joint = [float(j) for j in joint]
+            if t is not None:
+                self._solved_t = t
         if solved or not self._loads_set:
             self._valid_joint = joint  # the last position the plant has solved
         if not solved and self._loads_set:
@@ -565,6 +631,21 @@ class VirtualWrist:
         for spec, effort in zip(self._plant_specs, self.plant.joint_efforts(), strict=True):
             self.drives[spec.name].load_torque_Nm = float(
                 motor_torque_from_joint_effort(spec, effort))
+
+    def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
+        """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
+        plant = self.plant
+        if not force and t is not None and t - self._solved_t < plant.min_interval_s:
+            return True
+        if self._solved_joint is None:
+            return False
+        bound = 0.0
+        for g, ref, joint in zip(self._rest_gain, self._solved_joint, self._joints(),
+                                 strict=True):
+            bound += g * abs(joint - ref)
+        thr = plant.forced_threshold_m if force else plant.threshold_m
+        # The margin covers the rounding of the plant's own rest-length arithmetic.
+        return bound == 0.0 or bound < thr * (1.0 - 1e-6) - 1e-15
 
 
 def _hard_stop(drive: VirtualDrive, spec: MotorSpec, joint: float) -> None:
