@@ -253,10 +253,10 @@ def test_the_fit_batch_predicts_the_per_dwell_poses_and_fits_the_same() -> None:
     a cold and a warm evaluation, and the same fitted parameters (relative 1e-6 of
     each parameter's scale; the least-squares path only sees rounding differences)."""
     from wristctl.calibration import fit as fit_module
-    from wristctl.testing.dwells import synthetic_dwells
     from wristctl.calibration.parameters import catalogue, select
     from wristctl.config.paths import default_config_dir
     from wristctl.config.wrist import load_wrist_config
+    from wristctl.testing.dwells import synthetic_dwells
 
     base = load_wrist_config()
     plant = load_wrist_config(None, (default_config_dir() / "plants" / "perturbed.yaml",))

@@ -12,6 +12,11 @@ per receiver in the loopback); the simulator must reproduce them byte for byte:
   with its simulated time) under a scripted host, on the loopback channel and on the
   timing-model medium.
 
+The mechanism is pinned: ``tests/data/sim_golden/config/`` holds the ``wrist.yaml``
+and ``motors.yaml`` the references were recorded with (the defaults before issue 12
+made the identified model the default), so a change of the default mechanism does
+not read as a change of the simulator.
+
 Regenerate (only after a deliberate, explained change of behaviour) with
 ``python tests/test_sim_golden.py``.
 """
@@ -31,12 +36,19 @@ from wristctl.canbus import mit, odrive
 from wristctl.canbus.odrive import AxisState
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
-from wristctl.config.paths import default_config_file
+from wristctl.config.paths import CONFIG_DIR_ENV, default_config_file
 from wristctl.sim import SimMedium, VirtualWrist
 from wristctl.sim.loopback import LoopbackChannel
 
 DATA = Path(__file__).parent / "data" / "sim_golden"
 SCENE = DATA / "short_tilt.yaml"
+#: The mechanism and drives the references were recorded with.
+PINNED_CONFIG = DATA / "config"
+
+
+@pytest.fixture(autouse=True)
+def _pinned_config(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(CONFIG_DIR_ENV, str(PINNED_CONFIG))
 
 
 def mit_motors(directory: Path) -> Path:
@@ -147,8 +159,10 @@ def test_frame_log_matches_the_reference(name: str, tmp_path: Path) -> None:
 
 def main() -> int:
     """Rewrite the references from the simulator as it is now."""
+    import os
     import tempfile
 
+    os.environ[CONFIG_DIR_ENV] = str(PINNED_CONFIG)
     for name, case in CASES.items():
         with tempfile.TemporaryDirectory() as d:
             lines = case(Path(d))
