@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -175,9 +176,15 @@ def test_sim_process_killed_is_a_bus_loss_ending_in_a_safe_stop(sim_factory,
     assert run.returncode == 1, err[-3000:]
     summary = json.loads(out)
     assert summary["final_state"] == "FAULT"
-    # Every drive went silent at once; on the real clock the first stale one is seen
-    # first (in process, on the simulated clock, all three are named together).
-    assert "stale feedback" in summary["faults"][0]["detail"]
+    # Every drive went silent at once.  On the real clock the silence is seen by one of
+    # two detectors, whichever fires first: stale feedback after feedback_timeout_s
+    # (0.1 s), or the following error, because the setpoint moves on while the feedback
+    # is frozen: at the capstans' 2 rad/s the 0.15 rad threshold is crossed after
+    # 0.075 s.  (In process, on the simulated clock, all three are named together.)
+    detail = summary["faults"][0]["detail"]
+    assert ("stale feedback" in detail
+            or re.fullmatch(r"following error of M[12]: 0\.1\d* exceeds 0\.15 \(joint units\)",
+                            detail)), detail
     assert "STOPPING" in [t["new"] for t in summary["transitions"]]
 
 
