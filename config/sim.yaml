@@ -65,3 +65,31 @@ mocap:
   position_noise_std_m: 0.0             # per axis, Gaussian
   orientation_noise_std_rad: 0.0        # per axis of a small rotation vector, Gaussian
   seed: 0
+
+# The virtual prototype (wristctl.sim.prototype): rig physics the controller's model
+# does not have.  Every effect is off at zero; config/plants/prototype.yaml
+# (`--plant prototype`) is the preset that shows the paper's prototype observations.
+rig:
+  frame_compliance:
+    # The printed frame deflects under tension, lengthening each tendon's effective rest
+    # length by (tendon_fraction * T_t + shared_fraction * sum T) / k_t, with k_t the
+    # tendon's stiffness: fractions [1] of the tendon's own compliance 1/k_t.
+    tendon_fraction: 0.0
+    shared_fraction: 0.0
+  friction:
+    # Capstan equation over the guides and pulleys: the palm-side rest length sticks
+    # while capstan- and palm-side tensions differ by less than the factor e^(mu phi).
+    coefficient: 0.0              # mu [1]
+    wrap_angle_rad: 0.0           # phi: total wrap of each tendon over guides and pulleys [rad]
+    segment_stiffness_ratio: 1.0  # capstan-side segment stiffness / tendon stiffness [1]
+  scatter:
+    spring_stiffness_fraction: 0.0  # std of each spring's stiffness / nominal [1]
+    tendon_stiffness_fraction: 0.0  # std of each tendon's stiffness / nominal [1]
+    node_position_std_m: 0.0        # std of each palm / forearm node position, per axis [m]
+    seed: 0
+
+# What the drives' sensors do to the feedback they report (wristctl.sim.sensors).
+sensors:
+  encoder_counts_per_rev: 0       # reported position in whole counts of 1/this rev (0 = exact)
+  iq_noise_std_A: 0.0             # Gaussian noise on the reported measured Iq [A]
+  seed: 0

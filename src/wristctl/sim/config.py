@@ -8,7 +8,7 @@ changes only the keys it names.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,8 @@ from wristctl.config._schema import (
     merge_overlay,
 )
 from wristctl.config.paths import default_config_file
+from wristctl.sim.prototype import RigSpec, parse_rig
+from wristctl.sim.sensors import SensorSpec, parse_sensors
 
 ENCODER_KINDS = ("incremental", "absolute")
 
@@ -156,13 +158,20 @@ class MocapSpec:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """All virtual-wrist parameters.  Build with :func:`load_sim_config`."""
+    """All virtual-wrist parameters.  Build with :func:`load_sim_config`.
+
+    ``rig`` (frame compliance, friction, scatter: :mod:`wristctl.sim.prototype`) and
+    ``sensors`` (encoder counts, Iq noise: :mod:`wristctl.sim.sensors`) are the
+    virtual prototype's physics; both are off unless configured.
+    """
 
     source: str
     odrive: ODriveModelSpec
     mit: MitModelSpec
     plant: PlantSpec
     mocap: MocapSpec
+    rig: RigSpec = field(default_factory=RigSpec)
+    sensors: SensorSpec = field(default_factory=SensorSpec)
 
 
 def load_sim_config(
@@ -213,7 +222,8 @@ _NONNEG = {"nonnegative": True}
 
 def parse_sim_config(data: Any, where: Where) -> SimConfig:
     """Validate a parsed ``sim.yaml`` document (see :func:`load_sim_config`)."""
-    top = as_mapping(data, where, required=("odrive", "mit", "plant", "mocap"))
+    top = as_mapping(data, where, required=("odrive", "mit", "plant", "mocap"),
+                     optional=("rig", "sensors"))
     ow = where.key("odrive")
     odoc = as_mapping(top["odrive"], ow, open_keys=True)
     missing = [k for k in _ODRIVE_NON_FLOAT if k not in odoc]
@@ -296,4 +306,7 @@ def parse_sim_config(data: Any, where: Where) -> SimConfig:
                                            nonnegative=True, high=0.1),
         seed=as_int(mdoc["seed"], mw.key("seed"), low=0),
     )
-    return SimConfig(source=where.source, odrive=odrive, mit=mit, plant=plant, mocap=mocap)
+    rig = parse_rig(top.get("rig", {}), where.key("rig"))
+    sensors = parse_sensors(top.get("sensors", {}), where.key("sensors"))
+    return SimConfig(source=where.source, odrive=odrive, mit=mit, plant=plant, mocap=mocap,
+                     rig=rig, sensors=sensors)

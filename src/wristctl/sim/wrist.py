@@ -59,6 +59,8 @@ from wristctl.sim.mit_motor import VirtualMitMotor
 from wristctl.sim.odrive_axis import VirtualODriveAxis
 from wristctl.sim.plant import WristPlant
 from wristctl.sim.pose import MocapStream
+from wristctl.sim.prototype import build_plant
+from wristctl.sim.sensors import SensorLayer
 from wristctl.statics import WristModel
 
 VirtualDrive = VirtualODriveAxis | VirtualMitMotor
@@ -200,10 +202,11 @@ class VirtualWrist:
         if isinstance(plant, WristPlant):
             self.plant = plant
         else:
-            self.plant = WristPlant(_wrist_model(config, plant),
-                                    self.sim.plant.recompute_threshold_m,
-                                    forced_threshold_m=self.sim.plant.pose_threshold_m,
-                                    min_interval_s=self.sim.plant.min_solve_interval_s)
+            # sim.rig (the virtual prototype's physics) makes it more than the model.
+            self.plant = build_plant(_wrist_model(config, plant), self.sim.rig,
+                                     threshold_m=self.sim.plant.recompute_threshold_m,
+                                     forced_threshold_m=self.sim.plant.pose_threshold_m,
+                                     min_interval_s=self.sim.plant.min_solve_interval_s)
         self.faults = FaultInjector(self.sim.mocap.seed) if faults is None else faults
         self.record = record
         self.frame_log: list[LoggedFrame] = []
@@ -233,6 +236,8 @@ class VirtualWrist:
             raise ConfigError(self.motors.source, "motors",
                               f"no drive for {', '.join(missing)}: the wrist's transmission "
                               f"needs drives named {list(self.plant.motor_names)}")
+        self.sensors = SensorLayer(self.sim.sensors, [
+            m.node_id for m in self.motors.motors if m.protocol == "odrive"])
         self._plant_specs: list[MotorSpec] = [self.drives[n].spec for n in self.plant.motor_names]
         self._deaf: set[str] = set()
 
@@ -452,7 +457,7 @@ class VirtualWrist:
             self.counters.unowned += 1
 
     def _send(self, msg: can.Message, t: float) -> None:
-        fate = self.faults.process(msg, t, "tx")
+        fate = self.faults.process(self.sensors.apply(msg), t, "tx")
         if fate is None:
             return
         release, frame = fate
