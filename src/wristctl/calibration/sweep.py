@@ -174,6 +174,7 @@ def run_sweep(
     clock: Any = None,
     load: tuple[float, Sequence[float]] | None = None,
     gravity_m_s2: Sequence[float] | None = None,
+    sim: Any = None,
 ) -> dict[str, Any]:
     """Build the sweep for the (calibrated) model and run it, recording to ``record_dir``.
 
@@ -196,6 +197,8 @@ def run_sweep(
         A known mass hung on the palm (see :func:`sweep_scene`).
     gravity_m_s2 : sequence of 3 floats, optional
         The mount (see :func:`sweep_scene`).
+    sim : SimConfig, optional
+        The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
 
     Returns
     -------
@@ -215,5 +218,6 @@ def run_sweep(
     prepared = prepare(scene, calibration=calibration, motors_path=motors_path,
                        table_progress=False)
     summary = run_scene(scene, bus=bus, clock=clock, record_dir=directory, plant=plant,
-                        calibration=calibration, progress=progress, prepared=prepared)
+                        calibration=calibration, progress=progress, prepared=prepared,
+                        sim=sim)
     return summary

@@ -1077,6 +1077,7 @@ def zero_session(
     progress: Progress | None = None,
     on_start: Callable[[Any], None] | None = None,
     stop: StopFlag | None = None,
+    sim: Any = None,
 ) -> ZeroResult:
     """Build model, bus (or the virtual wrist), driver, and home (``calibrate zero``).
 
@@ -1110,6 +1111,8 @@ def zero_session(
         ``on_start(virtual_wrist_or_None)`` before enabling (tests inject faults).
     stop : StopFlag, optional
         A stop request (see :func:`find_zero`).
+    sim : SimConfig, optional
+        The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
 
     Returns
     -------
@@ -1139,7 +1142,8 @@ def zero_session(
             bus = stack.enter_context(channel.connect())
             dev_bus = stack.enter_context(channel.connect())
             wrist = stack.enter_context(VirtualWrist(
-                dev_bus, load_wrist_config(None, tuple(plant)), None, clock, motors=motors))
+                dev_bus, load_wrist_config(None, tuple(plant)), None, clock, motors=motors,
+                sim=sim))
             pose_source = wrist.pose_source
         else:
             clock = clock or RealClock()

@@ -164,10 +164,36 @@ def add_plant_options(parser: argparse.ArgumentParser,
                       calibration_help: str = "calibration overlay for the model "
                                               "(repeatable)") -> None:
     """``--plant`` (the built-in virtual wrist's true mechanism) and ``--calibration``."""
-    parser.add_argument("--plant", metavar="PATH", action="append", default=[],
-                        help="overlay making the built-in virtual wrist differ from the model")
+    parser.add_argument("--plant", metavar="PATH|NAME", action="append", default=[],
+                        help="overlay making the built-in virtual wrist differ from the model, "
+                             "or a preset in config/plants/ (e.g. prototype: the virtual "
+                             "prototype's frame compliance, friction, scatter and noise)")
+    add_sim_option(parser)
     parser.add_argument("--calibration", metavar="PATH", action="append", default=[],
                         help=calibration_help)
+
+
+def add_sim_option(parser: argparse.ArgumentParser) -> None:
+    """``--sim FILE``: an overlay on ``sim.yaml`` for the built-in virtual wrist."""
+    parser.add_argument("--sim", metavar="PATH", action="append", default=[],
+                        help="overlay on sim.yaml for the built-in virtual wrist (drive models, "
+                             "motion capture, the rig physics of the virtual prototype; "
+                             "repeatable)")
+
+
+def virtual_plant(args: argparse.Namespace, sim_path: str | None = None
+                  ) -> tuple[tuple[Any, ...], Any]:
+    """``--plant`` and ``--sim`` as (wrist overlays, SimConfig) for the virtual wrist.
+
+    Raises
+    ------
+    ConfigError
+        A ``--plant`` value that is neither a file nor a preset, or a bad overlay.
+    """
+    from wristctl.sim.presets import split_plant, virtual_sim_config
+
+    wrist, sim = split_plant(args.plant)
+    return wrist, virtual_sim_config([*sim, *getattr(args, "sim", [])], sim_path)
 
 
 def uses_real_bus(args: argparse.Namespace) -> bool:
@@ -179,9 +205,9 @@ def uses_real_bus(args: argparse.Namespace) -> bool:
         ``--plant`` given together with a real bus.
     """
     real = bus_config(args) is not None
-    if real and args.plant:
-        raise UsageError("--plant changes the built-in virtual wrist; it has no meaning on a "
-                         "real bus (drop the bus options or --plant)")
+    if real and (args.plant or getattr(args, "sim", None)):
+        raise UsageError("--plant and --sim change the built-in virtual wrist; they have no "
+                         "meaning on a real bus (drop the bus options or --plant/--sim)")
     return real
 
 

@@ -14,6 +14,7 @@ from wristctl.cli.bus_options import (
     open_bus,
     open_pose_source,
     uses_real_bus,
+    virtual_plant,
 )
 from wristctl.cli.common import finite_float, positive_float, print_json
 from wristctl.cli.config_cmd import announce
@@ -140,7 +141,8 @@ def zero(args: argparse.Namespace) -> int:
     settings = load_calibration_settings(args.settings).zero
     announce("calibrate zero")
     stop = StopFlag()
-    kwargs = dict(plant=args.plant, calibration=args.calibration, use_pose=not args.no_pose,
+    plant, sim = ((), None) if real else virtual_plant(args)
+    kwargs = dict(plant=plant, sim=sim, calibration=args.calibration, use_pose=not args.no_pose,
                   settings=settings, record_dir=args.record, progress=_say, stop=stop)
     with signals_request_stop(stop):
         if real:
@@ -183,7 +185,8 @@ def sweep(args: argparse.Namespace) -> int:
     load = None
     if args.load_kg is not None:
         load = (args.load_kg, [v * 1e-3 for v in args.load_point_mm])
-    kwargs = dict(settings=settings, plant=args.plant, calibration=args.calibration,
+    plant, sim = ((), None) if real else virtual_plant(args)
+    kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
                   progress=progress, load=load, gravity_m_s2=args.gravity)
     if real:
         with open_bus(args) as bus:

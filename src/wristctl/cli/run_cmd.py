@@ -16,6 +16,7 @@ from wristctl.cli.bus_options import (
     open_bus,
     open_pose_source,
     uses_real_bus,
+    virtual_plant,
 )
 from wristctl.cli.common import positive_float, print_json, require_plotting
 from wristctl.interrupts import exit_code
@@ -99,8 +100,9 @@ def run(args: argparse.Namespace) -> int:
                                 record_dir=args.record, calibration=args.calibration,
                                 progress=progress, prepared=prepared, pose_source=poses)
     else:
+        plant, sim = virtual_plant(args)
         summary = run_scene(prepared.scene, rate_hz=rate, record_dir=args.record,
-                            plant=args.plant, calibration=args.calibration,
+                            plant=plant, sim=sim, calibration=args.calibration,
                             realtime=args.realtime, progress=progress, prepared=prepared)
     progress.close()
     if args.json:

@@ -24,7 +24,7 @@ import threading
 from types import FrameType
 from typing import Any, TextIO
 
-from wristctl.cli.bus_options import add_bus_options, open_bus
+from wristctl.cli.bus_options import add_bus_options, add_sim_option, open_bus, virtual_plant
 from wristctl.cli.common import positive_float
 from wristctl.cli.config_cmd import announce
 
@@ -44,9 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     add_bus_options(p)
-    p.add_argument("--plant", metavar="PATH", action="append", default=[],
+    p.add_argument("--plant", metavar="PATH|NAME", action="append", default=[],
                    help="overlay on the wrist config that defines the simulated (true) "
-                        "wrist (repeatable)")
+                        "wrist, or a preset in config/plants/ such as prototype (repeatable)")
+    add_sim_option(p)
     p.add_argument("--config", metavar="PATH", help="wrist configuration (default: built-in)")
     p.add_argument("--motors", metavar="PATH", help="drive configuration (default: built-in)")
     p.add_argument("--sim-config", metavar="PATH",
@@ -130,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     from wristctl.sim.pose import CSV_COLUMNS
 
     config = args.config
-    plant = tuple(args.plant)
+    plant, sim = virtual_plant(args, args.sim_config)
     if args.scene is not None:
         from wristctl.config.wrist import load_wrist_config
         from wristctl.control.session import with_scene
@@ -151,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with open_bus(args) as bus:
             wrist = VirtualWrist(bus, config, plant, RealClock(),
-                                 motors=args.motors, sim=args.sim_config)
+                                 motors=args.motors, sim=sim)
             unknown = [m for _a, _k, m in args.fault if m not in wrist.drives]
             if unknown:
                 from wristctl.cli import UsageError

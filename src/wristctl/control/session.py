@@ -206,6 +206,7 @@ def run_scene(
     wrap_bus: Callable[[can.BusABC], can.BusABC] | None = None,
     skip_unneeded: bool = True,
     pose_source: PoseSource | None = None,
+    sim: Any = None,
 ) -> dict[str, Any]:
     """Run a scene; returns the summary (also written to ``record_dir/summary.json``).
 
@@ -254,6 +255,9 @@ def run_scene(
     pose_source : PoseSource, optional
         Palm poses on a real bus (e.g. a :class:`~wristctl.pose_stream.UdpPoseSource`);
         the built-in virtual wrist brings its own.
+    sim : SimConfig, optional
+        The built-in virtual wrist's ``sim.yaml`` (with ``--sim`` / ``--plant``
+        presets applied); the built-in file when None.
     """
     p = prepared or prepare(scene_ref, calibration=calibration)
     rate = float(rate_hz or p.settings.rate_hz)
@@ -272,7 +276,7 @@ def run_scene(
             host_bus = stack.enter_context(channel.connect())
             dev_bus = stack.enter_context(channel.connect())
             plant_config = plant_for_scene(p.scene, plant)
-            sim = load_sim_config()
+            sim = load_sim_config() if sim is None else sim
             if not skip_unneeded:
                 sim = dataclasses.replace(sim, plant=dataclasses.replace(
                     sim.plant, recompute_threshold_m=0.0, pose_threshold_m=0.0,

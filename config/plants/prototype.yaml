@@ -1,0 +1,29 @@
+# The virtual prototype (`--plant prototype`): the paper's rig rather than its model.
+# An overlay on sim.yaml (wristctl.sim.prototype, wristctl.sim.sensors), relative to
+# whatever wrist.yaml says, so it carries over when the model changes.  The numbers
+# are chosen to show the prototype-against-simulation observations of section 5.2
+# qualitatively (README "The virtual prototype"), not identified from a rig.
+rig:
+  frame_compliance:
+    # Printed PLA frame, guides and pulley carriage: a guide deflects by 15 % of its
+    # tendon's own stretch, and the shared frame by 4 % per tendon's worth of tension.
+    tendon_fraction: 0.15
+    shared_fraction: 0.04
+  friction:
+    coefficient: 0.15             # braided rope on printed guides (0.1 .. 0.25)
+    wrap_angle_rad: 1.5708        # a quarter turn through the guide hole and over the pulley
+    segment_stiffness_ratio: 3.0  # the capstan-side segment is about a third as long
+  scatter:
+    spring_stiffness_fraction: 0.05  # stock extension springs: rate tolerance about +-10 %
+    tendon_stiffness_fraction: 0.03
+    node_position_std_m: 0.0003      # FDM parts and ring joints: +-0.3 mm
+    seed: 15
+sensors:
+  encoder_counts_per_rev: 8192    # a 2048-line incremental encoder (x4), as on ODrive kits
+  iq_noise_std_A: 0.02            # current-sense noise of a hobby drive, per reported sample
+  seed: 15
+mocap:
+  latency_s: 0.01                 # optical capture to pose: about a frame's processing
+  position_noise_std_m: 1.0e-5    # the paper's quoted 0.01 mm
+  orientation_noise_std_rad: 2.0e-4  # 0.01 mm over a 50 mm marker baseline
+  seed: 15
