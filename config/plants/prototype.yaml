@@ -14,9 +14,9 @@ rig:
     wrap_angle_rad: 1.5708        # a quarter turn through the guide hole and over the pulley
     segment_stiffness_ratio: 3.0  # the capstan-side segment is about a third as long
   scatter:
-    spring_stiffness_fraction: 0.05  # stock extension springs: rate tolerance about +-10 %
+    spring_stiffness_fraction: 0.08  # stock extension springs: rate tolerance +-10 .. 15 %
     tendon_stiffness_fraction: 0.03
-    node_position_std_m: 0.0003      # FDM parts and ring joints: +-0.3 mm
+    node_position_std_m: 0.0005      # FDM parts, and ring joints that slide: +-0.5 mm
     seed: 15
 sensors:
   encoder_counts_per_rev: 8192    # a 2048-line incremental encoder (x4), as on ODrive kits

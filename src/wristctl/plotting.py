@@ -7,7 +7,10 @@ Reads ``telemetry.csv`` (README *Recording*) and draws, as PNG files:
 * ``track_xy.png`` — the palm's x–y track (Figure 14).
 
 Commanded values are dashed, measured ones (the pose source) solid, as in the
-paper, over a panel of the error commanded − measured; every figure is titled with
+paper, and the controller's model at the motor positions the drives reported dotted
+(what the model predicts the rig did: the paper's simulation curve; drawn when the
+recording's ``summary.json`` names its calibration and mount), over a panel of the
+error commanded − measured; every figure is titled with
 the scene, the run's date and its calibration (:func:`run_label`).  Displacements are
 relative to the first commanded position.  matplotlib is imported only here (extra
 ``wristctl[plot]``).
@@ -173,13 +176,17 @@ def _legend_outside(ax: object) -> None:
 
 def _time_figure(plt: object, label: str, what: str, t: np.ndarray, cmd: np.ndarray,
                  meas: np.ndarray, err_t: np.ndarray, err: np.ndarray, names: list[str],
-                 unit: str) -> object:
-    """Commanded (dashed) and measured (solid) traces over an error panel."""
+                 unit: str, model: np.ndarray | None = None) -> object:
+    """Commanded (dashed), measured (solid) and model (dotted, at ``err_t``) traces over
+    an error panel."""
     fig, (ax, ax_err) = plt.subplots(  # type: ignore[attr-defined]
         2, 1, sharex=True, figsize=(9.0, 5.6), height_ratios=(3.0, 1.4), layout="constrained")
     for k, name in enumerate(names):
         ax.plot(t, cmd[:, k], "--", color=_COLOURS[k], label=f"{name} commanded")
         ax.plot(t, meas[:, k], "-", color=_COLOURS[k], label=f"{name} measured")
+        if model is not None:
+            ax.plot(err_t, model[:, k], ":", color=_COLOURS[k], linewidth=1.6,
+                    label=f"{name} model at measured motors")
         ax_err.plot(err_t, err[:, k], "-", color=_COLOURS[k], label=name)
     ax.set(ylabel=f"palm {what} [{unit}]", title=what)
     ax_err.axhline(0.0, color="0.6", linewidth=0.6)
@@ -236,14 +243,16 @@ def plot_recording(directory: str | Path) -> list[Path]:
     rows = _pose_rows(data["pose_t_s"]) if "pose_t_s" in data else np.arange(len(t))
     pose_t = data["pose_t_s"][rows] if "pose_t_s" in data else t
     paths = []
+    model_p, model_r = _model_traces(d, data, rows, origin)
 
     fig = _time_figure(plt, label, "displacement", t, cmd_p, meas_p, pose_t,
-                       _commanded_at(t, cmd_p, pose_t) - meas_p[rows], list("xyz"), "mm")
+                       _commanded_at(t, cmd_p, pose_t) - meas_p[rows], list("xyz"), "mm",
+                       model_p)
     paths.append(_save(fig, d / "displacement.png", plt))
 
     fig = _time_figure(plt, label, "rotation", t, cmd_r, meas_r, pose_t,
                        _commanded_at(t, cmd_r, pose_t) - meas_r[rows],
-                       ["about x", "about y"], "deg")
+                       ["about x", "about y"], "deg", model_r)
     paths.append(_save(fig, d / "rotation.png", plt))
 
     fig, ax = plt.subplots(figsize=(6.6, 5.0), layout="constrained")
@@ -255,6 +264,24 @@ def plot_recording(directory: str | Path) -> list[Path]:
     fig.suptitle(label, fontsize="medium")
     paths.append(_save(fig, d / "track_xy.png", plt))
     return paths
+
+
+def _model_traces(d: Path, data: dict[str, np.ndarray], rows: np.ndarray, origin: np.ndarray
+                  ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The model's palm displacement [mm] and tilt [deg] at the pose rows, from the
+    motor positions the drives reported; (None, None) without what it needs."""
+    fb = ("fb_m1_rad", "fb_m2_rad", "fb_m3_m")
+    if not (d / "summary.json").is_file() or any(c not in data for c in fb):
+        return None, None
+    from wristctl.sim.observations import model_for_recording, model_prediction
+
+    try:
+        model, actuation = model_for_recording(d)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None, None  # an older or foreign summary: draw without the model
+    joints = np.stack([data[c][rows] for c in fb], axis=1)
+    p, q = model_prediction(model, actuation, joints)
+    return (p - origin) * 1e3, _tilts(*q.T)
 
 
 def _square_limits(ax: object, span: float) -> None:
