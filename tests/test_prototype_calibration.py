@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wristctl.calibration.hysteresis import friction_band
 from wristctl.calibration.repeatability import dwell_noise, plant_dwells, seed_coverage
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.sweep import sweep_waypoints
@@ -20,7 +21,7 @@ from wristctl.config.wrist import load_wrist_config
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.plant import WristPlant
 from wristctl.sim.presets import resolve_plant
-from wristctl.sim.prototype import build_plant
+from wristctl.sim.prototype import FrictionSpec, RigSpec, build_plant
 from wristctl.statics import WristModel
 
 SEEDS = (1, 2, 3, 4, 5)
@@ -72,3 +73,17 @@ def test_reported_sigma_is_conservative_on_the_prototype(
     assert cov.chi2 <= cov.interval[1], (cov.chi2, cov.dof, cov.ratio)
     # The seeds do move the estimates: the test measures a spread, not a constant.
     assert np.all(cov.spread > 0.0)
+
+
+def test_friction_band_is_found_where_friction_is_and_not_elsewhere(grid: np.ndarray) -> None:
+    model = WristModel.from_config()
+    config = load_wrist_config()
+    sticky = plant_dwells(build_plant(model, RigSpec(friction=FrictionSpec(0.15, 1.5708, 3.0))),
+                          grid, noise_mm=0.0, noise_deg=0.002, seed=1)
+    clean = plant_dwells(WristPlant(model), grid, noise_mm=0.0, noise_deg=0.002, seed=1)
+    for band in friction_band(sticky, config):
+        assert band.half_width_deg > 5.0 * band.half_width_std_deg, band
+        assert band.explained > 0.5, band
+    for band in friction_band(clean, config):
+        assert abs(band.half_width_deg) < 4.0 * band.half_width_std_deg, band
+        assert band.explained < 0.2, band

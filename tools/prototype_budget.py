@@ -12,8 +12,9 @@ user's chain exactly as the README gives it, through the command line:
     wristctl run square --plant prototype [--sim VARIANT]                       (uncalibrated)
     wristctl run square --plant prototype [--sim VARIANT] --calibration fit.yaml (calibrated)
 
-and report the square's tracking error (RMS and worst dwell) before and after, and
-the fit's pose residual.  Prints a Markdown table and writes JSON.
+and report the square's tracking error (RMS and worst dwell) before and after, the
+fit's pose residual, and the effective friction band the fit's residual shows
+(:mod:`wristctl.calibration.hysteresis`).  Prints a Markdown table and writes JSON.
 
 Usage: ``python tools/prototype_budget.py [--out DIR] [--only NAME ...]``
 """
@@ -90,10 +91,26 @@ def chain(name: str, overlay: dict, root: Path) -> dict:
         t = s["tracking_error_deg"]
         runs[label] = {"rms_deg": t["rms"], "max_at_dwell_deg": t["max_at_dwell"],
                        "at_dwell_deg": t["at_dwell"]}
-    return {"variant": name, "overlay": overlay, **runs,
+    return {"variant": name, "overlay": overlay, **runs, "friction_band": bands(d),
             "fit_residual_before_deg": report["residual_before"]["orientation_rms_deg"],
             "fit_residual_after_deg": report["residual_after"]["orientation_rms_deg"],
             "fit_position_after_mm": report["residual_after"]["position_rms_mm"]}
+
+
+def bands(d: Path) -> list[dict]:
+    """The effective friction band of the sweep in ``d`` under its fit ``d/fit.yaml``."""
+    from dataclasses import asdict
+
+    from wristctl.calibration.dwells import extract_dwells
+    from wristctl.calibration.hysteresis import friction_band
+    from wristctl.config.wrist import load_wrist_config
+    from wristctl.kinematics.actuation import ActuationMap
+
+    config = load_wrist_config(None, (d / "fit.yaml",))
+    amap = ActuationMap.from_config(config)
+    dwells = extract_dwells(d / "sweep", amap.motor_names, amap.motor_kinds,
+                            config.gravity_m_s2)
+    return [asdict(b) for b in friction_band(dwells, config)]
 
 
 def main() -> int:
@@ -111,13 +128,16 @@ def main() -> int:
         print(f"  {name}: square rms {r['uncalibrated']['rms_deg']:.3f} -> "
               f"{r['calibrated']['rms_deg']:.3f} deg", file=sys.stderr, flush=True)
     print("| plant | square RMS uncal. ° | worst dwell uncal. ° | square RMS cal. ° | "
-          "worst dwell cal. ° | fit residual before → after ° |")
-    print("|---|---|---|---|---|---|")
+          "worst dwell cal. ° | fit residual before → after ° | friction band M1, M2 ° "
+          "(share of residual) |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         u, c = r["uncalibrated"], r["calibrated"]
         print(f"| {r['variant']} | {u['rms_deg']:.3f} | {u['max_at_dwell_deg']:.3f} | "
               f"{c['rms_deg']:.3f} | {c['max_at_dwell_deg']:.3f} | "
-              f"{r['fit_residual_before_deg']:.3f} → {r['fit_residual_after_deg']:.3f} |")
+              f"{r['fit_residual_before_deg']:.3f} → {r['fit_residual_after_deg']:.3f} | "
+              + ", ".join(f"{b['half_width_deg']:.3f} ± {b['half_width_std_deg']:.3f} "
+                          f"({b['explained']:.0%})" for b in r["friction_band"]) + " |")
     root.mkdir(parents=True, exist_ok=True)
     (root / "budget.json").write_text(json.dumps(rows, indent=2), encoding="utf-8")
     print(f"wrote {root / 'budget.json'}")
