@@ -207,3 +207,53 @@ def test_sim_overlay_switches_effects_on(tmp_path: Path) -> None:
     sim = load_sim_config(None, (overlay,))
     assert sim.rig.friction.active and not sim.rig.frame_compliance.active
     assert sim.sensors.encoder_counts_per_rev == 4096
+
+
+# ---------------------------------------------------------------- presets and CLI plumbing
+def test_plant_references_resolve_and_split_by_kind(tmp_path: Path) -> None:
+    from wristctl.sim.presets import preset_names, resolve_plant, split_plant
+
+    assert {"prototype", "perturbed"} <= set(preset_names())
+    wrist, sim = split_plant(["perturbed", "prototype"])
+    assert [p.name for p in wrist] == ["perturbed.yaml"]
+    assert [p.name for p in sim] == ["prototype.yaml"]
+    with pytest.raises(ConfigError, match="not a preset name"):
+        resolve_plant("no-such-plant")
+    own = tmp_path / "mine.yaml"
+    own.write_text("mocap: {latency_s: 0.02}\n", encoding="utf-8")
+    assert split_plant([own]) == ((), (own,))
+
+
+def test_prototype_preset_switches_every_effect_on() -> None:
+    from wristctl.sim.presets import resolve_plant
+
+    sim = load_sim_config(None, (resolve_plant("prototype"),))
+    rig = sim.rig
+    assert rig.frame_compliance.active and rig.friction.active and rig.scatter.active
+    assert sim.sensors.active
+    assert sim.mocap.position_noise_std_m == pytest.approx(1e-5)  # the paper's 0.01 mm
+    assert sim.mocap.latency_s > 0.0
+
+
+def test_virtual_wrist_runs_the_prototype_plant_behind_its_drives() -> None:
+    import can
+
+    from wristctl.sim import VirtualWrist
+    from wristctl.sim.presets import resolve_plant
+
+    sim = load_sim_config(None, (resolve_plant("prototype"),))
+    with can.Bus(channel="test-prototype-wrist", interface="virtual") as bus:
+        wrist = VirtualWrist(bus, sim=sim)
+    assert isinstance(wrist.plant, PrototypePlant)
+    assert wrist.sensors.spec.encoder_counts_per_rev == 8192
+    with can.Bus(channel="test-nominal-wrist", interface="virtual") as bus:
+        assert type(VirtualWrist(bus).plant) is WristPlant
+
+
+def test_cli_refuses_plant_and_sim_on_a_real_bus(capsys: pytest.CaptureFixture) -> None:
+    from wristctl.cli import main
+
+    code = main(["run", "square", "--sim", "x.yaml", "--interface", "virtual",
+                 "--channel", "c"])
+    assert code == 2
+    assert "--plant and --sim change the built-in virtual wrist" in capsys.readouterr().err
