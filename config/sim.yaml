@@ -86,6 +86,9 @@ rig:
     spring_stiffness_fraction: 0.0  # std of each spring's stiffness / nominal [1]
     tendon_stiffness_fraction: 0.0  # std of each tendon's stiffness / nominal [1]
     node_position_std_m: 0.0        # std of each palm / forearm node position, per axis [m]
+    gain_fraction: 0.0              # std of each motor's transmission gain / nominal [1]
+    capstan_zero_std_rad: 0.0       # std of M1/M2's zero (encoder 0 at power-on vs neutral) [rad]
+    screw_zero_std_m: 0.0           # std of M3's zero [m of nut travel]
     seed: 0
 
 # What the drives' sensors do to the feedback they report (wristctl.sim.sensors).

@@ -158,6 +158,18 @@ def test_scatter_is_seeded_and_has_the_configured_spread(model: WristModel) -> N
     assert np.all(carpal == 0.0)
 
 
+def test_transmission_scatter_moves_gains_and_zeros(model: WristModel) -> None:
+    spec = ScatterSpec(gain_fraction=0.03, capstan_zero_std_rad=0.035, screw_zero_std_m=3e-4,
+                       seed=1)
+    corr = scattered_config(model.config, spec).raw["transmission"]["corrections"]
+    assert all(abs(c["gain"] - 1.0) > 0.0 for c in corr.values())
+    assert 0.0 < abs(corr["M3"]["zero_offset_m"]) < 5 * 3e-4
+    plant = build_plant(model, RigSpec(scatter=spec))
+    nominal = WristPlant(model)
+    # At the controller's zero the prototype is not at the neutral pose.
+    assert abs(tilt_x_deg(plant)) > 0.01 and abs(tilt_x_deg(nominal)) < 1e-9
+
+
 # ---------------------------------------------------------------- sensors
 def test_encoder_quantisation_step_is_the_resolution() -> None:
     cpr = 8192

@@ -2,7 +2,8 @@
 """Calibrate against the virtual prototype, one effect at a time: the residual budget.
 
 For the full ``prototype`` preset and for variants that keep only one of its effects
-(frame compliance, friction, scatter, sensor and motion-capture noise), run the
+(frame compliance, friction, element and node scatter, transmission gain and zero
+scatter, sensor and motion-capture noise), run the
 user's chain exactly as the README gives it, through the command line:
 
     wristctl calibrate zero  --plant prototype [--sim VARIANT] --out zero.yaml
@@ -37,6 +38,8 @@ _OFF = {
     "scatter": {"rig": {"scatter": {"spring_stiffness_fraction": 0.0,
                                     "tendon_stiffness_fraction": 0.0,
                                     "node_position_std_m": 0.0}}},
+    "transmission": {"rig": {"scatter": {"gain_fraction": 0.0, "capstan_zero_std_rad": 0.0,
+                                         "screw_zero_std_m": 0.0}}},
     "noise": {"sensors": {"encoder_counts_per_rev": 0, "iq_noise_std_A": 0.0},
               "mocap": {"latency_s": 0.0, "position_noise_std_m": 0.0,
                         "orientation_noise_std_rad": 0.0}},

@@ -17,6 +17,9 @@ rig:
     spring_stiffness_fraction: 0.08  # stock extension springs: rate tolerance +-10 .. 15 %
     tendon_stiffness_fraction: 0.03
     node_position_std_m: 0.0005      # FDM parts, and ring joints that slide: +-0.5 mm
+    gain_fraction: 0.03              # rope wound on a 10 mm capstan adds its radius: a few %
+    capstan_zero_std_rad: 0.035      # incremental encoders read 0 wherever power-on finds them: 2 deg
+    screw_zero_std_m: 0.0003         # hand-tensioned tendons: the nut's neutral within 0.3 mm
     seed: 15
 sensors:
   encoder_counts_per_rev: 8192    # a 2048-line incremental encoder (x4), as on ODrive kits

@@ -31,7 +31,11 @@ carries over when ``wrist.yaml`` changes):
   retarded most where the taut tendon is tightest, near the limits).  The motors
   feel ``T_c``.
 * **Scatter.**  Each spring's and tendon's stiffness times ``1 + σ·N(0, 1)``; each
-  palm and forearm node moved by ``N(0, σ_m)`` per axis; seeded.
+  palm and forearm node moved by ``N(0, σ_m)`` per axis; each motor's transmission
+  gain (effective capstan radius with the rope wound on it, screw lead and pulleys)
+  times ``1 + σ_g·N(0, 1)``, and its zero (where the incremental encoders read 0 at
+  power-on, against the neutral the rest lengths assume) shifted by ``N(0, σ_z)``;
+  seeded.
 
 Not modelled: tendon creep (no number for the prototype's rope in the paper, and
 UHMWPE creep over a few minutes at a few newtons is far below the other effects),
@@ -108,19 +112,27 @@ class ScatterSpec:
         Standard deviation of each element's stiffness over its nominal [1].
     node_position_std_m : float
         Standard deviation of each palm / forearm node position, per axis [m].
+    gain_fraction : float
+        Standard deviation of each motor's transmission gain over nominal [1].
+    capstan_zero_std_rad, screw_zero_std_m : float
+        Standard deviation of each motor's zero offset [rad at the capstan, m of nut].
     seed : int
     """
 
     spring_stiffness_fraction: float = 0.0
     tendon_stiffness_fraction: float = 0.0
     node_position_std_m: float = 0.0
+    gain_fraction: float = 0.0
+    capstan_zero_std_rad: float = 0.0
+    screw_zero_std_m: float = 0.0
     seed: int = 0
 
     @property
     def active(self) -> bool:
         """True if anything is scattered."""
         return (self.spring_stiffness_fraction > 0.0 or self.tendon_stiffness_fraction > 0.0
-                or self.node_position_std_m > 0.0)
+                or self.node_position_std_m > 0.0 or self.gain_fraction > 0.0
+                or self.capstan_zero_std_rad > 0.0 or self.screw_zero_std_m > 0.0)
 
 
 @dataclass(frozen=True)
@@ -166,7 +178,8 @@ def parse_rig(data: Any, where: Where) -> RigSpec:
     sw = where.key("scatter")
     s = as_mapping(top.get("scatter", {}), sw,
                    optional=("spring_stiffness_fraction", "tendon_stiffness_fraction",
-                             "node_position_std_m", "seed"))
+                             "node_position_std_m", "gain_fraction", "capstan_zero_std_rad",
+                             "screw_zero_std_m", "seed"))
     scatter = ScatterSpec(
         spring_stiffness_fraction=as_float(s.get("spring_stiffness_fraction", 0.0),
                                            sw.key("spring_stiffness_fraction"),
@@ -177,6 +190,13 @@ def parse_rig(data: Any, where: Where) -> RigSpec:
         node_position_std_m=as_float(s.get("node_position_std_m", 0.0),
                                      sw.key("node_position_std_m"), nonnegative=True,
                                      high=0.002),
+        gain_fraction=as_float(s.get("gain_fraction", 0.0), sw.key("gain_fraction"),
+                               nonnegative=True, high=0.2),
+        capstan_zero_std_rad=as_float(s.get("capstan_zero_std_rad", 0.0),
+                                      sw.key("capstan_zero_std_rad"), nonnegative=True,
+                                      high=0.2),
+        screw_zero_std_m=as_float(s.get("screw_zero_std_m", 0.0), sw.key("screw_zero_std_m"),
+                                  nonnegative=True, high=0.002),
         seed=as_int(s.get("seed", 0), sw.key("seed"), low=0),
     )
     return RigSpec(compliance, friction, scatter)
@@ -212,6 +232,16 @@ def scattered_config(config: WristConfig, scatter: ScatterSpec) -> WristConfig:
         if node["body"] in bodies and node["body"] != "carpal":
             node["position_m"] = [float(p + o) for p, o in
                                   zip(node["position_m"], offset, strict=True)]
+    transmission = data["transmission"]
+    corrections = transmission.setdefault("corrections", {})
+    screws = set(transmission.get("screw", {}))
+    for motor in [*transmission.get("capstans", {}), *sorted(screws)]:
+        c = corrections.setdefault(motor, {})
+        key, sigma = (("zero_offset_m", scatter.screw_zero_std_m) if motor in screws
+                      else ("zero_offset_rad", scatter.capstan_zero_std_rad))
+        c["gain"] = float(c.get("gain", 1.0)) * (1.0 + scatter.gain_fraction
+                                                 * rng.standard_normal())
+        c[key] = float(c.get(key, 0.0)) + sigma * rng.standard_normal()
     return parse_wrist_config(data, Where(f"{config.source} + rig scatter (seed "
                                           f"{scatter.seed})"))
 
