@@ -13,9 +13,14 @@ user's chain exactly as the README gives it, through the command line:
     wristctl run square --plant prototype [--sim VARIANT]                       (uncalibrated)
     wristctl run square --plant prototype [--sim VARIANT] --calibration fit.yaml (calibrated)
 
-and report the square's tracking error (RMS and worst dwell) before and after, the
-fit's pose residual, and the effective friction band the fit's residual shows
-(:mod:`wristctl.calibration.hysteresis`).  Prints a Markdown table and writes JSON.
+with one change to ``calibration.yaml`` (``--settings``): the capstans' centring
+tolerance ``zero.tilt_tolerance_rad`` is 0.002 rad (0.11°) instead of 0.0002, and
+``zero.max_centring_steps`` 20, because a secant cannot centre a palm whose tendons
+stick within a band wider than the tolerance (the default fails on the prototype, as
+it would on any rig with that much friction); and report the square's tracking error
+(RMS and worst dwell) before and after, the fit's pose residual, and the effective
+friction band the fit's residual shows (:mod:`wristctl.calibration.hysteresis`).
+Prints a Markdown table and writes JSON.
 
 Usage: ``python tools/prototype_budget.py [--out DIR] [--only NAME ...]``
 """
@@ -29,6 +34,8 @@ import sys
 from pathlib import Path
 
 import yaml
+
+from wristctl.config.paths import default_config_file
 
 WRISTCTL = [sys.executable, "-m", "wristctl"]
 
@@ -77,14 +84,19 @@ def chain(name: str, overlay: dict, root: Path) -> dict:
     """The calibration chain on one variant; returns its numbers."""
     d = root / name.replace(" ", "_")
     d.mkdir(parents=True, exist_ok=True)
+    settings = yaml.safe_load(default_config_file("calibration.yaml").read_text("utf-8"))
+    settings["zero"].update(tilt_tolerance_rad=0.002, max_centring_steps=20)
+    (d / "calibration.yaml").write_text(yaml.safe_dump(settings), encoding="utf-8")
     plant = ["--plant", "prototype"]
+    st = ["--settings", "calibration.yaml"]
     if overlay:
         (d / "variant.yaml").write_text(yaml.safe_dump(overlay), encoding="utf-8")
         plant += ["--sim", "variant.yaml"]
-    _run(["calibrate", "zero", *plant, "--out", "zero.yaml", "--overwrite"], d)
-    _run(["calibrate", "sweep", *plant, "--calibration", "zero.yaml", "--record", "sweep",
+    _run(["calibrate", "zero", *plant, *st, "--out", "zero.yaml", "--overwrite"], d)
+    _run(["calibrate", "sweep", *plant, *st, "--calibration", "zero.yaml", "--record", "sweep",
           "--overwrite"], d)
     report = json.loads(_run(["calibrate", "fit", "sweep", "--calibration", "zero.yaml",
+                              *st,
                               "--node-offsets", "--out", "fit.yaml", "--overwrite", "--json"],
                              d))
     runs = {}

@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Figures of the paper's three prototype observations on the ``prototype`` preset.
 
-Runs ``stiffen``, ``wave`` and ``square`` on the virtual prototype (recording each),
+Homes the virtual prototype (``calibrate zero``: a user always does, and the power-on
+zero offsets would otherwise hide everything else), then runs ``stiffen``, ``wave``
+and ``square`` on it with that zero calibration (recording each),
 draws them with ``wristctl plot`` (commanded dashed, measured solid, the model at
 the measured motors dotted, as Fig. 13 sets prototype against simulation) and copies
 the three panels that show the observations into ``--out``:
@@ -21,6 +23,7 @@ Usage: ``python tools/prototype_figures.py [--out docs/prototype] [--work DIR]``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shutil
 import sys
 import tempfile
@@ -28,6 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
+from wristctl.calibration.overlay import write_overlay
+from wristctl.calibration.settings import load_calibration_settings
+from wristctl.calibration.zero import zero_session
 from wristctl.control.session import run_scene
 from wristctl.plotting import plot_recording, read_telemetry
 from wristctl.sim import observations as ob
@@ -46,10 +52,16 @@ def main() -> int:
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="prototype-"))
     wrist, sims = split_plant(["prototype"])
     sim = virtual_sim_config(sims)
+    # Centring within 0.002 rad: the default 0.0002 is narrower than the friction band.
+    zero = zero_session(sim=sim, settings=dataclasses.replace(
+        load_calibration_settings().zero, tilt_tolerance_rad=0.002, max_centring_steps=20))
+    zero_file = write_overlay(work / "zero.yaml", zero.overlay(),
+                              ["zero offsets of the virtual prototype"])
     for scene, panel in PANELS.items():
         d = work / scene
         shutil.rmtree(d, ignore_errors=True)
-        summary = run_scene(scene, record_dir=d, plant=wrist, sim=sim, handle_signals=False)
+        summary = run_scene(scene, record_dir=d, plant=wrist, sim=sim, handle_signals=False,
+                            calibration=[zero_file])
         plot_recording(d)
         shutil.copy(d / f"{panel}.png", out / f"{scene}_{panel}.png")
         model, actuation = ob.model_for_recording(d)
