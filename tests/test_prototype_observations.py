@@ -65,3 +65,13 @@ def test_square_plateaus_are_tilted(runs: dict) -> None:
     nominal = ob.plateau_tilt(runs["square", "nominal"])
     assert len(proto) >= 2 and len(proto) == len(nominal)
     assert np.max(proto) > 0.001 and np.max(proto) > 20.0 * max(np.max(nominal), 1e-5)
+
+
+def test_model_prediction_is_the_nominal_plant_and_not_the_prototype(runs: dict) -> None:
+    """`wristctl plot`'s dotted curve: the model at the measured motors.  At rest on the
+    nominal plant it is what motion capture sees; on the prototype it is not."""
+    nominal, proto = runs["square", "nominal"], runs["square", "prototype"]
+    at_rest = nominal.dwell
+    assert np.max(np.abs(nominal.model_deg[at_rest] - nominal.meas_deg[at_rest])) < 1e-3
+    gap = np.abs(proto.model_deg[proto.dwell] - proto.meas_deg[proto.dwell])
+    assert np.max(gap) > 0.1
