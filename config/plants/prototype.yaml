@@ -12,7 +12,7 @@ rig:
   friction:
     coefficient: 0.15             # braided rope on printed guides (0.1 .. 0.25)
     wrap_angle_rad: 1.5708        # a quarter turn through the guide hole and over the pulley
-    segment_stiffness_ratio: 3.0  # the capstan-side segment is about a third as long
+    segment_stiffness_ratio: 30.0 # the short capstan-side rope, against the tendon whose stiffness lumps the frame
   scatter:
     spring_stiffness_fraction: 0.08  # stock extension springs: rate tolerance +-10 .. 15 %
     tendon_stiffness_fraction: 0.03
