@@ -107,16 +107,14 @@ class Probe:
 def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
                    probe: Probe | None = None) -> dict[str, Any]:
     """One ``run_scene`` on the built-in virtual wrist with the ``which`` simulator."""
-    from wristctl.control.session import run_scene
+    from wristctl.control.session import open_scene
 
-    on_start: Callable[[Any, Any], None] | None = None
-    if probe is not None:
-        def on_start(_controller: Any, wrist: Any) -> None:
-            probe.install(wrist)
     with _path(which):
         t0, c0 = time.perf_counter(), time.process_time()
-        s = run_scene(scene, prepared=prepared, rate_hz=rate, handle_signals=False,
-                      on_start=on_start)
+        with open_scene(scene, prepared=prepared, rate_hz=rate) as run:
+            if probe is not None:
+                probe.install(run.rig.wrist)
+            s = run.run(handle_signals=False)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"path": which, "sim_s": s["duration_s"], "wall_s": wall, "cpu_s": cpu,
             "realtime_factor": s["duration_s"] / wall,

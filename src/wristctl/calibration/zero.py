@@ -744,6 +744,7 @@ def open_homing(
     record_dir: PathLike | None = None,
     progress: Progress | None = None,
     stop: StopFlag | None = None,
+    sim: Any = None,
 ) -> Iterator[HomingRun]:
     """:func:`zero_session` in two steps: open the rig, then :meth:`HomingRun.run`.
 
@@ -777,6 +778,8 @@ def open_homing(
         ``progress(text)`` once per phase.
     stop : StopFlag, optional
         A stop request (see :func:`find_zero`).
+    sim : SimConfig, optional
+        The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
 
     Raises
     ------
@@ -798,7 +801,8 @@ def open_homing(
             stack.callback(logger.stop)
         rig = open_rig(stack, motors, bus=bus, clock=clock,
                        plant=load_wrist_config(None, tuple(plant)) if bus is None else None,
-                       logger=logger, driver_motors=homing_motors_config(motors, settings),
+                       sim=sim, logger=logger,
+                       driver_motors=homing_motors_config(motors, settings),
                        pose_source=pose_source, name="wristctl-zero")
         yield HomingRun(rig, model, actuation, settings,
                         rig.pose_source if use_pose else None, progress, stop, directory)
