@@ -31,8 +31,8 @@ from wristctl.config.paths import default_config_file
 from wristctl.sim.process import SimProcess
 
 BUS = os.environ.get("WRISTCTL_HIL_BUS")
-# Where permitted (root without a user namespace), both processes run SCHED_FIFO, as a
-# controller on a shared machine should; the controller above the wrist.
+# With WRISTCTL_HIL_FIFO=1 and where permitted (root without a user namespace), both
+# processes run SCHED_FIFO, the controller above the wrist (see test_hil_processes).
 CHRT = os.environ.get("WRISTCTL_HIL_CHRT") == "1"
 SIM_PRIORITY = ["chrt", "-f", "20"] if CHRT else []
 CONTROLLER_PRIORITY = ["chrt", "-f", "30"] if CHRT else []

@@ -31,7 +31,17 @@ HAS_VCAN = Path("/sys/class/net/vcan0").exists()
 
 
 def _can_chrt(prefix: list[str]) -> bool:
-    if shutil.which("chrt") is None:
+    """SCHED_FIFO for the sim and the controller, only when asked for
+    (``WRISTCTL_HIL_FIFO=1``) and permitted.
+
+    Not by default: on a two-core machine the two real-time processes, the test's
+    own clients (odrive-can, the pose stream) and pytest compete for both cores, and a
+    FIFO process that keeps a core busy starves the others outright; once FIFO tasks
+    use 95 % of a period (``sched_rt_runtime_us``) the kernel throttles them all for
+    the rest of it.  Measured here: with FIFO, stale-feedback faults and odrive-can
+    time-outs in some runs; with the normal scheduler, none.
+    """
+    if os.environ.get("WRISTCTL_HIL_FIFO") != "1" or shutil.which("chrt") is None:
         return False
     probe = subprocess.run([*prefix, "chrt", "-f", "1", "true"], capture_output=True,
                            timeout=30)

@@ -101,6 +101,7 @@ class KernelSolver:
         lay = kernel.layout(nb, E, int(geom.contacts.offset.shape[0]))
         self._views = {name: (start, start + int(np.prod(shape)), shape)
                        for name, (start, shape) in lay.items() if name != "_size"}
+        _load_lazy_entry_points(kernel, n, self.palm)
 
     def __call__(
         self,
@@ -265,6 +266,27 @@ class KernelSolver:
         """
         n = 6 * self.geometry.n_free
         return self._kernel.condensed_stiffness(_array(hessian, (n, n), "hessian"), self.palm)
+
+
+#: Kernel entry points this process has already loaded (see _load_lazy_entry_points).
+_LOADED: set[str] = set()
+
+
+def _load_lazy_entry_points(kernel: Any, n: int, palm: int) -> None:
+    """Load the kernel entry points a control loop reaches lazily, once per process.
+
+    numba loads a function from its cache (0.1–0.4 s) or compiles it (seconds) at its
+    first call.  ``condensed_stiffness`` is first called by a result's stiffness,
+    which can be inside a running loop (the controller's checks, the virtual wrist's
+    plant); a stall that long is stale feedback to the drives (the cross-process HIL
+    cases saw it).  So it is loaded here, when a model is built, before any loop.
+    ``solve`` needs no help: building a model from its configuration solves it.
+    ``solve_batch`` is only used off-line (the calibration fit).
+    """
+    if "condensed_stiffness" in _LOADED:
+        return
+    kernel.condensed_stiffness(np.eye(n), palm)
+    _LOADED.add("condensed_stiffness")
 
 
 def _view(buf: FloatArray, where: tuple[int, int, tuple[int, ...]]) -> FloatArray:
