@@ -456,3 +456,34 @@ def test_rotate_and_mean_quaternion_agree_with_the_matrix_forms() -> None:
         np.testing.assert_allclose(mean_quaternion(np.array([q, -q, q])), q, atol=1e-15)
     with pytest.raises(ValueError, match=r"shape \(n, 4\)"):
         mean_quaternion(np.zeros((0, 4)))
+
+
+def test_batch_rotation_helpers_agree_with_the_single_ones() -> None:
+    """rotations.py's row-wise and plain-float helpers (the fit's residual, the
+    reference solver's step) against the single-rotation functions they stand for."""
+    from wristctl.statics.rotations import (
+        matrix_from_quaternion,
+        quaternion_from_matrix,
+        quaternion_multiply,
+        quaternions_multiply,
+        rotation_vectors_from_quaternions,
+        small_rotation_matrix,
+    )
+
+    rng = np.random.default_rng(11)
+    phi = rng.uniform(-1.5, 1.5, (20, 3))
+    phi[0] = 0.0
+    phi[1] = [1e-6, -2e-6, 3e-7]  # the series branch
+    for v in phi:
+        R = matrix_from_rotation_vector(v)
+        assert np.allclose(small_rotation_matrix(*v), R, atol=1e-15)
+        q = quaternion_from_matrix(R)
+        assert np.allclose(rotation_vectors_from_quaternions(np.array([q, -q])), [v, v],
+                           atol=1e-12)
+    p = np.array([quaternion_from_matrix(matrix_from_rotation_vector(v)) for v in phi])
+    q = p[::-1]
+    pq = quaternions_multiply(p, q)
+    for a, b, ab in zip(p, q, pq, strict=True):
+        assert np.allclose(ab, quaternion_multiply(a, b), atol=1e-15)
+        assert np.allclose(matrix_from_quaternion(ab),
+                           matrix_from_quaternion(a) @ matrix_from_quaternion(b), atol=1e-12)

@@ -41,7 +41,11 @@ from wristctl.config.wrist import WristConfig, mounted, parse_wrist_config
 from wristctl.errors import CalibrationDataError, CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
-from wristctl.statics.rotations import quaternions_from_matrices
+from wristctl.statics.rotations import (
+    quaternions_from_matrices,
+    quaternions_multiply,
+    rotation_vectors_from_quaternions,
+)
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -187,28 +191,6 @@ class FitResult:
 
 
 # ---------------------------------------------------------------------------- model
-def _rotation_vector(q: FloatArray) -> FloatArray:
-    """Rotation vector [rad] of unit quaternions, shape (n, 4) → (n, 3)."""
-    q = np.where(q[:, :1] < 0.0, -q, q)
-    s = np.linalg.norm(q[:, 1:], axis=1)
-    angle = 2.0 * np.arctan2(s, q[:, 0])
-    factor = np.where(s > 1e-15, angle / np.maximum(s, 1e-300), 2.0)
-    return q[:, 1:] * factor[:, None]
-
-
-def _multiply(p: FloatArray, q: FloatArray) -> FloatArray:
-    """Row-wise Hamilton products ``p ⊗ q`` of quaternions, shape (n, 4) (the formula of
-    :func:`~wristctl.statics.rotations.quaternion_multiply`)."""
-    pw, px, py, pz = p.T
-    qw, qx, qy, qz = q.T
-    return np.stack([
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    ], axis=1)
-
-
 class _BufferStart:
     """A warm start for ``model.equilibrium`` from one row of the kernel's batch
     buffers (what the model reads of an :class:`EquilibriumResult` start)."""
@@ -359,8 +341,9 @@ class PoseModel:
     def errors(self, values: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Per-dwell (orientation error [deg], position error [mm]), each (n, 3)."""
         pos, quat = self.predict(values)
-        dq = _multiply(self.measured_quaternion, _conjugate(quat))
-        return np.degrees(_rotation_vector(dq)), (self.measured_position - pos) * 1e3
+        dq = quaternions_multiply(self.measured_quaternion, _conjugate(quat))
+        angle_deg = np.degrees(rotation_vectors_from_quaternions(dq))
+        return angle_deg, (self.measured_position - pos) * 1e3
 
     def residual(self, values: FloatArray) -> FloatArray:
         """The weighted residual vector, shape (6 n,)."""

@@ -279,3 +279,68 @@ def mean_quaternion(q: ArrayLike) -> FloatArray:
     m = (q * signs[:, None]).mean(axis=0)
     return m / np.linalg.norm(m)
 
+
+def rotation_vectors_from_quaternions(q: FloatArray) -> FloatArray:
+    """Rotation vectors [rad] of unit quaternions ``(w, x, y, z)``, row-wise.
+
+    Parameters
+    ----------
+    q : ndarray, shape (n, 4)
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        Axis times angle, angle in [0, π] (the sign of ``q`` is chosen with w ≥ 0).
+    """
+    q = np.where(q[:, :1] < 0.0, -q, q)
+    s = np.linalg.norm(q[:, 1:], axis=1)
+    angle = 2.0 * np.arctan2(s, q[:, 0])
+    factor = np.where(s > 1e-15, angle / np.maximum(s, 1e-300), 2.0)
+    return q[:, 1:] * factor[:, None]
+
+
+def quaternions_multiply(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Row-wise Hamilton products ``p ⊗ q`` (the formula of :func:`quaternion_multiply`).
+
+    Parameters
+    ----------
+    p, q : ndarray, shape (n, 4)
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+    """
+    pw, px, py, pz = p.T
+    qw, qx, qy, qz = q.T
+    return np.stack([
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    ], axis=1)
+
+
+def small_rotation_matrix(x: float, y: float, z: float) -> list[list[float]]:
+    """``exp([φ]×)`` for one rotation vector ``φ = (x, y, z)`` [rad], in plain floats.
+
+    The solver's per-step update of a few bodies, where per-call numpy overhead would
+    dominate; :func:`matrix_from_rotation_vector` is the vectorised equivalent.
+
+    Returns
+    -------
+    list of 3 lists of 3 floats
+        The rotation matrix, row by row.
+    """
+    t2 = x * x + y * y + z * z
+    if t2 < 1e-8:  # series to O(θ⁴) is exact to rounding below θ = 1e-4
+        a = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)
+        b = 0.5 - t2 / 24.0 * (1.0 - t2 / 30.0)
+    else:
+        t = math.sqrt(t2)
+        a = math.sin(t) / t
+        b = (1.0 - math.cos(t)) / t2
+    return [
+        [1.0 - b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z],
+        [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
+        [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)],
+    ]

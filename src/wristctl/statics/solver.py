@@ -14,7 +14,6 @@ continuation fallback exist, is in ``docs/stress.md``.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +21,7 @@ from numpy.typing import NDArray
 
 from wristctl.errors import EquilibriumError
 from wristctl.statics.energy import Evaluation, Geometry, evaluate
+from wristctl.statics.rotations import small_rotation_matrix
 
 FloatArray = NDArray[np.float64]
 
@@ -376,23 +376,4 @@ def _apply(
     r: FloatArray, R: FloatArray, step: FloatArray, nb: int
 ) -> tuple[FloatArray, FloatArray]:
     s = step.reshape(nb, 6)
-    return r + s[:, :3], np.array([_rodrigues(*w) for w in s[:, 3:].tolist()]) @ R
-
-
-def _rodrigues(x: float, y: float, z: float) -> list[list[float]]:
-    """``exp([φ]×)`` for one small step, in plain floats (a few bodies per solve make
-    per-call numpy overhead dominate; :func:`matrix_from_rotation_vector` is the
-    vectorised equivalent)."""
-    t2 = x * x + y * y + z * z
-    if t2 < 1e-8:  # series to O(θ⁴) is exact to rounding below θ = 1e-4
-        a = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0)
-        b = 0.5 - t2 / 24.0 * (1.0 - t2 / 30.0)
-    else:
-        t = math.sqrt(t2)
-        a = math.sin(t) / t
-        b = (1.0 - math.cos(t)) / t2
-    return [
-        [1.0 - b * (y * y + z * z), -a * z + b * x * y, a * y + b * x * z],
-        [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
-        [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)],
-    ]
+    return r + s[:, :3], np.array([small_rotation_matrix(*w) for w in s[:, 3:].tolist()]) @ R
