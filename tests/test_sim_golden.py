@@ -30,13 +30,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-import yaml
 
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.odrive import AxisState
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
-from wristctl.config.paths import CONFIG_DIR_ENV, default_config_file
+from wristctl.config.paths import CONFIG_DIR_ENV
 from wristctl.sim import SimMedium, VirtualWrist
 from wristctl.sim.loopback import LoopbackChannel
 
@@ -52,19 +51,11 @@ def _pinned_config(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def mit_motors(directory: Path) -> Path:
-    """``motors.yaml`` with M1 a DAMIAO DM4310, M2 a CubeMars AK80-9, M3 the ODrive screw."""
-    doc = yaml.safe_load(default_config_file("motors.yaml").read_text())
-    m1, _m2, m3 = doc["motors"]
-    common = {"transmission": "capstan", "gear_ratio": 1.0, "sign": 1,
-              "position_limits_rad": m1["position_limits_rad"], "velocity_limit_rad_s": 10.0,
-              "kp_Nm_per_rad": 20.0, "kd_Nm_s_per_rad": 0.5, "feedback_timeout_s": 0.1}
-    doc["motors"] = [{"name": "M1", "protocol": "mit", "node_id": 5, "host_id": 0x15,
-                      "model": "DM4310", **common},
-                     {"name": "M2", "protocol": "mit", "node_id": 6, "host_id": 0,
-                      "model": "AK80-9", **common}, m3]
-    path = directory / "mit_motors.yaml"
-    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
-    return path
+    """``motors.yaml`` with M1 a DAMIAO DM4310, M2 a CubeMars AK80-9, M3 the ODrive screw
+    (the cross-process cases' MIT rig, read from the pinned ``motors.yaml``)."""
+    from tests.hil_cases import mit_rig_motors
+
+    return mit_rig_motors(directory)
 
 
 def run_log(directory: Path, motors: Path | None) -> list[str]:
