@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from wristctl.calibration.hysteresis import friction_band
-from wristctl.calibration.repeatability import dwell_noise, plant_dwells, seed_coverage
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.sweep import sweep_waypoints
 from wristctl.config.motors import load_motors_config
@@ -23,6 +22,7 @@ from wristctl.sim.plant import WristPlant
 from wristctl.sim.presets import resolve_plant
 from wristctl.sim.prototype import FrictionSpec, RigSpec, build_plant
 from wristctl.statics import WristModel
+from wristctl.testing.repeatability import dwell_noise, plant_dwells, seed_coverage
 
 SEEDS = (1, 2, 3, 4, 5)
 NAMES = ("M1.gain", "M2.gain", "M3.gain", "M1.zero_offset", "M2.zero_offset",

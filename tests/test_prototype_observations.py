@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wristctl import observations as ob
 from wristctl.control.session import run_scene
 from wristctl.plotting import read_telemetry
-from wristctl.sim import observations as ob
 from wristctl.sim.presets import split_plant, virtual_sim_config
 
 

@@ -15,7 +15,7 @@ the three panels that show the observations into ``--out``:
 * ``square_rotation.png`` — where one tilt holds while the other moves, it drifts:
   tilted plateaus (Fig. 13 c).
 
-It also prints the numbers of :mod:`wristctl.sim.observations` for each.
+It also prints the numbers of :mod:`wristctl.observations` for each.
 
 Usage: ``python tools/prototype_figures.py [--out docs/prototype] [--work DIR]``
 """
@@ -31,12 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
+from wristctl import observations as ob
 from wristctl.calibration.overlay import write_overlay
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.zero import zero_session
 from wristctl.control.session import run_scene
 from wristctl.plotting import plot_recording, read_telemetry
-from wristctl.sim import observations as ob
 from wristctl.sim.presets import split_plant, virtual_sim_config
 
 PANELS = {"stiffen": "displacement", "wave": "rotation", "square": "rotation"}

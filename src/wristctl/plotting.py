@@ -273,7 +273,7 @@ def _model_traces(d: Path, data: dict[str, np.ndarray], rows: np.ndarray, origin
     fb = ("fb_m1_rad", "fb_m2_rad", "fb_m3_m")
     if not (d / "summary.json").is_file() or any(c not in data for c in fb):
         return None, None
-    from wristctl.sim.observations import model_for_recording, model_prediction
+    from wristctl.observations import model_for_recording, model_prediction
 
     try:
         model, actuation = model_for_recording(d)

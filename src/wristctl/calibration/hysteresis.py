@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from wristctl.calibration.dwells import Dwells
 from wristctl.config.wrist import WristConfig, mounted
 from wristctl.kinematics.actuation import ActuationMap
-from wristctl.sim.observations import model_prediction, tilts_deg
+from wristctl.observations import model_prediction, tilts_deg
 from wristctl.statics import WristModel
 
 FloatArray = NDArray[np.float64]
