@@ -25,6 +25,7 @@ Identifiability is decided twice:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -41,6 +42,8 @@ from wristctl.config.wrist import WristConfig, mounted, parse_wrist_config
 from wristctl.errors import CalibrationDataError, CalibrationError, EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
+from wristctl.statics.backend import KernelSolver
+from wristctl.statics.energy import Geometry
 from wristctl.statics.rotations import (
     quaternions_from_matrices,
     quaternions_multiply,
@@ -55,6 +58,9 @@ _FD_STEP = 1e-5
 #: A Jacobian column this much smaller than the largest is no dependence at all (the
 #: finite-difference noise floor); a small but real effect is judged by its uncertainty.
 _NO_EFFECT = 1e-7
+#: Central-difference step of the model arrays in a parameter (scaled coordinates);
+#: the arrays are linear in every parameter but the palm mass under a hung load.
+_SENSITIVITY_STEP = 1e-3
 
 
 @dataclass(frozen=True)
@@ -212,6 +218,166 @@ def _conjugate(q: FloatArray) -> FloatArray:
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
+# ------------------------------------------------------------------ model arrays
+@dataclass
+class _Arrays:
+    """One parameter vector's model arrays (what :class:`_Patch` produces).
+
+    ``mass`` and ``com`` are per body name, before any hung load is folded in.
+    """
+
+    stiffness: FloatArray
+    rest_length: FloatArray
+    end_local: FloatArray
+    mass: dict[str, float]
+    com: dict[str, tuple[float, ...]]
+    actuation: ActuationMap
+
+
+class _Patch:
+    """A parameter overlay applied to the parsed configuration's model arrays.
+
+    The overlay (:func:`~wristctl.calibration.parameters.overlay_for`, the one mapping
+    from a parameter to the configuration) is read as parsing the overlaid
+    configuration would read it — element stiffness and rest length, node positions,
+    body mass and centre of mass, motor gains and zero offsets — but straight into
+    the arrays the statics and the actuation map are built from, without merging,
+    re-parsing and re-validating the whole document for every evaluation.
+    :meth:`apply` returns None for an overlay that sets anything else or a value the
+    parser would refuse; the caller then parses (and so reports the error as before).
+    ``tests/test_calibration_fit.py`` holds both routes to the same arrays.
+    """
+
+    def __init__(self, base: WristConfig) -> None:
+        self.base = base
+        els = base.elements
+        self.element = {e.name: i for i, e in enumerate(els)}
+        self.is_tendon = [e.kind == "tendon" for e in els]
+        self.stiffness = np.array([e.stiffness_N_per_m for e in els])
+        self.rest_length = np.array([e.rest_length_m for e in els])
+        self.tendons = np.array([i for i, e in enumerate(els) if e.kind == "tendon"],
+                                dtype=np.intp)
+        node_by_name = {n.name: n for n in base.nodes}
+        E = len(els)
+        self.ends_of: dict[str, list[int]] = {n: [] for n in node_by_name}
+        self.end_local = np.empty((2 * E, 3))
+        for side in (0, 1):
+            for e, el in enumerate(els):
+                self.ends_of[el.nodes[side]].append(side * E + e)
+                self.end_local[side * E + e] = node_by_name[el.nodes[side]].position_m
+        self.mass = {b.name: b.mass_kg for b in base.bodies}
+        self.com = {b.name: tuple(b.com_m) for b in base.bodies}
+        tr = base.transmission
+        self.motors = (*tr.capstans, *tr.screw)
+        self.offset_key = {**{m: "zero_offset_rad" for m in tr.capstans},
+                           **{m: "zero_offset_m" for m in tr.screw}}
+        unit = dataclasses.replace(tr, gains=dict.fromkeys(self.motors, 1.0),
+                                   zero_offsets=dict.fromkeys(self.motors, 0.0))
+        amap = ActuationMap.from_config(dataclasses.replace(base, transmission=unit))
+        self.unit_matrix = amap.matrix  # ActuationMap's A: gains 1, offsets 0
+        self.amap_names = (amap.motor_names, amap.motor_kinds, amap.tendon_names)
+        self.gains = dict(tr.gains)
+        self.zero_offsets = dict(tr.zero_offsets)
+
+    def apply(self, overlay: dict[str, Any]) -> _Arrays | None:
+        """The model arrays of ``base`` with ``overlay`` applied (None: parse instead)."""
+        if not set(overlay) <= {"transmission", "elements", "nodes", "bodies"}:
+            return None
+        k, rest, ends = self.stiffness.copy(), self.rest_length.copy(), self.end_local.copy()
+        mass, com = dict(self.mass), dict(self.com)
+        gains, offsets = dict(self.gains), dict(self.zero_offsets)
+        tr = overlay.get("transmission", {})
+        if not set(tr) <= {"corrections"}:
+            return None
+        for m, entry in tr.get("corrections", {}).items():
+            if m not in gains or not set(entry) <= {"gain", self.offset_key[m]}:
+                return None
+            if "gain" in entry:
+                gains[m] = _checked(entry["gain"], positive=True)
+            if self.offset_key[m] in entry:
+                offsets[m] = _checked(entry[self.offset_key[m]])
+        for item in overlay.get("elements", []):
+            i = self.element.get(item.get("name"))
+            if i is None or not set(item) <= {"name", "stiffness_N_per_m", "rest_length_m"}:
+                return None
+            if "stiffness_N_per_m" in item:
+                k[i] = _checked(item["stiffness_N_per_m"], positive=True)
+            if "rest_length_m" in item:
+                rest[i] = _checked(item["rest_length_m"], positive=not self.is_tendon[i],
+                                   nonnegative=True)
+        for n, entry in overlay.get("nodes", {}).items():
+            if n not in self.ends_of or not set(entry) <= {"position_m"}:
+                return None
+            ends[self.ends_of[n]] = _checked_vector(entry["position_m"])
+        for b, entry in overlay.get("bodies", {}).items():
+            if b not in mass or not set(entry) <= {"mass_kg", "com_m"}:
+                return None
+            if "mass_kg" in entry:
+                mass[b] = _checked(entry["mass_kg"], positive=True)
+            if "com_m" in entry:
+                com[b] = _checked_vector(entry["com_m"])
+        if any(math.isnan(v) for v in (*k, *rest, *gains.values(), *offsets.values(),
+                                        *mass.values())) or np.isnan(ends).any() or any(
+                math.isnan(c) for v in com.values() for c in v):
+            return None  # a value the parser refuses: let it say so
+        g = np.array([gains[m] for m in self.motors])
+        z = np.array([offsets[m] for m in self.motors])
+        matrix = self.unit_matrix * g  # as ActuationMap.from_config
+        neutral = rest[self.tendons] - matrix @ z
+        amap = ActuationMap(*self.amap_names, neutral, matrix, z)
+        return _Arrays(k, rest, ends, mass, com, amap)
+
+
+def _checked(value: Any, *, positive: bool = False, nonnegative: bool = False) -> float:
+    """``value`` as the parser reads a number; NaN where the parser would refuse it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return math.nan
+    x = float(value)
+    if not math.isfinite(x) or (positive and not x > 0.0) or (nonnegative and x < 0.0):
+        return math.nan
+    return x
+
+
+def _checked_vector(value: Any) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        return (math.nan,) * 3
+    return tuple(_checked(v) for v in value)
+
+
+class _PatchedModel:
+    """The statics of one evaluation and load: the compiled kernel on the patched
+    arrays (what the batch path uses), and the validated :class:`WristModel`, parsed
+    on first use only, for everything else (``equilibrium``: a dwell the batch could
+    not solve, the per-dwell path)."""
+
+    def __init__(self, base: WristModel, geometry: Geometry,
+                 build: Callable[[], WristModel]) -> None:
+        self.geometry = geometry
+        self.options = base.options
+        self._kernel = None if base._kernel is None else KernelSolver(geometry)
+        self._assembly_start = getattr(base, "_assembly_start", None)
+        self._build = build
+        self._model: WristModel | None = None
+
+    def equilibrium(self, *args: Any, **kwargs: Any) -> EquilibriumResult:
+        """:meth:`WristModel.equilibrium` of the parsed configuration."""
+        if self._model is None:
+            self._model = self._build()
+        return self._model.equilibrium(*args, **kwargs)
+
+
+@dataclass
+class _Equilibria:
+    """One recording's equilibria of the last evaluation, per dwell: the state
+    (positions (n, nb, 3) [m], rotations (n, nb, 3, 3)), the energy Hessian there
+    (n, 6 nb, 6 nb) and the rest length of every element (n, E) [m]."""
+
+    positions: FloatArray
+    rotations: FloatArray
+    hessian: FloatArray
+    rest: FloatArray
+
+
 class PoseModel:
     """Predicted dwell poses as a function of the parameter values.
 
@@ -219,7 +385,14 @@ class PoseModel:
     (warm), and on the compiled statics kernel all dwells of a recording are solved in
     one kernel call (:meth:`~wristctl.statics.backend.KernelSolver.solve_many`);
     :meth:`_predict_dwells` is the same prediction one ``model.equilibrium`` per dwell
-    (the numpy path; ``tests/test_kernel.py`` holds the two to 1e-12).
+    (the numpy path; ``tests/test_kernel.py`` holds the two to 1e-12).  The model
+    arrays of an evaluation come from the parameters' overlay applied to the parsed
+    configuration (:class:`_Patch`), not from re-parsing it.
+
+    :meth:`jacobian` differentiates the residual through the equilibrium (implicit
+    function theorem): at an equilibrium ``g(x*, p) = 0``, so
+    ``dx*/dp = −H⁻¹ ∂g/∂p`` with ``H`` the energy Hessian of the solve and ``∂g/∂p``
+    the gradient's sensitivity at the fixed state (no solve per parameter).
 
     Parameters
     ----------
@@ -247,6 +420,13 @@ class PoseModel:
         self.measured_position = np.concatenate([r.position_m for r in self.recordings])
         self.measured_quaternion = np.concatenate([r.quaternion_wxyz
                                                    for r in self.recordings])
+        self._patch = _Patch(base)
+        self._mounted: dict[Any, WristModel] = {}  # per load, at the base values
+        # The last evaluation: its values, per recording the equilibria and geometry,
+        # and its residual.
+        self._last: tuple[FloatArray, list[_Equilibria | None], list[Geometry],
+                          ActuationMap] | None = None
+        self._last_residual: FloatArray | None = None
 
     def config(self, values: FloatArray) -> WristConfig:
         """The configuration with the parameters set to ``values`` [SI]."""
@@ -254,27 +434,73 @@ class PoseModel:
         data = merge_overlay(self.base.raw, overlay, Where("calibration parameters"))
         return parse_wrist_config(data, Where(f"{self.base.source} + fitted parameters"))
 
+    def _arrays(self, values: FloatArray) -> _Arrays | None:
+        """The model arrays for ``values`` without parsing (None: parse instead)."""
+        return self._patch.apply(overlay_for(self.parameters, values))
+
+    def _base_model(self, load: Any) -> WristModel:
+        model = self._mounted.get(load)
+        if model is None:
+            model = self._mounted[load] = WristModel(
+                mounted(self.base, load=load, label="recording load"))
+        return model
+
+    def _geometry(self, arrays: _Arrays, load: Any) -> Geometry:
+        """The statics arrays of ``arrays`` with ``load`` folded into the palm (as
+        :func:`~wristctl.config.wrist.mounted`)."""
+        base = self._base_model(load).geometry
+        mass, com = arrays.mass, arrays.com
+        if load is not None:
+            m_load, point = load
+            m_palm = mass["palm"]
+            m = m_palm + m_load
+            mass = {**mass, "palm": m}
+            com = {**com, "palm": tuple((c * m_palm + p * m_load) / m
+                                        for c, p in zip(com["palm"], point, strict=True))}
+        free = base.free_bodies
+        return dataclasses.replace(
+            base, stiffness=arrays.stiffness, rest_length=arrays.rest_length,
+            end_local=arrays.end_local, mass=np.array([mass[b] for b in free]),
+            com_local=np.array([com[b] for b in free]))
+
     def predict(self, values: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Palm positions [m], shape (n, 3), and quaternions, shape (n, 4), per dwell."""
         self.evaluations += 1
-        config = self.config(values)
-        amap = ActuationMap.from_config(config)
+        self._last_residual = None
+        arrays = self._arrays(values)
+        parsed: list[WristConfig] = []
+
+        def config() -> WristConfig:
+            if not parsed:
+                parsed.append(self.config(values))
+            return parsed[0]
+
+        amap = ActuationMap.from_config(config()) if arrays is None else arrays.actuation
         positions, quats = [], []
-        models: dict[Any, WristModel] = {}
+        models: dict[Any, Any] = {}
+        self._states: list[_Equilibria | None] = [None] * len(self.recordings)
+        geometries = []
         for k, rec in enumerate(self.recordings):
             model = models.get(rec.load)
             if model is None:
-                model = models[rec.load] = WristModel(
-                    mounted(config, load=rec.load, label="recording load"))
+                def build(load: Any = rec.load) -> WristModel:
+                    return WristModel(mounted(config(), load=load, label="recording load"))
+                if arrays is None:
+                    model = models[rec.load] = build()
+                else:
+                    model = models[rec.load] = _PatchedModel(
+                        self._base_model(rec.load), self._geometry(arrays, rec.load), build)
             if model._kernel is None:
                 pos, quat = self._predict_dwells(k, rec, model, amap, values)
             else:
                 pos, quat = self._predict_batch(k, rec, model, amap, values)
             positions.append(pos)
             quats.append(quat)
+            geometries.append(model.geometry)
+        self._last = (np.array(values, dtype=float), self._states, geometries, amap)
         return np.concatenate(positions), np.concatenate(quats)
 
-    def _solve_one(self, model: WristModel, rest: FloatArray, rec: Dwells, i: int,
+    def _solve_one(self, model: Any, rest: FloatArray, rec: Dwells, i: int,
                    m: FloatArray, values: FloatArray, start: Any) -> EquilibriumResult:
         try:
             return model.equilibrium(rest, rec.gravity_m_s2, start=start)
@@ -285,7 +511,7 @@ class PoseModel:
                 f"{self.describe(values)}: {exc}"
             ) from exc
 
-    def _predict_dwells(self, k: int, rec: Dwells, model: WristModel, amap: ActuationMap,
+    def _predict_dwells(self, k: int, rec: Dwells, model: Any, amap: ActuationMap,
                         values: FloatArray) -> tuple[FloatArray, FloatArray]:
         """One recording's palm poses, one warm-started ``model.equilibrium`` a dwell."""
         positions, quats = [], []
@@ -295,9 +521,14 @@ class PoseModel:
             self._warm[k][i] = eq
             positions.append(eq.palm_position)
             quats.append(eq.palm_quaternion)
+        eqs = self._warm[k]
+        if eqs and all(e is not None for e in eqs):
+            self._states[k] = _Equilibria(
+                np.array([e.positions for e in eqs]), np.array([e.rotations for e in eqs]),
+                np.array([e.hessian for e in eqs]), np.array([e.rest_length_all for e in eqs]))
         return np.array(positions).reshape(-1, 3), np.array(quats).reshape(-1, 4)
 
-    def _predict_batch(self, k: int, rec: Dwells, model: WristModel, amap: ActuationMap,
+    def _predict_batch(self, k: int, rec: Dwells, model: Any, amap: ActuationMap,
                        values: FloatArray) -> tuple[FloatArray, FloatArray]:
         """One recording's palm poses, all dwells in one compiled call."""
         kern = model._kernel
@@ -332,7 +563,12 @@ class PoseModel:
             bufs[i] = 0.0
             bufs[i, :row.shape[0]] = row[:bufs.shape[1]]
             has_hint[i] = h
+            if row.shape[0] < bufs.shape[1]:  # not a kernel result: no Hessian in it
+                kern.view(bufs, "hessian")[i] = eq.hessian
         self._batch[k] = (bufs, has_hint)
+        self._states[k] = _Equilibria(kern.view(bufs, "positions"),
+                                      kern.view(bufs, "rotations"),
+                                      kern.view(bufs, "hessian"), rest)
         p = geom.palm
         pos = kern.view(bufs, "positions")[:, p]
         quat = quaternions_from_matrices(kern.view(bufs, "rotations")[:, p])
@@ -349,13 +585,224 @@ class PoseModel:
         """The weighted residual vector, shape (6 n,)."""
         ori, pos = self.errors(values)
         o = self.options
-        return np.concatenate([(ori * o.orientation_weight_per_deg).ravel(),
-                               (pos * o.position_weight_per_mm).ravel()])
+        r = np.concatenate([(ori * o.orientation_weight_per_deg).ravel(),
+                            (pos * o.position_weight_per_mm).ravel()])
+        self._last_residual = r
+        return r
+
+    def jacobian(self, values: FloatArray, columns: Sequence[int], scale: FloatArray,
+                 upper: FloatArray | None = None) -> FloatArray:
+        """∂ residual / ∂ z at ``values`` for ``x[columns] = values[columns] + z · scale``.
+
+        Through the equilibria of the evaluation at ``values`` (evaluated first unless
+        it was the last one): per dwell ``dx*/dp = −H⁻¹ ∂g/∂p``, ``∂g/∂p`` from the
+        gradient's dependence on the model arrays at the fixed state, and the arrays'
+        dependence on ``p`` by a central difference of :class:`_Patch` (exact for
+        every parameter but the palm mass under a hung load, where it is quadratic).
+        Where the arrays come from parsing (an overlay :class:`_Patch` does not
+        read), a forward difference of the residual instead (:func:`jacobian`).
+
+        Parameters
+        ----------
+        values : ndarray, shape (n_parameters,)
+            [SI].
+        columns : sequence of int
+            The parameters to differentiate by.
+        scale : ndarray, shape (n_parameters,)
+            Step of ``z`` per parameter [SI].
+        upper : ndarray, shape (n_parameters,), optional
+            Upper bounds [SI]; the difference fallback steps backwards past them.
+
+        Returns
+        -------
+        ndarray, shape (6 n_dwells, len(columns))
+        """
+        values = np.asarray(values, dtype=float)
+        cols = list(columns)
+        if self._arrays(values) is None:
+            return self._difference_jacobian(values, cols, scale, upper)
+        if (self._last is None or not np.array_equal(self._last[0], values)
+                or any(s is None for s in self._last[1])):
+            self.residual(values)
+        _, states, geometries, _ = self._last
+        if any(s is None for s in states):  # pragma: no cover - every path records them
+            return self._difference_jacobian(values, cols, scale, upper)
+        o = self.options
+        plus, minus = [], []
+        for j in cols:
+            e = np.zeros_like(values)
+            e[j] = _SENSITIVITY_STEP * scale[j]
+            plus.append(self._arrays(values + e))
+            minus.append(self._arrays(values - e))
+        if any(a is None for a in (*plus, *minus)):  # a step past what parses
+            return self._difference_jacobian(values, cols, scale, upper)
+        ori_rows, pos_rows = [], []
+        for k, rec in enumerate(self.recordings):
+            st, geom = states[k], geometries[k]
+            motors = np.asarray(rec.motors, dtype=float).reshape(len(rec), -1)
+            dgrad = np.empty((len(rec), 6 * geom.n_free, len(cols)))
+            kin = _Kinematics(geom, st, np.array(rec.gravity_m_s2, dtype=float))
+            for c, (j, ap, am) in enumerate(zip(cols, plus, minus, strict=True)):
+                gp, gm = self._geometry(ap, rec.load), self._geometry(am, rec.load)
+                h = 2.0 * _SENSITIVITY_STEP * scale[j]  # [SI]
+                rest_p = _dwell_rest(gp, ap.actuation, motors)
+                rest_m = _dwell_rest(gm, am.actuation, motors)
+                dgrad[:, :, c] = kin.gradient_sensitivity(
+                    (gp.stiffness - gm.stiffness) / h, (rest_p - rest_m) / h,
+                    (gp.end_local - gm.end_local) / h, (gp.mass - gm.mass) / h,
+                    (gp.com_local - gm.com_local) / h)
+            dx = -np.linalg.solve(st.hessian, dgrad)  # (n, 6 nb, m)
+            p = 6 * geom.palm
+            dr, dphi = dx[:, p:p + 3], dx[:, p + 3:p + 6]
+            ori_rows.append(_orientation_rows(st.rotations[:, geom.palm],
+                                              self._measured(k), dphi))
+            pos_rows.append(-1e3 * dr)
+        ori = np.concatenate(ori_rows) * (math.degrees(1.0) * o.orientation_weight_per_deg)
+        pos = np.concatenate(pos_rows) * o.position_weight_per_mm
+        J = np.concatenate([ori.reshape(-1, len(cols)), pos.reshape(-1, len(cols))])
+        return J * scale[cols]
+
+    def _measured(self, k: int) -> FloatArray:
+        a = sum(len(r) for r in self.recordings[:k])
+        return self.measured_quaternion[a:a + len(self.recordings[k])]
+
+    def _difference_jacobian(self, values: FloatArray, cols: list[int], scale: FloatArray,
+                             upper: FloatArray | None) -> FloatArray:
+        """Forward differences of the residual (one evaluation per column)."""
+        def fun(z: FloatArray) -> FloatArray:
+            x = values.copy()
+            x[cols] += z * scale[cols]
+            return self.residual(x)
+
+        known = (self._last is not None and self._last_residual is not None
+                 and np.array_equal(self._last[0], values))
+        r0 = self._last_residual if known else None
+        hi = None if upper is None else (upper[cols] - values[cols]) / scale[cols]
+        return jacobian(fun, np.zeros(len(cols)), r0, hi)
 
     def describe(self, values: FloatArray) -> str:
         """``name = value unit`` for every parameter (display units)."""
         return ", ".join(f"{p.name} = {v * p.display:.6g} {p.unit}".rstrip()
                          for p, v in zip(self.parameters, values, strict=True))
+
+
+def _dwell_rest(geom: Geometry, amap: ActuationMap, motors: FloatArray) -> FloatArray:
+    """Every element's rest length per dwell (n, E) [m]: tendons from the motors."""
+    rest = np.repeat(geom.rest_length[None, :], motors.shape[0], axis=0)
+    rest[:, geom.tendons] = amap.neutral + motors @ amap.matrix.T
+    return rest
+
+
+class _Kinematics:
+    """The elements at fixed equilibrium states, vectorised over the dwells: what the
+    gradient's sensitivity to the model arrays needs (:mod:`wristctl.statics.energy`'s
+    quantities)."""
+
+    def __init__(self, geom: Geometry, st: _Equilibria, gravity: FloatArray) -> None:
+        E, nb = geom.n_elements, geom.n_free
+        self.geom, self.st, self.gravity = geom, st, gravity
+        self.body = geom.end_body
+        self.free = np.flatnonzero(self.body < nb)
+        R, r = st.rotations, st.positions
+        arms = np.repeat(geom.end_local[None], R.shape[0], axis=0)
+        f = self.free
+        arms[:, f] = np.einsum("nejk,ek->nej", R[:, self.body[f]], geom.end_local[f])
+        ends = arms.copy()
+        ends[:, f] += r[:, self.body[f]]
+        d = ends[:, E:] - ends[:, :E]
+        self.L = np.sqrt(np.einsum("nei,nei->ne", d, d))
+        self.u = d / np.maximum(self.L, 1e-15)[:, :, None]
+        self.arms = arms
+        stretch = self.L - st.rest
+        self.active = (stretch > 0.0) | geom.compressive
+        self.stretch = stretch
+        self.k_act = np.where(self.active, geom.stiffness, 0.0)
+        self.T = self.k_act * stretch
+        self.W = self._rows(self.u, np.cross(arms[:, :E], self.u),
+                            np.cross(arms[:, E:], self.u))
+
+    def _rows(self, t: FloatArray, rot_a: FloatArray, rot_b: FloatArray) -> FloatArray:
+        """Per element the 6 nb row of ``−[t, rot_a]`` on end a's body and
+        ``+[t, rot_b]`` on end b's (the length gradient for ``t = u``), (n, E, 6 nb)."""
+        geom = self.geom
+        E, nb = geom.n_elements, geom.n_free
+        out = np.zeros((t.shape[0], E, 6 * nb))
+        for side, sign, rot in ((0, -1.0, rot_a), (1, 1.0, rot_b)):
+            for e in range(E):
+                b = self.body[side * E + e]
+                if b < nb:
+                    out[:, e, 6 * b:6 * b + 3] += sign * t[:, e]
+                    out[:, e, 6 * b + 3:6 * b + 6] += sign * rot[:, e]
+        return out
+
+    def gradient_sensitivity(self, d_stiffness: FloatArray, d_rest: FloatArray,
+                             d_end_local: FloatArray, d_mass: FloatArray,
+                             d_com: FloatArray) -> FloatArray:
+        """∂(energy gradient)/∂p at the fixed states, (n, 6 nb), for the arrays'
+        derivatives ``d_*`` (shapes of :class:`Geometry`'s, ``d_rest`` per dwell).
+
+        Elastic: ``g = Σ T_e w_e`` (``w_e`` the length gradient), ``T = k (L − L0)``
+        where active; gravity: ``−m g`` on a body and ``−(R c) × m g`` on its rotation.
+        Contacts do not depend on the parameters.
+        """
+        geom, st = self.geom, self.st
+        E, nb = geom.n_elements, geom.n_free
+        n = st.positions.shape[0]
+        dT = np.where(self.active, d_stiffness * self.stretch - self.k_act * d_rest, 0.0)
+        out = np.einsum("ne,nef->nf", dT, self.W)
+        if np.any(d_end_local):
+            f = self.free
+            dends = np.repeat(d_end_local[None], n, axis=0)
+            dends[:, f] = np.einsum("nejk,ek->nej", st.rotations[:, self.body[f]],
+                                    d_end_local[f])
+            darm = np.zeros_like(dends)
+            darm[:, f] = dends[:, f]
+            dd = dends[:, E:] - dends[:, :E]
+            dL = np.einsum("nei,nei->ne", self.u, dd)
+            du = (dd - self.u * dL[:, :, None]) / np.maximum(self.L, 1e-15)[:, :, None]
+            arms, u = self.arms, self.u
+            dW = self._rows(du, np.cross(darm[:, :E], u) + np.cross(arms[:, :E], du),
+                            np.cross(darm[:, E:], u) + np.cross(arms[:, E:], du))
+            out += np.einsum("ne,nef->nf", self.k_act * dL, self.W)
+            out += np.einsum("ne,nef->nf", self.T, dW)
+        if np.any(d_mass) or np.any(d_com):
+            g = self.gravity
+            R = st.rotations
+            com_arm = np.einsum("nbjk,bk->nbj", R, geom.com_local)
+            dcom_arm = np.einsum("nbjk,bk->nbj", R, d_com)
+            grav = out.reshape(n, nb, 6)
+            grav[:, :, :3] -= d_mass[None, :, None] * g
+            grav[:, :, 3:] -= (np.cross(dcom_arm, geom.mass[None, :, None] * g)
+                               + np.cross(com_arm, d_mass[None, :, None] * g))
+        return out
+
+
+def _orientation_rows(R_model: FloatArray, q_meas: FloatArray, dphi: FloatArray) -> FloatArray:
+    """∂(rotation vector of ``q_meas ⊗ q_model*``) [rad] for world-frame rotation
+    increments ``dphi`` of the model palm (``R ← exp([δφ]×) R``): ``−J_r⁻¹(θ) δφ``.
+
+    Parameters
+    ----------
+    R_model : ndarray, shape (n, 3, 3)
+    q_meas : ndarray, shape (n, 4)
+    dphi : ndarray, shape (n, 3, m)
+
+    Returns
+    -------
+    ndarray, shape (n, 3, m)
+    """
+    q = quaternions_from_matrices(R_model)
+    theta = rotation_vectors_from_quaternions(quaternions_multiply(q_meas, _conjugate(q)))
+    t = np.linalg.norm(theta, axis=1)
+    small = t < 1e-4
+    ts = np.where(small, 1.0, t)
+    coef = np.where(small, 1.0 / 12.0 + t * t / 720.0,
+                    1.0 / ts ** 2 - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)))
+    K = np.zeros((len(t), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -theta[:, 2], theta[:, 1], -theta[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = theta[:, 2], -theta[:, 1], theta[:, 0]
+    Jinv = np.eye(3) + 0.5 * K + coef[:, None, None] * (K @ K)
+    return -(Jinv @ dphi)
 
 
 # ------------------------------------------------------------------- identifiability
@@ -479,16 +926,10 @@ def fit(
     scale = np.array([p.scale for p in params])
     model = PoseModel(base, params, recordings, opts)
 
-    def x_of(z: FloatArray, free: list[int]) -> FloatArray:
-        x = x0.copy()
-        x[free] += z * scale[free]
-        return x
-
     before = Residuals.of(*model.errors(x0))
     say(f"before: orientation rms {before.orientation_rms_deg:.4f} deg, position rms "
         f"{before.position_rms_mm:.4f} mm over {n_dwells} dwells")
-    all_idx = list(range(len(params)))
-    J0 = jacobian(lambda z: model.residual(x_of(z, all_idx)), np.zeros(len(params)))
+    J0 = model.jacobian(x0, range(len(params)), scale)
     free, rejected = screen(J0, [p.name for p in params], opts.identifiability_threshold)
     for j, why in rejected.items():
         say(f"{params[j].name}: not identifiable from these data ({why}); held")
@@ -545,19 +986,16 @@ def _solve(model: PoseModel, start: FloatArray, scale: FloatArray, free: list[in
             say(f"evaluation {model.evaluations}: cost {cost:.6g}")
         return r
 
-    last: dict[str, FloatArray] = {}
-
-    def fun_cached(z: FloatArray) -> FloatArray:
-        last["z"], last["r"] = z.copy(), fun(z)
-        return last["r"]
+    upper = np.array([p.upper for p in params])
 
     def jac(z: FloatArray) -> FloatArray:
-        known = "z" in last and np.array_equal(last["z"], z)
-        return jacobian(fun, z, last["r"] if known else None, hi)
+        x = start.copy()
+        x[free] += z * scale[free]  # as fun: the last evaluation's values, bit for bit
+        return model.jacobian(x, free, scale, upper)
 
     if not free:
         return start.copy(), np.zeros(0)
-    res = least_squares(fun_cached, z0, jac=jac, bounds=(lo, hi), method="trf",
+    res = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf",
                         x_scale=1.0, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=100)
     say(f"least squares: {res.nfev} evaluations, {res.njev} Jacobians, status {res.status}: "
         f"{res.message}")
