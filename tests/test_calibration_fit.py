@@ -332,3 +332,69 @@ def test_upright_loaded_and_horizontal_sweeps_identify_mass_and_centre_of_mass(
     assert result.value("palm.mass") == pytest.approx(0.2, rel=1e-4)
     for name, true_m in (("palm.com_x", 0.001), ("palm.com_y", -0.0008), ("palm.com_z", 0.018)):
         assert result.value(name) == pytest.approx(true_m, abs=1e-7), name
+
+
+# ------------------------------------------------------- the fit's model and Jacobian
+def _three_mounts(true) -> list[Dwells]:
+    return [synthetic_dwells(true, _grid()),
+            synthetic_dwells(true, _grid(), load=(0.3, (0.0, 0.0, 0.015)), source="loaded"),
+            synthetic_dwells(true, _grid(), gravity_m_s2=(0.0, -9.81, 0.0),
+                             source="horizontal")]
+
+
+def _pose_model(recordings: list[Dwells]):
+    from wristctl.calibration.fit import PoseModel
+    from wristctl.calibration.parameters import catalogue
+
+    base = load_wrist_config()
+    params = catalogue(base, node_offsets=True)
+    return PoseModel(base, params, recordings, FitOptions(min_dwells=8)), params
+
+
+def test_the_patched_model_arrays_are_those_of_the_parsed_configuration() -> None:
+    """Every parameter (node offsets and a hung load included) reaches the statics and
+    the actuation map exactly as parsing the overlaid configuration does."""
+    from wristctl.config.wrist import mounted
+
+    model, params = _pose_model(_three_mounts(load_wrist_config(None, (PLANT,))))
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x = np.array([p.nominal + rng.uniform(-0.5, 0.5) * p.scale for p in params])
+        arrays = model._arrays(x)
+        config = model.config(x)
+        amap = ActuationMap.from_config(config)
+        for name in ("neutral", "matrix", "zero"):
+            assert np.array_equal(getattr(arrays.actuation, name), getattr(amap, name))
+        for load in (None, (0.3, (0.0, 0.0, 0.015))):
+            want = WristModel(mounted(config, load=load)).geometry
+            got = model._geometry(arrays, load)
+            for name in ("stiffness", "rest_length", "end_local", "mass", "com_local"):
+                assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
+def test_a_value_the_configuration_refuses_is_refused_by_the_fit_too() -> None:
+    from wristctl.errors import ConfigError
+
+    model, params = _pose_model([synthetic_dwells(load_wrist_config(), _grid())])
+    x = np.array([p.nominal for p in params])
+    x[[p.name for p in params].index("springs.stiffness")] = -1.0
+    assert model._arrays(x) is None
+    with pytest.raises(ConfigError, match="must be > 0"):
+        model.predict(x)
+
+
+def test_the_jacobian_through_the_equilibria_matches_central_differences() -> None:
+    """dx*/dp = −H⁻¹ ∂g/∂p per dwell, against central differences of the solved
+    residual, for every kind of parameter, with a hung load and a horizontal mount,
+    away from the configured values (so that the orientation error is not small)."""
+    model, params = _pose_model(_three_mounts(load_wrist_config(None, (PLANT,))))
+    scale = np.array([p.scale for p in params])
+    x = np.array([p.nominal for p in params]) + 0.3 * scale * np.sin(np.arange(len(params)))
+    J = model.jacobian(x, range(len(params)), scale)
+    step = 1e-3
+    for j, p in enumerate(params):
+        e = np.zeros(len(params))
+        e[j] = step * scale[j]
+        want = (model.residual(x + e) - model.residual(x - e)) / (2.0 * step)
+        err = np.linalg.norm(J[:, j] - want) / np.linalg.norm(want)
+        assert err < 1e-4, (p.name, err)
