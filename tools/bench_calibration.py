@@ -5,13 +5,16 @@ Dwells are made by the statics of a perturbed "true" mechanism
 (``config/plants/perturbed.yaml``, the acceptance test's: screw gain −15 %, capstan
 gains −8 % / +5 %, offsets 2.9°, −2.0°, 0.5 mm, springs +10 %, tendons halved) on
 the sweep's motor grid, exact or with seeded Gaussian motion-capture noise.  Each
-case is fitted with the tool's path (all dwells of a recording solved in one compiled
-kernel call, warm-started from the previous evaluation) and, as the baseline in the
-same run, with the previous path: one warm-started ``model.equilibrium`` per dwell
-(:meth:`PoseModel._predict_dwells`, swapped in by a subclass here).
-Reported: median wall time over the repeats, model evaluations, and the largest
+case is fitted with the tool's path (the model arrays patched from the parameters,
+all dwells of a recording solved in one compiled kernel call, the Jacobian through
+the equilibria) and, as the baseline in the same run, with the previous path: the
+configuration re-parsed for every evaluation and a forward-difference Jacobian, one
+batch solve per parameter (the fit's fallback for overlays the patch does not read,
+forced here by a subclass).
+Reported: median wall and CPU time over the repeats, model evaluations, the largest
 error of the identified parameters (gains and stiffnesses in %, capstan offsets in
-deg, the screw offset in mm).
+deg, the screw offset in mm), and the largest difference between the two paths'
+values (relative to each parameter's scale) and uncertainties (relative).
 
 Usage: ``python tools/bench_calibration.py [--repeat N] [--out FILE]``
 """
@@ -32,6 +35,7 @@ import numpy as np
 from wristctl.calibration import fit as fit_module
 from wristctl.calibration.dwells import Dwells
 from wristctl.calibration.fit import FitOptions, FitResult, PoseModel, fit
+from wristctl.calibration.parameters import catalogue, select
 from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
 from wristctl.testing.dwells import synthetic_dwells
@@ -44,18 +48,19 @@ FITTED = ["M1.gain", "M2.gain", "M3.gain", "M1.zero_offset", "M2.zero_offset",
           "M3.zero_offset", "springs.stiffness", "tendons.stiffness", "springs.free_length"]
 
 
-class PerDwellPoseModel(PoseModel):
-    """The previous prediction path: one ``model.equilibrium`` per dwell."""
+class ParsingPoseModel(PoseModel):
+    """The previous path: every evaluation parses the overlaid configuration (no
+    patched arrays), so the Jacobian is the forward difference of the residual."""
 
-    def _predict_batch(self, k, rec, model, amap, values):
-        return self._predict_dwells(k, rec, model, amap, values)
+    def _arrays(self, values):
+        return None
 
 
-def run_fit(data: Dwells, base, per_dwell: bool) -> FitResult:
-    """One fit, on the batch path or (``per_dwell``) the previous one."""
+def run_fit(data: Dwells, base, previous: bool) -> FitResult:
+    """One fit, on the tool's path or (``previous``) the previous one."""
     saved = fit_module.PoseModel
-    if per_dwell:
-        fit_module.PoseModel = PerDwellPoseModel
+    if previous:
+        fit_module.PoseModel = ParsingPoseModel
     try:
         return fit([data], base, options=FitOptions(min_dwells=8), names=FITTED)
     finally:
@@ -104,36 +109,47 @@ def main() -> int:
         data = make_dwells(n, levels, nd, nm, seed=7)
         row: dict = {"case": name, "dwells": len(data)}
         times_of: dict[str, list[float]] = {"new": [], "old": []}
+        cpu_of: dict[str, list[float]] = {"new": [], "old": []}
         results: dict[str, FitResult] = {}
         for _ in range(args.repeat):  # alternating, so load changes hit both alike
-            for label, per_dwell in (("new", False), ("old", True)):
-                t0 = time.perf_counter()
-                results[label] = run_fit(data, base, per_dwell)
+            for label, previous in (("new", False), ("old", True)):
+                t0, c0 = time.perf_counter(), time.process_time()
+                results[label] = run_fit(data, base, previous)
                 times_of[label].append(time.perf_counter() - t0)
+                cpu_of[label].append(time.process_time() - c0)
         for label in ("new", "old"):
             times, result = times_of[label], results[label]
             row[label] = {"median_s": float(np.median(times)), "times_s": times,
+                          "median_cpu_s": float(np.median(cpu_of[label])),
                           "evaluations": result.evaluations,
                           "residual_after_deg": result.after.orientation_rms_deg,
                           **errors(result)}
         row["speed_up"] = row["old"]["median_s"] / row["new"]["median_s"]
-        row["max_parameter_difference_rel"] = max(
-            abs(a.value - b.value) / max(abs(b.value), 1e-12)
-            for a, b in zip(results["new"].parameters, results["old"].parameters, strict=True))
+        new, old = results["new"], results["old"]
+        pairs = list(zip(new.parameters, old.parameters, strict=True))
+        scale = {p.name: p.scale for p in select(catalogue(base), FITTED)}
+        row["same_verdicts"] = all(a.status == b.status for a, b in pairs)
+        row["max_value_difference_per_scale"] = max(
+            abs(a.value - b.value) / scale[a.name] for a, b in pairs)
+        row["max_std_difference_rel"] = max(
+            (abs(a.std - b.std) / b.std for a, b in pairs if a.std and b.std), default=0.0)
         rows.append(row)
-        print(f"  {name}: new {row['new']['median_s']:.3f} s, old "
+        print(f"  {name}: new {row['new']['median_s']:.3f} s, previous "
               f"{row['old']['median_s']:.3f} s", file=sys.stderr)
-    print("| case | dwells | new median s | old (per dwell) median s | speed-up | evaluations | "
-          "max rel. error % | capstan offset err ° | screw offset err mm | residual rms ° | "
-          "new − old (rel.) |")
+    print("| case | dwells | new median s (CPU) | previous median s (CPU) | speed-up | "
+          "evaluations new / previous | max rel. error % | capstan offset err ° | "
+          "screw offset err mm | residual rms ° | new − previous: value / scale, "
+          "σ (rel.), verdicts |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        w = r["new"]
-        print(f"| {r['case']} | {r['dwells']} | {w['median_s']:.3f} | "
-              f"{r['old']['median_s']:.3f} | {r['speed_up']:.1f}× | {w['evaluations']} | "
+        w, o = r["new"], r["old"]
+        print(f"| {r['case']} | {r['dwells']} | {w['median_s']:.3f} ({w['median_cpu_s']:.3f}) | "
+              f"{o['median_s']:.3f} ({o['median_cpu_s']:.3f}) | {r['speed_up']:.1f}× | "
+              f"{w['evaluations']} / {o['evaluations']} | "
               f"{w['max_rel_error_pct']:.3g} | {w['capstan_offset_error_deg']:.2g} | "
               f"{w['screw_offset_error_mm']:.2g} | {w['residual_after_deg']:.3g} | "
-              f"{r['max_parameter_difference_rel']:.1e} |")
+              f"{r['max_value_difference_per_scale']:.1e}, {r['max_std_difference_rel']:.1e}, "
+              f"{'same' if r['same_verdicts'] else 'DIFFERENT'} |")
     print(f"target: default fit (5x5x3) ≤ 0.5 s; load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     out = Path(args.out)
