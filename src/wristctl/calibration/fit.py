@@ -6,8 +6,9 @@ under the recording's gravity and load).  The residual per dwell is the position
 error [mm] and the orientation error (rotation vector of ``q_meas ⊗ q_model*``)
 [deg], each times its weight; :func:`scipy.optimize.least_squares` minimises their
 sum of squares over the free parameters, in coordinates scaled by each parameter's
-typical size.  Equilibria are warm-started from the previous evaluation, so a
-Jacobian column costs one warm solve per dwell.
+typical size.  Equilibria are warm-started from the previous evaluation.  The
+Jacobian costs no solve: at each dwell's equilibrium ``dx*/dp = −H⁻¹ ∂g/∂p``
+(implicit function theorem; :meth:`PoseModel.jacobian`).
 
 Identifiability is decided twice:
 
@@ -56,7 +57,8 @@ Progress = Callable[[str], None]
 #: Finite-difference step in scaled coordinates (1e-5 of each parameter's scale).
 _FD_STEP = 1e-5
 #: A Jacobian column this much smaller than the largest is no dependence at all (the
-#: finite-difference noise floor); a small but real effect is judged by its uncertainty.
+#: noise floor of a finite-difference Jacobian, kept for the analytic one); a small but
+#: real effect is judged by its uncertainty.
 _NO_EFFECT = 1e-7
 #: Central-difference step of the model arrays in a parameter (scaled coordinates);
 #: the arrays are linear in every parameter but the palm mass under a hung load.
@@ -316,9 +318,10 @@ class _Patch:
                 mass[b] = _checked(entry["mass_kg"], positive=True)
             if "com_m" in entry:
                 com[b] = _checked_vector(entry["com_m"])
-        if any(math.isnan(v) for v in (*k, *rest, *gains.values(), *offsets.values(),
-                                        *mass.values())) or np.isnan(ends).any() or any(
-                math.isnan(c) for v in com.values() for c in v):
+        scalars = (*gains.values(), *offsets.values(), *mass.values(),
+                   *(c for v in com.values() for c in v))
+        if (np.isnan(k).any() or np.isnan(rest).any() or np.isnan(ends).any()
+                or np.isnan(scalars).any()):
             return None  # a value the parser refuses: let it say so
         g = np.array([gains[m] for m in self.motors])
         z = np.array([offsets[m] for m in self.motors])
