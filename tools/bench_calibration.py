@@ -3,7 +3,7 @@
 
 Dwells are made by the statics of a perturbed "true" mechanism
 (``config/plants/perturbed.yaml``, the acceptance test's: screw gain −15 %, capstan
-gains −8 % / +5 %, offsets 2.9°, −2.0°, 0.5 mm, springs +10 %, tendons halved) on
+gains −8 % / +5 %, offsets 2.9°, −2.0°, 0.5 mm, springs +10 %, tendons −20 %) on
 the sweep's motor grid, exact or with seeded Gaussian motion-capture noise.  Each
 case is fitted with the tool's path (the model arrays patched from the parameters,
 all dwells of a recording solved in one compiled kernel call, the Jacobian through
@@ -41,11 +41,11 @@ from wristctl.config.wrist import load_wrist_config
 from wristctl.testing.dwells import synthetic_dwells
 
 PLANT = default_config_dir() / "plants" / "perturbed.yaml"
-TRUTH = {"M1.gain": 0.92, "M2.gain": 1.05, "M3.gain": 0.85, "springs.stiffness": 880.0,
-         "tendons.stiffness": 10000.0, "springs.free_length": 0.015,
-         "M1.zero_offset": 0.05, "M2.zero_offset": -0.035, "M3.zero_offset": 0.0005}
 FITTED = ["M1.gain", "M2.gain", "M3.gain", "M1.zero_offset", "M2.zero_offset",
           "M3.zero_offset", "springs.stiffness", "tendons.stiffness", "springs.free_length"]
+#: The true values: the plant's own configured values of the fitted parameters.
+TRUTH = {p.name: p.nominal for p in select(catalogue(load_wrist_config(None, (PLANT,))),
+                                           FITTED)}
 
 
 class ParsingPoseModel(PoseModel):
