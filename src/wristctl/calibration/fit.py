@@ -430,6 +430,7 @@ class PoseModel:
         self._last: tuple[FloatArray, list[_Equilibria | None], list[Geometry],
                           ActuationMap] | None = None
         self._last_residual: FloatArray | None = None
+        self._states: list[_Equilibria | None] = [None] * len(self.recordings)
 
     def config(self, values: FloatArray) -> WristConfig:
         """The configuration with the parameters set to ``values`` [SI]."""
@@ -481,7 +482,7 @@ class PoseModel:
         amap = ActuationMap.from_config(config()) if arrays is None else arrays.actuation
         positions, quats = [], []
         models: dict[Any, Any] = {}
-        self._states: list[_Equilibria | None] = [None] * len(self.recordings)
+        self._states = [None] * len(self.recordings)
         geometries = []
         for k, rec in enumerate(self.recordings):
             model = models.get(rec.load)
