@@ -29,7 +29,7 @@ import copy
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -280,6 +280,9 @@ class _Patch:
         self.amap_names = (amap.motor_names, amap.motor_kinds, amap.tendon_names)
         self.gains = dict(tr.gains)
         self.zero_offsets = dict(tr.zero_offsets)
+        # An overlay may only set keys its base has (merge_overlay).
+        raw_tr = base.raw.get("transmission")
+        self.has_corrections = isinstance(raw_tr, Mapping) and "corrections" in raw_tr
 
     def apply(self, overlay: dict[str, Any]) -> _Arrays | None:
         """The model arrays of ``base`` with ``overlay`` applied (None: parse instead)."""
@@ -289,7 +292,7 @@ class _Patch:
         mass, com = dict(self.mass), dict(self.com)
         gains, offsets = dict(self.gains), dict(self.zero_offsets)
         tr = overlay.get("transmission", {})
-        if not set(tr) <= {"corrections"}:
+        if not set(tr) <= {"corrections"} or (tr and not self.has_corrections):
             return None
         for m, entry in tr.get("corrections", {}).items():
             if m not in gains or not set(entry) <= {"gain", self.offset_key[m]}:
@@ -596,13 +599,14 @@ class PoseModel:
 
     def jacobian(self, values: FloatArray, columns: Sequence[int], scale: FloatArray,
                  upper: FloatArray | None = None) -> FloatArray:
-        """∂ residual / ∂ z at ``values`` for ``x[columns] = values[columns] + z · scale``.
+        """∂ residual / ∂ z at ``values`` for ``x[columns] = values[columns] + z · scale[columns]``.
 
         Through the equilibria of the evaluation at ``values`` (evaluated first unless
         it was the last one): per dwell ``dx*/dp = −H⁻¹ ∂g/∂p``, ``∂g/∂p`` from the
         gradient's dependence on the model arrays at the fixed state, and the arrays'
-        dependence on ``p`` by a central difference of :class:`_Patch` (exact for
-        every parameter but the palm mass under a hung load, where it is quadratic).
+        dependence on ``p`` by a central difference of :class:`_Patch` (the arrays
+        are linear in every parameter but the palm mass under a hung load, where the
+        difference is second-order accurate).
         Where the arrays come from parsing (an overlay :class:`_Patch` does not
         read), a forward difference of the residual instead (:func:`jacobian`).
 
