@@ -22,7 +22,6 @@ import wristctl.sim
 import wristctl.sim.loopback
 from wristctl.canbus import odrive
 from wristctl.canbus.odrive import AxisError, AxisState
-from wristctl.canbus.units import motor_torque_from_joint_effort
 from wristctl.clock import SimClock
 from wristctl.errors import EquilibriumError
 from wristctl.sim.loopback import LoopbackBus, LoopbackChannel
@@ -225,7 +224,7 @@ class OldVirtualWrist(VirtualWrist):
         self._loads_set = True
         for spec, effort in zip(self._plant_specs, self.plant.joint_efforts(), strict=True):
             self.drives[spec.name].load_torque_Nm = float(
-                motor_torque_from_joint_effort(spec, effort))
+                spec.torque_from_effort(float(effort)))
 
 
 def _noop() -> None:

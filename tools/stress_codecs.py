@@ -14,7 +14,7 @@ Three parts (not a timed test):
    and values beyond the range (clamped, flagged in ``clamped``, never wrapped).
 3. **Palm pose**: seeded motor states inside the motor ranges of ``motors.yaml`` whose
    statics respects every limit; each joint position goes joint → motor turns
-   (``wristctl.canbus.units``) → wire → back, for ODrive float32 (at zero offset and
+   (``MotorSpec.turns_from_joint``) → wire → back, for ODrive float32 (at zero offset and
    at a 1000-turn offset, i.e. after many turns) and for the MIT 16-bit position of
    each model (motor rad = 2π · turns); the quantised rest lengths go through the
    actuation map and a warm-started statics solve, and the palm tilt [deg] and
@@ -39,8 +39,7 @@ from typing import Any
 import numpy as np
 
 from wristctl.canbus import mit, odrive
-from wristctl.canbus.units import TWO_PI, joint_from_motor_turns, motor_turns_from_joint
-from wristctl.config.motors import MotorSpec, load_mit_models, load_motors_config
+from wristctl.config.motors import TWO_PI, MotorSpec, load_mit_models, load_motors_config
 from wristctl.errors import EquilibriumError
 from wristctl.kinematics import ActuationMap, load_motor_limits
 from wristctl.statics import WristModel
@@ -213,10 +212,10 @@ def palm_pose_effect(rng: np.random.Generator, n: int) -> dict[str, Any]:
             mq = np.empty(3)
             clamped = False
             for i, spec in enumerate(specs):
-                turns = float(motor_turns_from_joint(spec, float(m[i])))
+                turns = float(spec.turns_from_joint(float(m[i])))
                 tq, c = q(turns)
                 clamped |= c
-                mq[i] = joint_from_motor_turns(spec, float(tq))
+                mq[i] = spec.joint_from_turns(float(tq))
                 res[name]["joint_err"][i] = max(res[name]["joint_err"][i], abs(mq[i] - m[i]))
             if clamped:
                 res[name]["clamped"] += 1

@@ -4,7 +4,6 @@
 * :mod:`wristctl.canbus.mit` — MIT mini-cheetah frames (CubeMars AK, DAMIAO DM-J);
 * :mod:`wristctl.canbus.busload` — frame bit counts and bus load;
 * :mod:`wristctl.canbus.axes` — one adapter per protocol, and :class:`MotorState`;
-* :mod:`wristctl.canbus.units` — joint units ↔ motor turns (``MotorSpec`` methods);
 * :mod:`wristctl.canbus.driver` — :class:`MotorDriver` over any ``can.BusABC``;
 * :mod:`wristctl.canbus.dbc` — the DBC text of the ODrive frames used.
 

@@ -5,8 +5,9 @@
 feedback it is expected to send.  ``mit_models.yaml`` holds the packing ranges of the
 MIT-protocol motor models.  Both are validated once, at load, and every violation
 raises :class:`~wristctl.errors.ConfigError` naming the file, the key and what is
-allowed.  The joint ↔ motor conversion these numbers define is in
-:mod:`wristctl.canbus.units` and ``docs/canbus.md``.
+allowed.  The joint ↔ motor conversion these numbers define is the
+:class:`MotorSpec` methods (:meth:`MotorSpec.turns_from_joint` and its siblings),
+documented in ``docs/canbus.md``.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 :class:`VirtualWrist` puts one virtual drive per configured motor (ODrive CANSimple
 or MIT) on a python-can bus and moves the simulated mechanism with them:
 
-    drive rotor positions → joint coordinates (units.py) → tendon rest lengths
+    drive rotor positions → joint coordinates (MotorSpec) → tendon rest lengths
     (ActuationMap) → warm-started equilibrium (WristPlant) → palm pose (MocapStream)
     and tendon tensions → load torque on each drive (Iq, torque feedback, lag).
 
@@ -42,14 +42,8 @@ from wristctl.canbus import odrive
 from wristctl.canbus.endpoints import load_endpoints
 from wristctl.canbus.mit import DamiaoStatus
 from wristctl.canbus.odrive import AxisError
-from wristctl.canbus.units import (
-    TWO_PI,
-    joint_from_motor_turns,
-    motor_torque_from_joint_effort,
-    motor_turns_from_joint,
-)
 from wristctl.clock import Clock, RealClock, SimClock
-from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
+from wristctl.config.motors import TWO_PI, MotorsConfig, MotorSpec, load_motors_config
 from wristctl.config.wrist import WristConfig, load_wrist_config, overlaid
 from wristctl.errors import ConfigError, EquilibriumError
 from wristctl.sim.config import SimConfig, load_sim_config
@@ -219,7 +213,7 @@ class VirtualWrist:
         self.drives: dict[str, VirtualDrive] = {}
         endpoints = load_endpoints()
         for spec in self.motors.motors:
-            turns = float(motor_turns_from_joint(spec, joint0.get(spec.name, 0.0)))
+            turns = float(spec.turns_from_joint(float(joint0.get(spec.name, 0.0))))
             if spec.protocol == "odrive":
                 self.drives[spec.name] = VirtualODriveAxis(spec, self.sim.odrive, t0, turns,
                                                            endpoints)
@@ -240,7 +234,7 @@ class VirtualWrist:
         # bound on how far the rest lengths have moved since, without numpy.
         self._solved_joint: list[float] | None = None
         # Per plant motor: its drive, whether it counts in turns (ODrive) or rad (MIT),
-        # and the transmission of units.joint_from_motor_turns, looked up once.
+        # and the transmission of MotorSpec.joint_from_turns, looked up once.
         self._plant_axes = [(d, isinstance(d, VirtualODriveAxis), s.sign, s.zero_offset_turns,
                              s.turns_per_joint_unit)
                             for s, d in ((s, self.drives[s.name]) for s in self._plant_specs)]
@@ -546,8 +540,8 @@ class VirtualWrist:
 
     def _joint_of(self, d: VirtualDrive) -> float:
         if isinstance(d, VirtualODriveAxis):
-            return float(joint_from_motor_turns(d.spec, d.position_turns))
-        return float(joint_from_motor_turns(d.spec, d.position_rad / TWO_PI))
+            return float(d.spec.joint_from_turns(float(d.position_turns)))
+        return float(d.spec.joint_from_turns(float(d.position_rad) / TWO_PI))
 
     def _next_event(self) -> float:
         t = self._next_pose_t
@@ -599,7 +593,7 @@ class VirtualWrist:
 
     def _joints(self) -> list[float]:
         """Joint positions of the plant's motors, in its order: the arithmetic of
-        :func:`~wristctl.canbus.units.joint_from_motor_turns` on floats."""
+        :meth:`~wristctl.config.motors.MotorSpec.joint_from_turns` on floats."""
         return [sign * ((d.position_turns if odrv else d.position_rad / TWO_PI) - off) / tpj
                 for d, odrv, sign, off, tpj in self._plant_axes]
 
@@ -636,8 +630,8 @@ class VirtualWrist:
             return
         self._loads_set = True
         for spec, effort in zip(self._plant_specs, self.plant.joint_efforts(), strict=True):
-            self.drives[spec.name].load_torque_Nm = float(
-                motor_torque_from_joint_effort(spec, effort))
+            self.drives[spec.name].load_torque_Nm = float(spec.torque_from_effort(
+                float(effort)))
 
     def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
         """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
@@ -657,7 +651,7 @@ class VirtualWrist:
 
 def _hard_stop(drive: VirtualDrive, spec: MotorSpec, joint: float) -> None:
     """Put ``drive``'s rotor back at joint position ``joint``, at rest."""
-    turns = float(motor_turns_from_joint(spec, joint))
+    turns = float(spec.turns_from_joint(float(joint)))
     if isinstance(drive, VirtualODriveAxis):
         drive.position_turns, drive.velocity_turns_s = turns, 0.0
     else:
