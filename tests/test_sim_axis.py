@@ -8,13 +8,15 @@ import struct
 
 import can
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.odrive import AxisError, AxisState, Command, ControlMode, InputMode
 from wristctl.config.motors import load_mit_models, load_motors_config
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.mit_motor import VirtualMitMotor
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive_axis import VirtualODriveAxis, two_float_frame
 
 SIM = load_sim_config()
 MOTORS = load_motors_config()
@@ -284,6 +286,53 @@ def test_short_and_malformed_frames() -> None:
     ax.handle(dfu, 0.0)
     assert ax.counters.malformed == 2 and ax.counters.unsupported == 1
     assert ax.state is AxisState.CLOSED_LOOP_CONTROL
+
+
+_MESSAGE_SLOTS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame",
+                  "is_error_frame", "channel", "dlc", "data", "is_fd", "is_rx",
+                  "bitrate_switch", "error_state_indicator")
+
+
+def _fields(msg: can.Message) -> tuple[object, ...]:
+    return tuple(getattr(msg, s) for s in _MESSAGE_SLOTS)
+
+
+@given(st.binary(min_size=8, max_size=8), st.sampled_from(list(InputMode)))
+def test_streaming_setpoint_is_read_as_the_codec_decodes_it(payload: bytes,
+                                                            mode: InputMode) -> None:
+    # The axis reads Set_Input_Pos without the codec (its per-frame fast path): the
+    # same input_pos / input_vel / input_torque, bit for bit, NaN and inf included.
+    ax = axis()
+    ax.config.input_mode = mode
+    ax.trajectory_done = True
+    msg = can.Message(arbitration_id=(1 << 5) | Command.SET_INPUT_POS, is_extended_id=False,
+                      data=payload)
+    assert ax.handle(msg, 0.0) == []
+    want = odrive.decode_set_input_pos(msg)
+    got = (ax.loop.input_pos, ax.loop.input_vel, ax.loop.input_torque)
+    assert struct.pack("<3d", *got) == struct.pack(
+        "<3d", want.position_rev, want.velocity_ff_rev_s, want.torque_ff_Nm)
+    assert ax.trajectory_done is (mode != InputMode.TRAP_TRAJ)
+    assert ax.counters.received == 1 and ax.counters.malformed == 0
+
+
+_F32 = st.floats(-odrive.FLOAT32_MAX, odrive.FLOAT32_MAX, allow_nan=False)
+
+
+@given(st.integers(0, odrive.NODE_ID_MAX), _F32, _F32)
+def test_drive_frames_are_the_codecs(node: int, a: float, b: float) -> None:
+    for cmd, encode in ((Command.GET_ENCODER_ESTIMATES, odrive.encode_encoder_estimates),
+                        (Command.GET_IQ, odrive.encode_iq)):
+        assert _fields(two_float_frame(node, cmd, a, b, encode)) == _fields(encode(node, a, b))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 1e39])
+def test_drive_frames_refuse_what_the_codec_refuses(bad: float) -> None:
+    with pytest.raises(ValueError, match="position_rev"):
+        two_float_frame(1, Command.GET_ENCODER_ESTIMATES, bad, 0.0,
+                        odrive.encode_encoder_estimates)
+    with pytest.raises(ValueError, match="iq_measured_A"):
+        two_float_frame(1, Command.GET_IQ, 0.0, bad, odrive.encode_iq)
 
 
 # ----------------------------------------------------------------------------- MIT

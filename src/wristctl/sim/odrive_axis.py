@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -124,6 +125,59 @@ _GET_ENCODER_ESTIMATES = Command.GET_ENCODER_ESTIMATES
 _GET_IQ = Command.GET_IQ
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
 _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
+
+# The frames of every cycle, coded here instead of through the codec's general entry
+# points (its argument checks, a dataclass per decoded frame and can.Message's keyword
+# constructor cost more than the rest of a frame's handling).  tests/test_sim_axis.py
+# checks them against odrive.decode_set_input_pos / encode_encoder_estimates / encode_iq.
+_SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
+_FF_SCALE = odrive.FF_SCALE
+_FLOAT32_MAX = odrive.FLOAT32_MAX
+_unpack_input_pos = struct.Struct("<fhh").unpack_from
+_pack_two_floats = struct.Struct("<ff").pack
+_new_message = can.Message.__new__
+
+
+def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
+                    encode: Callable[[int, float, float], can.Message]) -> can.Message:
+    """A drive's two-float32 frame (Get_Encoder_Estimates, Get_Iq …), built slot by slot.
+
+    The same frame as ``encode(node_id, a, b)``, the codec's encoder of ``cmd``; a value
+    the codec refuses (not finite, beyond float32) goes through ``encode``, so it raises
+    the codec's error.
+
+    Parameters
+    ----------
+    node_id : int
+        Node id, 0..63 (the drive's, already validated).
+    cmd : Command
+        A drive-to-host command whose payload is two float32.
+    a, b : float
+        The two fields, in the command's units (rev and rev/s, A …).
+    encode : callable
+        The codec's encoder of ``cmd`` (``odrive.encode_encoder_estimates`` …).
+
+    Returns
+    -------
+    can.Message
+        Timestamp 0; the caller stamps it.
+    """
+    if not (-_FLOAT32_MAX <= a <= _FLOAT32_MAX and -_FLOAT32_MAX <= b <= _FLOAT32_MAX):
+        return encode(node_id, a, b)
+    msg = _new_message(can.Message)
+    msg.timestamp = 0.0
+    msg.arbitration_id = (node_id << odrive.CMD_ID_BITS) | cmd
+    msg.is_extended_id = False
+    msg.is_remote_frame = False
+    msg.is_error_frame = False
+    msg.channel = None
+    msg.is_fd = False
+    msg.is_rx = True
+    msg.bitrate_switch = False
+    msg.error_state_indicator = False
+    msg.data = bytearray(_pack_two_floats(a, b))
+    msg.dlc = 8
+    return msg
 
 
 @dataclass
@@ -398,7 +452,22 @@ class VirtualODriveAxis:
         if self._booting_until is not None:
             return []
         self.counters.received += 1
-        cmd = _COMMANDS.get(msg.arbitration_id & odrive.CMD_ID_MASK)
+        aid = msg.arbitration_id
+        if (aid & odrive.CMD_ID_MASK == _SET_INPUT_POS_ID and msg.dlc == 8
+                and not msg.is_remote_frame and aid <= odrive.STANDARD_ID_MAX
+                and len(msg.data) == 8):
+            # The streaming setpoint (every frame of a cycle): what _command does with
+            # decode_set_input_pos, without the codec's dataclass.
+            self._last_feed = t
+            pos, vel, trq = _unpack_input_pos(msg.data)
+            loop = self.loop
+            loop.input_pos = pos
+            loop.input_vel = vel * _FF_SCALE
+            loop.input_torque = trq * _FF_SCALE
+            if self.config.input_mode == _TRAP_TRAJ:
+                self.trajectory_done = False
+            return []
+        cmd = _COMMANDS.get(aid & odrive.CMD_ID_MASK)
         if cmd is None:
             self.counters.malformed += 1
             return []
@@ -606,10 +675,11 @@ class VirtualODriveAxis:
             msg = odrive.encode_heartbeat(n, int(self.axis_error), int(self.state),
                                           int(self.procedure_result), self.trajectory_done)
         elif cmd is _GET_ENCODER_ESTIMATES:
-            msg = odrive.encode_encoder_estimates(n, self.position_estimate,
-                                                  self.velocity_turns_s)
+            msg = two_float_frame(n, cmd, self.position_turns - self.encoder_offset_turns,
+                                  self.velocity_turns_s, odrive.encode_encoder_estimates)
         elif cmd is _GET_IQ:
-            msg = odrive.encode_iq(n, self.iq_A, self.iq_A)
+            iq = self.torque_Nm / m.torque_constant_Nm_per_A
+            msg = two_float_frame(n, cmd, iq, iq, odrive.encode_iq)
         elif cmd is Command.GET_TORQUES:
             msg = odrive.encode_torques(n, self.torque_Nm, self.torque_Nm)
         elif cmd is Command.GET_ERROR:
