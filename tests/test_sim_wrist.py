@@ -325,3 +325,30 @@ def test_the_wrist_skips_only_plant_updates_the_plant_would_refuse() -> None:
                 assert not plant.update(wrist._plant_joint(), force=force, t=2.0 + k)
                 assert plant.result is saved
         assert 50 < skipped < 400  # both branches were exercised
+
+
+def test_frames_follow_a_node_id_reassigned_by_address() -> None:
+    """The wrist looks owners up per arbitration id; an Address assignment moves a
+    drive to another node id, and setpoints follow it there (not to the old id)."""
+    from wristctl.canbus import odrive
+    from wristctl.sim.loopback import LoopbackChannel
+
+    channel = LoopbackChannel("address")
+    with channel.connect() as host, channel.connect() as wbus:
+        clock = SimClock()
+        with VirtualWrist(wbus, clock=clock) as wrist:
+            client = DocClient(host)
+            m1 = wrist.drive("M1")
+            client.set_state(1, CLOSED_LOOP)
+            run_for(clock, client, 0.05, command=lambda _t: client.set_pos(1, 0.01))
+            assert m1.loop.input_pos == pytest.approx(0.01)
+            host.send(odrive.encode_address(9, m1.serial_number))
+            run_for(clock, client, 0.01)
+            assert m1.node_id == 9
+            unowned = wrist.counters.unowned
+            run_for(clock, client, 0.05, command=lambda _t: client.set_pos(9, 0.02))
+            assert m1.loop.input_pos == pytest.approx(0.02)
+            client.set_pos(1, 0.5)
+            clock.advance(0.005)
+            assert m1.loop.input_pos == pytest.approx(0.02)
+            assert wrist.counters.unowned == unowned + 1

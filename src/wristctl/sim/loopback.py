@@ -103,8 +103,13 @@ class LoopbackBus(can.BusABC):
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """Next frame, waiting up to ``timeout`` s (``BusABC.recv`` when filters are set)."""
-        if self._queue and self._filters is None:
-            return self._queue.popleft()  # what BusABC.recv returns, minus its overhead
+        if self._filters is None:
+            # What BusABC.recv returns, minus its overhead: the next frame, or None
+            # at once for a poll of an empty queue.
+            if self._queue:
+                return self._queue.popleft()
+            if timeout == 0:
+                return None
         return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:

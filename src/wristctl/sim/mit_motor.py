@@ -305,9 +305,12 @@ class VirtualMitMotor:
 
     # ------------------------------------------------------------------ dynamics
 
-    def advance(self, t: float) -> list[can.Message]:
-        """Integrate to ``t`` [s].  Returns no frames: the motor only answers."""
-        deadline = self.next_event()
+    def advance(self, t: float, next_event: float | None = None) -> list[can.Message]:
+        """Integrate to ``t`` [s].  Returns no frames: the motor only answers.
+
+        ``next_event`` is :meth:`next_event` if the caller has just asked it [s].
+        """
+        deadline = self.next_event() if next_event is None else next_event
         if deadline <= t:
             self._integrate(max(self._t, deadline))
             self._cmd = None

@@ -714,14 +714,18 @@ class VirtualODriveAxis:
             t = min(t, self._last_feed + c.watchdog_timeout)
         return t
 
-    def advance(self, t: float) -> list[can.Message]:
+    def advance(self, t: float, next_event: float | None = None) -> list[can.Message]:
         """Integrate the motor to ``t`` [s]; return the cyclic frames due on the way.
 
         Each frame carries the state at its due time and ``timestamp`` = that time.
         Times before the axis's current time are ignored (the axis never goes back).
+        ``next_event`` is :meth:`next_event` if the caller has just asked it [s] (the
+        virtual wrist asks every drive once per segment to find the segment's end).
         """
         now = t if t > self._t else self._t
-        if now + _TIME_EPS < self.next_event():
+        if next_event is None:
+            next_event = self.next_event()
+        if now + _TIME_EPS < next_event:
             # Nothing falls due up to t (the common case): only the motor moves.
             if t > self._t:
                 self._integrate(t)

@@ -38,7 +38,7 @@ from types import TracebackType
 import can
 import numpy as np
 
-from wristctl.canbus import odrive
+from wristctl.canbus import mit, odrive
 from wristctl.canbus.endpoints import load_endpoints
 from wristctl.canbus.mit import DamiaoStatus
 from wristctl.canbus.odrive import AxisError
@@ -57,6 +57,7 @@ from wristctl.sim.sensors import SensorLayer
 from wristctl.statics import WristModel
 
 VirtualDrive = VirtualODriveAxis | VirtualMitMotor
+_ADDRESS = int(odrive.Command.ADDRESS)
 PathLike = str | Path
 
 
@@ -242,6 +243,8 @@ class VirtualWrist:
         self._pose_result: object = None  # the plant result self._pose was taken from
         self._pose: tuple[np.ndarray, np.ndarray] | None = None
         self._deaf: set[str] = set()
+        # Drives owning a plain data frame, per arbitration id (see _dispatch).
+        self._owners: dict[int, tuple[tuple[str, VirtualDrive], ...]] = {}
 
         m = self.sim.mocap
         # Ten seconds of history is what readers use (sim --pose-csv polls it); more
@@ -462,17 +465,41 @@ class VirtualWrist:
         return False
 
     def _dispatch(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
-        """Hand ``msg`` to every drive that owns it; all are at ``t`` already."""
-        owned = False
-        for name, d in self.drives.items():
-            if not d.owns(msg):
-                continue
-            owned = True
-            if name in self._deaf:
-                continue
-            out.extend(d.handle_owned(msg, t))
-        if not owned:
+        """Hand ``msg`` to every drive that owns it; all are at ``t`` already.
+
+        Who owns a plain data frame (standard id, not an ODrive Address frame or the
+        DAMIAO register id, whose owners depend on the payload) depends on its id
+        alone, so the owners are looked up once per id; any other frame may change a
+        node id (an Address assignment), so it is routed by ``owns`` and forgets the
+        look-ups.
+        """
+        aid = msg.arbitration_id
+        routable = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame
+                        or aid & odrive.CMD_ID_MASK == _ADDRESS
+                        or aid == mit.DAMIAO_REGISTER_ID)
+        if not routable:
+            self._owners.clear()
+            owned = False
+            for name, d in self.drives.items():
+                if not d.owns(msg):
+                    continue
+                owned = True
+                if name not in self._deaf:
+                    out.extend(d.handle_owned(msg, t))
+            if not owned:
+                self.counters.unowned += 1
+            return
+        owners = self._owners.get(aid)
+        if owners is None:
+            owners = self._owners[aid] = tuple(
+                (name, d) for name, d in self.drives.items() if d.owns(msg))
+        if not owners:
             self.counters.unowned += 1
+            return
+        deaf = self._deaf
+        for name, d in owners:
+            if name not in deaf:
+                out.extend(d.handle_owned(msg, t))
 
     def _send(self, msg: can.Message, t: float) -> None:
         msg = self.sensors.apply(msg)
@@ -569,17 +596,36 @@ class VirtualWrist:
             self.clock.call_at(max(t, now), _noop)
 
     def _advance(self, t: float, out: list[can.Message] | None = None) -> None:
-        """Advance drives, plant and motion capture to ``t``, in segments at events."""
+        """Advance drives, plant and motion capture to ``t``, in segments at events.
+
+        Each segment ends at the earliest event of a drive or of the motion capture
+        (or at ``t``); the drives' events are asked once per segment and handed to
+        their ``advance``.
+        """
         sink: list[can.Message] = [] if out is None else out
+        drives = self._drive_list
+        plant = self.plant
         while True:
-            t_next = max(self._t, min(t, self._next_event()))
-            for d in self._drive_list:
-                frames = d.advance(t_next)
+            events = [d.next_event() for d in drives]
+            # = max(self._t, min(t, self._next_event())), with min's and max's choices
+            e = self._next_pose_t
+            for ev in events:
+                if ev < e:
+                    e = ev
+            t_next = e if e < t else t
+            if not t_next > self._t:
+                t_next = self._t
+            for d, ev in zip(drives, events, strict=True):
+                frames = d.advance(t_next, ev)
                 if frames:
                     sink.extend(frames)
             self._t = t_next
             pose_due = t_next >= self._next_pose_t
-            self._update_plant(force=pose_due, t=t_next)
+            if (pose_due or not self._loads_set
+                    or t_next - self._solved_t >= plant.min_interval_s):
+                # (the first test of _plant_would_refuse, without two calls: within the
+                # plant's minimum interval of the last solve only a pose sample asks)
+                self._update_plant(force=pose_due, t=t_next)
             if pose_due:
                 result = self.plant.result
                 if self._pose is None or result is not self._pose_result:
