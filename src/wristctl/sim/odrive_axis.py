@@ -266,7 +266,13 @@ class _Timers:
         """The next due time of any timer (cached: the scheduler asks many times per
         frame, the counts change only when a frame is sent)."""
         if self._earliest is None:
-            self._earliest = min((self.due(k) for k in self.rates), default=math.inf)
+            start, count = self.start, self.count
+            e = math.inf  # = min(due(k) for k in rates), with due written out
+            for k, rate in self.rates.items():
+                d = start + count[k] / rate
+                if d < e:
+                    e = d
+            self._earliest = e
         return self._earliest
 
     def advanced(self) -> None:
