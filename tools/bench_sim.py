@@ -20,7 +20,11 @@ Python, 3-element numpy arrays and a numba kernel:
    solves, frames per wall second and, for the medium, bus load and queueing delay.
 
 The instrumentation wraps the methods it times (about half a microsecond per call),
-so its µs are a little high; the end-to-end factors come from runs without it.
+so its µs are a little high; the end-to-end factors come from runs without it.  A
+lighter figure of the simulator alone, in both parts: the CPU time (``process_time``)
+spent inside the wrist's pump (``VirtualWrist._tick``: receiving, the drives, the
+plant, motion capture, scheduling and the sends into the channel), one wrapper per
+pump call; in part 1 a separate run per path, in part 2 every run.
 Prints tables and writes JSON.
 
 Usage: ``python tools/bench_sim.py [--scene square] [--repeat 3] [--seconds 20]
@@ -104,8 +108,30 @@ class Probe:
             self.wrap(bus, "recv", "loopback")
 
 
+class PumpTimer:
+    """CPU time spent inside a virtual wrist's pump (``_tick``), one wrapper per call."""
+
+    def __init__(self) -> None:
+        self.cpu_s = 0.0
+        self.calls = 0
+
+    def install(self, wrist: VirtualWrist) -> None:
+        """Wrap ``wrist._tick`` (an instance attribute shadows the method)."""
+        f, clock = wrist._tick, time.process_time
+
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            c0 = clock()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                self.cpu_s += clock() - c0
+                self.calls += 1
+
+        wrist._tick = timed  # type: ignore[method-assign]
+
+
 def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
-                   probe: Probe | None = None) -> dict[str, Any]:
+                   probe: Probe | PumpTimer | None = None) -> dict[str, Any]:
     """One ``run_scene`` on the built-in virtual wrist with the ``which`` simulator."""
     from wristctl.control.session import open_scene
 
@@ -116,10 +142,14 @@ def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
                 probe.install(run.rig.wrist)
             s = run.run(handle_signals=False)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return {"path": which, "sim_s": s["duration_s"], "wall_s": wall, "cpu_s": cpu,
-            "realtime_factor": s["duration_s"] / wall,
-            "cpu_realtime_factor": s["duration_s"] / cpu, "ticks": s["ticks"],
-            "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
+    out = {"path": which, "sim_s": s["duration_s"], "wall_s": wall, "cpu_s": cpu,
+           "realtime_factor": s["duration_s"] / wall,
+           "cpu_realtime_factor": s["duration_s"] / cpu, "ticks": s["ticks"],
+           "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
+    if isinstance(probe, PumpTimer):
+        out["pump_cpu_s"] = probe.cpu_s
+        out["pump_cpu_us_per_sim_ms"] = probe.cpu_s / s["duration_s"] * 1e3
+    return out
 
 
 def part1(scene: str, repeat: int, rate: float | None) -> dict[str, Any]:
@@ -133,7 +163,8 @@ def part1(scene: str, repeat: int, rate: float | None) -> dict[str, Any]:
     for _ in range(repeat):
         for which in PATHS:
             runs[which].append(run_scene_case(which, prepared, scene, rate))
-    out: dict[str, Any] = {"scene": scene, "runs": runs, "median": {}, "split_us_per_ms": {}}
+    out: dict[str, Any] = {"scene": scene, "runs": runs, "median": {}, "split_us_per_ms": {},
+                           "pump_cpu_us_per_sim_ms": {}}
     for which in PATHS:
         walls = [r["wall_s"] for r in runs[which]]
         cpus = [r["cpu_s"] for r in runs[which]]
@@ -154,6 +185,11 @@ def part1(scene: str, repeat: int, rate: float | None) -> dict[str, Any]:
         split["rest (controller)"] = r["wall_s"] * per_ms - split["sim total"]
         split["total"] = r["wall_s"] * per_ms
         out["split_us_per_ms"][which] = split
+    for which in PATHS:
+        pumps = [run_scene_case(which, prepared, scene, rate, PumpTimer())
+                 for _ in range(repeat)]
+        out["pump_cpu_us_per_sim_ms"][which] = statistics.median(
+            r["pump_cpu_us_per_sim_ms"] for r in pumps)
     return out
 
 
@@ -197,6 +233,8 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
     cls = OldVirtualWrist if which == "old" else VirtualWrist
     with host, wbus:
         wrist = cls(wbus, clock=clock)
+        pump = PumpTimer()
+        pump.install(wrist)
         solves0 = wrist.plant.solves
         with wrist:
             start, c0 = time.perf_counter(), time.process_time()
@@ -207,6 +245,7 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
             "path": which, "bus": bus_kind, "sim_s": seconds, "host_rate_hz": rate_hz,
             "wall_s": wall, "sim_s_per_wall_s": seconds / wall,
             "cpu_s": cpu, "cpu_us_per_sim_ms": cpu / seconds * 1e3,
+            "pump_cpu_us_per_sim_ms": pump.cpu_s / seconds * 1e3,
             "solves": wrist.plant.solves - solves0,
             "solves_per_wall_s": (wrist.plant.solves - solves0) / wall,
             "frames": c.rx + c.tx, "frames_per_wall_s": (c.rx + c.tx) / wall,
@@ -338,17 +377,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{which:5s} " + " ".join(f"{sp[c]:9.1f}" for c in cols))
     so, sn = p1["split_us_per_ms"]["old"]["sim total"], p1["split_us_per_ms"]["new"]["sim total"]
     print(f"simulator's own cost new/old: {sn / so:.2f} ({so / sn:.1f}x less)")
+    po, pn = p1["pump_cpu_us_per_sim_ms"]["old"], p1["pump_cpu_us_per_sim_ms"]["new"]
+    print(f"   cpu inside the wrist's pump (one wrapper per call), medians of {args.repeat}: "
+          f"old {po:.1f}, new {pn:.1f} us per simulated ms (new/old {pn / po:.2f})")
 
     rows = part2(args.seconds, args.rate, args.repeat)
     print(f"\n2. scripted host: {args.seconds:g} s of simulated motion at {args.rate:g} Hz, "
           f"medians of {args.repeat}")
     print(f"{'bus':8s} {'path':4s} {'wall s':>7s} {'sim s/wall s':>12s} {'cpu us/sim ms':>13s} "
-          f"{'solves':>7s} {'frames':>7s} {'frames/s':>9s} {'load':>6s} {'max queue us':>12s}")
+          f"{'pump us/ms':>10s} {'solves':>7s} {'frames':>7s} {'frames/s':>9s} {'load':>6s} "
+          f"{'max queue us':>12s}")
     for r in rows:
         load = f"{r['bus_load']:.1%}" if "bus_load" in r else "-"
         q = f"{r['max_queue_delay_s'] * 1e6:.0f}" if "max_queue_delay_s" in r else "-"
         print(f"{r['bus']:8s} {r['path']:4s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} "
-              f"{r['cpu_us_per_sim_ms']:13.1f} {r['solves']:7d} {r['frames']:7d} "
+              f"{r['cpu_us_per_sim_ms']:13.1f} {r['pump_cpu_us_per_sim_ms']:10.1f} "
+              f"{r['solves']:7d} {r['frames']:7d} "
               f"{r['frames_per_wall_s']:9.0f} {load:>6s} {q:>12s}")
     p3 = part3()
     print("\n3. one sub-step of the cascade for three axes, us: "
