@@ -118,7 +118,13 @@ class WristPlant:
         if not force and t is not None and t - self._last_solve_t < self.min_interval_s:
             return False  # checked first: it costs nothing, the rest lengths do
         rest = self.actuation.rest_lengths_from_motors(self.joint)
-        moved = float(np.max(np.abs(rest - self._rest)))
+        # = float(np.max(np.abs(rest - self._rest))) on four floats (rest is finite:
+        # rest_lengths_from_motors refuses non-finite joints)
+        moved = 0.0
+        for a, b in zip(rest.tolist(), self._rest.tolist(), strict=True):
+            d = abs(a - b)
+            if d > moved:
+                moved = d
         if moved <= (self.forced_threshold_m if force else self.threshold_m) or moved == 0.0:
             return False
         self.result = self._solve(rest, self.result)

@@ -675,9 +675,9 @@ class VirtualWrist:
         if not solved and self._loads_set:
             return
         self._loads_set = True
-        for spec, effort in zip(self._plant_specs, self.plant.joint_efforts(), strict=True):
-            self.drives[spec.name].load_torque_Nm = float(spec.torque_from_effort(
-                float(effort)))
+        for spec, effort in zip(self._plant_specs, self.plant.joint_efforts().tolist(),
+                                strict=True):
+            self.drives[spec.name].load_torque_Nm = float(spec.torque_from_effort(effort))
 
     def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
         """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
