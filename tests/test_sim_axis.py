@@ -382,3 +382,39 @@ def test_mit_motor_load_torque_and_timeout() -> None:
     assert rep.torque_Nm == pytest.approx(2.0, abs=2 * ranges.step("torque"))
     motor.advance(t + 0.1)
     assert motor.status == mit.DamiaoStatus.COMMUNICATION_LOST and not motor.enabled
+
+
+def test_queued_heating_is_the_heating_of_every_step() -> None:
+    # The axis queues each step's heating and applies it when a temperature is read:
+    # reading after every step (a queue of one) and once at the end give the same
+    # bits, and both equal the first-order step written out here.
+    def run(read_every_step: bool) -> tuple[list[float], VirtualODriveAxis]:
+        ax = axis()
+        enable(ax)
+        seen, t = [], 0.0
+        for k in range(3000):
+            if k % 7 == 0:
+                ax.handle(odrive.encode_set_input_pos(1, 0.05 * math.sin(0.01 * k), 0.0, 0.0), t)
+            t += 0.0007 + 0.0003 * (k % 3)
+            ax.load_torque_Nm = 0.2 * math.sin(0.003 * k)
+            ax.advance(t)
+            if read_every_step:
+                seen.append(ax.motor_temperature_C)
+        return seen, ax
+
+    each, a = run(True)
+    _, b = run(False)
+    assert (a.motor_temperature_C, a.fet_temperature_C) == (b.motor_temperature_C,
+                                                            b.fet_temperature_C)
+    assert each[-1] == b.motor_temperature_C > SIM.odrive.ambient_temperature_C
+    # One step by hand, from a known state.
+    m = SIM.odrive
+    a.torque_Nm, a.state = 0.3, AxisState.IDLE
+    a.velocity_turns_s = 0.0  # at rest and disarmed: the step only heats
+    before, t0 = a.motor_temperature_C, a._t
+    a.advance(t0 + 0.002)
+    loss = 1.5 * m.phase_resistance_ohm * (0.3 / m.torque_constant_Nm_per_A) ** 2
+    k = 1.0 - math.exp(-((t0 + 0.002) - t0) / m.thermal_time_constant_s)
+    want = before + k * (m.ambient_temperature_C + m.motor_thermal_resistance_K_per_W * loss
+                         - before)
+    assert a.motor_temperature_C == want

@@ -123,6 +123,8 @@ _SET_INPUT_POS = Command.SET_INPUT_POS
 _HEARTBEAT = Command.HEARTBEAT
 _GET_ENCODER_ESTIMATES = Command.GET_ENCODER_ESTIMATES
 _GET_IQ = Command.GET_IQ
+# Heating steps queued before they are applied anyway (bounds the queue's memory).
+_HEAT_QUEUE_MAX = 1024
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
 _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
 
@@ -305,6 +307,11 @@ class VirtualODriveAxis:
     load_torque_Nm : float
         Torque the tendons put on the rotor, as the torque the motor must supply to
         hold them [N·m]; set by the plant.
+    motor_temperature_C, fet_temperature_C : float
+        Motor and inverter temperature [°C].  The heating of each integration step is
+        queued (its duration and the torque at its start) and applied, in order, when
+        a temperature is read or the queue is long: the same arithmetic, paid only
+        when a Get_Temperature or a reader asks.
     """
 
     def __init__(self, spec: MotorSpec, model: ODriveModelSpec, t0: float = 0.0,
@@ -318,7 +325,9 @@ class VirtualODriveAxis:
         self.endpoints = load_endpoints() if endpoints is None else endpoints
         self.counters = AxisCounters()
         self._saved = _Config.defaults(model)
-        self.motor_temperature_C = self.fet_temperature_C = model.ambient_temperature_C
+        self._motor_temperature_C = self._fet_temperature_C = model.ambient_temperature_C
+        # Heating not applied yet: (step duration [s], torque at its start [N·m]) pairs.
+        self._heat_queue: list[tuple[float, float]] = []
         self.position_turns = float(position_turns)
         self.velocity_turns_s = 0.0
         self.load_torque_Nm = 0.0
@@ -363,6 +372,30 @@ class VirtualODriveAxis:
         if self.model.encoder == "incremental":
             self.encoder_offset_turns = self.position_turns
         self._power_on(t)
+
+    @property
+    def motor_temperature_C(self) -> float:
+        """Motor temperature [°C] (first-order heating by the copper loss)."""
+        if self._heat_queue:
+            self._apply_heat()
+        return self._motor_temperature_C
+
+    @motor_temperature_C.setter
+    def motor_temperature_C(self, value: float) -> None:
+        self._apply_heat()
+        self._motor_temperature_C = value
+
+    @property
+    def fet_temperature_C(self) -> float:
+        """Inverter (FET) temperature [°C]."""
+        if self._heat_queue:
+            self._apply_heat()
+        return self._fet_temperature_C
+
+    @fet_temperature_C.setter
+    def fet_temperature_C(self, value: float) -> None:
+        self._apply_heat()
+        self._fet_temperature_C = value
 
     @property
     def booting(self) -> bool:
@@ -789,7 +822,12 @@ class VirtualODriveAxis:
         two_pi_j = 2.0 * math.pi * m.rotor_inertia_kg_m2
         h_max = m.max_step_s
         t = self._t
-        self._heat(t_end - t)
+        dt = t_end - t
+        if not dt <= 0.0:  # the step's heating, queued (see motor_temperature_C)
+            queue = self._heat_queue
+            queue.append((dt, self.torque_Nm))
+            if len(queue) >= _HEAT_QUEUE_MAX:
+                self._apply_heat()
         closed = self.state is _CLOSED_LOOP
         if not closed and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
@@ -870,23 +908,29 @@ class VirtualODriveAxis:
         v = self.velocity_turns_s
         self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
 
-    def _heat(self, dt: float) -> None:
-        """First-order heating of motor and inverter by the copper loss over ``dt``."""
-        m = self.model
-        if dt <= 0.0:
+    def _apply_heat(self) -> None:
+        """Apply the queued heating steps in order and empty the queue: the first-order
+        heating of motor and inverter by the copper loss of each step's torque."""
+        queue = self._heat_queue
+        if not queue:
             return
-        k = self._heat_k.get(dt)
-        if k is None:
-            if len(self._heat_k) > 64:
-                self._heat_k.clear()
-            k = self._heat_k[dt] = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
-        loss = 1.5 * m.phase_resistance_ohm * (self.torque_Nm / m.torque_constant_Nm_per_A) ** 2
-        amb = m.ambient_temperature_C
-        now = self.motor_temperature_C
-        self.motor_temperature_C = now + k * (amb + m.motor_thermal_resistance_K_per_W * loss
-                                              - now)
-        now = self.fet_temperature_C
-        self.fet_temperature_C = now + k * (amb + m.fet_thermal_resistance_K_per_W * loss - now)
+        m = self.model
+        cache = self._heat_k
+        tau_th = m.thermal_time_constant_s
+        r, kt, amb = m.phase_resistance_ohm, m.torque_constant_Nm_per_A, m.ambient_temperature_C
+        r_motor, r_fet = m.motor_thermal_resistance_K_per_W, m.fet_thermal_resistance_K_per_W
+        motor, fet = self._motor_temperature_C, self._fet_temperature_C
+        for dt, torque in queue:
+            k = cache.get(dt)
+            if k is None:
+                if len(cache) > 64:
+                    cache.clear()
+                k = cache[dt] = 1.0 - math.exp(-dt / tau_th)
+            loss = 1.5 * r * (torque / kt) ** 2
+            motor = motor + k * (amb + r_motor * loss - motor)
+            fet = fet + k * (amb + r_fet * loss - fet)
+        self._motor_temperature_C, self._fet_temperature_C = motor, fet
+        queue.clear()
 
     def _control(self, h: float) -> float:
         loop, cfg = self.loop, self.config
