@@ -2,9 +2,11 @@
 
 Subclasses of today's classes that put back the old stepping code: per-call
 ``next_event`` look-ups, the motor cascade through two method calls per sub-step,
-every frame through the fault injector and the held-frame queue, a plant ``update``
-call per segment, and in the loopback a receiver list built under a lock, a
-condition notify per frame and ``BusABC.recv``.  They produce the same frames;
+the heating applied per step, every frame through the codec's checked entry points
+(decode and encode), the fault injector and the held-frame queue, owners found by
+asking every drive, a plant ``update`` call per segment with its numpy reductions,
+and in the loopback a receiver list built under a lock, a condition notify per frame
+and ``BusABC.recv``.  They produce the same frames;
 ``tools/bench_sim.py`` runs them beside today's path in one process.  :func:`baseline`
 swaps them into the names ``run_scene`` imports.
 """
@@ -17,6 +19,8 @@ import math
 from collections.abc import Iterator
 
 import can
+import numpy as np
+from numpy.typing import ArrayLike
 
 import wristctl.sim
 import wristctl.sim.loopback
@@ -25,12 +29,76 @@ from wristctl.canbus.odrive import AxisError, AxisState
 from wristctl.clock import SimClock
 from wristctl.errors import EquilibriumError
 from wristctl.sim.loopback import LoopbackBus, LoopbackChannel
-from wristctl.sim.odrive_axis import _TIME_EPS, VirtualODriveAxis
+from wristctl.sim.odrive_axis import _COMMANDS, _TIME_EPS, VirtualODriveAxis, _padded, _Timers
+from wristctl.sim.plant import WristPlant
 from wristctl.sim.wrist import VirtualWrist
 
 
+class OldTimers(_Timers):
+    """:class:`_Timers` with the earliest due time from a generator of ``due`` calls."""
+
+    def earliest(self) -> float:
+        if self._earliest is None:
+            self._earliest = min((self.due(k) for k in self.rates), default=math.inf)
+        return self._earliest
+
+
+class OldWristPlant(WristPlant):
+    """:class:`WristPlant` with the moved rest length from numpy reductions."""
+
+    def update(self, joint: ArrayLike, *, force: bool = False, t: float | None = None) -> bool:
+        self.joint = np.asarray(joint, dtype=float).copy()
+        if not force and t is not None and t - self._last_solve_t < self.min_interval_s:
+            return False
+        rest = self.actuation.rest_lengths_from_motors(self.joint)
+        moved = float(np.max(np.abs(rest - self._rest)))
+        if moved <= (self.forced_threshold_m if force else self.threshold_m) or moved == 0.0:
+            return False
+        self.result = self._solve(rest, self.result)
+        self._rest = rest
+        if t is not None:
+            self._last_solve_t = t
+        return True
+
+
 class OldODriveAxis(VirtualODriveAxis):
-    """:class:`VirtualODriveAxis` with the pre-issue-13 stepping."""
+    """:class:`VirtualODriveAxis` with the pre-issue-13 stepping and frame coding."""
+
+    def _power_on(self, t: float) -> None:
+        super()._power_on(t)
+        self._timers.__class__ = OldTimers
+
+    def handle_owned(self, msg: can.Message, t: float) -> list[can.Message]:
+        if self._booting_until is not None:
+            return []
+        self.counters.received += 1
+        cmd = _COMMANDS.get(msg.arbitration_id & odrive.CMD_ID_MASK)
+        if cmd is None:
+            self.counters.malformed += 1
+            return []
+        if odrive.is_request(msg):
+            self._last_feed = t
+            return self._answer_request(msg, t)
+        if cmd in odrive.DRIVE_TO_HOST:
+            self.counters.unsupported += 1
+            return []
+        self._last_feed = t
+        try:
+            return self._command(cmd, _padded(msg, cmd), t)
+        except ValueError:
+            self.counters.malformed += 1
+        return []
+
+    def _frame(self, cmd: odrive.Command, t: float) -> can.Message:
+        if cmd is odrive.Command.GET_ENCODER_ESTIMATES:
+            msg = odrive.encode_encoder_estimates(self.node_id, self.position_estimate,
+                                                  self.velocity_turns_s)
+        elif cmd is odrive.Command.GET_IQ:
+            msg = odrive.encode_iq(self.node_id, self.iq_A, self.iq_A)
+        else:
+            return super()._frame(cmd, t)
+        msg.timestamp = t
+        return msg
 
     def next_event(self) -> float:
         if self._booting_until is not None:
@@ -107,8 +175,8 @@ class OldODriveAxis(VirtualODriveAxis):
             return
         k = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
         loss = self.copper_loss_W
-        for attr, r_th in (("motor_temperature_C", m.motor_thermal_resistance_K_per_W),
-                           ("fet_temperature_C", m.fet_thermal_resistance_K_per_W)):
+        for attr, r_th in (("_motor_temperature_C", m.motor_thermal_resistance_K_per_W),
+                           ("_fet_temperature_C", m.fet_thermal_resistance_K_per_W)):
             now = getattr(self, attr)
             setattr(self, attr, now + k * (m.ambient_temperature_C + r_th * loss - now))
 
@@ -121,6 +189,9 @@ class OldVirtualWrist(VirtualWrist):
         for d in self.drives.values():
             if type(d) is VirtualODriveAxis:
                 d.__class__ = OldODriveAxis
+                d._timers.__class__ = OldTimers
+        if type(self.plant) is WristPlant:
+            self.plant.__class__ = OldWristPlant
 
     def _tick(self, t: float, first: can.Message | None = None) -> None:
         with self._lock:
