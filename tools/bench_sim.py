@@ -21,10 +21,12 @@ Python, 3-element numpy arrays and a numba kernel:
 
 The instrumentation wraps the methods it times (about half a microsecond per call),
 so its µs are a little high; the end-to-end factors come from runs without it.  A
-lighter figure of the simulator alone, in both parts: the CPU time (``process_time``)
-spent inside the wrist's pump (``VirtualWrist._tick``: receiving, the drives, the
-plant, motion capture, scheduling and the sends into the channel), one wrapper per
-pump call; in part 1 a separate run per path, in part 2 every run.
+lighter figure of the simulator alone, in both parts: the time spent inside the
+wrist's pump (``VirtualWrist._tick``: receiving, the drives, the plant, motion
+capture, scheduling and the sends into the channel), one ``perf_counter`` wrapper
+per pump call, scaled by the run's CPU / wall time as the split is (``process_time``
+is a system call here, over a microsecond: a fifth of the simulator's own time);
+in part 1 a separate run per path, in part 2 every run.
 Prints tables and writes JSON.
 
 Usage: ``python tools/bench_sim.py [--scene square] [--repeat 3] [--seconds 20]
@@ -109,25 +111,30 @@ class Probe:
 
 
 class PumpTimer:
-    """CPU time spent inside a virtual wrist's pump (``_tick``), one wrapper per call."""
+    """Wall time spent inside a virtual wrist's pump (``_tick``), one wrapper per call."""
 
     def __init__(self) -> None:
-        self.cpu_s = 0.0
+        self.wall_s = 0.0
         self.calls = 0
 
     def install(self, wrist: VirtualWrist) -> None:
         """Wrap ``wrist._tick`` (an instance attribute shadows the method)."""
-        f, clock = wrist._tick, time.process_time
+        f, clock = wrist._tick, time.perf_counter
 
         def timed(*args: Any, **kwargs: Any) -> Any:
-            c0 = clock()
+            t0 = clock()
             try:
                 return f(*args, **kwargs)
             finally:
-                self.cpu_s += clock() - c0
+                self.wall_s += clock() - t0
                 self.calls += 1
 
         wrist._tick = timed  # type: ignore[method-assign]
+
+    def cpu_us_per_sim_ms(self, wall_s: float, cpu_s: float, sim_s: float) -> float:
+        """The pump's share of the run's wall time ``wall_s`` times its CPU time
+        ``cpu_s``, per simulated ms of ``sim_s`` [µs]."""
+        return self.wall_s / wall_s * cpu_s / sim_s * 1e3
 
 
 def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
@@ -147,8 +154,7 @@ def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
            "cpu_realtime_factor": s["duration_s"] / cpu, "ticks": s["ticks"],
            "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
     if isinstance(probe, PumpTimer):
-        out["pump_cpu_s"] = probe.cpu_s
-        out["pump_cpu_us_per_sim_ms"] = probe.cpu_s / s["duration_s"] * 1e3
+        out["pump_cpu_us_per_sim_ms"] = probe.cpu_us_per_sim_ms(wall, cpu, s["duration_s"])
     return out
 
 
@@ -245,7 +251,7 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
             "path": which, "bus": bus_kind, "sim_s": seconds, "host_rate_hz": rate_hz,
             "wall_s": wall, "sim_s_per_wall_s": seconds / wall,
             "cpu_s": cpu, "cpu_us_per_sim_ms": cpu / seconds * 1e3,
-            "pump_cpu_us_per_sim_ms": pump.cpu_s / seconds * 1e3,
+            "pump_cpu_us_per_sim_ms": pump.cpu_us_per_sim_ms(wall, cpu, seconds),
             "solves": wrist.plant.solves - solves0,
             "solves_per_wall_s": (wrist.plant.solves - solves0) / wall,
             "frames": c.rx + c.tx, "frames_per_wall_s": (c.rx + c.tx) / wall,
@@ -378,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
     so, sn = p1["split_us_per_ms"]["old"]["sim total"], p1["split_us_per_ms"]["new"]["sim total"]
     print(f"simulator's own cost new/old: {sn / so:.2f} ({so / sn:.1f}x less)")
     po, pn = p1["pump_cpu_us_per_sim_ms"]["old"], p1["pump_cpu_us_per_sim_ms"]["new"]
-    print(f"   cpu inside the wrist's pump (one wrapper per call), medians of {args.repeat}: "
+    print(f"   inside the wrist's pump (one wrapper per call), medians of {args.repeat}: "
           f"old {po:.1f}, new {pn:.1f} us per simulated ms (new/old {pn / po:.2f})")
 
     rows = part2(args.seconds, args.rate, args.repeat)
