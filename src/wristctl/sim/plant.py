@@ -14,6 +14,7 @@ screw ``pulley_ratio · Σ T_carried`` [N on the nut].
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -117,9 +118,14 @@ class WristPlant:
         self.joint = np.asarray(joint, dtype=float).copy()
         if not force and t is not None and t - self._last_solve_t < self.min_interval_s:
             return False  # checked first: it costs nothing, the rest lengths do
-        rest = self.actuation.rest_lengths_from_motors(self.joint)
-        # = float(np.max(np.abs(rest - self._rest))) on four floats (rest is finite:
-        # rest_lengths_from_motors refuses non-finite joints)
+        amap = self.actuation
+        if self.joint.shape == (amap.n_motors,) and all(map(math.isfinite, self.joint.tolist())):
+            # = amap.rest_lengths_from_motors(self.joint) for joints it accepts, without
+            # its numpy checks (a numpy reduction costs more than the product)
+            rest = amap.neutral + amap.matrix @ self.joint
+        else:
+            rest = amap.rest_lengths_from_motors(self.joint)  # raises its ValueError
+        # = float(np.max(np.abs(rest - self._rest))) on four floats (rest is finite)
         moved = 0.0
         for a, b in zip(rest.tolist(), self._rest.tolist(), strict=True):
             d = abs(a - b)
