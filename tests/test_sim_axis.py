@@ -8,13 +8,15 @@ import struct
 
 import can
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.odrive import AxisError, AxisState, Command, ControlMode, InputMode
 from wristctl.config.motors import load_mit_models, load_motors_config
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.mit_motor import VirtualMitMotor
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive_axis import VirtualODriveAxis, two_float_frame
 
 SIM = load_sim_config()
 MOTORS = load_motors_config()
@@ -286,6 +288,53 @@ def test_short_and_malformed_frames() -> None:
     assert ax.state is AxisState.CLOSED_LOOP_CONTROL
 
 
+_MESSAGE_SLOTS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame",
+                  "is_error_frame", "channel", "dlc", "data", "is_fd", "is_rx",
+                  "bitrate_switch", "error_state_indicator")
+
+
+def _fields(msg: can.Message) -> tuple[object, ...]:
+    return tuple(getattr(msg, s) for s in _MESSAGE_SLOTS)
+
+
+@given(st.binary(min_size=8, max_size=8), st.sampled_from(list(InputMode)))
+def test_streaming_setpoint_is_read_as_the_codec_decodes_it(payload: bytes,
+                                                            mode: InputMode) -> None:
+    # The axis reads Set_Input_Pos without the codec (its per-frame fast path): the
+    # same input_pos / input_vel / input_torque, bit for bit, NaN and inf included.
+    ax = axis()
+    ax.config.input_mode = mode
+    ax.trajectory_done = True
+    msg = can.Message(arbitration_id=(1 << 5) | Command.SET_INPUT_POS, is_extended_id=False,
+                      data=payload)
+    assert ax.handle(msg, 0.0) == []
+    want = odrive.decode_set_input_pos(msg)
+    got = (ax.loop.input_pos, ax.loop.input_vel, ax.loop.input_torque)
+    assert struct.pack("<3d", *got) == struct.pack(
+        "<3d", want.position_rev, want.velocity_ff_rev_s, want.torque_ff_Nm)
+    assert ax.trajectory_done is (mode != InputMode.TRAP_TRAJ)
+    assert ax.counters.received == 1 and ax.counters.malformed == 0
+
+
+_F32 = st.floats(-odrive.FLOAT32_MAX, odrive.FLOAT32_MAX, allow_nan=False)
+
+
+@given(st.integers(0, odrive.NODE_ID_MAX), _F32, _F32)
+def test_drive_frames_are_the_codecs(node: int, a: float, b: float) -> None:
+    for cmd, encode in ((Command.GET_ENCODER_ESTIMATES, odrive.encode_encoder_estimates),
+                        (Command.GET_IQ, odrive.encode_iq)):
+        assert _fields(two_float_frame(node, cmd, a, b, encode)) == _fields(encode(node, a, b))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 1e39])
+def test_drive_frames_refuse_what_the_codec_refuses(bad: float) -> None:
+    with pytest.raises(ValueError, match="position_rev"):
+        two_float_frame(1, Command.GET_ENCODER_ESTIMATES, bad, 0.0,
+                        odrive.encode_encoder_estimates)
+    with pytest.raises(ValueError, match="iq_measured_A"):
+        two_float_frame(1, Command.GET_IQ, 0.0, bad, odrive.encode_iq)
+
+
 # ----------------------------------------------------------------------------- MIT
 
 
@@ -333,3 +382,39 @@ def test_mit_motor_load_torque_and_timeout() -> None:
     assert rep.torque_Nm == pytest.approx(2.0, abs=2 * ranges.step("torque"))
     motor.advance(t + 0.1)
     assert motor.status == mit.DamiaoStatus.COMMUNICATION_LOST and not motor.enabled
+
+
+def test_queued_heating_is_the_heating_of_every_step() -> None:
+    # The axis queues each step's heating and applies it when a temperature is read:
+    # reading after every step (a queue of one) and once at the end give the same
+    # bits, and both equal the first-order step written out here.
+    def run(read_every_step: bool) -> tuple[list[float], VirtualODriveAxis]:
+        ax = axis()
+        enable(ax)
+        seen, t = [], 0.0
+        for k in range(3000):
+            if k % 7 == 0:
+                ax.handle(odrive.encode_set_input_pos(1, 0.05 * math.sin(0.01 * k), 0.0, 0.0), t)
+            t += 0.0007 + 0.0003 * (k % 3)
+            ax.load_torque_Nm = 0.2 * math.sin(0.003 * k)
+            ax.advance(t)
+            if read_every_step:
+                seen.append(ax.motor_temperature_C)
+        return seen, ax
+
+    each, a = run(True)
+    _, b = run(False)
+    assert (a.motor_temperature_C, a.fet_temperature_C) == (b.motor_temperature_C,
+                                                            b.fet_temperature_C)
+    assert each[-1] == b.motor_temperature_C > SIM.odrive.ambient_temperature_C
+    # One step by hand, from a known state.
+    m = SIM.odrive
+    a.torque_Nm, a.state = 0.3, AxisState.IDLE
+    a.velocity_turns_s = 0.0  # at rest and disarmed: the step only heats
+    before, t0 = a.motor_temperature_C, a._t
+    a.advance(t0 + 0.002)
+    loss = 1.5 * m.phase_resistance_ohm * (0.3 / m.torque_constant_Nm_per_A) ** 2
+    k = 1.0 - math.exp(-((t0 + 0.002) - t0) / m.thermal_time_constant_s)
+    want = before + k * (m.ambient_temperature_C + m.motor_thermal_resistance_K_per_W * loss
+                         - before)
+    assert a.motor_temperature_C == want

@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -122,8 +123,63 @@ _SET_INPUT_POS = Command.SET_INPUT_POS
 _HEARTBEAT = Command.HEARTBEAT
 _GET_ENCODER_ESTIMATES = Command.GET_ENCODER_ESTIMATES
 _GET_IQ = Command.GET_IQ
+# Heating steps queued before they are applied anyway (bounds the queue's memory).
+_HEAT_QUEUE_MAX = 1024
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
 _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
+
+# The frames of every cycle, coded here instead of through the codec's general entry
+# points (its argument checks, a dataclass per decoded frame and can.Message's keyword
+# constructor cost more than the rest of a frame's handling).  tests/test_sim_axis.py
+# checks them against odrive.decode_set_input_pos / encode_encoder_estimates / encode_iq.
+_SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
+_FF_SCALE = odrive.FF_SCALE
+_FLOAT32_MAX = odrive.FLOAT32_MAX
+_unpack_input_pos = struct.Struct("<fhh").unpack_from
+_pack_two_floats = struct.Struct("<ff").pack
+_new_message = can.Message.__new__
+
+
+def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
+                    encode: Callable[[int, float, float], can.Message]) -> can.Message:
+    """A drive's two-float32 frame (Get_Encoder_Estimates, Get_Iq …), built slot by slot.
+
+    The same frame as ``encode(node_id, a, b)``, the codec's encoder of ``cmd``; a value
+    the codec refuses (not finite, beyond float32) goes through ``encode``, so it raises
+    the codec's error.
+
+    Parameters
+    ----------
+    node_id : int
+        Node id, 0..63 (the drive's, already validated).
+    cmd : Command
+        A drive-to-host command whose payload is two float32.
+    a, b : float
+        The two fields, in the command's units (rev and rev/s, A …).
+    encode : callable
+        The codec's encoder of ``cmd`` (``odrive.encode_encoder_estimates`` …).
+
+    Returns
+    -------
+    can.Message
+        Timestamp 0; the caller stamps it.
+    """
+    if not (-_FLOAT32_MAX <= a <= _FLOAT32_MAX and -_FLOAT32_MAX <= b <= _FLOAT32_MAX):
+        return encode(node_id, a, b)
+    msg = _new_message(can.Message)
+    msg.timestamp = 0.0
+    msg.arbitration_id = (node_id << odrive.CMD_ID_BITS) | cmd
+    msg.is_extended_id = False
+    msg.is_remote_frame = False
+    msg.is_error_frame = False
+    msg.channel = None
+    msg.is_fd = False
+    msg.is_rx = True
+    msg.bitrate_switch = False
+    msg.error_state_indicator = False
+    msg.data = bytearray(_pack_two_floats(a, b))
+    msg.dlc = 8
+    return msg
 
 
 @dataclass
@@ -212,7 +268,13 @@ class _Timers:
         """The next due time of any timer (cached: the scheduler asks many times per
         frame, the counts change only when a frame is sent)."""
         if self._earliest is None:
-            self._earliest = min((self.due(k) for k in self.rates), default=math.inf)
+            start, count = self.start, self.count
+            e = math.inf  # = min(due(k) for k in rates), with due written out
+            for k, rate in self.rates.items():
+                d = start + count[k] / rate
+                if d < e:
+                    e = d
+            self._earliest = e
         return self._earliest
 
     def advanced(self) -> None:
@@ -245,6 +307,11 @@ class VirtualODriveAxis:
     load_torque_Nm : float
         Torque the tendons put on the rotor, as the torque the motor must supply to
         hold them [N·m]; set by the plant.
+    motor_temperature_C, fet_temperature_C : float
+        Motor and inverter temperature [°C].  The heating of each integration step is
+        queued (its duration and the torque at its start) and applied, in order, when
+        a temperature is read or the queue is long: the same arithmetic, paid only
+        when a Get_Temperature or a reader asks.
     """
 
     def __init__(self, spec: MotorSpec, model: ODriveModelSpec, t0: float = 0.0,
@@ -258,7 +325,9 @@ class VirtualODriveAxis:
         self.endpoints = load_endpoints() if endpoints is None else endpoints
         self.counters = AxisCounters()
         self._saved = _Config.defaults(model)
-        self.motor_temperature_C = self.fet_temperature_C = model.ambient_temperature_C
+        self._motor_temperature_C = self._fet_temperature_C = model.ambient_temperature_C
+        # Heating not applied yet: (step duration [s], torque at its start [N·m]) pairs.
+        self._heat_queue: list[tuple[float, float]] = []
         self.position_turns = float(position_turns)
         self.velocity_turns_s = 0.0
         self.load_torque_Nm = 0.0
@@ -303,6 +372,30 @@ class VirtualODriveAxis:
         if self.model.encoder == "incremental":
             self.encoder_offset_turns = self.position_turns
         self._power_on(t)
+
+    @property
+    def motor_temperature_C(self) -> float:
+        """Motor temperature [°C] (first-order heating by the copper loss)."""
+        if self._heat_queue:
+            self._apply_heat()
+        return self._motor_temperature_C
+
+    @motor_temperature_C.setter
+    def motor_temperature_C(self, value: float) -> None:
+        self._apply_heat()
+        self._motor_temperature_C = value
+
+    @property
+    def fet_temperature_C(self) -> float:
+        """Inverter (FET) temperature [°C]."""
+        if self._heat_queue:
+            self._apply_heat()
+        return self._fet_temperature_C
+
+    @fet_temperature_C.setter
+    def fet_temperature_C(self, value: float) -> None:
+        self._apply_heat()
+        self._fet_temperature_C = value
 
     @property
     def booting(self) -> bool:
@@ -398,7 +491,22 @@ class VirtualODriveAxis:
         if self._booting_until is not None:
             return []
         self.counters.received += 1
-        cmd = _COMMANDS.get(msg.arbitration_id & odrive.CMD_ID_MASK)
+        aid = msg.arbitration_id
+        if (aid & odrive.CMD_ID_MASK == _SET_INPUT_POS_ID and msg.dlc == 8
+                and not msg.is_remote_frame and aid <= odrive.STANDARD_ID_MAX
+                and len(msg.data) == 8):
+            # The streaming setpoint (every frame of a cycle): what _command does with
+            # decode_set_input_pos, without the codec's dataclass.
+            self._last_feed = t
+            pos, vel, trq = _unpack_input_pos(msg.data)
+            loop = self.loop
+            loop.input_pos = pos
+            loop.input_vel = vel * _FF_SCALE
+            loop.input_torque = trq * _FF_SCALE
+            if self.config.input_mode == _TRAP_TRAJ:
+                self.trajectory_done = False
+            return []
+        cmd = _COMMANDS.get(aid & odrive.CMD_ID_MASK)
         if cmd is None:
             self.counters.malformed += 1
             return []
@@ -606,10 +714,11 @@ class VirtualODriveAxis:
             msg = odrive.encode_heartbeat(n, int(self.axis_error), int(self.state),
                                           int(self.procedure_result), self.trajectory_done)
         elif cmd is _GET_ENCODER_ESTIMATES:
-            msg = odrive.encode_encoder_estimates(n, self.position_estimate,
-                                                  self.velocity_turns_s)
+            msg = two_float_frame(n, cmd, self.position_turns - self.encoder_offset_turns,
+                                  self.velocity_turns_s, odrive.encode_encoder_estimates)
         elif cmd is _GET_IQ:
-            msg = odrive.encode_iq(n, self.iq_A, self.iq_A)
+            iq = self.torque_Nm / m.torque_constant_Nm_per_A
+            msg = two_float_frame(n, cmd, iq, iq, odrive.encode_iq)
         elif cmd is Command.GET_TORQUES:
             msg = odrive.encode_torques(n, self.torque_Nm, self.torque_Nm)
         elif cmd is Command.GET_ERROR:
@@ -644,14 +753,18 @@ class VirtualODriveAxis:
             t = min(t, self._last_feed + c.watchdog_timeout)
         return t
 
-    def advance(self, t: float) -> list[can.Message]:
+    def advance(self, t: float, next_event: float | None = None) -> list[can.Message]:
         """Integrate the motor to ``t`` [s]; return the cyclic frames due on the way.
 
         Each frame carries the state at its due time and ``timestamp`` = that time.
         Times before the axis's current time are ignored (the axis never goes back).
+        ``next_event`` is :meth:`next_event` if the caller has just asked it [s] (the
+        virtual wrist asks every drive once per segment to find the segment's end).
         """
         now = t if t > self._t else self._t
-        if now + _TIME_EPS < self.next_event():
+        if next_event is None:
+            next_event = self.next_event()
+        if now + _TIME_EPS < next_event:
             # Nothing falls due up to t (the common case): only the motor moves.
             if t > self._t:
                 self._integrate(t)
@@ -709,7 +822,12 @@ class VirtualODriveAxis:
         two_pi_j = 2.0 * math.pi * m.rotor_inertia_kg_m2
         h_max = m.max_step_s
         t = self._t
-        self._heat(t_end - t)
+        dt = t_end - t
+        if not dt <= 0.0:  # the step's heating, queued (see motor_temperature_C)
+            queue = self._heat_queue
+            queue.append((dt, self.torque_Nm))
+            if len(queue) >= _HEAT_QUEUE_MAX:
+                self._apply_heat()
         closed = self.state is _CLOSED_LOOP
         if not closed and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
@@ -790,23 +908,29 @@ class VirtualODriveAxis:
         v = self.velocity_turns_s
         self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
 
-    def _heat(self, dt: float) -> None:
-        """First-order heating of motor and inverter by the copper loss over ``dt``."""
-        m = self.model
-        if dt <= 0.0:
+    def _apply_heat(self) -> None:
+        """Apply the queued heating steps in order and empty the queue: the first-order
+        heating of motor and inverter by the copper loss of each step's torque."""
+        queue = self._heat_queue
+        if not queue:
             return
-        k = self._heat_k.get(dt)
-        if k is None:
-            if len(self._heat_k) > 64:
-                self._heat_k.clear()
-            k = self._heat_k[dt] = 1.0 - math.exp(-dt / m.thermal_time_constant_s)
-        loss = 1.5 * m.phase_resistance_ohm * (self.torque_Nm / m.torque_constant_Nm_per_A) ** 2
-        amb = m.ambient_temperature_C
-        now = self.motor_temperature_C
-        self.motor_temperature_C = now + k * (amb + m.motor_thermal_resistance_K_per_W * loss
-                                              - now)
-        now = self.fet_temperature_C
-        self.fet_temperature_C = now + k * (amb + m.fet_thermal_resistance_K_per_W * loss - now)
+        m = self.model
+        cache = self._heat_k
+        tau_th = m.thermal_time_constant_s
+        r, kt, amb = m.phase_resistance_ohm, m.torque_constant_Nm_per_A, m.ambient_temperature_C
+        r_motor, r_fet = m.motor_thermal_resistance_K_per_W, m.fet_thermal_resistance_K_per_W
+        motor, fet = self._motor_temperature_C, self._fet_temperature_C
+        for dt, torque in queue:
+            k = cache.get(dt)
+            if k is None:
+                if len(cache) > 64:
+                    cache.clear()
+                k = cache[dt] = 1.0 - math.exp(-dt / tau_th)
+            loss = 1.5 * r * (torque / kt) ** 2
+            motor = motor + k * (amb + r_motor * loss - motor)
+            fet = fet + k * (amb + r_fet * loss - fet)
+        self._motor_temperature_C, self._fet_temperature_C = motor, fet
+        queue.clear()
 
     def _control(self, h: float) -> float:
         loop, cfg = self.loop, self.config

@@ -3,7 +3,7 @@
 :class:`VirtualWrist` puts one virtual drive per configured motor (ODrive CANSimple
 or MIT) on a python-can bus and moves the simulated mechanism with them:
 
-    drive rotor positions → joint coordinates (units.py) → tendon rest lengths
+    drive rotor positions → joint coordinates (MotorSpec) → tendon rest lengths
     (ActuationMap) → warm-started equilibrium (WristPlant) → palm pose (MocapStream)
     and tendon tensions → load torque on each drive (Iq, torque feedback, lag).
 
@@ -38,18 +38,12 @@ from types import TracebackType
 import can
 import numpy as np
 
-from wristctl.canbus import odrive
+from wristctl.canbus import mit, odrive
 from wristctl.canbus.endpoints import load_endpoints
 from wristctl.canbus.mit import DamiaoStatus
 from wristctl.canbus.odrive import AxisError
-from wristctl.canbus.units import (
-    TWO_PI,
-    joint_from_motor_turns,
-    motor_torque_from_joint_effort,
-    motor_turns_from_joint,
-)
 from wristctl.clock import Clock, RealClock, SimClock
-from wristctl.config.motors import MotorsConfig, MotorSpec, load_motors_config
+from wristctl.config.motors import TWO_PI, MotorsConfig, MotorSpec, load_motors_config
 from wristctl.config.wrist import WristConfig, load_wrist_config, overlaid
 from wristctl.errors import ConfigError, EquilibriumError
 from wristctl.sim.config import SimConfig, load_sim_config
@@ -63,6 +57,7 @@ from wristctl.sim.sensors import SensorLayer
 from wristctl.statics import WristModel
 
 VirtualDrive = VirtualODriveAxis | VirtualMitMotor
+_ADDRESS = int(odrive.Command.ADDRESS)
 PathLike = str | Path
 
 
@@ -219,7 +214,7 @@ class VirtualWrist:
         self.drives: dict[str, VirtualDrive] = {}
         endpoints = load_endpoints()
         for spec in self.motors.motors:
-            turns = float(motor_turns_from_joint(spec, joint0.get(spec.name, 0.0)))
+            turns = float(spec.turns_from_joint(float(joint0.get(spec.name, 0.0))))
             if spec.protocol == "odrive":
                 self.drives[spec.name] = VirtualODriveAxis(spec, self.sim.odrive, t0, turns,
                                                            endpoints)
@@ -240,7 +235,7 @@ class VirtualWrist:
         # bound on how far the rest lengths have moved since, without numpy.
         self._solved_joint: list[float] | None = None
         # Per plant motor: its drive, whether it counts in turns (ODrive) or rad (MIT),
-        # and the transmission of units.joint_from_motor_turns, looked up once.
+        # and the transmission of MotorSpec.joint_from_turns, looked up once.
         self._plant_axes = [(d, isinstance(d, VirtualODriveAxis), s.sign, s.zero_offset_turns,
                              s.turns_per_joint_unit)
                             for s, d in ((s, self.drives[s.name]) for s in self._plant_specs)]
@@ -248,6 +243,8 @@ class VirtualWrist:
         self._pose_result: object = None  # the plant result self._pose was taken from
         self._pose: tuple[np.ndarray, np.ndarray] | None = None
         self._deaf: set[str] = set()
+        # Drives owning a plain data frame, per arbitration id (see _dispatch).
+        self._owners: dict[int, tuple[tuple[str, VirtualDrive], ...]] = {}
 
         m = self.sim.mocap
         # Ten seconds of history is what readers use (sim --pose-csv polls it); more
@@ -468,17 +465,41 @@ class VirtualWrist:
         return False
 
     def _dispatch(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
-        """Hand ``msg`` to every drive that owns it; all are at ``t`` already."""
-        owned = False
-        for name, d in self.drives.items():
-            if not d.owns(msg):
-                continue
-            owned = True
-            if name in self._deaf:
-                continue
-            out.extend(d.handle_owned(msg, t))
-        if not owned:
+        """Hand ``msg`` to every drive that owns it; all are at ``t`` already.
+
+        Who owns a plain data frame (standard id, not an ODrive Address frame or the
+        DAMIAO register id, whose owners depend on the payload) depends on its id
+        alone, so the owners are looked up once per id; any other frame may change a
+        node id (an Address assignment), so it is routed by ``owns`` and forgets the
+        look-ups.
+        """
+        aid = msg.arbitration_id
+        routable = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame
+                        or aid & odrive.CMD_ID_MASK == _ADDRESS
+                        or aid == mit.DAMIAO_REGISTER_ID)
+        if not routable:
+            self._owners.clear()
+            owned = False
+            for name, d in self.drives.items():
+                if not d.owns(msg):
+                    continue
+                owned = True
+                if name not in self._deaf:
+                    out.extend(d.handle_owned(msg, t))
+            if not owned:
+                self.counters.unowned += 1
+            return
+        owners = self._owners.get(aid)
+        if owners is None:
+            owners = self._owners[aid] = tuple(
+                (name, d) for name, d in self.drives.items() if d.owns(msg))
+        if not owners:
             self.counters.unowned += 1
+            return
+        deaf = self._deaf
+        for name, d in owners:
+            if name not in deaf:
+                out.extend(d.handle_owned(msg, t))
 
     def _send(self, msg: can.Message, t: float) -> None:
         msg = self.sensors.apply(msg)
@@ -546,8 +567,8 @@ class VirtualWrist:
 
     def _joint_of(self, d: VirtualDrive) -> float:
         if isinstance(d, VirtualODriveAxis):
-            return float(joint_from_motor_turns(d.spec, d.position_turns))
-        return float(joint_from_motor_turns(d.spec, d.position_rad / TWO_PI))
+            return float(d.spec.joint_from_turns(float(d.position_turns)))
+        return float(d.spec.joint_from_turns(float(d.position_rad) / TWO_PI))
 
     def _next_event(self) -> float:
         t = self._next_pose_t
@@ -575,17 +596,36 @@ class VirtualWrist:
             self.clock.call_at(max(t, now), _noop)
 
     def _advance(self, t: float, out: list[can.Message] | None = None) -> None:
-        """Advance drives, plant and motion capture to ``t``, in segments at events."""
+        """Advance drives, plant and motion capture to ``t``, in segments at events.
+
+        Each segment ends at the earliest event of a drive or of the motion capture
+        (or at ``t``); the drives' events are asked once per segment and handed to
+        their ``advance``.
+        """
         sink: list[can.Message] = [] if out is None else out
+        drives = self._drive_list
+        plant = self.plant
         while True:
-            t_next = max(self._t, min(t, self._next_event()))
-            for d in self._drive_list:
-                frames = d.advance(t_next)
+            events = [d.next_event() for d in drives]
+            # = max(self._t, min(t, self._next_event())), with min's and max's choices
+            e = self._next_pose_t
+            for ev in events:
+                if ev < e:
+                    e = ev
+            t_next = e if e < t else t
+            if not t_next > self._t:
+                t_next = self._t
+            for d, ev in zip(drives, events, strict=True):
+                frames = d.advance(t_next, ev)
                 if frames:
                     sink.extend(frames)
             self._t = t_next
             pose_due = t_next >= self._next_pose_t
-            self._update_plant(force=pose_due, t=t_next)
+            if (pose_due or not self._loads_set
+                    or t_next - self._solved_t >= plant.min_interval_s):
+                # (the first test of _plant_would_refuse, without two calls: within the
+                # plant's minimum interval of the last solve only a pose sample asks)
+                self._update_plant(force=pose_due, t=t_next)
             if pose_due:
                 result = self.plant.result
                 if self._pose is None or result is not self._pose_result:
@@ -599,7 +639,7 @@ class VirtualWrist:
 
     def _joints(self) -> list[float]:
         """Joint positions of the plant's motors, in its order: the arithmetic of
-        :func:`~wristctl.canbus.units.joint_from_motor_turns` on floats."""
+        :meth:`~wristctl.config.motors.MotorSpec.joint_from_turns` on floats."""
         return [sign * ((d.position_turns if odrv else d.position_rad / TWO_PI) - off) / tpj
                 for d, odrv, sign, off, tpj in self._plant_axes]
 
@@ -635,9 +675,9 @@ class VirtualWrist:
         if not solved and self._loads_set:
             return
         self._loads_set = True
-        for spec, effort in zip(self._plant_specs, self.plant.joint_efforts(), strict=True):
-            self.drives[spec.name].load_torque_Nm = float(
-                motor_torque_from_joint_effort(spec, effort))
+        for spec, effort in zip(self._plant_specs, self.plant.joint_efforts().tolist(),
+                                strict=True):
+            self.drives[spec.name].load_torque_Nm = float(spec.torque_from_effort(effort))
 
     def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
         """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
@@ -657,7 +697,7 @@ class VirtualWrist:
 
 def _hard_stop(drive: VirtualDrive, spec: MotorSpec, joint: float) -> None:
     """Put ``drive``'s rotor back at joint position ``joint``, at rest."""
-    turns = float(motor_turns_from_joint(spec, joint))
+    turns = float(spec.turns_from_joint(float(joint)))
     if isinstance(drive, VirtualODriveAxis):
         drive.position_turns, drive.velocity_turns_s = turns, 0.0
     else:
