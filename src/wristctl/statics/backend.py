@@ -101,7 +101,7 @@ class KernelSolver:
         lay = kernel.layout(nb, E, int(geom.contacts.offset.shape[0]))
         self._views = {name: (start, start + int(np.prod(shape)), shape)
                        for name, (start, shape) in lay.items() if name != "_size"}
-        _load_lazy_entry_points(kernel, n, self.palm)
+        _load_lazy_entry_points(self)
 
     def __call__(
         self,
@@ -172,20 +172,20 @@ class KernelSolver:
             self.packed[0], self.packed[1], self.palm, self.kc, rest, gravity, force, torque,
             start, use_hint, float(options.force_tolerance_N),
             float(options.moment_tolerance_Nm), int(options.max_iterations),
-            bool(escape_saddles),
+            bool(escape_saddles), False,
         )
         if status:
             raise EquilibriumError(_message(status, iterations, escapes, res_f, res_m, options))
         v = self._views
-        evaluation = KernelEvaluation(self.geometry, energy, buf, v, has_H_ev)
+        evaluation = KernelEvaluation(self.geometry, energy, buf, v, has_H_ev, self)
         if not has_H_last:
             last = None
         elif use_hint and iterations == 0 and hint_object is not None:
             last = hint_object  # no step taken: the hint itself, as the reference
         else:
             last = _view(buf, v["last_hessian"])
-        return Solution(_view(buf, v["positions"]), _view(buf, v["rotations"]), evaluation,
-                        iterations, res_f, res_m, last)
+        return _solution(_view(buf, v["positions"]), _view(buf, v["rotations"]), evaluation,
+                         iterations, res_f, res_m, last)
 
     def solve_many(self, rest: FloatArray, gravity: FloatArray, starts: FloatArray,
                    use_hint: NDArray[np.bool_], options: SolverOptions,
@@ -252,6 +252,17 @@ class KernelSolver:
     def _start_size(self) -> int:
         return self._views["last_hessian"][1]
 
+    def fill_hessian(self, buf: FloatArray) -> None:
+        """Compute the Hessian field of a result buffer of this solver in place
+        (:func:`wristctl.statics.kernel.final_hessian`), from the evaluation it holds.
+
+        Parameters
+        ----------
+        buf : ndarray
+            A result buffer of :meth:`solve_prepared` (C-contiguous float64).
+        """
+        self._kernel.final_hessian(self.packed[0], self.packed[1], self.kc, buf)
+
     def condensed_stiffness(self, hessian: FloatArray) -> FloatArray:
         """Condensed 6×6 palm stiffness (Schur complement) of a Hessian, in the kernel.
 
@@ -272,20 +283,24 @@ class KernelSolver:
 _LOADED: set[str] = set()
 
 
-def _load_lazy_entry_points(kernel: Any, n: int, palm: int) -> None:
+def _load_lazy_entry_points(solver: KernelSolver) -> None:
     """Load the kernel entry points a control loop reaches lazily, once per process.
 
-    numba loads a function from its cache (0.1–0.4 s) or compiles it (seconds) at its
-    first call.  ``condensed_stiffness`` is first called by a result's stiffness,
-    which can be inside a running loop (the controller's checks, the virtual wrist's
-    plant); a stall that long is stale feedback to the drives (the cross-process HIL
-    cases saw it).  So it is loaded here, when a model is built, before any loop.
-    ``solve`` needs no help: building a model from its configuration solves it.
-    ``solve_batch`` is only used off-line (the calibration fit).
+    numba loads a function from its cache (0.02–0.4 s) or compiles it (seconds) at its
+    first call.  ``condensed_stiffness`` and ``final_hessian`` are first called by a
+    result's stiffness or stability, which can be inside a running loop (the
+    controller's checks and predictor); a stall that long is stale feedback to the
+    drives (the cross-process HIL cases saw it).  So they are loaded here, when a model
+    is built, before any loop.  ``solve`` needs no help: building a model from its
+    configuration solves it.  ``solve_batch`` is only used off-line (the calibration
+    fit).
     """
     if "condensed_stiffness" in _LOADED:
         return
-    kernel.condensed_stiffness(np.eye(n), palm)
+    kernel = solver._kernel
+    n = 6 * solver.geometry.n_free
+    kernel.condensed_stiffness(np.eye(n), solver.palm)
+    solver.fill_hessian(np.zeros(solver._views["hessian"][1]))
     _LOADED.add("condensed_stiffness")
 
 
@@ -318,18 +333,22 @@ class KernelEvaluation(Evaluation):
         ``name → (start, stop, shape)`` of the buffer's fields.
     has_hessian : bool
         The buffer holds the Hessian of this state.
+    solver : KernelSolver, optional
+        The solver that made ``buf``: computes the Hessian into it on first access
+        when ``has_hessian`` is False (without one, the reference's formula does).
     """
 
-    __slots__ = ("_buf", "_has_H", "_views")
+    __slots__ = ("_buf", "_has_H", "_solver", "_views")
 
     def __init__(self, geom: Geometry, energy: float, buf: FloatArray,
                  views: dict[str, tuple[int, int, tuple[int, ...]]],
-                 has_hessian: bool) -> None:
+                 has_hessian: bool, solver: KernelSolver | None = None) -> None:
         self._geom = geom
         self.energy = energy
         self._buf = buf
         self._views = views
         self._has_H = has_hessian
+        self._solver = solver
         self._B = None
         self._H = None
 
@@ -353,11 +372,15 @@ class KernelEvaluation(Evaluation):
 
     @property
     def hessian(self) -> FloatArray:  # type: ignore[override]
-        """Exact Hessian, shape (6·n_free, 6·n_free): the kernel's, or the reference's
-        formula when the kernel did not compute one."""
-        if self._has_H:
-            return _view(self._buf, self._views["hessian"])
-        return Evaluation.hessian.fget(self)  # type: ignore[attr-defined]
+        """Exact Hessian, shape (6·n_free, 6·n_free): the kernel's (computed into the
+        buffer on first access), or the reference's formula for a buffer without a
+        solver."""
+        if not self._has_H:
+            if self._solver is None:
+                return Evaluation.hessian.fget(self)  # type: ignore[attr-defined]
+            self._solver.fill_hessian(self._buf)
+            self._has_H = True
+        return _view(self._buf, self._views["hessian"])
 
 
 def _message(status: int, iteration: int, escapes: int, res_f: float, res_m: float,
@@ -380,6 +403,21 @@ def _message(status: int, iteration: int, escapes: int, res_f: float, res_m: flo
     if status == k.STATUS_REGULARISATION:
         return "could not regularise the Hessian (non-finite entries?)"
     return f"statics kernel returned the unknown status {status}"
+
+
+_new = object.__new__
+
+
+def _solution(positions: FloatArray, rotations: FloatArray, evaluation: Evaluation,
+              iterations: int, residual_force_N: float, residual_moment_Nm: float,
+              last_hessian: FloatArray | None) -> Solution:
+    """``Solution(...)`` without the frozen dataclass's ``__init__`` (one
+    ``object.__setattr__`` per field, ~0.5 µs a solve)."""
+    sol = _new(Solution)
+    sol.__dict__.update(positions=positions, rotations=rotations, evaluation=evaluation,
+                        iterations=iterations, residual_force_N=residual_force_N,
+                        residual_moment_Nm=residual_moment_Nm, last_hessian=last_hessian)
+    return sol
 
 
 def _kernel_module() -> Any:

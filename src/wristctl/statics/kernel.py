@@ -785,7 +785,7 @@ def _norm(x):
 
 @njit(cache=True, error_model="numpy")
 def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f, tol_m,
-          max_iter, escape_saddles):
+          max_iter, escape_saddles, want_hessian):
     """solver.solve_equilibrium as one compiled call.
 
     ``mf``, ``mi``: the model (:func:`pack`).  ``start``: the start state and hint flat,
@@ -798,7 +798,10 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     has_H_last, buf)``: ``buf`` holds the final state, ``H_last`` (the Hessian of the
     last Newton step: the warm-start hint of the next solve; the given hint when no
     step was taken), the final evaluation (:func:`_evaluate`'s arrays) and its Hessian
-    ``H_final`` (always on success), flat in the order of :func:`layout`.
+    ``H_final``, flat in the order of :func:`layout`.  ``H_final`` is there on success
+    with ``want_hessian`` or when the saddle check computed it anyway; otherwise
+    :func:`final_hessian` fills it in later from the buffer (a pose-only caller, the
+    simulated plant's tick, does not pay for it).
     """
     arrays = _unpack(mf, mi)
     nb = arrays[4].shape[0]
@@ -913,9 +916,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
         R = R_t
         ev = ev_t
         has_H_ev = False
-    if status == STATUS_OK and not has_H_ev:
-        # Every caller of a solution asks for its stability or stiffness: a few µs here
-        # instead of the reference's Hessian in numpy.
+    if status == STATUS_OK and want_hessian and not has_H_ev:
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
     return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H,
@@ -941,7 +942,7 @@ def solve_batch(mf, mi, palm, kc, rest, gravity, force, torque, starts, use_hint
     out = np.empty((0, 0))
     for i in range(N):
         res = solve(mf, mi, palm, kc, rest[i], gravity, force, torque, starts[i],
-                    use_hint[i], tol_f, tol_m, max_iter, escape_saddles)
+                    use_hint[i], tol_f, tol_m, max_iter, escape_saddles, True)
         status[i] = res[0]
         iterations[i] = res[1]
         has_hint[i] = res[7]
@@ -978,9 +979,14 @@ def layout(nb, E, C):
 
 @njit(cache=True, error_model="numpy")
 def _put(buf, o, a):
-    """Copy the 1-D array ``a`` into ``buf[o:]``; returns the next offset."""
+    """Copy the 1-D array ``a`` into ``buf[o:]``; returns the next offset.
+
+    Through a view indexed by the loop counter: ``buf[o + i]`` may be negative as far
+    as LLVM can tell, so it kept numba's wraparound check per element and did not
+    vectorise (4 µs instead of 0.5 µs for a contact model's result)."""
+    out = buf[o:o + a.shape[0]]
     for i in range(a.shape[0]):
-        buf[o + i] = a[i]
+        out[i] = a[i]
     return o + a.shape[0]
 
 
@@ -993,27 +999,27 @@ def _pack_result(r, R, H_last, ev, H_ev):
             + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
             + ev[15].size + H_ev.size)
     buf = np.empty(size)
-    # Every array flat (a view of a C-contiguous array): one _put specialisation
-    # instead of one per dimension (compile time).
-    o = _put(buf, 0, r.ravel())
-    o = _put(buf, o, R.ravel())
-    o = _put(buf, o, H_last.ravel())
+    # Every array flat (a reshaped view: numba's ravel copies): one _put
+    # specialisation instead of one per dimension (compile time).
+    o = _put(buf, np.int64(0), r.reshape(r.size))  # not a literal: one _put signature
+    o = _put(buf, o, R.reshape(R.size))
+    o = _put(buf, o, H_last.reshape(H_last.size))
     o = _put(buf, o, ev[1])
-    o = _put(buf, o, ev[2].ravel())
-    o = _put(buf, o, ev[3].ravel())
+    o = _put(buf, o, ev[2].reshape(ev[2].size))
+    o = _put(buf, o, ev[3].reshape(ev[3].size))
     o = _put(buf, o, ev[4])
     o = _put(buf, o, ev[5])
     o = _put(buf, o, ev[6])
-    o = _put(buf, o, ev[7].ravel())
+    o = _put(buf, o, ev[7].reshape(ev[7].size))
     o = _put(buf, o, ev[8])
-    o = _put(buf, o, ev[9].ravel())
+    o = _put(buf, o, ev[9].reshape(ev[9].size))
     o = _put(buf, o, ev[10])
-    o = _put(buf, o, ev[11].ravel())
-    o = _put(buf, o, ev[12].ravel())
-    o = _put(buf, o, ev[13].ravel())
-    o = _put(buf, o, ev[14].ravel())
+    o = _put(buf, o, ev[11].reshape(ev[11].size))
+    o = _put(buf, o, ev[12].reshape(ev[12].size))
+    o = _put(buf, o, ev[13].reshape(ev[13].size))
+    o = _put(buf, o, ev[14].reshape(ev[14].size))
     o = _put(buf, o, ev[15])
-    o = _put(buf, o, H_ev.ravel())
+    o = _put(buf, o, H_ev.reshape(H_ev.size))
     return buf
 
 
@@ -1058,6 +1064,53 @@ def evaluate_with_hessian(arrays, palm, kc, r, R, rest, gravity, force, torque):
     """Energy, gradient and Hessian at one state: ``(energy, gradient, hessian)``."""
     ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
     return ev[0], ev[1], _hessian(arrays, kc, ev)
+
+
+@njit(cache=True, error_model="numpy")
+def final_hessian(mf, mi, kc, buf):
+    """Write the Hessian of the evaluation held in a :func:`solve` result buffer into
+    the buffer's last field (``hessian``, :func:`layout`): the same
+    :func:`_hessian` of the same arrays as :func:`solve` would have computed, so the
+    same numbers."""
+    arrays = _unpack(mf, mi)
+    E = mi[0]
+    nb = mi[1]
+    C = mi[2]
+    n = 6 * nb
+    o = 12 * nb + n * n  # positions, rotations, last_hessian
+    grad = buf[o:o + n]
+    o += n
+    ends = buf[o:o + 6 * E].reshape((2 * E, 3))
+    o += 6 * E
+    arms = buf[o:o + 6 * E].reshape((2 * E, 3))
+    o += 6 * E
+    L = buf[o:o + E]
+    o += E
+    stretch = buf[o:o + E]
+    o += E
+    T = buf[o:o + E]
+    o += E
+    u = buf[o:o + 3 * E].reshape((E, 3))
+    o += 3 * E
+    k_act = buf[o:o + E]
+    o += E
+    M = buf[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    gap = buf[o:o + C]
+    o += C
+    normal = buf[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    lever = buf[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    y = buf[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    rows = buf[o:o + C * n].reshape((C, n))
+    o += C * n
+    fc = buf[o:o + C]
+    o += C
+    ev = (0.0, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc)
+    H = _hessian(arrays, kc, ev)
+    _put(buf, o, H.reshape(H.size))
 
 
 @njit(cache=True, error_model="numpy")

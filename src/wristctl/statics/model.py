@@ -164,9 +164,7 @@ class WristModel:
         if rest_lengths is None:
             u = self.neutral_rest_lengths
         else:
-            u = _vector(rest_lengths, len(self.tendon_names), "rest_lengths")
-            if min(u.tolist()) < 0.0:
-                raise ValueError(f"tendon rest lengths must be >= 0 m, got {u.tolist()}")
+            u = _vector(rest_lengths, len(self.tendon_names), "rest_lengths", nonnegative=True)
         g = self.default_gravity if gravity is None else _vector(gravity, 3, "gravity")
         if wrench is None:
             w, force, torque = np.zeros(6), _ZERO3, _ZERO3
@@ -558,17 +556,20 @@ class EquilibriumResult:
         return doc
 
 
-def _vector(value: ArrayLike, n: int, name: str) -> FloatArray:
+def _vector(value: ArrayLike, n: int, name: str, nonnegative: bool = False) -> FloatArray:
     """``value`` as a finite float array of shape ``(n,)`` (a scalar loop: numpy's
     ``isfinite``/``all`` on 3–6 numbers cost more than the statics front end's
-    remaining work)."""
+    remaining work); with ``nonnegative`` also ``>= 0`` (tendon rest lengths [m])."""
     a = value if type(value) is np.ndarray and value.dtype == _F64 else np.asarray(
         value, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    for x in a.tolist():
+    values = a.tolist()
+    for x in values:
         if not math.isfinite(x):
-            raise ValueError(f"{name} must be finite, got {a.tolist()}")
+            raise ValueError(f"{name} must be finite, got {values}")
+    if nonnegative and min(values) < 0.0:
+        raise ValueError(f"tendon rest lengths must be >= 0 m, got {values}")
     return a
 
 
