@@ -117,27 +117,6 @@ def _scaled(x, s):
 
 
 @njit(cache=True, error_model="numpy")
-def _is_positive_definite(A):
-    """Cholesky factorisation of the lower triangle succeeds (``np.linalg.cholesky``)."""
-    n = A.shape[0]
-    Lc = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= Lc[j, k] * Lc[j, k]
-        if not d > 0.0:  # also catches NaN
-            return False
-        d = math.sqrt(d)
-        Lc[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= Lc[i, k] * Lc[j, k]
-            Lc[i, j] = s / d
-    return True
-
-
-@njit(cache=True, error_model="numpy")
 def _symmetric_eigen(A):
     """Smallest and largest eigenvalue of a symmetric matrix and the smallest's unit
     eigenvector, by cyclic Jacobi rotations (to rounding for the 12×12 Hessians)."""
@@ -628,7 +607,8 @@ def _newton_step(J, H, g, symmetric):
             for j in range(n):
                 A[i, j] = H[i, j]
             A[i, i] += mu * D[i]
-        if not _is_positive_definite(A):
+        _x, definite = _cholesky_solve(A, g)  # the factorisation succeeds
+        if not definite:
             mu *= 10.0
             continue
         q, ok = _lu_solve(A, _scaled(g, -1.0))
@@ -637,35 +617,11 @@ def _newton_step(J, H, g, symmetric):
 
 
 @njit(cache=True, error_model="numpy")
-def _length_rows(arrays, ev, nb):
-    end_body = arrays[0]
-    arms, u = ev[3], ev[7]
-    E = u.shape[0]
-    rows = np.zeros((E, 6 * nb))
-    for e in range(E):
-        for side in range(2):
-            i = e if side == 0 else E + e
-            b = end_body[i]
-            if b >= nb:
-                continue
-            s = -1.0 if side == 0 else 1.0
-            u0, u1, u2 = u[e, 0], u[e, 1], u[e, 2]
-            a0, a1, a2 = arms[i, 0], arms[i, 1], arms[i, 2]
-            rows[e, 6 * b + 0] += s * u0
-            rows[e, 6 * b + 1] += s * u1
-            rows[e, 6 * b + 2] += s * u2
-            rows[e, 6 * b + 3] += s * (a1 * u2 - a2 * u1)
-            rows[e, 6 * b + 4] += s * (a2 * u0 - a0 * u2)
-            rows[e, 6 * b + 5] += s * (a0 * u1 - a1 * u0)
-    return rows
-
-
-@njit(cache=True, error_model="numpy")
 def _activation_step(arrays, kc, ev, J, step):
     """solver._activation_step: slack elements (and open contacts) that the step makes
     taut enter the Newton model, taut ones it makes clearly slack leave it.
 
-    The constraint rows are the element length rows (:func:`_length_rows`) and the
+    The constraint rows are the element length rows (dL/dx) and the
     negated contact rows of ``ev``; they are read in place (no stacked copy) and the
     modified system is assembled only in a round that changes the active set."""
     stiffness, compressive = arrays[2], arrays[3]
@@ -686,7 +642,26 @@ def _activation_step(arrays, kc, ev, J, step):
                 break
     if not any_open:
         return step
-    lrows = _length_rows(arrays, ev, n // 6)
+    # The element length rows dL/dx.
+    end_body = arrays[0]
+    arms, u = ev[3], ev[7]
+    nb = n // 6
+    lrows = np.zeros((E, 6 * nb))
+    for e in range(E):
+        for side in range(2):
+            i = e if side == 0 else E + e
+            b = end_body[i]
+            if b >= nb:
+                continue
+            s = -1.0 if side == 0 else 1.0
+            u0, u1, u2 = u[e, 0], u[e, 1], u[e, 2]
+            a0, a1, a2 = arms[i, 0], arms[i, 1], arms[i, 2]
+            lrows[e, 6 * b + 0] += s * u0
+            lrows[e, 6 * b + 1] += s * u1
+            lrows[e, 6 * b + 2] += s * u2
+            lrows[e, 6 * b + 3] += s * (a1 * u2 - a2 * u1)
+            lrows[e, 6 * b + 4] += s * (a2 * u0 - a0 * u2)
+            lrows[e, 6 * b + 5] += s * (a0 * u1 - a1 * u0)
     p = step
     pv = np.empty(m)
     predicted = np.empty(m, dtype=np.bool_)
@@ -761,18 +736,6 @@ def _constraint_values(lrows, crow, stretch_e, gap, p, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _negative_curvature(H):
-    """(found, unit eigenvector of a clearly negative smallest eigenvalue)."""
-    n = H.shape[0]
-    if _is_positive_definite(H):
-        return False, np.zeros(n)
-    lo, hi, vec = _symmetric_eigen(H)
-    if not lo < -1e-9 * max(abs(hi), 1.0):
-        return False, np.zeros(n)
-    return True, vec
-
-
-@njit(cache=True, error_model="numpy")
 def _palm_torque_work(torque, d, palm):
     o = 6 * palm + 3
     return torque[0] * d[o] + torque[1] * d[o + 1] + torque[2] * d[o + 2]
@@ -832,7 +795,14 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
             if not has_H_ev:
                 H_ev = _hessian(arrays, kc, ev)
                 has_H_ev = True
-            found, vec = _negative_curvature(H_ev)
+            # A clearly negative smallest eigenvalue, and its unit eigenvector (the
+            # Cholesky factorisation proves the usual positive definite case cheaply).
+            _x, definite = _cholesky_solve(H_ev, ev[1])
+            found = False
+            vec = ev[1]
+            if not definite:
+                lo, hi, vec = _symmetric_eigen(H_ev)
+                found = lo < -1e-9 * max(abs(hi), 1.0)
             if not found:
                 status = STATUS_OK
                 break
@@ -919,8 +889,35 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     if status == STATUS_OK and want_hessian and not has_H_ev:
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
-    return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H,
-            _pack_result(r, R, H, ev, H_ev))
+    # The result in one buffer (boxing one array for Python costs about as much as
+    # boxing a scalar; the 19 separate arrays cost ~8 µs a call), in layout() order.
+    size = (r.size + R.size + H.size + ev[1].size + ev[2].size + ev[3].size
+            + ev[4].size + ev[5].size + ev[6].size + ev[7].size + ev[8].size + ev[9].size
+            + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
+            + ev[15].size + H_ev.size)
+    buf = np.empty(size)
+    # Every array flat (a reshaped view: numba's ravel copies): one _put
+    # specialisation instead of one per dimension (compile time).
+    o = _put(buf, np.int64(0), r.reshape(r.size))  # not a literal: one _put signature
+    o = _put(buf, o, R.reshape(R.size))
+    o = _put(buf, o, H.reshape(H.size))
+    o = _put(buf, o, ev[1])
+    o = _put(buf, o, ev[2].reshape(ev[2].size))
+    o = _put(buf, o, ev[3].reshape(ev[3].size))
+    o = _put(buf, o, ev[4])
+    o = _put(buf, o, ev[5])
+    o = _put(buf, o, ev[6])
+    o = _put(buf, o, ev[7].reshape(ev[7].size))
+    o = _put(buf, o, ev[8])
+    o = _put(buf, o, ev[9].reshape(ev[9].size))
+    o = _put(buf, o, ev[10])
+    o = _put(buf, o, ev[11].reshape(ev[11].size))
+    o = _put(buf, o, ev[12].reshape(ev[12].size))
+    o = _put(buf, o, ev[13].reshape(ev[13].size))
+    o = _put(buf, o, ev[14].reshape(ev[14].size))
+    o = _put(buf, o, ev[15])
+    o = _put(buf, o, H_ev.reshape(H_ev.size))
+    return status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H, buf
 
 
 @njit(cache=True, error_model="numpy")
@@ -956,7 +953,7 @@ def solve_batch(mf, mi, palm, kc, rest, gravity, force, torque, starts, use_hint
 
 def layout(nb, E, C):
     """Offsets of the fields in :func:`solve`'s flat result buffer: a dict ``name →
-    (start, shape)`` in the order :func:`_pack_result` writes them (plain Python, used
+    (start, shape)`` in the order :func:`solve` writes them (plain Python, used
     by the front end to make views)."""
     n = 6 * nb
     fields = (("positions", (nb, 3)), ("rotations", (nb, 3, 3)), ("last_hessian", (n, n)),
@@ -988,39 +985,6 @@ def _put(buf, o, a):
     for i in range(a.shape[0]):
         out[i] = a[i]
     return o + a.shape[0]
-
-
-@njit(cache=True, error_model="numpy")
-def _pack_result(r, R, H_last, ev, H_ev):
-    """The arrays of a solve result in one buffer (boxing one array for Python costs
-    about as much as boxing a scalar; the 19 separate arrays cost ~8 µs a call)."""
-    size = (r.size + R.size + H_last.size + ev[1].size + ev[2].size + ev[3].size
-            + ev[4].size + ev[5].size + ev[6].size + ev[7].size + ev[8].size + ev[9].size
-            + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
-            + ev[15].size + H_ev.size)
-    buf = np.empty(size)
-    # Every array flat (a reshaped view: numba's ravel copies): one _put
-    # specialisation instead of one per dimension (compile time).
-    o = _put(buf, np.int64(0), r.reshape(r.size))  # not a literal: one _put signature
-    o = _put(buf, o, R.reshape(R.size))
-    o = _put(buf, o, H_last.reshape(H_last.size))
-    o = _put(buf, o, ev[1])
-    o = _put(buf, o, ev[2].reshape(ev[2].size))
-    o = _put(buf, o, ev[3].reshape(ev[3].size))
-    o = _put(buf, o, ev[4])
-    o = _put(buf, o, ev[5])
-    o = _put(buf, o, ev[6])
-    o = _put(buf, o, ev[7].reshape(ev[7].size))
-    o = _put(buf, o, ev[8])
-    o = _put(buf, o, ev[9].reshape(ev[9].size))
-    o = _put(buf, o, ev[10])
-    o = _put(buf, o, ev[11].reshape(ev[11].size))
-    o = _put(buf, o, ev[12].reshape(ev[12].size))
-    o = _put(buf, o, ev[13].reshape(ev[13].size))
-    o = _put(buf, o, ev[14].reshape(ev[14].size))
-    o = _put(buf, o, ev[15])
-    o = _put(buf, o, H_ev.reshape(H_ev.size))
-    return buf
 
 
 @njit(cache=True, error_model="numpy")
