@@ -155,7 +155,8 @@ def test_energy_gradient_and_hessian_equal_the_reference(pairs, name, seed) -> N
     # Finite differences of the kernel's own energy (the torque's work −τ·φ_palm).
     def V(q: np.ndarray) -> float:
         r, R = kernel._apply(positions, rotations, q)
-        e = kernel._evaluate(ks.arrays, ks.palm, ks.kc, r, R, rest, gravity, force, torque)[0]
+        e = kernel.evaluate_with_hessian(ks.arrays, ks.palm, ks.kc, r, R, rest, gravity,
+                                         force, torque)[0]
         return e - float(torque @ q[6 * geom.palm + 3:6 * geom.palm + 6])
 
     h = 1e-7

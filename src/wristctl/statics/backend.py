@@ -101,6 +101,10 @@ class KernelSolver:
         lay = kernel.layout(nb, E, int(geom.contacts.offset.shape[0]))
         self._views = {name: (start, start + int(np.prod(shape)), shape)
                        for name, (start, shape) in lay.items() if name != "_size"}
+        C = int(geom.contacts.offset.shape[0])
+        if (self._views["hessian"][0] - self._views["last_hessian"][1]
+                != kernel.ev_size(nb, E, C)):  # the kernel does not check its indices
+            raise AssertionError("kernel.layout and kernel.ev_size disagree")
         _load_lazy_entry_points(self)
 
     def __call__(

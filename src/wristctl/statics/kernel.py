@@ -174,16 +174,68 @@ def _symmetric_eigen(A):
 # -- energy and derivatives ------------------------------------------------------
 
 
+def ev_size(nb, E, C):
+    """Length of a flat evaluation buffer (:func:`_ev_views`) for ``nb`` free bodies,
+    ``E`` elements and ``C`` contact points (plain Python and compiled)."""
+    n = 6 * nb
+    return n + 19 * E + 9 * nb + 11 * C + C * n
+
+
+_ev_size = njit(cache=True)(ev_size)
+
+
 @njit(cache=True, error_model="numpy")
-def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
-    """Energy and gradient at one state.
+def _ev_views(evb, nb, E, C):
+    """The fields of a flat evaluation buffer as views, in :func:`layout` order:
+    ``(grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows,
+    fc)``, the arrays of :class:`~wristctl.statics.energy.Evaluation` and
+    :class:`~wristctl.statics.contact.ContactKinematics`.
+
+    One buffer instead of 15 arrays: one allocation per evaluation (none for the line
+    search's trial points, which reuse one), and one array instead of a 16-tuple of
+    them passed between the compiled functions (numba's IR for a tuple of arrays,
+    its reference counting included, grows with every element: compile time)."""
+    n = 6 * nb
+    o = 0
+    grad = evb[o:o + n]
+    o += n
+    ends = evb[o:o + 6 * E].reshape((2 * E, 3))
+    o += 6 * E
+    arms = evb[o:o + 6 * E].reshape((2 * E, 3))
+    o += 6 * E
+    L = evb[o:o + E]
+    o += E
+    stretch = evb[o:o + E]
+    o += E
+    T = evb[o:o + E]
+    o += E
+    u = evb[o:o + 3 * E].reshape((E, 3))
+    o += 3 * E
+    k_act = evb[o:o + E]
+    o += E
+    M = evb[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    gap = evb[o:o + C]
+    o += C
+    normal = evb[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    lever = evb[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    y = evb[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    rows = evb[o:o + C * n].reshape((C, n))
+    o += C * n
+    fc = evb[o:o + C]
+    return grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
+    """Energy and gradient at one state, into the flat evaluation buffer ``evb``
+    (:func:`_ev_views`, length :func:`ev_size`); returns the energy [J].
 
     The gradient costs a few hundred flops here, so unlike the reference the line
     search's trial points get one too (one function, one compiled specialisation).
-    Returns ``(energy, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal,
-    lever, y, rows, fc)``, the fields of
-    :class:`~wristctl.statics.energy.Evaluation` and
-    :class:`~wristctl.statics.contact.ContactKinematics`.
     """
     end_body, end_local, stiffness, compressive, mass, com_local = (
         arrays[0], arrays[1], arrays[2], arrays[3], arrays[4], arrays[5])
@@ -191,8 +243,8 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
     nb = r.shape[0]
     E = stiffness.shape[0]
     C = coff.shape[0]
-    ends = np.empty((2 * E, 3))
-    arms = np.empty((2 * E, 3))
+    (grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows,
+     fc) = _ev_views(evb, nb, E, C)
     for i in range(2 * E):
         b = end_body[i]
         if b < nb:
@@ -204,11 +256,6 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
             for j in range(3):
                 arms[i, j] = end_local[i, j]
                 ends[i, j] = end_local[i, j]
-    L = np.empty(E)
-    stretch = np.empty(E)
-    T = np.empty(E)
-    k_act = np.empty(E)
-    u = np.empty((E, 3))
     elastic = 0.0
     for e in range(E):
         d0 = ends[E + e, 0] - ends[e, 0]
@@ -238,12 +285,9 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
     energy = 0.5 * elastic - grav
     energy -= force[0] * r[palm, 0] + force[1] * r[palm, 1] + force[2] * r[palm, 2]
     # Contacts (contact.py): gap g = n·(x − r_B) − n₀·p₀.
-    gap = np.empty(C)
-    normal = np.empty((C, 3))
-    lever = np.empty((C, 3))
-    y = np.empty((C, 3))
-    rows = np.zeros((C, 6 * nb))
-    fc = np.empty(C)
+    for c in range(C):
+        for j in range(6 * nb):
+            rows[c, j] = 0.0
     pen = 0.0
     for c in range(C):
         ia = cpb[c]
@@ -287,8 +331,12 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
         pen += p * p
     if C > 0:
         energy += 0.5 * kc * pen
-    M = np.zeros((nb, 3, 3))
-    grad = np.zeros(6 * nb)
+    for b in range(nb):
+        for j in range(3):
+            for k in range(3):
+                M[b, j, k] = 0.0
+    for j in range(6 * nb):
+        grad[j] = 0.0
     for i in range(2 * E):
         b = end_body[i]
         if b >= nb:
@@ -315,18 +363,18 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
         if fc[c] != 0.0:
             for j in range(6 * nb):
                 grad[j] -= fc[c] * rows[c, j]
-    return energy, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc
+    return energy
 
 
 @njit(cache=True, error_model="numpy")
-def _hessian(arrays, kc, ev):
-    """Exact Hessian of an evaluation with gradient (energy.Evaluation.hessian)."""
+def _hessian(arrays, kc, evb):
+    """Exact Hessian of an evaluation (flat buffer ``evb``), energy.Evaluation.hessian."""
     end_body = arrays[0]
     cpb, cqb = arrays[6], arrays[7]
-    arms, L, T, u, k_act, M = ev[3], ev[4], ev[6], ev[7], ev[8], ev[9]
-    normal, lever, y, rows, fc = ev[11], ev[12], ev[13], ev[14], ev[15]
-    nb = M.shape[0]
-    E = L.shape[0]
+    nb = arrays[4].shape[0]
+    E = arrays[2].shape[0]
+    (_g, _e, arms, L, _s, T, u, k_act, M, _gap, normal, lever, y, rows,
+     fc) = _ev_views(evb, nb, E, arrays[10].shape[0])
     n = 6 * nb
     H = np.zeros((n, n))
     K = np.empty((3, 3))
@@ -617,7 +665,7 @@ def _newton_step(J, H, g, symmetric):
 
 
 @njit(cache=True, error_model="numpy")
-def _activation_step(arrays, kc, ev, J, step):
+def _activation_step(arrays, kc, evb, J, step):
     """solver._activation_step: slack elements (and open contacts) that the step makes
     taut enter the Newton model, taut ones it makes clearly slack leave it.
 
@@ -625,10 +673,11 @@ def _activation_step(arrays, kc, ev, J, step):
     negated contact rows of ``ev``; they are read in place (no stacked copy) and the
     modified system is assembled only in a round that changes the active set."""
     stiffness, compressive = arrays[2], arrays[3]
-    stretch_e, gap, crow, g = ev[5], ev[10], ev[14], ev[1]
-    E = stretch_e.shape[0]
-    C = gap.shape[0]
-    n = g.shape[0]
+    n = J.shape[0]
+    E = stiffness.shape[0]
+    C = arrays[10].shape[0]
+    (g, _e, arms, _L, stretch_e, _T, u, _k, _M, gap, _n, _l, _y, crow,
+     _fc) = _ev_views(evb, n // 6, E, C)
     m = E + C
     any_open = False
     for e in range(E):
@@ -644,7 +693,6 @@ def _activation_step(arrays, kc, ev, J, step):
         return step
     # The element length rows dL/dx.
     end_body = arrays[0]
-    arms, u = ev[3], ev[7]
     nb = n // 6
     lrows = np.zeros((E, 6 * nb))
     for e in range(E):
@@ -772,7 +820,13 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     r = start[:3 * nb].copy().reshape((nb, 3))
     R = start[3 * nb:12 * nb].copy().reshape((nb, 3, 3))
     hint = start[12 * nb:12 * nb + n * n].copy().reshape((n, n))
-    ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
+    E = arrays[2].shape[0]
+    size_ev = _ev_size(nb, E, arrays[10].shape[0])
+    # The current evaluation and a trial one (line search, saddle escape), swapped
+    # when a trial point is accepted; the gradient is each buffer's first field.
+    ev = np.empty(size_ev)
+    ev_t = np.empty(size_ev)
+    energy = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, ev)
     H = hint
     has_H = use_hint
     H_ev = np.zeros((n, n))
@@ -784,7 +838,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     iterations = max_iter
     for iteration in range(max_iter + 1):
         iterations = iteration
-        res_f, res_m = _residuals(ev[1])
+        res_f, res_m = _residuals(ev[:n])
         if not (math.isfinite(res_f) and math.isfinite(res_m)):
             status = STATUS_NON_FINITE
             break
@@ -797,9 +851,9 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 has_H_ev = True
             # A clearly negative smallest eigenvalue, and its unit eigenvector (the
             # Cholesky factorisation proves the usual positive definite case cheaply).
-            _x, definite = _cholesky_solve(H_ev, ev[1])
+            _x, definite = _cholesky_solve(H_ev, ev[:n])
             found = False
-            vec = ev[1]
+            vec = _x
             if not definite:
                 lo, hi, vec = _symmetric_eigen(H_ev)
                 found = lo < -1e-9 * max(abs(hi), 1.0)
@@ -811,7 +865,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 break
             # solver._escape_saddle along ±vec, from the step cap down.
             v = _cap(_scaled(vec, 1e6))
-            noise = 64.0 * _EPS * (abs(ev[0]) + 1e-3)
+            noise = 64.0 * _EPS * (abs(energy) + 1e-3)
             escaped = False
             for _ in range(30):
                 best = 0.0
@@ -821,8 +875,9 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 for sgn in (1.0, -1.0):
                     d = _scaled(v, sgn)
                     r_t, R_t = _apply(r, R, d)
-                    e_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque)
-                    change = e_t[0] - _palm_torque_work(torque, d, palm) - ev[0]
+                    e_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque,
+                                    ev_t)
+                    change = e_t - _palm_torque_work(torque, d, palm) - energy
                     if change < -noise and (not have_best or change < best):
                         best = change
                         have_best = True
@@ -831,7 +886,8 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 if have_best:
                     r = best_r
                     R = best_R
-                    ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
+                    energy = _evaluate(arrays, palm, kc, r, R, rest, gravity, force,
+                                       torque, ev)
                     has_H_ev = False
                     escaped = True
                     break
@@ -849,7 +905,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 has_H_ev = True
             H = H_ev
         has_H = True
-        g = ev[1]
+        g = ev[:n]  # a view: ev is only swapped after its last use below
         J = _residual_jacobian(H, g, torque, palm)
         unloaded = torque[0] == 0.0 and torque[1] == 0.0 and torque[2] == 0.0
         step, ok = _newton_step(J, H, g, unloaded)
@@ -859,23 +915,23 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
         step = _activation_step(arrays, kc, ev, J, step)
         step = _cap(step)
         slope = _dot(g, step)
-        noise = 64.0 * _EPS * (abs(ev[0]) + 1e-3)
+        noise = 64.0 * _EPS * (abs(energy) + 1e-3)
         alpha = 1.0
         accepted = False
         r_t = r
         R_t = R
-        ev_t = ev
+        e_t = energy
         for _ in range(_MAX_BACKTRACKS):
             d = _scaled(step, alpha)
             r_t, R_t = _apply(r, R, d)
             torque_work = alpha * _palm_torque_work(torque, step, palm)
             full = alpha == 1.0
-            ev_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque)
-            decrease = ev_t[0] - torque_work - ev[0]
+            e_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque, ev_t)
+            decrease = e_t - torque_work - energy
             if decrease <= _ARMIJO * alpha * slope + noise:
                 accepted = True
                 break
-            if full and abs(decrease) <= 1e3 * noise and _norm(ev_t[1]) < _norm(g):
+            if full and abs(decrease) <= 1e3 * noise and _norm(ev_t[:n]) < _norm(g):
                 accepted = True
                 break
             alpha *= 0.5
@@ -884,40 +940,24 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
             break
         r = r_t
         R = R_t
-        ev = ev_t
+        ev, ev_t = ev_t, ev
+        energy = e_t
         has_H_ev = False
     if status == STATUS_OK and want_hessian and not has_H_ev:
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
     # The result in one buffer (boxing one array for Python costs about as much as
     # boxing a scalar; the 19 separate arrays cost ~8 µs a call), in layout() order.
-    size = (r.size + R.size + H.size + ev[1].size + ev[2].size + ev[3].size
-            + ev[4].size + ev[5].size + ev[6].size + ev[7].size + ev[8].size + ev[9].size
-            + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
-            + ev[15].size + H_ev.size)
+    size = r.size + R.size + H.size + size_ev + H_ev.size
     buf = np.empty(size)
     # Every array flat (a reshaped view: numba's ravel copies): one _put
     # specialisation instead of one per dimension (compile time).
     o = _put(buf, np.int64(0), r.reshape(r.size))  # not a literal: one _put signature
     o = _put(buf, o, R.reshape(R.size))
     o = _put(buf, o, H.reshape(H.size))
-    o = _put(buf, o, ev[1])
-    o = _put(buf, o, ev[2].reshape(ev[2].size))
-    o = _put(buf, o, ev[3].reshape(ev[3].size))
-    o = _put(buf, o, ev[4])
-    o = _put(buf, o, ev[5])
-    o = _put(buf, o, ev[6])
-    o = _put(buf, o, ev[7].reshape(ev[7].size))
-    o = _put(buf, o, ev[8])
-    o = _put(buf, o, ev[9].reshape(ev[9].size))
-    o = _put(buf, o, ev[10])
-    o = _put(buf, o, ev[11].reshape(ev[11].size))
-    o = _put(buf, o, ev[12].reshape(ev[12].size))
-    o = _put(buf, o, ev[13].reshape(ev[13].size))
-    o = _put(buf, o, ev[14].reshape(ev[14].size))
-    o = _put(buf, o, ev[15])
+    o = _put(buf, o, ev)
     o = _put(buf, o, H_ev.reshape(H_ev.size))
-    return status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H, buf
+    return status, iterations, escapes, res_f, res_m, energy, has_H_ev, has_H, buf
 
 
 @njit(cache=True, error_model="numpy")
@@ -1026,8 +1066,10 @@ def _unpack(mf, mi):
 @njit(cache=True, error_model="numpy")
 def evaluate_with_hessian(arrays, palm, kc, r, R, rest, gravity, force, torque):
     """Energy, gradient and Hessian at one state: ``(energy, gradient, hessian)``."""
-    ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
-    return ev[0], ev[1], _hessian(arrays, kc, ev)
+    nb = r.shape[0]
+    ev = np.empty(_ev_size(nb, arrays[2].shape[0], arrays[10].shape[0]))
+    energy = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, ev)
+    return energy, ev[:6 * nb].copy(), _hessian(arrays, kc, ev)
 
 
 @njit(cache=True, error_model="numpy")
@@ -1042,39 +1084,9 @@ def final_hessian(mf, mi, kc, buf):
     C = mi[2]
     n = 6 * nb
     o = 12 * nb + n * n  # positions, rotations, last_hessian
-    grad = buf[o:o + n]
-    o += n
-    ends = buf[o:o + 6 * E].reshape((2 * E, 3))
-    o += 6 * E
-    arms = buf[o:o + 6 * E].reshape((2 * E, 3))
-    o += 6 * E
-    L = buf[o:o + E]
-    o += E
-    stretch = buf[o:o + E]
-    o += E
-    T = buf[o:o + E]
-    o += E
-    u = buf[o:o + 3 * E].reshape((E, 3))
-    o += 3 * E
-    k_act = buf[o:o + E]
-    o += E
-    M = buf[o:o + 9 * nb].reshape((nb, 3, 3))
-    o += 9 * nb
-    gap = buf[o:o + C]
-    o += C
-    normal = buf[o:o + 3 * C].reshape((C, 3))
-    o += 3 * C
-    lever = buf[o:o + 3 * C].reshape((C, 3))
-    o += 3 * C
-    y = buf[o:o + 3 * C].reshape((C, 3))
-    o += 3 * C
-    rows = buf[o:o + C * n].reshape((C, n))
-    o += C * n
-    fc = buf[o:o + C]
-    o += C
-    ev = (0.0, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc)
-    H = _hessian(arrays, kc, ev)
-    _put(buf, o, H.reshape(H.size))
+    size_ev = _ev_size(nb, E, C)
+    H = _hessian(arrays, kc, buf[o:o + size_ev])
+    _put(buf, o + size_ev, H.reshape(H.size))
 
 
 @njit(cache=True, error_model="numpy")
