@@ -9,7 +9,12 @@ folder for the cold run; the cached runs reuse it.  Reported per run: the import
 time, the model build (compile or cache load + one solve), and the process wall and
 CPU time.  The numpy reference path (``WRISTCTL_STATICS=numpy``) is the baseline.
 
-Usage: ``python tools/bench_compile.py [--cached-runs N] [--out FILE]``
+``--baseline SRC`` also times another source tree of wristctl (``PYTHONPATH=SRC``,
+e.g. ``git archive main src config | tar -x -C /tmp/main`` and ``--baseline
+/tmp/main/src``) the same way, cold on its own empty cache and cached, interleaved with
+this tree's runs, so that old and new are compared under the same machine load.
+
+Usage: ``python tools/bench_compile.py [--cached-runs N] [--baseline SRC] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -40,43 +46,62 @@ print(json.dumps({"backend": backend_name(), "import_s": t1 - t0, "model_s": t2 
 
 
 def run(env: dict[str, str]) -> dict[str, float]:
-    """One fresh interpreter running PROBE; its JSON line plus the process wall time."""
+    """One fresh interpreter running PROBE; its JSON line plus the process wall and CPU
+    time (user + system, interpreter start-up included)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", PROBE], env=env, check=True,
                          capture_output=True, text=True)
     doc = json.loads(out.stdout.strip().splitlines()[-1])
     doc["process_wall_s"] = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    doc["process_cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return doc
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cached-runs", type=int, default=3)
+    ap.add_argument("--baseline", default=None, metavar="SRC",
+                    help="another wristctl source tree to time the same way (PYTHONPATH)")
     ap.add_argument("--out", default="bench-results/compile.json")
     args = ap.parse_args(argv)
     base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",
                                                                "WRISTCTL_STATICS")}
+    trees = [("", base)]
+    if args.baseline:
+        pp = os.pathsep.join(p for p in (str(Path(args.baseline).resolve()),
+                                         base.get("PYTHONPATH", "")) if p)
+        trees.append(("baseline ", {**base, "PYTHONPATH": pp}))
+    load0 = os.getloadavg()
     rows = []
     with tempfile.TemporaryDirectory(prefix="wristctl-numba-cache-") as cache:
-        env = {**base, "NUMBA_CACHE_DIR": cache}
-        rows.append({"run": "cold (empty cache)", **run(env)})
+        envs = [(label, {**env, "NUMBA_CACHE_DIR": str(Path(cache) / str(k))})
+                for k, (label, env) in enumerate(trees)]
+        for label, env in envs:
+            Path(env["NUMBA_CACHE_DIR"]).mkdir()
+            rows.append({"run": f"{label}cold (empty cache)", **run(env)})
         for i in range(args.cached_runs):
-            rows.append({"run": f"cached {i + 1}", **run(env)})
+            for label, env in envs:
+                rows.append({"run": f"{label}cached {i + 1}", **run(env)})
     for i in range(args.cached_runs):
         rows.append({"run": f"numpy path {i + 1}", **run({**base, "WRISTCTL_STATICS": "numpy"})})
-    hdr = (f"{'run':20s} {'backend':8s} {'import s':>9s} {'model s':>8s} {'solve ms':>9s} "
-           f"{'process s':>10s} {'cpu s':>7s}")
+    hdr = (f"{'run':29s} {'backend':8s} {'import s':>9s} {'model s':>8s} {'solve ms':>9s} "
+           f"{'process s':>10s} {'cpu s':>7s} {'process cpu s':>13s}")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{r['run']:20s} {r['backend']:8s} {r['import_s']:9.2f} {r['model_s']:8.2f} "
-              f"{1e3 * r['solve_s']:9.2f} {r['process_wall_s']:10.2f} {r['cpu_s']:7.2f}")
+        print(f"{r['run']:29s} {r['backend']:8s} {r['import_s']:9.2f} {r['model_s']:8.2f} "
+              f"{1e3 * r['solve_s']:9.2f} {r['process_wall_s']:10.2f} {r['cpu_s']:7.2f} "
+              f"{r['process_cpu_s']:13.2f}")
     load = os.getloadavg()
-    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs "
+    print(f"load average at start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}, at the end "
+          f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs "
           "(targets: cold first use ≤ 5 s, cached start ≤ 0.5 s)")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "load_average": list(load)}, indent=2))
+    out.write_text(json.dumps({"rows": rows, "load_average_start": list(load0),
+                                "load_average": list(load)}, indent=2))
     print(f"wrote {out}")
     return 0
 
