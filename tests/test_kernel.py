@@ -119,6 +119,25 @@ def test_cold_and_warm_solves_agree_with_the_reference(pairs, name, seed) -> Non
                  nm.equilibrium(rest2, gravity, wrench, start=n_cold))
 
 
+@pytest.mark.parametrize("name", ["plain", "contact"])
+def test_the_lazy_final_hessian_is_the_hessian_of_the_final_state(pairs, name) -> None:
+    # A warm solve leaves its final Hessian to the first access (kernel.final_hessian);
+    # it must be the same numbers as the Hessian of the returned state computed directly.
+    km, _ = pairs[name]
+    rest = np.array([0.0, 30.0, 60.0, 30.0]) * MM if name == "contact" else None
+    cold = km.equilibrium(rest)
+    warm = km.equilibrium(None if rest is None else rest + 0.02 * MM, start=cold)
+    ev = warm._sol.evaluation
+    assert isinstance(ev, backend.KernelEvaluation) and not ev._has_H
+    ks = km._solve
+    _, _, H = kernel.evaluate_with_hessian(
+        ks.arrays, ks.palm, ks.kc, warm.positions, warm.rotations, warm.rest_length_all,
+        warm.gravity, warm.wrench[:3].copy(), warm.wrench[3:].copy())
+    assert np.array_equal(warm.hessian, H)
+    assert ev._has_H and warm.hessian is not H  # filled in the result buffer, once
+    assert warm.stable
+
+
 def test_the_contact_cases_do_press_on_contacts(pairs) -> None:
     # Guards the agreement test above against contact cases that never touch.
     km, _ = pairs["contact"]
