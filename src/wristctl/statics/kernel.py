@@ -290,28 +290,37 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
             rows[c, j] = 0.0
     pen = 0.0
     for c in range(C):
+        # In scalars (each array element stored once, nothing re-read): the same
+        # operations in the same order as the per-component loops they replace.
         ia = cpb[c]
         ib = cqb[c]
-        for j in range(3):
-            if ia < nb:
-                lever[c, j] = (R[ia, j, 0] * cpl[c, 0] + R[ia, j, 1] * cpl[c, 1]
-                               + R[ia, j, 2] * cpl[c, 2])
-            else:
-                lever[c, j] = cpl[c, j]
-            if ib < nb:
-                normal[c, j] = (R[ib, j, 0] * cnl[c, 0] + R[ib, j, 1] * cnl[c, 1]
-                                + R[ib, j, 2] * cnl[c, 2])
-            else:
-                normal[c, j] = cnl[c, j]
-        for j in range(3):
-            ra = r[ia, j] if ia < nb else 0.0
-            rb = r[ib, j] if ib < nb else 0.0
-            y[c, j] = ra + lever[c, j] - rb
-        g = normal[c, 0] * y[c, 0] + normal[c, 1] * y[c, 1] + normal[c, 2] * y[c, 2] - coff[c]
-        gap[c] = g
-        n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
+        p0, p1, p2 = cpl[c, 0], cpl[c, 1], cpl[c, 2]
+        q0, q1, q2 = cnl[c, 0], cnl[c, 1], cnl[c, 2]
         if ia < nb:
-            a0, a1, a2 = lever[c, 0], lever[c, 1], lever[c, 2]
+            a0 = R[ia, 0, 0] * p0 + R[ia, 0, 1] * p1 + R[ia, 0, 2] * p2
+            a1 = R[ia, 1, 0] * p0 + R[ia, 1, 1] * p1 + R[ia, 1, 2] * p2
+            a2 = R[ia, 2, 0] * p0 + R[ia, 2, 1] * p1 + R[ia, 2, 2] * p2
+            ra0, ra1, ra2 = r[ia, 0], r[ia, 1], r[ia, 2]
+        else:
+            a0, a1, a2 = p0, p1, p2
+            ra0, ra1, ra2 = 0.0, 0.0, 0.0
+        if ib < nb:
+            n0 = R[ib, 0, 0] * q0 + R[ib, 0, 1] * q1 + R[ib, 0, 2] * q2
+            n1 = R[ib, 1, 0] * q0 + R[ib, 1, 1] * q1 + R[ib, 1, 2] * q2
+            n2 = R[ib, 2, 0] * q0 + R[ib, 2, 1] * q1 + R[ib, 2, 2] * q2
+            rb0, rb1, rb2 = r[ib, 0], r[ib, 1], r[ib, 2]
+        else:
+            n0, n1, n2 = q0, q1, q2
+            rb0, rb1, rb2 = 0.0, 0.0, 0.0
+        y0 = ra0 + a0 - rb0
+        y1 = ra1 + a1 - rb1
+        y2 = ra2 + a2 - rb2
+        lever[c, 0], lever[c, 1], lever[c, 2] = a0, a1, a2
+        normal[c, 0], normal[c, 1], normal[c, 2] = n0, n1, n2
+        y[c, 0], y[c, 1], y[c, 2] = y0, y1, y2
+        g = n0 * y0 + n1 * y1 + n2 * y2 - coff[c]
+        gap[c] = g
+        if ia < nb:
             rows[c, 6 * ia + 0] += n0
             rows[c, 6 * ia + 1] += n1
             rows[c, 6 * ia + 2] += n2
@@ -319,7 +328,6 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
             rows[c, 6 * ia + 4] += a2 * n0 - a0 * n2
             rows[c, 6 * ia + 5] += a0 * n1 - a1 * n0
         if ib < nb:
-            y0, y1, y2 = y[c, 0], y[c, 1], y[c, 2]
             rows[c, 6 * ib + 0] -= n0
             rows[c, 6 * ib + 1] -= n1
             rows[c, 6 * ib + 2] -= n2
