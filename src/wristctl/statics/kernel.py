@@ -117,27 +117,6 @@ def _scaled(x, s):
 
 
 @njit(cache=True, error_model="numpy")
-def _is_positive_definite(A):
-    """Cholesky factorisation of the lower triangle succeeds (``np.linalg.cholesky``)."""
-    n = A.shape[0]
-    Lc = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
-        for k in range(j):
-            d -= Lc[j, k] * Lc[j, k]
-        if not d > 0.0:  # also catches NaN
-            return False
-        d = math.sqrt(d)
-        Lc[j, j] = d
-        for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= Lc[i, k] * Lc[j, k]
-            Lc[i, j] = s / d
-    return True
-
-
-@njit(cache=True, error_model="numpy")
 def _symmetric_eigen(A):
     """Smallest and largest eigenvalue of a symmetric matrix and the smallest's unit
     eigenvector, by cyclic Jacobi rotations (to rounding for the 12×12 Hessians)."""
@@ -195,16 +174,68 @@ def _symmetric_eigen(A):
 # -- energy and derivatives ------------------------------------------------------
 
 
+def ev_size(nb, E, C):
+    """Length of a flat evaluation buffer (:func:`_ev_views`) for ``nb`` free bodies,
+    ``E`` elements and ``C`` contact points (plain Python and compiled)."""
+    n = 6 * nb
+    return n + 19 * E + 9 * nb + 11 * C + C * n
+
+
+_ev_size = njit(cache=True)(ev_size)
+
+
 @njit(cache=True, error_model="numpy")
-def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
-    """Energy and gradient at one state.
+def _ev_views(evb, nb, E, C):
+    """The fields of a flat evaluation buffer as views, in :func:`layout` order:
+    ``(grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows,
+    fc)``, the arrays of :class:`~wristctl.statics.energy.Evaluation` and
+    :class:`~wristctl.statics.contact.ContactKinematics`.
+
+    One buffer instead of 15 arrays: one allocation per evaluation (none for the line
+    search's trial points, which reuse one), and one array instead of a 16-tuple of
+    them passed between the compiled functions (numba's IR for a tuple of arrays,
+    its reference counting included, grows with every element: compile time)."""
+    n = 6 * nb
+    o = 0
+    grad = evb[o:o + n]
+    o += n
+    ends = evb[o:o + 6 * E].reshape((2 * E, 3))
+    o += 6 * E
+    arms = evb[o:o + 6 * E].reshape((2 * E, 3))
+    o += 6 * E
+    L = evb[o:o + E]
+    o += E
+    stretch = evb[o:o + E]
+    o += E
+    T = evb[o:o + E]
+    o += E
+    u = evb[o:o + 3 * E].reshape((E, 3))
+    o += 3 * E
+    k_act = evb[o:o + E]
+    o += E
+    M = evb[o:o + 9 * nb].reshape((nb, 3, 3))
+    o += 9 * nb
+    gap = evb[o:o + C]
+    o += C
+    normal = evb[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    lever = evb[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    y = evb[o:o + 3 * C].reshape((C, 3))
+    o += 3 * C
+    rows = evb[o:o + C * n].reshape((C, n))
+    o += C * n
+    fc = evb[o:o + C]
+    return grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
+    """Energy and gradient at one state, into the flat evaluation buffer ``evb``
+    (:func:`_ev_views`, length :func:`ev_size`); returns the energy [J].
 
     The gradient costs a few hundred flops here, so unlike the reference the line
     search's trial points get one too (one function, one compiled specialisation).
-    Returns ``(energy, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal,
-    lever, y, rows, fc)``, the fields of
-    :class:`~wristctl.statics.energy.Evaluation` and
-    :class:`~wristctl.statics.contact.ContactKinematics`.
     """
     end_body, end_local, stiffness, compressive, mass, com_local = (
         arrays[0], arrays[1], arrays[2], arrays[3], arrays[4], arrays[5])
@@ -212,8 +243,8 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
     nb = r.shape[0]
     E = stiffness.shape[0]
     C = coff.shape[0]
-    ends = np.empty((2 * E, 3))
-    arms = np.empty((2 * E, 3))
+    (grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows,
+     fc) = _ev_views(evb, nb, E, C)
     for i in range(2 * E):
         b = end_body[i]
         if b < nb:
@@ -225,11 +256,6 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
             for j in range(3):
                 arms[i, j] = end_local[i, j]
                 ends[i, j] = end_local[i, j]
-    L = np.empty(E)
-    stretch = np.empty(E)
-    T = np.empty(E)
-    k_act = np.empty(E)
-    u = np.empty((E, 3))
     elastic = 0.0
     for e in range(E):
         d0 = ends[E + e, 0] - ends[e, 0]
@@ -259,36 +285,42 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
     energy = 0.5 * elastic - grav
     energy -= force[0] * r[palm, 0] + force[1] * r[palm, 1] + force[2] * r[palm, 2]
     # Contacts (contact.py): gap g = n·(x − r_B) − n₀·p₀.
-    gap = np.empty(C)
-    normal = np.empty((C, 3))
-    lever = np.empty((C, 3))
-    y = np.empty((C, 3))
-    rows = np.zeros((C, 6 * nb))
-    fc = np.empty(C)
+    for c in range(C):
+        for j in range(6 * nb):
+            rows[c, j] = 0.0
     pen = 0.0
     for c in range(C):
+        # In scalars (each array element stored once, nothing re-read): the same
+        # operations in the same order as the per-component loops they replace.
         ia = cpb[c]
         ib = cqb[c]
-        for j in range(3):
-            if ia < nb:
-                lever[c, j] = (R[ia, j, 0] * cpl[c, 0] + R[ia, j, 1] * cpl[c, 1]
-                               + R[ia, j, 2] * cpl[c, 2])
-            else:
-                lever[c, j] = cpl[c, j]
-            if ib < nb:
-                normal[c, j] = (R[ib, j, 0] * cnl[c, 0] + R[ib, j, 1] * cnl[c, 1]
-                                + R[ib, j, 2] * cnl[c, 2])
-            else:
-                normal[c, j] = cnl[c, j]
-        for j in range(3):
-            ra = r[ia, j] if ia < nb else 0.0
-            rb = r[ib, j] if ib < nb else 0.0
-            y[c, j] = ra + lever[c, j] - rb
-        g = normal[c, 0] * y[c, 0] + normal[c, 1] * y[c, 1] + normal[c, 2] * y[c, 2] - coff[c]
-        gap[c] = g
-        n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
+        p0, p1, p2 = cpl[c, 0], cpl[c, 1], cpl[c, 2]
+        q0, q1, q2 = cnl[c, 0], cnl[c, 1], cnl[c, 2]
         if ia < nb:
-            a0, a1, a2 = lever[c, 0], lever[c, 1], lever[c, 2]
+            a0 = R[ia, 0, 0] * p0 + R[ia, 0, 1] * p1 + R[ia, 0, 2] * p2
+            a1 = R[ia, 1, 0] * p0 + R[ia, 1, 1] * p1 + R[ia, 1, 2] * p2
+            a2 = R[ia, 2, 0] * p0 + R[ia, 2, 1] * p1 + R[ia, 2, 2] * p2
+            ra0, ra1, ra2 = r[ia, 0], r[ia, 1], r[ia, 2]
+        else:
+            a0, a1, a2 = p0, p1, p2
+            ra0, ra1, ra2 = 0.0, 0.0, 0.0
+        if ib < nb:
+            n0 = R[ib, 0, 0] * q0 + R[ib, 0, 1] * q1 + R[ib, 0, 2] * q2
+            n1 = R[ib, 1, 0] * q0 + R[ib, 1, 1] * q1 + R[ib, 1, 2] * q2
+            n2 = R[ib, 2, 0] * q0 + R[ib, 2, 1] * q1 + R[ib, 2, 2] * q2
+            rb0, rb1, rb2 = r[ib, 0], r[ib, 1], r[ib, 2]
+        else:
+            n0, n1, n2 = q0, q1, q2
+            rb0, rb1, rb2 = 0.0, 0.0, 0.0
+        y0 = ra0 + a0 - rb0
+        y1 = ra1 + a1 - rb1
+        y2 = ra2 + a2 - rb2
+        lever[c, 0], lever[c, 1], lever[c, 2] = a0, a1, a2
+        normal[c, 0], normal[c, 1], normal[c, 2] = n0, n1, n2
+        y[c, 0], y[c, 1], y[c, 2] = y0, y1, y2
+        g = n0 * y0 + n1 * y1 + n2 * y2 - coff[c]
+        gap[c] = g
+        if ia < nb:
             rows[c, 6 * ia + 0] += n0
             rows[c, 6 * ia + 1] += n1
             rows[c, 6 * ia + 2] += n2
@@ -296,7 +328,6 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
             rows[c, 6 * ia + 4] += a2 * n0 - a0 * n2
             rows[c, 6 * ia + 5] += a0 * n1 - a1 * n0
         if ib < nb:
-            y0, y1, y2 = y[c, 0], y[c, 1], y[c, 2]
             rows[c, 6 * ib + 0] -= n0
             rows[c, 6 * ib + 1] -= n1
             rows[c, 6 * ib + 2] -= n2
@@ -308,8 +339,12 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
         pen += p * p
     if C > 0:
         energy += 0.5 * kc * pen
-    M = np.zeros((nb, 3, 3))
-    grad = np.zeros(6 * nb)
+    for b in range(nb):
+        for j in range(3):
+            for k in range(3):
+                M[b, j, k] = 0.0
+    for j in range(6 * nb):
+        grad[j] = 0.0
     for i in range(2 * E):
         b = end_body[i]
         if b >= nb:
@@ -336,18 +371,18 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque):
         if fc[c] != 0.0:
             for j in range(6 * nb):
                 grad[j] -= fc[c] * rows[c, j]
-    return energy, grad, ends, arms, L, stretch, T, u, k_act, M, gap, normal, lever, y, rows, fc
+    return energy
 
 
 @njit(cache=True, error_model="numpy")
-def _hessian(arrays, kc, ev):
-    """Exact Hessian of an evaluation with gradient (energy.Evaluation.hessian)."""
+def _hessian(arrays, kc, evb):
+    """Exact Hessian of an evaluation (flat buffer ``evb``), energy.Evaluation.hessian."""
     end_body = arrays[0]
     cpb, cqb = arrays[6], arrays[7]
-    arms, L, T, u, k_act, M = ev[3], ev[4], ev[6], ev[7], ev[8], ev[9]
-    normal, lever, y, rows, fc = ev[11], ev[12], ev[13], ev[14], ev[15]
-    nb = M.shape[0]
-    E = L.shape[0]
+    nb = arrays[4].shape[0]
+    E = arrays[2].shape[0]
+    (_g, _e, arms, L, _s, T, u, k_act, M, _gap, normal, lever, y, rows,
+     fc) = _ev_views(evb, nb, E, arrays[10].shape[0])
     n = 6 * nb
     H = np.zeros((n, n))
     K = np.empty((3, 3))
@@ -628,7 +663,8 @@ def _newton_step(J, H, g, symmetric):
             for j in range(n):
                 A[i, j] = H[i, j]
             A[i, i] += mu * D[i]
-        if not _is_positive_definite(A):
+        _x, definite = _cholesky_solve(A, g)  # the factorisation succeeds
+        if not definite:
             mu *= 10.0
             continue
         q, ok = _lu_solve(A, _scaled(g, -1.0))
@@ -637,42 +673,19 @@ def _newton_step(J, H, g, symmetric):
 
 
 @njit(cache=True, error_model="numpy")
-def _length_rows(arrays, ev, nb):
-    end_body = arrays[0]
-    arms, u = ev[3], ev[7]
-    E = u.shape[0]
-    rows = np.zeros((E, 6 * nb))
-    for e in range(E):
-        for side in range(2):
-            i = e if side == 0 else E + e
-            b = end_body[i]
-            if b >= nb:
-                continue
-            s = -1.0 if side == 0 else 1.0
-            u0, u1, u2 = u[e, 0], u[e, 1], u[e, 2]
-            a0, a1, a2 = arms[i, 0], arms[i, 1], arms[i, 2]
-            rows[e, 6 * b + 0] += s * u0
-            rows[e, 6 * b + 1] += s * u1
-            rows[e, 6 * b + 2] += s * u2
-            rows[e, 6 * b + 3] += s * (a1 * u2 - a2 * u1)
-            rows[e, 6 * b + 4] += s * (a2 * u0 - a0 * u2)
-            rows[e, 6 * b + 5] += s * (a0 * u1 - a1 * u0)
-    return rows
-
-
-@njit(cache=True, error_model="numpy")
-def _activation_step(arrays, kc, ev, J, step):
+def _activation_step(arrays, kc, evb, J, step):
     """solver._activation_step: slack elements (and open contacts) that the step makes
     taut enter the Newton model, taut ones it makes clearly slack leave it.
 
-    The constraint rows are the element length rows (:func:`_length_rows`) and the
+    The constraint rows are the element length rows (dL/dx) and the
     negated contact rows of ``ev``; they are read in place (no stacked copy) and the
     modified system is assembled only in a round that changes the active set."""
     stiffness, compressive = arrays[2], arrays[3]
-    stretch_e, gap, crow, g = ev[5], ev[10], ev[14], ev[1]
-    E = stretch_e.shape[0]
-    C = gap.shape[0]
-    n = g.shape[0]
+    n = J.shape[0]
+    E = stiffness.shape[0]
+    C = arrays[10].shape[0]
+    (g, _e, arms, _L, stretch_e, _T, u, _k, _M, gap, _n, _l, _y, crow,
+     _fc) = _ev_views(evb, n // 6, E, C)
     m = E + C
     any_open = False
     for e in range(E):
@@ -686,7 +699,25 @@ def _activation_step(arrays, kc, ev, J, step):
                 break
     if not any_open:
         return step
-    lrows = _length_rows(arrays, ev, n // 6)
+    # The element length rows dL/dx.
+    end_body = arrays[0]
+    nb = n // 6
+    lrows = np.zeros((E, 6 * nb))
+    for e in range(E):
+        for side in range(2):
+            i = e if side == 0 else E + e
+            b = end_body[i]
+            if b >= nb:
+                continue
+            s = -1.0 if side == 0 else 1.0
+            u0, u1, u2 = u[e, 0], u[e, 1], u[e, 2]
+            a0, a1, a2 = arms[i, 0], arms[i, 1], arms[i, 2]
+            lrows[e, 6 * b + 0] += s * u0
+            lrows[e, 6 * b + 1] += s * u1
+            lrows[e, 6 * b + 2] += s * u2
+            lrows[e, 6 * b + 3] += s * (a1 * u2 - a2 * u1)
+            lrows[e, 6 * b + 4] += s * (a2 * u0 - a0 * u2)
+            lrows[e, 6 * b + 5] += s * (a0 * u1 - a1 * u0)
     p = step
     pv = np.empty(m)
     predicted = np.empty(m, dtype=np.bool_)
@@ -761,18 +792,6 @@ def _constraint_values(lrows, crow, stretch_e, gap, p, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _negative_curvature(H):
-    """(found, unit eigenvector of a clearly negative smallest eigenvalue)."""
-    n = H.shape[0]
-    if _is_positive_definite(H):
-        return False, np.zeros(n)
-    lo, hi, vec = _symmetric_eigen(H)
-    if not lo < -1e-9 * max(abs(hi), 1.0):
-        return False, np.zeros(n)
-    return True, vec
-
-
-@njit(cache=True, error_model="numpy")
 def _palm_torque_work(torque, d, palm):
     o = 6 * palm + 3
     return torque[0] * d[o] + torque[1] * d[o + 1] + torque[2] * d[o + 2]
@@ -785,7 +804,7 @@ def _norm(x):
 
 @njit(cache=True, error_model="numpy")
 def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f, tol_m,
-          max_iter, escape_saddles):
+          max_iter, escape_saddles, want_hessian):
     """solver.solve_equilibrium as one compiled call.
 
     ``mf``, ``mi``: the model (:func:`pack`).  ``start``: the start state and hint flat,
@@ -798,7 +817,10 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     has_H_last, buf)``: ``buf`` holds the final state, ``H_last`` (the Hessian of the
     last Newton step: the warm-start hint of the next solve; the given hint when no
     step was taken), the final evaluation (:func:`_evaluate`'s arrays) and its Hessian
-    ``H_final`` (always on success), flat in the order of :func:`layout`.
+    ``H_final``, flat in the order of :func:`layout`.  ``H_final`` is there on success
+    with ``want_hessian`` or when the saddle check computed it anyway; otherwise
+    :func:`final_hessian` fills it in later from the buffer (a pose-only caller, the
+    simulated plant's tick, does not pay for it).
     """
     arrays = _unpack(mf, mi)
     nb = arrays[4].shape[0]
@@ -806,7 +828,13 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     r = start[:3 * nb].copy().reshape((nb, 3))
     R = start[3 * nb:12 * nb].copy().reshape((nb, 3, 3))
     hint = start[12 * nb:12 * nb + n * n].copy().reshape((n, n))
-    ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
+    E = arrays[2].shape[0]
+    size_ev = _ev_size(nb, E, arrays[10].shape[0])
+    # The current evaluation and a trial one (line search, saddle escape), swapped
+    # when a trial point is accepted; the gradient is each buffer's first field.
+    ev = np.empty(size_ev)
+    ev_t = np.empty(size_ev)
+    energy = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, ev)
     H = hint
     has_H = use_hint
     H_ev = np.zeros((n, n))
@@ -818,7 +846,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
     iterations = max_iter
     for iteration in range(max_iter + 1):
         iterations = iteration
-        res_f, res_m = _residuals(ev[1])
+        res_f, res_m = _residuals(ev[:n])
         if not (math.isfinite(res_f) and math.isfinite(res_m)):
             status = STATUS_NON_FINITE
             break
@@ -829,7 +857,14 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
             if not has_H_ev:
                 H_ev = _hessian(arrays, kc, ev)
                 has_H_ev = True
-            found, vec = _negative_curvature(H_ev)
+            # A clearly negative smallest eigenvalue, and its unit eigenvector (the
+            # Cholesky factorisation proves the usual positive definite case cheaply).
+            _x, definite = _cholesky_solve(H_ev, ev[:n])
+            found = False
+            vec = _x
+            if not definite:
+                lo, hi, vec = _symmetric_eigen(H_ev)
+                found = lo < -1e-9 * max(abs(hi), 1.0)
             if not found:
                 status = STATUS_OK
                 break
@@ -838,7 +873,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 break
             # solver._escape_saddle along ±vec, from the step cap down.
             v = _cap(_scaled(vec, 1e6))
-            noise = 64.0 * _EPS * (abs(ev[0]) + 1e-3)
+            noise = 64.0 * _EPS * (abs(energy) + 1e-3)
             escaped = False
             for _ in range(30):
                 best = 0.0
@@ -848,8 +883,9 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 for sgn in (1.0, -1.0):
                     d = _scaled(v, sgn)
                     r_t, R_t = _apply(r, R, d)
-                    e_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque)
-                    change = e_t[0] - _palm_torque_work(torque, d, palm) - ev[0]
+                    e_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque,
+                                    ev_t)
+                    change = e_t - _palm_torque_work(torque, d, palm) - energy
                     if change < -noise and (not have_best or change < best):
                         best = change
                         have_best = True
@@ -858,7 +894,8 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 if have_best:
                     r = best_r
                     R = best_R
-                    ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
+                    energy = _evaluate(arrays, palm, kc, r, R, rest, gravity, force,
+                                       torque, ev)
                     has_H_ev = False
                     escaped = True
                     break
@@ -876,7 +913,7 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
                 has_H_ev = True
             H = H_ev
         has_H = True
-        g = ev[1]
+        g = ev[:n]  # a view: ev is only swapped after its last use below
         J = _residual_jacobian(H, g, torque, palm)
         unloaded = torque[0] == 0.0 and torque[1] == 0.0 and torque[2] == 0.0
         step, ok = _newton_step(J, H, g, unloaded)
@@ -886,23 +923,23 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
         step = _activation_step(arrays, kc, ev, J, step)
         step = _cap(step)
         slope = _dot(g, step)
-        noise = 64.0 * _EPS * (abs(ev[0]) + 1e-3)
+        noise = 64.0 * _EPS * (abs(energy) + 1e-3)
         alpha = 1.0
         accepted = False
         r_t = r
         R_t = R
-        ev_t = ev
+        e_t = energy
         for _ in range(_MAX_BACKTRACKS):
             d = _scaled(step, alpha)
             r_t, R_t = _apply(r, R, d)
             torque_work = alpha * _palm_torque_work(torque, step, palm)
             full = alpha == 1.0
-            ev_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque)
-            decrease = ev_t[0] - torque_work - ev[0]
+            e_t = _evaluate(arrays, palm, kc, r_t, R_t, rest, gravity, force, torque, ev_t)
+            decrease = e_t - torque_work - energy
             if decrease <= _ARMIJO * alpha * slope + noise:
                 accepted = True
                 break
-            if full and abs(decrease) <= 1e3 * noise and _norm(ev_t[1]) < _norm(g):
+            if full and abs(decrease) <= 1e3 * noise and _norm(ev_t[:n]) < _norm(g):
                 accepted = True
                 break
             alpha *= 0.5
@@ -911,15 +948,24 @@ def solve(mf, mi, palm, kc, rest, gravity, force, torque, start, use_hint, tol_f
             break
         r = r_t
         R = R_t
-        ev = ev_t
+        ev, ev_t = ev_t, ev
+        energy = e_t
         has_H_ev = False
-    if status == STATUS_OK and not has_H_ev:
-        # Every caller of a solution asks for its stability or stiffness: a few µs here
-        # instead of the reference's Hessian in numpy.
+    if status == STATUS_OK and want_hessian and not has_H_ev:
         H_ev = _hessian(arrays, kc, ev)
         has_H_ev = True
-    return (status, iterations, escapes, res_f, res_m, ev[0], has_H_ev, has_H,
-            _pack_result(r, R, H, ev, H_ev))
+    # The result in one buffer (boxing one array for Python costs about as much as
+    # boxing a scalar; the 19 separate arrays cost ~8 µs a call), in layout() order.
+    size = r.size + R.size + H.size + size_ev + H_ev.size
+    buf = np.empty(size)
+    # Every array flat (a reshaped view: numba's ravel copies): one _put
+    # specialisation instead of one per dimension (compile time).
+    o = _put(buf, np.int64(0), r.reshape(r.size))  # not a literal: one _put signature
+    o = _put(buf, o, R.reshape(R.size))
+    o = _put(buf, o, H.reshape(H.size))
+    o = _put(buf, o, ev)
+    o = _put(buf, o, H_ev.reshape(H_ev.size))
+    return status, iterations, escapes, res_f, res_m, energy, has_H_ev, has_H, buf
 
 
 @njit(cache=True, error_model="numpy")
@@ -941,7 +987,7 @@ def solve_batch(mf, mi, palm, kc, rest, gravity, force, torque, starts, use_hint
     out = np.empty((0, 0))
     for i in range(N):
         res = solve(mf, mi, palm, kc, rest[i], gravity, force, torque, starts[i],
-                    use_hint[i], tol_f, tol_m, max_iter, escape_saddles)
+                    use_hint[i], tol_f, tol_m, max_iter, escape_saddles, True)
         status[i] = res[0]
         iterations[i] = res[1]
         has_hint[i] = res[7]
@@ -955,7 +1001,7 @@ def solve_batch(mf, mi, palm, kc, rest, gravity, force, torque, starts, use_hint
 
 def layout(nb, E, C):
     """Offsets of the fields in :func:`solve`'s flat result buffer: a dict ``name →
-    (start, shape)`` in the order :func:`_pack_result` writes them (plain Python, used
+    (start, shape)`` in the order :func:`solve` writes them (plain Python, used
     by the front end to make views)."""
     n = 6 * nb
     fields = (("positions", (nb, 3)), ("rotations", (nb, 3, 3)), ("last_hessian", (n, n)),
@@ -978,43 +1024,15 @@ def layout(nb, E, C):
 
 @njit(cache=True, error_model="numpy")
 def _put(buf, o, a):
-    """Copy the 1-D array ``a`` into ``buf[o:]``; returns the next offset."""
+    """Copy the 1-D array ``a`` into ``buf[o:]``; returns the next offset.
+
+    Through a view indexed by the loop counter: ``buf[o + i]`` may be negative as far
+    as LLVM can tell, so it kept numba's wraparound check per element and did not
+    vectorise (4 µs instead of 0.5 µs for a contact model's result)."""
+    out = buf[o:o + a.shape[0]]
     for i in range(a.shape[0]):
-        buf[o + i] = a[i]
+        out[i] = a[i]
     return o + a.shape[0]
-
-
-@njit(cache=True, error_model="numpy")
-def _pack_result(r, R, H_last, ev, H_ev):
-    """The arrays of a solve result in one buffer (boxing one array for Python costs
-    about as much as boxing a scalar; the 19 separate arrays cost ~8 µs a call)."""
-    size = (r.size + R.size + H_last.size + ev[1].size + ev[2].size + ev[3].size
-            + ev[4].size + ev[5].size + ev[6].size + ev[7].size + ev[8].size + ev[9].size
-            + ev[10].size + ev[11].size + ev[12].size + ev[13].size + ev[14].size
-            + ev[15].size + H_ev.size)
-    buf = np.empty(size)
-    # Every array flat (a view of a C-contiguous array): one _put specialisation
-    # instead of one per dimension (compile time).
-    o = _put(buf, 0, r.ravel())
-    o = _put(buf, o, R.ravel())
-    o = _put(buf, o, H_last.ravel())
-    o = _put(buf, o, ev[1])
-    o = _put(buf, o, ev[2].ravel())
-    o = _put(buf, o, ev[3].ravel())
-    o = _put(buf, o, ev[4])
-    o = _put(buf, o, ev[5])
-    o = _put(buf, o, ev[6])
-    o = _put(buf, o, ev[7].ravel())
-    o = _put(buf, o, ev[8])
-    o = _put(buf, o, ev[9].ravel())
-    o = _put(buf, o, ev[10])
-    o = _put(buf, o, ev[11].ravel())
-    o = _put(buf, o, ev[12].ravel())
-    o = _put(buf, o, ev[13].ravel())
-    o = _put(buf, o, ev[14].ravel())
-    o = _put(buf, o, ev[15])
-    o = _put(buf, o, H_ev.ravel())
-    return buf
 
 
 @njit(cache=True, error_model="numpy")
@@ -1056,8 +1074,27 @@ def _unpack(mf, mi):
 @njit(cache=True, error_model="numpy")
 def evaluate_with_hessian(arrays, palm, kc, r, R, rest, gravity, force, torque):
     """Energy, gradient and Hessian at one state: ``(energy, gradient, hessian)``."""
-    ev = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque)
-    return ev[0], ev[1], _hessian(arrays, kc, ev)
+    nb = r.shape[0]
+    ev = np.empty(_ev_size(nb, arrays[2].shape[0], arrays[10].shape[0]))
+    energy = _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, ev)
+    return energy, ev[:6 * nb].copy(), _hessian(arrays, kc, ev)
+
+
+@njit(cache=True, error_model="numpy")
+def final_hessian(mf, mi, kc, buf):
+    """Write the Hessian of the evaluation held in a :func:`solve` result buffer into
+    the buffer's last field (``hessian``, :func:`layout`): the same
+    :func:`_hessian` of the same arrays as :func:`solve` would have computed, so the
+    same numbers."""
+    arrays = _unpack(mf, mi)
+    E = mi[0]
+    nb = mi[1]
+    C = mi[2]
+    n = 6 * nb
+    o = 12 * nb + n * n  # positions, rotations, last_hessian
+    size_ev = _ev_size(nb, E, C)
+    H = _hessian(arrays, kc, buf[o:o + size_ev])
+    _put(buf, o + size_ev, H.reshape(H.size))
 
 
 @njit(cache=True, error_model="numpy")
