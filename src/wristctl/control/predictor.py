@@ -12,16 +12,14 @@ benchmark and tests measure it against exact solves.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.kinematics import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
-from wristctl.statics.rotations import (
-    matrix_from_rotation_vector,
-    quaternion_from_matrix,
-    rotate_quaternion,
-)
+from wristctl.statics.rotations import matrix_from_rotation_vector, quaternion_from_matrix
 
 FloatArray = NDArray[np.float64]
 
@@ -61,6 +59,7 @@ class StaticsPredictor:
         self._dr: list[FloatArray] = []
         self._base: list[FloatArray] = []
         self._J: list[FloatArray] = []
+        self._qt: list[tuple[float, float, float, float]] = []  # _q as plain floats
         self._last: EquilibriumResult | None = None
         self._hint = 0
         self.solves = 0
@@ -84,6 +83,7 @@ class StaticsPredictor:
         self._dphi.append(res.state_sensitivity[6 * p + 3 : 6 * p + 6].copy())
         self._r.append(res.positions[p].copy())
         self._q.append(res.quaternion("palm"))
+        self._qt.append(tuple(self._q[-1].tolist()))
         self._dr.append(res.state_sensitivity[6 * p : 6 * p + 3].copy())
         # The tick's view of the point: one value vector and one Jacobian, so a
         # prediction is a single matrix-vector product.
@@ -93,8 +93,10 @@ class StaticsPredictor:
 
     def _nearest(self, u: FloatArray) -> int:
         i = self._hint
-        if i < len(self._T) and np.max(np.abs(self._u[i] - u)) <= self.radius_m:
-            return i  # motion is continuous: the last point usually still serves
+        # Motion is continuous: the last point usually still serves.  The ∞-norm on
+        # plain floats (numpy's reductions cost more than the values on four tendons).
+        if i < len(self._T) and max(map(abs, (u - self._u[i]).tolist())) <= self.radius_m:
+            return i
         if len(self._T):
             d = np.max(np.abs(self._u - u), axis=1)
             i = int(np.argmin(d))
@@ -139,13 +141,49 @@ class StaticsPredictor:
         -------
         tensions [N], lengths [m], palm position [m], palm quaternion (w, x, y, z)
         """
+        y, q = self._tick_values(motors)
+        n = len(self._T[self._hint])
+        return (np.array(y[:n]), np.array(y[n:2 * n]), np.array(y[2 * n:2 * n + 3]),
+                np.array(q))
+
+    def check_values(self, motors: FloatArray) -> tuple[float, float, float, list[float],
+                                                        tuple[float, float, float, float]]:
+        """What the control tick checks and records, as plain floats (one lookup).
+
+        The same first-order prediction as :meth:`evaluate`, reduced to what the tick
+        uses, without building arrays.
+
+        Parameters
+        ----------
+        motors : ndarray, shape (n_motors,)
+            Joint motor coordinates (finite; the caller checked them).
+
+        Returns
+        -------
+        t_min, t_max : float
+            Smallest and largest predicted tendon tension [N].
+        l_min : float
+            Smallest predicted tendon length [m].
+        position : list of float
+            Palm position [m], 3 values.
+        quaternion : tuple of float
+            Palm orientation ``(w, x, y, z)``.
+        """
+        y, q = self._tick_values(motors)
+        n = len(self._T[self._hint])
+        t = y[:n]
+        return min(t), max(t), min(y[n:2 * n]), y[2 * n:2 * n + 3], q
+
+    def _tick_values(self, motors: FloatArray) -> tuple[list[float],
+                                                        tuple[float, float, float, float]]:
+        """The stacked prediction ``[T, L, r, φ]`` as a list, and the palm quaternion."""
         a = self.actuation
         u = a.neutral + a.matrix @ motors  # no re-validation in the tick
         i = self._nearest(u)
         self._hint = i
-        y = self._base[i] + self._J[i] @ (u - self._u[i])
+        y = (self._base[i] + self._J[i] @ (u - self._u[i])).tolist()
         n = len(self._T[i])
-        return y[:n], y[n:2 * n], y[2 * n:2 * n + 3], rotate_quaternion(y[2 * n + 3:], self._q[i])
+        return y, _rotate_quaternion(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5], self._qt[i])
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
         """Palm orientation ``(w, x, y, z)`` predicted for joint motor coordinates."""
@@ -163,3 +201,19 @@ class StaticsPredictor:
             u = self.actuation.rest_lengths_from_motors(m)
             self._hint = self._nearest(u)
 
+
+
+def _rotate_quaternion(x: float, y: float, z: float,
+                       q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """:func:`~wristctl.statics.rotations.rotate_quaternion` on plain floats (the same
+    operations in the same order, so the same values), returning a tuple."""
+    t = math.sqrt(x * x + y * y + z * z)
+    if t < 1e-12:
+        return q
+    s = math.sin(0.5 * t) / t
+    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
+    w2, x2, y2, z2 = q
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    out = (w, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+           w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+    return (-out[0], -out[1], -out[2], -out[3]) if w < 0 else out
