@@ -43,6 +43,10 @@ class PathInverse:
         self.stiffness_radius = float(stiffness_radius)
         self.fd_step_m = float(fd_step_m)
         self._x = np.empty((0, 3))
+        self._xrows: list[FloatArray] = []  # the rows of _x, as arrays and as floats
+        self._xl: list[list[float]] = []
+        self._last_x: list[float] | None = None  # the last query and its answer
+        self._last_m = np.full(3, np.nan)
         self._m: list[FloatArray] = []
         self._Jinv: list[FloatArray] = []
         self._scale = np.array([1.0 / tilt_radius_rad, 1.0 / tilt_radius_rad, 0.0])
@@ -81,6 +85,9 @@ class PathInverse:
                                            gravity=self.ik.gravity, start=eq).radial_stiffness
             J[2, j] = (kp - km) / (2.0 * steps[j])
         self._x = np.vstack([self._x, x])
+        self._xrows.append(x.copy())
+        self._xl.append(x.tolist())
+        self._last_x = None  # a new point may serve the last query better
         self._m.append(m.copy())
         self._Jinv.append(np.linalg.inv(J))
         return len(self._m) - 1
@@ -92,10 +99,18 @@ class PathInverse:
         return np.maximum(np.max(tilt, axis=-1), k)
 
     def motors(self, x: ArrayLike) -> FloatArray:
-        """Motor coordinates for task point ``x`` (first order from the nearest point)."""
+        """Motor coordinates for task point ``x`` (first order from the nearest point).
+
+        A query at the same point as the last one (a dwell holds its target) returns
+        the last answer without recomputing it; the nearest-point test runs on plain
+        floats (numpy's per-call cost exceeds the arithmetic on three values).
+        """
         x = np.asarray(x, dtype=float)
+        xl = x.tolist()
+        if xl == self._last_x:
+            return self._last_m.copy()
         i = self._hint
-        if not (i < len(self._m) and self._distance(i, x) <= 1.0):
+        if not (i < len(self._m) and self._within(i, xl)):
             if len(self._m):
                 d = self._distance(slice(None), x)
                 i = int(np.argmin(d))
@@ -104,7 +119,16 @@ class PathInverse:
             else:
                 i = self.add(x)
         self._hint = i
-        return self._m[i] + self._Jinv[i] @ (x - self._x[i])
+        m = self._m[i] + self._Jinv[i] @ (x - self._xrows[i])
+        self._last_x, self._last_m = xl, m
+        return m.copy()
+
+    def _within(self, i: int, x: list[float]) -> bool:
+        """``_distance(i, x) <= 1`` on plain floats (the same operations; False for NaN)."""
+        xi = self._xl[i]
+        r = self.tilt_radius_rad
+        return (abs(xi[0] - x[0]) / r <= 1.0 and abs(xi[1] - x[1]) / r <= 1.0
+                and abs(xi[2] - x[2]) / (x[2] * self.stiffness_radius) <= 1.0)
 
     def prime(self, samples: ArrayLike) -> None:
         """Solve along a path given as task points in path order (before motion)."""
