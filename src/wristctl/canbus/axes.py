@@ -194,6 +194,13 @@ class AxisAdapter:
         self.setpoint_what = f"setpoint to {self.where}"
         self._clock = clock
         self.enable_mark: int | None = None  # feedback count at the enable request
+        # The setpoint's limits and joint → motor conversion, read once (spec is frozen).
+        self._pmin, self._pmax = spec.position_min, spec.position_max
+        self._vlim = spec.velocity_limit
+        self._sign = spec.sign
+        self._k_turns = spec.sign * spec.turns_per_joint_unit
+        self._offset_turns = spec.zero_offset_turns
+        self._k_torque = TWO_PI * spec.turns_per_joint_unit
 
     # -- the bus budget, known before a bus opens
     @staticmethod
@@ -241,6 +248,12 @@ class AxisAdapter:
         ValueError
             Outside the motor's position or velocity limit, or overflowing a field.
         """
+        if self._pmin <= p <= self._pmax and abs(v) <= self._vlim:
+            # The MotorSpec conversions on plain floats, constants folded (the same
+            # operations in the same order, so the same values).
+            k = self._k_turns
+            return self._encode(k * p + self._offset_turns, k * v,
+                                self._sign * e / self._k_torque)
         spec = self.spec
         if not spec.position_min <= p <= spec.position_max:
             u = spec.joint_unit
@@ -316,6 +329,7 @@ class ODriveAxis(AxisAdapter):
                  watchdog_frames: Sequence[can.Message] = ()) -> None:
         super().__init__(spec, clock)
         self._config = config
+        self._node = spec.node_id
         self._watchdog_frames = tuple(watchdog_frames)
         self._handlers = {
             Command.HEARTBEAT: self._on_heartbeat,
@@ -365,8 +379,7 @@ class ODriveAxis(AxisAdapter):
                 for cmd in cmds]
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
-        return (odrive.encode_set_input_pos(self.spec.node_id, turns, turns_s, torque_Nm),
-                (), ())
+        return (odrive.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
 
     def feedback_count(self) -> int:
         return self.state.heartbeats

@@ -872,7 +872,7 @@ class MotorDriver:
         pos = self._values(positions, "positions")
         vel = self._values(velocities, "velocities")
         eff = self._values(efforts, "efforts")
-        frames: list[tuple[can.Message, str]] = []
+        frames: list[can.Message] = []
         clamps: dict[str, tuple[str, ...]] = {}
         nudges: list[tuple[str, str]] = []
         for axis, p, v, e in zip(self._axis_list, pos, vel, eff):  # noqa: B905 (same length)
@@ -881,14 +881,20 @@ class MotorDriver:
                 clamps[axis.spec.name] = clamped
             if nudged:
                 nudges.extend((axis.spec.name, f) for f in nudged)
-            frames.append((msg, axis.setpoint_what))
+            frames.append(msg)
+        if clamps or nudges:
+            self._count_mit(clamps, nudges)
+        for msg, axis in zip(frames, self._axis_list):  # noqa: B905 (same length)
+            self._send(msg, axis.setpoint_what)
+        return clamps
+
+    def _count_mit(self, clamps: dict[str, tuple[str, ...]],
+                   nudges: list[tuple[str, str]]) -> None:
+        counters = self._counters
         for name, fields in clamps.items():
             for f in fields:
                 key = (name, f)
-                self._counters.mit_clamps[key] = self._counters.mit_clamps.get(key, 0) + 1
+                counters.mit_clamps[key] = counters.mit_clamps.get(key, 0) + 1
         for key in nudges:
-            self._counters.mit_nudges[key] = self._counters.mit_nudges.get(key, 0) + 1
-        for msg, what in frames:
-            self._send(msg, what)
-        return clamps
+            counters.mit_nudges[key] = counters.mit_nudges.get(key, 0) + 1
 

@@ -488,10 +488,29 @@ def encode_set_input_pos(
         A value is not finite, or a feed-forward overflows its int16 field (values are
         never wrapped or clamped).
     """
+    # The per-cycle path: one validation of plain floats, a precompiled struct.  Any
+    # value it does not accept takes the checked path below, which says what is wrong.
+    try:
+        pos = float(position_rev)
+        vel = round(float(velocity_ff_rev_s) / FF_SCALE)
+        trq = round(float(torque_ff_Nm) / FF_SCALE)
+    except (OverflowError, ValueError):  # ±inf, NaN
+        pass
+    else:
+        if (abs(pos) <= FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
+                and _INT16_MIN <= trq <= _INT16_MAX and type(node_id) is int
+                and 0 <= node_id <= NODE_ID_MAX):
+            return can.Message(arbitration_id=(node_id << CMD_ID_BITS) | _SET_INPUT_POS_ID,
+                               is_extended_id=False, dlc=8,
+                               data=_SET_INPUT_POS.pack(pos, vel, trq))
     pos = _float32("position_rev", position_rev)
     vel = _fixed_int16("velocity_ff_rev_s", velocity_ff_rev_s, "rev/s")
     trq = _fixed_int16("torque_ff_Nm", torque_ff_Nm, "N·m")
-    return _data(node_id, Command.SET_INPUT_POS, struct.pack("<fhh", pos, vel, trq))
+    return _data(node_id, Command.SET_INPUT_POS, _SET_INPUT_POS.pack(pos, vel, trq))
+
+
+_SET_INPUT_POS = struct.Struct("<fhh")
+_SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
 
 
 def encode_set_limits(
