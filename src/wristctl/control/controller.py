@@ -68,6 +68,16 @@ _COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECO
     TIMES.index(n) for n in TIMES)
 
 
+(_C_T, _C_STATE, _C_SEGMENT, _C_DWELL, _C_RX, _C_RY, _C_K, _C_PX, _C_PY, _C_PZ, _C_QW, _C_QX,
+ _C_QY, _C_QZ, _C_TMIN, _C_TMAX, _C_LMIN, _C_POSE_T, _C_PALM_PX, _C_PALM_PY, _C_PALM_PZ,
+ _C_PALM_QW, _C_PALM_QX, _C_PALM_QY, _C_PALM_QZ, _C_COMPUTE) = (COLUMN[n] for n in (
+    "t_s", "state", "segment", "dwell", "cmd_rx_deg", "cmd_ry_deg", "cmd_stiffness_N_per_m",
+    "cmd_px_m", "cmd_py_m", "cmd_pz_m", "cmd_qw", "cmd_qx", "cmd_qy", "cmd_qz",
+    "tension_min_N", "tension_max_N", "tendon_length_min_m", "pose_t_s", "palm_px_m",
+    "palm_py_m", "palm_pz_m", "palm_qw", "palm_qx", "palm_qy", "palm_qz", "tick_compute_s"))
+"""Telemetry columns the tick writes, by index."""
+
+
 class SafetyFault(WristError):
     """A safety check failed during motion (the message says which and by how much)."""
 
@@ -215,6 +225,8 @@ class Controller:
         self._t_min = self._t_max = self._l_min = math.nan  # predicted, of the last check
         self._last_pose_t = -math.inf
         self._dwell = False
+        self._task_space = scene.space == "task"
+        self._pose_columns_set = True  # the pose columns hold a sample (NaN them when none)
 
     # ----------------------------------------------------------------- control
     def request_stop(self, reason: str, signum: int | None = None) -> None:
@@ -520,7 +532,7 @@ class Controller:
     def _commit_row(self, compute: float) -> None:
         """Keep the tick's telemetry row (filled by :meth:`_record`) with its compute time."""
         if self._row is not None:
-            self._row[COLUMN["tick_compute_s"]] = compute
+            self._row[_C_COMPUTE] = compute
             self.recorder.commit()
             self._row = None
 
@@ -610,11 +622,11 @@ class Controller:
             if not lo <= m[j] <= hi:
                 raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
                                   f"[{lo:.6g}, {hi:.6g}]")
-        T, L, self._p_pred, self._q_pred = self.predictor.evaluate(self._sp)
+        (self._t_min, self._t_max, self._l_min, self._p_pred,
+         self._q_pred) = self.predictor.check_values(self._sp)
         t_lo, t_hi = self.safety.tension_window
-        Tl = T.tolist()
-        self._t_min, self._t_max, self._l_min = min(Tl), max(Tl), min(L.tolist())
         if self._t_min < t_lo or self._t_max > t_hi:
+            T = self.predictor.evaluate(self._sp)[0]
             raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
                               f"[{t_lo}, {t_hi}] N")
         if self._l_min < self.safety.min_length_m:
@@ -626,43 +638,47 @@ class Controller:
         commits it once timed.
 
         The setpoint and feedback columns are views of the arrays the tick works in
-        (:attr:`_tel`), so only the other columns are written here.
+        (:attr:`_tel`), so only the other columns are written here, value by value
+        (a slice assignment from a list costs more than a few element stores).
         """
         r = self._tel
-        c = COLUMN
-        r[c["t_s"]] = now - self._t0
-        r[c["state"]] = int(self.state)
-        r[c["segment"]] = index
-        r[c["dwell"]] = 1.0 if self._dwell else 0.0
-        task = self.scene.space == "task"
+        r[_C_T] = now - self._t0
+        running = self.state == State.RUNNING
+        r[_C_STATE] = int(self.state)
+        r[_C_SEGMENT] = index
+        r[_C_DWELL] = 1.0 if self._dwell else 0.0
+        task = self._task_space
+        rx = ry = math.nan
         if task:
-            r[c["cmd_rx_deg"]] = math.degrees(self._task[0])
-            r[c["cmd_ry_deg"]] = math.degrees(self._task[1])
-            r[c["cmd_stiffness_N_per_m"]] = self._task[2]
+            rx, ry, k = self._task.tolist()
+            r[_C_RX] = math.degrees(rx)
+            r[_C_RY] = math.degrees(ry)
+            r[_C_K] = k
         # The commanded palm pose: what the model predicts for the commanded motors
         # (task scenes command the orientation itself).
-        if self.state == State.RUNNING:
+        if running:
             p_cmd, q_cmd = self._p_pred, self._q_pred
         else:
-            _, _, p_cmd, q_cmd = self.predictor.evaluate(self._sp)
-        if task and self.state == State.RUNNING and math.isfinite(self._task[0]):
-            q_cmd = quaternion_from_tilt(self._task[0], self._task[1])
+            *_, p_cmd, q_cmd = self.predictor.check_values(self._sp)
+        if task and running and math.isfinite(rx):
+            q_cmd = quaternion_from_tilt(rx, ry)
         self._q_cmd = q_cmd
-        r[c["cmd_px_m"]:c["cmd_pz_m"] + 1] = p_cmd
-        r[c["cmd_qw"]:c["cmd_qz"] + 1] = q_cmd
-        r[c["tension_min_N"]] = self._t_min
-        r[c["tension_max_N"]] = self._t_max
-        r[c["tendon_length_min_m"]] = self._l_min
+        r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
+        r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
+        r[_C_TMIN] = self._t_min
+        r[_C_TMAX] = self._t_max
+        r[_C_LMIN] = self._l_min
         sample = None if self.pose_source is None else self.pose_source.latest(now)
         if sample is not None:
-            r[c["pose_t_s"]] = sample.t - self._t0
-            r[c["palm_px_m"]:c["palm_pz_m"] + 1] = sample.position_m
-            r[c["palm_qw"]:c["palm_qz"] + 1] = sample.quaternion_wxyz
+            r[_C_POSE_T] = sample.t - self._t0
+            r[_C_PALM_PX], r[_C_PALM_PY], r[_C_PALM_PZ] = sample.position_m
+            r[_C_PALM_QW], r[_C_PALM_QX], r[_C_PALM_QY], r[_C_PALM_QZ] = sample.quaternion_wxyz
             if sample.t > self._last_pose_t:
                 self._last_pose_t = sample.t
                 self._track(sample)
-        else:
-            r[c["pose_t_s"]:c["palm_qz"] + 1] = np.nan
+        elif self._pose_columns_set:
+            r[_C_POSE_T:_C_PALM_QZ + 1] = np.nan
+        self._pose_columns_set = sample is not None
         self._row = self.recorder.put(r)
 
     def _track(self, sample: PoseSample) -> None:
