@@ -55,12 +55,13 @@ class SolveEveryTick(StaticsPredictor):
     """The safety check's baseline: solve the statics exactly at every query and
     keep no linearisation point."""
 
-    def _nearest(self, u):
+    def _nearest_du(self, u):
         self._u = self._u[:0]
         for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
                       self._r, self._q, self._dr, self._base, self._J, self._qt):
             store.clear()
-        return self._add(u)
+        i = self._add(u)
+        return i, u - self._u[i]
 
 
 def _run_everything(name: str, prepared) -> tuple[dict, float]:

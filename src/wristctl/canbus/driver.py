@@ -124,6 +124,8 @@ class LoopRateError(InputError):
                          f"{math.floor(max_rate_hz):d} Hz")
 
 
+_COMMANDS = {int(c): c for c in Command}
+
 # Setpoints per watchdog window: one late cycle must not disarm a drive.
 _CYCLES_PER_WATCHDOG = 2
 
@@ -434,9 +436,8 @@ class MotorDriver:
         if axis is None:
             c.unknown_id += 1
             return None
-        try:
-            cmd = Command(aid & odrive.CMD_ID_MASK)
-        except ValueError:
+        cmd = _COMMANDS.get(aid & odrive.CMD_ID_MASK)  # a dict: Command(...) costs a µs
+        if cmd is None:
             c.unknown_id += 1
             return None
         if cmd not in odrive.DRIVE_TO_HOST:

@@ -218,9 +218,8 @@ class Controller:
         self._iq = self._tel[c["iq_m1_A"]:c["iq_m3_A"] + 1]
         self._sp[:] = 0.0
         self._spv[:] = 0.0
-        self._sp_prev = np.zeros(3)
-        self._sp_sent = np.zeros(3)  # the last setpoint that passed every check and left
-        self._spv_sent = np.zeros(3)
+        # The last setpoint and velocity that passed every check and left.
+        self._sent: tuple[list[float], list[float]] = ([0.0] * 3, [0.0] * 3)
         self._task = np.full(3, np.nan)
         self._t_min = self._t_max = self._l_min = math.nan  # predicted, of the last check
         self._last_pose_t = -math.inf
@@ -317,8 +316,7 @@ class Controller:
         self.driver.start_streaming(self.rate_hz)
         states = self.driver.states()
         self._sp[:] = [states[n].position for n in self.driver.names]
-        self._sp_prev[:] = self._sp
-        self._sp_sent[:] = self._sp
+        self._sent = (self._sp.tolist(), self._sent[1])
         self._transition(State.READY, "drives in closed loop")
         return True
 
@@ -558,20 +556,22 @@ class Controller:
         else:
             motors = traj.position
         t4 = clock()
-        self._sp_prev[:] = self._sp
-        self._sp[:] = motors
+        # Elementwise arithmetic on plain floats (the same IEEE operations as numpy's).
+        sp = motors.tolist()
         if task:  # over the cycles since the last command (more than one after a stall)
-            self._spv[:] = (self._sp - self._sp_prev) * (self.rate_hz / (1 + self._coasted))
+            f = self.rate_hz / (1 + self._coasted)
+            spv = [(a - b) * f for a, b in zip(sp, self._sp.tolist())]  # noqa: B905
         else:
-            self._spv[:] = traj.velocity
-        self._check_limits(now)
+            spv = traj.velocity.tolist()
+        self._sp[:] = motors
+        self._spv[:] = spv
+        self._check_limits(sp, spv)
         t5 = clock()
         try:
             d.send_setpoints(self._sp, self._spv)
         except ValueError as exc:  # the driver's own range/velocity guard
             raise SafetyFault(f"setpoint refused by the driver: {exc}") from exc
-        self._sp_sent[:] = self._sp
-        self._spv_sent[:] = self._spv
+        self._sent = sp, spv
         t6 = clock()
         self._record(now, index)
         t7 = clock()
@@ -613,10 +613,10 @@ class Controller:
                 f"following error of {self.driver.names[bad]}: {err:.4g} exceeds "
                 f"{self.settings.following_error[bad]:.4g} (joint units)")
 
-    def _check_limits(self, now: float) -> None:
-        m = self._sp.tolist()
+    def _check_limits(self, m: list[float], mv: list[float]) -> None:
+        """Check the setpoint ``m`` (also in :attr:`_sp`) and its velocity ``mv``."""
         finite = math.isfinite
-        if not (all(map(finite, m)) and all(map(finite, self._spv.tolist()))):
+        if not (all(map(finite, m)) and all(map(finite, mv))):
             raise SafetyFault(f"non-finite setpoint {m}")
         for j, (lo, hi) in enumerate(self._ranges):
             if not lo <= m[j] <= hi:
@@ -661,7 +661,7 @@ class Controller:
         else:
             *_, p_cmd, q_cmd = self.predictor.check_values(self._sp)
         if task and running and math.isfinite(rx):
-            q_cmd = quaternion_from_tilt(rx, ry)
+            q_cmd = _tilt_quaternion(rx, ry)
         self._q_cmd = q_cmd
         r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
         r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
@@ -713,8 +713,7 @@ class Controller:
         s = self.settings
         # Brake from the last command that was checked and sent: the one that tripped
         # the check (a non-finite or out-of-range value) never left.
-        self._sp[:] = self._sp_sent
-        self._spv[:] = self._spv_sent
+        self._sp[:], self._spv[:] = self._sent
         brake = OnlineTrajectory(AxisLimits(s.motor_limits.max_velocity,
                                             s.stop_limits.max_acceleration,
                                             s.stop_limits.max_jerk),
@@ -736,7 +735,6 @@ class Controller:
                 self.driver.poll()
                 now = self.clock.now()
                 done = brake.step()
-                self._sp_prev[:] = self._sp
                 self._sp[:] = brake.position
                 self._spv[:] = brake.velocity
                 self._stop_feedback(now)
@@ -821,3 +819,14 @@ class Controller:
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
         }
+
+
+def _tilt_quaternion(rx: float, ry: float) -> tuple[float, float, float, float]:
+    """:func:`~wristctl.statics.rotations.quaternion_from_tilt` as a tuple of plain floats
+    (``np.hypot`` kept for the angle; the trigonometry on floats, numpy's per-call cost
+    exceeding the arithmetic)."""
+    theta = float(np.hypot(rx, ry))
+    if theta < 1e-15:
+        return (1.0, 0.0, 0.0, 0.0)
+    s = math.sin(theta / 2.0) / theta
+    return (math.cos(theta / 2.0), rx * s, ry * s, 0.0)

@@ -46,6 +46,7 @@ class StaticsPredictor:
         self.actuation = actuation
         self.radius_m = float(radius_m)
         self.gravity = None if gravity is None else np.asarray(gravity, dtype=float)
+        self._neutral, self._matrix = actuation.neutral, actuation.matrix
         n = len(model.tendon_names)
         self._u = np.empty((0, n))
         self._T: list[FloatArray] = []
@@ -92,17 +93,24 @@ class StaticsPredictor:
         return len(self._T) - 1
 
     def _nearest(self, u: FloatArray) -> int:
+        return self._nearest_du(u)[0]
+
+    def _nearest_du(self, u: FloatArray) -> tuple[int, FloatArray]:
+        """The point that answers ``u`` (added when none is near) and ``u - u_i``."""
         i = self._hint
         # Motion is continuous: the last point usually still serves.  The ∞-norm on
         # plain floats (numpy's reductions cost more than the values on four tendons).
-        if i < len(self._T) and max(map(abs, (u - self._u[i]).tolist())) <= self.radius_m:
-            return i
+        if i < len(self._T):
+            du = u - self._u[i]
+            if max(map(abs, du.tolist())) <= self.radius_m:
+                return i, du
         if len(self._T):
             d = np.max(np.abs(self._u - u), axis=1)
             i = int(np.argmin(d))
             if d[i] <= self.radius_m:
-                return i
-        return self._add(u)
+                return i, u - self._u[i]
+        i = self._add(u)
+        return i, u - self._u[i]
 
     def predict_rest(self, rest_lengths: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Tensions [N] and lengths [m] of the tendons for rest lengths ``u`` [m]."""
@@ -177,11 +185,11 @@ class StaticsPredictor:
     def _tick_values(self, motors: FloatArray) -> tuple[list[float],
                                                         tuple[float, float, float, float]]:
         """The stacked prediction ``[T, L, r, φ]`` as a list, and the palm quaternion."""
-        a = self.actuation
-        u = a.neutral + a.matrix @ motors  # no re-validation in the tick
-        i = self._nearest(u)
+        # ``.dot``: the same BLAS product as ``@`` at half the call cost.
+        u = self._neutral + self._matrix.dot(motors)  # no re-validation in the tick
+        i, du = self._nearest_du(u)
         self._hint = i
-        y = (self._base[i] + self._J[i] @ (u - self._u[i])).tolist()
+        y = (self._base[i] + self._J[i].dot(du)).tolist()
         n = len(self._T[i])
         return y, _rotate_quaternion(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5], self._qt[i])
 

@@ -119,7 +119,7 @@ class PathInverse:
             else:
                 i = self.add(x)
         self._hint = i
-        m = self._m[i] + self._Jinv[i] @ (x - self._xrows[i])
+        m = self._m[i] + self._Jinv[i].dot(x - self._xrows[i])  # `@`'s product, cheaper
         self._last_x, self._last_m = xl, m
         return m.copy()
 
