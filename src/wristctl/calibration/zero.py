@@ -63,7 +63,7 @@ from wristctl.calibration.landmarks import (
     screw_index,
 )
 from wristctl.calibration.settings import ZeroSettings, load_zero_settings
-from wristctl.canbus.driver import EnableTimeout, MotorDriver, MotorState
+from wristctl.canbus.driver import EnableTimeout, MotorDriver, MotorState, ODriveState
 from wristctl.canbus.odrive import AxisState, ControlMode
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
@@ -383,11 +383,14 @@ class _Homing:
                 raise CalibrationError(
                     f"{name}: position feedback stale {during} (last {age}; "
                     f"feedback_timeout_s = {spec.feedback_timeout_s} s)")
-            if s.axis_state is not None and s.axis_state != AxisState.CLOSED_LOOP_CONTROL:
+            odrive_state = isinstance(s, ODriveState)  # only ODrives report these
+            if (odrive_state and s.axis_state is not None
+                    and s.axis_state != AxisState.CLOSED_LOOP_CONTROL):
                 raise CalibrationError(f"{name}: left closed loop {during} (axis state "
                                        f"{getattr(s.axis_state, 'name', s.axis_state)})")
-            if s.t_iq is None or now - s.t_iq > spec.feedback_timeout_s:
-                age = "never" if s.t_iq is None else f"{now - s.t_iq:.3g} s ago"
+            t_iq = s.t_iq if odrive_state else None
+            if t_iq is None or now - t_iq > spec.feedback_timeout_s:
+                age = "never" if t_iq is None else f"{now - t_iq:.3g} s ago"
                 raise CalibrationError(
                     f"{name}: no Iq answer {during} (last {age}; "
                     f"feedback_timeout_s = {spec.feedback_timeout_s} s)")

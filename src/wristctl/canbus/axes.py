@@ -3,8 +3,9 @@
 :class:`~wristctl.canbus.driver.MotorDriver` holds one adapter per configured motor
 and asks it, never the protocol name, what to send: the enable sequence, disable,
 e-stop, clear-errors, feedback requests and the setpoint of every cycle.  The
-adapter also parses the drive's frames into its :class:`MotorState` and judges its
-own enable.  :class:`ODriveAxis` speaks CANSimple (firmware 0.6),
+adapter also parses the drive's frames into its state record (:class:`MotorState`,
+with what only that protocol reports in :class:`ODriveState` / :class:`MitState`) and
+judges its own enable.  :class:`ODriveAxis` speaks CANSimple (firmware 0.6),
 :class:`MitAxis` the MIT mini-cheetah protocol (CubeMars AK, DAMIAO DM-J).
 
 The adapters hold no bus: they return frames (:mod:`~wristctl.canbus.odrive` and
@@ -37,11 +38,13 @@ HEARTBEATS_BEFORE_VERDICT = 2
 
 @dataclass(slots=True)
 class MotorState:
-    """One motor's feedback.
+    """One motor's feedback: what every protocol reports.
 
     The driver keeps one per motor and updates it in place as frames arrive; every
     one it hands out (:meth:`~wristctl.canbus.driver.MotorDriver.state`,
-    :meth:`~wristctl.canbus.driver.MotorDriver.states`) is a snapshot copy.
+    :meth:`~wristctl.canbus.driver.MotorDriver.states`) is a snapshot copy.  Each
+    protocol's adapter keeps a subclass with what only its drives report:
+    :class:`ODriveState`, :class:`MitState`.
 
     Joint quantities are in joint units (rad or m, see
     :meth:`~wristctl.config.motors.MotorSpec.joint_from_turns`); ``*_turns`` and
@@ -55,31 +58,14 @@ class MotorState:
         Joint position and velocity.
     position_turns, velocity_turns_s : float or None
         Motor position [turns] and velocity [rev/s] as received (MIT: converted from rad).
-    iq_setpoint_A, iq_measured_A : float or None
-    torque_target_Nm, torque_estimate_Nm : float or None
+    torque_estimate_Nm : float or None
         Motor torque [N·m] (MIT: the reply's torque).
     effort : float or None
         ``torque_estimate_Nm`` at the joint [N·m at the capstan or N on the nut].
-    axis_state : AxisState or int or None
-        ODrive heartbeat state.
-    axis_error : AxisError
-        ODrive heartbeat error bits.
-    procedure_result : ProcedureResult or int or None
-    trajectory_done : bool or None
-    active_errors, disarm_reason : AxisError or None
-        From the last Get_Error answer.
-    mit_status : DamiaoStatus or int or None
-        DAMIAO status nibble.
-    mit_error : CubeMarsError or int or None
-        CubeMars error code (None until an 8-byte reply arrives; older firmware sends none).
-    temperature_C : float or None
-        CubeMars driver temperature [°C] (7- and 8-byte replies).
-    mos_temperature_C, rotor_temperature_C : float or None
-        DAMIAO temperatures [°C].
     frames : int
         Frames from this motor the driver parsed.
-    heartbeats, position_updates : int
-        Frames received of each kind.
+    position_updates : int
+        Position feedback frames received.
     stale : bool
         No position feedback yet, or the newest is older than ``feedback_timeout_s``.
     """
@@ -90,48 +76,69 @@ class MotorState:
     velocity: float | None = None
     position_turns: float | None = None
     velocity_turns_s: float | None = None
-    iq_setpoint_A: float | None = None
-    iq_measured_A: float | None = None
-    torque_target_Nm: float | None = None
     torque_estimate_Nm: float | None = None
     effort: float | None = None
+    frames: int = 0
+    position_updates: int = 0
+    t_position: float | None = None
+    t_torques: float | None = None
+    stale: bool = True
+
+    @property
+    def faulted(self) -> bool:
+        """The drive reports an error (each protocol's subclass says how)."""
+        return False
+
+    @property
+    def error_text(self) -> str:
+        """Decoded errors (each protocol's subclass decodes its own)."""
+        return "no error"
+
+
+@dataclass(slots=True)
+class ODriveState(MotorState):
+    """An ODrive's feedback: :class:`MotorState` and what CANSimple adds.
+
+    Attributes
+    ----------
+    axis_state : AxisState or int or None
+        Heartbeat state.
+    axis_error : AxisError
+        Heartbeat error bits.
+    procedure_result : ProcedureResult or int or None
+    trajectory_done : bool or None
+    active_errors, disarm_reason : AxisError or None
+        From the last Get_Error answer.
+    iq_setpoint_A, iq_measured_A : float or None
+        From Get_Iq.
+    torque_target_Nm : float or None
+        From Get_Torques.
+    heartbeats : int
+        Heartbeats received.
+    """
+
     axis_state: AxisState | int | None = None
     axis_error: AxisError = AxisError.NONE
     procedure_result: odrive.ProcedureResult | int | None = None
     trajectory_done: bool | None = None
     active_errors: AxisError | None = None
     disarm_reason: AxisError | None = None
-    mit_status: mit.DamiaoStatus | int | None = None
-    mit_error: mit.CubeMarsError | int | None = None
-    temperature_C: float | None = None
-    mos_temperature_C: float | None = None
-    rotor_temperature_C: float | None = None
-    frames: int = 0
+    iq_setpoint_A: float | None = None
+    iq_measured_A: float | None = None
+    torque_target_Nm: float | None = None
     heartbeats: int = 0
-    position_updates: int = 0
-    t_position: float | None = None
     t_heartbeat: float | None = None
     t_iq: float | None = None
-    t_torques: float | None = None
     t_error: float | None = None
-    stale: bool = True
 
     @property
     def faulted(self) -> bool:
-        """The drive reports an error (ODrive error bits, a DAMIAO fault status, an AK code)."""
-        return (bool(self.axis_error) or self.mit_status in mit.DAMIAO_FAULTS
-                or bool(self.mit_error))
+        """The heartbeat reports error bits."""
+        return bool(self.axis_error)
 
     @property
     def error_text(self) -> str:
-        """Decoded errors.
-
-        ODrive: heartbeat bits, Get_Error's active errors and disarm reason.  MIT: the
-        DAMIAO status or the CubeMars error code, with the temperatures the reply
-        carries, e.g. ``"error 1: over temperature (driver 92 °C)"``.
-        """
-        if self.protocol == "mit":
-            return self._mit_error_text()
+        """Heartbeat bits, Get_Error's active errors and disarm reason, decoded."""
         parts = [odrive.describe_errors(int(self.axis_error))]
         if self.active_errors is not None and self.active_errors != self.axis_error:
             parts.append(f"active: {odrive.describe_errors(int(self.active_errors))}")
@@ -139,7 +146,38 @@ class MotorState:
             parts.append(f"disarm reason: {odrive.describe_errors(int(self.disarm_reason))}")
         return "; ".join(parts)
 
-    def _mit_error_text(self) -> str:
+
+@dataclass(slots=True)
+class MitState(MotorState):
+    """An MIT motor's feedback: :class:`MotorState` and what its replies add.
+
+    Attributes
+    ----------
+    mit_status : DamiaoStatus or int or None
+        DAMIAO status nibble.
+    mit_error : CubeMarsError or int or None
+        CubeMars error code (None until an 8-byte reply arrives; older firmware sends none).
+    temperature_C : float or None
+        CubeMars driver temperature [°C] (7- and 8-byte replies).
+    mos_temperature_C, rotor_temperature_C : float or None
+        DAMIAO temperatures [°C].
+    """
+
+    mit_status: mit.DamiaoStatus | int | None = None
+    mit_error: mit.CubeMarsError | int | None = None
+    temperature_C: float | None = None
+    mos_temperature_C: float | None = None
+    rotor_temperature_C: float | None = None
+
+    @property
+    def faulted(self) -> bool:
+        """A DAMIAO fault status or a CubeMars error code."""
+        return self.mit_status in mit.DAMIAO_FAULTS or bool(self.mit_error)
+
+    @property
+    def error_text(self) -> str:
+        """The DAMIAO status or the CubeMars error code, with the temperatures the reply
+        carries, e.g. ``"error 1: over temperature (driver 92 °C)"``."""
         temps = []
         if self.temperature_C is not None:
             temps.append(f"driver {self.temperature_C:g} °C")
@@ -189,7 +227,7 @@ class AxisAdapter:
 
     def __init__(self, spec: MotorSpec, clock: object) -> None:
         self.spec = spec
-        self.state = MotorState(spec.name, spec.protocol)
+        self.state = self._new_state(spec)
         self.where = where(spec)
         self.setpoint_what = f"setpoint to {self.where}"
         self._clock = clock
@@ -201,6 +239,11 @@ class AxisAdapter:
         self._k_turns = spec.sign * spec.turns_per_joint_unit
         self._offset_turns = spec.zero_offset_turns
         self._k_torque = TWO_PI * spec.turns_per_joint_unit
+
+    @staticmethod
+    def _new_state(spec: MotorSpec) -> MotorState:
+        """The protocol's state record, empty."""
+        return MotorState(spec.name, spec.protocol)
 
     # -- the bus budget, known before a bus opens
     @staticmethod
@@ -294,8 +337,17 @@ class AxisAdapter:
 
     def pending_text(self) -> str:
         """Why the drive is not (yet) enabled, for the timeout's message."""
-        s = self.state
-        return f"{self.where} in state {state_name(s.axis_state)}, {s.error_text}"
+        return f"{self.where} in state {state_name(None)}, {self.state.error_text}"
+
+    def measured_iq(self) -> float | None:
+        """The newest measured Iq [A]; None where never received or not reported."""
+        return None
+
+    def left_closed_loop_since(self, t: float) -> bool:
+        """Whether feedback newer than ``t`` [s] shows the drive out of closed loop
+        (only ODrive heartbeats tell; :meth:`MotorDriver.await_idle` otherwise waits
+        for the feedback to go stale)."""
+        return False
 
     # -- feedback
     def _set_position(self, turns: float, turns_s: float) -> MotorState:
@@ -339,9 +391,27 @@ class ODriveAxis(AxisAdapter):
             Command.GET_TORQUES: self._on_torques,
         }
 
+    state: ODriveState
+
+    @staticmethod
+    def _new_state(spec: MotorSpec) -> ODriveState:
+        return ODriveState(spec.name, spec.protocol)
+
     @staticmethod
     def cycle_frames(spec: MotorSpec) -> list[FrameSpec]:
         return [FrameSpec(odrive.DLC[Command.SET_INPUT_POS])]
+
+    def pending_text(self) -> str:
+        s = self.state
+        return f"{self.where} in state {state_name(s.axis_state)}, {s.error_text}"
+
+    def measured_iq(self) -> float | None:
+        return self.state.iq_measured_A
+
+    def left_closed_loop_since(self, t: float) -> bool:
+        s = self.state
+        return (s.t_heartbeat is not None and s.t_heartbeat > t
+                and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
 
     @staticmethod
     def background_frames(spec: MotorSpec) -> list[tuple[float, FrameSpec]]:
@@ -457,6 +527,12 @@ class MitAxis(AxisAdapter):
         self.damiao = model.reply_layout is mit.ReplyLayout.DAMIAO
         # The id a reply carries: DAMIAO sends only the low nibble back.
         self.reply_id = spec.node_id & mit.DAMIAO_REPLY_ID_MASK if self.damiao else spec.node_id
+
+    state: MitState
+
+    @staticmethod
+    def _new_state(spec: MotorSpec) -> MitState:
+        return MitState(spec.name, spec.protocol)
 
     @staticmethod
     def cycle_frames(spec: MotorSpec) -> list[FrameSpec]:

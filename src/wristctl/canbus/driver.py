@@ -42,21 +42,24 @@ from wristctl.canbus import odrive
 from wristctl.canbus.axes import (
     AxisAdapter,
     MitAxis,
+    MitState,
     MotorState,
     ODriveAxis,
+    ODriveState,
     adapter_class,
 )
 from wristctl.canbus.busload import FrameSpec, bus_load, max_rate_for_load
 from wristctl.canbus.endpoints import EndpointTable, load_endpoints
-from wristctl.canbus.odrive import AxisState, Command
+from wristctl.canbus.odrive import Command
 from wristctl.errors import CommunicationError, DriveFault, InputError
 
 if TYPE_CHECKING:
     from wristctl.clock import Clock
     from wristctl.config.motors import MotorsConfig
 
-__all__ = ["BusLoadError", "DriverCounters", "EnableTimeout", "LoopRateError", "MotorDriver",
-           "MotorState", "check_loop_rate", "loop_rate_range", "stream_schedule"]
+__all__ = ["BusLoadError", "DriverCounters", "EnableTimeout", "LoopRateError", "MitState",
+           "MotorDriver", "MotorState", "ODriveState", "check_loop_rate", "loop_rate_range",
+           "stream_schedule"]
 
 
 class BusLoadError(CommunicationError):
@@ -381,7 +384,7 @@ class MotorDriver:
         t = self._clock() if now is None else now
         stale: list[str] = []
         faulted: list[str] = []
-        for j, axis in enumerate(self._axes.values()):
+        for j, axis in enumerate(self._axis_list):
             s = axis.state  # the live record: read, never handed out
             if s.t_position is None or (t - s.t_position) > axis.spec.feedback_timeout_s:
                 stale.append(s.name)
@@ -389,7 +392,8 @@ class MotorDriver:
                 faulted.append(s.name)
             position[j] = np.nan if s.position is None else s.position
             velocity[j] = np.nan if s.velocity is None else s.velocity
-            iq[j] = np.nan if s.iq_measured_A is None else s.iq_measured_A
+            i_q = axis.measured_iq()
+            iq[j] = np.nan if i_q is None else i_q
         return tuple(stale), tuple(faulted)
 
     def check_faults(self) -> None:
@@ -713,9 +717,9 @@ class MotorDriver:
             t = max(t, clock.now()) + period_s
             clock.sleep_until(t)
             self.poll(max_frames)
-            if all(s.stale or (s.t_heartbeat is not None and s.t_heartbeat > t_disable
-                               and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
-                   for s in self.states().values()):
+            states = self.states()
+            if all(states[a.spec.name].stale or a.left_closed_loop_since(t_disable)
+                   for a in self._axis_list):
                 break
         return t
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import can
 
-from wristctl.canbus.driver import MotorDriver
+from wristctl.canbus.driver import MotorDriver, ODriveState
 from wristctl.cli.bus_options import add_bus_options, open_bus
 from wristctl.cli.common import positive_float, print_json
 from wristctl.config.motors import MotorsConfig, load_motors_config
@@ -59,8 +59,9 @@ def bus_check(bus: can.BusABC, config: MotorsConfig, listen_s: float) -> list[Mo
     for spec in config.motors:
         s = driver.state(spec.name)
         probed = spec.protocol == "odrive"
-        state_name = None if s.axis_state is None else getattr(s.axis_state, "name",
-                                                               str(s.axis_state))
+        axis_state = s.axis_state if isinstance(s, ODriveState) else None  # ODrive only
+        state_name = None if axis_state is None else getattr(axis_state, "name",
+                                                             str(axis_state))
         reports.append(MotorReport(
             name=spec.name,
             protocol=spec.protocol,
@@ -69,7 +70,7 @@ def bus_check(bus: can.BusABC, config: MotorsConfig, listen_s: float) -> list[Mo
             answered=s.frames > 0,
             axis_state=state_name,
             errors=s.error_text if s.frames else "no answer",
-            heartbeat_rate_hz=s.heartbeats / listen_s,
+            heartbeat_rate_hz=(s.heartbeats if isinstance(s, ODriveState) else 0) / listen_s,
             encoder_rate_hz=s.position_updates / listen_s,
             expected_heartbeat_rate_hz=spec.cyclic_rates_hz.get("heartbeat", 0.0),
             expected_encoder_rate_hz=spec.cyclic_rates_hz.get("encoder_estimates", 0.0),
