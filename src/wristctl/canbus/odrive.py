@@ -394,7 +394,8 @@ def _uint32(name: str, value: int) -> int:
 
 def _fixed_int16(name: str, value: float, unit: str) -> int:
     x = _finite(name, value)
-    raw = round(x / FF_SCALE)
+    scaled = x / FF_SCALE  # ±inf for the largest finite values: an overflow too
+    raw = round(scaled) if math.isfinite(scaled) else scaled
     if not _INT16_MIN <= raw <= _INT16_MAX:
         lo, hi = _INT16_MIN * FF_SCALE, _INT16_MAX * FF_SCALE
         raise ValueError(

@@ -1,0 +1,75 @@
+"""The per-cycle setpoint encode (one validation, a precompiled struct, folded
+conversion constants) gives the checked path's bytes and refuses what it refuses."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from wristctl.canbus import odrive
+from wristctl.canbus.axes import ODriveAxis
+from wristctl.config.motors import load_motors_config
+
+
+def checked_set_input_pos(node: int, pos: float, vel: float, trq: float) -> bytes:
+    """Set_Input_Pos as the codec built it before the fast path: every field checked."""
+    data = struct.pack("<fhh", odrive._float32("position_rev", pos),
+                       odrive._fixed_int16("velocity_ff_rev_s", vel, "rev/s"),
+                       odrive._fixed_int16("torque_ff_Nm", trq, "N·m"))
+    return bytes(odrive._data(node, odrive.Command.SET_INPUT_POS, data).data)
+
+
+anything = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(st.integers(0, 63), st.one_of(anything, st.floats(-1e3, 1e3)),
+       st.one_of(anything, st.floats(-40.0, 40.0)), st.one_of(anything, st.floats(-40.0, 40.0)))
+def test_set_input_pos_matches_the_checked_encode(node, pos, vel, trq) -> None:
+    try:
+        want = checked_set_input_pos(node, pos, vel, trq)
+    except ValueError as exc:
+        with pytest.raises(ValueError, match=str(exc).split(" ")[0]):
+            odrive.encode_set_input_pos(node, pos, vel, trq)
+        return
+    msg = odrive.encode_set_input_pos(node, pos, vel, trq)
+    assert bytes(msg.data) == want
+    assert (msg.arbitration_id, msg.dlc, msg.is_extended_id, msg.is_remote_frame) == (
+        node << 5 | 0x0C, 8, False, False)
+
+
+@pytest.mark.parametrize("node", [-1, 64, 1.0, True])
+def test_set_input_pos_checks_the_node_id(node) -> None:
+    with pytest.raises((ValueError, TypeError)):
+        odrive.encode_set_input_pos(node, 0.0)
+
+
+@settings(max_examples=1000, deadline=None)
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5))
+def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e) -> None:
+    cfg = load_motors_config()
+    for spec in cfg.motors:
+        axis = ODriveAxis(spec, lambda: 0.0, cfg)
+        p_ = min(max(p, spec.position_min), spec.position_max)
+        v_ = max(-spec.velocity_limit, min(v, spec.velocity_limit))
+        msg, clamped, nudged = axis.setpoint(p_, v_, e)
+        want = odrive.encode_set_input_pos(spec.node_id, spec.turns_from_joint(p_),
+                                           spec.turns_s_from_joint_velocity(v_),
+                                           spec.torque_from_effort(e))
+        assert bytes(msg.data) == bytes(want.data) and (clamped, nudged) == ((), ())
+
+
+def test_adapter_setpoint_refuses_with_the_limit_in_the_message() -> None:
+    cfg = load_motors_config()
+    spec = cfg.motors[0]
+    axis = ODriveAxis(spec, lambda: 0.0, cfg)
+    with pytest.raises(ValueError, match="outside its limits"):
+        axis.setpoint(spec.position_max + 1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="exceeds its limit"):
+        axis.setpoint(0.0, spec.velocity_limit * 2.0, 0.0)
+    with pytest.raises(ValueError, match="outside its limits"):
+        axis.setpoint(math.nan, 0.0, 0.0)

@@ -1,0 +1,96 @@
+"""The control tick's plain-float paths give the values of the array paths they replace:
+the predictor's check values, the path inverse's repeated query, the tilt quaternion."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from wristctl.control.controller import _tilt_quaternion
+from wristctl.control.predictor import StaticsPredictor, _rotate_quaternion
+from wristctl.kinematics import ActuationMap, InverseKinematics
+from wristctl.kinematics.path import PathInverse
+from wristctl.statics import WristModel
+from wristctl.statics.rotations import quaternion_from_tilt, rotate_quaternion
+
+
+@pytest.fixture(scope="module")
+def model() -> WristModel:
+    return WristModel.from_config()
+
+
+@pytest.fixture(scope="module")
+def predictor(model) -> StaticsPredictor:
+    amap = ActuationMap.from_config(model.config)
+    pred = StaticsPredictor(model, amap, radius_m=3e-4)
+    rng = np.random.default_rng(5)
+    pred.prime(rng.uniform([-0.3, -0.3, -0.002], [0.3, 0.3, 0.002], size=(8, 3)))
+    return pred
+
+
+def test_check_values_are_evaluate_reduced(predictor) -> None:
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        m = rng.uniform([-0.3, -0.3, -0.002], [0.3, 0.3, 0.002])
+        T, L, p, q = predictor.evaluate(m)
+        t_min, t_max, l_min, p2, q2 = predictor.check_values(m)
+        # Bit for bit: the same stacked product, reduced on plain floats.
+        assert (t_min, t_max, l_min) == (T.min(), T.max(), L.min())
+        assert list(p2) == p.tolist() and list(q2) == q.tolist()
+
+
+finite = st.floats(-0.5, 0.5, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(finite, finite, finite, st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1),
+       st.floats(0.1, 1))
+def test_rotate_quaternion_on_floats_is_the_array_version(x, y, z, a, b, c, w) -> None:
+    n = math.sqrt(w * w + a * a + b * b + c * c)
+    q = (w / n, a / n, b / n, c / n)
+    want = rotate_quaternion(np.array([x, y, z]), np.array(q))
+    assert list(_rotate_quaternion(x, y, z, q)) == np.asarray(want).tolist()
+
+
+@settings(max_examples=300, deadline=None)
+@given(finite, finite)
+def test_tilt_quaternion_on_floats_is_the_array_version(rx, ry) -> None:
+    got = _tilt_quaternion(rx, ry)
+    want = quaternion_from_tilt(rx, ry).tolist()
+    assert got[0] == want[0] and got[3] == want[3] == 0.0
+    # The trigonometry on plain floats: the same libm values on common platforms,
+    # within an ulp where numpy brings its own.
+    assert got[1:3] == pytest.approx(want[1:3], rel=4e-16, abs=1e-300)
+
+
+@pytest.fixture(scope="module")
+def path_inverse(model) -> PathInverse:
+    ik = InverseKinematics(model)
+    pi = PathInverse(ik)
+    k = model.neutral.radial_stiffness
+    pi.prime([[0.0, 0.0, k], [0.03, 0.0, k], [0.06, 0.01, k]])
+    return pi
+
+
+def test_repeated_path_query_returns_the_first_answer_unshared(path_inverse) -> None:
+    k = path_inverse._x[0, 2]
+    x = np.array([0.031, 0.002, k])
+    first = path_inverse.motors(x)
+    again = path_inverse.motors(x.copy())
+    assert again.tolist() == first.tolist() and again is not first
+    again[:] = 0.0  # a caller's writes do not reach the cached answer
+    assert path_inverse.motors(x).tolist() == first.tolist()
+
+
+def test_path_query_on_floats_picks_what_the_array_distance_picks(path_inverse) -> None:
+    rng = np.random.default_rng(7)
+    k = path_inverse._x[0, 2]
+    for _ in range(300):
+        x = np.array([rng.uniform(-0.01, 0.07), rng.uniform(-0.01, 0.02),
+                      k * rng.uniform(0.97, 1.03)])
+        for i in range(path_inverse.points):
+            assert path_inverse._within(i, x.tolist()) == bool(path_inverse._distance(i, x) <= 1.0)
