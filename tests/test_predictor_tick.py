@@ -94,3 +94,29 @@ def test_path_query_on_floats_picks_what_the_array_distance_picks(path_inverse) 
                       k * rng.uniform(0.97, 1.03)])
         for i in range(path_inverse.points):
             assert path_inverse._within(i, x.tolist()) == bool(path_inverse._distance(i, x) <= 1.0)
+
+
+def _unit(q):
+    n = math.sqrt(sum(v * v for v in q))
+    return tuple(v / n for v in q)
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+       .filter(lambda q: sum(v * v for v in q) > 1e-3),
+       st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+       .filter(lambda q: sum(v * v for v in q) > 1e-3))
+def test_tracking_swing_on_floats_is_the_array_version(p, q) -> None:
+    from wristctl.control.controller import _swing
+    from wristctl.statics.rotations import angle_between, swing_twist
+
+    p, q = _unit(p), _unit(q)
+    tilt_p, _ = swing_twist(np.array(p))
+    tilt_q, twist = swing_twist(np.array(q))
+    want = angle_between(quaternion_from_tilt(*tilt_p), quaternion_from_tilt(*tilt_q))
+    sp, _ = _swing(*p)
+    sq, twist2 = _swing(*q)
+    got = 2.0 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(sp, sq, strict=True)))))
+    assert sq == pytest.approx(quaternion_from_tilt(*tilt_q).tolist(), abs=1e-12)
+    assert got == pytest.approx(want, abs=1e-7)  # acos near 1 amplifies rounding
+    assert twist2 == pytest.approx(twist, abs=1e-12) or abs(abs(twist2) - math.pi) < 1e-9
