@@ -8,7 +8,10 @@ Three parts, each measured in this run (the machine is noisy: medians and ratios
    per-stage split, wall time and the factor faster than real time, beside the same
    scenes run by *today's* code (``--baseline REV``, default ``main``: that revision's
    ``src`` and ``config`` unpacked from git into a temporary folder and measured by
-   this script in a subprocess, so both columns come from one run on one machine);
+   this script in a subprocess, so both columns come from one run on one machine),
+   and per scene one instrumented run (wrappers composed here) for the tick's CPU
+   time, which a loaded machine's preemption does not inflate, and the in-process
+   loopback's share of the send stage;
 2. the same scenes with skipping off (Ruckig replans idle axes, the safety check
    solves the statics every tick, the virtual wrist re-solves at every step) side by
    side with skipping on;
@@ -85,6 +88,47 @@ def _run_everything(name: str, prepared) -> tuple[dict, float]:
 STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
 
 
+def _instrumented(name: str, prepared) -> dict:
+    """One more run of ``name`` with the tick and the loopback's send wrapped here (not
+    in production code): per tick, the CPU time of the thread (``time.thread_time``:
+    what the tick computed, without the time the OS gave other processes) and the
+    wall time the in-process loopback spent delivering the tick's frames (part of the
+    send stage; the loopback belongs to the simulator).  Returns medians/p99 [s]."""
+    import numpy as np
+
+    from wristctl.control.controller import Controller
+    from wristctl.sim.loopback import LoopbackBus
+
+    cpu: list[float] = []
+    loop = [0.0]
+    per_tick: list[float] = []
+    tick, send = Controller._tick, LoopbackBus.send
+
+    def timed_tick(self, *args, **kwargs):
+        loop[0] = 0.0
+        c0 = time.thread_time()
+        done = tick(self, *args, **kwargs)
+        cpu.append(time.thread_time() - c0)
+        per_tick.append(loop[0])
+        return done
+
+    def timed_send(self, msg, timeout=None):
+        t0 = time.perf_counter()
+        try:
+            return send(self, msg, timeout)
+        finally:
+            loop[0] += time.perf_counter() - t0
+
+    Controller._tick, LoopbackBus.send = timed_tick, timed_send
+    try:
+        _run(name, prepared)
+    finally:
+        Controller._tick, LoopbackBus.send = tick, send
+    c = np.array(cpu)
+    return {"cpu_p50_s": float(np.percentile(c, 50)), "cpu_p99_s": float(np.percentile(c, 99)),
+            "loopback_p50_s": float(np.median(per_tick))}
+
+
 def measure_scenes(repeat: int) -> list[dict]:
     """Part 1 with the ``wristctl`` this interpreter imports: per scene, the medians
     over ``repeat`` runs of tick compute p50/p99/max and stage p50s [s]."""
@@ -94,6 +138,7 @@ def measure_scenes(repeat: int) -> list[dict]:
         p = prepare(name, table_progress=False)
         prepare_s = time.perf_counter() - t0
         runs = [_run(name, p) for _ in range(repeat)]
+        inst = _instrumented(name, p)
         med = statistics.median
         s = runs[-1][0]
         rows.append({
@@ -105,6 +150,7 @@ def measure_scenes(repeat: int) -> list[dict]:
             "stages_p50_s": {k: med(r["tick_stage_s"][k]["p50"] for r, _ in runs)
                              for k in STAGES if k in s["tick_stage_s"]},
             "bus_load": s["bus_load"], "faults": s["faults"], "prepare_s": prepare_s,
+            "instrumented": inst,
         })
     return rows
 
@@ -161,12 +207,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{'p50 today':>9s} {'p50 new':>7s} {'p99 today':>9s} {'p99 new':>7s} "
           f"{'max new':>7s}  stage p50 us new (feedback/safety/trajectory/ik/limits/send/"
           "record)  bus load")
+    cpu_rows = []
     for row in scenes:
         b = base.get(row["scene"])
         tc, st = row["tick_compute_s"], row["stages_p50_s"]
         if b is not None:
             row["today"] = {"commit": base_commit, "tick_compute_s": b["tick_compute_s"],
-                            "stages_p50_s": b["stages_p50_s"], "wall_s": b["wall_s"]}
+                            "stages_p50_s": b["stages_p50_s"], "wall_s": b["wall_s"],
+                            "instrumented": b.get("instrumented")}
         split = "/".join(f"{st[k] * US:.0f}" if k in st else "-" for k in STAGES)
         today = (f"{b['tick_compute_s']['p50'] * US:9.0f}" if b else f"{'-':>9s}",
                  f"{b['tick_compute_s']['p99'] * US:9.0f}" if b else f"{'-':>9s}")
@@ -174,6 +222,21 @@ def main(argv: list[str] | None = None) -> int:
               f"{row['realtime_factor']:6.1f} {today[0]} {tc['p50'] * US:7.0f} {today[1]} "
               f"{tc['p99'] * US:7.0f} {tc['max'] * US:7.0f}  {split:<44s} "
               f"{row['bus_load'] * 100:5.1f} %")
+        bi = b.get("instrumented") if b is not None else None
+        ni = row["instrumented"]
+        cpu_rows.append(
+            f"{row['scene']:12s} "
+            + (f"{bi['cpu_p50_s'] * US:9.0f} {ni['cpu_p50_s'] * US:7.0f} "
+               f"{bi['cpu_p99_s'] * US:9.0f} {ni['cpu_p99_s'] * US:7.0f} "
+               f"{bi['loopback_p50_s'] * US:13.1f} " if bi else
+               f"{'-':>9s} {ni['cpu_p50_s'] * US:7.0f} {'-':>9s} {ni['cpu_p99_s'] * US:7.0f} "
+               f"{'-':>13s} ")
+            + f"{ni['loopback_p50_s'] * US:11.1f} {row['stages_p50_s']['send'] * US:8.0f}")
+    print("\n1b. the same scenes, one instrumented run each: tick CPU time (thread_time, "
+          "without preemption) and the in-process loopback's share of the send stage")
+    print(f"{'scene':12s} {'cpu p50 t':>9s} {'new':>7s} {'cpu p99 t':>9s} {'new':>7s} "
+          f"{'loopback t us':>13s} {'new us':>11s} {'send new':>8s}")
+    print("\n".join(cpu_rows))
 
     print("\n2. skipping what a scene does not need: off vs on")
     print(f"{'scene':12s} {'wall off':>8s} {'wall on':>8s} {'ratio':>6s} {'p50 off':>8s} "

@@ -239,6 +239,7 @@ class AxisAdapter:
         self._k_turns = spec.sign * spec.turns_per_joint_unit
         self._offset_turns = spec.zero_offset_turns
         self._k_torque = TWO_PI * spec.turns_per_joint_unit
+        self._tpj = spec.turns_per_joint_unit
 
     @staticmethod
     def _new_state(spec: MotorSpec) -> MotorState:
@@ -351,12 +352,12 @@ class AxisAdapter:
 
     # -- feedback
     def _set_position(self, turns: float, turns_s: float) -> MotorState:
-        spec = self.spec
         s = self.state
         s.position_turns = turns
         s.velocity_turns_s = turns_s
-        s.position = spec.joint_from_turns(turns)
-        s.velocity = spec.joint_velocity_from_turns_s(turns_s)
+        # MotorSpec.joint_from_turns / joint_velocity_from_turns_s on floats, inlined.
+        s.position = self._sign * (turns - self._offset_turns) / self._tpj
+        s.velocity = self._sign * turns_s / self._tpj
         s.position_updates += 1
         s.t_position = self._clock()  # type: ignore[operator]
         return s
@@ -487,8 +488,8 @@ class ODriveAxis(AxisAdapter):
         s.t_heartbeat = self._clock()  # type: ignore[operator]
 
     def _on_encoder(self, msg: can.Message) -> None:
-        est = odrive.decode_encoder_estimates(msg)
-        self._set_position(est.position_rev, est.velocity_rev_s)
+        _, pos, vel = odrive.unpack_encoder_estimates(msg)
+        self._set_position(pos, vel)
 
     def _on_error(self, msg: can.Message) -> None:
         err = odrive.decode_error_status(msg)
@@ -498,10 +499,10 @@ class ODriveAxis(AxisAdapter):
         s.t_error = self._clock()  # type: ignore[operator]
 
     def _on_iq(self, msg: can.Message) -> None:
-        iq = odrive.decode_iq(msg)
+        _, sp, meas = odrive.unpack_iq(msg)
         s = self.state
-        s.iq_setpoint_A = iq.iq_setpoint_A
-        s.iq_measured_A = iq.iq_measured_A
+        s.iq_setpoint_A = sp
+        s.iq_measured_A = meas
         s.t_iq = self._clock()  # type: ignore[operator]
 
     def _on_torques(self, msg: can.Message) -> None:

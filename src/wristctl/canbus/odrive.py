@@ -659,14 +659,20 @@ def encode_heartbeat(
 def decode_heartbeat(msg: can.Message) -> Heartbeat:
     """Decode a Heartbeat (0x01) frame."""
     node = _check(msg, Command.HEARTBEAT)
-    err, state, result, flags, _reserved = struct.unpack("<IBBBB", bytes(msg.data))
+    err, state, result, flags, _reserved = _HEARTBEAT.unpack(msg.data)
     return Heartbeat(
         node_id=node,
-        axis_error=AxisError(err),
-        axis_state=_enum_or_int(AxisState, state),
-        procedure_result=_enum_or_int(ProcedureResult, result),
+        axis_error=AxisError.NONE if err == 0 else AxisError(err),  # the usual case, fast
+        axis_state=_AXIS_STATES.get(state, state),  # _enum_or_int, by table
+        procedure_result=_PROCEDURE_RESULTS.get(result, result),
         trajectory_done=bool(flags & 0x01),
     )
+
+
+_HEARTBEAT = struct.Struct("<IBBBB")
+_TWO_FLOAT32 = struct.Struct("<ff")
+_AXIS_STATES = {int(s): s for s in AxisState}
+_PROCEDURE_RESULTS = {int(r): r for r in ProcedureResult}
 
 
 def encode_error_status(node_id: int, active_errors: int, disarm_reason: int) -> can.Message:
@@ -703,9 +709,16 @@ def encode_encoder_estimates(
 
 def decode_encoder_estimates(msg: can.Message) -> EncoderEstimates:
     """Decode a Get_Encoder_Estimates (0x09) frame."""
+    return EncoderEstimates(*unpack_encoder_estimates(msg))
+
+
+def unpack_encoder_estimates(msg: can.Message) -> tuple[int, float, float]:
+    """:func:`decode_encoder_estimates` as a tuple: node id, position [rev], velocity
+    [rev/s] (the driver's per-frame path; the frozen record costs more than the decode).
+    """
     node = _check(msg, Command.GET_ENCODER_ESTIMATES)
-    pos, vel = struct.unpack("<ff", bytes(msg.data))
-    return EncoderEstimates(node, pos, vel)
+    pos, vel = _TWO_FLOAT32.unpack(msg.data)
+    return node, pos, vel
 
 
 def encode_iq(node_id: int, iq_setpoint_A: float, iq_measured_A: float) -> can.Message:
@@ -717,9 +730,14 @@ def encode_iq(node_id: int, iq_setpoint_A: float, iq_measured_A: float) -> can.M
 
 def decode_iq(msg: can.Message) -> Iq:
     """Decode a Get_Iq (0x14) frame."""
+    return Iq(*unpack_iq(msg))
+
+
+def unpack_iq(msg: can.Message) -> tuple[int, float, float]:
+    """:func:`decode_iq` as a tuple: node id, Iq setpoint [A], Iq measured [A]."""
     node = _check(msg, Command.GET_IQ)
-    sp, meas = struct.unpack("<ff", bytes(msg.data))
-    return Iq(node, sp, meas)
+    sp, meas = _TWO_FLOAT32.unpack(msg.data)
+    return node, sp, meas
 
 
 def encode_torques(node_id: int, torque_target_Nm: float, torque_estimate_Nm: float) -> can.Message:
