@@ -73,3 +73,14 @@ def test_adapter_setpoint_refuses_with_the_limit_in_the_message() -> None:
         axis.setpoint(0.0, spec.velocity_limit * 2.0, 0.0)
     with pytest.raises(ValueError, match="outside its limits"):
         axis.setpoint(math.nan, 0.0, 0.0)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(st.integers(0, 0xFFFF), st.integers(0, 0xFFF), st.integers(0, 0xFFF),
+       st.integers(0, 0xFFF), st.integers(0, 0xFFF))
+def test_mit_command_word_is_the_byte_layout(p, v, kp, kd, t) -> None:
+    from wristctl.canbus import mit
+
+    want = bytes([p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (kp >> 8), kp & 0xFF,
+                  kd >> 4, ((kd & 0xF) << 4) | (t >> 8), t & 0xFF])
+    assert mit._pack_command(p, v, kp, kd, t) == want

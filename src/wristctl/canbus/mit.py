@@ -31,7 +31,9 @@ at the motor output, N·m, N·m/rad, N·m·s/rad.
 
 from __future__ import annotations
 
+import functools
 import math
+import struct
 from dataclasses import dataclass
 from enum import Enum, IntEnum
 
@@ -366,15 +368,18 @@ ALIAS_POLICIES = ("nudge", "refuse")
 
 
 def _pack_command(p: int, v: int, kp: int, kd: int, t: int) -> bytes:
-    return bytes(
-        [
-            p >> 8, p & 0xFF,
-            v >> 4, ((v & 0xF) << 4) | (kp >> 8),
-            kp & 0xFF,
-            kd >> 4, ((kd & 0xF) << 4) | (t >> 8),
-            t & 0xFF,
-        ]
-    )
+    # 16 + 4 × 12 bits, big-endian: p(16) v(12) kp(12) kd(12) t(12).
+    return _COMMAND_WORD.pack((p << 48) | (v << 36) | (kp << 24) | (kd << 12) | t)
+
+
+_COMMAND_WORD = struct.Struct(">Q")
+
+
+@functools.lru_cache(maxsize=64)
+def _command_ranges(ranges: MitRanges) -> tuple[tuple[float, float, int], ...]:
+    """``field_range`` of every command field, in :data:`COMMAND_FIELDS` order (once
+    per model: the table is rebuilt on every ``field_range`` call)."""
+    return tuple(ranges.field_range(n) for n in COMMAND_FIELDS)
 
 
 def encode_command(
@@ -422,21 +427,18 @@ def encode_command(
     """
     if on_alias not in ALIAS_POLICIES:
         raise ValueError(f"on_alias must be one of {ALIAS_POLICIES}, got {on_alias!r}")
-    values = dict(
-        zip(COMMAND_FIELDS,
-            (position_rad, velocity_rad_s, kp_Nm_per_rad, kd_Nm_s_per_rad, torque_ff_Nm),
-            strict=True)
-    )
-    raw: dict[str, int] = {}
+    raw: list[int] = []
     clamped: list[str] = []
-    for name, x in values.items():
-        lo, hi, bits = ranges.field_range(name)
+    values = (position_rad, velocity_rad_s, kp_Nm_per_rad, kd_Nm_s_per_rad, torque_ff_Nm)
+    for name, x, (lo, hi, bits) in zip(COMMAND_FIELDS, values, _command_ranges(ranges),
+                                       strict=True):
         if not math.isfinite(float(x)):
             raise ValueError(f"{name} must be finite, got {x}")
-        raw[name], was_clamped = float_to_uint(float(x), lo, hi, bits)
+        u, was_clamped = float_to_uint(float(x), lo, hi, bits)
+        raw.append(u)
         if was_clamped:
             clamped.append(name)
-    data = _pack_command(*(raw[n] for n in COMMAND_FIELDS))
+    data = _pack_command(*raw)
     nudged: tuple[str, ...] = ()
     alias = special_command(data, ranges.reply_layout)
     if alias is not None:
@@ -446,8 +448,8 @@ def encode_command(
                 f"{alias.name} frame of {ReplyLayout(ranges.reply_layout).value} firmware; "
                 f"lower any field by one step"
             )
-        raw["position"] -= 1  # 0xFFFF -> 0xFFFE: one position LSB, the least effect
-        data = _pack_command(*(raw[n] for n in COMMAND_FIELDS))
+        raw[0] -= 1  # position 0xFFFF -> 0xFFFE: one position LSB, the least effect
+        data = _pack_command(*raw)
         nudged = ("position",)
     msg = can.Message(arbitration_id=_check_id(motor_id), is_extended_id=False, dlc=COMMAND_DLC,
                       data=data)
