@@ -218,13 +218,20 @@ class Controller:
         self._sp[:] = 0.0
         self._spv[:] = 0.0
         # The last setpoint and velocity that passed every check and left.
-        self._sent: tuple[list[float], list[float]] = ([0.0] * 3, [0.0] * 3)
+        self._sent_sp = [0.0] * 3  # joint units, as plain floats
+        self._sent_spv = [0.0] * 3
         self._task = np.full(3, np.nan)
         self._t_min = self._t_max = self._l_min = math.nan  # predicted, of the last check
         self._last_pose_t = -math.inf
         self._dwell = False
         self._task_space = scene.space == "task"
         self._pose_columns_set = True  # the pose columns hold a sample (NaN them when none)
+
+    @property
+    def _sp_sent(self) -> FloatArray:
+        """The last setpoint that passed every check and left [joint units], as an array
+        (a copy; :mod:`wristctl.testing.longrun` reads it)."""
+        return np.array(self._sent_sp)
 
     # ----------------------------------------------------------------- control
     def request_stop(self, reason: str, signum: int | None = None) -> None:
@@ -315,7 +322,7 @@ class Controller:
         self.driver.start_streaming(self.rate_hz)
         states = self.driver.states()
         self._sp[:] = [states[n].position for n in self.driver.names]
-        self._sent = (self._sp.tolist(), self._sent[1])
+        self._sent_sp = self._sp.tolist()
         self._transition(State.READY, "drives in closed loop")
         return True
 
@@ -570,7 +577,7 @@ class Controller:
             d.send_setpoints(self._sp, self._spv)
         except ValueError as exc:  # the driver's own range/velocity guard
             raise SafetyFault(f"setpoint refused by the driver: {exc}") from exc
-        self._sent = sp, spv
+        self._sent_sp, self._sent_spv = sp, spv  # fresh lists: kept, not copied
         t6 = clock()
         self._record(now, index)
         t7 = clock()
@@ -713,7 +720,8 @@ class Controller:
         s = self.settings
         # Brake from the last command that was checked and sent: the one that tripped
         # the check (a non-finite or out-of-range value) never left.
-        self._sp[:], self._spv[:] = self._sent
+        self._sp[:] = self._sent_sp
+        self._spv[:] = self._sent_spv
         brake = OnlineTrajectory(AxisLimits(s.motor_limits.max_velocity,
                                             s.stop_limits.max_acceleration,
                                             s.stop_limits.max_jerk),
