@@ -42,21 +42,24 @@ from wristctl.canbus import odrive
 from wristctl.canbus.axes import (
     AxisAdapter,
     MitAxis,
+    MitState,
     MotorState,
     ODriveAxis,
+    ODriveState,
     adapter_class,
 )
 from wristctl.canbus.busload import FrameSpec, bus_load, max_rate_for_load
 from wristctl.canbus.endpoints import EndpointTable, load_endpoints
-from wristctl.canbus.odrive import AxisState, Command
+from wristctl.canbus.odrive import Command
 from wristctl.errors import CommunicationError, DriveFault, InputError
 
 if TYPE_CHECKING:
     from wristctl.clock import Clock
     from wristctl.config.motors import MotorsConfig
 
-__all__ = ["BusLoadError", "DriverCounters", "EnableTimeout", "LoopRateError", "MotorDriver",
-           "MotorState", "check_loop_rate", "loop_rate_range", "stream_schedule"]
+__all__ = ["BusLoadError", "DriverCounters", "EnableTimeout", "LoopRateError", "MitState",
+           "MotorDriver", "MotorState", "ODriveState", "check_loop_rate", "loop_rate_range",
+           "stream_schedule"]
 
 
 class BusLoadError(CommunicationError):
@@ -123,6 +126,8 @@ class LoopRateError(InputError):
         super().__init__(f"loop rate {rate_hz:g} Hz: {why}; allowed: {min_rate_hz:g} .. "
                          f"{math.floor(max_rate_hz):d} Hz")
 
+
+_COMMANDS = {int(c): c for c in Command}
 
 # Setpoints per watchdog window: one late cycle must not disarm a drive.
 _CYCLES_PER_WATCHDOG = 2
@@ -379,7 +384,7 @@ class MotorDriver:
         t = self._clock() if now is None else now
         stale: list[str] = []
         faulted: list[str] = []
-        for j, axis in enumerate(self._axes.values()):
+        for j, axis in enumerate(self._axis_list):
             s = axis.state  # the live record: read, never handed out
             if s.t_position is None or (t - s.t_position) > axis.spec.feedback_timeout_s:
                 stale.append(s.name)
@@ -387,7 +392,8 @@ class MotorDriver:
                 faulted.append(s.name)
             position[j] = np.nan if s.position is None else s.position
             velocity[j] = np.nan if s.velocity is None else s.velocity
-            iq[j] = np.nan if s.iq_measured_A is None else s.iq_measured_A
+            i_q = axis.measured_iq()
+            iq[j] = np.nan if i_q is None else i_q
         return tuple(stale), tuple(faulted)
 
     def check_faults(self) -> None:
@@ -434,9 +440,8 @@ class MotorDriver:
         if axis is None:
             c.unknown_id += 1
             return None
-        try:
-            cmd = Command(aid & odrive.CMD_ID_MASK)
-        except ValueError:
+        cmd = _COMMANDS.get(aid & odrive.CMD_ID_MASK)  # a dict: Command(...) costs a µs
+        if cmd is None:
             c.unknown_id += 1
             return None
         if cmd not in odrive.DRIVE_TO_HOST:
@@ -712,9 +717,9 @@ class MotorDriver:
             t = max(t, clock.now()) + period_s
             clock.sleep_until(t)
             self.poll(max_frames)
-            if all(s.stale or (s.t_heartbeat is not None and s.t_heartbeat > t_disable
-                               and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
-                   for s in self.states().values()):
+            states = self.states()
+            if all(states[a.spec.name].stale or a.left_closed_loop_since(t_disable)
+                   for a in self._axis_list):
                 break
         return t
 
@@ -872,7 +877,7 @@ class MotorDriver:
         pos = self._values(positions, "positions")
         vel = self._values(velocities, "velocities")
         eff = self._values(efforts, "efforts")
-        frames: list[tuple[can.Message, str]] = []
+        frames: list[can.Message] = []
         clamps: dict[str, tuple[str, ...]] = {}
         nudges: list[tuple[str, str]] = []
         for axis, p, v, e in zip(self._axis_list, pos, vel, eff):  # noqa: B905 (same length)
@@ -881,14 +886,20 @@ class MotorDriver:
                 clamps[axis.spec.name] = clamped
             if nudged:
                 nudges.extend((axis.spec.name, f) for f in nudged)
-            frames.append((msg, axis.setpoint_what))
+            frames.append(msg)
+        if clamps or nudges:
+            self._count_mit(clamps, nudges)
+        for msg, axis in zip(frames, self._axis_list):  # noqa: B905 (same length)
+            self._send(msg, axis.setpoint_what)
+        return clamps
+
+    def _count_mit(self, clamps: dict[str, tuple[str, ...]],
+                   nudges: list[tuple[str, str]]) -> None:
+        counters = self._counters
         for name, fields in clamps.items():
             for f in fields:
                 key = (name, f)
-                self._counters.mit_clamps[key] = self._counters.mit_clamps.get(key, 0) + 1
+                counters.mit_clamps[key] = counters.mit_clamps.get(key, 0) + 1
         for key in nudges:
-            self._counters.mit_nudges[key] = self._counters.mit_nudges.get(key, 0) + 1
-        for msg, what in frames:
-            self._send(msg, what)
-        return clamps
+            counters.mit_nudges[key] = counters.mit_nudges.get(key, 0) + 1
 

@@ -394,7 +394,8 @@ def _uint32(name: str, value: int) -> int:
 
 def _fixed_int16(name: str, value: float, unit: str) -> int:
     x = _finite(name, value)
-    raw = round(x / FF_SCALE)
+    scaled = x / FF_SCALE  # ±inf for the largest finite values: an overflow too
+    raw = round(scaled) if math.isfinite(scaled) else scaled
     if not _INT16_MIN <= raw <= _INT16_MAX:
         lo, hi = _INT16_MIN * FF_SCALE, _INT16_MAX * FF_SCALE
         raise ValueError(
@@ -488,10 +489,29 @@ def encode_set_input_pos(
         A value is not finite, or a feed-forward overflows its int16 field (values are
         never wrapped or clamped).
     """
+    # The per-cycle path: one validation of plain floats, a precompiled struct.  Any
+    # value it does not accept takes the checked path below, which says what is wrong.
+    try:
+        pos = float(position_rev)
+        vel = round(float(velocity_ff_rev_s) / FF_SCALE)
+        trq = round(float(torque_ff_Nm) / FF_SCALE)
+    except (OverflowError, ValueError):  # ±inf, NaN
+        pass
+    else:
+        if (abs(pos) <= FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
+                and _INT16_MIN <= trq <= _INT16_MAX and type(node_id) is int
+                and 0 <= node_id <= NODE_ID_MAX):
+            return can.Message(arbitration_id=(node_id << CMD_ID_BITS) | _SET_INPUT_POS_ID,
+                               is_extended_id=False, dlc=8,
+                               data=_SET_INPUT_POS.pack(pos, vel, trq))
     pos = _float32("position_rev", position_rev)
     vel = _fixed_int16("velocity_ff_rev_s", velocity_ff_rev_s, "rev/s")
     trq = _fixed_int16("torque_ff_Nm", torque_ff_Nm, "N·m")
-    return _data(node_id, Command.SET_INPUT_POS, struct.pack("<fhh", pos, vel, trq))
+    return _data(node_id, Command.SET_INPUT_POS, _SET_INPUT_POS.pack(pos, vel, trq))
+
+
+_SET_INPUT_POS = struct.Struct("<fhh")
+_SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
 
 
 def encode_set_limits(
@@ -639,14 +659,20 @@ def encode_heartbeat(
 def decode_heartbeat(msg: can.Message) -> Heartbeat:
     """Decode a Heartbeat (0x01) frame."""
     node = _check(msg, Command.HEARTBEAT)
-    err, state, result, flags, _reserved = struct.unpack("<IBBBB", bytes(msg.data))
+    err, state, result, flags, _reserved = _HEARTBEAT.unpack(msg.data)
     return Heartbeat(
         node_id=node,
-        axis_error=AxisError(err),
-        axis_state=_enum_or_int(AxisState, state),
-        procedure_result=_enum_or_int(ProcedureResult, result),
+        axis_error=AxisError.NONE if err == 0 else AxisError(err),  # the usual case, fast
+        axis_state=_AXIS_STATES.get(state, state),  # _enum_or_int, by table
+        procedure_result=_PROCEDURE_RESULTS.get(result, result),
         trajectory_done=bool(flags & 0x01),
     )
+
+
+_HEARTBEAT = struct.Struct("<IBBBB")
+_TWO_FLOAT32 = struct.Struct("<ff")
+_AXIS_STATES = {int(s): s for s in AxisState}
+_PROCEDURE_RESULTS = {int(r): r for r in ProcedureResult}
 
 
 def encode_error_status(node_id: int, active_errors: int, disarm_reason: int) -> can.Message:
@@ -683,9 +709,16 @@ def encode_encoder_estimates(
 
 def decode_encoder_estimates(msg: can.Message) -> EncoderEstimates:
     """Decode a Get_Encoder_Estimates (0x09) frame."""
+    return EncoderEstimates(*unpack_encoder_estimates(msg))
+
+
+def unpack_encoder_estimates(msg: can.Message) -> tuple[int, float, float]:
+    """:func:`decode_encoder_estimates` as a tuple: node id, position [rev], velocity
+    [rev/s] (the driver's per-frame path; the frozen record costs more than the decode).
+    """
     node = _check(msg, Command.GET_ENCODER_ESTIMATES)
-    pos, vel = struct.unpack("<ff", bytes(msg.data))
-    return EncoderEstimates(node, pos, vel)
+    pos, vel = _TWO_FLOAT32.unpack(msg.data)
+    return node, pos, vel
 
 
 def encode_iq(node_id: int, iq_setpoint_A: float, iq_measured_A: float) -> can.Message:
@@ -697,9 +730,14 @@ def encode_iq(node_id: int, iq_setpoint_A: float, iq_measured_A: float) -> can.M
 
 def decode_iq(msg: can.Message) -> Iq:
     """Decode a Get_Iq (0x14) frame."""
+    return Iq(*unpack_iq(msg))
+
+
+def unpack_iq(msg: can.Message) -> tuple[int, float, float]:
+    """:func:`decode_iq` as a tuple: node id, Iq setpoint [A], Iq measured [A]."""
     node = _check(msg, Command.GET_IQ)
-    sp, meas = struct.unpack("<ff", bytes(msg.data))
-    return Iq(node, sp, meas)
+    sp, meas = _TWO_FLOAT32.unpack(msg.data)
+    return node, sp, meas
 
 
 def encode_torques(node_id: int, torque_target_Nm: float, torque_estimate_Nm: float) -> can.Message:

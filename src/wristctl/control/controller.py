@@ -43,7 +43,6 @@ from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
-from wristctl.statics.rotations import angle_between, quaternion_from_tilt, swing_twist
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -66,6 +65,16 @@ TIMES = ("compute", "lateness", *STAGES)
 """The columns of :attr:`RunStats.times`: the tick's compute and lateness, then its stages."""
 _COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECORD = (
     TIMES.index(n) for n in TIMES)
+
+
+(_C_T, _C_STATE, _C_SEGMENT, _C_DWELL, _C_RX, _C_RY, _C_K, _C_PX, _C_PY, _C_PZ, _C_QW, _C_QX,
+ _C_QY, _C_QZ, _C_TMIN, _C_TMAX, _C_LMIN, _C_POSE_T, _C_PALM_PX, _C_PALM_PY, _C_PALM_PZ,
+ _C_PALM_QW, _C_PALM_QX, _C_PALM_QY, _C_PALM_QZ, _C_COMPUTE) = (COLUMN[n] for n in (
+    "t_s", "state", "segment", "dwell", "cmd_rx_deg", "cmd_ry_deg", "cmd_stiffness_N_per_m",
+    "cmd_px_m", "cmd_py_m", "cmd_pz_m", "cmd_qw", "cmd_qx", "cmd_qy", "cmd_qz",
+    "tension_min_N", "tension_max_N", "tendon_length_min_m", "pose_t_s", "palm_px_m",
+    "palm_py_m", "palm_pz_m", "palm_qw", "palm_qx", "palm_qy", "palm_qz", "tick_compute_s"))
+"""Telemetry columns the tick writes, by index."""
 
 
 class SafetyFault(WristError):
@@ -208,13 +217,21 @@ class Controller:
         self._iq = self._tel[c["iq_m1_A"]:c["iq_m3_A"] + 1]
         self._sp[:] = 0.0
         self._spv[:] = 0.0
-        self._sp_prev = np.zeros(3)
-        self._sp_sent = np.zeros(3)  # the last setpoint that passed every check and left
-        self._spv_sent = np.zeros(3)
+        # The last setpoint and velocity that passed every check and left.
+        self._sent_sp = [0.0] * 3  # joint units, as plain floats
+        self._sent_spv = [0.0] * 3
         self._task = np.full(3, np.nan)
         self._t_min = self._t_max = self._l_min = math.nan  # predicted, of the last check
         self._last_pose_t = -math.inf
         self._dwell = False
+        self._task_space = scene.space == "task"
+        self._pose_columns_set = True  # the pose columns hold a sample (NaN them when none)
+
+    @property
+    def _sp_sent(self) -> FloatArray:
+        """The last setpoint that passed every check and left [joint units], as an array
+        (a copy; :mod:`wristctl.testing.longrun` reads it)."""
+        return np.array(self._sent_sp)
 
     # ----------------------------------------------------------------- control
     def request_stop(self, reason: str, signum: int | None = None) -> None:
@@ -305,8 +322,7 @@ class Controller:
         self.driver.start_streaming(self.rate_hz)
         states = self.driver.states()
         self._sp[:] = [states[n].position for n in self.driver.names]
-        self._sp_prev[:] = self._sp
-        self._sp_sent[:] = self._sp
+        self._sent_sp = self._sp.tolist()
         self._transition(State.READY, "drives in closed loop")
         return True
 
@@ -520,7 +536,7 @@ class Controller:
     def _commit_row(self, compute: float) -> None:
         """Keep the tick's telemetry row (filled by :meth:`_record`) with its compute time."""
         if self._row is not None:
-            self._row[COLUMN["tick_compute_s"]] = compute
+            self._row[_C_COMPUTE] = compute
             self.recorder.commit()
             self._row = None
 
@@ -546,20 +562,22 @@ class Controller:
         else:
             motors = traj.position
         t4 = clock()
-        self._sp_prev[:] = self._sp
-        self._sp[:] = motors
+        # Elementwise arithmetic on plain floats (the same IEEE operations as numpy's).
+        sp = motors.tolist()
         if task:  # over the cycles since the last command (more than one after a stall)
-            self._spv[:] = (self._sp - self._sp_prev) * (self.rate_hz / (1 + self._coasted))
+            f = self.rate_hz / (1 + self._coasted)
+            spv = [(a - b) * f for a, b in zip(sp, self._sp.tolist())]  # noqa: B905
         else:
-            self._spv[:] = traj.velocity
-        self._check_limits(now)
+            spv = traj.velocity.tolist()
+        self._sp[:] = motors
+        self._spv[:] = spv
+        self._check_limits(sp, spv)
         t5 = clock()
         try:
             d.send_setpoints(self._sp, self._spv)
         except ValueError as exc:  # the driver's own range/velocity guard
             raise SafetyFault(f"setpoint refused by the driver: {exc}") from exc
-        self._sp_sent[:] = self._sp
-        self._spv_sent[:] = self._spv
+        self._sent_sp, self._sent_spv = sp, spv  # fresh lists: kept, not copied
         t6 = clock()
         self._record(now, index)
         t7 = clock()
@@ -601,20 +619,20 @@ class Controller:
                 f"following error of {self.driver.names[bad]}: {err:.4g} exceeds "
                 f"{self.settings.following_error[bad]:.4g} (joint units)")
 
-    def _check_limits(self, now: float) -> None:
-        m = self._sp.tolist()
+    def _check_limits(self, m: list[float], mv: list[float]) -> None:
+        """Check the setpoint ``m`` (also in :attr:`_sp`) and its velocity ``mv``."""
         finite = math.isfinite
-        if not (all(map(finite, m)) and all(map(finite, self._spv.tolist()))):
+        if not (all(map(finite, m)) and all(map(finite, mv))):
             raise SafetyFault(f"non-finite setpoint {m}")
         for j, (lo, hi) in enumerate(self._ranges):
             if not lo <= m[j] <= hi:
                 raise SafetyFault(f"{self.driver.names[j]} setpoint {m[j]:.6g} outside "
                                   f"[{lo:.6g}, {hi:.6g}]")
-        T, L, self._p_pred, self._q_pred = self.predictor.evaluate(self._sp)
+        (self._t_min, self._t_max, self._l_min, self._p_pred,
+         self._q_pred) = self.predictor.check_values(self._sp)
         t_lo, t_hi = self.safety.tension_window
-        Tl = T.tolist()
-        self._t_min, self._t_max, self._l_min = min(Tl), max(Tl), min(L.tolist())
         if self._t_min < t_lo or self._t_max > t_hi:
+            T = self.predictor.evaluate(self._sp)[0]
             raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
                               f"[{t_lo}, {t_hi}] N")
         if self._l_min < self.safety.min_length_m:
@@ -626,43 +644,47 @@ class Controller:
         commits it once timed.
 
         The setpoint and feedback columns are views of the arrays the tick works in
-        (:attr:`_tel`), so only the other columns are written here.
+        (:attr:`_tel`), so only the other columns are written here, value by value
+        (a slice assignment from a list costs more than a few element stores).
         """
         r = self._tel
-        c = COLUMN
-        r[c["t_s"]] = now - self._t0
-        r[c["state"]] = int(self.state)
-        r[c["segment"]] = index
-        r[c["dwell"]] = 1.0 if self._dwell else 0.0
-        task = self.scene.space == "task"
+        r[_C_T] = now - self._t0
+        running = self.state == State.RUNNING
+        r[_C_STATE] = int(self.state)
+        r[_C_SEGMENT] = index
+        r[_C_DWELL] = 1.0 if self._dwell else 0.0
+        task = self._task_space
+        rx = ry = math.nan
         if task:
-            r[c["cmd_rx_deg"]] = math.degrees(self._task[0])
-            r[c["cmd_ry_deg"]] = math.degrees(self._task[1])
-            r[c["cmd_stiffness_N_per_m"]] = self._task[2]
+            rx, ry, k = self._task.tolist()
+            r[_C_RX] = math.degrees(rx)
+            r[_C_RY] = math.degrees(ry)
+            r[_C_K] = k
         # The commanded palm pose: what the model predicts for the commanded motors
         # (task scenes command the orientation itself).
-        if self.state == State.RUNNING:
+        if running:
             p_cmd, q_cmd = self._p_pred, self._q_pred
         else:
-            _, _, p_cmd, q_cmd = self.predictor.evaluate(self._sp)
-        if task and self.state == State.RUNNING and math.isfinite(self._task[0]):
-            q_cmd = quaternion_from_tilt(self._task[0], self._task[1])
+            *_, p_cmd, q_cmd = self.predictor.check_values(self._sp)
+        if task and running and math.isfinite(rx):
+            q_cmd = _tilt_quaternion(rx, ry)
         self._q_cmd = q_cmd
-        r[c["cmd_px_m"]:c["cmd_pz_m"] + 1] = p_cmd
-        r[c["cmd_qw"]:c["cmd_qz"] + 1] = q_cmd
-        r[c["tension_min_N"]] = self._t_min
-        r[c["tension_max_N"]] = self._t_max
-        r[c["tendon_length_min_m"]] = self._l_min
+        r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
+        r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
+        r[_C_TMIN] = self._t_min
+        r[_C_TMAX] = self._t_max
+        r[_C_LMIN] = self._l_min
         sample = None if self.pose_source is None else self.pose_source.latest(now)
         if sample is not None:
-            r[c["pose_t_s"]] = sample.t - self._t0
-            r[c["palm_px_m"]:c["palm_pz_m"] + 1] = sample.position_m
-            r[c["palm_qw"]:c["palm_qz"] + 1] = sample.quaternion_wxyz
+            r[_C_POSE_T] = sample.t - self._t0
+            r[_C_PALM_PX], r[_C_PALM_PY], r[_C_PALM_PZ] = sample.position_m
+            r[_C_PALM_QW], r[_C_PALM_QX], r[_C_PALM_QY], r[_C_PALM_QZ] = sample.quaternion_wxyz
             if sample.t > self._last_pose_t:
                 self._last_pose_t = sample.t
                 self._track(sample)
-        else:
-            r[c["pose_t_s"]:c["palm_qz"] + 1] = np.nan
+        elif self._pose_columns_set:
+            r[_C_POSE_T:_C_PALM_QZ + 1] = np.nan
+        self._pose_columns_set = sample is not None
         self._row = self.recorder.put(r)
 
     def _track(self, sample: PoseSample) -> None:
@@ -672,10 +694,11 @@ class Controller:
         commanded and measured *tilts* (swing–twist decomposition, README
         Conventions); the uncontrollable twist is reported on its own.
         """
-        tilt_cmd, _ = swing_twist(self._q_cmd)
-        tilt, twist = swing_twist(np.asarray(sample.quaternion_wxyz, dtype=float))
-        err = math.degrees(angle_between(quaternion_from_tilt(*tilt_cmd),
-                                         quaternion_from_tilt(*tilt)))
+        # On plain floats: numpy's per-call cost made this the tick's costliest step.
+        c = _swing(*self._q_cmd)[0]
+        m, twist = _swing(*sample.quaternion_wxyz)
+        err = math.degrees(2.0 * math.acos(min(1.0, abs(
+            c[0] * m[0] + c[1] * m[1] + c[2] * m[2] + c[3] * m[3]))))
         st = self.stats
         st.twist_max = max(st.twist_max, abs(math.degrees(twist)))
         st.tracking_sq += err * err
@@ -697,8 +720,8 @@ class Controller:
         s = self.settings
         # Brake from the last command that was checked and sent: the one that tripped
         # the check (a non-finite or out-of-range value) never left.
-        self._sp[:] = self._sp_sent
-        self._spv[:] = self._spv_sent
+        self._sp[:] = self._sent_sp
+        self._spv[:] = self._sent_spv
         brake = OnlineTrajectory(AxisLimits(s.motor_limits.max_velocity,
                                             s.stop_limits.max_acceleration,
                                             s.stop_limits.max_jerk),
@@ -720,7 +743,6 @@ class Controller:
                 self.driver.poll()
                 now = self.clock.now()
                 done = brake.step()
-                self._sp_prev[:] = self._sp
                 self._sp[:] = brake.position
                 self._spv[:] = brake.velocity
                 self._stop_feedback(now)
@@ -805,3 +827,37 @@ class Controller:
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
         }
+
+
+def _tilt_quaternion(rx: float, ry: float) -> tuple[float, float, float, float]:
+    """:func:`~wristctl.statics.rotations.quaternion_from_tilt` as a tuple of plain floats
+    (``np.hypot`` kept for the angle; the trigonometry on floats, numpy's per-call cost
+    exceeding the arithmetic)."""
+    theta = float(np.hypot(rx, ry))
+    if theta < 1e-15:
+        return (1.0, 0.0, 0.0, 0.0)
+    s = math.sin(theta / 2.0) / theta
+    return (math.cos(theta / 2.0), rx * s, ry * s, 0.0)
+
+
+def _swing(w: float, x: float, y: float, z: float) -> tuple[tuple[float, float, float, float],
+                                                          float]:
+    """The tilt quaternion and twist [rad] of unit quaternion ``(w, x, y, z)``, on floats.
+
+    What ``quaternion_from_tilt(*swing_twist(q)[0])`` and ``swing_twist(q)[1]`` of
+    :mod:`wristctl.statics.rotations` give (to rounding): ``q = swing ⊗ twist`` with
+    the twist about the body z axis, the swing as a twist-free quaternion, ``w ≥ 0``.
+    """
+    tw = math.hypot(w, z)
+    a, b = (1.0, 0.0) if tw < 1e-12 else (w / tw, z / tw)  # twist = (a, 0, 0, b)
+    twist = (2.0 * math.atan2(b, a) + math.pi) % (2 * math.pi) - math.pi
+    # swing = q ⊗ conj(twist)
+    s0, s1, s2 = w * a + z * b, x * a - y * b, x * b + y * a
+    if s0 < 0:
+        s0, s1, s2 = -s0, -s1, -s2
+    s = math.hypot(s1, s2)
+    if s < 1e-15:
+        return (1.0, 0.0, 0.0, 0.0), twist
+    half = math.atan2(s, s0)  # half the tilt angle
+    k = math.sin(half) / s
+    return (math.cos(half), s1 * k, s2 * k, 0.0), twist
