@@ -10,12 +10,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wristctl.control.controller import _tilt_quaternion
-from wristctl.control.predictor import StaticsPredictor, _rotate_quaternion
+from wristctl.control.predictor import StaticsPredictor
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
 from wristctl.statics import WristModel
-from wristctl.statics.rotations import quaternion_from_tilt, rotate_quaternion
+from wristctl.statics.rotations import (
+    quaternion_from_tilt,
+    quaternion_from_tilt_floats,
+    rotate_quaternion,
+    rotate_quaternion_floats,
+    swing_twist_floats,
+)
 
 
 @pytest.fixture(scope="module")
@@ -53,13 +58,13 @@ def test_rotate_quaternion_on_floats_is_the_array_version(x, y, z, a, b, c, w) -
     n = math.sqrt(w * w + a * a + b * b + c * c)
     q = (w / n, a / n, b / n, c / n)
     want = rotate_quaternion(np.array([x, y, z]), np.array(q))
-    assert list(_rotate_quaternion(x, y, z, q)) == np.asarray(want).tolist()
+    assert list(rotate_quaternion_floats(x, y, z, q)) == np.asarray(want).tolist()
 
 
 @settings(max_examples=300, deadline=None)
 @given(finite, finite)
 def test_tilt_quaternion_on_floats_is_the_array_version(rx, ry) -> None:
-    got = _tilt_quaternion(rx, ry)
+    got = quaternion_from_tilt_floats(rx, ry)
     want = quaternion_from_tilt(rx, ry).tolist()
     assert got[0] == want[0] and got[3] == want[3] == 0.0
     # The trigonometry on plain floats: the same libm values on common platforms,
@@ -107,15 +112,14 @@ def _unit(q):
        st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
        .filter(lambda q: sum(v * v for v in q) > 1e-3))
 def test_tracking_swing_on_floats_is_the_array_version(p, q) -> None:
-    from wristctl.control.controller import _swing
     from wristctl.statics.rotations import angle_between, swing_twist
 
     p, q = _unit(p), _unit(q)
     tilt_p, _ = swing_twist(np.array(p))
     tilt_q, twist = swing_twist(np.array(q))
     want = angle_between(quaternion_from_tilt(*tilt_p), quaternion_from_tilt(*tilt_q))
-    sp, _ = _swing(*p)
-    sq, twist2 = _swing(*q)
+    sp, _ = swing_twist_floats(*p)
+    sq, twist2 = swing_twist_floats(*q)
     got = 2.0 * math.acos(min(1.0, abs(sum(a * b for a, b in zip(sp, sq, strict=True)))))
     assert sq == pytest.approx(quaternion_from_tilt(*tilt_q).tolist(), abs=1e-12)
     assert got == pytest.approx(want, abs=1e-7)  # acos near 1 amplifies rounding

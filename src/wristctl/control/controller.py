@@ -43,6 +43,7 @@ from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
+from wristctl.statics.rotations import quaternion_from_tilt_floats, swing_twist_floats
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
 FloatArray = NDArray[np.float64]
@@ -667,7 +668,7 @@ class Controller:
         else:
             *_, p_cmd, q_cmd = self.predictor.check_values(self._sp)
         if task and running and math.isfinite(rx):
-            q_cmd = _tilt_quaternion(rx, ry)
+            q_cmd = quaternion_from_tilt_floats(rx, ry)
         self._q_cmd = q_cmd
         r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
         r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
@@ -695,8 +696,8 @@ class Controller:
         Conventions); the uncontrollable twist is reported on its own.
         """
         # On plain floats: numpy's per-call cost made this the tick's costliest step.
-        c = _swing(*self._q_cmd)[0]
-        m, twist = _swing(*sample.quaternion_wxyz)
+        c = swing_twist_floats(*self._q_cmd)[0]
+        m, twist = swing_twist_floats(*sample.quaternion_wxyz)
         err = math.degrees(2.0 * math.acos(min(1.0, abs(
             c[0] * m[0] + c[1] * m[1] + c[2] * m[2] + c[3] * m[3]))))
         st = self.stats
@@ -827,37 +828,3 @@ class Controller:
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
         }
-
-
-def _tilt_quaternion(rx: float, ry: float) -> tuple[float, float, float, float]:
-    """:func:`~wristctl.statics.rotations.quaternion_from_tilt` as a tuple of plain floats
-    (``np.hypot`` kept for the angle; the trigonometry on floats, numpy's per-call cost
-    exceeding the arithmetic)."""
-    theta = float(np.hypot(rx, ry))
-    if theta < 1e-15:
-        return (1.0, 0.0, 0.0, 0.0)
-    s = math.sin(theta / 2.0) / theta
-    return (math.cos(theta / 2.0), rx * s, ry * s, 0.0)
-
-
-def _swing(w: float, x: float, y: float, z: float) -> tuple[tuple[float, float, float, float],
-                                                          float]:
-    """The tilt quaternion and twist [rad] of unit quaternion ``(w, x, y, z)``, on floats.
-
-    What ``quaternion_from_tilt(*swing_twist(q)[0])`` and ``swing_twist(q)[1]`` of
-    :mod:`wristctl.statics.rotations` give (to rounding): ``q = swing ⊗ twist`` with
-    the twist about the body z axis, the swing as a twist-free quaternion, ``w ≥ 0``.
-    """
-    tw = math.hypot(w, z)
-    a, b = (1.0, 0.0) if tw < 1e-12 else (w / tw, z / tw)  # twist = (a, 0, 0, b)
-    twist = (2.0 * math.atan2(b, a) + math.pi) % (2 * math.pi) - math.pi
-    # swing = q ⊗ conj(twist)
-    s0, s1, s2 = w * a + z * b, x * a - y * b, x * b + y * a
-    if s0 < 0:
-        s0, s1, s2 = -s0, -s1, -s2
-    s = math.hypot(s1, s2)
-    if s < 1e-15:
-        return (1.0, 0.0, 0.0, 0.0), twist
-    half = math.atan2(s, s0)  # half the tilt angle
-    k = math.sin(half) / s
-    return (math.cos(half), s1 * k, s2 * k, 0.0), twist

@@ -12,14 +12,16 @@ benchmark and tests measure it against exact solves.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.kinematics import ActuationMap
 from wristctl.statics import EquilibriumResult, WristModel
-from wristctl.statics.rotations import matrix_from_rotation_vector, quaternion_from_matrix
+from wristctl.statics.rotations import (
+    matrix_from_rotation_vector,
+    quaternion_from_matrix,
+    rotate_quaternion_floats,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -191,7 +193,7 @@ class StaticsPredictor:
         self._hint = i
         y = (self._base[i] + self._J[i].dot(du)).tolist()
         n = len(self._T[i])
-        return y, _rotate_quaternion(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5], self._qt[i])
+        return y, rotate_quaternion_floats(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5], self._qt[i])
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
         """Palm orientation ``(w, x, y, z)`` predicted for joint motor coordinates."""
@@ -208,20 +210,3 @@ class StaticsPredictor:
         for m in np.asarray(motor_samples, dtype=float):
             u = self.actuation.rest_lengths_from_motors(m)
             self._hint = self._nearest(u)
-
-
-
-def _rotate_quaternion(x: float, y: float, z: float,
-                       q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
-    """:func:`~wristctl.statics.rotations.rotate_quaternion` on plain floats (the same
-    operations in the same order, so the same values), returning a tuple."""
-    t = math.sqrt(x * x + y * y + z * z)
-    if t < 1e-12:
-        return q
-    s = math.sin(0.5 * t) / t
-    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
-    w2, x2, y2, z2 = q
-    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
-    out = (w, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-           w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
-    return (-out[0], -out[1], -out[2], -out[3]) if w < 0 else out

@@ -344,3 +344,59 @@ def small_rotation_matrix(x: float, y: float, z: float) -> list[list[float]]:
         [a * z + b * x * y, 1.0 - b * (x * x + z * z), -a * x + b * y * z],
         [-a * y + b * x * z, a * x + b * y * z, 1.0 - b * (x * x + y * y)],
     ]
+
+
+# ------------------------------------------------------------ plain-float variants
+# The control tick's copies of the functions above on Python floats: numpy's per-call
+# cost on 3- and 4-element arrays exceeds their arithmetic.
+
+#: A quaternion ``(w, x, y, z)`` as plain floats.
+Quat = tuple[float, float, float, float]
+
+
+def rotate_quaternion_floats(x: float, y: float, z: float, q: Quat) -> Quat:
+    """:func:`rotate_quaternion` on plain floats (the same
+    operations in the same order, so the same values), returning a tuple."""
+    t = math.sqrt(x * x + y * y + z * z)
+    if t < 1e-12:
+        return q
+    s = math.sin(0.5 * t) / t
+    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
+    w2, x2, y2, z2 = q
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    out = (w, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+           w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+    return (-out[0], -out[1], -out[2], -out[3]) if w < 0 else out
+
+
+def quaternion_from_tilt_floats(rx: float, ry: float) -> Quat:
+    """:func:`quaternion_from_tilt` as a tuple of plain floats
+    (``np.hypot`` kept for the angle; the trigonometry on floats, numpy's per-call cost
+    exceeding the arithmetic)."""
+    theta = float(np.hypot(rx, ry))
+    if theta < 1e-15:
+        return (1.0, 0.0, 0.0, 0.0)
+    s = math.sin(theta / 2.0) / theta
+    return (math.cos(theta / 2.0), rx * s, ry * s, 0.0)
+
+
+def swing_twist_floats(w: float, x: float, y: float, z: float) -> tuple[Quat, float]:
+    """The tilt quaternion and twist [rad] of unit quaternion ``(w, x, y, z)``, on floats.
+
+    What ``quaternion_from_tilt(*swing_twist(q)[0])`` and ``swing_twist(q)[1]`` of
+    :mod:`wristctl.statics.rotations` give (to rounding): ``q = swing ⊗ twist`` with
+    the twist about the body z axis, the swing as a twist-free quaternion, ``w ≥ 0``.
+    """
+    tw = math.hypot(w, z)
+    a, b = (1.0, 0.0) if tw < 1e-12 else (w / tw, z / tw)  # twist = (a, 0, 0, b)
+    twist = (2.0 * math.atan2(b, a) + math.pi) % (2 * math.pi) - math.pi
+    # swing = q ⊗ conj(twist)
+    s0, s1, s2 = w * a + z * b, x * a - y * b, x * b + y * a
+    if s0 < 0:
+        s0, s1, s2 = -s0, -s1, -s2
+    s = math.hypot(s1, s2)
+    if s < 1e-15:
+        return (1.0, 0.0, 0.0, 0.0), twist
+    half = math.atan2(s, s0)  # half the tilt angle
+    k = math.sin(half) / s
+    return (math.cos(half), s1 * k, s2 * k, 0.0), twist
