@@ -22,9 +22,20 @@ from wristctl.kinematics import (
     tilt_motor_jacobian,
 )
 from wristctl.kinematics.actuation import ActuationMap
+from wristctl.kinematics.forward import (
+    tilt_from_rotation_jacobian,
+    tilt_of_rotation,
+    tilt_rotation_jacobian,
+)
 from wristctl.kinematics.table import config_hash
 from wristctl.statics import WristModel
-from wristctl.statics.rotations import quaternion_from_tilt, quaternion_multiply
+from wristctl.statics.rotations import (
+    matrix_from_rotation_vector,
+    quaternion_from_matrix,
+    quaternion_from_tilt,
+    quaternion_multiply,
+    swing_twist,
+)
 
 DEG = math.pi / 180.0
 COARSE = TableResolution(n_tilt=5, n_d3=7)
@@ -107,6 +118,22 @@ def test_tilt_jacobian_matches_finite_differences(model: WristModel, amap: Actua
         tp, _ = forward(model, m0 + d, actuation=amap, start=eq).palm_tilt_twist
         tm, _ = forward(model, m0 - d, actuation=amap, start=eq).palm_tilt_twist
         np.testing.assert_allclose(J[:, j], (tp - tm) / (2 * h), rtol=1e-4, atol=1e-6)
+
+
+def test_closed_form_tilt_matches_swing_twist() -> None:
+    """The inverse's closed-form tilt of a rotation matrix and its analytic derivative
+    agree with swing_twist and its central differences (seeded rotations, zero tilt and
+    pure twist included)."""
+    rng = np.random.default_rng(7)
+    phis = [*rng.normal(scale=0.5, size=(100, 3)), np.zeros(3), np.array([0.0, 0.0, 0.3]),
+            np.array([1e-10, 0.0, -0.2])]
+    for phi in phis:
+        R = matrix_from_rotation_vector(phi)
+        q = quaternion_from_matrix(R)
+        tilt, _ = swing_twist(q)
+        np.testing.assert_allclose(tilt_of_rotation(R), tilt, rtol=0.0, atol=1e-14)
+        np.testing.assert_allclose(tilt_rotation_jacobian(R), tilt_from_rotation_jacobian(q)[:2],
+                                   rtol=0.0, atol=1e-8)
 
 
 # -- exact --------------------------------------------------------------------------
