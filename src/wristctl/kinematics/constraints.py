@@ -32,7 +32,6 @@ from wristctl.statics.model import EquilibriumResult
 FloatArray = NDArray[np.float64]
 
 
-
 class Constraint(str, Enum):
     """The constraints by name, as :class:`~wristctl.errors.UnreachableTarget` and the
     binding-constraint reports spell them (a ``str``: compares equal to its text)."""
@@ -164,13 +163,13 @@ class Margins:
 
         Unstable states score −1.
         """
-        parts = [self.remaining_length_m / _LENGTH_SCALE_M,
-                 min(self.contact_gap_m / _LENGTH_SCALE_M, 1e9),
-                 self.tension_min_N / _TENSION_SCALE_N,
-                 self.tension_max_N / _TENSION_SCALE_N]
-        if self.motor.size:
-            parts.append(float(np.min(self.motor / motor_scale)))
-        g = min(parts)
+        g = min(self.remaining_length_m / _LENGTH_SCALE_M,
+                min(self.contact_gap_m / _LENGTH_SCALE_M, 1e9),
+                self.tension_min_N / _TENSION_SCALE_N,
+                self.tension_max_N / _TENSION_SCALE_N)
+        # Plain floats: the table build scores every state it solves.
+        for m, s in zip(self.motor.tolist(), motor_scale.tolist(), strict=True):
+            g = min(g, m / s)
         return min(g, -1.0) if not self.stable else g
 
 
@@ -181,14 +180,15 @@ def motor_margins(limits: Limits, motors: FloatArray) -> FloatArray:
 
 def margins(eq: EquilibriumResult, motors: FloatArray, limits: Limits) -> Margins:
     """The :class:`Margins` of an equilibrium reached at ``motors``."""
-    T = eq.tendon_tensions
+    T = eq.tendon_tensions.tolist()  # plain floats: a handful of values
+    gaps = eq.contact_gaps.tolist()
     return Margins(
-        remaining_length_m=float(np.min(eq.tendon_lengths)) - limits.min_remaining_tendon_length_m,
-        tension_min_N=float(np.min(T)) - limits.tension_min_N,
-        tension_max_N=limits.tension_max_N - float(np.max(T)),
+        remaining_length_m=min(eq.tendon_lengths.tolist()) - limits.min_remaining_tendon_length_m,
+        tension_min_N=min(T) - limits.tension_min_N,
+        tension_max_N=limits.tension_max_N - max(T),
         stable=eq.stable,
         motor=motor_margins(limits, np.asarray(motors, dtype=float)),
-        contact_gap_m=float(np.min(eq.contact_gaps)) if eq.contact_gaps.size else math.inf,
+        contact_gap_m=min(gaps) if gaps else math.inf,
     )
 
 

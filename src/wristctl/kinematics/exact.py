@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from wristctl.errors import EquilibriumError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.kinematics.constraints import Limits, Margins, margins
-from wristctl.kinematics.forward import tilt_motor_jacobian
+from wristctl.kinematics.forward import tilt_of_rotation, tilt_rotation_jacobian
 from wristctl.statics.model import EquilibriumResult, WristModel
 
 FloatArray = NDArray[np.float64]
@@ -51,14 +52,26 @@ class State:
     motors: FloatArray
     eq: EquilibriumResult
     tilt: FloatArray
-    twist: float
     log_k: float
     _jac: FloatArray | None = field(default=None, repr=False)
+    # The tilt Jacobian of the Newton iterate this state was stepped from (1e-5 rad
+    # away or less): good enough for the predictor of the next solve from here.
+    _jac_near: FloatArray | None = field(default=None, repr=False)
+
+    @property
+    def twist(self) -> float:
+        """Palm twist about z [rad]."""
+        return self.eq.palm_tilt_twist[1]
 
     def tilt_jacobian(self, actuation: ActuationMap) -> FloatArray:
-        """∂(rx, ry)/∂motors, shape (2, n_motors)."""
+        """∂(rx, ry)/∂motors, shape (2, n_motors): implicit differentiation of the
+        equilibrium (:func:`~wristctl.kinematics.forward.tilt_motor_jacobian`, its
+        closed-form tilt rows)."""
         if self._jac is None:
-            self._jac = tilt_motor_jacobian(self.eq, actuation)[:2]
+            eq = self.eq
+            p = eq.model.geometry.palm
+            dphi_du = eq.state_sensitivity[6 * p + 3: 6 * p + 6]
+            self._jac = tilt_rotation_jacobian(eq.rotations[p]) @ (dphi_du @ actuation.matrix)
         return self._jac
 
 
@@ -92,6 +105,26 @@ class StiffnessRange:
         """True when ``k`` [N/m] lies in the range (widened by ``rtol``)."""
         return (not self.empty and self.k_min_N_per_m * (1 - rtol) <= k
                 <= self.k_max_N_per_m * (1 + rtol))
+
+
+@dataclass(frozen=True)
+class RangeSearch:
+    """An :meth:`ExactSolver.search_range` result: the range and the states behind it.
+
+    Attributes
+    ----------
+    range : StiffnessRange
+    low, high : State or None
+        The states at the two bounds (None when the range is empty).
+    samples : tuple of (State or None)
+        The states solved at the screw samples (None where the solve failed; empty
+        when the range is): warm starts for a nearby tilt.
+    """
+
+    range: StiffnessRange
+    low: State | None
+    high: State | None
+    samples: tuple[State | None, ...]
 
 
 class ExactSolver:
@@ -128,6 +161,7 @@ class ExactSolver:
                 "the inverse kinematics expects two capstan motors and one screw motor, got "
                 f"{list(zip(actuation.motor_names, actuation.motor_kinds, strict=True))}"
             )
+        self._palm = model.geometry.palm
         self._neutral: State | None = None
         self._last: State | None = None
         self._k_row: FloatArray | None = None
@@ -148,8 +182,8 @@ class ExactSolver:
         k = eq.radial_stiffness
         if not (k > 0.0 and math.isfinite(k)):
             raise NoSolution(f"radial stiffness {k:.4g} N/m is not positive (slack or unstable)")
-        tilt, twist = eq.palm_tilt_twist
-        return State(m, eq, np.asarray(tilt, dtype=float), float(twist), math.log(k))
+        rx, ry = tilt_of_rotation(eq.rotations[self._palm])
+        return State(m, eq, np.array([rx, ry]), math.log(k))
 
     def margins(self, state: State) -> Margins:
         """Constraint margins of a state."""
@@ -405,10 +439,15 @@ class ExactSolver:
     def solve_tilt(self, tilt: FloatArray, d3: float, start: State) -> State:
         """Capstan angles that reach ``tilt`` [rad] with the screw at ``d3`` [m]."""
         j = self._screw[0]
+        if (d3 == start.motors[j]
+                and np.max(np.abs(start.tilt - tilt)) <= TILT_TOLERANCE_RAD):
+            return start
         caps = [i for i in range(self.actuation.n_motors) if i != j]
         m = start.motors.copy()
         m[j] = d3
-        Jt = start.tilt_jacobian(self.actuation)
+        Jt = start._jac if start._jac is not None else start._jac_near
+        if Jt is None:
+            Jt = start.tilt_jacobian(self.actuation)
         try:
             m[caps] += np.linalg.solve(
                 Jt[:, caps], tilt - start.tilt - Jt[:, j] * (d3 - start.motors[j])
@@ -416,12 +455,16 @@ class ExactSolver:
         except np.linalg.LinAlgError as exc:
             raise NoSolution("singular tilt Jacobian") from exc
         state = self.reach(m, start)
+        J = None
         for _ in range(_MAX_ITERATIONS):
             r = state.tilt - tilt
-            if np.max(np.abs(r)) <= TILT_TOLERANCE_RAD:
+            if max(abs(float(r[0])), abs(float(r[1]))) <= TILT_TOLERANCE_RAD:
+                if state._jac is None:
+                    state._jac_near = J
                 return state
+            J = state.tilt_jacobian(self.actuation)
             try:
-                step = -np.linalg.solve(state.tilt_jacobian(self.actuation)[:, caps], r)
+                step = -np.linalg.solve(J[:, caps], r)
             except np.linalg.LinAlgError as exc:
                 raise NoSolution("singular tilt Jacobian") from exc
             ratio = float(np.max(np.abs(step) / self._max_step[caps]))
@@ -450,39 +493,131 @@ class ExactSolver:
     # -- reachable stiffness at a tilt -------------------------------------
     def stiffness_range(self, tilt: ArrayLike, samples: int = 15) -> StiffnessRange:
         """The radial stiffness reachable at ``tilt`` [rad] (every constraint holding)."""
+        return self.search_range(tilt, samples).range
+
+    def search_range(self, tilt: ArrayLike, samples: int = 15,
+                     warm: RangeSearch | None = None, *,
+                     recheck_empty: bool = True) -> RangeSearch:
+        """:meth:`stiffness_range` with the states behind it.
+
+        The screw window (:meth:`d3_window`) is sampled at ``samples`` evenly spaced
+        positions, the capstans solved for ``tilt`` at each (a march from the sample
+        nearest the warm start outwards), and the first and last feasible samples are
+        refined to the bounds.
+
+        Parameters
+        ----------
+        tilt : array_like, shape (2,)
+            [rad].
+        samples : int
+            Screw positions sampled.
+        warm : RangeSearch, optional
+            A search at a nearby tilt with the same ``samples``: each sample starts
+            from the state at its own screw position there (a short continuation in
+            tilt) instead of marching along the screw, samples with no solution there
+            are skipped, and each bound's search probes the nearby bound first.
+        recheck_empty : bool
+            Search a tilt found empty from ``warm`` again without it (from the last
+            solution and from neutral), so that an empty answer does not depend on the
+            warm start.  The table build, whose warm start is the neighbouring column
+            (a continuation across the grid), passes False: that re-search is most of
+            the cost of an unreachable column.
+        """
         t = np.asarray(tilt, dtype=float)
         lo, hi = self.d3_window()
         start = self._last or self.neutral
-        rng = self._range_on(t, lo, hi, samples, start)
-        if rng is None and start is not self.neutral:
+        res = None
+        if warm is not None and len(warm.samples) == samples:
+            res = self._range_on(t, lo, hi, samples, start, warm)
+            if res is None and not recheck_empty:
+                return self._empty()
+        if res is None:
+            res = self._range_on(t, lo, hi, samples, start)
+        if res is None and start is not self.neutral:
             # The march from the last solution can land on a branch that is not the
             # mechanism's (e.g. from a tilt resting on a contact back to zero tilt);
             # the answer must not depend on what was solved before: retry from neutral.
-            rng = self._range_on(t, lo, hi, samples, self.neutral)
-        if rng is None:
-            return StiffnessRange(math.nan, math.nan, math.nan, math.nan,
-                                  self._why_empty, self._why_empty)
-        return rng
+            res = self._range_on(t, lo, hi, samples, self.neutral)
+        return self._empty() if res is None else res
+
+    def _empty(self) -> RangeSearch:
+        """The search result of an unreachable tilt (``_why_empty`` the reason)."""
+        return RangeSearch(StiffnessRange(math.nan, math.nan, math.nan, math.nan,
+                                          self._why_empty, self._why_empty), None, None, ())
+
+    def reachable(self, tilt: ArrayLike, samples: int = 15) -> bool:
+        """True when :meth:`stiffness_range` at ``tilt`` [rad] is not empty.
+
+        The same search, stopped at the first feasible state (the bounds are not
+        refined).
+        """
+        t = np.asarray(tilt, dtype=float)
+        lo, hi = self.d3_window()
+        start = self._last or self.neutral
+        if self._feasible_state(t, np.linspace(lo, hi, samples), start) is not None:
+            return True
+        return (start is not self.neutral
+                and self._feasible_state(t, np.linspace(lo, hi, samples),
+                                         self.neutral) is not None)
 
     _why_empty = "tilt"
 
-    def _range_on(self, tilt: FloatArray, lo: float, hi: float, samples: int,
-                  start: State) -> StiffnessRange | None:
+    def _march(self, tilt: FloatArray, grid: FloatArray, start: State,
+               warm: Sequence[State | None] | None, stop_at_feasible: bool
+               ) -> tuple[list[State | None], FloatArray]:
+        """The capstans solved for ``tilt`` at each screw sample, and their scores.
+
+        A march from the sample nearest ``start``'s screw position outwards, each
+        solve starting from the previous sample's state, or from ``warm[i]`` (the same
+        sample at a nearby tilt) when given; then a sample without a solution at the
+        nearby tilt is skipped (:meth:`_range_on` checks the bounds that rest on a
+        skipped sample).  With ``stop_at_feasible``, the march ends at the first
+        feasible state.
+        """
         j = self._screw[0]
-        grid = np.linspace(lo, hi, samples)
-        # March from the sample nearest the start's screw position outwards.
+        samples = grid.size
         mid = int(np.argmin(np.abs(grid - start.motors[j])))
         states: list[State | None] = [None] * samples
         scores = np.full(samples, -np.inf)
         for order in (range(mid, samples), range(mid - 1, -1, -1)):
             st = start
             for i in order:
+                near = None if warm is None else warm[i]
+                if near is None and warm is not None:
+                    continue  # no solution here at the nearby tilt
                 try:
-                    st = self.solve_tilt(tilt, float(grid[i]), st)
+                    new = self.solve_tilt(tilt, float(grid[i]), st if near is None else near)
                 except NoSolution:
-                    continue
-                states[i], scores[i] = st, self.score(st)
-                st = states[i] or st
+                    if near is None:
+                        continue
+                    try:
+                        new = self.solve_tilt(tilt, float(grid[i]), st)
+                    except NoSolution:
+                        continue
+                states[i], scores[i] = new, self.score(new)
+                st = new
+                if stop_at_feasible and scores[i] >= 0.0:
+                    return states, scores
+        return states, scores
+
+    def _feasible_state(self, tilt: FloatArray, grid: FloatArray, start: State
+                        ) -> State | None:
+        """A feasible state at ``tilt`` (a sample, or the golden-section search's)."""
+        states, scores = self._march(tilt, grid, start, None, True)
+        best = int(np.argmax(scores))
+        st_best = states[best]
+        if st_best is None:
+            return None
+        if scores[best] >= 0.0:
+            return st_best
+        return self._maximise_score(tilt, grid, best, st_best)
+
+    def _range_on(self, tilt: FloatArray, lo: float, hi: float, samples: int,
+                  start: State, warm: RangeSearch | None = None) -> RangeSearch | None:
+        j = self._screw[0]
+        grid = np.linspace(lo, hi, samples)
+        states, scores = self._march(tilt, grid, start,
+                                     None if warm is None else warm.samples, False)
         feasible = np.flatnonzero(scores >= 0.0)
         self._why_empty = "tilt"
         if feasible.size == 0:
@@ -503,11 +638,23 @@ class ExactSolver:
             i_lo, i_hi = int(feasible[0]), int(feasible[-1])
             low_state, high_state = states[i_lo], states[i_hi]
             assert low_state is not None and high_state is not None
+        # A bound that runs into a sample without a solution (skipped as unsolvable
+        # at the warm start's tilt, or failed) may belong further out.
+        suspect = False
         if i_lo > 0:
-            low_state = self._boundary(tilt, low_state, float(grid[i_lo - 1]))
+            low_state = self._boundary(tilt, low_state, float(grid[i_lo - 1]),
+                                       states[i_lo - 1], None if warm is None else warm.low)
+            suspect = (states[i_lo - 1] is None
+                       and abs(float(low_state.motors[j]) - float(grid[i_lo - 1])) <= 2e-10)
         if i_hi < samples - 1:
-            high_state = self._boundary(tilt, high_state, float(grid[i_hi + 1]))
-        return StiffnessRange(
+            high_state = self._boundary(tilt, high_state, float(grid[i_hi + 1]),
+                                        states[i_hi + 1], None if warm is None else warm.high)
+            suspect = suspect or (
+                states[i_hi + 1] is None
+                and abs(float(high_state.motors[j]) - float(grid[i_hi + 1])) <= 2e-10)
+        if suspect and warm is not None:  # search without the warm start
+            return self._range_on(tilt, lo, hi, samples, start)
+        rng = StiffnessRange(
             math.exp(low_state.log_k), math.exp(high_state.log_k),
             float(low_state.motors[j]), float(high_state.motors[j]),
             self.binding(low_state) if i_lo > 0 else f"motor range {self.limits.motor_names[j]}"
@@ -516,63 +663,99 @@ class ExactSolver:
             else f"motor range {self.limits.motor_names[j]}"
             if math.isfinite(self.limits.motor_upper[j]) else self.binding(high_state),
         )
+        return RangeSearch(rng, low_state, high_state, tuple(states))
 
     def _maximise_score(self, tilt: FloatArray, grid: FloatArray, best: int,
                         state: State) -> State | None:
-        """Golden-section search for a feasible screw position near sample ``best``."""
+        """Golden-section search for a feasible screw position near sample ``best``
+        (each step keeps one of its two interior points and solves the other)."""
         a = float(grid[max(best - 1, 0)])
         b = float(grid[min(best + 1, grid.size - 1)])
         g = (math.sqrt(5.0) - 1.0) / 2.0
-        st = state
-        for _ in range(30):
+        try:
             c, d = b - g * (b - a), a + g * (b - a)
-            try:
-                sc = self.solve_tilt(tilt, c, st)
-                sd = self.solve_tilt(tilt, d, sc)
-            except NoSolution:
-                return None
+            sc = self.solve_tilt(tilt, c, state)
+            sd = self.solve_tilt(tilt, d, sc)
             fc, fd = self.score(sc), self.score(sd)
-            if fc >= 0.0:
-                return sc
-            if fd >= 0.0:
-                return sd
-            if fc > fd:
-                b, st = d, sc
-            else:
-                a, st = c, sd
+            for _ in range(30):
+                if fc >= 0.0:
+                    return sc
+                if fd >= 0.0:
+                    return sd
+                if fc > fd:  # keep [a, d]: the old c is the new d
+                    b, d, sd, fd = d, c, sc, fc
+                    c = b - g * (b - a)
+                    sc = self.solve_tilt(tilt, c, sd)
+                    fc = self.score(sc)
+                else:  # keep [c, b]: the old d is the new c
+                    a, c, sc, fc = c, d, sd, fd
+                    d = a + g * (b - a)
+                    sd = self.solve_tilt(tilt, d, sc)
+                    fd = self.score(sd)
+        except NoSolution:
+            return None
         return None
 
-    def _boundary(self, tilt: FloatArray, inside: State, outside_d3: float) -> State:
-        """Illinois search on the screw position for the last feasible state."""
+    def _boundary(self, tilt: FloatArray, inside: State, outside_d3: float,
+                  outside: State | None, near: State | None = None) -> State:
+        """The last feasible state on the screw, within 1e-10 m of an infeasible one.
+
+        ``outside``: the infeasible state at ``outside_d3`` (None: no solution there).
+        ``near``: the bound at a nearby tilt; its screw position is probed first (its
+        state the warm start).
+
+        Illinois (regula falsi that halves the weight of an end point kept twice) on
+        the scaled margin, except beyond a closing body contact: there the margin is
+        the penetration of the contact's penalty, which hardly moves, so the step is
+        the secant through the last two feasible points (bisection until there are
+        two), and once it moves less than the tolerance a probe just past the
+        feasible point closes the bracket.
+        """
         j = self._screw[0]
+        tol = 1e-10
         a, fa, sa = float(inside.motors[j]), self.score(inside), inside
         b = outside_d3
-        try:
-            sb = self.solve_tilt(tilt, b, inside)
-            fb = self.score(sb)
-        except NoSolution:
-            fb = -1.0
+        fb, kink = (-1.0, False) if outside is None else self._score_kink(outside)
+        wa, wb = fa, fb  # Illinois weights
+        prev: tuple[float, float] | None = None  # the feasible point before a
         side = 0
         for _ in range(60):
-            if abs(b - a) <= 1e-10:
+            if abs(b - a) <= tol:
                 break
-            c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
-            if not (min(a, b) < c < max(a, b)):
+            c = math.nan
+            from_state = sa
+            if near is not None:
+                c, from_state, near = float(near.motors[j]), near, None
+            elif not kink:
+                c = b - wb * (b - a) / (wb - wa) if wb != wa else c
+            elif prev is not None and fa != prev[1]:
+                c = a - fa * (a - prev[0]) / (fa - prev[1])
+                if abs(c - a) < 0.5 * tol:
+                    c = a + math.copysign(0.9 * tol, b - a)
+            if not min(a, b) < c < max(a, b):
                 c = 0.5 * (a + b)
             try:
-                sc = self.solve_tilt(tilt, c, sa)
-                fc = self.score(sc)
+                sc = self.solve_tilt(tilt, c, from_state if c == from_state.motors[j] else sa)
+                fc, kc = self._score_kink(sc)
             except NoSolution:
-                sc, fc = None, -1.0
+                sc, fc, kc = None, -1.0, False
             if fc >= 0.0:
                 assert sc is not None
-                a, fa, sa = c, fc, sc
+                prev = (a, fa)
+                a, fa, sa, wa = c, fc, sc, fc
                 if side == 1:
-                    fb *= 0.5
+                    wb *= 0.5
                 side = 1
             else:
-                b, fb = c, fc
+                b, fb, wb, kink = c, fc, fc, kc
                 if side == -1:
-                    fa *= 0.5
+                    wa *= 0.5
                 side = -1
         return sa
+
+    def _score_kink(self, state: State) -> tuple[float, bool]:
+        """:meth:`score`, and whether a loaded body contact sets it (negative gap)."""
+        mg = self.margins(state)
+        g = mg.scaled_min(self._motor_scale)
+        contact = min(mg.contact_gap_m / 1e-3, 1e9)
+        return g, g < 0.0 and contact == g

@@ -43,20 +43,21 @@ from wristctl.kinematics.constraints import (
     TENSION_MIN,
     Limits,
 )
-from wristctl.kinematics.exact import ExactSolver, NoSolution, State
+from wristctl.kinematics.exact import ExactSolver, NoSolution, RangeSearch
 from wristctl.kinematics.targets import StiffnessTarget
 from wristctl.progress import ProgressLine
 from wristctl.statics.model import WristModel
 
 FloatArray = NDArray[np.float64]
 
-TABLE_FORMAT_VERSION = 1
+TABLE_FORMAT_VERSION = 2
 """Bumped whenever the table layout or its construction changes (invalidates caches)."""
 
 # Fields stored per node.
 _TH1, _TH2, _D3, _LOGK = range(4)
 _N_FIELDS = 4
 _U_EXPONENT = 1.5  # u nodes crowd towards u = 1, where log K rises steeply
+_RANGE_SAMPLES = 9  # screw samples of each column's stiffness range search
 
 
 @dataclass(frozen=True)
@@ -297,21 +298,34 @@ class KinematicsTable:
         data = np.zeros((n, n, nu, _N_FIELDS))
         valid = np.zeros((n, n), dtype=bool)
         binding = np.full((n, n, 2), _BINDINGS.index("tilt"), dtype=np.int64)
+        warm: RangeSearch | None = None  # the last reachable column's search
         for a in range(n):
             order = range(n) if a % 2 == 0 else range(n - 1, -1, -1)  # serpentine
             for done, b in enumerate(order, start=a * n):
                 if done:
                     tick(done)
                 tilt = np.array([tilt_axis[a], tilt_axis[b]])
-                rng = solver.stiffness_range(tilt, samples=9)
+                # Each screw sample starts from the same sample of the neighbouring
+                # column (a short continuation in tilt), each node from the one below
+                # it, the first from the softest state itself.
+                found = solver.search_range(tilt, samples=_RANGE_SAMPLES, warm=warm,
+                                            recheck_empty=False)
+                rng = found.range
                 if rng.empty:
                     continue
+                warm = found
                 binding[a, b] = [_code(rng.binding_min), _code(rng.binding_max)]
-                st: State = solver._last or solver.neutral
+                st, top = found.low, found.high
+                assert st is not None and top is not None
                 column = np.empty((nu, _N_FIELDS))
+                column[0] = (*st.motors, st.log_k)
+                # The end nodes are the bounds' own states: where a closing contact
+                # sets the upper bound, the stiffness jumps as the contact loads, and a
+                # fresh solve at the same screw position could land on either side.
+                column[-1] = (*top.motors, top.log_k)
                 try:
-                    for k, u in enumerate(u_axis):
-                        d3 = rng.d3_min_m + float(u) * (rng.d3_max_m - rng.d3_min_m)
+                    for k in range(1, nu - 1):
+                        d3 = rng.d3_min_m + float(u_axis[k]) * (rng.d3_max_m - rng.d3_min_m)
                         st = solver.solve_tilt(tilt, d3, st)
                         column[k] = (*st.motors, st.log_k)
                 except NoSolution:
@@ -599,12 +613,12 @@ def _tilt_extent(solver: ExactSolver, cap: float, directions: int = 8,
             tick()
         a = 2.0 * math.pi * i / directions
         u = np.array([math.cos(a), math.sin(a)])
-        if not solver.stiffness_range(cap * u, samples=9).empty:
+        if solver.reachable(cap * u, samples=_RANGE_SAMPLES):
             return cap
         lo, hi = 0.0, cap
         for _ in range(8):
             s = 0.5 * (lo + hi)
-            if solver.stiffness_range(s * u, samples=9).empty:
+            if not solver.reachable(s * u, samples=_RANGE_SAMPLES):
                 hi = s
             else:
                 lo = s
