@@ -117,8 +117,8 @@ class RangeSearch:
     low, high : State or None
         The states at the two bounds (None when the range is empty).
     samples : tuple of (State or None)
-        The states solved at the screw samples (None where the solve failed; empty
-        when the range is): warm starts for a nearby tilt.
+        The states solved at the screw samples (None where the solve failed or was
+        skipped; empty when the range is): warm starts for a nearby tilt.
     """
 
     range: StiffnessRange
@@ -515,7 +515,10 @@ class ExactSolver:
             A search at a nearby tilt with the same ``samples``: each sample starts
             from the state at its own screw position there (a short continuation in
             tilt) instead of marching along the screw, samples with no solution there
-            are skipped, and each bound's search probes the nearby bound first.
+            are skipped, and each bound's search probes the nearby bound first.  The
+            sample the search without ``warm`` begins with is solved as it would be,
+            and where the two disagree (another equilibrium branch, near a contact)
+            the search is done without ``warm``.
         recheck_empty : bool
             Search a tilt found empty from ``warm`` again without it (from the last
             solution and from neutral), so that an empty answer does not depend on the
@@ -531,6 +534,8 @@ class ExactSolver:
             res = self._range_on(t, lo, hi, samples, start, warm)
             if res is None and not recheck_empty:
                 return self._empty()
+            if res is not None and not self._same_branch(t, lo, hi, samples, start, res):
+                res = None
         if res is None:
             res = self._range_on(t, lo, hi, samples, start)
         if res is None and start is not self.neutral:
@@ -544,6 +549,33 @@ class ExactSolver:
         """The search result of an unreachable tilt (``_why_empty`` the reason)."""
         return RangeSearch(StiffnessRange(math.nan, math.nan, math.nan, math.nan,
                                           self._why_empty, self._why_empty), None, None, ())
+
+    def _same_branch(self, tilt: FloatArray, lo: float, hi: float, samples: int,
+                     start: State, found: RangeSearch) -> bool:
+        """Whether a warm-started search follows the branch of the search without it.
+
+        Near a body contact the same motors can hold the palm free or resting on the
+        contact, and a continuation in tilt from the neighbouring column can end on
+        the other branch than the march from ``start``.  The march begins with the
+        sample nearest ``start``'s screw position, solved from ``start``: solved the
+        same way here, it must agree with the warm start's state at that sample.
+        """
+        j = self._screw[0]
+        grid = np.linspace(lo, hi, samples)
+        mid = int(np.argmin(np.abs(grid - start.motors[j])))
+        ours = found.samples[mid]
+        if ours is None:  # skipped: reach it from the nearest sample solved, along the screw
+            solved = [i for i, st in enumerate(found.samples) if st is not None]
+            near = found.samples[min(solved, key=lambda i: abs(i - mid))] if solved else None
+            try:
+                ours = None if near is None else self.solve_tilt(tilt, float(grid[mid]), near)
+            except NoSolution:
+                ours = None
+        try:
+            theirs = self.solve_tilt(tilt, float(grid[mid]), start)
+        except NoSolution:
+            return ours is None
+        return ours is not None and bool(np.max(np.abs(ours.motors - theirs.motors)) < 1e-6)
 
     def reachable(self, tilt: ArrayLike, samples: int = 15) -> bool:
         """True when :meth:`stiffness_range` at ``tilt`` [rad] is not empty.
@@ -618,6 +650,7 @@ class ExactSolver:
         grid = np.linspace(lo, hi, samples)
         states, scores = self._march(tilt, grid, start,
                                      None if warm is None else warm.samples, False)
+        marched = tuple(states)
         feasible = np.flatnonzero(scores >= 0.0)
         self._why_empty = "tilt"
         if feasible.size == 0:
@@ -632,7 +665,6 @@ class ExactSolver:
                 self._why_empty = self.binding(st_best)
                 return None
             i_lo = i_hi = best
-            states[best], scores[best] = found, self.score(found)
             low_state = high_state = found
         else:
             i_lo, i_hi = int(feasible[0]), int(feasible[-1])
@@ -663,7 +695,7 @@ class ExactSolver:
             else f"motor range {self.limits.motor_names[j]}"
             if math.isfinite(self.limits.motor_upper[j]) else self.binding(high_state),
         )
-        return RangeSearch(rng, low_state, high_state, tuple(states))
+        return RangeSearch(rng, low_state, high_state, marched)
 
     def _maximise_score(self, tilt: FloatArray, grid: FloatArray, best: int,
                         state: State) -> State | None:
