@@ -21,7 +21,8 @@ from wristctl.kinematics import (
     orientation_from_quaternion,
     tilt_motor_jacobian,
 )
-from wristctl.kinematics.actuation import ActuationMap
+from wristctl.kinematics.actuation import ActuationMap, MotorKind
+from wristctl.kinematics.constraints import Constraint, motor_range
 from wristctl.kinematics.forward import (
     tilt_from_rotation_jacobian,
     tilt_of_rotation,
@@ -229,6 +230,22 @@ def test_too_soft_violates_minimum_tension(ik: InverseKinematics) -> None:
         ik.solve(np.array([0.2, 0.0]), 5.0)
     assert info.value.constraint == "minimum tendon tension"
     _assert_nearest_is_reachable(ik, info.value, upper=False)
+
+
+def test_constraints_are_named_by_the_enum(ik: InverseKinematics) -> None:
+    """Bindings and violations are :class:`Constraint` members (motor ranges spelled by
+    ``motor_range``); their text, and so every message, is the plain name."""
+    r = ik.exact.stiffness_range(np.zeros(2))
+    assert r.binding_min is Constraint.TENSION_MIN and r.binding_max is Constraint.CONTACT
+    t = ik.table.stiffness_range(np.zeros(2), ik.limits)
+    assert t is not None and t[2] is Constraint.TENSION_MIN
+    with pytest.raises(UnreachableTarget) as info:
+        ik.solve(np.array([0.2, 0.0]), 5.0)
+    assert info.value.constraint is Constraint.TENSION_MIN
+    assert str(info.value).startswith("unreachable target (minimum tendon tension): ")
+    assert motor_range("M3") == "motor range M3"
+    assert ik.actuation.motor_kinds == (MotorKind.CAPSTAN, MotorKind.CAPSTAN, MotorKind.SCREW)
+    assert [str(k) for k in ik.actuation.motor_kinds] == ["capstan", "capstan", "screw"]
 
 
 def test_maximum_tension(tmp_path) -> None:

@@ -17,6 +17,7 @@ and, with the per-motor ``corrections`` (gain ``g`` and zero offset ``o``, measu
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,6 +25,21 @@ from numpy.typing import ArrayLike, NDArray
 from wristctl.config.wrist import WristConfig
 
 FloatArray = NDArray[np.float64]
+
+
+class MotorKind(str, Enum):
+    """What a motor drives (a ``str``: compares equal to its text)."""
+
+    CAPSTAN = "capstan"
+    """A capstan: the coordinate is its angle [rad]."""
+    SCREW = "screw"
+    """A lead screw: the coordinate is the nut travel [m]."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,8 +50,9 @@ class ActuationMap:
     ----------
     motor_names : tuple of str
         Capstan motors in configuration order, then screw motors (``M1, M2, M3``).
-    motor_kinds : tuple of str
-        ``"capstan"`` (coordinate in rad) or ``"screw"`` (coordinate in m).
+    motor_kinds : tuple of MotorKind
+        :attr:`MotorKind.CAPSTAN` (coordinate in rad) or :attr:`MotorKind.SCREW`
+        (coordinate in m).
     tendon_names : tuple of str
         Tendons in configuration order (``q1..q4``).
     neutral : ndarray, shape (n_tendons,)
@@ -48,7 +65,7 @@ class ActuationMap:
     """
 
     motor_names: tuple[str, ...]
-    motor_kinds: tuple[str, ...]
+    motor_kinds: tuple[MotorKind, ...]
     tendon_names: tuple[str, ...]
     neutral: FloatArray
     matrix: FloatArray
@@ -61,7 +78,7 @@ class ActuationMap:
         tendons = tuple(e.name for e in config.tendons)
         row = {name: i for i, name in enumerate(tendons)}
         names = (*tr.capstans, *tr.screw)
-        kinds = ("capstan",) * len(tr.capstans) + ("screw",) * len(tr.screw)
+        kinds = (MotorKind.CAPSTAN,) * len(tr.capstans) + (MotorKind.SCREW,) * len(tr.screw)
         A = np.zeros((len(tendons), len(names)))
         for j, (shortened, lengthened) in enumerate(tr.capstans.values()):
             A[row[shortened], j] -= tr.capstan_radius_m

@@ -42,6 +42,13 @@ class Constraint(str, Enum):
     STABILITY = "stability"
     CONTACT = "body contact"
     MOTOR_RANGE = "motor range"
+    """Spelled with the motor's name: :func:`motor_range`."""
+    TILT = "tilt"
+    """The tilt is outside the workspace (no column of the table, or no feasible state)."""
+    NO_EQUILIBRIUM = "no equilibrium at this tilt"
+    """No screw position has a statics solution at the tilt."""
+    TWIST = "twist"
+    """A quaternion target twists about z (:class:`~wristctl.kinematics.targets.TwistError`)."""
 
     def __str__(self) -> str:
         return self.value
@@ -56,6 +63,14 @@ TENSION_MAX = Constraint.TENSION_MAX
 STABILITY = Constraint.STABILITY
 CONTACT = Constraint.CONTACT
 MOTOR_RANGE = Constraint.MOTOR_RANGE
+
+ConstraintName = Constraint | str
+"""A :class:`Constraint`, or one motor's range as :func:`motor_range` spells it."""
+
+
+def motor_range(motor: str) -> str:
+    """The motor-range constraint of one motor, e.g. ``"motor range M3"``."""
+    return f"{Constraint.MOTOR_RANGE} {motor}"
 
 # Scales that make the margins comparable (one "unit" of margin each).
 _LENGTH_SCALE_M = 1e-3

@@ -23,8 +23,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.errors import EquilibriumError
-from wristctl.kinematics.actuation import ActuationMap
-from wristctl.kinematics.constraints import Limits, Margins, margins
+from wristctl.kinematics.actuation import ActuationMap, MotorKind
+from wristctl.kinematics.constraints import (
+    Constraint,
+    ConstraintName,
+    Limits,
+    Margins,
+    margins,
+    motor_range,
+)
 from wristctl.kinematics.forward import tilt_of_rotation, tilt_rotation_jacobian
 from wristctl.statics.model import EquilibriumResult, WristModel
 
@@ -85,16 +92,16 @@ class StiffnessRange:
         Bounds [N/m]; NaN when the tilt is unreachable at any stiffness.
     d3_min_m, d3_max_m : float
         Screw travel at the bounds [m].
-    binding_min, binding_max : str
-        The constraint that sets each bound.
+    binding_min, binding_max : Constraint or str
+        The constraint that sets each bound (:data:`~.constraints.ConstraintName`).
     """
 
     k_min_N_per_m: float
     k_max_N_per_m: float
     d3_min_m: float
     d3_max_m: float
-    binding_min: str
-    binding_max: str
+    binding_min: ConstraintName
+    binding_max: ConstraintName
 
     @property
     def empty(self) -> bool:
@@ -149,13 +156,13 @@ class ExactSolver:
         # Tendon-length equivalent of each motor unit: makes the secant update unit-free.
         self._scale = np.abs(actuation.matrix).max(axis=0)
         self._motor_scale = np.where(
-            np.array([k == "capstan" for k in actuation.motor_kinds]), 0.1, 1e-3
+            np.array([k == MotorKind.CAPSTAN for k in actuation.motor_kinds]), 0.1, 1e-3
         )
         self._max_step = np.array(
-            [_MAX_CAPSTAN_STEP_RAD if k == "capstan" else _MAX_SCREW_STEP_M
+            [_MAX_CAPSTAN_STEP_RAD if k == MotorKind.CAPSTAN else _MAX_SCREW_STEP_M
              for k in actuation.motor_kinds]
         )
-        self._screw = [i for i, k in enumerate(actuation.motor_kinds) if k == "screw"]
+        self._screw = [i for i, k in enumerate(actuation.motor_kinds) if k == MotorKind.SCREW]
         if len(self._screw) != 1 or n - 1 != 2:
             raise ValueError(
                 "the inverse kinematics expects two capstan motors and one screw motor, got "
@@ -193,19 +200,19 @@ class ExactSolver:
         """Smallest scaled constraint margin (≥ 0 when every constraint holds)."""
         return self.margins(state).scaled_min(self._motor_scale)
 
-    def binding(self, state: State) -> str:
-        """Name of the constraint with the smallest scaled margin."""
+    def binding(self, state: State) -> ConstraintName:
+        """The constraint with the smallest scaled margin."""
         mg = self.margins(state)
         if not mg.stable:
-            return "stability"
-        parts = {
-            "remaining tendon length": mg.remaining_length_m / 1e-3,
-            "minimum tendon tension": mg.tension_min_N,
-            "maximum tendon tension": mg.tension_max_N,
-            "body contact": min(mg.contact_gap_m / 1e-3, 1e9),
+            return Constraint.STABILITY
+        parts: dict[ConstraintName, float] = {
+            Constraint.REMAINING_LENGTH: mg.remaining_length_m / 1e-3,
+            Constraint.TENSION_MIN: mg.tension_min_N,
+            Constraint.TENSION_MAX: mg.tension_max_N,
+            Constraint.CONTACT: min(mg.contact_gap_m / 1e-3, 1e9),
         }
         for name, g, s in zip(self.limits.motor_names, mg.motor, self._motor_scale, strict=True):
-            parts[f"motor range {name}"] = g / s
+            parts[motor_range(name)] = g / s
         return min(parts, key=lambda key: parts[key])
 
     @property
@@ -245,7 +252,7 @@ class ExactSolver:
         """∂log K/∂motors by forward differences (3 warm solves)."""
         row = np.empty(self.actuation.n_motors)
         for j in range(self.actuation.n_motors):
-            h = 1e-4 if self.actuation.motor_kinds[j] == "capstan" else 1e-5
+            h = 1e-4 if self.actuation.motor_kinds[j] == MotorKind.CAPSTAN else 1e-5
             m = state.motors.copy()
             m[j] += h
             try:
@@ -592,7 +599,7 @@ class ExactSolver:
                 and self._feasible_state(t, np.linspace(lo, hi, samples),
                                          self.neutral) is not None)
 
-    _why_empty = "tilt"
+    _why_empty: ConstraintName = Constraint.TILT
 
     def _march(self, tilt: FloatArray, grid: FloatArray, start: State,
                warm: Sequence[State | None] | None, stop_at_feasible: bool
@@ -652,11 +659,11 @@ class ExactSolver:
                                      None if warm is None else warm.samples, False)
         marched = tuple(states)
         feasible = np.flatnonzero(scores >= 0.0)
-        self._why_empty = "tilt"
+        self._why_empty = Constraint.TILT
         if feasible.size == 0:
             best = int(np.argmax(scores))
             if not np.isfinite(scores[best]):
-                self._why_empty = "no equilibrium at this tilt"
+                self._why_empty = Constraint.NO_EQUILIBRIUM
                 return None
             st_best = states[best]
             assert st_best is not None
@@ -689,10 +696,10 @@ class ExactSolver:
         rng = StiffnessRange(
             math.exp(low_state.log_k), math.exp(high_state.log_k),
             float(low_state.motors[j]), float(high_state.motors[j]),
-            self.binding(low_state) if i_lo > 0 else f"motor range {self.limits.motor_names[j]}"
+            self.binding(low_state) if i_lo > 0 else motor_range(self.limits.motor_names[j])
             if math.isfinite(self.limits.motor_lower[j]) else self.binding(low_state),
             self.binding(high_state) if i_hi < samples - 1
-            else f"motor range {self.limits.motor_names[j]}"
+            else motor_range(self.limits.motor_names[j])
             if math.isfinite(self.limits.motor_upper[j]) else self.binding(high_state),
         )
         return RangeSearch(rng, low_state, high_state, marched)

@@ -33,13 +33,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.errors import EquilibriumError, UnreachableTarget
-from wristctl.kinematics.actuation import ActuationMap
+from wristctl.kinematics.actuation import ActuationMap, MotorKind
 from wristctl.kinematics.constraints import (
-    CONTACT,
-    STABILITY,
+    Constraint,
+    ConstraintName,
     Limits,
     Margins,
     margins,
+    motor_range,
 )
 from wristctl.kinematics.exact import ExactSolver, NoSolution, State, StiffnessRange
 from wristctl.kinematics.linear import LinearMethod, fit_linear
@@ -201,7 +202,7 @@ class InverseKinematics:
     ) -> None:
         self.model = model
         self.actuation = ActuationMap.from_config(model.config)
-        if self.actuation.motor_kinds != ("capstan", "capstan", "screw"):
+        if self.actuation.motor_kinds != (MotorKind.CAPSTAN, MotorKind.CAPSTAN, MotorKind.SCREW):
             raise ValueError(
                 "the inverse kinematics expects motors (capstan, capstan, screw), got "
                 f"{list(zip(self.actuation.motor_names, self.actuation.motor_kinds, strict=True))}"
@@ -315,7 +316,7 @@ class InverseKinematics:
             g = np.minimum(m - self.limits.motor_lower, self.limits.motor_upper - m)
             if np.any(g < -_TOL_MOTOR):
                 raise self._nearest_error(
-                    tilt, st, f"motor range {self.limits.motor_names[int(np.argmin(g))]}")
+                    tilt, st, motor_range(self.limits.motor_names[int(np.argmin(g))]))
             return m, k, None
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
 
@@ -443,7 +444,7 @@ class InverseKinematics:
 
     # -- errors ---------------------------------------------------------------------
     def _nearest_error(self, tilt: FloatArray, st: StiffnessTarget,
-                       constraint: str | None) -> UnreachableTarget:
+                       constraint: ConstraintName | None) -> UnreachableTarget:
         """An :class:`UnreachableTarget` with the nearest reachable target (exact)."""
         rng = self.exact.stiffness_range(tilt)
         if not rng.empty:
@@ -484,19 +485,19 @@ class InverseKinematics:
         )
 
 
-def _violations(mg: Margins, limits: Limits) -> list[str]:
+def _violations(mg: Margins, limits: Limits) -> list[ConstraintName]:
     """Violated constraints, with the numerical slack of a boundary allowed."""
-    out = []
+    out: list[ConstraintName] = []
     if not mg.stable:
-        out.append(STABILITY)
+        out.append(Constraint.STABILITY)
     if mg.contact_gap_m < -_TOL_LENGTH_M:
-        out.append(CONTACT)
+        out.append(Constraint.CONTACT)
     if mg.remaining_length_m < -_TOL_LENGTH_M:
-        out.append("remaining tendon length")
+        out.append(Constraint.REMAINING_LENGTH)
     if mg.tension_min_N < -_TOL_TENSION_N:
-        out.append("minimum tendon tension")
+        out.append(Constraint.TENSION_MIN)
     if mg.tension_max_N < -_TOL_TENSION_N:
-        out.append("maximum tendon tension")
-    out.extend(f"motor range {n}"
+        out.append(Constraint.TENSION_MAX)
+    out.extend(motor_range(n)
                for n, g in zip(limits.motor_names, mg.motor, strict=True) if g < -_TOL_MOTOR)
     return out

@@ -35,14 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristctl.errors import UnreachableTarget
 from wristctl.kinematics.actuation import ActuationMap
-from wristctl.kinematics.constraints import (
-    CONTACT,
-    MOTOR_RANGE,
-    REMAINING_LENGTH,
-    TENSION_MAX,
-    TENSION_MIN,
-    Limits,
-)
+from wristctl.kinematics.constraints import Constraint, ConstraintName, Limits, motor_range
 from wristctl.kinematics.exact import ExactSolver, NoSolution, RangeSearch
 from wristctl.kinematics.targets import StiffnessTarget
 from wristctl.progress import ProgressLine
@@ -144,7 +137,9 @@ def _stderr_progress() -> Callable[[int, int, float], None]:
     return report
 
 
-_BINDINGS = (REMAINING_LENGTH, TENSION_MIN, TENSION_MAX, "stability", "tilt", CONTACT)
+# What bounds a column, by its code in ``binding`` (the order is part of the cache format).
+_BINDINGS = (Constraint.REMAINING_LENGTH, Constraint.TENSION_MIN, Constraint.TENSION_MAX,
+             Constraint.STABILITY, Constraint.TILT, Constraint.CONTACT)
 
 
 class KinematicsTable:
@@ -297,7 +292,7 @@ class KinematicsTable:
         u_axis = 1.0 - (1.0 - np.linspace(0.0, 1.0, nu)) ** _U_EXPONENT
         data = np.zeros((n, n, nu, _N_FIELDS))
         valid = np.zeros((n, n), dtype=bool)
-        binding = np.full((n, n, 2), _BINDINGS.index("tilt"), dtype=np.int64)
+        binding = np.full((n, n, 2), _BINDINGS.index(Constraint.TILT), dtype=np.int64)
         warm: RangeSearch | None = None  # the last reachable column's search
         for a in range(n):
             order = range(n) if a % 2 == 0 else range(n - 1, -1, -1)  # serpentine
@@ -354,25 +349,29 @@ class KinematicsTable:
         p = w00 * f[a, b] + w01 * f[a, b + 1] + w10 * f[a + 1, b] + w11 * f[a + 1, b + 1]
         return tuple(p.reshape(_N_FIELDS, self._nu))
 
-    def _reason(self, tilt: FloatArray, side: int) -> str:
+    def _reason(self, tilt: FloatArray, side: int) -> Constraint:
         """The binding constraint of the column nearest ``tilt`` (side 0 low, 1 high)."""
         i = int(np.clip(round((tilt[0] - self._t0) / self._h), 0, self._n - 1))
         j = int(np.clip(round((tilt[1] - self._t0) / self._h), 0, self._n - 1))
         return _BINDINGS[int(self.binding[i, j, side])]
 
     def interval(self, tilt: FloatArray, limits: Limits, screw: int = 2
-                 ) -> tuple[float, float, tuple[FloatArray, ...], str, str] | None:
+                 ) -> tuple[float, float, tuple[FloatArray, ...], ConstraintName | None,
+                            ConstraintName | None] | None:
         """Feasible ``u`` interval at ``tilt``: ``(u_lo, u_hi, profile, why_lo, why_hi)``.
 
-        None when the tilt is outside the workspace, or the motor limits exclude
-        every state (:attr:`last_reason` says why).
+        ``why_lo`` / ``why_hi`` name the motor range that cuts the interval, None
+        where the column's own (tendon) bound holds (:meth:`_reason`).  None when the
+        tilt is outside the workspace, or the motor limits exclude every state
+        (:attr:`last_reason` says why).
         """
         prof = self._profile(tilt)
         if prof is None:
-            self.last_reason = "tilt (outside the workspace)"
+            self.last_reason = f"{Constraint.TILT} (outside the workspace)"
             return None
         u = self.u_axis
-        why_lo, why_hi = "", ""  # "" = the tendon constraint of the column (see _why)
+        why_lo: ConstraintName | None = None
+        why_hi: ConstraintName | None = None
         if not limits.has_motor_limits:
             return 0.0, 1.0, prof, why_lo, why_hi
         caps = [i for i in range(3) if i != screw]
@@ -382,7 +381,7 @@ class KinematicsTable:
             scale = 1e-3 if m == screw else 0.1
             parts.append((col - lo[m]) / scale)
             parts.append((hi[m] - col) / scale)
-            names.extend([f"{MOTOR_RANGE} {limits.motor_names[m]}"] * 2)
+            names.extend([motor_range(limits.motor_names[m])] * 2)
         P = np.stack(parts)
         g = P.min(axis=0)
         idx = np.flatnonzero(g >= 0.0)
@@ -465,7 +464,7 @@ class KinematicsTable:
         return m
 
     def stiffness_range(self, tilt: ArrayLike, limits: Limits, screw: int = 2
-                        ) -> tuple[float, float, str, str] | None:
+                        ) -> tuple[float, float, ConstraintName, ConstraintName] | None:
         """``(K_min, K_max, binding_min, binding_max)`` [N/m] at ``tilt``; None if empty."""
         iv = self.interval(np.asarray(tilt, dtype=float), limits, screw)
         if iv is None:
@@ -595,8 +594,10 @@ def _pchip_inverse(u: FloatArray, lk: FloatArray, motors: FloatArray, target: fl
     return float(us), np.array(out)
 
 
-def _code(name: str) -> int:
-    return _BINDINGS.index(name) if name in _BINDINGS else _BINDINGS.index("tilt")
+def _code(name: ConstraintName) -> int:
+    """``name``'s index in ``_BINDINGS``; a motor range (only with motor limits, which
+    the build does not apply) counts as the tilt."""
+    return _BINDINGS.index(name) if name in _BINDINGS else _BINDINGS.index(Constraint.TILT)
 
 
 DEFAULT_TILT_CAP_RAD = math.radians(45.0)

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.errors import UnreachableTarget
+from wristctl.kinematics.constraints import Constraint
 from wristctl.statics.rotations import normalize_quaternion, quaternion_from_tilt, swing_twist
 
 FloatArray = NDArray[np.float64]
@@ -29,8 +30,8 @@ QUATERNION_NORM_TOLERANCE = 1e-6
 class TwistError(UnreachableTarget):
     """A quaternion target carries more twist about z than the joint allows.
 
-    ``constraint`` is ``"twist"``; ``nearest`` is the nearest twist-free quaternion
-    ``(w, x, y, z)`` (the target's swing).
+    ``constraint`` is :attr:`Constraint.TWIST` (``"twist"``); ``nearest`` is the
+    nearest twist-free quaternion ``(w, x, y, z)`` (the target's swing).
 
     Attributes
     ----------
@@ -44,7 +45,7 @@ class TwistError(UnreachableTarget):
         self.twist_rad = twist_rad
         self.tolerance_rad = tolerance_rad
         super().__init__(
-            "twist",
+            Constraint.TWIST,
             f"the target's twist about z is {math.degrees(twist_rad):.4g} deg "
             f"({twist_rad:.6g} rad), more than the {math.degrees(tolerance_rad):.4g} deg "
             "tolerance; the joint has no twist freedom (pass project_twist=True, or "
