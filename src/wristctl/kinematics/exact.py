@@ -503,7 +503,7 @@ class ExactSolver:
         return self.search_range(tilt, samples).range
 
     def search_range(self, tilt: ArrayLike, samples: int = 15,
-                     warm: RangeSearch | None = None, *,
+                     warm: RangeSearch | None = None, trend: RangeSearch | None = None, *,
                      recheck_empty: bool = True) -> RangeSearch:
         """:meth:`stiffness_range` with the states behind it.
 
@@ -526,6 +526,9 @@ class ExactSolver:
             sample the search without ``warm`` begins with is solved as it would be,
             and where the two disagree (another equilibrium branch, near a contact)
             the search is done without ``warm``.
+        trend : RangeSearch, optional
+            The search before ``warm`` on a line through ``tilt`` at the same spacing:
+            the bounds are first probed where they extrapolate to linearly.
         recheck_empty : bool
             Search a tilt found empty from ``warm`` again without it (from the last
             solution and from neutral), so that an empty answer does not depend on the
@@ -538,7 +541,7 @@ class ExactSolver:
         start = self._last or self.neutral
         res = None
         if warm is not None and len(warm.samples) == samples:
-            res = self._range_on(t, lo, hi, samples, start, warm)
+            res = self._range_on(t, lo, hi, samples, start, warm, trend)
             if res is None and not recheck_empty:
                 return self._empty()
             if res is not None and not self._same_branch(t, lo, hi, samples, start, res):
@@ -652,9 +655,18 @@ class ExactSolver:
         return self._maximise_score(tilt, grid, best, st_best)
 
     def _range_on(self, tilt: FloatArray, lo: float, hi: float, samples: int,
-                  start: State, warm: RangeSearch | None = None) -> RangeSearch | None:
+                  start: State, warm: RangeSearch | None = None,
+                  trend: RangeSearch | None = None) -> RangeSearch | None:
         j = self._screw[0]
         grid = np.linspace(lo, hi, samples)
+        # Where the bounds are expected: the warm start's, extrapolated along the trend.
+        guess: tuple[float, float] | None = None
+        if warm is not None and warm.low is not None and warm.high is not None:
+            g_lo, g_hi = float(warm.low.motors[j]), float(warm.high.motors[j])
+            if trend is not None and trend.low is not None and trend.high is not None:
+                g_lo, g_hi = (2.0 * g_lo - float(trend.low.motors[j]),
+                              2.0 * g_hi - float(trend.high.motors[j]))
+            guess = (g_lo, g_hi)
         states, scores = self._march(tilt, grid, start,
                                      None if warm is None else warm.samples, False)
         marched = tuple(states)
@@ -682,12 +694,14 @@ class ExactSolver:
         suspect = False
         if i_lo > 0:
             low_state = self._boundary(tilt, low_state, float(grid[i_lo - 1]),
-                                       states[i_lo - 1], None if warm is None else warm.low)
+                                       states[i_lo - 1], None if warm is None else warm.low,
+                                       None if guess is None else guess[0])
             suspect = (states[i_lo - 1] is None
                        and abs(float(low_state.motors[j]) - float(grid[i_lo - 1])) <= 2e-10)
         if i_hi < samples - 1:
             high_state = self._boundary(tilt, high_state, float(grid[i_hi + 1]),
-                                        states[i_hi + 1], None if warm is None else warm.high)
+                                        states[i_hi + 1], None if warm is None else warm.high,
+                                        None if guess is None else guess[1])
             suspect = suspect or (
                 states[i_hi + 1] is None
                 and abs(float(high_state.motors[j]) - float(grid[i_hi + 1])) <= 2e-10)
@@ -736,12 +750,13 @@ class ExactSolver:
         return None
 
     def _boundary(self, tilt: FloatArray, inside: State, outside_d3: float,
-                  outside: State | None, near: State | None = None) -> State:
+                  outside: State | None, near: State | None = None,
+                  guess: float | None = None) -> State:
         """The last feasible state on the screw, within 1e-10 m of an infeasible one.
 
         ``outside``: the infeasible state at ``outside_d3`` (None: no solution there).
-        ``near``: the bound at a nearby tilt; its screw position is probed first (its
-        state the warm start).
+        ``near``: the bound at a nearby tilt, the warm start of the first probe, at
+        ``guess`` (the bound's expected screw position [m]) or at its own.
 
         Illinois (regula falsi that halves the weight of an end point kept twice) on
         the scaled margin, except beyond a closing body contact: there the margin is
@@ -764,7 +779,10 @@ class ExactSolver:
             c = math.nan
             from_state = sa
             if near is not None:
-                c, from_state, near = float(near.motors[j]), near, None
+                c = float(near.motors[j]) if guess is None else guess
+                if not min(a, b) < c < max(a, b):
+                    c = float(near.motors[j])
+                from_state, near = near, None
             elif not kink:
                 c = b - wb * (b - a) / (wb - wa) if wb != wa else c
             elif prev is not None and fa != prev[1]:
@@ -774,7 +792,7 @@ class ExactSolver:
             if not min(a, b) < c < max(a, b):
                 c = 0.5 * (a + b)
             try:
-                sc = self.solve_tilt(tilt, c, from_state if c == from_state.motors[j] else sa)
+                sc = self.solve_tilt(tilt, c, from_state)
                 fc, kc = self._score_kink(sc)
             except NoSolution:
                 sc, fc, kc = None, -1.0, False

@@ -294,21 +294,28 @@ class KinematicsTable:
         valid = np.zeros((n, n), dtype=bool)
         binding = np.full((n, n, 2), _BINDINGS.index(Constraint.TILT), dtype=np.int64)
         warm: RangeSearch | None = None  # the last reachable column's search
+        trend: RangeSearch | None = None  # the one before it, when on the same row
         for a in range(n):
             order = range(n) if a % 2 == 0 else range(n - 1, -1, -1)  # serpentine
+            last = (-1, -1)  # grid index of ``warm``
             for done, b in enumerate(order, start=a * n):
                 if done:
                     tick(done)
                 tilt = np.array([tilt_axis[a], tilt_axis[b]])
                 # Each screw sample starts from the same sample of the neighbouring
-                # column (a short continuation in tilt), each node from the one below
-                # it, the first from the softest state itself.
-                found = solver.search_range(tilt, samples=_RANGE_SAMPLES, warm=warm,
-                                            recheck_empty=False)
+                # column (a short continuation in tilt), each bound's search from the
+                # bound there, extrapolated along the row; each node from the one
+                # below it, the first from the softest state itself.
+                found = solver.search_range(
+                    tilt, samples=_RANGE_SAMPLES, warm=warm,
+                    trend=trend if last[0] == a and abs(last[1] - b) == 1 else None,
+                    recheck_empty=False)
                 rng = found.range
                 if rng.empty:
+                    trend = None
                     continue
-                warm = found
+                trend = warm if last[0] == a and abs(last[1] - b) == 1 else None
+                warm, last = found, (a, b)
                 binding[a, b] = [_code(rng.binding_min), _code(rng.binding_max)]
                 st, top = found.low, found.high
                 assert st is not None and top is not None
