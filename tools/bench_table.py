@@ -1,51 +1,119 @@
 #!/usr/bin/env python3
-"""Time the ``table`` inverse-kinematics build, compiled kernel against the numpy path.
+"""Time the ``table`` inverse-kinematics build against today's build, and check its accuracy.
 
-Each build runs in a fresh interpreter (``WRISTCTL_STATICS=numba`` or ``numpy``) into
-an empty cache folder; the model is built (and the kernel compiled or loaded) before
-the clock starts.  The kernel builds the default resolution and, for a ratio on equal
-work, the small one the numpy path also builds (the numpy path needs minutes for the
-default resolution; ``--numpy-resolution 33x25`` runs it anyway).  Prints a table and
-writes JSON.
+Each build runs in a fresh interpreter (``WRISTCTL_STATICS=numba`` or ``numpy``) with
+the model built (and the kernel compiled or loaded) before the clock starts: this
+tree's build, and the same build on revision ``--baseline`` (default ``main``: its
+``src`` and ``config`` unpacked from git into a temporary folder, as
+``tools/bench_loop.py`` does), in the same run.  The kernel builds the default
+resolution and the small one the numpy path also builds (the numpy path needs minutes
+for the default resolution; ``--numpy-resolution 33x25`` runs it anyway).  Wall and
+CPU time are printed with the baseline/new ratio per row.
+
+Accuracy: both default-resolution tables answer the same seeded targets (forward
+solves of random feasible motor states, ``tools/bench_kinematics.py``) through this
+tree's query code, and the forward statics at their motors is compared with this
+tree's exact solution: orientation error [deg] and stiffness error [%].
 
 Usage: ``python tools/bench_table.py [--resolution 33x25] [--numpy-resolution 9x7]
-[--wrist FILE] [--out FILE]``
+[--baseline REV | --no-baseline] [--targets 300] [--wrist FILE] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
+import tarfile
+import tempfile
 from pathlib import Path
+
+import numpy as np
 
 PROBE = r"""
 import json, sys, tempfile, time
+import numpy as np
 from wristctl.kinematics import InverseKinematics, TableResolution
 from wristctl.statics import WristModel
 from wristctl.statics.backend import backend_name
 a, b = (int(x) for x in sys.argv[1].lower().split("x"))
 model = WristModel.from_config(sys.argv[2] or None)
 with tempfile.TemporaryDirectory(prefix="wristctl-table-") as cache:
-    ik = InverseKinematics(model, cache_directory=cache, table_resolution=TableResolution(a, b))
-    t0 = time.perf_counter()
+    ik = InverseKinematics(model, cache_directory=cache, table_resolution=TableResolution(a, b),
+                           progress=False)
+    t0, c0 = time.perf_counter(), time.process_time()
     table = ik.table
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+if sys.argv[3]:
+    np.savez(sys.argv[3], tilt_axis=table.tilt_axis, u_axis=table.u_axis, data=table.data,
+             valid=table.valid, binding=table.binding)
 print(json.dumps({"backend": backend_name(), "build_s": table.build_time_s, "wall_s": wall,
-                  "columns": int(table.valid.size), "reachable": int(table.valid.sum())}))
+                  "cpu_s": cpu, "columns": int(table.valid.size),
+                  "reachable": int(table.valid.sum())}))
 """
 
 
-def build(resolution: str, backend: str, wrist: str) -> dict:
-    """One table build in a fresh interpreter on ``backend``; its JSON line."""
-    env = {**os.environ, "WRISTCTL_STATICS": backend}
-    out = subprocess.run([sys.executable, "-c", PROBE, resolution, wrist], env=env,
-                         check=True, capture_output=True, text=True)
+def build(resolution: str, backend: str, wrist: str, src: Path | None, save: str = ""
+          ) -> dict:
+    """One table build in a fresh interpreter on ``backend`` (``src``: another tree's
+    ``src`` folder, None for this one); its JSON line."""
+    env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
+    env["WRISTCTL_STATICS"] = backend
+    if src is not None:
+        env["PYTHONPATH"] = str(src)
+    out = subprocess.run([sys.executable, "-c", PROBE, resolution, wrist, save], env=env,
+                         check=True, capture_output=True, text=True,
+                         cwd=None if src is None else src.parent)
     doc = json.loads(out.stdout.strip().splitlines()[-1])
     doc["resolution"] = resolution
     return doc
+
+
+def unpack(rev: str, into: Path) -> tuple[str, Path]:
+    """Revision ``rev``'s ``src`` and ``config`` unpacked into ``into``; (commit, src)."""
+    repo = Path(__file__).resolve().parent.parent
+    commit = subprocess.run(["git", "rev-parse", "--short", rev], cwd=repo, check=True,
+                            capture_output=True, text=True).stdout.strip()
+    archive = into / "tree.tar"
+    subprocess.run(["git", "archive", "-o", str(archive), commit, "src", "config"],
+                   cwd=repo, check=True)
+    with tarfile.open(archive) as tar:
+        tar.extractall(into)  # our own repository's files
+    return commit, into / "src"
+
+
+def accuracy(tables: dict[str, Path], wrist: str, n_targets: int, seed: int) -> list[dict]:
+    """Table-vs-exact errors of saved tables on the same seeded targets (this tree's
+    query code and exact solution)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_kinematics import draw_targets, nearest_neighbour_order, run_method
+    from wristctl.errors import WristError
+    from wristctl.kinematics import InverseKinematics, KinematicsTable
+    from wristctl.statics import WristModel
+
+    model = WristModel.from_config(wrist or None)
+    ik = InverseKinematics(model, progress=False)
+    targets = draw_targets(ik, n_targets, math.radians(30.0), seed)
+    reference: list[np.ndarray | None] = [None] * len(targets)
+    for i in nearest_neighbour_order(targets):
+        tilt, k = targets[i]
+        try:
+            reference[i] = ik.solve(tilt, k).quaternion
+        except WristError:
+            reference[i] = None
+    rows = []
+    for label, path in tables.items():
+        with np.load(path) as z:
+            table = KinematicsTable(z["tilt_axis"], z["u_axis"], z["data"], z["valid"],
+                                    z["binding"], "", 0.0)
+        tik = InverseKinematics(model, table=table, progress=False)
+        r = run_method(tik, "table", targets, reference)
+        r["label"] = label
+        rows.append(r)
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,26 +121,65 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--resolution", default="33x25", help="n_tilt x n_u (default: the default)")
     ap.add_argument("--numpy-resolution", default="9x7",
                     help="resolution of the numpy-path build (and of the kernel's equal one)")
+    ap.add_argument("--baseline", default="main", metavar="REV",
+                    help="git revision whose build is today's (default main)")
+    ap.add_argument("--no-baseline", action="store_true", help="leave out today's build")
+    ap.add_argument("--targets", type=int, default=300, help="seeded accuracy targets")
+    ap.add_argument("--seed", type=int, default=12345)
     ap.add_argument("--wrist", default="", help="wrist configuration (default: built-in)")
     ap.add_argument("--out", default="bench-results/table.json", help="JSON output file")
     args = ap.parse_args(argv)
-    rows = [build(args.numpy_resolution, "numpy", args.wrist),
-            build(args.numpy_resolution, "numba", args.wrist)]
+    res = [args.numpy_resolution]
     if args.resolution != args.numpy_resolution:
-        rows.append(build(args.resolution, "numba", args.wrist))
-    print(f"table build ({args.wrist or 'built-in wrist.yaml'})")
-    print(f"{'resolution':>10s} {'backend':8s} {'columns':>8s} {'build s':>9s} {'s/column':>9s}")
+        res.append(args.resolution)
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="bench-table-") as tmp:
+        trees: list[tuple[str, Path | None]] = [("this tree", None)]
+        if not args.no_baseline:
+            commit, src = unpack(args.baseline, Path(tmp))
+            trees.append((f"{args.baseline} ({commit})", src))
+        saved: dict[str, Path] = {}
+        for resolution in res:
+            for backend in ("numpy", "numba") if resolution == args.numpy_resolution \
+                    else ("numba",):
+                for code, src in trees:
+                    save = ""
+                    if resolution == args.resolution and backend == "numba":
+                        save = str(Path(tmp) / f"table-{len(saved)}.npz")
+                        saved[f"{resolution} {code}"] = Path(save)
+                    print(f"building {resolution} on {backend}, {code} ...", flush=True)
+                    r = build(resolution, backend, args.wrist, src, save)
+                    r["code"] = code
+                    rows.append(r)
+        acc = accuracy(saved, args.wrist, args.targets, args.seed) if args.targets else []
+    print(f"\ntable build ({args.wrist or 'built-in wrist.yaml'}); wall and CPU time of the "
+          "build in a fresh interpreter")
+    print(f"{'resolution':>10s} {'backend':8s} {'code':24s} {'columns':>7s} {'reach':>6s} "
+          f"{'build s':>8s} {'CPU s':>8s} {'s/column':>9s} {'today/new':>9s}")
     for r in rows:
-        print(f"{r['resolution']:>10s} {r['backend']:8s} {r['columns']:8d} {r['build_s']:9.2f} "
-              f"{r['build_s'] / r['columns']:9.4f}")
-    ratio = rows[0]["build_s"] / rows[1]["build_s"]
+        base = [b for b in rows if b is not r and b["resolution"] == r["resolution"]
+                and b["backend"] == r["backend"]]
+        ratio = (f"{base[0]['build_s'] / r['build_s']:8.1f}x"
+                 if base and r["code"] == "this tree" else "")
+        print(f"{r['resolution']:>10s} {r['backend']:8s} {r['code']:24s} {r['columns']:7d} "
+              f"{r['reachable']:6d} {r['build_s']:8.2f} {r['cpu_s']:8.2f} "
+              f"{r['build_s'] / r['columns']:9.4f} {ratio:>9s}")
+    if acc:
+        print(f"\ntable vs exact at {args.resolution}, {args.targets} seeded targets "
+              f"(seed {args.seed}, tilt <= 30 deg)")
+        print(f"{'table':34s} {'ori max deg':>11s} {'ori rms deg':>11s} {'K max %':>8s} "
+              f"{'K rms %':>8s} {'fail':>5s}")
+        for a in acc:
+            print(f"{a['label']:34s} {a['orientation_max_deg']:11.5f} "
+                  f"{a['orientation_rms_deg']:11.5f} {a['stiffness_max_pct']:8.4f} "
+                  f"{a['stiffness_rms_pct']:8.4f} {a['failures']:5d}")
     load = os.getloadavg()
-    print(f"numpy path / kernel at {args.numpy_resolution}: {ratio:.1f}x; target: default "
-          f"resolution ≤ 10 s; load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
+    print(f"target: default resolution <= 10 s; load average {load[0]:.2f} {load[1]:.2f} "
+          f"{load[2]:.2f}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "numpy_over_kernel": ratio,
-                               "load_average": list(load)}, indent=2))
+    out.write_text(json.dumps({"rows": rows, "accuracy": acc, "load_average": list(load)},
+                              indent=2))
     print(f"wrote {out}")
     return 0
 
