@@ -32,7 +32,11 @@ from wristctl.kinematics.constraints import (
     margins,
     motor_range,
 )
-from wristctl.kinematics.forward import tilt_of_rotation, tilt_rotation_jacobian
+from wristctl.kinematics.forward import (
+    tilt_motor_jacobian,
+    tilt_of_rotation,
+    tilt_rotation_jacobian,
+)
 from wristctl.statics.model import EquilibriumResult, WristModel
 
 FloatArray = NDArray[np.float64]
@@ -71,9 +75,21 @@ class State:
         return self.eq.palm_tilt_twist[1]
 
     def tilt_jacobian(self, actuation: ActuationMap) -> FloatArray:
+        """∂(rx, ry)/∂motors, shape (2, n_motors)."""
+        if self._jac is None:
+            self._jac = tilt_motor_jacobian(self.eq, actuation)[:2]
+        return self._jac
+
+
+@dataclass
+class _ClosedFormState(State):
+    """A :class:`State` of :class:`ClosedFormSolver`: the tilt rows of its Jacobian
+    in closed form."""
+
+    def tilt_jacobian(self, actuation: ActuationMap) -> FloatArray:
         """∂(rx, ry)/∂motors, shape (2, n_motors): implicit differentiation of the
-        equilibrium (:func:`~wristctl.kinematics.forward.tilt_motor_jacobian`, its
-        closed-form tilt rows)."""
+        equilibrium, the rotation-to-tilt rows of
+        :func:`~wristctl.kinematics.forward.tilt_rotation_jacobian`."""
         if self._jac is None:
             eq = self.eq
             p = eq.model.geometry.palm
@@ -189,8 +205,12 @@ class ExactSolver:
         k = eq.radial_stiffness
         if not (k > 0.0 and math.isfinite(k)):
             raise NoSolution(f"radial stiffness {k:.4g} N/m is not positive (slack or unstable)")
-        rx, ry = tilt_of_rotation(eq.rotations[self._palm])
-        return State(m, eq, np.array([rx, ry]), math.log(k))
+        return self._state(m, eq, math.log(k))
+
+    def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
+        """The :class:`State` of a solved equilibrium (tilt by swing–twist)."""
+        tilt, _ = eq.palm_tilt_twist
+        return State(motors, eq, np.asarray(tilt, dtype=float), log_k)
 
     def margins(self, state: State) -> Margins:
         """Constraint margins of a state."""
@@ -816,3 +836,18 @@ class ExactSolver:
         g = mg.scaled_min(self._motor_scale)
         contact = min(mg.contact_gap_m / 1e-3, 1e9)
         return g, g < 0.0 and contact == g
+
+
+class ClosedFormSolver(ExactSolver):
+    """:class:`ExactSolver` with the palm tilt and the tilt rows of its Jacobian in
+    closed form (:func:`~wristctl.kinematics.forward.tilt_of_rotation`,
+    :func:`~wristctl.kinematics.forward.tilt_rotation_jacobian`): the table build's.
+
+    They agree with swing–twist and its central differences to 1e-14 rad and 1e-8
+    (tested) and cost a fraction; the exact inverse keeps the swing–twist reference, so
+    its solutions, and the controller's frame logs, stay bit for bit what they were.
+    """
+
+    def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
+        rx, ry = tilt_of_rotation(eq.rotations[self._palm])
+        return _ClosedFormState(motors, eq, np.array([rx, ry]), log_k)

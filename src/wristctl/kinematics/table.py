@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from wristctl.errors import UnreachableTarget
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.kinematics.constraints import Constraint, ConstraintName, Limits, motor_range
-from wristctl.kinematics.exact import ExactSolver, NoSolution, RangeSearch
+from wristctl.kinematics.exact import ClosedFormSolver, ExactSolver, NoSolution, RangeSearch
 from wristctl.kinematics.targets import StiffnessTarget
 from wristctl.progress import ProgressLine
 from wristctl.statics.model import WristModel
@@ -281,11 +281,11 @@ class KinematicsTable:
                 report(done, n * n, time.perf_counter() - t_start)
 
         free = Limits.from_config(model.config, actuation.motor_names)
-        solver = ExactSolver(model, actuation, free, gravity=gravity)
+        solver = ClosedFormSolver(model, actuation, free, gravity=gravity)
         if tilt_limit_rad is not None:
             R = float(tilt_limit_rad)
         else:
-            R = _tilt_extent(ExactSolver(model, actuation, limits or free, gravity=gravity),
+            R = _tilt_extent(ClosedFormSolver(model, actuation, limits or free, gravity=gravity),
                              DEFAULT_TILT_CAP_RAD, tick=lambda: tick(0))
             tick(0)
         tilt_axis = np.linspace(-R, R, n)
