@@ -21,10 +21,22 @@ from wristctl.kinematics import (
     orientation_from_quaternion,
     tilt_motor_jacobian,
 )
-from wristctl.kinematics.actuation import ActuationMap
+from wristctl.kinematics.actuation import ActuationMap, MotorKind
+from wristctl.kinematics.constraints import Constraint, motor_range
+from wristctl.kinematics.forward import (
+    tilt_from_rotation_jacobian,
+    tilt_of_rotation,
+    tilt_rotation_jacobian,
+)
 from wristctl.kinematics.table import config_hash
 from wristctl.statics import WristModel
-from wristctl.statics.rotations import quaternion_from_tilt, quaternion_multiply
+from wristctl.statics.rotations import (
+    matrix_from_rotation_vector,
+    quaternion_from_matrix,
+    quaternion_from_tilt,
+    quaternion_multiply,
+    swing_twist,
+)
 
 DEG = math.pi / 180.0
 COARSE = TableResolution(n_tilt=5, n_d3=7)
@@ -107,6 +119,22 @@ def test_tilt_jacobian_matches_finite_differences(model: WristModel, amap: Actua
         tp, _ = forward(model, m0 + d, actuation=amap, start=eq).palm_tilt_twist
         tm, _ = forward(model, m0 - d, actuation=amap, start=eq).palm_tilt_twist
         np.testing.assert_allclose(J[:, j], (tp - tm) / (2 * h), rtol=1e-4, atol=1e-6)
+
+
+def test_closed_form_tilt_matches_swing_twist() -> None:
+    """The inverse's closed-form tilt of a rotation matrix and its analytic derivative
+    agree with swing_twist and its central differences (seeded rotations, zero tilt and
+    pure twist included)."""
+    rng = np.random.default_rng(7)
+    phis = [*rng.normal(scale=0.5, size=(100, 3)), np.zeros(3), np.array([0.0, 0.0, 0.3]),
+            np.array([1e-10, 0.0, -0.2])]
+    for phi in phis:
+        R = matrix_from_rotation_vector(phi)
+        q = quaternion_from_matrix(R)
+        tilt, _ = swing_twist(q)
+        np.testing.assert_allclose(tilt_of_rotation(R), tilt, rtol=0.0, atol=1e-14)
+        np.testing.assert_allclose(tilt_rotation_jacobian(R), tilt_from_rotation_jacobian(q)[:2],
+                                   rtol=0.0, atol=1e-8)
 
 
 # -- exact --------------------------------------------------------------------------
@@ -202,6 +230,22 @@ def test_too_soft_violates_minimum_tension(ik: InverseKinematics) -> None:
         ik.solve(np.array([0.2, 0.0]), 5.0)
     assert info.value.constraint == "minimum tendon tension"
     _assert_nearest_is_reachable(ik, info.value, upper=False)
+
+
+def test_constraints_are_named_by_the_enum(ik: InverseKinematics) -> None:
+    """Bindings and violations are :class:`Constraint` members (motor ranges spelled by
+    ``motor_range``); their text, and so every message, is the plain name."""
+    r = ik.exact.stiffness_range(np.zeros(2))
+    assert r.binding_min is Constraint.TENSION_MIN and r.binding_max is Constraint.CONTACT
+    t = ik.table.stiffness_range(np.zeros(2), ik.limits)
+    assert t is not None and t[2] is Constraint.TENSION_MIN
+    with pytest.raises(UnreachableTarget) as info:
+        ik.solve(np.array([0.2, 0.0]), 5.0)
+    assert info.value.constraint is Constraint.TENSION_MIN
+    assert str(info.value).startswith("unreachable target (minimum tendon tension): ")
+    assert motor_range("M3") == "motor range M3"
+    assert ik.actuation.motor_kinds == (MotorKind.CAPSTAN, MotorKind.CAPSTAN, MotorKind.SCREW)
+    assert [str(k) for k in ik.actuation.motor_kinds] == ["capstan", "capstan", "screw"]
 
 
 def test_maximum_tension(tmp_path) -> None:

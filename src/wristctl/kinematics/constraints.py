@@ -32,7 +32,6 @@ from wristctl.statics.model import EquilibriumResult
 FloatArray = NDArray[np.float64]
 
 
-
 class Constraint(str, Enum):
     """The constraints by name, as :class:`~wristctl.errors.UnreachableTarget` and the
     binding-constraint reports spell them (a ``str``: compares equal to its text)."""
@@ -43,6 +42,13 @@ class Constraint(str, Enum):
     STABILITY = "stability"
     CONTACT = "body contact"
     MOTOR_RANGE = "motor range"
+    """Spelled with the motor's name: :func:`motor_range`."""
+    TILT = "tilt"
+    """The tilt is outside the workspace (no column of the table, or no feasible state)."""
+    NO_EQUILIBRIUM = "no equilibrium at this tilt"
+    """No screw position has a statics solution at the tilt."""
+    TWIST = "twist"
+    """A quaternion target twists about z (:class:`~wristctl.kinematics.targets.TwistError`)."""
 
     def __str__(self) -> str:
         return self.value
@@ -57,6 +63,14 @@ TENSION_MAX = Constraint.TENSION_MAX
 STABILITY = Constraint.STABILITY
 CONTACT = Constraint.CONTACT
 MOTOR_RANGE = Constraint.MOTOR_RANGE
+
+ConstraintName = Constraint | str
+"""A :class:`Constraint`, or one motor's range as :func:`motor_range` spells it."""
+
+
+def motor_range(motor: str) -> str:
+    """The motor-range constraint of one motor, e.g. ``"motor range M3"``."""
+    return f"{Constraint.MOTOR_RANGE} {motor}"
 
 # Scales that make the margins comparable (one "unit" of margin each).
 _LENGTH_SCALE_M = 1e-3
@@ -164,13 +178,13 @@ class Margins:
 
         Unstable states score −1.
         """
-        parts = [self.remaining_length_m / _LENGTH_SCALE_M,
-                 min(self.contact_gap_m / _LENGTH_SCALE_M, 1e9),
-                 self.tension_min_N / _TENSION_SCALE_N,
-                 self.tension_max_N / _TENSION_SCALE_N]
-        if self.motor.size:
-            parts.append(float(np.min(self.motor / motor_scale)))
-        g = min(parts)
+        g = min(self.remaining_length_m / _LENGTH_SCALE_M,
+                min(self.contact_gap_m / _LENGTH_SCALE_M, 1e9),
+                self.tension_min_N / _TENSION_SCALE_N,
+                self.tension_max_N / _TENSION_SCALE_N)
+        # Plain floats: the table build scores every state it solves.
+        for m, s in zip(self.motor.tolist(), motor_scale.tolist(), strict=True):
+            g = min(g, m / s)
         return min(g, -1.0) if not self.stable else g
 
 
@@ -181,14 +195,15 @@ def motor_margins(limits: Limits, motors: FloatArray) -> FloatArray:
 
 def margins(eq: EquilibriumResult, motors: FloatArray, limits: Limits) -> Margins:
     """The :class:`Margins` of an equilibrium reached at ``motors``."""
-    T = eq.tendon_tensions
+    T = eq.tendon_tensions.tolist()  # plain floats: a handful of values
+    gaps = eq.contact_gaps.tolist()
     return Margins(
-        remaining_length_m=float(np.min(eq.tendon_lengths)) - limits.min_remaining_tendon_length_m,
-        tension_min_N=float(np.min(T)) - limits.tension_min_N,
-        tension_max_N=limits.tension_max_N - float(np.max(T)),
+        remaining_length_m=min(eq.tendon_lengths.tolist()) - limits.min_remaining_tendon_length_m,
+        tension_min_N=min(T) - limits.tension_min_N,
+        tension_max_N=limits.tension_max_N - max(T),
         stable=eq.stable,
         motor=motor_margins(limits, np.asarray(motors, dtype=float)),
-        contact_gap_m=float(np.min(eq.contact_gaps)) if eq.contact_gaps.size else math.inf,
+        contact_gap_m=min(gaps) if gaps else math.inf,
     )
 
 

@@ -35,28 +35,22 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristctl.errors import UnreachableTarget
 from wristctl.kinematics.actuation import ActuationMap
-from wristctl.kinematics.constraints import (
-    CONTACT,
-    MOTOR_RANGE,
-    REMAINING_LENGTH,
-    TENSION_MAX,
-    TENSION_MIN,
-    Limits,
-)
-from wristctl.kinematics.exact import ExactSolver, NoSolution, State
+from wristctl.kinematics.constraints import Constraint, ConstraintName, Limits, motor_range
+from wristctl.kinematics.exact import ClosedFormSolver, ExactSolver, NoSolution, RangeSearch
 from wristctl.kinematics.targets import StiffnessTarget
 from wristctl.progress import ProgressLine
 from wristctl.statics.model import WristModel
 
 FloatArray = NDArray[np.float64]
 
-TABLE_FORMAT_VERSION = 1
+TABLE_FORMAT_VERSION = 2
 """Bumped whenever the table layout or its construction changes (invalidates caches)."""
 
 # Fields stored per node.
 _TH1, _TH2, _D3, _LOGK = range(4)
 _N_FIELDS = 4
 _U_EXPONENT = 1.5  # u nodes crowd towards u = 1, where log K rises steeply
+_RANGE_SAMPLES = 9  # screw samples of each column's stiffness range search
 
 
 @dataclass(frozen=True)
@@ -143,7 +137,9 @@ def _stderr_progress() -> Callable[[int, int, float], None]:
     return report
 
 
-_BINDINGS = (REMAINING_LENGTH, TENSION_MIN, TENSION_MAX, "stability", "tilt", CONTACT)
+# What bounds a column, by its code in ``binding`` (the order is part of the cache format).
+_BINDINGS = (Constraint.REMAINING_LENGTH, Constraint.TENSION_MIN, Constraint.TENSION_MAX,
+             Constraint.STABILITY, Constraint.TILT, Constraint.CONTACT)
 
 
 class KinematicsTable:
@@ -285,33 +281,53 @@ class KinematicsTable:
                 report(done, n * n, time.perf_counter() - t_start)
 
         free = Limits.from_config(model.config, actuation.motor_names)
-        solver = ExactSolver(model, actuation, free, gravity=gravity)
+        solver = ClosedFormSolver(model, actuation, free, gravity=gravity)
         if tilt_limit_rad is not None:
             R = float(tilt_limit_rad)
         else:
-            R = _tilt_extent(ExactSolver(model, actuation, limits or free, gravity=gravity),
+            R = _tilt_extent(ClosedFormSolver(model, actuation, limits or free, gravity=gravity),
                              DEFAULT_TILT_CAP_RAD, tick=lambda: tick(0))
             tick(0)
         tilt_axis = np.linspace(-R, R, n)
         u_axis = 1.0 - (1.0 - np.linspace(0.0, 1.0, nu)) ** _U_EXPONENT
         data = np.zeros((n, n, nu, _N_FIELDS))
         valid = np.zeros((n, n), dtype=bool)
-        binding = np.full((n, n, 2), _BINDINGS.index("tilt"), dtype=np.int64)
+        binding = np.full((n, n, 2), _BINDINGS.index(Constraint.TILT), dtype=np.int64)
+        warm: RangeSearch | None = None  # the last reachable column's search
+        trend: RangeSearch | None = None  # the one before it, when on the same row
         for a in range(n):
             order = range(n) if a % 2 == 0 else range(n - 1, -1, -1)  # serpentine
+            last = (-1, -1)  # grid index of ``warm``
             for done, b in enumerate(order, start=a * n):
                 if done:
                     tick(done)
                 tilt = np.array([tilt_axis[a], tilt_axis[b]])
-                rng = solver.stiffness_range(tilt, samples=9)
+                # Each screw sample starts from the same sample of the neighbouring
+                # column (a short continuation in tilt), each bound's search from the
+                # bound there, extrapolated along the row; each node from the one
+                # below it, the first from the softest state itself.
+                found = solver.search_range(
+                    tilt, samples=_RANGE_SAMPLES, warm=warm,
+                    trend=trend if last[0] == a and abs(last[1] - b) == 1 else None,
+                    recheck_empty=False)
+                rng = found.range
                 if rng.empty:
+                    trend = None
                     continue
+                trend = warm if last[0] == a and abs(last[1] - b) == 1 else None
+                warm, last = found, (a, b)
                 binding[a, b] = [_code(rng.binding_min), _code(rng.binding_max)]
-                st: State = solver._last or solver.neutral
+                st, top = found.low, found.high
+                assert st is not None and top is not None
                 column = np.empty((nu, _N_FIELDS))
+                column[0] = (*st.motors, st.log_k)
+                # The end nodes are the bounds' own states: where a closing contact
+                # sets the upper bound, the stiffness jumps as the contact loads, and a
+                # fresh solve at the same screw position could land on either side.
+                column[-1] = (*top.motors, top.log_k)
                 try:
-                    for k, u in enumerate(u_axis):
-                        d3 = rng.d3_min_m + float(u) * (rng.d3_max_m - rng.d3_min_m)
+                    for k in range(1, nu - 1):
+                        d3 = rng.d3_min_m + float(u_axis[k]) * (rng.d3_max_m - rng.d3_min_m)
                         st = solver.solve_tilt(tilt, d3, st)
                         column[k] = (*st.motors, st.log_k)
                 except NoSolution:
@@ -340,25 +356,29 @@ class KinematicsTable:
         p = w00 * f[a, b] + w01 * f[a, b + 1] + w10 * f[a + 1, b] + w11 * f[a + 1, b + 1]
         return tuple(p.reshape(_N_FIELDS, self._nu))
 
-    def _reason(self, tilt: FloatArray, side: int) -> str:
+    def _reason(self, tilt: FloatArray, side: int) -> Constraint:
         """The binding constraint of the column nearest ``tilt`` (side 0 low, 1 high)."""
         i = int(np.clip(round((tilt[0] - self._t0) / self._h), 0, self._n - 1))
         j = int(np.clip(round((tilt[1] - self._t0) / self._h), 0, self._n - 1))
         return _BINDINGS[int(self.binding[i, j, side])]
 
     def interval(self, tilt: FloatArray, limits: Limits, screw: int = 2
-                 ) -> tuple[float, float, tuple[FloatArray, ...], str, str] | None:
+                 ) -> tuple[float, float, tuple[FloatArray, ...], ConstraintName | None,
+                            ConstraintName | None] | None:
         """Feasible ``u`` interval at ``tilt``: ``(u_lo, u_hi, profile, why_lo, why_hi)``.
 
-        None when the tilt is outside the workspace, or the motor limits exclude
-        every state (:attr:`last_reason` says why).
+        ``why_lo`` / ``why_hi`` name the motor range that cuts the interval, None
+        where the column's own (tendon) bound holds (:meth:`_reason`).  None when the
+        tilt is outside the workspace, or the motor limits exclude every state
+        (:attr:`last_reason` says why).
         """
         prof = self._profile(tilt)
         if prof is None:
-            self.last_reason = "tilt (outside the workspace)"
+            self.last_reason = f"{Constraint.TILT} (outside the workspace)"
             return None
         u = self.u_axis
-        why_lo, why_hi = "", ""  # "" = the tendon constraint of the column (see _why)
+        why_lo: ConstraintName | None = None
+        why_hi: ConstraintName | None = None
         if not limits.has_motor_limits:
             return 0.0, 1.0, prof, why_lo, why_hi
         caps = [i for i in range(3) if i != screw]
@@ -368,7 +388,7 @@ class KinematicsTable:
             scale = 1e-3 if m == screw else 0.1
             parts.append((col - lo[m]) / scale)
             parts.append((hi[m] - col) / scale)
-            names.extend([f"{MOTOR_RANGE} {limits.motor_names[m]}"] * 2)
+            names.extend([motor_range(limits.motor_names[m])] * 2)
         P = np.stack(parts)
         g = P.min(axis=0)
         idx = np.flatnonzero(g >= 0.0)
@@ -451,7 +471,7 @@ class KinematicsTable:
         return m
 
     def stiffness_range(self, tilt: ArrayLike, limits: Limits, screw: int = 2
-                        ) -> tuple[float, float, str, str] | None:
+                        ) -> tuple[float, float, ConstraintName, ConstraintName] | None:
         """``(K_min, K_max, binding_min, binding_max)`` [N/m] at ``tilt``; None if empty."""
         iv = self.interval(np.asarray(tilt, dtype=float), limits, screw)
         if iv is None:
@@ -581,8 +601,10 @@ def _pchip_inverse(u: FloatArray, lk: FloatArray, motors: FloatArray, target: fl
     return float(us), np.array(out)
 
 
-def _code(name: str) -> int:
-    return _BINDINGS.index(name) if name in _BINDINGS else _BINDINGS.index("tilt")
+def _code(name: ConstraintName) -> int:
+    """``name``'s index in ``_BINDINGS``; a motor range (only with motor limits, which
+    the build does not apply) counts as the tilt."""
+    return _BINDINGS.index(name) if name in _BINDINGS else _BINDINGS.index(Constraint.TILT)
 
 
 DEFAULT_TILT_CAP_RAD = math.radians(45.0)
@@ -599,12 +621,12 @@ def _tilt_extent(solver: ExactSolver, cap: float, directions: int = 8,
             tick()
         a = 2.0 * math.pi * i / directions
         u = np.array([math.cos(a), math.sin(a)])
-        if not solver.stiffness_range(cap * u, samples=9).empty:
+        if solver.reachable(cap * u, samples=_RANGE_SAMPLES):
             return cap
         lo, hi = 0.0, cap
         for _ in range(8):
             s = 0.5 * (lo + hi)
-            if solver.stiffness_range(s * u, samples=9).empty:
+            if not solver.reachable(s * u, samples=_RANGE_SAMPLES):
                 hi = s
             else:
                 lo = s
