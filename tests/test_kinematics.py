@@ -23,11 +23,6 @@ from wristctl.kinematics import (
 )
 from wristctl.kinematics.actuation import ActuationMap, MotorKind
 from wristctl.kinematics.constraints import Constraint, motor_range
-from wristctl.kinematics.forward import (
-    tilt_from_rotation_jacobian,
-    tilt_of_rotation,
-    tilt_rotation_jacobian,
-)
 from wristctl.kinematics.table import config_hash
 from wristctl.statics import WristModel
 from wristctl.statics.rotations import (
@@ -36,6 +31,9 @@ from wristctl.statics.rotations import (
     quaternion_from_tilt,
     quaternion_multiply,
     swing_twist,
+    tilt_from_rotation_jacobian,
+    tilt_of_rotation,
+    tilt_rotation_jacobian,
 )
 
 DEG = math.pi / 180.0

@@ -32,12 +32,9 @@ from wristctl.kinematics.constraints import (
     margins,
     motor_range,
 )
-from wristctl.kinematics.forward import (
-    tilt_motor_jacobian,
-    tilt_of_rotation,
-    tilt_rotation_jacobian,
-)
+from wristctl.kinematics.forward import tilt_motor_jacobian
 from wristctl.statics.model import EquilibriumResult, WristModel
+from wristctl.statics.rotations import tilt_of_rotation, tilt_rotation_jacobian
 
 FloatArray = NDArray[np.float64]
 
@@ -89,7 +86,7 @@ class _ClosedFormState(State):
     def tilt_jacobian(self, actuation: ActuationMap) -> FloatArray:
         """∂(rx, ry)/∂motors, shape (2, n_motors): implicit differentiation of the
         equilibrium, the rotation-to-tilt rows of
-        :func:`~wristctl.kinematics.forward.tilt_rotation_jacobian`."""
+        :func:`~wristctl.statics.rotations.tilt_rotation_jacobian`."""
         if self._jac is None:
             eq = self.eq
             p = eq.model.geometry.palm
@@ -840,8 +837,8 @@ class ExactSolver:
 
 class ClosedFormSolver(ExactSolver):
     """:class:`ExactSolver` with the palm tilt and the tilt rows of its Jacobian in
-    closed form (:func:`~wristctl.kinematics.forward.tilt_of_rotation`,
-    :func:`~wristctl.kinematics.forward.tilt_rotation_jacobian`): the table build's.
+    closed form (:func:`~wristctl.statics.rotations.tilt_of_rotation`,
+    :func:`~wristctl.statics.rotations.tilt_rotation_jacobian`): the table build's.
 
     They agree with swing–twist and its central differences to 1e-14 rad and 1e-8
     (tested) and cost a fraction; the exact inverse keeps the swing–twist reference, so
