@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 from wristctl.sim.process import SimProcess
 
 BUS = os.environ.get("WRISTCTL_HIL_BUS")

@@ -42,11 +42,11 @@ from wristctl.calibration.parameters import (
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.cli import main
 from wristctl.config._schema import Where, load_yaml
-from wristctl.config.paths import default_config_file
 from wristctl.config.wrist import WristConfig, load_wrist_config, parse_wrist_config
 from wristctl.control.recorder import TELEMETRY_COLUMNS
 from wristctl.errors import CalibrationError, ConfigError
 from wristctl.kinematics.actuation import ActuationMap
+from wristctl.paths import default_config_file
 
 BASE = load_wrist_config()
 MOTORS = ("M1", "M2", "M3")

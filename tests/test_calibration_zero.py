@@ -38,10 +38,10 @@ from wristctl.calibration.settings import ZeroSettings, load_zero_settings
 from wristctl.calibration.zero import open_homing, zero_session
 from wristctl.canbus.odrive import AxisState, ProcedureResult
 from wristctl.config.motors import load_motors_config
-from wristctl.config.paths import default_config_file
 from wristctl.config.wrist import load_wrist_config
 from wristctl.errors import CalibrationError, ConfigError
 from wristctl.kinematics import ActuationMap
+from wristctl.paths import default_config_file
 from wristctl.statics import WristModel
 
 TRUE = {"M1": 0.05, "M2": -0.035, "M3": 0.0005}

@@ -12,7 +12,7 @@ import pytest
 from wristctl.canbus import dbc, odrive
 from wristctl.canbus.odrive import AxisError, AxisState, Command, ControlMode, InputMode
 from wristctl.config.motors import load_motors_config
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 
 CONFIG = load_motors_config()
 NODES = {m.name: m.node_id for m in CONFIG.motors}

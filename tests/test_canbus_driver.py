@@ -23,8 +23,8 @@ from wristctl.canbus.endpoints import load_endpoints
 from wristctl.canbus.odrive import AxisError, AxisState, Command
 from wristctl.config._schema import Where
 from wristctl.config.motors import MotorsConfig, load_mit_models, parse_motors_config
-from wristctl.config.paths import default_config_file
 from wristctl.errors import CommunicationError, DriveFault
+from wristctl.paths import default_config_file
 
 BASE = yaml.safe_load(default_config_file("motors.yaml").read_text())
 

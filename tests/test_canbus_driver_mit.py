@@ -16,8 +16,8 @@ from wristctl.canbus.driver import MotorDriver
 from wristctl.canbus.mit import CubeMarsError, DamiaoStatus, SpecialCommand
 from wristctl.config._schema import Where
 from wristctl.config.motors import MotorsConfig, load_mit_models, parse_motors_config
-from wristctl.config.paths import default_config_file
 from wristctl.errors import DriveFault
+from wristctl.paths import default_config_file
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.mit_motor import VirtualMitMotor
 

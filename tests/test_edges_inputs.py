@@ -81,7 +81,7 @@ def main_exit(argv: list[str]) -> int:
 
 
 def _motors_without(tmp_path, name: str):
-    from wristctl.config.paths import default_config_file
+    from wristctl.paths import default_config_file
 
     text = default_config_file("motors.yaml").read_text(encoding="utf-8")
     start = text.index(f"  # {name}:")
@@ -122,7 +122,7 @@ def test_a_bad_gravity_in_summary_json_is_bad_input(tmp_path, mount, capsys) -> 
 
 
 def _scene_file(tmp_path, name: str, old: str, new: str):
-    from wristctl.config.paths import default_config_dir
+    from wristctl.paths import default_config_dir
 
     text = (default_config_dir() / "scenes" / f"{name}.yaml").read_text(encoding="utf-8")
     assert old in text

@@ -274,8 +274,8 @@ def test_the_fit_batch_predicts_the_per_dwell_poses_and_fits_the_same() -> None:
     each parameter's scale; the least-squares path only sees rounding differences)."""
     from wristctl.calibration import fit as fit_module
     from wristctl.calibration.parameters import catalogue, select
-    from wristctl.config.paths import default_config_dir
     from wristctl.config.wrist import load_wrist_config
+    from wristctl.paths import default_config_dir
     from wristctl.testing.dwells import synthetic_dwells
 
     base = load_wrist_config()

@@ -397,7 +397,7 @@ def test_cli_ik_unreachable_exits_1(capsys) -> None:
 def test_cli_ik_motor_range_exits_1(tmp_path, capsys) -> None:
     import yaml
 
-    from wristctl.config.paths import default_config_file
+    from wristctl.paths import default_config_file
 
     doc = yaml.safe_load(default_config_file("motors.yaml").read_text())
     doc["motors"][0]["position_limits_rad"] = [-0.5, 0.5]

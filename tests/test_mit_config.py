@@ -13,8 +13,8 @@ import yaml
 from wristctl.canbus.mit import ZeroFrame
 from wristctl.config._schema import Where
 from wristctl.config.motors import load_mit_models, parse_motors_config
-from wristctl.config.paths import default_config_file
 from wristctl.errors import ConfigError
+from wristctl.paths import default_config_file
 
 BASE: dict[str, Any] = yaml.safe_load(default_config_file("motors.yaml").read_text())
 MODELS = load_mit_models()

@@ -19,8 +19,8 @@ from wristctl.config.motors import (
     load_motors_config,
     parse_motors_config,
 )
-from wristctl.config.paths import default_config_file
 from wristctl.errors import ConfigError
+from wristctl.paths import default_config_file
 
 BASE: dict[str, Any] = yaml.safe_load(default_config_file("motors.yaml").read_text())
 MODELS = load_mit_models()

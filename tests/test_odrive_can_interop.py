@@ -17,7 +17,7 @@ from wristctl.canbus import odrive
 from wristctl.canbus.odrive import Command
 from wristctl.clock import RealClock
 from wristctl.config.motors import load_motors_config
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 from wristctl.sim import VirtualWrist
 
 pytestmark = pytest.mark.skipif(sys.version_info < (3, 11),

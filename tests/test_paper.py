@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from wristctl.cli import main as cli_main
-from wristctl.config.paths import default_config_file
 from wristctl.paper import (
     TARGET_BY_KEY,
     TARGETS,
@@ -21,6 +20,7 @@ from wristctl.paper import (
     reproduce,
     rom_at,
 )
+from wristctl.paths import default_config_file
 from wristctl.statics import WristModel
 
 MM = 1e-3

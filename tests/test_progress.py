@@ -80,7 +80,7 @@ def test_workspace_shows_progress_on_stderr_without_carriage_returns(capsys) -> 
 
 
 def test_calibrate_sweep_json_shows_progress_on_stderr(tmp_path, capsys) -> None:
-    from wristctl.config.paths import default_config_file
+    from wristctl.paths import default_config_file
 
     doc = yaml.safe_load(default_config_file("calibration.yaml").read_text(encoding="utf-8"))
     doc["sweep"].update(grid_points=1, m3_levels_m=[0.002], dwell_s=0.3)

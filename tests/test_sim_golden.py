@@ -35,7 +35,7 @@ from wristctl.canbus import mit, odrive
 from wristctl.canbus.odrive import AxisState
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
-from wristctl.config.paths import CONFIG_DIR_ENV
+from wristctl.paths import CONFIG_DIR_ENV
 from wristctl.sim import SimMedium, VirtualWrist
 from wristctl.sim.loopback import LoopbackChannel
 

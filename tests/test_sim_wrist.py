@@ -21,8 +21,8 @@ import pytest
 
 from wristctl.canbus.odrive import AxisError
 from wristctl.clock import RealClock, SimClock
-from wristctl.config.paths import default_config_file
 from wristctl.kinematics import ActuationMap
+from wristctl.paths import default_config_file
 from wristctl.sim import SimMedium, VirtualWrist
 from wristctl.statics import WristModel
 

@@ -36,8 +36,8 @@ from wristctl.calibration import fit as fit_module
 from wristctl.calibration.dwells import Dwells
 from wristctl.calibration.fit import FitOptions, FitResult, PoseModel, fit
 from wristctl.calibration.parameters import catalogue, select
-from wristctl.config.paths import default_config_dir
 from wristctl.config.wrist import load_wrist_config
+from wristctl.paths import default_config_dir
 from wristctl.testing.dwells import synthetic_dwells
 
 PLANT = default_config_dir() / "plants" / "perturbed.yaml"

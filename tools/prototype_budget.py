@@ -35,7 +35,7 @@ from pathlib import Path
 
 import yaml
 
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 
 WRISTCTL = [sys.executable, "-m", "wristctl"]
 

@@ -37,7 +37,7 @@ from wristctl.config._schema import (
     as_vector,
     load_yaml,
 )
-from wristctl.config.paths import scene_dirs
+from wristctl.paths import scene_dirs
 
 if TYPE_CHECKING:
     from wristctl.statics import WristModel

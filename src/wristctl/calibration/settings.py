@@ -13,7 +13,7 @@ from typing import Any
 
 from wristctl.calibration.fit import FitOptions
 from wristctl.config._schema import Where, as_float, as_int, as_list, as_mapping, load_yaml
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 
 PathLike = str | Path
 

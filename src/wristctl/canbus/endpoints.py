@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wristctl.canbus.odrive import SDO_TYPES
-from wristctl.config.paths import default_config_file
 from wristctl.errors import ConfigError
+from wristctl.paths import default_config_file
 
 ENDPOINTS_FILE = "odrive_endpoints.json"
 

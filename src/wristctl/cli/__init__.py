@@ -80,7 +80,7 @@ def _leaf_parsers(sub: argparse._SubParsersAction) -> list[argparse.ArgumentPars
 
 def _use_config_dir(args: argparse.Namespace) -> None:
     """Apply ``--config-dir`` for this process (as WRISTCTL_CONFIG_DIR would)."""
-    from wristctl.config.paths import CONFIG_DIR_ENV
+    from wristctl.paths import CONFIG_DIR_ENV
 
     if args.config_dir is None:
         return

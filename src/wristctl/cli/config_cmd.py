@@ -15,14 +15,14 @@ import sys
 from pathlib import Path
 
 from wristctl.cli.common import print_json
-from wristctl.config.paths import (
+from wristctl.errors import UsageError
+from wristctl.paths import (
     CONFIG_FILES,
     config_files_in_use,
     default_config_dir,
     scene_dirs,
     user_config_dir,
 )
-from wristctl.errors import UsageError
 
 
 def register(sub: argparse._SubParsersAction) -> None:

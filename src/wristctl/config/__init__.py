@@ -1,6 +1,5 @@
 """Validated, frozen configuration of the wrist mechanism and its drives."""
 
-from wristctl.config.paths import default_config_dir, default_config_file
 from wristctl.config.wrist import (
     BodySpec,
     ElementSpec,
@@ -11,6 +10,7 @@ from wristctl.config.wrist import (
     WristConfig,
     load_wrist_config,
 )
+from wristctl.paths import default_config_dir, default_config_file
 
 __all__ = [
     "BodySpec",

@@ -34,7 +34,7 @@ from wristctl.config._schema import (
     as_vector,
     load_yaml,
 )
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 
 FloatArray = NDArray[np.float64]
 

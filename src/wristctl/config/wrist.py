@@ -25,7 +25,7 @@ from wristctl.config._schema import (
     load_yaml,
     merge_overlay,
 )
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 
 ELEMENT_KINDS = ("tendon", "spring")
 

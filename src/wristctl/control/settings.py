@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from wristctl.config._schema import Where, as_float, as_int, as_mapping, as_str, load_yaml
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 from wristctl.trajectory import AxisLimits
 
 MOTORS = ("M1", "M2", "M3")

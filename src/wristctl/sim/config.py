@@ -23,7 +23,7 @@ from wristctl.config._schema import (
     load_yaml,
     merge_overlay,
 )
-from wristctl.config.paths import default_config_file
+from wristctl.paths import default_config_file
 from wristctl.sim.prototype import RigSpec, parse_rig
 from wristctl.sim.sensors import SensorSpec, parse_sensors
 

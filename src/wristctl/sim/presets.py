@@ -19,8 +19,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from wristctl.config._schema import load_yaml
-from wristctl.config.paths import config_search_dirs
 from wristctl.errors import ConfigError
+from wristctl.paths import config_search_dirs
 from wristctl.sim.config import SimConfig, load_sim_config
 
 PathLike = str | Path

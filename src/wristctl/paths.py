@@ -17,7 +17,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-_PACKAGE_DIR = Path(__file__).resolve().parent.parent
+_PACKAGE_DIR = Path(__file__).resolve().parent
 
 #: The environment variable naming the user's configuration folder.
 CONFIG_DIR_ENV = "WRISTCTL_CONFIG_DIR"
