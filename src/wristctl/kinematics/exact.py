@@ -89,9 +89,9 @@ class _ClosedFormState(State):
         :func:`~wristctl.statics.rotations.tilt_rotation_jacobian`."""
         if self._jac is None:
             eq = self.eq
-            p = eq.model.geometry.palm
-            dphi_du = eq.state_sensitivity[6 * p + 3: 6 * p + 6]
-            self._jac = tilt_rotation_jacobian(eq.rotations[p]) @ (dphi_du @ actuation.matrix)
+            dphi_du = eq.palm_rotation_sensitivity()
+            self._jac = tilt_rotation_jacobian(eq.rotations[eq.model.geometry.palm]) @ (
+                dphi_du @ actuation.matrix)
         return self._jac
 
 
@@ -199,10 +199,15 @@ class ExactSolver:
             eq = self.model.equilibrium(rest, gravity=self.gravity, start=start)
         except EquilibriumError as exc:
             raise NoSolution(str(exc)) from exc
-        k = eq.radial_stiffness
+        k = self._radial_stiffness(eq)
         if not (k > 0.0 and math.isfinite(k)):
             raise NoSolution(f"radial stiffness {k:.4g} N/m is not positive (slack or unstable)")
         return self._state(m, eq, math.log(k))
+
+    @staticmethod
+    def _radial_stiffness(eq: EquilibriumResult) -> float:
+        """The radial stiffness [N/m] of a solved equilibrium."""
+        return eq.radial_stiffness
 
     def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
         """The :class:`State` of a solved equilibrium (tilt by swing–twist)."""
@@ -841,9 +846,19 @@ class ClosedFormSolver(ExactSolver):
     :func:`~wristctl.statics.rotations.tilt_rotation_jacobian`): the table build's.
 
     They agree with swing–twist and its central differences to 1e-14 rad and 1e-8
-    (tested) and cost a fraction; the exact inverse keeps the swing–twist reference, so
+    (tested) and cost a fraction; the radial stiffness and the sensitivity come from
+    one inverse of the Hessian (:attr:`EquilibriumResult.radial_stiffness_from_hessian`,
+    :meth:`EquilibriumResult.palm_rotation_sensitivity`), equal to the exact inverse's
+    to rounding; the exact inverse keeps the swing–twist reference, so
     its solutions, and the controller's frame logs, stay bit for bit what they were.
     """
+
+    @staticmethod
+    def _radial_stiffness(eq: EquilibriumResult) -> float:
+        """The radial stiffness [N/m] from the Hessian's one factorisation (equal to
+        :attr:`EquilibriumResult.radial_stiffness` to rounding), which the tilt
+        Jacobian's sensitivity reuses."""
+        return eq.radial_stiffness_from_hessian
 
     def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
         rx, ry = tilt_of_rotation(eq.rotations[self._palm])

@@ -421,6 +421,12 @@ class EquilibriumResult:
         return 0.5 * (K + K.T)
 
     @cached_property
+    def _hessian_inverse(self) -> FloatArray:
+        """``H⁻¹``, one factorisation of the Hessian shared by the compliance and the
+        state sensitivity (mixed m/N, rad/(N·m) units)."""
+        return np.linalg.inv(self.hessian)
+
+    @cached_property
     def _compliance(self) -> FloatArray:
         return np.linalg.inv(self.palm_stiffness_matrix)[:3, :3]
 
@@ -434,12 +440,33 @@ class EquilibriumResult:
         n = n / np.linalg.norm(n)
         return float(1.0 / (n @ self._compliance @ n))
 
-    @property
+    @cached_property
     def radial_stiffness(self) -> float:
         """Radial stiffness at the palm origin [N/m]: the mean over x, y and the bisector."""
         c = self._compliance
-        return float(np.mean([1.0 / c[0, 0], 1.0 / c[1, 1],
-                              1.0 / (_BISECTOR @ c @ _BISECTOR)]))
+        # (a + b + c) / 3 is np.mean's own arithmetic for three values, bit for bit.
+        return float((1.0 / c[0, 0] + 1.0 / c[1, 1] + 1.0 / (_BISECTOR @ c @ _BISECTOR))
+                     / 3.0)
+
+    @cached_property
+    def radial_stiffness_from_hessian(self) -> float:
+        """:attr:`radial_stiffness` [N/m] from one factorisation of the Hessian.
+
+        The palm's block of ``H⁻¹`` is the compliance (the inverse of a Schur
+        complement is the block of the inverse), and only its lateral 2 × 2 block
+        ``(cxx, cxy; cxy, cyy)`` enters: ``nᵀ C n`` along the bisector
+        ``(1, 1, 0)/√2`` is ``(cxx + cyy)/2 + cxy``.  No condensed 6 × 6 stiffness
+        and no second inverse; the inverse is shared with
+        :meth:`palm_rotation_sensitivity`.  Equal to :attr:`radial_stiffness` to
+        rounding, not bit for bit: the controller and the exact inverse keep
+        :attr:`radial_stiffness`, whose bits the pinned frame logs depend on; the
+        table build (a tolerance of 1e-9, rounding well below it) uses this one.
+        """
+        i = 6 * self.model.geometry.palm
+        rows = self._hessian_inverse[i:i + 2, i:i + 2].tolist()
+        cxx, cyy = rows[0][0], rows[1][1]
+        cxy = 0.5 * (rows[0][1] + rows[1][0])
+        return (1.0 / cxx + 1.0 / cyy + 1.0 / (0.5 * (cxx + cyy) + cxy)) / 3.0
 
     # -- sensitivities -------------------------------------------------------
     @cached_property
@@ -454,6 +481,21 @@ class EquilibriumResult:
         """
         dg = rest_length_sensitivity(self.model.geometry, self._sol.evaluation)
         return -np.linalg.solve(self.hessian, dg)
+
+    def palm_rotation_sensitivity(self) -> FloatArray:
+        """The palm's rotation rows of :attr:`state_sensitivity`, from ``H⁻¹``.
+
+        Returns
+        -------
+        ndarray, shape (3, n_tendons)
+            Palm rotation increments [rad/m] (world frame) per metre of tendon rest
+            length; equal to ``state_sensitivity[6·palm + 3 : 6·palm + 6]`` to
+            rounding (the inverse is :attr:`radial_stiffness_from_hessian`'s, so a
+            state whose stiffness is known costs one matrix product more).
+        """
+        i = 6 * self.model.geometry.palm + 3
+        dg = rest_length_sensitivity(self.model.geometry, self._sol.evaluation)
+        return -(self._hessian_inverse[i:i + 3] @ dg)
 
     @cached_property
     def tendon_length_sensitivity(self) -> FloatArray:
