@@ -182,6 +182,10 @@ class ExactSolver:
                 f"{list(zip(actuation.motor_names, actuation.motor_kinds, strict=True))}"
             )
         self._palm = model.geometry.palm
+        self._motor_shape = (n,)
+        self._caps = [i for i in range(n) if i != self._screw[0]]
+        self._neutral_rest = actuation.neutral
+        self._matrix = actuation.matrix
         self._neutral: State | None = None
         self._last: State | None = None
         self._k_row: FloatArray | None = None
@@ -192,8 +196,12 @@ class ExactSolver:
     def evaluate(self, motors: ArrayLike, start: EquilibriumResult | None) -> State:
         """Solve the statics at ``motors``; raises NoSolution when it cannot."""
         m = np.asarray(motors, dtype=float).copy()
-        rest = self.actuation.rest_lengths_from_motors(m)
-        if np.any(rest <= 0.0):
+        # ActuationMap.rest_lengths_from_motors' arithmetic, with its checks on plain
+        # floats (numpy's isfinite/all on three numbers cost more than the product).
+        if m.shape != self._motor_shape or not all(map(math.isfinite, m.tolist())):
+            self.actuation.rest_lengths_from_motors(m)  # raises its ValueError
+        rest = self._neutral_rest + self._matrix @ m
+        if min(rest.tolist()) <= 0.0:
             raise NoSolution(f"rest lengths {np.round(rest * 1e3, 3).tolist()} mm are not > 0")
         try:
             eq = self.model.equilibrium(rest, gravity=self.gravity, start=start)
@@ -468,17 +476,18 @@ class ExactSolver:
     def solve_tilt(self, tilt: FloatArray, d3: float, start: State) -> State:
         """Capstan angles that reach ``tilt`` [rad] with the screw at ``d3`` [m]."""
         j = self._screw[0]
-        if (d3 == start.motors[j]
-                and np.max(np.abs(start.tilt - tilt)) <= TILT_TOLERANCE_RAD):
-            return start
-        caps = [i for i in range(self.actuation.n_motors) if i != j]
+        if d3 == start.motors[j]:
+            r0 = (start.tilt - tilt).tolist()
+            if max(abs(r0[0]), abs(r0[1])) <= TILT_TOLERANCE_RAD:
+                return start
+        caps = self._caps
         m = start.motors.copy()
         m[j] = d3
         Jt = start._jac if start._jac is not None else start._jac_near
         if Jt is None:
             Jt = start.tilt_jacobian(self.actuation)
         try:
-            m[caps] += np.linalg.solve(
+            m[caps] += self._solve2(
                 Jt[:, caps], tilt - start.tilt - Jt[:, j] * (d3 - start.motors[j])
             )
         except np.linalg.LinAlgError as exc:
@@ -493,7 +502,7 @@ class ExactSolver:
                 return state
             J = state.tilt_jacobian(self.actuation)
             try:
-                step = -np.linalg.solve(J[:, caps], r)
+                step = -self._solve2(J[:, caps], r)
             except np.linalg.LinAlgError as exc:
                 raise NoSolution("singular tilt Jacobian") from exc
             ratio = float(np.max(np.abs(step) / self._max_step[caps]))
@@ -503,6 +512,12 @@ class ExactSolver:
             m[caps] += step
             state = self.reach(m, state)
         raise NoSolution(f"tilt not reached at d3 = {d3 * 1e3:.4g} mm")
+
+    @staticmethod
+    def _solve2(A: FloatArray, b: FloatArray) -> FloatArray:
+        """``A⁻¹ b`` for the 2 × 2 capstan block of a tilt Jacobian (raises
+        ``np.linalg.LinAlgError`` when singular)."""
+        return np.linalg.solve(A, b)
 
     def d3_window(self) -> tuple[float, float]:
         """Screw travel [m] searched for feasible states, motor limits applied.
@@ -859,6 +874,17 @@ class ClosedFormSolver(ExactSolver):
         :attr:`EquilibriumResult.radial_stiffness` to rounding), which the tilt
         Jacobian's sensitivity reuses."""
         return eq.radial_stiffness_from_hessian
+
+    @staticmethod
+    def _solve2(A: FloatArray, b: FloatArray) -> FloatArray:
+        """``A⁻¹ b`` by Cramer's rule on plain floats (equal to ``np.linalg.solve`` to
+        rounding, a fraction of its cost on a 2 × 2)."""
+        (a00, a01), (a10, a11) = A.tolist()
+        b0, b1 = b.tolist()
+        det = a00 * a11 - a01 * a10
+        if det == 0.0 or not math.isfinite(det):
+            raise np.linalg.LinAlgError("singular 2 x 2 tilt Jacobian")
+        return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
 
     def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
         rx, ry = tilt_of_rotation(eq.rotations[self._palm])
