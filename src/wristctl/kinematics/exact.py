@@ -183,6 +183,12 @@ class ExactSolver:
             )
         self._palm = model.geometry.palm
         self._motor_shape = (n,)
+        self._max_step_list = self._max_step.tolist()
+        # The model's own default array when the values are the same: the statics
+        # then skips checking the gravity vector on every solve (same numbers).
+        self._gravity_arg = (None if self.gravity is None
+                             or np.array_equal(self.gravity, model.default_gravity)
+                             else self.gravity)
         self._caps = [i for i in range(n) if i != self._screw[0]]
         self._neutral_rest = actuation.neutral
         self._matrix = actuation.matrix
@@ -204,7 +210,7 @@ class ExactSolver:
         if min(rest.tolist()) <= 0.0:
             raise NoSolution(f"rest lengths {np.round(rest * 1e3, 3).tolist()} mm are not > 0")
         try:
-            eq = self.model.equilibrium(rest, gravity=self.gravity, start=start)
+            eq = self.model.equilibrium(rest, gravity=self._gravity_arg, start=start)
         except EquilibriumError as exc:
             raise NoSolution(str(exc)) from exc
         k = self._radial_stiffness(eq)
@@ -263,7 +269,9 @@ class ExactSolver:
         """
         motors = np.asarray(motors, dtype=float)
         if depth == 0:
-            n = math.ceil(float(np.max(np.abs(motors - start.motors) / self._max_step)))
+            # np.max(np.abs(Δ) / step)'s arithmetic on plain floats (three motors).
+            n = math.ceil(max(abs(a - b) / s for a, b, s in zip(
+                motors.tolist(), start.motors.tolist(), self._max_step_list, strict=True)))
             if n > 1:
                 st = start
                 for i in range(1, n + 1):

@@ -59,6 +59,7 @@ class WristModel:
         self._assembly_rotations = np.array(
             [matrix_from_quaternion(b.assembly_quaternion_wxyz) for b in bodies]
         )
+        self._tendon_ends: tuple[NDArray[np.intp], ...] | None = None
         self._kernel: KernelSolver | None = (
             self._solve if isinstance(self._solve, KernelSolver) else None)
         if self._kernel is not None:
@@ -209,6 +210,37 @@ class WristModel:
         return EquilibriumResult(self, sol, rest, g, w)
 
     _in_continuation = False
+
+    def _tendon_gradient_sensitivity(self, ev: Any) -> FloatArray:
+        """:func:`~wristctl.statics.energy.rest_length_sensitivity` from the tendons'
+        lever arms alone, shape (6·n_free, n_tendons) [N/m, N·m/m].
+
+        ``∂g/∂L0_e = −B_eᵀ k_e u_e`` with ``d_e = end_b − end_a``: ``+k u`` on the
+        translation and ``+a_a × k u`` on the rotation of end a's body, ``−k u`` and
+        ``−a_b × k u`` on end b's (ends on the fixed body drop out).  The same terms
+        as the reference without building every element's (3, 6·n_free) Jacobian
+        (equal to rounding: the reference sums its zeros too).
+        """
+        geom = self.geometry
+        if self._tendon_ends is None:
+            t, E = geom.tendons, geom.n_elements
+            a, b = geom.end_body[t], geom.end_body[E + t]
+            if np.any(a == b):  # both ends on one body: the reference adds them up
+                raise ValueError("a tendon with both ends on one body")
+            self._tendon_ends = (np.concatenate([t, E + t]), a, b, np.arange(t.size))
+        ends, a, b, cols = self._tendon_ends
+        t = geom.tendons
+        ku = ev.active_stiffness[t, None] * ev.directions[t]  # (n_t, 3)
+        arm = ev._arms[ends]  # (2 n_t, 3): end a's arms, then end b's
+        k2 = np.concatenate([ku, -ku])
+        cross = arm[:, _CYC1] * k2[:, _CYC2] - arm[:, _CYC2] * k2[:, _CYC1]
+        n = t.size
+        out = np.zeros((geom.n_free + 1, 6, n))  # row n_free: the fixed body's ends
+        out[a, :3, cols] = ku
+        out[b, :3, cols] = -ku
+        out[a, 3:, cols] = cross[:n]
+        out[b, 3:, cols] = cross[n:]
+        return out[:-1].reshape(-1, n)
 
     def _continuation(self, u: FloatArray, g: FloatArray, w: FloatArray) -> Any:
         """Cold-start fallback: walk from the neutral equilibrium to the inputs.
@@ -505,7 +537,7 @@ class EquilibriumResult:
         geom = self.model.geometry
         i = 6 * geom.palm + 3
         return -(self._hessian_inverse[i:i + 3]
-                 @ rest_length_sensitivity(geom, self._sol.evaluation))
+                 @ self.model._tendon_gradient_sensitivity(self._sol.evaluation))
 
     @cached_property
     def tendon_length_sensitivity(self) -> FloatArray:
@@ -647,6 +679,9 @@ def _contiguous(a: FloatArray) -> FloatArray:
 
 
 _F64 = np.dtype(np.float64)
+# Cyclic component orders of a cross product: (a × b)_i = a_{i+1} b_{i+2} − a_{i+2} b_{i+1}.
+_CYC1 = np.array([1, 2, 0])
+_CYC2 = np.array([2, 0, 1])
 # Shared zero force and torque of an unloaded solve (never written: the solvers
 # copy their inputs).
 _ZERO3 = np.zeros(3)
