@@ -13,7 +13,9 @@ CPU time are printed with the baseline/new ratio per row.
 Accuracy: both default-resolution tables answer the same seeded targets (forward
 solves of random feasible motor states, ``tools/bench_kinematics.py``) through this
 tree's query code, and the forward statics at their motors is compared with this
-tree's exact solution: orientation error [deg] and stiffness error [%].
+tree's exact solution: orientation error [deg] and stiffness error [%]; and the two
+tables' nodes are compared on the columns both reach (largest motor and log K
+differences, columns whose binding constraints differ).
 
 Usage: ``python tools/bench_table.py [--resolution 33x25] [--numpy-resolution 9x7]
 [--baseline REV | --no-baseline] [--targets 300] [--wrist FILE] [--out FILE]``
@@ -116,6 +118,27 @@ def accuracy(tables: dict[str, Path], wrist: str, n_targets: int, seed: int) -> 
     return rows
 
 
+def node_differences(tables: dict[str, Path]) -> dict | None:
+    """Node-by-node comparison of the first two saved default-resolution tables (this
+    tree's and the baseline's) on the columns both reach: the largest difference of
+    each motor [rad or m] and of log K, and the columns whose binding constraints
+    differ."""
+    if len(tables) < 2:
+        return None
+    (la, pa), (lb, pb) = list(tables.items())[:2]
+    with np.load(pa) as a, np.load(pb) as b:
+        both = a["valid"] & b["valid"]
+        da, db = a["data"][both], b["data"][both]  # (columns, n_u, fields)
+        diff = np.abs(da - db).max(axis=(0, 1)) if both.any() else np.full(da.shape[-1], 0.0)
+        same_axes = bool(np.array_equal(a["tilt_axis"], b["tilt_axis"])
+                         and np.array_equal(a["u_axis"], b["u_axis"]))
+        binding = int(np.any(a["binding"][both] != b["binding"][both], axis=-1).sum())
+        only = (int((a["valid"] & ~b["valid"]).sum()), int((b["valid"] & ~a["valid"]).sum()))
+    return {"tables": [la, lb], "columns_both": int(both.sum()), "same_axes": same_axes,
+            "max_abs_diff_fields": diff.tolist(), "binding_differs": binding,
+            "only_in": list(only)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", default="33x25", help="n_tilt x n_u (default: the default)")
@@ -152,6 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                     r["code"] = code
                     rows.append(r)
         acc = accuracy(saved, args.wrist, args.targets, args.seed) if args.targets else []
+        nodes = node_differences(saved)
     print(f"\ntable build ({args.wrist or 'built-in wrist.yaml'}); wall and CPU time of the "
           "build in a fresh interpreter")
     print(f"{'resolution':>10s} {'backend':8s} {'code':24s} {'columns':>7s} {'reach':>6s} "
@@ -173,13 +197,21 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{a['label']:34s} {a['orientation_max_deg']:11.5f} "
                   f"{a['orientation_rms_deg']:11.5f} {a['stiffness_max_pct']:8.4f} "
                   f"{a['stiffness_rms_pct']:8.4f} {a['failures']:5d}")
+    if nodes is not None:
+        d = nodes["max_abs_diff_fields"]
+        motors = ", ".join(f"{x:.2g}" for x in d[:-1])
+        print(f"\nnodes, {nodes['tables'][0]} vs {nodes['tables'][1]}, on the "
+              f"{nodes['columns_both']} columns both reach (same axes: {nodes['same_axes']}): "
+              f"max |difference| motors [{motors}] (rad, rad, m), log K {d[-1]:.2g}; "
+              f"binding differs in {nodes['binding_differs']} columns; reached by one only: "
+              f"{nodes['only_in'][0]} / {nodes['only_in'][1]}")
     load = os.getloadavg()
     print(f"target: default resolution <= 10 s; load average {load[0]:.2f} {load[1]:.2f} "
           f"{load[2]:.2f}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "accuracy": acc, "load_average": list(load)},
-                              indent=2))
+    out.write_text(json.dumps({"rows": rows, "accuracy": acc, "nodes": nodes,
+                               "load_average": list(load)}, indent=2))
     print(f"wrote {out}")
     return 0
 
