@@ -225,10 +225,10 @@ class WristModel:
         if self._tendon_ends is None:
             t, E = geom.tendons, geom.n_elements
             a, b = geom.end_body[t], geom.end_body[E + t]
-            if np.any(a == b):  # both ends on one body: the reference adds them up
-                raise ValueError("a tendon with both ends on one body")
             self._tendon_ends = (np.concatenate([t, E + t]), a, b, np.arange(t.size))
         ends, a, b, cols = self._tendon_ends
+        if np.any(a == b):  # both ends of a tendon on one body: the reference sums them
+            return rest_length_sensitivity(geom, ev)
         t = geom.tendons
         ku = ev.active_stiffness[t, None] * ev.directions[t]  # (n_t, 3)
         arm = ev._arms[ends]  # (2 n_t, 3): end a's arms, then end b's
