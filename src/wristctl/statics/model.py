@@ -59,7 +59,7 @@ class WristModel:
         self._assembly_rotations = np.array(
             [matrix_from_quaternion(b.assembly_quaternion_wxyz) for b in bodies]
         )
-        self._tendon_ends: tuple[NDArray[np.intp], ...] | None = None
+        self._tendon_ends: tuple[Any, ...] | None = None
         self._kernel: KernelSolver | None = (
             self._solve if isinstance(self._solve, KernelSolver) else None)
         if self._kernel is not None:
@@ -225,9 +225,10 @@ class WristModel:
         if self._tendon_ends is None:
             t, E = geom.tendons, geom.n_elements
             a, b = geom.end_body[t], geom.end_body[E + t]
-            self._tendon_ends = (np.concatenate([t, E + t]), a, b, np.arange(t.size))
-        ends, a, b, cols = self._tendon_ends
-        if np.any(a == b):  # both ends of a tendon on one body: the reference sums them
+            self._tendon_ends = (np.concatenate([t, E + t]), a, b, np.arange(t.size),
+                                 bool(np.any(a == b)))
+        ends, a, b, cols, same_body = self._tendon_ends
+        if same_body:  # both ends of a tendon on one body: the reference sums them
             return rest_length_sensitivity(geom, ev)
         t = geom.tendons
         ku = ev.active_stiffness[t, None] * ev.directions[t]  # (n_t, 3)
