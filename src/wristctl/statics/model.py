@@ -59,6 +59,7 @@ class WristModel:
         self._assembly_rotations = np.array(
             [matrix_from_quaternion(b.assembly_quaternion_wxyz) for b in bodies]
         )
+        self._tendon_ends: tuple[Any, ...] | None = None
         self._kernel: KernelSolver | None = (
             self._solve if isinstance(self._solve, KernelSolver) else None)
         if self._kernel is not None:
@@ -209,6 +210,38 @@ class WristModel:
         return EquilibriumResult(self, sol, rest, g, w)
 
     _in_continuation = False
+
+    def _tendon_gradient_sensitivity(self, ev: Any) -> FloatArray:
+        """:func:`~wristctl.statics.energy.rest_length_sensitivity` from the tendons'
+        lever arms alone, shape (6·n_free, n_tendons) [N/m, N·m/m].
+
+        ``∂g/∂L0_e = −B_eᵀ k_e u_e`` with ``d_e = end_b − end_a``: ``+k u`` on the
+        translation and ``+a_a × k u`` on the rotation of end a's body, ``−k u`` and
+        ``−a_b × k u`` on end b's (ends on the fixed body drop out).  The same terms
+        as the reference without building every element's (3, 6·n_free) Jacobian
+        (equal to rounding: the reference sums its zeros too).
+        """
+        geom = self.geometry
+        if self._tendon_ends is None:
+            t, E = geom.tendons, geom.n_elements
+            a, b = geom.end_body[t], geom.end_body[E + t]
+            self._tendon_ends = (np.concatenate([t, E + t]), a, b, np.arange(t.size),
+                                 bool(np.any(a == b)))
+        ends, a, b, cols, same_body = self._tendon_ends
+        if same_body:  # both ends of a tendon on one body: the reference sums them
+            return rest_length_sensitivity(geom, ev)
+        t = geom.tendons
+        ku = ev.active_stiffness[t, None] * ev.directions[t]  # (n_t, 3)
+        arm = ev._arms[ends]  # (2 n_t, 3): end a's arms, then end b's
+        k2 = np.concatenate([ku, -ku])
+        cross = arm[:, _CYC1] * k2[:, _CYC2] - arm[:, _CYC2] * k2[:, _CYC1]
+        n = t.size
+        out = np.zeros((geom.n_free + 1, 6, n))  # row n_free: the fixed body's ends
+        out[a, :3, cols] = ku
+        out[b, :3, cols] = -ku
+        out[a, 3:, cols] = cross[:n]
+        out[b, 3:, cols] = cross[n:]
+        return out[:-1].reshape(-1, n)
 
     def _continuation(self, u: FloatArray, g: FloatArray, w: FloatArray) -> Any:
         """Cold-start fallback: walk from the neutral equilibrium to the inputs.
@@ -421,6 +454,21 @@ class EquilibriumResult:
         return 0.5 * (K + K.T)
 
     @cached_property
+    def _hessian_inverse(self) -> FloatArray:
+        """``H⁻¹`` (mixed m/N, rad/(N·m) units): one LU factorisation of the Hessian,
+        shared by :attr:`radial_stiffness_from_hessian` and
+        :meth:`palm_rotation_sensitivity`.  LAPACK's ``getrf``/``getri`` directly
+        (3 µs for the 12 × 12 Hessian against 7 µs through ``np.linalg.inv``'s
+        checks); a singular Hessian raises ``np.linalg.LinAlgError`` as there."""
+        lapack = _lapack()
+        lu, piv, info = lapack.dgetrf(self.hessian)
+        if info == 0:
+            inv, info = lapack.dgetri(lu, piv)
+        if info != 0:
+            raise np.linalg.LinAlgError("singular Hessian")
+        return inv
+
+    @cached_property
     def _compliance(self) -> FloatArray:
         return np.linalg.inv(self.palm_stiffness_matrix)[:3, :3]
 
@@ -434,12 +482,33 @@ class EquilibriumResult:
         n = n / np.linalg.norm(n)
         return float(1.0 / (n @ self._compliance @ n))
 
-    @property
+    @cached_property
     def radial_stiffness(self) -> float:
         """Radial stiffness at the palm origin [N/m]: the mean over x, y and the bisector."""
         c = self._compliance
-        return float(np.mean([1.0 / c[0, 0], 1.0 / c[1, 1],
-                              1.0 / (_BISECTOR @ c @ _BISECTOR)]))
+        # (a + b + c) / 3 is np.mean's own arithmetic for three values, bit for bit.
+        return float((1.0 / c[0, 0] + 1.0 / c[1, 1] + 1.0 / (_BISECTOR @ c @ _BISECTOR))
+                     / 3.0)
+
+    @cached_property
+    def radial_stiffness_from_hessian(self) -> float:
+        """:attr:`radial_stiffness` [N/m] from one factorisation of the Hessian.
+
+        The palm's block of ``H⁻¹`` is the compliance (the inverse of a Schur
+        complement is the block of the inverse), and only its lateral 2 × 2 block
+        ``(cxx, cxy; cxy, cyy)`` enters: ``nᵀ C n`` along the bisector
+        ``(1, 1, 0)/√2`` is ``(cxx + cyy)/2 + cxy``.  No condensed 6 × 6 stiffness
+        and no second inverse; the inverse is shared with
+        :meth:`palm_rotation_sensitivity`.  Equal to :attr:`radial_stiffness` to
+        rounding, not bit for bit: the controller and the exact inverse keep
+        :attr:`radial_stiffness`, whose bits the pinned frame logs depend on; the
+        table build (a tolerance of 1e-9, rounding well below it) uses this one.
+        """
+        i = 6 * self.model.geometry.palm
+        rows = self._hessian_inverse[i:i + 2, i:i + 2].tolist()
+        cxx, cyy = rows[0][0], rows[1][1]
+        cxy = 0.5 * (rows[0][1] + rows[1][0])
+        return (1.0 / cxx + 1.0 / cyy + 1.0 / (0.5 * (cxx + cyy) + cxy)) / 3.0
 
     # -- sensitivities -------------------------------------------------------
     @cached_property
@@ -454,6 +523,22 @@ class EquilibriumResult:
         """
         dg = rest_length_sensitivity(self.model.geometry, self._sol.evaluation)
         return -np.linalg.solve(self.hessian, dg)
+
+    def palm_rotation_sensitivity(self) -> FloatArray:
+        """The palm's rotation rows of :attr:`state_sensitivity`, from ``H⁻¹``.
+
+        Returns
+        -------
+        ndarray, shape (3, n_tendons)
+            Palm rotation increments [rad/m] (world frame) per metre of tendon rest
+            length; equal to ``state_sensitivity[6·palm + 3 : 6·palm + 6]`` to
+            rounding (the inverse is :attr:`radial_stiffness_from_hessian`'s, so a
+            state whose stiffness is known costs one matrix product more).
+        """
+        geom = self.model.geometry
+        i = 6 * geom.palm + 3
+        return -(self._hessian_inverse[i:i + 3]
+                 @ self.model._tendon_gradient_sensitivity(self._sol.evaluation))
 
     @cached_property
     def tendon_length_sensitivity(self) -> FloatArray:
@@ -556,6 +641,20 @@ class EquilibriumResult:
         return doc
 
 
+def _lapack() -> Any:
+    """``scipy.linalg.lapack``, imported on first use (scipy.linalg takes a tenth of a
+    second to import, and only the table build's lean stiffness needs it)."""
+    global _LAPACK
+    if _LAPACK is None:
+        from scipy.linalg import lapack
+
+        _LAPACK = lapack
+    return _LAPACK
+
+
+_LAPACK: Any = None
+
+
 def _vector(value: ArrayLike, n: int, name: str, nonnegative: bool = False) -> FloatArray:
     """``value`` as a finite float array of shape ``(n,)`` (a scalar loop: numpy's
     ``isfinite``/``all`` on 3–6 numbers cost more than the statics front end's
@@ -581,6 +680,9 @@ def _contiguous(a: FloatArray) -> FloatArray:
 
 
 _F64 = np.dtype(np.float64)
+# Cyclic component orders of a cross product: (a × b)_i = a_{i+1} b_{i+2} − a_{i+2} b_{i+1}.
+_CYC1 = np.array([1, 2, 0])
+_CYC2 = np.array([2, 0, 1])
 # Shared zero force and torque of an unloaded solve (never written: the solvers
 # copy their inputs).
 _ZERO3 = np.zeros(3)
