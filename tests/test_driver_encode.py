@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import math
 import struct
+import uuid
 
+import can
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wristctl.canbus import odrive
-from wristctl.canbus.axes import ODriveAxis
+from wristctl.canbus.axes import AxisAdapter, ODriveAxis
+from wristctl.canbus.driver import MotorDriver
 from wristctl.config.motors import load_motors_config
 
 
@@ -84,3 +87,55 @@ def test_mit_command_word_is_the_byte_layout(p, v, kp, kd, t) -> None:
     want = bytes([p >> 8, p & 0xFF, v >> 4, ((v & 0xF) << 4) | (kp >> 8), kp & 0xFF,
                   kd >> 4, ((kd & 0xF) << 4) | (t >> 8), t & 0xFF])
     assert mit._pack_command(p, v, kp, kd, t) == want
+
+
+@settings(max_examples=2000, deadline=None)
+@given(st.one_of(anything, st.floats(-2.0, 2.0)), st.one_of(anything, st.floats(-40.0, 40.0)),
+       st.one_of(anything, st.floats(-1e3, 1e3)))
+def test_odrive_setpoint_fast_path_is_the_generic_path(p, v, e) -> None:
+    """ODriveAxis.setpoint (conversions and encode in one call) gives the bytes of the
+    generic adapter path and refuses what it refuses, for any float."""
+    cfg = load_motors_config()
+    for spec in cfg.motors:
+        if spec.protocol != "odrive":
+            continue
+        axis = ODriveAxis(spec, lambda: 0.0, cfg)
+        try:
+            want = AxisAdapter.setpoint(axis, p, v, e)
+        except (ValueError, OverflowError) as exc:
+            with pytest.raises(type(exc)):
+                axis.setpoint(p, v, e)
+            continue
+        msg, clamped, nudged = axis.setpoint(p, v, e)
+        assert bytes(msg.data) == bytes(want[0].data) and (clamped, nudged) == want[1:]
+        assert (msg.arbitration_id, msg.dlc, msg.is_extended_id, msg.is_remote_frame) == (
+            want[0].arbitration_id, want[0].dlc, False, False)
+
+
+frames = st.builds(
+    lambda aid, data, ext, rtr, err: can.Message(
+        arbitration_id=aid, data=data, is_extended_id=ext, is_remote_frame=rtr,
+        is_error_frame=err, dlc=len(data)),
+    st.one_of(st.integers(0, 0x7FF), st.sampled_from(
+        [(n << 5) | int(c) for n in range(8) for c in odrive.Command])),
+    st.binary(min_size=0, max_size=8), st.booleans(), st.just(False) | st.booleans(),
+    st.just(False) | st.booleans())
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(frames, max_size=12))
+def test_handle_routes_like_the_general_path(msgs) -> None:
+    """The precomputed ODrive routes of MotorDriver.handle give the general path's
+    answers, counters and motor states for any frame (the routes emptied, every frame
+    takes the general path)."""
+    cfg = load_motors_config()
+    channel = f"wristctl-routes-{uuid.uuid4().hex}"  # handle() never touches the bus
+    with can.Bus(interface="virtual", channel=channel) as a, \
+            can.Bus(interface="virtual", channel=channel) as b:
+        fast = MotorDriver(a, cfg, clock=lambda: 1.0)
+        general = MotorDriver(b, cfg, clock=lambda: 1.0)
+        general._odrive_routes = {}
+        for m in msgs:
+            assert fast.handle(m) == general.handle(m)
+        assert fast.counters == general.counters
+        assert fast.states(1.0) == general.states(1.0)

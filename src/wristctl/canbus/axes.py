@@ -209,6 +209,8 @@ def state_name(state: AxisState | int | None) -> str:
     return getattr(state, "name", str(state))
 
 
+_INT16_MIN, _INT16_MAX = -(1 << 15), (1 << 15) - 1
+
 Setpoint = tuple[can.Message, tuple[str, ...], tuple[str, ...]]
 """A setpoint frame, the MIT fields clamped and the fields nudged (empty for ODrive)."""
 
@@ -383,6 +385,7 @@ class ODriveAxis(AxisAdapter):
         super().__init__(spec, clock)
         self._config = config
         self._node = spec.node_id
+        self._setpoint_id = odrive.set_input_pos_id(spec.node_id)
         self._watchdog_frames = tuple(watchdog_frames)
         self._handlers = {
             Command.HEARTBEAT: self._on_heartbeat,
@@ -451,6 +454,27 @@ class ODriveAxis(AxisAdapter):
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         return (odrive.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
+
+    def setpoint(self, p: float, v: float, e: float) -> Setpoint:
+        """One cycle's Set_Input_Pos frame (see :meth:`AxisAdapter.setpoint`).
+
+        The control tick's path in one call: the unit conversions and
+        :func:`odrive.encode_set_input_pos`'s fast path on plain floats, the same
+        operations in the same order (so the same bytes); anything it does not accept
+        takes the checked path, which says what is wrong.
+        """
+        if type(p) is float and type(v) is float and type(e) is float and math.isfinite(e) \
+                and self._pmin <= p <= self._pmax and abs(v) <= self._vlim:
+            k = self._k_turns
+            pos = k * p + self._offset_turns
+            vel = round(k * v / odrive.FF_SCALE)
+            trq = round(self._sign * e / self._k_torque / odrive.FF_SCALE)
+            if (abs(pos) <= odrive.FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
+                    and _INT16_MIN <= trq <= _INT16_MAX):
+                return (can.Message(arbitration_id=self._setpoint_id, is_extended_id=False,
+                                    dlc=8, data=odrive.pack_set_input_pos(pos, vel, trq)),
+                        (), ())
+        return super().setpoint(p, v, e)
 
     def feedback_count(self) -> int:
         return self.state.heartbeats

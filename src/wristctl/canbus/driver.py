@@ -329,6 +329,15 @@ class MotorDriver:
                 assert a.spec.host_id is not None
                 self._mit_by_host.setdefault(a.spec.host_id, []).append(a)
                 self._mit_ids.add(a.spec.node_id)
+        # Every standard id an ODrive axis parses, resolved once: what handle() would
+        # find through the MIT checks, the node, the command and the axis' handlers.
+        self._odrive_routes: dict[int, tuple[ODriveAxis, Command, str]] = {}
+        for node, a in self._odrive_by_node.items():
+            for cmd in odrive.DRIVE_TO_HOST:
+                aid = (node << odrive.CMD_ID_BITS) | int(cmd)
+                if (a.handles(cmd) and aid not in self._mit_by_host
+                        and aid not in self._mit_ids):
+                    self._odrive_routes[aid] = (a, cmd, a.spec.name)
         self._counters = DriverCounters()
         self._stream_rate_hz: float | None = None
 
@@ -431,6 +440,15 @@ class MotorDriver:
             c.unrequested_rtr += 1
             return None
         aid = msg.arbitration_id
+        route = self._odrive_routes.get(aid)
+        if route is not None:  # the cyclic feedback: one lookup instead of five
+            axis, cmd, name = route
+            try:
+                axis.on_frame(cmd, msg)
+            except ValueError:
+                c.wrong_dlc += 1
+                return None
+            return name
         if aid in self._mit_by_host:
             return self._handle_mit(msg, self._mit_by_host[aid])
         if aid in self._mit_ids:
@@ -500,9 +518,18 @@ class MotorDriver:
     # ------------------------------------------------------------------ send
 
     def _send(self, msg: can.Message, what: str) -> None:
+        try:
+            self._bus.send(msg, timeout=self.config.send_timeout_s)
+        except (can.CanOperationError, can.CanTimeoutError) as exc:
+            self._resend(msg, what, exc)
+
+    def _resend(self, msg: can.Message, what: str, first: can.CanError) -> None:
+        """The retries after a failed first attempt of :meth:`_send` (``first``)."""
         attempts = self.config.send_attempts
-        last: can.CanError | None = None
-        for i in range(attempts):
+        last: can.CanError | None = first
+        if attempts > 1:
+            self._counters.send_retries += 1
+        for i in range(1, attempts):
             try:
                 self._bus.send(msg, timeout=self.config.send_timeout_s)
                 return
@@ -889,8 +916,12 @@ class MotorDriver:
             frames.append(msg)
         if clamps or nudges:
             self._count_mit(clamps, nudges)
+        send, timeout = self._bus.send, self.config.send_timeout_s
         for msg, axis in zip(frames, self._axis_list):  # noqa: B905 (same length)
-            self._send(msg, axis.setpoint_what)
+            try:  # _send's first attempt, inlined
+                send(msg, timeout=timeout)
+            except (can.CanOperationError, can.CanTimeoutError) as exc:
+                self._resend(msg, axis.setpoint_what, exc)
         return clamps
 
     def _count_mit(self, clamps: dict[str, tuple[str, ...]],

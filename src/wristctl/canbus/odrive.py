@@ -513,6 +513,15 @@ def encode_set_input_pos(
 _SET_INPUT_POS = struct.Struct("<fhh")
 _SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
 
+pack_set_input_pos = _SET_INPUT_POS.pack
+"""Set_Input_Pos's 8 data bytes from ``(position_rev float32, vel_ff int16, torque_ff
+int16)``, the raw fields already in range (what :func:`encode_set_input_pos` packs)."""
+
+
+def set_input_pos_id(node_id: int) -> int:
+    """The arbitration id of Set_Input_Pos to node ``node_id`` (0..63)."""
+    return arbitration_id(node_id, Command.SET_INPUT_POS)
+
 
 def encode_set_limits(
     node_id: int, velocity_limit_rev_s: float, current_limit_A: float
