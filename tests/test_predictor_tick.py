@@ -48,6 +48,30 @@ def test_check_values_are_evaluate_reduced(predictor) -> None:
         assert list(p2) == p.tolist() and list(q2) == q.tolist()
 
 
+def _fresh_check_values(pred: StaticsPredictor, m: np.ndarray) -> tuple:
+    """check_values computed from the lookup, without the kept last answer."""
+    y, q = pred._tick_values(m)
+    n = pred._n
+    return (min(y[:n]), max(y[:n]), min(y[n:2 * n]), tuple(y[2 * n:2 * n + 3]), q)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 3), st.booleans()), min_size=1, max_size=30))
+def test_repeated_check_values_are_the_computed_ones(predictor, script) -> None:
+    """Queries that repeat the last motors (dwells), interleaved with other lookups that
+    move the hint, answer what the lookup computes (bit for bit) and leave the same
+    hint."""
+    rng = np.random.default_rng(len(script))
+    motors = rng.uniform([-0.3, -0.3, -0.002], [0.3, 0.3, 0.002], size=(4, 3))
+    for k, other in script:
+        m = motors[k].copy()  # a new array with the same values, as the tick passes
+        got = predictor.check_values(m)
+        hint = predictor._hint
+        assert got == _fresh_check_values(predictor, m) and predictor._hint == hint
+        if other:
+            predictor.palm_pose(motors[(k + 1) % 4])
+
+
 finite = st.floats(-0.5, 0.5, allow_nan=False, allow_infinity=False)
 
 

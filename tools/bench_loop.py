@@ -66,6 +66,10 @@ class SolveEveryTick(StaticsPredictor):
         i = self._add(u)
         return i, u - self._u[i]
 
+    def check_values(self, motors):
+        self._check_key = None  # no answer kept from the last query either
+        return super().check_values(motors)
+
 
 def _run_everything(name: str, prepared) -> tuple[dict, float]:
     """``name`` with skipping off: Ruckig replans idle axes, the safety check solves

@@ -65,6 +65,12 @@ class StaticsPredictor:
         self._qt: list[tuple[float, float, float, float]] = []  # _q as plain floats
         self._last: EquilibriumResult | None = None
         self._hint = 0
+        self._n = n
+        # check_values' last query and answer: a dwell commands the same motors tick
+        # after tick, and the same point answers them with the same values.
+        self._check_key: list[float] | None = None
+        self._check_hint = -1
+        self._check_out: tuple | None = None
         self.solves = 0
 
     @property
@@ -152,11 +158,12 @@ class StaticsPredictor:
         tensions [N], lengths [m], palm position [m], palm quaternion (w, x, y, z)
         """
         y, q = self._tick_values(motors)
-        n = len(self._T[self._hint])
+        n = self._n
         return (np.array(y[:n]), np.array(y[n:2 * n]), np.array(y[2 * n:2 * n + 3]),
                 np.array(q))
 
-    def check_values(self, motors: FloatArray) -> tuple[float, float, float, list[float],
+    def check_values(self, motors: FloatArray) -> tuple[float, float, float,
+                                                        tuple[float, float, float],
                                                         tuple[float, float, float, float]]:
         """What the control tick checks and records, as plain floats (one lookup).
 
@@ -168,21 +175,30 @@ class StaticsPredictor:
         motors : ndarray, shape (n_motors,)
             Joint motor coordinates (finite; the caller checked them).
 
+        A query with the motors of the last one, answered from the same point (the
+        hint unchanged), returns the last answer without recomputing it: the lookup
+        would find that point again and compute the same values.
+
         Returns
         -------
         t_min, t_max : float
             Smallest and largest predicted tendon tension [N].
         l_min : float
             Smallest predicted tendon length [m].
-        position : list of float
+        position : tuple of float
             Palm position [m], 3 values.
         quaternion : tuple of float
             Palm orientation ``(w, x, y, z)``.
         """
+        key = motors.tolist()
+        if key == self._check_key and self._hint == self._check_hint:
+            return self._check_out  # type: ignore[return-value]
         y, q = self._tick_values(motors)
-        n = len(self._T[self._hint])
+        n = self._n
         t = y[:n]
-        return min(t), max(t), min(y[n:2 * n]), y[2 * n:2 * n + 3], q
+        out = (min(t), max(t), min(y[n:2 * n]), tuple(y[2 * n:2 * n + 3]), q)
+        self._check_key, self._check_hint, self._check_out = key, self._hint, out
+        return out
 
     def _tick_values(self, motors: FloatArray) -> tuple[list[float],
                                                         tuple[float, float, float, float]]:
@@ -192,7 +208,7 @@ class StaticsPredictor:
         i, du = self._nearest_du(u)
         self._hint = i
         y = (self._base[i] + self._J[i].dot(du)).tolist()
-        n = len(self._T[i])
+        n = self._n
         return y, rotate_quaternion_floats(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5], self._qt[i])
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
