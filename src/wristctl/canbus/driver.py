@@ -371,6 +371,26 @@ class MotorDriver:
         """Names of the motors whose position feedback is missing or too old."""
         return tuple(n for n, s in self.states(now).items() if s.stale)
 
+    @property
+    def frames_handled(self) -> int:
+        """Frames passed to :meth:`handle` so far.
+
+        The motors' state changes only there: while this count stands still, the
+        feedback :meth:`feedback_into` writes and the faults it reports are unchanged
+        (staleness, which moves with time, is :meth:`stale_at`'s).
+        """
+        return self._counters.frames_received
+
+    def stale_at(self, now: float) -> tuple[str, ...]:
+        """Names of the motors whose position feedback is missing or older than their
+        timeout at ``now`` [s] (:meth:`feedback_into`'s staleness, alone)."""
+        stale: list[str] = []
+        for axis in self._axis_list:
+            s = axis.state
+            if s.t_position is None or (now - s.t_position) > axis.spec.feedback_timeout_s:
+                stale.append(s.name)
+        return tuple(stale)
+
     def feedback_into(self, position: np.ndarray, velocity: np.ndarray, iq: np.ndarray,
                       now: float | None = None) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Fill preallocated arrays with the newest feedback (the control tick's fast path).

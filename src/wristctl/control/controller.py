@@ -216,6 +216,10 @@ class Controller:
         self._fb = self._tel[c["fb_m1_rad"]:c["fb_m3_m"] + 1]
         self._fbv = self._tel[c["fbv_m1_rad_s"]:c["fbv_m3_m_s"] + 1]
         self._iq = self._tel[c["iq_m1_A"]:c["iq_m3_A"] + 1]
+        # The driver's frame count when _feedback last filled and passed these arrays
+        # (-1: never), and their positions as floats.
+        self._fb_seen = -1
+        self._fb_list: list[float] = []
         self._sp[:] = 0.0
         self._spv[:] = 0.0
         # The last setpoint and velocity that passed every check and left.
@@ -593,18 +597,32 @@ class Controller:
         return done
 
     def _feedback(self, now: float) -> None:
-        stale, faulted = self.driver.feedback_into(self._fb, self._fbv, self._iq, now)
-        if stale:
-            raise SafetyFault(
-                f"stale feedback from {list(stale)} (older than the feedback timeout)")
-        if faulted:
-            texts = [f"{n}: {self.driver.state(n, now).error_text}" for n in faulted]
-            raise SafetyFault(f"drive error: {'; '.join(texts)}")
-        # Scalar checks: numpy's per-call overhead dominates on three values.
-        fb, fbv, sp = self._fb.tolist(), self._fbv.tolist(), self._sp.tolist()
-        finite = math.isfinite
-        if not (all(map(finite, fb)) and all(map(finite, fbv))):
-            raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}")
+        d = self.driver
+        seen = d.frames_handled
+        if seen == self._fb_seen:
+            # No frame since the last tick that passed these checks: the feedback
+            # arrays, the faults and the finiteness are as they were; only the
+            # staleness moves with time.
+            stale = d.stale_at(now)
+            if stale:
+                raise SafetyFault(
+                    f"stale feedback from {list(stale)} (older than the feedback timeout)")
+            fb = self._fb_list
+        else:
+            stale, faulted = d.feedback_into(self._fb, self._fbv, self._iq, now)
+            if stale:
+                raise SafetyFault(
+                    f"stale feedback from {list(stale)} (older than the feedback timeout)")
+            if faulted:
+                texts = [f"{n}: {d.state(n, now).error_text}" for n in faulted]
+                raise SafetyFault(f"drive error: {'; '.join(texts)}")
+            # Scalar checks: numpy's per-call overhead dominates on three values.
+            fb, fbv = self._fb.tolist(), self._fbv.tolist()
+            finite = math.isfinite
+            if not (all(map(finite, fb)) and all(map(finite, fbv))):
+                raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}")
+            self._fb_seen, self._fb_list = seen, fb
+        sp = self._sp.tolist()
         st = self.stats
         fmax, fsq = st.following_max, st.following_sq
         bad = -1
@@ -767,6 +785,7 @@ class Controller:
     def _stop_feedback(self, now: float) -> None:
         """While stopping, keep recording feedback but never raise on it."""
         self.driver.feedback_into(self._fb, self._fbv, self._iq, now)
+        self._fb_seen = -1  # unchecked: the next running tick checks it again
 
     def _emergency(self, reason: str) -> None:
         """The bus cannot carry a controlled stop: e-stop what can be reached."""
