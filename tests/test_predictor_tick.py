@@ -148,3 +148,25 @@ def test_tracking_swing_on_floats_is_the_array_version(p, q) -> None:
     assert sq == pytest.approx(quaternion_from_tilt(*tilt_q).tolist(), abs=1e-12)
     assert got == pytest.approx(want, abs=1e-7)  # acos near 1 amplifies rounding
     assert twist2 == pytest.approx(twist, abs=1e-12) or abs(abs(twist2) - math.pi) < 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.floats(1e-6, 1e-2))
+def test_transposed_searches_are_the_row_searches(n, seed, scale) -> None:
+    """The nearest-point searches on the transposed stores give the row-wise
+    reductions' distances bit for bit (so the same nearest point, ties included)."""
+    rng = np.random.default_rng(seed)
+    # Predictor: ∞-norm over four tendons; duplicated rows make ties.
+    U = np.round(rng.normal(scale=scale, size=(n, 4)), 5)
+    U = np.vstack([U, U[: n // 3]])
+    u = np.round(rng.normal(scale=scale, size=4), 5)
+    want = np.max(np.abs(U - u), axis=1)
+    got = np.maximum.reduce(np.abs(np.ascontiguousarray(U.T) - u[:, None]), axis=0)
+    assert got.tolist() == want.tolist() and int(np.argmin(got)) == int(np.argmin(want))
+    # Path inverse: its _distance against _distances on the same store.
+    pi = PathInverse.__new__(PathInverse)
+    pi.tilt_radius_rad, pi.stiffness_radius = 0.02, 0.05
+    X = np.column_stack([rng.normal(scale=0.1, size=(n, 2)), rng.uniform(50, 500, n)])
+    pi._x, pi._xcols = X, np.ascontiguousarray(X.T)
+    x = np.array([*rng.normal(scale=0.1, size=2), rng.uniform(50, 500)])
+    assert pi._distances(x).tolist() == pi._distance(slice(None), x).tolist()

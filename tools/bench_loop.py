@@ -60,7 +60,7 @@ class SolveEveryTick(StaticsPredictor):
 
     def _nearest_du(self, u):
         self._u = self._u[:0]
-        for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
+        for store in (self._urows, self._T, self._L, self._dT, self._dL, self._R, self._dphi,
                       self._r, self._q, self._dr, self._base, self._J, self._qt):
             store.clear()
         i = self._add(u)

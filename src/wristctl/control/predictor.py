@@ -51,6 +51,8 @@ class StaticsPredictor:
         self._neutral, self._matrix = actuation.neutral, actuation.matrix
         n = len(model.tendon_names)
         self._u = np.empty((0, n))
+        self._urows: list[FloatArray] = []  # the rows of _u, and _u transposed:
+        self._ucols = np.empty((n, 0))  # the search reduces across rows, which is cheap
         self._T: list[FloatArray] = []
         self._L: list[FloatArray] = []
         self._dT: list[FloatArray] = []
@@ -83,6 +85,8 @@ class StaticsPredictor:
         self._last = res
         self.solves += 1
         self._u = np.vstack([self._u, u])
+        self._urows.append(self._u[-1].copy())
+        self._ucols = np.ascontiguousarray(self._u.T)
         self._T.append(res.tendon_tensions.copy())
         self._L.append(res.tendon_lengths.copy())
         self._dT.append(res.tendon_tension_sensitivity)
@@ -109,16 +113,19 @@ class StaticsPredictor:
         # Motion is continuous: the last point usually still serves.  The ∞-norm on
         # plain floats (numpy's reductions cost more than the values on four tendons).
         if i < len(self._T):
-            du = u - self._u[i]
+            du = u - self._urows[i]
             if max(map(abs, du.tolist())) <= self.radius_m:
                 return i, du
         if len(self._T):
-            d = np.max(np.abs(self._u - u), axis=1)
+            # The ∞-norm distance to every point, max(|u_i - u|) over the tendons,
+            # reduced across the rows of the transposed store: the same values as a
+            # reduction along each point's row, at a quarter of the cost.
+            d = np.maximum.reduce(np.abs(self._ucols - u[:, None]), axis=0)
             i = int(np.argmin(d))
             if d[i] <= self.radius_m:
-                return i, u - self._u[i]
+                return i, u - self._urows[i]
         i = self._add(u)
-        return i, u - self._u[i]
+        return i, u - self._urows[i]
 
     def predict_rest(self, rest_lengths: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Tensions [N] and lengths [m] of the tendons for rest lengths ``u`` [m]."""

@@ -43,6 +43,7 @@ class PathInverse:
         self.stiffness_radius = float(stiffness_radius)
         self.fd_step_m = float(fd_step_m)
         self._x = np.empty((0, 3))
+        self._xcols = np.empty((3, 0))  # _x transposed, for _distances
         self._xrows: list[FloatArray] = []  # the rows of _x, as arrays and as floats
         self._xl: list[list[float]] = []
         self._last_x: list[float] | None = None  # the last query and its answer
@@ -85,6 +86,7 @@ class PathInverse:
                                            gravity=self.ik.gravity, start=eq).radial_stiffness
             J[2, j] = (kp - km) / (2.0 * steps[j])
         self._x = np.vstack([self._x, x])
+        self._xcols = np.ascontiguousarray(self._x.T)
         self._xrows.append(x.copy())
         self._xl.append(x.tolist())
         self._last_x = None  # a new point may serve the last query better
@@ -97,6 +99,13 @@ class PathInverse:
         tilt = d[..., :2] / self.tilt_radius_rad
         k = d[..., 2] / (x[2] * self.stiffness_radius)
         return np.maximum(np.max(tilt, axis=-1), k)
+
+    def _distances(self, x: FloatArray) -> FloatArray:
+        """``_distance(slice(None), x)``: the same operations on the transposed store,
+        reduced across its rows (elementwise maxima) instead of along each point's."""
+        d = np.abs(self._xcols - x[:, None])
+        r = self.tilt_radius_rad
+        return np.maximum(np.maximum(d[0] / r, d[1] / r), d[2] / (x[2] * self.stiffness_radius))
 
     def motors(self, x: ArrayLike) -> FloatArray:
         """Motor coordinates for task point ``x`` (first order from the nearest point).
@@ -112,7 +121,7 @@ class PathInverse:
         i = self._hint
         if not (i < len(self._m) and self._within(i, xl)):
             if len(self._m):
-                d = self._distance(slice(None), x)
+                d = self._distances(x)
                 i = int(np.argmin(d))
                 if d[i] > 1.0:
                     i = self.add(x)
