@@ -9,7 +9,7 @@ import uuid
 
 import can
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from wristctl.canbus import odrive
@@ -92,6 +92,7 @@ def test_mit_command_word_is_the_byte_layout(p, v, kp, kd, t) -> None:
 @settings(max_examples=2000, deadline=None)
 @given(st.one_of(anything, st.floats(-2.0, 2.0)), st.one_of(anything, st.floats(-40.0, 40.0)),
        st.one_of(anything, st.floats(-1e3, 1e3)))
+@example(0.0, 0.0, 1.797693134862316e305)  # finite, but past the float range once scaled
 def test_odrive_setpoint_fast_path_is_the_generic_path(p, v, e) -> None:
     """ODriveAxis.setpoint (conversions and encode in one call) gives the bytes of the
     generic adapter path and refuses what it refuses, for any float."""
@@ -139,3 +140,14 @@ def test_handle_routes_like_the_general_path(msgs) -> None:
             assert fast.handle(m) == general.handle(m)
         assert fast.counters == general.counters
         assert fast.states(1.0) == general.states(1.0)
+
+
+@pytest.mark.parametrize("data", [b"", b"\x01", bytes(range(8))])
+def test_data_frame_is_the_constructors_message(data) -> None:
+    """Every slot of can.Message gets the constructor's value (python-can may add
+    slots: this names any the slot-by-slot fill leaves out)."""
+    got = odrive.data_frame(0x2C, data)
+    want = can.Message(arbitration_id=0x2C, is_extended_id=False, dlc=len(data), data=data)
+    slots = [s for s in can.Message.__slots__ if s != "__weakref__"]
+    assert {s: getattr(got, s) for s in slots} == {s: getattr(want, s) for s in slots}
+    assert got.equals(want) and type(got.data) is bytearray

@@ -467,13 +467,15 @@ class ODriveAxis(AxisAdapter):
                 and self._pmin <= p <= self._pmax and abs(v) <= self._vlim:
             k = self._k_turns
             pos = k * p + self._offset_turns
-            vel = round(k * v / odrive.FF_SCALE)
-            trq = round(self._sign * e / self._k_torque / odrive.FF_SCALE)
+            try:
+                vel = round(k * v / odrive.FF_SCALE)
+                trq = round(self._sign * e / self._k_torque / odrive.FF_SCALE)
+            except OverflowError:  # a finite value that scales past the float range
+                vel = trq = _INT16_MAX + 1
             if (abs(pos) <= odrive.FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
                     and _INT16_MIN <= trq <= _INT16_MAX):
-                return (can.Message(arbitration_id=self._setpoint_id, is_extended_id=False,
-                                    dlc=8, data=odrive.pack_set_input_pos(pos, vel, trq)),
-                        (), ())
+                return (odrive.data_frame(self._setpoint_id,
+                                          odrive.pack_set_input_pos(pos, vel, trq)), (), ())
         return super().setpoint(p, v, e)
 
     def feedback_count(self) -> int:

@@ -518,6 +518,38 @@ pack_set_input_pos = _SET_INPUT_POS.pack
 int16)``, the raw fields already in range (what :func:`encode_set_input_pos` packs)."""
 
 
+_new_message = can.Message.__new__
+
+
+def data_frame(arbitration_id: int, data: bytes) -> can.Message:
+    """``can.Message(arbitration_id=..., is_extended_id=False, dlc=len(data), data=data)``.
+
+    Filled in slot by slot (the constructor's keyword handling costs as much as the
+    rest of a setpoint's encode); every slot gets the constructor's value.
+
+    Parameters
+    ----------
+    arbitration_id : int
+        Standard 11-bit id (not checked: the caller built it).
+    data : bytes
+        Payload, at most 8 bytes.
+    """
+    m = _new_message(can.Message)
+    m.timestamp = 0.0
+    m.arbitration_id = arbitration_id
+    m.is_extended_id = False
+    m.is_remote_frame = False
+    m.is_error_frame = False
+    m.channel = None
+    m.is_fd = False
+    m.is_rx = True
+    m.bitrate_switch = False
+    m.error_state_indicator = False
+    m.data = bytearray(data)
+    m.dlc = len(data)
+    return m
+
+
 def set_input_pos_id(node_id: int) -> int:
     """The arbitration id of Set_Input_Pos to node ``node_id`` (0..63)."""
     return arbitration_id(node_id, Command.SET_INPUT_POS)
