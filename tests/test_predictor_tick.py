@@ -170,3 +170,13 @@ def test_transposed_searches_are_the_row_searches(n, seed, scale) -> None:
     pi._x, pi._xcols = X, np.ascontiguousarray(X.T)
     x = np.array([*rng.normal(scale=0.1, size=2), rng.uniform(50, 500)])
     assert pi._distances(x).tolist() == pi._distance(slice(None), x).tolist()
+
+
+def test_check_values_tell_a_signed_zero_from_zero(predictor) -> None:
+    """The kept answer is keyed by the motors' bytes: -0.0 is a new query."""
+    for a, b in (([0.0, 0.0, 0.0], [-0.0, 0.0, 0.0]), ([0.1, -0.0, 0.0], [0.1, 0.0, -0.0])):
+        predictor.check_values(np.array(a))
+        m = np.array(b)
+        assert predictor._check_key != m.tobytes()
+        assert predictor.check_values(m) == _fresh_check_values(predictor, m)
+        assert predictor._check_key == m.tobytes()

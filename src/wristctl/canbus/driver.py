@@ -320,6 +320,7 @@ class MotorDriver:
                 self._axes[m.name] = MitAxis(m, clock)
         self._axis_list = tuple(self._axes.values())
         self._zeros = [0.0] * len(self._axis_list)
+        self._shape = (len(self._axis_list),)  # of a per-motor array
         self._odrive_by_node = {a.spec.node_id: a for a in self._axis_list
                                 if isinstance(a, ODriveAxis)}
         self._mit_by_host: dict[int, list[MitAxis]] = {}
@@ -849,7 +850,7 @@ class MotorDriver:
         """One finite float per motor, in configuration order."""
         if values is None:
             return self._zeros
-        if isinstance(values, np.ndarray) and values.shape == (len(self.names),):
+        if type(values) is np.ndarray and values.shape == self._shape:
             # The control tick's path: plain floats, scalar finiteness checks.
             out = values.tolist()
             if not all(map(math.isfinite, out)):

@@ -220,6 +220,8 @@ class Controller:
         # (-1: never), and their positions as floats.
         self._fb_seen = -1
         self._fb_list: list[float] = []
+        # The last commanded task point's bytes and its tilt quaternion.
+        self._tilt_last: tuple[bytes, tuple[float, ...]] = (b"", ())
         self._sp[:] = 0.0
         self._spv[:] = 0.0
         # The last setpoint and velocity that passed every check and left.
@@ -686,7 +688,10 @@ class Controller:
         else:
             *_, p_cmd, q_cmd = self.predictor.check_values(self._sp)
         if task and running and math.isfinite(rx):
-            q_cmd = quaternion_from_tilt_floats(rx, ry)
+            key = self._task.tobytes()  # bit for bit: a zero's sign shows in the result
+            if key != self._tilt_last[0]:  # a dwell holds its target
+                self._tilt_last = (key, quaternion_from_tilt_floats(rx, ry))
+            q_cmd = self._tilt_last[1]
         self._q_cmd = q_cmd
         r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
         r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd

@@ -70,7 +70,7 @@ class StaticsPredictor:
         self._n = n
         # check_values' last query and answer: a dwell commands the same motors tick
         # after tick, and the same point answers them with the same values.
-        self._check_key: list[float] | None = None
+        self._check_key: bytes | None = None
         self._check_hint = -1
         self._check_out: tuple | None = None
         self.solves = 0
@@ -182,8 +182,8 @@ class StaticsPredictor:
         motors : ndarray, shape (n_motors,)
             Joint motor coordinates (finite; the caller checked them).
 
-        A query with the motors of the last one, answered from the same point (the
-        hint unchanged), returns the last answer without recomputing it: the lookup
+        A query with the motors of the last one (the same bytes), answered from the
+        same point (the hint unchanged), returns the last answer without recomputing it: the lookup
         would find that point again and compute the same values.
 
         Returns
@@ -197,7 +197,7 @@ class StaticsPredictor:
         quaternion : tuple of float
             Palm orientation ``(w, x, y, z)``.
         """
-        key = motors.tolist()
+        key = motors.tobytes()  # bit for bit (a zero's sign can show in the values)
         if key == self._check_key and self._hint == self._check_hint:
             return self._check_out  # type: ignore[return-value]
         y, q = self._tick_values(motors)
