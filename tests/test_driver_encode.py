@@ -4,6 +4,7 @@ conversion constants) gives the checked path's bytes and refuses what it refuses
 from __future__ import annotations
 
 import math
+import re
 import struct
 import uuid
 
@@ -151,3 +152,27 @@ def test_data_frame_is_the_constructors_message(data) -> None:
     slots = [s for s in can.Message.__slots__ if s != "__weakref__"]
     assert {s: getattr(got, s) for s in slots} == {s: getattr(want, s) for s in slots}
     assert got.equals(want) and type(got.data) is bytearray
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.sampled_from([(0, 0x09), (1, 0x09), (0, 0x0A), (0, 0x14)]), st.binary(max_size=8),
+       st.booleans(), st.booleans(), st.integers(0, 9))
+def test_encoder_frame_parse_is_the_codecs(which, data, ext, rtr, dlc) -> None:
+    """ODriveAxis' own-frame parse of Get_Encoder_Estimates gives the codec's values
+    and refuses what it refuses (other nodes' and other commands' ids included)."""
+    cfg = load_motors_config()
+    spec = cfg.motors[0]
+    other, cmd = which
+    msg = can.Message(arbitration_id=((spec.node_id + other) << 5) | cmd, data=data,
+                      is_extended_id=ext, is_remote_frame=rtr, dlc=dlc)
+    axis = ODriveAxis(spec, lambda: 2.0, cfg)
+    try:
+        _, pos, vel = odrive.unpack_encoder_estimates(msg)
+    except ValueError as exc:
+        with pytest.raises(ValueError, match=re.escape(str(exc))):
+            axis._on_encoder(msg)
+        return
+    axis._on_encoder(msg)
+    s = axis.state
+    assert struct.pack("<dd", s.position_turns, s.velocity_turns_s) == struct.pack(
+        "<dd", pos, vel)

@@ -15,6 +15,7 @@ The adapters hold no bus: they return frames (:mod:`~wristctl.canbus.odrive` and
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -210,6 +211,7 @@ def state_name(state: AxisState | int | None) -> str:
 
 
 _INT16_MIN, _INT16_MAX = -(1 << 15), (1 << 15) - 1
+_unpack_two_floats = struct.Struct("<ff").unpack
 
 Setpoint = tuple[can.Message, tuple[str, ...], tuple[str, ...]]
 """A setpoint frame, the MIT fields clamped and the fields nudged (empty for ODrive)."""
@@ -386,6 +388,7 @@ class ODriveAxis(AxisAdapter):
         self._config = config
         self._node = spec.node_id
         self._setpoint_id = odrive.set_input_pos_id(spec.node_id)
+        self._encoder_id = odrive.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
         self._watchdog_frames = tuple(watchdog_frames)
         self._handlers = {
             Command.HEARTBEAT: self._on_heartbeat,
@@ -514,7 +517,13 @@ class ODriveAxis(AxisAdapter):
         s.t_heartbeat = self._clock()  # type: ignore[operator]
 
     def _on_encoder(self, msg: can.Message) -> None:
-        _, pos, vel = odrive.unpack_encoder_estimates(msg)
+        data = msg.data
+        if (msg.arbitration_id == self._encoder_id and msg.dlc == 8 and len(data) == 8
+                and not msg.is_extended_id and not msg.is_remote_frame):
+            # What unpack_encoder_estimates checks, for this node's own frame.
+            pos, vel = _unpack_two_floats(data)
+        else:
+            _, pos, vel = odrive.unpack_encoder_estimates(msg)
         self._set_position(pos, vel)
 
     def _on_error(self, msg: can.Message) -> None:
