@@ -48,6 +48,30 @@ def test_check_values_are_evaluate_reduced(predictor) -> None:
         assert list(p2) == p.tolist() and list(q2) == q.tolist()
 
 
+def _fresh_check_values(pred: StaticsPredictor, m: np.ndarray) -> tuple:
+    """check_values computed from the lookup, without the kept last answer."""
+    y, q = pred._tick_values(m)
+    n = pred._n
+    return (min(y[:n]), max(y[:n]), min(y[n:2 * n]), tuple(y[2 * n:2 * n + 3]), q)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 3), st.booleans()), min_size=1, max_size=30))
+def test_repeated_check_values_are_the_computed_ones(predictor, script) -> None:
+    """Queries that repeat the last motors (dwells), interleaved with other lookups that
+    move the hint, answer what the lookup computes (bit for bit) and leave the same
+    hint."""
+    rng = np.random.default_rng(len(script))
+    motors = rng.uniform([-0.3, -0.3, -0.002], [0.3, 0.3, 0.002], size=(4, 3))
+    for k, other in script:
+        m = motors[k].copy()  # a new array with the same values, as the tick passes
+        got = predictor.check_values(m)
+        hint = predictor._hint
+        assert got == _fresh_check_values(predictor, m) and predictor._hint == hint
+        if other:
+            predictor.palm_pose(motors[(k + 1) % 4])
+
+
 finite = st.floats(-0.5, 0.5, allow_nan=False, allow_infinity=False)
 
 
@@ -124,3 +148,35 @@ def test_tracking_swing_on_floats_is_the_array_version(p, q) -> None:
     assert sq == pytest.approx(quaternion_from_tilt(*tilt_q).tolist(), abs=1e-12)
     assert got == pytest.approx(want, abs=1e-7)  # acos near 1 amplifies rounding
     assert twist2 == pytest.approx(twist, abs=1e-12) or abs(abs(twist2) - math.pi) < 1e-9
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.floats(1e-6, 1e-2))
+def test_transposed_searches_are_the_row_searches(n, seed, scale) -> None:
+    """The nearest-point searches on the transposed stores give the row-wise
+    reductions' distances bit for bit (so the same nearest point, ties included)."""
+    rng = np.random.default_rng(seed)
+    # Predictor: ∞-norm over four tendons; duplicated rows make ties.
+    U = np.round(rng.normal(scale=scale, size=(n, 4)), 5)
+    U = np.vstack([U, U[: n // 3]])
+    u = np.round(rng.normal(scale=scale, size=4), 5)
+    want = np.max(np.abs(U - u), axis=1)
+    got = np.maximum.reduce(np.abs(np.ascontiguousarray(U.T) - u[:, None]), axis=0)
+    assert got.tolist() == want.tolist() and int(np.argmin(got)) == int(np.argmin(want))
+    # Path inverse: its _distance against _distances on the same store.
+    pi = PathInverse.__new__(PathInverse)
+    pi.tilt_radius_rad, pi.stiffness_radius = 0.02, 0.05
+    X = np.column_stack([rng.normal(scale=0.1, size=(n, 2)), rng.uniform(50, 500, n)])
+    pi._x, pi._xcols = X, np.ascontiguousarray(X.T)
+    x = np.array([*rng.normal(scale=0.1, size=2), rng.uniform(50, 500)])
+    assert pi._distances(x).tolist() == pi._distance(slice(None), x).tolist()
+
+
+def test_check_values_tell_a_signed_zero_from_zero(predictor) -> None:
+    """The kept answer is keyed by the motors' bytes: -0.0 is a new query."""
+    for a, b in (([0.0, 0.0, 0.0], [-0.0, 0.0, 0.0]), ([0.1, -0.0, 0.0], [0.1, 0.0, -0.0])):
+        predictor.check_values(np.array(a))
+        m = np.array(b)
+        assert predictor._check_key != m.tobytes()
+        assert predictor.check_values(m) == _fresh_check_values(predictor, m)
+        assert predictor._check_key == m.tobytes()

@@ -60,11 +60,15 @@ class SolveEveryTick(StaticsPredictor):
 
     def _nearest_du(self, u):
         self._u = self._u[:0]
-        for store in (self._T, self._L, self._dT, self._dL, self._R, self._dphi,
+        for store in (self._urows, self._T, self._L, self._dT, self._dL, self._R, self._dphi,
                       self._r, self._q, self._dr, self._base, self._J, self._qt):
             store.clear()
         i = self._add(u)
         return i, u - self._u[i]
+
+    def check_values(self, motors):
+        self._check_key = None  # no answer kept from the last query either
+        return super().check_values(motors)
 
 
 def _run_everything(name: str, prepared) -> tuple[dict, float]:

@@ -15,6 +15,7 @@ The adapters hold no bus: they return frames (:mod:`~wristctl.canbus.odrive` and
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -209,6 +210,9 @@ def state_name(state: AxisState | int | None) -> str:
     return getattr(state, "name", str(state))
 
 
+_INT16_MIN, _INT16_MAX = -(1 << 15), (1 << 15) - 1
+_unpack_two_floats = struct.Struct("<ff").unpack
+
 Setpoint = tuple[can.Message, tuple[str, ...], tuple[str, ...]]
 """A setpoint frame, the MIT fields clamped and the fields nudged (empty for ODrive)."""
 
@@ -383,6 +387,8 @@ class ODriveAxis(AxisAdapter):
         super().__init__(spec, clock)
         self._config = config
         self._node = spec.node_id
+        self._setpoint_id = odrive.set_input_pos_id(spec.node_id)
+        self._encoder_id = odrive.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
         self._watchdog_frames = tuple(watchdog_frames)
         self._handlers = {
             Command.HEARTBEAT: self._on_heartbeat,
@@ -452,6 +458,29 @@ class ODriveAxis(AxisAdapter):
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         return (odrive.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
 
+    def setpoint(self, p: float, v: float, e: float) -> Setpoint:
+        """One cycle's Set_Input_Pos frame (see :meth:`AxisAdapter.setpoint`).
+
+        The control tick's path in one call: the unit conversions and
+        :func:`odrive.encode_set_input_pos`'s fast path on plain floats, the same
+        operations in the same order (so the same bytes); anything it does not accept
+        takes the checked path, which says what is wrong.
+        """
+        if type(p) is float and type(v) is float and type(e) is float and math.isfinite(e) \
+                and self._pmin <= p <= self._pmax and abs(v) <= self._vlim:
+            k = self._k_turns
+            pos = k * p + self._offset_turns
+            try:
+                vel = round(k * v / odrive.FF_SCALE)
+                trq = round(self._sign * e / self._k_torque / odrive.FF_SCALE)
+            except OverflowError:  # a finite value that scales past the float range
+                vel = trq = _INT16_MAX + 1
+            if (abs(pos) <= odrive.FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
+                    and _INT16_MIN <= trq <= _INT16_MAX):
+                return (odrive.data_frame(self._setpoint_id,
+                                          odrive.pack_set_input_pos(pos, vel, trq)), (), ())
+        return super().setpoint(p, v, e)
+
     def feedback_count(self) -> int:
         return self.state.heartbeats
 
@@ -488,7 +517,13 @@ class ODriveAxis(AxisAdapter):
         s.t_heartbeat = self._clock()  # type: ignore[operator]
 
     def _on_encoder(self, msg: can.Message) -> None:
-        _, pos, vel = odrive.unpack_encoder_estimates(msg)
+        data = msg.data
+        if (msg.arbitration_id == self._encoder_id and msg.dlc == 8 and len(data) == 8
+                and not msg.is_extended_id and not msg.is_remote_frame):
+            # What unpack_encoder_estimates checks, for this node's own frame.
+            pos, vel = _unpack_two_floats(data)
+        else:
+            _, pos, vel = odrive.unpack_encoder_estimates(msg)
         self._set_position(pos, vel)
 
     def _on_error(self, msg: can.Message) -> None:

@@ -51,6 +51,8 @@ class StaticsPredictor:
         self._neutral, self._matrix = actuation.neutral, actuation.matrix
         n = len(model.tendon_names)
         self._u = np.empty((0, n))
+        self._urows: list[FloatArray] = []  # the rows of _u, and _u transposed:
+        self._ucols = np.empty((n, 0))  # the search reduces across rows, which is cheap
         self._T: list[FloatArray] = []
         self._L: list[FloatArray] = []
         self._dT: list[FloatArray] = []
@@ -65,6 +67,12 @@ class StaticsPredictor:
         self._qt: list[tuple[float, float, float, float]] = []  # _q as plain floats
         self._last: EquilibriumResult | None = None
         self._hint = 0
+        self._n = n
+        # check_values' last query and answer: a dwell commands the same motors tick
+        # after tick, and the same point answers them with the same values.
+        self._check_key: bytes | None = None
+        self._check_hint = -1
+        self._check_out: tuple | None = None
         self.solves = 0
 
     @property
@@ -77,6 +85,8 @@ class StaticsPredictor:
         self._last = res
         self.solves += 1
         self._u = np.vstack([self._u, u])
+        self._urows.append(self._u[-1].copy())
+        self._ucols = np.ascontiguousarray(self._u.T)
         self._T.append(res.tendon_tensions.copy())
         self._L.append(res.tendon_lengths.copy())
         self._dT.append(res.tendon_tension_sensitivity)
@@ -103,16 +113,19 @@ class StaticsPredictor:
         # Motion is continuous: the last point usually still serves.  The ∞-norm on
         # plain floats (numpy's reductions cost more than the values on four tendons).
         if i < len(self._T):
-            du = u - self._u[i]
+            du = u - self._urows[i]
             if max(map(abs, du.tolist())) <= self.radius_m:
                 return i, du
         if len(self._T):
-            d = np.max(np.abs(self._u - u), axis=1)
+            # The ∞-norm distance to every point, max(|u_i - u|) over the tendons,
+            # reduced across the rows of the transposed store: the same values as a
+            # reduction along each point's row, at a quarter of the cost.
+            d = np.maximum.reduce(np.abs(self._ucols - u[:, None]), axis=0)
             i = int(np.argmin(d))
             if d[i] <= self.radius_m:
-                return i, u - self._u[i]
+                return i, u - self._urows[i]
         i = self._add(u)
-        return i, u - self._u[i]
+        return i, u - self._urows[i]
 
     def predict_rest(self, rest_lengths: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Tensions [N] and lengths [m] of the tendons for rest lengths ``u`` [m]."""
@@ -152,11 +165,12 @@ class StaticsPredictor:
         tensions [N], lengths [m], palm position [m], palm quaternion (w, x, y, z)
         """
         y, q = self._tick_values(motors)
-        n = len(self._T[self._hint])
+        n = self._n
         return (np.array(y[:n]), np.array(y[n:2 * n]), np.array(y[2 * n:2 * n + 3]),
                 np.array(q))
 
-    def check_values(self, motors: FloatArray) -> tuple[float, float, float, list[float],
+    def check_values(self, motors: FloatArray) -> tuple[float, float, float,
+                                                        tuple[float, float, float],
                                                         tuple[float, float, float, float]]:
         """What the control tick checks and records, as plain floats (one lookup).
 
@@ -168,21 +182,30 @@ class StaticsPredictor:
         motors : ndarray, shape (n_motors,)
             Joint motor coordinates (finite; the caller checked them).
 
+        A query with the motors of the last one (the same bytes), answered from the
+        same point (the hint unchanged), returns the last answer without recomputing it: the lookup
+        would find that point again and compute the same values.
+
         Returns
         -------
         t_min, t_max : float
             Smallest and largest predicted tendon tension [N].
         l_min : float
             Smallest predicted tendon length [m].
-        position : list of float
+        position : tuple of float
             Palm position [m], 3 values.
         quaternion : tuple of float
             Palm orientation ``(w, x, y, z)``.
         """
+        key = motors.tobytes()  # bit for bit (a zero's sign can show in the values)
+        if key == self._check_key and self._hint == self._check_hint:
+            return self._check_out  # type: ignore[return-value]
         y, q = self._tick_values(motors)
-        n = len(self._T[self._hint])
+        n = self._n
         t = y[:n]
-        return min(t), max(t), min(y[n:2 * n]), y[2 * n:2 * n + 3], q
+        out = (min(t), max(t), min(y[n:2 * n]), tuple(y[2 * n:2 * n + 3]), q)
+        self._check_key, self._check_hint, self._check_out = key, self._hint, out
+        return out
 
     def _tick_values(self, motors: FloatArray) -> tuple[list[float],
                                                         tuple[float, float, float, float]]:
@@ -192,7 +215,7 @@ class StaticsPredictor:
         i, du = self._nearest_du(u)
         self._hint = i
         y = (self._base[i] + self._J[i].dot(du)).tolist()
-        n = len(self._T[i])
+        n = self._n
         return y, rotate_quaternion_floats(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5], self._qt[i])
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
