@@ -8,16 +8,18 @@ their last linearisation point (a nearest-point search, or an exact solve), and
 whether the garbage collector ran inside the tick.  The report compares the ticks
 above the scene's 99th percentile of CPU time with the rest.
 
-Usage: ``python tools/tick_trace.py [SCENE ...] [--repeat N]`` (default: every
-built-in scene).
+Usage: ``python tools/tick_trace.py [SCENE ...] [--repeat N] [--out FILE]`` (default:
+every built-in scene; writes ``bench-results/tick_trace.json``).
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -80,7 +82,8 @@ def trace(name: str, prepared) -> dict[str, np.ndarray]:
     return {k: a[:, i] for i, k in enumerate(cols)}
 
 
-def report(name: str, t: dict[str, np.ndarray]) -> None:
+def report(name: str, t: dict[str, np.ndarray]) -> dict:
+    """Print the slow-vs-rest comparison of one scene; return it as a JSON-able dict."""
     cpu = t["cpu"]
     p99 = np.percentile(cpu, 99)
     slow, rest = cpu > p99, cpu <= p99
@@ -103,17 +106,38 @@ def report(name: str, t: dict[str, np.ndarray]) -> None:
     quiet = (t["pred_moved"] == 0) & (t["path_moved"] == 0) & (t["gc"] == 0)
     print(f"  cpu p99 of ticks with no search, solve or gc: "
           f"{np.percentile(cpu[quiet], 99) * US:.0f} us ({quiet.sum()} ticks)")
+    return {
+        "ticks": len(cpu), "cpu_p50_us": float(np.median(cpu) * US),
+        "cpu_p99_us": float(p99 * US), "cpu_max_us": float(cpu.max() * US),
+        "stage_median_us": {k: {"slow": float(np.nanmedian(t[k][slow]) * US),
+                                "rest": float(np.nanmedian(t[k][rest]) * US)}
+                            for k in ctl.STAGES},
+        "share": {k: {"slow": float(t[k][slow].mean()), "rest": float(t[k][rest].mean())}
+                  for k in ("frames", "pred_moved", "pred_solve", "path_moved", "path_solve",
+                            "gc")},
+        "cpu_by_frames_us": {str(n): {"p50": float(np.median(cpu[f == n]) * US),
+                                      "p99": float(np.percentile(cpu[f == n], 99) * US),
+                                      "ticks": int((f == n).sum())}
+                             for n in sorted(set(f.tolist()))},
+        "quiet_cpu_p99_us": float(np.percentile(cpu[quiet], 99) * US),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenes", nargs="*", help="scene names (default: all built-in)")
     ap.add_argument("--repeat", type=int, default=1, help="runs per scene, pooled")
+    ap.add_argument("--out", type=Path, default=Path("bench-results/tick_trace.json"),
+                    help="JSON summary (default: %(default)s)")
     args = ap.parse_args(argv)
+    summary = {}
     for name in args.scenes or builtin_scene_names():
         p = prepare(name, table_progress=False)
         runs = [trace(name, p) for _ in range(args.repeat)]
-        report(name, {k: np.concatenate([r[k] for r in runs]) for k in runs[0]})
+        summary[name] = report(name, {k: np.concatenate([r[k] for r in runs]) for k in runs[0]})
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"\nwrote {args.out}")
     return 0
 
 
