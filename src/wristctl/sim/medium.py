@@ -36,6 +36,7 @@ import can
 
 from wristctl.canbus.busload import frame_bits
 from wristctl.clock import SimClock
+from wristctl.sim.loopback import received_copy
 
 Stuffing = Literal["worst", "none", "actual"]
 _STUFFING = ("worst", "none", "actual")
@@ -433,25 +434,12 @@ class MediumBus(can.BusABC):
         super().shutdown()
 
 
-_new_message = can.Message.__new__
-
-
 def _copy(msg: can.Message) -> can.Message:
-    """``can.Message(timestamp=..., ..., data=bytes(msg.data), channel=msg.channel)``
-    (its own payload, ``is_rx`` True, no FD flags), filled in slot by slot."""
-    out = _new_message(can.Message)
-    out.timestamp = msg.timestamp
-    out.arbitration_id = msg.arbitration_id
-    out.is_extended_id = msg.is_extended_id
-    out.is_remote_frame = msg.is_remote_frame
-    out.is_error_frame = msg.is_error_frame
-    out.channel = msg.channel
-    out.is_fd = False
-    out.is_rx = True
-    out.bitrate_switch = False
-    out.error_state_indicator = False
+    """What the medium delivers for ``msg``: :func:`~wristctl.sim.loopback.received_copy`
+    on the sender's channel, with its own payload (the frame waits in the queue while
+    the sender may reuse its buffer)."""
+    out = received_copy(msg, msg.channel)
     out.data = bytearray(msg.data)
-    out.dlc = msg.dlc
     return out
 
 

@@ -137,7 +137,6 @@ _FF_SCALE = odrive.FF_SCALE
 _FLOAT32_MAX = odrive.FLOAT32_MAX
 _unpack_input_pos = struct.Struct("<fhh").unpack_from
 _pack_two_floats = struct.Struct("<ff").pack
-_new_message = can.Message.__new__
 
 
 def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
@@ -166,20 +165,7 @@ def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
     """
     if not (-_FLOAT32_MAX <= a <= _FLOAT32_MAX and -_FLOAT32_MAX <= b <= _FLOAT32_MAX):
         return encode(node_id, a, b)
-    msg = _new_message(can.Message)
-    msg.timestamp = 0.0
-    msg.arbitration_id = (node_id << odrive.CMD_ID_BITS) | cmd
-    msg.is_extended_id = False
-    msg.is_remote_frame = False
-    msg.is_error_frame = False
-    msg.channel = None
-    msg.is_fd = False
-    msg.is_rx = True
-    msg.bitrate_switch = False
-    msg.error_state_indicator = False
-    msg.data = bytearray(_pack_two_floats(a, b))
-    msg.dlc = 8
-    return msg
+    return odrive.data_frame((node_id << odrive.CMD_ID_BITS) | cmd, _pack_two_floats(a, b))
 
 
 @dataclass
