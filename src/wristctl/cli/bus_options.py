@@ -137,7 +137,12 @@ def open_bus(
         return default()
     where = f"{config.get('interface')}:{config.get('channel')}"
     try:
-        return can.Bus(**config)
+        bus = can.Bus(**config)
+        if config.get("interface") == "slcan":
+            from wristctl.canbus.slcan_host import SlcanHostBus
+
+            return SlcanHostBus(bus, str(config.get("channel")))
+        return bus
     except TypeError as exc:
         missing = _MISSING_ARGUMENTS.search(str(exc))
         if missing is None:

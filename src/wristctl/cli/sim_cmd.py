@@ -10,17 +10,22 @@ mounts and loads it as a scene says), until Ctrl-C, SIGTERM or ``--duration``.
 writes it to a new CSV file (``t,px,py,pz,qw,qx,qy,qz``, SI) on the run's time base:
 ``t = 0`` at the first command the drives receive (the controller's first enable
 frame, sent at its ``t_s = 0``), so that the file pairs with the run's telemetry as
-``calibrate fit --mocap``.  Once serving, the process prints one line starting
-``wristctl sim: serving`` on stderr.
+``calibrate fit --mocap``.  ``--slcan PATH`` puts the drives behind an emulated
+CAN–USB adapter instead (:mod:`wristctl.sim.slcan`): a pseudo-terminal speaking the
+LAWICEL/slcan protocol, PATH a link to it, the wire at ``--bitrate`` (1 Mbit/s by
+default); the controller opens it with python-can's ``slcan`` interface.  Once
+serving, the process prints one line starting ``wristctl sim: serving`` on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import signal
 import sys
 import threading
+from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import Any, TextIO
 
@@ -45,6 +50,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     add_bus_options(p)
+    p.add_argument("--slcan", metavar="PATH",
+                   help="serve the drives behind an emulated slcan (LAWICEL) CAN-USB adapter: "
+                        "a pseudo-terminal linked at PATH, the bus at --bitrate (default "
+                        "1000000); the controller uses --interface slcan --channel PATH")
     p.add_argument("--plant", metavar="PATH|NAME", action="append", default=[],
                    help="overlay on the wrist config that defines the simulated (true) "
                         "wrist, or a preset in config/plants/ such as prototype (repeatable)")
@@ -70,21 +79,27 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="inject a drive fault AFTER_S seconds after the first drive enters "
                         "closed loop; KIND is silence (cut off the bus), error (the drive "
                         "reports DRV_FAULT and disarms) or reboot; repeatable, e.g. "
-                        "1.5:silence:M3")
+                        "1.5:silence:M3; with --slcan also AFTER_S:unplug (the adapter's "
+                        "terminal closes and the sim stops)")
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="stop after this many seconds (default: run until interrupted)")
     p.set_defaults(handler=run)
 
 
 FAULT_KINDS = ("silence", "error", "reboot")
+UNPLUG = "unplug"
 
 
 def _fault(text: str) -> tuple[float, str, str]:
     parts = text.split(":")
+    if len(parts) == 2 and parts[1] == UNPLUG:
+        parts.append("")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(
-            f"expected AFTER_S:KIND:MOTOR (e.g. 1.5:silence:M3), got {text!r}")
+            f"expected AFTER_S:KIND:MOTOR (e.g. 1.5:silence:M3) or AFTER_S:unplug, got {text!r}")
     after, kind, motor = parts
+    if kind == UNPLUG and motor:
+        raise argparse.ArgumentTypeError(f"unplug takes no motor: AFTER_S:unplug, got {text!r}")
     try:
         after_s = float(after)
     except ValueError:
@@ -92,9 +107,9 @@ def _fault(text: str) -> tuple[float, str, str]:
                                          ) from None
     if not after_s >= 0.0:
         raise argparse.ArgumentTypeError(f"AFTER_S must be >= 0 s, got {after_s}")
-    if kind not in FAULT_KINDS:
-        raise argparse.ArgumentTypeError(f"fault kind must be one of {list(FAULT_KINDS)}, "
-                                         f"got {kind!r}")
+    if kind not in (*FAULT_KINDS, UNPLUG):
+        raise argparse.ArgumentTypeError(f"fault kind must be one of "
+                                         f"{[*FAULT_KINDS, UNPLUG]}, got {kind!r}")
     return after_s, kind, motor
 
 
@@ -132,6 +147,12 @@ def run(args: argparse.Namespace) -> int:
     from wristctl.pose_stream import PoseStreamPublisher
     from wristctl.sim import VirtualWrist
 
+    unplugs = [f for f in args.fault if f[1] == UNPLUG]
+    if args.slcan is None and unplugs:
+        raise UsageError("--fault AFTER_S:unplug unplugs the emulated adapter: add --slcan PATH")
+    if args.slcan is not None and (args.interface or args.channel):
+        raise UsageError("--slcan PATH is the bus (an emulated CAN-USB adapter): drop "
+                         "--interface/--channel, or drop --slcan")
     overlays, sim = virtual_plant(args, args.sim_config)
     plant = load_wrist_config(args.config, tuple(overlays))
     if args.scene is not None:
@@ -150,10 +171,10 @@ def run(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, on_signal) if in_main else None
     publisher = None
     try:
-        with open_bus(args) as bus:
+        with _open_slcan(args) if args.slcan is not None else open_bus(args) as bus:
             wrist = VirtualWrist(bus, plant=plant, clock=RealClock(),
                                  motors=args.motors, sim=sim)
-            unknown = [m for _a, _k, m in args.fault if m not in wrist.drives]
+            unknown = [m for _a, k, m in args.fault if k != UNPLUG and m not in wrist.drives]
             if unknown:
 
                 raise UsageError(f"--fault names unknown motor(s) {unknown}; configured: "
@@ -172,14 +193,20 @@ def run(args: argparse.Namespace) -> int:
                 writer.writerow(CSV_COLUMNS)
             names = ", ".join(f"{s.name} ({s.protocol} id {s.node_id})"
                               for s in wrist.motors.motors)
-            where = f"{bus.__class__.__name__} {getattr(args, 'channel', None) or bus.channel_info}"
+            if args.slcan is not None:
+                where = (f"an slcan adapter at {args.slcan} "
+                         f"({bus.adapter.wire_bitrate} bit/s bus)")
+            else:
+                where = (f"{bus.__class__.__name__} "
+                         f"{getattr(args, 'channel', None) or bus.channel_info}")
             if publisher is not None:
                 where += f", poses to udp {args.pose_udp[0]}:{args.pose_udp[1]}"
             t_start = wrist.clock.now()
             last = -float("inf")
+            unplugged = False
             try:
                 announce("sim")
-                with wrist:
+                with _unplug_expected(lambda: unplugged), wrist:
                     print(f"wristctl sim: serving {names} on {where}; Ctrl-C or SIGTERM stops",
                           file=sys.stderr, flush=True)
                     while not stop.is_set():
@@ -193,9 +220,18 @@ def run(args: argparse.Namespace) -> int:
                                   f"{now - t_start:.3f} s", file=sys.stderr, flush=True)
                         while pending and t_armed is not None and now - t_armed >= pending[0][0]:
                             after, kind, motor = pending.pop(0)
+                            if kind == UNPLUG:
+                                bus.unplug()
+                                unplugged = True
+                                print(f"wristctl sim: injected unplug of the slcan adapter "
+                                      f"{args.slcan} {after:g} s after closed loop; stopping",
+                                      file=sys.stderr, flush=True)
+                                break
                             _inject(wrist, kind, motor)
                             print(f"wristctl sim: injected {kind} on {motor} {after:g} s after "
                                   "closed loop", file=sys.stderr, flush=True)
+                        if unplugged:
+                            break
                         new = wrist.pose_source.samples(last, now)
                         if new:
                             last = new[-1].t
@@ -216,6 +252,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"wristctl sim: stopped after {wrist.clock.now() - t_start:.1f} s: "
                   f"{c.rx} frames received, {c.tx} sent, {c.tx_failed} refused by the bus, "
                   f"{wrist.plant.solves} equilibria", file=sys.stderr)
+            if args.slcan is not None:
+                a = bus.adapter.counters
+                print(f"wristctl sim: slcan adapter: {a.commands} commands, {a.errors} "
+                      f"answered BELL{f' (last: {a.last_error})' if a.errors else ''}, "
+                      f"{a.tx_frames} host frames accepted, {a.tx_refused_full} refused "
+                      f"(transmit buffer full), {a.rx_frames} frames to the host, "
+                      f"{a.rx_overrun} lost (host not reading)", file=sys.stderr)
     finally:
         if pose_file is not None:
             pose_file.close()
@@ -224,6 +267,36 @@ def run(args: argparse.Namespace) -> int:
         if in_main:
             signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def _open_slcan(args: argparse.Namespace) -> Any:
+    """The emulated adapter's wire side, linked at ``--slcan``."""
+    from wristctl.sim.slcan import BITRATES, SlcanAdapter, SlcanPtyBus
+
+    rate = args.bitrate or 1_000_000
+    if rate not in BITRATES.values():
+        raise UsageError(f"--bitrate {rate}: an slcan adapter runs at one of "
+                         f"{sorted(BITRATES.values())} bit/s (S0..S8)")
+    try:
+        return SlcanPtyBus(args.slcan, SlcanAdapter(wire_bitrate=rate))
+    except FileExistsError:
+        raise UsageError(f"--slcan {args.slcan} exists; choose a new path for the adapter's "
+                         "link") from None
+    except OSError as exc:
+        raise UsageError(f"--slcan {args.slcan}: cannot create the adapter's terminal "
+                         f"({exc.strerror or exc})") from exc
+
+
+@contextlib.contextmanager
+def _unplug_expected(unplugged: Callable[[], bool]) -> Iterator[None]:
+    """Let the serving thread's ``AdapterUnplugged`` through only when not injected."""
+    from wristctl.sim.slcan import AdapterUnplugged
+
+    try:
+        yield
+    except AdapterUnplugged:
+        if not unplugged():
+            raise
 
 
 def _open_new(path: str, overwrite: bool) -> TextIO:

@@ -1,0 +1,90 @@
+"""The host side of an slcan (LAWICEL) CAN–USB adapter: python-can's ``slcan`` bus,
+with two things a controller needs from it.
+
+python-can's :class:`can.interfaces.slcan.slcanBus` returns ``None`` from
+``recv(timeout=0)`` for every reply line it reads that is not a frame (the ``\\r``,
+``z\\r`` or ``Z\\r`` an adapter answers to each transmitted frame), so a caller that
+drains "until None" stops at the first reply with the frames behind it still
+waiting: at a 200 Hz loop with three commands per cycle the feedback falls further
+behind every cycle.  :class:`SlcanHostBus` keeps reading while the serial port has
+bytes waiting, so ``recv(timeout=0)`` returns None only when nothing is left.
+
+And its errors name the adapter: a port that fails (the adapter unplugged, its
+terminal closed) raises ``can.CanOperationError("slcan adapter PATH: ...")`` with
+the serial error, where python-can says only "Could not read from serial device".
+After such a failure :meth:`~SlcanHostBus.shutdown` closes the port without the
+``C`` command it can no longer send.  The wrapped bus is python-can's, unchanged;
+:func:`wristctl.cli.bus_options.open_bus` wraps every ``--interface slcan`` bus.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import can
+
+
+class SlcanHostBus(can.BusABC):
+    """python-can's slcan bus, drained completely and with errors naming the adapter.
+
+    Parameters
+    ----------
+    inner : can.BusABC
+        An open ``can.Bus(interface="slcan", ...)``; shut down with this bus.
+    channel : str
+        The serial port (for the messages).
+    """
+
+    def __init__(self, inner: can.BusABC, channel: str, **kwargs: Any) -> None:
+        self._inner = inner
+        self.lost: BaseException | None = None
+        self.channel_info = f"slcan adapter {channel}"
+        super().__init__(channel=channel, **kwargs)
+
+    def _failed(self, exc: BaseException, doing: str) -> can.CanOperationError:
+        cause = exc.__cause__ or exc.__context__
+        why = f"{exc} ({type(cause).__name__}: {cause})" if cause is not None else str(exc)
+        self.lost = exc
+        return can.CanOperationError(
+            f"{self.channel_info}: {doing} failed: {why}; is the adapter plugged in and "
+            "powered?")
+
+    def _waiting(self) -> int:
+        port = getattr(self._inner, "serialPortOrig", None)
+        return 0 if port is None else int(port.in_waiting)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        try:
+            while True:
+                remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+                msg = self._inner.recv(timeout=remaining)
+                if msg is not None:
+                    return msg, False
+                # None: either nothing came in time, or a reply line (not a frame) was read
+                if self._waiting() == 0 and (deadline is None or time.monotonic() >= deadline):
+                    return None, False
+        except (can.CanError, OSError) as exc:
+            raise self._failed(exc, "receive") from exc
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Transmit through the adapter (errors name it)."""
+        try:
+            self._inner.send(msg, timeout=timeout)
+        except (can.CanError, OSError) as exc:
+            raise self._failed(exc, "send") from exc
+
+    def shutdown(self) -> None:
+        """Close the channel and the port; after a failure, only the port."""
+        if self._is_shutdown:
+            return
+        super().shutdown()
+        if self.lost is None:
+            self._inner.shutdown()
+            return
+        # The port is gone (already reported): the close command cannot be sent.
+        can.BusABC.shutdown(self._inner)  # the base class's part: no serial I/O
+        port = getattr(self._inner, "serialPortOrig", None)
+        if port is not None:
+            port.close()
