@@ -4,8 +4,11 @@ real processes on one CAN bus, in real time.
 Not collected by default (the file name does not start with ``test_``):
 ``tests/test_hil_processes.py`` runs this file in a child pytest, either inside a
 private network namespace on python-can's ``udp_multicast`` interface, or directly
-on SocketCAN ``vcan0`` where the kernel has one.  ``WRISTCTL_HIL_BUS`` names the bus
-(``udp_multicast`` or ``vcan0``); without it every case is skipped with that reason.
+on SocketCAN ``vcan0`` where the kernel has one, or through an emulated slcan CAN–USB
+adapter (``wristctl sim --slcan``, a pseudo-terminal; python-can's ``slcan`` interface
+on the controller side).  ``WRISTCTL_HIL_BUS`` names the bus (``udp_multicast``,
+``vcan0`` or ``slcan``); without it every case is skipped with that reason.  The
+``test_slcan_*`` cases are the slcan ones (the parent selects them with ``-k``).
 
 Every process started here is stopped with bounded waits and killed on failure.
 Scenes are shortened (dwells ≤ 0.3 s, at most four waypoints, one cone cycle) so the
@@ -20,6 +23,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -41,14 +45,29 @@ CONTROLLER_PRIORITY = ["chrt", "-f", "30"] if CHRT else []
 # tools/bench_hil.py (500 Hz and 1 kHz), never asserted here.
 RATE = ["--rate", "200"]
 pytestmark = pytest.mark.skipif(
-    BUS not in ("udp_multicast", "vcan0"),
-    reason="run by tests/test_hil_processes.py with WRISTCTL_HIL_BUS=udp_multicast|vcan0")
+    BUS not in ("udp_multicast", "vcan0", "slcan"),
+    reason="run by tests/test_hil_processes.py with WRISTCTL_HIL_BUS=udp_multicast|vcan0|slcan")
+# python-can's slcan waits 2 s after opening the port by default, for a real adapter
+# to boot; the emulated one is ready at once.
+SLCAN_ENV = dict(os.environ, CAN_CONFIG=json.dumps({"sleep_after_open": 0}))
 
 _GROUPS = itertools.count(10)
 
 
+def slcan_link(group: int) -> str:
+    """Where this test's emulated adapter is linked."""
+    return str(Path(tempfile.gettempdir()) / f"wristctl-hil-slcan-{os.getpid()}-{group}")
+
+
+def sim_bus_args(group: int) -> list[str]:
+    """``wristctl sim``'s bus: the shared options, or the emulated slcan adapter."""
+    return ["--slcan", slcan_link(group)] if BUS == "slcan" else bus_args(group)
+
+
 def bus_args(group: int) -> list[str]:
     """The shared bus options for this test's bus (its own multicast group)."""
+    if BUS == "slcan":
+        return ["--interface", "slcan", "--channel", slcan_link(group)]
     if BUS == "vcan0":
         return ["--interface", "socketcan", "--channel", "vcan0"]
     return ["--interface", "udp_multicast", "--channel", f"239.74.163.{group}"]
@@ -65,7 +84,7 @@ def sim_factory() -> Iterator:
 
     def start(*extra: str) -> tuple[SimProcess, int]:
         group = next(_GROUPS)
-        sim = SimProcess([*bus_args(group), "--pose-udp", pose_addr(group), "--duration",
+        sim = SimProcess([*sim_bus_args(group), "--pose-udp", pose_addr(group), "--duration",
                           "120", *extra], prefix=SIM_PRIORITY)
         started.append(sim)
         return sim, group
@@ -102,7 +121,8 @@ def short_scene(name: str, directory: Path) -> Path:
 
 def wristctl(*args: str, timeout_s: float = 120.0) -> tuple[int, str, str]:
     proc = subprocess.run([*CONTROLLER_PRIORITY, sys.executable, "-m", "wristctl", *args],
-                          capture_output=True, text=True, timeout=timeout_s)
+                          capture_output=True, text=True, timeout=timeout_s,
+                          env=SLCAN_ENV if BUS == "slcan" else None)
     return proc.returncode, proc.stdout, proc.stderr
 
 
@@ -369,3 +389,59 @@ def test_tmotor_can_control_drives_the_wrist_across_processes(sim_factory, tmp_p
         manager.bus.shutdown()
         observer.shutdown()
     sim.stop()
+
+
+# ------------------------------------------------------------------ slcan
+# The same checks through the emulated CAN-USB adapter; few and short (each case is
+# one sim and one controller process, about ten seconds on two cores).
+SLCAN_SCENES = ["square",
+                *(pytest.param(n, marks=pytest.mark.slow)
+                  for n in ("diagonal", "cone", "stiffen", "loaded-wave"))]
+
+
+@pytest.mark.parametrize("scene", SLCAN_SCENES)
+def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
+                                                     tmp_path: Path) -> None:
+    extra = ("--scene", scene) if scene == "loaded-wave" else ()
+    sim, group = sim_factory(*extra)
+    rc, summary = run_json(short_scene(scene, tmp_path), group)
+    log = sim.stop()
+    assert rc == 0 and not summary["faults"], (summary["faults"], log)
+    assert summary["final_state"] == "READY"
+    tracking = summary["tracking_error_deg"]
+    assert tracking is not None and tracking["samples"] > 10
+    if summary["space"] == "task":
+        assert tracking["max_at_dwell"] <= 0.1  # the in-process bound
+    # The frames crossed the adapter: it accepted the host's and passed the drives'.
+    accepted = re.search(r"(\d+) host frames accepted, (\d+) refused", log)
+    assert accepted is not None and int(accepted[1]) > 100 and int(accepted[2]) == 0, log
+
+
+@pytest.mark.parametrize(("fault", "kind", "who"), FAULTS, ids=[f[0] for f in FAULTS])
+def test_slcan_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: str, who: str,
+                                                             sim_factory,
+                                                             tmp_path: Path) -> None:
+    test_drive_faults_end_in_the_in_process_safe_state(fault, kind, who, sim_factory, tmp_path)
+
+
+def test_slcan_adapter_unplugged_mid_run_is_a_safe_stop_naming_the_adapter(
+        sim_factory, tmp_path: Path) -> None:
+    sim, group = sim_factory("--fault", "1.0:unplug")
+    rc, summary = run_json(short_scene("diagonal", tmp_path), group)
+    log = sim.stop()
+    assert "injected unplug of the slcan adapter" in log, log
+    assert rc == 1 and summary["final_state"] == "FAULT"
+    first = summary["faults"][0]
+    assert first["kind"] == "communication", first
+    assert f"slcan adapter {slcan_link(group)}" in first["detail"], first
+    assert not Path(slcan_link(group)).exists()  # the port is gone, as a pulled cable
+
+
+def test_slcan_bitrate_mismatch_carries_no_traffic(sim_factory) -> None:
+    sim, group = sim_factory("--bitrate", "500000")
+    rc, out, _err = wristctl("bus-check", *bus_args(group), "--bitrate", "1000000")
+    log = sim.stop()
+    assert rc != 0, out
+    rows = [line.split() for line in out.splitlines() if line.startswith("M")]
+    assert [r[3] for r in rows] == ["NO", "NO", "NO"], out
+    assert re.search(r"0 frames received", log), log

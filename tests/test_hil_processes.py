@@ -7,7 +7,12 @@ CAN bus in real time:
   network namespace that this test creates (``unshare -n`` as root, ``unshare -rn``
   otherwise; then ``ip link set lo up`` and ``ip route add 224.0.0.0/4 dev lo``), so
   no frame can leave the host; skipped, with the reason, where neither is permitted;
-* **vcan0** (SocketCAN) where the kernel has it.
+* **vcan0** (SocketCAN) where the kernel has it;
+* **slcan**: the drives behind an emulated CAN–USB adapter (``wristctl sim --slcan``,
+  a pseudo-terminal), python-can's ``slcan`` interface on the controller side; no
+  network namespace needed (the ``test_slcan_*`` cases of ``hil_cases.py``).
+
+Every case here is marked ``hil`` (``-m "not hil"`` leaves them out).
 
 Each runs the cases in one child pytest (bounded by a timeout; the child kills every
 process it started) and fails with the child's report.  Where ``chrt -f`` is permitted
@@ -62,7 +67,7 @@ def _namespace() -> tuple[list[str] | None, str]:
 
 def _run_cases(bus: str, marker: str, timeout_s: float) -> None:
     pytest_cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                  "-m", marker, str(CASES)]
+                  "-m", marker, "-k", "slcan" if bus == "slcan" else "not slcan", str(CASES)]
     env = dict(os.environ, WRISTCTL_HIL_BUS=bus)
     if bus == "udp_multicast":
         prefix, reason = _namespace()
@@ -74,6 +79,11 @@ def _run_cases(bus: str, marker: str, timeout_s: float) -> None:
     else:
         cmd = pytest_cmd
         env["WRISTCTL_HIL_CHRT"] = "1" if _can_chrt([]) else "0"
+    if bus == "slcan":
+        try:
+            import serial  # noqa: F401  (python-can's slcan interface needs pyserial)
+        except ImportError:
+            pytest.skip("python-can's slcan interface needs pyserial: pip install pyserial")
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, env=env,
                               cwd=CASES.parent.parent)
@@ -87,6 +97,7 @@ def _run_cases(bus: str, marker: str, timeout_s: float) -> None:
 
 BUSES = [
     pytest.param("udp_multicast", id="udp_multicast-netns"),
+    pytest.param("slcan", id="slcan-pty"),
     pytest.param("vcan0", id="vcan0", marks=[
         pytest.mark.vcan,
         pytest.mark.skipif(not HAS_VCAN, reason="no SocketCAN vcan0 on this kernel"),
@@ -94,11 +105,13 @@ BUSES = [
 ]
 
 
+@pytest.mark.hil
 @pytest.mark.parametrize("bus", BUSES)
 def test_hil_across_processes(bus: str) -> None:
     _run_cases(bus, "not slow", timeout_s=600.0)
 
 
+@pytest.mark.hil
 @pytest.mark.slow
 @pytest.mark.parametrize("bus", BUSES)
 def test_hil_across_processes_slow_cases(bus: str) -> None:

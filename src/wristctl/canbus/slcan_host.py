@@ -10,8 +10,11 @@ behind every cycle.  :class:`SlcanHostBus` keeps reading while the serial port h
 bytes waiting, so ``recv(timeout=0)`` returns None only when nothing is left.
 
 And its errors name the adapter: a port that fails (the adapter unplugged, its
-terminal closed) raises ``can.CanOperationError("slcan adapter PATH: ...")`` with
-the serial error, where python-can says only "Could not read from serial device".
+terminal closed) raises :class:`AdapterError` ("slcan adapter PATH: ...") with the
+serial error, where python-can says only "Could not read from serial device"; it is
+a ``can.CanOperationError`` for python-can's callers and a
+:class:`~wristctl.errors.CommunicationError` for wristctl's (the controller then
+records a communication fault and stops what it can reach).
 After such a failure :meth:`~SlcanHostBus.shutdown` closes the port without the
 ``C`` command it can no longer send.  The wrapped bus is python-can's, unchanged;
 :func:`wristctl.cli.bus_options.open_bus` wraps every ``--interface slcan`` bus.
@@ -23,6 +26,12 @@ import time
 from typing import Any
 
 import can
+
+from wristctl.errors import CommunicationError
+
+
+class AdapterError(can.CanOperationError, CommunicationError):
+    """The adapter's serial port failed (unplugged, powered off, its terminal closed)."""
 
 
 class SlcanHostBus(can.BusABC):
@@ -42,11 +51,11 @@ class SlcanHostBus(can.BusABC):
         self.channel_info = f"slcan adapter {channel}"
         super().__init__(channel=channel, **kwargs)
 
-    def _failed(self, exc: BaseException, doing: str) -> can.CanOperationError:
+    def _failed(self, exc: BaseException, doing: str) -> AdapterError:
         cause = exc.__cause__ or exc.__context__
         why = f"{exc} ({type(cause).__name__}: {cause})" if cause is not None else str(exc)
         self.lost = exc
-        return can.CanOperationError(
+        return AdapterError(
             f"{self.channel_info}: {doing} failed: {why}; is the adapter plugged in and "
             "powered?")
 
