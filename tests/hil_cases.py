@@ -412,6 +412,10 @@ def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
     assert tracking is not None and tracking["samples"] > 10
     if summary["space"] == "task":
         assert tracking["max_at_dwell"] <= 0.1  # the in-process bound
+    # The pose stream's counts are in the summary; the virtual wrist tracks every sample.
+    stream = summary["pose_stream"]
+    assert stream["invalid"] == 0 and stream["rejected"] == 0, stream
+    assert stream["received"] >= tracking["samples"], stream
     # The frames crossed the adapter: it accepted the host's and passed the drives'.
     accepted = re.search(r"(\d+) host frames accepted, (\d+) refused", log)
     assert accepted is not None and int(accepted[1]) > 100 and int(accepted[2]) == 0, log

@@ -232,6 +232,10 @@ class SceneRun:
             "load": None if p.scene.load is None else {
                 "mass_kg": p.scene.load.mass_kg, "point_m": list(p.scene.load.point_m)},
         }
+        stats = getattr(self.rig.pose_source, "stats", None)
+        if wrist is None and callable(stats):
+            # What the pose source dropped: never used as measurements (wristctl.pose).
+            summary["pose_stream"] = stats()
         if wrist is not None:
             summary["virtual_wrist"] = {
                 "plant_solves": wrist.plant.solves,
