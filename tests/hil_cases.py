@@ -43,7 +43,10 @@ CONTROLLER_PRIORITY = ["chrt", "-f", "30"] if CHRT else []
 # The loop rate of the HIL runs: the frames, the safety and the pose stream are the
 # same at any rate; what the rate costs across processes is measured by
 # tools/bench_hil.py (500 Hz and 1 kHz), never asserted here.
-RATE = ["--rate", "200"]
+# Over slcan the rate is 100 Hz: python-can's slcan interface reads the serial stream
+# one byte per call (about 130 µs of CPU per received frame, measured here), and on a
+# loaded two-core machine the controller then misses 20 cycles in a row at 200 Hz.
+RATE = ["--rate", "100" if BUS == "slcan" else "200"]
 pytestmark = pytest.mark.skipif(
     BUS not in ("udp_multicast", "vcan0", "slcan"),
     reason="run by tests/test_hil_processes.py with WRISTCTL_HIL_BUS=udp_multicast|vcan0|slcan")
