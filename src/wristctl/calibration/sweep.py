@@ -175,6 +175,7 @@ def run_sweep(
     load: tuple[float, Sequence[float]] | None = None,
     gravity_m_s2: Sequence[float] | None = None,
     sim: Any = None,
+    pose_source: Any = None,
 ) -> dict[str, Any]:
     """Build the sweep for the (calibrated) model and run it, recording to ``record_dir``.
 
@@ -199,6 +200,9 @@ def run_sweep(
         The mount (see :func:`sweep_scene`).
     sim : SimConfig, optional
         The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
+    pose_source : PoseSource, optional
+        Palm poses on a real bus (``--pose-udp``, ``--mocap``); the built-in virtual
+        wrist brings its own.
 
     Returns
     -------
@@ -219,5 +223,5 @@ def run_sweep(
                        table_progress=False)
     summary = run_scene(scene, bus=bus, clock=clock, record_dir=directory, plant=plant,
                         calibration=calibration, progress=progress, prepared=prepared,
-                        sim=sim)
+                        sim=sim, pose_source=pose_source)
     return summary

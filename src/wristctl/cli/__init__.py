@@ -36,6 +36,7 @@ _COMMAND_MODULES = (
     "wristctl.cli.paper_cmd",
     "wristctl.cli.bus_check_cmd",
     "wristctl.cli.sim_cmd",
+    "wristctl.cli.pose_cmd",
     "wristctl.cli.calibrate_cmd",
     "wristctl.cli.config_cmd",
 )

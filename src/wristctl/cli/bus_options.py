@@ -216,24 +216,54 @@ def uses_real_bus(args: argparse.Namespace) -> bool:
 
 
 def add_pose_option(parser: argparse.ArgumentParser) -> None:
-    """``--pose-udp HOST:PORT``: read palm poses from a pose stream on a real bus."""
+    """``--pose-udp HOST:PORT`` or ``--mocap SYSTEM[:HOST]`` (with ``--mocap-option``
+    and ``--mocap-config``): the palm pose on a real bus."""
     parser.add_argument("--pose-udp", metavar="HOST:PORT",
                         help="read the palm pose (motion capture) from pose datagrams on this "
                              "UDP address (wristctl.pose_stream; `wristctl sim --pose-udp` "
                              "publishes them), e.g. 127.0.0.1:5005")
+    parser.add_argument("--mocap", metavar="SYSTEM[:HOST]",
+                        help="read the palm pose from a motion-capture system through "
+                             "libmotioncapture (wristctl[mocap]): optitrack, vicon, qualisys, "
+                             "vrpn or mock, e.g. vicon:192.168.1.10; bodies and offsets from "
+                             "the mocap: section of mocap.yaml")
+    parser.add_argument("--mocap-option", metavar="KEY=VALUE", action="append", default=[],
+                        help="a libmotioncapture option (repeatable), e.g. "
+                             "rigid_bodies='forearm(0,0,0,1,0,0,0);palm(0,0,0.03,1,0,0,0)' "
+                             "for the mock system")
+    parser.add_argument("--mocap-config", metavar="PATH",
+                        help="motion-capture configuration (default: the built-in mocap.yaml)")
 
 
 @contextlib.contextmanager
 def open_pose_source(args: argparse.Namespace) -> Iterator[Any]:
-    """The :class:`~wristctl.pose_stream.UdpPoseSource` ``--pose-udp`` names (closed on
-    exit), or None without the option.
+    """The pose source the options name (closed on exit): a
+    :class:`~wristctl.pose_stream.UdpPoseSource` for ``--pose-udp``, a
+    :class:`~wristctl.mocap.MocapPoseSource` for ``--mocap``, or None without either.
 
     Raises
     ------
     UsageError
-        A malformed address, or one that cannot be bound.
+        Both given, a malformed address or option, an address that cannot be bound,
+        or libmotioncapture missing or not knowing the system.
+    ConfigError
+        A bad ``mocap.yaml``.
+    CommunicationError
+        The motion-capture system cannot be reached.
     """
     text = getattr(args, "pose_udp", None)
+    system = getattr(args, "mocap", None)
+    if text is not None and system is not None:
+        raise UsageError("--pose-udp and --mocap are two pose sources: give one")
+    if system is not None:
+        from wristctl.mocap import MocapPoseSource, load_mocap_config, parse_mocap_options
+
+        name, cfg = parse_mocap_options(system, args.mocap_option)
+        with MocapPoseSource(name, cfg, load_mocap_config(args.mocap_config)) as mocap:
+            yield mocap
+        return
+    if getattr(args, "mocap_option", None):
+        raise UsageError("--mocap-option configures --mocap SYSTEM: add --mocap")
     if text is None:
         yield None
         return
@@ -246,3 +276,11 @@ def open_pose_source(args: argparse.Namespace) -> Iterator[Any]:
         raise UsageError(f"--pose-udp {text}: {exc}") from exc
     with source:
         yield source
+
+
+def refuse_mocap_on_virtual_wrist(args: argparse.Namespace) -> None:
+    """``--mocap`` reads a real rig's motion capture: refused on the built-in virtual
+    wrist, which brings its own (UsageError)."""
+    if getattr(args, "mocap", None) is not None:
+        raise UsageError("--mocap reads the real rig's motion capture: add the bus options of "
+                         "the real drives (the built-in virtual wrist has its own)")

@@ -13,6 +13,7 @@ from wristctl.cli.bus_options import (
     add_pose_option,
     open_bus,
     open_pose_source,
+    refuse_mocap_on_virtual_wrist,
     uses_real_bus,
     virtual_plant,
 )
@@ -64,6 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the mount during this sweep, m/s^2 in the forearm frame (e.g. "
                         "0 -9.81 0 horizontal: makes the palm's centre of mass visible)")
     _overwrite(s)
+    add_pose_option(s)
     s.set_defaults(handler=sweep)
 
     f = steps.add_parser("fit", help="identify the parameters that explain recordings")
@@ -134,6 +136,8 @@ def zero(args: argparse.Namespace) -> int:
     from wristctl.outputs import check_record_dir, start_record_dir
 
     real = uses_real_bus(args)
+    if not real:
+        refuse_mocap_on_virtual_wrist(args)
     _check_out(args, [*args.calibration, *args.plant, *([args.settings] if args.settings else [])])
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
@@ -176,6 +180,8 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.progress import SceneProgress
 
     real = uses_real_bus(args)
+    if not real:
+        refuse_mocap_on_virtual_wrist(args)
     check_record_dir(args.record, overwrite=args.overwrite)
     start_record_dir(args.record)
     settings = load_calibration_settings(args.settings).sweep
@@ -189,8 +195,8 @@ def sweep(args: argparse.Namespace) -> int:
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
                   progress=progress, load=load, gravity_m_s2=args.gravity)
     if real:
-        with open_bus(args) as bus:
-            summary = run_sweep(args.record, bus=bus, **kwargs)
+        with open_bus(args) as bus, open_pose_source(args) as poses:
+            summary = run_sweep(args.record, bus=bus, pose_source=poses, **kwargs)
     else:
         summary = run_sweep(args.record, **kwargs)
     progress.close()

@@ -15,6 +15,7 @@ from wristctl.cli.bus_options import (
     add_pose_option,
     open_bus,
     open_pose_source,
+    refuse_mocap_on_virtual_wrist,
     uses_real_bus,
     virtual_plant,
 )
@@ -73,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if args.overwrite and not args.record:
         raise UsageError("--overwrite replaces a recording: add --record DIR")
     real_bus = uses_real_bus(args)
+    if not real_bus:
+        refuse_mocap_on_virtual_wrist(args)
     if real_bus and args.realtime:
         raise UsageError("--realtime applies to the built-in virtual wrist; a real bus is "
                          "always real time")
