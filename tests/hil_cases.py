@@ -452,3 +452,19 @@ def test_slcan_bitrate_mismatch_carries_no_traffic(sim_factory) -> None:
     rows = [line.split() for line in out.splitlines() if line.startswith("M")]
     assert [r[3] for r in rows] == ["NO", "NO", "NO"], out
     assert re.search(r"0 frames received", log), log
+
+
+def test_slcan_pose_shows_the_virtual_wrists_udp_stream(sim_factory) -> None:
+    """``wristctl pose --pose-udp`` on the sim's publisher: the resting palm, sampled
+    at the motion capture's 60 Hz (capture times are multiples of the period)."""
+    sim, group = sim_factory()
+    rc, out, err = wristctl("pose", "--pose-udp", pose_addr(group), "--samples", "5", "--json")
+    sim.stop()
+    assert rc == 0, err[-2000:]
+    samples = json.loads(out)["samples"]
+    assert len(samples) == 5
+    steps = [b["t_s"] - a["t_s"] for a, b in itertools.pairwise(samples)]
+    assert all(abs(s - 1.0 / 60.0) < 1e-6 for s in steps), steps
+    for s in samples:  # at rest: no tilt, the palm above the forearm
+        assert abs(s["quaternion_wxyz"][0] - 1.0) < 1e-9
+        assert 0.02 < s["position_m"][2] < 0.05

@@ -161,6 +161,6 @@ def write_pose_csv(samples: Iterable[PoseSample], out: TextIO | str | Path) -> i
     writer.writerow(CSV_COLUMNS)
     n = 0
     for s in samples:
-        writer.writerow([repr(x) for x in s.as_row()])
+        writer.writerow([repr(float(x)) for x in s.as_row()])  # numpy 2 reprs name the type
         n += 1
     return n
