@@ -10,14 +10,18 @@ time in three set-ups, side by side in one run:
    python-can's ``udp_multicast`` inside a private network namespace (``unshare``;
    nothing leaves the host), normal scheduling;
 3. **udp_multicast, SCHED_FIFO**: the same under ``chrt -f`` (wrist 20, controller
-   30), where permitted (root outside a user namespace).
+   30), where permitted (root outside a user namespace);
+4. **slcan**: the drives behind the emulated CAN–USB adapter (``wristctl sim
+   --slcan``, a pseudo-terminal), python-can's ``slcan`` interface in the controller;
+   no namespace needed.
 
 Reported per run: tick lateness and compute p50/p99/max [µs], overruns, the longest
 run of consecutive misses, command success rate, faults, tracking error, and the
 machine's load average before and after (the build machine is shared: read the
 numbers with it).  Prints a table and writes JSON.
 
-Usage: ``python tools/bench_hil.py [--scene square] [--rates 500 1000] [--out FILE]``
+Usage: ``python tools/bench_hil.py [--scene square] [--rates 500 1000] [--out FILE]
+[--setups baseline udp_multicast slcan]``
 """
 
 from __future__ import annotations
@@ -29,9 +33,11 @@ import platform
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 US = 1e6
+SETUPS = ("baseline", "udp_multicast", "slcan")
 GROUP = "239.74.163.200"
 POSE = "127.0.0.1:5200"
 
@@ -72,6 +78,31 @@ def _inner(scene: str, rates: list[float], fifo: bool) -> list[dict]:
     return rows
 
 
+def _slcan(scene: str, rates: list[float]) -> list[dict]:
+    """Every rate with the wrist behind the emulated slcan adapter (no namespace)."""
+    from wristctl.sim.process import SimProcess
+
+    link = str(Path(tempfile.gettempdir()) / f"wristctl-bench-slcan-{os.getpid()}")
+    # python-can's slcan waits 2 s after opening a port for a real adapter to boot
+    env = dict(os.environ, CAN_CONFIG=json.dumps({"sleep_after_open": 0}))
+    rows = []
+    for rate in rates:
+        before = os.getloadavg()[0]
+        with SimProcess(["--slcan", link, "--pose-udp", POSE]) as sim:
+            proc = subprocess.run([sys.executable, "-m", "wristctl", "run", scene,
+                                   "--interface", "slcan", "--channel", link, "--pose-udp",
+                                   POSE, "--rate", str(rate), "--json"],
+                                  capture_output=True, text=True, timeout=300, env=env)
+            log = sim.stop()
+        if proc.returncode not in (0, 1):
+            raise RuntimeError(f"wristctl run failed ({proc.returncode}): {proc.stderr[-2000:]}")
+        row = _row("slcan (pty)", rate, json.loads(proc.stdout), before, os.getloadavg()[0])
+        adapter = [line for line in log.splitlines() if "slcan adapter:" in line]
+        row["adapter"] = adapter[-1].split("slcan adapter: ", 1)[-1] if adapter else None
+        rows.append(row)
+    return rows
+
+
 def _cross_process(prefix: list[str], scene: str, rates: list[float],
                    fifo: bool) -> list[dict]:
     from wristctl.sim.process import NETNS_SETUP
@@ -106,6 +137,8 @@ def _print(rows: list[dict]) -> None:
               f"{r['max_consecutive_overruns']:4d} {r['command_success_rate'] * 100:7.2f}% "
               f"{'-' if dwell is None else f'{dwell:.4f}':>11s} "
               f"{r['load_before']:4.2f}>{r['load_after']:4.2f}  {'; '.join(r['faults']) or '-'}")
+        if r.get("adapter"):
+            print(f"{'':27s} adapter: {r['adapter']}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -114,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[500.0, 1000.0],
                     help="loop rates [Hz] (default 500 1000)")
     ap.add_argument("--out", default="bench-results/hil.json", help="JSON output file")
+    ap.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS),
+                    help="which set-ups to run (default: all)")
     ap.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -123,24 +158,28 @@ def main(argv: list[str] | None = None) -> int:
 
     from wristctl.control.session import prepare, run_scene
 
-    prepared = prepare(args.scene, table_progress=False)
     rows = []
-    for rate in args.rates:
-        before = os.getloadavg()[0]
-        s = run_scene(args.scene, prepared=prepared, realtime=True, rate_hz=rate,
-                      handle_signals=False)
-        rows.append(_row("in process (baseline)", rate, s, before, os.getloadavg()[0]))
+    if "baseline" in args.setups:
+        prepared = prepare(args.scene, table_progress=False)
+        for rate in args.rates:
+            before = os.getloadavg()[0]
+            s = run_scene(args.scene, prepared=prepared, realtime=True, rate_hz=rate,
+                          handle_signals=False)
+            rows.append(_row("in process (baseline)", rate, s, before, os.getloadavg()[0]))
     from wristctl.sim.process import private_netns
 
-    prefix, reason = private_netns()
+    prefix, reason = (None, "") if "udp_multicast" not in args.setups else private_netns()
     if prefix is None:
-        print(f"no cross-process runs: {reason}", file=sys.stderr)
+        if reason:
+            print(f"no udp_multicast runs: {reason}", file=sys.stderr)
     else:
         rows += _cross_process(prefix, args.scene, args.rates, fifo=False)
         if _fifo_permitted(prefix):
             rows += _cross_process(prefix, args.scene, args.rates, fifo=True)
         else:
             print("chrt -f is not permitted here: no SCHED_FIFO runs", file=sys.stderr)
+    if "slcan" in args.setups:
+        rows += _slcan(args.scene, args.rates)
     print(f"{args.scene}, real clock; {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}; load = 1-min load average before>after")
     _print(rows)

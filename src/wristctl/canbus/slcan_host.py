@@ -7,7 +7,11 @@ python-can's :class:`can.interfaces.slcan.slcanBus` returns ``None`` from
 drains "until None" stops at the first reply with the frames behind it still
 waiting: at a 200 Hz loop with three commands per cycle the feedback falls further
 behind every cycle.  :class:`SlcanHostBus` keeps reading while the serial port has
-bytes waiting, so ``recv(timeout=0)`` returns None only when nothing is left.
+bytes waiting, so ``recv(timeout=0)`` returns None only when nothing is left; and
+it waits for bytes itself (``select`` on the port), because python-can's read of an
+empty port blocks for the port's own timeout (1 ms) even under ``timeout=0``: a
+controller polling once per cycle lost a millisecond per cycle (measured: tick
+compute p50 3.9 ms at 200 Hz against 0.46 ms over udp_multicast).
 
 And its errors name the adapter: a port that fails (the adapter unplugged, its
 terminal closed) raises :class:`AdapterError` ("slcan adapter PATH: ...") with the
@@ -22,6 +26,7 @@ After such a failure :meth:`~SlcanHostBus.shutdown` closes the port without the
 
 from __future__ import annotations
 
+import select
 import time
 from typing import Any
 
@@ -59,22 +64,28 @@ class SlcanHostBus(can.BusABC):
             f"{self.channel_info}: {doing} failed: {why}; is the adapter plugged in and "
             "powered?")
 
-    def _waiting(self) -> int:
-        port = getattr(self._inner, "serialPortOrig", None)
-        return 0 if port is None else int(port.in_waiting)
+    def _port(self) -> Any:
+        return self._inner.serialPortOrig  # python-can's slcanBus: the pyserial port
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         deadline = None if timeout is None else time.monotonic() + timeout
+        port = self._port()
         try:
             while True:
-                remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
-                msg = self._inner.recv(timeout=remaining)
+                if port.in_waiting == 0:
+                    # Wait here, not in python-can: its read of an empty port blocks for
+                    # the port's own timeout (1 ms) even when asked not to wait.
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0.0:
+                        return None, False
+                    ready, _, _ = select.select([port.fileno()], [], [], remaining)
+                    if not ready:
+                        return None, False
+                msg = self._inner.recv(timeout=0.0)
                 if msg is not None:
                     return msg, False
-                # None: either nothing came in time, or a reply line (not a frame) was read
-                if self._waiting() == 0 and (deadline is None or time.monotonic() >= deadline):
-                    return None, False
-        except (can.CanError, OSError) as exc:
+                # None: a reply line (not a frame) was read, or a frame is incomplete
+        except (can.CanError, OSError, ValueError) as exc:  # ValueError: a closed port
             raise self._failed(exc, "receive") from exc
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -94,6 +105,4 @@ class SlcanHostBus(can.BusABC):
             return
         # The port is gone (already reported): the close command cannot be sent.
         can.BusABC.shutdown(self._inner)  # the base class's part: no serial I/O
-        port = getattr(self._inner, "serialPortOrig", None)
-        if port is not None:
-            port.close()
+        self._port().close()
