@@ -215,3 +215,27 @@ def test_unplugging_fails_the_host_with_an_error_naming_the_adapter(
         server.join(timeout=5.0)
         host.shutdown()  # after the failure: closes the port without the C command
     assert host._inner.serialPortOrig.is_open is False
+
+
+def test_a_full_transmit_buffer_reaches_the_host_as_bell(tmp_path: Path) -> None:
+    """At 10 kbit/s a frame takes ~10 ms on the wire: a burst overflows the 32-frame
+    buffer, and the host's port receives BELL for every refused frame."""
+    wire = SlcanPtyBus(str(tmp_path / "ttyCAN"), SlcanAdapter(wire_bitrate=10_000))
+    host = can.Bus(interface="slcan", channel=wire.link, bitrate=10_000, sleep_after_open=0)
+    try:
+        for _ in range(40):
+            host.send(can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False))
+        deadline = time.monotonic() + 5.0
+        while wire.adapter.counters.commands < 44 and time.monotonic() < deadline:
+            wire.recv(timeout=0.05)  # C, S0, O, O and 40 frames (the empty line is skipped)
+        a = wire.adapter.counters
+        assert a.tx_frames == 32 and a.tx_refused_full == 8
+        port = host.serialPortOrig
+        raw = b""
+        while raw.count(BELL) < 9 and time.monotonic() < deadline:
+            raw += port.read(port.in_waiting or 1)
+        # the second O of python-can's open, then the eight refused frames
+        assert raw.count(b"z\r") == 32 and raw.count(BELL) == 9
+    finally:
+        host.shutdown()
+        wire.shutdown()
