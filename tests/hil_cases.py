@@ -57,6 +57,25 @@ SLCAN_ENV = dict(os.environ, CAN_CONFIG=json.dumps({"sleep_after_open": 0}))
 _GROUPS = itertools.count(10)
 
 
+_SLCAN_CONFIG: list[Path] = []
+
+
+def slcan_config_dir() -> Path:
+    """The slcan rig's configuration: the built-in one with the drives' cyclic feedback
+    halved (encoder estimates 100 Hz for the 100 Hz loop, Iq 10 Hz), because every
+    received frame costs the controller about 130 µs of CPU in python-can's slcan;
+    created once per process."""
+    if not _SLCAN_CONFIG:
+        folder = Path(tempfile.mkdtemp(prefix="wristctl-hil-slcan-config-"))
+        doc = yaml.safe_load(default_config_file("motors.yaml").read_text())
+        for m in doc["motors"]:
+            m["cyclic_rates_hz"].update(encoder_estimates=100.0, iq=10.0)
+        (folder / "motors.yaml").write_text(yaml.safe_dump(doc, sort_keys=False),
+                                            encoding="utf-8")
+        _SLCAN_CONFIG.append(folder)
+    return _SLCAN_CONFIG[0]
+
+
 def slcan_link(group: int) -> str:
     """Where this test's emulated adapter is linked."""
     return str(Path(tempfile.gettempdir()) / f"wristctl-hil-slcan-{os.getpid()}-{group}")
@@ -64,13 +83,16 @@ def slcan_link(group: int) -> str:
 
 def sim_bus_args(group: int) -> list[str]:
     """``wristctl sim``'s bus: the shared options, or the emulated slcan adapter."""
-    return ["--slcan", slcan_link(group)] if BUS == "slcan" else bus_args(group)
+    if BUS == "slcan":
+        return ["--slcan", slcan_link(group), "--config-dir", str(slcan_config_dir())]
+    return bus_args(group)
 
 
 def bus_args(group: int) -> list[str]:
     """The shared bus options for this test's bus (its own multicast group)."""
     if BUS == "slcan":
-        return ["--interface", "slcan", "--channel", slcan_link(group)]
+        return ["--interface", "slcan", "--channel", slcan_link(group), "--config-dir",
+                str(slcan_config_dir())]
     if BUS == "vcan0":
         return ["--interface", "socketcan", "--channel", "vcan0"]
     return ["--interface", "udp_multicast", "--channel", f"239.74.163.{group}"]
@@ -446,11 +468,11 @@ def test_slcan_adapter_unplugged_mid_run_is_a_safe_stop_naming_the_adapter(
 
 def test_slcan_bitrate_mismatch_carries_no_traffic(sim_factory) -> None:
     sim, group = sim_factory("--bitrate", "500000")
-    rc, out, _err = wristctl("bus-check", *bus_args(group), "--bitrate", "1000000")
+    rc, out, err = wristctl("bus-check", *bus_args(group), "--bitrate", "1000000")
     log = sim.stop()
     assert rc != 0, out
     rows = [line.split() for line in out.splitlines() if line.startswith("M")]
-    assert [r[3] for r in rows] == ["NO", "NO", "NO"], out
+    assert [r[3] for r in rows] == ["NO", "NO", "NO"], (out, err[-2000:])
     assert re.search(r"0 frames received", log), log
 
 

@@ -206,6 +206,27 @@ def test_an_impossible_pose_is_counted_and_never_a_sample() -> None:
         assert source.latest() is None
 
 
+def test_a_frame_without_a_body_or_with_a_broken_one_gives_no_pose() -> None:
+    from types import SimpleNamespace
+
+    from wristctl.mocap import palm_from_frame
+
+    cfg = load_mocap_config()
+
+    def body(p, q):
+        return SimpleNamespace(position=np.array(p), rotation=SimpleNamespace(
+            w=q[0], x=q[1], y=q[2], z=q[3]))
+
+    ok = {"forearm": body([0, 0, 0], [1, 0, 0, 0]), "palm": body([0, 0, 0.03], [1, 0, 0, 0])}
+    pose, kind, why = palm_from_frame(ok, cfg)
+    assert kind == "" and np.allclose(pose[0], [0, 0, 0.03])
+    assert palm_from_frame({"forearm": ok["forearm"]}, cfg)[1:] == (
+        "lost_body", "rigid body 'palm' not in the frame (bodies seen: ['forearm'])")
+    for broken in (body([math.nan, 0, 0], [1, 0, 0, 0]), body([0, 0, 0.03], [0, 0, 0, 0])):
+        pose, kind, why = palm_from_frame({**ok, "palm": broken}, cfg)
+        assert pose is None and kind == "out_of_bounds" and "'palm'" in why
+
+
 def test_pose_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["pose"]) == 2
     assert "give one pose source" in capsys.readouterr().err

@@ -292,6 +292,47 @@ def parse_mocap_options(system: str, options: list[str]) -> tuple[str, dict[str,
     return name, cfg
 
 
+def palm_from_frame(bodies: Mapping[str, Any], config: MocapConfig
+                    ) -> tuple[tuple[FloatArray, FloatArray] | None, str, str]:
+    """The palm pose of one libmotioncapture frame, or why there is none.
+
+    Parameters
+    ----------
+    bodies : mapping of str to rigid body
+        ``rigidBodies`` of the frame (objects with ``position`` and ``rotation``).
+    config : MocapConfig
+
+    Returns
+    -------
+    pose : (position [m], quaternion w-x-y-z) or None
+        The palm frame in the forearm frame.
+    kind : str
+        ``""``, ``"lost_body"`` or ``"out_of_bounds"`` (also a non-unit quaternion or
+        a non-finite position).
+    why : str
+        What was wrong, naming the body and the rule.
+    """
+    poses = []
+    for spec in (config.forearm, config.palm):
+        body = bodies.get(spec.name)
+        if body is None:
+            return None, "lost_body", (f"rigid body {spec.name!r} not in the frame (bodies "
+                                       f"seen: {sorted(bodies)})")
+        q = quaternion_wxyz_from_mocap(body.rotation)
+        n = math.sqrt(sum(x * x for x in q))
+        p = np.asarray(body.position, dtype=float)
+        if not (math.isfinite(n) and abs(n - 1.0) <= USER_QUATERNION_NORM_TOLERANCE
+                and p.shape == (3,) and np.all(np.isfinite(p))):
+            return None, "out_of_bounds", (f"rigid body {spec.name!r}: position {p.tolist()} "
+                                           f"or quaternion {q} (norm {n:.6g}) is not a pose")
+        poses.append((p, np.asarray(q) / n))
+    p, q = palm_in_forearm(poses[0], poses[1], config.forearm.offset, config.palm.offset)
+    why = check_bounds(p, q, config)
+    if why is not None:
+        return None, "out_of_bounds", why
+    return (p, q), "", ""
+
+
 # ------------------------------------------------------------------ the source
 class MocapPoseSource:
     """A :class:`~wristctl.pose.PoseSource` fed by libmotioncapture.
@@ -382,36 +423,19 @@ class MocapPoseSource:
                               f"(frozen_after_s = {self.config.frozen_after_s:g} s)")
             self._last_frame_t = t
             self.bodies_seen = tuple(sorted(bodies))
-            poses = []
-            for spec in (self.config.forearm, self.config.palm):
-                body = bodies.get(spec.name)
-                if body is None:
+            pose, kind, why = palm_from_frame(bodies, self.config)
+            if pose is None:
+                if kind == "lost_body":
                     self.lost_body += 1
-                    self._problem(f"rigid body {spec.name!r} not in the frame (bodies seen: "
-                                  f"{list(self.bodies_seen)})")
-                    return
-                q = quaternion_wxyz_from_mocap(body.rotation)
-                n = math.sqrt(sum(x * x for x in q))
-                p = np.asarray(body.position, dtype=float)
-                if not (math.isfinite(n) and abs(n - 1.0) <= USER_QUATERNION_NORM_TOLERANCE
-                        and np.all(np.isfinite(p))):
+                else:
                     self.out_of_bounds += 1
-                    self._problem(f"rigid body {spec.name!r}: position {p.tolist()} or "
-                                  f"quaternion {q} (norm {n:.6g}) not a valid pose")
-                    return
-                poses.append((p, np.asarray(q) / n))
-            p, q = palm_in_forearm(poses[0], poses[1], self.config.forearm.offset,
-                                   self.config.palm.offset)
-            why = check_bounds(p, q, self.config)
-            if why is not None:
-                self.out_of_bounds += 1
                 self._problem(why)
                 return
-            sample = PoseSample(t, (float(p[0]), float(p[1]), float(p[2])),
-                                unit_quaternion(q))
             if self._samples and not t > self._samples[-1].t:
                 return  # two frames within the clock's resolution: keep the first
-            self._samples.append(sample)
+            p, q = pose
+            self._samples.append(PoseSample(t, (float(p[0]), float(p[1]), float(p[2])),
+                                            unit_quaternion(q)))
             self.received += 1
 
     def latest(self, t: float | None = None) -> PoseSample | None:

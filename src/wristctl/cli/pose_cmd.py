@@ -210,13 +210,22 @@ def _live(source: Any, what: str, args: argparse.Namespace, min_rate: float) -> 
                 low = f"  LOW RATE (< {min_rate:g} Hz)" if full and (rate or 0.0) < min_rate \
                     else ""
                 line.update(f"{what}: {'  -  ' if rate is None else f'{rate:5.1f}'} Hz, "
-                            f"{age} {age_ms:6.1f} ms, {describe(window[-1])}{low}")
+                            f"{age} {age_ms:6.1f} ms, {describe(window[-1])}{low}"
+                            f"{_dropped(source)}")
             wake.wait(0.02)
     except KeyboardInterrupt:
         pass
     finally:
         line.close()
     return 0
+
+
+def _dropped(source: Any) -> str:
+    """The source's nonzero counts of samples not used, e.g. ``  [lost_body 3]``."""
+    stats = source.stats()
+    keys = ("lost_body", "out_of_bounds", "frozen", "invalid", "lost", "reordered", "rejected")
+    counts = [f"{k} {stats[k]}" for k in keys if stats.get(k)]
+    return f"  [{', '.join(counts)}]" if counts else ""
 
 
 def _csv(args: argparse.Namespace) -> int:
