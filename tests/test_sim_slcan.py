@@ -239,3 +239,23 @@ def test_a_full_transmit_buffer_reaches_the_host_as_bell(tmp_path: Path) -> None
     finally:
         host.shutdown()
         wire.shutdown()
+
+
+def test_sim_slcan_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from wristctl.cli import main
+
+    link = str(tmp_path / "ttyCAN")
+    cases = [
+        (["--slcan", link, "--interface", "virtual", "--channel", "x"], "drop --interface"),
+        (["--interface", "virtual", "--channel", "x", "--fault", "1:unplug"], "add --slcan"),
+        (["--slcan", link, "--bitrate", "300000"], "one of [10000, 20000"),
+    ]
+    for extra, match in cases:
+        assert main(["sim", "--duration", "0.1", *extra]) == 2, extra
+        assert match in capsys.readouterr().err, extra
+    Path(link).write_text("not a link")
+    assert main(["sim", "--duration", "0.1", "--slcan", link]) == 2
+    assert "exists; choose a new path" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["sim", "--slcan", link, "--fault", "1:unplug:M1"])
+    assert "unplug takes no motor" in capsys.readouterr().err
