@@ -39,6 +39,10 @@ class AdapterError(can.CanOperationError, CommunicationError):
     """The adapter's serial port failed (unplugged, powered off, its terminal closed)."""
 
 
+MIN_WRITE_TIMEOUT_S = 0.05
+"""Shortest bound on one serial write [s] (see :meth:`SlcanHostBus.send`)."""
+
+
 class SlcanHostBus(can.BusABC):
     """python-can's slcan bus, drained completely and with errors naming the adapter.
 
@@ -89,7 +93,17 @@ class SlcanHostBus(can.BusABC):
             raise self._failed(exc, "receive") from exc
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Transmit through the adapter (errors name it)."""
+        """Transmit through the adapter (errors name it).
+
+        The serial write is bounded by at least :data:`MIN_WRITE_TIMEOUT_S`: pyserial
+        raises "Write timeout" whenever the write call as a whole took longer than
+        its timeout, even after every byte was written (it reads the clock after the
+        write), so the driver's 1 ms bound turned any 1 ms preemption into a failed,
+        then re-sent (duplicated) frame.  A write into the port's buffer that really
+        waits that long means the adapter has stopped reading: an error all the same.
+        """
+        if timeout is not None:
+            timeout = max(timeout, MIN_WRITE_TIMEOUT_S)
         try:
             self._inner.send(msg, timeout=timeout)
         except (can.CanError, OSError) as exc:
@@ -101,6 +115,8 @@ class SlcanHostBus(can.BusABC):
             return
         super().shutdown()
         if self.lost is None:
+            # python-can writes the close command with the last send's bound
+            self._port().write_timeout = MIN_WRITE_TIMEOUT_S
             self._inner.shutdown()
             return
         # The port is gone (already reported): the close command cannot be sent.
