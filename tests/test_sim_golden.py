@@ -1,8 +1,6 @@
-"""Frame logs of deterministic simulated runs, pinned frame by frame.
+"""Frame logs of deterministic simulated runs, pinned frame by frame by meaning.
 
-The references in ``tests/data/sim_golden/`` were recorded with the simulator as it
-was before the fast simulator of issue 13 (per-drive scalar models, a ``can.Message``
-per receiver in the loopback); the simulator must reproduce them byte for byte:
+The references in ``tests/data/sim_golden/`` are frame logs of the simulator:
 
 * ``run_*``: ``can.asc`` of :func:`~wristctl.control.session.run_scene` on the
   built-in virtual wrist (the controller's view of the bus), without its date lines
@@ -12,10 +10,16 @@ per receiver in the loopback); the simulator must reproduce them byte for byte:
   with its simulated time) under a scripted host, on the loopback channel and on the
   timing-model medium.
 
+A run is compared with its reference by what each frame means
+(:mod:`tests.frame_meaning`): the frames, their order, ids, commands, states and
+integers exactly, floats within a tolerance derived from the quantity (1e-9 of the
+unit plus float32 rounding, one LSB for fixed-point fields).  The last bits of a
+float depend on the CPU, the BLAS kernels and the compiler, so a reference pinned to
+bytes would hold only on the machine that recorded it.
+
 The mechanism is pinned: ``tests/data/sim_golden/config/`` holds the ``wrist.yaml``
-and ``motors.yaml`` the references were recorded with (the defaults before issue 12
-made the identified model the default), so a change of the default mechanism does
-not read as a change of the simulator.
+and ``motors.yaml`` the references were recorded with, so a change of the default
+mechanism does not read as a change of the simulator.
 
 Regenerate (only after a deliberate, explained change of behaviour) with
 ``python tests/test_sim_golden.py``.
@@ -25,11 +29,14 @@ from __future__ import annotations
 
 import gzip
 import math
+import struct
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
+from tests.frame_meaning import FrameMeaning, differences, parse_asc_line, parse_wrist_line
 
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.odrive import AxisState
@@ -140,12 +147,125 @@ def reference(name: str) -> list[str]:
         return fh.read().splitlines()
 
 
+def meaning_of(name: str, directory: Path) -> FrameMeaning:
+    """The codecs' view of case ``name``'s drives."""
+    motors = mit_motors(directory) if "mit" in name else None
+    return FrameMeaning(load_motors_config(motors))
+
+
+def parser_of(name: str):
+    return parse_asc_line if name.startswith("run_") else parse_wrist_line
+
+
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_frame_log_matches_the_reference(name: str, tmp_path: Path) -> None:
+def test_frame_log_means_what_the_reference_means(name: str, tmp_path: Path) -> None:
     got, want = CASES[name](tmp_path), reference(name)
-    for i, (g, w) in enumerate(zip(got, want, strict=False)):
-        assert g == w, f"{name}: frame line {i} differs:\n got  {g}\n want {w}"
-    assert len(got) == len(want), f"{name}: {len(got)} lines, reference has {len(want)}"
+    found = differences(got, want, meaning_of(name, tmp_path), parser_of(name))
+    assert not found, f"{name} differs from its reference:\n" + "\n".join(found)
+
+
+def _replace_frame(line: str, data: bytes) -> str:
+    """An ASC frame line with other data bytes."""
+    head = line.split(" d 8 ")[0]
+    return f"{head} d 8 " + " ".join(f"{b:02X}" for b in data)
+
+
+def _frame_index(lines: list[str], arbitration_id: int, *, position: float | None = None
+                 ) -> int:
+    """The first frame line of ``arbitration_id`` (whose float32 at bytes 0..3 exceeds
+    ``position`` in magnitude, when given)."""
+    for i, line in enumerate(lines):
+        f = parse_asc_line(i, line)
+        if f is None or f.arbitration_id != arbitration_id or f.is_remote_frame:
+            continue
+        if position is None or abs(struct.unpack("<f", f.data[:4])[0]) > position:
+            return i
+    raise AssertionError(f"no frame 0x{arbitration_id:X} in the reference")
+
+
+SET_INPUT_POS_M1 = odrive.arbitration_id(1, odrive.Command.SET_INPUT_POS)
+HEARTBEAT_M2 = odrive.arbitration_id(2, odrive.Command.HEARTBEAT)
+
+
+def _set_input_pos(line: str) -> tuple[float, int, int]:
+    f = parse_asc_line(0, line)
+    assert f is not None
+    return struct.unpack("<fhh", f.data)
+
+
+def _perturbed(kind: str, lines: list[str]) -> list[str]:
+    out = list(lines)
+    i = _frame_index(out, SET_INPUT_POS_M1, position=0.01)
+    pos, vel, trq = _set_input_pos(out[i])
+    if kind == "setpoint off by 1e-6 rev":
+        out[i] = _replace_frame(out[i], struct.pack("<fhh", pos + 1e-6, vel, trq))
+    elif kind == "feed-forward off by 2 LSB":
+        out[i] = _replace_frame(out[i], struct.pack("<fhh", pos, vel + 2, trq))
+    elif kind == "frame missing":
+        del out[i]
+    elif kind == "two frames swapped":
+        out[i], out[i + 1] = out[i + 1], out[i]
+    elif kind == "another axis state":
+        j = _frame_index(out, HEARTBEAT_M2)
+        f = parse_asc_line(j, out[j])
+        assert f is not None
+        data = bytearray(f.data)
+        data[4] = odrive.AxisState.IDLE if data[4] != odrive.AxisState.IDLE else \
+            odrive.AxisState.CLOSED_LOOP_CONTROL
+        out[j] = _replace_frame(out[j], bytes(data))
+    elif kind == "frame 1 ms late":
+        f = parse_asc_line(i, out[i])
+        assert f is not None
+        out[i] = out[i].replace(f"{f.t_s:.6f}", f"{f.t_s + 0.001:.6f}", 1)
+    else:
+        raise AssertionError(kind)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["setpoint off by 1e-6 rev", "feed-forward off by 2 LSB",
+                                  "frame missing", "two frames swapped", "another axis state",
+                                  "frame 1 ms late"])
+def test_a_wrong_frame_is_caught(kind: str, tmp_path: Path) -> None:
+    want = reference("run_odrive")
+    found = differences(_perturbed(kind, want), want, meaning_of("run_odrive", tmp_path),
+                        parse_asc_line)
+    assert found, f"a reference with its {kind} compares equal to the original"
+
+
+def test_rounding_differences_are_not_changes(tmp_path: Path) -> None:
+    """What another CPU computes: a float32 one ULP away, a feed-forward one LSB away,
+    a near-zero setpoint at another tiny value (the case that failed on another CPU)."""
+    want = reference("run_odrive")
+    got = list(want)
+    i = _frame_index(got, SET_INPUT_POS_M1, position=0.01)
+    pos, vel, trq = _set_input_pos(got[i])
+    got[i] = _replace_frame(got[i], struct.pack("<fhh", float(np.nextafter(
+        np.float32(pos), np.float32(np.inf))), vel + 1, trq))
+    j = _frame_index(got, SET_INPUT_POS_M1)
+    assert abs(_set_input_pos(got[j])[0]) < 1e-9
+    got[j] = _replace_frame(got[j], struct.pack("<fhh", 2.04e-17, *_set_input_pos(got[j])[1:]))
+    assert not differences(got, want, meaning_of("run_odrive", tmp_path), parse_asc_line)
+
+
+def test_mit_fields_compare_to_one_lsb(tmp_path: Path) -> None:
+    """An MIT command's position one LSB away is rounding; two LSB is a change."""
+    want = reference("wrist_mit_loopback")
+    meaning = meaning_of("wrist_mit_loopback", tmp_path)
+    i = next(k for k, line in enumerate(want)
+             if line.split()[1] == "rx" and line.split()[2] == "005"
+             and not line.endswith("fc"))
+    words = want[i].split()
+    data = bytearray(bytes.fromhex(words[5]))
+
+    def with_position_step(step: int) -> list[str]:
+        p = ((data[0] << 8) | data[1]) + step
+        new = bytes([p >> 8, p & 0xFF]) + bytes(data[2:])
+        out = list(want)
+        out[i] = " ".join([*words[:5], new.hex()])
+        return out
+
+    assert not differences(with_position_step(1), want, meaning, parse_wrist_line)
+    assert differences(with_position_step(2), want, meaning, parse_wrist_line)
 
 
 def main() -> int:
