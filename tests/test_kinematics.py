@@ -346,6 +346,19 @@ def test_table_cache_is_keyed_by_configuration(model: WristModel, amap: Actuatio
     assert len(calls) == 2
 
 
+def test_table_key_ignores_last_bit_differences_of_computed_inputs(model: WristModel) -> None:
+    """Gravity rotated by a mount comes through cos/sin, whose last bits differ between
+    CPUs: the same table must get the same key; a real change a new one."""
+    res = TableResolution(3, 3)
+    g = np.array([0.0, -9.81 * np.sin(0.3), -9.81 * np.cos(0.3)])
+    other_cpu = g * (1.0 + np.array([2.2e-16, -4.4e-16, 1.1e-16])) + np.array([6e-16, 0.0, 0.0])
+    assert config_hash(model, res, other_cpu, 0.1) == config_hash(model, res, g, 0.1)
+    assert config_hash(model, res, g, 0.1 * (1 + 2.2e-16)) == config_hash(model, res, g, 0.1)
+    moved = g + np.array([0.0, 1e-6, 0.0])
+    assert config_hash(model, res, moved, 0.1) != config_hash(model, res, g, 0.1)
+    assert config_hash(model, res, g, 0.1 + 1e-9) != config_hash(model, res, g, 0.1)
+
+
 def test_table_build_shows_progress(model: WristModel, amap: ActuationMap, capsys) -> None:
     KinematicsTable.build(model, amap, resolution=TableResolution(3, 3),
                           gravity=model.default_gravity, tilt_limit_rad=0.1, progress=True)

@@ -32,7 +32,6 @@ from wristctl.kinematics.constraints import (
     margins,
     motor_range,
 )
-from wristctl.kinematics.forward import tilt_motor_jacobian
 from wristctl.statics.model import EquilibriumResult, WristModel
 from wristctl.statics.rotations import tilt_of_rotation, tilt_rotation_jacobian
 
@@ -72,20 +71,9 @@ class State:
         return self.eq.palm_tilt_twist[1]
 
     def tilt_jacobian(self, actuation: ActuationMap) -> FloatArray:
-        """∂(rx, ry)/∂motors, shape (2, n_motors)."""
-        if self._jac is None:
-            self._jac = tilt_motor_jacobian(self.eq, actuation)[:2]
-        return self._jac
-
-
-@dataclass
-class _ClosedFormState(State):
-    """A :class:`State` of :class:`ClosedFormSolver`: the tilt rows of its Jacobian
-    in closed form."""
-
-    def tilt_jacobian(self, actuation: ActuationMap) -> FloatArray:
         """∂(rx, ry)/∂motors, shape (2, n_motors): implicit differentiation of the
-        equilibrium, the rotation-to-tilt rows of
+        equilibrium (the palm rows of ``−H⁻¹ ∂g/∂u``, sharing the Hessian inverse of
+        the radial stiffness), mapped by the rotation-to-tilt rows of
         :func:`~wristctl.statics.rotations.tilt_rotation_jacobian`."""
         if self._jac is None:
             eq = self.eq
@@ -213,20 +201,16 @@ class ExactSolver:
             eq = self.model.equilibrium(rest, gravity=self._gravity_arg, start=start)
         except EquilibriumError as exc:
             raise NoSolution(str(exc)) from exc
-        k = self._radial_stiffness(eq)
+        k = eq.radial_stiffness
         if not (k > 0.0 and math.isfinite(k)):
             raise NoSolution(f"radial stiffness {k:.4g} N/m is not positive (slack or unstable)")
         return self._state(m, eq, math.log(k))
 
-    @staticmethod
-    def _radial_stiffness(eq: EquilibriumResult) -> float:
-        """The radial stiffness [N/m] of a solved equilibrium."""
-        return eq.radial_stiffness
-
     def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
-        """The :class:`State` of a solved equilibrium (tilt by swing–twist)."""
-        tilt, _ = eq.palm_tilt_twist
-        return State(motors, eq, np.asarray(tilt, dtype=float), log_k)
+        """The :class:`State` of a solved equilibrium (tilt in closed form,
+        :func:`~wristctl.statics.rotations.tilt_of_rotation`)."""
+        rx, ry = tilt_of_rotation(eq.rotations[self._palm])
+        return State(motors, eq, np.array([rx, ry]), log_k)
 
     def margins(self, state: State) -> Margins:
         """Constraint margins of a state."""
@@ -523,9 +507,15 @@ class ExactSolver:
 
     @staticmethod
     def _solve2(A: FloatArray, b: FloatArray) -> FloatArray:
-        """``A⁻¹ b`` for the 2 × 2 capstan block of a tilt Jacobian (raises
-        ``np.linalg.LinAlgError`` when singular)."""
-        return np.linalg.solve(A, b)
+        """``A⁻¹ b`` for the 2 × 2 capstan block of a tilt Jacobian, by Cramer's rule on
+        plain floats (a fraction of ``np.linalg.solve``'s cost on a 2 × 2); raises
+        ``np.linalg.LinAlgError`` when singular."""
+        (a00, a01), (a10, a11) = A.tolist()
+        b0, b1 = b.tolist()
+        det = a00 * a11 - a01 * a10
+        if det == 0.0 or not math.isfinite(det):
+            raise np.linalg.LinAlgError("singular 2 x 2 tilt Jacobian")
+        return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
 
     def d3_window(self) -> tuple[float, float]:
         """Screw travel [m] searched for feasible states, motor limits applied.
@@ -861,39 +851,3 @@ class ExactSolver:
         g = mg.scaled_min(self._motor_scale)
         contact = min(mg.contact_gap_m / 1e-3, 1e9)
         return g, g < 0.0 and contact == g
-
-
-class ClosedFormSolver(ExactSolver):
-    """:class:`ExactSolver` with the palm tilt and the tilt rows of its Jacobian in
-    closed form (:func:`~wristctl.statics.rotations.tilt_of_rotation`,
-    :func:`~wristctl.statics.rotations.tilt_rotation_jacobian`): the table build's.
-
-    They agree with swing–twist and its central differences to 1e-14 rad and 1e-8
-    (tested) and cost a fraction; the radial stiffness and the sensitivity come from
-    one inverse of the Hessian (:attr:`EquilibriumResult.radial_stiffness_from_hessian`,
-    :meth:`EquilibriumResult.palm_rotation_sensitivity`), equal to the exact inverse's
-    to rounding; the exact inverse keeps the swing–twist reference, so
-    its solutions, and the controller's frame logs, stay bit for bit what they were.
-    """
-
-    @staticmethod
-    def _radial_stiffness(eq: EquilibriumResult) -> float:
-        """The radial stiffness [N/m] from the Hessian's one factorisation (equal to
-        :attr:`EquilibriumResult.radial_stiffness` to rounding), which the tilt
-        Jacobian's sensitivity reuses."""
-        return eq.radial_stiffness_from_hessian
-
-    @staticmethod
-    def _solve2(A: FloatArray, b: FloatArray) -> FloatArray:
-        """``A⁻¹ b`` by Cramer's rule on plain floats (equal to ``np.linalg.solve`` to
-        rounding, a fraction of its cost on a 2 × 2)."""
-        (a00, a01), (a10, a11) = A.tolist()
-        b0, b1 = b.tolist()
-        det = a00 * a11 - a01 * a10
-        if det == 0.0 or not math.isfinite(det):
-            raise np.linalg.LinAlgError("singular 2 x 2 tilt Jacobian")
-        return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
-
-    def _state(self, motors: FloatArray, eq: EquilibriumResult, log_k: float) -> State:
-        rx, ry = tilt_of_rotation(eq.rotations[self._palm])
-        return _ClosedFormState(motors, eq, np.array([rx, ry]), log_k)

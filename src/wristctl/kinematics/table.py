@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from wristctl.errors import UnreachableTarget
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.kinematics.constraints import Constraint, ConstraintName, Limits, motor_range
-from wristctl.kinematics.exact import ClosedFormSolver, ExactSolver, NoSolution, RangeSearch
+from wristctl.kinematics.exact import ExactSolver, NoSolution, RangeSearch
 from wristctl.kinematics.targets import StiffnessTarget
 from wristctl.progress import ProgressLine
 from wristctl.statics.model import WristModel
@@ -102,19 +102,31 @@ def config_hash(model: WristModel, resolution: TableResolution,
     """SHA-256 over the configuration content, gravity, resolution and format version.
 
     The motor limits enter only through the default tilt extent of the grid, so they
-    are hashed only when ``tilt_limit_rad`` is None.
+    are hashed only when ``tilt_limit_rad`` is None.  Gravity and the tilt limit may be
+    computed (a scene's mount rotates gravity through ``cos``/``sin``, whose last bits
+    differ between CPUs and libms), so they enter as whole multiples of a fine
+    resolution (:func:`_key_quantum`: 1e-9 m/s², 1e-12 rad), far finer than any change
+    that moves the table: a last-bit difference does not give another machine another
+    key (a near-zero component included, which a relative rounding would not absorb).
     """
     doc = {
         "motor_limits": None if (limits is None or tilt_limit_rad is not None)
         else limits.to_json()["motors"],
         "config": model.config.raw,
-        "gravity_m_s2": [float(g) for g in gravity],
+        "gravity_nm_s2": [_key_quantum(g, 1e-9) for g in gravity],
         "resolution": [resolution.n_tilt, resolution.n_d3],
-        "tilt_limit_rad": tilt_limit_rad,
+        "tilt_limit_rad": None if tilt_limit_rad is None
+        else _key_quantum(tilt_limit_rad, 1e-12),
         "version": TABLE_FORMAT_VERSION,
     }
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _key_quantum(x: float, resolution: float) -> int:
+    """A computed float as a cache-key token: the nearest whole multiple of
+    ``resolution`` (in the value's unit)."""
+    return round(float(x) / resolution)
 
 
 def _stderr_progress() -> Callable[[int, int, float], None]:
@@ -281,11 +293,11 @@ class KinematicsTable:
                 report(done, n * n, time.perf_counter() - t_start)
 
         free = Limits.from_config(model.config, actuation.motor_names)
-        solver = ClosedFormSolver(model, actuation, free, gravity=gravity)
+        solver = ExactSolver(model, actuation, free, gravity=gravity)
         if tilt_limit_rad is not None:
             R = float(tilt_limit_rad)
         else:
-            R = _tilt_extent(ClosedFormSolver(model, actuation, limits or free, gravity=gravity),
+            R = _tilt_extent(ExactSolver(model, actuation, limits or free, gravity=gravity),
                              DEFAULT_TILT_CAP_RAD, tick=lambda: tick(0))
             tick(0)
         tilt_axis = np.linspace(-R, R, n)

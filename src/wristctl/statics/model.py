@@ -456,7 +456,7 @@ class EquilibriumResult:
     @cached_property
     def _hessian_inverse(self) -> FloatArray:
         """``H⁻¹`` (mixed m/N, rad/(N·m) units): one LU factorisation of the Hessian,
-        shared by :attr:`radial_stiffness_from_hessian` and
+        shared by :attr:`radial_stiffness` and
         :meth:`palm_rotation_sensitivity`.  LAPACK's ``getrf``/``getri`` directly
         (3 µs for the 12 × 12 Hessian against 7 µs through ``np.linalg.inv``'s
         checks); a singular Hessian raises ``np.linalg.LinAlgError`` as there."""
@@ -470,7 +470,13 @@ class EquilibriumResult:
 
     @cached_property
     def _compliance(self) -> FloatArray:
-        return np.linalg.inv(self.palm_stiffness_matrix)[:3, :3]
+        """Translational compliance of the palm origin [m/N], the palm free to rotate and
+        the other bodies free: the palm's block of ``H⁻¹`` (the inverse of the Schur
+        complement :attr:`palm_stiffness_matrix` is the block of the inverse), so no
+        condensation and no second inverse; the inverse is shared with
+        :meth:`palm_rotation_sensitivity`."""
+        i = 6 * self.model.geometry.palm
+        return self._hessian_inverse[i:i + 3, i:i + 3]
 
     def directional_stiffness(self, direction: ArrayLike) -> float:
         """Stiffness [N/m] against a force at the palm origin along ``direction``.
@@ -484,28 +490,13 @@ class EquilibriumResult:
 
     @cached_property
     def radial_stiffness(self) -> float:
-        """Radial stiffness at the palm origin [N/m]: the mean over x, y and the bisector."""
-        c = self._compliance
-        # (a + b + c) / 3 is np.mean's own arithmetic for three values, bit for bit.
-        return float((1.0 / c[0, 0] + 1.0 / c[1, 1] + 1.0 / (_BISECTOR @ c @ _BISECTOR))
-                     / 3.0)
+        """Radial stiffness at the palm origin [N/m]: the mean of the stiffnesses along
+        x, y and the bisector ``(1, 1, 0)/√2``.
 
-    @cached_property
-    def radial_stiffness_from_hessian(self) -> float:
-        """:attr:`radial_stiffness` [N/m] from one factorisation of the Hessian.
-
-        The palm's block of ``H⁻¹`` is the compliance (the inverse of a Schur
-        complement is the block of the inverse), and only its lateral 2 × 2 block
-        ``(cxx, cxy; cxy, cyy)`` enters: ``nᵀ C n`` along the bisector
-        ``(1, 1, 0)/√2`` is ``(cxx + cyy)/2 + cxy``.  No condensed 6 × 6 stiffness
-        and no second inverse; the inverse is shared with
-        :meth:`palm_rotation_sensitivity`.  Equal to :attr:`radial_stiffness` to
-        rounding, not bit for bit: the controller and the exact inverse keep
-        :attr:`radial_stiffness`, whose bits the pinned frame logs depend on; the
-        table build (a tolerance of 1e-9, rounding well below it) uses this one.
+        Only the lateral 2 × 2 block ``(cxx, cxy; cxy, cyy)`` of the compliance enters:
+        ``nᵀ C n`` along the bisector is ``(cxx + cyy)/2 + cxy``.
         """
-        i = 6 * self.model.geometry.palm
-        rows = self._hessian_inverse[i:i + 2, i:i + 2].tolist()
+        rows = self._compliance.tolist()
         cxx, cyy = rows[0][0], rows[1][1]
         cxy = 0.5 * (rows[0][1] + rows[1][0])
         return (1.0 / cxx + 1.0 / cyy + 1.0 / (0.5 * (cxx + cyy) + cxy)) / 3.0
@@ -532,7 +523,7 @@ class EquilibriumResult:
         ndarray, shape (3, n_tendons)
             Palm rotation increments [rad/m] (world frame) per metre of tendon rest
             length; equal to ``state_sensitivity[6·palm + 3 : 6·palm + 6]`` to
-            rounding (the inverse is :attr:`radial_stiffness_from_hessian`'s, so a
+            rounding (the inverse is :attr:`radial_stiffness`'s, so a
             state whose stiffness is known costs one matrix product more).
         """
         geom = self.model.geometry
