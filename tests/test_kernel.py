@@ -133,7 +133,7 @@ def test_the_lazy_final_hessian_is_the_hessian_of_the_final_state(pairs, name) -
     _, _, H = kernel.evaluate_with_hessian(
         ks.arrays, ks.palm, ks.kc, warm.positions, warm.rotations, warm.rest_length_all,
         warm.gravity, warm.wrench[:3].copy(), warm.wrench[3:].copy())
-    assert np.array_equal(warm.hessian, H)
+    np.testing.assert_allclose(warm.hessian, H, rtol=1e-12, atol=1e-12 * np.abs(H).max())
     assert ev._has_H and warm.hessian is not H  # filled in the result buffer, once
     assert warm.stable
 
@@ -240,8 +240,12 @@ def test_batched_solves_equal_one_solve_each(pairs) -> None:
         assert (status == 0).all()
         for i in range(7):
             one = km.equilibrium(tendon[i])
-            assert np.array_equal(ks.view(bufs, "positions")[i], one.positions)
-            assert np.array_equal(ks.view(bufs, "rotations")[i], one.rotations)
+            # The same Newton steps; their last bits may differ between the two
+            # compiled entry points (each vectorised on its own), not their meaning.
+            np.testing.assert_allclose(ks.view(bufs, "positions")[i], one.positions,
+                                       rtol=0.0, atol=1e-12)  # [m]
+            np.testing.assert_allclose(ks.view(bufs, "rotations")[i], one.rotations,
+                                       rtol=0.0, atol=1e-12)  # rotation-matrix entries
             assert iterations[i] == one.iterations
         # Warm from the batch's own buffers, as the fit does.
         tendon2 = tendon + rng.uniform(-0.05, 0.05, (7, 4)) * MM
@@ -252,7 +256,8 @@ def test_batched_solves_equal_one_solve_each(pairs) -> None:
         for i in range(7):
             start = km.equilibrium(tendon[i])
             one = km.equilibrium(tendon2[i], start=start)
-            assert np.array_equal(ks.view(bufs2, "positions")[i], one.positions)
+            np.testing.assert_allclose(ks.view(bufs2, "positions")[i], one.positions,
+                                       rtol=0.0, atol=1e-12)  # [m]
 
 
 def test_quaternions_from_matrices_equal_the_scalar_conversion() -> None:

@@ -244,20 +244,11 @@ def rotate_quaternion(phi: ArrayLike, q: ArrayLike) -> FloatArray:
         With w ≥ 0; ``q`` itself when ``|φ| < 1e-12``.
     """
     x, y, z = float(phi[0]), float(phi[1]), float(phi[2])  # type: ignore[index]
-    t = math.sqrt(x * x + y * y + z * z)
-    if t < 1e-12:
+    if math.sqrt(x * x + y * y + z * z) < 1e-12:
         return q  # type: ignore[return-value]
-    s = math.sin(0.5 * t) / t
-    w1, x1, y1, z1 = math.cos(0.5 * t), x * s, y * s, z * s
     w2, x2, y2, z2 = (float(q[0]), float(q[1]), float(q[2]),  # type: ignore[index]
                       float(q[3]))  # type: ignore[index]
-    out = np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
-    return -out if out[0] < 0 else out
+    return np.array(rotate_quaternion_floats(x, y, z, (w2, x2, y2, z2)))
 
 
 def mean_quaternion(q: ArrayLike) -> FloatArray:
@@ -453,8 +444,9 @@ Quat = tuple[float, float, float, float]
 
 
 def rotate_quaternion_floats(x: float, y: float, z: float, q: Quat) -> Quat:
-    """:func:`rotate_quaternion` on plain floats (the same
-    operations in the same order, so the same values), returning a tuple."""
+    """:func:`rotate_quaternion` on plain floats (the control tick's form, which the
+    array version wraps): ``q`` rotated by the rotation vector ``(x, y, z)`` [rad],
+    with w ≥ 0, as a tuple; ``q`` itself when the rotation is below 1e-12 rad."""
     t = math.sqrt(x * x + y * y + z * z)
     if t < 1e-12:
         return q
