@@ -1,7 +1,8 @@
 """The ``wristctl`` command line.
 
-Each subcommand lives in its own module exposing ``register(subparsers)``; this
-module only assembles them and maps errors to exit codes (README *Exit status*):
+Each subcommand lives in its own module exposing ``register(subparsers)``
+(:data:`~wristctl.cli.commands.COMMANDS` names them); this module assembles them and
+maps errors to exit codes (README *Exit status*):
 
 * 0 success,
 * 1 a wristctl error at run time (no equilibrium, drive fault, communication, a
@@ -22,23 +23,13 @@ from pathlib import Path
 from typing import NoReturn
 
 from wristctl import __version__
+from wristctl.cli.commands import COMMANDS
 from wristctl.errors import ConfigError, InputError, Interrupted, UsageError, WristError
 
 __all__ = ["UsageError", "build_parser", "main"]
 
-# Subcommand modules, in the order ``wristctl --help`` lists them.
-_COMMAND_MODULES = (
-    "wristctl.cli.run_cmd",
-    "wristctl.cli.plot_cmd",
-    "wristctl.cli.statics_cmd",
-    "wristctl.cli.ik_cmd",
-    "wristctl.cli.workspace_cmd",
-    "wristctl.cli.paper_cmd",
-    "wristctl.cli.bus_check_cmd",
-    "wristctl.cli.sim_cmd",
-    "wristctl.cli.calibrate_cmd",
-    "wristctl.cli.config_cmd",
-)
+#: ``build_parser(only=ALL)`` registers every subcommand.
+ALL = "*"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -48,8 +39,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Return the top-level parser with every subcommand registered."""
+def build_parser(only: str | None = ALL) -> argparse.ArgumentParser:
+    """Return the top-level parser.
+
+    Parameters
+    ----------
+    only : str or None
+        :data:`ALL` registers every subcommand; a command name registers that one and
+        lists the others by name and help only (their modules are not imported); None
+        lists them all (``wristctl --help``, a missing or mistyped command).
+    """
     parser = _Parser(
         prog="wristctl",
         description="Control the 3-motor tensegrity wrist (statics, kinematics, CAN drives).",
@@ -58,8 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(
         dest="command", metavar="COMMAND", required=True, parser_class=_Parser
     )
-    for name in _COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    for name, (module, help_text) in COMMANDS.items():
+        if only in (ALL, name):
+            importlib.import_module(module).register(sub)
+        else:
+            sub.add_parser(name, help=help_text, add_help=False)
     for command in _leaf_parsers(sub):
         command.add_argument(
             "--config-dir", metavar="DIR",
@@ -91,9 +93,16 @@ def _use_config_dir(args: argparse.Namespace) -> None:
     os.environ[CONFIG_DIR_ENV] = str(folder.resolve())
 
 
+def _command_in(argv: Sequence[str]) -> str | None:
+    """The subcommand ``argv`` names (its first word that is not an option), or None."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in COMMANDS else None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wristctl``; returns the process exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_in(argv))
     args = parser.parse_args(argv)
     try:
         _use_config_dir(args)

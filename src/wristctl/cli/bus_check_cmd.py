@@ -14,6 +14,7 @@ import can
 
 from wristctl.canbus.driver import MotorDriver, ODriveState
 from wristctl.cli.bus_options import add_bus_options, open_bus
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float, print_json
 from wristctl.config.motors import MotorsConfig, load_motors_config
 
@@ -82,7 +83,7 @@ def register(subparsers: Any) -> None:
     """Add the ``bus-check`` subcommand."""
     p = subparsers.add_parser(
         "bus-check",
-        help="list which configured motors answer, their state, errors and feedback rates",
+        help=command_help("bus-check"),
         description=_DESCRIPTION,
     )
     add_bus_options(p)

@@ -20,12 +20,12 @@ import argparse
 import contextlib
 import re
 from collections.abc import Callable, Iterator
-from typing import Any
-
-import can
-import can.util
+from typing import TYPE_CHECKING, Any
 
 from wristctl.errors import CommunicationError, UsageError
+
+if TYPE_CHECKING:
+    import can
 
 BUS_OPTIONS = ("interface", "channel", "bitrate")
 
@@ -67,6 +67,8 @@ def _given(args: argparse.Namespace) -> dict[str, Any]:
 
 def _configured_interface(given: dict[str, Any]) -> Any:
     """The interface python-can would use, without failing when there is none."""
+    import can.util  # python-can loads when a command opens a bus
+
     if given.get("interface"):
         return given["interface"]
     sources = (can.rc, can.util.load_environment_config(), can.util.load_file_config())
@@ -85,6 +87,8 @@ def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:
     UsageError
         The interface named (by an option, environment variable or file) is unknown.
     """
+    import can.util  # python-can loads when a command opens a bus
+
     given = _given(args)
     if _configured_interface(given) is None:
         if given:
@@ -126,6 +130,8 @@ def open_bus(
     CommunicationError
         The interface could not open the channel.
     """
+    import can.util  # python-can loads when a command opens a bus
+
     config = bus_config(args)
     if config is None:
         if default is None:

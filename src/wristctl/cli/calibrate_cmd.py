@@ -16,6 +16,7 @@ from wristctl.cli.bus_options import (
     uses_real_bus,
     virtual_plant,
 )
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import finite_float, positive_float, print_json
 from wristctl.cli.config_cmd import announce
 
@@ -24,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``calibrate`` subcommand and its three steps."""
     p = sub.add_parser(
         "calibrate",
-        help="home the motors, record an excitation sweep, fit the model to recordings",
+        help=command_help("calibrate"),
         description=(
             "Calibration in three steps: `zero` finds each motor's neutral without free "
             "spinning, `sweep` records a grid of tilts x stiffness levels, `fit` identifies "

@@ -14,6 +14,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import print_json
 from wristctl.errors import UsageError
 from wristctl.paths import (
@@ -29,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``config`` subcommand."""
     p = sub.add_parser(
         "config",
-        help="show which configuration files are in use; copy the defaults to edit them",
+        help=command_help("config"),
         description=(
             "path: the file each setting is read from; show: print the files in use; "
             "init DIR: copy the built-in configuration (and scenes) into DIR, then run any "

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import finite_float, positive_float, print_json
 
 
@@ -102,7 +103,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``ik`` subcommand."""
     p = sub.add_parser(
         "ik",
-        help="inverse kinematics: orientation + stiffness to M1/M2 angles and M3 travel",
+        help=command_help("ik"),
         description=(
             "Find the capstan angles (M1, M2) and nut travel (M3) that put the palm at an "
             "orientation with a radial stiffness, and check every constraint (remaining "

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import print_json
 
 
@@ -23,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``paper`` subcommand."""
     p = sub.add_parser(
         "paper",
-        help="reproduce the paper's simulation results (section 4, sag of 5.2) on the model",
+        help=command_help("paper"),
         description=(
             "Run the cone of eq. 9 (Table 1/2 drive parameters), the single and double "
             "antagonistic limits, the axial and radial stiffness over rest lengths 35 -> 10 mm "

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import argparse
 
+from wristctl.cli.commands import command_help
 from wristctl.errors import UsageError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``plot`` subcommand."""
-    p = sub.add_parser("plot", help="draw displacement, rotation and x-y track PNGs of a run",
+    p = sub.add_parser("plot", help=command_help("plot"),
                        description="Draw Figure 13/14-style PNGs (commanded dashed, measured "
                                    "solid) from DIR/telemetry.csv into DIR.")
     p.add_argument("directory", metavar="DIR", help="a folder written by 'wristctl run --record'")

@@ -8,7 +8,6 @@ import signal
 import sys
 from pathlib import Path
 
-from wristctl.canbus.driver import check_loop_rate
 from wristctl.cli.bus_options import (
     add_bus_options,
     add_plant_options,
@@ -18,6 +17,7 @@ from wristctl.cli.bus_options import (
     uses_real_bus,
     virtual_plant,
 )
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float, print_json, require_plotting
 from wristctl.errors import UsageError
 from wristctl.interrupts import exit_code
@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``run`` subcommand."""
     p = sub.add_parser(
         "run",
-        help="run a motion script (square, diagonal, wave, stiffen, cone, loaded-wave, or a file)",
+        help=command_help("run"),
         description=(
             "Run a scene on the drives. With no bus options it runs on the built-in virtual "
             "wrist on a simulated clock (--realtime for wall-clock time); with e.g. "
@@ -59,6 +59,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
+    from wristctl.canbus.driver import check_loop_rate
     from wristctl.cli.config_cmd import announce
     from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene

@@ -25,6 +25,7 @@ from types import FrameType
 from typing import Any, TextIO
 
 from wristctl.cli.bus_options import add_bus_options, add_sim_option, open_bus, virtual_plant
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float
 from wristctl.cli.config_cmd import announce
 from wristctl.errors import UsageError
@@ -34,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``sim`` subcommand."""
     p = sub.add_parser(
         "sim",
-        help="run the virtual wrist (emulated drives + statics plant) on a CAN bus",
+        help=command_help("sim"),
         description=(
             "Emulate the drives of motors.yaml on a CAN bus in real time, backed by the "
             "statics model of the wrist, so that a controller in another process runs "

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import finite_float, print_json
 
 if TYPE_CHECKING:
@@ -26,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``statics`` subcommand."""
     p = sub.add_parser(
         "statics",
-        help="forward statics: palm pose, tensions and stiffness for given tendons or motors",
+        help=command_help("statics"),
         description=(
             "Solve the equilibrium of the tensegrity for tendon rest lengths (mm) or joint-"
             "side motor positions, with optional gravity (m/s^2) and an external wrench at "

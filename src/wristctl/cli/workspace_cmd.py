@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import finite_float, positive_float, print_json, require_plotting
 from wristctl.cli.ik_cmd import add_limit_options, check_tilt_deg, make_ik, tilt_limit_deg
 from wristctl.outputs import IMAGE_SUFFIXES, check_output_file, writing
@@ -25,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``workspace`` subcommand."""
     p = sub.add_parser(
         "workspace",
-        help="reachable tilt at a stiffness / stiffness range at a tilt (ROM vs stiffness)",
+        help=command_help("workspace"),
         description=(
             "With --stiffness: the largest reachable tilt in eight directions at that "
             "radial stiffness. With --tilt-deg: the radial stiffness range reachable at that "
