@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -315,3 +317,29 @@ def test_the_fit_batch_predicts_the_per_dwell_poses_and_fits_the_same() -> None:
     for a, b, p in zip(new.parameters, old.parameters, params, strict=True):
         assert a.status == b.status
         assert abs(a.value - b.value) <= 1e-6 * p.scale
+
+
+def test_a_cold_kernel_cache_is_announced(tmp_path: Path) -> None:
+    """The first use compiles for many seconds: it is cold while an entry point's numba
+    index is missing or older than the kernel's source, warm once every index is newer."""
+    from types import SimpleNamespace
+
+    source = tmp_path / "kernel.py"
+    source.write_text("# kernel\n")
+
+    def entry(name: str) -> SimpleNamespace:
+        cache_file = SimpleNamespace(_index_path=str(tmp_path / f"kernel.{name}.nbi"))
+        return SimpleNamespace(_cache=SimpleNamespace(_cache_file=cache_file,
+                                                      cache_path=str(tmp_path)))
+
+    fake = SimpleNamespace(__file__=str(source), **{n: entry(n) for n in backend._ENTRY_POINTS})
+    assert backend.kernel_cache_is_cold(fake) == (True, str(tmp_path))
+    for n in backend._ENTRY_POINTS:
+        (tmp_path / f"kernel.{n}.nbi").write_text("index")
+        os.utime(tmp_path / f"kernel.{n}.nbi", (source.stat().st_mtime + 10,) * 2)
+    assert backend.kernel_cache_is_cold(fake) == (False, str(tmp_path))
+    os.utime(source, (source.stat().st_mtime + 20,) * 2)  # the source changed
+    assert backend.kernel_cache_is_cold(fake)[0]
+    no_cache = SimpleNamespace(__file__=str(source),
+                               **{n: SimpleNamespace() for n in backend._ENTRY_POINTS})
+    assert backend.kernel_cache_is_cold(no_cache) == (False, "")

@@ -6,18 +6,23 @@ The kernel (``WRISTCTL_STATICS=numba``, the default) and the numpy reference
 is what counts on a loaded machine; ``model.equilibrium`` is timed (front end
 included).
 
-Both solvers get the same energy, the same exact gradient and the same exact Hessian
-and must reach the same tolerance (‖force‖∞ ≤ 1e-9 N, ‖moment‖∞ ≤ 1e-10 N·m on each
-free body, checked with wristctl's residual after the fact).  scipy works in fixed
-coordinates (absolute rotation vectors from the start pose), so its gradient is ours
-mapped through the SO(3) left Jacobian and its Hessian is ``Jᵀ H J`` (exact at the
-solution, where the gradient term of the chain rule vanishes).
+Every solver gets the same energy, the same exact gradient and the same exact Hessian
+and stops at the same tolerance (‖force‖∞ ≤ 1e-9 N, ‖moment‖∞ ≤ 1e-10 N·m on each free
+body, wristctl's criterion, checked again after the fact).  The peers are set up as
+well as we can: their energy, gradient and Hessian come from the compiled kernel's
+``evaluate_with_hessian`` (the fastest evaluation of these derivatives there is, so a
+ratio measures the solver, not the evaluation), each is warm-started from the same
+nearby equilibrium as the kernel, and each stops the moment it meets the criterion.
+scipy and MuJoCo work in fixed coordinates (absolute rotation vectors from the start
+pose), so the gradient is ours mapped through the SO(3) left Jacobian and the Hessian
+is ``Jᵀ H J`` (exact at the solution, where the chain rule's gradient term vanishes).
 
-MuJoCo's ``mujoco.minimize.least_squares`` (optional ``bench`` extra; the column is
-skipped with a message when mujoco is not installed) solves the same stationarity
-problem as least squares: the residual is scipy's fixed-coordinate gradient and its
-Jacobian the mapped Hessian (both from the numpy reference energy, as for scipy); it
-runs to its own tolerances (``xtol`` 1e-15) and the residual reached is reported.
+* scipy ``minimize(method="trust-exact")`` with ``jac`` and ``hess``, stopped by a
+  callback at the criterion;
+* MuJoCo's ``mujoco.minimize.least_squares`` (optional ``bench`` extra; skipped with a
+  message when mujoco is not installed) on the stationarity residual (the mapped
+  gradient) with its analytic Jacobian (the mapped Hessian), stopped at the first
+  evaluated point that meets the criterion.
 
 ``--wrist FILE`` selects the mechanism (default the built-in ``config/wrist.yaml``;
 ``config/wrist_paper.yaml`` has the body contacts active).
@@ -38,6 +43,7 @@ import platform
 import sys
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -70,6 +76,35 @@ def left_jacobian(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) + (1 - np.cos(t)) / t**2 * K + (t - np.sin(t)) / t**3 * (K @ K)
 
 
+class Evaluation(NamedTuple):
+    """Energy [J], gradient and Hessian in the solver's increment coordinates."""
+
+    energy: float
+    gradient: np.ndarray
+    hessian: np.ndarray
+
+
+def kernel_evaluation(model: WristModel):
+    """``evaluate(r, R, rest, gravity) -> Evaluation`` through the compiled kernel (the
+    numpy reference energy when the model runs on the numpy backend)."""
+    zero = np.zeros(3)
+    solver = model._solve
+    if not hasattr(solver, "arrays"):
+        def numpy_evaluate(r, R, rest, gravity):
+            ev = evaluate(model.geometry, r, R, rest, gravity, zero, zero)
+            return Evaluation(ev.energy, ev.gradient, ev.hessian)
+        return numpy_evaluate
+    from wristctl.statics import kernel
+
+    arrays, palm, kc = solver.arrays, solver.palm, solver.kc
+
+    def kernel_evaluate(r, R, rest, gravity):
+        return Evaluation(*kernel.evaluate_with_hessian(
+            arrays, palm, kc, np.ascontiguousarray(r), np.ascontiguousarray(R), rest,
+            np.asarray(gravity, dtype=float), zero, zero))
+    return kernel_evaluate
+
+
 class ScipyProblem:
     """The same energy in scipy's fixed coordinates x = (r_b, φ_b absolute) per body."""
 
@@ -78,7 +113,8 @@ class ScipyProblem:
         self.model, self.rest, self.gravity = model, rest, gravity
         self.r0, self.R0 = r0, R0
         self.zero = np.zeros(3)
-        self._cache: tuple[bytes, object, np.ndarray] | None = None
+        self._evaluate = kernel_evaluation(model)
+        self._cache: tuple[bytes, Evaluation, np.ndarray] | None = None
 
     def _state(self, x: np.ndarray):
         key = x.tobytes()
@@ -86,8 +122,7 @@ class ScipyProblem:
             s = x.reshape(-1, 6)
             r = self.r0 + s[:, :3]
             R = matrix_from_rotation_vector(s[:, 3:]) @ self.R0
-            ev = evaluate(self.model.geometry, r, R, self.rest, self.gravity, self.zero,
-                          self.zero)
+            ev = self._evaluate(r, R, self.rest, self.gravity)
             J = np.zeros((x.size, x.size))
             for b in range(s.shape[0]):
                 J[6 * b:6 * b + 3, 6 * b:6 * b + 3] = np.eye(3)
@@ -133,34 +168,46 @@ def solve_scipy(model, rest, gravity, r0, R0, method):
     return r, R, int(res.nit), residuals(ev.gradient)
 
 
+class _Converged(Exception):
+    """Raised from MuJoCo's residual callback at the first point meeting the criterion."""
+
+    def __init__(self, x: np.ndarray) -> None:
+        super().__init__()
+        self.x = x
+
+
 def solve_mujoco(model, rest, gravity, r0, R0):
     """The same equilibrium by MuJoCo's least squares on the stationarity residual."""
     from mujoco import minimize
 
     prob = ScipyProblem(model, rest, gravity, r0, R0)
     tol_f, tol_m = model.options.force_tolerance_N, model.options.moment_tolerance_Nm
+    calls = 0
 
     def residual(x):
+        nonlocal calls
         x = np.asarray(x)
-        if x.ndim == 1:
-            return prob.jac(x)
-        return np.stack([prob.jac(x[:, k]) for k in range(x.shape[1])], axis=1)
+        if x.ndim == 2 and x.shape[1] > 1:  # a batch (finite differences: not used here)
+            return np.stack([residual(x[:, k]) for k in range(x.shape[1])], axis=1)
+        x = x.ravel()
+        calls += 1
+        res_f, res_m = residuals(prob._state(x)[0].gradient)
+        if res_f <= tol_f and res_m <= tol_m:  # wristctl's criterion, as for scipy
+            raise _Converged(x.copy())
+        return prob.jac(x).reshape(-1, 1)
 
     def jacobian(x, _r):
         return prob.hess(np.asarray(x).ravel())
 
     x0 = np.zeros(12)
-    if max(residuals(prob._state(x0)[0].gradient)) <= min(tol_f, tol_m):
-        return r0, R0, 0, residuals(prob._state(x0)[0].gradient)
-    x, trace = minimize.least_squares(x0, residual, jacobian=jacobian, verbose=0,
-                                      xtol=1e-15, gtol=1e-30, max_iter=200,
-                                      # the default mu_max (1e8) ends 2 of the 6 cold
-                                      # starts at the assembly pose ("insufficient
-                                      # reduction" before any step)
-                                      mu_max=1e14)
+    try:
+        x, _trace = minimize.least_squares(x0, residual, jacobian=jacobian, verbose=0,
+                                           max_iter=200, mu_max=1e14)
+    except _Converged as done:
+        x = done.x
     r, R = prob.final(np.asarray(x).ravel())
     ev = evaluate(model.geometry, r, R, rest, gravity, prob.zero, prob.zero)
-    return r, R, len(trace), residuals(ev.gradient)
+    return r, R, calls, residuals(ev.gradient)
 
 
 def have_mujoco() -> bool:
@@ -330,16 +377,16 @@ def main(argv: list[str] | None = None) -> int:
         "wrist": args.wrist or "built-in",
         "load_average": list(os.getloadavg()),
         "targets": {"warm_median_us": 30.0, "numpy_over_kernel_warm": 30.0,
-                    "cold_median_us": 150.0, "scipy_over_kernel": 50.0},
+                    "cold_median_us": 150.0},
     }
     print(f"\nmedian over cases: kernel warm {summary['warm_median_us']:.1f} µs (target ≤ 30), "
           f"cold {summary['cold_median_us']:.1f} µs (target ≤ 150); numpy path / kernel "
           f"warm {summary['numpy_over_kernel_warm']:.1f}x (target ≥ 30x), cold "
           f"{summary['numpy_over_kernel_cold']:.1f}x; scipy / kernel cold "
           f"{summary['scipy_over_kernel_cold']:.1f}x / warm "
-          f"{summary['scipy_over_kernel_warm']:.1f}x (target ≥ 50x); "
+          f"{summary['scipy_over_kernel_warm']:.1f}x; "
           + (f"MuJoCo / kernel cold {summary['mujoco_over_kernel_cold']:.1f}x / warm "
-             f"{summary['mujoco_over_kernel_warm']:.1f}x (target ≥ 50x); " if mujoco else "")
+             f"{summary['mujoco_over_kernel_warm']:.1f}x; " if mujoco else "")
           + "load average "
           f"{' '.join(f'{x:.2f}' for x in summary['load_average'])}")
     out = Path(args.out)

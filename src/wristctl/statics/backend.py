@@ -87,6 +87,7 @@ class KernelSolver:
     def __init__(self, geom: Geometry) -> None:
         from wristctl.statics import kernel
 
+        _announce_compile(kernel)
         self._kernel = kernel
         self._solve = kernel.solve
         self.geometry = geom
@@ -285,6 +286,46 @@ class KernelSolver:
 
 #: Kernel entry points this process has already loaded (see _load_lazy_entry_points).
 _LOADED: set[str] = set()
+
+
+_ENTRY_POINTS = ("solve", "condensed_stiffness", "final_hessian")
+_announced = False
+
+
+def kernel_cache_is_cold(kernel: Any) -> tuple[bool, str]:
+    """Whether numba will compile the kernel's entry points (rather than load them),
+    and the folder it caches them in.
+
+    An entry point is cold when numba's cache index for it is missing or older than
+    ``kernel.py`` (numba then compiles and rewrites it).  When numba's cache cannot be
+    located, the answer is ``(False, "")``: nothing is claimed.
+    """
+    source_mtime = os.stat(kernel.__file__).st_mtime
+    folder = ""
+    for name in _ENTRY_POINTS:
+        cache = getattr(getattr(kernel, name), "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        if index is None:
+            return False, ""
+        folder = str(cache.cache_path)
+        if not os.path.exists(index) or os.stat(index).st_mtime < source_mtime:
+            return True, folder
+    return False, folder
+
+
+def _announce_compile(kernel: Any) -> None:
+    """Say on stderr, once per process, that the kernel compiles now (never a silent
+    wait of many seconds)."""
+    global _announced
+    if _announced:
+        return
+    _announced = True
+    cold, folder = kernel_cache_is_cold(kernel)
+    if cold:
+        sys.stderr.write(
+            "wristctl: compiling the statics kernel for this machine, once (15-30 s; "
+            f"cached in {folder}, later runs load it in about a second)\n")
+        sys.stderr.flush()
 
 
 def _load_lazy_entry_points(solver: KernelSolver) -> None:
