@@ -20,7 +20,8 @@ import pytest
 import yaml
 
 from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap
-from wristctl.calibration.fit import FitOptions, _uncertainty, fit, screen
+from wristctl.calibration.fit import FitOptions, fit
+from wristctl.calibration.identifiability import screen, standard_uncertainties
 from wristctl.calibration.overlay import read_overlays, write_overlay
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.sweep import run_sweep, sweep_scene, sweep_waypoints
@@ -71,10 +72,10 @@ def test_uncertainty_matches_the_linear_least_squares_covariance() -> None:
     J = rng.normal(size=(60, 4)) * np.array([1.0, 10.0, 0.1, 3.0])
     sigma2 = 0.3
     expected = np.sqrt(np.diag(np.linalg.inv(J.T @ J)) * sigma2)
-    assert np.allclose(_uncertainty(J, sigma2), expected, rtol=1e-10)
+    assert np.allclose(standard_uncertainties(J, sigma2), expected, rtol=1e-10)
     # A direction with no information: the parameters in it are not "exactly known".
     J[:, 3] = J[:, 1]
-    std = _uncertainty(J, sigma2)
+    std = standard_uncertainties(J, sigma2)
     assert std[1] > 1e6 and std[3] > 1e6 and std[0] < 1.0
 
 
@@ -343,8 +344,8 @@ def _three_mounts(true) -> list[Dwells]:
 
 
 def _pose_model(recordings: list[Dwells]):
-    from wristctl.calibration.fit import PoseModel
     from wristctl.calibration.parameters import catalogue
+    from wristctl.calibration.pose_model import PoseModel
 
     base = load_wrist_config()
     params = catalogue(base, node_offsets=True)

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from wristctl.calibration.fit import _uncertainty, jacobian, screen
+from wristctl.calibration.identifiability import jacobian, screen, standard_uncertainties
 from wristctl.config.wrist import load_wrist_config
 from wristctl.errors import WristError
 from wristctl.paper import TARGETS, Unstated, reproduce, table2_document, table2_model
@@ -119,7 +119,7 @@ def identify(base: dict, section: str, starts: int, seed: int, say,
     # The screen speaks of calibration poses; here the data are the paper's numbers.
     rejected = {j: why.replace("the poses", "the paper's numbers").replace(
         "recorded poses", "paper's numbers") for j, why in rejected.items()}
-    std = _uncertainty(J, 1.0) * SCALE
+    std = standard_uncertainties(J, 1.0) * SCALE
     return {
         "section": section,
         "parameters": dict(zip(FREE, x.tolist(), strict=True)),

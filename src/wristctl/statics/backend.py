@@ -87,9 +87,9 @@ class KernelSolver:
     def __init__(self, geom: Geometry) -> None:
         from wristctl.statics import kernel
 
-        _announce_compile(kernel)
         self._kernel = kernel
         self._solve = kernel.solve
+        _announce_compile()
         self.geometry = geom
         self.packed = kernel.pack(geom)
         self.palm = int(geom.palm)
@@ -253,6 +253,25 @@ class KernelSolver:
         return (self._kernel.start_buffer(solution.positions, solution.rotations, hint),
                 hint is not None)
 
+    def solution_from_buffer(self, row: FloatArray, has_hint: bool) -> Solution:
+        """A warm start for :meth:`~wristctl.statics.model.WristModel.equilibrium` from
+        one row of :meth:`solve_many`'s result buffers (its poses, evaluation and, when
+        ``has_hint``, the Hessian it last factorised), without copying the row twice.
+
+        Parameters
+        ----------
+        row : ndarray
+            One row of the buffers :meth:`solve_many` returned (or of its start buffers).
+        has_hint : bool
+            Whether the row's ``last_hessian`` field holds a Hessian.
+        """
+        v = self._views
+        row = np.ascontiguousarray(row)
+        positions, rotations = _view(row, v["positions"]), _view(row, v["rotations"])
+        ev = KernelEvaluation(self.geometry, 0.0, row, v, False)
+        return Solution(positions, rotations, ev, 0, 0.0, 0.0,
+                        _view(row, v["last_hessian"]) if has_hint else None)
+
     @property
     def _start_size(self) -> int:
         return self._views["last_hessian"][1]
@@ -313,13 +332,15 @@ def kernel_cache_is_cold(kernel: Any) -> tuple[bool, str]:
     return False, folder
 
 
-def _announce_compile(kernel: Any) -> None:
+def _announce_compile() -> None:
     """Say on stderr, once per process, that the kernel compiles now (never a silent
     wait of many seconds)."""
     global _announced
     if _announced:
         return
     _announced = True
+    from wristctl.statics import kernel  # the module itself: numba's dispatchers
+
     cold, folder = kernel_cache_is_cold(kernel)
     if cold:
         sys.stderr.write(

@@ -20,7 +20,7 @@ from wristctl.statics.rotations import (
     quaternion_from_matrix,
     swing_twist,
 )
-from wristctl.statics.solver import SolverOptions
+from wristctl.statics.solver import Solution, SolverOptions
 
 FloatArray = NDArray[np.float64]
 
@@ -67,6 +67,24 @@ class WristModel:
 
             self._assembly_start = start_buffer(self._assembly_positions,
                                                 self._assembly_rotations, None)
+
+    @property
+    def kernel(self) -> KernelSolver | None:
+        """The compiled kernel's solver of this model (batched solves), or None on the
+        numpy backend."""
+        return self._kernel
+
+    @property
+    def assembly_start(self) -> FloatArray:
+        """The kernel's start buffer of the assembly pose: a cold start for
+        :meth:`~wristctl.statics.backend.KernelSolver.solve_many` (kernel backend only).
+
+        Raises
+        ------
+        AttributeError
+            On the numpy backend, which has no start buffers.
+        """
+        return self._assembly_start
 
     @classmethod
     def from_config(
@@ -121,7 +139,7 @@ class WristModel:
         rest_lengths: ArrayLike | None = None,
         gravity: ArrayLike | None = None,
         wrench: ArrayLike | None = None,
-        start: EquilibriumResult | None = None,
+        start: EquilibriumResult | Solution | None = None,
     ) -> EquilibriumResult:
         """Solve the forward statics.
 
@@ -133,8 +151,9 @@ class WristModel:
             [m/s²] in the world frame; the configuration's when None.
         wrench : array_like, shape (6,), optional
             ``(Fx, Fy, Fz, Tx, Ty, Tz)`` at the palm frame origin [N, N·m], world frame.
-        start : EquilibriumResult, optional
-            Warm start; the assembly pose when None.
+        start : EquilibriumResult or Solution, optional
+            Warm start (a result, or a solver :class:`~wristctl.statics.solver.Solution`
+            such as a row of a batch); the assembly pose when None.
 
         Returns
         -------
@@ -158,7 +177,7 @@ class WristModel:
         rest_lengths: ArrayLike | None = None,
         gravity: ArrayLike | None = None,
         wrench: ArrayLike | None = None,
-        start: EquilibriumResult | None = None,
+        start: EquilibriumResult | Solution | None = None,
         escape_saddles: bool = True,
     ) -> EquilibriumResult:
         """:meth:`equilibrium` with the solver's saddle escape selectable."""
@@ -178,23 +197,24 @@ class WristModel:
         # follows a branch, and its loss of stability is news for the caller (the
         # inverse kinematics' stability constraint).
         escape = escape_saddles and start is None
+        begin = start.solution if isinstance(start, EquilibriumResult) else start
         try:
             kernel = self._kernel
             if kernel is not None:
                 # The compiled kernel's unchecked entry: the arrays here are already
                 # float64 and C-contiguous, and a warm start passes its buffer as is.
-                if start is None:
+                if begin is None:
                     buf, use_hint = self._assembly_start, False
                 else:
-                    buf, use_hint = kernel.start_of(start._sol)
+                    buf, use_hint = kernel.start_of(begin)
                 sol = kernel.solve_prepared(
                     rest, _contiguous(g), _contiguous(force), _contiguous(torque), buf,
                     use_hint, self.options, escape,
-                    None if start is None else start._sol.last_hessian)
+                    None if begin is None else begin.last_hessian)
             else:
                 r0, R0, hint = ((self._assembly_positions, self._assembly_rotations, None)
-                                if start is None else
-                                (start.positions, start.rotations, start._sol.last_hessian))
+                                if begin is None else
+                                (begin.positions, begin.rotations, begin.last_hessian))
                 sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
                                   self.options, hint, escape_saddles=escape)
         except EquilibriumError as exc:
@@ -313,6 +333,13 @@ class EquilibriumResult:
         self.iterations: int = solution.iterations
         self.residual_force_N: float = solution.residual_force_N
         self.residual_moment_Nm: float = solution.residual_moment_Nm
+
+    @property
+    def solution(self) -> Solution:
+        """The solver's result (poses, evaluation, last Hessian): what a warm start of
+        :meth:`WristModel.equilibrium` reads, and what a batch of the compiled kernel
+        gives as one row (:meth:`~wristctl.statics.backend.KernelSolver.solution_from_buffer`)."""
+        return self._sol
 
     # -- poses ---------------------------------------------------------------
     def _index(self, body: str) -> int:
