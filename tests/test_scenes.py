@@ -189,3 +189,44 @@ def test_the_limit_scenes_follow_the_default_model() -> None:
     amplitudes = [w.tilt_rad[1] for w in wave.waypoints if w.limit_azimuth_rad is not None
                   and w.tilt_rad[1] > 0]
     assert len(amplitudes) == 4 and amplitudes == sorted(amplitudes, reverse=True)
+
+
+def test_limit_tilts_are_cached_on_disk_by_what_they_depend_on(tmp_path, monkeypatch) -> None:
+    """A run's limit searches are repeated by the next run of the same scene: the second
+    finder reads them from disk; another mechanism, stiffness or azimuth searches again;
+    an unreadable entry is searched again and replaced."""
+    from wristctl.kinematics import InverseKinematics
+    from wristctl.scenes import limit_finder
+    from wristctl.statics import WristModel
+
+    calls: list[tuple[float, float]] = []
+
+    def counted(self, azimuth_rad, stiffness, *, limit_rad, iterations):
+        calls.append((azimuth_rad, stiffness))
+        return 0.1 + 0.01 * azimuth_rad + 1e-5 * stiffness
+
+    monkeypatch.setattr(InverseKinematics, "max_tilt", counted)
+    model = WristModel.from_config()
+    ranges = {"M1": (-1.3, 1.3), "M2": (-1.3, 1.3), "M3": (-0.004, 0.008)}
+    first = limit_finder(model, ranges, cache_dir=tmp_path)
+    want = first(0.5, 250.0)
+    assert first(0.5, 250.0) == want and len(calls) == 1  # in-process memo
+    again = limit_finder(model, ranges, cache_dir=tmp_path)
+    assert again(0.5, 250.0) == want and len(calls) == 1  # from disk
+    assert again(0.5, 250.0 * (1 + 1e-15)) == want and len(calls) == 1  # last-bit noise
+    again(0.5, 260.0)
+    again(0.6, 250.0)
+    assert len(calls) == 3
+    limit_finder(model, {**ranges, "M1": (-1.0, 1.0)}, cache_dir=tmp_path)(0.5, 250.0)
+    assert len(calls) == 4  # other motor limits
+    overlay = tmp_path / "stiffer.yaml"
+    overlay.write_text("elements: [{name: q5, stiffness_N_per_m: 880.0}]\n")
+    other = WristModel.from_config(overlays=(overlay,))
+    limit_finder(other, ranges, cache_dir=tmp_path)(0.5, 250.0)
+    assert len(calls) == 5  # another mechanism
+    for entry in tmp_path.glob("limit-tilt-*.json"):
+        entry.write_text("{not json")
+    assert limit_finder(model, ranges, cache_dir=tmp_path)(0.5, 250.0) == want
+    assert len(calls) == 6  # unreadable: searched again
+    assert limit_finder(model, ranges, cache_dir=tmp_path)(0.5, 250.0) == want
+    assert len(calls) == 6  # and replaced

@@ -459,9 +459,14 @@ def resolve_limits(scene: Scene, limit_tilt: Callable[[float, float], float]) ->
     return dataclasses.replace(scene, waypoints=tuple(out))
 
 
+#: Bumped when the limit search's answer changes meaning (the cache key includes it).
+LIMIT_CACHE_VERSION = 1
+
+
 def limit_finder(model: WristModel,
                  motor_limits: Mapping[str, tuple[float, float]] | None = None,
-                 iterations: int = 12) -> Callable[[float, float], float]:
+                 iterations: int = 12, *, cache_dir: Path | None = None
+                 ) -> Callable[[float, float], float]:
     """``limit_tilt(azimuth [rad], stiffness [N/m]) -> tilt [rad]`` for :func:`resolve_limits`.
 
     The largest tilt along the azimuth at that radial stiffness with every constraint
@@ -469,18 +474,95 @@ def limit_finder(model: WristModel,
     contact, stability, and the motor ranges when given), by bisection to
     ``LIMIT_SEARCH_RAD / 2**iterations`` (0.015 deg at 12).  Each query starts from
     neutral on a fresh solver, so the answer does not depend on the order of queries.
-    Results are cached per (azimuth, stiffness).
+
+    Results are kept per (azimuth, stiffness) for the process and, with ``cache_dir``,
+    on disk as ``limit-tilt-<key>.json`` (a search is ~0.1-1 s of exact solves; a
+    scene's run repeats the same few): the key hashes the configuration content, the
+    motor limits, the query (computed floats as whole multiples of 1e-12 rad and
+    1e-9 N/m, so another CPU's last bits give the same key), the search's settings and
+    the source of the statics and kinematics that compute the answer, so a changed
+    model or solver never reads an old answer.
     """
     from wristctl.kinematics import InverseKinematics
 
-    cache: dict[tuple[float, float], float] = {}
+    memo: dict[tuple[float, float], float] = {}
+
+    def search(azimuth_rad: float, stiffness_N_per_m: float) -> float:
+        ik = InverseKinematics(model, motor_limits=motor_limits, progress=False)
+        return float(ik.max_tilt(azimuth_rad, stiffness_N_per_m,
+                                 limit_rad=LIMIT_SEARCH_RAD, iterations=iterations))
 
     def limit_tilt(azimuth_rad: float, stiffness_N_per_m: float) -> float:
         key = (azimuth_rad, stiffness_N_per_m)
-        if key not in cache:
-            ik = InverseKinematics(model, motor_limits=motor_limits, progress=False)
-            cache[key] = ik.max_tilt(azimuth_rad, stiffness_N_per_m,
-                                     limit_rad=LIMIT_SEARCH_RAD, iterations=iterations)
-        return cache[key]
+        if key not in memo:
+            if cache_dir is None:
+                memo[key] = search(azimuth_rad, stiffness_N_per_m)
+            else:
+                doc = {"config": model.config.raw,
+                       "gravity_nm_s2": [round(float(g) / 1e-9) for g in model.default_gravity],
+                       "motor_limits": None if motor_limits is None
+                       else {k: list(v) for k, v in sorted(motor_limits.items())},
+                       "azimuth_prad": round(azimuth_rad / 1e-12),
+                       "stiffness_nN_per_m": round(stiffness_N_per_m / 1e-9),
+                       "iterations": iterations, "search_rad": LIMIT_SEARCH_RAD,
+                       "version": LIMIT_CACHE_VERSION, "source": _solver_source_digest()}
+                memo[key] = _cached(cache_dir, "limit-tilt", doc,
+                                    lambda: search(azimuth_rad, stiffness_N_per_m))
+        return memo[key]
 
     return limit_tilt
+
+
+def _solver_source_digest() -> str:
+    """SHA-256 of the statics and kinematics sources (what a cached answer came from)."""
+    import hashlib
+
+    import wristctl.kinematics
+    import wristctl.statics
+
+    h = hashlib.sha256()
+    for package in (wristctl.statics, wristctl.kinematics):
+        for path in sorted(Path(package.__file__).parent.glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _cached(folder: Path, prefix: str, doc: dict[str, Any], compute: Callable[[], float]
+            ) -> float:
+    """``compute()``, kept in ``folder/<prefix>-<sha256 of doc>.json`` (NaN as null).
+
+    An unreadable entry is computed again and replaced; a folder that cannot be
+    written keeps the answer for this process only.
+    """
+    import hashlib
+    import json
+    import os
+    import sys
+    import tempfile
+
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
+    key = hashlib.sha256(text.encode()).hexdigest()
+    path = folder / f"{prefix}-{key[:24]}.json"
+    try:
+        entry = json.loads(path.read_text(encoding="utf-8"))
+        if entry.get("key") == key:
+            value = entry["value"]
+            return math.nan if value is None else float(value)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass  # missing or unreadable: compute it (and replace the entry)
+    value = compute()
+    tmp = None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{prefix}-", dir=folder)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump({"key": key, "value": None if math.isnan(value) else value}, fh)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        sys.stderr.write(f"wristctl: cannot cache the {prefix} search in {folder} "
+                         f"({exc.strerror or exc}); it runs again next time (set "
+                         "WRISTCTL_CACHE_DIR to a writable folder)\n")
+    return value

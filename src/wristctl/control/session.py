@@ -43,6 +43,7 @@ from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
+from wristctl.kinematics.table import cache_dir
 from wristctl.pose import PoseSource
 from wristctl.scenes import Scene, limit_finder, load_scene, resolve_limits
 from wristctl.statics import WristModel
@@ -117,7 +118,8 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
     ranges = np.array([[m.position_min, m.position_max] for m in motors.motors])
     # Limit waypoints (the paper's "limit angle") take their tilt from this model.
     scene = resolve_limits(scene, limit_finder(
-        model, {m.name: (m.position_min, m.position_max) for m in motors.motors}))
+        model, {m.name: (m.position_min, m.position_max) for m in motors.motors},
+        cache_dir=cache_dir()))
     predictor = StaticsPredictor(model, amap, settings.tension_model_radius_m)
     segments = build_segments(scene)
     ik = None
