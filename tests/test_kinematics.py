@@ -434,7 +434,7 @@ def test_table_u_interpolation_is_scipys_monotone_cubic() -> None:
     PchipInterpolator as the reference), inverted exactly for log K."""
     from scipy.interpolate import PchipInterpolator
 
-    from wristctl.kinematics.table import _pchip_inverse
+    from wristctl.kinematics.table import pchip_inverse
 
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -444,7 +444,7 @@ def test_table_u_interpolation_is_scipys_monotone_cubic() -> None:
         lk = np.cumsum(rng.random(n) + 0.01)
         motors = rng.normal(size=(3, n)).cumsum(axis=1)
         target = float(rng.uniform(lk[0], lk[-1]))
-        us, m = _pchip_inverse(u, lk, motors, target, 0.0, 1.0)
+        us, m = pchip_inverse(u, lk, motors, target, 0.0, 1.0)
         # The root is found to 1e-11 in log K (a relative stiffness error of 1e-11).
         assert float(PchipInterpolator(u, lk)(us)) == pytest.approx(target, abs=2e-11)
         assert np.allclose(PchipInterpolator(u, motors, axis=1)(us), m, rtol=0, atol=1e-12)

@@ -129,9 +129,9 @@ def test_inverse_kinematics_reports_a_contact_as_the_limit(model) -> None:
     with pytest.raises(UnreachableTarget, match="body contact"):
         ik.solve(np.array([0.25, 0.0]), 1.1 * r.k_max_N_per_m)
     # The workspace names it too: just past the largest tilt at that stiffness.
-    from wristctl.cli.workspace_cmd import _bound_by
+    from wristctl.cli.workspace_cmd import bound_by
 
-    assert _bound_by(ik, 0.0, 0.25, r.k_max_N_per_m, 1.0, "exact") == "body contact"
+    assert bound_by(ik, 0.0, 0.25, r.k_max_N_per_m, 1.0, "exact") == "body contact"
 
 
 # The targets of issue 12 on the shipped default config/wrist.yaml.  A target this

@@ -152,14 +152,14 @@ def test_message_bits_agrees_with_the_bit_by_bit_reference() -> None:
     ``stuffable_bits`` / ``crc15`` / ``stuff_bit_count`` are the reference."""
     import random
 
-    from wristctl.sim.medium import _stuff_count_fast
+    from wristctl.sim.medium import stuff_count_of_word
 
     rng = random.Random(13)
     for _ in range(3000):
         n = rng.randint(1, 160)
         bias = rng.random()
         bits = [1 if rng.random() < bias else 0 for _ in range(n)]
-        assert _stuff_count_fast(int("".join(map(str, bits)), 2), n) == stuff_bit_count(bits)
+        assert stuff_count_of_word(int("".join(map(str, bits)), 2), n) == stuff_bit_count(bits)
     for _ in range(3000):
         ext, rtr = rng.random() < 0.3, rng.random() < 0.2
         dlc = rng.randint(0, 8)
@@ -171,14 +171,14 @@ def test_message_bits_agrees_with_the_bit_by_bit_reference() -> None:
 
 
 def test_frames_are_copied_as_the_constructor_copies_them() -> None:
-    from wristctl.sim.medium import _copy
+    from wristctl.sim.medium import delivered_copy
 
     msg = can.Message(timestamp=2.5, arbitration_id=0x123, data=b"\x01\x02", channel="c0")
     want = can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
                        is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                        is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytes(msg.data),
                        channel=msg.channel)
-    got = _copy(msg)
+    got = delivered_copy(msg)
     for slot in (s for s in can.Message.__slots__ if s != "__weakref__"):
         assert getattr(got, slot) == getattr(want, slot), slot
     assert got.data is not msg.data

@@ -123,14 +123,14 @@ def tilt_range(ik: Any, stiffness: float, limit_rad: float, method: str,
                      f"({i + 1}/{len(_DIRECTIONS_DEG)})")
         t = ik.max_tilt(math.radians(d), stiffness, method=method, limit_rad=limit_rad)
         rows.append({"direction_deg": d, "max_tilt_rad": _num(t),
-                     "bound_by": _bound_by(ik, math.radians(d), t, stiffness, limit_rad,
+                     "bound_by": bound_by(ik, math.radians(d), t, stiffness, limit_rad,
                                            method)})
     return {"kind": "tilt_range", "method": method, "radial_stiffness_N_per_m": stiffness,
             "search_limit_rad": limit_rad, "directions": rows,
             "motor_limits": ik.limits.to_json()["motors"]}
 
 
-def _bound_by(ik: Any, direction_rad: float, tilt: float, stiffness: float,
+def bound_by(ik: Any, direction_rad: float, tilt: float, stiffness: float,
               limit_rad: float, method: str) -> str | None:
     """The constraint that excludes ``stiffness`` just beyond the largest tilt.
 

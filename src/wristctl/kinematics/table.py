@@ -479,7 +479,7 @@ class KinematicsTable:
         u_lo, u_hi : float
             The feasible window of ``u``.
         """
-        _, m = _pchip_inverse(self.u_axis, lk, motors, target, u_lo, u_hi)
+        _, m = pchip_inverse(self.u_axis, lk, motors, target, u_lo, u_hi)
         return m
 
     def stiffness_range(self, tilt: ArrayLike, limits: Limits, screw: int = 2
@@ -567,7 +567,7 @@ def _hermite(t: float, h: float, y0: float, y1: float, s0: float, s1: float) -> 
             + (-2 * t3 + 3 * t2) * y1 + (t3 - t2) * h * s1)
 
 
-def _pchip_inverse(u: FloatArray, lk: FloatArray, motors: FloatArray, target: float,
+def pchip_inverse(u: FloatArray, lk: FloatArray, motors: FloatArray, target: float,
                    u_lo: float, u_hi: float) -> tuple[float, FloatArray]:
     """``u`` where the monotone cubic through ``lk`` reaches ``target``, and the motors
     there (each row of ``motors`` a monotone cubic over ``u`` too).

@@ -106,7 +106,7 @@ _CRC15_TABLE = _crc15_table()
 _RUNS = re.compile(r"0+|1+")
 
 
-def _stuff_count_fast(value: int, n: int) -> int:
+def stuff_count_of_word(value: int, n: int) -> int:
     """:func:`stuff_bit_count` of the ``n``-bit sequence ``value`` (MSB first), a run of
     equal bits at a time instead of a bit at a time."""
     prev, run, count = -1, 0, 0
@@ -156,7 +156,7 @@ def _actual_stuff_bits(msg: can.Message) -> int:
     for k in range(lead, n, 8):
         byte = (value >> (n - 8 - k)) & 0xFF
         crc = ((crc << 8) & 0x7FFF) ^ _CRC15_TABLE[((crc >> 7) ^ byte) & 0xFF]
-    return _stuff_count_fast(value << 15 | crc, n + 15)
+    return stuff_count_of_word(value << 15 | crc, n + 15)
 
 
 def message_bits(msg: can.Message, stuffing: Stuffing = "actual") -> int:
@@ -296,8 +296,8 @@ class SimMedium:
             raise can.CanOperationError(
                 f"transmit queue full ({self.tx_queue_len} frames pending)")
         bits = message_bits(msg, self.stuffing)  # rejects frames the model cannot carry, now
-        p = _Pending(arbitration_key(msg), next(self._seq), sender, _copy(msg), self.clock.now(),
-                     bits)
+        p = _Pending(arbitration_key(msg), next(self._seq), sender, delivered_copy(msg),
+                     self.clock.now(), bits)
         heapq.heappush(self._pending, (p.key, p.seq, p))
         if self._on_wire is None and not self._arbitration_scheduled:
             # Arbitrate at the end of this instant, so that every frame submitted at
@@ -331,7 +331,7 @@ class SimMedium:
         for bus in tuple(self._endpoints):
             if bus is p.sender and not bus.receive_own_messages:
                 continue
-            out = _copy(p.msg)
+            out = delivered_copy(p.msg)
             out.timestamp = now
             out.is_rx = bus is not p.sender
             bus._deliver(out)
@@ -434,7 +434,7 @@ class MediumBus(can.BusABC):
         super().shutdown()
 
 
-def _copy(msg: can.Message) -> can.Message:
+def delivered_copy(msg: can.Message) -> can.Message:
     """What the medium delivers for ``msg``: :func:`~wristctl.sim.loopback.received_copy`
     on the sender's channel, with its own payload (the frame waits in the queue while
     the sender may reuse its buffer)."""
