@@ -30,6 +30,7 @@ __all__ = ["UsageError", "build_parser", "main"]
 _COMMAND_MODULES = (
     "wristctl.cli.run_cmd",
     "wristctl.cli.plot_cmd",
+    "wristctl.cli.export_cmd",
     "wristctl.cli.statics_cmd",
     "wristctl.cli.ik_cmd",
     "wristctl.cli.workspace_cmd",
