@@ -77,11 +77,17 @@ def write_mcap(recording: str | Path, out: str | Path, scene_rate_hz: float,
                *, quiet_stdout: bool = False) -> dict:
     """Export ``recording`` to ``out`` with a progress line on stderr; returns what was
     written (:func:`result_json`) after printing one line about it (stderr when
-    ``quiet_stdout``, e.g. under ``--json``)."""
+    ``quiet_stdout``, e.g. under ``--json``).
+
+    The recording is read and checked before the progress line starts, so bad input
+    is one line on stderr.
+    """
+    from wristctl.export.recording import read_recording
     from wristctl.export.writer import export_mcap
 
+    rec = read_recording(recording)
     with ProgressLine() as line:
-        result = export_mcap(recording, out, scene_rate_hz=scene_rate_hz,
+        result = export_mcap(rec, out, scene_rate_hz=scene_rate_hz,
                              progress=lambda text: line.update(f"  export: {text}"))
     doc = result_json(result)
     stream = sys.stderr if quiet_stdout else sys.stdout

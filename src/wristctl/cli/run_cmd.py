@@ -6,6 +6,7 @@ import argparse
 import math
 import signal
 import sys
+import tempfile
 from pathlib import Path
 
 from wristctl.canbus.driver import check_loop_rate
@@ -19,6 +20,7 @@ from wristctl.cli.bus_options import (
     virtual_plant,
 )
 from wristctl.cli.common import positive_float, print_json, require_plotting
+from wristctl.cli.export_cmd import add_scene_rate_option, check_mcap_output, write_mcap
 from wristctl.errors import UsageError
 from wristctl.interrupts import exit_code
 from wristctl.progress import SceneProgress
@@ -44,9 +46,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "DIR already holds a recording, unless --overwrite)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the recording already in --record DIR (its files are "
-                        "removed first)")
+                        "removed first) and an existing --mcap file")
     p.add_argument("--plot", action="store_true",
                    help="draw Figure 13/14-style PNGs into the record folder (needs --record)")
+    p.add_argument("--mcap", metavar="OUT.mcap",
+                   help="also write the run as one MCAP file for Foxglove / PlotJuggler, "
+                        "from the finished recording at the end of the run (as `wristctl "
+                        "export`; without --record the recording is kept in a temporary "
+                        "folder only)")
+    add_scene_rate_option(p)
     p.add_argument("--dry-run", action="store_true",
                    help="plan offline and check every limit, without a bus")
     add_plant_options(p, "calibration overlay for the controller's model (repeatable)")
@@ -67,11 +75,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.plot and not args.record:
         raise UsageError("--plot draws into the record folder: add --record DIR")
-    if args.dry_run and (args.record or args.plot):
-        raise UsageError("--dry-run plans offline and records nothing: drop --record/--plot, "
-                         "or drop --dry-run to run the scene")
-    if args.overwrite and not args.record:
-        raise UsageError("--overwrite replaces a recording: add --record DIR")
+    if args.dry_run and (args.record or args.plot or args.mcap):
+        raise UsageError("--dry-run plans offline and records nothing: drop "
+                         "--record/--plot/--mcap, or drop --dry-run to run the scene")
+    if args.overwrite and not (args.record or args.mcap):
+        raise UsageError("--overwrite replaces a recording or an MCAP file: add --record DIR "
+                         "or --mcap OUT.mcap")
     real_bus = uses_real_bus(args)
     if real_bus and args.realtime:
         raise UsageError("--realtime applies to the built-in virtual wrist; a real bus is "
@@ -81,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
     check_loop_rate(load_motors_config(), args.rate or load_controller_settings().rate_hz)
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
+    if args.mcap:
+        check_mcap_output(args.mcap, overwrite=args.overwrite)
     prepared = prepare(args.scene, calibration=args.calibration)
     rate = args.rate or prepared.settings.rate_hz
     if args.dry_run:
@@ -92,16 +103,20 @@ def run(args: argparse.Namespace) -> int:
         return 0
     announce("run")  # the checks passed: what the motion is about to read
     progress = SceneProgress()  # stderr: JSON on stdout stays clean
-    if args.record:
-        start_record_dir(args.record)
+    record, scratch = args.record, None
+    if args.mcap and not record:  # the MCAP file is written from a recording
+        scratch = tempfile.TemporaryDirectory(prefix="wristctl-run-")  # removed when dropped
+        record = scratch.name
+    if record:
+        start_record_dir(record)
     if real_bus:
         with open_bus(args) as bus, open_pose_source(args) as poses:
             summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
-                                record_dir=args.record, calibration=args.calibration,
+                                record_dir=record, calibration=args.calibration,
                                 progress=progress, prepared=prepared, pose_source=poses)
     else:
         plant, sim = virtual_plant(args)
-        summary = run_scene(prepared.scene, rate_hz=rate, record_dir=args.record,
+        summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
                             plant=plant, sim=sim, calibration=args.calibration,
                             realtime=args.realtime, progress=progress, prepared=prepared)
     progress.close()
@@ -114,6 +129,11 @@ def run(args: argparse.Namespace) -> int:
 
         for path in plot_recording(Path(args.record)):
             print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)
+    if args.mcap:
+        # From the finished recording, after the loop: the tick itself never writes.
+        write_mcap(record, args.mcap, args.scene_rate, quiet_stdout=args.json)
+    if scratch is not None:
+        scratch.cleanup()
     return summary_exit_code(summary)
 
 

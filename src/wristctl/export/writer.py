@@ -181,7 +181,11 @@ def _dumps(obj: Any) -> bytes:
 
 
 class _Channels:
-    """The MCAP writer with one channel per topic and message counts."""
+    """The MCAP writer with one channel per topic and message counts.
+
+    Messages are collected and written in log-time order at :meth:`finish` (each
+    channel's messages then come in time order in the file, whichever pass made them).
+    """
 
     def __init__(self, stream: Any, metadata: dict[str, str]) -> None:
         from mcap.writer import Writer
@@ -198,14 +202,20 @@ class _Channels:
                 schema_ids[name] = self.writer.register_schema(name, "jsonschema", data)
             self.channel[topic] = self.writer.register_channel(topic, "json", schema_ids[name])
         self.counts = dict.fromkeys(TOPICS, 0)
+        self._pending: list[tuple[int, int, int, bytes]] = []
 
     def add(self, topic: str, t_ns: int, message: dict[str, Any]) -> None:
-        n = self.counts[topic]
-        self.writer.add_message(self.channel[topic], log_time=t_ns, data=_dumps(message),
-                                publish_time=t_ns, sequence=n)
-        self.counts[topic] = n + 1
+        self._pending.append((t_ns, len(self._pending), self.channel[topic], _dumps(message)))
+        self.counts[topic] += 1
 
     def finish(self) -> None:
+        self._pending.sort(key=lambda m: (m[0], m[1]))
+        sequence = dict.fromkeys(self.channel.values(), 0)
+        for t_ns, _order, channel, data in self._pending:
+            self.writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns,
+                                    sequence=sequence[channel])
+            sequence[channel] += 1
+        self._pending.clear()
         self.writer.finish()
 
 
@@ -214,15 +224,16 @@ def _joints(tel: dict[str, Any], prefix: str, rows: np.ndarray) -> np.ndarray:
                      tel[f"{prefix}_m3_m"][rows]], axis=1)
 
 
-def export_mcap(directory: str | Path, out: str | Path, *,
+def export_mcap(recording: str | Path | Recording, out: str | Path, *,
                 scene_rate_hz: float = DEFAULT_SCENE_RATE_HZ,
                 progress: Callable[[str], None] | None = None) -> ExportResult:
     """Write one MCAP file of a recording (see the module docstring for the times).
 
     Parameters
     ----------
-    directory : str or Path
-        A folder written by ``wristctl run --record``.
+    recording : str, Path or Recording
+        A folder written by ``wristctl run --record``, or one already read
+        (:func:`~wristctl.export.recording.read_recording`).
     out : str or Path
         The MCAP file; replaced if it exists (the caller checks ``--overwrite``).
     scene_rate_hz : float
@@ -244,8 +255,7 @@ def export_mcap(directory: str | Path, out: str | Path, *,
     say = progress or (lambda _text: None)
     if not (scene_rate_hz > 0.0 and math.isfinite(scene_rate_hz)):
         raise ValueError(f"the scene rate must be a finite number > 0 Hz, got {scene_rate_hz}")
-    say("reading the recording")
-    rec = read_recording(directory)
+    rec = recording if isinstance(recording, Recording) else read_recording(recording)
     if rec.summary is None:
         raise InputError(f"{rec.directory}: no summary.json (the 3D scene needs the run's "
                          "model: its calibration and mount)")
