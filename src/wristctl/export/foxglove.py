@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from wristctl.statics.rotations import quaternion_multiply
+
 FloatArray = NDArray[np.float64]
 
 #: Foxglove schema name → file in ``foxglove_schemas/``.
@@ -31,8 +33,7 @@ SCHEMA_FILES = {
     "foxglove.Log": "Log.json",
 }
 
-#: ``foxglove.LineType`` values.
-LINE_LOOP = 1
+#: ``foxglove.LineType`` value of a list of separate segments.
 LINE_LIST = 2
 
 #: ``foxglove.LogLevel`` values.
@@ -132,6 +133,30 @@ def tension_rgb(tension_N: FloatArray, scale_max_N: float) -> FloatArray:
 
 
 @dataclass(frozen=True)
+class Solid:
+    """A body's plate or the carpal as a solid: a cylinder (round section) or a box.
+
+    Attributes
+    ----------
+    body : str
+    shape : str
+        ``"cylinder"`` or ``"cube"``.
+    centre_m : ndarray, shape (3,)
+        World position of its centre [m].
+    q_wxyz : ndarray, shape (4,)
+        Its orientation; its own z axis is the body's.
+    size_m : ndarray, shape (3,)
+        Extent along its x, y, z [m] (a cylinder: diameter, diameter, height).
+    """
+
+    body: str
+    shape: str
+    centre_m: FloatArray
+    q_wxyz: FloatArray
+    size_m: FloatArray
+
+
+@dataclass(frozen=True)
 class WristPicture:
     """What one drawn equilibrium consists of (SI units, world = forearm frame).
 
@@ -147,8 +172,8 @@ class WristPicture:
     node_bodies : tuple of str
     nodes_m : ndarray, shape (N, 3)
         World positions of the nodes [m].
-    outlines_m : tuple of (str, ndarray (P, 3))
-        Closed outlines of the plates' faces and the carpal's ends, by body [m].
+    solids : tuple of Solid
+        The two plates and the carpal, from the contact shapes (empty without them).
     contacts_m : ndarray, shape (C, 3)
         Contact points that carry load [m].
     palm_position_m : ndarray, shape (3,)
@@ -163,7 +188,7 @@ class WristPicture:
     node_names: tuple[str, ...]
     node_bodies: tuple[str, ...]
     nodes_m: FloatArray
-    outlines_m: tuple[tuple[str, FloatArray], ...]
+    solids: tuple[Solid, ...]
     contacts_m: FloatArray
     palm_position_m: FloatArray
     palm_quaternion_wxyz: FloatArray
@@ -175,6 +200,7 @@ _SPRING_THICKNESS_M = 0.0006
 _NODE_DIAMETER_M = 0.0025
 _CONTACT_DIAMETER_M = 0.003
 _AXIS_LENGTH_M = 0.012
+_SOLID_ALPHA = 0.25  # the plates and the carpal are see-through: the elements show
 _BODY_RGB = {"forearm": (0.45, 0.45, 0.5), "palm": (0.2, 0.45, 0.85),
              "carpal": (0.55, 0.35, 0.2)}
 _CONTACT_RGB = (0.9, 0.1, 0.1)
@@ -201,16 +227,6 @@ def _sphere(p: Any, diameter_m: float, rgba: dict[str, float]) -> dict[str, Any]
             "size": {"x": diameter_m, "y": diameter_m, "z": diameter_m}, "color": rgba}
 
 
-def _multiply(a: Any, b: Any) -> FloatArray:
-    """Hamilton product of scalar-first quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw])
-
-
 def wrist_entity(picture: WristPicture, t_ns: int, entity_id: str, *,
                  tension_scale_N: float, alpha: float = 1.0,
                  metadata: dict[str, str] | None = None) -> dict[str, Any]:
@@ -218,10 +234,11 @@ def wrist_entity(picture: WristPicture, t_ns: int, entity_id: str, *,
 
     ``lines[0]`` holds the tendons and ``lines[1]`` the springs, each element one
     segment of a line list in configuration order, coloured by its tension over
-    ``[0, tension_scale_N]`` (viridis; slack elements grey); then one closed outline per
-    plate face and carpal end.  ``spheres`` are the nodes (coloured by body) followed
-    by the contact points that carry load (red); ``arrows`` are the palm frame's x, y
-    and z axes (red, green, blue).  ``metadata`` gets every element's tension
+    ``[0, tension_scale_N]`` (viridis; slack elements grey).  The plates and the carpal
+    are see-through ``cylinders`` (round section) or ``cubes`` (square), coloured by
+    body.  ``spheres`` are the nodes (coloured by body) followed by the contact points
+    that carry load (red); ``arrows`` are the palm frame's x, y and z axes (red,
+    green, blue).  ``metadata`` gets every element's tension
     (``<name>_tension_N``) after the caller's keys.
 
     Parameters
@@ -248,16 +265,21 @@ def wrist_entity(picture: WristPicture, t_ns: int, entity_id: str, *,
         lines.append(_line(LINE_LIST, picture.ends_m[idx].reshape(-1, 3), thickness,
                            color(*rgb[idx[0]], alpha) if idx else color(0, 0, 0, alpha),
                            colors))
-    for body, outline in picture.outlines_m:
-        lines.append(_line(LINE_LOOP, outline, 0.0004, color(*_BODY_RGB.get(body, SLACK_RGB),
-                                                               alpha)))
+    cylinders, cubes = [], []
+    for solid in picture.solids:
+        prim = {"pose": pose(solid.centre_m, solid.q_wxyz), "size": vector3(solid.size_m),
+                "color": color(*_BODY_RGB.get(solid.body, SLACK_RGB), _SOLID_ALPHA * alpha)}
+        if solid.shape == "cylinder":
+            cylinders.append({**prim, "bottom_scale": 1.0, "top_scale": 1.0})
+        else:
+            cubes.append(prim)
     spheres = [_sphere(p, _NODE_DIAMETER_M, color(*_BODY_RGB.get(b, SLACK_RGB), alpha))
                for p, b in zip(picture.nodes_m, picture.node_bodies, strict=True)]
     spheres += [_sphere(p, _CONTACT_DIAMETER_M, color(*_CONTACT_RGB, alpha))
                 for p in picture.contacts_m]
     q = picture.palm_quaternion_wxyz
     arrows = [{"pose": {"position": vector3(picture.palm_position_m),
-                        "orientation": quaternion(_multiply(q, turn))},
+                        "orientation": quaternion(quaternion_multiply(q, turn))},
                "shaft_length": 0.75 * _AXIS_LENGTH_M, "shaft_diameter": 0.0008,
                "head_length": 0.25 * _AXIS_LENGTH_M, "head_diameter": 0.002,
                "color": color(*rgb_axis, alpha)} for rgb_axis, turn in _AXES]
@@ -268,7 +290,7 @@ def wrist_entity(picture: WristPicture, t_ns: int, entity_id: str, *,
     return {"timestamp": time(t_ns), "frame_id": "forearm", "id": entity_id,
             "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
             "metadata": [{"key": k, "value": v} for k, v in meta.items()],
-            "arrows": arrows, "cubes": [], "spheres": spheres, "cylinders": [],
+            "arrows": arrows, "cubes": cubes, "spheres": spheres, "cylinders": cylinders,
             "lines": lines, "triangles": [], "texts": [], "models": []}
 
 

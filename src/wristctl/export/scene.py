@@ -17,18 +17,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.errors import EquilibriumError
-from wristctl.export.foxglove import WristPicture
+from wristctl.export.foxglove import Solid, WristPicture
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.statics import WristModel
-from wristctl.statics.contact import section_points
 from wristctl.statics.model import EquilibriumResult
+from wristctl.statics.rotations import quaternion_from_matrix, quaternion_multiply
 
 FloatArray = NDArray[np.float64]
 
 DEFAULT_SCENE_RATE_HZ = 30.0
 """Default rate of the 3D scene [Hz]: one statics solve per drawn sample and entity."""
-
-_OUTLINE_POINTS = 48  # points of a drawn round outline
 
 
 def scene_rows(t_s: FloatArray, rate_hz: float) -> NDArray[np.intp]:
@@ -77,6 +75,19 @@ def _body_pose(eq: EquilibriumResult, body: str) -> tuple[FloatArray, FloatArray
     return eq.positions[i], eq.rotations[i]
 
 
+def _solid(eq: EquilibriumResult, body: str, shape: str, z_m: float, width_m: float,
+           height_m: float, corner_angle_deg: float) -> Solid:
+    """A body's cross-section (``width_m``, round or square) extruded over ``height_m``
+    about body-frame height ``z_m``."""
+    r, R = _body_pose(eq, body)
+    q = quaternion_from_matrix(R)
+    if shape == "cube":  # a box's corners sit at 45° from its x axis
+        half = 0.5 * math.radians(corner_angle_deg - 45.0)
+        q = quaternion_multiply(q, (math.cos(half), 0.0, 0.0, math.sin(half)))
+    return Solid(body, shape, r + R @ np.array([0.0, 0.0, z_m]), np.asarray(q, dtype=float),
+                 np.array([width_m, width_m, height_m]))
+
+
 def picture(eq: EquilibriumResult) -> WristPicture:
     """What :func:`~wristctl.export.foxglove.wrist_entity` draws of one equilibrium."""
     model = eq.model
@@ -86,21 +97,18 @@ def picture(eq: EquilibriumResult) -> WristPicture:
     for node in config.nodes:
         r, R = _body_pose(eq, node.body)
         nodes.append(r + R @ np.asarray(node.position_m))
-    outlines: list[tuple[str, FloatArray]] = []
+    solids: list[Solid] = []
     spec = config.contact
     contacts = np.zeros((0, 3))
     if spec is not None:
-        n = _OUTLINE_POINTS if spec.section == "round" else 4
+        shape = "cylinder" if spec.section == "round" else "cube"
         for plate in spec.plates:
-            r, R = _body_pose(eq, plate.body)
-            for z in (plate.inner_face_z_m, plate.outer_face_z_m):
-                p = section_points(spec.section, plate.width_m, z, n, plate.corner_angle_deg)
-                outlines.append((plate.body, r + p @ R.T))
+            mid = 0.5 * (plate.inner_face_z_m + plate.outer_face_z_m)
+            solids.append(_solid(eq, plate.body, shape, mid, plate.width_m, plate.thickness_m,
+                                 plate.corner_angle_deg))
         c = spec.carpal
-        r, R = _body_pose(eq, c.body)
-        for z in (-0.5 * c.height_m, 0.5 * c.height_m):
-            p = section_points(spec.section, c.width_m, z, n, c.corner_angle_deg)
-            outlines.append((c.body, r + p @ R.T))
+        solids.append(_solid(eq, c.body, shape, 0.0, c.width_m, c.height_m,
+                             c.corner_angle_deg))
         if geom.contacts.size:
             contacts = eq.contact_points_world()[eq.contact_forces > 0.0]
     return WristPicture(
@@ -109,7 +117,7 @@ def picture(eq: EquilibriumResult) -> WristPicture:
         slack=np.array(eq.slack, dtype=bool),
         node_names=tuple(n.name for n in config.nodes),
         node_bodies=tuple(n.body for n in config.nodes), nodes_m=np.array(nodes),
-        outlines_m=tuple(outlines), contacts_m=np.asarray(contacts, dtype=float),
+        solids=tuple(solids), contacts_m=np.asarray(contacts, dtype=float),
         palm_position_m=eq.palm_position, palm_quaternion_wxyz=eq.palm_quaternion)
 
 

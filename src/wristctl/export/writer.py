@@ -381,9 +381,13 @@ def _write_telemetry(ch: _Channels, origin: int, tel: dict[str, Any]) -> None:
 
 def _write_can(ch: _Channels, origin: int, rec: Recording, decoder: FrameDecoder) -> int:
     undecoded = 0
+    known: dict[tuple[int, bytes, bool, bool, bool, int], Any] = {}  # repeated frames
     for f in rec.frames:
-        d = decoder.decode(f.arbitration_id, f.data, rx=f.rx, remote=f.remote,
-                           extended=f.extended, dlc=f.dlc)
+        key = (f.arbitration_id, f.data, f.rx, f.remote, f.extended, f.dlc)
+        d = known.get(key)
+        if d is None:
+            d = known[key] = decoder.decode(f.arbitration_id, f.data, rx=f.rx,
+                                            remote=f.remote, extended=f.extended, dlc=f.dlc)
         undecoded += d.error is not None
         t_ns = _ns(origin, f.t_s)
         ch.add("/can", t_ns, {
