@@ -378,6 +378,41 @@ def test_run_checks_the_mcap_output_before_the_run(tmp_path, capsys) -> None:
     _refused(["run", "stiffen", "--dry-run", "--mcap", str(tmp_path / "y.mcap")], capsys)
 
 
+# ------------------------------------------------------------------ the CAN log
+
+
+def test_the_asc_reader_agrees_with_python_can_on_every_kind_of_frame(tmp_path) -> None:
+    """Standard, extended, remote and error frames, both directions, as python-can's
+    ASC writer writes them: the export's reader (which names lines in its errors)
+    reads what ``can.LogReader`` reads."""
+    from wristctl.control.recorder import RunASCWriter
+    from wristctl.export.recording import read_asc
+
+    sent = [can.Message(timestamp=0.0, arbitration_id=0x2B, data=bytes(range(8)), is_rx=False),
+            can.Message(timestamp=0.001, arbitration_id=0x1ABCDE, is_extended_id=True,
+                        data=b"\x01\x02", is_rx=True),
+            can.Message(timestamp=0.002, arbitration_id=0x29, is_remote_frame=True, dlc=8,
+                        is_rx=False),
+            can.Message(timestamp=0.0025, is_error_frame=True, is_rx=True),
+            can.Message(timestamp=0.003, arbitration_id=0x38, data=b"", is_rx=False)]
+    path = tmp_path / "can.asc"
+    writer = RunASCWriter(path)
+    for msg in sent:
+        writer.on_message_received(msg)
+    writer.stop()
+    with can.LogReader(str(path)) as reader:
+        want = list(reader)
+    got = read_asc(path)
+    assert len(got) == len(want) == len(sent)
+    for g, w in zip(got, want, strict=True):
+        assert g.error == w.is_error_frame
+        assert g.t_s == pytest.approx(w.timestamp, abs=1e-9)
+        if not g.error:
+            assert (g.arbitration_id, g.extended, g.remote, g.dlc, g.data, g.rx) == (
+                w.arbitration_id, w.is_extended_id, w.is_remote_frame, w.dlc, bytes(w.data),
+                w.is_rx)
+
+
 # ------------------------------------------------------------------ the decoder
 
 

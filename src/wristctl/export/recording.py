@@ -40,6 +40,9 @@ class Frame:
     data : bytes
     rx : bool
         Received by the controller (True) or sent by it (False).
+    error : bool
+        An error frame (python-can's ``ErrorFrame`` line: no id, no data, no direction;
+        ``rx`` is True, ``arbitration_id`` and ``dlc`` 0).
     line : int
         Line number in ``can.asc`` (1-based).
     """
@@ -53,12 +56,14 @@ class Frame:
     data: bytes
     rx: bool
     line: int
+    error: bool = False
 
 
 # python-can's ASC frame line: "<t> <channel>  <id>[x]  Rx|Tx  d|r <dlc hex> [bytes]".
 _FRAME = re.compile(
     r"^\s*(?P<t>\d+\.\d+)\s+(?P<ch>\d+)\s+(?P<id>[0-9A-Fa-f]+)(?P<x>x?)\s+(?P<dir>Rx|Tx)\s+"
     r"(?P<kind>[dr])\s+(?P<dlc>[0-9A-Fa-f]+)(?P<data>(?:\s+[0-9A-Fa-f]{2})*)\s*$")
+_ERROR_FRAME = re.compile(r"^\s*(?P<t>\d+\.\d+)\s+(?P<ch>\d+)\s+ErrorFrame\s*$")
 _EVENT = re.compile(r"^\s*\d+\.\d+\s+\S")
 _HEADERS = ("date ", "base ", "internal events logged", "no internal events logged",
             "Begin Triggerblock", "// ")
@@ -69,8 +74,7 @@ def read_asc(path: Path) -> list[Frame]:
     """The CAN frames of a python-can ASC log (``can.asc``), with their line numbers.
 
     Event lines (``Start of measurement``) and the header lines are skipped; error
-    frames are not part of a wristctl recording and are refused like any line that is
-    not a frame.
+    frames (a real bus reports them) are frames with ``error`` set.
 
     Raises
     ------
@@ -98,6 +102,15 @@ def read_asc(path: Path) -> list[Frame]:
             ended = True
             continue
         m = _FRAME.match(line)
+        if m is None and (e := _ERROR_FRAME.match(line)) is not None:
+            t = float(e["t"])
+            if t < last_t:
+                raise InputError(f"{path}, line {number}: time {t} s before the previous "
+                                 f"frame's {last_t} s")
+            last_t = t
+            frames.append(Frame(t, int(e["ch"]), 0, False, False, 0, b"", True, number,
+                                error=True))
+            continue
         if m is None:
             if _EVENT.match(line) and not re.match(r"^\s*\d+\.\d+\s+\d+(\s|$)", line):
                 continue  # an event line ("Start of measurement")

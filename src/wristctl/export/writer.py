@@ -38,7 +38,7 @@ from wristctl.config.motors import load_motors_config
 from wristctl.control.recorder import TELEMETRY_COLUMNS
 from wristctl.errors import InputError, OutputError
 from wristctl.export import foxglove as fx
-from wristctl.export.can_frames import FrameDecoder
+from wristctl.export.can_frames import Decoded, FrameDecoder
 from wristctl.export.recording import Recording, read_recording
 from wristctl.export.scene import DEFAULT_SCENE_RATE_HZ, picture, scene_rows, solve_rows
 from wristctl.observations import model_for_recording
@@ -94,6 +94,8 @@ def can_schema() -> dict[str, Any]:
             "id_hex": {"type": "string"},
             "extended": {"type": "boolean", "description": "29-bit id"},
             "remote": {"type": "boolean", "description": "RTR frame (dlc: requested length)"},
+            "error_frame": {"type": "boolean",
+                            "description": "an error frame the bus reported (no id, no data)"},
             "dlc": {"type": "integer", "minimum": 0, "maximum": 8},
             "data": {"type": "array", "items": byte, "maxItems": 8},
             "data_hex": {"type": "string"},
@@ -106,7 +108,8 @@ def can_schema() -> dict[str, Any]:
                         "description": "the codec's fields, units in the names"},
             "decode_error": _nullable("string", "why it could not be decoded"),
         },
-        "required": ["t_s", "id", "id_hex", "extended", "remote", "dlc", "data", "data_hex",
+        "required": ["t_s", "id", "id_hex", "extended", "remote", "error_frame", "dlc", "data",
+                     "data_hex",
                      "direction", "motor", "protocol", "command", "decoded", "decode_error"],
     }
 
@@ -384,7 +387,7 @@ def _write_can(ch: _Channels, origin: int, rec: Recording, decoder: FrameDecoder
     known: dict[tuple[int, bytes, bool, bool, bool, int], Any] = {}  # repeated frames
     for f in rec.frames:
         key = (f.arbitration_id, f.data, f.rx, f.remote, f.extended, f.dlc)
-        d = known.get(key)
+        d = _ERROR_FRAME if f.error else known.get(key)
         if d is None:
             d = known[key] = decoder.decode(f.arbitration_id, f.data, rx=f.rx,
                                             remote=f.remote, extended=f.extended, dlc=f.dlc)
@@ -393,11 +396,15 @@ def _write_can(ch: _Channels, origin: int, rec: Recording, decoder: FrameDecoder
         ch.add("/can", t_ns, {
             "t_s": f.t_s, "id": f.arbitration_id,
             "id_hex": f"0x{f.arbitration_id:08X}" if f.extended else f"0x{f.arbitration_id:03X}",
-            "extended": f.extended, "remote": f.remote, "dlc": f.dlc, "data": list(f.data),
+            "extended": f.extended, "remote": f.remote, "error_frame": f.error, "dlc": f.dlc,
+            "data": list(f.data),
             "data_hex": f.data.hex(" ").upper(), "direction": "rx" if f.rx else "tx",
             "motor": d.motor, "protocol": d.protocol, "command": d.command,
             "decoded": _json_safe(d.fields), "decode_error": d.error})
     return undecoded
+
+
+_ERROR_FRAME = Decoded(None, None, "ERROR_FRAME", {})
 
 
 def _json_safe(fields: dict[str, Any]) -> dict[str, Any]:
