@@ -275,6 +275,35 @@ def test_the_cli_says_the_scene_rate_and_writes_the_file(recording, tmp_path,
     assert doc["scene_rate_hz"] == 5.0 and doc["messages"]["/telemetry"] == doc["telemetry_rows"]
 
 
+def test_a_fault_shows_in_the_log_channel_where_it_happened(tmp_path) -> None:
+    """A drive error 0.5 s into the run: the fault is an ERROR on ``/log`` at its time,
+    the transition to FAULT a WARNING, and the export still has every row and frame."""
+    from wristctl.control.session import open_scene
+
+    scene = tmp_path / "export_tilt.yaml"
+    scene.write_text(_SCENE, encoding="utf-8")
+    record = tmp_path / "rec"
+    with open_scene(scene, prepared=prepare(scene, table_progress=False),
+                    record_dir=record) as run:
+        clock = run.controller.clock
+        wrist = run.rig.wrist
+        clock.call_at(clock.now() + 0.5, lambda: wrist.raise_error("M1"))
+        summary = run.run(handle_signals=False)
+    assert summary["final_state"] == "FAULT"
+    result = export_mcap(record, tmp_path / "fault.mcap")
+    assert result.counts["/telemetry"] == len(read_telemetry(record / "telemetry.csv")["t_s"])
+    _stats, meta = _summary(tmp_path / "fault.mcap")
+    origin = int(meta["wristctl"]["time_origin_ns"])
+    logs = _messages(tmp_path / "fault.mcap")["/log"]
+    errors = [(t, m) for t, m in logs if m["level"] == fx.LOG_ERROR]
+    fault = summary["faults"][0]
+    assert len(errors) == len(summary["faults"]) == 1
+    assert errors[0][0] == origin + round(fault["t_s"] * 1e9)
+    assert fault["detail"] in errors[0][1]["message"]
+    assert [m["message"].split(":")[0] for _t, m in logs if m["level"] == fx.LOG_WARNING] == [
+        "STOPPING -> FAULT"]
+
+
 # -------------------------------------------------------------------- bad input
 
 
@@ -376,6 +405,8 @@ def test_run_checks_the_mcap_output_before_the_run(tmp_path, capsys) -> None:
     err = _refused(["run", "stiffen", "--mcap", str(out)], capsys)
     assert "--overwrite" in err and out.read_bytes() == b"keep me"
     _refused(["run", "stiffen", "--dry-run", "--mcap", str(tmp_path / "y.mcap")], capsys)
+    err = _refused(["run", "stiffen", "--scene-rate", "10"], capsys)
+    assert "--mcap" in err
 
 
 # ------------------------------------------------------------------ the CAN log

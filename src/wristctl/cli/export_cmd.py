@@ -43,7 +43,6 @@ def add_scene_rate_option(p: argparse.ArgumentParser) -> None:
     from wristctl.export.scene import DEFAULT_SCENE_RATE_HZ
 
     p.add_argument("--scene-rate", type=positive_float, metavar="HZ",
-                   default=DEFAULT_SCENE_RATE_HZ,
                    help="rate of the 3D scene in the MCAP file, in Hz (default "
                         f"{DEFAULT_SCENE_RATE_HZ:g}: each drawn sample is a statics solve; "
                         "telemetry, poses and CAN frames are all kept)")
@@ -73,18 +72,22 @@ def check_mcap_output(path: str, *, overwrite: bool, inputs: tuple[str, ...] = (
                              what="--mcap")
 
 
-def write_mcap(recording: str | Path, out: str | Path, scene_rate_hz: float,
+def write_mcap(recording: str | Path, out: str | Path, scene_rate_hz: float | None,
                *, quiet_stdout: bool = False) -> dict:
     """Export ``recording`` to ``out`` with a progress line on stderr; returns what was
     written (:func:`result_json`) after printing one line about it (stderr when
-    ``quiet_stdout``, e.g. under ``--json``).
+    ``quiet_stdout``, e.g. under ``--json``).  ``scene_rate_hz`` None is the default
+    rate.
 
     The recording is read and checked before the progress line starts, so bad input
     is one line on stderr.
     """
     from wristctl.export.recording import read_recording
+    from wristctl.export.scene import DEFAULT_SCENE_RATE_HZ
     from wristctl.export.writer import export_mcap
 
+    if scene_rate_hz is None:
+        scene_rate_hz = DEFAULT_SCENE_RATE_HZ
     rec = read_recording(recording)
     with ProgressLine() as line:
         result = export_mcap(rec, out, scene_rate_hz=scene_rate_hz,

@@ -78,6 +78,8 @@ def run(args: argparse.Namespace) -> int:
     if args.dry_run and (args.record or args.plot or args.mcap):
         raise UsageError("--dry-run plans offline and records nothing: drop "
                          "--record/--plot/--mcap, or drop --dry-run to run the scene")
+    if args.scene_rate is not None and not args.mcap:
+        raise UsageError("--scene-rate sets the 3D scene of the MCAP file: add --mcap OUT.mcap")
     if args.overwrite and not (args.record or args.mcap):
         raise UsageError("--overwrite replaces a recording or an MCAP file: add --record DIR "
                          "or --mcap OUT.mcap")
