@@ -12,8 +12,10 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float, print_json
 from wristctl.errors import UsageError
+from wristctl.export import DEFAULT_SCENE_RATE_HZ
 from wristctl.progress import ProgressLine
 
 if TYPE_CHECKING:
@@ -23,7 +25,7 @@ if TYPE_CHECKING:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``export`` subcommand."""
     p = sub.add_parser(
-        "export", help="write a recording as one MCAP file (Foxglove, PlotJuggler)",
+        "export", help=command_help("export"),
         description="Write a recording folder (wristctl run --record) as one MCAP file: "
                     "the wrist in 3D from the statics, palm poses and frames, telemetry, "
                     "decoded CAN frames, transitions and faults. See docs/mcap.md.")
@@ -40,8 +42,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def add_scene_rate_option(p: argparse.ArgumentParser) -> None:
     """``--scene-rate HZ`` (shared with ``run --mcap``)."""
-    from wristctl.export.scene import DEFAULT_SCENE_RATE_HZ
-
     p.add_argument("--scene-rate", type=positive_float, metavar="HZ",
                    help="rate of the 3D scene in the MCAP file, in Hz (default "
                         f"{DEFAULT_SCENE_RATE_HZ:g}: each drawn sample is a statics solve; "
@@ -83,7 +83,6 @@ def write_mcap(recording: str | Path, out: str | Path, scene_rate_hz: float | No
     is one line on stderr.
     """
     from wristctl.export.recording import read_recording
-    from wristctl.export.scene import DEFAULT_SCENE_RATE_HZ
     from wristctl.export.writer import export_mcap
 
     if scene_rate_hz is None:

@@ -25,9 +25,6 @@ from wristctl.statics.rotations import quaternion_from_matrix, quaternion_multip
 
 FloatArray = NDArray[np.float64]
 
-DEFAULT_SCENE_RATE_HZ = 30.0
-"""Default rate of the 3D scene [Hz]: one statics solve per drawn sample and entity."""
-
 
 def scene_rows(t_s: FloatArray, rate_hz: float) -> NDArray[np.intp]:
     """Indices of the rows the scene is drawn at: the first row at or after each tick

@@ -37,10 +37,11 @@ import numpy as np
 from wristctl.config.motors import load_motors_config
 from wristctl.control.recorder import TELEMETRY_COLUMNS
 from wristctl.errors import InputError, OutputError
+from wristctl.export import DEFAULT_SCENE_RATE_HZ
 from wristctl.export import foxglove as fx
 from wristctl.export.can_frames import Decoded, FrameDecoder
 from wristctl.export.recording import Recording, read_recording
-from wristctl.export.scene import DEFAULT_SCENE_RATE_HZ, picture, scene_rows, solve_rows
+from wristctl.export.scene import picture, scene_rows, solve_rows
 from wristctl.observations import model_for_recording
 
 #: Topic → schema name, in the order they are registered.
