@@ -304,6 +304,22 @@ def test_a_fault_shows_in_the_log_channel_where_it_happened(tmp_path) -> None:
         "STOPPING -> FAULT"]
 
 
+def test_exporting_with_another_model_than_the_runs_is_warned(recording, exported, tmp_path,
+                                                             monkeypatch, capsys) -> None:
+    """The run's own predictor and the export's model agree to about a micrometre; a
+    recording exported with another wrist.yaml is drawn wrong, and the user is told."""
+    from wristctl.paths import CONFIG_DIR_ENV
+
+    _path, result = exported
+    assert result.model_offset_m < 1e-5
+    other = Path(__file__).parent / "data" / "sim_golden" / "config"  # another mechanism
+    monkeypatch.setenv(CONFIG_DIR_ENV, str(other))
+    assert main(["export", str(recording), "--mcap", str(tmp_path / "x.mcap"), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["model_offset_m"] > 1e-3
+    assert "warning" in err and "another wrist.yaml" in err and "--config-dir" in err
+
+
 # -------------------------------------------------------------------- bad input
 
 

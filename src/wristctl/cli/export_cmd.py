@@ -8,6 +8,7 @@ CAN frame decoded, transitions and faults as logs (``docs/mcap.md``).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -83,7 +84,7 @@ def write_mcap(recording: str | Path, out: str | Path, scene_rate_hz: float | No
     is one line on stderr.
     """
     from wristctl.export.recording import read_recording
-    from wristctl.export.writer import export_mcap
+    from wristctl.export.writer import MODEL_OFFSET_WARN_M, export_mcap
 
     if scene_rate_hz is None:
         scene_rate_hz = DEFAULT_SCENE_RATE_HZ
@@ -102,6 +103,12 @@ def write_mcap(recording: str | Path, out: str | Path, scene_rate_hz: float | No
     if result.unsolved_samples:
         print(f"  {result.unsolved_samples} scene samples without an equilibrium (not drawn)",
               file=stream)
+    if result.model_offset_m > MODEL_OFFSET_WARN_M:
+        print(f"wristctl: warning: at the commanded motors this model puts the palm "
+              f"{result.model_offset_m * 1e3:.2f} mm from where the run's controller "
+              "predicted it (telemetry cmd_p*): the recording was made with another "
+              "wrist.yaml; export with the run's --config-dir to draw its model",
+              file=sys.stderr)
     return doc
 
 
@@ -111,7 +118,9 @@ def result_json(result: ExportResult) -> dict:
             "scene_rate_hz": result.scene_rate_hz, "scene_samples": result.scene_samples,
             "telemetry_rows": result.rows, "can_frames": result.frames,
             "undecoded_frames": result.undecoded_frames,
-            "unsolved_samples": result.unsolved_samples}
+            "unsolved_samples": result.unsolved_samples,
+            "model_offset_m": None if math.isnan(result.model_offset_m)
+            else result.model_offset_m}
 
 
 def run(args: argparse.Namespace) -> int:

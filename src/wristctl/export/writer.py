@@ -58,6 +58,9 @@ TOPICS: dict[str, str] = {
 }
 
 _NS = 1_000_000_000
+MODEL_OFFSET_WARN_M = 1e-4
+"""A model offset (:class:`ExportResult`) above this [m] means the export's model is
+not the run's (the run's own predictor agrees with it to about 1 µm)."""
 _ALPHA_COMMANDED = 0.4  # the commanded wrist is drawn see-through over the measured one
 
 
@@ -136,6 +139,12 @@ class ExportResult:
         Frames no codec decoded (each carries its ``decode_error``).
     unsolved_samples : int
         Scene samples without an equilibrium (not drawn).
+    model_offset_m : float
+        Largest distance, over the scene samples, between the palm this model puts at
+        the commanded motors and the one the run's controller predicted there
+        (``cmd_p*``) [m]; NaN without both.  About a micrometre when the export uses
+        the run's model; millimetres mean another ``wrist.yaml`` (see
+        :data:`MODEL_OFFSET_WARN_M`).
     """
 
     path: Path
@@ -146,6 +155,7 @@ class ExportResult:
     frames: int
     undecoded_frames: int
     unsolved_samples: int
+    model_offset_m: float
 
 
 def time_origin_ns(summary: dict[str, Any] | None) -> int:
@@ -278,6 +288,7 @@ def export_mcap(recording: str | Path | Recording, out: str | Path, *,
     commanded = solve_rows(model, actuation, _joints(tel, "sp", rows), solving("commanded"))
     pictures = [[None if eq is None else picture(eq) for eq in eqs]
                 for eqs in (measured, commanded)]
+    offset = _model_offset(commanded, tel, rows)
     tensions = [p.tensions_N.max() for ps in pictures for p in ps if p is not None]
     scale = float(max(tensions)) if tensions else 1.0
     out_path = Path(out)
@@ -291,6 +302,7 @@ def export_mcap(recording: str | Path | Recording, out: str | Path, *,
         "scene_samples": str(len(rows)),
         "tension_scale_max_N": repr(scale),
         "model": model.config.source,
+        "model_offset_m": repr(offset),
     }
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".part",
                                     dir=out_path.parent)
@@ -317,7 +329,17 @@ def export_mcap(recording: str | Path | Recording, out: str | Path, *,
         raise
     unsolved = sum(eq is None for eqs in (measured, commanded) for eq in eqs)
     return ExportResult(out_path, ch.counts, float(scene_rate_hz), len(rows), rec.rows,
-                        len(rec.frames), undecoded, unsolved)
+                        len(rec.frames), undecoded, unsolved, offset)
+
+
+def _model_offset(commanded: list[Any], tel: dict[str, Any], rows: np.ndarray) -> float:
+    """Largest distance between the model's palm at the commanded motors and the run's
+    prediction ``cmd_p*`` at the scene rows [m] (NaN where none can be compared)."""
+    cmd = np.stack([tel[f"cmd_p{a}_m"][rows] for a in "xyz"], axis=1)
+    d = [float(np.linalg.norm(eq.palm_position - c)) for eq, c in zip(commanded, cmd,
+                                                                       strict=True)
+         if eq is not None and np.all(np.isfinite(c))]
+    return max(d) if d else math.nan
 
 
 def _write_scene(ch: _Channels, origin: int, rows: np.ndarray, t: np.ndarray,
