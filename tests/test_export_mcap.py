@@ -162,6 +162,29 @@ def test_times_are_monotone_and_on_the_runs_time_base(recording, exported) -> No
     assert msgs["/can"][0][0] == msgs["/log"][0][0] == origin
 
 
+def test_without_a_start_time_the_origin_keeps_every_time_unsigned(recording,
+                                                                  tmp_path) -> None:
+    """No ``started_utc``: log times are the run's own times (origin 0), unless a pose
+    was captured before t = 0, when whole seconds are added (MCAP times are unsigned)."""
+    rec = _copy(recording, tmp_path / "rec")
+    doc = json.loads((rec / "summary.json").read_text())
+    del doc["started_utc"]
+    (rec / "summary.json").write_text(json.dumps(doc))
+    export_mcap(rec, tmp_path / "a.mcap")
+    assert _summary(tmp_path / "a.mcap")[1]["wristctl"]["time_origin_ns"] == "0"
+    first = _messages(tmp_path / "a.mcap")["/telemetry"][0]
+    assert first[0] == round(first[1]["t_s"] * 1e9)
+    lines = (rec / "telemetry.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[1].split(",")
+    cells[header.index("pose_t_s")] = "-0.25"
+    (rec / "telemetry.csv").write_text("\n".join([lines[0], ",".join(cells), *lines[2:]]) + "\n")
+    export_mcap(rec, tmp_path / "b.mcap")
+    assert _summary(tmp_path / "b.mcap")[1]["wristctl"]["time_origin_ns"] == "1000000000"
+    poses = _messages(tmp_path / "b.mcap")["/palm/measured"]
+    assert poses[0][0] == 1_000_000_000 - 250_000_000
+
+
 def test_set_input_pos_frames_decode_to_the_setpoints_of_their_tick(recording,
                                                                    exported) -> None:
     """Each Set_Input_Pos the controller sent, decoded by the project's codec, is the

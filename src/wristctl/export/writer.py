@@ -176,6 +176,22 @@ def time_origin_ns(summary: dict[str, Any] | None) -> int:
                          ) from None
 
 
+def _origin_before_every_time(origin: int, rec: Recording,
+                              entries: list[tuple[float, int, str]]) -> int:
+    """``origin``, or, when it is 0 (no ``started_utc``) and a time of the recording is
+    negative (a pose captured before the run's t = 0), the whole seconds that make
+    every log time ≥ 0 (MCAP times are unsigned)."""
+    tel = rec.telemetry
+    times = [float(np.nanmin(tel["t_s"]))]
+    if np.any(np.isfinite(tel["pose_t_s"])):
+        times.append(float(np.nanmin(tel["pose_t_s"])))
+    times += [f.t_s for f in rec.frames[:1]] + [e[0] for e in entries[:1]]
+    earliest = min(times)
+    if origin + earliest * _NS >= 0:
+        return origin
+    return math.ceil(-earliest) * _NS
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -275,10 +291,10 @@ def export_mcap(recording: str | Path | Recording, out: str | Path, *,
                          "model: its calibration and mount)")
     model, actuation = model_for_recording(rec.directory)
     decoder = FrameDecoder(load_motors_config())
-    origin = time_origin_ns(rec.summary)
     entries = log_entries(rec.summary)
     tel = rec.telemetry
     t = tel["t_s"]
+    origin = _origin_before_every_time(time_origin_ns(rec.summary), rec, entries)
     rows = scene_rows(t, scene_rate_hz)
 
     def solving(what: str) -> Callable[[int], None]:
@@ -304,20 +320,24 @@ def export_mcap(recording: str | Path | Recording, out: str | Path, *,
         "model": model.config.source,
         "model_offset_m": repr(offset),
     }
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".part",
-                                    dir=out_path.parent)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".part",
+                                        dir=out_path.parent)
+    except OSError as exc:
+        raise OutputError(f"could not write {out_path}: {exc.strerror or exc}") from exc
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as stream:
             ch = _Channels(stream, metadata)
-            say("writing the 3D scene")
+            say("3D scene messages")
             _write_scene(ch, origin, rows, t, tel, pictures, measured, scale)
-            say("writing poses and telemetry")
+            say("poses and telemetry")
             _write_poses(ch, origin, tel)
             _write_telemetry(ch, origin, tel)
-            say(f"writing {len(rec.frames)} CAN frames")
+            say(f"{len(rec.frames)} CAN frames")
             undecoded = _write_can(ch, origin, rec, decoder)
             _write_log(ch, origin, entries)
+            say(f"writing {out_path}")
             ch.finish()
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 → what open() would give
         os.replace(tmp, out_path)
