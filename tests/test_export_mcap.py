@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import sys
 from pathlib import Path
 
 import can
@@ -399,6 +400,16 @@ def test_a_truncated_can_log_is_refused_with_its_line(recording, tmp_path, capsy
     err = _refused(["export", str(rec), "--mcap", str(out)], capsys)
     assert f"can.asc, line {line}" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rec"]
+
+
+def test_without_the_mcap_library_the_extra_is_named(recording, tmp_path, monkeypatch,
+                                                    capsys) -> None:
+    monkeypatch.setitem(sys.modules, "mcap", None)  # import mcap raises ImportError
+    err = _refused(["export", str(recording), "--mcap", str(tmp_path / "x.mcap")], capsys)
+    assert "wristctl[mcap]" in err
+    err = _refused(["run", "stiffen", "--mcap", str(tmp_path / "x.mcap")], capsys)
+    assert "wristctl[mcap]" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_an_existing_output_needs_overwrite(recording, tmp_path, capsys) -> None:
