@@ -105,7 +105,7 @@ def test_message_counts_equal_the_recordings_rows_and_frames(recording, exported
     assert counts == result.counts
     assert counts["/telemetry"] == rows and rows > 500
     assert counts["/can"] == len(frames) and len(frames) > 1000
-    assert counts["/palm/measured"] == samples
+    assert counts["/palm/measured"] == counts["/palm/tilt"] == samples
     assert counts["/wrist/measured"] == counts["/wrist/commanded"] == scene
     assert counts["/log"] == len(summary_doc["transitions"]) + len(summary_doc["faults"])
     # The CAN channel is can.asc frame for frame (python-can's reader as reference).
@@ -249,6 +249,31 @@ def test_the_scenes_tendon_lengths_equal_the_statics_at_the_recorded_motors(
         palm = entity["arrows"][0]["pose"]["position"]
         np.testing.assert_allclose([palm["x"], palm["y"], palm["z"]], eq.palm_position,
                                    atol=tol)
+
+
+def test_the_tilt_channel_is_the_swing_of_the_measured_and_commanded_poses(exported) -> None:
+    """``/palm/tilt`` in degrees, checked against its own rule: the tilt quaternion
+    built from (rx, ry) and the twist about z recompose the measured orientation."""
+    from wristctl.statics.rotations import quaternion_from_tilt, quaternion_multiply
+
+    path, _ = exported
+    msgs = _messages(path)
+    tilts = msgs["/palm/tilt"]
+    moved = 0.0
+    for (t, tilt), (u, pose) in zip(tilts, msgs["/palm/measured"], strict=True):
+        assert t == u
+        q = pose["pose"]["orientation"]
+        twist = np.radians(tilt["measured_twist_deg"])
+        swing = quaternion_from_tilt(np.radians(tilt["measured_rx_deg"]),
+                                     np.radians(tilt["measured_ry_deg"]))
+        back = quaternion_multiply(swing, [np.cos(twist / 2), 0.0, 0.0, np.sin(twist / 2)])
+        back = back if back[0] >= 0 else -back
+        np.testing.assert_allclose(back, [q["w"], q["x"], q["y"], q["z"]], atol=1e-12)
+        if tilt["commanded_rx_deg"] is not None:
+            assert tilt["error_rx_deg"] == pytest.approx(
+                tilt["commanded_rx_deg"] - tilt["measured_rx_deg"], abs=1e-12)
+        moved = max(moved, abs(tilt["measured_rx_deg"]))
+    assert 7.0 < moved < 9.0  # the scene tilts 8 deg about x
 
 
 def test_the_palm_model_pose_is_the_statics_at_the_measured_motors(exported) -> None:

@@ -43,6 +43,7 @@ from wristctl.export.can_frames import Decoded, FrameDecoder
 from wristctl.export.recording import Recording, read_recording
 from wristctl.export.scene import picture, scene_rows, solve_rows
 from wristctl.observations import model_for_recording
+from wristctl.statics.rotations import swing_twist
 
 #: Topic → schema name, in the order they are registered.
 TOPICS: dict[str, str] = {
@@ -51,6 +52,7 @@ TOPICS: dict[str, str] = {
     "/palm/measured": "foxglove.PoseInFrame",
     "/palm/commanded": "foxglove.PoseInFrame",
     "/palm/model": "foxglove.PoseInFrame",
+    "/palm/tilt": "wristctl.PalmTilt",
     "/tf": "foxglove.FrameTransform",
     "/telemetry": "wristctl.Telemetry",
     "/can": "wristctl.CanFrame",
@@ -82,6 +84,26 @@ def telemetry_schema() -> dict[str, Any]:
             "description": "One control tick of a wristctl recording (telemetry.csv row); "
                            "SI units as the field names say",
             "type": "object", "properties": props, "required": list(TELEMETRY_COLUMNS)}
+
+
+def tilt_schema() -> dict[str, Any]:
+    """JSON schema of a ``/palm/tilt`` message: the palm's tilt and twist [deg] measured
+    at a pose sample, with the tilt commanded in that tick (README *Conventions*:
+    swing–twist, the tilt as a rotation vector about x and y)."""
+    deg = "[deg] (null: not available)"
+    props = {"t_s": {"type": "number", "description": "capture time [s]"}}
+    for name, what in (("measured_rx_deg", "measured tilt about x"),
+                       ("measured_ry_deg", "measured tilt about y"),
+                       ("measured_twist_deg", "measured twist about the palm's z"),
+                       ("commanded_rx_deg", "commanded tilt about x"),
+                       ("commanded_ry_deg", "commanded tilt about y"),
+                       ("error_rx_deg", "commanded − measured, about x"),
+                       ("error_ry_deg", "commanded − measured, about y")):
+        props[name] = _nullable("number", f"{what} {deg}")
+    return {"title": "wristctl.PalmTilt",
+            "description": "The palm's tilt at a motion-capture sample, measured and "
+                           "commanded, in degrees (the paper's Figure 13 rotation panels)",
+            "type": "object", "properties": props, "required": list(props)}
 
 
 def can_schema() -> dict[str, Any]:
@@ -224,7 +246,8 @@ class _Channels:
         self.writer.start(profile="", library="wristctl")
         self.writer.add_metadata("wristctl", metadata)
         schema_ids: dict[str, int] = {}
-        own = {"wristctl.Telemetry": telemetry_schema(), "wristctl.CanFrame": can_schema()}
+        own = {"wristctl.Telemetry": telemetry_schema(), "wristctl.CanFrame": can_schema(),
+               "wristctl.PalmTilt": tilt_schema()}
         self.channel: dict[str, int] = {}
         for topic, name in TOPICS.items():
             if name not in schema_ids:
@@ -410,6 +433,25 @@ def _write_poses(ch: _Channels, origin: int, tel: dict[str, Any]) -> None:
         t_ns = _ns(origin, float(pose_t[i]))
         ch.add("/palm/measured", t_ns, fx.pose_in_frame(t_ns, "forearm", p[i], q[i]))
         ch.add("/tf", t_ns, fx.frame_transform(t_ns, "forearm", "palm_measured", p[i], q[i]))
+        ch.add("/palm/tilt", t_ns, _tilt_message(float(pose_t[i]), q[i], cmd_q[i]))
+
+
+def _tilt_deg(q: np.ndarray) -> tuple[float | None, float | None, float | None]:
+    if not np.all(np.isfinite(q)):
+        return None, None, None
+    (rx, ry), twist = swing_twist(q)
+    return math.degrees(rx), math.degrees(ry), math.degrees(twist)
+
+
+def _tilt_message(t_s: float, measured_q: np.ndarray, commanded_q: np.ndarray
+                  ) -> dict[str, Any]:
+    """A ``/palm/tilt`` message (:func:`tilt_schema`)."""
+    mx, my, twist = _tilt_deg(measured_q)
+    cx, cy, _ = _tilt_deg(commanded_q)
+    return {"t_s": t_s, "measured_rx_deg": mx, "measured_ry_deg": my,
+            "measured_twist_deg": twist, "commanded_rx_deg": cx, "commanded_ry_deg": cy,
+            "error_rx_deg": None if cx is None or mx is None else cx - mx,
+            "error_ry_deg": None if cy is None or my is None else cy - my}
 
 
 def _write_telemetry(ch: _Channels, origin: int, tel: dict[str, Any]) -> None:
