@@ -2,15 +2,16 @@
 
 The channels and their schemas are listed in ``docs/mcap.md`` (:data:`TOPICS` here).
 Every message is JSON; Foxglove's own types carry Foxglove's published JSON schemas
-(:mod:`wristctl.export.foxglove`), the telemetry and CAN channels a JSON schema of
-their own with the units in the field names.
+(:mod:`wristctl.export.foxglove`); the telemetry, tilt and CAN channels have JSON
+schemas of their own, with the units in the field names.
 
 Times.  Every message's log time is ``origin + t`` where ``t`` is the run's time base
 (``telemetry.csv``'s ``t_s``; ``can.asc``'s times, which python-can writes relative
 to the first frame, the controller's first enable frame at ``t_s = 0``; the
 summary's transition and fault times) and ``origin`` the run's start
-(``summary.json``'s ``started_utc``, whole seconds; 0 without it), so the tracks line
-up and Foxglove's timeline shows the run's date.  The origin is in the file's
+(``summary.json``'s ``started_utc``, whole seconds; without it 0, or the whole
+seconds that keep every time unsigned), so the tracks line up and Foxglove's
+timeline shows the run's date.  The origin is in the file's
 ``wristctl`` metadata record (``time_origin_ns``).
 
 Nothing half-written is left behind: the whole recording is read and checked first,
