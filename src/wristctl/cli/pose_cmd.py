@@ -19,19 +19,22 @@ import math
 import sys
 import threading
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from wristctl.cli.bus_options import add_pose_option, open_pose_source
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float, print_json
 from wristctl.errors import CommunicationError, UsageError
-from wristctl.pose import PoseSample
+
+if TYPE_CHECKING:
+    from wristctl.pose import PoseSample
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``pose`` subcommand."""
     p = sub.add_parser(
         "pose",
-        help="show what a pose source (motion capture, UDP pose stream, CSV) delivers",
+        help=command_help("pose"),
         description=(
             "Read palm poses from one source and show them: the first command to run when "
             "wiring a rig. Live: a progress line with rate, latency and the palm's tilt; "
