@@ -190,8 +190,9 @@ def test_an_impossible_pose_is_counted_and_never_a_sample() -> None:
     from wristctl.mocap import MocapPoseSource
 
     cfg = load_mocap_config()
-    with MocapPoseSource("mock", {"rigid_bodies": "forearm(0,0,0,1,0,0,0);palm(0,0,0.5,1,0,0,0)"},
-                         cfg) as source:
+    with MocapPoseSource.connect(
+            "mock", {"rigid_bodies": "forearm(0,0,0,1,0,0,0);palm(0,0,0.5,1,0,0,0)"},
+            cfg) as source:
         import threading
 
         tick = threading.Event()
@@ -225,6 +226,55 @@ def test_a_frame_without_a_body_or_with_a_broken_one_gives_no_pose() -> None:
     for broken in (body([math.nan, 0, 0], [1, 0, 0, 0]), body([0, 0, 0.03], [0, 0, 0, 0])):
         pose, kind, why = palm_from_frame({**ok, "palm": broken}, cfg)
         assert pose is None and kind == "out_of_bounds" and "'palm'" in why
+
+
+class ScriptedClient:
+    """A libmotioncapture-like client replaying frames at given receive times, then
+    waiting (bounded) until released."""
+
+    def __init__(self, frames: list[tuple[float, dict]]) -> None:
+        import threading
+
+        self._frames = list(frames)
+        self.t = 0.0
+        self.rigidBodies: dict = {}
+        self.done = threading.Event()
+        self.release = threading.Event()
+
+    def waitForNextFrame(self) -> None:
+        if not self._frames:
+            self.done.set()
+            self.release.wait(5.0)
+            return
+        self.t, self.rigidBodies = self._frames.pop(0)
+
+
+def test_a_frozen_stream_and_a_lost_body_are_counted(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from wristctl.mocap import MocapPoseSource
+
+    def body(z):
+        return SimpleNamespace(position=np.array([0.0, 0.0, z]),
+                               rotation=SimpleNamespace(w=1.0, x=0.0, y=0.0, z=0.0))
+
+    both = {"forearm": body(0.0), "palm": body(0.03)}
+    frames = [(0.00, both), (0.01, both), (0.02, both),
+              (0.50, both),  # nothing for 0.48 s > frozen_after_s = 0.2 s
+              (0.51, {"forearm": body(0.0)})]  # the palm lost
+    client = ScriptedClient(frames)
+    source = MocapPoseSource(client, "scripted", load_mocap_config(),
+                             clock_now=lambda: client.t)
+    try:
+        assert client.done.wait(5.0)
+        stats = source.stats()
+        assert (stats["frames"], stats["received"], stats["frozen"], stats["lost_body"]) == (
+            5, 4, 1, 1)
+        assert [s.t for s in source.samples(-1.0, 1.0)] == [0.0, 0.01, 0.02, 0.5]
+        assert "rigid body 'palm' not in the frame" in stats["last_problem"]
+    finally:
+        client.release.set()
+        source.close()
 
 
 def test_pose_usage_errors(capsys: pytest.CaptureFixture[str]) -> None:

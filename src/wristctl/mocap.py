@@ -334,26 +334,8 @@ def palm_from_frame(bodies: Mapping[str, Any], config: MocapConfig
 
 
 # ------------------------------------------------------------------ the source
-class MocapPoseSource:
-    """A :class:`~wristctl.pose.PoseSource` fed by libmotioncapture.
-
-    A daemon thread waits for frames (``waitForNextFrame``, blocking in the library
-    with the GIL released) and keeps the newest ``maxlen`` palm samples.  Stop it with
-    :meth:`close` (or a ``with`` block); a backend that never delivers another frame
-    cannot be interrupted, so the thread is a daemon and ``close`` waits at most
-    ``join_s``.
-
-    Parameters
-    ----------
-    system : str
-        libmotioncapture backend (:data:`SYSTEMS`).
-    options : mapping of str to str
-        Its configuration (``hostname``, ``rigid_bodies`` for the mock …).
-    config : MocapConfig
-    clock_now : callable
-        The receive-time clock (``time.perf_counter``, README Conventions time base).
-    maxlen : int
-        Samples kept.
+def connect_mocap(system: str, options: Mapping[str, str]) -> Any:
+    """``motioncapture.connect(system, options)``, its failures as wristctl errors.
 
     Raises
     ------
@@ -362,28 +344,52 @@ class MocapPoseSource:
     CommunicationError
         The backend could not connect (its own message included).
     """
+    try:
+        import motioncapture
+    except ImportError as exc:
+        raise UsageError("--mocap needs libmotioncapture: pip install 'wristctl[mocap]' "
+                         "(PyPI motioncapture)") from exc
+    try:
+        return motioncapture.connect(system, dict(options))
+    except RuntimeError as exc:
+        if "Unknown motion capture type" in str(exc):
+            raise UsageError(f"--mocap {system}: libmotioncapture does not know this "
+                             f"system; its backends are {list(SYSTEMS)} (as built into "
+                             "the installed wheel)") from exc
+        raise CommunicationError(f"motion capture {system}: cannot connect ({exc})") from exc
 
-    def __init__(self, system: str, options: Mapping[str, str], config: MocapConfig, *,
+
+class MocapPoseSource:
+    """A :class:`~wristctl.pose.PoseSource` fed by a libmotioncapture client.
+
+    A daemon thread waits for frames (``waitForNextFrame``, blocking in the library
+    with the GIL released) and keeps the newest ``maxlen`` palm samples.  Stop it with
+    :meth:`close` (or a ``with`` block); a backend that never delivers another frame
+    cannot be interrupted, so the thread is a daemon and ``close`` waits at most
+    ``join_s``.  :meth:`connect` connects and wraps in one step.
+
+    Parameters
+    ----------
+    client : object
+        A connected ``motioncapture.MotionCapture`` (anything with
+        ``waitForNextFrame()`` and ``rigidBodies``).
+    system : str
+        Its name, for the messages and the summary.
+    config : MocapConfig
+    clock_now : callable
+        The receive-time clock (``time.perf_counter``, README Conventions time base).
+    maxlen : int
+        Samples kept.
+    """
+
+    def __init__(self, client: Any, system: str, config: MocapConfig, *,
                  clock_now: Callable[[], float] = time.perf_counter, maxlen: int = 10_000,
                  join_s: float = 1.0) -> None:
-        try:
-            import motioncapture
-        except ImportError as exc:
-            raise UsageError("--mocap needs libmotioncapture: pip install 'wristctl[mocap]' "
-                             "(PyPI motioncapture)") from exc
         self.system = system
         self.config = config
         self._clock_now = clock_now
         self._join_s = join_s
-        try:
-            self._mc = motioncapture.connect(system, dict(options))
-        except RuntimeError as exc:
-            if "Unknown motion capture type" in str(exc):
-                raise UsageError(f"--mocap {system}: libmotioncapture does not know this "
-                                 f"system; its backends are {list(SYSTEMS)} (as built into "
-                                 "the installed wheel)") from exc
-            raise CommunicationError(f"motion capture {system}: cannot connect "
-                                     f"({exc})") from exc
+        self._mc = client
         self._samples: deque[PoseSample] = deque(maxlen=maxlen)
         self._lock = threading.Lock()
         self.frames = 0
@@ -437,6 +443,12 @@ class MocapPoseSource:
             self._samples.append(PoseSample(t, (float(p[0]), float(p[1]), float(p[2])),
                                             unit_quaternion(q)))
             self.received += 1
+
+    @classmethod
+    def connect(cls, system: str, options: Mapping[str, str], config: MocapConfig,
+                **kwargs: Any) -> MocapPoseSource:
+        """Connect to ``system`` (:func:`connect_mocap`) and read it."""
+        return cls(connect_mocap(system, options), system, config, **kwargs)
 
     def latest(self, t: float | None = None) -> PoseSample | None:
         """The newest sample received at or before ``t`` (now when None)."""

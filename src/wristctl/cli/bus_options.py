@@ -265,7 +265,8 @@ def open_pose_source(args: argparse.Namespace) -> Iterator[Any]:
         from wristctl.mocap import MocapPoseSource, load_mocap_config, parse_mocap_options
 
         name, cfg = parse_mocap_options(system, args.mocap_option)
-        with MocapPoseSource(name, cfg, load_mocap_config(args.mocap_config)) as mocap:
+        config = load_mocap_config(args.mocap_config)
+        with MocapPoseSource.connect(name, cfg, config) as mocap:
             yield mocap
         return
     if getattr(args, "mocap_option", None):
