@@ -421,7 +421,7 @@ def test_tmotor_can_control_drives_the_wrist_across_processes(sim_factory, tmp_p
 # one sim and one controller process, about ten seconds on two cores).
 SLCAN_SCENES = ["square",
                 *(pytest.param(n, marks=pytest.mark.slow)
-                  for n in ("diagonal", "cone", "stiffen", "loaded-wave"))]
+                  for n in ("diagonal", "cone", "stiffen", "wave", "loaded-wave"))]
 
 
 @pytest.mark.parametrize("scene", SLCAN_SCENES)
