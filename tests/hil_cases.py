@@ -428,7 +428,9 @@ SLCAN_SCENES = ["square",
 def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
                                                      tmp_path: Path) -> None:
     extra = ("--scene", scene) if scene == "loaded-wave" else ()
-    sim, group = sim_factory(*extra)
+    # The palm hidden from the motion capture for 0.3 s during the first move: those
+    # samples arrive flagged not tracked, are counted, and never enter the tracking.
+    sim, group = sim_factory(*extra, "--occlude", "0.5:0.3")
     rc, summary = run_json(short_scene(scene, tmp_path), group)
     log = sim.stop()
     assert rc == 0 and not summary["faults"], (summary["faults"], log)
@@ -437,9 +439,12 @@ def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
     assert tracking is not None and tracking["samples"] > 10
     if summary["space"] == "task":
         assert tracking["max_at_dwell"] <= 0.1  # the in-process bound
-    # The pose stream's counts are in the summary; the virtual wrist tracks every sample.
+    # The pose stream's counts are in the summary: every occluded sample was counted
+    # invalid, and the tracking used received (tracked) samples only.
     stream = summary["pose_stream"]
-    assert stream["invalid"] == 0 and stream["rejected"] == 0, stream
+    occluded = re.search(r"(\d+) motion-capture samples occluded", log)
+    assert occluded is not None and int(occluded[1]) > 0, log
+    assert stream["invalid"] == int(occluded[1]) and stream["rejected"] == 0, stream
     assert stream["received"] >= tracking["samples"], stream
     # The frames crossed the adapter: it accepted the host's and passed the drives'.
     accepted = re.search(r"(\d+) host frames accepted, (\d+) refused", log)

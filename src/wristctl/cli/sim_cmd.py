@@ -13,7 +13,9 @@ frame, sent at its ``t_s = 0``), so that the file pairs with the run's telemetry
 ``calibrate fit --mocap``.  ``--slcan PATH`` puts the drives behind an emulated
 CAN–USB adapter instead (:mod:`wristctl.sim.slcan`): a pseudo-terminal speaking the
 LAWICEL/slcan protocol, PATH a link to it, the wire at ``--bitrate`` (1 Mbit/s by
-default); the controller opens it with python-can's ``slcan`` interface.  Once
+default); the controller opens it with python-can's ``slcan`` interface.
+``--occlude AFTER_S:FOR_S`` hides the palm from the motion capture for a while (the
+samples go out flagged not tracked).  Once
 serving, the process prints one line starting ``wristctl sim: serving`` on stderr.
 """
 
@@ -82,6 +84,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "reports DRV_FAULT and disarms) or reboot; repeatable, e.g. "
                         "1.5:silence:M3; with --slcan also AFTER_S:unplug (the adapter's "
                         "terminal closes and the sim stops)")
+    p.add_argument("--occlude", metavar="AFTER_S:FOR_S", type=_occlusion,
+                   help="hide the palm from the motion capture for FOR_S seconds, AFTER_S "
+                        "after the first drive enters closed loop: those samples are "
+                        "published flagged not tracked (--pose-udp) and left out of "
+                        "--pose-csv, e.g. 0.5:0.3")
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="stop after this many seconds (default: run until interrupted)")
     p.set_defaults(handler=run)
@@ -112,6 +119,25 @@ def _fault(text: str) -> tuple[float, str, str]:
         raise argparse.ArgumentTypeError(f"fault kind must be one of "
                                          f"{[*FAULT_KINDS, UNPLUG]}, got {kind!r}")
     return after_s, kind, motor
+
+
+def _occlusion(text: str) -> tuple[float, float]:
+    after, sep, length = text.partition(":")
+    try:
+        a, d = float(after), float(length)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected AFTER_S:FOR_S in seconds (e.g. 0.5:0.3), "
+                                         f"got {text!r}") from None
+    if not sep or not (a >= 0.0 and d > 0.0):
+        raise argparse.ArgumentTypeError(f"expected AFTER_S >= 0 and FOR_S > 0 seconds, got "
+                                         f"{text!r}")
+    return a, d
+
+
+def _occluded(t: float, t_armed: float, occlusion: tuple[float, float]) -> bool:
+    """Is a sample captured at ``t`` [s] inside the occlusion window?"""
+    start = t_armed + occlusion[0]
+    return start <= t < start + occlusion[1]
 
 
 def _armed(wrist: Any) -> bool:
@@ -205,6 +231,7 @@ def run(args: argparse.Namespace) -> int:
             t_start = wrist.clock.now()
             last = -float("inf")
             unplugged = False
+            occluded = 0
             try:
                 announce("sim")
                 with _unplug_expected(lambda: unplugged), wrist:
@@ -236,13 +263,21 @@ def run(args: argparse.Namespace) -> int:
                         new = wrist.pose_source.samples(last, now)
                         if new:
                             last = new[-1].t
+                        if t_armed is not None and args.occlude is not None:
+                            hidden = [s for s in new if _occluded(s.t, t_armed, args.occlude)]
+                            occluded += len(hidden)
+                        else:
+                            hidden = []
                         if publisher is not None:
                             for sample in new:
-                                publisher.publish(sample)
+                                if sample in hidden:
+                                    publisher.publish_lost(sample.t)
+                                else:
+                                    publisher.publish(sample)
                         t_run = wrist.first_command_t  # the run's t_s = 0 (CSV time base)
                         if writer is not None and pose_file is not None and t_run is not None:
                             for sample in new:
-                                if sample.t >= t_run:
+                                if sample.t >= t_run and sample not in hidden:
                                     writer.writerow([repr(x) for x in
                                                      (sample.t - t_run, *sample.as_row()[1:])])
                             pose_file.flush()
@@ -253,6 +288,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"wristctl sim: stopped after {wrist.clock.now() - t_start:.1f} s: "
                   f"{c.rx} frames received, {c.tx} sent, {c.tx_failed} refused by the bus, "
                   f"{wrist.plant.solves} equilibria", file=sys.stderr)
+            if args.occlude is not None:
+                print(f"wristctl sim: {occluded} motion-capture samples occluded (sent without "
+                      "a pose, flagged not tracked)", file=sys.stderr)
             if args.slcan is not None:
                 a = bus.adapter.counters
                 print(f"wristctl sim: slcan adapter: {a.commands} commands, {a.errors} "
