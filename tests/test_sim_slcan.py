@@ -259,3 +259,7 @@ def test_sim_slcan_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     with pytest.raises(SystemExit):
         main(["sim", "--slcan", link, "--fault", "1:unplug:M1"])
     assert "unplug takes no motor" in capsys.readouterr().err
+    for bad in ("soon", "1:0", "-1:0.3"):
+        with pytest.raises(SystemExit):
+            main(["sim", "--interface", "virtual", "--channel", "x", "--occlude", bad])
+        assert "AFTER_S" in capsys.readouterr().err, bad
