@@ -261,5 +261,5 @@ def test_sim_slcan_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert "unplug takes no motor" in capsys.readouterr().err
     for bad in ("soon", "1:0", "-1:0.3"):
         with pytest.raises(SystemExit):
-            main(["sim", "--interface", "virtual", "--channel", "x", "--occlude", bad])
+            main(["sim", "--interface", "virtual", "--channel", "x", f"--occlude={bad}"])
         assert "AFTER_S" in capsys.readouterr().err, bad
