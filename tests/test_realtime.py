@@ -80,3 +80,45 @@ def test_the_collector_is_off_during_motion_and_collects_only_when_asked() -> No
     s = pause.summary()
     assert s["collections"] == 1 and s["collected_objects"] >= 2
     assert s["collection_longest_s"] == s["collection_total_s"] >= 0.0
+
+
+def _wristctl(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "wristctl", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_realtime_options_are_refused_clearly_before_anything_runs(tmp_path) -> None:
+    """--cpu outside the allowed set, a bad CPU list, a priority out of range and a
+    real-time priority on the simulated clock: exit 2 naming the option, nothing
+    recorded."""
+    record = tmp_path / "rec"
+    for args, says in ((["--cpu", "4096"], "--cpu: CPU 4096 is not available"),
+                       (["--cpu", "1-0"], "argument --cpu: CPU range '1-0' runs backwards"),
+                       (["--rt-priority", "5"], "--rt-priority is for a loop on the real clock")):
+        got = _wristctl("run", "square", "--record", str(record), *args)
+        assert got.returncode == 2 and says in got.stderr, (args, got.stderr)
+        assert not record.exists() or not any(record.iterdir())
+    got = _wristctl("calibrate", "zero", "--rt-priority", "5")
+    assert got.returncode == 2 and "(a real bus)" in got.stderr, got.stderr
+
+
+def test_a_run_pauses_the_collector_during_motion_and_restores_it(monkeypatch) -> None:
+    """The controller collects only between segments: at each segment after the first
+    and at each dwell's start; afterwards the collector is as it was."""
+    from pathlib import Path
+
+    from wristctl.control.session import prepare, run_scene
+    from wristctl.paths import CONFIG_DIR_ENV
+
+    data = Path(__file__).parent / "data" / "sim_golden"
+    monkeypatch.setenv(CONFIG_DIR_ENV, str(data / "config"))  # the short scene's mechanism
+    scene = data / "short_tilt.yaml"
+    prepared = prepare(scene, table_progress=False)
+    was = gc.isenabled()
+    summary = run_scene(scene, prepared=prepared, handle_signals=False)
+    assert gc.isenabled() == was and gc.get_freeze_count() == 0
+    moves = sum(1 for seg in prepared.segments if seg.kind == "move")
+    expected = (len(prepared.segments) - 1) + moves
+    pause = summary["garbage_collector"]
+    assert pause["collector"] == "paused during motion"
+    assert pause["collections"] == expected and pause["frozen_objects"] > 0

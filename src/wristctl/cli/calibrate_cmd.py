@@ -17,7 +17,13 @@ from wristctl.cli.bus_options import (
     virtual_plant,
 )
 from wristctl.cli.commands import command_help
-from wristctl.cli.common import finite_float, positive_float, print_json
+from wristctl.cli.common import (
+    add_realtime_options,
+    apply_realtime_options,
+    finite_float,
+    positive_float,
+    print_json,
+)
 from wristctl.cli.config_cmd import announce
 
 
@@ -40,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "M1/M2 by load balance or zero tilt)")
     add_bus_options(z)
     _common(z)
+    add_realtime_options(z)
     z.add_argument("--no-pose", action="store_true",
                    help="centre M1/M2 by Iq balance even when a pose source exists")
     z.add_argument("--out", metavar="CAL.yaml",
@@ -53,6 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = steps.add_parser("sweep", help="run the excitation grid and record it like `run`")
     add_bus_options(s)
     _common(s)
+    add_realtime_options(s)
     s.add_argument("--record", metavar="DIR", required=True,
                    help="write telemetry.csv, can.asc, summary.json and scene.yaml into DIR")
     s.add_argument("--load-kg", type=positive_float, metavar="KG",
@@ -138,6 +146,9 @@ def zero(args: argparse.Namespace) -> int:
     _check_out(args, [*args.calibration, *args.plant, *([args.settings] if args.settings else [])])
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
+    apply_realtime_options(args, "calibrate zero",
+                           real_time=real or bool(getattr(args, "realtime", False)))
+    if args.record:
         start_record_dir(args.record)
     settings = load_calibration_settings(args.settings).zero
     announce("calibrate zero")
@@ -178,6 +189,8 @@ def sweep(args: argparse.Namespace) -> int:
 
     real = uses_real_bus(args)
     check_record_dir(args.record, overwrite=args.overwrite)
+    apply_realtime_options(args, "calibrate sweep",
+                           real_time=real or bool(getattr(args, "realtime", False)))
     start_record_dir(args.record)
     settings = load_calibration_settings(args.settings).sweep
     announce("calibrate sweep")

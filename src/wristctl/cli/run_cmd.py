@@ -19,7 +19,13 @@ from wristctl.cli.bus_options import (
     virtual_plant,
 )
 from wristctl.cli.commands import command_help
-from wristctl.cli.common import positive_float, print_json, require_plotting
+from wristctl.cli.common import (
+    add_realtime_options,
+    apply_realtime_options,
+    positive_float,
+    print_json,
+    require_plotting,
+)
 from wristctl.cli.export_cmd import add_scene_rate_option, check_mcap_output, write_mcap
 from wristctl.errors import UsageError
 from wristctl.interrupts import exit_code
@@ -62,6 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run the built-in virtual wrist in real time instead of simulated time")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_pose_option(p)
+    add_realtime_options(p)
     p.set_defaults(handler=run)
 
 
@@ -95,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         check_record_dir(args.record, overwrite=args.overwrite)
     if args.mcap:
         check_mcap_output(args.mcap, overwrite=args.overwrite)
+    apply_realtime_options(args, "run", real_time=real_bus or args.realtime)
     prepared = prepare(args.scene, calibration=args.calibration)
     rate = args.rate or prepared.settings.rate_hz
     if args.dry_run:

@@ -36,6 +36,7 @@ from wristctl.canbus.driver import MotorDriver, check_loop_rate
 from wristctl.clock import Clock
 from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor
+from wristctl.control.realtime import CollectorPause
 from wristctl.control.recorder import COLUMN, Recorder
 from wristctl.control.settings import ControllerSettings
 from wristctl.control.timing import TickTimes
@@ -191,6 +192,8 @@ class Controller:
         self._stop_reason: str | None = None
         self._stop_signal: int | None = None
         self._completed = False  # the scene ran to its end
+        # The garbage collector is off during motion; it collects between segments.
+        self._gc: CollectorPause | None = None
         self._row: NDArray[np.float64] | None = None  # telemetry row of the running tick
         self._simulated_clock = bool(getattr(clock, "simulated", False))
         self._coasted = 0  # cycles skipped before the running tick (a stall)
@@ -297,9 +300,10 @@ class Controller:
             return self._finish()
         self._transition(State.RUNNING, f"scene {self.scene.name!r}")
         try:
-            self._completed = self._run_segments()
-            if self._completed:
-                self._controlled_stop("scene complete", fault=False)
+            with CollectorPause() as self._gc:
+                self._completed = self._run_segments()
+                if self._completed:
+                    self._controlled_stop("scene complete", fault=False)
         except BaseException as exc:
             # Anything unexpected during motion still ends in a stop and a closed
             # recording; it is re-raised unless it is a wristctl error (reported).
@@ -363,11 +367,15 @@ class Controller:
             return False
         self._traj = traj
         for index, seg in enumerate(self.segments):
+            if index and self._gc is not None:
+                self._gc.collect()  # between segments: the drives hold their setpoint
             if seg.kind == "move":
                 traj.set_target(seg.target)
                 if not self._loop(index, lambda: traj.step(), task):
                     return False
                 self._dwell = True
+                if self._gc is not None:
+                    self._gc.collect()  # a dwell starts: its target stands still
                 if not self._hold(index, seg.dwell_s, task):
                     return False
                 self._dwell = False
@@ -848,6 +856,7 @@ class Controller:
             "skipped_cycles": st.skipped_cycles,
             "longest_stall_s": st.longest_stall_s,
             "statics_solves_in_loop": self.predictor.solves - self._solves_before,
+            "garbage_collector": None if self._gc is None else self._gc.summary(),
             "stop_time_s": self.stop_time_s,
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
