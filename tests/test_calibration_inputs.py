@@ -11,6 +11,7 @@ derandomised hypothesis, nothing sleeps.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 from collections.abc import Callable
@@ -711,6 +712,54 @@ def test_a_bad_settings_file_is_refused_naming_file_and_key(
     assert info.value.source == str(path)
     assert info.value.key == key
     assert phrase in info.value.problem, info.value.problem
+
+
+def test_a_partial_settings_overlay_changes_only_the_keys_it_names(tmp_path: Path) -> None:
+    """``--settings`` takes a two-key file, as ``--calibration`` takes a partial overlay."""
+    path = _write_yaml(tmp_path / "cal.yaml",
+                       {"zero": {"tilt_tolerance_rad": 0.002, "max_centring_steps": 20}})
+    base = load_calibration_settings()
+    s = load_calibration_settings(overlays=[path])
+    assert (s.zero.tilt_tolerance_rad, s.zero.max_centring_steps) == (0.002, 20)
+    assert s.zero.tilt_tolerance_rad != base.zero.tilt_tolerance_rad
+    assert s.sweep == base.sweep and s.fit == base.fit
+    assert dataclasses.replace(s.zero, tilt_tolerance_rad=base.zero.tilt_tolerance_rad,
+                               max_centring_steps=base.zero.max_centring_steps,
+                               source=base.zero.source) == base.zero
+    assert s.source == f"{CALIBRATION_YAML} + {path}"
+
+
+@pytest.mark.parametrize(("overlay", "key", "phrase"), [
+    ({"zero": {"tilt_tolerance": 0.002}}, "zero.tilt_tolerance", "not present in the base"),
+    ({"homing": {}}, "homing", "not present in the base"),
+    (["zero"], "<document>", "must be a mapping"),
+])
+def test_a_settings_overlay_with_an_unknown_key_is_refused_naming_it(
+        tmp_path: Path, overlay: Any, key: str, phrase: str) -> None:
+    path = _write_yaml(tmp_path / "cal.yaml", overlay)
+    with pytest.raises(ConfigError) as info:
+        load_calibration_settings(overlays=[path])
+    assert (info.value.source, info.value.key) == (str(path), key)
+    assert phrase in info.value.problem, info.value.problem
+
+
+def test_an_overlaid_value_is_still_validated(tmp_path: Path) -> None:
+    path = _write_yaml(tmp_path / "cal.yaml", {"sweep": {"grid_points": 4}})
+    with pytest.raises(ConfigError, match="odd") as info:
+        load_calibration_settings(overlays=[path])
+    assert info.value.key == "sweep.grid_points" and str(path) in info.value.source
+
+
+def test_fit_reads_a_partial_settings_overlay(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = write_recording(tmp_path / "short", synthetic_columns(3))
+    out = tmp_path / "cal.yaml"
+    settings = _write_yaml(tmp_path / "settings.yaml", {"fit": {"min_dwells": 4}})
+    assert main(["calibrate", "fit", str(rec), "--settings", str(settings),
+                 "--out", str(out)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert "3 dwell(s)" in line and "at least 4" in line, line
+    assert not out.exists()
 
 
 # ---------------------------------------------------------------------- 5. overlays

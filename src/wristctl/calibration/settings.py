@@ -7,12 +7,21 @@ Validated once, at load, into frozen dataclasses: :class:`ZeroSettings` (the
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from wristctl.calibration.fit import FitOptions
-from wristctl.config._schema import Where, as_float, as_int, as_list, as_mapping, load_yaml
+from wristctl.config._schema import (
+    Where,
+    as_float,
+    as_int,
+    as_list,
+    as_mapping,
+    load_yaml,
+    merge_overlay,
+)
 from wristctl.paths import default_config_file
 
 PathLike = str | Path
@@ -173,8 +182,25 @@ class CalibrationSettings:
     max_clock_mismatch_s: float
 
 
-def load_calibration_settings(path: str | Path | None = None) -> CalibrationSettings:
-    """Load and check ``calibration.yaml`` (the built-in one when None).
+def load_calibration_settings(path: PathLike | None = None,
+                              overlays: Sequence[PathLike] = ()) -> CalibrationSettings:
+    """Load and check ``calibration.yaml`` (the built-in one when None), with overlays.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A whole calibration settings file; the built-in (or ``--config-dir``)
+        ``calibration.yaml`` when None.
+    overlays : sequence of str or Path
+        Partial settings files applied on top, in order (``calibrate --settings``): each
+        changes only the keys it names, e.g. ``zero: {tilt_tolerance_rad: 0.002}``, and
+        may not name a key the base does not have.  Merged as ``--calibration``
+        overlays are merged on ``wrist.yaml``.
+
+    Returns
+    -------
+    CalibrationSettings
+        Its ``source`` names the base and every overlay (``base + overlay``).
 
     Raises
     ------
@@ -182,7 +208,15 @@ def load_calibration_settings(path: str | Path | None = None) -> CalibrationSett
         Naming the file and key: unknown or missing keys, wrong types or signs.
     """
     data, where = load_yaml(default_config_file("calibration.yaml") if path is None else path)
-    return parse_calibration_settings(data, where)
+    sources = [where.source]
+    for overlay in overlays:
+        odata, owhere = load_yaml(overlay)
+        if not isinstance(odata, Mapping):
+            raise owhere.error("a settings overlay must be a mapping of calibration.yaml "
+                               "sections (zero, sweep, fit) to the keys it changes")
+        data = merge_overlay(data, odata, owhere)
+        sources.append(owhere.source)
+    return parse_calibration_settings(data, Where(" + ".join(sources)))
 
 
 def parse_calibration_settings(data: Any, where: Where) -> CalibrationSettings:

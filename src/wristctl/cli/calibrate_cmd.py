@@ -85,7 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--node-offsets", action="store_true",
                    help="also fit x-y offsets of the palm's tendon nodes N5..N8")
     f.add_argument("--settings", metavar="PATH",
-                   help="calibration settings (default: the built-in calibration.yaml)")
+                   help="a calibration.yaml overlay: only the keys it names change, e.g. "
+                        "zero.tilt_tolerance_rad (default: none)")
     f.add_argument("--json", action="store_true", help="print the report as JSON")
     f.set_defaults(handler=fit)
 
@@ -93,7 +94,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _common(p: argparse.ArgumentParser) -> None:
     add_plant_options(p)
     p.add_argument("--settings", metavar="PATH",
-                   help="calibration settings (default: the built-in calibration.yaml)")
+                   help="a calibration.yaml overlay: only the keys it names change, e.g. "
+                        "zero.tilt_tolerance_rad (default: none)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -138,7 +140,7 @@ def zero(args: argparse.Namespace) -> int:
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
         start_record_dir(args.record)
-    settings = load_calibration_settings(args.settings).zero
+    settings = load_calibration_settings(overlays=[args.settings] if args.settings else []).zero
     announce("calibrate zero")
     stop = StopFlag()
     plant, sim = ((), None) if real else virtual_plant(args)
@@ -178,7 +180,7 @@ def sweep(args: argparse.Namespace) -> int:
     real = uses_real_bus(args)
     check_record_dir(args.record, overwrite=args.overwrite)
     start_record_dir(args.record)
-    settings = load_calibration_settings(args.settings).sweep
+    settings = load_calibration_settings(overlays=[args.settings] if args.settings else []).sweep
     announce("calibrate sweep")
     progress = SceneProgress()
     progress.update("  planning the sweep grid and checking it offline")
@@ -233,7 +235,7 @@ def fit(args: argparse.Namespace) -> int:
               *(str(Path(r) / name) for r in args.recordings
                 for name in ("telemetry.csv", "summary.json", "scene.yaml"))]
     _check_out(args, inputs)
-    settings = load_calibration_settings(args.settings)
+    settings = load_calibration_settings(overlays=[args.settings] if args.settings else [])
     base = load_wrist_config(None, tuple(args.calibration))
     amap = ActuationMap.from_config(base)
     names = None
