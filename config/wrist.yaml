@@ -5,10 +5,10 @@
 # which writes this file: do not edit the values by hand, re-run the tool.  Every
 # value carries its provenance: paper (Table 2 or a section), identified (from which
 # numbers, ± a standard uncertainty with each target's tolerance as its σ), or
-# assumed.  This supersedes the guesses of DESIGN.md (README, Configuration
-# reference); `wristctl paper` compares this model with the paper.
+# assumed (docs/configuration.md lists them); `wristctl paper` compares this model
+# with the paper (docs/paper.md).
 # Table 2's w, w_c read as diameters (section: round; the other reading fits
-# worse, see the README).  Calibration (`wristctl calibrate fit`) overlays measured
+# worse, docs/paper.md).  Calibration (`wristctl calibrate fit`) overlays measured
 # values on top of this file.
 # At these values: cone 33.74 deg, limits 32.24 / 31.05 deg, sag 8.887 mm (all: wristctl paper).
 #

@@ -1,7 +1,7 @@
 """Shared fixtures: leak-checked virtual CAN buses and a small scripted ODrive.
 
 Every test gets its own virtual channel, so frames never cross between tests.  A bus
-left open at the end of a test fails that test (STYLE.md §1): open buses in ``with``
+left open at the end of a test fails that test: open buses in ``with``
 blocks.  Nothing here sleeps; waits are bounded ``recv(timeout=...)`` calls.
 """
 

@@ -192,7 +192,8 @@ def test_gain_and_stiffness_move_the_take_up_as_the_statics_predict(tmp_path: Pa
     current, which the gain turns into a different tension and travel: the offset
     error is what the plant's own statics put between its crossing and its zero
     (measured on the default wrist.yaml with tendons −20 %: −0.36 mm; −1.28 mm on
-    DESIGN.md's stiffer mechanism, whose take-up lay 8 mm below neutral).  The test
+    a stiffer mechanism (20 kN/m tendons, no body contact), whose take-up lay 8 mm
+    below neutral).  The test
     holds the measurement to that prediction within the same 2 µm as the nominal case.
     """
     plant = _plant(tmp_path, gain=0.85, tendon_stiffness=433.2, spring_stiffness=880.0)

@@ -45,8 +45,8 @@ def test_predictor_matches_exact_statics_within_its_radius(model, amap) -> None:
         exact = model.equilibrium(amap.rest_lengths_from_motors(m))
         assert np.max(np.abs(T - exact.tendon_tensions)) < 2e-3  # N, second order
         # m, second order: the identified tendons (541 N/m) follow their rest lengths,
-        # so 0.3 mm off the linearisation costs up to 0.16 um (120 samples); 1e-7 held
-        # for the 20 kN/m tendons of DESIGN.md.  The remaining-length rule is 3 mm.
+        # so 0.3 mm off the linearisation costs up to 0.16 um (120 samples); stiff tendons
+        # (20 kN/m) hold 1e-7.  The remaining-length rule is 3 mm.
         assert np.max(np.abs(L - exact.tendon_lengths)) < 3e-7
         p, q = pred.palm_pose(m)
         assert np.linalg.norm(p - exact.palm_position) < 1e-6  # m, second order

@@ -135,7 +135,7 @@ def test_inverse_kinematics_reports_a_contact_as_the_limit(model) -> None:
 
 
 # The targets of issue 12 on the shipped default config/wrist.yaml.  A target this
-# model does not reach is a strict xfail naming the conflict (README, *Reproducing
+# model does not reach is a strict xfail naming the conflict (docs/paper.md, *Reproducing
 # the paper*): it fails the suite the day it is reached, so the table gets updated.
 MISSED = {
     "cone_deflection_deg": "the contact that stops the single limit also clips the cone; "

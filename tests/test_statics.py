@@ -227,7 +227,7 @@ def test_shortening_all_tendons_raises_radial_stiffness_several_times(model) -> 
     radial = [model.equilibrium([q * MM] * 4).radial_stiffness for q in qs]
     assert np.all(np.diff(radial) > 0), radial
     assert radial[-1] / radial[0] > 5.0
-    # Sanity anchor (DESIGN.md): a few hundred N/m at 30 mm.
+    # Sanity anchor: a few hundred N/m at 30 mm (the paper's radial stiffness, read as N/cm).
     assert 100.0 < model.equilibrium([30 * MM] * 4).radial_stiffness < 1000.0
 
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark the virtual wrist on the simulated clock, today's path beside the old one.
 
-Two parts, each run for the pre-issue-13 simulator (``tools/sim_baseline.py``) and
+Two parts, each run for the reference stepping (``tools/sim_baseline.py``) and
 today's, interleaved in one process (the machine is noisy: medians and ratios), and
 a third that times one sub-step of the drives' cascade for three axes as scalar
 Python, 3-element numpy arrays and a numba kernel:
@@ -359,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("bench-results/sim.json"), help="JSON output")
     args = ap.parse_args(argv)
     print(f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
-          f"old = tools/sim_baseline.py (before issue 13), new = today")
+          f"old = the reference stepping of tools/sim_baseline.py, new = the simulator")
 
     p1 = part1(args.scene, args.repeat, args.scene_rate)
     old, new = p1["median"]["old"], p1["median"]["new"]

@@ -3,7 +3,7 @@
 
 Runs the scene (default ``diagonal``) once per fault of
 :data:`wristctl.testing.campaign.CASES`, injected 2 s into the run on the simulated
-clock, prints the table the README carries and writes JSON.
+clock, prints the table docs/performance.md carries and writes JSON.
 
 Usage: ``python tools/fault_campaign.py [--scene NAME] [--out FILE]``
 """

@@ -4,7 +4,7 @@
 For the full ``prototype`` preset and for variants that keep only one of its effects
 (frame compliance, friction, element and node scatter, transmission gain and zero
 scatter, sensor and motion-capture noise), run the
-user's chain exactly as the README gives it, through the command line:
+user's chain exactly as docs/prototype.md gives it, through the command line:
 
     wristctl calibrate zero  --plant prototype [--sim VARIANT] --out zero.yaml
     wristctl calibrate sweep --plant prototype [--sim VARIANT] --calibration zero.yaml \

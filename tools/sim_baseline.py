@@ -1,13 +1,13 @@
-"""The virtual wrist as it was before issue 13's fast simulator, for the benchmarks only.
+"""A slower reference stepping of the virtual wrist, the baseline of the benchmarks only.
 
-Subclasses of today's classes that put back the old stepping code: per-call
+Subclasses of the simulator's classes with a plainer stepping code: per-call
 ``next_event`` look-ups, the motor cascade through two method calls per sub-step,
 the heating applied per step, every frame through the codec's checked entry points
 (decode and encode), the fault injector and the held-frame queue, owners found by
 asking every drive, a plant ``update`` call per segment with its numpy reductions,
 and in the loopback a receiver list built under a lock, a condition notify per frame
 and ``BusABC.recv``.  They produce the same frames;
-``tools/bench_sim.py`` runs them beside today's path in one process.  :func:`baseline`
+``tools/bench_sim.py`` runs them beside the simulator's own path in one process.  :func:`baseline`
 swaps them into the names ``run_scene`` imports.
 """
 
@@ -62,7 +62,7 @@ class OldWristPlant(WristPlant):
 
 
 class OldODriveAxis(VirtualODriveAxis):
-    """:class:`VirtualODriveAxis` with the pre-issue-13 stepping and frame coding."""
+    """:class:`VirtualODriveAxis` with the reference stepping and frame coding."""
 
     def _power_on(self, t: float) -> None:
         super()._power_on(t)
@@ -182,7 +182,7 @@ class OldODriveAxis(VirtualODriveAxis):
 
 
 class OldVirtualWrist(VirtualWrist):
-    """:class:`VirtualWrist` with the pre-issue-13 stepping (and its drives')."""
+    """:class:`VirtualWrist` with the reference stepping (and its drives')."""
 
     def __init__(self, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)

@@ -2,7 +2,7 @@
 
 Everything wristctl raises on purpose derives from :class:`WristError`, except bad
 arguments to pure functions, which raise :class:`ValueError` stating the shape or
-range received (see STYLE.md §7).  No exception is ever swallowed into ``None``.
+range received.  No exception is ever swallowed into ``None``.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Figures of a recorded run in the style of the paper's Figures 13 and 14.
 
-Reads ``telemetry.csv`` (README *Recording*) and draws, as PNG files:
+Reads ``telemetry.csv`` (``docs/running.md``, *Recording and plotting*) and draws, as PNG files:
 
 * ``displacement.png`` — palm x, y, z displacement [mm] against time;
 * ``rotation.png`` — palm rotation about x and y [deg] against time;

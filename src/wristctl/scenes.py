@@ -2,7 +2,7 @@
 
 A scene is data (``config/scenes/*.yaml`` or any user path), validated once at load
 into a frozen :class:`Scene`.  It declares what it needs so that the controller and
-the simulator compute nothing else (README *Scenes*):
+the simulator compute nothing else (``docs/running.md``, *Scene files*):
 
 * ``space`` — ``task`` (waypoints are palm tilts and stiffness: inverse kinematics
   every tick) or ``motor`` (waypoints are M1/M2 angles and M3 travel: no IK at all);
@@ -129,7 +129,7 @@ class Scene:
 
 def builtin_scene_names() -> tuple[str, ...]:
     """Names of the scenes that can be named: shipped in ``config/scenes``, and in the
-    user's configuration folder's ``scenes/`` (README *Configuration reach*)."""
+    user's configuration folder's ``scenes/`` (``docs/configuration.md``, *Configuration reach*)."""
     return tuple(sorted({p.stem for d in scene_dirs() for p in d.glob("*.yaml")}))
 
 

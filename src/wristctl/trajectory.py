@@ -1,6 +1,6 @@
 """Jerk-limited trajectories with Ruckig (community edition only).
 
-Two modes, as Ruckig intends them (STYLE.md §10):
+Two modes, as Ruckig intends them:
 
 * :func:`plan` — offline ``calculate`` for previews, dry runs and duration estimates;
   the returned :class:`PlannedMove` samples the trajectory with ``at_time``.

@@ -1,6 +1,7 @@
 """Dwell segments of recordings: the steady states ``calibrate fit`` explains.
 
-A recording is a ``wristctl run`` directory (README *Recording*): ``telemetry.csv``
+A recording is a ``wristctl run`` directory (``docs/running.md``, *Recording and
+plotting*): ``telemetry.csv``
 (one row per control tick; the ``dwell`` column is 1 while a waypoint is held) and,
 when written by wristctl, ``summary.json`` (its ``mount`` names the gravity vector and
 any hung load).  The palm pose comes from the telemetry's ``palm_*`` columns (the
@@ -120,7 +121,7 @@ def read_telemetry(path: str | Path, required: Sequence[str]) -> dict[str, Float
     if missing:
         raise CalibrationDataError(
             f"{path}: missing column(s) {missing}; a telemetry CSV needs {list(required)} "
-            "(README, Recording)"
+            "(docs/calibration.md, Input formats)"
         )
     body = [r for r in rows[1:] if r]
     out: dict[str, FloatArray] = {}

@@ -12,7 +12,7 @@ stuff bit itself starts the next run, the worst case is one stuff bit per four
 bits after the first: ``⌊(L − 1) / 4⌋`` for ``L`` stuffable bits (Tindell, Burns
 & Wellings; Davis et al. 2007, "Controller Area Network (CAN) schedulability
 analysis: refuted, revisited and revised", eq. 2).  A standard frame with 8 bytes is
-therefore 111 bits unstuffed and 135 bits at worst (DESIGN.md §3).
+therefore 111 bits unstuffed and 135 bits at worst (``docs/canbus.md``, *Bus load*).
 
 A remote (RTR) frame carries no data field whatever its DLC.
 """

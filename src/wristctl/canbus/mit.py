@@ -1,6 +1,6 @@
 """MIT mini-cheetah protocol codec (CubeMars AK, DAMIAO DM-J); pure functions, no I/O.
 
-Frames (DESIGN.md §3, ``docs/canbus.md``):
+Frames (``docs/canbus.md``):
 
 * special frames, sent to the motor's id: seven ``0xFF`` bytes then ``0xFC`` (enter
   motor mode), ``0xFD`` (exit), ``0xFE`` (set zero) and, DAMIAO only, ``0xFB``

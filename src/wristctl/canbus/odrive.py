@@ -1,6 +1,6 @@
 """ODrive CANSimple codec, firmware 0.6 layout (pure functions, no I/O).
 
-Frame layout (DESIGN.md §3): standard 11-bit arbitration id ``node_id << 5 | cmd_id``,
+Frame layout (``docs/canbus.md``): standard 11-bit arbitration id ``node_id << 5 | cmd_id``,
 payload little-endian, floats IEEE-754 binary32.  A ``Get_*`` value is requested
 with a remote (RTR) frame of the same id; the request's DLC equals the length of the
 answer so that a request and an answer sent at the same moment arbitrate identically

@@ -1,6 +1,6 @@
 """The firmware-style controller: a cyclic executive with a state machine and safety.
 
-Each tick (README *Controller*):
+Each tick (``docs/running.md``, *The controller*):
 
 1. drain feedback (``driver.poll``) and read the newest pose sample, if any;
 2. safety checks: stale feedback, drive error bits, following error;

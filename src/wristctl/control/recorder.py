@@ -1,8 +1,8 @@
 """Recording of a run: telemetry CSV, the raw CAN traffic, and ``summary.json``.
 
 * ``telemetry.csv`` — one row per control tick, columns in :data:`TELEMETRY_COLUMNS`
-  (SI units in the names; README *Recording*).  Rows are buffered in a preallocated
-  array and written in blocks, so a tick never allocates.
+  (SI units in the names; ``docs/running.md``, *Recording and plotting*).  Rows are
+  buffered in a preallocated array and written in blocks, so a tick never allocates.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
   by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.
 * ``summary.json`` — written by the controller at the end.

@@ -15,7 +15,7 @@ MOTORS = ("M1", "M2", "M3")
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    """Loop rate, trajectory limits and safety thresholds (README *Controller*).
+    """Loop rate, trajectory limits and safety thresholds (``docs/running.md``, *The controller*).
 
     Attributes
     ----------

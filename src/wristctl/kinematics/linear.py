@@ -1,6 +1,6 @@
 """The ``linear`` inverse: the quaternion-joint closed form, fitted to the model.
 
-The joint behaves as a quaternion joint (paper §4.2, DESIGN.md §1): the capstans map
+The joint behaves as a quaternion joint (paper §4.2): the capstans map
 almost linearly to the quaternion's vector part, ``θ1 = c1·Qx`` and ``θ2 = c2·Qy``,
 and the screw sets the stiffness.  Here ``log K`` is fitted as a cubic in the screw
 travel plus a term in the tilt, ``log K = p(d3) + b·(Qx² + Qy²)``, and inverted by a

@@ -1,7 +1,7 @@
 """Which implementation solves the statics: the compiled kernel or the numpy reference.
 
-``WRISTCTL_STATICS`` selects it (README *Statics backends and speed*): ``numba`` (the default)
-solves with :mod:`wristctl.statics.kernel`; ``numpy`` with the reference
+``WRISTCTL_STATICS`` selects it (``docs/statics.md``, *The compiled kernel*): ``numba``
+(the default) solves with :mod:`wristctl.statics.kernel`; ``numpy`` with the reference
 :func:`wristctl.statics.solver.solve_equilibrium`.  When numba cannot be imported the
 numpy path is used and a warning says so once on stderr.  Both paths take the same
 arguments, return the same :class:`~wristctl.statics.solver.Solution` and raise the

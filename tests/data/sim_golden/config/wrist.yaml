@@ -1,6 +1,8 @@
 # wristctl default mechanism: the 3-motor suspended-tubercle tensegrity wrist.
 #
-# This is DESIGN.md's interpretation of the paper's Table 2 and Figure 3 (the figures
+# A first interpretation of the paper's Table 2 and Figure 3, pinned for the golden
+# frame logs (tests/test_sim_golden.py) so that a change of the default mechanism does
+# not read as a change of the simulator (the figures
 # are not in the text, so every coordinate here is an assumption that calibration
 # replaces with measured values).  SI units throughout: m, kg, N, N/m, m/s^2.
 # Node coordinates are in the frame of the body that carries them; see the README's
