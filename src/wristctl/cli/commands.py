@@ -13,6 +13,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("wristctl.cli.run_cmd",
             "run a motion script (square, diagonal, wave, stiffen, cone, loaded-wave, or a file)"),
     "plot": ("wristctl.cli.plot_cmd", "draw displacement, rotation and x-y track PNGs of a run"),
+    "export": ("wristctl.cli.export_cmd",
+               "write a recording as one MCAP file (Foxglove, PlotJuggler)"),
     "statics": ("wristctl.cli.statics_cmd",
                 "forward statics: palm pose, tensions and stiffness for given tendons or motors"),
     "ik": ("wristctl.cli.ik_cmd",
