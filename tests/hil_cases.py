@@ -495,3 +495,27 @@ def test_slcan_pose_shows_the_virtual_wrists_udp_stream(sim_factory) -> None:
     for s in samples:  # at rest: no tilt, the palm above the forearm
         assert abs(s["quaternion_wxyz"][0] - 1.0) < 1e-9
         assert 0.02 < s["position_m"][2] < 0.05
+
+
+def test_slcan_run_takes_its_palm_pose_from_mocap(sim_factory, tmp_path: Path) -> None:
+    """``run --mocap`` on a bus: the tracking error is measured against the mock
+    backend's palm, held 20° about x, while the scene tilts the wrist's by a few
+    degrees."""
+    from tests.test_mocap import mock_bodies, offset_config
+
+    pytest.importorskip("motioncapture", reason="needs wristctl[mocap]")
+    sim, group = sim_factory()
+    rc, out, err = wristctl("run", str(short_scene("square", tmp_path)), *bus_args(group),
+                            *RATE, "--json", "--mocap", "mock", "--mocap-option",
+                            f"rigid_bodies={mock_bodies()}", "--mocap-config",
+                            str(offset_config(tmp_path)))
+    sim.stop()
+    assert rc in (0, 1), err[-3000:]
+    summary = json.loads(out)
+    assert rc == 0, summary["faults"]
+    stream = summary["pose_stream"]
+    assert stream["system"] == "mock" and stream["received"] > 0, stream
+    assert stream["lost_body"] == stream["out_of_bounds"] == 0, stream
+    tracking = summary["tracking_error_deg"]
+    assert tracking["samples"] > 10
+    assert tracking["max"] > 10.0  # against the mock's 20° palm, not the wrist's own

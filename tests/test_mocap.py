@@ -142,7 +142,8 @@ OFFSET = (np.array([0.0, 0.005, 0.0]), np.array([1.0, 0.0, 0.0, 0.0]))
 TRUTH = (np.array([0.0, 0.0, 0.031]), Q_REL)
 
 
-def _bodies() -> str:
+def mock_bodies() -> str:
+    """The mock backend's ``rigid_bodies`` for the poses above."""
     from wristctl.mocap import relative as rel
 
     inv = rel(*OFFSET, np.zeros(3), np.array([1.0, 0, 0, 0]))
@@ -155,15 +156,16 @@ def _bodies() -> str:
     return ";".join(parts)
 
 
-def _offset_config(tmp_path: Path) -> Path:
+def offset_config(tmp_path: Path) -> Path:
+    """A ``mocap.yaml`` with the offsets above."""
     return _config(tmp_path, forearm__offset_position_m=OFFSET[0].tolist(),
                    palm__offset_position_m=OFFSET[0].tolist())
 
 
 def test_pose_prints_the_palm_in_the_forearm_frame_from_the_mock_backend(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["pose", "--mocap", "mock", "--mocap-option", f"rigid_bodies={_bodies()}",
-               "--mocap-config", str(_offset_config(tmp_path)), "--samples", "5", "--json"])
+    rc = main(["pose", "--mocap", "mock", "--mocap-option", f"rigid_bodies={mock_bodies()}",
+               "--mocap-config", str(offset_config(tmp_path)), "--samples", "5", "--json"])
     out = capsys.readouterr().out
     assert rc == 0
     samples = json.loads(out)["samples"]
@@ -325,30 +327,3 @@ def test_pose_reads_a_csv_file(tmp_path: Path, capsys: pytest.CaptureFixture[str
     samples = json.loads(capsys.readouterr().out)["samples"]
     assert [s["t_s"] for s in samples] == [0.0, 0.1]
     assert samples[1]["quaternion_wxyz"] == list(CsvPoseSource(path).latest(0.1).quaternion_wxyz)
-
-
-def test_run_on_a_bus_takes_its_palm_pose_from_mocap(tmp_path: Path, virtual_bus,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
-    """``run --mocap`` on a bus (the virtual wrist served in real time on a python-can
-    virtual channel): the tracking error is measured against the mock's palm, which is
-    held 20° about x while the scene tilts the real one by a few degrees."""
-    from tests.hil_cases import short_scene
-
-    from wristctl.clock import RealClock
-    from wristctl.config.wrist import load_wrist_config
-    from wristctl.sim import VirtualWrist
-
-    plant = load_wrist_config(None, ())
-    with virtual_bus() as bus, VirtualWrist(bus, plant=plant, clock=RealClock()):
-        rc = main(["run", str(short_scene("square", tmp_path)), "--interface", "virtual",
-                   "--channel", str(bus.channel_id), "--rate", "100", "--json",
-                   "--mocap", "mock", "--mocap-option", f"rigid_bodies={_bodies()}",
-                   "--mocap-config", str(_offset_config(tmp_path))])
-    summary = json.loads(capsys.readouterr().out)
-    assert rc == 0, summary["faults"]
-    stream = summary["pose_stream"]
-    assert stream["system"] == "mock" and stream["received"] > 0
-    assert stream["lost_body"] == stream["out_of_bounds"] == 0
-    tracking = summary["tracking_error_deg"]
-    assert tracking["samples"] > 10
-    assert tracking["max"] > 10.0  # against the mock's 20° palm, not the wrist's own
