@@ -241,10 +241,13 @@ def test_calibration_request_runs_and_returns_to_idle() -> None:
 
 def test_unsupported_control_mode_refuses_closed_loop_loudly() -> None:
     ax = axis()
-    ax.handle(odrive.encode_set_controller_mode(1, ControlMode.VELOCITY_CONTROL,
-                                                InputMode.VEL_RAMP), 0.0)
-    ax.handle(odrive.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), 0.0)
-    assert ax.state is AxisState.IDLE and ax.axis_error & AxisError.BAD_CONFIG
+    for modes in ((ControlMode.VELOCITY_CONTROL, InputMode.TRAP_TRAJ),
+                  (ControlMode.VOLTAGE_CONTROL, InputMode.PASSTHROUGH),
+                  (ControlMode.POSITION_CONTROL, InputMode.MIRROR)):
+        ax = axis()
+        ax.handle(odrive.encode_set_controller_mode(1, *modes), 0.0)
+        ax.handle(odrive.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), 0.0)
+        assert ax.state is AxisState.IDLE and ax.axis_error & AxisError.BAD_CONFIG, modes
 
 
 def test_trap_traj_reaches_the_target_and_sets_trajectory_done() -> None:

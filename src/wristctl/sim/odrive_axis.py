@@ -12,11 +12,13 @@ What it models (drive units: turns [rev], rev/s, N·m at the motor, A):
   states (FULL_CALIBRATION_SEQUENCE, MOTOR_CALIBRATION, ENCODER_INDEX_SEARCH,
   ENCODER_OFFSET_CALIBRATION) run for ``calibration_time_s`` and return to IDLE.
   Closed loop is refused while an error is active, and refused with BAD_CONFIG for a
-  control or input mode the model does not implement (position control with
-  PASSTHROUGH, POS_FILTER or TRAP_TRAJ input), so that a host relying on another
-  mode fails loudly instead of moving wrongly.  On entering closed loop the input
-  position is set to the current estimate, as the firmware does, so the axis does
-  not jump.
+  control or input mode the model does not implement (it implements position
+  control with PASSTHROUGH, POS_FILTER or TRAP_TRAJ input, velocity control with
+  PASSTHROUGH or VEL_RAMP, torque control with PASSTHROUGH or TORQUE_RAMP), so that
+  a host relying on another mode fails loudly instead of moving wrongly; the same
+  modes set in closed loop fault the axis with BAD_CONFIG.  On entering closed loop
+  (or position control from another mode) the input position is set to the current
+  estimate, as the firmware does, so the axis does not jump.
 * **Errors.** An error sets bits in ``active_errors`` and ``disarm_reason`` and
   disarms to IDLE with procedure result DISARMED; the heartbeat's Axis_Error is
   ``active_errors | disarm_reason`` (0.6 docs); Clear_Errors clears both.  Estop
@@ -46,10 +48,17 @@ What it models (drive units: turns [rev], rev/s, N·m at the motor, A):
   broadcast id 0x3F answer with the node id and serial number (discovery); an
   Address data frame carrying this drive's serial number gives it a new node id.
 * **SDO.** RxSdo reads and writes the endpoints of ``config/odrive_endpoints.json``
-  (:mod:`wristctl.canbus.endpoints`); a read is answered with TxSdo.  An unknown
-  endpoint, a write to a read-only one or a value the drive cannot use is answered
-  with a TxSdo whose Reserved0 byte names the problem (:class:`~wristctl.canbus.odrive.SdoStatus`)
-  and counted in :attr:`AxisCounters.sdo_errors`.
+  (:mod:`wristctl.canbus.endpoints`) and calls its functions (``save_configuration``
+  saves the configuration as Reboot with SAVE_CONFIGURATION does, without the
+  reboot; ``get_adc_voltage(gpio)`` reads 0 V: nothing is wired to the virtual
+  board's GPIOs).  A read, and a call with return values, is answered with TxSdo.
+  What else answers follows the firmware version the model reports
+  (``firmware_version``): 0.6.11 and later confirm every write and call with a
+  TxSdo (the value as stored, or the return values), 0.6.10 and earlier stay
+  silent.  An unknown endpoint, a write to a read-only one or a value the drive
+  cannot use is answered with a TxSdo whose Reserved0 byte names the problem
+  (:class:`~wristctl.canbus.odrive.SdoStatus`) and counted in
+  :attr:`AxisCounters.sdo_errors`.
 * **Plant faults.** :meth:`VirtualODriveAxis.raise_error` is also how the virtual
   wrist reports a mechanism it cannot solve (a setpoint beyond its range): the axis
   disarms with the error bits in its heartbeat while it keeps serving.
@@ -57,8 +66,12 @@ What it models (drive units: turns [rev], rev/s, N·m at the motor, A):
   electrical and mechanical power, Get_Temperature a first-order heating of motor
   and inverter by the copper loss.
 * **Motor.** The firmware's cascade: ``v_cmd = pos_gain·(input_pos − pos) + vel_ff``
-  clamped to the velocity limit, ``τ = vel_gain·(v_cmd − vel) + ∫ + τ_ff`` clamped to
-  ``Kt·current_limit`` (the integrator stops while saturated), and the rotor
+  clamped to the velocity limit (velocity control: ``v_cmd`` is the velocity
+  setpoint, ramped at ``vel_ramp_rate`` in VEL_RAMP), ``τ = vel_gain·(v_cmd − vel) + ∫
+  + τ_ff`` clamped to ``Kt·current_limit`` (the integrator stops while saturated and
+  is held within ``±vel_integrator_limit``; torque control: ``τ`` is the torque
+  setpoint, ramped at ``torque_ramp_rate`` in TORQUE_RAMP, and reduced as the firmware
+  does so that the speed stays within the velocity limit), and the rotor
   ``J·dω/dt = τ − τ_load − b·ω``.  The current loop is taken as ideal
   (Iq_measured = Iq_setpoint = τ/Kt).  Disarmed, the rotor decelerates under Coulomb
   friction and static friction then holds it: the statics plant has no dynamics
@@ -108,8 +121,20 @@ _CALIBRATION_STATES = frozenset({
     AxisState.ENCODER_INDEX_SEARCH,
     AxisState.ENCODER_OFFSET_CALIBRATION,
 })
-_SUPPORTED_INPUT_MODES = frozenset({InputMode.PASSTHROUGH, InputMode.POS_FILTER,
-                                    InputMode.TRAP_TRAJ})
+# Input modes the model implements, per control mode.
+_SUPPORTED_MODES: dict[ControlMode, frozenset[InputMode]] = {
+    ControlMode.POSITION_CONTROL: frozenset({InputMode.PASSTHROUGH, InputMode.POS_FILTER,
+                                             InputMode.TRAP_TRAJ}),
+    ControlMode.VELOCITY_CONTROL: frozenset({InputMode.PASSTHROUGH, InputMode.VEL_RAMP}),
+    ControlMode.TORQUE_CONTROL: frozenset({InputMode.PASSTHROUGH, InputMode.TORQUE_RAMP}),
+}
+# The firmware's defaults of what the host's frames do not set (ODrive 0.6
+# controller config): ramp rates [rev/s², N·m/s] and the integrator limit [N·m].
+_VEL_RAMP_RATE_DEFAULT = 1.0
+_TORQUE_RAMP_RATE_DEFAULT = 0.01
+_VEL_INTEGRATOR_LIMIT_DEFAULT = math.inf
+# The first firmware that confirms SDO writes with a TxSdo.
+_CONFIRMS_WRITES_FROM = (0, 6, 11)
 # Two times closer than this are the same instant [s] (float rounding of k / rate).
 _TIME_EPS = 1e-9
 # Command of each command id (a dict look-up instead of the enum's constructor).
@@ -117,6 +142,7 @@ _COMMANDS = {int(c): c for c in Command}
 # Members the stepping compares against at every sub-step and frame (looking an enum
 # member up on its class costs as much as a dozen float operations on Python 3.11).
 _CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
+_POSITION_CONTROL = ControlMode.POSITION_CONTROL
 _PASSTHROUGH = InputMode.PASSTHROUGH
 _TRAP_TRAJ = InputMode.TRAP_TRAJ
 _SET_INPUT_POS = Command.SET_INPUT_POS
@@ -214,6 +240,9 @@ class _Config:
     traj_inertia: float
     enable_watchdog: bool
     watchdog_timeout: float
+    vel_integrator_limit: float = _VEL_INTEGRATOR_LIMIT_DEFAULT
+    vel_ramp_rate: float = _VEL_RAMP_RATE_DEFAULT
+    torque_ramp_rate: float = _TORQUE_RAMP_RATE_DEFAULT
 
     @classmethod
     def defaults(cls, m: ODriveModelSpec) -> _Config:
@@ -309,6 +338,7 @@ class VirtualODriveAxis:
         self.model = model
         self.serial_number = model.serial_number_base + spec.node_id
         self.endpoints = load_endpoints() if endpoints is None else endpoints
+        self.confirms_writes = tuple(model.firmware_version) >= _CONFIRMS_WRITES_FROM
         self.counters = AxisCounters()
         self._saved = _Config.defaults(model)
         self._motor_temperature_C = self._fet_temperature_C = model.ambient_temperature_C
@@ -545,7 +575,7 @@ class VirtualODriveAxis:
             self._request_state(odrive.decode_set_axis_state(msg).state, t)
         elif cmd is Command.SET_CONTROLLER_MODE:
             modes = odrive.decode_set_controller_mode(msg)
-            cfg.control_mode, cfg.input_mode = modes.control_mode, modes.input_mode
+            self._set_modes(modes.control_mode, modes.input_mode)
         elif cmd is Command.SET_LIMITS:
             lim = odrive.decode_set_limits(msg)
             _positive("Set_Limits", lim.velocity_limit_rev_s, lim.current_limit_A)
@@ -633,8 +663,22 @@ class VirtualODriveAxis:
         ep = self.endpoints.by_id.get(req.endpoint_id)
         status = SdoStatus.OK
         value = bytes(4)
+        answer = True  # reads answer; writes and calls as the firmware version says
         if ep is None:
             status = SdoStatus.UNKNOWN_ENDPOINT
+        elif ep.is_function:
+            if req.opcode != SdoOpcode.WRITE:
+                status = SdoStatus.BAD_VALUE  # a function is called, not read
+            else:
+                try:
+                    value = self._call(ep, req.value)
+                except KeyError:
+                    status = SdoStatus.UNKNOWN_ENDPOINT
+                except ValueError:
+                    status = SdoStatus.BAD_VALUE
+                answer = bool(ep.outputs) or self.confirms_writes
+        elif not ep.sdo_value:
+            status = SdoStatus.BAD_VALUE  # wider than an SDO frame's 4 value bytes
         elif req.opcode == SdoOpcode.READ:
             try:
                 value = odrive.pack_sdo_value(self._endpoint_value(ep), ep.type)
@@ -646,17 +690,64 @@ class VirtualODriveAxis:
             else:
                 try:
                     self._write_endpoint(ep, odrive.unpack_sdo_value(req.value, ep.type))
+                    value = odrive.pack_sdo_value(self._endpoint_value(ep), ep.type)
                 except KeyError:
                     status = SdoStatus.READ_ONLY
                 except ValueError:
                     status = SdoStatus.BAD_VALUE
+            answer = self.confirms_writes
         else:
             status = SdoStatus.BAD_VALUE
         if status is not SdoStatus.OK:
             self.counters.sdo_errors += 1
-        elif req.opcode == SdoOpcode.WRITE:
-            return []  # the firmware answers reads only
+        elif not answer:
+            return []
         return self._out(odrive.encode_tx_sdo(self.node_id, req.endpoint_id, value, status), t)
+
+    def _call(self, ep: Endpoint, args: bytes) -> bytes:
+        """Call function endpoint ``ep`` with the packed ``args``; its packed outputs.
+
+        Raises
+        ------
+        KeyError
+            A function the model does not implement.
+        ValueError
+            Arguments or outputs that do not fit the 4 value bytes.
+        """
+        in_fmt = "<" + "".join(odrive.SDO_TYPES[a.type][1:] for a in ep.inputs
+                               if a.type in odrive.SDO_TYPES)
+        if len(in_fmt) - 1 != len(ep.inputs) or struct.calcsize(in_fmt) > 4:
+            raise ValueError(f"{ep.path}: arguments {ep.inputs} do not fit an SDO frame")
+        values = struct.unpack_from(in_fmt, bytes(args))
+        fn = _FUNCTIONS.get(ep.path)
+        if fn is None:
+            raise KeyError(ep.path)
+        results = fn(self, *values)
+        out_fmt = "<" + "".join(odrive.SDO_TYPES[a.type][1:] for a in ep.outputs)
+        if struct.calcsize(out_fmt) > 4:
+            raise ValueError(f"{ep.path}: outputs {ep.outputs} do not fit an SDO frame")
+        return (struct.pack(out_fmt, *results[:len(ep.outputs)]) + bytes(4))[:4]
+
+    def save_configuration(self) -> tuple[()]:
+        """The ``save_configuration`` function: what a reboot restores from now on."""
+        self._saved = dataclasses.replace(self.config)
+        return ()
+
+    def _set_modes(self, control_mode: ControlMode | int, input_mode: InputMode | int) -> None:
+        """Set_Controller_Mode: in closed loop a mode the model does not implement
+        faults the axis (BAD_CONFIG); entering position control from another mode
+        holds the current position."""
+        cfg, loop = self.config, self.loop
+        before = cfg.control_mode
+        cfg.control_mode, cfg.input_mode = control_mode, input_mode
+        if self.state is not _CLOSED_LOOP:
+            return
+        if not _modes_supported(control_mode, input_mode):
+            self._fault(AxisError.BAD_CONFIG)
+            return
+        if control_mode == _POSITION_CONTROL and before != _POSITION_CONTROL:
+            loop.input_pos = loop.pos_setpoint = self.position_estimate
+            loop.input_vel = loop.vel_setpoint = self.velocity_turns_s
 
     def _request_state(self, state: AxisState | int, t: float) -> None:
         if state == AxisState.IDLE:
@@ -673,8 +764,7 @@ class VirtualODriveAxis:
             return
         if state == AxisState.CLOSED_LOOP_CONTROL:
             loop, cfg = self.loop, self.config
-            if (cfg.control_mode != ControlMode.POSITION_CONTROL
-                    or cfg.input_mode not in _SUPPORTED_INPUT_MODES):
+            if not _modes_supported(cfg.control_mode, cfg.input_mode):
                 self._fault(AxisError.BAD_CONFIG)
                 return
             loop.input_pos = loop.pos_setpoint = self.position_estimate
@@ -819,12 +909,13 @@ class VirtualODriveAxis:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
             return
         loop, cfg = self.loop, self.config
-        if closed and cfg.input_mode == _PASSTHROUGH:
+        if closed and cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL:
             loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
             loop.torque_setpoint = loop.input_torque
             pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
             pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
             vlim = cfg.velocity_limit
+            ilim = cfg.vel_integrator_limit
             limit = m.torque_constant_Nm_per_A * cfg.current_limit
             b, load, offset = m.viscous_friction_Nm_per_rev_s, self.load_torque_Nm, \
                 self.encoder_offset_turns
@@ -846,6 +937,8 @@ class VirtualODriveAxis:
                     tau = math.copysign(limit, tau)
                 else:
                     integ += ki * v_err * h
+                    if integ > ilim or integ < -ilim:  # = abs(integ) > ilim
+                        integ = math.copysign(ilim, integ)
                 vel += (tau - load - b * vel) / two_pi_j * h
                 if vel > overspeed or vel < -overspeed:  # = abs(vel) > overspeed
                     # Disarm; the remaining sub-steps are the disarmed rotor's.
@@ -921,16 +1014,30 @@ class VirtualODriveAxis:
     def _control(self, h: float) -> float:
         loop, cfg = self.loop, self.config
         self._update_setpoint(h)
-        v_cmd = cfg.pos_gain * (loop.pos_setpoint - self.position_estimate)
-        v_cmd += loop.vel_setpoint
-        v_cmd = max(-cfg.velocity_limit, min(cfg.velocity_limit, v_cmd))
+        limit = self.torque_limit_Nm
+        vlim = cfg.velocity_limit
+        if cfg.control_mode == ControlMode.TORQUE_CONTROL:
+            # The firmware's torque mode with its velocity limit: the torque is cut
+            # back to what the velocity gain allows near ±vel_limit.
+            vel = self.velocity_turns_s
+            t_max = (vlim - vel) * cfg.vel_gain
+            t_min = (-vlim - vel) * cfg.vel_gain
+            tau = max(t_min, min(t_max, loop.torque_setpoint))
+            tau = max(-limit, min(limit, tau))
+            self.torque_Nm = tau
+            return tau
+        v_cmd = loop.vel_setpoint
+        if cfg.control_mode == _POSITION_CONTROL:
+            v_cmd += cfg.pos_gain * (loop.pos_setpoint - self.position_estimate)
+        v_cmd = max(-vlim, min(vlim, v_cmd))
         v_err = v_cmd - self.velocity_turns_s
         tau = cfg.vel_gain * v_err + loop.integrator + loop.torque_setpoint
-        limit = self.torque_limit_Nm
         if abs(tau) > limit:
             tau = math.copysign(limit, tau)
         else:
-            loop.integrator += cfg.vel_integrator_gain * v_err * h
+            integ = loop.integrator + cfg.vel_integrator_gain * v_err * h
+            ilim = cfg.vel_integrator_limit
+            loop.integrator = max(-ilim, min(ilim, integ))
         self.torque_Nm = tau
         return tau
 
@@ -963,9 +1070,26 @@ class VirtualODriveAxis:
             loop.vel_setpoint += acc * h
             loop.pos_setpoint += loop.vel_setpoint * h
             loop.torque_setpoint = loop.input_torque
+        elif mode == InputMode.VEL_RAMP:
+            step = cfg.vel_ramp_rate * h
+            loop.vel_setpoint += max(-step, min(step, loop.input_vel - loop.vel_setpoint))
+            loop.pos_setpoint = self.position_estimate
+            loop.torque_setpoint = loop.input_torque
+        elif mode == InputMode.TORQUE_RAMP:
+            step = cfg.torque_ramp_rate * h
+            loop.torque_setpoint += max(-step, min(step, loop.input_torque - loop.torque_setpoint))
+            loop.pos_setpoint, loop.vel_setpoint = self.position_estimate, 0.0
         else:
             loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
             loop.torque_setpoint = loop.input_torque
+            if cfg.control_mode != _POSITION_CONTROL:
+                loop.pos_setpoint = self.position_estimate
+
+
+def _modes_supported(control_mode: ControlMode | int, input_mode: InputMode | int) -> bool:
+    """Whether the model implements ``input_mode`` in ``control_mode``."""
+    allowed = _SUPPORTED_MODES.get(control_mode)  # type: ignore[call-overload]
+    return allowed is not None and input_mode in allowed
 
 
 def _checked(what: str, values: tuple[float, ...], *, positive: bool) -> float:
@@ -986,6 +1110,13 @@ def _nonnegative(what: str, *values: float) -> float:
     return _checked(what, values, positive=False)
 
 
+def _limit(what: str, value: float) -> float:
+    """A limit: > 0, infinity (no limit) included."""
+    if not value > 0.0:
+        raise ValueError(f"{what} must be > 0 (inf: no limit), got {value}")
+    return float(value)
+
+
 def _finite_float(what: str, value: float) -> float:
     if not math.isfinite(value):
         raise ValueError(f"{what} must be finite, got {value}")
@@ -1002,6 +1133,9 @@ _RW_ENDPOINTS: dict[str, tuple[str, str, Callable[[str, Any], Any]]] = {
     "controller.config.vel_integrator_gain": ("config", "vel_integrator_gain", _nonnegative),
     "controller.config.vel_limit": ("config", "velocity_limit", _positive),
     "controller.config.inertia": ("config", "traj_inertia", _nonnegative),
+    "controller.config.vel_integrator_limit": ("config", "vel_integrator_limit", _limit),
+    "controller.config.vel_ramp_rate": ("config", "vel_ramp_rate", _positive),
+    "controller.config.torque_ramp_rate": ("config", "torque_ramp_rate", _positive),
     "controller.config.control_mode": ("config", "control_mode", lambda _w, v: ControlMode(v)),
     "controller.config.input_mode": ("config", "input_mode", lambda _w, v: InputMode(v)),
     "config.motor.current_soft_max": ("config", "current_limit", _positive),
@@ -1023,6 +1157,13 @@ _RO_ENDPOINTS: dict[str, Callable[[VirtualODriveAxis], bool | int | float]] = {
     "procedure_result": lambda a: int(a.procedure_result),
     "vbus_voltage": lambda a: a.model.bus_voltage_V,
     "ibus": lambda a: a.electrical_power_W / a.model.bus_voltage_V,
+}
+
+
+# ... and function endpoints as functions of the axis and the arguments.
+_FUNCTIONS: dict[str, Callable[..., tuple[Any, ...]]] = {
+    "save_configuration": lambda a: a.save_configuration(),
+    "get_adc_voltage": lambda _a, _gpio: (0.0,),  # nothing is wired to the GPIOs
 }
 
 
