@@ -51,9 +51,12 @@ class FakeODrive:
 
     It answers the frames the driver sends: Clear_Errors, Set_Controller_Mode,
     Set_Limits, Set_Axis_State (answered by ``heartbeats_per_request`` heartbeats),
-    Set_Input_Pos (tracked as the position), Estop and RTR requests.  Fault injection:
-    ``closed_loop_error`` (errors raised when closed loop is requested),
-    ``silent`` (never answers).
+    Set_Input_Pos (tracked as the position), Estop, RTR requests (Get_Version with
+    ``fw_version`` / ``hw_version``, those of the built-in endpoint table by default)
+    and RxSdo (a write stores the value, a read answers it with TxSdo, as firmware
+    0.6.10 does).  Fault injection: ``closed_loop_error`` (errors raised when closed
+    loop is requested), ``silent`` (never answers), ``sdo_silent`` (never answers
+    an SDO read).
     """
 
     bus: can.BusABC
@@ -68,6 +71,10 @@ class FakeODrive:
     received: list[can.Message] = field(default_factory=list)
     modes: tuple[int, int] | None = None
     limits: tuple[float, float] | None = None
+    fw_version: tuple[int, int, int] = (0, 6, 10)
+    hw_version: tuple[int, int, int] = (0, 0, 0)
+    sdo: dict[int, bytes] = field(default_factory=dict)
+    sdo_silent: bool = False
 
     def send(self, msg: can.Message) -> None:
         if not self.silent:
@@ -96,6 +103,8 @@ class FakeODrive:
                     self.node_id, self.position_rev, self.velocity_rev_s),
                 Command.GET_IQ: lambda: odrive.encode_iq(self.node_id, 1.25, 1.0),
                 Command.GET_TORQUES: lambda: odrive.encode_torques(self.node_id, 0.5, 0.25),
+                Command.GET_VERSION: lambda: odrive.encode_version(
+                    self.node_id, self.hw_version, self.fw_version),
             }
             self.send(answers[cmd]())
             return
@@ -121,6 +130,13 @@ class FakeODrive:
             sp = odrive.decode_set_input_pos(msg)
             self.position_rev = sp.position_rev
             self.velocity_rev_s = sp.velocity_ff_rev_s
+        elif cmd is Command.RX_SDO:
+            req = odrive.decode_rx_sdo(msg)
+            if req.opcode is odrive.SdoOpcode.WRITE:
+                self.sdo[req.endpoint_id] = req.value
+            elif not self.sdo_silent:
+                self.send(odrive.encode_tx_sdo(self.node_id, req.endpoint_id,
+                                               self.sdo.get(req.endpoint_id, bytes(4))))
         elif cmd is Command.ESTOP:
             self.error |= AxisError.ESTOP_REQUESTED
             self.state = AxisState.IDLE

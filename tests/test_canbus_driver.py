@@ -62,23 +62,46 @@ def sent_commands(drive: FakeODrive) -> list[Command]:
 # ----------------------------------------------------------------------------- enable
 
 
+class PumpClock:
+    """A Clock for the driver's waits: each sleep advances the fake clock and lets the
+    fake drives answer (deterministic, nothing sleeps)."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+
+    def now(self) -> float:
+        return self.rig.clock.t
+
+    def sleep_until(self, deadline: float) -> None:
+        self.rig.clock.t = max(self.rig.clock.t, deadline)
+        pump(self.rig.drive_bus, self.rig.drives)
+
+
 def test_enable_sequence_and_confirmation_by_heartbeat(rig: Rig):
+    eps = load_endpoints()
+    rig.driver.verify_drives(PumpClock(rig), 0.01, 1.0)
+    for d in rig.drives:
+        # Firmware checked, then the watchdog (off as ODrive ships it) written over SDO
+        # (timeout, then enable) and read back, before anything else.
+        assert sent_commands(d) == [Command.GET_VERSION] + [Command.RX_SDO] * 4
+        sdo = [odrive.decode_rx_sdo(m) for m in d.received[1:5]]
+        assert [s.endpoint_id for s in sdo] == [eps["axis0.config.watchdog_timeout"].id,
+                                                eps["axis0.config.enable_watchdog"].id] * 2
+        assert [s.opcode for s in sdo] == [odrive.SdoOpcode.WRITE] * 2 + [odrive.SdoOpcode.READ] * 2
+        assert odrive.unpack_sdo_value(sdo[0].value, "float") == pytest.approx(0.2)
+        assert odrive.unpack_sdo_value(sdo[1].value, "bool") is True
+        d.received.clear()
+    check = rig.driver.drive_checks["M1"]
+    assert check.armed and check.table_matches and check.watchdog_enabled is True
+    assert check.watchdog_timeout_s == pytest.approx(0.2)
+    assert (check.fw_version, check.hw_version) == ("0.6.10", "0.0.0")
     rig.driver.request_enable()
     assert rig.driver.enable_status() == {"M1": False, "M2": False, "M3": False}
     rig.exchange()
     assert rig.driver.enable_status() == {"M1": True, "M2": True, "M3": True}
-    eps = load_endpoints()
     for d in rig.drives:
         assert sent_commands(d) == [Command.CLEAR_ERRORS, Command.SET_CONTROLLER_MODE,
-                                    Command.SET_LIMITS, Command.RX_SDO, Command.RX_SDO,
-                                    Command.SET_AXIS_STATE]
-        # The watchdog, off as ODrive ships it, is enabled over SDO: timeout, then enable.
-        sdo = [odrive.decode_rx_sdo(m) for m in d.received[3:5]]
-        assert [s.endpoint_id for s in sdo] == [eps["axis0.config.watchdog_timeout"].id,
-                                                eps["axis0.config.enable_watchdog"].id]
-        assert all(s.opcode is odrive.SdoOpcode.WRITE for s in sdo)
-        assert odrive.unpack_sdo_value(sdo[0].value, "float") == pytest.approx(0.2)
-        assert odrive.unpack_sdo_value(sdo[1].value, "bool") is True
+                                    Command.SET_LIMITS, Command.SET_AXIS_STATE]
         assert d.modes == (3, 1)
         assert d.state is AxisState.CLOSED_LOOP_CONTROL
     # Set_Limits carries the joint velocity limit in motor turns/s.
@@ -111,8 +134,12 @@ def test_enable_times_out_naming_the_silent_drive(virtual_bus):
         drives = [FakeODrive(drive_bus, m.node_id, silent=(m.name == "M2"))
                   for m in cfg.motors]
         with DriveThread(drive_bus, drives, cyclic=False), \
-                pytest.raises(CommunicationError, match=r"no feedback within 0.5 s") as err:
+                pytest.raises(CommunicationError,
+                              match=r"no Get_Version answer within 0.5 s") as err:
             MotorDriver(host, cfg).enable(timeout_s=0.5)
+        # Refused before anything was armed: no SDO write, no closed-loop request.
+        assert all(odrive.split_arbitration_id(m.arbitration_id)[1] == Command.GET_VERSION
+                   for d in drives for m in d.received)
     assert "M2 (odrive id 2)" in str(err.value)
     assert "M1" not in str(err.value)
 
@@ -217,7 +244,7 @@ def test_malformed_and_unexpected_frames_are_counted_and_ignored(rig: Rig):
         can.Message(arbitration_id=0x29, data=bytes(3), is_extended_id=False),
         can.Message(arbitration_id=0x29, is_remote_frame=True, dlc=8, is_extended_id=False),
         odrive.encode_set_input_pos(1, 5.0),  # another host commanding M1
-        can.Message(arbitration_id=0x20, data=bytes(8), is_extended_id=False),  # Get_Version
+        can.Message(arbitration_id=0x35, data=bytes(8), is_extended_id=False),  # Get_Temperature
         can.Message(arbitration_id=0x3E, data=bytes(8), is_extended_id=False),  # cmd 0x1E
         can.Message(is_error_frame=True),
     ]

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Iterable, Sequence
+from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -116,6 +117,9 @@ class ODriveState(MotorState):
         From Get_Torques.
     heartbeats : int
         Heartbeats received.
+    hw_version, fw_version : tuple of 3 int or None
+        From the last Get_Version answer (product line, version, variant; major,
+        minor, revision).
     """
 
     axis_state: AxisState | int | None = None
@@ -131,6 +135,9 @@ class ODriveState(MotorState):
     t_heartbeat: float | None = None
     t_iq: float | None = None
     t_error: float | None = None
+    hw_version: tuple[int, int, int] | None = None
+    fw_version: tuple[int, int, int] | None = None
+    versions: int = 0
 
     @property
     def faulted(self) -> bool:
@@ -211,6 +218,8 @@ def state_name(state: AxisState | int | None) -> str:
 
 
 _INT16_MIN, _INT16_MAX = -(1 << 15), (1 << 15) - 1
+# TxSdo answers kept per endpoint (a read-back needs the last few).
+_SDO_REPLIES_KEPT = 16
 _unpack_two_floats = struct.Struct("<ff").unpack
 
 Setpoint = tuple[can.Message, tuple[str, ...], tuple[str, ...]]
@@ -236,6 +245,7 @@ class AxisAdapter:
         self.setpoint_what = f"setpoint to {self.where}"
         self._clock = clock
         self.enable_mark: int | None = None  # feedback count at the enable request
+        self.disable_mark: int | None = None  # feedback count at the disable request
         # The setpoint's limits and joint → motor conversion, read once (spec is frozen).
         self._pmin, self._pmax = spec.position_min, spec.position_max
         self._vlim = spec.velocity_limit
@@ -271,11 +281,17 @@ class AxisAdapter:
         raise NotImplementedError
 
     def disable_frame(self) -> can.Message:
-        """IDLE (ODrive) or exit motor mode (MIT)."""
+        """IDLE (ODrive) or exit motor mode (MIT); marks the request."""
+        raise NotImplementedError
+
+    def disabled_confirmed(self) -> bool:
+        """Whether feedback since the disable request (or e-stop) shows the drive
+        disarmed: an ODrive heartbeat reading IDLE, an MIT reply to the exit frame
+        (DAMIAO: with status DISABLED or a fault)."""
         raise NotImplementedError
 
     def estop_frame(self) -> can.Message:
-        """The protocol's emergency stop."""
+        """The protocol's emergency stop; marks the request as :meth:`disable_frame`."""
         raise NotImplementedError
 
     def request_frames(self, cmds: Iterable[Command]) -> list[tuple[can.Message, str]]:
@@ -376,26 +392,34 @@ class ODriveAxis(AxisAdapter):
     clock : callable
     config : MotorsConfig
         The controller and input modes sent at enable.
-    watchdog_frames : sequence of can.Message
-        The RxSdo writes that turn the drive's watchdog on at enable.
+
+    Attributes
+    ----------
+    Notes
+    -----
+    TxSdo answers are counted per endpoint id and the last few kept
+    (:meth:`sdo_count`, :meth:`sdo_reply`): what the watchdog's read-back judges.
     """
 
     protocol = "odrive"
 
-    def __init__(self, spec: MotorSpec, clock: object, config: MotorsConfig,
-                 watchdog_frames: Sequence[can.Message] = ()) -> None:
+    def __init__(self, spec: MotorSpec, clock: object, config: MotorsConfig) -> None:
         super().__init__(spec, clock)
         self._config = config
         self._node = spec.node_id
         self._setpoint_id = odrive.set_input_pos_id(spec.node_id)
         self._encoder_id = odrive.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
-        self._watchdog_frames = tuple(watchdog_frames)
+        self._sdo_replies: dict[int, deque[tuple[int, bytes]]] = {}
+        self._sdo_counts: dict[int, int] = {}
+        self._idle_since_mark = False
         self._handlers = {
             Command.HEARTBEAT: self._on_heartbeat,
             Command.GET_ENCODER_ESTIMATES: self._on_encoder,
             Command.GET_ERROR: self._on_error,
             Command.GET_IQ: self._on_iq,
             Command.GET_TORQUES: self._on_torques,
+            Command.GET_VERSION: self._on_version,
+            Command.TX_SDO: self._on_tx_sdo,
         }
 
     state: ODriveState
@@ -428,6 +452,7 @@ class ODriveAxis(AxisAdapter):
     def enable_frames(self) -> list[tuple[can.Message, str]]:
         spec, cfg = self.spec, self._config
         self.enable_mark = self.state.heartbeats
+        self.disable_mark = None
         frames = [
             (odrive.encode_clear_errors(spec.node_id), "Clear_Errors"),
             (odrive.encode_set_controller_mode(spec.node_id, cfg.control_mode, cfg.input_mode),
@@ -437,7 +462,6 @@ class ODriveAxis(AxisAdapter):
             vel = abs(spec.turns_s_from_joint_velocity(spec.velocity_limit))
             frames.append((odrive.encode_set_limits(spec.node_id, vel, spec.current_limit_A),
                            "Set_Limits"))
-        frames.extend((m, "watchdog RxSdo") for m in self._watchdog_frames)
         frames.append((odrive.encode_set_axis_state(spec.node_id, AxisState.CLOSED_LOOP_CONTROL),
                        "Set_Axis_State"))
         return frames
@@ -446,10 +470,24 @@ class ODriveAxis(AxisAdapter):
         return [(odrive.encode_clear_errors(self.spec.node_id), "Clear_Errors")]
 
     def disable_frame(self) -> can.Message:
+        self._mark_disable()
         return odrive.encode_set_axis_state(self.spec.node_id, AxisState.IDLE)
 
     def estop_frame(self) -> can.Message:
+        self._mark_disable()
         return odrive.encode_estop(self.spec.node_id)
+
+    def _mark_disable(self) -> None:
+        if self.disable_mark is None:
+            self.disable_mark = self.state.heartbeats
+            self._idle_since_mark = False
+
+    def disabled_confirmed(self) -> bool:
+        return self.disable_mark is not None and self._idle_since_mark
+
+    def version_request(self) -> can.Message:
+        """The RTR Get_Version request."""
+        return odrive.request_version(self.spec.node_id)
 
     def request_frames(self, cmds: Iterable[Command]) -> list[tuple[can.Message, str]]:
         return [(odrive.encode_request(self.spec.node_id, cmd), f"{cmd.name} request")
@@ -515,6 +553,36 @@ class ODriveAxis(AxisAdapter):
         s.trajectory_done = hb.trajectory_done
         s.heartbeats += 1
         s.t_heartbeat = self._clock()  # type: ignore[operator]
+        if self.disable_mark is not None and hb.axis_state == AxisState.IDLE:
+            self._idle_since_mark = True
+
+    def _on_version(self, msg: can.Message) -> None:
+        v = odrive.decode_version(msg)
+        s = self.state
+        s.hw_version, s.fw_version = v.hw_version, v.fw_version
+        s.versions += 1
+
+    def _on_tx_sdo(self, msg: can.Message) -> None:
+        sdo = odrive.decode_tx_sdo(msg)
+        eid = sdo.endpoint_id
+        replies = self._sdo_replies.get(eid)
+        if replies is None:
+            replies = self._sdo_replies[eid] = deque(maxlen=_SDO_REPLIES_KEPT)
+        replies.append((int(sdo.status), sdo.value))
+        self._sdo_counts[eid] = self._sdo_counts.get(eid, 0) + 1
+
+    def sdo_count(self, endpoint_id: int) -> int:
+        """TxSdo answers received for ``endpoint_id`` so far."""
+        return self._sdo_counts.get(endpoint_id, 0)
+
+    def sdo_reply(self, endpoint_id: int, k: int) -> tuple[int, bytes] | None:
+        """The ``k``-th (from 0) TxSdo answer for ``endpoint_id``: (status byte, 4 value
+        bytes); None if not received yet or no longer kept."""
+        n = self._sdo_counts.get(endpoint_id, 0)
+        replies = self._sdo_replies.get(endpoint_id)
+        if replies is None or not n - len(replies) <= k < n:
+            return None
+        return replies[k - (n - len(replies))]
 
     def _on_encoder(self, msg: can.Message) -> None:
         data = msg.data
@@ -577,6 +645,7 @@ class MitAxis(AxisAdapter):
     def enable_frames(self) -> list[tuple[can.Message, str]]:
         node = self.spec.node_id
         self.enable_mark = self.state.position_updates
+        self.disable_mark = None
         frames = [(mit.encode_clear_error(node), "clear error")] if self.damiao else []
         frames.append((mit.encode_enter(node), "enter motor mode"))
         return frames
@@ -586,10 +655,18 @@ class MitAxis(AxisAdapter):
         return [(mit.encode_clear_error(self.spec.node_id), "clear error")] if self.damiao else []
 
     def disable_frame(self) -> can.Message:
+        if self.disable_mark is None:
+            self.disable_mark = self.state.position_updates
         return mit.encode_exit(self.spec.node_id)
 
     def estop_frame(self) -> can.Message:
-        return mit.encode_exit(self.spec.node_id)
+        return self.disable_frame()
+
+    def disabled_confirmed(self) -> bool:
+        s = self.state
+        if self.disable_mark is None or s.position_updates <= self.disable_mark:
+            return False
+        return not self.damiao or s.mit_status != mit.DamiaoStatus.ENABLED
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         spec = self.spec

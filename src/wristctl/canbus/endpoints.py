@@ -41,7 +41,7 @@ from typing import Any
 
 from wristctl.canbus.odrive import SDO_TYPES
 from wristctl.errors import ConfigError
-from wristctl.paths import default_config_file
+from wristctl.paths import default_config_dir, default_config_file
 
 ENDPOINTS_FILE = "odrive_endpoints.json"
 
@@ -268,3 +268,9 @@ def load_endpoints(path: str | Path | None = None) -> EndpointTable:
         raise ConfigError(src, "<file>", f"not valid JSON (line {exc.lineno}, column "
                                          f"{exc.colno}: {exc.msg})") from exc
     return parse_endpoints(doc, src)
+
+
+def virtual_endpoints() -> EndpointTable:
+    """The built-in table of the virtual ODrive (never a configuration folder's copy:
+    the virtual drives run the virtual firmware whatever the rig's table is)."""
+    return load_endpoints(default_config_dir() / ENDPOINTS_FILE)

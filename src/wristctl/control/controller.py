@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, check_loop_rate
+from wristctl.canbus.driver import MotorDriver, ShutdownReport, check_loop_rate
 from wristctl.clock import Clock
 from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor
@@ -197,6 +197,7 @@ class Controller:
         self._joint_units = tuple(driver.config.motor(n).joint_unit for n in driver.names)
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
+        self.shutdown: ShutdownReport | None = None  # how the drives confirmed the end
         self._t0 = 0.0
         self._t_start = 0.0  # clock time of tick 0 of the motion
         self._k = 0  # ticks since _t_start
@@ -334,12 +335,21 @@ class Controller:
         return True
 
     def _disable_after_failed_enable(self) -> None:
-        """Leave no drive armed after the enable request: IDLE, or e-stop if that fails."""
-        try:
-            self.driver.disable()
-        except CommunicationError as exc:
-            self._record_fault("communication", f"disable after a failed enable: {exc}")
-            self._emergency(str(exc))
+        """Leave no drive armed after the enable request: IDLE confirmed, or e-stop."""
+        self._shut_down(estop=False)
+
+    def _shut_down(self, *, estop: bool) -> None:
+        """IDLE (or e-stop) every drive and wait, bounded, for each to confirm; a drive
+        that does not confirm after a retry and an e-stop is a fault naming it."""
+        report = self.driver.shut_down(self.clock, self.dt, estop=estop)
+        self.shutdown = report
+        for err in report.errors:
+            self._record_fault("communication", f"while disabling: {err}")
+        if report.unconfirmed:
+            self._record_fault(
+                "disable", f"drives {', '.join(report.unconfirmed)} did not confirm they are "
+                f"disarmed (no IDLE heartbeat / exit reply within {report.wait_s:.3g} s after "
+                "the request, a retry and an e-stop)")
 
     def _sleep_tick(self, k: int) -> float:
         deadline = self._t_start + k * self.dt
@@ -778,11 +788,11 @@ class Controller:
                     stopped_at = self._k
                 if stopped_at is not None and self._k - stopped_at >= hold_ticks:
                     break
-            self.driver.disable()
         except CommunicationError as exc:
             self._record_fault("communication", f"during the controlled stop: {exc}")
             self._emergency(str(exc))
             return
+        self._shut_down(estop=False)
         self.stop_time_s = self.clock.now() - t_fault
         self._transition(State.FAULT if fault else State.READY,
                          f"stopped and disabled ({reason})")
@@ -794,10 +804,7 @@ class Controller:
 
     def _emergency(self, reason: str) -> None:
         """The bus cannot carry a controlled stop: e-stop what can be reached."""
-        try:
-            self.driver.estop()
-        except CommunicationError as exc:
-            self._record_fault("communication", f"e-stop failed: {exc}")
+        self._shut_down(estop=True)
         self._transition(State.FAULT, f"emergency stop: {reason}")
 
     # --------------------------------------------------------------- summary
@@ -851,4 +858,11 @@ class Controller:
             "stop_time_s": self.stop_time_s,
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
+            "drive_watchdog": self.driver.watchdog_summary(),
+            "disabled_confirmed": (dict.fromkeys(names, False) if self.shutdown is None
+                                   else dict(self.shutdown.confirmed)),
+            "shutdown": None if self.shutdown is None else {
+                "retried": list(self.shutdown.retried),
+                "estopped": list(self.shutdown.estopped),
+                "wait_s": self.shutdown.wait_s},
         }

@@ -100,7 +100,7 @@ from typing import Any
 import can
 
 from wristctl.canbus import odrive
-from wristctl.canbus.endpoints import Endpoint, EndpointTable, load_endpoints
+from wristctl.canbus.endpoints import Endpoint, EndpointTable, virtual_endpoints
 from wristctl.canbus.odrive import (
     AxisError,
     AxisState,
@@ -312,7 +312,8 @@ class VirtualODriveAxis:
         Rotor position at power-on [rev] (what the encoder reads then).
 
     endpoints : EndpointTable, optional
-        The SDO endpoints served (``config/odrive_endpoints.json`` when None).
+        The SDO endpoints served (the built-in ``config/odrive_endpoints.json`` when
+        None).
 
     Attributes
     ----------
@@ -337,7 +338,7 @@ class VirtualODriveAxis:
         self.node_id = spec.node_id
         self.model = model
         self.serial_number = model.serial_number_base + spec.node_id
-        self.endpoints = load_endpoints() if endpoints is None else endpoints
+        self.endpoints = virtual_endpoints() if endpoints is None else endpoints
         self.confirms_writes = tuple(model.firmware_version) >= _CONFIRMS_WRITES_FROM
         self.counters = AxisCounters()
         self._saved = _Config.defaults(model)

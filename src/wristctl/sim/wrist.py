@@ -39,7 +39,7 @@ import can
 import numpy as np
 
 from wristctl.canbus import mit, odrive
-from wristctl.canbus.endpoints import load_endpoints
+from wristctl.canbus.endpoints import virtual_endpoints
 from wristctl.canbus.mit import DamiaoStatus
 from wristctl.canbus.odrive import AxisError
 from wristctl.clock import Clock, RealClock, SimClock
@@ -212,7 +212,7 @@ class VirtualWrist:
             raise ValueError(f"initial_joint names unknown motors {unknown}; "
                              f"configured: {list(self.motors.names)}")
         self.drives: dict[str, VirtualDrive] = {}
-        endpoints = load_endpoints()
+        endpoints = virtual_endpoints()
         for spec in self.motors.motors:
             turns = float(spec.turns_from_joint(float(joint0.get(spec.name, 0.0))))
             if spec.protocol == "odrive":
