@@ -63,13 +63,20 @@ from wristctl.calibration.landmarks import (
     screw_index,
 )
 from wristctl.calibration.settings import ZeroSettings, load_zero_settings
-from wristctl.canbus.driver import EnableTimeout, MotorDriver, MotorState, ODriveState
+from wristctl.canbus.driver import (
+    EnableTimeout,
+    MotorDriver,
+    MotorState,
+    ODriveState,
+    ShutdownReport,
+)
+from wristctl.canbus.endpoints import EndpointTable
 from wristctl.canbus.odrive import AxisState, ControlMode
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
 from wristctl.control.rig import Rig, open_rig
-from wristctl.errors import CalibrationError, CommunicationError, Interrupted
+from wristctl.errors import CalibrationError, CommunicationError, ConfigError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.pose import PoseSource
@@ -335,8 +342,16 @@ class _Homing:
                     f"{spec.position_max:.6g}] {u}; build the driver with "
                     "homing_motors_config()")
 
-    def controlled_stop(self) -> None:
-        """Hold the last setpoints for ``hold_s``, then disable (e-stop if the bus fails)."""
+    def controlled_stop(self, check: bool = True) -> ShutdownReport:
+        """Hold the last setpoints for ``hold_s``, then disable with every drive's
+        confirmation (e-stop if the bus fails; :meth:`MotorDriver.shut_down`).
+
+        Raises
+        ------
+        CalibrationError
+            (``check``) A drive did not confirm it is disarmed after a retry and an
+            e-stop.
+        """
         try:
             if self.streaming:
                 t_end = self.clock.now() + self.s.hold_s
@@ -345,13 +360,16 @@ class _Homing:
                     self._t = max(self._t, self.clock.now()) + self.dt
                     self.clock.sleep_until(self._t)
                     self.driver.poll(1024)  # nothing raises while stopping
-            self.driver.disable()
         except CommunicationError:
-            self.driver.estop()
+            self.driver.shut_down(self.clock, self.dt, estop=True, t=self._t)
             raise
         finally:
             self.streaming = False
-        self._t = self.driver.await_idle(self.clock, self.dt, max_frames=1024, t=self._t)
+        report = self.driver.shut_down(self.clock, self.dt, max_frames=1024, t=self._t)
+        self._t = max(self._t, self.clock.now())
+        if check and report.unconfirmed:
+            raise CalibrationError(unconfirmed_text(report))
+        return report
 
     # -- ticks, moves, readings -------------------------------------------------
     def _honour_stop(self) -> None:
@@ -612,11 +630,22 @@ def find_zero(driver: MotorDriver, clock: Clock, model: WristModel, actuation: A
         result = _run(homing, model, actuation, landmarks)
     except BaseException as exc:
         homing.say("controlled stop", f"stopping: {exc}")
-        homing.controlled_stop()  # raises (chained to exc) only if the stop itself fails
-        if isinstance(exc, (CalibrationError, Interrupted)) or not isinstance(exc, Exception):
-            raise
+        # Raises (chained to exc) only if the bus fails during the stop.
+        report = homing.controlled_stop(check=False)
+        if report.unconfirmed:
+            raise CalibrationError(f"{exc}; then {unconfirmed_text(report)}") from exc
+        if isinstance(exc, (CalibrationError, Interrupted, ConfigError)) \
+                or not isinstance(exc, Exception):
+            raise  # a ConfigError (a mismatched endpoint table) stays an input error
         raise CalibrationError(f"homing stopped during {homing.phase}: {exc}") from exc
     return result
+
+
+def unconfirmed_text(report: ShutdownReport) -> str:
+    """What a homing reports about drives that never confirmed the disable."""
+    return (f"drives {', '.join(report.unconfirmed)} did not confirm they are disarmed "
+            f"(no IDLE heartbeat within {report.wait_s:.3g} s after the request, a retry "
+            "and an e-stop)")
 
 
 def _run(h: _Homing, model: WristModel, actuation: ActuationMap,
@@ -726,9 +755,11 @@ class HomingRun:
                            pose_source=self.pose_source, progress=self.progress,
                            stop=self.stop)
         if self.directory is not None:
+            shutdown = r.driver.last_shutdown
+            doc = {**result.to_json(), "drive_watchdog": r.driver.watchdog_summary(),
+                   "disabled_confirmed": None if shutdown is None else shutdown.confirmed}
             (self.directory / "zero.json").write_text(
-                json.dumps(result.to_json(), indent=2, allow_nan=False) + "\n",
-                encoding="utf-8")
+                json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
         return result
 
 
@@ -748,6 +779,8 @@ def open_homing(
     progress: Progress | None = None,
     stop: StopFlag | None = None,
     sim: Any = None,
+    endpoints: EndpointTable | None = None,
+    drive_watchdog: bool = True,
 ) -> Iterator[HomingRun]:
     """:func:`zero_session` in two steps: open the rig, then :meth:`HomingRun.run`.
 
@@ -783,6 +816,10 @@ def open_homing(
         A stop request (see :func:`find_zero`).
     sim : SimConfig, optional
         The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
+    endpoints : EndpointTable, optional
+        The drives' SDO endpoint table (:func:`~wristctl.control.rig.open_rig`).
+    drive_watchdog : bool
+        Check the firmware and arm the drives' watchdogs before closed loop.
 
     Raises
     ------
@@ -806,6 +843,7 @@ def open_homing(
                        plant=load_wrist_config(None, tuple(plant)) if bus is None else None,
                        sim=sim, logger=logger,
                        driver_motors=homing_motors_config(motors, settings),
-                       pose_source=pose_source, name="wristctl-zero")
+                       pose_source=pose_source, name="wristctl-zero", endpoints=endpoints,
+                       drive_watchdog=drive_watchdog)
         yield HomingRun(rig, model, actuation, settings,
                         rig.pose_source if use_pose else None, progress, stop, directory)

@@ -424,6 +424,7 @@ class MotorDriver:
         if self.drive_watchdog and any(m.protocol == "odrive" for m in config.motors):
             self.endpoints = load_endpoints() if endpoints is None else endpoints
         self.drive_checks: dict[str, DriveCheck] = {}
+        self.last_shutdown: ShutdownReport | None = None  # of the last shut_down()
         self._axes: dict[str, AxisAdapter] = {}
         for m in config.motors:
             if m.protocol == "odrive":
@@ -1000,9 +1001,11 @@ class MotorDriver:
         if estopped:
             send(estopped, True)
             t = wait_round(t)
-        return ShutdownReport({a.spec.name: a.disabled_confirmed() for a in self._axis_list},
-                              tuple(a.spec.name for a in retried),
-                              tuple(a.spec.name for a in estopped), tuple(errors), wait)
+        report = ShutdownReport({a.spec.name: a.disabled_confirmed() for a in self._axis_list},
+                                tuple(a.spec.name for a in retried),
+                                tuple(a.spec.name for a in estopped), tuple(errors), wait)
+        self.last_shutdown = report
+        return report
 
     def clear_faults(self, names: Iterable[str] | None = None) -> None:
         """Ask the drives to clear their errors, without enabling them.

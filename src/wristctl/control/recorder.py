@@ -4,7 +4,10 @@
   (SI units in the names; README *Recording*).  Rows are buffered in a preallocated
   array and written in blocks, so a tick never allocates.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
-  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.
+  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.  The
+  bus is one channel: sent and received frames carry the same number, python-can's
+  (the SocketCAN interface number plus one: ``can0``/``vcan0`` → 1, ``can1`` → 2;
+  every other interface → 1; :func:`log_channel`).
 * ``summary.json`` — written by the controller at the end.
 
 :meth:`Recorder.close` flushes and closes everything and is safe to call twice: it
@@ -18,6 +21,7 @@ import csv
 import datetime
 import json
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -44,6 +48,25 @@ TELEMETRY_COLUMNS: tuple[str, ...] = (
 COLUMN = {name: i for i, name in enumerate(TELEMETRY_COLUMNS)}
 
 
+_SOCKETCAN_NAME = re.compile(r"^v?x?can(\d+)$")
+
+
+def log_channel(bus: can.BusABC) -> int:
+    """The 0-based channel number a bus's frames are logged with.
+
+    A SocketCAN name (``can1``, ``vcan0``) gives its number; every other bus (the
+    in-process virtual wrist, python-can's ``virtual``, ``udp_multicast``, vendor
+    interfaces) is channel 0.  python-can's ASC writer adds one, so ``can.asc`` reads
+    channel 1 for ``can0`` and for every non-SocketCAN bus, 2 for ``can1``.
+    """
+    name = getattr(bus, "channel", None)
+    if isinstance(name, str):
+        m = _SOCKETCAN_NAME.match(name)
+        if m is not None:
+            return int(m.group(1))
+    return 0
+
+
 class RecordingBus(can.BusABC):
     """A pass-through bus that logs every frame sent and received.
 
@@ -55,13 +78,16 @@ class RecordingBus(can.BusABC):
         Receives a copy of each frame (e.g. a ``can.Logger``).
     clock : callable
         Time stamp source [s] for the log.
+    channel : int
+        The one channel number every logged frame carries (:func:`log_channel`).
     """
 
     def __init__(self, bus: can.BusABC, listener: can.Listener | None,
-                 clock: Callable[[], float]) -> None:
+                 clock: Callable[[], float], channel: int = 0) -> None:
         self._inner = bus
         self._listener = listener
         self._clock = clock
+        self._channel = int(channel)
         self.channel_info = f"recording({getattr(bus, 'channel_info', '?')})"
         super().__init__(channel=None)
 
@@ -71,6 +97,7 @@ class RecordingBus(can.BusABC):
         entry = copy.copy(msg)
         entry.timestamp = self._clock()
         entry.is_rx = is_rx
+        entry.channel = self._channel
         self._listener.on_message_received(entry)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:

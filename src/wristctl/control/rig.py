@@ -15,10 +15,12 @@ from typing import Any
 import can
 
 from wristctl.canbus.driver import MotorDriver
+from wristctl.canbus.echo import without_self_echo
+from wristctl.canbus.endpoints import EndpointTable, virtual_endpoints
 from wristctl.clock import Clock, RealClock, SimClock
 from wristctl.config.motors import MotorsConfig
 from wristctl.config.wrist import WristConfig
-from wristctl.control.recorder import RecordingBus
+from wristctl.control.recorder import RecordingBus, log_channel
 from wristctl.pose import PoseSource
 
 
@@ -51,7 +53,8 @@ def open_rig(stack: contextlib.ExitStack, motors: MotorsConfig, *,
              realtime: bool = False, spin_s: float | None = None,
              plant: WristConfig | None = None, sim: Any | None = None,
              logger: can.Listener | None = None, driver_motors: MotorsConfig | None = None,
-             pose_source: PoseSource | None = None, name: str = "wristctl") -> Rig:
+             pose_source: PoseSource | None = None, name: str = "wristctl",
+             endpoints: EndpointTable | None = None, drive_watchdog: bool = True) -> Rig:
     """Open a rig whose every resource ``stack`` closes.
 
     Parameters
@@ -82,19 +85,42 @@ def open_rig(stack: contextlib.ExitStack, motors: MotorsConfig, *,
         Motion capture on a real bus (the virtual wrist brings its own).
     name : str
         Prefix of the in-process channel's name.
+    endpoints : EndpointTable, optional
+        The drives' SDO endpoint table; None: the built-in virtual ODrive's on the
+        built-in virtual wrist, ``odrive_endpoints.json`` in use on a given bus.
+    drive_watchdog : bool
+        Check the firmware and arm the drives' watchdogs before closed loop
+        (:class:`~wristctl.canbus.driver.MotorDriver`).
+
+    Notes
+    -----
+    A given bus that echoes the host's own frames (``udp_multicast``) is wrapped so
+    that they reach neither the driver nor the recording
+    (:func:`~wristctl.canbus.echo.without_self_echo`); the recording logs every frame
+    on one channel (:func:`~wristctl.control.recorder.log_channel`).
     """
     wrist = None
+    bus_channel = 0
     if bus is None:
         if clock is None:
             clock = _real_clock(spin_s) if realtime else SimClock()
         bus, wrist = start_virtual_wrist(stack, motors, clock, plant=plant, sim=sim, name=name)
         pose_source = wrist.pose_source
-    elif clock is None:
-        clock = _real_clock(spin_s)
+        if endpoints is None:
+            endpoints = virtual_endpoints()
+    else:
+        if clock is None:
+            clock = _real_clock(spin_s)
+        filtered = without_self_echo(bus)
+        if filtered is not bus:
+            stack.callback(filtered.shutdown)
+        bus_channel = log_channel(bus)
+        bus = filtered
     if logger is not None:
-        bus = RecordingBus(bus, logger, clock.now)
+        bus = RecordingBus(bus, logger, clock.now, bus_channel)
         stack.callback(bus.shutdown)
-    driver = MotorDriver(bus, driver_motors or motors, clock=clock.now)
+    driver = MotorDriver(bus, driver_motors or motors, clock=clock.now, endpoints=endpoints,
+                         drive_watchdog=drive_watchdog)
     return Rig(driver, clock, bus, wrist, pose_source)
 
 

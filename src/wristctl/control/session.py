@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.canbus.driver import check_loop_rate
+from wristctl.canbus.endpoints import EndpointTable
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (
@@ -256,6 +257,8 @@ def open_scene(
     prepared: Prepared | None = None,
     pose_source: PoseSource | None = None,
     sim: Any | None = None,
+    endpoints: EndpointTable | None = None,
+    drive_watchdog: bool = True,
 ) -> Iterator[SceneRun]:
     """Open the rig and the recording for a scene and build its controller.
 
@@ -290,6 +293,11 @@ def open_scene(
     sim : SimConfig, optional
         The built-in virtual wrist's drive and motion-capture models (``sim.yaml``
         when None).
+    endpoints : EndpointTable, optional
+        The drives' SDO endpoint table (:func:`~wristctl.control.rig.open_rig`).
+    drive_watchdog : bool
+        Check the firmware and arm the drives' watchdogs before closed loop
+        (False: ``--no-drive-watchdog``).
 
     Raises
     ------
@@ -308,7 +316,8 @@ def open_scene(
                        spin_s=p.settings.spin_s,
                        plant=plant_for_scene(p.scene, plant) if bus is None else None,
                        sim=sim, logger=recorder.can_logger, pose_source=pose_source,
-                       name="wristctl-run")
+                       name="wristctl-run", endpoints=endpoints,
+                       drive_watchdog=drive_watchdog)
         controller = Controller(
             rig.driver, rig.clock, p.settings, p.scene, p.segments, p.to_motors, p.predictor,
             p.motor_ranges, SafetyLimits.from_config(p.config), recorder,
