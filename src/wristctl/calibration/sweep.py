@@ -175,6 +175,8 @@ def run_sweep(
     load: tuple[float, Sequence[float]] | None = None,
     gravity_m_s2: Sequence[float] | None = None,
     sim: Any = None,
+    endpoints: Any = None,
+    drive_watchdog: bool = True,
 ) -> dict[str, Any]:
     """Build the sweep for the (calibrated) model and run it, recording to ``record_dir``.
 
@@ -199,6 +201,10 @@ def run_sweep(
         The mount (see :func:`sweep_scene`).
     sim : SimConfig, optional
         The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
+    endpoints : EndpointTable, optional
+        The drives' SDO endpoint table (:func:`~wristctl.control.session.open_scene`).
+    drive_watchdog : bool
+        Check the firmware and arm the drives' watchdogs before closed loop.
 
     Returns
     -------
@@ -219,5 +225,5 @@ def run_sweep(
                        table_progress=False)
     summary = run_scene(scene, bus=bus, clock=clock, record_dir=directory, plant=plant,
                         calibration=calibration, progress=progress, prepared=prepared,
-                        sim=sim)
+                        sim=sim, endpoints=endpoints, drive_watchdog=drive_watchdog)
     return summary

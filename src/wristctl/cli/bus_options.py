@@ -241,3 +241,67 @@ def open_pose_source(args: argparse.Namespace) -> Iterator[Any]:
         raise UsageError(f"--pose-udp {text}: {exc}") from exc
     with source:
         yield source
+
+
+def add_endpoint_options(parser: argparse.ArgumentParser) -> None:
+    """``--endpoints FILE`` (the drives' ``flat_endpoints.json``) and
+    ``--no-drive-watchdog``."""
+    group = parser.add_argument_group(
+        "ODrive firmware",
+        "The drive watchdog is armed over SDO with the endpoint ids of the drives' "
+        "firmware; at enable every ODrive's Get_Version must match the table.")
+    group.add_argument(
+        "--endpoints", metavar="FILE",
+        help="the flat_endpoints.json of the drives' firmware (ODrive publishes one per "
+             "release); default: odrive_endpoints.json in --config-dir, else the built-in "
+             "table of the virtual ODrive, which is refused on a real bus")
+    group.add_argument(
+        "--no-drive-watchdog", action="store_true",
+        help="run without arming or checking the drives' watchdogs (a drive then keeps "
+             "its last setpoint if this host dies); printed and recorded in summary.json")
+
+
+def endpoint_choice(args: argparse.Namespace, real_bus: bool, command: str) -> tuple[Any, bool]:
+    """The endpoint table and whether to arm the drive watchdog, from the options.
+
+    Returns
+    -------
+    table : EndpointTable or None
+        None with ``--no-drive-watchdog``.
+    drive_watchdog : bool
+
+    Raises
+    ------
+    UsageError
+        ``--endpoints`` with ``--no-drive-watchdog``; or, on any bus but the built-in
+        virtual wrist, the virtual ODrive's table without ``--no-drive-watchdog``.
+    ConfigError
+        The table is not valid JSON, lacks an endpoint, or has wrong types.
+    """
+    import sys
+
+    from wristctl.canbus.endpoints import load_endpoints, virtual_endpoints
+
+    path = getattr(args, "endpoints", None)
+    if getattr(args, "no_drive_watchdog", False):
+        if path is not None:
+            raise UsageError("--endpoints and --no-drive-watchdog contradict each other: the "
+                             "table is only used to arm the drive watchdog; drop one")
+        print(f"wristctl {command}: --no-drive-watchdog: the drives' watchdogs are NOT armed "
+              "or checked; a drive keeps its last setpoint if this host stops",
+              file=sys.stderr, flush=True)
+        return None, False
+    if path is not None:
+        table = load_endpoints(path)
+    elif real_bus:
+        table = load_endpoints()
+    else:
+        table = virtual_endpoints()
+    if real_bus and table.virtual_drive:
+        raise UsageError(
+            f"{table.source} is the endpoint table of wristctl's virtual ODrive: on a real "
+            "bus its ids address nothing and the drive watchdog would never be armed. Pass "
+            "the flat_endpoints.json of the drives' firmware with --endpoints FILE (from "
+            "https://docs.odriverobotics.com/releases/firmware), or --no-drive-watchdog to "
+            "run without the drive watchdog")
+    return table, True

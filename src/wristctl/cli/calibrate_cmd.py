@@ -9,8 +9,10 @@ from pathlib import Path
 
 from wristctl.cli.bus_options import (
     add_bus_options,
+    add_endpoint_options,
     add_plant_options,
     add_pose_option,
+    endpoint_choice,
     open_bus,
     open_pose_source,
     uses_real_bus,
@@ -38,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     z = steps.add_parser("zero", help="find each motor's zero offset (M3 by tension take-up, "
                          "M1/M2 by load balance or zero tilt)")
     add_bus_options(z)
+    add_endpoint_options(z)
     _common(z)
     z.add_argument("--no-pose", action="store_true",
                    help="centre M1/M2 by Iq balance even when a pose source exists")
@@ -51,6 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     s = steps.add_parser("sweep", help="run the excitation grid and record it like `run`")
     add_bus_options(s)
+    add_endpoint_options(s)
     _common(s)
     s.add_argument("--record", metavar="DIR", required=True,
                    help="write telemetry.csv, can.asc, summary.json and scene.yaml into DIR")
@@ -134,6 +138,7 @@ def zero(args: argparse.Namespace) -> int:
     from wristctl.outputs import check_record_dir, start_record_dir
 
     real = uses_real_bus(args)
+    endpoints, drive_watchdog = endpoint_choice(args, real, "calibrate zero")
     _check_out(args, [*args.calibration, *args.plant, *([args.settings] if args.settings else [])])
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
@@ -143,7 +148,8 @@ def zero(args: argparse.Namespace) -> int:
     stop = StopFlag()
     plant, sim = ((), None) if real else virtual_plant(args)
     kwargs = dict(plant=plant, sim=sim, calibration=args.calibration, use_pose=not args.no_pose,
-                  settings=settings, record_dir=args.record, progress=_say, stop=stop)
+                  settings=settings, record_dir=args.record, progress=_say, stop=stop,
+                  endpoints=endpoints, drive_watchdog=drive_watchdog)
     with signals_request_stop(stop):
         if real:
             with open_bus(args) as bus, open_pose_source(args) as poses:
@@ -176,6 +182,7 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.progress import SceneProgress
 
     real = uses_real_bus(args)
+    endpoints, drive_watchdog = endpoint_choice(args, real, "calibrate sweep")
     check_record_dir(args.record, overwrite=args.overwrite)
     start_record_dir(args.record)
     settings = load_calibration_settings(args.settings).sweep
@@ -187,7 +194,8 @@ def sweep(args: argparse.Namespace) -> int:
         load = (args.load_kg, [v * 1e-3 for v in args.load_point_mm])
     plant, sim = ((), None) if real else virtual_plant(args)
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
-                  progress=progress, load=load, gravity_m_s2=args.gravity)
+                  progress=progress, load=load, gravity_m_s2=args.gravity,
+                  endpoints=endpoints, drive_watchdog=drive_watchdog)
     if real:
         with open_bus(args) as bus:
             summary = run_sweep(args.record, bus=bus, **kwargs)

@@ -11,8 +11,10 @@ from pathlib import Path
 from wristctl.canbus.driver import check_loop_rate
 from wristctl.cli.bus_options import (
     add_bus_options,
+    add_endpoint_options,
     add_plant_options,
     add_pose_option,
+    endpoint_choice,
     open_bus,
     open_pose_source,
     uses_real_bus,
@@ -37,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scene", help="built-in scene name or path of a scene YAML file")
     add_bus_options(p)
+    add_endpoint_options(p)
     p.add_argument("--rate", type=positive_float, metavar="HZ",
                    help="control loop rate in Hz (default from config/controller.yaml)")
     p.add_argument("--record", metavar="DIR",
@@ -79,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         require_plotting()
     check_loop_rate(load_motors_config(), args.rate or load_controller_settings().rate_hz)
+    endpoints, drive_watchdog = endpoint_choice(args, real_bus, "run")
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
     prepared = prepare(args.scene, calibration=args.calibration)
@@ -98,12 +102,14 @@ def run(args: argparse.Namespace) -> int:
         with open_bus(args) as bus, open_pose_source(args) as poses:
             summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
                                 record_dir=args.record, calibration=args.calibration,
-                                progress=progress, prepared=prepared, pose_source=poses)
+                                progress=progress, prepared=prepared, pose_source=poses,
+                                endpoints=endpoints, drive_watchdog=drive_watchdog)
     else:
         plant, sim = virtual_plant(args)
         summary = run_scene(prepared.scene, rate_hz=rate, record_dir=args.record,
                             plant=plant, sim=sim, calibration=args.calibration,
-                            realtime=args.realtime, progress=progress, prepared=prepared)
+                            realtime=args.realtime, progress=progress, prepared=prepared,
+                            endpoints=endpoints, drive_watchdog=drive_watchdog)
     progress.close()
     if args.json:
         print_json(summary)
