@@ -108,12 +108,15 @@ def test_bus_check_table_and_success(capsys, no_can_config):
             code, out = run_bus_check(channel, capsys)
     assert code == 0
     lines = out.splitlines()
-    assert lines[0] == "listened 0.3 s"
+    assert lines[0].startswith("listened 0.3 s; endpoint table ")
+    assert lines[0].endswith("(the virtual ODrive's): firmware 0.6.10, hardware 0.0.0")
     assert "heartbeat Hz" in lines[1]
     for name in ("M1", "M2", "M3"):
         row = next(line for line in lines if line.startswith(name))
         assert " yes " in row
         assert "IDLE" in row
+        # Get_Version of the table's firmware; the watchdog read back: off, as shipped.
+        assert row.split()[7:11] == ["0.6.10", "0.0.0", "ok", "off"]
         assert row.endswith("no error")
 
 

@@ -723,6 +723,34 @@ class MotorDriver:
 
     # ------------------------------------------------------------------ preflight
 
+    def request_versions(self) -> None:
+        """Send an RTR Get_Version to every ODrive (the answers update
+        :attr:`ODriveState.fw_version` / ``hw_version``)."""
+        for a in self._odrive_axes():
+            self._send(a.version_request(), f"Get_Version request to {a.where}")
+
+    def request_sdo_read(self, path: str) -> None:
+        """Send an RxSdo read of endpoint ``path`` (of :attr:`endpoints`) to every ODrive;
+        :meth:`sdo_value` reads the answers."""
+        if self.endpoints is None:
+            raise RuntimeError("no endpoint table (drive_watchdog is off)")
+        ep = self.endpoints[path]
+        for a in self._odrive_axes():
+            self._send(odrive.encode_rx_sdo(a.spec.node_id, odrive.SdoOpcode.READ, ep.id),
+                       f"RxSdo read {path} to {a.where}")
+
+    def sdo_value(self, name: str, path: str) -> bool | int | float | None:
+        """The value of the newest TxSdo answer from motor ``name`` for endpoint
+        ``path``; None without one (or with an error status)."""
+        axis = self._axis(name)
+        if self.endpoints is None or not isinstance(axis, ODriveAxis):
+            return None
+        ep = self.endpoints[path]
+        reply = axis.sdo_reply(ep.id, axis.sdo_count(ep.id) - 1)
+        if reply is None or reply[0]:
+            return None
+        return odrive.unpack_sdo_value(reply[1], ep.type)
+
     def _odrive_axes(self) -> list[ODriveAxis]:
         return [a for a in self._axis_list if isinstance(a, ODriveAxis)]
 
