@@ -85,7 +85,9 @@ def test_run_scene_refuses_the_rate_before_the_bus(stiffen) -> None:
 
 def test_a_drive_fault_while_enabling_leaves_every_drive_idle(stiffen, tmp_path) -> None:
     def fault_m2(controller, wrist):  # after Clear_Errors, while entering closed loop
-        controller.clock.call_at(controller.clock.now() + 0.003,
+        # The enable frames leave once the firmware check and the watchdog's read-back
+        # are done (two polls at the 500 Hz loop rate): one poll later M2 faults.
+        controller.clock.call_at(controller.clock.now() + 0.005,
                                  lambda: wrist.raise_error("M2"))
 
     with open_scene("stiffen", prepared=stiffen, record_dir=tmp_path) as run:
@@ -98,6 +100,8 @@ def test_a_drive_fault_while_enabling_leaves_every_drive_idle(stiffen, tmp_path)
     assert idle_after == {1, 2, 3}, sent
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["final_state"] == "FAULT" and summary["complete"] is False
+    # Every drive confirmed IDLE, the faulted one included.
+    assert summary["disabled_confirmed"] == {"M1": True, "M2": True, "M3": True}
 
 
 def test_a_stop_request_while_enabling_disarms_and_reports_the_signal(stiffen,
@@ -288,7 +292,8 @@ def test_config_init_and_config_dir_reach_every_command(tmp_path, capsys,
     assert main(["run", "stiffen", "--config-dir", str(folder), "--json"]) == 0
     out, err = capsys.readouterr()
     assert json.loads(out)["rate_hz"] == 250.0
-    assert f"controller.yaml, sim.yaml, calibration.yaml from {folder}" in err
+    assert f"controller.yaml, sim.yaml, calibration.yaml, odrive_endpoints.json from {folder}" \
+        in err
     assert main(["config", "path", "--config-dir", str(folder), "--json"]) == 0
     paths = json.loads(capsys.readouterr().out)
     assert paths["files"]["controller.yaml"] == str(folder / "controller.yaml")

@@ -7,7 +7,8 @@ source-tree run reads the repository folder directly.
 A user's own configuration folder (``--config-dir DIR`` on every command, or the
 ``WRISTCTL_CONFIG_DIR`` environment variable) comes first: each file found there
 (``wrist.yaml``, ``motors.yaml``, ``controller.yaml``, ``sim.yaml``,
-``calibration.yaml``, ``mit_models.yaml``, and scenes in ``scenes/``) replaces the
+``calibration.yaml``, ``mit_models.yaml``, ``odrive_endpoints.json`` — the drives'
+firmware endpoint table — and scenes in ``scenes/``) replaces the
 built-in one, and the files it does not hold stay built-in.  ``wristctl config
 init DIR`` copies the defaults there to edit.
 """
@@ -24,7 +25,7 @@ CONFIG_DIR_ENV = "WRISTCTL_CONFIG_DIR"
 
 #: The configuration files wristctl reads, in the order ``wristctl config`` lists them.
 CONFIG_FILES = ("wrist.yaml", "motors.yaml", "mit_models.yaml", "controller.yaml", "sim.yaml",
-                "calibration.yaml")
+                "calibration.yaml", "odrive_endpoints.json")
 
 
 def default_config_dir() -> Path:

@@ -64,7 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument(
             "--config-dir", metavar="DIR",
             help="read configuration files (wrist.yaml, motors.yaml, controller.yaml, "
-                 "sim.yaml, calibration.yaml, scenes/) from DIR first; the rest stay "
+                 "sim.yaml, calibration.yaml, odrive_endpoints.json, scenes/) from DIR "
+                 "first; the rest stay "
                  "built-in (also: WRISTCTL_CONFIG_DIR; `wristctl config init DIR`)")
     return parser
 

@@ -83,8 +83,8 @@ def path(args: argparse.Namespace) -> int:
                     "scene_dirs": scenes})
         return 0
     for name, where in files.items():
-        print(f"{name:18s} {where}")
-    print(f"{'scenes/':18s} {' + '.join(scenes)}")
+        print(f"{name:22s} {where}")
+    print(f"{'scenes/':22s} {' + '.join(scenes)}")
     return 0
 
 
@@ -127,4 +127,7 @@ def init(args: argparse.Namespace) -> int:
     print(f"copied {len(wanted)} files from {source} into {target}")
     print(f"use them with: wristctl run square --config-dir {target}  (or "
           f"WRISTCTL_CONFIG_DIR={target})")
+    print(f"for the real drives, replace {target / 'odrive_endpoints.json'} (the virtual "
+          "ODrive's endpoint table) with the flat_endpoints.json of their firmware, from "
+          "https://docs.odriverobotics.com/releases/firmware")
     return 0
