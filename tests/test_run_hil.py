@@ -15,6 +15,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
+from tests.recording_contract import assert_recording_contract
 
 from wristctl.clock import SimClock
 from wristctl.control.rig import start_virtual_wrist
@@ -77,6 +78,9 @@ def test_every_scene_completes_and_dwells_within_a_tenth_of_a_degree(name, prepa
     assert {n: set(v) for n, v in summary["following_error"].items()} == {
         n: {f"max_{u}", f"rms_{u}"} for n, u in units.items()}
     _assert_complete_recording(tmp_path, summary)
+    # The schema, one bus in can.asc, the watchdog read back before closed loop, every
+    # drive confirmed IDLE at the end.
+    assert_recording_contract(tmp_path)
     # Every column the README promises is filled in every row where it applies.
     rows = _rows(tmp_path)
     for column in ("tick_compute_s", "iq_m1_A", "iq_m2_A", "iq_m3_A", "cmd_qw", "cmd_qz",
@@ -101,7 +105,7 @@ def test_stiffen_raises_the_measured_stiffness_at_every_step(prepared, tmp_path)
     rows = _rows(tmp_path)
     # The last row of each dwell: the drives' measured positions, through the plant.
     ends = [r for r, nxt in zip(rows, [*rows[1:], None], strict=True)
-            if r["dwell"] == "1.0" and (nxt is None or nxt["dwell"] != "1.0")]
+            if r["dwell"] == "1" and (nxt is None or nxt["dwell"] != "1")]
     model = WristModel.from_config()
     amap = ActuationMap.from_config(model.config)
     k = []

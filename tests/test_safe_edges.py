@@ -387,7 +387,7 @@ def test_a_stall_skips_the_cycles_it_missed_and_only_a_long_one_is_a_fault(
     else:  # 20 missed deadlines at 500 Hz: replayed, they were 20 misses in a row
         assert summary["faults"] == [] and summary["complete"] is True
         rows = [r for r in csv.DictReader((tmp_path / "telemetry.csv").open())]
-        dwell_ticks = sum(1 for r in rows if r["dwell"] == "1.0")
+        dwell_ticks = sum(1 for r in rows if r["dwell"] == "1")
         skipped_in_dwells = summary["skipped_cycles"]
         # dwells keep their length in time: ticks plus the skipped cycles
         assert dwell_ticks + skipped_in_dwells >= round(sum(

@@ -38,6 +38,7 @@ _COMMAND_MODULES = (
     "wristctl.cli.sim_cmd",
     "wristctl.cli.calibrate_cmd",
     "wristctl.cli.config_cmd",
+    "wristctl.cli.schema_cmd",
 )
 
 

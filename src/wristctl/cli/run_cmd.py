@@ -137,8 +137,10 @@ def _print_plan(s: dict) -> None:
     lo, hi = s["tension_range_N"]
     print(f"  tendon tension {lo:.2f} .. {hi:.2f} N; shortest tendon "
           f"{s['min_tendon_length_m'] * 1e3:.2f} mm")
-    for name, (a, b) in s["motor_range_used"].items():
-        unit, scale = ("mm", 1e3) if name == "M3" else ("deg", 180 / math.pi)
+    for name, used in s["motor_range_used"].items():
+        a = next(v for k, v in used.items() if k.startswith("min_"))
+        b = next(v for k, v in used.items() if k.startswith("max_"))
+        unit, scale = ("mm", 1e3) if "min_m" in used else ("deg", 180 / math.pi)
         print(f"  {name}: {a * scale:8.3f} .. {b * scale:8.3f} {unit}")
 
 

@@ -43,6 +43,7 @@ from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
+from wristctl.schema import SUMMARY_SCHEMA_VERSION
 from wristctl.statics.rotations import quaternion_from_tilt_floats, swing_twist_floats
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
@@ -198,6 +199,7 @@ class Controller:
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
         self.shutdown: ShutdownReport | None = None  # how the drives confirmed the end
+        self.summary: dict[str, Any] | None = None  # written at the end, also on a raise
         self._t0 = 0.0
         self._t_start = 0.0  # clock time of tick 0 of the motion
         self._k = 0  # ticks since _t_start
@@ -314,7 +316,7 @@ class Controller:
         return self._finish()
 
     def _finish(self) -> dict[str, Any]:
-        summary = self._summary()
+        summary = self.summary = self._summary()
         try:
             self.recorder.write_summary(summary)
         finally:
@@ -827,6 +829,7 @@ class Controller:
         except ValueError:
             load = None
         return {
+            "schema_version": SUMMARY_SCHEMA_VERSION,
             "scene": self.scene.name,
             "space": self.scene.space,
             "rate_hz": self.rate_hz,
@@ -842,7 +845,8 @@ class Controller:
                 for j, (n_, u) in enumerate(zip(names, self._joint_units, strict=True))
             },
             "faults": self.faults,
-            "transitions": [t.__dict__ for t in self.transitions],
+            "transitions": [{"t_s": t.t, "old": t.old, "new": t.new, "reason": t.reason}
+                            for t in self.transitions],
             "bus_load": load,
             "tick_compute_s": st.times.summary("compute"),
             "tick_stage_s": {k: v for k in STAGES if (v := st.times.summary(k)) is not None},

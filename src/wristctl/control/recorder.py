@@ -1,7 +1,10 @@
 """Recording of a run: telemetry CSV, the raw CAN traffic, and ``summary.json``.
 
 * ``telemetry.csv`` — one row per control tick, columns in :data:`TELEMETRY_COLUMNS`
-  (SI units in the names; README *Recording*).  Rows are buffered in a preallocated
+  (SI units in the names; ``wristctl schema telemetry`` prints each column's unit and
+  meaning).  ``t_s`` is the controller clock [s] from the enable request, read in each
+  tick right after the bus was drained: the instant of the feedback columns, and of
+  the setpoint sent in the same tick.  Rows are buffered in a preallocated
   array and written in blocks, so a tick never allocates.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
   by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.  The
@@ -46,6 +49,8 @@ TELEMETRY_COLUMNS: tuple[str, ...] = (
     "tick_compute_s",
 )
 COLUMN = {name: i for i, name in enumerate(TELEMETRY_COLUMNS)}
+# Columns written as integers (the segment index, -1 while stopping; dwell 0/1).
+INTEGER_COLUMNS: tuple[str, ...] = ("segment", "dwell")
 
 
 _SOCKETCAN_NAME = re.compile(r"^v?x?can(\d+)$")
@@ -174,9 +179,12 @@ class Recorder:
     def _write(self, rows: np.ndarray) -> None:
         if self._writer is not None:
             st = COLUMN["state"]
+            ints = [COLUMN[c] for c in INTEGER_COLUMNS]
             for r in rows:
                 values = [_fmt(v) for v in r]
                 values[st] = self._states[int(r[st])]
+                for i in ints:
+                    values[i] = str(int(r[i]))
                 self._writer.writerow(values)
             self._file.flush()
         self.rows_written += len(rows)

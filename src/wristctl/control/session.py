@@ -177,8 +177,10 @@ def plan_summary(p: Prepared) -> dict[str, Any]:
         "checked_samples": c.samples,
         "tension_range_N": [c.min_tension_N, c.max_tension_N],
         "min_tendon_length_m": c.min_tendon_length_m,
-        "motor_range_used": {n: [float(c.motor_min[j]), float(c.motor_max[j])]
-                             for j, n in enumerate(p.motors.names)},
+        "motor_range_used": {
+            m.name: {f"min_{m.joint_unit}": float(c.motor_min[j]),
+                     f"max_{m.joint_unit}": float(c.motor_max[j])}
+            for j, m in enumerate(p.motors.motors)},
         "statics_solves_in_planning": p.planning_solves,
     }
 
@@ -215,14 +217,26 @@ class SceneRun:
             Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
             ``interrupted`` then names the signal).
         """
-        p, controller, wrist = self.prepared, self.controller, self.rig.wrist
+        controller = self.controller
 
         def on_signal(signum: int) -> None:
             controller.request_stop(f"signal {signal_name(signum)}", signum)
 
         started = datetime.now(timezone.utc)
-        with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
-            summary = controller.run()
+        try:
+            with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
+                summary = controller.run()
+        except BaseException:
+            # A run refused at enable raises, with its summary written: complete it
+            # (the same keys on every path).
+            if controller.summary is not None:
+                self._complete(controller.summary, started)
+            raise
+        return self._complete(summary, started)
+
+    def _complete(self, summary: dict[str, Any], started: datetime) -> dict[str, Any]:
+        """Add what the run's context knows to the controller's summary; rewrite it."""
+        p, wrist = self.prepared, self.rig.wrist
         summary["plan"] = plan_summary(p)
         # What the plots' titles name besides the scene.
         summary["started_utc"] = started.isoformat(timespec="seconds")
