@@ -100,6 +100,12 @@ def short_scene(name: str, directory: Path) -> Path:
     return path
 
 
+# The sim process serves the virtual ODrive's endpoint table, which wristctl refuses on
+# any bus but its built-in virtual wrist unless told to run without the drive watchdog
+# (the in-process tests arm and read back the watchdog on every scene).
+NO_DRIVE_WATCHDOG = "--no-drive-watchdog"
+
+
 def wristctl(*args: str, timeout_s: float = 120.0) -> tuple[int, str, str]:
     proc = subprocess.run([*CONTROLLER_PRIORITY, sys.executable, "-m", "wristctl", *args],
                           capture_output=True, text=True, timeout=timeout_s)
@@ -108,7 +114,7 @@ def wristctl(*args: str, timeout_s: float = 120.0) -> tuple[int, str, str]:
 
 def run_json(scene: Path, group: int, *extra: str) -> tuple[int, dict]:
     rc, out, err = wristctl("run", str(scene), *bus_args(group), "--pose-udp", pose_addr(group),
-                            *RATE, "--json", *extra)
+                            *RATE, "--json", NO_DRIVE_WATCHDOG, *extra)
     assert rc in (0, 1), f"wristctl run failed with {rc}: {err[-3000:]}"
     return rc, json.loads(out)
 
@@ -162,7 +168,8 @@ def test_sim_process_killed_is_a_bus_loss_ending_in_a_safe_stop(sim_factory,
     sim, group = sim_factory()
     run = subprocess.Popen([*CONTROLLER_PRIORITY, sys.executable, "-m", "wristctl", "run",
                             str(short_scene("diagonal", tmp_path)), *bus_args(group), *RATE,
-                            "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            "--json", NO_DRIVE_WATCHDOG],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         sim.wait_for("entered closed loop")
         with pytest.raises(subprocess.TimeoutExpired):
@@ -195,7 +202,7 @@ def test_bus_check_and_calibrate_zero_across_processes(sim_factory) -> None:
     rows = [line.split() for line in out.splitlines() if line.startswith("M")]
     assert [(r[0], r[3], r[4]) for r in rows] == [(m, "yes", "IDLE") for m in ("M1", "M2", "M3")]
     rc, out, err = wristctl("calibrate", "zero", *bus_args(group), "--pose-udp", pose_addr(group),
-                            "--json")
+                            "--json", NO_DRIVE_WATCHDOG)
     sim.stop()
     assert rc == 0, err[-3000:]
     result = json.loads(out)
