@@ -9,6 +9,12 @@ from wristctl.control.session import prepare
 from wristctl.testing.campaign import CASES, run_case
 
 
+# Who cannot confirm the end: the drive cut off, every drive when no frame crosses the
+# bus.  (When only the host's sends fail, the drives' own watchdogs disarm them and
+# their IDLE heartbeats still arrive.)
+UNCONFIRMED = {"drive silent": {"M3"}, "bus-off": {"M1", "M2", "M3"}}
+
+
 @pytest.fixture(scope="module")
 def diagonal():
     return prepare("diagonal")
@@ -33,7 +39,13 @@ def test_fault_reaction_and_recording(case, diagonal, tmp_path) -> None:
     # 0.386 s (0.35 s held for the fixed +-14 deg diagonal before issue 12).
     bound = 0.5 if case.name == "corrupt commands" else 0.35
     assert r["detection_s"] <= bound
-    assert r["safe_s"] <= 1.0
+    # The end is each drive's own IDLE confirmation; a drive that cannot give it (cut off
+    # the bus) is asked again and e-stopped, each after one more bounded wait.
+    shutdown = r["summary"]["shutdown"]
+    escalated = len(shutdown["estopped"]) > 0
+    assert r["safe_s"] <= 1.0 + (2 * shutdown["wait_s"] if escalated else 0.0)
+    unconfirmed = {n for n, ok in r["summary"]["disabled_confirmed"].items() if not ok}
+    assert unconfirmed == UNCONFIRMED.get(case.name, set()), case.name
     communication = r["summary"]["faults"][0]["kind"] == "communication"
     if communication:
         assert r["reaction"].startswith("emergency stop")
