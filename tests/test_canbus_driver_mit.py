@@ -175,3 +175,40 @@ def test_command_that_would_alias_a_special_frame_is_nudged_and_counted(make_rig
     cmd = rig.seen[-1]
     assert bytes(cmd.data) == bytes.fromhex("FF FE FF FF FF FF FF FE")
     assert rig.motor.zeroes_ignored == 0 and rig.motor._cmd is not None
+
+
+class _ExchangeClock:
+    """A Clock for the driver's bounded waits: each sleep lets the motor answer."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+
+    def now(self) -> float:
+        return self.rig.clock.t
+
+    def sleep_until(self, deadline: float) -> None:
+        self.rig.clock.t = max(self.rig.clock.t, deadline)
+        for msg in iter(lambda: self.rig.motor_bus.recv(timeout=0.0), None):
+            self.rig.seen.append(msg)
+            for reply in self.rig.motor.handle(msg, self.rig.clock()):
+                self.rig.motor_bus.send(reply)
+
+
+@pytest.mark.parametrize("model", ["AK80-9", "DM4310"])
+def test_the_end_is_confirmed_by_the_exit_frames_reply(make_rig, model) -> None:
+    rig = make_rig(model)
+    rig.enable()
+    report = rig.driver.shut_down(_ExchangeClock(rig), 0.002)
+    assert report.confirmed == {"W": True} and not report.retried
+    assert rig.specials()[-1] is SpecialCommand.EXIT_MOTOR_MODE
+    assert not rig.motor.enabled
+
+
+def test_a_motor_that_never_replies_to_exit_is_retried_and_reported(make_rig) -> None:
+    rig = make_rig("DM4310")
+    rig.enable()
+    rig.motor.silent = True
+    report = rig.driver.shut_down(_ExchangeClock(rig), 0.002)
+    assert report.unconfirmed == ("W",) and report.retried == ("W",)
+    assert report.estopped == ("W",)
+    assert rig.specials()[-3:] == [SpecialCommand.EXIT_MOTOR_MODE] * 3

@@ -8,7 +8,6 @@ import pytest
 from wristctl.control.session import prepare
 from wristctl.testing.campaign import CASES, run_case
 
-
 # Who cannot confirm the end: the drive cut off, every drive when no frame crosses the
 # bus.  (When only the host's sends fail, the drives' own watchdogs disarm them and
 # their IDLE heartbeats still arrive.)
