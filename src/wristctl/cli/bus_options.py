@@ -253,8 +253,9 @@ def add_endpoint_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--endpoints", metavar="FILE",
         help="the flat_endpoints.json of the drives' firmware (ODrive publishes one per "
-             "release); default: odrive_endpoints.json in --config-dir, else the built-in "
-             "table of the virtual ODrive, which is refused on a real bus")
+             "release); default on a real bus: odrive_endpoints.json in --config-dir, else "
+             "the built-in table of the virtual ODrive, which is refused there; on the "
+             "built-in virtual wrist: the virtual ODrive's")
     group.add_argument(
         "--no-drive-watchdog", action="store_true",
         help="run without arming or checking the drives' watchdogs (a drive then keeps "

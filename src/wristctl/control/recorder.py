@@ -184,7 +184,8 @@ class Recorder:
                 values = [_fmt(v) for v in r]
                 values[st] = self._states[int(r[st])]
                 for i in ints:
-                    values[i] = str(int(r[i]))
+                    if not math.isnan(r[i]):
+                        values[i] = str(int(r[i]))
                 self._writer.writerow(values)
             self._file.flush()
         self.rows_written += len(rows)
