@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from wristctl.cli.commands import command_help
 from wristctl.schema import SCHEMAS, schema_text
 
 
@@ -12,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``schema`` subcommand."""
     p = sub.add_parser(
         "schema",
-        help="print the JSON Schema of summary.json or of a telemetry.csv row",
+        help=command_help("schema"),
         description=(
             "Print a JSON Schema (draft 2020-12) shipped with wristctl: summary (the "
             "summary.json of run and calibrate sweep, whose schema_version it describes) "

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from wristctl.cli.commands import command_help
 from wristctl.cli.common import finite_float, positive_float, print_json, require_plotting
 from wristctl.cli.ik_cmd import add_limit_options, check_tilt_deg, make_ik, tilt_limit_deg
 from wristctl.outputs import IMAGE_SUFFIXES, check_output_file, writing
@@ -25,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``workspace`` subcommand."""
     p = sub.add_parser(
         "workspace",
-        help="reachable tilt at a stiffness / stiffness range at a tilt (ROM vs stiffness)",
+        help=command_help("workspace"),
         description=(
             "With --stiffness: the largest reachable tilt in eight directions at that "
             "radial stiffness. With --tilt-deg: the radial stiffness range reachable at that "
@@ -122,14 +123,14 @@ def tilt_range(ik: Any, stiffness: float, limit_rad: float, method: str,
                      f"({i + 1}/{len(_DIRECTIONS_DEG)})")
         t = ik.max_tilt(math.radians(d), stiffness, method=method, limit_rad=limit_rad)
         rows.append({"direction_deg": d, "max_tilt_rad": _num(t),
-                     "bound_by": _bound_by(ik, math.radians(d), t, stiffness, limit_rad,
+                     "bound_by": bound_by(ik, math.radians(d), t, stiffness, limit_rad,
                                            method)})
     return {"kind": "tilt_range", "method": method, "radial_stiffness_N_per_m": stiffness,
             "search_limit_rad": limit_rad, "directions": rows,
             "motor_limits": ik.limits.to_json()["motors"]}
 
 
-def _bound_by(ik: Any, direction_rad: float, tilt: float, stiffness: float,
+def bound_by(ik: Any, direction_rad: float, tilt: float, stiffness: float,
               limit_rad: float, method: str) -> str | None:
     """The constraint that excludes ``stiffness`` just beyond the largest tilt.
 

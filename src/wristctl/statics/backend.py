@@ -89,6 +89,7 @@ class KernelSolver:
 
         self._kernel = kernel
         self._solve = kernel.solve
+        _announce_compile()
         self.geometry = geom
         self.packed = kernel.pack(geom)
         self.palm = int(geom.palm)
@@ -252,6 +253,25 @@ class KernelSolver:
         return (self._kernel.start_buffer(solution.positions, solution.rotations, hint),
                 hint is not None)
 
+    def solution_from_buffer(self, row: FloatArray, has_hint: bool) -> Solution:
+        """A warm start for :meth:`~wristctl.statics.model.WristModel.equilibrium` from
+        one row of :meth:`solve_many`'s result buffers (its poses, evaluation and, when
+        ``has_hint``, the Hessian it last factorised), without copying the row twice.
+
+        Parameters
+        ----------
+        row : ndarray
+            One row of the buffers :meth:`solve_many` returned (or of its start buffers).
+        has_hint : bool
+            Whether the row's ``last_hessian`` field holds a Hessian.
+        """
+        v = self._views
+        row = np.ascontiguousarray(row)
+        positions, rotations = _view(row, v["positions"]), _view(row, v["rotations"])
+        ev = KernelEvaluation(self.geometry, 0.0, row, v, False)
+        return Solution(positions, rotations, ev, 0, 0.0, 0.0,
+                        _view(row, v["last_hessian"]) if has_hint else None)
+
     @property
     def _start_size(self) -> int:
         return self._views["last_hessian"][1]
@@ -285,6 +305,48 @@ class KernelSolver:
 
 #: Kernel entry points this process has already loaded (see _load_lazy_entry_points).
 _LOADED: set[str] = set()
+
+
+_ENTRY_POINTS = ("solve", "condensed_stiffness", "final_hessian")
+_announced = False
+
+
+def kernel_cache_is_cold(kernel: Any) -> tuple[bool, str]:
+    """Whether numba will compile the kernel's entry points (rather than load them),
+    and the folder it caches them in.
+
+    An entry point is cold when numba's cache index for it is missing or older than
+    ``kernel.py`` (numba then compiles and rewrites it).  When numba's cache cannot be
+    located, the answer is ``(False, "")``: nothing is claimed.
+    """
+    source_mtime = os.stat(kernel.__file__).st_mtime
+    folder = ""
+    for name in _ENTRY_POINTS:
+        cache = getattr(getattr(kernel, name), "_cache", None)
+        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+        if index is None:
+            return False, ""
+        folder = str(cache.cache_path)
+        if not os.path.exists(index) or os.stat(index).st_mtime < source_mtime:
+            return True, folder
+    return False, folder
+
+
+def _announce_compile() -> None:
+    """Say on stderr, once per process, that the kernel compiles now (never a silent
+    wait of many seconds)."""
+    global _announced
+    if _announced:
+        return
+    _announced = True
+    from wristctl.statics import kernel  # the module itself: numba's dispatchers
+
+    cold, folder = kernel_cache_is_cold(kernel)
+    if cold:
+        sys.stderr.write(
+            "wristctl: compiling the statics kernel for this machine, once (15-30 s; "
+            f"cached in {folder}, later runs load it in about a second)\n")
+        sys.stderr.flush()
 
 
 def _load_lazy_entry_points(solver: KernelSolver) -> None:
