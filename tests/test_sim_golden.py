@@ -68,15 +68,17 @@ def mit_motors(directory: Path) -> Path:
 def run_log(directory: Path, motors: Path | None) -> list[str]:
     """``can.asc`` of the short scene on the virtual wrist, without its date lines.
 
-    (With the MIT motors the controller stops at 0.1 s on stale MIT feedback, a
-    deterministic fault path, which is pinned as it is.)
+    (With the MIT motors the enable waits for the ODrive's next heartbeat, at 0.1 s,
+    while the MIT motors answer only the enter frame: their feedback is 0.094 s old
+    when the run starts, inside the 0.1 s feedback timeout, since the ODrive's
+    firmware check and watchdog read-back put the enter frames 4 ms after the start.)
     """
     from wristctl.control.session import prepare, run_scene
 
     prepared = prepare(SCENE, motors_path=motors, table_progress=False)
     record = directory / "rec"
     summary = run_scene(SCENE, prepared=prepared, record_dir=record, handle_signals=False)
-    assert bool(summary["faults"]) == (motors is not None)
+    assert not summary["faults"], summary["faults"]
     lines = (record / "can.asc").read_text(encoding="utf-8").splitlines()
     return [_without_channel(ln) for ln in lines
             if not ln.startswith(("date ", "Begin Triggerblock"))]
