@@ -364,12 +364,6 @@ class AxisAdapter:
         """The newest measured Iq [A]; None where never received or not reported."""
         return None
 
-    def left_closed_loop_since(self, t: float) -> bool:
-        """Whether feedback newer than ``t`` [s] shows the drive out of closed loop
-        (only ODrive heartbeats tell; :meth:`MotorDriver.await_idle` otherwise waits
-        for the feedback to go stale)."""
-        return False
-
     # -- feedback
     def _set_position(self, turns: float, turns_s: float) -> MotorState:
         s = self.state
@@ -438,11 +432,6 @@ class ODriveAxis(AxisAdapter):
 
     def measured_iq(self) -> float | None:
         return self.state.iq_measured_A
-
-    def left_closed_loop_since(self, t: float) -> bool:
-        s = self.state
-        return (s.t_heartbeat is not None and s.t_heartbeat > t
-                and s.axis_state != AxisState.CLOSED_LOOP_CONTROL)
 
     @staticmethod
     def background_frames(spec: MotorSpec) -> list[tuple[float, FrameSpec]]:

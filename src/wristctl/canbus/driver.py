@@ -1173,45 +1173,6 @@ class MotorDriver:
                 missing = [n for n, ok in status.items() if not ok] or list(self.stale())
                 raise EnableTimeout(missing, timeout)
 
-    def await_idle(self, clock: Clock, period_s: float, timeout_s: float | None = None, *,
-                   max_frames: int = 256, t: float | None = None) -> float:
-        """Wait (bounded) on ``clock`` for every drive still talking to leave closed loop.
-
-        After :meth:`disable`: an ODrive counts once a heartbeat newer than the call
-        reports a state other than CLOSED_LOOP_CONTROL; a motor whose feedback went
-        stale counts too.  The wait ends without an error at ``timeout_s``.
-
-        Parameters
-        ----------
-        clock : Clock
-        period_s : float
-            Time between polls [s].
-        timeout_s : float, optional
-            Default ``config.enable_timeout_s``.
-        max_frames : int
-            Frames handled per poll.
-        t : float, optional
-            The schedule's last deadline [s] (default: now).
-
-        Returns
-        -------
-        float
-            The last deadline waited for [s].
-        """
-        timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
-        t_disable = clock.now()
-        deadline = t_disable + timeout
-        t = t_disable if t is None else t
-        while clock.now() < deadline:
-            t = max(t, clock.now()) + period_s
-            clock.sleep_until(t)
-            self.poll(max_frames)
-            states = self.states()
-            if all(states[a.spec.name].stale or a.left_closed_loop_since(t_disable)
-                   for a in self._axis_list):
-                break
-        return t
-
     def disable(self, names: Iterable[str] | None = None) -> None:
         """Put the motors in IDLE (ODrive) or exit motor mode (MIT); stops streaming."""
         self._stream_rate_hz = None
