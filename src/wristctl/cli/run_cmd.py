@@ -147,7 +147,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def summary_exit_code(summary: dict) -> int:
-    """0 for a complete run, 1 when a fault ended it, 128 + signal when interrupted."""
+    """0 for a complete run, 1 when a fault ended it, 128 + signal when interrupted;
+    1 whenever a drive did not confirm it is disarmed (an interrupted run included)."""
+    if not all((summary.get("disabled_confirmed") or {}).values()):
+        return 1
     interrupted = summary.get("interrupted")
     if interrupted:
         return exit_code(signal.Signals[interrupted["signal"]])
@@ -184,6 +187,8 @@ def print_summary(s: dict) -> None:
     print(f"  tick compute p50 {tc['p50'] * 1e6:.0f} us, p99 {tc['p99'] * 1e6:.0f} us; "
           f"lateness p99 {la['p99'] * 1e6:.0f} us; overruns {s['overruns']}; "
           f"bus load {s['bus_load'] * 100:.1f} %" if s["bus_load"] is not None else "")
+    if not s.get("drive_watchdog", {}).get("checked", True):
+        print("  drive watchdog NOT armed (--no-drive-watchdog)")
     if s.get("interrupted"):
         print(f"  INTERRUPTED by {s['interrupted']['signal']}: stopped and disabled; "
               "the recording is partial")
