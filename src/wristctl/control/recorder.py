@@ -1,10 +1,16 @@
 """Recording of a run: telemetry CSV, the raw CAN traffic, and ``summary.json``.
 
 * ``telemetry.csv`` — one row per control tick, columns in :data:`TELEMETRY_COLUMNS`
-  (SI units in the names; ``docs/running.md``, *Recording and plotting*).  Rows are
-  buffered in a preallocated array and written in blocks, so a tick never allocates.
+  (SI units in the names; ``wristctl schema telemetry`` prints each column's unit and
+  meaning).  ``t_s`` is the controller clock [s] from the enable request, read in each
+  tick right after the bus was drained: the instant of the feedback columns, and of
+  the setpoint sent in the same tick.  Rows are buffered in a preallocated
+  array and written in blocks, so a tick never allocates.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
-  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.
+  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.  The
+  bus is one channel: sent and received frames carry the same number, python-can's
+  (the SocketCAN interface number plus one: ``can0``/``vcan0`` → 1, ``can1`` → 2;
+  every other interface → 1; :func:`log_channel`).
 * ``summary.json`` — written by the controller at the end.
 
 :meth:`Recorder.close` flushes and closes everything and is safe to call twice: it
@@ -18,6 +24,7 @@ import csv
 import datetime
 import json
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -42,6 +49,27 @@ TELEMETRY_COLUMNS: tuple[str, ...] = (
     "tick_compute_s",
 )
 COLUMN = {name: i for i, name in enumerate(TELEMETRY_COLUMNS)}
+# Columns written as integers (the segment index, -1 while stopping; dwell 0/1).
+INTEGER_COLUMNS: tuple[str, ...] = ("segment", "dwell")
+
+
+_SOCKETCAN_NAME = re.compile(r"^v?x?can(\d+)$")
+
+
+def log_channel(bus: can.BusABC) -> int:
+    """The 0-based channel number a bus's frames are logged with.
+
+    A SocketCAN name (``can1``, ``vcan0``) gives its number; every other bus (the
+    in-process virtual wrist, python-can's ``virtual``, ``udp_multicast``, vendor
+    interfaces) is channel 0.  python-can's ASC writer adds one, so ``can.asc`` reads
+    channel 1 for ``can0`` and for every non-SocketCAN bus, 2 for ``can1``.
+    """
+    name = getattr(bus, "channel", None)
+    if isinstance(name, str):
+        m = _SOCKETCAN_NAME.match(name)
+        if m is not None:
+            return int(m.group(1))
+    return 0
 
 
 class RecordingBus(can.BusABC):
@@ -55,13 +83,16 @@ class RecordingBus(can.BusABC):
         Receives a copy of each frame (e.g. a ``can.Logger``).
     clock : callable
         Time stamp source [s] for the log.
+    channel : int
+        The one channel number every logged frame carries (:func:`log_channel`).
     """
 
     def __init__(self, bus: can.BusABC, listener: can.Listener | None,
-                 clock: Callable[[], float]) -> None:
+                 clock: Callable[[], float], channel: int = 0) -> None:
         self._inner = bus
         self._listener = listener
         self._clock = clock
+        self._channel = int(channel)
         self.channel_info = f"recording({getattr(bus, 'channel_info', '?')})"
         super().__init__(channel=None)
 
@@ -71,6 +102,7 @@ class RecordingBus(can.BusABC):
         entry = copy.copy(msg)
         entry.timestamp = self._clock()
         entry.is_rx = is_rx
+        entry.channel = self._channel
         self._listener.on_message_received(entry)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -147,9 +179,13 @@ class Recorder:
     def _write(self, rows: np.ndarray) -> None:
         if self._writer is not None:
             st = COLUMN["state"]
+            ints = [COLUMN[c] for c in INTEGER_COLUMNS]
             for r in rows:
                 values = [_fmt(v) for v in r]
                 values[st] = self._states[int(r[st])]
+                for i in ints:
+                    if not math.isnan(r[i]):
+                        values[i] = str(int(r[i]))
                 self._writer.writerow(values)
             self._file.flush()
         self.rows_written += len(rows)

@@ -510,7 +510,9 @@ def log_entries(summary: dict[str, Any]) -> list[tuple[float, int, str]]:
     try:
         for tr in summary.get("transitions") or []:
             level = fx.LOG_WARNING if tr["new"] == "FAULT" else fx.LOG_INFO
-            entries.append((float(tr["t"]), level,
+            # t_s since schema_version 1; recordings from before it say t.
+            t_s = tr["t_s"] if "t_s" in tr else tr["t"]
+            entries.append((float(t_s), level,
                             f"{tr['old']} -> {tr['new']}: {tr.get('reason', '')}"))
         for fault in summary.get("faults") or []:
             entries.append((float(fault["t_s"]), fx.LOG_ERROR,
@@ -522,7 +524,7 @@ def log_entries(summary: dict[str, Any]) -> list[tuple[float, int, str]]:
                             f"{interrupted.get('reason', '')}"))
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"summary.json: a transition or fault lacks or misstates "
-                         f"{exc} (expected {{t, old, new, reason}} and {{t_s, kind, detail}})"
+                         f"{exc} (expected {{t_s, old, new, reason}} and {{t_s, kind, detail}})"
                          ) from None
     return sorted(entries, key=lambda e: e[0])
 
