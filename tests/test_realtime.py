@@ -120,5 +120,5 @@ def test_a_run_pauses_the_collector_during_motion_and_restores_it(monkeypatch) -
     moves = sum(1 for seg in prepared.segments if seg.kind == "move")
     expected = (len(prepared.segments) - 1) + moves
     pause = summary["garbage_collector"]
-    assert pause["collector"] == "paused during motion"
+    assert pause["collector"] == "paused from the enable to the end of the run"
     assert pause["collections"] == expected and pause["frozen_objects"] > 0

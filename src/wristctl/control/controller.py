@@ -193,7 +193,7 @@ class Controller:
         self._stop_reason: str | None = None
         self._stop_signal: int | None = None
         self._completed = False  # the scene ran to its end
-        # The garbage collector is off during motion; it collects between segments.
+        # The garbage collector is off during the run; it collects between segments.
         self._gc: CollectorPause | None = None
         self._row: NDArray[np.float64] | None = None  # telemetry row of the running tick
         self._simulated_clock = bool(getattr(clock, "simulated", False))
@@ -289,6 +289,15 @@ class Controller:
         """
         check_loop_rate(self.driver.config, self.rate_hz)
         self._t0 = self.clock.now()
+        # Collected and frozen before any drive is armed: a full collection of this heap
+        # takes longer than a tick (tens of ms under load), the drives' watchdog counts
+        # from closed loop.  Off until the run is over; young collections between
+        # segments only.
+        with CollectorPause() as self._gc:
+            return self._enable_and_run()
+
+    def _enable_and_run(self) -> dict[str, Any]:
+        """:meth:`run` with the collector paused."""
         try:
             enabled = self._enable()
         except BaseException as exc:
@@ -303,10 +312,9 @@ class Controller:
             return self._finish()
         self._transition(State.RUNNING, f"scene {self.scene.name!r}")
         try:
-            with CollectorPause() as self._gc:
-                self._completed = self._run_segments()
-                if self._completed:
-                    self._controlled_stop("scene complete", fault=False)
+            self._completed = self._run_segments()
+            if self._completed:
+                self._controlled_stop("scene complete", fault=False)
         except BaseException as exc:
             # Anything unexpected during motion still ends in a stop and a closed
             # recording; it is re-raised unless it is a wristctl error (reported).

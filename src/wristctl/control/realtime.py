@@ -4,10 +4,10 @@ The cyclic executive runs in CPython: a garbage collection can land inside a tic
 (tens of milliseconds for a large heap), the scheduler can run other work on its core,
 and a page fault can stall it.  These are the usual remedies, each optional:
 
-* :class:`CollectorPause`: collect once, freeze what survived (``gc.freeze``: the
-  objects built before motion are never scanned again) and switch the collector off
-  during motion; collect the young generation only at points where a pause does no
-  harm (between segments), timing and counting each collection;
+* :class:`CollectorPause`: collect once before the drives are armed, freeze what
+  survived (``gc.freeze``: the objects built before the run are never scanned again)
+  and switch the collector off for the run; collect the young generation only at
+  points where a pause does no harm (between segments), timing and counting each;
 * :func:`set_realtime_priority`: ``SCHED_FIFO`` at a given priority;
 * :func:`set_cpu_affinity`: pin the process to a set of CPUs (:func:`parse_cpu_list`
   reads the ``0,2-3`` notation of ``taskset`` and ``isolcpus``);
@@ -125,7 +125,7 @@ def _cpu_text(cpus: set[int] | frozenset[int]) -> str:
 
 
 class CollectorPause:
-    """The garbage collector off during motion, collections only where they are safe.
+    """The garbage collector off for a run, collections only where they are safe.
 
     Use as a context manager around the motion; call :meth:`collect` between segments.
     On entry everything alive is collected once and frozen (never scanned again); on
@@ -177,6 +177,6 @@ class CollectorPause:
 
     def summary(self) -> dict[str, Any]:
         """What the pause did, for ``summary.json`` (times in s)."""
-        return {"collector": "paused during motion", "frozen_objects": self.frozen_objects,
-                "collections": self.collections, "collected_objects": self.collected_objects,
+        return {"collector": "paused from the enable to the end of the run",
+                "frozen_objects": self.frozen_objects, "collections": self.collections, "collected_objects": self.collected_objects,
                 "collection_total_s": self.total_s, "collection_longest_s": self.longest_s}
