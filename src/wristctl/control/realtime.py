@@ -178,5 +178,6 @@ class CollectorPause:
     def summary(self) -> dict[str, Any]:
         """What the pause did, for ``summary.json`` (times in s)."""
         return {"collector": "paused from the enable to the end of the run",
-                "frozen_objects": self.frozen_objects, "collections": self.collections, "collected_objects": self.collected_objects,
+                "frozen_objects": self.frozen_objects, "collections": self.collections,
+                "collected_objects": self.collected_objects,
                 "collection_total_s": self.total_s, "collection_longest_s": self.longest_s}
