@@ -20,12 +20,12 @@ import platform
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _baseline import ROOT, checkout, short_commit, tree_env
+
 #: What a user types before anything runs: help, a mistyped command, refused arguments.
 COMMANDS = (
     ["--help"],
@@ -45,38 +45,24 @@ def _time(argv: list[str], env: dict[str, str]) -> float:
     return time.perf_counter() - t0
 
 
-@contextlib.contextmanager
-def _checkout(rev: str) -> Iterator[Path]:
-    """``rev`` checked out in a temporary worktree (removed afterwards)."""
-    folder = Path(tempfile.mkdtemp(prefix="wristctl-baseline-"))
-    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(folder), rev],
-                   check=True, capture_output=True)
-    try:
-        yield folder
-    finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(folder)],
-                       check=False, capture_output=True)
-
-
-def _env(src: Path) -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(src)
-    return env
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=15, help="runs per command (default 15)")
     ap.add_argument("--baseline", metavar="REV", help="also time this commit, in the same run")
     ap.add_argument("--out", default="bench-results/cli.json", help="JSON output file")
     args = ap.parse_args(argv)
-    if args.repeat < 3:
-        ap.error("--repeat must be at least 3")
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    if args.baseline:
+        try:
+            short_commit(args.baseline)
+        except ValueError as e:
+            ap.error(str(e))
 
     with contextlib.ExitStack() as stack:
         trees = {"tree": ROOT}
         if args.baseline:
-            trees[args.baseline] = stack.enter_context(_checkout(args.baseline))
+            trees[args.baseline] = stack.enter_context(checkout(args.baseline))
         numpy = [sys.executable, "-c", "import numpy"]
         rows = []
         for command in COMMANDS:
@@ -85,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
                 times["numpy"].append(_time(numpy, dict(os.environ)))
                 for name, tree in trees.items():
                     times.setdefault(name, []).append(
-                        _time([sys.executable, "-m", "wristctl", *command], _env(tree / "src")))
+                        _time([sys.executable, "-m", "wristctl", *command], tree_env(tree)))
             med = {k: statistics.median(v) for k, v in times.items()}
             rows.append({"command": " ".join(command),
                          **{f"{k}_median_ms": 1e3 * v for k, v in med.items()},

@@ -1,36 +1,40 @@
 #!/usr/bin/env python3
-"""Benchmark the virtual wrist on the simulated clock, today's path beside the old one.
+"""Benchmark the virtual wrist on the simulated clock, this tree beside a baseline commit.
 
-Two parts, each run for the pre-issue-13 simulator (``tools/sim_baseline.py``) and
-today's, interleaved in one process (the machine is noisy: medians and ratios), and
-a third that times one sub-step of the drives' cascade for three axes as scalar
-Python, 3-element numpy arrays and a numba kernel:
+Every measurement runs in a worker subprocess per tree (this script with
+``--worker``, ``PYTHONPATH=<tree>/src``), so this tree and the baseline are measured
+by the same code; the parent sends the workers one case at a time, alternating
+between the trees (the machine is noisy: both columns come from one run, medians and
+ratios).  ``--baseline REV`` (default none: this tree alone) checks REV out into a
+temporary ``git worktree`` beside the tree (``tools/_baseline.py``), removed at the end.
+A baseline tree that lacks a public name a case uses gets "-" for that case, with
+the error in the JSON.
 
 1. ``run_scene`` of a built-in scene (``--scene``, default square) on the built-in
-   virtual wrist, as ``wristctl run`` does: wall time and the factor faster than real
-   time, end to end; then one instrumented run of each that splits the wall time
-   into the simulator's parts (drive models, loopback, plant, motion capture, the
-   wrist's own scheduling) and the rest (the controller), in µs per simulated ms;
+   virtual wrist, as ``wristctl run`` does: wall and CPU time and the factor faster
+   than real time, end to end; then one run under ``cProfile`` per tree that splits
+   the CPU time into the simulator's parts (drive models, bus, plant, motion
+   capture, the wrist's own scheduling) and the controller.  Each function's own
+   time goes to the part of the module it is defined in (``wristctl.sim.*`` by file,
+   ``wristctl.control.*`` and the CAN driver to the controller); the time of shared
+   code (numpy, python-can, the statics, the codecs) goes to its callers' parts, in
+   proportion.  The profile's shares are scaled to the median CPU time of the plain
+   runs; cProfile's per-call cost weighs most on the parts made of many small calls,
+   so read the split as proportions, not as absolute costs;
 2. a scripted host (Set_Input_Pos to the three drives at ``--rate`` Hz, M1/M2
    ±0.5 rad at 0.25 Hz, M3 ramping 3 mm in the first second) for ``--seconds`` of
-   simulated time on the loopback channel ``wristctl run`` uses (the host costs
-   little here, so this is nearly the simulator alone), on python-can's ``virtual``
-   interface and on the timing-model
-   :class:`SimMedium` at 1 Mbit/s: simulated seconds per wall second, equilibrium
-   solves, frames per wall second and, for the medium, bus load and queueing delay.
+   simulated time, every feedback frame read (the host costs little: this is nearly
+   the simulator alone), on the in-process loopback ``wristctl run`` uses, on
+   python-can's ``virtual`` interface and on the timing-model :class:`SimMedium` at
+   1 Mbit/s: simulated seconds per wall second, CPU µs per simulated ms, equilibrium
+   solves, frames and, for the medium, bus load and queueing delay;
+3. in this process, one sub-step of the drives' cascade for three axes as scalar
+   Python, 3-element numpy arrays and a numba kernel (independent of the tree).
 
-The instrumentation wraps the methods it times (about half a microsecond per call),
-so its µs are a little high; the end-to-end factors come from runs without it.  A
-lighter figure of the simulator alone, in both parts: the time spent inside the
-wrist's pump (``VirtualWrist._tick``: receiving, the drives, the plant, motion
-capture, scheduling and the sends into the channel), one ``perf_counter`` wrapper
-per pump call, scaled by the run's CPU / wall time as the split is (``process_time``
-is a system call here, over a microsecond: a fifth of the simulator's own time);
-in part 1 a separate run per path, in part 2 every run.
 Prints tables and writes JSON.
 
 Usage: ``python tools/bench_sim.py [--scene square] [--repeat 3] [--seconds 20]
-[--rate 500] [--out FILE]``
+[--rate 500] [--baseline REV] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -41,166 +45,121 @@ import json
 import math
 import platform
 import statistics
+import subprocess
 import sys
 import time
 import uuid
-from collections import defaultdict
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
-
-import can
+from typing import IO, Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sim_baseline import OldLoopbackChannel, OldVirtualWrist, baseline
-from wristctl.canbus import odrive
-from wristctl.canbus.odrive import AxisState
-from wristctl.clock import SimClock
-from wristctl.sim import SimMedium, VirtualWrist
-from wristctl.sim.loopback import LoopbackChannel
+from _baseline import ROOT, checkout, short_commit, tree_env
 
-PATHS = ("old", "new")
-PARTS = ("drives", "loopback", "plant", "mocap", "wrist")
-
-
-@contextlib.contextmanager
-def _path(which: str) -> Iterator[None]:
-    with baseline() if which == "old" else contextlib.nullcontext():
-        yield
+#: Parts of the split, in print order; "other" is time no wristctl caller claims.
+PARTS = ("drives", "bus", "plant", "mocap", "wrist", "controller", "other")
+SIM_PARTS = ("drives", "bus", "plant", "mocap", "wrist")
+#: Module files (below ``wristctl/``) whose functions' own time is a part's.
+OWNERS = {"sim/odrive_axis.py": "drives", "sim/mit_motor.py": "drives",
+          "sim/loopback.py": "bus", "sim/medium.py": "bus", "sim/plant.py": "plant",
+          "sim/pose.py": "mocap", "sim/sensors.py": "mocap"}
+#: The scripted host's buses.
+BUSES = ("loopback", "virtual", "medium")
+#: The errors a case of an older tree can raise for a public name it lacks.
+MISSING = (ImportError, AttributeError, TypeError)
 
 
-# ----------------------------------------------------------------- 1. run_scene
-class Probe:
-    """Exclusive wall time per part of the methods it wraps (nested calls subtracted)."""
-
-    def __init__(self) -> None:
-        self.s: dict[str, float] = defaultdict(float)
-        self._stack: list[float] = []
-
-    def wrap(self, obj: object, attr: str, part: str) -> None:
-        """Time ``obj.attr`` (an instance attribute shadows the method) as ``part``."""
-        f = getattr(obj, attr)
-        stack, acc, clock = self._stack, self.s, time.perf_counter
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = clock()
-            stack.append(0.0)
-            try:
-                return f(*args, **kwargs)
-            finally:
-                dt = clock() - t0
-                acc[part] += dt - stack.pop()
-                if stack:
-                    stack[-1] += dt
-
-        setattr(obj, attr, timed)
-
-    def install(self, wrist: VirtualWrist) -> None:
-        """Wrap the virtual wrist's parts and both loopback endpoints."""
-        self.wrap(wrist, "_tick", "wrist")
-        for d in wrist.drives.values():
-            self.wrap(d, "advance", "drives")
-            self.wrap(d, "handle", "drives")  # the old wrist's entry
-            self.wrap(d, "handle_owned", "drives")  # today's
-        self.wrap(wrist, "_update_plant", "plant")
-        self.wrap(wrist.mocap, "capture", "mocap")
-        channel = wrist.bus._channel
-        self.wrap(channel, "_deliver", "loopback")
-        for bus in channel._buses:
-            self.wrap(bus, "recv", "loopback")
+# ---------------------------------------------------------- measurements (in the worker)
+def _owner(filename: str) -> str | None:
+    """The part whose own time a function defined in ``filename`` is, or None (shared
+    code: its time goes to its callers)."""
+    path = filename.replace("\\", "/")
+    if "/wristctl/" not in path:
+        return None
+    rel = path.rsplit("/wristctl/", 1)[1]
+    if rel in OWNERS:
+        return OWNERS[rel]
+    if rel.startswith("sim/"):
+        return "wrist"  # the wrist's scheduling, faults, presets
+    if rel.startswith(("control/", "cli/")) or rel in ("canbus/driver.py", "trajectory.py"):
+        return "controller"
+    return None
 
 
-class PumpTimer:
-    """Wall time spent inside a virtual wrist's pump (``_tick``), one wrapper per call."""
+def split_profile(stats: dict) -> dict[str, float]:
+    """Own time of a ``pstats.Stats.stats`` table per part [s] (see the module text)."""
+    memo: dict[Any, dict[str, float]] = {}
 
-    def __init__(self) -> None:
-        self.wall_s = 0.0
-        self.calls = 0
+    def shares(func: Any, seen: frozenset) -> dict[str, float]:
+        if func in memo:
+            return memo[func]
+        owner = _owner(func[0])
+        if owner is not None:
+            return {owner: 1.0}
+        callers = stats[func][4] if func in stats else {}
+        weights = {c: e[2] for c, e in callers.items() if c not in seen}
+        total = sum(weights.values())
+        if total <= 0.0:  # no time recorded on the edges: split by call counts
+            weights = {c: float(e[1]) for c, e in callers.items() if c not in seen}
+            total = sum(weights.values())
+        out: dict[str, float] = {}
+        if total <= 0.0:
+            out = {"other": 1.0}
+        else:
+            for c, w in weights.items():
+                for part, f in shares(c, seen | {func}).items():
+                    out[part] = out.get(part, 0.0) + f * w / total
+        if not seen:
+            memo[func] = out
+        return out
 
-    def install(self, wrist: VirtualWrist) -> None:
-        """Wrap ``wrist._tick`` (an instance attribute shadows the method)."""
-        f, clock = wrist._tick, time.perf_counter
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = clock()
-            try:
-                return f(*args, **kwargs)
-            finally:
-                self.wall_s += clock() - t0
-                self.calls += 1
-
-        wrist._tick = timed  # type: ignore[method-assign]
-
-    def cpu_us_per_sim_ms(self, wall_s: float, cpu_s: float, sim_s: float) -> float:
-        """The pump's share of the run's wall time ``wall_s`` times its CPU time
-        ``cpu_s``, per simulated ms of ``sim_s`` [µs]."""
-        return self.wall_s / wall_s * cpu_s / sim_s * 1e3
+    parts = dict.fromkeys(PARTS, 0.0)
+    for func, (_, _, tt, _, _) in stats.items():
+        if tt > 0.0:
+            for part, f in shares(func, frozenset()).items():
+                parts[part] += tt * f
+    return parts
 
 
-def run_scene_case(which: str, prepared: Any, scene: str, rate: float | None,
-                   probe: Probe | PumpTimer | None = None) -> dict[str, Any]:
-    """One ``run_scene`` on the built-in virtual wrist with the ``which`` simulator."""
-    from wristctl.control.session import open_scene
+class Scene:
+    """One scene prepared once in the worker, run as ``wristctl run`` runs it."""
 
-    with _path(which):
+    def __init__(self, scene: str, rate_hz: float | None) -> None:
+        from wristctl.control.session import prepare
+
+        self.scene, self.rate_hz = scene, rate_hz
+        self.prepared = prepare(scene, table_progress=False)
+        self.run()  # warm: imports, kernel cache, first-run allocations
+
+    def run(self, profile: bool = False) -> dict[str, Any]:
+        """One run; with ``profile`` under cProfile, its split per part."""
+        import cProfile
+        import pstats
+
+        from wristctl.control.session import open_scene
+
+        prof = cProfile.Profile() if profile else None
         t0, c0 = time.perf_counter(), time.process_time()
-        with open_scene(scene, prepared=prepared, rate_hz=rate) as run:
-            if probe is not None:
-                probe.install(run.rig.wrist)
-            s = run.run(handle_signals=False)
+        with open_scene(self.scene, prepared=self.prepared, rate_hz=self.rate_hz) as run:
+            if prof is not None:
+                prof.enable()
+            try:
+                s = run.run(handle_signals=False)
+            finally:
+                if prof is not None:
+                    prof.disable()
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    out = {"path": which, "sim_s": s["duration_s"], "wall_s": wall, "cpu_s": cpu,
-           "realtime_factor": s["duration_s"] / wall,
-           "cpu_realtime_factor": s["duration_s"] / cpu, "ticks": s["ticks"],
-           "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
-    if isinstance(probe, PumpTimer):
-        out["pump_cpu_us_per_sim_ms"] = probe.cpu_us_per_sim_ms(wall, cpu, s["duration_s"])
-    return out
+        out = {"sim_s": s["duration_s"], "wall_s": wall, "cpu_s": cpu, "ticks": s["ticks"],
+               "faults": len(s["faults"]), "solves": s["virtual_wrist"]["plant_solves"]}
+        if prof is not None:
+            out["profile_s"] = split_profile(pstats.Stats(prof).stats)  # type: ignore[attr-defined]
+        return out
 
 
-def part1(scene: str, repeat: int, rate: float | None) -> dict[str, Any]:
-    """End-to-end factors (medians) and the instrumented split, old and new."""
-    from wristctl.control.session import prepare
+def _motion(host: Any, clock: Any, seconds: float, rate_hz: float) -> int:
+    from wristctl.canbus import odrive
+    from wristctl.canbus.odrive import AxisState
 
-    prepared = prepare(scene, table_progress=False)
-    for which in PATHS:  # warm both (imports, kernel cache, first-run allocations)
-        run_scene_case(which, prepared, scene, rate)
-    runs: dict[str, list[dict[str, Any]]] = {w: [] for w in PATHS}
-    for _ in range(repeat):
-        for which in PATHS:
-            runs[which].append(run_scene_case(which, prepared, scene, rate))
-    out: dict[str, Any] = {"scene": scene, "runs": runs, "median": {}, "split_us_per_ms": {},
-                           "pump_cpu_us_per_sim_ms": {}}
-    for which in PATHS:
-        walls = [r["wall_s"] for r in runs[which]]
-        cpus = [r["cpu_s"] for r in runs[which]]
-        sim_s = runs[which][0]["sim_s"]
-        out["median"][which] = {"wall_s": statistics.median(walls),
-                                "cpu_s": statistics.median(cpus),
-                                "realtime_factor": sim_s / statistics.median(walls),
-                                "cpu_realtime_factor": sim_s / statistics.median(cpus),
-                                "cpu_us_per_sim_ms": statistics.median(cpus) / sim_s * 1e3}
-    for which in PATHS:
-        probe = Probe()
-        r = run_scene_case(which, prepared, scene, rate, probe)
-        # The probe's wall-clock shares, scaled to the median CPU time of the plain
-        # runs: on a shared machine wall time also counts waiting for a core.
-        per_ms = out["median"][which]["cpu_us_per_sim_ms"] / r["wall_s"]
-        split = {p: probe.s[p] * per_ms for p in PARTS}
-        split["sim total"] = sum(split.values())
-        split["rest (controller)"] = r["wall_s"] * per_ms - split["sim total"]
-        split["total"] = r["wall_s"] * per_ms
-        out["split_us_per_ms"][which] = split
-    for which in PATHS:
-        pumps = [run_scene_case(which, prepared, scene, rate, PumpTimer())
-                 for _ in range(repeat)]
-        out["pump_cpu_us_per_sim_ms"][which] = statistics.median(
-            r["pump_cpu_us_per_sim_ms"] for r in pumps)
-    return out
-
-
-# ----------------------------------------------------------------- 2. scripted host
-def _motion(host: can.BusABC, clock: SimClock, seconds: float, rate_hz: float) -> int:
     for n in (1, 2, 3):
         host.send(odrive.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
     dt = 1.0 / rate_hz
@@ -222,8 +181,14 @@ def _motion(host: can.BusABC, clock: SimClock, seconds: float, rate_hz: float) -
     return received
 
 
-def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
-    """One scripted-host run; returns its measurements."""
+def scripted_case(bus_kind: str, seconds: float, rate_hz: float) -> dict[str, Any]:
+    """One scripted-host run on ``bus_kind`` (one of :data:`BUSES`)."""
+    import can
+
+    from wristctl.clock import SimClock
+    from wristctl.sim import SimMedium, VirtualWrist
+    from wristctl.sim.loopback import LoopbackChannel
+
     clock = SimClock()
     medium = None
     if bus_kind == "virtual":
@@ -231,16 +196,13 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
         host = can.Bus(interface="virtual", channel=channel)
         wbus = can.Bus(interface="virtual", channel=channel)
     elif bus_kind == "loopback":
-        lc = (OldLoopbackChannel if which == "old" else LoopbackChannel)("bench")
+        lc = LoopbackChannel("bench")
         host, wbus = lc.connect(), lc.connect()
     else:
         medium = SimMedium(clock, 1_000_000, stuffing="actual")
         host, wbus = medium.connect(), medium.connect()
-    cls = OldVirtualWrist if which == "old" else VirtualWrist
     with host, wbus:
-        wrist = cls(wbus, clock=clock)
-        pump = PumpTimer()
-        pump.install(wrist)
+        wrist = VirtualWrist(wbus, clock=clock)
         solves0 = wrist.plant.solves
         with wrist:
             start, c0 = time.perf_counter(), time.process_time()
@@ -248,12 +210,10 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
             wall, cpu = time.perf_counter() - start, time.process_time() - c0
         c = wrist.counters
         out: dict[str, Any] = {
-            "path": which, "bus": bus_kind, "sim_s": seconds, "host_rate_hz": rate_hz,
+            "bus": bus_kind, "sim_s": seconds, "host_rate_hz": rate_hz,
             "wall_s": wall, "sim_s_per_wall_s": seconds / wall,
             "cpu_s": cpu, "cpu_us_per_sim_ms": cpu / seconds * 1e3,
-            "pump_cpu_us_per_sim_ms": pump.cpu_us_per_sim_ms(wall, cpu, seconds),
             "solves": wrist.plant.solves - solves0,
-            "solves_per_wall_s": (wrist.plant.solves - solves0) / wall,
             "frames": c.rx + c.tx, "frames_per_wall_s": (c.rx + c.tx) / wall,
             "host_received": received,
         }
@@ -264,17 +224,136 @@ def scripted_case(which: str, bus_kind: str, seconds: float, rate_hz: float) -> 
     return out
 
 
-def part2(seconds: float, rate_hz: float, repeat: int) -> list[dict[str, Any]]:
-    """Medians over ``repeat`` interleaved runs of each path and bus."""
+def worker(inp: IO[str], out: IO[str]) -> int:
+    """Answer one JSON request per line of ``inp`` with one JSON line on ``out``.
+
+    Requests: ``{"op": "hello"}`` (which wristctl this is), ``{"op": "prepare",
+    "scene", "rate_hz"}``, ``{"op": "scene", "profile"}``, ``{"op": "scripted", "bus",
+    "seconds", "rate_hz"}``, ``{"op": "quit"}``.  A case the tree cannot run (a
+    public name it lacks) answers ``{"error": ...}``.
+    """
+    scene: Scene | None = None
+    for line in inp:
+        req = json.loads(line)
+        op = req["op"]
+        if op == "quit":
+            return 0
+        try:
+            if op == "hello":
+                import wristctl
+
+                reply: dict[str, Any] = {"wristctl": str(Path(wristctl.__file__).parent)}
+            elif op == "prepare":
+                scene = Scene(req["scene"], req["rate_hz"])
+                reply = {"ok": True}
+            elif op == "scene":
+                if scene is None:
+                    raise RuntimeError("'scene' before 'prepare'")
+                reply = scene.run(profile=req["profile"])
+            elif op == "scripted":
+                reply = scripted_case(req["bus"], req["seconds"], req["rate_hz"])
+            else:
+                raise ValueError(f"unknown request {op!r}")
+        except MISSING as e:
+            reply = {"error": f"{type(e).__name__}: {e}"}
+        out.write(json.dumps(reply) + "\n")
+        out.flush()
+    return 0
+
+
+# ---------------------------------------------------------- the parent: trees and workers
+class Worker:
+    """A ``--worker`` subprocess on one tree's ``src/``."""
+
+    def __init__(self, tree: Path) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), "--worker"],
+            env=tree_env(tree), cwd=str(tree), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            text=True)
+
+    def ask(self, **req: Any) -> dict[str, Any]:
+        """Send one request; its answer."""
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(json.dumps(req) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the worker stopped (exit {self.proc.wait()}) on {req}")
+        return json.loads(line)
+
+    def close(self) -> None:
+        """Ask the worker to quit and wait for it."""
+        if self.proc.poll() is None:
+            assert self.proc.stdin is not None
+            with contextlib.suppress(BrokenPipeError):
+                self.proc.stdin.write(json.dumps({"op": "quit"}) + "\n")
+                self.proc.stdin.close()
+            self.proc.wait(timeout=60)
+
+
+@contextlib.contextmanager
+def workers(baseline: str | None) -> Iterator[dict[str, Worker]]:
+    """A worker on this tree (``"tree"``) and, with ``baseline``, one on that commit."""
+    with contextlib.ExitStack() as stack:
+        trees = {"tree": ROOT}
+        if baseline:
+            trees[baseline] = stack.enter_context(checkout(baseline))
+        ws: dict[str, Worker] = {}
+        for name, tree in trees.items():
+            ws[name] = Worker(tree)
+            stack.callback(ws[name].close)
+        yield ws
+
+
+def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The run of median CPU time (one consistent row), or the first error."""
+    ok = [r for r in runs if "error" not in r]
+    if not ok:
+        return runs[0]
+    return sorted(ok, key=lambda r: r["cpu_s"])[len(ok) // 2]
+
+
+def part1(ws: dict[str, Worker], scene: str, repeat: int, rate: float | None
+          ) -> dict[str, Any]:
+    """End-to-end medians per tree (interleaved) and one profiled split each."""
+    prep = {n: w.ask(op="prepare", scene=scene, rate_hz=rate) for n, w in ws.items()}
+    runs: dict[str, list[dict[str, Any]]] = {n: [] for n in ws}
+    for _ in range(repeat):
+        for n, w in ws.items():
+            runs[n].append(w.ask(op="scene", profile=False) if "error" not in prep[n]
+                           else prep[n])
+    out: dict[str, Any] = {"scene": scene, "runs": runs, "median": {}, "split_us_per_ms": {}}
+    for n, w in ws.items():
+        if "error" in prep[n]:
+            out["median"][n] = out["split_us_per_ms"][n] = {"error": prep[n]["error"]}
+            continue
+        sim_s = runs[n][0]["sim_s"]
+        wall = statistics.median(r["wall_s"] for r in runs[n])
+        cpu = statistics.median(r["cpu_s"] for r in runs[n])
+        out["median"][n] = {"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu,
+                            "realtime_factor": sim_s / wall, "cpu_realtime_factor": sim_s / cpu,
+                            "cpu_us_per_sim_ms": cpu / sim_s * 1e3}
+        prof = w.ask(op="scene", profile=True)["profile_s"]
+        total = sum(prof.values())
+        per_ms = out["median"][n]["cpu_us_per_sim_ms"]
+        split = {p: prof[p] / total * per_ms for p in PARTS}
+        split["sim total"] = sum(split[p] for p in SIM_PARTS)
+        split["total"] = per_ms
+        out["split_us_per_ms"][n] = split
+    return out
+
+
+def part2(ws: dict[str, Worker], seconds: float, rate_hz: float, repeat: int
+          ) -> list[dict[str, Any]]:
+    """Per bus and tree, the median-CPU run of ``repeat`` interleaved runs."""
     rows = []
-    for kind in ("loopback", "virtual", "medium"):
-        runs: dict[str, list[dict[str, Any]]] = {w: [] for w in PATHS}
+    for kind in BUSES:
+        runs: dict[str, list[dict[str, Any]]] = {n: [] for n in ws}
         for _ in range(repeat):
-            for which in PATHS:
-                runs[which].append(scripted_case(which, kind, seconds, rate_hz))
-        for which in PATHS:
-            rs = sorted(runs[which], key=lambda r: r["cpu_s"])
-            rows.append(rs[len(rs) // 2])
+            for n, w in ws.items():
+                runs[n].append(w.ask(op="scripted", bus=kind, seconds=seconds, rate_hz=rate_hz))
+        for n in ws:
+            rows.append({"tree": n, "bus": kind, **_median_run(runs[n])})
     return rows
 
 
@@ -347,66 +426,123 @@ def part3(number: int = 20000) -> dict[str, float]:
     return out
 
 
+
+def _ratio(a: float, b: float) -> str:
+    return f"{a / b:.2f}" if b else "-"
+
+
+def print_part1(p1: dict[str, Any], names: list[str], repeat: int) -> None:
+    """The end-to-end table, the split and, with a baseline, the ratios."""
+    med = p1["median"]
+    sim_s = next((m["sim_s"] for m in med.values() if "error" not in m), float("nan"))
+    print(f"\n1. run_scene {p1['scene']} ({sim_s:.2f} s simulated), medians of {repeat}, "
+          "interleaved")
+    print(f"{'tree':14s} {'wall s':>7s} {'x real':>7s} {'cpu s':>7s} {'x real cpu':>10s} "
+          f"{'cpu us/sim ms':>13s}")
+    for n in names:
+        m = med[n]
+        if "error" in m:
+            print(f"{n[:14]:14s} {'-':>7s}  ({m['error']})")
+            continue
+        print(f"{n[:14]:14s} {m['wall_s']:7.2f} {m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} "
+              f"{m['cpu_realtime_factor']:10.1f} {m['cpu_us_per_sim_ms']:13.1f}")
+    cols = [*PARTS, "sim total", "total"]
+    print("\n   split (cProfile shares x the median cpu time), us per simulated ms")
+    print(f"{'tree':14s} " + " ".join(f"{c[:10]:>10s}" for c in cols))
+    for n in names:
+        sp = p1["split_us_per_ms"][n]
+        if "error" not in sp:
+            print(f"{n[:14]:14s} " + " ".join(f"{sp[c]:10.1f}" for c in cols))
+    for base in names[1:]:
+        t, b = p1["split_us_per_ms"]["tree"], p1["split_us_per_ms"][base]
+        if "error" in t or "error" in b:
+            continue
+        print(f"{'tree/' + base:14s} " + " ".join(f"{_ratio(t[c], b[c]):>10s}" for c in cols)
+              + "   (cpu per simulated ms: < 1 means this tree is cheaper)")
+
+
+def print_part2(rows: list[dict[str, Any]], names: list[str], seconds: float, rate: float,
+                repeat: int) -> None:
+    """The scripted host's table, with a ratio row per bus when there is a baseline."""
+    print(f"\n2. scripted host: {seconds:g} s of simulated motion at {rate:g} Hz, "
+          f"median-cpu run of {repeat}, interleaved")
+    print(f"{'bus':8s} {'tree':14s} {'wall s':>7s} {'sim s/wall s':>12s} {'cpu us/sim ms':>13s} "
+          f"{'solves':>7s} {'frames':>7s} {'frames/s':>9s} {'load':>6s} {'max queue us':>12s}")
+    by = {(r["bus"], r["tree"]): r for r in rows}
+    for kind in BUSES:
+        for n in names:
+            r = by[(kind, n)]
+            if "error" in r:
+                print(f"{kind:8s} {n[:14]:14s} {'-':>7s}  ({r['error']})")
+                continue
+            load = f"{r['bus_load']:.1%}" if "bus_load" in r else "-"
+            q = f"{r['max_queue_delay_s'] * 1e6:.0f}" if "max_queue_delay_s" in r else "-"
+            print(f"{kind:8s} {n[:14]:14s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} "
+                  f"{r['cpu_us_per_sim_ms']:13.1f} {r['solves']:7d} {r['frames']:7d} "
+                  f"{r['frames_per_wall_s']:9.0f} {load:>6s} {q:>12s}")
+        for base in names[1:]:
+            t, b = by[(kind, "tree")], by[(kind, base)]
+            if "error" not in t and "error" not in b:
+                print(f"{kind:8s} {'tree/' + base:14s} {'':7s} "
+                      f"{_ratio(t['sim_s_per_wall_s'], b['sim_s_per_wall_s']):>12s} "
+                      f"{_ratio(t['cpu_us_per_sim_ms'], b['cpu_us_per_sim_ms']):>13s}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the tables, write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="square", help="built-in scene of part 1")
+    ap.add_argument("--scene", default="square", help="built-in scene of part 1 (default square)")
     ap.add_argument("--scene-rate", type=float, default=None,
                     help="controller rate of part 1 [Hz] (default from controller.yaml)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per path (medians)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per tree and case (medians)")
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated motion of part 2 [s]")
     ap.add_argument("--rate", type=float, default=500.0, help="host setpoint rate of part 2 [Hz]")
+    ap.add_argument("--substep-calls", type=int, default=20000,
+                    help="timed calls per variant in part 3 (default 20000)")
+    ap.add_argument("--baseline", metavar="REV", default=None,
+                    help="also measure this commit (e.g. main), checked out in a temporary "
+                         "git worktree, interleaved in the same run (default: none, this "
+                         "tree alone)")
     ap.add_argument("--out", type=Path, default=Path("bench-results/sim.json"), help="JSON output")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    print(f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
-          f"old = tools/sim_baseline.py (before issue 13), new = today")
+    if args.worker:  # requests on stdin; anything else printed goes to stderr
+        proto, sys.stdout = sys.stdout, sys.stderr
+        try:
+            return worker(sys.stdin, proto)
+        finally:
+            sys.stdout = proto
+    for name in ("repeat", "substep_calls"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
+    for name in ("seconds", "rate"):
+        if not getattr(args, name) > 0:
+            ap.error(f"--{name} must be > 0, got {getattr(args, name)}")
+    if args.baseline:
+        try:
+            base_commit = short_commit(args.baseline)
+        except ValueError as e:
+            ap.error(str(e))
 
-    p1 = part1(args.scene, args.repeat, args.scene_rate)
-    old, new = p1["median"]["old"], p1["median"]["new"]
-    print(f"\n1. run_scene {args.scene} ({p1['runs']['new'][0]['sim_s']:.2f} s simulated), "
-          f"medians of {args.repeat}")
-    print(f"{'path':5s} {'wall s':>7s} {'x real':>7s} {'cpu s':>7s} {'x real cpu':>10s} "
-          f"{'cpu us/sim ms':>13s}")
-    for which, m in (("old", old), ("new", new)):
-        print(f"{which:5s} {m['wall_s']:7.2f} {m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} "
-              f"{m['cpu_realtime_factor']:10.1f} {m['cpu_us_per_sim_ms']:13.1f}")
-    print(f"new/old: {new['realtime_factor'] / old['realtime_factor']:.2f}x wall, "
-          f"{new['cpu_realtime_factor'] / old['cpu_realtime_factor']:.2f}x cpu")
-    cols = [*PARTS, "sim total", "rest (controller)", "total"]
-    print("\n   split (one instrumented run's shares x the median cpu time), "
-          "us per simulated ms")
-    print(f"{'path':5s} " + " ".join(f"{c:>9s}" for c in
-                                     ("drives", "loopback", "plant", "mocap", "wrist",
-                                      "sim", "rest", "total")))
-    for which in PATHS:
-        sp = p1["split_us_per_ms"][which]
-        print(f"{which:5s} " + " ".join(f"{sp[c]:9.1f}" for c in cols))
-    so, sn = p1["split_us_per_ms"]["old"]["sim total"], p1["split_us_per_ms"]["new"]["sim total"]
-    print(f"simulator's own cost new/old: {sn / so:.2f} ({so / sn:.1f}x less)")
-    po, pn = p1["pump_cpu_us_per_sim_ms"]["old"], p1["pump_cpu_us_per_sim_ms"]["new"]
-    print(f"   inside the wrist's pump (one wrapper per call), medians of {args.repeat}: "
-          f"old {po:.1f}, new {pn:.1f} us per simulated ms (new/old {pn / po:.2f})")
-
-    rows = part2(args.seconds, args.rate, args.repeat)
-    print(f"\n2. scripted host: {args.seconds:g} s of simulated motion at {args.rate:g} Hz, "
-          f"medians of {args.repeat}")
-    print(f"{'bus':8s} {'path':4s} {'wall s':>7s} {'sim s/wall s':>12s} {'cpu us/sim ms':>13s} "
-          f"{'pump us/ms':>10s} {'solves':>7s} {'frames':>7s} {'frames/s':>9s} {'load':>6s} "
-          f"{'max queue us':>12s}")
-    for r in rows:
-        load = f"{r['bus_load']:.1%}" if "bus_load" in r else "-"
-        q = f"{r['max_queue_delay_s'] * 1e6:.0f}" if "max_queue_delay_s" in r else "-"
-        print(f"{r['bus']:8s} {r['path']:4s} {r['wall_s']:7.2f} {r['sim_s_per_wall_s']:12.2f} "
-              f"{r['cpu_us_per_sim_ms']:13.1f} {r['pump_cpu_us_per_sim_ms']:10.1f} "
-              f"{r['solves']:7d} {r['frames']:7d} "
-              f"{r['frames_per_wall_s']:9.0f} {load:>6s} {q:>12s}")
-    p3 = part3()
+    with workers(args.baseline) as ws:
+        names = list(ws)
+        where = {n: w.ask(op="hello")["wristctl"] for n, w in ws.items()}
+        print(f"{platform.processor() or platform.machine()}, Python "
+              f"{platform.python_version()}; "
+              + "; ".join(f"{n} = {where[n]}" + (f" ({base_commit})" if n != "tree" else "")
+                          for n in names))
+        p1 = part1(ws, args.scene, args.repeat, args.scene_rate)
+        print_part1(p1, names, args.repeat)
+        rows = part2(ws, args.seconds, args.rate, args.repeat)
+        print_part2(rows, names, args.seconds, args.rate, args.repeat)
+    p3 = part3(args.substep_calls)
     print("\n3. one sub-step of the cascade for three axes, us: "
           + ", ".join(f"{k.removesuffix('_us')} {v:.2f}" for k, v in p3.items())
           + " (numba: the state already in arrays, dispatch included; the models would "
           "also pay to move their state in and out)")
     doc = {"python": sys.version.split()[0], "machine": platform.machine(),
-           "run_scene": p1, "scripted": rows, "three_axis_substep_us": p3}
+           "baseline": args.baseline, "baseline_commit": base_commit if args.baseline else None,
+           "trees": where, "run_scene": p1, "scripted": rows, "three_axis_substep_us": p3}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {args.out}")
