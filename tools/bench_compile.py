@@ -9,17 +9,18 @@ folder for the cold run; the cached runs reuse it.  Reported per run: the import
 time, the model build (compile or cache load + one solve), and the process wall and
 CPU time.  The numpy reference path (``WRISTCTL_STATICS=numpy``) is the baseline.
 
-``--baseline SRC`` also times another source tree of wristctl (``PYTHONPATH=SRC``,
-e.g. ``git archive main src config | tar -x -C /tmp/main`` and ``--baseline
-/tmp/main/src``) the same way, cold on its own empty cache and cached, interleaved with
-this tree's runs, so that old and new are compared under the same machine load.
+``--baseline REV`` also times commit REV of this repository the same way, checked out
+into a temporary ``git worktree`` (``tools/_baseline.py``) and imported from its
+``src/``: cold on its own empty cache and cached, interleaved with this tree's runs,
+so that old and new are compared under the same machine load.
 
-Usage: ``python tools/bench_compile.py [--cached-runs N] [--baseline SRC] [--out FILE]``
+Usage: ``python tools/bench_compile.py [--cached-runs N] [--baseline REV] [--out FILE]``
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -28,6 +29,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _baseline import ROOT, checkout, short_commit, tree_env
 
 PROBE = r"""
 import json, time
@@ -61,21 +65,31 @@ def run(env: dict[str, str]) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cached-runs", type=int, default=3)
-    ap.add_argument("--baseline", default=None, metavar="SRC",
-                    help="another wristctl source tree to time the same way (PYTHONPATH)")
+    ap.add_argument("--cached-runs", type=int, default=3,
+                    help="runs on the filled cache per tree, and of the numpy path (default 3)")
+    ap.add_argument("--baseline", default=None, metavar="REV",
+                    help="also time this commit (e.g. main), checked out in a temporary git "
+                         "worktree (default: none)")
     ap.add_argument("--out", default="bench-results/compile.json")
     args = ap.parse_args(argv)
-    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",
-                                                               "WRISTCTL_STATICS")}
-    trees = [("", base)]
+    if args.cached_runs < 0:
+        ap.error(f"--cached-runs must be >= 0, got {args.cached_runs}")
     if args.baseline:
-        pp = os.pathsep.join(p for p in (str(Path(args.baseline).resolve()),
-                                         base.get("PYTHONPATH", "")) if p)
-        trees.append(("baseline ", {**base, "PYTHONPATH": pp}))
+        try:
+            short_commit(args.baseline)
+        except ValueError as e:
+            ap.error(str(e))
+    drop = ("NUMBA_CACHE_DIR", "WRISTCTL_STATICS")
+    base = {k: v for k, v in tree_env(ROOT).items() if k not in drop}
     load0 = os.getloadavg()
     rows = []
-    with tempfile.TemporaryDirectory(prefix="wristctl-numba-cache-") as cache:
+    with contextlib.ExitStack() as stack:
+        trees = [("", base)]
+        if args.baseline:
+            tree = stack.enter_context(checkout(args.baseline))
+            trees.append((f"{args.baseline[:12]} ",
+                           {k: v for k, v in tree_env(tree).items() if k not in drop}))
+        cache = stack.enter_context(tempfile.TemporaryDirectory(prefix="wristctl-numba-cache-"))
         envs = [(label, {**env, "NUMBA_CACHE_DIR": str(Path(cache) / str(k))})
                 for k, (label, env) in enumerate(trees)]
         for label, env in envs:

@@ -3,9 +3,9 @@
 
 Each build runs in a fresh interpreter (``WRISTCTL_STATICS=numba`` or ``numpy``) with
 the model built (and the kernel compiled or loaded) before the clock starts: this
-tree's build, and the same build on revision ``--baseline`` (default ``main``: its
-``src`` and ``config`` unpacked from git into a temporary folder, as
-``tools/bench_loop.py`` does), in the same run.  The kernel builds the default
+tree's build, and the same build on revision ``--baseline`` (default ``main``,
+checked out into a temporary ``git worktree`` by ``tools/_baseline.py``, as every
+benchmark's baseline is), in the same run.  The kernel builds the default
 resolution and the small one the numpy path also builds (the numpy path needs minutes
 for the default resolution; ``--numpy-resolution 33x25`` runs it anyway).  Wall and
 CPU time are printed with the baseline/new ratio per row.
@@ -24,16 +24,19 @@ Usage: ``python tools/bench_table.py [--resolution 33x25] [--numpy-resolution 9x
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _baseline import ROOT, checkout, short_commit, tree_env
 
 PROBE = r"""
 import json, sys, tempfile, time
@@ -58,39 +61,20 @@ print(json.dumps({"backend": backend_name(), "build_s": table.build_time_s, "wal
 """
 
 
-def build(resolution: str, backend: str, wrist: str, src: Path | None, save: str = ""
-          ) -> dict:
-    """One table build in a fresh interpreter on ``backend`` (``src``: another tree's
-    ``src`` folder, None for this one); its JSON line."""
-    env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
-    env["WRISTCTL_STATICS"] = backend
-    if src is not None:
-        env["PYTHONPATH"] = str(src)
-    out = subprocess.run([sys.executable, "-c", PROBE, resolution, wrist, save], env=env,
-                         check=True, capture_output=True, text=True,
-                         cwd=None if src is None else src.parent)
+def build(resolution: str, backend: str, wrist: str, tree: Path, save: str = "") -> dict:
+    """One table build in a fresh interpreter on ``backend``, importing ``tree``'s
+    ``src``; its JSON line."""
+    out = subprocess.run([sys.executable, "-c", PROBE, resolution, wrist, save],
+                         env=tree_env(tree, WRISTCTL_STATICS=backend), check=True,
+                         capture_output=True, text=True, cwd=tree)
     doc = json.loads(out.stdout.strip().splitlines()[-1])
     doc["resolution"] = resolution
     return doc
 
 
-def unpack(rev: str, into: Path) -> tuple[str, Path]:
-    """Revision ``rev``'s ``src`` and ``config`` unpacked into ``into``; (commit, src)."""
-    repo = Path(__file__).resolve().parent.parent
-    commit = subprocess.run(["git", "rev-parse", "--short", rev], cwd=repo, check=True,
-                            capture_output=True, text=True).stdout.strip()
-    archive = into / "tree.tar"
-    subprocess.run(["git", "archive", "-o", str(archive), commit, "src", "config"],
-                   cwd=repo, check=True)
-    with tarfile.open(archive) as tar:
-        tar.extractall(into)  # our own repository's files
-    return commit, into / "src"
-
-
 def accuracy(tables: dict[str, Path], wrist: str, n_targets: int, seed: int) -> list[dict]:
     """Table-vs-exact errors of saved tables on the same seeded targets (this tree's
     query code and exact solution)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     from bench_kinematics import draw_targets, nearest_neighbour_order, run_method
     from wristctl.errors import WristError
     from wristctl.kinematics import InverseKinematics, KinematicsTable
@@ -143,35 +127,49 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", default="33x25", help="n_tilt x n_u (default: the default)")
     ap.add_argument("--numpy-resolution", default="9x7",
-                    help="resolution of the numpy-path build (and of the kernel's equal one)")
+                    help="resolution of the numpy-path build (and of the kernel's equal one); "
+                         "none leaves the numpy path out (default 9x7)")
     ap.add_argument("--baseline", default="main", metavar="REV",
-                    help="git revision whose build is today's (default main)")
+                    help="commit built beside this tree, checked out in a temporary git "
+                         "worktree (default main)")
     ap.add_argument("--no-baseline", action="store_true", help="leave out today's build")
     ap.add_argument("--targets", type=int, default=300, help="seeded accuracy targets")
     ap.add_argument("--seed", type=int, default=12345)
     ap.add_argument("--wrist", default="", help="wrist configuration (default: built-in)")
     ap.add_argument("--out", default="bench-results/table.json", help="JSON output file")
     args = ap.parse_args(argv)
-    res = [args.numpy_resolution]
-    if args.resolution != args.numpy_resolution:
+    if args.wrist:  # by its absolute path: the baseline's build runs in its worktree
+        args.wrist = str(Path(args.wrist).resolve())
+    if not args.no_baseline:
+        try:
+            commit = short_commit(args.baseline)
+        except ValueError as e:
+            ap.error(str(e))
+    numpy_res = None if args.numpy_resolution.lower() == "none" else args.numpy_resolution
+    for opt, value in (("--resolution", args.resolution), ("--numpy-resolution", numpy_res)):
+        parts = (value or "2x2").lower().split("x")
+        if len(parts) != 2 or not all(p.isdigit() and int(p) >= 2 for p in parts):
+            ap.error(f"{opt} must be N_TILTxN_U with integers >= 2 (e.g. 33x25), got {value!r}")
+    res = [] if numpy_res is None else [numpy_res]
+    if args.resolution != numpy_res:
         res.append(args.resolution)
     rows: list[dict] = []
-    with tempfile.TemporaryDirectory(prefix="bench-table-") as tmp:
-        trees: list[tuple[str, Path | None]] = [("this tree", None)]
+    with contextlib.ExitStack() as stack:
+        tmp = stack.enter_context(tempfile.TemporaryDirectory(prefix="bench-table-"))
+        trees: list[tuple[str, Path]] = [("this tree", ROOT)]
         if not args.no_baseline:
-            commit, src = unpack(args.baseline, Path(tmp))
-            trees.append((f"{args.baseline} ({commit})", src))
+            trees.append((f"{args.baseline} ({commit})",
+                          stack.enter_context(checkout(args.baseline))))
         saved: dict[str, Path] = {}
         for resolution in res:
-            for backend in ("numpy", "numba") if resolution == args.numpy_resolution \
-                    else ("numba",):
-                for code, src in trees:
+            for backend in ("numpy", "numba") if resolution == numpy_res else ("numba",):
+                for code, tree in trees:
                     save = ""
                     if resolution == args.resolution and backend == "numba":
                         save = str(Path(tmp) / f"table-{len(saved)}.npz")
                         saved[f"{resolution} {code}"] = Path(save)
                     print(f"building {resolution} on {backend}, {code} ...", flush=True)
-                    r = build(resolution, backend, args.wrist, src, save)
+                    r = build(resolution, backend, args.wrist, tree, save)
                     r["code"] = code
                     rows.append(r)
         acc = accuracy(saved, args.wrist, args.targets, args.seed) if args.targets else []
@@ -179,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\ntable build ({args.wrist or 'built-in wrist.yaml'}); wall and CPU time of the "
           "build in a fresh interpreter")
     print(f"{'resolution':>10s} {'backend':8s} {'code':24s} {'columns':>7s} {'reach':>6s} "
-          f"{'build s':>8s} {'CPU s':>8s} {'s/column':>9s} {'today/new':>9s}")
+          f"{'build s':>8s} {'CPU s':>8s} {'s/column':>9s} {'base/tree':>9s}")
     for r in rows:
         base = [b for b in rows if b is not r and b["resolution"] == r["resolution"]
                 and b["backend"] == r["backend"]]
