@@ -92,11 +92,17 @@ def errors(result: FitResult) -> dict[str, float]:
             "screw_offset_error_mm": screw}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="fits per case and path (default 3)")
+    ap.add_argument("--cases", type=int, default=None,
+                    help="run only the first N cases (smallest first; default all 4)")
     ap.add_argument("--out", default="bench-results/bench_calibration.json")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    if args.cases is not None and not 1 <= args.cases <= 4:
+        ap.error(f"--cases must be 1 to 4, got {args.cases}")
     base = load_wrist_config()
     cases = [
         ("3x3x2 exact", 3, (-0.002, 0.004), 0.0, 0.0),
@@ -105,7 +111,7 @@ def main() -> int:
         ("5x5x3 noise 0.05", 5, (-0.002, 0.002, 0.006), 0.05, 0.05),
     ]
     rows = []
-    for name, n, levels, nd, nm in cases:
+    for name, n, levels, nd, nm in cases[:args.cases]:
         data = make_dwells(n, levels, nd, nm, seed=7)
         row: dict = {"case": name, "dwells": len(data)}
         times_of: dict[str, list[float]] = {"new": [], "old": []}

@@ -128,11 +128,11 @@ def bands(d: Path) -> list[dict]:
     return [asdict(b) for b in friction_band(dwells, config)]
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="bench-results/prototype_budget")
     ap.add_argument("--only", nargs="*", help="variant names to run (default: all)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     root = Path(args.out).resolve()
     rows = []
     for name, overlay in variants().items():

@@ -42,11 +42,11 @@ from wristctl.sim.presets import split_plant, virtual_sim_config
 PANELS = {"stiffen": "displacement", "wave": "rotation", "square": "rotation"}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="docs/prototype")
     ap.add_argument("--work", help="keep the recordings here (default: a temporary folder)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="prototype-"))

@@ -1,0 +1,340 @@
+"""Smoke test of the tools in ``tools/``: each run once, in-process, with its smallest
+arguments, writing its JSON into ``tmp_path``; the JSON's structure is checked (keys,
+finite numbers, row counts), never a timing.
+
+Covered elsewhere: the stress tools (``tests/test_stress_smoke.py``).  Not here:
+``tools/tick_trace.py`` and ``tools/bench_hil.py``.  No ``--baseline`` runs (no git
+worktrees in the suite).  The tools that cannot be made cheap are marked ``slow``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TOOLS = ROOT / "tools"
+
+#: A motor-space scene of about 1.3 s simulated: one stiffening step.
+TINY_MOTOR = """\
+name: tiny-motor
+description: smoke test of the tools, one stiffening step
+space: motor
+moves: [M3]
+stiffness_changes: true
+waypoints:
+  - {m1_deg: 0.0, m2_deg: 0.0, m3_mm: 0.0, dwell_s: 0.2}
+  - {m3_mm: 1.0, dwell_s: 0.2}
+"""
+#: A task-space scene of about 4 s simulated, under way at 2 s (the fault campaign's
+#: injection time): one tilt and back.
+TINY_TASK = """\
+name: tiny-task
+description: smoke test of the tools, one tilt and back
+space: task
+moves: [M1, M2, M3]
+stiffness_changes: false
+ik_method: path
+tilt_fraction_of_limit: 0.5
+waypoints:
+  - {tilt_deg: [0.0, 0.0], stiffness_N_per_m: 250.0, dwell_s: 0.5}
+  - {limit_azimuth_deg: 45.0, dwell_s: 0.5}
+  - {tilt_deg: [0.0, 0.0], dwell_s: 0.2}
+"""
+
+
+def _tool(name: str) -> ModuleType:
+    """``tools/<name>.py`` as a module (loaded once)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _finite(obj: Any, where: str = "$") -> None:
+    """Every number in ``obj`` (nested dicts and lists) is finite."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            _finite(v, f"{where}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            _finite(v, f"{where}[{i}]")
+    elif isinstance(obj, float):
+        assert math.isfinite(obj), f"{where} is {obj}"
+
+
+def _load(path: Path) -> Any:
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    _finite(doc)
+    return doc
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    d = tmp_path_factory.mktemp("scenes")
+    (d / "tiny-motor.yaml").write_text(TINY_MOTOR, encoding="utf-8")
+    (d / "tiny-task.yaml").write_text(TINY_TASK, encoding="utf-8")
+    return {"motor": str(d / "tiny-motor.yaml"), "task": str(d / "tiny-task.yaml")}
+
+
+# ----------------------------------------------------------------- simulator and loop
+def test_bench_sim(tmp_path: Path, scenes: dict[str, str]) -> None:
+    bs = _tool("bench_sim")
+    out = tmp_path / "sim.json"
+    assert bs.main(["--scene", scenes["motor"], "--repeat", "1", "--seconds", "0.2",
+                    "--rate", "200", "--substep-calls", "50", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert doc["baseline"] is None
+    assert list(doc["trees"]) == ["tree"]
+    assert Path(doc["trees"]["tree"]) == ROOT / "src" / "wristctl"  # this tree was measured
+    p1 = doc["run_scene"]
+    m = p1["median"]["tree"]
+    assert m["sim_s"] > 0 and m["wall_s"] > 0 and m["cpu_us_per_sim_ms"] > 0
+    assert len(p1["runs"]["tree"]) == 1
+    split = p1["split_us_per_ms"]["tree"]
+    parts = sum(split[p] for p in bs.PARTS)
+    assert parts == pytest.approx(split["total"], rel=1e-9)
+    assert split["sim total"] == pytest.approx(sum(split[p] for p in bs.SIM_PARTS), rel=1e-9)
+    for p in ("drives", "bus", "plant", "controller"):
+        assert split[p] > 0, p
+    rows = doc["scripted"]
+    assert [(r["bus"], r["tree"]) for r in rows] == [(b, "tree") for b in bs.BUSES]
+    for r in rows:
+        assert "error" not in r, r
+        assert r["frames"] > 0 and r["host_received"] > 0 and r["solves"] >= 1
+    assert 0 < rows[-1]["bus_load"] < 1
+    assert set(doc["three_axis_substep_us"]) >= {"scalar_us", "numpy_us"}
+
+
+def test_bench_sim_split_charges_shared_code_to_its_callers() -> None:
+    """A pstats table by hand: a numpy function's own time goes to the parts of its
+    callers in proportion to the time each edge carried; a wristctl function's to the
+    part its file belongs to; a function nobody in wristctl called to "other"."""
+    bs = _tool("bench_sim")
+    plant = ("/x/src/wristctl/sim/plant.py", 1, "update")
+    ctl = ("/x/src/wristctl/control/controller.py", 1, "_tick")
+    solver = ("/x/src/wristctl/statics/solver.py", 1, "solve")
+    numpy_dot = ("~", 0, "<built-in method numpy.dot>")
+    top = ("~", 0, "<built-in method builtins.exec>")
+    stats = {
+        plant: (1, 1, 2.0, 9.0, {}),
+        ctl: (1, 1, 3.0, 9.0, {}),
+        solver: (2, 2, 4.0, 6.0, {plant: (1, 1, 1.0, 1.5), ctl: (1, 1, 3.0, 4.5)}),
+        numpy_dot: (5, 5, 8.0, 8.0, {solver: (4, 4, 6.0, 6.0), ctl: (1, 1, 2.0, 2.0)}),
+        top: (1, 1, 0.5, 20.0, {}),
+    }
+    parts = bs.split_profile(stats)
+    # solver: 1/4 plant, 3/4 controller; numpy: 6/8 via the solver, 2/8 the controller.
+    assert parts["plant"] == pytest.approx(2.0 + 4.0 * 0.25 + 8.0 * 0.75 * 0.25)
+    assert parts["controller"] == pytest.approx(3.0 + 4.0 * 0.75 + 8.0 * (0.75 * 0.75 + 0.25))
+    assert parts["other"] == pytest.approx(0.5)
+    assert sum(parts.values()) == pytest.approx(2.0 + 3.0 + 4.0 + 8.0 + 0.5)
+
+
+def test_bench_loop(tmp_path: Path, scenes: dict[str, str]) -> None:
+    """Every part, the real-time one included (its numbers depend on the machine: only
+    their presence is checked)."""
+    bl = _tool("bench_loop")
+    out = tmp_path / "loop.json"
+    assert bl.main(["--no-baseline", "--repeat", "1", "--scenes", scenes["motor"],
+                    "--skipping-scenes", scenes["motor"], "--realtime-scene", scenes["motor"],
+                    "--out", str(out)]) == 0
+    doc = _load(out)
+    assert doc["baseline"] is None
+    (row,) = doc["scenes"]
+    assert row["sim_s"] > 0 and row["scene"] == scenes["motor"]
+    assert set(row["tick_compute_s"]) == {"p50", "p99", "max"}
+    assert set(row["stages_p50_s"]) <= set(bl.STAGES) and "send" in row["stages_p50_s"]
+    inst = row["instrumented"]
+    assert "skipped" not in inst, inst
+    assert inst["cpu_p50_s"] > 0 and inst["loopback_mean_s"] > 0
+    (skip,) = doc["skipping"]
+    assert skip["still_skipped"] == []
+    assert skip["statics_solves_off"] > skip["statics_solves_on"]
+    assert [r["rate_hz"] for r in doc["realtime"]][1] == 1000.0
+    for r in doc["realtime"]:
+        assert r["ticks"] > 0 and set(r["lateness_s"]) >= {"p50", "p99", "max"}
+
+
+def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str]) -> None:
+    """The skipping-off predictor answers the controller's query as the predictor does,
+    to first order: at a linearisation point the two agree closely."""
+    import numpy as np
+
+    from wristctl.control.session import prepare
+
+    bl = _tool("bench_loop")
+    p = prepare(scenes["motor"], table_progress=False)
+    exact = bl.SolveEveryTick(p.model, p.actuation, p.predictor.gravity)
+    motors = np.zeros(3)
+    t_min, t_max, l_min, pos, q = exact.check_values(motors)
+    a_min, a_max, al_min, apos, aq = p.predictor.check_values(motors)
+    assert exact.solves == 1
+    assert t_min == pytest.approx(a_min, rel=1e-6) and t_max == pytest.approx(a_max, rel=1e-6)
+    assert l_min == pytest.approx(al_min, abs=1e-9)
+    assert np.allclose(pos, apos, atol=1e-9) and np.allclose(q, aq, atol=1e-9)
+
+
+def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
+    fc = _tool("fault_campaign")
+    out = tmp_path / "faults.json"
+    assert fc.main(["--scene", scenes["task"], "--out", str(out)]) == 0
+    doc = _load(out)
+    from wristctl.testing.campaign import CASES
+
+    assert [r["case"] for r in doc["results"]] == [c.name for c in CASES]
+    for r in doc["results"]:
+        assert r["faulted"] == r["expect_fault"] and r["recording_complete"], r
+
+
+def test_long_run(tmp_path: Path) -> None:
+    lr = _tool("long_run")
+    out = tmp_path / "long.json"
+    assert lr.main(["--hours", "0.0005", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert doc["simulated_s"] > 0 and doc["ticks"] > 0 and doc["finite"] is True
+    assert {"final_pose_error_deg", "rss_growth_mb", "wall_s"} <= set(doc)
+
+
+# ----------------------------------------------------------------- start-up
+def test_bench_cli(tmp_path: Path) -> None:
+    bc = _tool("bench_cli")
+    out = tmp_path / "cli.json"
+    assert bc.main(["--repeat", "1", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert doc["baseline"] is None and doc["repeat"] == 1
+    assert [r["command"] for r in doc["rows"]] == [" ".join(c) for c in bc.COMMANDS]
+    for r in doc["rows"]:
+        assert r["tree_median_ms"] > 0 and r["numpy_median_ms"] > 0 and r["tree_over_numpy"] > 0
+
+
+@pytest.mark.slow
+def test_bench_compile(tmp_path: Path) -> None:
+    """Slow by design: the tool's first row is a cold numba compile (15-30 s here)."""
+    bc = _tool("bench_compile")
+    out = tmp_path / "compile.json"
+    assert bc.main(["--cached-runs", "1", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert [r["run"] for r in doc["rows"]] == ["cold (empty cache)", "cached 1", "numpy path 1"]
+    assert [r["backend"] for r in doc["rows"]] == ["numba", "numba", "numpy"]
+
+
+def test_bench_tools_refuse_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
+    """Usage errors exit 2 with a message naming the option."""
+    cases = [("bench_sim", ["--repeat", "0"], "--repeat"),
+             ("bench_sim", ["--baseline", "no-such-rev-h28"], "no-such-rev-h28"),
+             ("bench_loop", ["--repeat", "0"], "--repeat"),
+             ("bench_table", ["--resolution", "33"], "--resolution"),
+             ("bench_calibration", ["--cases", "9"], "--cases"),
+             ("bench_compile", ["--cached-runs", "-1"], "--cached-runs")]
+    for name, argv, word in cases:
+        with pytest.raises(SystemExit) as e:
+            _tool(name).main(argv)
+        assert e.value.code == 2, (name, argv)
+        assert word in capsys.readouterr().err, (name, argv)
+
+
+# ----------------------------------------------------------------- statics and kinematics
+def test_bench_statics(tmp_path: Path) -> None:
+    bs = _tool("bench_statics")
+    out = tmp_path / "statics.json"
+    assert bs.main(["--repeat", "3", "--numpy-repeat", "1", "--scipy-repeat", "1",
+                    "--mujoco-repeat", "1", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert [r["case"] for r in doc["rows"]] == ["neutral", "tilted", "diagonal", "stiff",
+                                                "near_3mm_limit", "horizontal_gravity"]
+    for r in doc["rows"]:
+        assert r["kernel_warm_median_ms"] > 0 and r["residual_force_N"] <= 1e-9
+        assert r["scipy_cold_median_ms"] > 0
+    if importlib.util.find_spec("mujoco") is not None:
+        assert all("mujoco_warm_median_ms" in r for r in doc["rows"])
+
+
+def test_bench_kinematics(tmp_path: Path) -> None:
+    bk = _tool("bench_kinematics")
+    prefix = tmp_path / "kin"
+    assert bk.main(["--targets", "5", "--resolutions", "5x4", "--cache-dir",
+                    str(tmp_path / "cache"), "--out", str(prefix)]) == 0
+    doc = _load(prefix.with_suffix(".json"))
+    assert prefix.with_suffix(".png").stat().st_size > 0
+    assert doc["targets"] == 5
+    methods = {r["method"] for r in doc["rows"]}
+    assert {"exact", "table"} <= methods
+    for r in doc["rows"]:
+        assert r["calls"] == 5 and 0 <= r["failures"] <= 5
+        if r["method"] == "exact":
+            assert r["failures"] == 0 and r["orientation_max_deg"] == 0.0
+
+
+def test_bench_table(tmp_path: Path) -> None:
+    bt = _tool("bench_table")
+    out = tmp_path / "table.json"
+    assert bt.main(["--no-baseline", "--resolution", "5x4", "--numpy-resolution", "none",
+                    "--targets", "5", "--out", str(out)]) == 0
+    doc = _load(out)
+    (row,) = doc["rows"]
+    assert row["resolution"] == "5x4" and row["backend"] == "numba"
+    assert row["columns"] == 25 and 0 < row["reachable"] <= 25  # a 5 x 5 tilt grid
+    (acc,) = doc["accuracy"]
+    assert acc["label"] == "5x4 this tree"
+    assert doc["nodes"] is None  # one table: nothing to compare node by node
+
+
+def test_bench_calibration(tmp_path: Path) -> None:
+    bc = _tool("bench_calibration")
+    out = tmp_path / "cal.json"
+    assert bc.main(["--repeat", "1", "--cases", "1", "--out", str(out)]) == 0
+    doc = _load(out)
+    (row,) = doc["rows"]
+    assert row["case"] == "3x3x2 exact" and row["dwells"] == 18
+    assert row["same_verdicts"] is True
+    for path in ("new", "old"):
+        assert row[path]["evaluations"] > 0 and row[path]["max_rel_error_pct"] < 1.0
+
+
+def test_identify_paper(tmp_path: Path) -> None:
+    """One start, one evaluation budget, one reading: the search, the least squares,
+    the identifiability screen and the rendering all run (``--write-config`` not)."""
+    ip = _tool("identify_paper")
+    out = tmp_path / "identify.json"
+    assert ip.main(["--starts", "1", "--max-nfev", "1", "--sections", "round",
+                    "--out", str(out)]) == 0
+    doc = json.loads(out.read_text(encoding="utf-8"))  # residuals may be nan by design
+    (fit,) = doc["fits"]
+    assert fit["section"] == "round"
+    assert set(fit["parameters"]) == set(doc["free"]) == set(fit["std"])
+    assert math.isfinite(fit["cost"])
+
+
+# ----------------------------------------------------------------- the virtual prototype
+@pytest.mark.slow
+def test_prototype_figures(tmp_path: Path) -> None:
+    """Slow: three fixed scenes of 14-20 s simulated on the prototype plant, recorded
+    and plotted (about 20 s here); the tool writes figures, no JSON."""
+    pf = _tool("prototype_figures")
+    out = tmp_path / "figs"
+    assert pf.main(["--out", str(out), "--work", str(tmp_path / "work")]) == 0
+    for name in ("stiffen_displacement", "wave_rotation", "square_rotation"):
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_prototype_budget(tmp_path: Path) -> None:
+    """Slow: one variant is the whole calibration chain through the command line
+    (zero, sweep, fit, two runs of square: five interpreters, about a minute)."""
+    pb = _tool("prototype_budget")
+    assert pb.main(["--out", str(tmp_path), "--only", "noise only"]) == 0
+    (row,) = _load(tmp_path / "budget.json")
+    assert row["variant"] == "noise only"
+    assert {"uncalibrated", "calibrated", "friction_band"} <= set(row)
