@@ -50,7 +50,11 @@ import numpy as np
 from wristctl.statics import WristModel
 from wristctl.statics.backend import ENV_VAR, backend_name
 from wristctl.statics.energy import evaluate
-from wristctl.statics.rotations import matrix_from_rotation_vector, skew
+from wristctl.statics.rotations import (
+    matrix_from_quaternion,
+    matrix_from_rotation_vector,
+    skew,
+)
 from wristctl.statics.solver import residuals
 
 MM = 1e-3
@@ -88,8 +92,8 @@ def kernel_evaluation(model: WristModel):
     """``evaluate(r, R, rest, gravity) -> Evaluation`` through the compiled kernel (the
     numpy reference energy when the model runs on the numpy backend)."""
     zero = np.zeros(3)
-    solver = model._solve
-    if not hasattr(solver, "arrays"):
+    solver = model.kernel
+    if solver is None:
         def numpy_evaluate(r, R, rest, gravity):
             ev = evaluate(model.geometry, r, R, rest, gravity, zero, zero)
             return Evaluation(ev.energy, ev.gradient, ev.hessian)
@@ -263,7 +267,9 @@ def main(argv: list[str] | None = None) -> int:
         else:
             os.environ[ENV_VAR] = saved
     geom = model.geometry
-    r_asm, R_asm = model._assembly_positions, model._assembly_rotations
+    bodies = model.config.free_bodies  # the assembly pose: the solver's cold start
+    r_asm = np.array([b.assembly_position_m for b in bodies])
+    R_asm = np.array([matrix_from_quaternion(b.assembly_quaternion_wxyz) for b in bodies])
     rows = []
     for name, (u, g) in CASES.items():
         near = model.equilibrium(u + WARM_OFFSET, gravity=g)
