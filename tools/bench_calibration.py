@@ -10,13 +10,15 @@ all dwells of a recording solved in one compiled kernel call, the Jacobian throu
 the equilibria) and, as the baseline in the same run, with the previous path: the
 configuration re-parsed for every evaluation and a forward-difference Jacobian, one
 batch solve per parameter (the fit's fallback for overlays the patch does not read,
-forced here by a subclass).
+forced here by a subclass that overrides the private ``PoseModel._arrays`` and is
+swapped into ``wristctl.calibration.fit`` for the previous path's fits: the fallback
+has no public switch, and none is added for a benchmark).
 Reported: median wall and CPU time over the repeats, model evaluations, the largest
 error of the identified parameters (gains and stiffnesses in %, capstan offsets in
 deg, the screw offset in mm), and the largest difference between the two paths'
 values (relative to each parameter's scale) and uncertainties (relative).
 
-Usage: ``python tools/bench_calibration.py [--repeat N] [--out FILE]``
+Usage: ``python tools/bench_calibration.py [--repeat N] [--cases N] [--out FILE]``
 """
 
 from __future__ import annotations
