@@ -9,7 +9,8 @@ Three parts, each measured in this run (the machine is noisy: medians and ratios
    time and the factor faster than real time, beside the same scenes measured by this
    script on revision ``--baseline REV`` (default ``main``), checked out into a
    temporary ``git worktree`` (``tools/_baseline.py``) and run in a subprocess on its
-   ``src/``, so both columns come from one run on one machine; and per scene one more
+   ``src/``, alternating scene by scene, so both columns come from one run on one
+   machine (an interpreter per baseline scene: its start is not timed); and per scene one more
    run for the tick's CPU time (``time.thread_time``, which a loaded machine's
    preemption does not inflate: ``tools/tick_trace.py``'s trace, which wraps the
    controller's tick; a tree where that trace's private names are missing gets "-")
@@ -33,6 +34,7 @@ Usage: ``python tools/bench_loop.py [--baseline REV | --no-baseline] [--repeat N
 from __future__ import annotations
 
 import argparse
+import contextlib
 import cProfile
 import dataclasses
 import json
@@ -189,15 +191,29 @@ def measure_scenes(names: list[str], repeat: int) -> list[dict]:
     return rows
 
 
-def baseline_scenes(rev: str, names: list[str], repeat: int) -> list[dict]:
-    """Part 1 measured by this script on revision ``rev``, checked out in a temporary
-    worktree, in a subprocess on its ``src/``; its rows."""
-    with checkout(rev) as tree, tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
+def baseline_scene(tree: Path, name: str, repeat: int) -> dict:
+    """Part 1 of scene ``name`` measured by this script on another tree (a worktree),
+    in a subprocess on its ``src/``; its row."""
+    with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
         out = Path(tmp) / "scenes.json"
         subprocess.run([sys.executable, str(Path(__file__).resolve()), "--scenes-only",
-                        str(out), "--repeat", str(repeat), "--scenes", *names],
+                        str(out), "--repeat", str(repeat), "--scenes", name],
                        cwd=tree, env=tree_env(tree), check=True)
-        return json.loads(out.read_text())
+        (row,) = json.loads(out.read_text())
+        return row
+
+
+def measure_part1(names: list[str], repeat: int, rev: str | None) -> tuple[list[dict], dict]:
+    """Part 1 on this tree and, with ``rev``, on that commit (checked out in a
+    temporary worktree), alternating scene by scene; (rows, baseline rows by scene)."""
+    rows, base = [], {}
+    with contextlib.ExitStack() as stack:
+        tree = stack.enter_context(checkout(rev)) if rev else None
+        for name in names:
+            if tree is not None:
+                base[name] = baseline_scene(tree, name, repeat)
+            rows.extend(measure_scenes([name], repeat))
+    return rows, base
 
 
 def _label(scene: str) -> str:
@@ -248,10 +264,9 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             ap.error(str(e))
         label = args.baseline[:8]
-        print(f"1. measuring {args.baseline} ({base_commit}) in a git worktree ...", flush=True)
-        rows = baseline_scenes(args.baseline, names, args.repeat)
-        base = {r["scene"]: r for r in rows}
-    scenes = measure_scenes(names, args.repeat)
+        print(f"1. measuring {args.baseline} ({base_commit}) in a git worktree, alternating "
+              "with this tree scene by scene ...", flush=True)
+    scenes, base = measure_part1(names, args.repeat, None if args.no_baseline else args.baseline)
 
     print(f"\n1. scenes on the simulated clock, medians of {args.repeat} runs; tick compute "
           f"[us], {label} = {base_commit or '-'}, tree = this tree")

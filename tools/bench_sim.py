@@ -428,7 +428,8 @@ def part3(number: int = 20000) -> dict[str, float]:
 
 
 def _ratio(a: float, b: float) -> str:
-    return f"{a / b:.2f}" if b else "-"
+    """``a / b``, or "-" where b is below what the tables show (0.05)."""
+    return f"{a / b:.2f}" if abs(b) >= 0.05 else "-"
 
 
 def print_part1(p1: dict[str, Any], names: list[str], repeat: int) -> None:
