@@ -492,12 +492,16 @@ def print_part2(rows: list[dict[str, Any]], names: list[str], seconds: float, ra
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the tables, write the JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scene", default="square", help="built-in scene of part 1 (default square)")
+    ap.add_argument("--scene", default="square",
+                    help="part 1's scene: a built-in name or a scene file (default square)")
     ap.add_argument("--scene-rate", type=float, default=None,
                     help="controller rate of part 1 [Hz] (default from controller.yaml)")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per tree and case (medians)")
-    ap.add_argument("--seconds", type=float, default=20.0, help="simulated motion of part 2 [s]")
-    ap.add_argument("--rate", type=float, default=500.0, help="host setpoint rate of part 2 [Hz]")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs per tree and case, medians reported (default 3)")
+    ap.add_argument("--seconds", type=float, default=20.0,
+                    help="simulated motion of part 2 [s] (default 20)")
+    ap.add_argument("--rate", type=float, default=500.0,
+                    help="host setpoint rate of part 2 [Hz] (default 500)")
     ap.add_argument("--substep-calls", type=int, default=20000,
                     help="timed calls per variant in part 3 (default 20000)")
     ap.add_argument("--baseline", metavar="REV", default=None,
@@ -519,6 +523,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("seconds", "rate"):
         if not getattr(args, name) > 0:
             ap.error(f"--{name} must be > 0, got {getattr(args, name)}")
+    if Path(args.scene).is_file():  # the workers run in their trees' folders
+        args.scene = str(Path(args.scene).resolve())
     if args.baseline:
         try:
             base_commit = short_commit(args.baseline)
