@@ -10,13 +10,15 @@ all dwells of a recording solved in one compiled kernel call, the Jacobian throu
 the equilibria) and, as the baseline in the same run, with the previous path: the
 configuration re-parsed for every evaluation and a forward-difference Jacobian, one
 batch solve per parameter (the fit's fallback for overlays the patch does not read,
-forced here by a subclass).
+forced here by a subclass that overrides the private ``PoseModel._arrays`` and is
+swapped into ``wristctl.calibration.fit`` for the previous path's fits: the fallback
+has no public switch, and none is added for a benchmark).
 Reported: median wall and CPU time over the repeats, model evaluations, the largest
 error of the identified parameters (gains and stiffnesses in %, capstan offsets in
 deg, the screw offset in mm), and the largest difference between the two paths'
 values (relative to each parameter's scale) and uncertainties (relative).
 
-Usage: ``python tools/bench_calibration.py [--repeat N] [--out FILE]``
+Usage: ``python tools/bench_calibration.py [--repeat N] [--cases N] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -92,11 +94,17 @@ def errors(result: FitResult) -> dict[str, float]:
             "screw_offset_error_mm": screw}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="fits per case and path (default 3)")
+    ap.add_argument("--cases", type=int, default=None,
+                    help="run only the first N cases (smallest first; default all 4)")
     ap.add_argument("--out", default="bench-results/bench_calibration.json")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be at least 1, got {args.repeat}")
+    if args.cases is not None and not 1 <= args.cases <= 4:
+        ap.error(f"--cases must be 1 to 4, got {args.cases}")
     base = load_wrist_config()
     cases = [
         ("3x3x2 exact", 3, (-0.002, 0.004), 0.0, 0.0),
@@ -105,7 +113,7 @@ def main() -> int:
         ("5x5x3 noise 0.05", 5, (-0.002, 0.002, 0.006), 0.05, 0.05),
     ]
     rows = []
-    for name, n, levels, nd, nm in cases:
+    for name, n, levels, nd, nm in cases[:args.cases]:
         data = make_dwells(n, levels, nd, nm, seed=7)
         row: dict = {"case": name, "dwells": len(data)}
         times_of: dict[str, list[float]] = {"new": [], "old": []}

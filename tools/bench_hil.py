@@ -37,6 +37,9 @@ import tempfile
 from pathlib import Path
 
 US = 1e6
+# The sim serves the virtual ODrive's endpoint table, which wristctl refuses on a bus
+# unless told to run without the drive watchdog (docs/drive-safety.md).
+NO_DRIVE_WATCHDOG = "--no-drive-watchdog"
 SETUPS = ("baseline", "udp_multicast", "slcan")
 GROUP = "239.74.163.200"
 POSE = "127.0.0.1:5200"
@@ -68,7 +71,8 @@ def _inner(scene: str, rates: list[float], fifo: bool) -> list[dict]:
         before = os.getloadavg()[0]
         with SimProcess([*bus, "--pose-udp", POSE], prefix=sim_prefix) as sim:
             proc = subprocess.run([*run_prefix, sys.executable, "-m", "wristctl", "run", scene,
-                                   *bus, "--pose-udp", POSE, "--rate", str(rate), "--json"],
+                                   *bus, "--pose-udp", POSE, "--rate", str(rate), "--json",
+                                   NO_DRIVE_WATCHDOG],
                                   capture_output=True, text=True, timeout=300)
             sim.stop()
         if proc.returncode not in (0, 1):
@@ -91,7 +95,8 @@ def _slcan(scene: str, rates: list[float]) -> list[dict]:
         with SimProcess(["--slcan", link, "--pose-udp", POSE]) as sim:
             proc = subprocess.run([sys.executable, "-m", "wristctl", "run", scene,
                                    "--interface", "slcan", "--channel", link, "--pose-udp",
-                                   POSE, "--rate", str(rate), "--json"],
+                                   POSE, "--rate", str(rate), "--json",
+                                   NO_DRIVE_WATCHDOG],
                                   capture_output=True, text=True, timeout=300, env=env)
             log = sim.stop()
         if proc.returncode not in (0, 1):

@@ -24,7 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "paper": ("wristctl.cli.paper_cmd",
               "reproduce the paper's simulation results (section 4, sag of 5.2) on the model"),
     "bus-check": ("wristctl.cli.bus_check_cmd",
-                  "list which configured motors answer, their state, errors and feedback rates"),
+                  "list which configured motors answer, their state, errors, firmware and "
+                  "watchdog, and feedback rates"),
     "sim": ("wristctl.cli.sim_cmd",
             "run the virtual wrist (emulated drives + statics plant) on a CAN bus"),
     "pose": ("wristctl.cli.pose_cmd",
@@ -33,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                   "home the motors, record an excitation sweep, fit the model to recordings"),
     "config": ("wristctl.cli.config_cmd",
                "show which configuration files are in use; copy the defaults to edit them"),
+    "schema": ("wristctl.cli.schema_cmd",
+               "print the JSON Schema of summary.json or of a telemetry.csv row"),
 }
 
 

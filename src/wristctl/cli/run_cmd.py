@@ -11,8 +11,10 @@ from pathlib import Path
 
 from wristctl.cli.bus_options import (
     add_bus_options,
+    add_endpoint_options,
     add_plant_options,
     add_pose_option,
+    endpoint_choice,
     open_bus,
     open_pose_source,
     refuse_mocap_on_virtual_wrist,
@@ -46,6 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scene", help="built-in scene name or path of a scene YAML file")
     add_bus_options(p)
+    add_endpoint_options(p)
     p.add_argument("--rate", type=positive_float, metavar="HZ",
                    help="control loop rate in Hz (default from config/controller.yaml)")
     p.add_argument("--record", metavar="DIR",
@@ -101,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         require_plotting()
     check_loop_rate(load_motors_config(), args.rate or load_controller_settings().rate_hz)
+    endpoints, drive_watchdog = endpoint_choice(args, real_bus, "run")
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
     if args.mcap:
@@ -127,12 +131,14 @@ def run(args: argparse.Namespace) -> int:
         with open_bus(args) as bus, open_pose_source(args) as poses:
             summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
                                 record_dir=record, calibration=args.calibration,
-                                progress=progress, prepared=prepared, pose_source=poses)
+                                progress=progress, prepared=prepared, pose_source=poses,
+                                endpoints=endpoints, drive_watchdog=drive_watchdog)
     else:
         plant, sim = virtual_plant(args)
         summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
                             plant=plant, sim=sim, calibration=args.calibration,
-                            realtime=args.realtime, progress=progress, prepared=prepared)
+                            realtime=args.realtime, progress=progress, prepared=prepared,
+                            endpoints=endpoints, drive_watchdog=drive_watchdog)
     progress.close()
     if args.json:
         print_json(summary)
@@ -152,7 +158,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def summary_exit_code(summary: dict) -> int:
-    """0 for a complete run, 1 when a fault ended it, 128 + signal when interrupted."""
+    """0 for a complete run, 1 when a fault ended it, 128 + signal when interrupted;
+    1 whenever a drive did not confirm it is disarmed (an interrupted run included)."""
+    if not all((summary.get("disabled_confirmed") or {}).values()):
+        return 1
     interrupted = summary.get("interrupted")
     if interrupted:
         return exit_code(signal.Signals[interrupted["signal"]])
@@ -165,8 +174,10 @@ def _print_plan(s: dict) -> None:
     lo, hi = s["tension_range_N"]
     print(f"  tendon tension {lo:.2f} .. {hi:.2f} N; shortest tendon "
           f"{s['min_tendon_length_m'] * 1e3:.2f} mm")
-    for name, (a, b) in s["motor_range_used"].items():
-        unit, scale = ("mm", 1e3) if name == "M3" else ("deg", 180 / math.pi)
+    for name, used in s["motor_range_used"].items():
+        a = next(v for k, v in used.items() if k.startswith("min_"))
+        b = next(v for k, v in used.items() if k.startswith("max_"))
+        unit, scale = ("mm", 1e3) if "min_m" in used else ("deg", 180 / math.pi)
         print(f"  {name}: {a * scale:8.3f} .. {b * scale:8.3f} {unit}")
 
 
@@ -187,6 +198,8 @@ def print_summary(s: dict) -> None:
     print(f"  tick compute p50 {tc['p50'] * 1e6:.0f} us, p99 {tc['p99'] * 1e6:.0f} us; "
           f"lateness p99 {la['p99'] * 1e6:.0f} us; overruns {s['overruns']}; "
           f"bus load {s['bus_load'] * 100:.1f} %" if s["bus_load"] is not None else "")
+    if not s.get("drive_watchdog", {}).get("checked", True):
+        print("  drive watchdog NOT armed (--no-drive-watchdog)")
     if s.get("interrupted"):
         print(f"  INTERRUPTED by {s['interrupted']['signal']}: stopped and disabled; "
               "the recording is partial")

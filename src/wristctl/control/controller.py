@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, check_loop_rate
+from wristctl.canbus.driver import MotorDriver, ShutdownReport, check_loop_rate
 from wristctl.clock import Clock
 from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor
@@ -44,6 +44,7 @@ from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
+from wristctl.schema import SUMMARY_SCHEMA_VERSION
 from wristctl.statics.rotations import quaternion_from_tilt_floats, swing_twist_floats
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
@@ -192,7 +193,7 @@ class Controller:
         self._stop_reason: str | None = None
         self._stop_signal: int | None = None
         self._completed = False  # the scene ran to its end
-        # The garbage collector is off during motion; it collects between segments.
+        # The garbage collector is off during the run; it collects between segments.
         self._gc: CollectorPause | None = None
         self._row: NDArray[np.float64] | None = None  # telemetry row of the running tick
         self._simulated_clock = bool(getattr(clock, "simulated", False))
@@ -200,6 +201,8 @@ class Controller:
         self._joint_units = tuple(driver.config.motor(n).joint_unit for n in driver.names)
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
+        self.shutdown: ShutdownReport | None = None  # how the drives confirmed the end
+        self.summary: dict[str, Any] | None = None  # written at the end, also on a raise
         self._t0 = 0.0
         self._t_start = 0.0  # clock time of tick 0 of the motion
         self._k = 0  # ticks since _t_start
@@ -286,6 +289,15 @@ class Controller:
         """
         check_loop_rate(self.driver.config, self.rate_hz)
         self._t0 = self.clock.now()
+        # Collected and frozen before any drive is armed: a full collection of this heap
+        # takes longer than a tick (tens of ms under load), the drives' watchdog counts
+        # from closed loop.  Off until the run is over; young collections between
+        # segments only.
+        with CollectorPause() as self._gc:
+            return self._enable_and_run()
+
+    def _enable_and_run(self) -> dict[str, Any]:
+        """:meth:`run` with the collector paused."""
         try:
             enabled = self._enable()
         except BaseException as exc:
@@ -300,10 +312,9 @@ class Controller:
             return self._finish()
         self._transition(State.RUNNING, f"scene {self.scene.name!r}")
         try:
-            with CollectorPause() as self._gc:
-                self._completed = self._run_segments()
-                if self._completed:
-                    self._controlled_stop("scene complete", fault=False)
+            self._completed = self._run_segments()
+            if self._completed:
+                self._controlled_stop("scene complete", fault=False)
         except BaseException as exc:
             # Anything unexpected during motion still ends in a stop and a closed
             # recording; it is re-raised unless it is a wristctl error (reported).
@@ -317,7 +328,7 @@ class Controller:
         return self._finish()
 
     def _finish(self) -> dict[str, Any]:
-        summary = self._summary()
+        summary = self.summary = self._summary()
         try:
             self.recorder.write_summary(summary)
         finally:
@@ -338,12 +349,21 @@ class Controller:
         return True
 
     def _disable_after_failed_enable(self) -> None:
-        """Leave no drive armed after the enable request: IDLE, or e-stop if that fails."""
-        try:
-            self.driver.disable()
-        except CommunicationError as exc:
-            self._record_fault("communication", f"disable after a failed enable: {exc}")
-            self._emergency(str(exc))
+        """Leave no drive armed after the enable request: IDLE confirmed, or e-stop."""
+        self._shut_down(estop=False)
+
+    def _shut_down(self, *, estop: bool) -> None:
+        """IDLE (or e-stop) every drive and wait, bounded, for each to confirm; a drive
+        that does not confirm after a retry and an e-stop is a fault naming it."""
+        report = self.driver.shut_down(self.clock, self.dt, estop=estop)
+        self.shutdown = report
+        for err in report.errors:
+            self._record_fault("communication", f"while disabling: {err}")
+        if report.unconfirmed:
+            self._record_fault(
+                "disable", f"drives {', '.join(report.unconfirmed)} did not confirm they are "
+                f"disarmed (no IDLE heartbeat / exit reply within {report.wait_s:.3g} s after "
+                "the request, a retry and an e-stop)")
 
     def _sleep_tick(self, k: int) -> float:
         deadline = self._t_start + k * self.dt
@@ -786,11 +806,11 @@ class Controller:
                     stopped_at = self._k
                 if stopped_at is not None and self._k - stopped_at >= hold_ticks:
                     break
-            self.driver.disable()
         except CommunicationError as exc:
             self._record_fault("communication", f"during the controlled stop: {exc}")
             self._emergency(str(exc))
             return
+        self._shut_down(estop=False)
         self.stop_time_s = self.clock.now() - t_fault
         self._transition(State.FAULT if fault else State.READY,
                          f"stopped and disabled ({reason})")
@@ -802,10 +822,7 @@ class Controller:
 
     def _emergency(self, reason: str) -> None:
         """The bus cannot carry a controlled stop: e-stop what can be reached."""
-        try:
-            self.driver.estop()
-        except CommunicationError as exc:
-            self._record_fault("communication", f"e-stop failed: {exc}")
+        self._shut_down(estop=True)
         self._transition(State.FAULT, f"emergency stop: {reason}")
 
     # --------------------------------------------------------------- summary
@@ -828,6 +845,7 @@ class Controller:
         except ValueError:
             load = None
         return {
+            "schema_version": SUMMARY_SCHEMA_VERSION,
             "scene": self.scene.name,
             "space": self.scene.space,
             "rate_hz": self.rate_hz,
@@ -843,7 +861,8 @@ class Controller:
                 for j, (n_, u) in enumerate(zip(names, self._joint_units, strict=True))
             },
             "faults": self.faults,
-            "transitions": [t.__dict__ for t in self.transitions],
+            "transitions": [{"t_s": t.t, "old": t.old, "new": t.new, "reason": t.reason}
+                            for t in self.transitions],
             "bus_load": load,
             "tick_compute_s": st.times.summary("compute"),
             "tick_stage_s": {k: v for k in STAGES if (v := st.times.summary(k)) is not None},
@@ -860,4 +879,11 @@ class Controller:
             "stop_time_s": self.stop_time_s,
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
+            "drive_watchdog": self.driver.watchdog_summary(),
+            "disabled_confirmed": (dict.fromkeys(names, False) if self.shutdown is None
+                                   else dict(self.shutdown.confirmed)),
+            "shutdown": None if self.shutdown is None else {
+                "retried": list(self.shutdown.retried),
+                "estopped": list(self.shutdown.estopped),
+                "wait_s": self.shutdown.wait_s},
         }

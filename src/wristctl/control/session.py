@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.canbus.driver import check_loop_rate
+from wristctl.canbus.endpoints import EndpointTable
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (
@@ -178,8 +179,10 @@ def plan_summary(p: Prepared) -> dict[str, Any]:
         "checked_samples": c.samples,
         "tension_range_N": [c.min_tension_N, c.max_tension_N],
         "min_tendon_length_m": c.min_tendon_length_m,
-        "motor_range_used": {n: [float(c.motor_min[j]), float(c.motor_max[j])]
-                             for j, n in enumerate(p.motors.names)},
+        "motor_range_used": {
+            m.name: {f"min_{m.joint_unit}": float(c.motor_min[j]),
+                     f"max_{m.joint_unit}": float(c.motor_max[j])}
+            for j, m in enumerate(p.motors.motors)},
         "statics_solves_in_planning": p.planning_solves,
     }
 
@@ -216,14 +219,26 @@ class SceneRun:
             Turn SIGINT/SIGTERM into a controlled stop while running (the summary's
             ``interrupted`` then names the signal).
         """
-        p, controller, wrist = self.prepared, self.controller, self.rig.wrist
+        controller = self.controller
 
         def on_signal(signum: int) -> None:
             controller.request_stop(f"signal {signal_name(signum)}", signum)
 
         started = datetime.now(timezone.utc)
-        with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
-            summary = controller.run()
+        try:
+            with signals_request_stop(on_signal) if handle_signals else contextlib.nullcontext():
+                summary = controller.run()
+        except BaseException:
+            # A run refused at enable raises, with its summary written: complete it
+            # (the same keys on every path).
+            if controller.summary is not None:
+                self._complete(controller.summary, started)
+            raise
+        return self._complete(summary, started)
+
+    def _complete(self, summary: dict[str, Any], started: datetime) -> dict[str, Any]:
+        """Add what the run's context knows to the controller's summary; rewrite it."""
+        p, wrist = self.prepared, self.rig.wrist
         summary["plan"] = plan_summary(p)
         # What the plots' titles name besides the scene.
         summary["started_utc"] = started.isoformat(timespec="seconds")
@@ -262,6 +277,8 @@ def open_scene(
     prepared: Prepared | None = None,
     pose_source: PoseSource | None = None,
     sim: Any | None = None,
+    endpoints: EndpointTable | None = None,
+    drive_watchdog: bool = True,
 ) -> Iterator[SceneRun]:
     """Open the rig and the recording for a scene and build its controller.
 
@@ -296,6 +313,11 @@ def open_scene(
     sim : SimConfig, optional
         The built-in virtual wrist's drive and motion-capture models (``sim.yaml``
         when None).
+    endpoints : EndpointTable, optional
+        The drives' SDO endpoint table (:func:`~wristctl.control.rig.open_rig`).
+    drive_watchdog : bool
+        Check the firmware and arm the drives' watchdogs before closed loop
+        (False: ``--no-drive-watchdog``).
 
     Raises
     ------
@@ -314,7 +336,8 @@ def open_scene(
                        spin_s=p.settings.spin_s,
                        plant=plant_for_scene(p.scene, plant) if bus is None else None,
                        sim=sim, logger=recorder.can_logger, pose_source=pose_source,
-                       name="wristctl-run")
+                       name="wristctl-run", endpoints=endpoints,
+                       drive_watchdog=drive_watchdog)
         controller = Controller(
             rig.driver, rig.clock, p.settings, p.scene, p.segments, p.to_motors, p.predictor,
             p.motor_ranges, SafetyLimits.from_config(p.config), recorder,
