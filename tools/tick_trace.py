@@ -8,16 +8,27 @@ their last linearisation point (a nearest-point search, or an exact solve), and
 whether the garbage collector ran inside the tick.  The report compares the ticks
 above the scene's 99th percentile of CPU time with the rest.
 
-Usage: ``python tools/tick_trace.py [SCENE ...] [--repeat N] [--out FILE]`` (default:
-every built-in scene; writes ``bench-results/tick_trace.json``).
+With ``--record`` each run writes its recording (telemetry, CAN log, summary) into a
+temporary folder, as ``run --record`` does; ``--baseline REV`` first traces the same
+scenes on revision REV of this repository (its ``src`` and ``config`` from ``git
+archive``, in a subprocess) and prints both side by side, so that both columns come
+from one run on one machine.
+
+Usage: ``python tools/tick_trace.py [SCENE ...] [--repeat N] [--record] [--baseline REV]
+[--out FILE]`` (default: every built-in scene; writes ``bench-results/tick_trace.json``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
+import os
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,8 +41,9 @@ from wristctl.scenes import builtin_scene_names
 US = 1e6
 
 
-def trace(name: str, prepared) -> dict[str, np.ndarray]:
-    """One run of ``name``; per-tick columns (CPU time [s], stages [s], events)."""
+def trace(name: str, prepared, record: bool = False) -> dict[str, np.ndarray]:
+    """One run of ``name`` (recorded into a temporary folder when ``record``); per-tick
+    columns (CPU time [s], stages [s], events, wall time of the whole tick [s])."""
     rows: list[tuple] = []
     gc_runs = [0]
 
@@ -39,7 +51,21 @@ def trace(name: str, prepared) -> dict[str, np.ndarray]:
         if phase == "start":
             gc_runs[0] += 1
 
-    with open_scene(name, prepared=prepared) as run:
+    folder = tempfile.TemporaryDirectory(prefix="tick-trace-") if record else None
+    with contextlib.ExitStack() as stack:
+        if folder is not None:
+            stack.callback(folder.cleanup)
+        rows = _trace_rows(name, prepared, None if folder is None else Path(folder.name),
+                           gc_runs, on_gc)
+    a = np.array(rows, dtype=float)
+    cols = ("cpu", *ctl.STAGES, "frames", "pred_moved", "pred_solve", "path_moved",
+            "path_solve", "gc", "wall")
+    return {k: a[:, i] for i, k in enumerate(cols)}
+
+
+def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc) -> list[tuple]:
+    rows: list[tuple] = []
+    with open_scene(name, prepared=prepared, record_dir=record_dir) as run:
         c = run.controller
         drv, pred = c.driver, c.predictor
         path = getattr(c.to_motors, "__self__", None)  # a PathInverse's bound method
@@ -61,13 +87,15 @@ def trace(name: str, prepared) -> dict[str, np.ndarray]:
             ph0 = path._hint if path is not None else 0
             ps0 = path.solves if path is not None else 0
             c0 = time.thread_time()
+            w0 = time.perf_counter()
             done = tick(*args, **kwargs)
+            wall = time.perf_counter() - w0
             cpu = time.thread_time() - c0
             r = c._times_row
             rows.append((cpu, *(r[i] for i in range(2, 2 + len(ctl.STAGES))), polled[0],
                          pred._hint != h0 or pred.solves != s0, pred.solves != s0,
                          path is not None and (path._hint != ph0 or path.solves != ps0),
-                         path is not None and path.solves != ps0, gc_runs[0] != g0))
+                         path is not None and path.solves != ps0, gc_runs[0] != g0, wall))
             return done
 
         c._tick = timed_tick
@@ -76,10 +104,7 @@ def trace(name: str, prepared) -> dict[str, np.ndarray]:
             run.run(handle_signals=False)
         finally:
             gc.callbacks.remove(on_gc)
-    a = np.array(rows, dtype=float)
-    cols = ("cpu", *ctl.STAGES, "frames", "pred_moved", "pred_solve", "path_moved",
-            "path_solve", "gc")
-    return {k: a[:, i] for i, k in enumerate(cols)}
+    return rows
 
 
 def report(name: str, t: dict[str, np.ndarray]) -> dict:
@@ -106,6 +131,11 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
     quiet = (t["pred_moved"] == 0) & (t["path_moved"] == 0) & (t["gc"] == 0)
     print(f"  cpu p99 of ticks with no search, solve or gc: "
           f"{np.percentile(cpu[quiet], 99) * US:.0f} us ({quiet.sum()} ticks)")
+    w, rec = t["wall"], t["record"]
+    print(f"  tick wall p50/p99.9/max us: {np.median(w) * US:.0f}/"
+          f"{np.percentile(w, 99.9) * US:.0f}/{w.max() * US:.0f}; record stage "
+          f"p50/p99.9/max us: {np.nanmedian(rec) * US:.1f}/"
+          f"{np.nanpercentile(rec, 99.9) * US:.1f}/{np.nanmax(rec) * US:.0f}")
     return {
         "ticks": len(cpu), "cpu_p50_us": float(np.median(cpu) * US),
         "cpu_p99_us": float(p99 * US), "cpu_max_us": float(cpu.max() * US),
@@ -120,6 +150,13 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
                                       "ticks": int((f == n).sum())}
                              for n in sorted(set(f.tolist()))},
         "quiet_cpu_p99_us": float(np.percentile(cpu[quiet], 99) * US),
+        "wall_us": {"p50": float(np.median(t["wall"]) * US),
+                    "p99": float(np.percentile(t["wall"], 99) * US),
+                    "p99.9": float(np.percentile(t["wall"], 99.9) * US),
+                    "max": float(t["wall"].max() * US)},
+        "record_us": {"p50": float(np.nanmedian(t["record"]) * US),
+                      "p99.9": float(np.nanpercentile(t["record"], 99.9) * US),
+                      "max": float(np.nanmax(t["record"]) * US)},
     }
 
 
@@ -129,16 +166,59 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs per scene, pooled")
     ap.add_argument("--out", type=Path, default=Path("bench-results/tick_trace.json"),
                     help="JSON summary (default: %(default)s)")
+    ap.add_argument("--record", action="store_true",
+                    help="record each run (telemetry, CAN log) into a temporary folder")
+    ap.add_argument("--baseline", metavar="REV",
+                    help="trace the same scenes on git revision REV first and compare")
     args = ap.parse_args(argv)
+    scenes = args.scenes or builtin_scene_names()
+    base = None
+    if args.baseline:
+        print(f"tracing {args.baseline} in a subprocess ...", flush=True)
+        base = _baseline(args.baseline, scenes, args.repeat, args.record)
     summary = {}
-    for name in args.scenes or builtin_scene_names():
+    for name in scenes:
         p = prepare(name, table_progress=False)
-        runs = [trace(name, p) for _ in range(args.repeat)]
+        runs = [trace(name, p, args.record) for _ in range(args.repeat)]
         summary[name] = report(name, {k: np.concatenate([r[k] for r in runs]) for k in runs[0]})
+    if base is not None:
+        _compare(args.baseline, base, summary)
+        summary = {"baseline": {"rev": args.baseline, "scenes": base}, "new": summary}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(summary, indent=2) + "\n")
     print(f"\nwrote {args.out}")
     return 0
+
+
+def _baseline(rev: str, scenes: list[str], repeat: int, record: bool) -> dict:
+    """This script's summary on revision ``rev`` (its ``src`` and ``config``)."""
+    repo = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory(prefix="tick-trace-baseline-") as tmp:
+        archive = Path(tmp) / "tree.tar"
+        subprocess.run(["git", "archive", "-o", str(archive), rev, "src", "config"],
+                       cwd=repo, check=True)
+        with tarfile.open(archive) as tar:
+            tar.extractall(tmp)  # our own repository's files
+        out = Path(tmp) / "trace.json"
+        env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
+        env["PYTHONPATH"] = str(Path(tmp) / "src")
+        subprocess.run([sys.executable, __file__, *scenes, "--repeat", str(repeat),
+                        "--out", str(out), *(["--record"] if record else [])],
+                       cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
+        return json.loads(out.read_text())
+
+
+def _compare(rev: str, base: dict, new: dict) -> None:
+    print(f"\n{'scene':10s} {'':9s} {'wall p50':>8s} {'p99':>7s} {'p99.9':>7s} {'max':>8s}"
+          f" {'record p50':>10s} {'p99.9':>7s} {'max':>8s}   (us)")
+    for name, row in new.items():
+        for label, r in ((rev, base.get(name)), ("this tree", row)):
+            if r is None:
+                continue
+            w, rec = r["wall_us"], r["record_us"]
+            print(f"{name:10s} {label[:9]:9s} {w['p50']:8.0f} {w['p99']:7.0f} "
+                  f"{w['p99.9']:7.0f} {w['max']:8.0f} {rec['p50']:10.1f} "
+                  f"{rec['p99.9']:7.1f} {rec['max']:8.0f}")
 
 
 if __name__ == "__main__":

@@ -7,8 +7,12 @@ module only assembles them and maps errors to exit codes (README *Exit status*):
 * 1 a wristctl error at run time (no equilibrium, drive fault, communication, a
   fault that ended a run, an output that could not be written),
 * 2 bad input (argument, path, configuration, scene, recording), one-line message,
-* 128 + signal when SIGINT (130) or SIGTERM (143) stopped the work, after a
-  controlled stop.
+* 128 + signal when SIGINT (130), SIGTERM (143), SIGHUP (129) or SIGQUIT (131)
+  stopped the work, after a controlled stop.
+
+Numbers may be negative and in exponent form wherever a number is read
+(``--wrench 0 0 0 0 -3.5e-05 0``, ``--fault -1:silence:M1``): what the JSON outputs
+print can be pasted back.
 """
 
 from __future__ import annotations
@@ -16,7 +20,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
@@ -41,8 +47,20 @@ _COMMAND_MODULES = (
 )
 
 
+#: What argparse must read as a value, not as an option: a negative number in any form
+#: Python prints (``-3.5e-05``, ``-1e-3``, ``-inf``) and a fault spec that starts with
+#: one (``-1:silence:M1``).  argparse's own pattern knows only ``-3`` and ``-.5``.
+_NEGATIVE_VALUE = re.compile(
+    r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?(:.*)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line (``prog: error: …``), exit code 2."""
+    """An ArgumentParser whose errors are one line (``prog: error: …``), exit code 2,
+    and which reads every negative number as a value."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
@@ -91,13 +109,25 @@ def _use_config_dir(args: argparse.Namespace) -> None:
     os.environ[CONFIG_DIR_ENV] = str(folder.resolve())
 
 
+def _show_warning(message: Warning | str, category: type[Warning], *_: object,
+                  **__: object) -> None:
+    """Configuration warnings as one ``warning:`` line on stderr."""
+    print(f"wristctl: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``wristctl``; returns the process exit code."""
+    from wristctl.config._schema import ImplausibleValue
+    from wristctl.interrupts import SignalInterrupt, signals_interrupt
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        _use_config_dir(args)
-        return int(args.handler(args) or 0)
+        with warnings.catch_warnings(), signals_interrupt():
+            warnings.simplefilter("always", ImplausibleValue)
+            warnings.showwarning = _show_warning
+            _use_config_dir(args)
+            return int(args.handler(args) or 0)
     except (InputError, ConfigError) as exc:
         print(f"wristctl {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -107,6 +137,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WristError as exc:
         print(f"wristctl {args.command}: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
+    except SignalInterrupt as exc:
+        print(f"wristctl {args.command}: interrupted by {exc}", file=sys.stderr)
+        return exc.exit_code
     except KeyboardInterrupt:
         print(f"wristctl {args.command}: interrupted", file=sys.stderr)
         return 130

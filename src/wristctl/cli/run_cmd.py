@@ -118,11 +118,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def summary_exit_code(summary: dict) -> int:
-    """0 for a complete run, 1 when a fault ended it, 128 + signal when interrupted."""
+    """0 for a complete run, 1 when a fault ended it or a recording file could not be
+    written, 128 + signal when interrupted."""
     interrupted = summary.get("interrupted")
     if interrupted:
         return exit_code(signal.Signals[interrupted["signal"]])
-    return 0 if not summary["faults"] else 1
+    failed = (summary.get("recording") or {}).get("errors")
+    return 0 if not summary["faults"] and not failed else 1
 
 
 def _print_plan(s: dict) -> None:
@@ -150,9 +152,15 @@ def print_summary(s: dict) -> None:
                    for key, value in v.items() if key.startswith("max_"))
     print(f"  following error max: {fe}")
     tc, la = s["tick_compute_s"], s["lateness_s"]
-    print(f"  tick compute p50 {tc['p50'] * 1e6:.0f} us, p99 {tc['p99'] * 1e6:.0f} us; "
-          f"lateness p99 {la['p99'] * 1e6:.0f} us; overruns {s['overruns']}; "
-          f"bus load {s['bus_load'] * 100:.1f} %" if s["bus_load"] is not None else "")
+    parts = []
+    if tc is not None:  # None when the run stopped before its first tick
+        parts.append(f"tick compute p50 {tc['p50'] * 1e6:.0f} us, p99 {tc['p99'] * 1e6:.0f} us")
+    if la is not None:
+        parts.append(f"lateness p99 {la['p99'] * 1e6:.0f} us")
+    parts.append(f"overruns {s['overruns']}")
+    if s["bus_load"] is not None:
+        parts.append(f"bus load {s['bus_load'] * 100:.1f} %")
+    print("  " + "; ".join(parts))
     if s.get("interrupted"):
         print(f"  INTERRUPTED by {s['interrupted']['signal']}: stopped and disabled; "
               "the recording is partial")
@@ -161,3 +169,10 @@ def print_summary(s: dict) -> None:
             print(f"  FAULT at {f['t_s']:.3f} s ({f['kind']}): {f['detail']}")
     elif not s.get("interrupted"):
         print("  no faults")
+    rec = s.get("recording") or {}
+    for error in rec.get("errors", ()):
+        print(f"  RECORDING FAILED: {error}; kept {rec['rows_written']} telemetry rows and "
+              f"{rec['frames_written']} CAN frames")
+    if not rec.get("errors") and (rec.get("rows_lost") or rec.get("frames_lost")):
+        print(f"  WARNING: the recording's writer fell behind: {rec['rows_lost']} telemetry "
+              f"rows and {rec['frames_lost']} CAN frames were not recorded")

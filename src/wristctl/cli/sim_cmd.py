@@ -79,6 +79,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 FAULT_KINDS = ("silence", "error", "reboot")
 
 
+MAX_FAULT_AFTER_S = 86400.0
+"""The latest a --fault can be scheduled [s] (a day; infinity and NaN are refused)."""
+
+
 def _fault(text: str) -> tuple[float, str, str]:
     parts = text.split(":")
     if len(parts) != 3:
@@ -90,8 +94,9 @@ def _fault(text: str) -> tuple[float, str, str]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"AFTER_S must be a number of seconds, got {after!r}"
                                          ) from None
-    if not after_s >= 0.0:
-        raise argparse.ArgumentTypeError(f"AFTER_S must be >= 0 s, got {after_s}")
+    if not 0.0 <= after_s <= MAX_FAULT_AFTER_S:
+        raise argparse.ArgumentTypeError(
+            f"AFTER_S must be a time in [0, {MAX_FAULT_AFTER_S:g}] s, got {after!r}")
     if kind not in FAULT_KINDS:
         raise argparse.ArgumentTypeError(f"fault kind must be one of {list(FAULT_KINDS)}, "
                                          f"got {kind!r}")

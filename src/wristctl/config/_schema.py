@@ -9,6 +9,7 @@ allowed.  Unknown and missing keys are errors; YAML duplicate keys are errors to
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,6 +141,23 @@ def as_mapping(
     return value
 
 
+def _rule(positive: bool, nonnegative: bool, low: float | None, high: float | None) -> str:
+    """The allowed range in words: ``"> 0 and <= 60"``."""
+    parts = []
+    if positive and not (low is not None and low > 0):
+        parts.append("> 0")
+    elif nonnegative and not (low is not None and low >= 0):
+        parts.append(">= 0")
+    if low is not None:
+        parts.append(f">= {low:g}")
+    if high is not None:
+        parts.append(f"<= {high:g}")
+    return " and ".join(parts)
+
+
+RANGES_DOC = "docs/configuration.md lists every key's range"
+
+
 def as_float(
     value: Any,
     where: Where,
@@ -148,21 +166,45 @@ def as_float(
     nonnegative: bool = False,
     low: float | None = None,
     high: float | None = None,
+    plausible: tuple[float, float] | None = None,
 ) -> float:
-    """Read a finite real number, optionally bounded (bounds inclusive)."""
+    """Read a finite real number, optionally bounded (bounds inclusive).
+
+    Parameters
+    ----------
+    value : object
+    where : Where
+    positive, nonnegative : bool
+    low, high : float, optional
+        Hard bounds: outside them is a :class:`ConfigError` naming the key and the
+        allowed range.
+    plausible : (float, float), optional
+        A softer range inside the hard one: a value outside it is read but a
+        :class:`ImplausibleValue` warning names the key (e.g. 10 mm written as 10 m
+        fails the hard bound; 0.2 m passes it with a warning).
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise where.error(f"expected a number, got {_type_name(value)} {value!r}")
     x = float(value)
     if not math.isfinite(x):
         raise where.error(f"expected a finite number, got {x}")
+    violated = None
     if positive and not x > 0.0:
-        raise where.error(f"must be > 0, got {x}")
-    if nonnegative and x < 0.0:
-        raise where.error(f"must be >= 0, got {x}")
-    if low is not None and x < low:
-        raise where.error(f"must be >= {low}, got {x}")
-    if high is not None and x > high:
-        raise where.error(f"must be <= {high}, got {x}")
+        violated = "> 0"
+    elif nonnegative and x < 0.0:
+        violated = ">= 0"
+    elif low is not None and x < low:
+        violated = f">= {low}"
+    elif high is not None and x > high:
+        violated = f"<= {high}"
+    if violated is not None:
+        rule = _rule(positive, nonnegative, low, high)
+        extra = f" (allowed: {rule}; {RANGES_DOC})" if rule != violated else ""
+        raise where.error(f"must be {violated}, got {x}{extra}")
+    if plausible is not None and not plausible[0] <= x <= plausible[1]:
+        warnings.warn(ImplausibleValue(
+            f"{where.source}: {where.path}: {x:g} is unusual (a plausible value lies in "
+            f"[{plausible[0]:g}, {plausible[1]:g}]); check the unit"), stacklevel=2)
     return x
 
 
@@ -170,11 +212,21 @@ def as_int(value: Any, where: Where, *, low: int | None = None, high: int | None
     """Read an integer, optionally bounded (bounds inclusive)."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise where.error(f"expected an integer, got {_type_name(value)} {value!r}")
+    rule = _rule(False, False, low, high)
     if low is not None and value < low:
-        raise where.error(f"must be >= {low}, got {value}")
+        extra = f" (allowed: {rule}; {RANGES_DOC})" if high is not None else ""
+        raise where.error(f"must be >= {low}, got {value}{extra}")
     if high is not None and value > high:
-        raise where.error(f"must be <= {high}, got {value}")
+        extra = f" (allowed: {rule}; {RANGES_DOC})" if low is not None else ""
+        raise where.error(f"must be <= {high}, got {value}{extra}")
     return int(value)
+
+
+class ImplausibleValue(UserWarning):
+    """A configuration value inside its hard bounds but outside its plausible range.
+
+    The command line prints it as one ``warning:`` line on stderr.
+    """
 
 
 def as_bool(value: Any, where: Where) -> bool:

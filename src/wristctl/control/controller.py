@@ -189,6 +189,7 @@ class Controller:
         self.faults: list[dict[str, Any]] = []
         self.stats = RunStats()
         self._stop_reason: str | None = None
+        self._stop_requests = 0  # every request counts: one during the final hold ends it
         self._stop_signal: int | None = None
         self._completed = False  # the scene ran to its end
         self._row: NDArray[np.float64] | None = None  # telemetry row of the running tick
@@ -251,6 +252,7 @@ class Controller:
         signum : int, optional
             The signal behind the request: the summary's ``interrupted`` names it.
         """
+        self._stop_requests += 1
         if self._stop_reason is None:
             self._stop_reason = reason
             self._stop_signal = signum
@@ -313,11 +315,18 @@ class Controller:
         return self._finish()
 
     def _finish(self) -> dict[str, Any]:
+        """Close the recording (its writer writes what is left), then write the summary.
+
+        A recording that could not be written is reported in the summary's
+        ``recording.errors`` (naming the file) and makes the run incomplete; the
+        summary is returned even when ``summary.json`` itself cannot be written.
+        """
+        self.recorder.close()
         summary = self._summary()
-        try:
-            self.recorder.write_summary(summary)
-        finally:
-            self.recorder.close()
+        error = self.recorder.write_summary(summary)
+        if error is not None:
+            summary["recording"]["errors"].append(error)
+            summary["complete"] = False
         return summary
 
     def _enable(self) -> bool:
@@ -456,6 +465,10 @@ class Controller:
             self._account(compute, late, behind)
             if self._timing_fault is not None:
                 self._controlled_stop(self._timing_fault, fault=True)
+                return False
+            if self.recorder.error is not None:
+                self._controlled_stop(f"the recording failed: {self.recorder.error}",
+                                      fault=True, kind="recording")
                 return False
             if self._stop_reason is not None:
                 self._controlled_stop(self._stop_reason, fault=False)
@@ -736,10 +749,15 @@ class Controller:
         self.faults.append({"t_s": self._now(), "kind": kind, "detail": detail,
                             "state": self.state.name})
 
-    def _controlled_stop(self, reason: str, *, fault: bool) -> None:
-        """Decelerate to rest within the stop limits, hold, disable."""
+    def _controlled_stop(self, reason: str, *, fault: bool, kind: str = "safety") -> None:
+        """Decelerate to rest within the stop limits, hold, disable.
+
+        A stop request that arrives during the stop (after the one that began it,
+        if any) ends the hold at once: the drives are disabled as soon as they rest.
+        """
         if fault:
-            self._record_fault("safety", reason)
+            self._record_fault(kind, reason)
+        requests = self._stop_requests
         self._transition(State.STOPPING, reason)
         s = self.settings
         # Brake from the last command that was checked and sent: the one that tripped
@@ -776,7 +794,8 @@ class Controller:
                 self._book(time.perf_counter() - t_start, late, late)
                 if done and stopped_at is None:
                     stopped_at = self._k
-                if stopped_at is not None and self._k - stopped_at >= hold_ticks:
+                if stopped_at is not None and (self._k - stopped_at >= hold_ticks
+                                               or self._stop_requests > requests):
                     break
             self.driver.disable()
         except CommunicationError as exc:
@@ -815,6 +834,8 @@ class Controller:
                 "twist_max_abs": st.twist_max,
             }
         names = self.driver.names
+        recording = self.recorder.report()
+        lost = recording["rows_lost"] or recording["frames_lost"] or recording["errors"]
         try:
             load = self.driver.bus_load(self.rate_hz)
         except ValueError:
@@ -825,7 +846,7 @@ class Controller:
             "rate_hz": self.rate_hz,
             "duration_s": self._now(),
             "final_state": self.state.name,
-            "complete": self._completed and not self.faults,
+            "complete": self._completed and not self.faults and not lost,
             "interrupted": None if self._stop_signal is None else {
                 "signal": signal_name(self._stop_signal), "reason": self._stop_reason},
             "tracking_error_deg": tracking,
@@ -851,4 +872,5 @@ class Controller:
             "stop_time_s": self.stop_time_s,
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
+            "recording": recording,
         }

@@ -1,31 +1,36 @@
 """Recording of a run: telemetry CSV, the raw CAN traffic, and ``summary.json``.
 
 * ``telemetry.csv`` — one row per control tick, columns in :data:`TELEMETRY_COLUMNS`
-  (SI units in the names; README *Recording*).  Rows are buffered in a preallocated
-  array and written in blocks, so a tick never allocates.
+  (SI units in the names; README *Recording*).  The tick copies its row into a
+  preallocated ring; a writer thread formats and writes the rows, at least every
+  half second, so no tick formats or touches a file.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
-  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.
+  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock and
+  written by the same thread.
 * ``summary.json`` — written by the controller at the end.
 
-:meth:`Recorder.close` flushes and closes everything and is safe to call twice: it
-runs on every path out of a run, faults and Ctrl-C included.
+:meth:`Recorder.close` writes what is left and closes everything and is safe to call
+twice: it runs on every path out of a run, faults and Ctrl-C included.  A write that
+fails (a full disk) is kept in :attr:`Recorder.error` naming the file, never raised
+from the tick; the summary's ``recording`` reports it with the rows and frames lost.
 """
 
 from __future__ import annotations
 
+import collections
 import copy
 import csv
 import datetime
 import json
 import math
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import can
 import numpy as np
-
-from wristctl.control.timing import RowBlock
 
 TELEMETRY_COLUMNS: tuple[str, ...] = (
     "t_s", "state", "segment", "dwell",
@@ -111,77 +116,280 @@ class RunASCWriter(can.ASCWriter):
         super().log_event(message, timestamp)
 
 
+class FrameQueue(can.Listener):
+    """A listener that only queues frames: the recorder's writer thread logs them.
+
+    The tick that sends or receives a frame pays one ``deque.append``; the ASC
+    formatting and the file write happen on the writer thread.  Beyond ``capacity``
+    waiting frames a frame is counted in :attr:`dropped` instead of queued.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.frames: collections.deque[can.Message] = collections.deque()
+        self.capacity = int(capacity)
+        self.dropped = 0
+        self.on_queued: Callable[[], None] | None = None
+
+    def on_message_received(self, msg: can.Message) -> None:
+        """Queue ``msg`` for the writer (or count it as dropped when the queue is full)."""
+        if len(self.frames) >= self.capacity:
+            self.dropped += 1
+            return
+        self.frames.append(msg)
+
+    def stop(self) -> None:
+        """Nothing to close: the recorder owns the file."""
+
+
 class Recorder:
-    """Writes a run's telemetry and CAN log into ``directory``.
+    """Writes a run's telemetry and CAN log into ``directory`` from a writer thread.
+
+    The control tick only copies its row into a preallocated ring (:meth:`put`,
+    :meth:`commit`) and queues its frames (:attr:`can_logger`); a writer thread
+    formats and writes them, woken when ``flush_rows`` rows wait and at least every
+    ``flush_interval_s``, flushing both files each time, so a killed process loses
+    at most that long of recording.  A writer that falls behind never stalls the
+    tick: a row or frame that finds the ring full is counted as lost
+    (:meth:`report`), unless ``lossless`` (a simulated clock, where waiting costs
+    no deadline), which waits for room.
+
+    A write that fails (a full disk) stops the writer and is kept in
+    :attr:`error`, naming the file; the controller polls it and stops the run.
 
     Parameters
     ----------
     directory : Path or None
         Output folder (created); None keeps nothing on disk but still counts rows.
     flush_rows : int
-        Rows buffered between writes.
+        Rows waiting that wake the writer before its interval.
     state_names : sequence of str
         Names of the integer state codes written into the ``state`` column.
+    flush_interval_s : float
+        The longest time between two writes [s] (wall clock).
+    buffer_rows : int, optional
+        Ring capacity [rows] (default 16 × ``flush_rows``); as many frames may wait.
     """
 
     def __init__(self, directory: Path | None, flush_rows: int,
-                 state_names: tuple[str, ...]) -> None:
+                 state_names: tuple[str, ...], *, flush_interval_s: float = 0.5,
+                 buffer_rows: int | None = None) -> None:
+        if flush_rows < 1 or not flush_interval_s > 0:
+            raise ValueError(f"need flush_rows >= 1 and flush_interval_s > 0, got "
+                             f"{flush_rows}, {flush_interval_s}")
+        cap = max(int(buffer_rows or 16 * flush_rows), flush_rows)
         self.directory = directory
-        self._block = RowBlock(flush_rows, len(TELEMETRY_COLUMNS), self._write)
-        self.row = self._block.row
-        self.put = self._block.put
-        self.commit = self._block.commit
-        self.rows_written = 0
+        self._ring = np.full((cap, len(TELEMETRY_COLUMNS)), np.nan)
+        self._spill = np.full(len(TELEMETRY_COLUMNS), np.nan)  # a row with no room
+        self._cap = cap
+        self._head = 0  # rows committed (the tick's count)
+        self._tail = 0  # rows handed to the file (the writer's count)
+        self._flushed = 0  # rows flushed to the operating system
+        self._pending: np.ndarray | None = None  # the row put and not yet committed
+        self._wake_at = flush_rows
+        self._flush_rows = int(flush_rows)
+        self._interval = float(flush_interval_s)
+        self.rows_lost = 0
+        self.lossless = False
         self._states = state_names
-        self._file = None
-        self._writer = None
-        self.can_logger: can.Listener | None = None
+        self.error: str | None = None
         self.closed = False
+        self.can_logger: FrameQueue | None = None
+        self._file = None
+        self._asc: RunASCWriter | None = None
+        self._thread: threading.Thread | None = None
+        self._wake = threading.Event()
+        self._room = threading.Condition()
+        self._stopping = False
+        self.frames_written = 0
         if directory is not None:
             directory.mkdir(parents=True, exist_ok=True)
             self._file = (directory / "telemetry.csv").open("w", newline="", encoding="utf-8")
             self._writer = csv.writer(self._file)
             self._writer.writerow(TELEMETRY_COLUMNS)
-            self.can_logger = RunASCWriter(directory / "can.asc")
-
-    def _write(self, rows: np.ndarray) -> None:
-        if self._writer is not None:
-            st = COLUMN["state"]
-            for r in rows:
-                values = [_fmt(v) for v in r]
-                values[st] = self._states[int(r[st])]
-                self._writer.writerow(values)
             self._file.flush()
-        self.rows_written += len(rows)
+            self._asc = RunASCWriter(directory / "can.asc")
+            self.can_logger = FrameQueue(cap * 4)
+            self._thread = threading.Thread(target=self._run_writer, name="wristctl-recorder",
+                                            daemon=True)
+            self._thread.start()
 
-    def flush(self) -> None:
-        """Write buffered rows (``row()``/``commit()``) and flush the files."""
-        self._block.drain()
-        if self.can_logger is not None and hasattr(self.can_logger, "file"):
-            f = self.can_logger.file
-            if f is not None and not f.closed:
-                f.flush()
+    @property
+    def rows_written(self) -> int:
+        """Rows committed and handed on (written to the file, when there is one)."""
+        return self._tail
 
-    def write_summary(self, summary: dict[str, Any]) -> None:
-        """Write ``summary.json`` (strict JSON: NaN becomes null)."""
-        if self.directory is not None:
-            (self.directory / "summary.json").write_text(
-                json.dumps(_clean(summary), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    # ------------------------------------------------------------- the tick's side
+    def row(self) -> np.ndarray:
+        """The next row (NaN-filled); fill the columns that apply, then :meth:`commit`."""
+        r = self._slot()
+        r.fill(np.nan)
+        return r
+
+    def put(self, values: np.ndarray) -> np.ndarray:
+        """Copy a whole row into the next slot and return it (commit it afterwards)."""
+        r = self._slot()
+        r[:] = values
+        return r
+
+    def _slot(self) -> np.ndarray:
+        h = self._head
+        if h - self._tail >= self._cap and self.lossless and self._thread is not None:
+            self._wait_for_room(h)
+        if h - self._tail >= self._cap:
+            self._pending = self._spill
+        else:
+            self._pending = self._ring[h % self._cap]
+        return self._pending
+
+    def commit(self) -> None:
+        """Keep the row; wakes the writer once ``flush_rows`` rows wait."""
+        if self._pending is self._spill:
+            self.rows_lost += 1
+        else:
+            self._head += 1
+            if self._thread is None:
+                self._tail = self._head
+            elif self._head >= self._wake_at:
+                self._wake_at = self._head + self._flush_rows
+                self._wake.set()
+        self._pending = None
+
+    def _wait_for_room(self, h: int) -> None:
+        with self._room:
+            while (h - self._tail >= self._cap and self.error is None
+                   and self._thread.is_alive()):
+                self._wake.set()
+                self._room.wait(0.1)
+
+    # ----------------------------------------------------------- the writer's side
+    def _run_writer(self) -> None:
+        while True:
+            self._wake.wait(self._interval)
+            self._wake.clear()
+            stopping = self._stopping
+            self._write_pending()
+            if stopping:
+                return
+
+    def _write_pending(self) -> None:
+        """Write what waits, in small batches (the tick's thread gets the interpreter
+        between them), then flush both files."""
+        if self.error is not None:
+            self._discard()
+            return
+        st = COLUMN["state"]
+        names = self._states
+        try:
+            head = self._head
+            while self._tail < head:
+                a = self._tail
+                n = min(_BATCH, head - a, self._cap - a % self._cap)
+                block = self._ring[a % self._cap:a % self._cap + n].tolist()
+                for r in block:
+                    s = r[st]
+                    r[:] = ["" if v != v else repr(v) for v in r]
+                    r[st] = names[int(s)]
+                where = "telemetry.csv"
+                self._writer.writerows(block)
+                with self._room:
+                    self._tail = a + n
+                    self._room.notify_all()
+                time.sleep(0)
+            frames = self.can_logger.frames
+            where = "can.asc"
+            k = 0
+            while frames:
+                self._asc.on_message_received(frames.popleft())
+                self.frames_written += 1
+                k += 1
+                if k % _BATCH == 0:
+                    time.sleep(0)
+            where = "telemetry.csv"
+            self._file.flush()
+            where = "can.asc"
+            self._asc.file.flush()
+            with self._room:
+                self._flushed = head
+                self._room.notify_all()
+        except OSError as exc:
+            self.error = f"could not write {self.directory / where}: {exc.strerror or exc}"
+            self._discard()
+
+    def _discard(self) -> None:
+        """After a failed write: count what waits as lost and free the ring."""
+        with self._room:
+            self.rows_lost += self._head - self._tail
+            self._tail = self._head
+            self._room.notify_all()
+        if self.can_logger is not None:
+            self.can_logger.dropped += len(self.can_logger.frames)
+            self.can_logger.frames.clear()
+
+    # ------------------------------------------------------------------ the end
+    def flush(self, timeout_s: float = 10.0) -> None:
+        """Wait (at most ``timeout_s``) until every row committed so far is written and
+        flushed to the operating system."""
+        if self._thread is None or not self._thread.is_alive():
+            return
+        target = self._head
+        with self._room:
+            self._wake.set()
+            self._room.wait_for(lambda: self._flushed >= target or self.error is not None,
+                                timeout_s)
+
+    def report(self) -> dict[str, Any]:
+        """What was recorded and lost: the summary's ``recording``."""
+        q = self.can_logger
+        return {
+            "directory": None if self.directory is None else str(self.directory),
+            "rows_written": self._tail,
+            "rows_lost": self.rows_lost,
+            "frames_written": self.frames_written,
+            "frames_lost": 0 if q is None else q.dropped,
+            "errors": [] if self.error is None else [self.error],
+        }
+
+    def write_summary(self, summary: dict[str, Any]) -> str | None:
+        """Write ``summary.json`` (strict JSON: NaN becomes null).
+
+        Returns
+        -------
+        str or None
+            Why the file could not be written (naming it), or None when it was.
+            The caller reports it: a full disk must not lose the printed summary.
+        """
+        if self.directory is None:
+            return None
+        path = self.directory / "summary.json"
+        try:
+            path.write_text(json.dumps(_clean(summary), indent=2, allow_nan=False) + "\n",
+                            encoding="utf-8")
+        except OSError as exc:
+            return f"could not write {path}: {exc.strerror or exc}"
+        return None
 
     def close(self) -> None:
-        """Flush and close the telemetry and the CAN log; safe to call twice."""
+        """Write everything left, stop the writer, close the files; safe to call twice."""
         if self.closed:
             return
-        self.flush()
-        if self._file is not None:
-            self._file.close()
-        if self.can_logger is not None:
-            self.can_logger.stop()
         self.closed = True
+        if self._thread is not None:
+            self._stopping = True
+            self._wake.set()
+            self._thread.join()
+        for f, name in ((self._file, "telemetry.csv"), (self._asc, "can.asc")):
+            if f is None:
+                continue
+            try:
+                f.close() if name == "telemetry.csv" else f.stop()
+            except OSError as exc:
+                if self.error is None:
+                    self.error = (f"could not write {self.directory / name}: "
+                                  f"{exc.strerror or exc}")
 
 
-def _fmt(v: float) -> str:
-    return "" if math.isnan(v) else repr(float(v))
+_BATCH = 64
+"""Rows (or frames) the writer formats between two yields of the interpreter."""
 
 
 def _clean(obj: Any) -> Any:

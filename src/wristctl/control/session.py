@@ -237,7 +237,10 @@ class SceneRun:
                 "plant_solves": wrist.plant.solves,
                 "frames_rx": wrist.counters.rx,
             }
-        self.recorder.write_summary(summary)
+        error = self.recorder.write_summary(summary)
+        if error is not None and error not in summary["recording"]["errors"]:
+            summary["recording"]["errors"].append(error)
+            summary["complete"] = False
         return summary
 
 
@@ -301,7 +304,9 @@ def open_scene(
     rate = float(rate_hz or p.settings.rate_hz)
     check_loop_rate(p.motors, rate)  # before a bus, a drive or a file is touched
     directory = Path(record_dir) if record_dir is not None else None
-    recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES)
+    recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES,
+                        flush_interval_s=p.settings.flush_interval_s,
+                        buffer_rows=p.settings.buffer_rows)
     with contextlib.ExitStack() as stack:
         stack.callback(recorder.close)
         rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
@@ -309,6 +314,8 @@ def open_scene(
                        plant=plant_for_scene(p.scene, plant) if bus is None else None,
                        sim=sim, logger=recorder.can_logger, pose_source=pose_source,
                        name="wristctl-run")
+        # On a simulated clock waiting for the writer costs no deadline: lose nothing.
+        recorder.lossless = bool(getattr(rig.clock, "simulated", False))
         controller = Controller(
             rig.driver, rig.clock, p.settings, p.scene, p.segments, p.to_motors, p.predictor,
             p.motor_ranges, SafetyLimits.from_config(p.config), recorder,

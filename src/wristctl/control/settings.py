@@ -43,6 +43,11 @@ class ControllerSettings:
         Hold time at rest before disabling after a stop [s].
     tension_model_radius_m : float
     flush_rows : int
+        Telemetry rows waiting that wake the recorder's writer thread early.
+    flush_interval_s : float
+        The longest time between two writes of the recording [s].
+    buffer_rows : int
+        Rows the tick may get ahead of the writer before rows are lost.
     source : str
     """
 
@@ -59,6 +64,8 @@ class ControllerSettings:
     hold_s: float
     tension_model_radius_m: float
     flush_rows: int
+    flush_interval_s: float
+    buffer_rows: int
     source: str
 
 
@@ -109,16 +116,18 @@ def parse_controller_settings(data: Any, where: Where) -> ControllerSettings:
     sa = as_mapping(stop["max_acceleration"], stw.key("max_acceleration"), required=MOTORS)
     sj = as_mapping(stop["max_jerk"], stw.key("max_jerk"), required=MOTORS)
     rw = where.key("recording")
-    rec = as_mapping(top.get("recording", {}), rw, optional=("flush_rows",))
+    rec = as_mapping(top.get("recording", {}), rw, optional=("flush_rows", "flush_interval_s",
+                                                                 "buffer_rows"))
     return ControllerSettings(
         rate_hz=as_float(loop["rate_hz"], lw.key("rate_hz"), positive=True, high=10000.0),
         max_consecutive_misses=as_int(loop.get("max_consecutive_misses", 20),
-                                      lw.key("max_consecutive_misses"), low=1),
+                                      lw.key("max_consecutive_misses"), low=1, high=100_000),
         max_stall_s=as_float(loop.get("max_stall_s", 0.1), lw.key("max_stall_s"),
                              positive=True, high=10.0),
-        spin_s=as_float(loop.get("spin_s", 2e-4), lw.key("spin_s"), nonnegative=True),
+        spin_s=as_float(loop.get("spin_s", 2e-4), lw.key("spin_s"), nonnegative=True,
+                        high=0.01),
         enable_timeout_s=as_float(loop.get("enable_timeout_s", 1.0), lw.key("enable_timeout_s"),
-                                  positive=True),
+                                  positive=True, high=60.0),
         synchronization=as_str(traj.get("synchronization", "phase"), tw.key("synchronization"),
                                choices=("phase", "time", "none")),
         motor_limits=AxisLimits(tuple(x[0] for x in m), tuple(x[1] for x in m),
@@ -133,9 +142,16 @@ def parse_controller_settings(data: Any, where: Where) -> ControllerSettings:
         ),
         following_error=tuple(as_float(fe[n], fw.key(n), positive=True)  # type: ignore[arg-type]
                               for n in MOTORS),
-        hold_s=as_float(stop.get("hold_s", 0.2), stw.key("hold_s"), nonnegative=True),
+        hold_s=as_float(stop.get("hold_s", 0.2), stw.key("hold_s"), nonnegative=True,
+                        high=10.0),
         tension_model_radius_m=as_float(safety.get("tension_model_radius_m", 3e-4),
-                                        sw.key("tension_model_radius_m"), positive=True),
-        flush_rows=as_int(rec.get("flush_rows", 2048), rw.key("flush_rows"), low=1),
+                                        sw.key("tension_model_radius_m"), positive=True,
+                                        high=0.01),
+        flush_rows=as_int(rec.get("flush_rows", 2048), rw.key("flush_rows"), low=1,
+                          high=1_000_000),
+        flush_interval_s=as_float(rec.get("flush_interval_s", 0.5), rw.key("flush_interval_s"),
+                                  low=0.01, high=1.0),
+        buffer_rows=as_int(rec.get("buffer_rows", 32768), rw.key("buffer_rows"), low=1024,
+                           high=10_000_000),
         source=where.source,
     )

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.errors import EquilibriumError
+from wristctl.interrupts import deferring
 from wristctl.statics.contact import ContactKinematics
 from wristctl.statics.energy import Evaluation, Geometry
 from wristctl.statics.solver import Solution, SolverOptions, solve_equilibrium
@@ -85,8 +86,7 @@ class KernelSolver:
     """
 
     def __init__(self, geom: Geometry) -> None:
-        from wristctl.statics import kernel
-
+        kernel = _kernel_module()
         self._kernel = kernel
         self._solve = kernel.solve
         self.geometry = geom
@@ -424,10 +424,33 @@ def _solution(positions: FloatArray, rotations: FloatArray, evaluation: Evaluati
     return sol
 
 
-def _kernel_module() -> Any:
-    from wristctl.statics import kernel
+class _DeferringKernel:
+    """The kernel module with every function wrapped by
+    :func:`wristctl.interrupts.deferring`: a Ctrl-C during a compiled call (or numba's
+    loading or compiling of one) takes effect after it, as an interrupt, instead of
+    leaving numba a result with an exception set (``SystemError``)."""
 
-    return kernel
+    def __init__(self, module: Any) -> None:
+        self._module = module
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._module, name)
+        if callable(value):
+            value = deferring(value)
+        setattr(self, name, value)  # wrapped once
+        return value
+
+
+_DEFERRING: _DeferringKernel | None = None
+
+
+def _kernel_module() -> Any:
+    global _DEFERRING
+    if _DEFERRING is None:
+        from wristctl.statics import kernel
+
+        _DEFERRING = _DeferringKernel(kernel)
+    return _DEFERRING
 
 
 def _array(value: Any, shape: tuple[int, ...], name: str) -> FloatArray:

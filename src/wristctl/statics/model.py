@@ -63,9 +63,7 @@ class WristModel:
         self._kernel: KernelSolver | None = (
             self._solve if isinstance(self._solve, KernelSolver) else None)
         if self._kernel is not None:
-            from wristctl.statics.kernel import start_buffer
-
-            self._assembly_start = start_buffer(self._assembly_positions,
+            self._assembly_start = self._kernel._kernel.start_buffer(self._assembly_positions,
                                                 self._assembly_rotations, None)
 
     @classmethod
