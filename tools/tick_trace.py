@@ -14,8 +14,9 @@ scenes on revision REV of this repository (its ``src`` and ``config`` from ``git
 archive``, in a subprocess) and prints both side by side, so that both columns come
 from one run on one machine.
 
-Usage: ``python tools/tick_trace.py [SCENE ...] [--repeat N] [--record] [--baseline REV]
-[--out FILE]`` (default: every built-in scene; writes ``bench-results/tick_trace.json``).
+Usage: ``python tools/tick_trace.py [SCENE ...] [--repeat N] [--record] [--realtime]
+[--baseline REV] [--out FILE]`` (default: every built-in scene; writes
+``bench-results/tick_trace.json``).
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ from wristctl.scenes import builtin_scene_names
 US = 1e6
 
 
-def trace(name: str, prepared, record: bool = False) -> dict[str, np.ndarray]:
+def trace(name: str, prepared, record: bool = False,
+          realtime: bool = False) -> dict[str, np.ndarray]:
     """One run of ``name`` (recorded into a temporary folder when ``record``); per-tick
     columns (CPU time [s], stages [s], events, wall time of the whole tick [s])."""
     rows: list[tuple] = []
@@ -56,16 +58,16 @@ def trace(name: str, prepared, record: bool = False) -> dict[str, np.ndarray]:
         if folder is not None:
             stack.callback(folder.cleanup)
         rows = _trace_rows(name, prepared, None if folder is None else Path(folder.name),
-                           gc_runs, on_gc)
+                           gc_runs, on_gc, realtime)
     a = np.array(rows, dtype=float)
     cols = ("cpu", *ctl.STAGES, "frames", "pred_moved", "pred_solve", "path_moved",
             "path_solve", "gc", "wall")
     return {k: a[:, i] for i, k in enumerate(cols)}
 
 
-def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc) -> list[tuple]:
+def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc, realtime) -> list[tuple]:
     rows: list[tuple] = []
-    with open_scene(name, prepared=prepared, record_dir=record_dir) as run:
+    with open_scene(name, prepared=prepared, record_dir=record_dir, realtime=realtime) as run:
         c = run.controller
         drv, pred = c.driver, c.predictor
         path = getattr(c.to_motors, "__self__", None)  # a PathInverse's bound method
@@ -98,13 +100,39 @@ def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc) -> list[tuple]:
                          path is not None and path.solves != ps0, gc_runs[0] != g0, wall))
             return done
 
+        book = c._book
+        commits = _COMMITS
+        commits.clear()
+
+        def timed_book(*args, **kwargs):
+            # The tick's row is committed here, after the tick (the old recorder
+            # wrote its block from this call): its wall time joins the tick's.
+            w0 = time.perf_counter()
+            missed = book(*args, **kwargs)
+            if rows:
+                spent = time.perf_counter() - w0
+                rows[-1] = (*rows[-1][:-1], rows[-1][-1] + spent)
+                commits.append(spent)
+            return missed
+
         c._tick = timed_tick
+        c._book = timed_book
         gc.callbacks.append(on_gc)
         try:
-            run.run(handle_signals=False)
+            summary = run.run(handle_signals=False)
         finally:
             gc.callbacks.remove(on_gc)
+    late = summary["lateness_s"]
+    _LOOP.update({"lateness_max_us": late["max"] * US, "lateness_p99_us": late["p99"] * US,
+                  "overruns": summary["overruns"], "stalls": summary["stalls"],
+                  "faults": [f["detail"] for f in summary["faults"]]})
     return rows
+
+
+_COMMITS: list[float] = []
+"""Wall time of each tick's commit (``Controller._book``) in the last traced run [s]."""
+_LOOP: dict = {}
+"""The loop's own figures of the last traced run (lateness, overruns, stalls)."""
 
 
 def report(name: str, t: dict[str, np.ndarray]) -> dict:
@@ -132,7 +160,8 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
     print(f"  cpu p99 of ticks with no search, solve or gc: "
           f"{np.percentile(cpu[quiet], 99) * US:.0f} us ({quiet.sum()} ticks)")
     w, rec = t["wall"], t["record"]
-    print(f"  tick wall p50/p99.9/max us: {np.median(w) * US:.0f}/"
+    print(f"  loop: {_LOOP}")
+    print(f"  tick wall (with its commit) p50/p99.9/max us: {np.median(w) * US:.0f}/"
           f"{np.percentile(w, 99.9) * US:.0f}/{w.max() * US:.0f}; record stage "
           f"p50/p99.9/max us: {np.nanmedian(rec) * US:.1f}/"
           f"{np.nanpercentile(rec, 99.9) * US:.1f}/{np.nanmax(rec) * US:.0f}")
@@ -154,6 +183,11 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
                     "p99": float(np.percentile(t["wall"], 99) * US),
                     "p99.9": float(np.percentile(t["wall"], 99.9) * US),
                     "max": float(t["wall"].max() * US)},
+        "loop": dict(_LOOP),
+        "commit_us": {"p50": float(np.median(_COMMITS) * US),
+                      "p99.9": float(np.percentile(_COMMITS, 99.9) * US),
+                      "max": float(np.max(_COMMITS) * US),
+                      "over_1ms": int(np.sum(np.array(_COMMITS) > 1e-3))},
         "record_us": {"p50": float(np.nanmedian(t["record"]) * US),
                       "p99.9": float(np.nanpercentile(t["record"], 99.9) * US),
                       "max": float(np.nanmax(t["record"]) * US)},
@@ -168,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="JSON summary (default: %(default)s)")
     ap.add_argument("--record", action="store_true",
                     help="record each run (telemetry, CAN log) into a temporary folder")
+    ap.add_argument("--realtime", action="store_true",
+                    help="run the virtual wrist in real time (a real clock) instead of "
+                         "simulated time")
     ap.add_argument("--baseline", metavar="REV",
                     help="trace the same scenes on git revision REV first and compare")
     args = ap.parse_args(argv)
@@ -175,11 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     base = None
     if args.baseline:
         print(f"tracing {args.baseline} in a subprocess ...", flush=True)
-        base = _baseline(args.baseline, scenes, args.repeat, args.record)
+        base = _baseline(args.baseline, scenes, args.repeat, args.record, args.realtime)
     summary = {}
     for name in scenes:
         p = prepare(name, table_progress=False)
-        runs = [trace(name, p, args.record) for _ in range(args.repeat)]
+        runs = [trace(name, p, args.record, args.realtime) for _ in range(args.repeat)]
         summary[name] = report(name, {k: np.concatenate([r[k] for r in runs]) for k in runs[0]})
     if base is not None:
         _compare(args.baseline, base, summary)
@@ -190,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _baseline(rev: str, scenes: list[str], repeat: int, record: bool) -> dict:
+def _baseline(rev: str, scenes: list[str], repeat: int, record: bool,
+              realtime: bool) -> dict:
     """This script's summary on revision ``rev`` (its ``src`` and ``config``)."""
     repo = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory(prefix="tick-trace-baseline-") as tmp:
@@ -203,22 +241,29 @@ def _baseline(rev: str, scenes: list[str], repeat: int, record: bool) -> dict:
         env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
         env["PYTHONPATH"] = str(Path(tmp) / "src")
         subprocess.run([sys.executable, __file__, *scenes, "--repeat", str(repeat),
-                        "--out", str(out), *(["--record"] if record else [])],
+                        "--out", str(out), *(["--record"] if record else []),
+                        *(["--realtime"] if realtime else [])],
                        cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
         return json.loads(out.read_text())
 
 
 def _compare(rev: str, base: dict, new: dict) -> None:
-    print(f"\n{'scene':10s} {'':9s} {'wall p50':>8s} {'p99':>7s} {'p99.9':>7s} {'max':>8s}"
-          f" {'record p50':>10s} {'p99.9':>7s} {'max':>8s}   (us)")
+    print(f"\n{'scene':10s} {'':9s} {'commit p50':>10s} {'p99.9':>7s} {'max':>8s} "
+          f"{'>1 ms':>5s} {'wall p50':>8s} {'p99':>7s} {'p99.9':>7s} {'max':>8s}"
+          f" {'record p50':>10s} {'p99.9':>7s} {'max':>8s} {'late p99':>8s} {'max':>8s}"
+          f" {'overruns':>8s} {'stalls':>6s}   (us)")
     for name, row in new.items():
         for label, r in ((rev, base.get(name)), ("this tree", row)):
             if r is None:
                 continue
             w, rec = r["wall_us"], r["record_us"]
-            print(f"{name:10s} {label[:9]:9s} {w['p50']:8.0f} {w['p99']:7.0f} "
+            lp = r["loop"]
+            cm = r["commit_us"]
+            print(f"{name:10s} {label[:9]:9s} {cm['p50']:10.1f} {cm['p99.9']:7.1f} "
+                  f"{cm['max']:8.0f} {cm['over_1ms']:5d} {w['p50']:8.0f} {w['p99']:7.0f} "
                   f"{w['p99.9']:7.0f} {w['max']:8.0f} {rec['p50']:10.1f} "
-                  f"{rec['p99.9']:7.1f} {rec['max']:8.0f}")
+                  f"{rec['p99.9']:7.1f} {rec['max']:8.0f} {lp['lateness_p99_us']:8.0f} "
+                  f"{lp['lateness_max_us']:8.0f} {lp['overruns']:8d} {lp['stalls']:6d}")
 
 
 if __name__ == "__main__":

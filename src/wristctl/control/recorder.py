@@ -283,7 +283,8 @@ class Recorder:
             head = self._head
             while self._tail < head:
                 a = self._tail
-                n = min(_BATCH, head - a, self._cap - a % self._cap)
+                n = min(_BATCH_LOSSLESS if self.lossless else _BATCH, head - a,
+                        self._cap - a % self._cap)
                 block = self._ring[a % self._cap:a % self._cap + n].tolist()
                 for r in block:
                     s = r[st]
@@ -388,8 +389,13 @@ class Recorder:
                                   f"{exc.strerror or exc}")
 
 
-_BATCH = 64
-"""Rows (or frames) the writer formats between two yields of the interpreter."""
+_BATCH = 16
+"""Rows (or frames) the writer formats between two yields of the interpreter: a
+real-time tick that wakes while the writer holds the interpreter waits at most this
+long (~0.1 ms), not Python's 5 ms switch interval."""
+_BATCH_LOSSLESS = 1024
+"""The same on a simulated clock, where no tick has a deadline but the writer must
+keep pace with a loop that never sleeps."""
 
 
 def _clean(obj: Any) -> Any:
