@@ -7,7 +7,8 @@ traceback after them:
 * a **recording folder** (``--record``) must be creatable and writable; one that
   already holds a recording is refused unless the user says ``--overwrite``, which
   removes the old recording's files when the new recording starts, so that nothing
-  of the old run (PNGs included) stands beside the new one;
+  of the old run (PNGs included) stands beside the new one; a recording claims its
+  folder with a lock while it runs, so a second run into the same folder is refused;
 * an **output file** (``--out``, ``--plot FILE``, ``--pose-csv``) must have an
   existing, writable folder, must not be a folder, must not exist unless
   ``--overwrite`` is given, must not be one of the command's own inputs, and must
@@ -75,7 +76,7 @@ def check_record_dir(path: PathLike, *, overwrite: bool = False,
     path : str or Path
         The recording folder; it (and its parents) may not exist yet.
     overwrite : bool
-        Allow replacing a recording already in the folder (see :func:`start_record_dir`).
+        Allow replacing a recording already in the folder (see :func:`claim_record_dir`).
     what : str
         The option's name, for the message.
 
@@ -103,27 +104,57 @@ def check_record_dir(path: PathLike, *, overwrite: bool = False,
     return d
 
 
-def start_record_dir(path: PathLike, what: str = "--record") -> Path:
-    """Create the recording folder, removing an old recording's files from it.
+LOCK_FILE = ".wristctl-recording.lock"
+"""The file in a recording folder whose lock a recording holds while it runs."""
 
-    Call after :func:`check_record_dir` accepted it (with ``overwrite`` where it
-    held a recording), just before the recording starts, so that nothing of the old
-    run (its PNGs included) stands beside the new one.
+
+@contextlib.contextmanager
+def claim_record_dir(path: PathLike, *, overwrite: bool = False,
+                     what: str = "--record") -> Iterator[Path]:
+    """Claim the recording folder for this process while the block runs.
+
+    The folder is created, then claimed with an exclusive lock on its
+    :data:`LOCK_FILE` (released when the block ends or the process dies), so two
+    runs started together into one folder cannot both record there: the second is
+    refused.  With the lock held the folder is checked again (a run that finished
+    meanwhile left a recording), then an old recording's files are removed
+    (``overwrite``), so that nothing of the old run (its PNGs included) stands beside
+    the new one.  Call after :func:`check_record_dir` accepted it, just before the
+    recording starts.
 
     Raises
     ------
     InputError
-        The folder cannot be created.
+        The folder cannot be created, another process records into it, or it holds
+        a recording and ``overwrite`` is False.
     """
+    import fcntl
+
     d = Path(path)
-    for name in RECORDING_FILES:
-        with contextlib.suppress(FileNotFoundError):
-            (d / name).unlink()
     try:
         d.mkdir(parents=True, exist_ok=True)
+        fd = os.open(d / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as exc:
         raise InputError(f"{what} {d}: cannot create the folder ({exc.strerror or exc})") from None
-    return d
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            raise InputError(f"{what} {d}: another wristctl (process {owner}) is recording "
+                             "into this folder; choose another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        if holds_recording(d) and not overwrite:
+            raise InputError(
+                f"{what} {d}: already holds a recording; choose another folder, or add "
+                "--overwrite to replace it")
+        for name in RECORDING_FILES:
+            with contextlib.suppress(FileNotFoundError):
+                (d / name).unlink()
+        yield d
+    finally:
+        os.close(fd)  # releases the lock
 
 
 def check_output_file(path: PathLike, *, overwrite: bool = False,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -131,20 +132,20 @@ def zero(args: argparse.Namespace) -> int:
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.calibration.zero import zero_session
     from wristctl.interrupts import StopFlag, signals_request_stop
-    from wristctl.outputs import check_record_dir, start_record_dir
+    from wristctl.outputs import check_record_dir, claim_record_dir
 
     real = uses_real_bus(args)
     _check_out(args, [*args.calibration, *args.plant, *([args.settings] if args.settings else [])])
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
-        start_record_dir(args.record)
     settings = load_calibration_settings(args.settings).zero
     announce("calibrate zero")
     stop = StopFlag()
     plant, sim = ((), None) if real else virtual_plant(args)
     kwargs = dict(plant=plant, sim=sim, calibration=args.calibration, use_pose=not args.no_pose,
                   settings=settings, record_dir=args.record, progress=_say, stop=stop)
-    with signals_request_stop(stop):
+    with (claim_record_dir(args.record, overwrite=args.overwrite) if args.record
+          else contextlib.nullcontext()), signals_request_stop(stop):
         if real:
             with open_bus(args) as bus, open_pose_source(args) as poses:
                 result = zero_session(bus=bus, pose_source=poses, **kwargs)
@@ -172,12 +173,11 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.calibration.sweep import run_sweep
     from wristctl.cli.run_cmd import print_summary, summary_exit_code
-    from wristctl.outputs import check_record_dir, partial_reason, start_record_dir
+    from wristctl.outputs import check_record_dir, claim_record_dir, partial_reason
     from wristctl.progress import SceneProgress
 
     real = uses_real_bus(args)
     check_record_dir(args.record, overwrite=args.overwrite)
-    start_record_dir(args.record)
     settings = load_calibration_settings(args.settings).sweep
     announce("calibrate sweep")
     progress = SceneProgress()
@@ -188,11 +188,12 @@ def sweep(args: argparse.Namespace) -> int:
     plant, sim = ((), None) if real else virtual_plant(args)
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
                   progress=progress, load=load, gravity_m_s2=args.gravity)
-    if real:
-        with open_bus(args) as bus:
-            summary = run_sweep(args.record, bus=bus, **kwargs)
-    else:
-        summary = run_sweep(args.record, **kwargs)
+    with claim_record_dir(args.record, overwrite=args.overwrite):
+        if real:
+            with open_bus(args) as bus:
+                summary = run_sweep(args.record, bus=bus, **kwargs)
+        else:
+            summary = run_sweep(args.record, **kwargs)
     progress.close()
     if args.json:
         print_json(summary)

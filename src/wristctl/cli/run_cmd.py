@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import signal
 import sys
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene
     from wristctl.control.settings import load_controller_settings
-    from wristctl.outputs import check_record_dir, start_record_dir
+    from wristctl.outputs import check_record_dir, claim_record_dir
 
     if args.plot and not args.record:
         raise UsageError("--plot draws into the record folder: add --record DIR")
@@ -92,18 +93,18 @@ def run(args: argparse.Namespace) -> int:
         return 0
     announce("run")  # the checks passed: what the motion is about to read
     progress = SceneProgress()  # stderr: JSON on stdout stays clean
-    if args.record:
-        start_record_dir(args.record)
-    if real_bus:
-        with open_bus(args) as bus, open_pose_source(args) as poses:
-            summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
-                                record_dir=args.record, calibration=args.calibration,
-                                progress=progress, prepared=prepared, pose_source=poses)
-    else:
-        plant, sim = virtual_plant(args)
-        summary = run_scene(prepared.scene, rate_hz=rate, record_dir=args.record,
-                            plant=plant, sim=sim, calibration=args.calibration,
-                            realtime=args.realtime, progress=progress, prepared=prepared)
+    with (claim_record_dir(args.record, overwrite=args.overwrite) if args.record
+          else contextlib.nullcontext()):
+        if real_bus:
+            with open_bus(args) as bus, open_pose_source(args) as poses:
+                summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
+                                    record_dir=args.record, calibration=args.calibration,
+                                    progress=progress, prepared=prepared, pose_source=poses)
+        else:
+            plant, sim = virtual_plant(args)
+            summary = run_scene(prepared.scene, rate_hz=rate, record_dir=args.record,
+                                plant=plant, sim=sim, calibration=args.calibration,
+                                realtime=args.realtime, progress=progress, prepared=prepared)
     progress.close()
     if args.json:
         print_json(summary)
@@ -171,8 +172,10 @@ def print_summary(s: dict) -> None:
         print("  no faults")
     rec = s.get("recording") or {}
     for error in rec.get("errors", ()):
-        print(f"  RECORDING FAILED: {error}; kept {rec['rows_written']} telemetry rows and "
-              f"{rec['frames_written']} CAN frames")
+        print(f"  RECORDING FAILED: {error}")
+    if rec.get("errors"):
+        print(f"  kept {rec['rows_written']} telemetry rows and {rec['frames_written']} CAN "
+              "frames (the files end at the last whole line)")
     if not rec.get("errors") and (rec.get("rows_lost") or rec.get("frames_lost")):
         print(f"  WARNING: the recording's writer fell behind: {rec['rows_lost']} telemetry "
               f"rows and {rec['frames_lost']} CAN frames were not recorded")

@@ -18,16 +18,18 @@ from the tick; the summary's ``recording`` reports it with the rows and frames l
 from __future__ import annotations
 
 import collections
+import contextlib
 import copy
-import csv
 import datetime
+import io
 import json
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import can
 import numpy as np
@@ -102,8 +104,9 @@ class RunASCWriter(can.ASCWriter):
     1970 date in the ``Begin Triggerblock`` line; the relative times are unchanged.
     """
 
-    def __init__(self, path: str | Path, started: datetime.datetime | None = None) -> None:
-        super().__init__(str(path))
+    def __init__(self, file: str | Path | TextIO,
+                 started: datetime.datetime | None = None) -> None:
+        super().__init__(file if hasattr(file, "write") else str(file))
         self._started = started or datetime.datetime.now()
 
     def log_event(self, message: str, timestamp: float | None = None) -> None:
@@ -114,6 +117,64 @@ class RunASCWriter(can.ASCWriter):
             self.header_written = True
             super().log_event("Start of measurement", timestamp)
         super().log_event(message, timestamp)
+
+
+class _TextBuffer(io.StringIO):
+    """Where the ASC writer formats: the recorder's writer takes the text out and
+    writes it to the file itself, so a failed write is handled in one place."""
+
+    def close(self) -> None:
+        """Kept open: the text written by the ASC writer's ``stop`` is still taken."""
+
+    def take(self) -> str:
+        """The text written since the last call."""
+        text = self.getvalue()
+        self.seek(0)
+        self.truncate(0)
+        return text
+
+
+class _Sink:
+    """One output file written in whole pieces with ``os.write``.
+
+    A write that fails (a full disk, a file-size limit) truncates the file back to
+    the end of the last whole piece, so what was written stays readable, and keeps
+    the error (naming the file); later writes are dropped.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.size = 0
+        self.error: str | None = None
+
+    def write(self, text: str) -> int | None:
+        """Append ``text``; returns None when all of it was written, else how many of
+        its lines were kept (the file is cut after the last whole line that reached
+        it) and :attr:`error` is set."""
+        if self.error is not None:
+            return 0
+        data = text.encode("utf-8")
+        view = memoryview(data)
+        done = 0
+        try:
+            while done < len(data):
+                done += os.write(self.fd, view[done:])
+        except OSError as exc:
+            self.error = f"could not write {self.path}: {exc.strerror or exc}"
+            kept = data.rfind(b"\n", 0, done) + 1
+            with contextlib.suppress(OSError):
+                os.ftruncate(self.fd, self.size + kept)
+            self.size += kept
+            return data.count(b"\n", 0, kept)
+        self.size += len(data)
+        return None
+
+    def close(self) -> None:
+        """Close the file (its content is already with the operating system)."""
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 class FrameQueue(can.Listener):
@@ -189,12 +250,15 @@ class Recorder:
         self._flush_rows = int(flush_rows)
         self._interval = float(flush_interval_s)
         self.rows_lost = 0
+        self.rows_written = 0  # rows in telemetry.csv (rows handed on, without a file)
         self.lossless = False
         self._states = state_names
         self.error: str | None = None
+        self.errors: list[str] = []
         self.closed = False
         self.can_logger: FrameQueue | None = None
-        self._file = None
+        self._telemetry: _Sink | None = None
+        self._can: _Sink | None = None
         self._asc: RunASCWriter | None = None
         self._thread: threading.Thread | None = None
         self._wake = threading.Event()
@@ -203,20 +267,16 @@ class Recorder:
         self.frames_written = 0
         if directory is not None:
             directory.mkdir(parents=True, exist_ok=True)
-            self._file = (directory / "telemetry.csv").open("w", newline="", encoding="utf-8")
-            self._writer = csv.writer(self._file)
-            self._writer.writerow(TELEMETRY_COLUMNS)
-            self._file.flush()
-            self._asc = RunASCWriter(directory / "can.asc")
+            self._telemetry = _Sink(directory / "telemetry.csv")
+            self._can = _Sink(directory / "can.asc")
+            if self._telemetry.write(",".join(TELEMETRY_COLUMNS) + _EOL) is not None:
+                self._error(self._telemetry.error)
+            self._asc_text = _TextBuffer()
+            self._asc = RunASCWriter(self._asc_text)
             self.can_logger = FrameQueue(cap * 4)
             self._thread = threading.Thread(target=self._run_writer, name="wristctl-recorder",
                                             daemon=True)
             self._thread.start()
-
-    @property
-    def rows_written(self) -> int:
-        """Rows committed and handed on (written to the file, when there is one)."""
-        return self._tail
 
     # ------------------------------------------------------------- the tick's side
     def row(self) -> np.ndarray:
@@ -249,6 +309,7 @@ class Recorder:
             self._head += 1
             if self._thread is None:
                 self._tail = self._head
+                self.rows_written = self._head
             elif self._head >= self._wake_at:
                 self._wake_at = self._head + self._flush_rows
                 self._wake.set()
@@ -267,64 +328,72 @@ class Recorder:
             self._wake.wait(self._interval)
             self._wake.clear()
             stopping = self._stopping
+            if self._telemetry.error is not None:
+                self._discard_rows()
             self._write_pending()
             if stopping:
                 return
 
     def _write_pending(self) -> None:
         """Write what waits, in small batches (the tick's thread gets the interpreter
-        between them), then flush both files."""
-        if self.error is not None:
-            self._discard()
-            return
+        between them); each batch reaches the operating system in one write."""
         st = COLUMN["state"]
         names = self._states
-        try:
-            head = self._head
-            while self._tail < head:
-                a = self._tail
-                n = min(_BATCH_LOSSLESS if self.lossless else _BATCH, head - a,
-                        self._cap - a % self._cap)
-                block = self._ring[a % self._cap:a % self._cap + n].tolist()
-                for r in block:
-                    s = r[st]
-                    r[:] = ["" if v != v else repr(v) for v in r]
-                    r[st] = names[int(s)]
-                where = "telemetry.csv"
-                self._writer.writerows(block)
+        head = self._head
+        while self._tail < head:
+            a = self._tail
+            n = min(_BATCH_LOSSLESS if self.lossless else _BATCH, head - a,
+                    self._cap - a % self._cap)
+            lines = []
+            for r in self._ring[a % self._cap:a % self._cap + n].tolist():
+                state = names[int(r[st])]
+                r[:] = ["" if v != v else repr(v) for v in r]
+                r[st] = state
+                lines.append(",".join(r))
+            kept = self._telemetry.write(_EOL.join(lines) + _EOL)
+            if kept is not None:
+                self.rows_written += kept
+                self._error(self._telemetry.error)
                 with self._room:
-                    self._tail = a + n
-                    self._room.notify_all()
-                time.sleep(0)
-            frames = self.can_logger.frames
-            where = "can.asc"
-            k = 0
-            while frames:
-                self._asc.on_message_received(frames.popleft())
-                self.frames_written += 1
-                k += 1
-                if k % _BATCH == 0:
-                    time.sleep(0)
-            where = "telemetry.csv"
-            self._file.flush()
-            where = "can.asc"
-            self._asc.file.flush()
+                    self._tail = a + kept
+                self._discard_rows()
+                break
+            self.rows_written += n
             with self._room:
-                self._flushed = head
+                self._tail = a + n
                 self._room.notify_all()
-        except OSError as exc:
-            self.error = f"could not write {self.directory / where}: {exc.strerror or exc}"
-            self._discard()
+            time.sleep(0)
+        frames = self.can_logger.frames
+        while frames:
+            k = 0
+            while frames and k < _BATCH:
+                self._asc.on_message_received(frames.popleft())
+                k += 1
+            kept = self._can.write(self._asc_text.take())
+            if kept is None:
+                self.frames_written += k
+            else:  # one line a frame (the first piece also holds the header's lines)
+                self.frames_written += min(k, kept)
+                self._error(self._can.error)
+                self.can_logger.dropped += k - min(k, kept) + len(frames)
+                frames.clear()
+            time.sleep(0)
+        with self._room:
+            self._flushed = head
+            self._room.notify_all()
 
-    def _discard(self) -> None:
-        """After a failed write: count what waits as lost and free the ring."""
+    def _error(self, error: str | None) -> None:
+        if error is not None and error not in self.errors:
+            self.errors.append(error)
+            if self.error is None:
+                self.error = error
+
+    def _discard_rows(self) -> None:
+        """After a failed telemetry write: count what waits as lost and free the ring."""
         with self._room:
             self.rows_lost += self._head - self._tail
             self._tail = self._head
             self._room.notify_all()
-        if self.can_logger is not None:
-            self.can_logger.dropped += len(self.can_logger.frames)
-            self.can_logger.frames.clear()
 
     # ------------------------------------------------------------------ the end
     def flush(self, timeout_s: float = 10.0) -> None:
@@ -343,11 +412,11 @@ class Recorder:
         q = self.can_logger
         return {
             "directory": None if self.directory is None else str(self.directory),
-            "rows_written": self._tail,
+            "rows_written": self.rows_written,
             "rows_lost": self.rows_lost,
             "frames_written": self.frames_written,
             "frames_lost": 0 if q is None else q.dropped,
-            "errors": [] if self.error is None else [self.error],
+            "errors": list(self.errors),
         }
 
     def write_summary(self, summary: dict[str, Any]) -> str | None:
@@ -374,21 +443,20 @@ class Recorder:
         if self.closed:
             return
         self.closed = True
-        if self._thread is not None:
-            self._stopping = True
-            self._wake.set()
-            self._thread.join()
-        for f, name in ((self._file, "telemetry.csv"), (self._asc, "can.asc")):
-            if f is None:
-                continue
-            try:
-                f.close() if name == "telemetry.csv" else f.stop()
-            except OSError as exc:
-                if self.error is None:
-                    self.error = (f"could not write {self.directory / name}: "
-                                  f"{exc.strerror or exc}")
+        if self._thread is None:
+            return
+        self._stopping = True
+        self._wake.set()
+        self._thread.join()
+        self._asc.stop()  # "End TriggerBlock" into its text
+        if self._can.write(self._asc_text.take()) is not None:
+            self._error(self._can.error)
+        self._telemetry.close()
+        self._can.close()
 
 
+_EOL = "\r\n"
+"""Line ending of telemetry.csv (the csv module's, as before)."""
 _BATCH = 16
 """Rows (or frames) the writer formats between two yields of the interpreter: a
 real-time tick that wakes while the writer holds the interpreter waits at most this
