@@ -17,6 +17,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from wristctl.errors import InputError
+
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
 #: The environment variable naming the user's configuration folder.
@@ -41,9 +43,48 @@ def default_config_dir() -> Path:
 
 
 def user_config_dir() -> Path | None:
-    """The user's configuration folder (``$WRISTCTL_CONFIG_DIR``), or None."""
+    """The user's configuration folder (``$WRISTCTL_CONFIG_DIR``), or None.
+
+    Raises
+    ------
+    InputError
+        The variable names something that is not a folder: wristctl never falls
+        back to the built-in files without a word.
+    """
     value = os.environ.get(CONFIG_DIR_ENV)
-    return Path(value) if value else None
+    if not value:
+        return None
+    folder = Path(value)
+    if not folder.is_dir():
+        what = "is not a folder" if os.path.lexists(folder) else "no such folder"
+        raise InputError(f"{CONFIG_DIR_ENV}={value}: {what} (create one with `wristctl config "
+                         f"init {value}`, or unset {CONFIG_DIR_ENV})")
+    return folder
+
+
+def user_file(folder: Path, name: str) -> Path | None:
+    """``folder / name`` when it is a file, None when nothing is there.
+
+    Raises
+    ------
+    InputError
+        Something is there that is not a readable file (a folder, a broken link, a
+        link loop): it was meant to be used, so it is not silently passed over.
+    """
+    path = folder / name
+    if path.is_file():
+        return path
+    if not os.path.lexists(path):
+        return None
+    if path.is_dir():
+        kind = "a folder"
+    else:
+        try:
+            path.stat()
+            kind = "not a regular file"
+        except OSError as exc:
+            kind = f"a link that cannot be followed ({exc.strerror or exc})"
+    raise InputError(f"{path}: is {kind}, not a configuration file; fix or remove it")
 
 
 def config_search_dirs() -> tuple[Path, ...]:
@@ -56,8 +97,9 @@ def config_search_dirs() -> tuple[Path, ...]:
 def default_config_file(name: str) -> Path:
     """Return the path of configuration file ``name`` (e.g. ``"motors.yaml"``) in use."""
     for folder in config_search_dirs():
-        if (folder / name).is_file():
-            return folder / name
+        found = user_file(folder, name)
+        if found is not None:
+            return found
     return default_config_dir() / name
 
 

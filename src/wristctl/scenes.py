@@ -37,7 +37,7 @@ from wristctl.config._schema import (
     as_vector,
     load_yaml,
 )
-from wristctl.paths import scene_dirs
+from wristctl.paths import scene_dirs, user_file
 
 if TYPE_CHECKING:
     from wristctl.statics import WristModel
@@ -143,8 +143,8 @@ def load_scene(name_or_path: str | Path) -> Scene:
     """
     p = Path(name_or_path)
     if p.suffix not in (".yaml", ".yml") and not p.exists():
-        found = [d / f"{name_or_path}.yaml" for d in scene_dirs()
-                 if (d / f"{name_or_path}.yaml").is_file()]
+        found = [f for d in scene_dirs()
+                 if (f := user_file(d, f"{name_or_path}.yaml")) is not None]
         if not found:
             raise Where(str(name_or_path)).error(
                 f"no such scene; built-in scenes are {list(builtin_scene_names())}, or give "

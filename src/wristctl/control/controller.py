@@ -346,6 +346,7 @@ class Controller:
         """Leave no drive armed after the enable request: IDLE, or e-stop if that fails."""
         try:
             self.driver.disable()
+            self.driver.await_idle(self.clock, self.dt)  # bounded; confirmed in the log
         except CommunicationError as exc:
             self._record_fault("communication", f"disable after a failed enable: {exc}")
             self._emergency(str(exc))
@@ -798,6 +799,8 @@ class Controller:
                                                or self._stop_requests > requests):
                     break
             self.driver.disable()
+            # Bounded: the drives' heartbeats confirm IDLE (and the CAN log shows it).
+            self.driver.await_idle(self.clock, self.dt)
         except CommunicationError as exc:
             self._record_fault("communication", f"during the controlled stop: {exc}")
             self._emergency(str(exc))

@@ -1,0 +1,296 @@
+"""Safe at every edge, part 2: signals, bounds, concurrency and full disks never leave a
+drive armed or a recording lost.
+
+Each check reads what a user would: the exit code, the message, the files of the
+recording and its CAN log.  Signals are real signals sent to a child process; the
+test waits for a line on the child's output, never for a time.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import re
+import resource
+import signal
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import can
+import pytest
+
+from wristctl.canbus.odrive import AxisState, Command
+from wristctl.cli import main
+from wristctl.cli.run_cmd import print_summary
+from wristctl.control.session import open_scene, prepare
+from wristctl.errors import InputError
+from wristctl.interrupts import SignalInterrupt, deferring, signals_interrupt
+from wristctl.outputs import LOCK_FILE, claim_record_dir
+
+SRC = str(Path(__file__).resolve().parent.parent / "src")
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
+    env["PYTHONPATH"] = SRC
+    return env
+
+
+def _axis_states_sent(directory: Path) -> list[tuple[int, int]]:
+    """(node id, requested state) of every Set_Axis_State in the recording's CAN log."""
+    out = []
+    for msg in can.LogReader(str(directory / "can.asc")):
+        if msg.is_rx or msg.arbitration_id & 0x1F != Command.SET_AXIS_STATE:
+            continue
+        out.append((msg.arbitration_id >> 5, struct.unpack("<I", bytes(msg.data[:4]))[0]))
+    return out
+
+
+def _idle_confirmed(directory: Path) -> set[int]:
+    """Nodes whose last heartbeat in the CAN log reports IDLE."""
+    last: dict[int, int] = {}
+    for msg in can.LogReader(str(directory / "can.asc")):
+        if msg.is_rx and msg.arbitration_id & 0x1F == Command.HEARTBEAT:
+            last[msg.arbitration_id >> 5] = msg.data[4]
+    return {n for n, s in last.items() if s == AxisState.IDLE}
+
+
+def _start(argv: list[str], **kwargs) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "wristctl", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_env(), **kwargs)
+
+
+def _wait_for(proc: subprocess.Popen, pattern: str) -> str:
+    """Read the child's stderr until a line matches ``pattern`` (it ends the wait)."""
+    while True:
+        line = proc.stderr.readline()
+        assert line, f"the child ended before printing {pattern!r}"
+        if re.search(pattern, line):
+            return line
+
+
+@pytest.fixture(scope="module")
+def stiffen():
+    return prepare("stiffen")
+
+
+# ------------------------------------------------------------------ 1. drives armed
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGHUP, 129), (signal.SIGQUIT, 131)])
+def test_a_closed_terminal_stops_the_run_like_ctrl_c(sig, code, tmp_path) -> None:
+    record = tmp_path / "rec"
+    proc = _start(["run", "stiffen", "--realtime", "--record", str(record)])
+    try:
+        _wait_for(proc, "RUNNING")
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    assert proc.returncode == code
+    assert f"INTERRUPTED by {signal.Signals(sig).name}" in out
+    summary = json.loads((record / "summary.json").read_text())
+    assert summary["interrupted"]["signal"] == signal.Signals(sig).name
+    assert summary["final_state"] == "READY"
+    with (record / "telemetry.csv").open(newline="") as f:
+        assert sum(1 for _ in csv.reader(f)) - 1 == summary["ticks"] > 0
+    assert {n for n, s in _axis_states_sent(record)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
+    assert _idle_confirmed(record) == {1, 2, 3}
+
+
+def test_a_killed_run_keeps_its_telemetry_up_to_the_last_half_second(tmp_path) -> None:
+    """SIGKILL cannot be handled: what the writer flushed is what is left."""
+    record = tmp_path / "rec"
+    proc = _start(["run", "square", "--realtime", "--record", str(record)])
+    try:
+        line = _wait_for(proc, r"^\s*[2-9]\.\d / .*RUNNING")  # >= 2 s of the run passed
+        proc.kill()
+        proc.wait(timeout=10)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    elapsed_s = float(line.split("/")[0])
+    with (record / "telemetry.csv").open(newline="") as f:
+        rows = list(csv.reader(f))
+    assert len({len(r) for r in rows}) == 1  # whole rows only
+    # Written at least every 0.5 s: of the time seen, at most about a second is missing.
+    assert float(rows[-1][0]) >= elapsed_s - 1.0
+    assert can.LogReader(str(record / "can.asc")) is not None
+
+
+def test_a_stop_request_during_the_final_hold_ends_it_at_once(stiffen, tmp_path) -> None:
+    settings = dataclasses.replace(stiffen.settings, hold_s=10.0)
+    p = dataclasses.replace(stiffen, settings=settings)
+    with open_scene("stiffen", prepared=p, record_dir=tmp_path) as run:
+        c, clock = run.controller, run.rig.clock
+        requested = {}
+
+        def ask() -> None:
+            requested["t"] = c._now()
+            c.request_stop("signal SIGINT", signal.SIGINT)
+
+        # During the 10 s hold that follows the end of the scene.
+        clock.call_at(clock.now() + p.check.duration_s + 3.0, ask)
+        summary = run.run(handle_signals=False)
+    assert summary["interrupted"]["signal"] == "SIGINT"
+    stop = summary["transitions"][-1]
+    assert stop["new"] == "READY" and "stopped and disabled" in stop["reason"]
+    # Disabled at the next tick and IDLE confirmed by a heartbeat, not 7 s later.
+    assert stop["t"] - requested["t"] < 1.0
+    assert {n for n, s in _axis_states_sent(tmp_path)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
+
+
+def test_hold_and_timeouts_without_a_bound_are_refused(tmp_path, capsys) -> None:
+    folder = tmp_path / "cfg"
+    assert main(["config", "init", str(folder)]) == 0
+    text = (folder / "controller.yaml").read_text()
+    for old, new, key in (("hold_s: 0.2", "hold_s: 1.0e+9", "safety.stop.hold_s"),
+                          ("enable_timeout_s: 1.0", "enable_timeout_s: 1.0e+9",
+                           "loop.enable_timeout_s")):
+        (folder / "controller.yaml").write_text(text.replace(old, new))
+        capsys.readouterr()
+        assert main(["run", "stiffen", "--dry-run", "--config-dir", str(folder)]) == 2
+        err = capsys.readouterr().err
+        assert key in err and "allowed:" in err and "docs/configuration.md" in err
+
+
+# ---------------------------------------------------------------- 2. recordings
+
+
+def test_two_runs_into_one_folder_cannot_both_record(tmp_path) -> None:
+    with claim_record_dir(tmp_path / "rec"), \
+            pytest.raises(InputError, match=r"another wristctl .* is recording"), \
+            claim_record_dir(tmp_path / "rec", overwrite=True):
+        pass
+    assert (tmp_path / "rec" / LOCK_FILE).is_file()
+    with claim_record_dir(tmp_path / "rec"):  # released with the first claim
+        pass
+
+
+def test_a_run_that_finished_meanwhile_is_not_overwritten(tmp_path, capsys) -> None:
+    """The check before the claim passed; a recording appeared before the claim."""
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / "summary.json").write_text("{}")
+    with pytest.raises(InputError, match="already holds a recording"), \
+            claim_record_dir(tmp_path / "rec"):
+        pass
+
+
+def _limit_file_size() -> None:  # in the child, before exec: files stop at 300 kB
+    resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+
+
+def test_a_full_disk_stops_cleanly_keeps_whole_lines_and_names_the_file(tmp_path) -> None:
+    record = tmp_path / "rec"
+    proc = subprocess.run([sys.executable, "-m", "wristctl", "run", "square", "--record",
+                           str(record)], capture_output=True, text=True, env=_env(),
+                          preexec_fn=_limit_file_size, timeout=300)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert f"RECORDING FAILED: could not write {record / 'telemetry.csv'}" in proc.stdout
+    summary = json.loads((record / "summary.json").read_text())
+    assert summary["final_state"] == "FAULT" and summary["complete"] is False
+    assert summary["faults"][0]["kind"] == "recording"
+    assert summary["transitions"][-1]["reason"].startswith("stopped and disabled")
+    with (record / "telemetry.csv").open(newline="") as f:
+        rows = list(csv.reader(f))
+    assert len({len(r) for r in rows}) == 1 and len(rows) - 1 == summary["recording"][
+        "rows_written"] > 0
+    frames = list(can.LogReader(str(record / "can.asc")))
+    assert len(frames) >= summary["recording"]["frames_written"] > 0
+
+
+# -------------------------------------------------------------------- 3. Ctrl-C
+
+
+def test_a_signal_inside_a_compiled_call_takes_effect_after_it() -> None:
+    finished = []
+
+    def compiled_like() -> int:
+        signal.raise_signal(signal.SIGINT)  # the handler runs here, inside the call
+        finished.append(True)
+        return 7
+
+    with signals_interrupt():
+        with pytest.raises(SignalInterrupt) as info:
+            deferring(compiled_like)()
+        assert finished == [True]  # the call was not cut off
+        assert info.value.exit_code == 130
+        with pytest.raises(SignalInterrupt):  # outside a compiled call: at once
+            compiled_like()
+        assert finished == [True]
+
+
+def test_sigterm_during_a_computation_exits_143_with_one_line(tmp_path) -> None:
+    proc = _start(["workspace", "--points", "400"])
+    try:
+        _wait_for(proc, r"\(\d+/400\)")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    assert proc.returncode == 143
+    assert "interrupted by SIGTERM" in err and "Traceback" not in err
+
+
+def test_an_interrupt_while_enabling_prints_its_summary(stiffen, tmp_path, capsys) -> None:
+    with open_scene("stiffen", prepared=stiffen, record_dir=tmp_path) as run:
+        run.controller.request_stop("signal SIGTERM", signal.SIGTERM)
+        summary = run.run()
+    assert summary["ticks"] == 0
+    print_summary(summary)
+    out = capsys.readouterr().out
+    assert "INTERRUPTED by SIGTERM" in out and "overruns 0" in out
+
+
+# ---------------------------------------------------- 5. configuration fallbacks
+
+
+def test_a_config_folder_that_is_not_there_is_refused(tmp_path, monkeypatch, capsys) -> None:
+    monkeypatch.setenv("WRISTCTL_CONFIG_DIR", str(tmp_path / "missing"))
+    assert main(["run", "stiffen", "--dry-run"]) == 2
+    assert "WRISTCTL_CONFIG_DIR" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("case", ["folder", "loop"])
+def test_a_config_entry_that_is_not_a_file_is_refused(case, tmp_path, capsys) -> None:
+    folder = tmp_path / "cfg"
+    (folder / "scenes").mkdir(parents=True)
+    if case == "folder":
+        (folder / "wrist.yaml").mkdir()
+        argv, name = ["run", "stiffen", "--dry-run"], "wrist.yaml"
+    else:
+        (folder / "scenes" / "square.yaml").symlink_to("other.yaml")
+        (folder / "scenes" / "other.yaml").symlink_to("square.yaml")
+        argv, name = ["run", "square", "--dry-run"], "square.yaml"
+    assert main([*argv, "--config-dir", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert name in err and "not a configuration file" in err
+
+
+# ----------------------------------------------------------- 8. numbers we print
+
+
+@pytest.mark.parametrize("argv", [
+    ["statics", "--wrench", "0.1", "0", "0", "0", "-3.5e-05", "0", "--json"],
+    ["ik", "--tilt-deg", "-1e-3", "5", "--level", "0.5", "--json"],
+])
+def test_numbers_in_exponent_form_are_values(argv, capsys) -> None:
+    assert main(argv) == 0
+    json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize(("fault", "phrase"), [("-1:silence:M1", "AFTER_S must be a time"),
+                                               ("inf:silence:M1", "AFTER_S must be a time")])
+def test_fault_times_are_read_and_bounded(fault, phrase, capsys) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["sim", "--fault", fault])
+    assert exited.value.code == 2
+    err = capsys.readouterr().err
+    assert phrase in err and "expected one argument" not in err
