@@ -178,11 +178,17 @@ def parse_scene(data: Any, where: Where) -> Scene:
         mw = where.key("mount")
         mount = as_mapping(top["mount"], mw, required=("gravity_m_s2",))
         gravity = as_vector(mount["gravity_m_s2"], mw.key("gravity_m_s2"), 3)  # type: ignore[assignment]
+        g = math.sqrt(sum(x * x for x in gravity))
+        if g > MAX_GRAVITY_M_S2:
+            raise mw.key("gravity_m_s2").error(
+                f"|g| = {g:.4g} m/s^2 is more than {MAX_GRAVITY_M_S2 / 9.81:g} g; a mount "
+                f"gives the direction of Earth's gravity (|g| about 9.81 m/s^2)")
     load = None
     if top.get("load") is not None:
         lw = where.key("load")
         spec = as_mapping(top["load"], lw, required=("mass_kg",), optional=("point_m",))
-        load = Load(as_float(spec["mass_kg"], lw.key("mass_kg"), positive=True),
+        load = Load(as_float(spec["mass_kg"], lw.key("mass_kg"), positive=True, high=5.0,
+                             plausible=(0.0, 1.0)),
                     as_vector(spec.get("point_m", [0.0, 0.0, 0.0]), lw.key("point_m"), 3))  # type: ignore[arg-type]
     ik_method = as_str(top.get("ik_method", "path"), where.key("ik_method"), choices=IK_METHODS)
     has_wp, has_pattern = "waypoints" in top, "pattern" in top
@@ -266,7 +272,7 @@ def _parse_task_waypoints(value: Any, where: Where) -> tuple[TaskWaypoint, ...]:
                 "the first waypoint must give a stiffness (later ones inherit it)")
         out.append(TaskWaypoint(tilt, stiffness,
                                 as_float(spec.get("dwell_s", 0.0), w.key("dwell_s"),
-                                         nonnegative=True), azimuth))
+                                         nonnegative=True, high=MAX_DWELL_S), azimuth))
     return tuple(out)
 
 
@@ -285,8 +291,20 @@ def _parse_motor_waypoints(value: Any, where: Where) -> tuple[MotorWaypoint, ...
             current[2] = as_float(spec["m3_mm"], w.key("m3_mm")) * 1e-3
         out.append(MotorWaypoint(tuple(current),  # type: ignore[arg-type]
                                  as_float(spec.get("dwell_s", 0.0), w.key("dwell_s"),
-                                          nonnegative=True)))
+                                          nonnegative=True, high=MAX_DWELL_S)))
     return tuple(out)
+
+
+MAX_GRAVITY_M_S2 = 3 * 9.81
+"""The largest gravity a scene may mount the wrist in [m/s^2] (3 g)."""
+MAX_DWELL_S = 3600.0
+"""The longest dwell a waypoint may ask for [s] (an hour)."""
+MAX_CONE_CYCLES = 10_000.0
+"""The most cycles a cone pattern may run (with the longest period, a day of motion)."""
+MIN_CONE_PERIOD_S, MAX_CONE_PERIOD_S = 0.1, 600.0
+"""The range of a cone's period [s]."""
+MAX_CONE_AMPLITUDE_MM = 50.0
+"""A cone's largest tendon amplitude [mm] (the tendons are 30 mm long)."""
 
 
 def _parse_cone(value: Any, where: Where) -> ConePattern:
@@ -294,9 +312,11 @@ def _parse_cone(value: Any, where: Where) -> ConePattern:
                       optional=("m3_mm",))
     as_str(spec["type"], where.key("type"), choices=("cone",))
     return ConePattern(
-        amplitude_m=as_float(spec["amplitude_mm"], where.key("amplitude_mm"), positive=True) * 1e-3,
-        period_s=as_float(spec["period_s"], where.key("period_s"), positive=True),
-        cycles=as_float(spec["cycles"], where.key("cycles"), positive=True),
+        amplitude_m=as_float(spec["amplitude_mm"], where.key("amplitude_mm"), positive=True,
+                             high=MAX_CONE_AMPLITUDE_MM) * 1e-3,
+        period_s=as_float(spec["period_s"], where.key("period_s"), positive=True,
+                          low=MIN_CONE_PERIOD_S, high=MAX_CONE_PERIOD_S),
+        cycles=as_float(spec["cycles"], where.key("cycles"), positive=True, high=MAX_CONE_CYCLES),
         m3_m=as_float(spec.get("m3_mm", 0.0), where.key("m3_mm")) * 1e-3,
     )
 

@@ -19,6 +19,9 @@ PathLike = str | Path
 
 # ---------------------------------------------------------------------- homing
 
+_ZERO_HIGH = {"settle_s": 60.0, "average_s": 60.0, "rate_hz": 10_000.0, "max_current_A": 100.0,
+              "max_travel_rad": 2 * 3.141592653589793, "max_travel_m": 0.05}
+"""Upper bounds of the homing's times, rate, current and travel (docs/configuration.md)."""
 _POSITIVE_FLOATS = (
     "step_rad", "step_m", "backoff_margin_m", "settle_s", "average_s", "rate_hz",
     "speed_rad_s", "speed_m_s", "max_travel_rad", "max_travel_m", "max_current_A",
@@ -117,11 +120,12 @@ def parse_zero_settings(data: Any, where: Where) -> ZeroSettings:
     top = as_mapping(data, where, required=("zero",), open_keys=True)
     zw = where.key("zero")
     spec = as_mapping(top["zero"], zw, required=_KEYS)
-    values: dict[str, Any] = {k: as_float(spec[k], zw.key(k), positive=True)
+    values: dict[str, Any] = {k: as_float(spec[k], zw.key(k), positive=True,
+                                          high=_ZERO_HIGH.get(k))
                               for k in _POSITIVE_FLOATS}
-    values["hold_s"] = as_float(spec["hold_s"], zw.key("hold_s"), nonnegative=True)
+    values["hold_s"] = as_float(spec["hold_s"], zw.key("hold_s"), nonnegative=True, high=10.0)
     values["max_centring_steps"] = as_int(spec["max_centring_steps"],
-                                          zw.key("max_centring_steps"), low=1)
+                                          zw.key("max_centring_steps"), low=1, high=1000)
     if values["take_up_current_A"] >= values["max_current_A"]:
         raise zw.key("take_up_current_A").error(
             f"must be below max_current_A = {values['max_current_A']} A, got "
@@ -196,7 +200,7 @@ def parse_calibration_settings(data: Any, where: Where) -> CalibrationSettings:
     levels = tuple(as_float(v, sw.key("m3_levels_m").key(i))
                    for i, v in enumerate(as_list(s["m3_levels_m"], sw.key("m3_levels_m"),
                                                  min_items=1)))
-    points = as_int(s["grid_points"], sw.key("grid_points"), low=1)
+    points = as_int(s["grid_points"], sw.key("grid_points"), low=1, high=101)
     if points % 2 == 0:
         raise sw.key("grid_points").error(
             f"must be odd so that the grid contains the centre, got {points}")
@@ -208,9 +212,10 @@ def parse_calibration_settings(data: Any, where: Where) -> CalibrationSettings:
     sweep = SweepSettings(
         m3_levels_m=levels,
         capstan_amplitude_rad=as_float(s["capstan_amplitude_rad"],
-                                       sw.key("capstan_amplitude_rad"), positive=True),
+                                       sw.key("capstan_amplitude_rad"), positive=True,
+                                       high=3.141592653589793),
         grid_points=points, tension_margin=margin,
-        dwell_s=as_float(s["dwell_s"], sw.key("dwell_s"), positive=True),
+        dwell_s=as_float(s["dwell_s"], sw.key("dwell_s"), positive=True, high=600.0),
         settle_fraction=settle,
     )
     fw = where.key("fit")

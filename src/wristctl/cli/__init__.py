@@ -124,7 +124,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         with warnings.catch_warnings(), signals_interrupt():
-            warnings.simplefilter("always", ImplausibleValue)
+            warnings.simplefilter("default", ImplausibleValue)
             warnings.showwarning = _show_warning
             _use_config_dir(args)
             return int(args.handler(args) or 0)

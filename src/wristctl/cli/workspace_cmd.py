@@ -21,6 +21,10 @@ from wristctl.progress import ProgressLine
 
 _DIRECTIONS_DEG = (0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0)
 
+MAX_POINTS = 1000
+"""The most tilt samples of the trade-off curve (--points)."""
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``workspace`` subcommand."""
     p = sub.add_parser(
@@ -56,8 +60,9 @@ def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl workspace``."""
     from wristctl.cli import UsageError
 
-    if args.points < 2:
-        raise UsageError(f"--points must be at least 2, got {args.points}")
+    if not 2 <= args.points <= MAX_POINTS:
+        raise UsageError(f"--points must be between 2 and {MAX_POINTS} (a tilt sample costs "
+                         f"two searches of the stiffness range), got {args.points}")
     if args.plot:
         require_plotting()
         check_output_file(args.plot, overwrite=args.overwrite, suffixes=IMAGE_SUFFIXES,

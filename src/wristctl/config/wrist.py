@@ -426,6 +426,20 @@ def parse_wrist_config(data: Any, where: Where) -> WristConfig:
     )
 
 
+# Plausibility ranges of a desk-sized tendon-driven wrist (docs/configuration.md):
+# ((plausible low, plausible high), hard limit).  Beyond the hard limit a value is
+# refused (exit 2); outside the plausible range it is read with a warning, so that
+# 10 mm written as 10 m is caught and an unusual but real rig is not refused.
+LENGTH_M = ((0.0, 0.2), 1.0)
+"""Node coordinates and rest lengths [m]: plausible up to 0.2 m, at most 1 m."""
+MASS_KG = ((0.01, 5.0), 50.0)
+"""Body masses [kg]: plausible 10 g to 5 kg, at most 50 kg."""
+STIFFNESS_N_PER_M = ((10.0, 1e6), 1e7)
+"""Tendon and spring stiffnesses [N/m]: plausible 10 N/m to 1 MN/m, at most 10 MN/m."""
+CAPSTAN_RADIUS_M = ((0.002, 0.05), 0.2)
+"""Capstan radius [m]: plausible 2 to 50 mm, at most 0.2 m (10 mm written as 10 is refused)."""
+
+
 def _parse_bodies(value: Any, where: Where) -> tuple[BodySpec, ...]:
     items = as_mapping(value, where, open_keys=True)
     bodies = []
@@ -447,7 +461,8 @@ def _parse_bodies(value: Any, where: Where) -> tuple[BodySpec, ...]:
             BodySpec(
                 name=name,
                 fixed=as_bool(spec["fixed"], w.key("fixed")),
-                mass_kg=as_float(spec["mass_kg"], w.key("mass_kg"), positive=True),
+                mass_kg=as_float(spec["mass_kg"], w.key("mass_kg"), positive=True,
+                                 high=MASS_KG[1], plausible=MASS_KG[0]),
                 com_m=as_vector(spec["com_m"], w.key("com_m"), 3),  # type: ignore[arg-type]
                 assembly_position_m=as_vector(  # type: ignore[arg-type]
                     spec["assembly_position_m"], w.key("assembly_position_m"), 3
@@ -470,7 +485,11 @@ def _parse_nodes(value: Any, where: Where, body_names: set[str]) -> tuple[NodeSp
         w = where.key(name)
         spec = as_mapping(spec, w, required=("body", "position_m"))
         body = as_str(spec["body"], w.key("body"), choices=sorted(body_names))
-        nodes.append(NodeSpec(name, body, as_vector(spec["position_m"], w.key("position_m"), 3)))  # type: ignore[arg-type]
+        position = as_vector(spec["position_m"], w.key("position_m"), 3)
+        for j, x in enumerate(position):  # each coordinate within the bounds of a length
+            as_float(x, w.key("position_m").key(j), low=-LENGTH_M[1], high=LENGTH_M[1],
+                     plausible=(-LENGTH_M[0][1], LENGTH_M[0][1]))
+        nodes.append(NodeSpec(name, body, position))  # type: ignore[arg-type]
     if not nodes:
         raise where.error("at least one node is required")
     return tuple(nodes)
@@ -516,16 +535,18 @@ def _parse_elements(
                 kind=kind,
                 nodes=(a, b),
                 stiffness_N_per_m=as_float(
-                    spec["stiffness_N_per_m"], w.key("stiffness_N_per_m"), positive=True
+                    spec["stiffness_N_per_m"], w.key("stiffness_N_per_m"), positive=True,
+                    high=STIFFNESS_N_PER_M[1], plausible=STIFFNESS_N_PER_M[0],
                 ),
                 # A tendon of rest length 0 is a cable of force k·L (paper §4.2 drives
                 # q1 to 0); a spring needs a free length.
                 rest_length_m=as_float(spec["rest_length_m"], w.key("rest_length_m"),
-                                       positive=kind != "tendon", nonnegative=True),
+                                       positive=kind != "tendon", nonnegative=True,
+                                       high=LENGTH_M[1], plausible=(0.0, LENGTH_M[0][1])),
                 tension_only=as_bool(spec.get("tension_only", True), w.key("tension_only")),
                 damping_N_s_per_m=as_float(
                     spec.get("damping_N_s_per_m", 0.0), w.key("damping_N_s_per_m"),
-                    nonnegative=True,
+                    nonnegative=True, high=1e4,
                 ),
             )
         )
@@ -567,8 +588,10 @@ def _parse_transmission(
                                              where.key("corrections"), capstans, screw)
     return TransmissionSpec(
         capstan_radius_m=as_float(spec["capstan_radius_m"], where.key("capstan_radius_m"),
-                                  positive=True),
-        pulley_ratio=as_float(spec["pulley_ratio"], where.key("pulley_ratio"), positive=True),
+                                  positive=True, high=CAPSTAN_RADIUS_M[1],
+                                  plausible=CAPSTAN_RADIUS_M[0]),
+        pulley_ratio=as_float(spec["pulley_ratio"], where.key("pulley_ratio"), positive=True,
+                              high=10.0),
         capstans=capstans,  # type: ignore[arg-type]
         screw=screw,
         gains=gains,

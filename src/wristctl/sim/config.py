@@ -254,7 +254,7 @@ def parse_sim_config(data: Any, where: Where) -> SimConfig:
         "calibration_time_s": {"nonnegative": True, "high": 600.0},
         "trap_traj_velocity_rev_s": _POS,
         "trap_traj_acceleration_rev_s2": _POS,
-        "max_step_s": {"positive": True, "high": 0.01},
+        "max_step_s": {"positive": True, "low": 1e-6, "high": 0.01},
         "bus_voltage_V": {"positive": True, "high": 1000.0},
         "phase_resistance_ohm": _NONNEG,
         "ambient_temperature_C": {"low": -50.0, "high": 100.0},
@@ -280,7 +280,7 @@ def parse_sim_config(data: Any, where: Where) -> SimConfig:
         "rotor_inertia_kg_m2": _POS,
         "viscous_friction_Nm_per_rad_s": _NONNEG,
         "timeout_s": {"nonnegative": True, "high": 60.0},
-        "max_step_s": {"positive": True, "high": 0.01},
+        "max_step_s": {"positive": True, "low": 1e-6, "high": 0.01},
     }))
     plant = PlantSpec(**_floats(top["plant"], where.key("plant"), {
         "recompute_threshold_m": {"nonnegative": True, "high": 1e-3},
