@@ -191,13 +191,17 @@ from wristctl.config.wrist import parse_wrist_config  # noqa: E402
                     st.none(), st.booleans()),
 )
 def test_element_values_are_accepted_exactly_when_valid(element, key, value) -> None:
-    # Validity rule: a finite real number > 0 (booleans and strings are not numbers);
-    # a tendon's rest length may also be 0 (a cable of force k·L).
+    # Validity rule: a finite real number > 0 (booleans and strings are not numbers)
+    # up to the key's hard bound; a tendon's rest length may also be 0 (a cable of
+    # force k·L).
+    from wristctl.config.wrist import LENGTH_M, STIFFNESS_N_PER_M
+
     doc = copy.deepcopy(_base())
     doc["elements"][element][key] = value
     zero_ok = key == "rest_length_m" and doc["elements"][element]["kind"] == "tendon"
+    high = STIFFNESS_N_PER_M[1] if key == "stiffness_N_per_m" else LENGTH_M[1]
     valid = (isinstance(value, float) and value == value and abs(value) != float("inf")
-             and (value > 0 or (zero_ok and value == 0)))
+             and (value > 0 or (zero_ok and value == 0)) and value <= high)
     if valid:
         cfg = parse_wrist_config(doc, Where("<hypothesis>"))
         assert getattr(cfg.elements[element], key) == value
