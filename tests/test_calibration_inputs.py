@@ -191,8 +191,9 @@ def synthetic_columns(n_dwells: int, *, seed: int = 0, dwell_ticks: int = 40,
 def write_recording(directory: Path, cols: dict[str, np.ndarray],
                     mount: dict[str, Any] | None = None, drop: tuple[str, ...] = ()) -> Path:
     write_telemetry(directory / "telemetry.csv", cols, drop)
-    if mount is not None:
-        (directory / "summary.json").write_text(json.dumps({"mount": mount}), encoding="utf-8")
+    # A recording that ran to its end has a summary (without one, fit cannot tell).
+    summary = {"complete": True, **({} if mount is None else {"mount": mount})}
+    (directory / "summary.json").write_text(json.dumps(summary), encoding="utf-8")
     return directory
 
 

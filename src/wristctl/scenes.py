@@ -303,8 +303,8 @@ MAX_CONE_CYCLES = 10_000.0
 """The most cycles a cone pattern may run (with the longest period, a day of motion)."""
 MIN_CONE_PERIOD_S, MAX_CONE_PERIOD_S = 0.1, 600.0
 """The range of a cone's period [s]."""
-MAX_CONE_AMPLITUDE_MM = 50.0
-"""A cone's largest tendon amplitude [mm] (the tendons are 30 mm long)."""
+MAX_CONE_AMPLITUDE_MM = 1000.0
+"""A cone's largest tendon amplitude [mm] (beyond the motor range the plan names it)."""
 
 
 def _parse_cone(value: Any, where: Where) -> ConePattern:

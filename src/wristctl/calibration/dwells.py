@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,9 +114,21 @@ def read_telemetry(path: str | Path, required: Sequence[str]) -> dict[str, Float
     except OSError as exc:
         raise CalibrationDataError(f"{path}: cannot read the telemetry ({exc.strerror or exc})") \
             from exc
+    except UnicodeDecodeError as exc:
+        raise CalibrationDataError(
+            f"{path}: not a text CSV (byte 0x{exc.object[exc.start]:02x} at offset "
+            f"{exc.start} is not UTF-8); a telemetry.csv is written by `wristctl run "
+            "--record`") from None
+    except csv.Error as exc:
+        raise CalibrationDataError(f"{path}: not a readable CSV ({exc})") from None
     if len(rows) < 2:
         raise CalibrationDataError(f"{path}: no telemetry rows (expected a header and data)")
     header = [c.strip() for c in rows[0]]
+    if len(rows[-1]) < len(header) and len(rows) > 2:
+        # A recording cut short mid-row (a killed process): the whole rows are data.
+        warnings.warn(f"{path}: the last row has {len(rows[-1])} of {len(header)} columns "
+                      "(the recording was cut short); it is ignored", stacklevel=2)
+        rows = rows[:-1]
     missing = [c for c in required if c not in header]
     if missing:
         raise CalibrationDataError(
@@ -289,6 +302,7 @@ def extract_dwells(
             pos = np.column_stack([tel[c][sel] for c in POSE_COLUMNS[1:4]])
             q = np.column_stack([tel[c][sel] for c in POSE_COLUMNS[4:]])
             source = "the telemetry's palm_* columns"
+            _check_unit(q, what, source)
         if len(pos) < min_pose_samples:
             raise CalibrationDataError(
                 f"{what}: only {len(pos)} pose sample(s) from {source} in its settled "
@@ -303,6 +317,21 @@ def extract_dwells(
         counts.append(len(pos))
     return Dwells(str(recording), gravity, load, np.array(motors), np.array(positions),
                   np.array(quats), np.array(windows), np.array(counts), np.array(spreads))
+
+
+def _check_unit(q: FloatArray, what: str, source: str) -> None:
+    """Recorded quaternions are unit: one further from it than a rounding is refused
+    (as in a --mocap CSV), never normalised without a word."""
+    from wristctl.statics.rotations import USER_QUATERNION_NORM_TOLERANCE
+
+    tol = USER_QUATERNION_NORM_TOLERANCE
+    norms = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(np.abs(norms - 1.0) > tol)  # NaN rows are judged later
+    if bad.size:
+        raise CalibrationDataError(
+            f"{what}: {bad.size} quaternion(s) from {source} are not unit (norm "
+            f"{norms[bad[0]]:.6g}; allowed |norm - 1| <= {tol:g}): not a recording "
+            "wristctl wrote, or one edited by hand")
 
 
 def _check_clocks(mocap: CsvPoseSource, t: FloatArray, runs: list[tuple[int, int]],

@@ -226,7 +226,9 @@ def fit(args: argparse.Namespace) -> int:
     for r in args.recordings:
         if not (Path(r) / "telemetry.csv").is_file():
             raise UsageError(f"{r}: not a recording directory (no telemetry.csv)")
-        why = partial_reason(read_summary(r))
+        summary = read_summary(r)
+        why = ("no summary.json: cannot tell whether it is complete (a run killed before "
+               "its end writes none)") if summary is None else partial_reason(summary)
         if why is not None and not args.allow_partial:
             raise UsageError(f"{r}: a partial recording ({why}); record it again, or add "
                              "--allow-partial to fit the dwells it has")
