@@ -515,10 +515,20 @@ class MotorDriver:
         -------
         int
             Frames taken from the bus (handled or counted as ignored).
+
+        Raises
+        ------
+        CommunicationError
+            The bus failed to deliver a frame (naming the bus).
         """
         n = 0
         while n < max_frames:
-            msg = self._bus.recv(timeout=0.0)
+            try:
+                msg = self._bus.recv(timeout=0.0)
+            except can.CanError as exc:  # e.g. a malformed udp_multicast datagram
+                raise CommunicationError(
+                    f"receiving from {getattr(self._bus, 'channel_info', 'the bus')}: {exc}"
+                ) from exc
             if msg is None:
                 break
             self.handle(msg)

@@ -210,9 +210,20 @@ def uses_real_bus(args: argparse.Namespace) -> bool:
     return real
 
 
+def _pose_address(text: str) -> str:
+    """argparse type of ``--pose-udp``: checked when read, kept as written."""
+    from wristctl.pose_stream import parse_address
+
+    try:
+        parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def add_pose_option(parser: argparse.ArgumentParser) -> None:
     """``--pose-udp HOST:PORT``: read palm poses from a pose stream on a real bus."""
-    parser.add_argument("--pose-udp", metavar="HOST:PORT",
+    parser.add_argument("--pose-udp", metavar="HOST:PORT", type=_pose_address,
                         help="read the palm pose (motion capture) from pose datagrams on this "
                              "UDP address (wristctl.pose_stream; `wristctl sim --pose-udp` "
                              "publishes them), e.g. 127.0.0.1:5005")

@@ -39,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calibration", metavar="PATH", action="append", default=[],
                    help="overlay applied on top of the config (repeatable)")
     p.add_argument("--plot", metavar="DIR", help="write Fig. 5/6/7/9/10-style PNGs into DIR")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the PNGs an earlier --plot left in DIR")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON (SI)")
     p.set_defaults(handler=run)
 
@@ -48,6 +50,8 @@ def run(args: argparse.Namespace) -> int:
     from wristctl.paper import reproduce
     from wristctl.statics import WristModel
 
+    if args.plot:  # before minutes of computing
+        check_plot_dir(Path(args.plot), args.overwrite)
     # The default wrist.yaml is the identified Table 2 model (tools/identify_paper.py).
     model = WristModel.from_config(args.config, tuple(args.calibration))
     rep = reproduce(model, progress=None if args.json else _progress)
@@ -56,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
                            "stiffness_unit_note": "section 4.3 values read as N/cm",
                            "curves": curves(rep)}
     if args.plot:
-        doc["plots"] = [str(p) for p in plot(rep, Path(args.plot))]
+        from wristctl.outputs import writing
+
+        with writing(args.plot):
+            doc["plots"] = [str(p) for p in plot(rep, Path(args.plot))]
     if args.json:
         print_json(doc)
         return 0
@@ -104,6 +111,37 @@ def curves(rep: Any) -> dict[str, Any]:
         "limits": {"single_active_contacts": list(rep.single.active_contacts),
                    "double_active_contacts": list(rep.double.active_contacts)},
     }
+
+
+PLOT_FILES = ("fig5_limits.png", "fig6_cone_trace.png", "fig7_quaternion.png",
+              "fig9_stiffness.png", "fig10_rom_stiffness.png")
+"""The images ``--plot DIR`` writes."""
+
+
+def check_plot_dir(directory: Path, overwrite: bool) -> None:
+    """Refuse, before the work, a ``--plot DIR`` that is a file, lies under a file or
+    already holds the images (unless ``overwrite``).
+
+    Raises
+    ------
+    UsageError
+    """
+    from wristctl.cli import UsageError
+    from wristctl.outputs import check_output_file
+
+    if directory.exists() and not directory.is_dir():
+        raise UsageError(f"--plot {directory}: is a file; name a folder for the images "
+                         f"({', '.join(PLOT_FILES)})")
+    anchor = directory
+    while not anchor.exists() and anchor != anchor.parent:
+        anchor = anchor.parent
+    if not anchor.is_dir():
+        raise UsageError(f"--plot {directory}: {anchor} is a file, so the folder cannot be "
+                         "created")
+    if directory.is_dir():
+        for name in PLOT_FILES:
+            check_output_file(directory / name, overwrite=overwrite, suffixes=(".png",),
+                              what="--plot")
 
 
 def plot(rep: Any, directory: Path) -> list[Path]:

@@ -74,6 +74,10 @@ def run(args: argparse.Namespace) -> int:
     if args.overwrite and not args.record:
         raise UsageError("--overwrite replaces a recording: add --record DIR")
     real_bus = uses_real_bus(args)
+    if args.pose_udp is not None and not real_bus:
+        raise UsageError("--pose-udp reads the palm pose on a real bus; the built-in virtual "
+                         "wrist brings its own motion capture (add the bus options, or drop "
+                         "--pose-udp)")
     if real_bus and args.realtime:
         raise UsageError("--realtime applies to the built-in virtual wrist; a real bus is "
                          "always real time")

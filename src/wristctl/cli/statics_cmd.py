@@ -54,16 +54,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the full result as JSON (SI)")
     p.add_argument("--plot", metavar="FILE",
                    help="draw the state in 3D (elements coloured by tension, active contacts "
-                        "marked) into an image file")
+                        "marked) into an image file (.png, .pdf, .svg …)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --plot FILE")
     p.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl statics``."""
     from wristctl.cli import UsageError
+    from wristctl.cli.common import require_plotting
     from wristctl.kinematics import ActuationMap
+    from wristctl.outputs import IMAGE_SUFFIXES, check_output_file
     from wristctl.statics import WristModel
 
+    if args.overwrite and not args.plot:
+        raise UsageError("--overwrite replaces the --plot FILE: add --plot FILE")
+    if args.plot:  # before any work, as every command that writes
+        require_plotting()
+        check_output_file(args.plot, overwrite=args.overwrite, suffixes=IMAGE_SUFFIXES,
+                          inputs=[p for p in (args.config, *args.calibration) if p],
+                          what="--plot")
     model = WristModel.from_config(args.config, tuple(args.calibration))
     motors_given = any(v is not None for v in (args.m1_deg, args.m2_deg, args.m3_mm))
     if motors_given and args.tendons is not None:
@@ -94,11 +104,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(result)
     if args.plot:
+        from wristctl.outputs import writing
         from wristctl.statics.picture import plot_equilibrium
 
-        path = plot_equilibrium(result, args.plot, title=(
-            "rest lengths " + ", ".join(f"{x * 1e3:.1f}" for x in result.tendon_rest_lengths)
-            + " mm"))
+        with writing(args.plot):
+            path = plot_equilibrium(result, args.plot, title=(
+                "rest lengths " + ", ".join(f"{x * 1e3:.1f}" for x in result.tendon_rest_lengths)
+                + " mm"))
         if not args.json:
             print(f"plot written to {path}")
     return 0

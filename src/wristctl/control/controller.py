@@ -78,6 +78,16 @@ _COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECO
 """Telemetry columns the tick writes, by index."""
 
 
+def _first_errors(text: str, keep: int = 3) -> str:
+    """A drive's decoded errors, at most ``keep`` of them and how many more: a drive
+    (or a spoofed frame) reporting every bit would otherwise make a line of ~2000
+    characters."""
+    parts = text.split("; ")
+    if len(parts) <= keep:
+        return text
+    return "; ".join(parts[:keep]) + f"; and {len(parts) - keep} more"
+
+
 class SafetyFault(WristError):
     """A safety check failed during motion (the message says which and by how much)."""
 
@@ -630,7 +640,7 @@ class Controller:
                 raise SafetyFault(
                     f"stale feedback from {list(stale)} (older than the feedback timeout)")
             if faulted:
-                texts = [f"{n}: {d.state(n, now).error_text}" for n in faulted]
+                texts = [f"{n}: {_first_errors(d.state(n, now).error_text)}" for n in faulted]
                 raise SafetyFault(f"drive error: {'; '.join(texts)}")
             # Scalar checks: numpy's per-call overhead dominates on three values.
             fb, fbv = self._fb.tolist(), self._fbv.tolist()
