@@ -73,6 +73,12 @@ def _wait_for(proc: subprocess.Popen, pattern: str) -> str:
             return line
 
 
+@pytest.fixture(autouse=True)
+def _no_config_dir_leak(monkeypatch):
+    """``--config-dir`` sets WRISTCTL_CONFIG_DIR for the process: undone after each test."""
+    monkeypatch.setenv("WRISTCTL_CONFIG_DIR", "")
+
+
 @pytest.fixture(scope="module")
 def stiffen():
     return prepare("stiffen")
@@ -294,3 +300,173 @@ def test_fault_times_are_read_and_bounded(fault, phrase, capsys) -> None:
     assert exited.value.code == 2
     err = capsys.readouterr().err
     assert phrase in err and "expected one argument" not in err
+
+
+# ------------------------------------------------------ 4. bounds on every setting
+
+
+def _config_dir(tmp_path: Path) -> Path:
+    folder = tmp_path / "cfg"
+    assert main(["config", "init", str(folder)]) == 0
+    return folder
+
+
+def _edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert old in text, old
+    path.write_text(text.replace(old, new))
+
+
+@pytest.mark.parametrize(("file", "old", "new", "key", "argv"), [
+    ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", "odrive.max_step_s",
+     ["run", "stiffen"]),
+    ("calibration.yaml", "  dwell_s: 1.0", "  dwell_s: 1.0e+9", "sweep.dwell_s",
+     ["calibrate", "sweep", "--record", "REC"]),
+    ("scenes/cone.yaml", "cycles: 3.0", "cycles: 1.0e+9", "pattern.cycles",
+     ["run", "cone", "--dry-run"]),
+    ("wrist.yaml", "capstan_radius_m: 0.01", "capstan_radius_m: 10",
+     "transmission.capstan_radius_m", ["run", "stiffen", "--dry-run"]),
+    ("wrist.yaml", "capstan_radius_m: 0.01", "capstan_radius_m: 1000",
+     "transmission.capstan_radius_m", ["run", "stiffen", "--dry-run"]),
+])
+def test_a_value_beyond_its_range_is_exit_2_naming_key_and_range(file, old, new, key, argv,
+                                                                  tmp_path, capsys) -> None:
+    folder = _config_dir(tmp_path)
+    _edit(folder / file, old, new)
+    argv = [str(tmp_path / "rec") if a == "REC" else a for a in argv]
+    capsys.readouterr()
+    assert main([*argv, "--config-dir", str(folder)]) == 2
+    err = capsys.readouterr().err.strip()
+    line = err.splitlines()[-1]  # after, at most, the line naming the files in use
+    assert "Traceback" not in err and ": error: " in line
+    assert key in line and "allowed:" in line
+    assert not (tmp_path / "rec").exists()
+
+
+def test_an_unusual_capstan_radius_is_read_with_a_warning(tmp_path, capsys) -> None:
+    folder = _config_dir(tmp_path)
+    _edit(folder / "wrist.yaml", "capstan_radius_m: 0.01", "capstan_radius_m: 0.1")
+    capsys.readouterr()
+    assert main(["run", "stiffen", "--dry-run", "--config-dir", str(folder)]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "transmission.capstan_radius_m" in err and "unusual" in err
+
+
+def test_workspace_points_are_bounded(capsys) -> None:
+    assert main(["workspace", "--points", "1000000"]) == 2
+    assert "between 2 and 1000" in capsys.readouterr().err
+
+
+def test_a_scene_mounted_at_100_g_names_the_mount(tmp_path, capsys) -> None:
+    scene = tmp_path / "heavy.yaml"
+    text = (Path(SRC).parent / "config" / "scenes" / "stiffen.yaml").read_text()
+    scene.write_text(text + "\nmount: {gravity_m_s2: [0, 0, -981.0]}\n")
+    assert main(["run", str(scene), "--dry-run"]) == 2
+    err = capsys.readouterr().err
+    assert "mount.gravity_m_s2" in err and "3 g" in err
+
+
+# ------------------------------------------------ 6, 7. input that was accepted
+
+
+def _recording(tmp_path: Path) -> Path:
+    from test_calibration_inputs import synthetic_columns, write_recording
+
+    return write_recording(tmp_path / "sweep", synthetic_columns(9))
+
+
+def test_fit_on_a_binary_telemetry_is_one_line(tmp_path, capsys) -> None:
+    rec = _recording(tmp_path)
+    (rec / "telemetry.csv").write_bytes(b"t_s,state\n\xff\xfe\x00\x01" * 50)
+    assert main(["calibrate", "fit", str(rec), "--out", str(tmp_path / "c.yaml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not a text CSV" in err and len(err.splitlines()) == 1
+
+
+def test_fit_reads_a_recording_whose_last_row_was_cut(tmp_path, capsys) -> None:
+    rec = _recording(tmp_path)
+    path = rec / "telemetry.csv"
+    text = path.read_text()
+    path.write_text(text[:len(text) - len(text.splitlines()[-1]) // 2 - 2])
+    assert main(["calibrate", "fit", str(rec), "--out", str(tmp_path / "c.yaml")]) == 0
+    err = capsys.readouterr().err
+    assert "cut short" in err and "no pose" not in err
+
+
+def test_fit_without_a_summary_cannot_tell_and_says_so(tmp_path, capsys) -> None:
+    rec = _recording(tmp_path)
+    (rec / "summary.json").unlink()
+    out = tmp_path / "c.yaml"
+    assert main(["calibrate", "fit", str(rec), "--out", str(out)]) == 2
+    assert "cannot tell whether it is complete" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["calibrate", "fit", str(rec), "--out", str(out), "--allow-partial"]) == 0
+
+
+def test_fit_refuses_non_unit_quaternions_in_a_recording(tmp_path, capsys) -> None:
+    from test_calibration_inputs import synthetic_columns, write_recording
+
+    cols = synthetic_columns(9)
+    cols["palm_qw"] = cols["palm_qw"] * 1.5
+    rec = write_recording(tmp_path / "sweep", cols)
+    assert main(["calibrate", "fit", str(rec), "--out", str(tmp_path / "c.yaml")]) == 2
+    assert "not unit" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("argv", "phrase"), [
+    (["statics", "--plot", "x.foo"], "unknown file type '.foo'"),
+    (["statics", "--plot", "EXISTING"], "exists; choose another name, or add --overwrite"),
+    (["paper", "--plot", "EXISTING"], "is a file; name a folder"),
+    (["run", "stiffen", "--pose-udp", ":abc"], "expected HOST:PORT"),
+    (["run", "stiffen", "--pose-udp", "127.0.0.1:5005"], "brings its own motion capture"),
+])
+def test_outputs_and_addresses_are_checked_before_the_work(argv, phrase, tmp_path,
+                                                           capsys) -> None:
+    existing = tmp_path / "old.png"
+    existing.write_bytes(b"an image")
+    argv = [str(existing) if a == "EXISTING" else a for a in argv]
+    try:
+        code = main(argv)
+    except SystemExit as exited:  # argparse's own errors
+        code = exited.code
+    assert code == 2
+    assert phrase in capsys.readouterr().err
+    assert existing.read_bytes() == b"an image"
+
+
+class _BrokenBus(can.BusABC):
+    """A bus whose receive fails as udp_multicast's does on a malformed datagram."""
+
+    def __init__(self) -> None:
+        self.channel_info = "udp_multicast 239.0.0.1"
+        super().__init__(channel=None)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Frames leave."""
+
+    def _recv_internal(self, timeout: float | None):
+        raise can.CanOperationError("could not unpack the datagram")
+
+
+def test_a_bus_receive_error_is_a_communication_error_naming_the_bus() -> None:
+    from wristctl.canbus.driver import MotorDriver
+    from wristctl.config.motors import load_motors_config
+    from wristctl.errors import CommunicationError
+
+    with _BrokenBus() as bus:
+        driver = MotorDriver(bus, load_motors_config())
+        with pytest.raises(CommunicationError, match=r"udp_multicast 239\.0\.0\.1: could not"):
+            driver.poll()
+
+
+# ---------------------------------------------------------- 9. messages
+
+
+def test_a_drive_reporting_every_error_makes_a_short_line() -> None:
+    from wristctl.canbus.odrive import describe_errors
+    from wristctl.control.controller import _first_errors
+
+    every = describe_errors(0xFFFFFFFF)
+    assert len(every) > 1000
+    short = _first_errors(every)
+    assert len(short) < 300 and short.endswith("more")
