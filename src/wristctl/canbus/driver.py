@@ -99,11 +99,11 @@ class EnableTimeout(CommunicationError):
     timeout_s : float
     """
 
-    def __init__(self, missing: Sequence[str], timeout_s: float) -> None:
+    def __init__(self, missing: Sequence[str], timeout_s: float, hint: str = "") -> None:
         self.missing = tuple(missing)
         self.timeout_s = timeout_s
         super().__init__(f"drives {list(self.missing)} not in closed loop with fresh "
-                         f"feedback within {timeout_s} s")
+                         f"feedback within {timeout_s} s" + (f": {hint}" if hint else ""))
 
 
 class LoopRateError(InputError):

@@ -6,6 +6,7 @@ What it does, and its exit status, is the command's help text (``_DESCRIPTION``)
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -13,7 +14,7 @@ from typing import Any
 import can
 
 from wristctl.canbus.driver import MotorDriver, ODriveState
-from wristctl.cli.bus_options import add_bus_options, open_bus
+from wristctl.cli.bus_options import VIRTUAL_HINT, add_bus_options, bus_config, open_bus
 from wristctl.cli.common import positive_float, print_json
 from wristctl.config.motors import MotorsConfig, load_motors_config
 
@@ -116,4 +117,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"{r.name:<6} {r.protocol:<6} {r.node_id:>3}  {answer:<7} "
                   f"{r.axis_state or '-':<22} {hb:>13} {enc:>11}  {errors}")
         print("rates: measured/expected")
+    if not any(r.answered for r in reports) and _is_virtual(args):
+        print(f"wristctl bus-check: nothing answered: {VIRTUAL_HINT}", file=sys.stderr)
     return 0 if all(r.ok for r in reports) else 1
+
+
+def _is_virtual(args: argparse.Namespace) -> bool:
+    config = bus_config(args) or {}
+    return config.get("interface") == "virtual"

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import re
+import sys
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -75,6 +76,25 @@ def _configured_interface(given: dict[str, Any]) -> Any:
         if value:
             return value
     return None
+
+
+def bus_source(args: argparse.Namespace) -> str:
+    """Where the bus's interface came from, for the line that names the bus."""
+    if _given(args).get("interface"):
+        return "--interface"
+    if can.rc.get("interface") or can.rc.get("bustype"):
+        return "python-can's can.rc"
+    env = can.util.load_environment_config()
+    if env.get("interface") or env.get("bustype"):
+        return "the CAN_INTERFACE environment variable"
+    return "python-can's configuration file (can.ini, ~/.canrc or CAN_CONFIG)"
+
+
+#: Said wherever a ``virtual`` bus is used: it does not reach another process.
+VIRTUAL_HINT = ("python-can's 'virtual' interface is a bus inside one process: a `wristctl "
+                "sim` (or a drive) in another process cannot answer on it; use socketcan "
+                "(vcan0) or udp_multicast between processes, or leave out the bus options to "
+                "run on the built-in virtual wrist")
 
 
 def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:
@@ -136,6 +156,9 @@ def open_bus(
             )
         return default()
     where = f"{config.get('interface')}:{config.get('channel')}"
+    source = bus_source(args)
+    if source != "--interface":  # a bus the command line did not name: say where from
+        print(f"wristctl: CAN bus {where} (interface from {source})", file=sys.stderr)
     try:
         return can.Bus(**config)
     except TypeError as exc:

@@ -173,12 +173,14 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.calibration.sweep import run_sweep
     from wristctl.cli.run_cmd import print_summary, summary_exit_code
+    from wristctl.errors import ConfigError, UnreachableTarget
     from wristctl.outputs import check_record_dir, claim_record_dir, partial_reason
     from wristctl.progress import SceneProgress
 
     real = uses_real_bus(args)
     check_record_dir(args.record, overwrite=args.overwrite)
-    settings = load_calibration_settings(args.settings).sweep
+    calibration_settings = load_calibration_settings(args.settings)
+    settings = calibration_settings.sweep
     announce("calibrate sweep")
     progress = SceneProgress()
     progress.update("  planning the sweep grid and checking it offline")
@@ -189,11 +191,18 @@ def sweep(args: argparse.Namespace) -> int:
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
                   progress=progress, load=load, gravity_m_s2=args.gravity)
     with claim_record_dir(args.record, overwrite=args.overwrite):
-        if real:
-            with open_bus(args) as bus:
-                summary = run_sweep(args.record, bus=bus, **kwargs)
-        else:
-            summary = run_sweep(args.record, **kwargs)
+        try:
+            if real:
+                with open_bus(args) as bus:
+                    summary = run_sweep(args.record, bus=bus, **kwargs)
+            else:
+                summary = run_sweep(args.record, **kwargs)
+        except UnreachableTarget as exc:  # the offline check of the grid, before motion
+            raise ConfigError(
+                calibration_settings.source, "sweep.capstan_amplitude_rad",
+                f"the sweep grid leaves the motors' range ({exc}); lower "
+                "sweep.capstan_amplitude_rad (or sweep.m3_levels_m), or widen motors.yaml's "
+                "position range") from None
     progress.close()
     if args.json:
         print_json(summary)

@@ -9,11 +9,13 @@ import signal
 import sys
 from pathlib import Path
 
-from wristctl.canbus.driver import check_loop_rate
+from wristctl.canbus.driver import EnableTimeout, check_loop_rate
 from wristctl.cli.bus_options import (
+    VIRTUAL_HINT,
     add_bus_options,
     add_plant_options,
     add_pose_option,
+    bus_config,
     open_bus,
     open_pose_source,
     uses_real_bus,
@@ -101,9 +103,16 @@ def run(args: argparse.Namespace) -> int:
           else contextlib.nullcontext()):
         if real_bus:
             with open_bus(args) as bus, open_pose_source(args) as poses:
-                summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
-                                    record_dir=args.record, calibration=args.calibration,
-                                    progress=progress, prepared=prepared, pose_source=poses)
+                try:
+                    summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
+                                        record_dir=args.record, calibration=args.calibration,
+                                        progress=progress, prepared=prepared,
+                                        pose_source=poses)
+                except EnableTimeout as exc:
+                    if (bus_config(args) or {}).get("interface") != "virtual":
+                        raise
+                    raise EnableTimeout(exc.missing, exc.timeout_s,
+                                        hint=VIRTUAL_HINT) from exc
         else:
             plant, sim = virtual_plant(args)
             summary = run_scene(prepared.scene, rate_hz=rate, record_dir=args.record,
