@@ -470,3 +470,24 @@ def test_a_drive_reporting_every_error_makes_a_short_line() -> None:
     assert len(every) > 1000
     short = _first_errors(every)
     assert len(short) < 300 and short.endswith("more")
+
+
+def test_a_sweep_beyond_the_motor_range_names_the_key(tmp_path, capsys) -> None:
+    folder = _config_dir(tmp_path)
+    _edit(folder / "calibration.yaml", "capstan_amplitude_rad: 0.7 ", "capstan_amplitude_rad: 2.5 ")
+    capsys.readouterr()
+    code = main(["calibrate", "sweep", "--record", str(tmp_path / "rec"), "--config-dir",
+                 str(folder)])
+    assert code == 2
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "sweep.capstan_amplitude_rad" in line and "motor range M1" in line
+
+
+def test_a_virtual_bus_with_no_answer_says_where_it_came_from_and_why(monkeypatch,
+                                                                      capsys) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "virtual")
+    monkeypatch.setenv("CAN_CHANNEL", f"edges-{os.getpid()}")
+    assert main(["bus-check", "--listen-s", "0.05"]) == 1
+    err = capsys.readouterr().err
+    assert "interface from the CAN_INTERFACE environment variable" in err
+    assert "inside one process" in err and "udp_multicast" in err
