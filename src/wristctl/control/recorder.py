@@ -461,7 +461,7 @@ _BATCH = 16
 """Rows (or frames) the writer formats between two yields of the interpreter: a
 real-time tick that wakes while the writer holds the interpreter waits at most this
 long (~0.1 ms), not Python's 5 ms switch interval."""
-_BATCH_LOSSLESS = 1024
+_BATCH_LOSSLESS = 256
 """The same on a simulated clock, where no tick has a deadline but the writer must
 keep pace with a loop that never sleeps."""
 
