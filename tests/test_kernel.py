@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,7 +135,7 @@ def test_the_lazy_final_hessian_is_the_hessian_of_the_final_state(pairs, name) -
     _, _, H = kernel.evaluate_with_hessian(
         ks.arrays, ks.palm, ks.kc, warm.positions, warm.rotations, warm.rest_length_all,
         warm.gravity, warm.wrench[:3].copy(), warm.wrench[3:].copy())
-    assert np.array_equal(warm.hessian, H)
+    np.testing.assert_allclose(warm.hessian, H, rtol=1e-12, atol=1e-12 * np.abs(H).max())
     assert ev._has_H and warm.hessian is not H  # filled in the result buffer, once
     assert warm.stable
 
@@ -240,8 +242,12 @@ def test_batched_solves_equal_one_solve_each(pairs) -> None:
         assert (status == 0).all()
         for i in range(7):
             one = km.equilibrium(tendon[i])
-            assert np.array_equal(ks.view(bufs, "positions")[i], one.positions)
-            assert np.array_equal(ks.view(bufs, "rotations")[i], one.rotations)
+            # The same Newton steps; their last bits may differ between the two
+            # compiled entry points (each vectorised on its own), not their meaning.
+            np.testing.assert_allclose(ks.view(bufs, "positions")[i], one.positions,
+                                       rtol=0.0, atol=1e-12)  # [m]
+            np.testing.assert_allclose(ks.view(bufs, "rotations")[i], one.rotations,
+                                       rtol=0.0, atol=1e-12)  # rotation-matrix entries
             assert iterations[i] == one.iterations
         # Warm from the batch's own buffers, as the fit does.
         tendon2 = tendon + rng.uniform(-0.05, 0.05, (7, 4)) * MM
@@ -252,7 +258,8 @@ def test_batched_solves_equal_one_solve_each(pairs) -> None:
         for i in range(7):
             start = km.equilibrium(tendon[i])
             one = km.equilibrium(tendon2[i], start=start)
-            assert np.array_equal(ks.view(bufs2, "positions")[i], one.positions)
+            np.testing.assert_allclose(ks.view(bufs2, "positions")[i], one.positions,
+                                       rtol=0.0, atol=1e-12)  # [m]
 
 
 def test_quaternions_from_matrices_equal_the_scalar_conversion() -> None:
@@ -310,3 +317,29 @@ def test_the_fit_batch_predicts_the_per_dwell_poses_and_fits_the_same() -> None:
     for a, b, p in zip(new.parameters, old.parameters, params, strict=True):
         assert a.status == b.status
         assert abs(a.value - b.value) <= 1e-6 * p.scale
+
+
+def test_a_cold_kernel_cache_is_announced(tmp_path: Path) -> None:
+    """The first use compiles for many seconds: it is cold while an entry point's numba
+    index is missing or older than the kernel's source, warm once every index is newer."""
+    from types import SimpleNamespace
+
+    source = tmp_path / "kernel.py"
+    source.write_text("# kernel\n")
+
+    def entry(name: str) -> SimpleNamespace:
+        cache_file = SimpleNamespace(_index_path=str(tmp_path / f"kernel.{name}.nbi"))
+        return SimpleNamespace(_cache=SimpleNamespace(_cache_file=cache_file,
+                                                      cache_path=str(tmp_path)))
+
+    fake = SimpleNamespace(__file__=str(source), **{n: entry(n) for n in backend._ENTRY_POINTS})
+    assert backend.kernel_cache_is_cold(fake) == (True, str(tmp_path))
+    for n in backend._ENTRY_POINTS:
+        (tmp_path / f"kernel.{n}.nbi").write_text("index")
+        os.utime(tmp_path / f"kernel.{n}.nbi", (source.stat().st_mtime + 10,) * 2)
+    assert backend.kernel_cache_is_cold(fake) == (False, str(tmp_path))
+    os.utime(source, (source.stat().st_mtime + 20,) * 2)  # the source changed
+    assert backend.kernel_cache_is_cold(fake)[0]
+    no_cache = SimpleNamespace(__file__=str(source),
+                               **{n: SimpleNamespace() for n in backend._ENTRY_POINTS})
+    assert backend.kernel_cache_is_cold(no_cache) == (False, "")

@@ -346,6 +346,19 @@ def test_table_cache_is_keyed_by_configuration(model: WristModel, amap: Actuatio
     assert len(calls) == 2
 
 
+def test_table_key_ignores_last_bit_differences_of_computed_inputs(model: WristModel) -> None:
+    """Gravity rotated by a mount comes through cos/sin, whose last bits differ between
+    CPUs: the same table must get the same key; a real change a new one."""
+    res = TableResolution(3, 3)
+    g = np.array([0.0, -9.81 * np.sin(0.3), -9.81 * np.cos(0.3)])
+    other_cpu = g * (1.0 + np.array([2.2e-16, -4.4e-16, 1.1e-16])) + np.array([6e-16, 0.0, 0.0])
+    assert config_hash(model, res, other_cpu, 0.1) == config_hash(model, res, g, 0.1)
+    assert config_hash(model, res, g, 0.1 * (1 + 2.2e-16)) == config_hash(model, res, g, 0.1)
+    moved = g + np.array([0.0, 1e-6, 0.0])
+    assert config_hash(model, res, moved, 0.1) != config_hash(model, res, g, 0.1)
+    assert config_hash(model, res, g, 0.1 + 1e-9) != config_hash(model, res, g, 0.1)
+
+
 def test_table_build_shows_progress(model: WristModel, amap: ActuationMap, capsys) -> None:
     KinematicsTable.build(model, amap, resolution=TableResolution(3, 3),
                           gravity=model.default_gravity, tilt_limit_rad=0.1, progress=True)
@@ -421,7 +434,7 @@ def test_table_u_interpolation_is_scipys_monotone_cubic() -> None:
     PchipInterpolator as the reference), inverted exactly for log K."""
     from scipy.interpolate import PchipInterpolator
 
-    from wristctl.kinematics.table import _pchip_inverse
+    from wristctl.kinematics.table import pchip_inverse
 
     rng = np.random.default_rng(7)
     for _ in range(200):
@@ -431,7 +444,7 @@ def test_table_u_interpolation_is_scipys_monotone_cubic() -> None:
         lk = np.cumsum(rng.random(n) + 0.01)
         motors = rng.normal(size=(3, n)).cumsum(axis=1)
         target = float(rng.uniform(lk[0], lk[-1]))
-        us, m = _pchip_inverse(u, lk, motors, target, 0.0, 1.0)
+        us, m = pchip_inverse(u, lk, motors, target, 0.0, 1.0)
         # The root is found to 1e-11 in log K (a relative stiffness error of 1e-11).
         assert float(PchipInterpolator(u, lk)(us)) == pytest.approx(target, abs=2e-11)
         assert np.allclose(PchipInterpolator(u, motors, axis=1)(us), m, rtol=0, atol=1e-12)

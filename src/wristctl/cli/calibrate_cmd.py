@@ -17,7 +17,14 @@ from wristctl.cli.bus_options import (
     uses_real_bus,
     virtual_plant,
 )
-from wristctl.cli.common import finite_float, positive_float, print_json
+from wristctl.cli.commands import command_help
+from wristctl.cli.common import (
+    add_realtime_options,
+    apply_realtime_options,
+    finite_float,
+    positive_float,
+    print_json,
+)
 from wristctl.cli.config_cmd import announce
 
 
@@ -25,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``calibrate`` subcommand and its three steps."""
     p = sub.add_parser(
         "calibrate",
-        help="home the motors, record an excitation sweep, fit the model to recordings",
+        help=command_help("calibrate"),
         description=(
             "Calibration in three steps: `zero` finds each motor's neutral without free "
             "spinning, `sweep` records a grid of tilts x stiffness levels, `fit` identifies "
@@ -40,6 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "M1/M2 by load balance or zero tilt)")
     add_bus_options(z)
     _common(z)
+    add_realtime_options(z)
     z.add_argument("--no-pose", action="store_true",
                    help="centre M1/M2 by Iq balance even when a pose source exists")
     z.add_argument("--out", metavar="CAL.yaml",
@@ -53,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = steps.add_parser("sweep", help="run the excitation grid and record it like `run`")
     add_bus_options(s)
     _common(s)
+    add_realtime_options(s)
     s.add_argument("--record", metavar="DIR", required=True,
                    help="write telemetry.csv, can.asc, summary.json and scene.yaml into DIR")
     s.add_argument("--load-kg", type=positive_float, metavar="KG",
@@ -138,6 +147,8 @@ def zero(args: argparse.Namespace) -> int:
     _check_out(args, [*args.calibration, *args.plant, *([args.settings] if args.settings else [])])
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
+    apply_realtime_options(args, "calibrate zero",
+                           real_time=real or bool(getattr(args, "realtime", False)))
     settings = load_calibration_settings(args.settings).zero
     announce("calibrate zero")
     stop = StopFlag()
@@ -179,6 +190,8 @@ def sweep(args: argparse.Namespace) -> int:
 
     real = uses_real_bus(args)
     check_record_dir(args.record, overwrite=args.overwrite)
+    apply_realtime_options(args, "calibrate sweep",
+                           real_time=real or bool(getattr(args, "realtime", False)))
     calibration_settings = load_calibration_settings(args.settings)
     settings = calibration_settings.sweep
     announce("calibrate sweep")

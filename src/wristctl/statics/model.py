@@ -20,7 +20,7 @@ from wristctl.statics.rotations import (
     quaternion_from_matrix,
     swing_twist,
 )
-from wristctl.statics.solver import SolverOptions
+from wristctl.statics.solver import Solution, SolverOptions
 
 FloatArray = NDArray[np.float64]
 
@@ -65,6 +65,24 @@ class WristModel:
         if self._kernel is not None:
             self._assembly_start = self._kernel._kernel.start_buffer(self._assembly_positions,
                                                 self._assembly_rotations, None)
+
+    @property
+    def kernel(self) -> KernelSolver | None:
+        """The compiled kernel's solver of this model (batched solves), or None on the
+        numpy backend."""
+        return self._kernel
+
+    @property
+    def assembly_start(self) -> FloatArray:
+        """The kernel's start buffer of the assembly pose: a cold start for
+        :meth:`~wristctl.statics.backend.KernelSolver.solve_many` (kernel backend only).
+
+        Raises
+        ------
+        AttributeError
+            On the numpy backend, which has no start buffers.
+        """
+        return self._assembly_start
 
     @classmethod
     def from_config(
@@ -119,7 +137,7 @@ class WristModel:
         rest_lengths: ArrayLike | None = None,
         gravity: ArrayLike | None = None,
         wrench: ArrayLike | None = None,
-        start: EquilibriumResult | None = None,
+        start: EquilibriumResult | Solution | None = None,
     ) -> EquilibriumResult:
         """Solve the forward statics.
 
@@ -131,8 +149,9 @@ class WristModel:
             [m/s²] in the world frame; the configuration's when None.
         wrench : array_like, shape (6,), optional
             ``(Fx, Fy, Fz, Tx, Ty, Tz)`` at the palm frame origin [N, N·m], world frame.
-        start : EquilibriumResult, optional
-            Warm start; the assembly pose when None.
+        start : EquilibriumResult or Solution, optional
+            Warm start (a result, or a solver :class:`~wristctl.statics.solver.Solution`
+            such as a row of a batch); the assembly pose when None.
 
         Returns
         -------
@@ -156,7 +175,7 @@ class WristModel:
         rest_lengths: ArrayLike | None = None,
         gravity: ArrayLike | None = None,
         wrench: ArrayLike | None = None,
-        start: EquilibriumResult | None = None,
+        start: EquilibriumResult | Solution | None = None,
         escape_saddles: bool = True,
     ) -> EquilibriumResult:
         """:meth:`equilibrium` with the solver's saddle escape selectable."""
@@ -176,23 +195,24 @@ class WristModel:
         # follows a branch, and its loss of stability is news for the caller (the
         # inverse kinematics' stability constraint).
         escape = escape_saddles and start is None
+        begin = start.solution if isinstance(start, EquilibriumResult) else start
         try:
             kernel = self._kernel
             if kernel is not None:
                 # The compiled kernel's unchecked entry: the arrays here are already
                 # float64 and C-contiguous, and a warm start passes its buffer as is.
-                if start is None:
+                if begin is None:
                     buf, use_hint = self._assembly_start, False
                 else:
-                    buf, use_hint = kernel.start_of(start._sol)
+                    buf, use_hint = kernel.start_of(begin)
                 sol = kernel.solve_prepared(
                     rest, _contiguous(g), _contiguous(force), _contiguous(torque), buf,
                     use_hint, self.options, escape,
-                    None if start is None else start._sol.last_hessian)
+                    None if begin is None else begin.last_hessian)
             else:
                 r0, R0, hint = ((self._assembly_positions, self._assembly_rotations, None)
-                                if start is None else
-                                (start.positions, start.rotations, start._sol.last_hessian))
+                                if begin is None else
+                                (begin.positions, begin.rotations, begin.last_hessian))
                 sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
                                   self.options, hint, escape_saddles=escape)
         except EquilibriumError as exc:
@@ -311,6 +331,13 @@ class EquilibriumResult:
         self.iterations: int = solution.iterations
         self.residual_force_N: float = solution.residual_force_N
         self.residual_moment_Nm: float = solution.residual_moment_Nm
+
+    @property
+    def solution(self) -> Solution:
+        """The solver's result (poses, evaluation, last Hessian): what a warm start of
+        :meth:`WristModel.equilibrium` reads, and what a batch of the compiled kernel
+        gives as one row (:meth:`~wristctl.statics.backend.KernelSolver.solution_from_buffer`)."""
+        return self._sol
 
     # -- poses ---------------------------------------------------------------
     def _index(self, body: str) -> int:
@@ -454,7 +481,7 @@ class EquilibriumResult:
     @cached_property
     def _hessian_inverse(self) -> FloatArray:
         """``H⁻¹`` (mixed m/N, rad/(N·m) units): one LU factorisation of the Hessian,
-        shared by :attr:`radial_stiffness_from_hessian` and
+        shared by :attr:`radial_stiffness` and
         :meth:`palm_rotation_sensitivity`.  LAPACK's ``getrf``/``getri`` directly
         (3 µs for the 12 × 12 Hessian against 7 µs through ``np.linalg.inv``'s
         checks); a singular Hessian raises ``np.linalg.LinAlgError`` as there."""
@@ -468,7 +495,13 @@ class EquilibriumResult:
 
     @cached_property
     def _compliance(self) -> FloatArray:
-        return np.linalg.inv(self.palm_stiffness_matrix)[:3, :3]
+        """Translational compliance of the palm origin [m/N], the palm free to rotate and
+        the other bodies free: the palm's block of ``H⁻¹`` (the inverse of the Schur
+        complement :attr:`palm_stiffness_matrix` is the block of the inverse), so no
+        condensation and no second inverse; the inverse is shared with
+        :meth:`palm_rotation_sensitivity`."""
+        i = 6 * self.model.geometry.palm
+        return self._hessian_inverse[i:i + 3, i:i + 3]
 
     def directional_stiffness(self, direction: ArrayLike) -> float:
         """Stiffness [N/m] against a force at the palm origin along ``direction``.
@@ -482,28 +515,13 @@ class EquilibriumResult:
 
     @cached_property
     def radial_stiffness(self) -> float:
-        """Radial stiffness at the palm origin [N/m]: the mean over x, y and the bisector."""
-        c = self._compliance
-        # (a + b + c) / 3 is np.mean's own arithmetic for three values, bit for bit.
-        return float((1.0 / c[0, 0] + 1.0 / c[1, 1] + 1.0 / (_BISECTOR @ c @ _BISECTOR))
-                     / 3.0)
+        """Radial stiffness at the palm origin [N/m]: the mean of the stiffnesses along
+        x, y and the bisector ``(1, 1, 0)/√2``.
 
-    @cached_property
-    def radial_stiffness_from_hessian(self) -> float:
-        """:attr:`radial_stiffness` [N/m] from one factorisation of the Hessian.
-
-        The palm's block of ``H⁻¹`` is the compliance (the inverse of a Schur
-        complement is the block of the inverse), and only its lateral 2 × 2 block
-        ``(cxx, cxy; cxy, cyy)`` enters: ``nᵀ C n`` along the bisector
-        ``(1, 1, 0)/√2`` is ``(cxx + cyy)/2 + cxy``.  No condensed 6 × 6 stiffness
-        and no second inverse; the inverse is shared with
-        :meth:`palm_rotation_sensitivity`.  Equal to :attr:`radial_stiffness` to
-        rounding, not bit for bit: the controller and the exact inverse keep
-        :attr:`radial_stiffness`, whose bits the pinned frame logs depend on; the
-        table build (a tolerance of 1e-9, rounding well below it) uses this one.
+        Only the lateral 2 × 2 block ``(cxx, cxy; cxy, cyy)`` of the compliance enters:
+        ``nᵀ C n`` along the bisector is ``(cxx + cyy)/2 + cxy``.
         """
-        i = 6 * self.model.geometry.palm
-        rows = self._hessian_inverse[i:i + 2, i:i + 2].tolist()
+        rows = self._compliance.tolist()
         cxx, cyy = rows[0][0], rows[1][1]
         cxy = 0.5 * (rows[0][1] + rows[1][0])
         return (1.0 / cxx + 1.0 / cyy + 1.0 / (0.5 * (cxx + cyy) + cxy)) / 3.0
@@ -530,7 +548,7 @@ class EquilibriumResult:
         ndarray, shape (3, n_tendons)
             Palm rotation increments [rad/m] (world frame) per metre of tendon rest
             length; equal to ``state_sensitivity[6·palm + 3 : 6·palm + 6]`` to
-            rounding (the inverse is :attr:`radial_stiffness_from_hessian`'s, so a
+            rounding (the inverse is :attr:`radial_stiffness`'s, so a
             state whose stiffness is known costs one matrix product more).
         """
         geom = self.model.geometry
