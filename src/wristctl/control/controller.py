@@ -298,35 +298,38 @@ class Controller:
         """
         check_loop_rate(self.driver.config, self.rate_hz)
         self._t0 = self.clock.now()
-        try:
-            enabled = self._enable()
-        except BaseException as exc:
-            self._record_fault("enable", f"{type(exc).__name__}: {exc}")
-            self._disable_after_failed_enable()
-            self._transition(State.FAULT, f"enable failed: {exc}")
-            self._finish()
-            raise
-        if not enabled:
-            self._disable_after_failed_enable()
-            self._transition(State.READY, f"stopped before motion ({self._stop_reason})")
-            return self._finish()
-        self._transition(State.RUNNING, f"scene {self.scene.name!r}")
-        try:
-            with CollectorPause() as self._gc:
+        # The collector's pause (its full first collection, then none during motion)
+        # begins before any drive is armed: that collection can outlast the drives'
+        # watchdog once they are in closed loop.
+        with CollectorPause() as self._gc:
+            try:
+                enabled = self._enable()
+            except BaseException as exc:
+                self._record_fault("enable", f"{type(exc).__name__}: {exc}")
+                self._disable_after_failed_enable()
+                self._transition(State.FAULT, f"enable failed: {exc}")
+                self._finish()
+                raise
+            if not enabled:
+                self._disable_after_failed_enable()
+                self._transition(State.READY, f"stopped before motion ({self._stop_reason})")
+                return self._finish()
+            self._transition(State.RUNNING, f"scene {self.scene.name!r}")
+            try:
                 self._completed = self._run_segments()
                 if self._completed:
                     self._controlled_stop("scene complete", fault=False)
-        except BaseException as exc:
-            # Anything unexpected during motion still ends in a stop and a closed
-            # recording; it is re-raised unless it is a wristctl error (reported).
-            self._record_fault("exception", f"{type(exc).__name__}: {exc}")
-            if self.state in (State.RUNNING, State.STOPPING):
-                self._emergency(f"{type(exc).__name__}: {exc}")
-            summary = self._finish()
-            if isinstance(exc, WristError):
-                return summary
-            raise
-        return self._finish()
+            except BaseException as exc:
+                # Anything unexpected during motion still ends in a stop and a closed
+                # recording; it is re-raised unless it is a wristctl error (reported).
+                self._record_fault("exception", f"{type(exc).__name__}: {exc}")
+                if self.state in (State.RUNNING, State.STOPPING):
+                    self._emergency(f"{type(exc).__name__}: {exc}")
+                summary = self._finish()
+                if isinstance(exc, WristError):
+                    return summary
+                raise
+            return self._finish()
 
     def _finish(self) -> dict[str, Any]:
         """Close the recording (its writer writes what is left), then write the summary.
