@@ -82,6 +82,8 @@ def _configured_interface(given: dict[str, Any]) -> Any:
 
 def bus_source(args: argparse.Namespace) -> str:
     """Where the bus's interface came from, for the line that names the bus."""
+    import can.util  # python-can loads when a command opens a bus
+
     if _given(args).get("interface"):
         return "--interface"
     if can.rc.get("interface") or can.rc.get("bustype"):
