@@ -137,18 +137,20 @@ def test_a_stop_request_during_the_final_hold_ends_it_at_once(stiffen, tmp_path)
         requested = {}
 
         def ask() -> None:
-            requested["t"] = c._now()
+            requested["t"] = clock.now()
             c.request_stop("signal SIGINT", signal.SIGINT)
 
         # During the 10 s hold that follows the end of the scene.
         clock.call_at(clock.now() + p.check.duration_s + 3.0, ask)
         summary = run.run(handle_signals=False)
+        ended = clock.now()
     assert summary["interrupted"]["signal"] == "SIGINT"
     stop = summary["transitions"][-1]
     assert stop["new"] == "READY" and "stopped and disabled" in stop["reason"]
     # Disabled at the next tick and IDLE confirmed by a heartbeat, not 7 s later.
-    assert stop["t"] - requested["t"] < 1.0
+    assert ended - requested["t"] < 1.0
     assert {n for n, s in _axis_states_sent(tmp_path)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
+    assert _idle_confirmed(tmp_path) == {1, 2, 3}
 
 
 def test_hold_and_timeouts_without_a_bound_are_refused(tmp_path, capsys) -> None:
@@ -464,11 +466,11 @@ def test_a_bus_receive_error_is_a_communication_error_naming_the_bus() -> None:
 
 def test_a_drive_reporting_every_error_makes_a_short_line() -> None:
     from wristctl.canbus.odrive import describe_errors
-    from wristctl.control.controller import _first_errors
+    from wristctl.control.controller import first_errors
 
     every = describe_errors(0xFFFFFFFF)
     assert len(every) > 1000
-    short = _first_errors(every)
+    short = first_errors(every)
     assert len(short) < 300 and short.endswith("more")
 
 

@@ -79,10 +79,18 @@ _COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECO
 """Telemetry columns the tick writes, by index."""
 
 
-def _first_errors(text: str, keep: int = 3) -> str:
-    """A drive's decoded errors, at most ``keep`` of them and how many more: a drive
-    (or a spoofed frame) reporting every bit would otherwise make a line of ~2000
-    characters."""
+def first_errors(text: str, keep: int = 3) -> str:
+    """A drive's decoded errors (``"NAME (text); ..."``), at most ``keep`` of them and
+    how many more: a drive (or a spoofed frame) reporting every bit would otherwise
+    make a fault line of ~2000 characters.
+
+    Parameters
+    ----------
+    text : str
+        The drive's ``error_text``.
+    keep : int
+        Errors named in full.
+    """
     parts = text.split("; ")
     if len(parts) <= keep:
         return text
@@ -651,7 +659,7 @@ class Controller:
                 raise SafetyFault(
                     f"stale feedback from {list(stale)} (older than the feedback timeout)")
             if faulted:
-                texts = [f"{n}: {_first_errors(d.state(n, now).error_text)}" for n in faulted]
+                texts = [f"{n}: {first_errors(d.state(n, now).error_text)}" for n in faulted]
                 raise SafetyFault(f"drive error: {'; '.join(texts)}")
             # Scalar checks: numpy's per-call overhead dominates on three values.
             fb, fbv = self._fb.tolist(), self._fbv.tolist()

@@ -189,7 +189,6 @@ class FrameQueue(can.Listener):
         self.frames: collections.deque[can.Message] = collections.deque()
         self.capacity = int(capacity)
         self.dropped = 0
-        self.on_queued: Callable[[], None] | None = None
 
     def on_message_received(self, msg: can.Message) -> None:
         """Queue ``msg`` for the writer (or count it as dropped when the queue is full)."""
