@@ -37,4 +37,7 @@ safety:
   tension_model_radius_m: 0.0003
 
 recording:
-  flush_rows: 2048   # telemetry rows buffered in memory between writes
+  # The tick copies its row into a ring; a writer thread formats and writes it.
+  flush_rows: 2048         # rows waiting that wake the writer before its interval
+  flush_interval_s: 0.5    # the longest time between two writes (a kill loses at most this)
+  buffer_rows: 32768       # rows the tick may be ahead of the writer before rows are lost
