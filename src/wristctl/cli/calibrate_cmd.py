@@ -10,8 +10,10 @@ from pathlib import Path
 
 from wristctl.cli.bus_options import (
     add_bus_options,
+    add_endpoint_options,
     add_plant_options,
     add_pose_option,
+    endpoint_choice,
     open_bus,
     open_pose_source,
     uses_real_bus,
@@ -46,6 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     z = steps.add_parser("zero", help="find each motor's zero offset (M3 by tension take-up, "
                          "M1/M2 by load balance or zero tilt)")
     add_bus_options(z)
+    add_endpoint_options(z)
     _common(z)
     add_realtime_options(z)
     z.add_argument("--no-pose", action="store_true",
@@ -60,6 +63,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     s = steps.add_parser("sweep", help="run the excitation grid and record it like `run`")
     add_bus_options(s)
+    add_endpoint_options(s)
     _common(s)
     add_realtime_options(s)
     s.add_argument("--record", metavar="DIR", required=True,
@@ -95,7 +99,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--node-offsets", action="store_true",
                    help="also fit x-y offsets of the palm's tendon nodes N5..N8")
     f.add_argument("--settings", metavar="PATH",
-                   help="calibration settings (default: the built-in calibration.yaml)")
+                   help="a calibration.yaml overlay: only the keys it names change, e.g. "
+                        "zero.tilt_tolerance_rad (default: none)")
     f.add_argument("--json", action="store_true", help="print the report as JSON")
     f.set_defaults(handler=fit)
 
@@ -103,7 +108,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _common(p: argparse.ArgumentParser) -> None:
     add_plant_options(p)
     p.add_argument("--settings", metavar="PATH",
-                   help="calibration settings (default: the built-in calibration.yaml)")
+                   help="a calibration.yaml overlay: only the keys it names change, e.g. "
+                        "zero.tilt_tolerance_rad (default: none)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -144,17 +150,19 @@ def zero(args: argparse.Namespace) -> int:
     from wristctl.outputs import check_record_dir, claim_record_dir
 
     real = uses_real_bus(args)
+    endpoints, drive_watchdog = endpoint_choice(args, real, "calibrate zero")
     _check_out(args, [*args.calibration, *args.plant, *([args.settings] if args.settings else [])])
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
     apply_realtime_options(args, "calibrate zero",
                            real_time=real or bool(getattr(args, "realtime", False)))
-    settings = load_calibration_settings(args.settings).zero
+    settings = load_calibration_settings(overlays=[args.settings] if args.settings else []).zero
     announce("calibrate zero")
     stop = StopFlag()
     plant, sim = ((), None) if real else virtual_plant(args)
     kwargs = dict(plant=plant, sim=sim, calibration=args.calibration, use_pose=not args.no_pose,
-                  settings=settings, record_dir=args.record, progress=_say, stop=stop)
+                  settings=settings, record_dir=args.record, progress=_say, stop=stop,
+                  endpoints=endpoints, drive_watchdog=drive_watchdog)
     with (claim_record_dir(args.record, overwrite=args.overwrite) if args.record
           else contextlib.nullcontext()), signals_request_stop(stop):
         if real:
@@ -189,10 +197,12 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.progress import SceneProgress
 
     real = uses_real_bus(args)
+    endpoints, drive_watchdog = endpoint_choice(args, real, "calibrate sweep")
     check_record_dir(args.record, overwrite=args.overwrite)
     apply_realtime_options(args, "calibrate sweep",
                            real_time=real or bool(getattr(args, "realtime", False)))
-    calibration_settings = load_calibration_settings(args.settings)
+    calibration_settings = load_calibration_settings(
+        overlays=[args.settings] if args.settings else [])
     settings = calibration_settings.sweep
     announce("calibrate sweep")
     progress = SceneProgress()
@@ -202,7 +212,8 @@ def sweep(args: argparse.Namespace) -> int:
         load = (args.load_kg, [v * 1e-3 for v in args.load_point_mm])
     plant, sim = ((), None) if real else virtual_plant(args)
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
-                  progress=progress, load=load, gravity_m_s2=args.gravity)
+                  progress=progress, load=load, gravity_m_s2=args.gravity,
+                  endpoints=endpoints, drive_watchdog=drive_watchdog)
     with claim_record_dir(args.record, overwrite=args.overwrite):
         try:
             if real:
@@ -258,7 +269,7 @@ def fit(args: argparse.Namespace) -> int:
               *(str(Path(r) / name) for r in args.recordings
                 for name in ("telemetry.csv", "summary.json", "scene.yaml"))]
     _check_out(args, inputs)
-    settings = load_calibration_settings(args.settings)
+    settings = load_calibration_settings(overlays=[args.settings] if args.settings else [])
     base = load_wrist_config(None, tuple(args.calibration))
     amap = ActuationMap.from_config(base)
     names = None

@@ -1,6 +1,6 @@
 """The firmware-style controller: a cyclic executive with a state machine and safety.
 
-Each tick (README *Controller*):
+Each tick (``docs/running.md``, *The controller*):
 
 1. drain feedback (``driver.poll``) and read the newest pose sample, if any;
 2. safety checks: stale feedback, drive error bits, following error;
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, check_loop_rate
+from wristctl.canbus.driver import MotorDriver, ShutdownReport, check_loop_rate
 from wristctl.clock import Clock
 from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor
@@ -44,6 +44,7 @@ from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSample, PoseSource
 from wristctl.scenes import Scene
+from wristctl.schema import SUMMARY_SCHEMA_VERSION
 from wristctl.statics.rotations import quaternion_from_tilt_floats, swing_twist_floats
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
@@ -211,7 +212,7 @@ class Controller:
         self._stop_requests = 0  # every request counts: one during the final hold ends it
         self._stop_signal: int | None = None
         self._completed = False  # the scene ran to its end
-        # The garbage collector is off during motion; it collects between segments.
+        # The garbage collector is off during the run; it collects between segments.
         self._gc: CollectorPause | None = None
         self._row: NDArray[np.float64] | None = None  # telemetry row of the running tick
         self._simulated_clock = bool(getattr(clock, "simulated", False))
@@ -219,6 +220,8 @@ class Controller:
         self._joint_units = tuple(driver.config.motor(n).joint_unit for n in driver.names)
         self._timing_fault: str | None = None
         self.stop_time_s: float | None = None
+        self.shutdown: ShutdownReport | None = None  # how the drives confirmed the end
+        self.summary: dict[str, Any] | None = None  # written at the end, also on a raise
         self._t0 = 0.0
         self._t_start = 0.0  # clock time of tick 0 of the motion
         self._k = 0  # ticks since _t_start
@@ -306,38 +309,43 @@ class Controller:
         """
         check_loop_rate(self.driver.config, self.rate_hz)
         self._t0 = self.clock.now()
-        # The collector's pause (its full first collection, then none during motion)
-        # begins before any drive is armed: that collection can outlast the drives'
-        # watchdog once they are in closed loop.
+        # Collected and frozen before any drive is armed: a full collection of this heap
+        # takes longer than a tick (tens of ms under load), the drives' watchdog counts
+        # from closed loop.  Off until the run is over; young collections between
+        # segments only.
         with CollectorPause() as self._gc:
-            try:
-                enabled = self._enable()
-            except BaseException as exc:
-                self._record_fault("enable", f"{type(exc).__name__}: {exc}")
-                self._disable_after_failed_enable()
-                self._transition(State.FAULT, f"enable failed: {exc}")
-                self._finish()
-                raise
-            if not enabled:
-                self._disable_after_failed_enable()
-                self._transition(State.READY, f"stopped before motion ({self._stop_reason})")
-                return self._finish()
-            self._transition(State.RUNNING, f"scene {self.scene.name!r}")
-            try:
-                self._completed = self._run_segments()
-                if self._completed:
-                    self._controlled_stop("scene complete", fault=False)
-            except BaseException as exc:
-                # Anything unexpected during motion still ends in a stop and a closed
-                # recording; it is re-raised unless it is a wristctl error (reported).
-                self._record_fault("exception", f"{type(exc).__name__}: {exc}")
-                if self.state in (State.RUNNING, State.STOPPING):
-                    self._emergency(f"{type(exc).__name__}: {exc}")
-                summary = self._finish()
-                if isinstance(exc, WristError):
-                    return summary
-                raise
+            return self._enable_and_run()
+
+    def _enable_and_run(self) -> dict[str, Any]:
+        """:meth:`run` with the collector paused."""
+        try:
+            enabled = self._enable()
+        except BaseException as exc:
+            self._record_fault("enable", f"{type(exc).__name__}: {exc}")
+            self._disable_after_failed_enable()
+            self._transition(State.FAULT, f"enable failed: {exc}")
+            self._finish()
+            raise
+        if not enabled:
+            self._disable_after_failed_enable()
+            self._transition(State.READY, f"stopped before motion ({self._stop_reason})")
             return self._finish()
+        self._transition(State.RUNNING, f"scene {self.scene.name!r}")
+        try:
+            self._completed = self._run_segments()
+            if self._completed:
+                self._controlled_stop("scene complete", fault=False)
+        except BaseException as exc:
+            # Anything unexpected during motion still ends in a stop and a closed
+            # recording; it is re-raised unless it is a wristctl error (reported).
+            self._record_fault("exception", f"{type(exc).__name__}: {exc}")
+            if self.state in (State.RUNNING, State.STOPPING):
+                self._emergency(f"{type(exc).__name__}: {exc}")
+            summary = self._finish()
+            if isinstance(exc, WristError):
+                return summary
+            raise
+        return self._finish()
 
     def _finish(self) -> dict[str, Any]:
         """Close the recording (its writer writes what is left), then write the summary.
@@ -347,7 +355,7 @@ class Controller:
         summary is returned even when ``summary.json`` itself cannot be written.
         """
         self.recorder.close()
-        summary = self._summary()
+        summary = self.summary = self._summary()
         error = self.recorder.write_summary(summary)
         if error is not None:
             summary["recording"]["errors"].append(error)
@@ -368,13 +376,21 @@ class Controller:
         return True
 
     def _disable_after_failed_enable(self) -> None:
-        """Leave no drive armed after the enable request: IDLE, or e-stop if that fails."""
-        try:
-            self.driver.disable()
-            self.driver.await_idle(self.clock, self.dt)  # bounded; confirmed in the log
-        except CommunicationError as exc:
-            self._record_fault("communication", f"disable after a failed enable: {exc}")
-            self._emergency(str(exc))
+        """Leave no drive armed after the enable request: IDLE confirmed, or e-stop."""
+        self._shut_down(estop=False)
+
+    def _shut_down(self, *, estop: bool) -> None:
+        """IDLE (or e-stop) every drive and wait, bounded, for each to confirm; a drive
+        that does not confirm after a retry and an e-stop is a fault naming it."""
+        report = self.driver.shut_down(self.clock, self.dt, estop=estop)
+        self.shutdown = report
+        for err in report.errors:
+            self._record_fault("communication", f"while disabling: {err}")
+        if report.unconfirmed:
+            self._record_fault(
+                "disable", f"drives {', '.join(report.unconfirmed)} did not confirm they are "
+                f"disarmed (no IDLE heartbeat / exit reply within {report.wait_s:.3g} s after "
+                "the request, a retry and an e-stop)")
 
     def _sleep_tick(self, k: int) -> float:
         deadline = self._t_start + k * self.dt
@@ -827,13 +843,11 @@ class Controller:
                 if stopped_at is not None and (self._k - stopped_at >= hold_ticks
                                                or self._stop_requests > requests):
                     break
-            self.driver.disable()
-            # Bounded: the drives' heartbeats confirm IDLE (and the CAN log shows it).
-            self.driver.await_idle(self.clock, self.dt)
         except CommunicationError as exc:
             self._record_fault("communication", f"during the controlled stop: {exc}")
             self._emergency(str(exc))
             return
+        self._shut_down(estop=False)
         self.stop_time_s = self.clock.now() - t_fault
         self._transition(State.FAULT if fault else State.READY,
                          f"stopped and disabled ({reason})")
@@ -845,10 +859,7 @@ class Controller:
 
     def _emergency(self, reason: str) -> None:
         """The bus cannot carry a controlled stop: e-stop what can be reached."""
-        try:
-            self.driver.estop()
-        except CommunicationError as exc:
-            self._record_fault("communication", f"e-stop failed: {exc}")
+        self._shut_down(estop=True)
         self._transition(State.FAULT, f"emergency stop: {reason}")
 
     # --------------------------------------------------------------- summary
@@ -873,6 +884,7 @@ class Controller:
         except ValueError:
             load = None
         return {
+            "schema_version": SUMMARY_SCHEMA_VERSION,
             "scene": self.scene.name,
             "space": self.scene.space,
             "rate_hz": self.rate_hz,
@@ -888,7 +900,8 @@ class Controller:
                 for j, (n_, u) in enumerate(zip(names, self._joint_units, strict=True))
             },
             "faults": self.faults,
-            "transitions": [t.__dict__ for t in self.transitions],
+            "transitions": [{"t_s": t.t, "old": t.old, "new": t.new, "reason": t.reason}
+                            for t in self.transitions],
             "bus_load": load,
             "tick_compute_s": st.times.summary("compute"),
             "tick_stage_s": {k: v for k in STAGES if (v := st.times.summary(k)) is not None},
@@ -906,4 +919,11 @@ class Controller:
             "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
                                 if k != "mit_clamps"},
             "recording": recording,
+            "drive_watchdog": self.driver.watchdog_summary(),
+            "disabled_confirmed": (dict.fromkeys(names, False) if self.shutdown is None
+                                   else dict(self.shutdown.confirmed)),
+            "shutdown": None if self.shutdown is None else {
+                "retried": list(self.shutdown.retried),
+                "estopped": list(self.shutdown.estopped),
+                "wait_s": self.shutdown.wait_s},
         }

@@ -1,12 +1,17 @@
 """Recording of a run: telemetry CSV, the raw CAN traffic, and ``summary.json``.
 
 * ``telemetry.csv`` — one row per control tick, columns in :data:`TELEMETRY_COLUMNS`
-  (SI units in the names; README *Recording*).  The tick copies its row into a
-  preallocated ring; a writer thread formats and writes the rows, at least every
-  half second, so no tick formats or touches a file.
+  (SI units in the names; ``wristctl schema telemetry`` prints each column's unit and
+  meaning).  ``t_s`` is the controller clock [s] from the enable request, read in each
+  tick right after the bus was drained: the instant of the feedback columns, and of
+  the setpoint sent in the same tick.  The tick copies its row into a preallocated
+  ring; a writer thread formats and writes the rows, at least every half second, so
+  no tick formats or touches a file.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
   by ``can.LogReader`` and ``can.player``), stamped with the controller's clock and
-  written by the same thread.
+  written by the same thread.  The bus is one channel: sent and received frames carry
+  the same number, python-can's (the SocketCAN interface number plus one:
+  ``can0``/``vcan0`` → 1, ``can1`` → 2; every other interface → 1; :func:`log_channel`).
 * ``summary.json`` — written by the controller at the end.
 
 :meth:`Recorder.close` writes what is left and closes everything and is safe to call
@@ -25,6 +30,7 @@ import io
 import json
 import math
 import os
+import re
 import threading
 import time
 from collections.abc import Callable
@@ -51,6 +57,29 @@ TELEMETRY_COLUMNS: tuple[str, ...] = (
 COLUMN = {name: i for i, name in enumerate(TELEMETRY_COLUMNS)}
 
 
+# Columns written as integers (the segment index, -1 while stopping; dwell 0/1).
+INTEGER_COLUMNS: tuple[str, ...] = ("segment", "dwell")
+
+
+_SOCKETCAN_NAME = re.compile(r"^v?x?can(\d+)$")
+
+
+def log_channel(bus: can.BusABC) -> int:
+    """The 0-based channel number a bus's frames are logged with.
+
+    A SocketCAN name (``can1``, ``vcan0``) gives its number; every other bus (the
+    in-process virtual wrist, python-can's ``virtual``, ``udp_multicast``, vendor
+    interfaces) is channel 0.  python-can's ASC writer adds one, so ``can.asc`` reads
+    channel 1 for ``can0`` and for every non-SocketCAN bus, 2 for ``can1``.
+    """
+    name = getattr(bus, "channel", None)
+    if isinstance(name, str):
+        m = _SOCKETCAN_NAME.match(name)
+        if m is not None:
+            return int(m.group(1))
+    return 0
+
+
 class RecordingBus(can.BusABC):
     """A pass-through bus that logs every frame sent and received.
 
@@ -62,13 +91,16 @@ class RecordingBus(can.BusABC):
         Receives a copy of each frame (e.g. a ``can.Logger``).
     clock : callable
         Time stamp source [s] for the log.
+    channel : int
+        The one channel number every logged frame carries (:func:`log_channel`).
     """
 
     def __init__(self, bus: can.BusABC, listener: can.Listener | None,
-                 clock: Callable[[], float]) -> None:
+                 clock: Callable[[], float], channel: int = 0) -> None:
         self._inner = bus
         self._listener = listener
         self._clock = clock
+        self._channel = int(channel)
         self.channel_info = f"recording({getattr(bus, 'channel_info', '?')})"
         super().__init__(channel=None)
 
@@ -78,6 +110,7 @@ class RecordingBus(can.BusABC):
         entry = copy.copy(msg)
         entry.timestamp = self._clock()
         entry.is_rx = is_rx
+        entry.channel = self._channel
         self._listener.on_message_received(entry)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -346,8 +379,11 @@ class Recorder:
             lines = []
             for r in self._ring[a % self._cap:a % self._cap + n].tolist():
                 state = names[int(r[st])]
+                ints = [(i, r[i]) for i in _INTS if r[i] == r[i]]  # filled integer columns
                 r[:] = ["" if v != v else repr(v) for v in r]
                 r[st] = state
+                for i, v in ints:
+                    r[i] = str(int(v))
                 lines.append(",".join(r))
             kept = self._telemetry.write(_EOL.join(lines) + _EOL)
             if kept is not None:
@@ -454,6 +490,8 @@ class Recorder:
         self._can.close()
 
 
+_INTS = tuple(COLUMN[c] for c in INTEGER_COLUMNS)
+"""Telemetry columns written as integers (empty when never filled, as every other)."""
 _EOL = "\r\n"
 """Line ending of telemetry.csv (the csv module's, as before)."""
 _BATCH = 16
