@@ -32,6 +32,7 @@ import pytest
 import yaml
 
 from wristctl.paths import default_config_file
+from wristctl.schema import validate_summary
 from wristctl.sim.process import SimProcess
 
 BUS = os.environ.get("WRISTCTL_HIL_BUS")
@@ -453,6 +454,7 @@ def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
     assert occluded is not None and int(occluded[1]) > 0, log
     assert stream["invalid"] == int(occluded[1]) and stream["rejected"] == 0, stream
     assert stream["received"] >= tracking["samples"], stream
+    validate_summary(summary)  # pose_stream included
     # The frames crossed the adapter: it accepted the host's and passed the drives'.
     accepted = re.search(r"(\d+) host frames accepted, (\d+) refused", log)
     assert accepted is not None and int(accepted[1]) > 100 and int(accepted[2]) == 0, log
@@ -527,3 +529,4 @@ def test_slcan_run_takes_its_palm_pose_from_mocap(sim_factory, tmp_path: Path) -
     tracking = summary["tracking_error_deg"]
     assert tracking["samples"] > 10
     assert tracking["max"] > 10.0  # against the mock's 20° palm, not the wrist's own
+    validate_summary(summary)

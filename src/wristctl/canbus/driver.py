@@ -108,11 +108,11 @@ class EnableTimeout(CommunicationError):
     timeout_s : float
     """
 
-    def __init__(self, missing: Sequence[str], timeout_s: float) -> None:
+    def __init__(self, missing: Sequence[str], timeout_s: float, hint: str = "") -> None:
         self.missing = tuple(missing)
         self.timeout_s = timeout_s
         super().__init__(f"drives {list(self.missing)} not in closed loop with fresh "
-                         f"feedback within {timeout_s} s")
+                         f"feedback within {timeout_s} s" + (f": {hint}" if hint else ""))
 
 
 class EndpointTableMismatch(ConfigError):
@@ -628,10 +628,20 @@ class MotorDriver:
         -------
         int
             Frames taken from the bus (handled or counted as ignored).
+
+        Raises
+        ------
+        CommunicationError
+            The bus failed to deliver a frame (naming the bus).
         """
         n = 0
         while n < max_frames:
-            msg = self._bus.recv(timeout=0.0)
+            try:
+                msg = self._bus.recv(timeout=0.0)
+            except can.CanError as exc:  # e.g. a malformed udp_multicast datagram
+                raise CommunicationError(
+                    f"receiving from {getattr(self._bus, 'channel_info', 'the bus')}: {exc}"
+                ) from exc
             if msg is None:
                 break
             self.handle(msg)

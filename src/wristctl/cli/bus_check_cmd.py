@@ -8,6 +8,7 @@ its last heartbeat read IDLE.
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from wristctl.canbus.endpoints import (
     version_text,
 )
 from wristctl.canbus.odrive import AxisState
-from wristctl.cli.bus_options import add_bus_options, open_bus
+from wristctl.cli.bus_options import VIRTUAL_HINT, add_bus_options, bus_config, open_bus
 from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float, print_json
 from wristctl.config.motors import MotorsConfig, load_motors_config
@@ -175,7 +176,14 @@ def run(args: argparse.Namespace) -> int:
                   f"{r.axis_state or '-':<22} {hb:>13} {enc:>11}  {r.fw_version or '-':<9} "
                   f"{r.hw_version or '-':<9} {table_ok:<6} {_watchdog(r):<14} {errors}")
         print("rates: measured/expected; watchdog: as read back over SDO")
+    if not any(r.answered for r in reports) and _is_virtual(args):
+        print(f"wristctl bus-check: nothing answered: {VIRTUAL_HINT}", file=sys.stderr)
     return 0 if all(r.ok for r in reports) else 1
+
+
+def _is_virtual(args: argparse.Namespace) -> bool:
+    config = bus_config(args) or {}
+    return config.get("interface") == "virtual"
 
 
 def _watchdog(r: MotorReport) -> str:

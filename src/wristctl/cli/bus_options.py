@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import re
+import sys
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -77,6 +78,27 @@ def _configured_interface(given: dict[str, Any]) -> Any:
         if value:
             return value
     return None
+
+
+def bus_source(args: argparse.Namespace) -> str:
+    """Where the bus's interface came from, for the line that names the bus."""
+    import can.util  # python-can loads when a command opens a bus
+
+    if _given(args).get("interface"):
+        return "--interface"
+    if can.rc.get("interface") or can.rc.get("bustype"):
+        return "python-can's can.rc"
+    env = can.util.load_environment_config()
+    if env.get("interface") or env.get("bustype"):
+        return "the CAN_INTERFACE environment variable"
+    return "python-can's configuration file (can.ini, ~/.canrc or CAN_CONFIG)"
+
+
+#: Said wherever a ``virtual`` bus is used: it does not reach another process.
+VIRTUAL_HINT = ("python-can's 'virtual' interface is a bus inside one process: a `wristctl "
+                "sim` (or a drive) in another process cannot answer on it; use socketcan "
+                "(vcan0) or udp_multicast between processes, or leave out the bus options to "
+                "run on the built-in virtual wrist")
 
 
 def bus_config(args: argparse.Namespace) -> dict[str, Any] | None:
@@ -142,6 +164,9 @@ def open_bus(
             )
         return default()
     where = f"{config.get('interface')}:{config.get('channel')}"
+    source = bus_source(args)
+    if source != "--interface":  # a bus the command line did not name: say where from
+        print(f"wristctl: CAN bus {where} (interface from {source})", file=sys.stderr)
     try:
         bus = can.Bus(**config)
         if config.get("interface") == "slcan":
@@ -221,10 +246,21 @@ def uses_real_bus(args: argparse.Namespace) -> bool:
     return real
 
 
+def _pose_address(text: str) -> str:
+    """argparse type of ``--pose-udp``: checked when read, kept as written."""
+    from wristctl.pose_stream import parse_address
+
+    try:
+        parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def add_pose_option(parser: argparse.ArgumentParser) -> None:
     """``--pose-udp HOST:PORT`` or ``--mocap SYSTEM[:HOST]`` (with ``--mocap-option``
     and ``--mocap-config``): the palm pose on a real bus."""
-    parser.add_argument("--pose-udp", metavar="HOST:PORT",
+    parser.add_argument("--pose-udp", metavar="HOST:PORT", type=_pose_address,
                         help="read the palm pose (motion capture) from pose datagrams on this "
                              "UDP address (wristctl.pose_stream; `wristctl sim --pose-udp` "
                              "publishes them), e.g. 127.0.0.1:5005")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import sys
 from pathlib import Path
@@ -148,7 +149,7 @@ def zero(args: argparse.Namespace) -> int:
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.calibration.zero import zero_session
     from wristctl.interrupts import StopFlag, signals_request_stop
-    from wristctl.outputs import check_record_dir, start_record_dir
+    from wristctl.outputs import check_record_dir, claim_record_dir
 
     real = uses_real_bus(args)
     if not real:
@@ -159,8 +160,6 @@ def zero(args: argparse.Namespace) -> int:
         check_record_dir(args.record, overwrite=args.overwrite)
     apply_realtime_options(args, "calibrate zero",
                            real_time=real or bool(getattr(args, "realtime", False)))
-    if args.record:
-        start_record_dir(args.record)
     settings = load_calibration_settings(overlays=[args.settings] if args.settings else []).zero
     announce("calibrate zero")
     stop = StopFlag()
@@ -168,7 +167,8 @@ def zero(args: argparse.Namespace) -> int:
     kwargs = dict(plant=plant, sim=sim, calibration=args.calibration, use_pose=not args.no_pose,
                   settings=settings, record_dir=args.record, progress=_say, stop=stop,
                   endpoints=endpoints, drive_watchdog=drive_watchdog)
-    with signals_request_stop(stop):
+    with (claim_record_dir(args.record, overwrite=args.overwrite) if args.record
+          else contextlib.nullcontext()), signals_request_stop(stop):
         if real:
             with open_bus(args) as bus, open_pose_source(args) as poses:
                 result = zero_session(bus=bus, pose_source=poses, **kwargs)
@@ -196,7 +196,8 @@ def sweep(args: argparse.Namespace) -> int:
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.calibration.sweep import run_sweep
     from wristctl.cli.run_cmd import print_summary, summary_exit_code
-    from wristctl.outputs import check_record_dir, partial_reason, start_record_dir
+    from wristctl.errors import ConfigError, UnreachableTarget
+    from wristctl.outputs import check_record_dir, claim_record_dir, partial_reason
     from wristctl.progress import SceneProgress
 
     real = uses_real_bus(args)
@@ -206,8 +207,9 @@ def sweep(args: argparse.Namespace) -> int:
     check_record_dir(args.record, overwrite=args.overwrite)
     apply_realtime_options(args, "calibrate sweep",
                            real_time=real or bool(getattr(args, "realtime", False)))
-    start_record_dir(args.record)
-    settings = load_calibration_settings(overlays=[args.settings] if args.settings else []).sweep
+    calibration_settings = load_calibration_settings(
+        overlays=[args.settings] if args.settings else [])
+    settings = calibration_settings.sweep
     announce("calibrate sweep")
     progress = SceneProgress()
     progress.update("  planning the sweep grid and checking it offline")
@@ -218,11 +220,19 @@ def sweep(args: argparse.Namespace) -> int:
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
                   progress=progress, load=load, gravity_m_s2=args.gravity,
                   endpoints=endpoints, drive_watchdog=drive_watchdog)
-    if real:
-        with open_bus(args) as bus, open_pose_source(args) as poses:
-            summary = run_sweep(args.record, bus=bus, pose_source=poses, **kwargs)
-    else:
-        summary = run_sweep(args.record, **kwargs)
+    with claim_record_dir(args.record, overwrite=args.overwrite):
+        try:
+            if real:
+                with open_bus(args) as bus, open_pose_source(args) as poses:
+                    summary = run_sweep(args.record, bus=bus, pose_source=poses, **kwargs)
+            else:
+                summary = run_sweep(args.record, **kwargs)
+        except UnreachableTarget as exc:  # the offline check of the grid, before motion
+            raise ConfigError(
+                calibration_settings.source, "sweep.capstan_amplitude_rad",
+                f"the sweep grid leaves the motors' range ({exc}); lower "
+                "sweep.capstan_amplitude_rad (or sweep.m3_levels_m), or widen motors.yaml's "
+                "position range") from None
     progress.close()
     if args.json:
         print_json(summary)
@@ -255,7 +265,9 @@ def fit(args: argparse.Namespace) -> int:
     for r in args.recordings:
         if not (Path(r) / "telemetry.csv").is_file():
             raise UsageError(f"{r}: not a recording directory (no telemetry.csv)")
-        why = partial_reason(read_summary(r))
+        summary = read_summary(r)
+        why = ("no summary.json: cannot tell whether it is complete (a run killed before "
+               "its end writes none)") if summary is None else partial_reason(summary)
         if why is not None and not args.allow_partial:
             raise UsageError(f"{r}: a partial recording ({why}); record it again, or add "
                              "--allow-partial to fit the dwells it has")

@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import signal
 import sys
 import tempfile
 from pathlib import Path
 
+from wristctl.canbus.driver import EnableTimeout
 from wristctl.cli.bus_options import (
+    VIRTUAL_HINT,
     add_bus_options,
     add_endpoint_options,
     add_plant_options,
     add_pose_option,
+    bus_config,
     endpoint_choice,
     open_bus,
     open_pose_source,
@@ -83,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene
     from wristctl.control.settings import load_controller_settings
-    from wristctl.outputs import check_record_dir, start_record_dir
+    from wristctl.outputs import check_record_dir, claim_record_dir
 
     if args.plot and not args.record:
         raise UsageError("--plot draws into the record folder: add --record DIR")
@@ -98,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
     real_bus = uses_real_bus(args)
     if not real_bus:
         refuse_mocap_on_virtual_wrist(args)
+    if args.pose_udp is not None and not real_bus:
+        raise UsageError("--pose-udp reads the palm pose on a real bus; the built-in virtual "
+                         "wrist brings its own motion capture (add the bus options, or drop "
+                         "--pose-udp)")
     if real_bus and args.realtime:
         raise UsageError("--realtime applies to the built-in virtual wrist; a real bus is "
                          "always real time")
@@ -125,20 +133,27 @@ def run(args: argparse.Namespace) -> int:
     if args.mcap and not record:  # the MCAP file is written from a recording
         scratch = tempfile.TemporaryDirectory(prefix="wristctl-run-")  # removed when dropped
         record = scratch.name
-    if record:
-        start_record_dir(record)
-    if real_bus:
-        with open_bus(args) as bus, open_pose_source(args) as poses:
-            summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
-                                record_dir=record, calibration=args.calibration,
-                                progress=progress, prepared=prepared, pose_source=poses,
+    with (claim_record_dir(record, overwrite=args.overwrite) if record
+          else contextlib.nullcontext()):
+        if real_bus:
+            with open_bus(args) as bus, open_pose_source(args) as poses:
+                try:
+                    summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
+                                        record_dir=record, calibration=args.calibration,
+                                        progress=progress, prepared=prepared,
+                                        pose_source=poses, endpoints=endpoints,
+                                        drive_watchdog=drive_watchdog)
+                except EnableTimeout as exc:
+                    if (bus_config(args) or {}).get("interface") != "virtual":
+                        raise
+                    raise EnableTimeout(exc.missing, exc.timeout_s,
+                                        hint=VIRTUAL_HINT) from exc
+        else:
+            plant, sim = virtual_plant(args)
+            summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
+                                plant=plant, sim=sim, calibration=args.calibration,
+                                realtime=args.realtime, progress=progress, prepared=prepared,
                                 endpoints=endpoints, drive_watchdog=drive_watchdog)
-    else:
-        plant, sim = virtual_plant(args)
-        summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
-                            plant=plant, sim=sim, calibration=args.calibration,
-                            realtime=args.realtime, progress=progress, prepared=prepared,
-                            endpoints=endpoints, drive_watchdog=drive_watchdog)
     progress.close()
     if args.json:
         print_json(summary)
@@ -158,14 +173,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def summary_exit_code(summary: dict) -> int:
-    """0 for a complete run, 1 when a fault ended it, 128 + signal when interrupted;
-    1 whenever a drive did not confirm it is disarmed (an interrupted run included)."""
+    """0 for a complete run, 1 when a fault ended it or a recording file could not be
+    written, 128 + signal when interrupted; 1 whenever a drive did not confirm it is
+    disarmed (an interrupted run included)."""
     if not all((summary.get("disabled_confirmed") or {}).values()):
         return 1
     interrupted = summary.get("interrupted")
     if interrupted:
         return exit_code(signal.Signals[interrupted["signal"]])
-    return 0 if not summary["faults"] else 1
+    failed = (summary.get("recording") or {}).get("errors")
+    return 0 if not summary["faults"] and not failed else 1
 
 
 def _print_plan(s: dict) -> None:
@@ -195,9 +212,15 @@ def print_summary(s: dict) -> None:
                    for key, value in v.items() if key.startswith("max_"))
     print(f"  following error max: {fe}")
     tc, la = s["tick_compute_s"], s["lateness_s"]
-    print(f"  tick compute p50 {tc['p50'] * 1e6:.0f} us, p99 {tc['p99'] * 1e6:.0f} us; "
-          f"lateness p99 {la['p99'] * 1e6:.0f} us; overruns {s['overruns']}; "
-          f"bus load {s['bus_load'] * 100:.1f} %" if s["bus_load"] is not None else "")
+    parts = []
+    if tc is not None:  # None when the run stopped before its first tick
+        parts.append(f"tick compute p50 {tc['p50'] * 1e6:.0f} us, p99 {tc['p99'] * 1e6:.0f} us")
+    if la is not None:
+        parts.append(f"lateness p99 {la['p99'] * 1e6:.0f} us")
+    parts.append(f"overruns {s['overruns']}")
+    if s["bus_load"] is not None:
+        parts.append(f"bus load {s['bus_load'] * 100:.1f} %")
+    print("  " + "; ".join(parts))
     if not s.get("drive_watchdog", {}).get("checked", True):
         print("  drive watchdog NOT armed (--no-drive-watchdog)")
     if s.get("interrupted"):
@@ -208,3 +231,12 @@ def print_summary(s: dict) -> None:
             print(f"  FAULT at {f['t_s']:.3f} s ({f['kind']}): {f['detail']}")
     elif not s.get("interrupted"):
         print("  no faults")
+    rec = s.get("recording") or {}
+    for error in rec.get("errors", ()):
+        print(f"  RECORDING FAILED: {error}")
+    if rec.get("errors"):
+        print(f"  kept {rec['rows_written']} telemetry rows and {rec['frames_written']} CAN "
+              "frames (the files end at the last whole line)")
+    if not rec.get("errors") and (rec.get("rows_lost") or rec.get("frames_lost")):
+        print(f"  WARNING: the recording's writer fell behind: {rec['rows_lost']} telemetry "
+              f"rows and {rec['frames_lost']} CAN frames were not recorded")

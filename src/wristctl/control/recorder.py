@@ -4,35 +4,41 @@
   (SI units in the names; ``wristctl schema telemetry`` prints each column's unit and
   meaning).  ``t_s`` is the controller clock [s] from the enable request, read in each
   tick right after the bus was drained: the instant of the feedback columns, and of
-  the setpoint sent in the same tick.  Rows are buffered in a preallocated
-  array and written in blocks, so a tick never allocates.
+  the setpoint sent in the same tick.  The tick copies its row into a preallocated
+  ring; a writer thread formats and writes the rows, at least every half second, so
+  no tick formats or touches a file.
 * ``can.asc`` — every frame sent and received, in python-can's ASC format (readable
-  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock.  The
-  bus is one channel: sent and received frames carry the same number, python-can's
-  (the SocketCAN interface number plus one: ``can0``/``vcan0`` → 1, ``can1`` → 2;
-  every other interface → 1; :func:`log_channel`).
+  by ``can.LogReader`` and ``can.player``), stamped with the controller's clock and
+  written by the same thread.  The bus is one channel: sent and received frames carry
+  the same number, python-can's (the SocketCAN interface number plus one:
+  ``can0``/``vcan0`` → 1, ``can1`` → 2; every other interface → 1; :func:`log_channel`).
 * ``summary.json`` — written by the controller at the end.
 
-:meth:`Recorder.close` flushes and closes everything and is safe to call twice: it
-runs on every path out of a run, faults and Ctrl-C included.
+:meth:`Recorder.close` writes what is left and closes everything and is safe to call
+twice: it runs on every path out of a run, faults and Ctrl-C included.  A write that
+fails (a full disk) is kept in :attr:`Recorder.error` naming the file, never raised
+from the tick; the summary's ``recording`` reports it with the rows and frames lost.
 """
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import copy
-import csv
 import datetime
+import io
 import json
 import math
+import os
 import re
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import can
 import numpy as np
-
-from wristctl.control.timing import RowBlock
 
 TELEMETRY_COLUMNS: tuple[str, ...] = (
     "t_s", "state", "segment", "dwell",
@@ -49,6 +55,8 @@ TELEMETRY_COLUMNS: tuple[str, ...] = (
     "tick_compute_s",
 )
 COLUMN = {name: i for i, name in enumerate(TELEMETRY_COLUMNS)}
+
+
 # Columns written as integers (the segment index, -1 while stopping; dwell 0/1).
 INTEGER_COLUMNS: tuple[str, ...] = ("segment", "dwell")
 
@@ -129,8 +137,9 @@ class RunASCWriter(can.ASCWriter):
     1970 date in the ``Begin Triggerblock`` line; the relative times are unchanged.
     """
 
-    def __init__(self, path: str | Path, started: datetime.datetime | None = None) -> None:
-        super().__init__(str(path))
+    def __init__(self, file: str | Path | TextIO,
+                 started: datetime.datetime | None = None) -> None:
+        super().__init__(file if hasattr(file, "write") else str(file))
         self._started = started or datetime.datetime.now()
 
     def log_event(self, message: str, timestamp: float | None = None) -> None:
@@ -143,81 +152,355 @@ class RunASCWriter(can.ASCWriter):
         super().log_event(message, timestamp)
 
 
+class _TextBuffer(io.StringIO):
+    """Where the ASC writer formats: the recorder's writer takes the text out and
+    writes it to the file itself, so a failed write is handled in one place."""
+
+    def close(self) -> None:
+        """Kept open: the text written by the ASC writer's ``stop`` is still taken."""
+
+    def take(self) -> str:
+        """The text written since the last call."""
+        text = self.getvalue()
+        self.seek(0)
+        self.truncate(0)
+        return text
+
+
+class _Sink:
+    """One output file written in whole pieces with ``os.write``.
+
+    A write that fails (a full disk, a file-size limit) truncates the file back to
+    the end of the last whole piece, so what was written stays readable, and keeps
+    the error (naming the file); later writes are dropped.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.size = 0
+        self.error: str | None = None
+
+    def write(self, text: str) -> int | None:
+        """Append ``text``; returns None when all of it was written, else how many of
+        its lines were kept (the file is cut after the last whole line that reached
+        it) and :attr:`error` is set."""
+        if self.error is not None:
+            return 0
+        data = text.encode("utf-8")
+        view = memoryview(data)
+        done = 0
+        try:
+            while done < len(data):
+                done += os.write(self.fd, view[done:])
+        except OSError as exc:
+            self.error = f"could not write {self.path}: {exc.strerror or exc}"
+            kept = data.rfind(b"\n", 0, done) + 1
+            with contextlib.suppress(OSError):
+                os.ftruncate(self.fd, self.size + kept)
+            self.size += kept
+            return data.count(b"\n", 0, kept)
+        self.size += len(data)
+        return None
+
+    def close(self) -> None:
+        """Close the file (its content is already with the operating system)."""
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+class FrameQueue(can.Listener):
+    """A listener that only queues frames: the recorder's writer thread logs them.
+
+    The tick that sends or receives a frame pays one ``deque.append``; the ASC
+    formatting and the file write happen on the writer thread.  Beyond ``capacity``
+    waiting frames a frame is counted in :attr:`dropped` instead of queued.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.frames: collections.deque[can.Message] = collections.deque()
+        self.capacity = int(capacity)
+        self.dropped = 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        """Queue ``msg`` for the writer (or count it as dropped when the queue is full)."""
+        if len(self.frames) >= self.capacity:
+            self.dropped += 1
+            return
+        self.frames.append(msg)
+
+    def stop(self) -> None:
+        """Nothing to close: the recorder owns the file."""
+
+
 class Recorder:
-    """Writes a run's telemetry and CAN log into ``directory``.
+    """Writes a run's telemetry and CAN log into ``directory`` from a writer thread.
+
+    The control tick only copies its row into a preallocated ring (:meth:`put`,
+    :meth:`commit`) and queues its frames (:attr:`can_logger`); a writer thread
+    formats and writes them, woken when ``flush_rows`` rows wait and at least every
+    ``flush_interval_s``, flushing both files each time, so a killed process loses
+    at most that long of recording.  A writer that falls behind never stalls the
+    tick: a row or frame that finds the ring full is counted as lost
+    (:meth:`report`), unless ``lossless`` (a simulated clock, where waiting costs
+    no deadline), which waits for room.
+
+    A write that fails (a full disk) stops the writer and is kept in
+    :attr:`error`, naming the file; the controller polls it and stops the run.
 
     Parameters
     ----------
     directory : Path or None
         Output folder (created); None keeps nothing on disk but still counts rows.
     flush_rows : int
-        Rows buffered between writes.
+        Rows waiting that wake the writer before its interval.
     state_names : sequence of str
         Names of the integer state codes written into the ``state`` column.
+    flush_interval_s : float
+        The longest time between two writes [s] (wall clock).
+    buffer_rows : int, optional
+        Ring capacity [rows] (default 16 × ``flush_rows``); as many frames may wait.
     """
 
     def __init__(self, directory: Path | None, flush_rows: int,
-                 state_names: tuple[str, ...]) -> None:
+                 state_names: tuple[str, ...], *, flush_interval_s: float = 0.5,
+                 buffer_rows: int | None = None) -> None:
+        if flush_rows < 1 or not flush_interval_s > 0:
+            raise ValueError(f"need flush_rows >= 1 and flush_interval_s > 0, got "
+                             f"{flush_rows}, {flush_interval_s}")
+        cap = max(int(buffer_rows or 16 * flush_rows), flush_rows)
         self.directory = directory
-        self._block = RowBlock(flush_rows, len(TELEMETRY_COLUMNS), self._write)
-        self.row = self._block.row
-        self.put = self._block.put
-        self.commit = self._block.commit
-        self.rows_written = 0
+        self._ring = np.full((cap, len(TELEMETRY_COLUMNS)), np.nan)
+        self._spill = np.full(len(TELEMETRY_COLUMNS), np.nan)  # a row with no room
+        self._cap = cap
+        self._head = 0  # rows committed (the tick's count)
+        self._tail = 0  # rows handed to the file (the writer's count)
+        self._flushed = 0  # rows flushed to the operating system
+        self._pending: np.ndarray | None = None  # the row put and not yet committed
+        self._wake_at = flush_rows
+        self._flush_rows = int(flush_rows)
+        self._interval = float(flush_interval_s)
+        self.rows_lost = 0
+        self.rows_written = 0  # rows in telemetry.csv (rows handed on, without a file)
+        self.lossless = False
         self._states = state_names
-        self._file = None
-        self._writer = None
-        self.can_logger: can.Listener | None = None
+        self.error: str | None = None
+        self.errors: list[str] = []
         self.closed = False
+        self.can_logger: FrameQueue | None = None
+        self._telemetry: _Sink | None = None
+        self._can: _Sink | None = None
+        self._asc: RunASCWriter | None = None
+        self._thread: threading.Thread | None = None
+        self._wake = threading.Event()
+        self._room = threading.Condition()
+        self._stopping = False
+        self.frames_written = 0
         if directory is not None:
             directory.mkdir(parents=True, exist_ok=True)
-            self._file = (directory / "telemetry.csv").open("w", newline="", encoding="utf-8")
-            self._writer = csv.writer(self._file)
-            self._writer.writerow(TELEMETRY_COLUMNS)
-            self.can_logger = RunASCWriter(directory / "can.asc")
+            self._telemetry = _Sink(directory / "telemetry.csv")
+            self._can = _Sink(directory / "can.asc")
+            if self._telemetry.write(",".join(TELEMETRY_COLUMNS) + _EOL) is not None:
+                self._error(self._telemetry.error)
+            self._asc_text = _TextBuffer()
+            self._asc = RunASCWriter(self._asc_text)
+            self.can_logger = FrameQueue(cap * 4)
+            self._thread = threading.Thread(target=self._run_writer, name="wristctl-recorder",
+                                            daemon=True)
+            self._thread.start()
 
-    def _write(self, rows: np.ndarray) -> None:
-        if self._writer is not None:
-            st = COLUMN["state"]
-            ints = [COLUMN[c] for c in INTEGER_COLUMNS]
-            for r in rows:
-                values = [_fmt(v) for v in r]
-                values[st] = self._states[int(r[st])]
-                for i in ints:
-                    if not math.isnan(r[i]):
-                        values[i] = str(int(r[i]))
-                self._writer.writerow(values)
-            self._file.flush()
-        self.rows_written += len(rows)
+    # ------------------------------------------------------------- the tick's side
+    def row(self) -> np.ndarray:
+        """The next row (NaN-filled); fill the columns that apply, then :meth:`commit`."""
+        r = self._slot()
+        r.fill(np.nan)
+        return r
 
-    def flush(self) -> None:
-        """Write buffered rows (``row()``/``commit()``) and flush the files."""
-        self._block.drain()
-        if self.can_logger is not None and hasattr(self.can_logger, "file"):
-            f = self.can_logger.file
-            if f is not None and not f.closed:
-                f.flush()
+    def put(self, values: np.ndarray) -> np.ndarray:
+        """Copy a whole row into the next slot and return it (commit it afterwards)."""
+        r = self._slot()
+        r[:] = values
+        return r
 
-    def write_summary(self, summary: dict[str, Any]) -> None:
-        """Write ``summary.json`` (strict JSON: NaN becomes null)."""
-        if self.directory is not None:
-            (self.directory / "summary.json").write_text(
-                json.dumps(_clean(summary), indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    def _slot(self) -> np.ndarray:
+        h = self._head
+        if h - self._tail >= self._cap and self.lossless and self._thread is not None:
+            self._wait_for_room(h)
+        if h - self._tail >= self._cap:
+            self._pending = self._spill
+        else:
+            self._pending = self._ring[h % self._cap]
+        return self._pending
+
+    def commit(self) -> None:
+        """Keep the row; wakes the writer once ``flush_rows`` rows wait."""
+        if self._pending is self._spill:
+            self.rows_lost += 1
+        else:
+            self._head += 1
+            if self._thread is None:
+                self._tail = self._head
+                self.rows_written = self._head
+            elif self._head >= self._wake_at:
+                self._wake_at = self._head + self._flush_rows
+                self._wake.set()
+        self._pending = None
+
+    def _wait_for_room(self, h: int) -> None:
+        with self._room:
+            while (h - self._tail >= self._cap and self.error is None
+                   and self._thread.is_alive()):
+                self._wake.set()
+                self._room.wait(0.1)
+
+    # ----------------------------------------------------------- the writer's side
+    def _run_writer(self) -> None:
+        while True:
+            self._wake.wait(self._interval)
+            self._wake.clear()
+            stopping = self._stopping
+            if self._telemetry.error is not None:
+                self._discard_rows()
+            self._write_pending()
+            if stopping:
+                return
+
+    def _write_pending(self) -> None:
+        """Write what waits, in small batches (the tick's thread gets the interpreter
+        between them); each batch reaches the operating system in one write."""
+        st = COLUMN["state"]
+        names = self._states
+        head = self._head
+        while self._tail < head:
+            a = self._tail
+            n = min(_BATCH_LOSSLESS if self.lossless else _BATCH, head - a,
+                    self._cap - a % self._cap)
+            lines = []
+            for r in self._ring[a % self._cap:a % self._cap + n].tolist():
+                state = names[int(r[st])]
+                ints = [(i, r[i]) for i in _INTS if r[i] == r[i]]  # filled integer columns
+                r[:] = ["" if v != v else repr(v) for v in r]
+                r[st] = state
+                for i, v in ints:
+                    r[i] = str(int(v))
+                lines.append(",".join(r))
+            kept = self._telemetry.write(_EOL.join(lines) + _EOL)
+            if kept is not None:
+                self.rows_written += kept
+                self._error(self._telemetry.error)
+                with self._room:
+                    self._tail = a + kept
+                self._discard_rows()
+                break
+            self.rows_written += n
+            with self._room:
+                self._tail = a + n
+                self._room.notify_all()
+            time.sleep(0)
+        frames = self.can_logger.frames
+        while frames:
+            k = 0
+            while frames and k < _BATCH:
+                self._asc.on_message_received(frames.popleft())
+                k += 1
+            kept = self._can.write(self._asc_text.take())
+            if kept is None:
+                self.frames_written += k
+            else:  # one line a frame (the first piece also holds the header's lines)
+                self.frames_written += min(k, kept)
+                self._error(self._can.error)
+                self.can_logger.dropped += k - min(k, kept) + len(frames)
+                frames.clear()
+            time.sleep(0)
+        with self._room:
+            self._flushed = head
+            self._room.notify_all()
+
+    def _error(self, error: str | None) -> None:
+        if error is not None and error not in self.errors:
+            self.errors.append(error)
+            if self.error is None:
+                self.error = error
+
+    def _discard_rows(self) -> None:
+        """After a failed telemetry write: count what waits as lost and free the ring."""
+        with self._room:
+            self.rows_lost += self._head - self._tail
+            self._tail = self._head
+            self._room.notify_all()
+
+    # ------------------------------------------------------------------ the end
+    def flush(self, timeout_s: float = 10.0) -> None:
+        """Wait (at most ``timeout_s``) until every row committed so far is written and
+        flushed to the operating system."""
+        if self._thread is None or not self._thread.is_alive():
+            return
+        target = self._head
+        with self._room:
+            self._wake.set()
+            self._room.wait_for(lambda: self._flushed >= target or self.error is not None,
+                                timeout_s)
+
+    def report(self) -> dict[str, Any]:
+        """What was recorded and lost: the summary's ``recording``."""
+        q = self.can_logger
+        return {
+            "directory": None if self.directory is None else str(self.directory),
+            "rows_written": self.rows_written,
+            "rows_lost": self.rows_lost,
+            "frames_written": self.frames_written,
+            "frames_lost": 0 if q is None else q.dropped,
+            "errors": list(self.errors),
+        }
+
+    def write_summary(self, summary: dict[str, Any]) -> str | None:
+        """Write ``summary.json`` (strict JSON: NaN becomes null).
+
+        Returns
+        -------
+        str or None
+            Why the file could not be written (naming it), or None when it was.
+            The caller reports it: a full disk must not lose the printed summary.
+        """
+        if self.directory is None:
+            return None
+        path = self.directory / "summary.json"
+        try:
+            path.write_text(json.dumps(_clean(summary), indent=2, allow_nan=False) + "\n",
+                            encoding="utf-8")
+        except OSError as exc:
+            return f"could not write {path}: {exc.strerror or exc}"
+        return None
 
     def close(self) -> None:
-        """Flush and close the telemetry and the CAN log; safe to call twice."""
+        """Write everything left, stop the writer, close the files; safe to call twice."""
         if self.closed:
             return
-        self.flush()
-        if self._file is not None:
-            self._file.close()
-        if self.can_logger is not None:
-            self.can_logger.stop()
         self.closed = True
+        if self._thread is None:
+            return
+        self._stopping = True
+        self._wake.set()
+        self._thread.join()
+        self._asc.stop()  # "End TriggerBlock" into its text
+        if self._can.write(self._asc_text.take()) is not None:
+            self._error(self._can.error)
+        self._telemetry.close()
+        self._can.close()
 
 
-def _fmt(v: float) -> str:
-    return "" if math.isnan(v) else repr(float(v))
+_INTS = tuple(COLUMN[c] for c in INTEGER_COLUMNS)
+"""Telemetry columns written as integers (empty when never filled, as every other)."""
+_EOL = "\r\n"
+"""Line ending of telemetry.csv (the csv module's, as before)."""
+_BATCH = 16
+"""Rows (or frames) the writer formats between two yields of the interpreter: a
+real-time tick that wakes while the writer holds the interpreter waits at most this
+long (~0.1 ms), not Python's 5 ms switch interval."""
+_BATCH_LOSSLESS = 256
+"""The same on a simulated clock, where no tick has a deadline but the writer must
+keep pace with a loop that never sleeps."""
 
 
 def _clean(obj: Any) -> Any:
