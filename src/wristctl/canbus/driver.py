@@ -1025,7 +1025,7 @@ class MotorDriver:
                 clock.sleep_until(t)
                 try:
                     self.poll(max_frames)
-                except can.CanError as exc:
+                except (can.CanError, CommunicationError) as exc:  # poll wraps CanError
                     errors.append(f"receive failed while waiting for the drives: {exc}")
                     return t
 

@@ -61,7 +61,7 @@ class SlcanHostBus(can.BusABC):
         super().__init__(channel=channel, **kwargs)
 
     def _failed(self, exc: BaseException, doing: str) -> AdapterError:
-        cause = exc.__cause__ or exc.__context__
+        cause = exc.__cause__  # python-can raises its errors from the serial one
         why = f"{exc} ({type(cause).__name__}: {cause})" if cause is not None else str(exc)
         self.lost = exc
         return AdapterError(
