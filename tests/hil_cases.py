@@ -464,7 +464,23 @@ def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
 def test_slcan_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: str, who: str,
                                                              sim_factory,
                                                              tmp_path: Path) -> None:
-    test_drive_faults_end_in_the_in_process_safe_state(fault, kind, who, sim_factory, tmp_path)
+    sim, group = sim_factory("--fault", fault)
+    rc, summary = run_json(short_scene("diagonal", tmp_path), group)
+    log = sim.stop()
+    assert "injected" in log
+    assert rc == 1 and summary["final_state"] == "FAULT"
+    detail = summary["faults"][0]["detail"]
+    if kind == "stale feedback":
+        # A drive gone quiet (silenced, or rebooting for 0.5 s) is seen by whichever
+        # detector fires first on the real clock, as when the sim is killed: stale
+        # feedback after 0.1 s, or the following error of that drive, whose frozen
+        # feedback the moving setpoint leaves behind (0.15 rad at 2 rad/s: 0.075 s).
+        assert ("stale feedback" in detail and who in detail) or re.fullmatch(
+            rf"following error of {who}: 0\.1\d* exceeds 0\.15 \(joint units\)", detail), detail
+    else:
+        assert kind in detail and who in detail, detail
+    assert summary["transitions"][-1]["new"] == "FAULT"
+    assert "STOPPING" in [t["new"] for t in summary["transitions"]]
 
 
 def test_slcan_adapter_unplugged_mid_run_is_a_safe_stop_naming_the_adapter(
