@@ -165,9 +165,11 @@ def run_json(scene: Path, group: int, *extra: str) -> tuple[int, dict]:
     return rc, json.loads(out)
 
 
-SCENES = ["square", "diagonal", "cone", "stiffen",
-          pytest.param("wave", marks=pytest.mark.slow),
-          "loaded-wave"]
+# Square (task space, both capstans), cone (motor space, streamed) and loaded-wave (the
+# sim's own mount and load) by default; the others take the same paths, and every
+# scene runs in process in tests/test_run_hil.py.
+SCENES = ["square", "cone", "loaded-wave",
+          *(pytest.param(n, marks=pytest.mark.slow) for n in ("diagonal", "stiffen", "wave"))]
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -260,6 +262,7 @@ def test_bus_check_and_calibrate_zero_across_processes(sim_factory) -> None:
     assert {c["method"] for c in result["centres"].values()} == {"pose"}
 
 
+@pytest.mark.slow  # the same client in process: tests/test_*_interop.py
 @pytest.mark.skipif(sys.version_info < (3, 11), reason="odrive-can needs Python >= 3.11")
 def test_odrive_can_client_drives_the_wrist_across_processes(sim_factory) -> None:
     import asyncio
@@ -293,6 +296,7 @@ def mit_rig_motors(directory: Path) -> Path:
     return path
 
 
+@pytest.mark.slow  # the same client in process: tests/test_*_interop.py
 # damiao-motor opens its bus with python-can's deprecated ``bustype`` argument.
 @pytest.mark.filterwarnings("ignore:The 'bustype' argument is deprecated:DeprecationWarning")
 def test_damiao_motor_client_drives_the_wrist_across_processes(sim_factory,
@@ -362,6 +366,7 @@ def test_damiao_motor_client_drives_the_wrist_across_processes(sim_factory,
     sim.stop()
 
 
+@pytest.mark.slow  # the same client in process: tests/test_*_interop.py
 # The client's connection check ends with a 0.1 s sleep after the last reply, so its
 # first update() finds the newest reply 0.1 s old and warns of missing data.
 @pytest.mark.filterwarnings("ignore:State update requested but no data:RuntimeWarning")
@@ -460,7 +465,13 @@ def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
     assert accepted is not None and int(accepted[1]) > 100 and int(accepted[2]) == 0, log
 
 
-@pytest.mark.parametrize(("fault", "kind", "who"), FAULTS, ids=[f[0] for f in FAULTS])
+# A silent drive by default over slcan; the drive error and the reboot take the same
+# controller paths as over udp_multicast (above), and run with -m slow.
+SLCAN_FAULTS = [pytest.param(*f, id=f[0], marks=[pytest.mark.slow] if i else [])
+                for i, f in enumerate(FAULTS)]
+
+
+@pytest.mark.parametrize(("fault", "kind", "who"), SLCAN_FAULTS)
 def test_slcan_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: str, who: str,
                                                              sim_factory,
                                                              tmp_path: Path) -> None:
