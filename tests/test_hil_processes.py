@@ -21,6 +21,7 @@ process it started) and fails with the child's report.  Where ``chrt -f`` is per
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -66,8 +67,14 @@ def _namespace() -> tuple[list[str] | None, str]:
 
 
 def _run_cases(bus: str, marker: str, timeout_s: float) -> None:
+    select = "slcan" if bus == "slcan" else "not slcan"
+    if importlib.util.find_spec("motioncapture") is None:
+        # The motion-capture case needs the optional wristctl[mocap] (libmotioncapture
+        # has wheels for x86-64 Linux only); without it the case is left out, never
+        # skipped inside the child, where a skip means a broken set-up.
+        select += " and not mocap"
     pytest_cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                  "-m", marker, "-k", "slcan" if bus == "slcan" else "not slcan", str(CASES)]
+                  "-m", marker, "-k", select, str(CASES)]
     env = dict(os.environ, WRISTCTL_HIL_BUS=bus)
     if bus == "udp_multicast":
         prefix, reason = _namespace()
