@@ -35,7 +35,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,7 +53,7 @@ from wristctl.config._schema import (
     load_yaml,
 )
 from wristctl.errors import CommunicationError, UsageError
-from wristctl.pose import PoseSample, unit_quaternion
+from wristctl.pose import PoseSample, ReceivedPoses, unit_quaternion
 from wristctl.statics.rotations import (
     USER_QUATERNION_NORM_TOLERANCE,
     matrix_from_quaternion,
@@ -359,7 +358,7 @@ def connect_mocap(system: str, options: Mapping[str, str]) -> Any:
         raise CommunicationError(f"motion capture {system}: cannot connect ({exc})") from exc
 
 
-class MocapPoseSource:
+class MocapPoseSource(ReceivedPoses):
     """A :class:`~wristctl.pose.PoseSource` fed by a libmotioncapture client.
 
     A daemon thread waits for frames (``waitForNextFrame``, blocking in the library
@@ -385,13 +384,11 @@ class MocapPoseSource:
     def __init__(self, client: Any, system: str, config: MocapConfig, *,
                  clock_now: Callable[[], float] = time.perf_counter, maxlen: int = 10_000,
                  join_s: float = 1.0) -> None:
+        super().__init__(maxlen, clock_now)
         self.system = system
         self.config = config
-        self._clock_now = clock_now
         self._join_s = join_s
         self._mc = client
-        self._samples: deque[PoseSample] = deque(maxlen=maxlen)
-        self._lock = threading.Lock()
         self.frames = 0
         self.received = 0
         self.lost_body = 0
@@ -449,21 +446,6 @@ class MocapPoseSource:
                 **kwargs: Any) -> MocapPoseSource:
         """Connect to ``system`` (:func:`connect_mocap`) and read it."""
         return cls(connect_mocap(system, options), system, config, **kwargs)
-
-    def latest(self, t: float | None = None) -> PoseSample | None:
-        """The newest sample received at or before ``t`` (now when None)."""
-        horizon = self._clock_now() if t is None else float(t)
-        with self._lock:
-            for s in reversed(self._samples):
-                if s.t <= horizon:
-                    return s
-        return None
-
-    def samples(self, since: float, until: float | None = None) -> list[PoseSample]:
-        """Samples received in ``(since, until]``."""
-        horizon = self._clock_now() if until is None else float(until)
-        with self._lock:
-            return [s for s in self._samples if since < s.t <= horizon]
 
     def stats(self) -> dict[str, Any]:
         """Counts for a run's summary (``pose_stream``)."""

@@ -17,7 +17,9 @@ from __future__ import annotations
 import bisect
 import csv
 import math
-from collections.abc import Iterable, Iterator
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, TextIO, runtime_checkable
@@ -68,6 +70,36 @@ class PoseSource(Protocol):
         A consumer polls with ``since`` = the capture time of the last sample it has.
         """
         ...
+
+
+class ReceivedPoses:
+    """The sample store of a live pose source: a receiving thread appends stamped
+    samples, the controller reads them (the :class:`PoseSource` reading methods).
+
+    A base class of the UDP and motion-capture sources: ``_samples`` (oldest first,
+    at most ``maxlen``) is appended to under ``_lock``; ``_clock_now`` [s] is the time
+    base of the stamps, and "now" for a query without a time.
+    """
+
+    def __init__(self, maxlen: int, clock_now: Callable[[], float]) -> None:
+        self._samples: deque[PoseSample] = deque(maxlen=maxlen)
+        self._lock = threading.Lock()
+        self._clock_now = clock_now
+
+    def latest(self, t: float | None = None) -> PoseSample | None:
+        """The newest sample stamped at or before ``t`` (now when None)."""
+        horizon = self._clock_now() if t is None else float(t)
+        with self._lock:
+            for s in reversed(self._samples):
+                if s.t <= horizon:
+                    return s
+        return None
+
+    def samples(self, since: float, until: float | None = None) -> list[PoseSample]:
+        """Samples stamped in ``(since, until]`` (until now when None)."""
+        horizon = self._clock_now() if until is None else float(until)
+        with self._lock:
+            return [s for s in self._samples if since < s.t <= horizon]
 
 
 def unit_quaternion(q: ArrayLike) -> tuple[float, float, float, float]:

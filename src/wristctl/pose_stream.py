@@ -40,13 +40,12 @@ import math
 import socket
 import struct
 import threading
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any
 
-from wristctl.pose import PoseSample
+from wristctl.pose import PoseSample, ReceivedPoses
 
 MAGIC = b"WPOS"
 VERSION = 2
@@ -183,7 +182,7 @@ class PoseStreamPublisher:
         self.close()
 
 
-class UdpPoseSource:
+class UdpPoseSource(ReceivedPoses):
     """A :class:`~wristctl.pose.PoseSource` fed by pose datagrams on a UDP port.
 
     A daemon thread receives with a bounded timeout (``poll_s``) and keeps the newest
@@ -229,9 +228,7 @@ class UdpPoseSource:
         else:
             self._sock.bind(self.address)
         self._sock.settimeout(poll_s)
-        self._samples: deque[PoseSample] = deque(maxlen=maxlen)
-        self._lock = threading.Lock()
-        self._clock_now = clock_now or time.perf_counter
+        super().__init__(maxlen, clock_now or time.perf_counter)
         self.received = 0
         self.invalid = 0
         self.lost = 0
@@ -306,21 +303,6 @@ class UdpPoseSource:
         return {"received": self.received, "invalid": self.invalid, "lost": self.lost,
                 "reordered": self.reordered, "rejected": self.rejected,
                 "last_rejection": self.last_rejection or None}
-
-    def latest(self, t: float | None = None) -> PoseSample | None:
-        """The newest tracked sample captured at or before ``t`` (now when None)."""
-        horizon = self._clock_now() if t is None else float(t)
-        with self._lock:
-            for s in reversed(self._samples):
-                if s.t <= horizon:
-                    return s
-        return None
-
-    def samples(self, since: float, until: float | None = None) -> list[PoseSample]:
-        """Samples captured in ``(since, until]`` that have arrived."""
-        horizon = self._clock_now() if until is None else float(until)
-        with self._lock:
-            return [s for s in self._samples if since < s.t <= horizon]
 
     def close(self) -> None:
         """Stop the receiving thread and close the socket (idempotent).
