@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+import struct
 from pathlib import Path
 
 import can
@@ -25,6 +26,16 @@ from wristctl.schema import validate_summary
 
 def frames(directory: Path) -> list[can.Message]:
     return list(can.LogReader(str(directory / "can.asc")))
+
+
+def axis_states_sent(directory: Path) -> list[tuple[int, int]]:
+    """(node id, requested state) of every Set_Axis_State in the recording's CAN log."""
+    out = []
+    for msg in frames(directory):
+        if msg.is_rx or msg.arbitration_id & 0x1F != Command.SET_AXIS_STATE:
+            continue
+        out.append((msg.arbitration_id >> 5, struct.unpack("<I", bytes(msg.data[:4]))[0]))
+    return out
 
 
 def assert_watchdog_read_back_before_closed_loop(log: list[can.Message]) -> None:

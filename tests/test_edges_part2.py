@@ -15,13 +15,13 @@ import os
 import re
 import resource
 import signal
-import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import can
 import pytest
+from tests.recording_contract import axis_states_sent
 
 from wristctl.canbus.odrive import AxisState, Command
 from wristctl.cli import main
@@ -38,16 +38,6 @@ def _env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
     env["PYTHONPATH"] = SRC
     return env
-
-
-def _axis_states_sent(directory: Path) -> list[tuple[int, int]]:
-    """(node id, requested state) of every Set_Axis_State in the recording's CAN log."""
-    out = []
-    for msg in can.LogReader(str(directory / "can.asc")):
-        if msg.is_rx or msg.arbitration_id & 0x1F != Command.SET_AXIS_STATE:
-            continue
-        out.append((msg.arbitration_id >> 5, struct.unpack("<I", bytes(msg.data[:4]))[0]))
-    return out
 
 
 def _idle_confirmed(directory: Path) -> set[int]:
@@ -105,7 +95,7 @@ def test_a_closed_terminal_stops_the_run_like_ctrl_c(sig, code, tmp_path) -> Non
     assert summary["final_state"] == "READY"
     with (record / "telemetry.csv").open(newline="") as f:
         assert sum(1 for _ in csv.reader(f)) - 1 == summary["ticks"] > 0
-    assert {n for n, s in _axis_states_sent(record)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
+    assert {n for n, s in axis_states_sent(record)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
     assert _idle_confirmed(record) == {1, 2, 3}
 
 
@@ -149,7 +139,7 @@ def test_a_stop_request_during_the_final_hold_ends_it_at_once(stiffen, tmp_path)
     assert stop["new"] == "READY" and "stopped and disabled" in stop["reason"]
     # Disabled at the next tick and IDLE confirmed by a heartbeat, not 7 s later.
     assert ended - requested["t"] < 1.0
-    assert {n for n, s in _axis_states_sent(tmp_path)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
+    assert {n for n, s in axis_states_sent(tmp_path)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
     assert _idle_confirmed(tmp_path) == {1, 2, 3}
 
 

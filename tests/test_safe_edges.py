@@ -11,33 +11,22 @@ import csv
 import json
 import os
 import signal
-import struct
 import subprocess
 import sys
 from pathlib import Path
 
-import can
 import numpy as np
 import pytest
+from tests.recording_contract import axis_states_sent
 
 from wristctl.canbus.driver import LoopRateError, check_loop_rate, loop_rate_range
-from wristctl.canbus.odrive import AxisState, Command
+from wristctl.canbus.odrive import AxisState
 from wristctl.cli import main
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.control.session import open_scene, prepare, run_scene
 from wristctl.control.timing import DurationHistogram
 from wristctl.outputs import check_output_file, check_record_dir, partial_reason
-
-
-def _axis_states_sent(directory: Path) -> list[tuple[int, int]]:
-    """(node id, requested state) of every Set_Axis_State in the recording's CAN log."""
-    out = []
-    for msg in can.LogReader(str(directory / "can.asc")):
-        if msg.is_rx or msg.arbitration_id & 0x1F != Command.SET_AXIS_STATE:
-            continue
-        out.append((msg.arbitration_id >> 5, struct.unpack("<I", bytes(msg.data[:4]))[0]))
-    return out
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +83,7 @@ def test_a_drive_fault_while_enabling_leaves_every_drive_idle(stiffen, tmp_path)
         fault_m2(run.controller, run.rig.wrist)
         with pytest.raises(Exception, match="M2"):
             run.run()
-    sent = _axis_states_sent(tmp_path)
+    sent = axis_states_sent(tmp_path)
     closed = [i for i, (_, s) in enumerate(sent) if s == AxisState.CLOSED_LOOP_CONTROL]
     idle_after = {n for n, s in sent[max(closed) + 1:] if s == AxisState.IDLE}
     assert idle_after == {1, 2, 3}, sent
@@ -114,7 +103,7 @@ def test_a_stop_request_while_enabling_disarms_and_reports_the_signal(stiffen,
         summary = run.run()
     assert summary["interrupted"]["signal"] == "SIGTERM"
     assert summary["complete"] is False and summary["final_state"] == "READY"
-    assert {n for n, s in _axis_states_sent(tmp_path) if s == AxisState.IDLE} == {1, 2, 3}
+    assert {n for n, s in axis_states_sent(tmp_path) if s == AxisState.IDLE} == {1, 2, 3}
     assert partial_reason(summary) == "interrupted by SIGTERM"
 
 
@@ -143,7 +132,7 @@ def test_an_interrupted_run_stops_disarms_and_exits_128_plus_the_signal(sig, cod
     summary = json.loads((record / "summary.json").read_text())
     assert summary["interrupted"]["signal"] == signal.Signals(sig).name
     assert summary["complete"] is False and summary["final_state"] == "READY"
-    last = _axis_states_sent(record)[-3:]
+    last = axis_states_sent(record)[-3:]
     assert {n for n, s in last if s == AxisState.IDLE} == {1, 2, 3}
 
 
@@ -349,7 +338,7 @@ def test_an_interrupted_homing_stops_disarms_and_raises_interrupted(tmp_path) ->
         with pytest.raises(Interrupted) as err:
             homing.run()
     assert err.value.exit_code == 143 and "SIGTERM" in str(err.value)
-    sent = _axis_states_sent(tmp_path)
+    sent = axis_states_sent(tmp_path)
     assert {n for n, s in sent[-3:] if s == AxisState.IDLE} == {1, 2, 3}, sent
 
 

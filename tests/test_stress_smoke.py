@@ -6,29 +6,14 @@ The full runs (10 000 statics cases and more) are ``python tools/stress_*.py``.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
-
-TOOLS = Path(__file__).resolve().parents[1] / "tools"
-
-
-def _tool(name: str) -> ModuleType:
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from tests.tool_modules import load_tool
 
 
 def test_statics_stress_cases_are_deterministic_and_classified() -> None:
-    st = _tool("stress_statics")
+    st = load_tool("stress_statics")
     a = st.draw_case(7, 3)
     b = st.draw_case(7, 3)
     assert a == b
@@ -56,7 +41,7 @@ def test_statics_stress_cases_are_deterministic_and_classified() -> None:
 def test_statics_stress_cases_that_used_to_fail(index: int) -> None:
     """Seed 1 cases 56 (tendons at 7.9e6 N/m, cold start crawled past 60 iterations) and
     145 (external torque, Newton converged only linearly) now converge."""
-    st = _tool("stress_statics")
+    st = load_tool("stress_statics")
     r = st.run_case(1, index)
     assert r["class"] != "infeasible"
     assert r["cold_converged"] and r["cold_residual_ok"]
@@ -70,7 +55,7 @@ def test_kinematics_stress_structure(tmp_path: Path) -> None:
     from wristctl.kinematics import InverseKinematics, TableResolution, load_motor_limits
     from wristctl.statics import WristModel
 
-    sk = _tool("stress_kinematics")
+    sk = load_tool("stress_kinematics")
     ik = InverseKinematics(WristModel.from_config(), motor_limits=load_motor_limits(),
                            table_resolution=TableResolution(3, 3), cache_directory=tmp_path,
                            table_tilt_limit_rad=0.45,
@@ -95,7 +80,7 @@ def test_kinematics_stress_structure(tmp_path: Path) -> None:
 
 
 def test_codec_stress_structure() -> None:
-    sc = _tool("stress_codecs")
+    sc = load_tool("stress_codecs")
     rep = sc.run(seed=3, cases=40, pose_states=3)
     assert rep["failures"] == []
     assert len(rep["odrive_position"]) == 8

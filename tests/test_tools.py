@@ -12,15 +12,13 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
+from tests.tool_modules import load_tool
 
 ROOT = Path(__file__).resolve().parents[1]
-TOOLS = ROOT / "tools"
 
 #: A motor-space scene of about 1.3 s simulated: one stiffening step.
 TINY_MOTOR = """\
@@ -50,16 +48,6 @@ waypoints:
 """
 
 
-def _tool(name: str) -> ModuleType:
-    """``tools/<name>.py`` as a module (loaded once)."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _finite(obj: Any, where: str = "$") -> None:
@@ -90,7 +78,7 @@ def scenes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
 
 # ----------------------------------------------------------------- simulator and loop
 def test_bench_sim(tmp_path: Path, scenes: dict[str, str]) -> None:
-    bs = _tool("bench_sim")
+    bs = load_tool("bench_sim")
     out = tmp_path / "sim.json"
     assert bs.main(["--scene", scenes["motor"], "--repeat", "1", "--seconds", "0.2",
                     "--rate", "200", "--substep-calls", "50", "--out", str(out)]) == 0
@@ -121,7 +109,7 @@ def test_bench_sim_split_charges_shared_code_to_its_callers() -> None:
     """A pstats table by hand: a numpy function's own time goes to the parts of its
     callers in proportion to the time each edge carried; a wristctl function's to the
     part its file belongs to; a function nobody in wristctl called to "other"."""
-    bs = _tool("bench_sim")
+    bs = load_tool("bench_sim")
     plant = ("/x/src/wristctl/sim/plant.py", 1, "update")
     ctl = ("/x/src/wristctl/control/controller.py", 1, "_tick")
     solver = ("/x/src/wristctl/statics/solver.py", 1, "solve")
@@ -145,7 +133,7 @@ def test_bench_sim_split_charges_shared_code_to_its_callers() -> None:
 def test_bench_loop(tmp_path: Path, scenes: dict[str, str]) -> None:
     """Every part, the real-time one included (its numbers depend on the machine: only
     their presence is checked)."""
-    bl = _tool("bench_loop")
+    bl = load_tool("bench_loop")
     out = tmp_path / "loop.json"
     assert bl.main(["--no-baseline", "--repeat", "1", "--scenes", scenes["motor"],
                     "--skipping-scenes", scenes["motor"], "--realtime-scene", scenes["motor"],
@@ -174,7 +162,7 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
 
     from wristctl.control.session import prepare
 
-    bl = _tool("bench_loop")
+    bl = load_tool("bench_loop")
     p = prepare(scenes["motor"], table_progress=False)
     exact = bl.SolveEveryTick(p.model, p.actuation, p.predictor.gravity)
     motors = np.zeros(3)
@@ -187,7 +175,7 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
 
 
 def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
-    fc = _tool("fault_campaign")
+    fc = load_tool("fault_campaign")
     out = tmp_path / "faults.json"
     assert fc.main(["--scene", scenes["task"], "--out", str(out)]) == 0
     doc = _load(out)
@@ -199,7 +187,7 @@ def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
 
 
 def test_long_run(tmp_path: Path) -> None:
-    lr = _tool("long_run")
+    lr = load_tool("long_run")
     out = tmp_path / "long.json"
     assert lr.main(["--hours", "0.0005", "--out", str(out)]) == 0
     doc = _load(out)
@@ -209,7 +197,7 @@ def test_long_run(tmp_path: Path) -> None:
 
 # ----------------------------------------------------------------- start-up
 def test_bench_cli(tmp_path: Path) -> None:
-    bc = _tool("bench_cli")
+    bc = load_tool("bench_cli")
     out = tmp_path / "cli.json"
     assert bc.main(["--repeat", "1", "--out", str(out)]) == 0
     doc = _load(out)
@@ -222,7 +210,7 @@ def test_bench_cli(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_bench_compile(tmp_path: Path) -> None:
     """Slow by design: the tool's first row is a cold numba compile (15-30 s here)."""
-    bc = _tool("bench_compile")
+    bc = load_tool("bench_compile")
     out = tmp_path / "compile.json"
     assert bc.main(["--cached-runs", "1", "--out", str(out)]) == 0
     doc = _load(out)
@@ -240,14 +228,14 @@ def test_bench_tools_refuse_bad_arguments(capsys: pytest.CaptureFixture[str]) ->
              ("bench_compile", ["--cached-runs", "-1"], "--cached-runs")]
     for name, argv, word in cases:
         with pytest.raises(SystemExit) as e:
-            _tool(name).main(argv)
+            load_tool(name).main(argv)
         assert e.value.code == 2, (name, argv)
         assert word in capsys.readouterr().err, (name, argv)
 
 
 # ----------------------------------------------------------------- statics and kinematics
 def test_bench_statics(tmp_path: Path) -> None:
-    bs = _tool("bench_statics")
+    bs = load_tool("bench_statics")
     out = tmp_path / "statics.json"
     assert bs.main(["--repeat", "3", "--numpy-repeat", "1", "--scipy-repeat", "1",
                     "--mujoco-repeat", "1", "--out", str(out)]) == 0
@@ -262,7 +250,7 @@ def test_bench_statics(tmp_path: Path) -> None:
 
 
 def test_bench_kinematics(tmp_path: Path) -> None:
-    bk = _tool("bench_kinematics")
+    bk = load_tool("bench_kinematics")
     prefix = tmp_path / "kin"
     assert bk.main(["--targets", "5", "--resolutions", "5x4", "--cache-dir",
                     str(tmp_path / "cache"), "--out", str(prefix)]) == 0
@@ -278,7 +266,7 @@ def test_bench_kinematics(tmp_path: Path) -> None:
 
 
 def test_bench_table(tmp_path: Path) -> None:
-    bt = _tool("bench_table")
+    bt = load_tool("bench_table")
     out = tmp_path / "table.json"
     assert bt.main(["--no-baseline", "--resolution", "5x4", "--numpy-resolution", "none",
                     "--targets", "5", "--out", str(out)]) == 0
@@ -292,7 +280,7 @@ def test_bench_table(tmp_path: Path) -> None:
 
 
 def test_bench_calibration(tmp_path: Path) -> None:
-    bc = _tool("bench_calibration")
+    bc = load_tool("bench_calibration")
     out = tmp_path / "cal.json"
     assert bc.main(["--repeat", "1", "--cases", "1", "--out", str(out)]) == 0
     doc = _load(out)
@@ -306,7 +294,7 @@ def test_bench_calibration(tmp_path: Path) -> None:
 def test_identify_paper(tmp_path: Path) -> None:
     """One start, one evaluation budget, one reading: the search, the least squares,
     the identifiability screen and the rendering all run (``--write-config`` not)."""
-    ip = _tool("identify_paper")
+    ip = load_tool("identify_paper")
     out = tmp_path / "identify.json"
     assert ip.main(["--starts", "1", "--max-nfev", "1", "--sections", "round",
                     "--out", str(out)]) == 0
@@ -322,7 +310,7 @@ def test_identify_paper(tmp_path: Path) -> None:
 def test_prototype_figures(tmp_path: Path) -> None:
     """Slow: three fixed scenes of 14-20 s simulated on the prototype plant, recorded
     and plotted (about 20 s here); the tool writes figures, no JSON."""
-    pf = _tool("prototype_figures")
+    pf = load_tool("prototype_figures")
     out = tmp_path / "figs"
     assert pf.main(["--out", str(out), "--work", str(tmp_path / "work")]) == 0
     for name in ("stiffen_displacement", "wave_rotation", "square_rotation"):
@@ -333,7 +321,7 @@ def test_prototype_figures(tmp_path: Path) -> None:
 def test_prototype_budget(tmp_path: Path) -> None:
     """Slow: one variant is the whole calibration chain through the command line
     (zero, sweep, fit, two runs of square: five interpreters, about a minute)."""
-    pb = _tool("prototype_budget")
+    pb = load_tool("prototype_budget")
     assert pb.main(["--out", str(tmp_path), "--only", "noise only"]) == 0
     (row,) = _load(tmp_path / "budget.json")
     assert row["variant"] == "noise only"
