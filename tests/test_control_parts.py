@@ -144,6 +144,51 @@ def test_recorder_keeps_every_row_and_frame_through_close(tmp_path) -> None:
     assert json.loads((tmp_path / "summary.json").read_text()) == {"ticks": 23, "nan": None}
 
 
+def test_a_simulated_run_sees_a_failed_write_at_a_fixed_row(tmp_path, monkeypatch) -> None:
+    """With a simulated clock the tick waits, at each wake-up, for the block before: a
+    full disk under the first block stops the run by row 2 x flush_rows, however late
+    the writer thread runs (it is held here until the tick waits for it)."""
+    import errno
+    import os
+    import threading
+
+    real_write = os.write
+    tick_waits = threading.Event()
+    header = []
+
+    def write(fd: int, data) -> int:
+        if not os.readlink(f"/proc/self/fd/{fd}").endswith("telemetry.csv"):
+            return real_write(fd, data)
+        if header:  # the header went through; the first block does not
+            assert tick_waits.wait(10.0)  # the writer is late: the tick is already waiting
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        header.append(fd)
+        return real_write(fd, data)
+
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc to tell the files apart")
+    monkeypatch.setattr(os, "write", write)
+    rec = Recorder(tmp_path, flush_rows=8, state_names=("IDLE",))
+    rec.lossless = True
+    real_wait = rec._room.wait
+
+    def waiting(timeout: float) -> bool:
+        tick_waits.set()
+        return real_wait(timeout)
+
+    monkeypatch.setattr(rec._room, "wait", waiting)
+    seen_at = None
+    for i in range(64):
+        rec.put(np.zeros(len(TELEMETRY_COLUMNS)))
+        rec.commit()
+        if rec.error is not None:
+            seen_at = i + 1
+            break
+    rec.close()
+    assert seen_at == 16 and "telemetry.csv" in rec.error
+    assert rec.report()["rows_written"] == 0
+
+
 def _telemetry_without_compute(directory: Path) -> list[dict[str, str]]:
     with (directory / "telemetry.csv").open(newline="") as f:
         return [{k: v for k, v in r.items() if k != "tick_compute_s"}

@@ -244,7 +244,9 @@ class Recorder:
     at most that long of recording.  A writer that falls behind never stalls the
     tick: a row or frame that finds the ring full is counted as lost
     (:meth:`report`), unless ``lossless`` (a simulated clock, where waiting costs
-    no deadline), which waits for room.
+    no deadline), which waits for room and, at each wake-up, for the block before,
+    so what is written and where a failed write stops the run do not depend on the
+    threads' timing.
 
     A write that fails (a full disk) stops the writer and is kept in
     :attr:`error`, naming the file; the controller polls it and stops the run.
@@ -343,9 +345,21 @@ class Recorder:
                 self._tail = self._head
                 self.rows_written = self._head
             elif self._head >= self._wake_at:
+                if self.lossless:  # the block before this one is written first
+                    self._wait_until_written(self._wake_at - self._flush_rows)
                 self._wake_at = self._head + self._flush_rows
                 self._wake.set()
         self._pending = None
+
+    def _wait_until_written(self, rows: int) -> None:
+        """Simulated clock: wait until the writer has handed on the first ``rows`` rows
+        (or failed), so a failed write reaches the tick at a fixed point of the run, at
+        most two blocks after it, whatever the threads' timing."""
+        with self._room:
+            while (self._tail < rows and self.error is None
+                   and self._thread.is_alive()):
+                self._wake.set()
+                self._room.wait(0.1)
 
     def _wait_for_room(self, h: int) -> None:
         with self._room:
