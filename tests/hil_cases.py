@@ -165,11 +165,12 @@ def run_json(scene: Path, group: int, *extra: str) -> tuple[int, dict]:
     return rc, json.loads(out)
 
 
-# Square (task space, both capstans), cone (motor space, streamed) and loaded-wave (the
-# sim's own mount and load) by default; the others take the same paths, and every
-# scene runs in process in tests/test_run_hil.py.
-SCENES = ["square", "cone", "loaded-wave",
-          *(pytest.param(n, marks=pytest.mark.slow) for n in ("diagonal", "stiffen", "wave"))]
+# Square (task space, both capstans) by default; the others take the same paths
+# across processes (cone: motor space, streamed; loaded-wave: the sim's own mount and
+# load) and run with -m slow, and every scene runs in process in tests/test_run_hil.py.
+SCENES = ["square",
+          *(pytest.param(n, marks=pytest.mark.slow)
+            for n in ("cone", "loaded-wave", "diagonal", "stiffen", "wave"))]
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -194,9 +195,14 @@ FAULTS = [
     ("1.0:error:M1", "drive error", "DRV_FAULT"),
     ("1.0:reboot:M2", "stale feedback", "M2"),
 ]
+# A drive error by default (the fault a frame carries across); a silent drive runs by
+# default over slcan (below), a reboot with -m slow; all three run in process in
+# tests/test_fault_campaign.py.
+UDP_FAULTS = [pytest.param(*f, id=f[0], marks=[] if f[1] == "drive error" else
+                           [pytest.mark.slow]) for f in FAULTS]
 
 
-@pytest.mark.parametrize(("fault", "kind", "who"), FAULTS, ids=[f[0] for f in FAULTS])
+@pytest.mark.parametrize(("fault", "kind", "who"), UDP_FAULTS)
 def test_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: str, who: str,
                                                        sim_factory, tmp_path: Path) -> None:
     sim, group = sim_factory("--fault", fault)
@@ -465,10 +471,10 @@ def test_slcan_scene_tracks_the_dwells_as_in_process(scene: str, sim_factory,
     assert accepted is not None and int(accepted[1]) > 100 and int(accepted[2]) == 0, log
 
 
-# A silent drive by default over slcan; the drive error and the reboot take the same
-# controller paths as over udp_multicast (above), and run with -m slow.
-SLCAN_FAULTS = [pytest.param(*f, id=f[0], marks=[pytest.mark.slow] if i else [])
-                for i, f in enumerate(FAULTS)]
+# Over slcan the adapter unplugged (below) is the default fault; the three drive
+# faults take the controller paths they take over udp_multicast (above) and run with
+# -m slow.
+SLCAN_FAULTS = [pytest.param(*f, id=f[0], marks=[pytest.mark.slow]) for f in FAULTS]
 
 
 @pytest.mark.parametrize(("fault", "kind", "who"), SLCAN_FAULTS)

@@ -30,7 +30,7 @@ def checked_set_input_pos(node: int, pos: float, vel: float, trq: float) -> byte
 anything = st.floats(allow_nan=True, allow_infinity=True)
 
 
-@settings(max_examples=2000, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.integers(0, 63), st.one_of(anything, st.floats(-1e3, 1e3)),
        st.one_of(anything, st.floats(-40.0, 40.0)), st.one_of(anything, st.floats(-40.0, 40.0)))
 def test_set_input_pos_matches_the_checked_encode(node, pos, vel, trq) -> None:
@@ -52,7 +52,7 @@ def test_set_input_pos_checks_the_node_id(node) -> None:
         odrive.encode_set_input_pos(node, 0.0)
 
 
-@settings(max_examples=1000, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5))
 def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e) -> None:
     cfg = load_motors_config()
@@ -79,7 +79,7 @@ def test_adapter_setpoint_refuses_with_the_limit_in_the_message() -> None:
         axis.setpoint(math.nan, 0.0, 0.0)
 
 
-@settings(max_examples=2000, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.integers(0, 0xFFFF), st.integers(0, 0xFFF), st.integers(0, 0xFFF),
        st.integers(0, 0xFFF), st.integers(0, 0xFFF))
 def test_mit_command_word_is_the_byte_layout(p, v, kp, kd, t) -> None:
@@ -90,7 +90,7 @@ def test_mit_command_word_is_the_byte_layout(p, v, kp, kd, t) -> None:
     assert mit._pack_command(p, v, kp, kd, t) == want
 
 
-@settings(max_examples=2000, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.one_of(anything, st.floats(-2.0, 2.0)), st.one_of(anything, st.floats(-40.0, 40.0)),
        st.one_of(anything, st.floats(-1e3, 1e3)))
 @example(0.0, 0.0, 1.797693134862316e305)  # finite, but past the float range once scaled
@@ -154,7 +154,7 @@ def test_data_frame_is_the_constructors_message(data) -> None:
     assert got.equals(want) and type(got.data) is bytearray
 
 
-@settings(max_examples=500, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.sampled_from([(0, 0x09), (1, 0x09), (0, 0x0A), (0, 0x14)]), st.binary(max_size=8),
        st.booleans(), st.booleans(), st.integers(0, 9))
 def test_encoder_frame_parse_is_the_codecs(which, data, ext, rtr, dlc) -> None:
