@@ -218,6 +218,37 @@ def test_bench_compile(tmp_path: Path) -> None:
     assert [r["backend"] for r in doc["rows"]] == ["numba", "numba", "numpy"]
 
 
+def test_bench_first_run_dry(tmp_path: Path) -> None:
+    """The table's rows without running (a real run compiles the kernel cold, minutes)."""
+    bf = load_tool("bench_first_run")
+    out = tmp_path / "first_run.json"
+    assert bf.main(["--dry", "--opt-levels", "1", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert doc["dry"] and doc["runs_per_option"] == 3
+    assert [r["option"] for r in doc["rows"]] == [
+        "cached (baseline)", "compile in the foreground, NUMBA_OPT=3 (default)",
+        "compile in the foreground, NUMBA_OPT=1", "numpy reference, no compile",
+        "background compile, numpy meanwhile (default)"]
+    assert len(doc["table"]) == 2 + len(doc["rows"])
+    assert all(line.count("|") == 9 for line in doc["table"])
+
+
+def test_bench_first_run_ratios_and_cache_census(tmp_path: Path) -> None:
+    bf = load_tool("bench_first_run")
+    rows = [{"option": "cached", "backends": ["numba"], "median_wall_s": 2.0,
+             "median_cpu_s": 4.0},
+            {"option": "cold", "backends": ["numpy"], "median_wall_s": 5.0,
+             "median_cpu_s": 6.0, "median_worker_cpu_s": 20.0, "solve_us": 21.5}]
+    assert bf.table(rows)[3] == "| cold | numpy | 5.00 | 6.00 | 2.50 | 1.50 | 20.0 | 21.5 |"
+    folder = tmp_path / "statics_0"
+    folder.mkdir()
+    for name in ("kernel.solve-805.py311.nbi", "kernel.solve-805.py311.1.nbc",
+                 "kernel.solve-805.py311.2.nbc", "kernel._dot-102.py311.nbi",
+                 "kernel._dot-102.py311.1.nbc", "wristctl-compile.log"):
+        (folder / name).write_text("", encoding="utf-8")
+    assert bf.compiled_entries(tmp_path) == {"kernel._dot": 1, "kernel.solve": 2}
+
+
 def test_bench_tools_refuse_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
     """Usage errors exit 2 with a message naming the option."""
     cases = [("bench_sim", ["--repeat", "0"], "--repeat"),
@@ -225,7 +256,9 @@ def test_bench_tools_refuse_bad_arguments(capsys: pytest.CaptureFixture[str]) ->
              ("bench_loop", ["--repeat", "0"], "--repeat"),
              ("bench_table", ["--resolution", "33"], "--resolution"),
              ("bench_calibration", ["--cases", "9"], "--cases"),
-             ("bench_compile", ["--cached-runs", "-1"], "--cached-runs")]
+             ("bench_compile", ["--cached-runs", "-1"], "--cached-runs"),
+             ("bench_first_run", ["--opt-levels", "3"], "--opt-levels"),
+             ("bench_first_run", ["--runs", "0"], "--runs")]
     for name, argv, word in cases:
         with pytest.raises(SystemExit) as e:
             load_tool(name).main(argv)

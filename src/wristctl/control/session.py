@@ -48,6 +48,7 @@ from wristctl.kinematics.table import cache_dir
 from wristctl.pose import PoseSource
 from wristctl.scenes import Scene, limit_finder, load_scene, resolve_limits
 from wristctl.statics import WristModel
+from wristctl.statics.backend import backend_in_use
 
 FloatArray = NDArray[np.float64]
 PathLike = str | Path
@@ -243,6 +244,8 @@ class SceneRun:
         # What the plots' titles name besides the scene.
         summary["started_utc"] = started.isoformat(timespec="seconds")
         summary["calibration"] = list(self.calibration)
+        # Which statics ran: numpy while the kernel compiled in the background.
+        summary["statics_backend"] = backend_in_use()
         # What the model of this recording needs besides the motors (calibrate fit).
         summary["mount"] = {
             "gravity_m_s2": list(p.scene.gravity_m_s2),

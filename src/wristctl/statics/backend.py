@@ -64,12 +64,121 @@ def backend_name() -> str:
 def solver_for(geom: Geometry) -> SolveFunction:
     """The solve function of the selected backend for one geometry.
 
+    Under ``WRISTCTL_KERNEL_COMPILE=background`` (the command line's default) with
+    ``WRISTCTL_STATICS`` unset, a process that finds numba's cache of the kernel cold
+    solves on the numpy reference for its whole life, and
+    :func:`start_background_compile` fills the cache for the next one.
+
     Returns a callable with the signature of
     :func:`~wristctl.statics.solver.solve_equilibrium`.
+
+    Raises
+    ------
+    ValueError
+        ``WRISTCTL_STATICS`` or ``WRISTCTL_KERNEL_COMPILE`` holds a value not allowed.
     """
-    if backend_name() == "numpy":
+    background = _compiles_in_background()
+    name = backend_name()
+    if name == "numba" and background:
+        global _defer_to_numpy
+        if _defer_to_numpy is None:
+            _defer_to_numpy = start_background_compile()
+        if _defer_to_numpy:
+            name = "numpy"
+    _HANDED_OUT.add(name)
+    if name == "numpy":
         return solve_equilibrium
     return KernelSolver(geom)
+
+
+def backend_in_use() -> str | None:
+    """The backend the models of this process solve on (``"numba"``, ``"numpy"``, or
+    both joined by ``+`` when they differ), None before any model was built: what a
+    run's summary reports as ``statics_backend``."""
+    return "+".join(sorted(_HANDED_OUT)) or None
+
+
+#: Names :func:`solver_for` handed out in this process.
+_HANDED_OUT: set[str] = set()
+
+#: This process solves on numpy while the kernel compiles elsewhere (None: not decided).
+_defer_to_numpy: bool | None = None
+
+COMPILE_ENV_VAR = "WRISTCTL_KERNEL_COMPILE"
+COMPILE_MODES = ("foreground", "background")
+
+
+def _compiles_in_background() -> bool:
+    """``WRISTCTL_KERNEL_COMPILE`` is ``background`` and no backend was asked for by
+    name (``WRISTCTL_STATICS=numba`` means: the kernel, compiled now if need be)."""
+    mode = os.environ.get(COMPILE_ENV_VAR, "foreground").strip().lower() or "foreground"
+    if mode not in COMPILE_MODES:
+        raise ValueError(f"{COMPILE_ENV_VAR} must be one of {COMPILE_MODES}, got {mode!r}")
+    return mode == "background" and not os.environ.get(ENV_VAR, "").strip()
+
+
+#: Files in numba's cache folder of the kernel: the lock a compile holds for its
+#: lifetime, and the compile worker's output.
+COMPILE_LOCK = "wristctl-compile.lock"
+COMPILE_LOG = "wristctl-compile.log"
+
+
+def start_background_compile() -> bool:
+    """When the kernel's cache is cold, start a process that fills it (unless another
+    command's compile is running) and say so on stderr; True when this process should
+    solve on the numpy reference meanwhile.
+
+    The compile worker (:mod:`wristctl.statics.compile_worker`) holds an exclusive
+    ``flock`` on ``wristctl-compile.lock`` in the cache folder for its whole life: of
+    two commands starting at once, one starts the compile, the other sees the lock
+    held and starts none.  The worker runs in a session of its own at the lowest
+    priority, writing to ``wristctl-compile.log`` there; this process reaps it when
+    it ends first (a thread waits for it), else it is left to finish its compile.
+    When the cache folder cannot be written, False: the kernel compiles in this
+    process, in the foreground, with the usual notice.
+    """
+    import fcntl
+    import subprocess
+    import threading
+
+    from wristctl.statics import kernel
+
+    cold, folder = kernel_cache_is_cold(kernel)
+    if not cold:
+        return False
+    try:
+        os.makedirs(folder, exist_ok=True)
+        fd = os.open(os.path.join(folder, COMPILE_LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        sys.stderr.write(f"wristctl: cannot compile the statics kernel in the background "
+                         f"({folder}: {exc.strerror or exc}); compiling it now\n")
+        return False
+    log_path = os.path.join(folder, COMPILE_LOG)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            sys.stderr.write(
+                "wristctl: the statics kernel is compiling once for this machine, in another "
+                f"wristctl process (log: {log_path}; cached in {folder}); this run solves on "
+                "the numpy reference meanwhile (the same equilibria to 1e-12 m)\n")
+            sys.stderr.flush()
+            return True
+        with open(log_path, "w", encoding="utf-8") as log:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "wristctl.statics.compile_worker", str(fd)],
+                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                pass_fds=(fd,), start_new_session=True)
+    finally:
+        os.close(fd)  # the worker's copy keeps the lock
+    threading.Thread(target=proc.wait, name="wristctl-compile-reaper", daemon=True).start()
+    sys.stderr.write(
+        "wristctl: the statics kernel compiles once for this machine, in a background "
+        f"process (pid {proc.pid}, 15-30 s of CPU at low priority; cached in {folder}, log "
+        f"{log_path}); this run solves on the numpy reference meanwhile (the same "
+        "equilibria to 1e-12 m), later runs load the kernel\n")
+    sys.stderr.flush()
+    return True
 
 
 class KernelSolver:

@@ -1,0 +1,52 @@
+"""Fill numba's cache with the statics kernel, in a process of its own.
+
+``python -m wristctl.statics.compile_worker LOCK_FD`` is what
+:func:`wristctl.statics.backend.start_background_compile` runs while a command that found
+the cache cold solves on the numpy reference: it compiles the entry points a command
+uses (``solve``, ``condensed_stiffness``, ``final_hessian``) by building the built-in
+model on the kernel, then exits.  ``LOCK_FD`` is an inherited descriptor of the compile
+lock file, locked (``flock``) by the parent: the lock lasts as long as this process, so
+a second command that starts meanwhile sees it held and starts no second compile.
+Its output goes to the log file the parent opened (``wristctl-compile.log`` in the
+cache folder); it runs at the lowest CPU priority, so that the command it serves
+keeps the processor.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+
+def main(argv: list[str]) -> int:
+    """Compile the kernel into the cache; 0 when done.
+
+    Parameters
+    ----------
+    argv : list of str
+        ``[LOCK_FD]``: the descriptor of the held compile lock (kept open until exit).
+    """
+    if len(argv) != 1 or not argv[0].isdigit():
+        sys.stderr.write("usage: python -m wristctl.statics.compile_worker LOCK_FD "
+                         f"(the descriptor of the held compile lock), got {argv}\n")
+        return 2
+    os.nice(19)  # the command this compile serves goes first
+    os.environ["WRISTCTL_STATICS"] = "numba"  # compile here, never hand back to numpy
+    t0, c0 = time.perf_counter(), time.process_time()
+    print(f"wristctl compile worker (pid {os.getpid()}): compiling the statics kernel "
+          f"into numba's cache, started {time.strftime('%Y-%m-%d %H:%M:%S')}", flush=True)
+    from wristctl.paths import default_config_dir
+    from wristctl.statics.model import WristModel
+
+    # Building a model on the kernel solves its neutral state (``solve``) and loads the
+    # entry points a loop reaches lazily (``condensed_stiffness``, ``final_hessian``).
+    # The built-in model: the compiled types do not depend on the geometry.
+    WristModel.from_config(default_config_dir() / "wrist.yaml")
+    print(f"done: {time.perf_counter() - t0:.1f} s wall, {time.process_time() - c0:.1f} s "
+          "CPU", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

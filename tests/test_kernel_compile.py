@@ -1,0 +1,95 @@
+"""The first command on a machine whose numba cache is cold: it solves on the numpy
+reference while one background process compiles the kernel (statics/backend.py,
+``WRISTCTL_KERNEL_COMPILE``), says so on its first line, and two commands starting at
+once start one compile.  Each case runs in a fresh interpreter with its own empty
+``NUMBA_CACHE_DIR`` (numba reads it at import).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from wristctl.statics import backend
+
+#: A command's model-building step, with the compile lock already held by someone else
+#: when ``hold`` is given (as a second command starting meanwhile sees it).
+PROBE = r"""
+import fcntl, json, os, sys
+from wristctl.statics import backend, kernel
+from wristctl.statics.solver import solve_equilibrium
+cold, folder = backend.kernel_cache_is_cold(kernel)
+held = None
+if sys.argv[1] == "hold":
+    os.makedirs(folder, exist_ok=True)
+    held = open(os.path.join(folder, backend.COMPILE_LOCK), "w")
+    fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+from wristctl.statics import WristModel
+model = WristModel.from_config()
+print(json.dumps({"cold": cold, "folder": folder, "numpy": model._solve is solve_equilibrium,
+                  "in_use": backend.backend_in_use()}))
+"""
+
+
+def _probe(tmp_path: Path, mode: str | None, hold: bool,
+           statics: str | None = None) -> tuple[dict, str]:
+    env = {k: v for k, v in os.environ.items()
+           if k not in (backend.ENV_VAR, backend.COMPILE_ENV_VAR)}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
+    if mode is not None:
+        env[backend.COMPILE_ENV_VAR] = mode
+    if statics is not None:
+        env[backend.ENV_VAR] = statics
+    out = subprocess.run([sys.executable, "-c", PROBE, "hold" if hold else "free"], env=env,
+                         capture_output=True, text=True, check=True, timeout=600)
+    return json.loads(out.stdout.strip().splitlines()[-1]), out.stderr
+
+
+def test_a_compile_in_progress_elsewhere_leaves_this_command_on_numpy(tmp_path: Path) -> None:
+    doc, err = _probe(tmp_path, "background", hold=True)
+    assert doc["cold"] and doc["numpy"] and doc["in_use"] == "numpy"
+    first = err.splitlines()[0]
+    assert "compiling once for this machine, in another wristctl process" in first
+    assert doc["folder"] in first and "numpy reference" in first
+    # No second compile was started: nothing wrote the log or the cache.
+    assert not (Path(doc["folder"]) / backend.COMPILE_LOG).exists()
+    assert not list(Path(doc["folder"]).glob("*.nbi"))
+
+
+def test_a_named_backend_is_never_replaced(tmp_path: Path) -> None:
+    # WRISTCTL_STATICS=numpy: the reference, and no compile started for it.
+    doc, err = _probe(tmp_path, "background", hold=False, statics="numpy")
+    assert doc["numpy"] and doc["in_use"] == "numpy"
+    assert "compile" not in err
+    assert not (tmp_path / "numba").exists() or not list((tmp_path / "numba").rglob("*.nbi"))
+
+
+def test_a_bad_compile_mode_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(backend.ENV_VAR, raising=False)
+    monkeypatch.setenv(backend.COMPILE_ENV_VAR, "later")
+    with pytest.raises(ValueError, match=r"WRISTCTL_KERNEL_COMPILE must be one of "
+                                         r"\('foreground', 'background'\), got 'later'"):
+        backend.solver_for(None)  # refused before the geometry is looked at
+
+
+@pytest.mark.slow
+def test_the_background_compile_fills_the_cache_for_the_next_command(tmp_path: Path) -> None:
+    import fcntl
+
+    doc, err = _probe(tmp_path, "background", hold=False)
+    assert doc["cold"] and doc["numpy"] and doc["in_use"] == "numpy"
+    first = err.splitlines()[0]
+    assert "compiles once for this machine, in a background process" in first
+    assert doc["folder"] in first
+    folder = Path(doc["folder"])
+    with open(folder / backend.COMPILE_LOCK) as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)  # the worker holds it until it exits
+    assert "done:" in (folder / backend.COMPILE_LOG).read_text(encoding="utf-8")
+    again, err = _probe(tmp_path, "background", hold=False)
+    assert not again["cold"] and not again["numpy"] and again["in_use"] == "numba"
+    assert "compile" not in err
