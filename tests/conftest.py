@@ -7,6 +7,7 @@ blocks.  Nothing here sleeps; waits are bounded ``recv(timeout=...)`` calls.
 
 from __future__ import annotations
 
+import os
 import threading
 import uuid
 from collections.abc import Callable, Iterator
@@ -19,6 +20,12 @@ from wristctl.canbus import odrive
 from wristctl.canbus.odrive import AxisError, AxisState, Command
 
 BusFactory = Callable[..., can.BusABC]
+
+# The suite tests the kernel, compiled where a command needs it (CI reruns tests on an
+# empty numba cache for that): a command-line run in a subprocess must not hand the
+# statics to the numpy reference while a background process compiles
+# (statics/backend.py; tests/test_kernel_compile.py sets the mode it tests).
+os.environ.setdefault("WRISTCTL_KERNEL_COMPILE", "foreground")
 
 
 @pytest.fixture

@@ -93,3 +93,45 @@ def test_the_background_compile_fills_the_cache_for_the_next_command(tmp_path: P
     again, err = _probe(tmp_path, "background", hold=False)
     assert not again["cold"] and not again["numpy"] and again["in_use"] == "numba"
     assert "compile" not in err
+
+
+TINY_MOTOR = """\
+name: tiny-motor
+description: one stiffening step
+space: motor
+moves: [M3]
+stiffness_changes: true
+waypoints:
+  - {m1_deg: 0.0, m2_deg: 0.0, m3_mm: 0.0, dwell_s: 0.2}
+  - {m3_mm: 1.0, dwell_s: 0.2}
+"""
+
+FOLDER = r"""
+from wristctl.statics import backend, kernel
+print(backend.kernel_cache_is_cold(kernel)[1])
+"""
+
+
+def test_run_on_a_cold_cache_solves_on_numpy_and_its_summary_says_so(tmp_path: Path) -> None:
+    import fcntl
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in (backend.ENV_VAR, backend.COMPILE_ENV_VAR)}  # the command's default
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
+    env["WRISTCTL_CACHE_DIR"] = str(tmp_path / "wristctl")
+    folder = Path(subprocess.run([sys.executable, "-c", FOLDER], env=env, check=True,
+                                 capture_output=True, text=True).stdout.strip())
+    folder.mkdir(parents=True, exist_ok=True)
+    scene = tmp_path / "tiny-motor.yaml"
+    scene.write_text(TINY_MOTOR, encoding="utf-8")
+    with open(folder / backend.COMPILE_LOCK, "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # a compile "in progress"
+        out = subprocess.run([sys.executable, "-m", "wristctl", "run", str(scene), "--json"],
+                             env=env, cwd=tmp_path, capture_output=True, text=True,
+                             timeout=600)
+    assert out.returncode == 0, out.stderr
+    first = out.stderr.splitlines()[0]
+    assert first.startswith("wristctl: the statics kernel is compiling once for this machine")
+    assert str(folder) in first
+    summary = json.loads(out.stdout)
+    assert summary["statics_backend"] == "numpy" and summary["final_state"] == "READY"

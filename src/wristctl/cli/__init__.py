@@ -19,13 +19,12 @@ print can be pasted back.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import os
 import re
 import sys
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -113,23 +112,6 @@ def _use_config_dir(args: argparse.Namespace) -> None:
     os.environ[CONFIG_DIR_ENV] = str(folder.resolve())
 
 
-@contextlib.contextmanager
-def _kernel_compile_default() -> Iterator[None]:
-    """A command that finds the statics kernel uncompiled solves on the numpy reference
-    while a background process compiles it (``WRISTCTL_KERNEL_COMPILE=background``,
-    docs/statics.md), unless the user chose; restored after (``main`` runs in-process
-    in tests)."""
-    name = "WRISTCTL_KERNEL_COMPILE"
-    if name in os.environ:
-        yield
-        return
-    os.environ[name] = "background"
-    try:
-        yield
-    finally:
-        os.environ.pop(name, None)
-
-
 def _show_warning(message: Warning | str, category: type[Warning], *_: object,
                   **__: object) -> None:
     """Configuration warnings as one ``warning:`` line on stderr."""
@@ -155,8 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             warnings.simplefilter("default", ImplausibleValue)
             warnings.showwarning = _show_warning
             _use_config_dir(args)
-            with _kernel_compile_default():
-                return int(args.handler(args) or 0)
+            return int(args.handler(args) or 0)
     except (InputError, ConfigError) as exc:
         print(f"wristctl {args.command}: error: {exc}", file=sys.stderr)
         return 2

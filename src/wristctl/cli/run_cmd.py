@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import signal
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from wristctl.canbus.driver import EnableTimeout
 from wristctl.cli.bus_options import (
@@ -37,6 +40,9 @@ from wristctl.cli.export_cmd import add_scene_rate_option, check_mcap_output, wr
 from wristctl.errors import UsageError
 from wristctl.interrupts import exit_code
 from wristctl.progress import SceneProgress
+
+if TYPE_CHECKING:
+    from wristctl.scenes import Scene
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +86,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
+@contextlib.contextmanager
+def _kernel_compile_default(scene: Scene) -> Iterator[None]:
+    """While the scene's models are built: on a cold numba cache, solve on the numpy
+    reference while a background process compiles the statics kernel
+    (``WRISTCTL_KERNEL_COMPILE=background``, docs/statics.md), unless the user chose a
+    mode or the scene's inverse kinematics builds a table (hundreds of thousands of
+    solves: far longer on numpy than the compile).  Restored after (tests call the
+    command in-process)."""
+    name = "WRISTCTL_KERNEL_COMPILE"
+    if name in os.environ or scene.ik_method == "table":
+        yield
+        return
+    os.environ[name] = "background"
+    try:
+        yield
+    finally:
+        os.environ.pop(name, None)
+
+
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
     from wristctl.canbus.driver import check_loop_rate
@@ -88,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from wristctl.control.session import plan_summary, prepare, run_scene
     from wristctl.control.settings import load_controller_settings
     from wristctl.outputs import check_record_dir, claim_record_dir
+    from wristctl.scenes import load_scene
 
     if args.plot and not args.record:
         raise UsageError("--plot draws into the record folder: add --record DIR")
@@ -118,7 +144,9 @@ def run(args: argparse.Namespace) -> int:
     if args.mcap:
         check_mcap_output(args.mcap, overwrite=args.overwrite)
     apply_realtime_options(args, "run", real_time=real_bus or args.realtime)
-    prepared = prepare(args.scene, calibration=args.calibration)
+    scene = load_scene(args.scene)
+    with _kernel_compile_default(scene):
+        prepared = prepare(scene, calibration=args.calibration)
     rate = args.rate or prepared.settings.rate_hz
     if args.dry_run:
         summary = plan_summary(prepared)

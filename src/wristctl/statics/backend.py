@@ -64,10 +64,10 @@ def backend_name() -> str:
 def solver_for(geom: Geometry) -> SolveFunction:
     """The solve function of the selected backend for one geometry.
 
-    Under ``WRISTCTL_KERNEL_COMPILE=background`` (the command line's default) with
+    Under ``WRISTCTL_KERNEL_COMPILE=background`` (``wristctl run``'s default) with
     ``WRISTCTL_STATICS`` unset, a process that finds numba's cache of the kernel cold
-    solves on the numpy reference for its whole life, and
-    :func:`start_background_compile` fills the cache for the next one.
+    at its first model solves on the numpy reference for its whole life (every later
+    model too), and :func:`start_background_compile` fills the cache for the next one.
 
     Returns a callable with the signature of
     :func:`~wristctl.statics.solver.solve_equilibrium`.
@@ -77,11 +77,13 @@ def solver_for(geom: Geometry) -> SolveFunction:
     ValueError
         ``WRISTCTL_STATICS`` or ``WRISTCTL_KERNEL_COMPILE`` holds a value not allowed.
     """
+    global _defer_to_numpy
     background = _compiles_in_background()
     name = backend_name()
-    if name == "numba" and background:
-        global _defer_to_numpy
-        if _defer_to_numpy is None:
+    if name == "numba" and not os.environ.get(ENV_VAR, "").strip():
+        # Decided once: every later model of the process (the virtual wrist's plant,
+        # built after the scene's) solves where the first one did.
+        if _defer_to_numpy is None and background:
             _defer_to_numpy = start_background_compile()
         if _defer_to_numpy:
             name = "numpy"
@@ -109,12 +111,12 @@ COMPILE_MODES = ("foreground", "background")
 
 
 def _compiles_in_background() -> bool:
-    """``WRISTCTL_KERNEL_COMPILE`` is ``background`` and no backend was asked for by
-    name (``WRISTCTL_STATICS=numba`` means: the kernel, compiled now if need be)."""
+    """``WRISTCTL_KERNEL_COMPILE`` is ``background`` (a backend asked for by name,
+    ``WRISTCTL_STATICS=numba``, still means: the kernel, compiled now if need be)."""
     mode = os.environ.get(COMPILE_ENV_VAR, "foreground").strip().lower() or "foreground"
     if mode not in COMPILE_MODES:
         raise ValueError(f"{COMPILE_ENV_VAR} must be one of {COMPILE_MODES}, got {mode!r}")
-    return mode == "background" and not os.environ.get(ENV_VAR, "").strip()
+    return mode == "background"
 
 
 #: Files in numba's cache folder of the kernel: the lock a compile holds for its
