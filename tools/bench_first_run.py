@@ -129,9 +129,10 @@ def wait_for_worker(cache: Path) -> float | None:
             fcntl.flock(fh, fcntl.LOCK_EX)  # released when the worker exits
     if not logs:
         return None
-    m = re.search(r"done: [\d.]+ s wall, ([\d.]+) s CPU", logs[0].read_text(encoding="utf-8"))
+    text = logs[0].read_text(encoding="utf-8")
+    m = re.search(r"done: [\d.]+ s wall, ([\d.]+) s CPU", text)
     if m is None:
-        raise RuntimeError(f"the compile worker did not finish: {logs[0].read_text()[-2000:]}")
+        raise RuntimeError(f"the compile worker did not finish; its log ends: {text[-2000:]}")
     return float(m.group(1))
 
 

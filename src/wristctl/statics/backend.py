@@ -170,7 +170,8 @@ def start_background_compile() -> bool:
             proc = subprocess.Popen(
                 [sys.executable, "-m", "wristctl.statics.compile_worker", str(fd)],
                 stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                pass_fds=(fd,), start_new_session=True)
+                pass_fds=(fd,), start_new_session=True,
+                cwd=folder)  # not the command's folder: it may be gone before the compile ends
     finally:
         os.close(fd)  # the worker's copy keeps the lock
     threading.Thread(target=proc.wait, name="wristctl-compile-reaper", daemon=True).start()
