@@ -27,7 +27,7 @@ from wristctl.export.can_frames import FrameDecoder
 from wristctl.export.scene import scene_rows
 from wristctl.export.writer import TOPICS, export_mcap
 from wristctl.kinematics import ActuationMap
-from wristctl.plotting import read_telemetry
+from wristctl.recordings import read_telemetry
 from wristctl.statics import WristModel
 
 mcap_reader = pytest.importorskip("mcap.reader")

@@ -15,7 +15,7 @@ import pytest
 
 from wristctl import observations as ob
 from wristctl.control.session import run_scene
-from wristctl.plotting import read_telemetry
+from wristctl.recordings import read_telemetry
 from wristctl.sim.presets import split_plant, virtual_sim_config
 
 

@@ -36,7 +36,8 @@ from wristctl.calibration.overlay import write_overlay
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.zero import zero_session
 from wristctl.control.session import run_scene
-from wristctl.plotting import plot_recording, read_telemetry
+from wristctl.figures.run import plot_recording
+from wristctl.recordings import read_telemetry
 from wristctl.sim.presets import split_plant, virtual_sim_config
 
 PANELS = {"stiffen": "displacement", "wave": "rotation", "square": "rotation"}

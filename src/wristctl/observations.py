@@ -12,7 +12,7 @@ so a recording of the virtual prototype shows what the paper saw:
 * :func:`plateau_tilt` — where one commanded tilt holds while the other moves, the
   measured one drifts: the plateaus are tilted (13 b–c, coupling of the axes).
 
-All inputs are the columns of ``telemetry.csv`` (:func:`wristctl.plotting.read_telemetry`);
+All inputs are the columns of ``telemetry.csv`` (:func:`wristctl.recordings.read_telemetry`);
 SI inside, results in mm and degrees as their names say.
 """
 

@@ -45,11 +45,12 @@ def require_plotting() -> None:
         Saying how to install the plotting extra.
     """
 
+    from wristctl.figures import PLOT_EXTRA_HINT
+
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise UsageError("plotting needs matplotlib: pip install 'wristctl[plot]' (or "
-                         "'.[plot]' in a clone)") from None
+        raise UsageError(f"plotting needs matplotlib: {PLOT_EXTRA_HINT}") from None
 
 
 def _cpu_list(text: str) -> frozenset[int]:

@@ -14,8 +14,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from wristctl.cli.commands import command_help
 from wristctl.cli.common import print_json
 
@@ -61,10 +59,11 @@ def run(args: argparse.Namespace) -> int:
                            "stiffness_unit_note": "section 4.3 values read as N/cm",
                            "curves": curves(rep)}
     if args.plot:
+        from wristctl.figures.paper import paper_figures
         from wristctl.outputs import writing
 
         with writing(args.plot):
-            doc["plots"] = [str(p) for p in plot(rep, Path(args.plot))]
+            doc["plots"] = [str(p) for p in paper_figures(rep, Path(args.plot))]
     if args.json:
         print_json(doc)
         return 0
@@ -143,94 +142,3 @@ def check_plot_dir(directory: Path, overwrite: bool) -> None:
         for name in PLOT_FILES:
             check_output_file(directory / name, overwrite=overwrite, suffixes=(".png",),
                               what="--plot")
-
-
-def plot(rep: Any, directory: Path) -> list[Path]:
-    """Fig. 5/6/7/9/10-style PNGs of a :class:`~wristctl.paper.Reproduction`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from wristctl.statics.picture import draw_equilibrium
-
-    directory.mkdir(parents=True, exist_ok=True)
-    out = []
-    v = rep.values
-
-    fig = plt.figure(figsize=(12, 5.6))
-    tmax = max(float(rep.single.tensions.max()), float(rep.double.tensions.max()))
-    for k, (eq, name) in enumerate(((rep.single, "single"), (rep.double, "double"))):
-        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
-        sm = draw_equilibrium(ax, eq, tension_max_N=tmax, title=(
-            f"{name} antagonistic limit: {v[f'{name}_limit_deg']:.2f} deg "
-            f"(paper {31.25 if name == 'single' else 33.65})"))
-        ax.view_init(elev=12, azim=-60 if k == 0 else -15)
-    fig.subplots_adjust(left=0.02, right=0.88, top=0.9, bottom=0.05, wspace=0.1)
-    fig.colorbar(sm, cax=fig.add_axes((0.91, 0.2, 0.015, 0.6)), label="tension [N]")
-    fig.savefig(directory / "fig5_limits.png", dpi=110)
-    plt.close(fig)
-    out.append(directory / "fig5_limits.png")
-
-    c = rep.cone
-    fig, ax = plt.subplots(figsize=(5, 5))
-    ax.plot(c.centre_m[:, 0] * 1e3, c.centre_m[:, 1] * 1e3, ".-")
-    ax.set_aspect("equal")
-    ax.set_xlabel("palm centre x [mm]")
-    ax.set_ylabel("palm centre y [mm]")
-    ax.set_title(f"cone of eq. 9: palm-centre trace (height std "
-                 f"{v['cone_height_std_mm']:.3f} mm)", fontsize=9)
-    ax.grid(True, alpha=0.3)
-    out.append(_save(fig, directory / "fig6_cone_trace.png", plt))
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i, name in enumerate(("Q_w", "Q_x", "Q_y", "Q_z (twist)")):
-        ax.plot(c.time_s, c.quaternions[:, i], label=name)
-    ax.set_xlabel("time [s] (f = 2 rad/s, quasi-static)")
-    ax.set_ylabel("palm quaternion")
-    ax.set_title(f"cone: deflection {v['cone_deflection_deg']:.2f} ± "
-                 f"{v['cone_deflection_std_deg']:.2f} deg (paper 32.54 ± 0.34)", fontsize=9)
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    out.append(_save(fig, directory / "fig7_quaternion.png", plt))
-
-    s = rep.sweep
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
-    q = s.rest_length_m * 1e3
-    a1.plot(q, s.axial_N_per_m, "o-", label="model")
-    a1.plot([35, 10], [3677, 4647], "s--", label="paper (N/cm read)")
-    a1.set_ylabel("axial stiffness [N/m]")
-    a2.plot(q, s.radial_x_N_per_m, "o-", label="model, x")
-    a2.plot(q, s.radial_diag_N_per_m, "^:", label="model, 45 deg")
-    a2.plot([35, 10], [163, 1744], "s--", label="paper (N/cm read)")
-    a2.set_ylabel("radial stiffness [N/m]")
-    a2.set_yscale("log")
-    for a in (a1, a2):
-        a.set_xlabel("tendon rest length [mm]")
-        a.invert_xaxis()
-        a.legend(fontsize=8)
-        a.grid(True, alpha=0.3)
-    fig.suptitle("stiffness at the palm centre against rest length (Fig. 9)", fontsize=10)
-    out.append(_save(fig, directory / "fig9_stiffness.png", plt))
-
-    r = rep.rom
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(r.radial_N_per_m, np.degrees(r.rom_rad), "o-", label="model")
-    for k, rom, b in zip(r.radial_N_per_m, np.degrees(r.rom_rad), r.binding, strict=True):
-        ax.annotate(b, (k, rom), fontsize=6, xytext=(3, 3), textcoords="offset points")
-    ax.plot([250, 1300], [30, 5], "s--", label="paper Fig. 10")
-    ax.set_xscale("log")
-    ax.set_xlabel("radial stiffness [N/m]")
-    ax.set_ylabel("range of motion [deg]")
-    ax.set_title("ROM against radial stiffness (Fig. 10)", fontsize=10)
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    out.append(_save(fig, directory / "fig10_rom_stiffness.png", plt))
-    return out
-
-
-def _save(fig: Any, path: Path, plt: Any) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl plot``."""
-    from wristctl.plotting import RecordingFormatError, plot_recording
+    from wristctl.figures.run import plot_recording
+    from wristctl.recordings import RecordingFormatError
 
     try:
         paths = plot_recording(args.directory)

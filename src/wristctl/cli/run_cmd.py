@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print_summary(summary)
     if args.plot:
-        from wristctl.plotting import plot_recording
+        from wristctl.figures.run import plot_recording
 
         for path in plot_recording(Path(args.record)):
             print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)

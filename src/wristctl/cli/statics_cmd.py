@@ -105,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(result)
     if args.plot:
+        from wristctl.figures.equilibrium import plot_equilibrium
         from wristctl.outputs import writing
-        from wristctl.statics.picture import plot_equilibrium
 
         with writing(args.plot):
             path = plot_equilibrium(result, args.plot, title=(

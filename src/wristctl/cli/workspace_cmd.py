@@ -104,8 +104,10 @@ def run(args: argparse.Namespace) -> int:
                     hi = "-" if r["k_max_N_per_m"] is None else f"{r['k_max_N_per_m']:.6g}"
                     print(f"{name:9s}  {math.degrees(r['tilt_rad']):8.2f}  {lo:>15s} {hi:>15s}")
     if args.plot:
+        from wristctl.figures.workspace import workspace_figure
+
         with writing(args.plot):
-            plot(doc, Path(args.plot))
+            workspace_figure(doc, Path(args.plot))
         if not args.json:
             print(f"plot written to {args.plot}")
     if args.json:
@@ -181,53 +183,3 @@ def tradeoff(ik: Any, limit_rad: float, points: int, method: str,
         curves[name] = rows
     return {"kind": "tradeoff", "method": method, "curves": curves,
             "motor_limits": ik.limits.to_json()["motors"]}
-
-
-def plot(doc: dict[str, Any], path: Path) -> None:
-    """Draw a workspace document into ``path`` (matplotlib, imported here only)."""
-    from wristctl.cli import UsageError
-
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:
-        raise UsageError(
-            "--plot needs matplotlib, which is not installed (pip install matplotlib)"
-        ) from exc
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    if doc["kind"] == "tradeoff":
-        for (name, rows), color in zip(doc["curves"].items(), ("C0", "C1"), strict=True):
-            t = np.array([math.degrees(r["tilt_rad"]) for r in rows])
-            lo = np.array([np.nan if r["k_min_N_per_m"] is None else r["k_min_N_per_m"]
-                           for r in rows])
-            hi = np.array([np.nan if r["k_max_N_per_m"] is None else r["k_max_N_per_m"]
-                           for r in rows])
-            ax.fill_between(t, lo, hi, color=color, alpha=0.25, label=f"reachable ({name})")
-            ax.plot(t, hi, color=color)
-            ax.plot(t, lo, color=color, linestyle="--")
-        ax.set_yscale("log")
-        ax.set_xlabel("tilt [deg]")
-        ax.set_ylabel("radial stiffness [N/m]")
-        ax.set_title("Range of motion vs radial stiffness")
-        ax.legend()
-    elif doc["kind"] == "tilt_range":
-        a = [r["direction_deg"] for r in doc["directions"]]
-        t = [0.0 if r["max_tilt_rad"] is None else math.degrees(r["max_tilt_rad"])
-             for r in doc["directions"]]
-        ax.plot(a, t, "o-")
-        ax.set_xlabel("direction [deg]")
-        ax.set_ylabel("largest tilt [deg]")
-        ax.set_title(f"Reachable tilt at {doc['radial_stiffness_N_per_m']:.4g} N/m")
-    else:
-        lo, hi = doc["k_min_N_per_m"], doc["k_max_N_per_m"]
-        if lo is not None:
-            ax.barh([0], [hi - lo], left=[lo])
-        ax.set_xscale("log")
-        ax.set_yticks([])
-        ax.set_xlabel("radial stiffness [N/m]")
-        ax.set_title(f"Stiffness range at tilt {np.degrees(doc['tilt_rad']).round(2).tolist()} deg")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

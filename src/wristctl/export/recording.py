@@ -2,7 +2,7 @@
 
 Every problem is an :class:`~wristctl.errors.InputError` naming the file and, where
 there is one, the line: a folder that is not a recording, a truncated or malformed
-``telemetry.csv`` (:func:`wristctl.plotting.read_telemetry`), a truncated or
+``telemetry.csv`` (:func:`wristctl.recordings.read_telemetry`), a truncated or
 malformed ``can.asc`` (:func:`read_asc`), an unreadable ``summary.json``.
 """
 
@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from wristctl.errors import InputError
 from wristctl.outputs import read_summary
-from wristctl.plotting import read_telemetry
+from wristctl.recordings import read_telemetry
 
 FloatArray = NDArray[np.float64]
 

@@ -1,7 +1,4 @@
-"""A 3D picture of an equilibrium: bodies, elements coloured by tension, active contacts.
-
-matplotlib is imported inside the functions (the ``plot`` extra).
-"""
+"""A 3D picture of an equilibrium: bodies, elements coloured by tension, active contacts."""
 
 from __future__ import annotations
 
@@ -10,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from wristctl.figures import pyplot, save
 from wristctl.statics.model import EquilibriumResult
 
 
@@ -21,14 +19,13 @@ def draw_equilibrium(ax: Any, eq: EquilibriumResult, *, title: str | None = None
     the plate outlines and the carpal's end outlines are drawn from the contact shapes
     when the configuration has them; contact points that carry load are red crosses.
     """
-    import matplotlib.pyplot as plt
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
 
     doc = eq.to_json()
     tensions = np.array([el["tension_N"] for el in doc["elements"]])
     norm = Normalize(0.0, tension_max_N or max(float(tensions.max()), 1e-9))
-    cmap = plt.get_cmap("viridis")
+    cmap = pyplot().get_cmap("viridis")
     for el in doc["elements"]:
         a, b = (np.array(p) * 1e3 for p in el["endpoints_world_m"])
         colour = "0.75" if el["slack"] else cmap(norm(el["tension_N"]))
@@ -94,18 +91,11 @@ def _equal_axes(ax: Any, doc: dict[str, Any]) -> None:
 
 
 def plot_equilibrium(eq: EquilibriumResult, path: str | Path, title: str | None = None) -> Path:
-    """Write the 3D picture of one equilibrium to an image file."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(6, 5.5))
+    """Write the 3D picture of one equilibrium to an image file (format from its suffix)."""
+    fig = pyplot().figure(figsize=(6, 5.5))
     ax = fig.add_subplot(projection="3d")
     sm = draw_equilibrium(ax, eq, title=title)
     fig.colorbar(sm, ax=ax, shrink=0.6, label="tension [N]")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save(fig, out)

@@ -1,6 +1,6 @@
 """Figures of a recorded run in the style of the paper's Figures 13 and 14.
 
-Reads ``telemetry.csv`` (``docs/running.md``, *Recording and plotting*) and draws, as PNG files:
+Reads ``telemetry.csv`` (:func:`wristctl.recordings.read_telemetry`) and draws, as PNG files:
 
 * ``displacement.png`` — palm x, y, z displacement [mm] against time;
 * ``rotation.png`` — palm rotation about x and y [deg] against time;
@@ -12,75 +12,18 @@ paper, and the controller's model at the motor positions the drives reported dot
 recording's ``summary.json`` names its calibration and mount), over a panel of the
 error commanded − measured; every figure is titled with
 the scene, the run's date and its calibration (:func:`run_label`).  Displacements are
-relative to the first commanded position.  matplotlib is imported only here (extra
-``wristctl[plot]``).
+relative to the first commanded position.
 """
 
 from __future__ import annotations
 
-import csv
-import json
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
-from wristctl.errors import InputError
+from wristctl.figures import pyplot, save
+from wristctl.recordings import RecordingFormatError, read_telemetry, run_label
 from wristctl.statics.rotations import swing_twist
-
-
-class PlotError(InputError):
-    """A recording cannot be plotted (missing file, columns or matplotlib): bad input."""
-
-
-class RecordingFormatError(PlotError, ValueError):
-    """The recording itself is bad input: missing, unreadable, truncated or malformed."""
-
-
-_TEXT_COLUMNS = ("state",)
-
-
-def read_telemetry(path: Path) -> dict[str, np.ndarray]:
-    """Read ``telemetry.csv`` into float columns (empty cells are NaN; ``state`` kept as text).
-
-    Raises
-    ------
-    RecordingFormatError
-        The file is missing or unreadable, has no rows, a row with another number of
-        cells than the header (a truncated file), or a cell that is not a number
-        (named by line and column).
-    """
-    try:
-        with path.open(newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise RecordingFormatError(f"cannot read {path}: {getattr(exc, 'strerror', None) or exc}"
-                                   ) from exc
-    if len(rows) < 2:
-        raise RecordingFormatError(f"{path} has no telemetry rows (a header and data expected)")
-    header, body = rows[0], rows[1:]
-    for line, row in enumerate(body, start=2):
-        if len(row) != len(header):
-            raise RecordingFormatError(
-                f"{path}, line {line}: {len(row)} cells where the header has {len(header)} "
-                "(a truncated or edited file?)")
-    out: dict[str, np.ndarray] = {}
-    for j, name in enumerate(header):
-        col = [r[j] for r in body]
-        if name in _TEXT_COLUMNS:
-            out[name] = np.array(col)
-            continue
-        values = np.full(len(col), np.nan)
-        for i, v in enumerate(col):
-            if v:
-                try:
-                    values[i] = float(v)
-                except ValueError:
-                    raise RecordingFormatError(
-                        f"{path}, line {i + 2}, column {name!r}: {v!r} is not a number "
-                        "(allowed: a number, or an empty cell)") from None
-        out[name] = values
-    return out
 
 
 def _tilts(qw: np.ndarray, qx: np.ndarray, qy: np.ndarray, qz: np.ndarray) -> np.ndarray:
@@ -96,44 +39,6 @@ def _tilts(qw: np.ndarray, qx: np.ndarray, qy: np.ndarray, qz: np.ndarray) -> np
 _MIN_SPAN = 1.0
 _MIN_ERROR_SPAN = 0.02
 _COLOURS = ("tab:red", "tab:green", "tab:blue")
-
-
-def run_label(directory: Path) -> str:
-    """``scene · date · calibration`` of a recording, for figure titles.
-
-    From ``summary.json`` (``scene``, ``started_utc``, ``calibration``) when present;
-    the date falls back to the modification time of ``telemetry.csv``.
-
-    Raises
-    ------
-    RecordingFormatError
-        ``summary.json`` exists but is not a JSON object.
-    """
-    summary: dict = {}
-    path = directory / "summary.json"
-    if path.is_file():
-        try:
-            summary = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise RecordingFormatError(f"cannot read {path}: {exc}") from exc
-        if not isinstance(summary, dict):
-            raise RecordingFormatError(f"{path}: expected a JSON object, got {summary!r:.40}")
-    scene = summary.get("scene") or "scene not recorded"
-    started = summary.get("started_utc")
-    if isinstance(started, str) and started:
-        date = started.replace("T", " ")[:16] + " UTC"
-    else:
-        mtime = (directory / "telemetry.csv").stat().st_mtime
-        date = datetime.fromtimestamp(mtime, timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-        date += " (file time)"
-    cal = summary.get("calibration")
-    if cal is None:
-        calibration = "calibration not recorded"
-    elif not cal:
-        calibration = "nominal model (no calibration)"
-    else:
-        calibration = "calibration " + ", ".join(Path(str(c)).name for c in cal)
-    return f"{scene} · {date} · {calibration}"
 
 
 def _first_finite_row(columns: np.ndarray) -> int:
@@ -224,14 +129,7 @@ def plot_recording(directory: str | Path) -> list[Path]:
     missing = [c for c in needed if c not in data]
     if missing:
         raise RecordingFormatError(f"{d / 'telemetry.csv'} lacks columns {missing}")
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError as exc:
-        raise PlotError("plotting needs matplotlib: pip install 'wristctl[plot]'") from exc
-
+    plt = pyplot()
     label = run_label(d)
     t = data["t_s"]
     cmd_p = np.stack([data[f"cmd_p{a}_m"] for a in "xyz"], axis=1)
@@ -248,12 +146,12 @@ def plot_recording(directory: str | Path) -> list[Path]:
     fig = _time_figure(plt, label, "displacement", t, cmd_p, meas_p, pose_t,
                        _commanded_at(t, cmd_p, pose_t) - meas_p[rows], list("xyz"), "mm",
                        model_p)
-    paths.append(_save(fig, d / "displacement.png", plt))
+    paths.append(save(fig, d / "displacement.png"))
 
     fig = _time_figure(plt, label, "rotation", t, cmd_r, meas_r, pose_t,
                        _commanded_at(t, cmd_r, pose_t) - meas_r[rows],
                        ["about x", "about y"], "deg", model_r)
-    paths.append(_save(fig, d / "rotation.png", plt))
+    paths.append(save(fig, d / "rotation.png"))
 
     fig, ax = plt.subplots(figsize=(6.6, 5.0), layout="constrained")
     ax.plot(meas_p[:, 0], meas_p[:, 1], "-", color="tab:blue", label="measured")
@@ -262,7 +160,7 @@ def plot_recording(directory: str | Path) -> list[Path]:
     _square_limits(ax, _MIN_SPAN)
     _legend_outside(ax)
     fig.suptitle(label, fontsize="medium")
-    paths.append(_save(fig, d / "track_xy.png", plt))
+    paths.append(save(fig, d / "track_xy.png"))
     return paths
 
 
@@ -292,11 +190,3 @@ def _square_limits(ax: object, span: float) -> None:
     ax.set_xlim(cx - half, cx + half)  # type: ignore[attr-defined]
     ax.set_ylim(cy - half, cy + half)  # type: ignore[attr-defined]
     ax.set_aspect("equal", adjustable="box")  # type: ignore[attr-defined]
-
-
-def _save(fig: object, path: Path, plt: object) -> Path:
-    fig.savefig(path, dpi=110)  # type: ignore[attr-defined]
-    plt.close(fig)  # type: ignore[attr-defined]
-    return path
-
-
