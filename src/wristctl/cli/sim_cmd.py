@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import signal
 import sys
 import threading
@@ -94,15 +93,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=run)
 
 
-FAULT_KINDS = ("silence", "error", "reboot")
-UNPLUG = "unplug"
-
-
 MAX_FAULT_AFTER_S = 86400.0
 """The latest a --fault can be scheduled [s] (a day; infinity and NaN are refused)."""
 
 
 def _fault(text: str) -> tuple[float, str, str]:
+    from wristctl.sim.serve import DRIVE_FAULTS, UNPLUG
+
     parts = text.split(":")
     if len(parts) == 2 and parts[1] == UNPLUG:
         parts.append("")
@@ -120,9 +117,9 @@ def _fault(text: str) -> tuple[float, str, str]:
     if not 0.0 <= after_s <= MAX_FAULT_AFTER_S:
         raise argparse.ArgumentTypeError(
             f"AFTER_S must be a time in [0, {MAX_FAULT_AFTER_S:g}] s, got {after!r}")
-    if kind not in (*FAULT_KINDS, UNPLUG):
+    if kind not in (*DRIVE_FAULTS, UNPLUG):
         raise argparse.ArgumentTypeError(f"fault kind must be one of "
-                                         f"{[*FAULT_KINDS, UNPLUG]}, got {kind!r}")
+                                         f"{[*DRIVE_FAULTS, UNPLUG]}, got {kind!r}")
     return after_s, kind, motor
 
 
@@ -139,29 +136,6 @@ def _occlusion(text: str) -> tuple[float, float]:
     return a, d
 
 
-def _occluded(t: float, t_armed: float, occlusion: tuple[float, float]) -> bool:
-    """Is a sample captured at ``t`` [s] inside the occlusion window?"""
-    start = t_armed + occlusion[0]
-    return start <= t < start + occlusion[1]
-
-
-def _armed(wrist: Any) -> bool:
-    """Is any drive of ``wrist`` in closed loop (ODrive) or motor mode (MIT)?"""
-    from wristctl.canbus.odrive import AxisState
-
-    return any(getattr(d, "state", None) is AxisState.CLOSED_LOOP_CONTROL
-               or getattr(d, "enabled", False) for d in wrist.drives.values())
-
-
-def _inject(wrist: Any, kind: str, motor: str) -> None:
-    if kind == "silence":
-        wrist.silence(motor)
-    elif kind == "error":
-        wrist.raise_error(motor)
-    else:
-        wrist.reboot(motor)
-
-
 def _address(text: str) -> tuple[str, int]:
     from wristctl.pose_stream import parse_address
 
@@ -175,9 +149,9 @@ def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl sim``."""
     from wristctl.clock import RealClock
     from wristctl.config.wrist import load_wrist_config
-    from wristctl.pose import CSV_COLUMNS
     from wristctl.pose_stream import PoseStreamPublisher
     from wristctl.sim import VirtualWrist
+    from wristctl.sim.serve import UNPLUG, Injection, PoseOutputs, Server
 
     unplugs = [f for f in args.fault if f[1] == UNPLUG]
     if args.slcan is None and unplugs:
@@ -198,31 +172,26 @@ def run(args: argparse.Namespace) -> int:
     def on_signal(signum: int, frame: FrameType | None) -> None:
         stop.set()
 
-    pose_file = _open_new(args.pose_csv, args.overwrite) if args.pose_csv else None
+    def log(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    outputs = PoseOutputs(csv_file=_open_new(args.pose_csv, args.overwrite)
+                          if args.pose_csv else None)
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, on_signal) if in_main else None
-    publisher = None
     try:
         with _open_slcan(args) if args.slcan is not None else open_bus(args) as bus:
             wrist = VirtualWrist(bus, plant=plant, clock=RealClock(),
                                  motors=args.motors, sim=sim)
-            unknown = [m for _a, k, m in args.fault if k != UNPLUG and m not in wrist.drives]
-            if unknown:
-
-                raise UsageError(f"--fault names unknown motor(s) {unknown}; configured: "
-                                 f"{list(wrist.drives)}")
-            pending = sorted(args.fault)
-            t_armed: float | None = None
             if args.pose_udp is not None:
-                publisher = PoseStreamPublisher(*args.pose_udp)
-            # Poll the pose stream four times per sample period (the publisher's delay).
-            wait_s = 0.25 * wrist.mocap.period_s if publisher is not None else 0.05
-            if pending:
-                wait_s = min(wait_s, 0.002)
-            writer = None
-            if pose_file is not None:
-                writer = csv.writer(pose_file)
-                writer.writerow(CSV_COLUMNS)
+                outputs.publisher = PoseStreamPublisher(*args.pose_udp)
+            try:
+                server = Server(wrist, [Injection(*f) for f in args.fault], outputs,
+                                duration_s=args.duration, occlusion=args.occlude,
+                                unplug=bus.unplug if args.slcan is not None else None,
+                                log=log)
+            except ValueError as exc:  # a --fault naming a motor the drives do not have
+                raise UsageError(str(exc)) from None
             names = ", ".join(f"{s.name} ({s.protocol} id {s.node_id})"
                               for s in wrist.motors.motors)
             if args.slcan is not None:
@@ -231,86 +200,42 @@ def run(args: argparse.Namespace) -> int:
             else:
                 where = (f"{bus.__class__.__name__} "
                          f"{getattr(args, 'channel', None) or bus.channel_info}")
-            if publisher is not None:
+            if args.pose_udp is not None:
                 where += f", poses to udp {args.pose_udp[0]}:{args.pose_udp[1]}"
-            t_start = wrist.clock.now()
-            last = -float("inf")
-            unplugged = False
-            occluded = 0
             try:
                 announce("sim")
-                with _unplug_expected(lambda: unplugged), wrist:
-                    print(f"wristctl sim: serving {names} on {where}; Ctrl-C or SIGTERM stops",
-                          file=sys.stderr, flush=True)
-                    while not stop.is_set():
-                        now = wrist.clock.now()
-                        if args.duration is not None and now - t_start >= args.duration:
-                            break
-                        wrist.check()
-                        if t_armed is None and _armed(wrist):
-                            t_armed = now
-                            print(f"wristctl sim: a drive entered closed loop at "
-                                  f"{now - t_start:.3f} s", file=sys.stderr, flush=True)
-                        while pending and t_armed is not None and now - t_armed >= pending[0][0]:
-                            after, kind, motor = pending.pop(0)
-                            if kind == UNPLUG:
-                                bus.unplug()
-                                unplugged = True
-                                print(f"wristctl sim: injected unplug of the slcan adapter "
-                                      f"{args.slcan} {after:g} s after closed loop; stopping",
-                                      file=sys.stderr, flush=True)
-                                break
-                            _inject(wrist, kind, motor)
-                            print(f"wristctl sim: injected {kind} on {motor} {after:g} s after "
-                                  "closed loop", file=sys.stderr, flush=True)
-                        if unplugged:
-                            break
-                        new = wrist.pose_source.samples(last, now)
-                        if new:
-                            last = new[-1].t
-                        if t_armed is not None and args.occlude is not None:
-                            hidden = [s for s in new if _occluded(s.t, t_armed, args.occlude)]
-                            occluded += len(hidden)
-                        else:
-                            hidden = []
-                        if publisher is not None:
-                            for sample in new:
-                                if sample in hidden:
-                                    publisher.publish_lost(sample.t)
-                                else:
-                                    publisher.publish(sample)
-                        t_run = wrist.first_command_t  # the run's t_s = 0 (CSV time base)
-                        if writer is not None and pose_file is not None and t_run is not None:
-                            for sample in new:
-                                if sample.t >= t_run and sample not in hidden:
-                                    writer.writerow([repr(x) for x in
-                                                     (sample.t - t_run, *sample.as_row()[1:])])
-                            pose_file.flush()
-                        stop.wait(wait_s)
+                with _unplug_expected(lambda: server.report.unplugged), wrist:
+                    log(f"wristctl sim: serving {names} on {where}; Ctrl-C or SIGTERM stops")
+                    server.run(stop)
             except KeyboardInterrupt:
                 pass  # Ctrl-C is the normal way to stop; the with block shut down cleanly
-            c = wrist.counters
-            print(f"wristctl sim: stopped after {wrist.clock.now() - t_start:.1f} s: "
-                  f"{c.rx} frames received, {c.tx} sent, {c.tx_failed} refused by the bus, "
-                  f"{wrist.plant.solves} equilibria", file=sys.stderr)
-            if args.occlude is not None:
-                print(f"wristctl sim: {occluded} motion-capture samples occluded (sent without "
-                      "a pose, flagged not tracked)", file=sys.stderr)
-            if args.slcan is not None:
-                a = bus.adapter.counters
-                print(f"wristctl sim: slcan adapter: {a.commands} commands, {a.errors} "
-                      f"answered BELL{f' (last: {a.last_error})' if a.errors else ''}, "
-                      f"{a.tx_frames} host frames accepted, {a.tx_refused_full} refused "
-                      f"(transmit buffer full), {a.rx_frames} frames to the host, "
-                      f"{a.rx_overrun} lost (host not reading)", file=sys.stderr)
+            _print_report(args, wrist, server.report, bus)
     finally:
-        if pose_file is not None:
-            pose_file.close()
-        if publisher is not None:
-            publisher.close()
+        if outputs.csv_file is not None:
+            outputs.csv_file.close()
+        if outputs.publisher is not None:
+            outputs.publisher.close()
         if in_main:
             signal.signal(signal.SIGTERM, previous)
     return 0
+
+
+def _print_report(args: argparse.Namespace, wrist: Any, report: Any, bus: Any) -> None:
+    """What the sim did, on stderr (the HIL tests read these lines)."""
+    c = wrist.counters
+    print(f"wristctl sim: stopped after {report.elapsed_s:.1f} s: "
+          f"{c.rx} frames received, {c.tx} sent, {c.tx_failed} refused by the bus, "
+          f"{wrist.plant.solves} equilibria", file=sys.stderr)
+    if args.occlude is not None:
+        print(f"wristctl sim: {report.occluded} motion-capture samples occluded (sent without "
+              "a pose, flagged not tracked)", file=sys.stderr)
+    if args.slcan is not None:
+        a = bus.adapter.counters
+        print(f"wristctl sim: slcan adapter: {a.commands} commands, {a.errors} "
+              f"answered BELL{f' (last: {a.last_error})' if a.errors else ''}, "
+              f"{a.tx_frames} host frames accepted, {a.tx_refused_full} refused "
+              f"(transmit buffer full), {a.rx_frames} frames to the host, "
+              f"{a.rx_overrun} lost (host not reading)", file=sys.stderr)
 
 
 def _open_slcan(args: argparse.Namespace) -> Any:
