@@ -30,7 +30,8 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,9 @@ from wristctl.calibration.parameters import Parameter, catalogue, select
 from wristctl.calibration.pose_model import PoseModel
 from wristctl.config.wrist import WristConfig
 from wristctl.errors import CalibrationDataError
+
+if TYPE_CHECKING:
+    from wristctl.calibration.settings import CalibrationSettings
 
 FloatArray = NDArray[np.float64]
 Progress = Callable[[str], None]
@@ -316,3 +320,63 @@ def _solve(model: PoseModel, start: FloatArray, scale: FloatArray, free: list[in
     if at_bound:
         say(f"at a bound: {at_bound}")
     return x, std
+
+
+def fit_recordings(
+    recordings: Sequence[str | Path],
+    *,
+    mocap: Sequence[str | Path] = (),
+    calibration: Sequence[str | Path] = (),
+    settings: CalibrationSettings | None = None,
+    names: Sequence[str] | None = None,
+    node_offsets: bool = False,
+    progress: Progress | None = None,
+) -> FitResult:
+    """The whole fit of ``calibrate fit``: dwells from recordings, then :func:`fit`.
+
+    Parameters
+    ----------
+    recordings : sequence of path
+        Folders written by ``wristctl calibrate sweep`` (or ``run --record``).
+    mocap : sequence of path, optional
+        One motion-capture CSV per recording (the pose from it instead of the
+        telemetry's); empty: the telemetry's pose.
+    calibration : sequence of path, optional
+        Overlays the fit starts from; the result's overlay contains them, updated.
+    settings : CalibrationSettings, optional
+        Dwell extraction and fit options (default: the built-in ``calibration.yaml``).
+    names : sequence of str, optional
+        Fit only these parameters (default: every parameter of the catalogue).
+    node_offsets : bool
+        Also fit the palm tendon nodes' x–y offsets.
+    progress : callable, optional
+        ``progress(text)`` as the fit advances.
+
+    Raises
+    ------
+    ValueError
+        ``mocap`` does not give one file per recording, or ``names`` names a
+        parameter the catalogue does not have (:func:`fit`).
+    CalibrationDataError
+        A recording or motion-capture file that cannot be used (named).
+    """
+    from wristctl.calibration.dwells import extract_dwells, load_mocap
+    from wristctl.calibration.overlay import read_overlays
+    from wristctl.calibration.settings import load_calibration_settings
+    from wristctl.config.wrist import load_wrist_config
+    from wristctl.kinematics.actuation import ActuationMap
+
+    if mocap and len(mocap) != len(recordings):
+        raise ValueError(f"give one motion-capture file per recording: {len(recordings)} "
+                         f"recording(s), {len(mocap)} file(s)")
+    s = settings or load_calibration_settings()
+    base = load_wrist_config(None, tuple(str(c) for c in calibration))
+    amap = ActuationMap.from_config(base)
+    dwells = [extract_dwells(r, amap.motor_names, amap.motor_kinds, base.gravity_m_s2,
+                             mocap=load_mocap(mocap[i]) if mocap else None,
+                             settle_fraction=s.sweep.settle_fraction,
+                             min_pose_samples=s.min_pose_samples_per_dwell,
+                             max_clock_mismatch_s=s.max_clock_mismatch_s)
+              for i, r in enumerate(recordings)]
+    return fit(dwells, base, options=s.fit, names=names, node_offsets=node_offsets,
+               progress=progress, base_overlay=read_overlays([str(c) for c in calibration]))

@@ -249,14 +249,11 @@ def sweep(args: argparse.Namespace) -> int:
 
 def fit(args: argparse.Namespace) -> int:
     """Handle ``wristctl calibrate fit``."""
-    from wristctl.calibration.dwells import extract_dwells, load_mocap
-    from wristctl.calibration.fit import fit as run_fit
-    from wristctl.calibration.overlay import read_overlays
+    from wristctl.calibration.fit import fit_recordings
     from wristctl.calibration.parameters import catalogue, select
     from wristctl.calibration.settings import load_calibration_settings
     from wristctl.cli import UsageError
     from wristctl.config.wrist import load_wrist_config
-    from wristctl.kinematics.actuation import ActuationMap
     from wristctl.outputs import partial_reason, read_summary
 
     if args.mocap and len(args.mocap) != len(args.recordings):
@@ -276,26 +273,17 @@ def fit(args: argparse.Namespace) -> int:
                 for name in ("telemetry.csv", "summary.json", "scene.yaml"))]
     _check_out(args, inputs)
     settings = load_calibration_settings(overlays=[args.settings] if args.settings else [])
-    base = load_wrist_config(None, tuple(args.calibration))
-    amap = ActuationMap.from_config(base)
     names = None
-    if args.params is not None:
+    if args.params is not None:  # checked before the dwells are read
         names = [n.strip() for n in args.params.split(",") if n.strip()]
         try:
-            select(catalogue(base, node_offsets=args.node_offsets), names)
+            select(catalogue(load_wrist_config(None, tuple(args.calibration)),
+                             node_offsets=args.node_offsets), names)
         except ValueError as exc:
             raise UsageError(f"--params: {exc}") from exc
-    recordings = []
-    for i, r in enumerate(args.recordings):
-        mocap = load_mocap(args.mocap[i]) if args.mocap else None
-        recordings.append(extract_dwells(
-            r, amap.motor_names, amap.motor_kinds, base.gravity_m_s2, mocap=mocap,
-            settle_fraction=settings.sweep.settle_fraction,
-            min_pose_samples=settings.min_pose_samples_per_dwell,
-            max_clock_mismatch_s=settings.max_clock_mismatch_s))
-    result = run_fit(recordings, base, options=settings.fit, names=names,
-                     node_offsets=args.node_offsets, progress=_say,
-                     base_overlay=read_overlays(args.calibration))
+    result = fit_recordings(args.recordings, mocap=args.mocap, calibration=args.calibration,
+                            settings=settings, names=names, node_offsets=args.node_offsets,
+                            progress=_say)
     if args.json:
         print_json(result.to_json())
     else:
