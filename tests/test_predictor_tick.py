@@ -1,5 +1,6 @@
 """The control tick's plain-float paths give the values of the array paths they replace:
-the predictor's check values, the path inverse's repeated query, the tilt quaternion."""
+the predictor's check values, the quaternion rotation, the tilt quaternion and the
+tracking swing (the nearest-point lookup: tests/test_nearest.py)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wristctl.control.predictor import StaticsPredictor
-from wristctl.kinematics import ActuationMap, InverseKinematics
-from wristctl.kinematics.path import PathInverse
+from wristctl.kinematics import ActuationMap
 from wristctl.statics import WristModel
 from wristctl.statics.rotations import (
     quaternion_from_tilt,
@@ -43,33 +43,9 @@ def test_check_values_are_evaluate_reduced(predictor) -> None:
         m = rng.uniform([-0.3, -0.3, -0.002], [0.3, 0.3, 0.002])
         T, L, p, q = predictor.evaluate(m)
         t_min, t_max, l_min, p2, q2 = predictor.check_values(m)
-        # Bit for bit: the same stacked product, reduced on plain floats.
+        # Bit for bit: the same prediction, reduced on plain floats.
         assert (t_min, t_max, l_min) == (T.min(), T.max(), L.min())
         assert list(p2) == p.tolist() and list(q2) == q.tolist()
-
-
-def _fresh_check_values(pred: StaticsPredictor, m: np.ndarray) -> tuple:
-    """check_values computed from the lookup, without the kept last answer."""
-    y, q = pred._tick_values(m)
-    n = pred._n
-    return (min(y[:n]), max(y[:n]), min(y[n:2 * n]), tuple(y[2 * n:2 * n + 3]), q)
-
-
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 3), st.booleans()), min_size=1, max_size=30))
-def test_repeated_check_values_are_the_computed_ones(predictor, script) -> None:
-    """Queries that repeat the last motors (dwells), interleaved with other lookups that
-    move the hint, answer what the lookup computes (bit for bit) and leave the same
-    hint."""
-    rng = np.random.default_rng(len(script))
-    motors = rng.uniform([-0.3, -0.3, -0.002], [0.3, 0.3, 0.002], size=(4, 3))
-    for k, other in script:
-        m = motors[k].copy()  # a new array with the same values, as the tick passes
-        got = predictor.check_values(m)
-        hint = predictor._hint
-        assert got == _fresh_check_values(predictor, m) and predictor._hint == hint
-        if other:
-            predictor.palm_pose(motors[(k + 1) % 4])
 
 
 finite = st.floats(-0.5, 0.5, allow_nan=False, allow_infinity=False)
@@ -96,35 +72,6 @@ def test_tilt_quaternion_on_floats_is_the_array_version(rx, ry) -> None:
     assert got[1:3] == pytest.approx(want[1:3], rel=4e-16, abs=1e-300)
 
 
-@pytest.fixture(scope="module")
-def path_inverse(model) -> PathInverse:
-    ik = InverseKinematics(model)
-    pi = PathInverse(ik)
-    k = model.neutral.radial_stiffness
-    pi.prime([[0.0, 0.0, k], [0.03, 0.0, k], [0.06, 0.01, k]])
-    return pi
-
-
-def test_repeated_path_query_returns_the_first_answer_unshared(path_inverse) -> None:
-    k = path_inverse._x[0, 2]
-    x = np.array([0.031, 0.002, k])
-    first = path_inverse.motors(x)
-    again = path_inverse.motors(x.copy())
-    assert again.tolist() == first.tolist() and again is not first
-    again[:] = 0.0  # a caller's writes do not reach the cached answer
-    assert path_inverse.motors(x).tolist() == first.tolist()
-
-
-def test_path_query_on_floats_picks_what_the_array_distance_picks(path_inverse) -> None:
-    rng = np.random.default_rng(7)
-    k = path_inverse._x[0, 2]
-    for _ in range(300):
-        x = np.array([rng.uniform(-0.01, 0.07), rng.uniform(-0.01, 0.02),
-                      k * rng.uniform(0.97, 1.03)])
-        for i in range(path_inverse.points):
-            assert path_inverse._within(i, x.tolist()) == bool(path_inverse._distance(i, x) <= 1.0)
-
-
 def _unit(q):
     n = math.sqrt(sum(v * v for v in q))
     return tuple(v / n for v in q)
@@ -148,35 +95,3 @@ def test_tracking_swing_on_floats_is_the_array_version(p, q) -> None:
     assert sq == pytest.approx(quaternion_from_tilt(*tilt_q).tolist(), abs=1e-12)
     assert got == pytest.approx(want, abs=1e-7)  # acos near 1 amplifies rounding
     assert twist2 == pytest.approx(twist, abs=1e-12) or abs(abs(twist2) - math.pi) < 1e-9
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.floats(1e-6, 1e-2))
-def test_transposed_searches_are_the_row_searches(n, seed, scale) -> None:
-    """The nearest-point searches on the transposed stores give the row-wise
-    reductions' distances bit for bit (so the same nearest point, ties included)."""
-    rng = np.random.default_rng(seed)
-    # Predictor: ∞-norm over four tendons; duplicated rows make ties.
-    U = np.round(rng.normal(scale=scale, size=(n, 4)), 5)
-    U = np.vstack([U, U[: n // 3]])
-    u = np.round(rng.normal(scale=scale, size=4), 5)
-    want = np.max(np.abs(U - u), axis=1)
-    got = np.maximum.reduce(np.abs(np.ascontiguousarray(U.T) - u[:, None]), axis=0)
-    assert got.tolist() == want.tolist() and int(np.argmin(got)) == int(np.argmin(want))
-    # Path inverse: its _distance against _distances on the same store.
-    pi = PathInverse.__new__(PathInverse)
-    pi.tilt_radius_rad, pi.stiffness_radius = 0.02, 0.05
-    X = np.column_stack([rng.normal(scale=0.1, size=(n, 2)), rng.uniform(50, 500, n)])
-    pi._x, pi._xcols = X, np.ascontiguousarray(X.T)
-    x = np.array([*rng.normal(scale=0.1, size=2), rng.uniform(50, 500)])
-    assert pi._distances(x).tolist() == pi._distance(slice(None), x).tolist()
-
-
-def test_check_values_tell_a_signed_zero_from_zero(predictor) -> None:
-    """The kept answer is keyed by the motors' bytes: -0.0 is a new query."""
-    for a, b in (([0.0, 0.0, 0.0], [-0.0, 0.0, 0.0]), ([0.1, -0.0, 0.0], [0.1, 0.0, -0.0])):
-        predictor.check_values(np.array(a))
-        m = np.array(b)
-        assert predictor._check_key != m.tobytes()
-        assert predictor.check_values(m) == _fresh_check_values(predictor, m)
-        assert predictor._check_key == m.tobytes()

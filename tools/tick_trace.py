@@ -65,6 +65,13 @@ def trace(name: str, prepared, record: bool = False,
     return {k: a[:, i] for i, k in enumerate(cols)}
 
 
+def _hint(cache) -> int:
+    """The point that served a first-order cache's last query (``lookup.hint``; a
+    baseline commit from before the shared lookup kept it as ``_hint``)."""
+    lookup = getattr(cache, "lookup", None)
+    return lookup.hint if lookup is not None else cache._hint
+
+
 def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc, realtime) -> list[tuple]:
     rows: list[tuple] = []
     with open_scene(name, prepared=prepared, record_dir=record_dir, realtime=realtime) as run:
@@ -85,8 +92,8 @@ def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc, realtime) -> li
         def timed_tick(*args, **kwargs):
             polled[0] = 0
             g0 = gc_runs[0]
-            h0, s0 = pred._hint, pred.solves
-            ph0 = path._hint if path is not None else 0
+            h0, s0 = _hint(pred), pred.solves
+            ph0 = _hint(path) if path is not None else 0
             ps0 = path.solves if path is not None else 0
             c0 = time.thread_time()
             w0 = time.perf_counter()
@@ -95,8 +102,8 @@ def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc, realtime) -> li
             cpu = time.thread_time() - c0
             r = c._times_row
             rows.append((cpu, *(r[i] for i in range(2, 2 + len(ctl.STAGES))), polled[0],
-                         pred._hint != h0 or pred.solves != s0, pred.solves != s0,
-                         path is not None and (path._hint != ph0 or path.solves != ps0),
+                         _hint(pred) != h0 or pred.solves != s0, pred.solves != s0,
+                         path is not None and (_hint(path) != ph0 or path.solves != ps0),
                          path is not None and path.solves != ps0, gc_runs[0] != g0, wall))
             return done
 

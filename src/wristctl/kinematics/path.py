@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wristctl.kinematics.forward import tilt_motor_jacobian
 from wristctl.kinematics.inverse import InverseKinematics
+from wristctl.kinematics.nearest import NearestPoints
 
 FloatArray = NDArray[np.float64]
 
@@ -42,16 +43,11 @@ class PathInverse:
         self.tilt_radius_rad = float(tilt_radius_rad)
         self.stiffness_radius = float(stiffness_radius)
         self.fd_step_m = float(fd_step_m)
-        self._x = np.empty((0, 3))
-        self._xcols = np.empty((3, 0))  # _x transposed, for _distances
-        self._xrows: list[FloatArray] = []  # the rows of _x, as arrays and as floats
-        self._xl: list[list[float]] = []
-        self._last_x: list[float] | None = None  # the last query and its answer
-        self._last_m = np.full(3, np.nan)
+        self.lookup = NearestPoints([tilt_radius_rad, tilt_radius_rad, stiffness_radius],
+                                    relative=[False, False, True])
+        """The solved task points ``(rx, ry, K)`` and which one served last."""
         self._m: list[FloatArray] = []
         self._Jinv: list[FloatArray] = []
-        self._scale = np.array([1.0 / tilt_radius_rad, 1.0 / tilt_radius_rad, 0.0])
-        self._hint = 0
         self.solves = 0
 
     @property
@@ -85,59 +81,18 @@ class PathInverse:
             km = self.ik.model.equilibrium(amap.rest_lengths_from_motors(m - dm),
                                            gravity=self.ik.gravity, start=eq).radial_stiffness
             J[2, j] = (kp - km) / (2.0 * steps[j])
-        self._x = np.vstack([self._x, x])
-        self._xcols = np.ascontiguousarray(self._x.T)
-        self._xrows.append(x.copy())
-        self._xl.append(x.tolist())
-        self._last_x = None  # a new point may serve the last query better
         self._m.append(m.copy())
         self._Jinv.append(np.linalg.inv(J))
-        return len(self._m) - 1
-
-    def _distance(self, i: int | slice, x: FloatArray) -> FloatArray:
-        d = np.abs(self._x[i] - x)
-        tilt = d[..., :2] / self.tilt_radius_rad
-        k = d[..., 2] / (x[2] * self.stiffness_radius)
-        return np.maximum(np.max(tilt, axis=-1), k)
-
-    def _distances(self, x: FloatArray) -> FloatArray:
-        """``_distance(slice(None), x)``: the same operations on the transposed store,
-        reduced across its rows (elementwise maxima) instead of along each point's."""
-        d = np.abs(self._xcols - x[:, None])
-        r = self.tilt_radius_rad
-        return np.maximum(np.maximum(d[0] / r, d[1] / r), d[2] / (x[2] * self.stiffness_radius))
+        return self.lookup.add(x)
 
     def motors(self, x: ArrayLike) -> FloatArray:
-        """Motor coordinates for task point ``x`` (first order from the nearest point).
-
-        A query at the same point as the last one (a dwell holds its target) returns
-        the last answer without recomputing it; the nearest-point test runs on plain
-        floats (numpy's per-call cost exceeds the arithmetic on three values).
-        """
+        """Motor coordinates for task point ``x`` (first order from the nearest point;
+        a point further than the radii from every one is solved and added)."""
         x = np.asarray(x, dtype=float)
-        xl = x.tolist()
-        if xl == self._last_x:
-            return self._last_m.copy()
-        i = self._hint
-        if not (i < len(self._m) and self._within(i, xl)):
-            if len(self._m):
-                d = self._distances(x)
-                i = int(np.argmin(d))
-                if d[i] > 1.0:
-                    i = self.add(x)
-            else:
-                i = self.add(x)
-        self._hint = i
-        m = self._m[i] + self._Jinv[i].dot(x - self._xrows[i])  # `@`'s product, cheaper
-        self._last_x, self._last_m = xl, m
-        return m.copy()
-
-    def _within(self, i: int, x: list[float]) -> bool:
-        """``_distance(i, x) <= 1`` on plain floats (the same operations; False for NaN)."""
-        xi = self._xl[i]
-        r = self.tilt_radius_rad
-        return (abs(xi[0] - x[0]) / r <= 1.0 and abs(xi[1] - x[1]) / r <= 1.0
-                and abs(xi[2] - x[2]) / (x[2] * self.stiffness_radius) <= 1.0)
+        i = self.lookup.find(x)
+        if i < 0:
+            i = self.add(x)
+        return self._m[i] + self._Jinv[i].dot(x - self.lookup.point(i))  # `@`'s product
 
     def prime(self, samples: ArrayLike) -> None:
         """Solve along a path given as task points in path order (before motion)."""
