@@ -268,9 +268,3 @@ def plateau_tilt(tr: Traces, min_move_deg: float = 5.0,
                 m = tr.meas_deg[sel]
                 out.append(abs(m[-1, held] - m[0, held]) / np.ptp(c[:, moving]))
     return np.array(out)
-
-
-def dwell_errors_deg(tr: Traces) -> FloatArray:
-    """Tilt error |commanded − measured| [deg] at each dwell (norm of x and y)."""
-    return np.linalg.norm(_dwell_means(tr, tr.cmd_deg - tr.meas_deg), axis=1)
-
