@@ -96,7 +96,7 @@ def test_cli_paper_json_is_the_reproduction(rep, capsys) -> None:
     assert cli_main(["paper", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     rows = {r["key"]: r for r in doc["rows"]}
-    assert set(rows) == {t.key for t in TARGETS} | {"double_above_single"}
+    assert set(rows) == {t.key for t in TARGETS} | {"double_above_single", "rom_monotone"}
     for key, value in rep.values.items():
         if math.isnan(value):  # e.g. a stiffness outside the model's range
             assert rows[key]["model"] is None and rows[key]["pass"] is False
@@ -148,11 +148,20 @@ MISSED = {
                         "stiffness at 10 mm conflict without a lateral carpal contact",
     "radial_35_N_per_m": "traded against the sag and the radial growth (23 % high)",
     "double_above_single": "see double_limit_deg",
+    "radial_35_1N_N_per_m": "as radial_35_N_per_m, under 1 N (24 % high)",
+    "radial_10_1N_N_per_m": "at 10 mm the carpal's end rests on the bottom of the forearm's "
+                            "pocket with 0.18 N: 1 N lifts it off, and the stiffness halves "
+                            "(1043 N/m against 1853 under 0.1 N)",
+    "rom_at_1300_deg": "the radial stiffness jumps from 544 N/m at 13 mm to 1853 N/m at 10 mm "
+                       "where the carpal comes to rest on the forearm: 1300 N/m lies in the "
+                       "jump, and the ROM read there is 2.4 deg",
+    "rom_monotone": "below 10 mm a tendon's rest length reaches 0 before any new contact, "
+                    "and the ROM grows again (2.8 deg at 8 mm against 1.4 deg at 10 mm)",
 }
 
 
 @pytest.mark.parametrize("key", [t.key for t in TARGETS if t.tolerance is not None]
-                         + ["double_above_single"])
+                         + ["double_above_single", "rom_monotone"])
 def test_paper_target(rep, key, request) -> None:
     if key in MISSED:
         request.applymarker(pytest.mark.xfail(reason=MISSED[key], strict=True))

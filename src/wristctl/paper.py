@@ -9,15 +9,19 @@ Each experiment is run the way the paper describes it, on any
   paper's ``Q_y``: NTRT's y is our z);
 * **antagonistic limits** (§4.2): single (q1 shortest, q3 longest, q2 = q4 = q_n) and
   double (q1, q2 shortest, q3, q4 longest), reached by driving slowly from neutral;
+  the double limit is also read on the cone at its diagonal phase (``f t = 3π/4``,
+  where q1 = q2 are shortest), the other reading of "double" the text allows;
 * **stiffness** (§4.3, Fig. 8/9): a force at the centre of the palm along the joint
   axis (axial, NTRT y) and along x and the x–y bisector (radial, NTRT x and the x–z
   bisector), the palm free to rotate; stiffness = force / displacement of the centre
-  along it, for all four rest lengths from 35 mm down to 10 mm.  The paper prints
+  along it, for all four rest lengths from 35 mm down to 10 mm, under a 0.1 N and a
+  1 N test load (the paper states none, so a target must hold under both).  The paper prints
   these in N m⁻¹, but 1.6–17 N/m would sag the 0.163 kg palm by 0.1–1 m where the rig
   sags 9.5 mm; NTRT works in centimetres, so they are read as **N/cm** (×100 N/m);
 * **range of motion against radial stiffness** (Fig. 10): at each neutral rest length
   ``q_n`` the largest single-antagonistic amplitude ``A_q ≤ q_n`` before a collision
-  (an active contact) or a loss of tension (a tendon below its minimum tension) —
+  (a contact that is not already active at neutral: a carpal resting on the forearm
+  is not a collision) or a loss of tension (a tendon below its minimum tension) —
   "q_n and A_q are set to keep the joint from collision or losing tension" — and the
   tilt it reaches, against the radial stiffness at that ``q_n``;
 * **sag** (§5.2): the joint horizontal (gravity across the axis) at neutral; the drift
@@ -52,6 +56,11 @@ ROM_REST_LENGTHS_M = (0.035, 0.030, 0.026, 0.022, 0.019, 0.016, 0.013, 0.010, 0.
 LOAD_N = 0.1
 """Test load of the stiffness experiment [N] (the paper does not state its size; small
 enough that the secant is the tangent stiffness to < 1 %)."""
+LARGE_LOAD_N = 1.0
+"""The second test load [N]: a stiffness target holds under both."""
+DIAGONAL_PHASE_RAD = 0.75 * math.pi
+"""``f t`` of eq. 9 at which q1 = q2 are shortest and q3 = q4 longest: the cone's
+reading of the double antagonistic limit."""
 N_PER_CM = 100.0
 
 
@@ -114,6 +123,8 @@ TARGETS = (
            "§4.2, Fig. 5 left"),
     Target("double_limit_deg", "double antagonistic limit", 33.65, "deg", 1.5, False,
            "§4.2, Fig. 5 right"),
+    Target("double_limit_cone_deg", "double limit, cone at its diagonal phase", 33.65,
+           "deg", None, False, "§4.2: q1 = q2 shortest on eq. 9's cone, f t = 3π/4"),
     Target("axial_35_N_per_m", "axial stiffness, q = 35 mm", 36.77 * N_PER_CM, "N/m", 0.20,
            True, "§4.3, Fig. 9 (read as N/cm)"),
     Target("axial_10_N_per_m", "axial stiffness, q = 10 mm", 46.47 * N_PER_CM, "N/m", 0.20,
@@ -126,6 +137,16 @@ TARGETS = (
            0.20, True, "§4.3, Fig. 9 (read as N/cm)"),
     Target("radial_growth", "radial growth 35 -> 10 mm", 17.44 / 1.63, "x", 0.25, True,
            "§4.3"),
+    Target("axial_35_1N_N_per_m", "axial stiffness, q = 35 mm, 1 N load", 36.77 * N_PER_CM,
+           "N/m", 0.20, True, "§4.3, Fig. 9 (read as N/cm; the load is not stated)"),
+    Target("axial_10_1N_N_per_m", "axial stiffness, q = 10 mm, 1 N load", 46.47 * N_PER_CM,
+           "N/m", 0.20, True, "§4.3, Fig. 9 (read as N/cm; the load is not stated)"),
+    Target("radial_35_1N_N_per_m", "radial stiffness (x), q = 35 mm, 1 N load",
+           1.63 * N_PER_CM, "N/m", 0.20, True,
+           "§4.3, Fig. 9 (read as N/cm; the load is not stated)"),
+    Target("radial_10_1N_N_per_m", "radial stiffness (x), q = 10 mm, 1 N load",
+           17.44 * N_PER_CM, "N/m", 0.20, True,
+           "§4.3, Fig. 9 (read as N/cm; the load is not stated)"),
     Target("axial_20_N_per_m", "axial stiffness, q = 20 mm (shape)",
            36.77 * N_PER_CM + (46.47 - 36.77) * N_PER_CM * 15.0 / 25.0, "N/m", None, False,
            "§4.3 'linearly increases': the straight line at 20 mm"),
@@ -136,7 +157,7 @@ TARGETS = (
            False, "§4.3 ('basically the same')"),
     Target("rom_at_250_deg", "ROM at radial 250 N/m", 30.0, "deg", 5.0, False,
            "§4.3, Fig. 10 (2.5 N/cm)"),
-    Target("rom_at_1300_deg", "ROM at radial 1300 N/m", 5.0, "deg", 5.0, False,
+    Target("rom_at_1300_deg", "ROM at radial 1300 N/m", 5.0, "deg", 2.5, False,
            "§4.3, Fig. 10 (13 N/cm)"),
     Target("sag_mm", "self-weight sag, horizontal", 9.5, "mm", 0.15, True,
            "§5.2 sag (a), Fig. 12 (prototype)"),
@@ -248,8 +269,10 @@ _RADIAL_DIAG = (1.0, 1.0, 0.0)
 
 @dataclass(frozen=True)
 class StiffnessSweep:
-    """Stiffness at the palm centre against the (equal) rest length of all four tendons."""
+    """Stiffness at the palm centre against the (equal) rest length of all four tendons,
+    under one test load."""
 
+    load_N: float
     rest_length_m: FloatArray
     axial_N_per_m: FloatArray
     radial_x_N_per_m: FloatArray
@@ -258,17 +281,20 @@ class StiffnessSweep:
 
 
 def stiffness_sweep(model: WristModel,
-                    rest_lengths: Sequence[float] = STIFFNESS_REST_LENGTHS_M) -> StiffnessSweep:
-    """§4.3: shorten all four tendons and load the palm centre at each length."""
+                    rest_lengths: Sequence[float] = STIFFNESS_REST_LENGTHS_M,
+                    load_N: float = LOAD_N) -> StiffnessSweep:
+    """§4.3: shorten all four tendons and load the palm centre at each length with a
+    force of ``load_N`` [N]."""
     rows, active = [], []
     eq = None
     for q in rest_lengths:
         eq = drive(model, [q] * 4, eq, steps=2)
-        rows.append([loaded_stiffness(model, eq, d) for d in (_AXIAL, _RADIAL_X, _RADIAL_DIAG)])
+        rows.append([loaded_stiffness(model, eq, d, load_N)
+                     for d in (_AXIAL, _RADIAL_X, _RADIAL_DIAG)])
         active.append(eq.active_contacts)
     a = np.array(rows)
-    return StiffnessSweep(np.array(rest_lengths, dtype=float), a[:, 0], a[:, 1], a[:, 2],
-                          tuple(active))
+    return StiffnessSweep(float(load_N), np.array(rest_lengths, dtype=float), a[:, 0],
+                          a[:, 1], a[:, 2], tuple(active))
 
 
 def _tilt_of(eq: EquilibriumResult) -> float:
@@ -280,13 +306,14 @@ def rom_at(model: WristModel, q_n: float, tension_min_N: float = 0.0,
     """Range of motion at neutral rest length ``q_n`` (Fig. 10).
 
     The largest single-antagonistic amplitude ``A ≤ q_n`` (q1 = q_n − A, q3 = q_n + A)
-    with no active contact and every tendon above ``tension_min_N``, by bisection on
-    ``A`` along the slowly driven branch.
+    with no new contact (one not active at neutral: a body resting on another there
+    is the joint's neutral, not a collision) and every tendon above
+    ``tension_min_N``, by bisection on ``A`` along the slowly driven branch.
 
     Returns
     -------
     rom_rad : float
-        Deflection at that amplitude [rad] (0 when neutral itself collides).
+        Deflection at that amplitude [rad] (0 when neutral itself is slack).
     amplitude_m : float
     binding : str
         ``"collision"``, ``"tension"`` or ``"rest length 0"``.
@@ -296,8 +323,10 @@ def rom_at(model: WristModel, q_n: float, tension_min_N: float = 0.0,
     def state(a: float, start: EquilibriumResult) -> EquilibriumResult:
         return drive(model, [q_n - a, q_n, q_n + a, q_n], start, steps=2)
 
+    resting = set(neutral.active_contacts)
+
     def failure(eq: EquilibriumResult) -> str | None:
-        if eq.active_contacts:
+        if set(eq.active_contacts) - resting:
             return "collision"
         if np.min(eq.tendon_tensions) <= tension_min_N:
             return "tension"
@@ -328,6 +357,12 @@ class RomCurve:
     radial_N_per_m: FloatArray
     rom_rad: FloatArray
     binding: tuple[str, ...]
+
+    @property
+    def monotone(self) -> bool:
+        """Does the ROM never grow as the radial stiffness grows (Fig. 10's shape)?"""
+        order = np.argsort(self.radial_N_per_m)
+        return bool(np.all(np.diff(self.rom_rad[order]) <= 0.0))
 
     def rom_at_stiffness(self, k_N_per_m: float) -> float:
         """ROM [rad] at a radial stiffness, interpolated in log stiffness (NaN outside)."""
@@ -372,6 +407,7 @@ class Reproduction:
     single: EquilibriumResult
     double: EquilibriumResult
     sweep: StiffnessSweep
+    sweep_large_load: StiffnessSweep
     rom: RomCurve
     sag_state: EquilibriumResult
 
@@ -392,6 +428,10 @@ class Reproduction:
                     "ratio": None, "target": "true",
                     "pass": self.values["double_limit_deg"] > self.values["single_limit_deg"],
                     "source": "§4.2"})
+        monotone = self.rom.monotone
+        out.append({"key": "rom_monotone", "label": "ROM falls as radial stiffness grows",
+                    "unit": "-", "paper": 1.0, "model": float(monotone), "ratio": None,
+                    "target": "true", "pass": monotone, "source": "§4.3, Fig. 10"})
         return out
 
 
@@ -403,8 +443,9 @@ def reproduce(model: WristModel, progress: Callable[[str], None] | None = None
     cone = run_cone(model)
     say("antagonistic limits")
     single, double = antagonistic_limits(model)
-    say("stiffness sweep 35 -> 10 mm")
+    say(f"stiffness sweep 35 -> 10 mm under {LOAD_N:g} N and {LARGE_LOAD_N:g} N")
     sweep = stiffness_sweep(model)
+    large = stiffness_sweep(model, load_N=LARGE_LOAD_N)
     say("range of motion against stiffness")
     rom = rom_curve(model, tension_min_N=model.config.limits.tension_min_N)
     say("horizontal sag")
@@ -420,12 +461,18 @@ def reproduce(model: WristModel, progress: Callable[[str], None] | None = None
         "cone_twist_max": float(np.max(np.abs(cone.quaternions[:, 3]))),
         "single_limit_deg": math.degrees(_tilt_of(single)),
         "double_limit_deg": math.degrees(_tilt_of(double)),
+        "double_limit_cone_deg": math.degrees(float(np.interp(
+            DIAGONAL_PHASE_RAD / FREQUENCY_RAD_S, cone.time_s, cone.deflection_rad))),
         "axial_35_N_per_m": float(sweep.axial_N_per_m[i35]),
         "axial_10_N_per_m": float(sweep.axial_N_per_m[i10]),
         "axial_growth": float(sweep.axial_N_per_m[i10] / sweep.axial_N_per_m[i35]),
         "radial_35_N_per_m": float(sweep.radial_x_N_per_m[i35]),
         "radial_10_N_per_m": float(sweep.radial_x_N_per_m[i10]),
         "radial_growth": float(sweep.radial_x_N_per_m[i10] / sweep.radial_x_N_per_m[i35]),
+        "axial_35_1N_N_per_m": float(large.axial_N_per_m[i35]),
+        "axial_10_1N_N_per_m": float(large.axial_N_per_m[i10]),
+        "radial_35_1N_N_per_m": float(large.radial_x_N_per_m[i35]),
+        "radial_10_1N_N_per_m": float(large.radial_x_N_per_m[i10]),
         "axial_20_N_per_m": float(sweep.axial_N_per_m[i20]),
         "radial_20_N_per_m": float(sweep.radial_x_N_per_m[i20]),
         "radial_diag_over_x_35": float(sweep.radial_diag_N_per_m[i35]
@@ -434,7 +481,7 @@ def reproduce(model: WristModel, progress: Callable[[str], None] | None = None
         "rom_at_1300_deg": math.degrees(rom.rom_at_stiffness(1300.0)),
         "sag_mm": sag_m * 1e3,
     }
-    return Reproduction(v, cone, single, double, sweep, rom, sag_state)
+    return Reproduction(v, cone, single, double, sweep, large, rom, sag_state)
 
 
 # -- the Table 2 mechanism with its unstated parameters ---------------------------

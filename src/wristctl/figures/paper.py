@@ -61,15 +61,17 @@ def paper_figures(rep: Reproduction, directory: Path) -> list[Path]:
     ax.grid(True, alpha=0.3)
     out.append(save(fig, directory / "fig7_quaternion.png", tight=True))
 
-    s = rep.sweep
+    s, big = rep.sweep, rep.sweep_large_load
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     q = s.rest_length_m * 1e3
-    a1.plot(q, s.axial_N_per_m, "o-", label="model")
+    a1.plot(q, s.axial_N_per_m, "o-", label=f"model, {s.load_N:g} N")
+    a1.plot(q, big.axial_N_per_m, "o:", label=f"model, {big.load_N:g} N")
     a1.plot([35, 10], [_paper("axial_35_N_per_m"), _paper("axial_10_N_per_m")], "s--",
             label="paper (N/cm read)")
     a1.set_ylabel("axial stiffness [N/m]")
-    a2.plot(q, s.radial_x_N_per_m, "o-", label="model, x")
-    a2.plot(q, s.radial_diag_N_per_m, "^:", label="model, 45 deg")
+    a2.plot(q, s.radial_x_N_per_m, "o-", label=f"model, x, {s.load_N:g} N")
+    a2.plot(q, s.radial_diag_N_per_m, "^:", label=f"model, 45 deg, {s.load_N:g} N")
+    a2.plot(q, big.radial_x_N_per_m, "o:", label=f"model, x, {big.load_N:g} N")
     a2.plot([35, 10], [_paper("radial_35_N_per_m"), _paper("radial_10_N_per_m")], "s--",
             label="paper (N/cm read)")
     a2.set_ylabel("radial stiffness [N/m]")
