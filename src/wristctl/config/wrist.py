@@ -84,6 +84,10 @@ class ElementSpec:
         If True the element carries no compression (a cable or extension spring).
     damping_N_s_per_m : float
         For dynamics only; the statics ignores it.
+    max_tension_N : float or None
+        A tendon's tension cap [N] (NTRT's actuator: the drive stops shortening at
+        this tension and pays out above it, so the tendon becomes a constant-force
+        element of this tension while capped); None (the default) is no cap.
     """
 
     name: str
@@ -93,6 +97,7 @@ class ElementSpec:
     rest_length_m: float
     tension_only: bool
     damping_N_s_per_m: float
+    max_tension_N: float | None = None
 
 
 @dataclass(frozen=True)
@@ -436,6 +441,9 @@ MASS_KG = ((0.01, 5.0), 50.0)
 """Body masses [kg]: plausible 10 g to 5 kg, at most 50 kg."""
 STIFFNESS_N_PER_M = ((10.0, 1e6), 1e7)
 """Tendon and spring stiffnesses [N/m]: plausible 10 N/m to 1 MN/m, at most 10 MN/m."""
+MAX_TENSION_N = ((1.0, 100.0), 1000.0)
+"""Tendon tension caps [N]: plausible 1–100 N (NTRT's default is 10 N in a centimetre
+world), at most 1 kN."""
 CAPSTAN_RADIUS_M = ((0.002, 0.05), 0.2)
 """Capstan radius [m]: plausible 2 to 50 mm, at most 0.2 m (10 mm written as 10 is refused)."""
 
@@ -508,7 +516,7 @@ def _parse_elements(
             spec,
             w,
             required=("name", "kind", "nodes", "stiffness_N_per_m", "rest_length_m"),
-            optional=("tension_only", "damping_N_s_per_m"),
+            optional=("tension_only", "damping_N_s_per_m", "max_tension_N"),
         )
         name = as_str(spec["name"], w.key("name"))
         if name in seen:
@@ -548,9 +556,23 @@ def _parse_elements(
                     spec.get("damping_N_s_per_m", 0.0), w.key("damping_N_s_per_m"),
                     nonnegative=True, high=1e4,
                 ),
+                max_tension_N=_max_tension(spec.get("max_tension_N"), kind,
+                                           w.key("max_tension_N")),
             )
         )
     return tuple(elements)
+
+
+def _max_tension(value: Any, kind: str, where: Where) -> float | None:
+    """A tendon's ``max_tension_N`` [N]: absent or null is no cap; a cap is a tendon's
+    (a passive spring has no drive that could pay out)."""
+    if value is None:
+        return None
+    if kind != "tendon":
+        raise where.error(f"a tension cap is a tendon's (its drive pays out above it); this "
+                          f"element is a {kind!r}: remove max_tension_N or set it to null")
+    return as_float(value, where, positive=True, high=MAX_TENSION_N[1],
+                    plausible=MAX_TENSION_N[0])
 
 
 def _parse_transmission(

@@ -141,8 +141,16 @@ class WristPlant:
 
     @property
     def rest_lengths(self) -> FloatArray:
-        """Rest lengths [m] of the latest solve (q1..q4)."""
+        """Rest lengths [m] of the latest solve (q1..q4), as the drives set them."""
         return self._rest.copy()
+
+    @property
+    def paid_out_rest_lengths(self) -> FloatArray:
+        """Rest lengths [m] of q1..q4 after the drives paid out: a tendon held at its
+        tension cap (``max_tension_N``) is longer than :attr:`rest_lengths` by what its
+        drive let go (:attr:`~wristctl.statics.model.EquilibriumResult.paid_out_rest_lengths`);
+        equal to :attr:`rest_lengths` without caps."""
+        return self.result.paid_out_rest_lengths
 
     @property
     def palm_position(self) -> FloatArray:

@@ -10,7 +10,10 @@ Energy (README Conventions for units and signs)::
     V = Σ_e ½ k_e s_e² − Σ_b m_b g·x_com,b − F·r_palm + Σ_c ½ k_c min(0, g_c)²
 
 with ``s_e = L_e − L0_e`` for elements in tension, and ``s_e = 0`` for tension-only
-elements that are slack; ``g_c`` is the gap of a body contact
+elements that are slack; a tendon with a tension cap ``T_max`` (``max_tension_N``)
+holds ``T_max (s_e − T_max/(2 k_e))`` instead where ``k_e s_e > T_max`` (its drive
+pays out: the rest length grows to ``L_e − T_max/k_e``, a constant force ``T_max``,
+the same energy and force at the cap, so ``V`` stays C¹); ``g_c`` is the gap of a body contact
 (:mod:`wristctl.statics.contact`, a one-sided penalty).  A constant external torque
 ``τ`` does the work ``τ·δφ`` along a step; the solver accounts for it (it is not a
 function of the pose alone).
@@ -23,6 +26,7 @@ small-angle model leaves out.  Everything is vectorised over elements.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,6 +70,9 @@ class Geometry:
     rest_length : ndarray, shape (E,)
         Configured rest / free lengths [m]; tendon entries are the neutral values.
     tension_only : ndarray of bool, shape (E,)
+    max_tension : ndarray, shape (E,)
+        Tension cap of every element [N]: ``inf`` where there is none (every
+        element without ``max_tension_N``).
     tendons : ndarray of int, shape (n_tendons,)
         Element indices of the tendons, in configuration order.
     mass : ndarray, shape (n_free,) [kg]
@@ -84,6 +91,7 @@ class Geometry:
     stiffness: FloatArray
     rest_length: FloatArray
     tension_only: FloatArray
+    max_tension: FloatArray
     tendons: NDArray[np.intp]
     mass: FloatArray
     com_local: FloatArray
@@ -144,6 +152,8 @@ class Geometry:
             stiffness=np.array([e.stiffness_N_per_m for e in config.elements]),
             rest_length=np.array([e.rest_length_m for e in config.elements]),
             tension_only=np.array([e.tension_only for e in config.elements]),
+            max_tension=np.array([math.inf if e.max_tension_N is None else e.max_tension_N
+                                  for e in config.elements]),
             tendons=np.array(
                 [i for i, e in enumerate(config.elements) if e.kind == "tendon"], dtype=np.intp
             ),
@@ -334,9 +344,19 @@ def evaluate(
     stretch = L - rest_length
     k_act = np.where((stretch > 0.0) | geom.compressive, geom.stiffness, 0.0)
     T = k_act * stretch
+    elastic = 0.5 * float(T @ stretch)
+    capped = geom.max_tension < T
+    if capped.any():
+        # Capped tendons: constant force T_max, energy T_max (s − T_max/(2k)) (the
+        # quadratic's value and slope at the cap), no axial stiffness.
+        tm, kc_ = geom.max_tension[capped], geom.stiffness[capped]
+        elastic += float(np.sum(tm * (stretch[capped] - 0.5 * tm / kc_)
+                                - 0.5 * T[capped] * stretch[capped]))
+        T = np.where(capped, geom.max_tension, T)
+        k_act = np.where(capped, 0.0, k_act)
     com_arm = np.einsum("bij,bj->bi", rotations, geom.com_local)
     weight = geom.mass[:, None] * gravity  # m g per body, the gravity force [N]
-    energy = 0.5 * float(T @ stretch) - float(np.sum(weight * (positions + com_arm)))
+    energy = elastic - float(np.sum(weight * (positions + com_arm)))
     energy -= float(force @ positions[geom.palm])
     u = d / np.maximum(L, 1e-15)[:, None]
     if geom.contacts.size:

@@ -24,7 +24,7 @@ Arrays of a model (:func:`pack` builds them once per geometry as two flat buffer
 
     end_body (2E,) int64, end_local (2E, 3), stiffness (E,), compressive (E,) bool,
     mass (nb,), com_local (nb, 3), c_point_body (C,) int64, c_plane_body (C,) int64,
-    c_point_local (C, 3), c_normal_local (C, 3), c_offset (C,)
+    c_point_local (C, 3), c_normal_local (C, 3), c_offset (C,), max_tension (E,)
 
 and the scalars ``palm`` (index of the palm) and ``kc`` (contact stiffness [N/m]).
 """
@@ -240,6 +240,7 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
     end_body, end_local, stiffness, compressive, mass, com_local = (
         arrays[0], arrays[1], arrays[2], arrays[3], arrays[4], arrays[5])
     cpb, cqb, cpl, cnl, coff = arrays[6], arrays[7], arrays[8], arrays[9], arrays[10]
+    max_tension = arrays[11]
     nb = r.shape[0]
     E = stiffness.shape[0]
     C = coff.shape[0]
@@ -266,9 +267,17 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
         s = le - rest[e]
         stretch[e] = s
         k = stiffness[e] if (s > 0.0 or compressive[e]) else 0.0
-        k_act[e] = k
-        T[e] = k * s
-        elastic += T[e] * s
+        t = k * s
+        if t > max_tension[e]:
+            # A capped tendon (energy.py): constant force, energy T_max (s − T_max/2k).
+            t = max_tension[e]
+            k_act[e] = 0.0
+            T[e] = t
+            elastic += 2.0 * t * (s - 0.5 * t / k)
+        else:
+            k_act[e] = k
+            T[e] = t
+            elastic += t * s
         lm = max(le, 1e-15)
         u[e, 0] = d0 / lm
         u[e, 1] = d1 / lm
@@ -684,9 +693,14 @@ def _activation_step(arrays, kc, evb, J, step):
     n = J.shape[0]
     E = stiffness.shape[0]
     C = arrays[10].shape[0]
-    (g, _e, arms, _L, stretch_e, _T, u, _k, _M, gap, _n, _l, _y, crow,
+    (g, _e, arms, _L, stretch_e, _T, u, k_act, _M, gap, _n, _l, _y, crow,
      _fc) = _ev_views(evb, n // 6, E, C)
     m = E + C
+    # A tendon at its tension cap (taut, no axial stiffness) is left out of the
+    # piecewise model, as in the reference.
+    free_e = np.empty(E, dtype=np.bool_)
+    for e in range(E):
+        free_e[e] = not compressive[e] and not (stretch_e[e] > 0.0 and k_act[e] == 0.0)
     any_open = False
     for e in range(E):
         if not compressive[e] and not stretch_e[e] > 0.0:
@@ -725,7 +739,7 @@ def _activation_step(arrays, kc, evb, J, step):
         _constraint_values(lrows, crow, stretch_e, gap, p, pv)
         any_change = False
         for i in range(m):
-            free = i >= E or not compressive[i]
+            free = i >= E or free_e[i]
             s_i = stretch_e[i] if i < E else -gap[i - E]
             predicted[i] = pv[i] > 0.0 and free
             taut = s_i > 0.0 and free
@@ -736,7 +750,7 @@ def _activation_step(arrays, kc, evb, J, step):
         A = J.copy()
         rhs = _scaled(g, -1.0)
         for i in range(m):
-            free = i >= E or not compressive[i]
+            free = i >= E or free_e[i]
             s_i = stretch_e[i] if i < E else -gap[i - E]
             taut = s_i > 0.0 and free
             on = predicted[i] and not taut
@@ -763,7 +777,7 @@ def _activation_step(arrays, kc, evb, J, step):
         _constraint_values(lrows, crow, stretch_e, gap, q, qv)
         same = True
         for i in range(m):
-            free = i >= E or not compressive[i]
+            free = i >= E or free_e[i]
             if predicted[i] != (qv[i] > 0.0 and free):
                 same = False
                 break
@@ -1064,8 +1078,10 @@ def _unpack(mf, mi):
     cnl = mf[f:f + 3 * C].reshape((C, 3))
     f += 3 * C
     coff = mf[f:f + C]
+    f += C
+    max_tension = mf[f:f + E]
     return (end_body, end_local, stiffness, compressive, mass, com_local, cpb, cqb, cpl,
-            cnl, coff)
+            cnl, coff, max_tension)
 
 
 # -- entry points for derived quantities and checks ------------------------------
@@ -1152,6 +1168,7 @@ def pack(geom) -> tuple[np.ndarray, np.ndarray]:
         np.asarray(cs.point_local, dtype=float).ravel(),
         np.asarray(cs.normal_local, dtype=float).ravel(),
         np.asarray(cs.offset, dtype=float).ravel(),
+        np.asarray(geom.max_tension, dtype=float).ravel(),
     ))
     return np.ascontiguousarray(mf), np.ascontiguousarray(mi)
 

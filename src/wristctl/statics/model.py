@@ -398,6 +398,28 @@ class EquilibriumResult:
         """Rest lengths of the tendons q1..q4 [m] (the input)."""
         return self.rest_length_all[self.model.geometry.tendons]
 
+    @property
+    def capped(self) -> NDArray[np.bool_]:
+        """True for the tendons q1..q4 held at their tension cap (``max_tension_N``):
+        the drive pays out, the tendon is a constant force; all False without caps."""
+        geom = self.model.geometry
+        t = geom.tendons
+        ev = self._sol.evaluation
+        return (ev.stretch[t] > 0.0) & (ev.active_stiffness[t] == 0.0) & geom.tension_only[t]
+
+    @property
+    def paid_out_rest_lengths(self) -> FloatArray:
+        """Rest lengths of the tendons q1..q4 after the drive paid out [m]: the input
+        where a tendon is below its cap, ``L − T_max/k`` (longer than the input) where
+        it is capped, so ``k (L − L0) = T_max``."""
+        geom = self.model.geometry
+        t = geom.tendons
+        capped = self.capped
+        out = self.rest_length_all[t].copy()
+        out[capped] = (self.lengths[t][capped]
+                       - geom.max_tension[t][capped] / geom.stiffness[t][capped])
+        return out
+
     # -- contact -------------------------------------------------------------
     @property
     def contact_forces(self) -> FloatArray:
@@ -569,7 +591,7 @@ class EquilibriumResult:
         """``dT/du``: tendon tensions per tendon rest length, shape (n_t, n_t) [N/m].
 
         ``T = k (L − L0)`` while taut, so ``dT/du = k (dL/du − I)``; zero rows for
-        slack tendons.
+        slack tendons and for tendons at their tension cap (a constant force).
         """
         k = self._sol.evaluation.active_stiffness[self.model.geometry.tendons]
         n = k.size
@@ -630,6 +652,14 @@ class EquilibriumResult:
             }
             for e in range(E)
         ]
+        # Only a capped mechanism's document names caps (the default's is unchanged).
+        paid = self.paid_out_rest_lengths
+        capped = self.capped
+        for j, e in enumerate(geom.tendons.tolist()):
+            if math.isfinite(geom.max_tension[e]):
+                doc["elements"][e].update(max_tension_N=float(geom.max_tension[e]),
+                                          capped=bool(capped[j]),
+                                          paid_out_rest_length_m=float(paid[j]))
         cs = geom.contacts
         points = self.contact_points_world()
         body_name = (*geom.free_bodies, geom.fixed_body)

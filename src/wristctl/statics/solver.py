@@ -253,11 +253,15 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
     not a descent direction the previous step is kept.  A body contact is the same
     kind of term in its penetration ``−g`` (:mod:`wristctl.statics.contact`), so a
     contact that the step closes (or opens) enters (or leaves) the model likewise.
-    Without slack elements or open contacts this costs nothing.
+    Without slack elements or open contacts this costs nothing.  A tendon at its
+    tension cap (taut, no axial stiffness: a constant force) is left out: its
+    slack/taut switch is not the model's ``½ k s²``, and the line search handles the
+    rare step that slackens it.
     """
     cs = geom.contacts
     stretch = np.concatenate((ev.stretch, -ev.contact.gap))
-    free = np.concatenate((~geom.compressive, np.ones(cs.size, dtype=bool)))
+    capped = (ev.stretch > 0.0) & (ev.active_stiffness == 0.0)
+    free = np.concatenate((~geom.compressive & ~capped, np.ones(cs.size, dtype=bool)))
     taut = (stretch > 0.0) & free
     if not np.any(free & ~taut):
         return step
