@@ -201,6 +201,10 @@ class ContactSpec:
     plates : (PlateSpec, PlateSpec)
         The fixed body's plate first.
     carpal : CarpalSpec
+    face_band_m : float or None
+        Finite plate faces: a contact point farther than the plate's radius from its
+        axis carries no force, fading out smoothly over this band inside the rim [m];
+        None (the default): every plate face is an infinite plane.
     """
 
     stiffness_N_per_m: float
@@ -208,6 +212,7 @@ class ContactSpec:
     rim_points: int
     plates: tuple[PlateSpec, PlateSpec]
     carpal: CarpalSpec
+    face_band_m: float | None = None
 
 
 SECTIONS = ("round", "square")
@@ -667,7 +672,8 @@ def _parse_limits(value: Any, where: Where) -> LimitsSpec:
 
 def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> ContactSpec:
     spec = as_mapping(value, where, required=("stiffness_N_per_m", "section", "plates",
-                                              "carpal"), optional=("rim_points",))
+                                              "carpal"),
+                       optional=("rim_points", "face_band_m"))
     names = [b.name for b in bodies]
     fixed = next(b.name for b in bodies if b.fixed)
     pw = where.key("plates")
@@ -716,7 +722,24 @@ def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Co
             corner_angle_deg=as_float(c.get("corner_angle_deg", 45.0),
                                       cw.key("corner_angle_deg")),
         ),
+        face_band_m=_face_band(spec, where, plates),
     )
+
+
+def _face_band(spec: Mapping[str, Any], where: Where, plates: list[PlateSpec]
+               ) -> float | None:
+    """``contact.face_band_m`` [m]: absent or null is infinite planes; finite faces are
+    round plates' (the band lies inside the smaller plate's radius)."""
+    value = spec.get("face_band_m")
+    if value is None:
+        return None
+    w = where.key("face_band_m")
+    if spec["section"] != "round":
+        raise w.error("finite plate faces are implemented for round plates only "
+                      "(section: round); remove face_band_m or set it to null")
+    smallest = min(0.5 * p.width_m for p in plates)
+    return as_float(value, w, positive=True, high=0.5 * smallest,
+                    plausible=(1e-5, 2e-3))
 
 
 def _parse_solver(value: Any, where: Where) -> SolverSpec:

@@ -69,7 +69,20 @@ def solver_for(geom: Geometry) -> SolveFunction:
     """
     if backend_name() == "numpy":
         return solve_equilibrium
+    if geom.contacts.face_radius is not None:
+        # Finite plate faces exist on the reference only (statics.md, Finite plate
+        # faces): such a model solves there, and says so once.
+        global _faces_warned
+        if not _faces_warned:
+            _faces_warned = True
+            sys.stderr.write("wristctl: finite plate faces (contact.face_band_m) are solved "
+                             "on the numpy reference path (the compiled kernel has infinite "
+                             "planes only; slower)\n")
+        return solve_equilibrium
     return KernelSolver(geom)
+
+
+_faces_warned = False
 
 
 class KernelSolver:

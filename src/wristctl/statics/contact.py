@@ -29,6 +29,7 @@ Table 2 (:func:`contacts_from_shapes`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -62,6 +63,12 @@ class ContactSet:
         ``n₀·p₀`` of the plane [m].
     stiffness : float
         Penalty stiffness ``k_c`` [N/m].
+    face_radius : ndarray, shape (C,), optional
+        Radius of the round face the point presses on, about the plane body's z axis
+        [m]; None: infinite planes (today's contacts, no face weight).
+    face_band_m : float
+        Width of the band inside the face's rim over which a point's force fades to 0
+        [m] (with ``face_radius``).
     """
 
     pair_names: tuple[str, ...]
@@ -72,6 +79,8 @@ class ContactSet:
     normal_local: FloatArray
     offset: FloatArray
     stiffness: float
+    face_radius: FloatArray | None = None
+    face_band_m: float = 0.0
 
     @property
     def size(self) -> int:
@@ -158,48 +167,151 @@ def no_contact_kinematics(n_free: int) -> ContactKinematics:
     return ContactKinematics(np.zeros(0), z, z, z, np.zeros((0, 6 * n_free)))
 
 
-def contact_forces(cs: ContactSet, gap: FloatArray) -> FloatArray:
-    """Contact force magnitudes ``k_c·max(0, −g)`` [N], shape (C,)."""
-    return cs.stiffness * np.maximum(-gap, 0.0)
+def face_weights(cs: ContactSet, ck: ContactKinematics
+                 ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """The finite faces' weight of every contact point and its derivatives in ``s``.
+
+    ``s = |y|² − (n·y)²`` is the squared distance of the point from the plane body's
+    z axis (the face's axis: every plate normal is ±z of its body), ``ρ = √s``; the
+    weight is ``w = S((R − ρ)/b)`` with the smoothstep ``S(t) = 3t² − 2t³`` on
+    ``[0, 1]`` (0 below, 1 above): full force inside ``R − b``, none outside the face
+    radius ``R``, C¹ in between.  Returns ``(w, ∂w/∂s, ∂²w/∂s²)``, shape (C,) each, or
+    None for infinite planes.
+    """
+    if cs.face_radius is None:
+        return None
+    y, n = ck.offset_from_plane_body, ck.normal
+    q = np.einsum("ci,ci->c", n, y)
+    s = np.maximum(np.einsum("ci,ci->c", y, y) - q * q, 0.0)
+    rho = np.sqrt(s)
+    b = cs.face_band_m
+    x = (cs.face_radius - rho) / b
+    t = np.clip(x, 0.0, 1.0)
+    w = t * t * (3.0 - 2.0 * t)
+    band = (x > 0.0) & (x < 1.0)
+    d1 = np.where(band, 6.0 * t * (1.0 - t), 0.0)  # dS/dt
+    d2 = np.where(band, 6.0 - 12.0 * t, 0.0)  # d²S/dt²
+    r = np.where(band, rho, 1.0)  # ρ > R − b > 0 in the band
+    w_s = -d1 / (2.0 * b * r)
+    w_ss = d2 / (4.0 * b * b * r * r) + d1 / (4.0 * b * r ** 3)
+    return w, w_s, w_ss
 
 
-def contact_energy(cs: ContactSet, gap: FloatArray) -> float:
-    """Penalty energy ``Σ ½ k_c min(0, g)²`` [J]."""
+def contact_forces(cs: ContactSet, gap: FloatArray,
+                   weight: FloatArray | None = None) -> FloatArray:
+    """Contact force magnitudes ``w·k_c·max(0, −g)`` [N], shape (C,) (``w`` the face
+    weight, 1 for infinite planes)."""
+    f = cs.stiffness * np.maximum(-gap, 0.0)
+    return f if weight is None else weight * f
+
+
+def contact_energy(cs: ContactSet, gap: FloatArray,
+                   weight: FloatArray | None = None) -> float:
+    """Penalty energy ``Σ ½ w k_c min(0, g)²`` [J]."""
     pen = np.minimum(gap, 0.0)
-    return 0.5 * cs.stiffness * float(pen @ pen)
+    if weight is None:
+        return 0.5 * cs.stiffness * float(pen @ pen)
+    return 0.5 * cs.stiffness * float((weight * pen) @ pen)
 
 
-def contact_gradient(ck: ContactKinematics, forces: FloatArray) -> FloatArray:
-    """``∂V_c/∂q = −Σ f ∂g/∂q``, shape (6·n_free,)."""
-    return -(forces @ ck.rows)
+def _s_rows(cs: ContactSet, ck: ContactKinematics, n_free: int) -> FloatArray:
+    """``∂s/∂q`` of :func:`face_weights`' ``s``, shape (C, 6·n_free):
+    ``2 y·∂y/∂q − 2 (n·y) ∂g/∂q``."""
+    nb, C = n_free, cs.size
+    y, a = ck.offset_from_plane_body, ck.lever
+    q = np.einsum("ci,ci->c", ck.normal, y)
+    rows = np.zeros((C, nb + 1, 6))
+    idx = np.arange(C)
+    rows[idx, cs.point_body, :3] += 2.0 * y
+    rows[idx, cs.point_body, 3:] += 2.0 * _cross(a, y)
+    rows[idx, cs.plane_body, :3] -= 2.0 * y
+    return rows[:, :nb].reshape(C, 6 * nb) - 2.0 * q[:, None] * ck.rows
+
+
+def contact_gradient(ck: ContactKinematics, forces: FloatArray,
+                     cs: ContactSet | None = None,
+                     weights: tuple[FloatArray, FloatArray, FloatArray] | None = None
+                     ) -> FloatArray:
+    """``∂V_c/∂q = −Σ f ∂g/∂q`` (+ ``Σ ½ k_c min(0, g)² ∂w/∂s ∂s/∂q`` with finite
+    faces: ``cs`` and ``weights`` from :func:`face_weights`), shape (6·n_free,)."""
+    g = -(forces @ ck.rows)
+    if weights is not None and cs is not None:
+        pen = np.minimum(ck.gap, 0.0)
+        c = 0.5 * cs.stiffness * pen * pen * weights[1]
+        if np.any(c != 0.0):
+            g += c @ _s_rows(cs, ck, ck.rows.shape[1] // 6)
+    return g
 
 
 def contact_hessian(cs: ContactSet, ck: ContactKinematics, forces: FloatArray,
-                    n_free: int) -> FloatArray:
+                    n_free: int,
+                    weights: tuple[FloatArray, FloatArray, FloatArray] | None = None
+                    ) -> FloatArray:
     """Exact ``∂²V_c/∂q²`` over the active contacts, shape (6·n_free, 6·n_free).
 
-    ``k_c ∇g ∇gᵀ − f ∇²g`` summed over contacts with ``g < 0``.
+    ``k_c ∇g ∇gᵀ − f ∇²g`` summed over contacts with ``g < 0``.  With finite faces
+    (``weights`` from :func:`face_weights`, ``p = min(0, g)``) the term
+    ``½ k_c w(s) p²`` adds, with ``∇²s = 2 J_yᵀJ_y + 2 Y_A − 2 ∇g∇gᵀ − 2 (n·y) ∇²g``
+    (``Y_A = ½(y aᵀ + a yᵀ) − (y·a) I`` on the point body's rotation)::
+
+        k_c w ∇g∇gᵀ + k_c p ∂w/∂s (∇g∇sᵀ + ∇s∇gᵀ) + ½ k_c p² (∂²w/∂s² ∇s∇sᵀ + ∂w/∂s ∇²s)
     """
     nb = n_free
     act = np.flatnonzero(forces > 0.0)
     H = np.zeros((nb + 1, 6, nb + 1, 6))
     if act.size:
+        kc = cs.stiffness
         rows = ck.rows[act]
-        Hf = H[:nb, :, :nb, :].reshape(6 * nb, 6 * nb)
-        Hf += cs.stiffness * (rows.T @ rows)
-        H[:nb, :, :nb, :] = Hf.reshape(nb, 6, nb, 6)
         f = forces[act]
         n, a, y = ck.normal[act], ck.lever[act], ck.offset_from_plane_body[act]
         A, B = cs.point_body[act], cs.plane_body[act]
         na = np.einsum("ci,ci->c", n, a)
         ny = np.einsum("ci,ci->c", n, y)
+        Hf = H[:nb, :, :nb, :].reshape(6 * nb, 6 * nb)
+        if weights is None:
+            Hf += kc * (rows.T @ rows)
+            coef = -f
+        else:
+            w, w_s, w_ss = (x[act] for x in weights)
+            p = np.minimum(ck.gap[act], 0.0)
+            p2 = p * p
+            Hf += (rows.T * (kc * w - kc * p2 * w_s)) @ rows
+            coef = -f - kc * p2 * w_s * ny
+            banded = np.flatnonzero(w_s != 0.0)
+            if banded.size:
+                sub = dataclasses.replace(
+                    cs, pair=cs.pair[act][banded], point_body=A[banded],
+                    plane_body=B[banded], point_local=cs.point_local[act][banded],
+                    normal_local=cs.normal_local[act][banded], offset=cs.offset[act][banded])
+                ck_b = ContactKinematics(ck.gap[act][banded], n[banded], a[banded],
+                                         y[banded], rows[banded])
+                srows = _s_rows(sub, ck_b, nb)
+                rb = rows[banded]
+                cross = kc * p[banded] * w_s[banded]
+                Hf += (rb.T * cross) @ srows + (srows.T * cross) @ rb
+                Hf += (srows.T * (0.5 * kc * p2[banded] * w_ss[banded])) @ srows
+                # k_c p² ∂w/∂s (J_yᵀJ_y + Y_A): J_y = [I, −[a]×] at A, [−I, 0] at B.
+                for c in banded.tolist():
+                    Jy = np.zeros((3, nb + 1, 6))
+                    Jy[:, A[c], :3] += _EYE3
+                    Jy[:, A[c], 3:] -= skew(a[c])
+                    Jy[:, B[c], :3] -= _EYE3
+                    Jyf = Jy[:, :nb].reshape(3, 6 * nb)
+                    m = kc * p2[c] * w_s[c]
+                    Hf += m * (Jyf.T @ Jyf)
+                    if A[c] < nb:
+                        o = 6 * A[c] + 3
+                        ya = np.outer(y[c], a[c])
+                        Hf[o:o + 3, o:o + 3] += m * (0.5 * (ya + ya.T)
+                                                     - float(y[c] @ a[c]) * _EYE3)
+        H[:nb, :, :nb, :] = Hf.reshape(nb, 6, nb, 6)
         outer_na = n[:, :, None] * a[:, None, :]
         outer_ny = y[:, :, None] * n[:, None, :]
         haa = 0.5 * (outer_na + outer_na.transpose(0, 2, 1)) - na[:, None, None] * _EYE3
         hbb = 0.5 * (outer_ny + outer_ny.transpose(0, 2, 1)) - ny[:, None, None] * _EYE3
         nx = skew(n)
         hba = na[:, None, None] * _EYE3 - a[:, :, None] * n[:, None, :]
-        w = -f[:, None, None]
+        w = coef[:, None, None]
         np.add.at(H, (A, slice(3, 6), A, slice(3, 6)), w * haa)
         np.add.at(H, (B, slice(3, 6), B, slice(3, 6)), w * hbb)
         for (i, si), (j, sj), blk in (
@@ -292,6 +404,8 @@ def contacts_from_shapes(spec: ContactSpec, body_index: dict[str, int],
                              carpal.corner_angle_deg)
         add(f"{carpal.body}-{plate.body}", carpal.body, end, plate.body, plate.facing,
             plate.outer_face_z_m)
+    radius = {plate.body: 0.5 * plate.width_m for plate in spec.plates}
+    plane_names = {body_index.get(plate.body, n_free): plate.body for plate in spec.plates}
     return ContactSet(
         pair_names=tuple(names),
         pair=np.array([r[0] for r in rows], dtype=np.intp),
@@ -301,4 +415,7 @@ def contacts_from_shapes(spec: ContactSpec, body_index: dict[str, int],
         normal_local=np.array([r[4] for r in rows]).reshape(-1, 3),
         offset=np.array([r[5] for r in rows], dtype=float),
         stiffness=spec.stiffness_N_per_m,
+        face_radius=(None if spec.face_band_m is None else
+                     np.array([radius[plane_names[r[2]]] for r in rows], dtype=float)),
+        face_band_m=0.0 if spec.face_band_m is None else spec.face_band_m,
     )

@@ -42,6 +42,7 @@ from wristctl.statics.contact import (
     contact_hessian,
     contact_kinematics,
     contacts_from_shapes,
+    face_weights,
     no_contact_kinematics,
 )
 from wristctl.statics.rotations import skew
@@ -267,7 +268,9 @@ class Evaluation:
             Hv = H.reshape(nb, 6, nb, 6)
             Hv[idx, 3:, idx, 3:] += rot
             if geom.contacts.size:
-                H += contact_hessian(geom.contacts, self.contact, self.contact_forces, nb)
+                cs = geom.contacts
+                H += contact_hessian(cs, self.contact, self.contact_forces, nb,
+                                     face_weights(cs, self.contact))
             self._H = H
         return self._H
 
@@ -361,11 +364,14 @@ def evaluate(
     u = d / np.maximum(L, 1e-15)[:, None]
     if geom.contacts.size:
         ck = contact_kinematics(geom.contacts, positions, rotations, gradient)
-        fc = contact_forces(geom.contacts, ck.gap)
-        energy += contact_energy(geom.contacts, ck.gap)
+        fw = face_weights(geom.contacts, ck)  # None: infinite planes
+        wc = None if fw is None else fw[0]
+        fc = contact_forces(geom.contacts, ck.gap, wc)
+        energy += contact_energy(geom.contacts, ck.gap, wc)
     else:
         ck = geom.no_contact
         fc = ck.gap
+        fw = None
     if not gradient:
         return Evaluation(geom, energy, np.empty(0), ends, arms, L, stretch, T, u, k_act, None,
                           ck, fc)
@@ -384,7 +390,7 @@ def evaluate(
     grad[geom.palm, 3:] -= torque
     g = grad.reshape(-1)
     if fc.size:
-        g += contact_gradient(ck, fc)
+        g += contact_gradient(ck, fc, geom.contacts, fw)
     return Evaluation(geom, energy, g, ends, arms, L, stretch, T, u, k_act, M, ck, fc)
 
 

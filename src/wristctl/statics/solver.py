@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.errors import EquilibriumError
+from wristctl.statics.contact import face_weights
 from wristctl.statics.energy import Evaluation, Geometry, evaluate
 from wristctl.statics.rotations import small_rotation_matrix
 
@@ -261,12 +262,16 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
     cs = geom.contacts
     stretch = np.concatenate((ev.stretch, -ev.contact.gap))
     capped = (ev.stretch > 0.0) & (ev.active_stiffness == 0.0)
-    free = np.concatenate((~geom.compressive & ~capped, np.ones(cs.size, dtype=bool)))
+    # With finite faces a contact's penalty is weighted by its face weight w (frozen
+    # at the current state for this model); a point off its face (w = 0) is no contact.
+    fw = face_weights(cs, ev.contact) if cs.size else None
+    k_contact = np.full(cs.size, cs.stiffness) if fw is None else cs.stiffness * fw[0]
+    free = np.concatenate((~geom.compressive & ~capped, k_contact > 0.0))
     taut = (stretch > 0.0) & free
     if not np.any(free & ~taut):
         return step
     b_all = np.concatenate((_length_gradients(geom, ev), -ev.contact.rows))
-    stiff = np.concatenate((geom.stiffness, np.full(cs.size, cs.stiffness)))
+    stiff = np.concatenate((geom.stiffness, k_contact))
     g = ev.gradient
     p = step
     for _ in range(_MAX_ACTIVATION_ROUNDS):
