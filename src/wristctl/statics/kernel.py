@@ -696,11 +696,6 @@ def _activation_step(arrays, kc, evb, J, step):
     (g, _e, arms, _L, stretch_e, _T, u, k_act, _M, gap, _n, _l, _y, crow,
      _fc) = _ev_views(evb, n // 6, E, C)
     m = E + C
-    # A tendon at its tension cap (taut, no axial stiffness) is left out of the
-    # piecewise model, as in the reference.
-    free_e = np.empty(E, dtype=np.bool_)
-    for e in range(E):
-        free_e[e] = not compressive[e] and not (stretch_e[e] > 0.0 and k_act[e] == 0.0)
     any_open = False
     for e in range(E):
         if not compressive[e] and not stretch_e[e] > 0.0:
@@ -713,6 +708,11 @@ def _activation_step(arrays, kc, evb, J, step):
                 break
     if not any_open:
         return step
+    # A tendon at its tension cap (taut, no axial stiffness) is left out of the
+    # piecewise model, as in the reference (a capped tendon is never open above).
+    free_e = np.empty(E, dtype=np.bool_)
+    for e in range(E):
+        free_e[e] = not compressive[e] and not (stretch_e[e] > 0.0 and k_act[e] == 0.0)
     # The element length rows dL/dx.
     end_body = arrays[0]
     nb = n // 6
