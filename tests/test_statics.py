@@ -487,3 +487,16 @@ def test_batch_rotation_helpers_agree_with_the_single_ones() -> None:
         assert np.allclose(ab, quaternion_multiply(a, b), atol=1e-15)
         assert np.allclose(matrix_from_quaternion(ab),
                            matrix_from_quaternion(a) @ matrix_from_quaternion(b), atol=1e-12)
+
+
+def test_the_json_names_the_contact_shapes_and_their_sampling() -> None:
+    """A report can be checked on its own: the outlines and how they were sampled."""
+    model = WristModel.from_config()
+    spec = model.config.contact
+    shapes = model.equilibrium().to_json()["contacts"]["shapes"]
+    assert shapes["section"] == spec.section == "round"
+    assert shapes["rim_points"] == spec.rim_points
+    assert [p["body"] for p in shapes["plates"]] == [p.body for p in spec.plates]
+    assert shapes["plates"][0]["width_m"] == spec.plates[0].width_m
+    assert shapes["carpal"]["height_m"] == spec.carpal.height_m
+    assert shapes["faces"] == "infinite planes"

@@ -665,6 +665,7 @@ class EquilibriumResult:
         body_name = (*geom.free_bodies, geom.fixed_body)
         doc["contacts"] = {
             "penalty_stiffness_N_per_m": cs.stiffness,
+            "shapes": _contact_shapes(self.model.config.contact),
             "active": list(self.active_contacts),
             "pair_force_N": self.contact_pair_forces(),
             "points": [
@@ -732,3 +733,28 @@ _CYC2 = np.array([2, 0, 1])
 # Shared zero force and torque of an unloaded solve (never written: the solvers
 # copy their inputs).
 _ZERO3 = np.zeros(3)
+
+
+def _contact_shapes(spec: Any) -> dict[str, Any] | None:
+    """The body shapes the contacts were built from and how their outlines are sampled
+    (``statics --json``), so that a result can be checked on its own; None without a
+    contact model."""
+    if spec is None:
+        return None
+    round_ = spec.section == "round"
+    return {
+        "section": spec.section,
+        "outline_sampling": (f"{spec.rim_points} points on each round outline" if round_
+                             else "the 4 corners of each square outline"),
+        "rim_points": spec.rim_points if round_ else 4,
+        "faces": "infinite planes" if spec.face_band_m is None else
+                 f"finite, faded over the outer {spec.face_band_m} m of the radius",
+        "plates": [{"body": pl.body, "width_m": pl.width_m, "thickness_m": pl.thickness_m,
+                    "node_inset_m": pl.node_inset_m, "inner_face_z_m": pl.inner_face_z_m,
+                    "outer_face_z_m": pl.outer_face_z_m,
+                    **({} if round_ else {"corner_angle_deg": pl.corner_angle_deg})}
+                   for pl in spec.plates],
+        "carpal": {"body": spec.carpal.body, "width_m": spec.carpal.width_m,
+                   "height_m": spec.carpal.height_m,
+                   **({} if round_ else {"corner_angle_deg": spec.carpal.corner_angle_deg})},
+    }
