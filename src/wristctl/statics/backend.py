@@ -77,7 +77,7 @@ def solver_for(geom: Geometry) -> SolveFunction:
     ValueError
         ``WRISTCTL_STATICS`` or ``WRISTCTL_KERNEL_COMPILE`` holds a value not allowed.
     """
-    global _defer_to_numpy
+    global _defer_to_numpy, _faces_warned
     background = _compiles_in_background()
     name = backend_name()
     if name == "numba" and not os.environ.get(ENV_VAR, "").strip():
@@ -87,6 +87,15 @@ def solver_for(geom: Geometry) -> SolveFunction:
             _defer_to_numpy = start_background_compile()
         if _defer_to_numpy:
             name = "numpy"
+    if name == "numba" and geom.contacts.face_radius is not None:
+        # Finite plate faces exist on the reference only (statics.md, Finite plate
+        # faces): such a model solves there, and says so once.
+        if not _faces_warned:
+            _faces_warned = True
+            sys.stderr.write("wristctl: finite plate faces (contact.face_band_m) are solved "
+                             "on the numpy reference path (the compiled kernel has infinite "
+                             "planes only; slower)\n")
+        name = "numpy"
     _HANDED_OUT.add(name)
     if name == "numpy":
         return solve_equilibrium
@@ -182,6 +191,9 @@ def start_background_compile() -> bool:
         "equilibria to 1e-12 m), later runs load the kernel\n")
     sys.stderr.flush()
     return True
+
+
+_faces_warned = False
 
 
 class KernelSolver:
