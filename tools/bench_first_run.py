@@ -228,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"... {row['option']}", file=sys.stderr, flush=True)
                 measure(row, base, args.runs, args.scene, args.solves,
                         (str(numba_dir), str(own_dir)))
+                write(args, rows, load0, table(rows))  # what is measured so far
     load = os.getloadavg()
     lines = table(rows)
     print("\n".join(lines))
@@ -241,14 +242,20 @@ def main(argv: list[str] | None = None) -> int:
                 c = r["runs"][0]["compiled"]
                 print(f"  compiled: {len(c)} functions, specialisations "
                       f"{sorted(set(c.values()))}: {', '.join(c)}")
+    print(f"wrote {write(args, rows, load0, lines)}")
+    return 0
+
+
+def write(args: argparse.Namespace, rows: list[dict[str, Any]],
+          load0: tuple[float, float, float], lines: list[str]) -> Path:
+    """The JSON of the rows measured so far."""
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"scene": args.scene, "runs_per_option": args.runs,
                                "dry": args.dry, "rows": rows, "table": lines,
                                "load_average_start": list(load0),
-                               "load_average": list(load)}, indent=2))
-    print(f"wrote {out}")
-    return 0
+                               "load_average": list(os.getloadavg())}, indent=2))
+    return out
 
 
 if __name__ == "__main__":
