@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from wristctl.schema import validate_summary
 from wristctl.statics import backend
 
 #: A command's model-building step, with the compile lock already held by someone else
@@ -135,3 +136,4 @@ def test_run_on_a_cold_cache_solves_on_numpy_and_its_summary_says_so(tmp_path: P
     assert str(folder) in first
     summary = json.loads(out.stdout)
     assert summary["statics_backend"] == "numpy" and summary["final_state"] == "READY"
+    validate_summary(summary)  # the key is in the (strict) schema
