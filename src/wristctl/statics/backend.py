@@ -175,12 +175,25 @@ def start_background_compile() -> bool:
                 "the numpy reference meanwhile (the same equilibria to 1e-12 m)\n")
             sys.stderr.flush()
             return True
-        with open(log_path, "w", encoding="utf-8") as log:
-            proc = subprocess.Popen(
-                [sys.executable, "-m", "wristctl.statics.compile_worker", str(fd)],
-                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                pass_fds=(fd,), start_new_session=True,
-                cwd=folder)  # not the command's folder: it may be gone before the compile ends
+        # The worker runs in the cache folder (the command's folder may be removed
+        # before the compile ends, and numba asks for the working folder), so it
+        # imports this very wristctl by absolute path.
+        import wristctl
+
+        package_root = os.path.dirname(os.path.dirname(os.path.abspath(wristctl.__file__)))
+        paths = [package_root] + [os.path.abspath(p) for p in
+                                  os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
+        try:
+            with open(log_path, "w", encoding="utf-8") as log:
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "wristctl.statics.compile_worker", str(fd)],
+                    stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                    pass_fds=(fd,), start_new_session=True, cwd=folder, env=env)
+        except OSError as exc:
+            sys.stderr.write(f"wristctl: cannot start the background compile of the statics "
+                             f"kernel ({exc.strerror or exc}); compiling it now\n")
+            return False
     finally:
         os.close(fd)  # the worker's copy keeps the lock
     threading.Thread(target=proc.wait, name="wristctl-compile-reaper", daemon=True).start()
