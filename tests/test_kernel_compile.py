@@ -137,3 +137,37 @@ def test_run_on_a_cold_cache_solves_on_numpy_and_its_summary_says_so(tmp_path: P
     summary = json.loads(out.stdout)
     assert summary["statics_backend"] == "numpy" and summary["final_state"] == "READY"
     validate_summary(summary)  # the key is in the (strict) schema
+
+
+#: A command whose worker ends before it does: the worker is reaped, not left a zombie.
+REAPED = r"""
+import fcntl, glob, json, os, threading
+from wristctl.statics import backend, kernel
+from wristctl.statics import WristModel
+WristModel.from_config()
+folder = backend.kernel_cache_is_cold(kernel)[1]
+with open(os.path.join(folder, backend.COMPILE_LOCK)) as fh:
+    fcntl.flock(fh, fcntl.LOCK_EX)  # the worker has exited
+reaper = next(t for t in threading.enumerate() if t.name == "wristctl-compile-reaper")
+reaper.join(timeout=120)
+children = []
+for stat in glob.glob("/proc/[0-9]*/stat"):
+    try:
+        fields = open(stat).read().rsplit(")", 1)[1].split()
+    except OSError:
+        continue  # a process that ended meanwhile
+    if int(fields[1]) == os.getpid():
+        children.append(fields[0])
+print(json.dumps({"reaper_alive": reaper.is_alive(), "children_states": children}))
+"""
+
+
+@pytest.mark.slow
+def test_a_worker_that_ends_first_is_reaped(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items()
+           if k not in (backend.ENV_VAR, backend.COMPILE_ENV_VAR)}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path / "numba"), WRISTCTL_KERNEL_COMPILE="background")
+    out = subprocess.run([sys.executable, "-c", REAPED], env=env, capture_output=True,
+                         text=True, check=True, timeout=900)
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert doc == {"reaper_alive": False, "children_states": []}
