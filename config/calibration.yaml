@@ -21,7 +21,8 @@ zero:
   take_up_current_A: 0.02         # M3 |Iq| landmark: tendons at about 0.65 N each, 3.8 mm below neutral (neutral: 0.073 A, wrist.yaml)
   balance_tolerance_A: 0.0003     # M1/M2 balanced below this |Iq| (slope ~0.4 A/rad at neutral: 0.04 deg)
   tilt_tolerance_rad: 0.0002      # M1/M2 with a pose source: zero tilt within this (0.03 deg of capstan)
-  max_centring_steps: 12          # moves the capstan secant may take
+  max_friction_band_rad: 0.035    # friction holds the secant's bracket open: measure the band, centre on its middle; wider than this (2 deg) fails
+  max_centring_steps: 20          # moves the capstan centring may take (the secant, and the band's two crossings)
   hold_s: 0.2                     # controlled stop: hold the last setpoints this long, then disable
   torque_constant_Nm_per_A: 0.083 # the drives' motors (Iq -> motor torque), for the model's take-up point
 

@@ -41,7 +41,7 @@ from wristctl.calibration.identifiability import screen, standard_uncertainties
 from wristctl.calibration.parameters import Parameter, catalogue, select
 from wristctl.calibration.pose_model import PoseModel
 from wristctl.config.wrist import WristConfig
-from wristctl.errors import CalibrationDataError
+from wristctl.errors import CalibrationDataError, CalibrationError
 
 if TYPE_CHECKING:
     from wristctl.calibration.settings import CalibrationSettings
@@ -286,11 +286,24 @@ def _solve(model: PoseModel, start: FloatArray, scale: FloatArray, free: list[in
     hi = np.array([(params[j].upper - start[j]) / scale[j] for j in free])
     z0 = np.clip(np.zeros(len(free)), lo, hi)
     best = [math.inf]
+    size = [0]
+    infeasible = [0]
 
     def fun(z: FloatArray) -> FloatArray:
         x = start.copy()
         x[free] += z * scale[free]
-        r = model.residual(x)
+        try:
+            r = model.residual(x)
+        except CalibrationError as exc:
+            if not size[0]:
+                raise  # the start itself has no equilibrium: nothing to fit from
+            # A trial point without an equilibrium for some dwell: a non-finite
+            # residual is a rejected step to TRF, which shrinks its trust region.
+            infeasible[0] += 1
+            say(f"evaluation {model.evaluations}: a trial point without an equilibrium, "
+                f"rejected ({str(exc)[:60]}…)")
+            return np.full(size[0], np.nan)
+        size[0] = r.size
         cost = 0.5 * float(r @ r)
         if cost < 0.999 * best[0]:
             best[0] = cost
@@ -308,8 +321,8 @@ def _solve(model: PoseModel, start: FloatArray, scale: FloatArray, free: list[in
         return start.copy(), np.zeros(0)
     res = least_squares(fun, z0, jac=jac, bounds=(lo, hi), method="trf",
                         x_scale=1.0, xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=100)
-    say(f"least squares: {res.nfev} evaluations, {res.njev} Jacobians, status {res.status}: "
-        f"{res.message}")
+    say(f"least squares: {res.nfev} evaluations ({infeasible[0]} without an equilibrium, "
+        f"rejected), {res.njev} Jacobians, status {res.status}: {res.message}")
     x = start.copy()
     x[free] += res.x * scale[free]
     m, n = res.fun.size, len(free)

@@ -16,6 +16,7 @@ M2 and every level for M1.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from numpy.typing import NDArray
 
 from wristctl.calibration.dwells import Dwells
 from wristctl.config.wrist import WristConfig, mounted
+from wristctl.errors import CalibrationError
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.observations import model_prediction, tilts_deg
 from wristctl.statics import WristModel
@@ -110,3 +112,99 @@ def friction_band(dwells: Dwells, config: WristConfig, motor_tolerance_rad: floa
                                 float(np.sqrt(np.mean(r[ok] ** 2))),
                                 float(np.sqrt(np.mean(left ** 2))), int(ok.sum())))
     return out
+
+
+class BandSearch:
+    """Homing's measurement of one capstan's friction band about its centring signal.
+
+    Where friction holds the palm, the signal (tilt or Iq) stays put while the capstan
+    turns back through the band, so a secant that has bracketed the zero cannot narrow
+    the bracket: each end was read on a different branch of the hysteresis loop.  This
+    search instead crosses the zero once in each direction, in moves of ``step_rad``:
+    moving in direction ``d``, the first reading whose signal has the sign of
+    ``d · slope`` lies on the sliding branch (the palm moved), and that branch's zero is
+    ``x − f / slope``.  The two branches' zeros bound the band; homing takes its
+    middle as the landmark.
+
+    Parameters
+    ----------
+    slope : float
+        The signal's slope about the landmark (the model's) [A/rad or rad/rad], not 0.
+    step_rad : float
+        Capstan move between readings [rad], > 0.
+    signal : float
+        The signal where the search starts [A or rad]: the first direction is the one
+        that drives it towards zero.
+
+    Attributes
+    ----------
+    crossings : dict int -> float
+        Per approach direction (+1: angle increasing, −1: decreasing), where the
+        signal crossed zero [rad].
+    """
+
+    def __init__(self, slope: float, step_rad: float, signal: float) -> None:
+        if slope == 0.0 or not step_rad > 0.0:
+            raise ValueError(f"slope must be non-zero and step_rad > 0, got {slope}, "
+                             f"{step_rad}")
+        self.slope = float(slope)
+        self.step_rad = float(step_rad)
+        self.direction = -1 if signal * slope > 0.0 else 1
+        self.crossings: dict[int, float] = {}
+
+    @property
+    def done(self) -> bool:
+        """Both directions have crossed the zero."""
+        return len(self.crossings) == 2
+
+    @property
+    def centre_rad(self) -> float:
+        """The middle of the band [rad] (both crossings found)."""
+        return 0.5 * (self.crossings[1] + self.crossings[-1])
+
+    @property
+    def width_rad(self) -> float:
+        """The band's full width in capstan angle [rad]: increasing minus decreasing
+        crossing (> 0 when the palm lags its motor, as friction makes it)."""
+        return self.crossings[1] - self.crossings[-1]
+
+    def next(self, position_rad: float, signal: float) -> float:
+        """Record a settled reading; the angle to move to next [rad].
+
+        Parameters
+        ----------
+        position_rad : float
+            Measured capstan angle [rad].
+        signal : float
+            Measured signal there [A or rad].
+
+        Returns
+        -------
+        float
+            One step further in the current direction, or, once both crossings are
+            known, the band's middle.
+        """
+        d = self.direction
+        if not self.done and signal * d * self.slope > 0.0:
+            self.crossings[d] = position_rad - signal / self.slope
+            self.direction = -d
+        if self.done:
+            return self.centre_rad
+        return position_rad + self.direction * self.step_rad
+
+    def report(self, motor: str, label: str, unit: str, max_width_rad: float) -> str:
+        """The progress line of a measured band (both crossings found).
+
+        Raises
+        ------
+        CalibrationError
+            The band is wider than ``max_width_rad`` (``zero.max_friction_band_rad``).
+        """
+        width = self.width_rad
+        text = (f"{motor}: friction band {width:.4g} rad ({math.degrees(width):.3f} deg of "
+                f"capstan, {abs(width * self.slope):.3g} {unit} of {label}); centred on its "
+                f"middle {self.centre_rad:.6g} rad")
+        if abs(width) > max_width_rad:
+            raise CalibrationError(f"{text}: wider than max_friction_band_rad = "
+                                   f"{max_width_rad} rad")
+        return text

@@ -29,13 +29,14 @@ PathLike = str | Path
 # ---------------------------------------------------------------------- homing
 
 _ZERO_HIGH = {"settle_s": 60.0, "average_s": 60.0, "rate_hz": 10_000.0, "max_current_A": 100.0,
-              "max_travel_rad": 2 * 3.141592653589793, "max_travel_m": 0.05}
+              "max_travel_rad": 2 * 3.141592653589793, "max_travel_m": 0.05,
+              "max_friction_band_rad": 3.141592653589793}
 """Upper bounds of the homing's times, rate, current and travel (docs/configuration.md)."""
 _POSITIVE_FLOATS = (
     "step_rad", "step_m", "backoff_margin_m", "settle_s", "average_s", "rate_hz",
     "speed_rad_s", "speed_m_s", "max_travel_rad", "max_travel_m", "max_current_A",
     "take_up_current_A", "balance_tolerance_A", "tilt_tolerance_rad",
-    "torque_constant_Nm_per_A",
+    "max_friction_band_rad", "torque_constant_Nm_per_A",
 )
 _KEYS = (*_POSITIVE_FLOATS, "hold_s", "max_centring_steps")
 
@@ -68,6 +69,10 @@ class ZeroSettings:
         M3 |Iq| threshold of the take-up landmark [A].
     balance_tolerance_A, tilt_tolerance_rad : float
         Capstan centring tolerance on |Iq| [A] or, with a pose source, on tilt [rad].
+    max_friction_band_rad : float
+        Where friction keeps the secant from centring within the tolerance, homing
+        measures the band (the landmark crossed both ways) and takes its middle; a
+        band wider than this [rad of capstan] is an error.
     torque_constant_Nm_per_A : float
         The drives' Kt, to predict the model's Iq [N·m/A].
     hold_s : float
@@ -92,6 +97,7 @@ class ZeroSettings:
     take_up_current_A: float
     balance_tolerance_A: float
     tilt_tolerance_rad: float
+    max_friction_band_rad: float
     torque_constant_Nm_per_A: float
     hold_s: float
     max_centring_steps: int

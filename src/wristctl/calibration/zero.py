@@ -51,6 +51,7 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
+from wristctl.calibration.hysteresis import BandSearch
 from wristctl.calibration.landmarks import (
     BALANCED_IQ,
     ZERO_TILT,
@@ -148,6 +149,10 @@ class Centre:
         Signal per capstan angle used last [A/rad or rad/rad].
     moves : int
         Settled readings taken after the first.
+    friction_band_rad : float or None
+        Where friction held the secant's bracket open: the band's width in capstan
+        angle measured by crossing the landmark both ways [rad]; ``position_rad`` is
+        its middle.  None when the secant centred within the tolerance.
     """
 
     motor: str
@@ -158,6 +163,7 @@ class Centre:
     residual: float
     slope: float
     moves: int
+    friction_band_rad: float | None = None
 
 
 @dataclass(frozen=True)
@@ -221,7 +227,7 @@ class ZeroResult:
                     "model_position_rad": c.model_position_rad,
                     centring_signal(c.method).residual_key: c.residual,
                     centring_signal(c.method).slope_key: c.slope,
-                    "moves": c.moves}
+                    "moves": c.moves, "friction_band_rad": c.friction_band_rad}
                 for n, c in self.centres.items()
             },
             "start": {n: {_unit_key("position", self.kinds[n]): v}
@@ -530,14 +536,20 @@ class _Homing:
         slope = {n: model.slope[n] for n in capstans}
         prev: dict[str, tuple[float, float]] = {}
         side: dict[str, dict[bool, float]] = {n: {} for n in capstans}  # sign → angle
+        bands: dict[str, BandSearch] = {}  # capstans whose bracket friction holds open
+
+        def centred(n: str, f: float) -> bool:
+            return bands[n].done if n in bands else abs(f) < tol
+
         reading = self.read()
         for step in range(s.max_centring_steps + 1):
             f = {n: signal(reading, n) for n in capstans}
             x = {n: float(reading.position[self.index(n)]) for n in capstans}
-            if all(abs(f[n]) < tol for n in capstans):
+            if all(centred(n, f[n]) for n in capstans):
                 break
             if step == s.max_centring_steps:
-                worst = max(capstans, key=lambda n: abs(f[n]))
+                worst = max((n for n in capstans if not centred(n, f[n])),
+                            key=lambda n: abs(f[n]))
                 raise CalibrationError(
                     f"{worst}: not centred after max_centring_steps = {s.max_centring_steps}: "
                     f"{sig.label} = {f[worst]:.4g} {unit} at {x[worst]:.6g} rad "
@@ -545,24 +557,40 @@ class _Homing:
             goal = self.sp.copy()
             for n in capstans:
                 j = self.index(n)
-                side[n][f[n] > 0.0] = x[n]
-                if abs(f[n]) < tol:
+                if n not in bands:
+                    side[n][f[n] > 0.0] = x[n]
+                    a, b = sorted(side[n].values()) if len(side[n]) == 2 else (0.0, math.inf)
+                    if b - a < s.step_rad and abs(f[n]) >= tol:
+                        # Bracketed within a step yet not centred: friction holds the
+                        # palm on either side; measure the band and take its middle.
+                        bands[n] = BandSearch(model.slope[n], s.step_rad, f[n])
+                        self.say("capstan centring", f"{n}: {sig.label} stays at "
+                                 f"{f[n]:.3g} {unit} across [{a:.6g}, {b:.6g}] rad: "
+                                 "measuring the friction band")
+                if centred(n, f[n]):
                     continue  # hold it; the other axis may still move it
-                if n in prev and abs(x[n] - prev[n][0]) >= s.step_rad:
-                    measured = (f[n] - prev[n][1]) / (x[n] - prev[n][0])
-                    if measured * model.slope[n] > 0.0:
-                        slope[n] = measured
-                    elif abs(f[n] - prev[n][1]) > _AGAINST_SLOPE_TOLERANCES * tol:
-                        raise CalibrationError(
-                            f"{n}: {sig.label} went from {prev[n][1]:.4g} to "
-                            f"{f[n]:.4g} {unit} between {prev[n][0]:.6g} and {x[n]:.6g} rad, "
-                            f"against the model's slope {model.slope[n]:.4g} {unit}/rad "
-                            "(check the motor's sign in motors.yaml)")
-                nxt = x[n] - f[n] / slope[n]
-                if len(side[n]) == 2:  # bracketed: stay strictly inside, else bisect
-                    a, b = sorted(side[n].values())
-                    if not a < nxt < b:
-                        nxt = 0.5 * (a + b)
+                if n in bands:
+                    nxt = bands[n].next(x[n], f[n])
+                    if bands[n].done:  # raises for a band wider than the setting
+                        self.say("capstan centring", bands[n].report(
+                            n, sig.label, sig.unit, s.max_friction_band_rad))
+                else:
+                    if n in prev and abs(x[n] - prev[n][0]) >= s.step_rad:
+                        measured = (f[n] - prev[n][1]) / (x[n] - prev[n][0])
+                        if measured * model.slope[n] > 0.0:
+                            slope[n] = measured
+                        elif abs(f[n] - prev[n][1]) > _AGAINST_SLOPE_TOLERANCES * tol:
+                            raise CalibrationError(
+                                f"{n}: {sig.label} went from {prev[n][1]:.4g} to "
+                                f"{f[n]:.4g} {unit} between {prev[n][0]:.6g} and "
+                                f"{x[n]:.6g} rad, against the model's slope "
+                                f"{model.slope[n]:.4g} {unit}/rad "
+                                "(check the motor's sign in motors.yaml)")
+                    nxt = x[n] - f[n] / slope[n]
+                    if len(side[n]) == 2:  # bracketed: stay strictly inside, else bisect
+                        a, b = sorted(side[n].values())
+                        if not a < nxt < b:
+                            nxt = 0.5 * (a + b)
                 lo, hi = self.start[j] - self.travel[j], self.start[j] + self.travel[j]
                 at_lo, at_hi = self.sp[j] <= lo + 1e-12, self.sp[j] >= hi - 1e-12
                 if (nxt < lo and at_lo) or (nxt > hi and at_hi):
@@ -579,8 +607,10 @@ class _Homing:
         for n in capstans:
             j = self.index(n)
             xn, fn = float(reading.position[j]), signal(reading, n)
-            out[n] = Centre(n, sig.method, xn - fn / slope[n], xn, model.centre_rad[n], fn,
-                            slope[n], step)
+            band = bands.get(n)
+            out[n] = Centre(n, sig.method, xn - fn / slope[n] if band is None else
+                            band.centre_rad, xn, model.centre_rad[n], fn, slope[n], step,
+                            None if band is None else band.width_rad)
         return out, reading
 
 

@@ -206,7 +206,8 @@ def print_summary(s: dict) -> None:
     if tr:
         dwell = tr["max_at_dwell"]
         print(f"  tracking error: rms {tr['rms']:.4f} deg, max {tr['max']:.4f} deg, "
-              f"max at dwell {'n/a' if dwell is None else f'{dwell:.4f} deg'}")
+              "max at dwell " + ("none (no dwell completed)" if dwell is None
+                                 else f"{dwell:.4f} deg"))
     fe = ", ".join(f"{n} {value:.3g} {key.removeprefix('max_')}"
                    for n, v in s["following_error"].items()
                    for key, value in v.items() if key.startswith("max_"))
