@@ -149,6 +149,8 @@ def test_zero_with_pose(tmp_path: Path) -> None:
     assert abs(err["M1"]) < CAPSTAN_TOL_RAD and abs(err["M2"]) < CAPSTAN_TOL_RAD
     assert abs(err["M3"]) < M3_TOL_M
     assert {c.method for c in result.centres.values()} == {"pose"}
+    # No friction: the secant centres within the tolerance, no band is measured.
+    assert all(c.friction_band_rad is None for c in result.centres.values())
     assert result.final_tilt_rad is not None
     assert np.max(np.abs(result.final_tilt_rad)) < load_zero_settings().tilt_tolerance_rad
     # The take-up reading brackets the threshold, and the search stayed bounded.

@@ -9,17 +9,23 @@ the spread (χ² at or below the interval: conservative, never over-confident).
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
 
-from wristctl.calibration.hysteresis import friction_band
-from wristctl.calibration.settings import load_calibration_settings
+from wristctl.calibration.hysteresis import BandSearch, friction_band
+from wristctl.calibration.settings import load_calibration_settings, load_zero_settings
 from wristctl.calibration.sweep import sweep_waypoints
+from wristctl.calibration.zero import ZeroResult, zero_session
 from wristctl.config.motors import load_motors_config
 from wristctl.config.wrist import load_wrist_config
+from wristctl.errors import CalibrationError
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.plant import WristPlant
-from wristctl.sim.presets import resolve_plant
+from wristctl.sim.presets import resolve_plant, split_plant, virtual_sim_config
 from wristctl.sim.prototype import FrictionSpec, RigSpec, build_plant
 from wristctl.statics import WristModel
 from wristctl.testing.repeatability import dwell_noise, plant_dwells, seed_coverage
@@ -87,3 +93,70 @@ def test_friction_band_is_found_where_friction_is_and_not_elsewhere(grid: np.nda
     for band in friction_band(clean, config):
         assert abs(band.half_width_deg) < 4.0 * band.half_width_std_deg, band
         assert band.explained < 0.2, band
+
+
+def _play_signal(slope: float, centre: float, below: float, above: float):
+    """A capstan whose palm sticks within [x − below, x + above] (a play operator):
+    the signal is ``slope · (palm − centre)``."""
+    palm = [0.0]
+
+    def at(x: float) -> float:
+        palm[0] = min(max(palm[0], x - below), x + above)
+        return slope * (palm[0] - centre)
+
+    return at
+
+
+@pytest.mark.parametrize("slope", [0.28, -0.4])
+def test_band_search_takes_the_middle_of_the_two_crossings(slope: float) -> None:
+    centre, below, above, step = 0.0123, 0.004, 0.003, 0.005
+    signal = _play_signal(slope, centre, below, above)
+    x = 0.02
+    search = BandSearch(slope, step, signal(x))
+    for _ in range(20):
+        if search.done:
+            break
+        x = search.next(x, signal(x))
+    assert search.done
+    # On the sliding branches the crossings are exact: centre + below moving up,
+    # centre − above moving down.
+    assert search.crossings[1] == pytest.approx(centre + below, abs=1e-12)
+    assert search.crossings[-1] == pytest.approx(centre - above, abs=1e-12)
+    assert search.width_rad == pytest.approx(below + above, abs=1e-12)
+    assert search.centre_rad == pytest.approx(centre + 0.5 * (below - above), abs=1e-12)
+    assert "friction band" in search.report("M1", "tilt", "rad", 0.035)
+    with pytest.raises(CalibrationError, match=r"max_friction_band_rad = 0\.005"):
+        search.report("M1", "tilt", "rad", 0.005)
+
+
+def test_band_search_refuses_a_zero_slope() -> None:
+    with pytest.raises(ValueError, match="slope must be non-zero"):
+        BandSearch(0.0, 0.005, 1e-3)
+
+
+def _home_seed(tmp_path: Path, name: str, friction: bool) -> ZeroResult:
+    (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump({
+        "rig": {"scatter": {"seed": 3}, **({} if friction else {"friction": {"coefficient": 0.0}})},
+        "sensors": {"seed": 3}, "mocap": {"seed": 3}}), encoding="utf-8")
+    wrist, sim = split_plant(["prototype", str(tmp_path / f"{name}.yaml")])
+    return zero_session(plant=wrist, sim=virtual_sim_config(list(sim), None),
+                        record_dir=tmp_path / name)
+
+
+def test_homing_on_the_prototype_centres_on_the_friction_band(tmp_path: Path) -> None:
+    """Scatter seed 3: the default tolerance lies inside the friction band, so the
+    secant cannot centre; homing measures the band and takes its middle, which lands
+    where the same rig without friction centres."""
+    sticky = _home_seed(tmp_path, "sticky", friction=True)
+    clean = _home_seed(tmp_path, "clean", friction=False)
+    limit = load_zero_settings().max_friction_band_rad
+    doc = json.loads((tmp_path / "sticky" / "zero.json").read_text("utf-8"))
+    for n, c in sticky.centres.items():
+        band = c.friction_band_rad
+        assert band is not None and 0.0 < band < limit, (n, band)
+        assert doc["centres"][n]["friction_band_rad"] == pytest.approx(band, rel=1e-12)
+        # A quarter of the band: the band's asymmetry (e^{μφ} − 1 against 1 − e^{−μφ})
+        # and the encoder's 0.77 mrad count are what separate the two.
+        assert abs(sticky.offsets[n] - clean.offsets[n]) < 0.25 * band, n
+        clean_band = clean.centres[n].friction_band_rad
+        assert clean_band is None or clean_band < 0.5 * band, (n, clean_band)

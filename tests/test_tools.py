@@ -326,3 +326,35 @@ def test_prototype_budget(tmp_path: Path) -> None:
     (row,) = _load(tmp_path / "budget.json")
     assert row["variant"] == "noise only"
     assert {"uncalibrated", "calibrated", "friction_band"} <= set(row)
+
+
+def test_bench_prototype_chain_refuses_bad_arguments(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    bench = load_tool("bench_prototype_chain")
+    for argv, problem in ((["--out", str(tmp_path)], "--seeds"),
+                          (["--seeds", "1", "--jobs", "0"], "--jobs must be >= 1"),
+                          (["--seeds", "-1"], "--seeds must be >= 0"),
+                          (["--seeds", "1", "--settings", str(tmp_path / "none.yaml")],
+                           "no such file")):
+        with pytest.raises(SystemExit) as exc:
+            bench.main(argv)
+        assert exc.value.code == 2
+        assert problem in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_prototype_chain(tmp_path: Path) -> None:
+    """Slow: one seed of the whole chain through the command line (five interpreters)
+    on a 3 x 3 sweep at one stiffness level."""
+    bench = load_tool("bench_prototype_chain")
+    small = tmp_path / "small.yaml"
+    small.write_text("sweep:\n  m3_levels_m: [0.002]\n  grid_points: 3\n  dwell_s: 0.6\n",
+                     encoding="utf-8")
+    assert bench.main(["--seeds", "15", "--out", str(tmp_path / "out"),
+                       "--settings", str(small)]) == 0
+    (row,) = _load(tmp_path / "out" / "chain.json")
+    assert row["seed"] == 15 and row["failed"] is None, row
+    assert row["fit_evaluations"] > 0
+    assert set(row["homing_band_rad"]) == {"M1", "M2"}
+    for run in ("before", "after"):
+        assert math.isfinite(row[run]["rms_deg"]) and row[run]["dwells"] > 0, row[run]
