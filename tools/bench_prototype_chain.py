@@ -60,7 +60,7 @@ def _tracking(summary: dict[str, Any]) -> dict[str, Any]:
     t = summary.get("tracking_error_deg") or {}
     return {"rms_deg": t.get("rms"), "max_at_dwell_deg": t.get("max_at_dwell"),
             "dwells": len(t.get("at_dwell", [])), "final_state": summary["final_state"],
-            "faults": [f["detail"] for f in summary["faults"]]}
+            "faults": [f"at {f['t_s']:.3f} s: {f['detail']}" for f in summary["faults"]]}
 
 
 def chain(seed: int, root: Path, settings: Path | None = None) -> dict[str, Any]:

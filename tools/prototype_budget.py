@@ -15,9 +15,9 @@ user's chain exactly as docs/prototype.md gives it, through the command line:
 
 with one change to ``calibration.yaml`` (``--settings``): the capstans' centring
 tolerance ``zero.tilt_tolerance_rad`` is 0.002 rad (0.11°) instead of 0.0002, and
-``zero.max_centring_steps`` 20, because a secant cannot centre a palm whose tendons
-stick within a band wider than the tolerance (the default fails on the prototype, as
-it would on any rig with that much friction); and report the square's tracking error
+``zero.max_centring_steps`` 20, as when the budget in docs/performance.md was measured
+(before homing measured the friction band itself; the defaults now calibrate the
+prototype too: ``tools/bench_prototype_chain.py``); and report the square's tracking error
 (RMS and worst dwell) before and after, the fit's pose residual, and the effective
 friction band the fit's residual shows (:mod:`wristctl.calibration.hysteresis`).
 Prints a Markdown table and writes JSON.
