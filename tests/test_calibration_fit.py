@@ -23,6 +23,7 @@ from wristctl.calibration.dwells import Dwells, extract_dwells, load_mocap
 from wristctl.calibration.fit import FitOptions, fit
 from wristctl.calibration.identifiability import screen, standard_uncertainties
 from wristctl.calibration.overlay import read_overlays, write_overlay
+from wristctl.calibration.pose_model import PoseModel
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.sweep import run_sweep, sweep_scene, sweep_waypoints
 from wristctl.calibration.zero import zero_session
@@ -91,6 +92,36 @@ def test_fit_recovers_a_perturbed_mechanism_from_exact_poses() -> None:
     # Poses alone fix the springs' and tendons' stiffness only relative to the masses.
     assert "palm.mass" in held and "combination" in held["palm.mass"]
     assert "springs.stiffness" in held["palm.mass"]
+
+
+def test_trial_points_without_an_equilibrium_are_rejected_steps(monkeypatch) -> None:
+    """The least squares' first two trial steps find no equilibrium (as a step into
+    negative rest lengths does): the trust region shrinks and the fit still ends at
+    the truth; only a start without an equilibrium ends the fit."""
+    calls = [0]
+    residual = PoseModel.residual
+
+    def failing(self, values):
+        calls[0] += 1
+        if calls[0] in (2, 3):
+            raise CalibrationError("the statics has no equilibrium for dwell 0 (test)")
+        return residual(self, values)
+
+    monkeypatch.setattr(PoseModel, "residual", failing)
+    texts: list[str] = []
+    data = _synthetic(_grid())
+    result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8),
+                 progress=texts.append)
+    assert calls[0] > 3
+    assert any("(2 without an equilibrium, rejected)" in t for t in texts)
+    for name, true in TRUE_VALUES.items():
+        assert result.value(name) == pytest.approx(true, rel=1e-4), name
+    for name, true in TRUE_OFFSETS.items():
+        assert result.value(name) == pytest.approx(true, abs=1e-6), name
+
+    calls[0] = 1  # the next call, the least squares' start, fails
+    with pytest.raises(CalibrationError, match="no equilibrium"):
+        fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
 
 
 def test_fit_uncertainties_cover_the_truth_under_noise() -> None:

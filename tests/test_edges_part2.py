@@ -245,6 +245,11 @@ def test_an_interrupt_while_enabling_prints_its_summary(stiffen, tmp_path, capsy
     print_summary(summary)
     out = capsys.readouterr().out
     assert "INTERRUPTED by SIGTERM" in out and "overruns 0" in out
+    # A run that ends before its first dwell does: the dwell metric says why it is empty.
+    summary["tracking_error_deg"] = {"rms": 0.1, "max": 0.2, "max_at_dwell": None,
+                                     "at_dwell": [], "samples": 3, "twist_max_abs": 0.0}
+    print_summary(summary)
+    assert "max at dwell none (no dwell completed)" in capsys.readouterr().out
 
 
 # ---------------------------------------------------- 5. configuration fallbacks

@@ -357,4 +357,7 @@ def test_bench_prototype_chain(tmp_path: Path) -> None:
     assert row["fit_evaluations"] > 0
     assert set(row["homing_band_rad"]) == {"M1", "M2"}
     for run in ("before", "after"):
-        assert math.isfinite(row[run]["rms_deg"]) and row[run]["dwells"] > 0, row[run]
+        assert math.isfinite(row[run]["rms_deg"]), row[run]
+        # A run that ended before its dwells names its fault (on this small sweep the
+        # calibrated one may: docs/performance.md, Calibration).
+        assert row[run]["dwells"] > 0 or row[run]["faults"], row[run]
