@@ -456,7 +456,7 @@ def test_a_bus_receive_error_is_a_communication_error_naming_the_bus() -> None:
 
 def test_a_drive_reporting_every_error_makes_a_short_line() -> None:
     from wristctl.canbus.odrive import describe_errors
-    from wristctl.control.controller import first_errors
+    from wristctl.control.checks import first_errors
 
     every = describe_errors(0xFFFFFFFF)
     assert len(every) > 1000

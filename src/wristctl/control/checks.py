@@ -1,0 +1,180 @@
+"""The control tick's safety checks: feedback (stale, drive error bits, non-finite,
+following error) and the commanded setpoint (finite, motor ranges, statics-predicted
+tendon tensions and remaining lengths).
+
+A failed check raises :class:`SafetyFault`, whose message says which check failed and
+by how much; the controller answers it with a controlled stop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wristctl.canbus.driver import MotorDriver
+from wristctl.control.plan import SafetyLimits
+from wristctl.control.predictor import StaticsPredictor
+from wristctl.errors import WristError
+
+FloatArray = NDArray[np.float64]
+
+
+class SafetyFault(WristError):
+    """A safety check failed during motion (the message says which and by how much)."""
+
+
+def first_errors(text: str, keep: int = 3) -> str:
+    """A drive's decoded errors (``"NAME (text); ..."``), at most ``keep`` of them and
+    how many more: a drive (or a spoofed frame) reporting every bit would otherwise
+    make a fault line of ~2000 characters.
+
+    Parameters
+    ----------
+    text : str
+        The drive's ``error_text``.
+    keep : int
+        Errors named in full.
+    """
+    parts = text.split("; ")
+    if len(parts) <= keep:
+        return text
+    return "; ".join(parts[:keep]) + f"; and {len(parts) - keep} more"
+
+
+class FeedbackCheck:
+    """Fill the feedback arrays from the driver and check them against the setpoint.
+
+    Parameters
+    ----------
+    driver : MotorDriver
+    following_error : sequence of float
+        Per motor, the largest allowed |setpoint − position| [joint units].
+    fb, fbv, iq : ndarray, shape (3,)
+        Filled in place: positions [joint units], velocities [joint units/s], Iq [A].
+    following_max, following_sq : list of float
+        The run's per-motor largest following error and sum of squares, updated.
+    """
+
+    def __init__(self, driver: MotorDriver, following_error: tuple[float, ...],
+                 fb: FloatArray, fbv: FloatArray, iq: FloatArray,
+                 following_max: list[float], following_sq: list[float]) -> None:
+        self.driver, self.limits = driver, tuple(following_error)
+        self.fb, self.fbv, self.iq = fb, fbv, iq
+        self.following_max, self.following_sq = following_max, following_sq
+        # The driver's frame count when the arrays were last filled and passed
+        # (-1: never, or unchecked), and their positions as floats.
+        self.seen = -1
+        self.positions: list[float] = []
+
+    def check(self, now: float, sp: list[float]) -> None:
+        """Check the feedback at ``now`` [s, clock] against the setpoint ``sp``.
+
+        Raises
+        ------
+        SafetyFault
+            Stale feedback, a drive error, a non-finite value or a following error.
+        """
+        d = self.driver
+        seen = d.frames_handled
+        if seen == self.seen:
+            # No frame since the last check that passed: the arrays, the faults and the
+            # finiteness are as they were; only the staleness moves with time.
+            stale = d.stale_at(now)
+            if stale:
+                raise SafetyFault(
+                    f"stale feedback from {list(stale)} (older than the feedback timeout)")
+            fb = self.positions
+        else:
+            stale, faulted = d.feedback_into(self.fb, self.fbv, self.iq, now)
+            if stale:
+                raise SafetyFault(
+                    f"stale feedback from {list(stale)} (older than the feedback timeout)")
+            if faulted:
+                texts = [f"{n}: {first_errors(d.state(n, now).error_text)}" for n in faulted]
+                raise SafetyFault(f"drive error: {'; '.join(texts)}")
+            # Scalar checks: numpy's per-call overhead dominates on three values.
+            fb, fbv = self.fb.tolist(), self.fbv.tolist()
+            finite = math.isfinite
+            if not (all(map(finite, fb)) and all(map(finite, fbv))):
+                raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}")
+            self.seen, self.positions = seen, fb
+        fmax, fsq = self.following_max, self.following_sq
+        bad = -1
+        for j, limit in enumerate(self.limits):
+            e = abs(sp[j] - fb[j])
+            if e > fmax[j]:
+                fmax[j] = e
+            fsq[j] += e * e
+            if e > limit and bad < 0:
+                bad, err = j, e
+        if bad >= 0:
+            raise SafetyFault(
+                f"following error of {d.names[bad]}: {err:.4g} exceeds "
+                f"{self.limits[bad]:.4g} (joint units)")
+
+    def record_only(self, now: float) -> None:
+        """Fill the arrays without checking (a stop never raises on its feedback); the
+        next :meth:`check` checks them again."""
+        self.driver.feedback_into(self.fb, self.fbv, self.iq, now)
+        self.seen = -1
+
+
+class LimitCheck:
+    """Check a setpoint before it is sent; keep what the statics predicted for it.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The motors, in setpoint order.
+    ranges : ndarray, shape (3, 2)
+        Allowed joint range per motor [joint units].
+    predictor : StaticsPredictor
+    safety : SafetyLimits
+
+    Attributes
+    ----------
+    t_min, t_max, l_min : float
+        Predicted smallest and largest tension [N] and smallest tendon length [m] of
+        the last setpoint that reached the statics check (also of one it refused).
+    p_pred, q_pred : tuple of float
+        Its predicted palm position [m] and quaternion (w-x-y-z).
+    """
+
+    def __init__(self, names: tuple[str, ...], ranges: FloatArray,
+                 predictor: StaticsPredictor, safety: SafetyLimits) -> None:
+        self.names = names
+        self.ranges = tuple((float(lo), float(hi)) for lo, hi in ranges)
+        self.predictor, self.safety = predictor, safety
+        self.t_min = self.t_max = self.l_min = math.nan
+        self.p_pred: tuple[float, ...] = (math.nan,) * 3
+        self.q_pred: tuple[float, ...] = (math.nan,) * 4
+
+    def check(self, m: list[float], mv: list[float], sp: FloatArray) -> None:
+        """Check the setpoint ``m`` (the same values as the array ``sp``) [joint units]
+        and its velocity ``mv`` [joint units/s].
+
+        Raises
+        ------
+        SafetyFault
+            A non-finite value, a motor outside its range, a predicted tension outside
+            the window or a tendon shorter than the minimum.
+        """
+        finite = math.isfinite
+        if not (all(map(finite, m)) and all(map(finite, mv))):
+            raise SafetyFault(f"non-finite setpoint {m}")
+        for j, (lo, hi) in enumerate(self.ranges):
+            if not lo <= m[j] <= hi:
+                raise SafetyFault(f"{self.names[j]} setpoint {m[j]:.6g} outside "
+                                  f"[{lo:.6g}, {hi:.6g}]")
+        (self.t_min, self.t_max, self.l_min, self.p_pred,
+         self.q_pred) = self.predictor.check_values(sp)
+        t_lo, t_hi = self.safety.tension_window
+        if self.t_min < t_lo or self.t_max > t_hi:
+            T = self.predictor.evaluate(sp)[0]
+            raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
+                              f"[{t_lo}, {t_hi}] N")
+        if self.l_min < self.safety.min_length_m:
+            raise SafetyFault(f"predicted tendon length {self.l_min * 1e3:.3f} mm below "
+                              f"{self.safety.min_length_m * 1e3:.3f} mm")

@@ -1,0 +1,204 @@
+"""The control tick's telemetry row and the run's running statistics.
+
+The row (:class:`TickRow`) is preallocated: the setpoint, feedback and Iq arrays the
+tick works in are views of it, so a tick writes its telemetry into the recorder in one
+copy (:mod:`wristctl.control.recorder`, ``docs/running.md`` for the columns).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wristctl.control.checks import LimitCheck
+from wristctl.control.predictor import StaticsPredictor
+from wristctl.control.recorder import COLUMN, Recorder
+from wristctl.control.timing import TickTimes
+from wristctl.pose import PoseSample, PoseSource
+from wristctl.statics.rotations import quaternion_from_tilt_floats, swing_twist_floats
+
+FloatArray = NDArray[np.float64]
+
+STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
+TIMES = ("compute", "lateness", *STAGES)
+"""The columns of :attr:`RunStats.times`: the tick's compute and lateness, then its stages."""
+
+(_C_T, _C_STATE, _C_SEGMENT, _C_DWELL, _C_RX, _C_RY, _C_K, _C_PX, _C_PY, _C_PZ, _C_QW, _C_QX,
+ _C_QY, _C_QZ, _C_TMIN, _C_TMAX, _C_LMIN, _C_POSE_T, _C_PALM_PX, _C_PALM_PY, _C_PALM_PZ,
+ _C_PALM_QW, _C_PALM_QX, _C_PALM_QY, _C_PALM_QZ, _C_COMPUTE) = (COLUMN[n] for n in (
+    "t_s", "state", "segment", "dwell", "cmd_rx_deg", "cmd_ry_deg", "cmd_stiffness_N_per_m",
+    "cmd_px_m", "cmd_py_m", "cmd_pz_m", "cmd_qw", "cmd_qx", "cmd_qy", "cmd_qz",
+    "tension_min_N", "tension_max_N", "tendon_length_min_m", "pose_t_s", "palm_px_m",
+    "palm_py_m", "palm_pz_m", "palm_qw", "palm_qx", "palm_qy", "palm_qz", "tick_compute_s"))
+"""Telemetry columns the tick writes, by index."""
+
+
+@dataclass
+class RunStats:
+    """Running statistics of a run (all cheap, updated in place every tick)."""
+
+    ticks: int = 0
+    overruns: int = 0
+    max_consecutive_missed: int = 0
+    sent: int = 0
+    times: TickTimes = field(default_factory=lambda: TickTimes(TIMES))
+    following_max: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    following_sq: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    tracking_sq: float = 0.0
+    tracking_n: int = 0
+    tracking_max: float = 0.0
+    twist_max: float = 0.0
+    stalls: int = 0
+    skipped_cycles: int = 0
+    longest_stall_s: float = 0.0
+    dwell_errors: list[float] = field(default_factory=list)
+    last_dwell_error: float | None = None
+
+    def end_dwell(self, complete: bool) -> None:
+        """A dwell ended: its last tracking error counts when it ran to its end."""
+        if complete and self.last_dwell_error is not None:
+            self.dwell_errors.append(self.last_dwell_error)
+        self.last_dwell_error = None
+
+
+class TickRow:
+    """The running tick's telemetry row, filled in place.
+
+    Parameters
+    ----------
+    recorder : Recorder
+    predictor : StaticsPredictor
+        The commanded palm pose of a stopping tick (a running one's comes from the
+        limit check).
+    limits : LimitCheck
+        The predicted tensions, length and palm pose of the running tick.
+    pose_source : PoseSource or None
+        Measured palm poses; a new sample's tracking error goes into ``stats``.
+    stats : RunStats
+    task_space : bool
+        A task scene: the commanded tilt and stiffness columns are filled.
+
+    Attributes
+    ----------
+    sp, spv, fb, fbv, iq : ndarray, shape (3,)
+        Views of the row: setpoint [joint units], its velocity [joint units/s],
+        measured position and velocity, measured Iq [A].
+    task : ndarray, shape (3,)
+        The commanded task point (rx, ry [rad], k [N/m]) of the last task-space tick.
+    """
+
+    def __init__(self, recorder: Recorder, predictor: StaticsPredictor, limits: LimitCheck,
+                 pose_source: PoseSource | None, stats: RunStats, task_space: bool) -> None:
+        self.recorder, self.predictor, self.limits = recorder, predictor, limits
+        self.pose_source, self.stats, self.task_space = pose_source, stats, task_space
+        c = COLUMN
+        self.row = np.full(len(COLUMN), np.nan)
+        self.sp = self.row[c["sp_m1_rad"]:c["sp_m3_m"] + 1]
+        self.spv = self.row[c["spv_m1_rad_s"]:c["spv_m3_m_s"] + 1]
+        self.fb = self.row[c["fb_m1_rad"]:c["fb_m3_m"] + 1]
+        self.fbv = self.row[c["fbv_m1_rad_s"]:c["fbv_m3_m_s"] + 1]
+        self.iq = self.row[c["iq_m1_A"]:c["iq_m3_A"] + 1]
+        self.sp[:] = 0.0
+        self.spv[:] = 0.0
+        self.task = np.full(3, np.nan)
+        self._kept: NDArray[np.float64] | None = None  # the recorder's copy, uncommitted
+        self._q_cmd: tuple[float, ...] = (math.nan,) * 4  # commanded palm orientation
+        self._tilt_last: tuple[bytes, tuple[float, ...]] = (b"", ())  # task bytes → tilt
+        self._last_pose_t = -math.inf
+        self._pose_columns_set = True  # the pose columns hold a sample (NaN them when none)
+
+    def record(self, t0: float, now: float, state: int, running: bool, index: int,
+               dwell: bool) -> None:
+        """Fill the row and keep it in the recorder; :meth:`commit` commits it once timed.
+
+        Parameters
+        ----------
+        t0 : float
+            Clock time [s] of the run's start (the row's times count from it).
+        now : float
+            Clock time [s] of the tick (the pose source's time base).
+        state : int
+            The controller's state.
+        running : bool
+            The state is RUNNING: the limit check predicted this setpoint.
+        index : int
+            The plan segment (-1 while stopping).
+        dwell : bool
+            The tick holds a dwell.
+
+        The setpoint and feedback columns are the arrays the tick works in, so only the
+        other columns are written here, value by value (a slice assignment from a list
+        costs more than a few element stores).
+        """
+        r = self.row
+        r[_C_T] = now - t0
+        r[_C_STATE] = state
+        r[_C_SEGMENT] = index
+        r[_C_DWELL] = 1.0 if dwell else 0.0
+        task = self.task_space
+        rx = ry = math.nan
+        if task:
+            rx, ry, k = self.task.tolist()
+            r[_C_RX] = math.degrees(rx)
+            r[_C_RY] = math.degrees(ry)
+            r[_C_K] = k
+        # The commanded palm pose: what the model predicts for the commanded motors
+        # (task scenes command the orientation itself).
+        lim = self.limits
+        if running:
+            p_cmd, q_cmd = lim.p_pred, lim.q_pred
+        else:
+            *_, p_cmd, q_cmd = self.predictor.check_values(self.sp)
+        if task and running and math.isfinite(rx):
+            key = self.task.tobytes()  # bit for bit: a zero's sign shows in the result
+            if key != self._tilt_last[0]:  # a dwell holds its target
+                self._tilt_last = (key, quaternion_from_tilt_floats(rx, ry))
+            q_cmd = self._tilt_last[1]
+        self._q_cmd = q_cmd
+        r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
+        r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
+        r[_C_TMIN] = lim.t_min
+        r[_C_TMAX] = lim.t_max
+        r[_C_LMIN] = lim.l_min
+        sample = None if self.pose_source is None else self.pose_source.latest(now)
+        if sample is not None:
+            r[_C_POSE_T] = sample.t - t0
+            r[_C_PALM_PX], r[_C_PALM_PY], r[_C_PALM_PZ] = sample.position_m
+            r[_C_PALM_QW], r[_C_PALM_QX], r[_C_PALM_QY], r[_C_PALM_QZ] = sample.quaternion_wxyz
+            if sample.t > self._last_pose_t:
+                self._last_pose_t = sample.t
+                self._track(sample, dwell)
+        elif self._pose_columns_set:
+            r[_C_POSE_T:_C_PALM_QZ + 1] = np.nan
+        self._pose_columns_set = sample is not None
+        self._kept = self.recorder.put(r)
+
+    def commit(self, compute: float) -> None:
+        """Commit the row :meth:`record` kept, with the tick's compute time [s]."""
+        if self._kept is not None:
+            self._kept[_C_COMPUTE] = compute
+            self.recorder.commit()
+            self._kept = None
+
+    def _track(self, sample: PoseSample, dwell: bool) -> None:
+        """Tracking error of a new pose sample against the commanded orientation.
+
+        The joint has two rotational freedoms: the error is the angle between the
+        commanded and measured *tilts* (swing–twist decomposition, README
+        Conventions); the uncontrollable twist is reported on its own.
+        """
+        # On plain floats: numpy's per-call cost made this the tick's costliest step.
+        c = swing_twist_floats(*self._q_cmd)[0]
+        m, twist = swing_twist_floats(*sample.quaternion_wxyz)
+        err = math.degrees(2.0 * math.acos(min(1.0, abs(
+            c[0] * m[0] + c[1] * m[1] + c[2] * m[2] + c[3] * m[3]))))
+        st = self.stats
+        st.twist_max = max(st.twist_max, abs(math.degrees(twist)))
+        st.tracking_sq += err * err
+        st.tracking_n += 1
+        st.tracking_max = max(st.tracking_max, err)
+        if dwell:
+            st.last_dwell_error = err  # the error at the end of the dwell counts
