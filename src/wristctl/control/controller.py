@@ -45,7 +45,7 @@ from wristctl.control.realtime import CollectorPause
 from wristctl.control.recorder import Recorder
 from wristctl.control.segments import Approach, Dwell, Move, Stop, TickSegment, cone_segments
 from wristctl.control.settings import ControllerSettings
-from wristctl.control.telemetry import STAGES, TIMES, RunStats, TickRow
+from wristctl.control.telemetry import TIMES, Cycles, RunStats, TickRow, drives_report
 from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSource
@@ -68,8 +68,8 @@ class State(IntEnum):
 
 
 STATE_NAMES = tuple(s.name for s in State)
-_COMPUTE, _LATENESS, _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECORD = (
-    TIMES.index(n) for n in TIMES)
+_FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECORD = (
+    TIMES.index(n) for n in TIMES[2:])
 
 
 @dataclass
@@ -134,22 +134,13 @@ class Controller:
         total_s: float | None = None,
         progress: Callable[[float, float, str], None] | None = None,
     ) -> None:
-        self.driver = driver
-        self.clock = clock
-        self.settings = settings
-        self.scene = scene
-        self.segments = segments
-        self.to_motors = to_motors
-        self.predictor = predictor
+        self.driver, self.clock, self.settings, self.scene = driver, clock, settings, scene
+        self.segments, self.to_motors, self.predictor = segments, to_motors, predictor
         self.motor_ranges = np.asarray(motor_ranges, dtype=float)
-        self.safety = safety
-        self.recorder = recorder
-        self.pose_source = pose_source
-        self.start_task = start_task
+        self.safety, self.recorder, self.pose_source = safety, recorder, pose_source
+        self.start_task, self.total_s, self.progress = start_task, total_s, progress
         self.rate_hz = float(rate_hz or settings.rate_hz)
         self.dt = 1.0 / self.rate_hz
-        self.total_s = total_s
-        self.progress = progress
         self._solves_before = predictor.solves  # the loop's own solves are counted from here
         self.state = State.DISCONNECTED
         self.transitions: list[Transition] = []
@@ -162,16 +153,15 @@ class Controller:
         # The garbage collector is off during the run; it collects between segments.
         self._gc: CollectorPause | None = None
         self._simulated_clock = bool(getattr(clock, "simulated", False))
-        self._coasted = 0  # cycles skipped before the running tick (a stall)
         self._joint_units = tuple(driver.config.motor(n).joint_unit for n in driver.names)
-        self._timing_fault: str | None = None
+        self._cycles = Cycles(self.stats, self.rate_hz, self._simulated_clock,
+                              settings.max_stall_s, settings.max_consecutive_misses)
         self.stop_time_s: float | None = None
         self.shutdown: ShutdownReport | None = None  # how the drives confirmed the end
         self.summary: dict[str, Any] | None = None  # written at the end, also on a raise
         self._t0 = 0.0
         self._t_start = 0.0  # clock time of tick 0 of the motion
         self._k = 0  # ticks since _t_start
-        self._consecutive = 0  # consecutive missed cycles
         self._times_row = np.full(len(TIMES), np.nan)  # the running tick's durations
         self._limits = LimitCheck(driver.names, self.motor_ranges, predictor, safety)
         self._tel = tel = TickRow(recorder, predictor, self._limits, pose_source, st,
@@ -247,12 +237,12 @@ class Controller:
             enabled = self._enable()
         except BaseException as exc:
             self._record_fault("enable", f"{type(exc).__name__}: {exc}")
-            self._disable_after_failed_enable()
+            self._shut_down(estop=False)  # no drive left armed
             self._transition(State.FAULT, f"enable failed: {exc}")
             self._finish()
             raise
         if not enabled:
-            self._disable_after_failed_enable()
+            self._shut_down(estop=False)  # no drive left armed
             self._transition(State.READY, f"stopped before motion ({self._stop_reason})")
             return self._finish()
         self._transition(State.RUNNING, f"scene {self.scene.name!r}")
@@ -300,10 +290,6 @@ class Controller:
         self._transition(State.READY, "drives in closed loop")
         return True
 
-    def _disable_after_failed_enable(self) -> None:
-        """Leave no drive armed after the enable request: IDLE confirmed, or e-stop."""
-        self._shut_down(estop=False)
-
     def _shut_down(self, *, estop: bool) -> None:
         """IDLE (or e-stop) every drive and wait, bounded, for each to confirm; a drive
         that does not confirm after a retry and an e-stop is a fault naming it."""
@@ -336,7 +322,7 @@ class Controller:
                                    enabled=self._planned_axes(task))
         self._t_start = self.clock.now()
         self._k = 0
-        self._consecutive = 0
+        self._cycles.consecutive = 0
         if task:
             # With calibrated zero offsets the task start (neutral) is not at motor
             # coordinate 0, where the drives power up: move there in motor space
@@ -397,8 +383,8 @@ class Controller:
                 return False
             compute = time.perf_counter() - t_start
             self._account(compute, late, behind)
-            if self._timing_fault is not None:
-                self._controlled_stop(self._timing_fault, fault=True, during=segment)
+            if self._cycles.fault is not None:
+                self._controlled_stop(self._cycles.fault, fault=True, during=segment)
                 return False
             if self.recorder.error is not None:
                 self._controlled_stop(f"the recording failed: {self.recorder.error}",
@@ -411,74 +397,29 @@ class Controller:
                 return True
 
     def _skip_missed(self, late: float, segment: TickSegment) -> float:
-        """Skip the cycles whose deadlines passed while the loop was stalled.
-
-        A firmware loop that wakes whole periods late does not replay them as a burst
-        of late commands: the segment is stepped through the missed cycles (so plan
-        time keeps pace with the clock and dwells keep their length) without
-        commanding them, and this tick commands where the plan is now; the drives
-        held the last setpoint meanwhile.  The stall counts as one miss and its
-        cycles as failed commands; one longer than ``max_stall_s`` is a timing fault.
-
-        Returns
-        -------
-        float
-            How late this tick still is against its (new) deadline [s], < one period.
-        """
-        n = int(late / self.dt)
-        st = self.stats
-        st.stalls += 1
-        st.skipped_cycles += n
-        st.longest_stall_s = max(st.longest_stall_s, late)
-        if late > self.settings.max_stall_s:
-            self._timing_fault = (f"the loop stalled for {late * 1e3:.1f} ms, more than "
-                                  f"max_stall_s = {self.settings.max_stall_s * 1e3:g} ms")
+        """Step ``segment`` through the cycles a stall skipped, uncommanded
+        (:meth:`Cycles.stall`); returns how late this tick still is against its new
+        deadline [s], less than one period."""
+        n = self._cycles.stall(late)
         for _ in range(n):
             segment.step(self._k)  # a skipped cycle's end is seen on the tick after it
             self._k += 1
-        self._coasted = n
-        self._consecutive += 1
-        st.max_consecutive_missed = max(st.max_consecutive_missed, self._consecutive)
         return late - n * self.dt
 
-    def _account(self, compute: float, late: float, behind: float | None = None) -> None:
-        """Book one tick: ``late`` is when it woke against its deadline [s] (the
+    def _account(self, compute: float, late: float, behind: float) -> None:
+        """Book a running tick: ``late`` is when it woke against its deadline [s] (the
         lateness statistics), ``behind`` how late it still was after skipping cycles a
-        stall missed (the miss rule); the same when nothing was skipped."""
-        st = self.stats
-        missed = self._book(compute, late, late if behind is None else behind)
-        self._coasted = 0
-        if self.progress is not None and st.ticks % max(1, round(self.rate_hz)) == 0:
+        stall missed (the miss rule)."""
+        missed = self._book(compute, late, behind)
+        self._cycles.running(missed)
+        if self.progress is not None and self.stats.ticks % max(1, round(self.rate_hz)) == 0:
             self.progress(self._now(), self.total_s or math.nan, self.state.name)
-        if missed:
-            self._consecutive += 1
-            st.max_consecutive_missed = max(st.max_consecutive_missed, self._consecutive)
-            if self._consecutive >= self.settings.max_consecutive_misses:
-                self._timing_fault = (f"{self._consecutive} consecutive missed cycles at "
-                                      f"{self.rate_hz:g} Hz")
-        else:
-            self._consecutive = 0
 
     def _book(self, compute: float, late: float, behind: float) -> bool:
         """The bookkeeping every tick shares, stopping ones included: count it, keep its
-        durations and telemetry row, count the command as sent or missed (returned).
-
-        Did the command leave after the next deadline?  On a simulated clock the
-        tick's (wall-clock) compute takes no simulated time: the command leaves at the
-        deadline plus the lateness.
-        """
-        st = self.stats
-        st.ticks += 1
-        r = self._times_row
-        r[_COMPUTE] = compute
-        r[_LATENESS] = late
-        st.times.commit()
+        durations and telemetry row; True when its command was missed."""
+        missed = self._cycles.book(self._times_row, compute, late, behind)
         self._tel.commit(compute)
-        missed = behind + (0.0 if self._simulated_clock else compute) > self.dt
-        if missed:
-            st.overruns += 1
-        else:
-            st.sent += 1
         return missed
 
     # ------------------------------------------------------------------ tick
@@ -513,7 +454,7 @@ class Controller:
         # Elementwise arithmetic on plain floats (the same IEEE operations as numpy's).
         sp = motors.tolist()
         if task:  # over the cycles since the last command (more than one after a stall)
-            f = self.rate_hz / (1 + self._coasted)
+            f = self.rate_hz / (1 + self._cycles.coasted)
             spv = [(a - b) * f for a, b in zip(sp, self._sp.tolist())]  # noqa: B905
         else:
             spv = segment.velocity.tolist()
@@ -607,18 +548,6 @@ class Controller:
     # --------------------------------------------------------------- summary
     def _summary(self) -> dict[str, Any]:
         st = self.stats
-        n = max(st.ticks, 1)
-        tracking = None
-        if self.pose_source is not None and st.tracking_n:
-            tracking = {
-                "rms": math.sqrt(st.tracking_sq / st.tracking_n),
-                "max": st.tracking_max,
-                "max_at_dwell": max(st.dwell_errors) if st.dwell_errors else None,
-                "at_dwell": st.dwell_errors,
-                "samples": st.tracking_n,
-                "twist_max_abs": st.twist_max,
-            }
-        names = self.driver.names
         recording = self.recorder.report()
         lost = recording["rows_lost"] or recording["frames_lost"] or recording["errors"]
         try:
@@ -635,37 +564,15 @@ class Controller:
             "complete": self._completed and not self.faults and not lost,
             "interrupted": None if self._stop_signal is None else {
                 "signal": signal_name(self._stop_signal), "reason": self._stop_reason},
-            "tracking_error_deg": tracking,
-            "following_error": {
-                n_: {f"max_{u}": float(st.following_max[j]),
-                     f"rms_{u}": float(math.sqrt(st.following_sq[j] / n))}
-                for j, (n_, u) in enumerate(zip(names, self._joint_units, strict=True))
-            },
+            **st.errors_report(self.driver.names, self._joint_units, self.pose_source is not None),
             "faults": self.faults,
             "transitions": [{"t_s": t.t, "old": t.old, "new": t.new, "reason": t.reason}
                             for t in self.transitions],
             "bus_load": load,
-            "tick_compute_s": st.times.summary("compute"),
-            "tick_stage_s": {k: v for k in STAGES if (v := st.times.summary(k)) is not None},
-            "lateness_s": st.times.summary("lateness"),
-            "ticks": st.ticks,
-            "overruns": st.overruns,
-            "max_consecutive_overruns": st.max_consecutive_missed,
-            "command_success_rate": st.sent / max(st.ticks + st.skipped_cycles, 1),
-            "stalls": st.stalls,
-            "skipped_cycles": st.skipped_cycles,
-            "longest_stall_s": st.longest_stall_s,
+            **st.timing_report(),
             "statics_solves_in_loop": self.predictor.solves - self._solves_before,
             "garbage_collector": None if self._gc is None else self._gc.summary(),
             "stop_time_s": self.stop_time_s,
-            "driver_counters": {k: v for k, v in self.driver.counters.__dict__.items()
-                                if k != "mit_clamps"},
             "recording": recording,
-            "drive_watchdog": self.driver.watchdog_summary(),
-            "disabled_confirmed": (dict.fromkeys(names, False) if self.shutdown is None
-                                   else dict(self.shutdown.confirmed)),
-            "shutdown": None if self.shutdown is None else {
-                "retried": list(self.shutdown.retried),
-                "estopped": list(self.shutdown.estopped),
-                "wait_s": self.shutdown.wait_s},
+            **drives_report(self.driver, self.shutdown),
         }

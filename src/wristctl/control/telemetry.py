@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from wristctl.canbus.driver import MotorDriver, ShutdownReport
 from wristctl.control.checks import LimitCheck
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import COLUMN, Recorder
@@ -25,6 +27,7 @@ FloatArray = NDArray[np.float64]
 STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
 TIMES = ("compute", "lateness", *STAGES)
 """The columns of :attr:`RunStats.times`: the tick's compute and lateness, then its stages."""
+_T_COMPUTE, _T_LATENESS = TIMES.index("compute"), TIMES.index("lateness")
 
 (_C_T, _C_STATE, _C_SEGMENT, _C_DWELL, _C_RX, _C_RY, _C_K, _C_PX, _C_PY, _C_PZ, _C_QW, _C_QX,
  _C_QY, _C_QZ, _C_TMIN, _C_TMAX, _C_LMIN, _C_POSE_T, _C_PALM_PX, _C_PALM_PY, _C_PALM_PZ,
@@ -57,11 +60,149 @@ class RunStats:
     dwell_errors: list[float] = field(default_factory=list)
     last_dwell_error: float | None = None
 
+    def errors_report(self, names: tuple[str, ...], units: tuple[str, ...],
+                      tracked: bool) -> dict[str, Any]:
+        """The summary's ``tracking_error_deg`` [deg] (None without a pose source or
+        sample) and ``following_error`` per motor [joint units]."""
+        n = max(self.ticks, 1)
+        tracking = None
+        if tracked and self.tracking_n:
+            tracking = {
+                "rms": math.sqrt(self.tracking_sq / self.tracking_n),
+                "max": self.tracking_max,
+                "max_at_dwell": max(self.dwell_errors) if self.dwell_errors else None,
+                "at_dwell": self.dwell_errors,
+                "samples": self.tracking_n,
+                "twist_max_abs": self.twist_max,
+            }
+        return {
+            "tracking_error_deg": tracking,
+            "following_error": {
+                name: {f"max_{u}": float(self.following_max[j]),
+                       f"rms_{u}": float(math.sqrt(self.following_sq[j] / n))}
+                for j, (name, u) in enumerate(zip(names, units, strict=True))
+            },
+        }
+
+    def timing_report(self) -> dict[str, Any]:
+        """The summary's tick times [s], counts and stalls."""
+        times = self.times
+        return {
+            "tick_compute_s": times.summary("compute"),
+            "tick_stage_s": {k: v for k in STAGES if (v := times.summary(k)) is not None},
+            "lateness_s": times.summary("lateness"),
+            "ticks": self.ticks,
+            "overruns": self.overruns,
+            "max_consecutive_overruns": self.max_consecutive_missed,
+            "command_success_rate": self.sent / max(self.ticks + self.skipped_cycles, 1),
+            "stalls": self.stalls,
+            "skipped_cycles": self.skipped_cycles,
+            "longest_stall_s": self.longest_stall_s,
+        }
+
     def end_dwell(self, complete: bool) -> None:
         """A dwell ended: its last tracking error counts when it ran to its end."""
         if complete and self.last_dwell_error is not None:
             self.dwell_errors.append(self.last_dwell_error)
         self.last_dwell_error = None
+
+
+def drives_report(driver: MotorDriver, shutdown: ShutdownReport | None) -> dict[str, Any]:
+    """The summary's driver counters, drive watchdogs and how the drives confirmed
+    the disable (``shutdown``: None when it never ran)."""
+    return {
+        "driver_counters": {k: v for k, v in driver.counters.__dict__.items()
+                            if k != "mit_clamps"},
+        "drive_watchdog": driver.watchdog_summary(),
+        "disabled_confirmed": (dict.fromkeys(driver.names, False) if shutdown is None
+                               else dict(shutdown.confirmed)),
+        "shutdown": None if shutdown is None else {
+            "retried": list(shutdown.retried), "estopped": list(shutdown.estopped),
+            "wait_s": shutdown.wait_s},
+    }
+
+
+class Cycles:
+    """The loop's miss and stall rules, counted into a :class:`RunStats`.
+
+    A cycle whose command leaves after the next deadline is missed;
+    ``max_consecutive_misses`` in a row, or one stall longer than ``max_stall_s`` [s],
+    is a timing fault (:attr:`fault` says which).  On a simulated clock a tick's
+    (wall-clock) compute takes no simulated time: the command leaves at the deadline
+    plus the lateness.
+
+    Attributes
+    ----------
+    consecutive : int
+        Missed cycles in a row.
+    coasted : int
+        Cycles a stall skipped before the running tick.
+    fault : str or None
+        The timing fault, once there is one.
+    """
+
+    def __init__(self, stats: RunStats, rate_hz: float, simulated: bool, max_stall_s: float,
+                 max_consecutive_misses: int) -> None:
+        self.stats, self.rate_hz, self.dt = stats, rate_hz, 1.0 / rate_hz
+        self.simulated, self.max_stall_s = simulated, max_stall_s
+        self.max_consecutive_misses = max_consecutive_misses
+        self.consecutive = 0
+        self.coasted = 0
+        self.fault: str | None = None
+
+    def stall(self, late: float) -> int:
+        """A wake-up ``late`` [s] against its deadline, one period or more.
+
+        A firmware loop that wakes whole periods late does not replay them as a burst
+        of late commands: the plan is stepped through the missed cycles (so plan time
+        keeps pace with the clock and dwells keep their length) without commanding
+        them, and the tick commands where the plan is now; the drives held the last
+        setpoint meanwhile.  The stall counts as one miss and its cycles as failed
+        commands; one longer than ``max_stall_s`` is a timing fault.  Returns the
+        whole cycles it skipped.
+        """
+        n = int(late / self.dt)
+        st = self.stats
+        st.stalls += 1
+        st.skipped_cycles += n
+        st.longest_stall_s = max(st.longest_stall_s, late)
+        if late > self.max_stall_s:
+            self.fault = (f"the loop stalled for {late * 1e3:.1f} ms, more than "
+                          f"max_stall_s = {self.max_stall_s * 1e3:g} ms")
+        self.coasted = n
+        self._missed_in_a_row()
+        return n
+
+    def book(self, times_row: FloatArray, compute: float, late: float, behind: float) -> bool:
+        """Count a tick (stopping ones included) and keep its durations [s]: it woke
+        ``late`` against its deadline, ``behind`` after the cycles a stall skipped.
+        Returns whether its command was missed."""
+        st = self.stats
+        st.ticks += 1
+        times_row[_T_COMPUTE] = compute
+        times_row[_T_LATENESS] = late
+        st.times.commit()
+        missed = behind + (0.0 if self.simulated else compute) > self.dt
+        if missed:
+            st.overruns += 1
+        else:
+            st.sent += 1
+        return missed
+
+    def running(self, missed: bool) -> None:
+        """After a running tick: the rule of consecutive misses."""
+        self.coasted = 0
+        if missed:
+            self._missed_in_a_row()
+            if self.consecutive >= self.max_consecutive_misses:
+                self.fault = f"{self.consecutive} consecutive missed cycles at {self.rate_hz:g} Hz"
+        else:
+            self.consecutive = 0
+
+    def _missed_in_a_row(self) -> None:
+        self.consecutive += 1
+        st = self.stats
+        st.max_consecutive_missed = max(st.max_consecutive_missed, self.consecutive)
 
 
 class TickRow:
