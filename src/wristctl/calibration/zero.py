@@ -42,7 +42,7 @@ import contextlib
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,7 +55,6 @@ from wristctl.calibration.landmarks import (
     BALANCED_IQ,
     ZERO_TILT,
     ModelLandmarks,
-    centring_signal,
     interpolate_crossing,
     model_landmarks,
     model_take_up,
@@ -63,6 +62,7 @@ from wristctl.calibration.landmarks import (
     screw_index,
 )
 from wristctl.calibration.settings import ZeroSettings, load_zero_settings
+from wristctl.calibration.zero_result import Centre, TakeUp, ZeroResult
 from wristctl.canbus.driver import (
     EnableTimeout,
     MotorDriver,
@@ -75,6 +75,7 @@ from wristctl.canbus.odrive import AxisState, ControlMode
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
+from wristctl.control.checks import FeedbackCheck, SafetyFault
 from wristctl.control.rig import Rig, open_rig
 from wristctl.errors import CalibrationError, CommunicationError, ConfigError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
@@ -90,156 +91,6 @@ Progress = Callable[[str], None]
 # A capstan reading that moves against the model's slope by more than this many
 # tolerances is a sign error, not noise.
 _AGAINST_SLOPE_TOLERANCES = 3.0
-
-# ---------------------------------------------------------------------- results
-
-@dataclass(frozen=True)
-class TakeUp:
-    """The M3 landmark: where the screw's |Iq| rises through the threshold.
-
-    Attributes
-    ----------
-    motor : str
-    position_m : float
-        Measured crossing, interpolated [m of nut travel, joint coordinate].
-    model_position_m : float
-        The model's crossing in its own joint coordinates [m], with the capstans
-        where they really were during the search.
-    current_threshold_A : float
-    below_m, below_A, above_m, above_A : float
-        The settled readings that bracket the crossing: position [m] and |Iq| [A].
-    deepest_m : float
-        The furthest back-off position [m].
-    moves : int
-        Settled readings taken in the M3 search.
-    """
-
-    motor: str
-    position_m: float
-    model_position_m: float
-    current_threshold_A: float
-    below_m: float
-    below_A: float
-    above_m: float
-    above_A: float
-    deepest_m: float
-    moves: int
-
-
-@dataclass(frozen=True)
-class Centre:
-    """A capstan landmark: the balance angle (Iq = 0) or the zero-tilt angle.
-
-    Attributes
-    ----------
-    motor : str
-    method : str
-        ``"iq"`` or ``"pose"``.
-    position_rad : float
-        The landmark [rad]: the last settled angle corrected linearly by the residual
-        over the slope (a fraction of the tolerance).
-    measured_at_rad : float
-        The last settled angle [rad].
-    model_position_rad : float
-        The model's landmark in its own joint coordinates [rad].
-    residual : float
-        Signal at ``measured_at_rad``: Iq [A] or tilt [rad].
-    slope : float
-        Signal per capstan angle used last [A/rad or rad/rad].
-    moves : int
-        Settled readings taken after the first.
-    """
-
-    motor: str
-    method: str
-    position_rad: float
-    measured_at_rad: float
-    model_position_rad: float
-    residual: float
-    slope: float
-    moves: int
-
-
-@dataclass(frozen=True)
-class ZeroResult:
-    """What homing found.
-
-    Attributes
-    ----------
-    offsets : mapping str -> float
-        Per motor, the joint coordinate at which the tendons have their configured
-        rest lengths [rad for a capstan, m for the screw].
-    kinds : mapping str -> str
-        ``"capstan"`` or ``"screw"`` per motor.
-    take_up : TakeUp
-    centres : mapping str -> Centre
-    start : mapping str -> float
-        Measured positions when homing began [rad, m].
-    max_abs_iq_A : mapping str -> float
-        Largest |Iq| seen per motor [A].
-    final_iq_A : mapping str -> float
-        Settled Iq at the zero found, per motor [A].
-    final_tilt_rad : tuple of 2 float or None
-        Settled palm tilt ``(rx, ry)`` at the zero found, when a pose source exists.
-    duration_s : float
-        Clock time from the enable request to the disable [s].
-    """
-
-    offsets: Mapping[str, float]
-    kinds: Mapping[str, str]
-    take_up: TakeUp
-    centres: Mapping[str, Centre]
-    start: Mapping[str, float]
-    max_abs_iq_A: Mapping[str, float]
-    final_iq_A: Mapping[str, float]
-    final_tilt_rad: tuple[float, float] | None
-    duration_s: float
-
-    def overlay(self) -> dict[str, Any]:
-        """The ``wrist.yaml`` overlay carrying the offsets (gains are left alone)."""
-        return {"transmission": {"corrections": {
-            name: {_offset_key(self.kinds[name]): float(value)}
-            for name, value in self.offsets.items()
-        }}}
-
-    def to_json(self) -> dict[str, Any]:
-        """A JSON document of the result (SI units in every key)."""
-        t = self.take_up
-        return {
-            "offsets": self.overlay()["transmission"]["corrections"],
-            "take_up": {
-                "motor": t.motor, "position_m": t.position_m,
-                "model_position_m": t.model_position_m,
-                "current_threshold_A": t.current_threshold_A,
-                "below": {"position_m": t.below_m, "iq_A": t.below_A},
-                "above": {"position_m": t.above_m, "iq_A": t.above_A},
-                "deepest_m": t.deepest_m, "moves": t.moves,
-            },
-            "centres": {
-                n: {"method": c.method, "position_rad": c.position_rad,
-                    "measured_at_rad": c.measured_at_rad,
-                    "model_position_rad": c.model_position_rad,
-                    centring_signal(c.method).residual_key: c.residual,
-                    centring_signal(c.method).slope_key: c.slope,
-                    "moves": c.moves}
-                for n, c in self.centres.items()
-            },
-            "start": {n: {_unit_key("position", self.kinds[n]): v}
-                      for n, v in self.start.items()},
-            "max_abs_iq_A": dict(self.max_abs_iq_A),
-            "final_iq_A": dict(self.final_iq_A),
-            "final_tilt_rad": None if self.final_tilt_rad is None else list(self.final_tilt_rad),
-            "duration_s": self.duration_s,
-        }
-
-
-def _offset_key(kind: str) -> str:
-    return "zero_offset_rad" if kind == "capstan" else "zero_offset_m"
-
-
-def _unit_key(stem: str, kind: str) -> str:
-    return f"{stem}_rad" if kind == "capstan" else f"{stem}_m"
-
 
 def homing_motors_config(motors: MotorsConfig, settings: ZeroSettings) -> MotorsConfig:
     """``motors`` with each position window widened by the homing search's travel.
@@ -289,6 +140,9 @@ class _Homing:
         self.sp = np.zeros(n)
         self.start = np.zeros(n)
         self.max_abs_iq = np.zeros(n)
+        # The control tick's feedback check; homing guards its travel (:meth:`_check`)
+        # rather than a following error.
+        self.feedback = FeedbackCheck(driver, np.zeros(n), np.zeros(n), np.zeros(n))
         self.phase = "enable"
         self.streaming = False
         self._t = clock.now()
@@ -389,18 +243,15 @@ class _Homing:
 
     def _check(self) -> None:
         now = self.clock.now()
+        try:
+            self.feedback.fresh(now)  # the control tick's feedback check
+        except SafetyFault as exc:
+            raise self._feedback_error(exc, now) from exc
         for j, name in enumerate(self.names):
             s: MotorState = self.driver.state(name, now)
             spec = self.specs[j]
             u = spec.joint_unit
             during = f"during {self.phase}"
-            if s.faulted:
-                raise CalibrationError(f"{name}: drive fault {during}: {s.error_text}")
-            if s.stale:
-                age = "never" if s.t_position is None else f"{now - s.t_position:.3g} s ago"
-                raise CalibrationError(
-                    f"{name}: position feedback stale {during} (last {age}; "
-                    f"feedback_timeout_s = {spec.feedback_timeout_s} s)")
             odrive_state = isinstance(s, ODriveState)  # only ODrives report these
             if (odrive_state and s.axis_state is not None
                     and s.axis_state != AxisState.CLOSED_LOOP_CONTROL):
@@ -425,6 +276,20 @@ class _Homing:
                 raise CalibrationError(
                     f"{name}: at {s.position:.6g} {u}, beyond the max travel "
                     f"{self.travel[j]:.6g} {u} from the start {self.start[j]:.6g} {u} {during}")
+
+    def _feedback_error(self, exc: SafetyFault, now: float) -> CalibrationError:
+        """The feedback check's fault, said per motor as homing says it."""
+        name = exc.motors[0] if exc.motors else self.names[0]
+        s = self.driver.state(name, now)
+        during = f"during {self.phase}"
+        if exc.check == "drive error":
+            return CalibrationError(f"{name}: drive fault {during}: {s.error_text}")
+        if exc.check == "stale":
+            age = "never" if s.t_position is None else f"{now - s.t_position:.3g} s ago"
+            return CalibrationError(
+                f"{name}: position feedback stale {during} (last {age}; "
+                f"feedback_timeout_s = {self.specs[self.index(name)].feedback_timeout_s} s)")
+        return CalibrationError(f"{exc} {during}")
 
     def move_to(self, target: FloatArray) -> None:
         target = np.asarray(target, dtype=float)

@@ -22,7 +22,21 @@ FloatArray = NDArray[np.float64]
 
 
 class SafetyFault(WristError):
-    """A safety check failed during motion (the message says which and by how much)."""
+    """A safety check failed during motion (the message says which and by how much).
+
+    Attributes
+    ----------
+    check : str
+        Which: ``"stale"``, ``"drive error"``, ``"non-finite feedback"``, ``"following
+        error"`` or ``"setpoint"`` (the setpoint's limits).
+    motors : tuple of str
+        The motors it failed on (empty when it is not about one).
+    """
+
+    def __init__(self, message: str, check: str = "setpoint",
+                 motors: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.check, self.motors = check, motors
 
 
 def first_errors(text: str, keep: int = 3) -> str:
@@ -44,37 +58,37 @@ def first_errors(text: str, keep: int = 3) -> str:
 
 
 class FeedbackCheck:
-    """Fill the feedback arrays from the driver and check them against the setpoint.
+    """Fill the feedback arrays from the driver and check that the feedback is fresh,
+    free of drive errors and finite (:meth:`fresh`).
+
+    Homing (:mod:`wristctl.calibration.zero`) checks this alone and guards its travel;
+    the control tick adds the following error (:class:`FollowingCheck`).
 
     Parameters
     ----------
     driver : MotorDriver
-    following_error : sequence of float
-        Per motor, the largest allowed |setpoint − position| [joint units].
-    fb, fbv, iq : ndarray, shape (3,)
+    fb, fbv, iq : ndarray, shape (n_motors,)
         Filled in place: positions [joint units], velocities [joint units/s], Iq [A].
-    following_max, following_sq : list of float
-        The run's per-motor largest following error and sum of squares, updated.
     """
 
-    def __init__(self, driver: MotorDriver, following_error: tuple[float, ...],
-                 fb: FloatArray, fbv: FloatArray, iq: FloatArray,
-                 following_max: list[float], following_sq: list[float]) -> None:
-        self.driver, self.limits = driver, tuple(following_error)
+    def __init__(self, driver: MotorDriver, fb: FloatArray, fbv: FloatArray,
+                 iq: FloatArray) -> None:
+        self.driver = driver
         self.fb, self.fbv, self.iq = fb, fbv, iq
-        self.following_max, self.following_sq = following_max, following_sq
         # The driver's frame count when the arrays were last filled and passed
         # (-1: never, or unchecked), and their positions as floats.
         self.seen = -1
         self.positions: list[float] = []
 
-    def check(self, now: float, sp: list[float]) -> None:
-        """Check the feedback at ``now`` [s, clock] against the setpoint ``sp``.
+    def fresh(self, now: float) -> list[float]:
+        """Fill the arrays and check the feedback at ``now`` [s, clock]; returns the
+        positions [joint units].
 
         Raises
         ------
         SafetyFault
-            Stale feedback, a drive error, a non-finite value or a following error.
+            Stale feedback, a drive error or a non-finite value (its ``motors`` name
+            every motor concerned, in configuration order).
         """
         d = self.driver
         seen = d.frames_handled
@@ -83,23 +97,63 @@ class FeedbackCheck:
             # finiteness are as they were; only the staleness moves with time.
             stale = d.stale_at(now)
             if stale:
-                raise SafetyFault(
-                    f"stale feedback from {list(stale)} (older than the feedback timeout)")
-            fb = self.positions
-        else:
-            stale, faulted = d.feedback_into(self.fb, self.fbv, self.iq, now)
-            if stale:
-                raise SafetyFault(
-                    f"stale feedback from {list(stale)} (older than the feedback timeout)")
-            if faulted:
-                texts = [f"{n}: {first_errors(d.state(n, now).error_text)}" for n in faulted]
-                raise SafetyFault(f"drive error: {'; '.join(texts)}")
-            # Scalar checks: numpy's per-call overhead dominates on three values.
-            fb, fbv = self.fb.tolist(), self.fbv.tolist()
-            finite = math.isfinite
-            if not (all(map(finite, fb)) and all(map(finite, fbv))):
-                raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}")
-            self.seen, self.positions = seen, fb
+                raise SafetyFault(f"stale feedback from {list(stale)} (older than the "
+                                  "feedback timeout)", "stale", stale)
+            return self.positions
+        stale, faulted = d.feedback_into(self.fb, self.fbv, self.iq, now)
+        if stale:
+            raise SafetyFault(f"stale feedback from {list(stale)} (older than the "
+                              "feedback timeout)", "stale", stale)
+        if faulted:
+            texts = [f"{n}: {first_errors(d.state(n, now).error_text)}" for n in faulted]
+            raise SafetyFault(f"drive error: {'; '.join(texts)}", "drive error", faulted)
+        # Scalar checks: numpy's per-call overhead dominates on three values.
+        fb, fbv = self.fb.tolist(), self.fbv.tolist()
+        finite = math.isfinite
+        if not (all(map(finite, fb)) and all(map(finite, fbv))):
+            raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}",
+                              "non-finite feedback", d.names)
+        self.seen, self.positions = seen, fb
+        return fb
+
+    def record_only(self, now: float) -> None:
+        """Fill the arrays without checking (a stop never raises on its feedback); the
+        next check checks them again."""
+        self.driver.feedback_into(self.fb, self.fbv, self.iq, now)
+        self.seen = -1
+
+
+class FollowingCheck(FeedbackCheck):
+    """The control tick's feedback check: :meth:`FeedbackCheck.fresh`, then the
+    following error against the setpoint.
+
+    Parameters
+    ----------
+    driver, fb, fbv, iq
+        As :class:`FeedbackCheck`.
+    following_error : sequence of float
+        Per motor, the largest allowed |setpoint − position| [joint units].
+    following_max, following_sq : list of float
+        The run's per-motor largest following error and sum of squares, updated.
+    """
+
+    def __init__(self, driver: MotorDriver, fb: FloatArray, fbv: FloatArray, iq: FloatArray,
+                 following_error: tuple[float, ...], following_max: list[float],
+                 following_sq: list[float]) -> None:
+        super().__init__(driver, fb, fbv, iq)
+        self.limits = tuple(following_error)
+        self.following_max, self.following_sq = following_max, following_sq
+
+    def check(self, now: float, sp: list[float]) -> None:
+        """Check the feedback at ``now`` [s, clock] and the following error against the
+        setpoint ``sp`` [joint units].
+
+        Raises
+        ------
+        SafetyFault
+            Stale feedback, a drive error, a non-finite value or a following error.
+        """
+        fb = self.fresh(now)
         fmax, fsq = self.following_max, self.following_sq
         bad = -1
         for j, limit in enumerate(self.limits):
@@ -110,15 +164,10 @@ class FeedbackCheck:
             if e > limit and bad < 0:
                 bad, err = j, e
         if bad >= 0:
-            raise SafetyFault(
-                f"following error of {d.names[bad]}: {err:.4g} exceeds "
-                f"{self.limits[bad]:.4g} (joint units)")
-
-    def record_only(self, now: float) -> None:
-        """Fill the arrays without checking (a stop never raises on its feedback); the
-        next :meth:`check` checks them again."""
-        self.driver.feedback_into(self.fb, self.fbv, self.iq, now)
-        self.seen = -1
+            name = self.driver.names[bad]
+            raise SafetyFault(f"following error of {name}: {err:.4g} exceeds "
+                              f"{self.limits[bad]:.4g} (joint units)", "following error",
+                              (name,))
 
 
 class LimitCheck:

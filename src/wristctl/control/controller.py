@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver, ShutdownReport, check_loop_rate
 from wristctl.clock import Clock
-from wristctl.control.checks import FeedbackCheck, LimitCheck, SafetyFault
+from wristctl.control.checks import FollowingCheck, LimitCheck, SafetyFault
 from wristctl.control.plan import SafetyLimits, Segment
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.realtime import CollectorPause
@@ -168,8 +168,9 @@ class Controller:
                                   scene.space == "task")
         # The arrays the tick works in: views of its telemetry row.
         self._sp, self._spv, self._fb, self._task = tel.sp, tel.spv, tel.fb, tel.task
-        self._feedback = FeedbackCheck(driver, settings.following_error, tel.fb, tel.fbv,
-                                       tel.iq, st.following_max, st.following_sq)
+        self._feedback = FollowingCheck(driver, tel.fb, tel.fbv, tel.iq,
+                                        settings.following_error, st.following_max,
+                                        st.following_sq)
         # The last setpoint and velocity that passed every check and left.
         self._sent_sp = [0.0] * 3  # joint units, as plain floats
         self._sent_spv = [0.0] * 3
