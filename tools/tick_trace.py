@@ -35,9 +35,13 @@ from pathlib import Path
 
 import numpy as np
 
-from wristctl.control import controller as ctl
 from wristctl.control.session import open_scene, prepare
 from wristctl.scenes import builtin_scene_names
+
+try:
+    from wristctl.control.telemetry import STAGES
+except ImportError:  # a baseline tree from before the telemetry module
+    from wristctl.control.controller import STAGES
 
 US = 1e6
 
@@ -60,7 +64,7 @@ def trace(name: str, prepared, record: bool = False,
         rows = _trace_rows(name, prepared, None if folder is None else Path(folder.name),
                            gc_runs, on_gc, realtime)
     a = np.array(rows, dtype=float)
-    cols = ("cpu", *ctl.STAGES, "frames", "pred_moved", "pred_solve", "path_moved",
+    cols = ("cpu", *STAGES, "frames", "pred_moved", "pred_solve", "path_moved",
             "path_solve", "gc", "wall")
     return {k: a[:, i] for i, k in enumerate(cols)}
 
@@ -94,7 +98,7 @@ def _trace_rows(name: str, prepared, record_dir, gc_runs, on_gc, realtime) -> li
             wall = time.perf_counter() - w0
             cpu = time.thread_time() - c0
             r = c._times_row
-            rows.append((cpu, *(r[i] for i in range(2, 2 + len(ctl.STAGES))), polled[0],
+            rows.append((cpu, *(r[i] for i in range(2, 2 + len(STAGES))), polled[0],
                          pred._hint != h0 or pred.solves != s0, pred.solves != s0,
                          path is not None and (path._hint != ph0 or path.solves != ps0),
                          path is not None and path.solves != ps0, gc_runs[0] != g0, wall))
@@ -144,7 +148,7 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
           f"p99 {p99 * US:.0f} us, max {cpu.max() * US:.0f} us")
     print(f"  {'':22s} {'slow (>p99)':>12s} {'rest':>10s}")
     print(f"  {'ticks':22s} {slow.sum():12.0f} {rest.sum():10.0f}")
-    for k in ctl.STAGES:
+    for k in STAGES:
         print(f"  {k + ' median us':22s} {np.nanmedian(t[k][slow]) * US:12.1f} "
               f"{np.nanmedian(t[k][rest]) * US:10.1f}")
     print(f"  {'frames polled, mean':22s} {t['frames'][slow].mean():12.2f} "
@@ -170,7 +174,7 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
         "cpu_p99_us": float(p99 * US), "cpu_max_us": float(cpu.max() * US),
         "stage_median_us": {k: {"slow": float(np.nanmedian(t[k][slow]) * US),
                                 "rest": float(np.nanmedian(t[k][rest]) * US)}
-                            for k in ctl.STAGES},
+                            for k in STAGES},
         "share": {k: {"slow": float(t[k][slow].mean()), "rest": float(t[k][rest].mean())}
                   for k in ("frames", "pred_moved", "pred_solve", "path_moved", "path_solve",
                             "gc")},

@@ -43,15 +43,14 @@ from wristctl.control.plan import SafetyLimits, Segment
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.realtime import CollectorPause
 from wristctl.control.recorder import Recorder
-from wristctl.control.segments import Approach, Dwell, Move, Stop, TickSegment, cone_segments
+from wristctl.control.segments import Stop, TickSegment, plan_segments
 from wristctl.control.settings import ControllerSettings
-from wristctl.control.telemetry import TIMES, Cycles, RunStats, TickRow, drives_report
+from wristctl.control.telemetry import TIMES, Cycles, RunStats, TickRow, run_summary
 from wristctl.errors import CommunicationError, WristError
 from wristctl.interrupts import signal_name
 from wristctl.pose import PoseSource
 from wristctl.scenes import Scene
-from wristctl.schema import SUMMARY_SCHEMA_VERSION
-from wristctl.trajectory import AxisLimits, OnlineTrajectory
+from wristctl.trajectory import OnlineTrajectory
 
 FloatArray = NDArray[np.float64]
 
@@ -153,7 +152,6 @@ class Controller:
         # The garbage collector is off during the run; it collects between segments.
         self._gc: CollectorPause | None = None
         self._simulated_clock = bool(getattr(clock, "simulated", False))
-        self._joint_units = tuple(driver.config.motor(n).joint_unit for n in driver.names)
         self._cycles = Cycles(self.stats, self.rate_hz, self._simulated_clock,
                               settings.max_stall_s, settings.max_consecutive_misses)
         self.stop_time_s: float | None = None
@@ -307,55 +305,32 @@ class Controller:
     def _sleep_tick(self, k: int) -> float:
         deadline = self._t_start + k * self.dt
         self.clock.sleep_until(deadline)
-        late = self.clock.now() - deadline
-        return late
+        return self.clock.now() - deadline
 
     # --------------------------------------------------------------- segments
     def _run_segments(self) -> bool:
         """Follow every segment of the plan; False when a stop or fault ended the run
         early (the controlled stop, or the e-stop, has happened by then)."""
-        s = self.settings
-        task = self.scene.space == "task"
-        limits = s.task_limits if task else s.motor_limits
-        start = self.start_task if task else self._sp.copy()
+        s, task = self.settings, self.scene.space == "task"
         # The scene's planner: every move and dwell continues from its state.
-        planner = OnlineTrajectory(limits, self.dt, start, synchronization=s.synchronization,
+        planner = OnlineTrajectory(s.task_limits if task else s.motor_limits, self.dt,
+                                   self.start_task if task else self._sp.copy(),
+                                   synchronization=s.synchronization,
                                    enabled=self._planned_axes(task))
         self._t_start = self.clock.now()
-        self._k = 0
-        self._cycles.consecutive = 0
-        if task:
-            # With calibrated zero offsets the task start (neutral) is not at motor
-            # coordinate 0, where the drives power up: move there in motor space
-            # rather than step the setpoint on the first task tick.
-            target = self.to_motors(self.start_task)
-            if np.max(np.abs(target - self._sp)) > 1e-9 and not self._follow(
-                    Approach(0, s.motor_limits, self.dt, target)):
-                return False
-        for index, seg in enumerate(self.segments):
-            if index:
-                self._collect()  # between segments: the drives hold their setpoint
-            if seg.kind == "move":
-                if not self._follow(Move(index, planner, seg.target, task)):
-                    return False
-                self._collect()  # a dwell starts: its target stands still
-                dwell = Dwell(index, planner, round(seg.dwell_s * self.rate_hz), task)
-                complete = self._follow(dwell)
+        self._k = self._cycles.consecutive = 0  # ticks since _t_start; misses in a row
+        approach_from = self._sp.copy() if task else None
+        for segment in plan_segments(self.segments, planner, task, approach_from,
+                                     self.to_motors, s.motor_limits,
+                                     self.safety.capstan_radius_m, self.rate_hz):
+            if segment.settle and self._gc is not None:
+                self._gc.collect()  # a young collection while the setpoint stands still
+            complete = self._follow(segment)
+            if segment.dwell:
                 self.stats.end_dwell(complete)
-                if not complete:
-                    return False
-            else:
-                assert seg.pattern is not None
-                for part in cone_segments(index, seg.pattern, seg.target, s.motor_limits,
-                                          self.safety.capstan_radius_m, self.rate_hz):
-                    if not self._follow(part):
-                        return False
+            if not complete:
+                return False
         return True
-
-    def _collect(self) -> None:
-        """A young collection, where the setpoint stands still."""
-        if self._gc is not None:
-            self._gc.collect()
 
     def _planned_axes(self, task: bool) -> list[bool] | None:
         """The axes Ruckig plans: every task-space axis; in motor space only those the
@@ -372,7 +347,11 @@ class Controller:
             t_start = time.perf_counter()
             behind = late
             if late >= self.dt and not self._simulated_clock:
-                behind = self._skip_missed(late, segment)
+                # A stall: step the segment through the cycles it skipped, uncommanded
+                # (Cycles.stall); this tick is then less than a period behind.
+                n = self._cycles.stall(late)
+                self._k = segment.coast(self._k, n)
+                behind = late - n * self.dt
             try:
                 done = self._tick(segment)
             except SafetyFault as exc:
@@ -382,30 +361,25 @@ class Controller:
                 self._record_fault("communication", str(exc))
                 self._emergency(str(exc))
                 return False
-            compute = time.perf_counter() - t_start
-            self._account(compute, late, behind)
-            if self._cycles.fault is not None:
-                self._controlled_stop(self._cycles.fault, fault=True, during=segment)
-                return False
-            if self.recorder.error is not None:
-                self._controlled_stop(f"the recording failed: {self.recorder.error}",
-                                      fault=True, kind="recording", during=segment)
-                return False
-            if self._stop_reason is not None:
-                self._controlled_stop(self._stop_reason, fault=False, during=segment)
+            self._account(time.perf_counter() - t_start, late, behind)
+            if self._stopped(segment):
                 return False
             if done:
                 return True
 
-    def _skip_missed(self, late: float, segment: TickSegment) -> float:
-        """Step ``segment`` through the cycles a stall skipped, uncommanded
-        (:meth:`Cycles.stall`); returns how late this tick still is against its new
-        deadline [s], less than one period."""
-        n = self._cycles.stall(late)
-        for _ in range(n):
-            segment.step(self._k)  # a skipped cycle's end is seen on the tick after it
-            self._k += 1
-        return late - n * self.dt
+    def _stopped(self, segment: TickSegment) -> bool:
+        """After a tick: begin the controlled stop that a timing fault, a failed
+        recording or a stop request asks for; True when one did."""
+        if self._cycles.fault is not None:
+            self._controlled_stop(self._cycles.fault, fault=True, during=segment)
+        elif self.recorder.error is not None:
+            self._controlled_stop(f"the recording failed: {self.recorder.error}",
+                                  fault=True, kind="recording", during=segment)
+        elif self._stop_reason is not None:
+            self._controlled_stop(self._stop_reason, fault=False, during=segment)
+        else:
+            return False
+        return True
 
     def _account(self, compute: float, late: float, behind: float) -> None:
         """Book a running tick: ``late`` is when it woke against its deadline [s] (the
@@ -500,12 +474,9 @@ class Controller:
             self._record_fault(kind, reason)
         requests = self._stop_requests
         self._transition(State.STOPPING, reason)
-        s = self.settings
         self._sp[:] = self._sent_sp
         self._spv[:] = self._sent_spv
-        stop = Stop(AxisLimits(s.motor_limits.max_velocity, s.stop_limits.max_acceleration,
-                               s.stop_limits.max_jerk), self.dt, round(s.hold_s * self.rate_hz),
-                    dwell=during is not None and during.dwell)
+        stop = Stop.of(self.settings, self.rate_hz, dwell=during is not None and during.dwell)
         stop.start(self._k, self._sp, self._spv)
         t_fault = self.clock.now()
         try:
@@ -548,32 +519,15 @@ class Controller:
 
     # --------------------------------------------------------------- summary
     def _summary(self) -> dict[str, Any]:
-        st = self.stats
-        recording = self.recorder.report()
-        lost = recording["rows_lost"] or recording["frames_lost"] or recording["errors"]
-        try:
-            load = self.driver.bus_load(self.rate_hz)
-        except ValueError:
-            load = None
-        return {
-            "schema_version": SUMMARY_SCHEMA_VERSION,
-            "scene": self.scene.name,
-            "space": self.scene.space,
-            "rate_hz": self.rate_hz,
-            "duration_s": self._now(),
-            "final_state": self.state.name,
-            "complete": self._completed and not self.faults and not lost,
-            "interrupted": None if self._stop_signal is None else {
+        return run_summary(
+            self.stats, self.scene, self.rate_hz, duration_s=self._now(),
+            final_state=self.state.name, completed=self._completed,
+            interrupted=None if self._stop_signal is None else {
                 "signal": signal_name(self._stop_signal), "reason": self._stop_reason},
-            **st.errors_report(self.driver.names, self._joint_units, self.pose_source is not None),
-            "faults": self.faults,
-            "transitions": [{"t_s": t.t, "old": t.old, "new": t.new, "reason": t.reason}
-                            for t in self.transitions],
-            "bus_load": load,
-            **st.timing_report(),
-            "statics_solves_in_loop": self.predictor.solves - self._solves_before,
-            "garbage_collector": None if self._gc is None else self._gc.summary(),
-            "stop_time_s": self.stop_time_s,
-            "recording": recording,
-            **drives_report(self.driver, self.shutdown),
-        }
+            faults=self.faults, transitions=[
+                {"t_s": t.t, "old": t.old, "new": t.new, "reason": t.reason}
+                for t in self.transitions],
+            tracked=self.pose_source is not None, driver=self.driver, recorder=self.recorder,
+            solves_in_loop=self.predictor.solves - self._solves_before,
+            garbage_collector=None if self._gc is None else self._gc.summary(),
+            stop_time_s=self.stop_time_s, shutdown=self.shutdown)

@@ -30,10 +30,13 @@ allocates no more than its planner does.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.control.plan import cone_reference
+from wristctl.control.plan import Segment, cone_reference
+from wristctl.control.settings import ControllerSettings
 from wristctl.scenes import ConePattern
 from wristctl.trajectory import AxisLimits, OnlineTrajectory
 
@@ -54,6 +57,9 @@ class TickSegment:
     dwell : bool
         The telemetry's ``dwell`` column; a tracking error measured in it counts as
         the dwell's.
+    settle : bool
+        The setpoint stands still as it begins (between plan segments, and as a dwell
+        begins): the loop collects young garbage then.
     position, velocity : ndarray, shape (3,)
         The setpoint of the last step and its velocity [segment units, per s].
     """
@@ -61,6 +67,7 @@ class TickSegment:
     index: int
     task: bool = False
     dwell: bool = False
+    settle: bool = False
     position: FloatArray
     velocity: FloatArray
 
@@ -71,6 +78,15 @@ class TickSegment:
     def step(self, k: int) -> bool:
         """Advance to tick ``k``; True once done."""
         raise NotImplementedError
+
+    def coast(self, k: int, n: int) -> int:
+        """Step through the ``n`` cycles from tick ``k`` on that a stall skipped (they
+        are never commanded; an end among them is seen on the next step); returns the
+        tick count after them."""
+        for _ in range(n):
+            self.step(k)
+            k += 1
+        return k
 
 
 class Approach(TickSegment):
@@ -140,7 +156,7 @@ class Dwell(TickSegment):
     Finished without replanning, and its state stays the one the next move starts from.
     """
 
-    dwell = True
+    dwell = settle = True
 
     def __init__(self, index: int, planner: OnlineTrajectory, ticks: int, task: bool) -> None:
         self.index, self.planner, self.ticks, self.task = index, planner, ticks, task
@@ -201,6 +217,53 @@ def cone_segments(index: int, pattern: ConePattern, target: FloatArray, limits: 
             Approach(index, limits, dt, target, origin=cone.end_state()))
 
 
+def plan_segments(plan: Sequence[Segment], planner: OnlineTrajectory, task: bool,
+                  approach_from: FloatArray | None,
+                  to_motors: Callable[[FloatArray], FloatArray], motor_limits: AxisLimits,
+                  capstan_radius_m: float, rate_hz: float) -> Iterator[TickSegment]:
+    """The plan as the tick follows it, one segment at a time.
+
+    Parameters
+    ----------
+    plan : sequence of Segment
+        From :func:`wristctl.control.plan.build_segments`.
+    planner : OnlineTrajectory
+        The scene's planner, at the scene's start; every move and dwell continues it.
+    task : bool
+        A task scene.
+    approach_from : ndarray, shape (3,), optional
+        A task scene's setpoint as the run begins [joint units]: with calibrated zero
+        offsets the task start (neutral) is not at motor coordinate 0, where the drives
+        power up, so an ``Approach`` moves there in motor space first (none when it is
+        there within 1e-9) rather than step the setpoint on the first task tick.
+    to_motors : callable
+        Scene-space point → joint motor coordinates.
+    motor_limits : AxisLimits
+    capstan_radius_m : float
+        The cone's amplitude is a length at the capstans [m].
+    rate_hz : float
+        The loop's rate [Hz].
+    """
+    dt = 1.0 / rate_hz
+    if approach_from is not None:
+        target = to_motors(planner.position)
+        if np.max(np.abs(target - approach_from)) > 1e-9:
+            yield Approach(0, motor_limits, dt, target)
+    for index, seg in enumerate(plan):
+        if seg.kind == "move":
+            first: TickSegment = Move(index, planner, seg.target, task)
+            rest: tuple[TickSegment, ...] = (
+                Dwell(index, planner, round(seg.dwell_s * rate_hz), task),)
+        else:
+            assert seg.pattern is not None
+            first, *more = cone_segments(index, seg.pattern, seg.target, motor_limits,
+                                         capstan_radius_m, rate_hz)
+            rest = tuple(more)
+        first.settle = index > 0  # between segments: the drives hold their setpoint
+        yield first
+        yield from rest
+
+
 class Stop(TickSegment):
     """The controlled stop: brake every axis to rest with Ruckig's velocity interface
     within ``limits`` (the motor velocity limit, the stop acceleration and jerk), then
@@ -223,6 +286,14 @@ class Stop(TickSegment):
     def __init__(self, limits: AxisLimits, dt: float, hold_ticks: int, dwell: bool) -> None:
         self.limits, self.dt, self.hold_ticks, self.dwell = limits, dt, hold_ticks, dwell
         self.rest_k: int | None = None  # the tick the brake reached rest
+
+    @classmethod
+    def of(cls, settings: ControllerSettings, rate_hz: float, dwell: bool) -> Stop:
+        """The stop of a loop at ``rate_hz`` [Hz]: the motor velocity limit, the stop
+        acceleration and jerk, ``hold_s``."""
+        m, s = settings.motor_limits, settings.stop_limits
+        return cls(AxisLimits(m.max_velocity, s.max_acceleration, s.max_jerk), 1.0 / rate_hz,
+                   round(settings.hold_s * rate_hz), dwell)
 
     def start(self, k: int, position: FloatArray, velocity: FloatArray) -> None:
         """Brake from the commanded state, its velocity clipped to the velocity limit."""

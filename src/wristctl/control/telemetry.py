@@ -20,6 +20,8 @@ from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import COLUMN, Recorder
 from wristctl.control.timing import TickTimes
 from wristctl.pose import PoseSample, PoseSource
+from wristctl.scenes import Scene
+from wristctl.schema import SUMMARY_SCHEMA_VERSION
 from wristctl.statics.rotations import quaternion_from_tilt_floats, swing_twist_floats
 
 FloatArray = NDArray[np.float64]
@@ -107,10 +109,52 @@ class RunStats:
         self.last_dwell_error = None
 
 
-def drives_report(driver: MotorDriver, shutdown: ShutdownReport | None) -> dict[str, Any]:
-    """The summary's driver counters, drive watchdogs and how the drives confirmed
-    the disable (``shutdown``: None when it never ran)."""
+def run_summary(stats: RunStats, scene: Scene, rate_hz: float, *, duration_s: float,
+                final_state: str, completed: bool, interrupted: dict[str, Any] | None,
+                faults: list[dict[str, Any]], transitions: list[dict[str, Any]],
+                tracked: bool, driver: MotorDriver, recorder: Recorder, solves_in_loop: int,
+                garbage_collector: dict[str, Any] | None, stop_time_s: float | None,
+                shutdown: ShutdownReport | None) -> dict[str, Any]:
+    """A run's ``summary.json`` (:mod:`wristctl.schema`, ``docs/running.md``).
+
+    ``complete`` is the scene run to its end (``completed``) without a fault and
+    without a row, frame or write lost by the recording.
+    """
+    recording = recorder.report()
+    lost = recording["rows_lost"] or recording["frames_lost"] or recording["errors"]
+    units = tuple(driver.config.motor(n).joint_unit for n in driver.names)
     return {
+        "schema_version": SUMMARY_SCHEMA_VERSION,
+        "scene": scene.name,
+        "space": scene.space,
+        "rate_hz": rate_hz,
+        "duration_s": duration_s,
+        "final_state": final_state,
+        "complete": completed and not faults and not lost,
+        "interrupted": interrupted,
+        **stats.errors_report(driver.names, units, tracked),
+        "faults": faults,
+        "transitions": transitions,
+        **stats.timing_report(),
+        "statics_solves_in_loop": solves_in_loop,
+        "garbage_collector": garbage_collector,
+        "stop_time_s": stop_time_s,
+        "recording": recording,
+        **drives_report(driver, rate_hz, shutdown),
+    }
+
+
+def drives_report(driver: MotorDriver, rate_hz: float,
+                  shutdown: ShutdownReport | None) -> dict[str, Any]:
+    """The summary's bus load at ``rate_hz`` [Hz] (None where it cannot be computed),
+    driver counters, drive watchdogs and how the drives confirmed the disable
+    (``shutdown``: None when it never ran)."""
+    try:
+        load = driver.bus_load(rate_hz)
+    except ValueError:
+        load = None
+    return {
+        "bus_load": load,
         "driver_counters": {k: v for k, v in driver.counters.__dict__.items()
                             if k != "mit_clamps"},
         "drive_watchdog": driver.watchdog_summary(),
