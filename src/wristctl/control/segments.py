@@ -23,9 +23,9 @@ The segments, in the order a run meets them:
                stop limits, then the drives hold for ``hold_s``.
 =============  ===========================================================================
 
-A waypoint that only stiffens (a ``stiffen`` scene) is a ``Move`` like any other: the
-stiffness is the third task axis.  Each object is made once per segment; a step
-allocates no more than its planner does.
+A waypoint that only stiffens is a ``Move`` like any other: the stiffness is the third
+axis of a task scene, the screw the third of a motor scene (the ``stiffen`` scene).
+Each object is made once per segment; a step allocates no more than its planner does.
 """
 
 from __future__ import annotations
