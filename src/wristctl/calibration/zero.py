@@ -28,12 +28,13 @@ starts; the result does not depend on it.  The landmarks, in this order:
 Every move is a position ramp no faster than ``speed_rad_s`` / ``speed_m_s``, streamed
 at ``rate_hz`` in closed-loop position control (the drives' watchdog stays fed); after
 each move the drives settle for ``settle_s``, then Iq (requested by RTR every tick)
-and the pose are averaged over ``average_s``.  Every tick checks the travel window,
-``max_current_A``, drive faults, the axis state and the freshness of position and Iq
-feedback; any violation, and any other exception, ends in a controlled stop (hold the
-last setpoints for ``hold_s``, then disable every drive) and a
-:class:`~wristctl.errors.CalibrationError` naming the motor, the limit and what was
-observed.  Settings: the ``zero:`` section of ``config/calibration.yaml``.
+and the pose are averaged over ``average_s``.  Every tick checks the position feedback
+as the control tick does (fresh, no drive error, finite:
+:class:`~wristctl.control.checks.FeedbackCheck`), then the axis state, the freshness of
+Iq, ``max_current_A`` and the travel window; any violation, and any other exception,
+ends in a controlled stop (hold the last setpoints for ``hold_s``, then disable every
+drive) and a :class:`~wristctl.errors.CalibrationError` naming the motor, the limit and
+what was observed.  Settings: the ``zero:`` section of ``config/calibration.yaml``.
 """
 
 from __future__ import annotations
