@@ -84,6 +84,10 @@ class ElementSpec:
         If True the element carries no compression (a cable or extension spring).
     damping_N_s_per_m : float
         For dynamics only; the statics ignores it.
+    max_tension_N : float or None
+        A tendon's tension cap [N] (NTRT's actuator: the drive stops shortening at
+        this tension and pays out above it, so the tendon becomes a constant-force
+        element of this tension while capped); None (the default) is no cap.
     """
 
     name: str
@@ -93,6 +97,7 @@ class ElementSpec:
     rest_length_m: float
     tension_only: bool
     damping_N_s_per_m: float
+    max_tension_N: float | None = None
 
 
 @dataclass(frozen=True)
@@ -196,6 +201,10 @@ class ContactSpec:
     plates : (PlateSpec, PlateSpec)
         The fixed body's plate first.
     carpal : CarpalSpec
+    face_band_m : float or None
+        Finite plate faces: a contact point farther than the plate's radius from its
+        axis carries no force, fading out smoothly over this band inside the rim [m];
+        None (the default): every plate face is an infinite plane.
     """
 
     stiffness_N_per_m: float
@@ -203,6 +212,7 @@ class ContactSpec:
     rim_points: int
     plates: tuple[PlateSpec, PlateSpec]
     carpal: CarpalSpec
+    face_band_m: float | None = None
 
 
 SECTIONS = ("round", "square")
@@ -436,6 +446,9 @@ MASS_KG = ((0.01, 5.0), 50.0)
 """Body masses [kg]: plausible 10 g to 5 kg, at most 50 kg."""
 STIFFNESS_N_PER_M = ((10.0, 1e6), 1e7)
 """Tendon and spring stiffnesses [N/m]: plausible 10 N/m to 1 MN/m, at most 10 MN/m."""
+MAX_TENSION_N = ((1.0, 100.0), 1000.0)
+"""Tendon tension caps [N]: plausible 1–100 N (NTRT's default is 10 N in a centimetre
+world), at most 1 kN."""
 CAPSTAN_RADIUS_M = ((0.002, 0.05), 0.2)
 """Capstan radius [m]: plausible 2 to 50 mm, at most 0.2 m (10 mm written as 10 is refused)."""
 
@@ -508,7 +521,7 @@ def _parse_elements(
             spec,
             w,
             required=("name", "kind", "nodes", "stiffness_N_per_m", "rest_length_m"),
-            optional=("tension_only", "damping_N_s_per_m"),
+            optional=("tension_only", "damping_N_s_per_m", "max_tension_N"),
         )
         name = as_str(spec["name"], w.key("name"))
         if name in seen:
@@ -548,9 +561,23 @@ def _parse_elements(
                     spec.get("damping_N_s_per_m", 0.0), w.key("damping_N_s_per_m"),
                     nonnegative=True, high=1e4,
                 ),
+                max_tension_N=_max_tension(spec.get("max_tension_N"), kind,
+                                           w.key("max_tension_N")),
             )
         )
     return tuple(elements)
+
+
+def _max_tension(value: Any, kind: str, where: Where) -> float | None:
+    """A tendon's ``max_tension_N`` [N]: absent or null is no cap; a cap is a tendon's
+    (a passive spring has no drive that could pay out)."""
+    if value is None:
+        return None
+    if kind != "tendon":
+        raise where.error(f"a tension cap is a tendon's (its drive pays out above it); this "
+                          f"element is a {kind!r}: remove max_tension_N or set it to null")
+    return as_float(value, where, positive=True, high=MAX_TENSION_N[1],
+                    plausible=MAX_TENSION_N[0])
 
 
 def _parse_transmission(
@@ -645,7 +672,8 @@ def _parse_limits(value: Any, where: Where) -> LimitsSpec:
 
 def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> ContactSpec:
     spec = as_mapping(value, where, required=("stiffness_N_per_m", "section", "plates",
-                                              "carpal"), optional=("rim_points",))
+                                              "carpal"),
+                       optional=("rim_points", "face_band_m"))
     names = [b.name for b in bodies]
     fixed = next(b.name for b in bodies if b.fixed)
     pw = where.key("plates")
@@ -694,7 +722,24 @@ def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Co
             corner_angle_deg=as_float(c.get("corner_angle_deg", 45.0),
                                       cw.key("corner_angle_deg")),
         ),
+        face_band_m=_face_band(spec, where, plates),
     )
+
+
+def _face_band(spec: Mapping[str, Any], where: Where, plates: list[PlateSpec]
+               ) -> float | None:
+    """``contact.face_band_m`` [m]: absent or null is infinite planes; finite faces are
+    round plates' (the band lies inside the smaller plate's radius)."""
+    value = spec.get("face_band_m")
+    if value is None:
+        return None
+    w = where.key("face_band_m")
+    if spec["section"] != "round":
+        raise w.error("finite plate faces are implemented for round plates only "
+                      "(section: round); remove face_band_m or set it to null")
+    smallest = min(0.5 * p.width_m for p in plates)
+    return as_float(value, w, positive=True, high=0.5 * smallest,
+                    plausible=(1e-5, 2e-3))
 
 
 def _parse_solver(value: Any, where: Where) -> SolverSpec:
