@@ -119,8 +119,14 @@ def claim_record_dir(path: PathLike, *, overwrite: bool = False,
     refused.  With the lock held the folder is checked again (a run that finished
     meanwhile left a recording), then an old recording's files are removed
     (``overwrite``), so that nothing of the old run (its PNGs included) stands beside
-    the new one.  Call after :func:`check_record_dir` accepted it, just before the
-    recording starts.
+    the new one.  Call after :func:`check_record_dir` accepted it, and after every
+    other check, just before the recording starts.
+
+    A block that raises before anything of a recording was written (a bus that does
+    not open, a check that could only run here) leaves nothing behind: the lock file
+    and the folders the claim created are removed, so a refused command writes
+    nothing.  (A claimant holding the lock on a lock file that has been removed
+    meanwhile sees that and claims the new one, so the removal is safe.)
 
     Raises
     ------
@@ -128,33 +134,76 @@ def claim_record_dir(path: PathLike, *, overwrite: bool = False,
         The folder cannot be created, another process records into it, or it holds
         a recording and ``overwrite`` is False.
     """
-    import fcntl
-
     d = Path(path)
+    created = _missing_folders(d)
+    lock = d / LOCK_FILE
+    had_lock = lock.exists()
+    fd = _lock_folder(d, lock, what)
+    recorded = True  # until the block is known to have raised before writing
     try:
-        d.mkdir(parents=True, exist_ok=True)
-        fd = os.open(d / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        raise InputError(f"{what} {d}: cannot create the folder ({exc.strerror or exc})") from None
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
-            raise InputError(f"{what} {d}: another wristctl (process {owner}) is recording "
-                             "into this folder; choose another folder") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         if holds_recording(d) and not overwrite:
+            recorded = False
             raise InputError(
                 f"{what} {d}: already holds a recording; choose another folder, or add "
                 "--overwrite to replace it")
         for name in RECORDING_FILES:
             with contextlib.suppress(FileNotFoundError):
                 (d / name).unlink()
-        yield d
+        try:
+            yield d
+        except BaseException:
+            recorded = any((d / name).exists() for name in RECORDING_FILES)
+            raise
     finally:
+        if not recorded:  # refused: leave the folder as it was found
+            with contextlib.suppress(OSError):
+                if not had_lock:
+                    lock.unlink()
+                for folder in created:  # deepest first; only while empty
+                    folder.rmdir()
         os.close(fd)  # releases the lock
+
+
+def _missing_folders(d: Path) -> list[Path]:
+    """``d`` and those of its parents that do not exist yet, deepest first."""
+    out = []
+    p = d.absolute()
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out
+
+
+def _lock_folder(d: Path, lock: Path, what: str) -> int:
+    """Create ``d`` and hold the exclusive lock of its ``lock`` file; the open fd."""
+    import fcntl
+
+    while True:
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise InputError(
+                f"{what} {d}: cannot create the folder ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "?"
+            os.close(fd)
+            raise InputError(f"{what} {d}: another wristctl (process {owner}) is recording "
+                             "into this folder; choose another folder") from None
+        try:
+            same = os.stat(lock).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        # A refused claimant removed this lock file between our open and our lock:
+        # the lock is on a file nobody else can find; claim the folder again.
+        os.close(fd)
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
 
 
 def check_output_file(path: PathLike, *, overwrite: bool = False,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from wristctl.calibration.settings import SweepSettings
 from wristctl.config._schema import Where
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import WristConfig, load_wrist_config, mounted
-from wristctl.errors import CalibrationError, EquilibriumError
+from wristctl.errors import CalibrationError, EquilibriumError, UnreachableTarget
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.scenes import Scene, parse_scene
 from wristctl.statics import WristModel
@@ -61,11 +62,15 @@ def sweep_waypoints(model: WristModel, motors: MotorsConfig, settings: SweepSett
     ------
     CalibrationError
         A stiffness level outside the M3 range, or with no feasible grid at all.
+    UnreachableTarget
+        ``capstan_amplitude_rad`` reaches a capstan's range end (or beyond) around the
+        calibrated zero: the message gives the largest amplitude allowed.
     """
     config = model.config
     amap = ActuationMap.from_config(config)
     zero = amap.zero
     ranges = {m.name: (m.position_min, m.position_max) for m in motors.motors}
+    _check_amplitude(settings.capstan_amplitude_rad, zero, ranges)
     n = settings.grid_points
     unit = np.linspace(-1.0, 1.0, n)
     points: list[tuple[float, float, float]] = []
@@ -78,9 +83,6 @@ def sweep_waypoints(model: WristModel, motors: MotorsConfig, settings: SweepSett
                 f"sweep level m3 = {d3 * 1e3:.3g} mm from zero ({m3 * 1e3:.3g} mm) is outside "
                 f"the M3 range [{lo * 1e3:.3g}, {hi * 1e3:.3g}] mm of motors.yaml")
         amp = settings.capstan_amplitude_rad
-        for name, j in (("M1", 0), ("M2", 1)):
-            lo, hi = ranges[name]
-            amp = min(amp, zero[j] - lo, hi - zero[j])
         for _ in range(40):
             ok, state = True, None
             for a in unit:
@@ -107,6 +109,27 @@ def sweep_waypoints(model: WristModel, motors: MotorsConfig, settings: SweepSett
         # Every other level backwards, so that a level starts where the last one ended.
         points.extend(level if len(levels) % 2 == 1 else level[::-1])
     return points, levels
+
+
+def _check_amplitude(amp: float, zero: Sequence[float],
+                     ranges: dict[str, tuple[float, float]]) -> None:
+    """Refuse an amplitude whose grid ends on a capstan's range end or beyond: the
+    plan check would refuse the move there (a planned move's last sample may pass the
+    end by rounding), after minutes of planning and with the motor's name only."""
+    room = {name: min(zero[j] - ranges[name][0], ranges[name][1] - zero[j])
+            for name, j in (("M1", 0), ("M2", 1))}
+    name = min(room, key=room.get)
+    if amp < room[name]:
+        return
+    lo, hi = ranges[name]
+    j = 0 if name == "M1" else 1
+    raise UnreachableTarget(
+        f"motor range {name}",
+        f"{amp:.7g} rad ({math.degrees(amp):.4g} deg) takes {name} to "
+        f"{zero[j] - amp:.7g} .. {zero[j] + amp:.7g} rad, its range in motors.yaml is "
+        f"[{lo:.7g}, {hi:.7g}] rad and the grid's ends must lie inside it; allowed: "
+        f"< {room[name]:.7g} rad ({math.degrees(room[name]):.4g} deg)",
+        nearest=room[name])
 
 
 def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings,
@@ -162,6 +185,54 @@ def sweep_scene(model: WristModel, motors: MotorsConfig, settings: SweepSettings
     return parse_scene(doc, Where("calibration sweep")), doc
 
 
+@dataclass(frozen=True)
+class PlannedSweep:
+    """A sweep planned and checked offline, ready to run (:func:`plan_sweep`).
+
+    Attributes
+    ----------
+    scene : Scene
+    document : dict
+        The scene as written to ``scene.yaml`` beside the recording.
+    prepared : Prepared
+        :func:`wristctl.control.session.prepare`'s result for the scene.
+    """
+
+    scene: Scene
+    document: dict[str, Any]
+    prepared: Any
+
+
+def plan_sweep(
+    *,
+    settings: SweepSettings,
+    calibration: Sequence[PathLike] = (),
+    motors_path: PathLike | None = None,
+    load: tuple[float, Sequence[float]] | None = None,
+    gravity_m_s2: Sequence[float] | None = None,
+) -> PlannedSweep:
+    """Build the sweep for the (calibrated) model and check its whole plan offline.
+
+    Everything that can refuse the sweep happens here, before a recording folder is
+    claimed or a frame sent.  Parameters as for :func:`run_sweep`.
+
+    Raises
+    ------
+    UnreachableTarget
+        The grid, or a move between two of its points, leaves a limit.
+    CalibrationError
+        See :func:`sweep_waypoints`.
+    """
+    from wristctl.control.session import prepare  # the controller stack
+
+    model = WristModel.from_wrist_config(load_wrist_config(None, tuple(calibration)))
+    motors = load_motors_config(motors_path)
+    scene, doc = sweep_scene(model, motors, settings, load, gravity_m_s2)
+    prepared = prepare(scene, calibration=calibration, motors_path=motors_path,
+                       table_progress=False)
+    return PlannedSweep(scene, doc, prepared)
+
+
 def run_sweep(
     record_dir: PathLike,
     *,
@@ -178,6 +249,7 @@ def run_sweep(
     endpoints: Any = None,
     drive_watchdog: bool = True,
     pose_source: Any = None,
+    planned: PlannedSweep | None = None,
 ) -> dict[str, Any]:
     """Build the sweep for the (calibrated) model and run it, recording to ``record_dir``.
 
@@ -185,7 +257,7 @@ def run_sweep(
     ----------
     record_dir : str or Path
         Receives ``telemetry.csv``, ``can.asc``, ``summary.json`` (as ``run``) and the
-        generated ``scene.yaml``.
+        generated ``scene.yaml`` (written once the plan has passed its checks).
     settings : SweepSettings
     bus : can.BusABC, optional
         The drives' bus; None runs the built-in virtual wrist.
@@ -209,26 +281,26 @@ def run_sweep(
     pose_source : PoseSource, optional
         Palm poses on a real bus (``--pose-udp``, ``--mocap``); the built-in virtual
         wrist brings its own.
+    planned : PlannedSweep, optional
+        :func:`plan_sweep`'s result for the same settings (planned here when None).
 
     Returns
     -------
     dict
         The run summary, with the sweep's levels under ``sweep``.
     """
-    from wristctl.control.session import prepare, run_scene  # the controller stack
+    from wristctl.control.session import run_scene  # the controller stack
 
-    model = WristModel.from_wrist_config(load_wrist_config(None, tuple(calibration)))
-    motors = load_motors_config(motors_path)
-    scene, doc = sweep_scene(model, motors, settings, load, gravity_m_s2)
+    if planned is None:
+        planned = plan_sweep(settings=settings, calibration=calibration,
+                             motors_path=motors_path, load=load, gravity_m_s2=gravity_m_s2)
     directory = Path(record_dir)
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "scene.yaml").write_text(
         "# Generated by `wristctl calibrate sweep`; `wristctl run` replays it.\n"
-        + yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
-    prepared = prepare(scene, calibration=calibration, motors_path=motors_path,
-                       table_progress=False)
-    summary = run_scene(scene, bus=bus, clock=clock, record_dir=directory, plant=plant,
-                        calibration=calibration, progress=progress, prepared=prepared,
-                        sim=sim, endpoints=endpoints, drive_watchdog=drive_watchdog,
-                        pose_source=pose_source)
+        + yaml.safe_dump(planned.document, sort_keys=False), encoding="utf-8")
+    summary = run_scene(planned.scene, bus=bus, clock=clock, record_dir=directory,
+                        plant=plant, calibration=calibration, progress=progress,
+                        prepared=planned.prepared, sim=sim, endpoints=endpoints,
+                        drive_watchdog=drive_watchdog, pose_source=pose_source)
     return summary

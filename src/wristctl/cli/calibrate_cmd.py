@@ -161,9 +161,9 @@ def zero(args: argparse.Namespace) -> int:
     apply_realtime_options(args, "calibrate zero",
                            real_time=real or bool(getattr(args, "realtime", False)))
     settings = load_calibration_settings(overlays=[args.settings] if args.settings else []).zero
-    announce("calibrate zero")
-    stop = StopFlag()
     plant, sim = ((), None) if real else virtual_plant(args)
+    announce("calibrate zero")  # every configuration file read: what the motion reads
+    stop = StopFlag()
     kwargs = dict(plant=plant, sim=sim, calibration=args.calibration, use_pose=not args.no_pose,
                   settings=settings, record_dir=args.record, progress=_say, stop=stop,
                   endpoints=endpoints, drive_watchdog=drive_watchdog)
@@ -194,7 +194,7 @@ def zero(args: argparse.Namespace) -> int:
 def sweep(args: argparse.Namespace) -> int:
     """Handle ``wristctl calibrate sweep``."""
     from wristctl.calibration.settings import load_calibration_settings
-    from wristctl.calibration.sweep import run_sweep
+    from wristctl.calibration.sweep import plan_sweep, run_sweep
     from wristctl.cli.run_cmd import print_summary, summary_exit_code
     from wristctl.errors import ConfigError, UnreachableTarget
     from wristctl.outputs import check_record_dir, claim_record_dir, partial_reason
@@ -210,29 +210,34 @@ def sweep(args: argparse.Namespace) -> int:
     calibration_settings = load_calibration_settings(
         overlays=[args.settings] if args.settings else [])
     settings = calibration_settings.sweep
-    announce("calibrate sweep")
-    progress = SceneProgress()
-    progress.update("  planning the sweep grid and checking it offline")
+    plant, sim = ((), None) if real else virtual_plant(args)
     load = None
     if args.load_kg is not None:
         load = (args.load_kg, [v * 1e-3 for v in args.load_point_mm])
-    plant, sim = ((), None) if real else virtual_plant(args)
+    # The whole plan is checked before the configuration line, the claim of the
+    # folder and the first frame: a refused sweep prints one line and writes nothing.
+    _say("planning the sweep grid and checking it offline")
+    try:
+        planned = plan_sweep(settings=settings, calibration=args.calibration, load=load,
+                             gravity_m_s2=args.gravity)
+    except UnreachableTarget as exc:
+        raise ConfigError(
+            calibration_settings.source, "sweep.capstan_amplitude_rad",
+            f"the sweep grid leaves the {exc.constraint}: "
+            f"{str(exc).removeprefix(f'unreachable target ({exc.constraint}): ')}; lower "
+            "sweep.capstan_amplitude_rad (or sweep.m3_levels_m), or widen motors.yaml's "
+            "position range") from None
+    announce("calibrate sweep")
+    progress = SceneProgress()
     kwargs = dict(settings=settings, plant=plant, sim=sim, calibration=args.calibration,
                   progress=progress, load=load, gravity_m_s2=args.gravity,
-                  endpoints=endpoints, drive_watchdog=drive_watchdog)
+                  endpoints=endpoints, drive_watchdog=drive_watchdog, planned=planned)
     with claim_record_dir(args.record, overwrite=args.overwrite):
-        try:
-            if real:
-                with open_bus(args) as bus, open_pose_source(args) as poses:
-                    summary = run_sweep(args.record, bus=bus, pose_source=poses, **kwargs)
-            else:
-                summary = run_sweep(args.record, **kwargs)
-        except UnreachableTarget as exc:  # the offline check of the grid, before motion
-            raise ConfigError(
-                calibration_settings.source, "sweep.capstan_amplitude_rad",
-                f"the sweep grid leaves the motors' range ({exc}); lower "
-                "sweep.capstan_amplitude_rad (or sweep.m3_levels_m), or widen motors.yaml's "
-                "position range") from None
+        if real:
+            with open_bus(args) as bus, open_pose_source(args) as poses:
+                summary = run_sweep(args.record, bus=bus, pose_source=poses, **kwargs)
+        else:
+            summary = run_sweep(args.record, **kwargs)
     progress.close()
     if args.json:
         print_json(summary)

@@ -118,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     if args.mcap:
         check_mcap_output(args.mcap, overwrite=args.overwrite)
     apply_realtime_options(args, "run", real_time=real_bus or args.realtime)
+    # Every configuration file is read (and refused) before the line naming them.
+    plant, sim = virtual_plant(args) if not (real_bus or args.dry_run) else ((), None)
     prepared = prepare(args.scene, calibration=args.calibration)
     rate = args.rate or prepared.settings.rate_hz
     if args.dry_run:
@@ -149,7 +151,6 @@ def run(args: argparse.Namespace) -> int:
                     raise EnableTimeout(exc.missing, exc.timeout_s,
                                         hint=VIRTUAL_HINT) from exc
         else:
-            plant, sim = virtual_plant(args)
             summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
                                 plant=plant, sim=sim, calibration=args.calibration,
                                 realtime=args.realtime, progress=progress, prepared=prepared,
