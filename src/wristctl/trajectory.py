@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -77,11 +77,15 @@ class AxisLimits:
     ----------
     max_velocity, max_acceleration, max_jerk : tuple of float
         Positive limits per axis [unit/s, unit/s², unit/s³].
+    keys : tuple of str, optional
+        Where each axis's limits are configured (e.g. ``"controller.yaml:
+        trajectory.task.tilt"``), for messages; not part of the comparison.
     """
 
     max_velocity: tuple[float, ...]
     max_acceleration: tuple[float, ...]
     max_jerk: tuple[float, ...]
+    keys: tuple[str, ...] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.max_velocity)

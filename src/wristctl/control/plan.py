@@ -99,11 +99,12 @@ def plan_move(seg: Segment, limits: AxisLimits, position: ArrayLike,
         if seg.origin is None or exc.axis is None:
             raise
         where = seg.origin[exc.axis]
+        settings = ("controller.yaml (trajectory)" if limits.keys is None
+                    else f"{limits.keys[exc.axis]} (ranges: docs/configuration.md)")
         raise ConfigError(
             where.source, where.key,
             f"{where.value} cannot be reached by a planned move ({exc}); allowed: a value "
-            "closer to the previous waypoint, or higher limits in controller.yaml "
-            "(trajectory)") from exc
+            f"closer to the previous waypoint, or higher limits in {settings}") from exc
 
 
 def check_waypoints(scene: Scene, motor_ranges: FloatArray, capstan_radius_m: float,

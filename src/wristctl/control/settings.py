@@ -81,10 +81,27 @@ def load_controller_settings(path: str | Path | None = None) -> ControllerSettin
     return parse_controller_settings(data, where)
 
 
-def _limits(spec: Any, w: Where) -> tuple[float, float, float]:
+# Hard ranges of the trajectory limits (velocity, acceleration, jerk) per kind of axis.
+# The lower ends keep a move across the whole range (3.5 rad of capstan or tilt, 18 mm of
+# screw, 2000 N/m of stiffness) well inside Ruckig's longest trajectory (about 7.6e3 s);
+# the upper ones are far beyond what the drives and the mechanism can follow.
+LIMIT_RANGES = {
+    "rad": ((1e-3, 1e3), (1e-3, 1e5), (1e-2, 1e7)),
+    "m": ((1e-5, 1.0), (1e-5, 100.0), (1e-4, 1e4)),
+    "N/m": ((1.0, 1e6), (1.0, 1e8), (1.0, 1e10)),
+}
+
+
+def _unit(motor: str) -> str:
+    """The joint unit of a motor axis: the screw M3 moves in metres."""
+    return "m" if motor == "M3" else "rad"
+
+
+def _limits(spec: Any, w: Where, unit: str) -> tuple[float, float, float]:
     s = as_mapping(spec, w, required=("max_velocity", "max_acceleration", "max_jerk"))
-    return tuple(as_float(s[k], w.key(k), positive=True)  # type: ignore[return-value]
-                 for k in ("max_velocity", "max_acceleration", "max_jerk"))
+    return tuple(as_float(s[k], w.key(k), positive=True, low=lo, high=hi)  # type: ignore
+                 for k, (lo, hi) in zip(("max_velocity", "max_acceleration", "max_jerk"),
+                                        LIMIT_RANGES[unit], strict=True))
 
 
 def parse_controller_settings(data: Any, where: Where) -> ControllerSettings:
@@ -100,11 +117,11 @@ def parse_controller_settings(data: Any, where: Where) -> ControllerSettings:
                       optional=("synchronization",))
     mw = tw.key("motors")
     motors = as_mapping(traj["motors"], mw, required=MOTORS)
-    m = [_limits(motors[n], mw.key(n)) for n in MOTORS]
+    m = [_limits(motors[n], mw.key(n), _unit(n)) for n in MOTORS]
     kw = tw.key("task")
     task = as_mapping(traj["task"], kw, required=("tilt", "stiffness"))
-    tilt = _limits(task["tilt"], kw.key("tilt"))
-    stiff = _limits(task["stiffness"], kw.key("stiffness"))
+    tilt = _limits(task["tilt"], kw.key("tilt"), "rad")
+    stiff = _limits(task["stiffness"], kw.key("stiffness"), "N/m")
     sw = where.key("safety")
     safety = as_mapping(top["safety"], sw, required=("following_error", "stop"),
                         optional=("tension_model_radius_m",))
@@ -131,14 +148,20 @@ def parse_controller_settings(data: Any, where: Where) -> ControllerSettings:
         synchronization=as_str(traj.get("synchronization", "phase"), tw.key("synchronization"),
                                choices=("phase", "time", "none")),
         motor_limits=AxisLimits(tuple(x[0] for x in m), tuple(x[1] for x in m),
-                                tuple(x[2] for x in m)),
+                                tuple(x[2] for x in m),
+                                keys=tuple(f"{where.source}: {mw.key(n).path}" for n in MOTORS)),
         task_limits=AxisLimits((tilt[0], tilt[0], stiff[0]), (tilt[1], tilt[1], stiff[1]),
-                               (tilt[2], tilt[2], stiff[2])),
+                               (tilt[2], tilt[2], stiff[2]),
+                               keys=tuple(f"{where.source}: {kw.key(k).path}"
+                                          for k in ("tilt", "tilt", "stiffness"))),
         stop_limits=AxisLimits(
             tuple(x[0] for x in m),
-            tuple(as_float(sa[n], stw.key("max_acceleration").key(n), positive=True)
+            tuple(as_float(sa[n], stw.key("max_acceleration").key(n), positive=True,
+                           low=LIMIT_RANGES[_unit(n)][1][0], high=LIMIT_RANGES[_unit(n)][1][1])
                   for n in MOTORS),
-            tuple(as_float(sj[n], stw.key("max_jerk").key(n), positive=True) for n in MOTORS),
+            tuple(as_float(sj[n], stw.key("max_jerk").key(n), positive=True,
+                           low=LIMIT_RANGES[_unit(n)][2][0], high=LIMIT_RANGES[_unit(n)][2][1])
+                  for n in MOTORS),
         ),
         following_error=tuple(as_float(fe[n], fw.key(n), positive=True)  # type: ignore[arg-type]
                               for n in MOTORS),
