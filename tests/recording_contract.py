@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import json
-import struct
 from pathlib import Path
 
 import can
@@ -22,20 +21,10 @@ from wristctl.canbus.endpoints import virtual_endpoints
 from wristctl.canbus.odrive import AxisState, Command
 from wristctl.config.motors import load_motors_config
 from wristctl.schema import validate_summary
+from wristctl.testing.canlog import axis_states_sent, frames
 
-
-def frames(directory: Path) -> list[can.Message]:
-    return list(can.LogReader(str(directory / "can.asc")))
-
-
-def axis_states_sent(directory: Path) -> list[tuple[int, int]]:
-    """(node id, requested state) of every Set_Axis_State in the recording's CAN log."""
-    out = []
-    for msg in frames(directory):
-        if msg.is_rx or msg.arbitration_id & 0x1F != Command.SET_AXIS_STATE:
-            continue
-        out.append((msg.arbitration_id >> 5, struct.unpack("<I", bytes(msg.data[:4]))[0]))
-    return out
+__all__ = ["assert_every_odrive_idle_at_the_end", "assert_recording_contract",
+           "assert_watchdog_read_back_before_closed_loop", "axis_states_sent", "frames"]
 
 
 def assert_watchdog_read_back_before_closed_loop(log: list[can.Message]) -> None:

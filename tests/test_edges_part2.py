@@ -8,12 +8,13 @@ test waits for a line on the child's output, never for a time.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
 import os
+import random
 import re
-import resource
 import signal
 import subprocess
 import sys
@@ -77,26 +78,9 @@ def stiffen():
 # ------------------------------------------------------------------ 1. drives armed
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGHUP, 129), (signal.SIGQUIT, 131)])
-def test_a_closed_terminal_stops_the_run_like_ctrl_c(sig, code, tmp_path) -> None:
-    record = tmp_path / "rec"
-    proc = _start(["run", "stiffen", "--realtime", "--record", str(record)])
-    try:
-        _wait_for(proc, "RUNNING")
-        proc.send_signal(sig)
-        out, _ = proc.communicate(timeout=120)
-    finally:
-        proc.kill()
-        proc.wait(timeout=10)
-    assert proc.returncode == code
-    assert f"INTERRUPTED by {signal.Signals(sig).name}" in out
-    summary = json.loads((record / "summary.json").read_text())
-    assert summary["interrupted"]["signal"] == signal.Signals(sig).name
-    assert summary["final_state"] == "READY"
-    with (record / "telemetry.csv").open(newline="") as f:
-        assert sum(1 for _ in csv.reader(f)) - 1 == summary["ticks"] > 0
-    assert {n for n, s in axis_states_sent(record)[-3:] if s == AxisState.IDLE} == {1, 2, 3}
-    assert _idle_confirmed(record) == {1, 2, 3}
+# SIGHUP and SIGQUIT during `run --realtime`, and a full disk during a recording, are
+# cases of the fault campaign (tests/test_fault_campaign.py, PROCESS_CASES), checked
+# there on their CAN logs with the other faults.
 
 
 def test_a_killed_run_keeps_its_telemetry_up_to_the_last_half_second(tmp_path) -> None:
@@ -179,28 +163,49 @@ def test_a_run_that_finished_meanwhile_is_not_overwritten(tmp_path, capsys) -> N
         pass
 
 
-def _limit_file_size() -> None:  # in the child, before exec: files stop at 300 kB
-    resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, 300_000))
+def test_a_claim_refused_before_anything_was_recorded_leaves_nothing(tmp_path) -> None:
+    """A command refused after its claim (a bus that does not open, say) writes nothing:
+    neither the folder the claim created nor its lock file stays; a recording that had
+    begun stays whole."""
+    record = tmp_path / "new" / "rec"
+    with pytest.raises(InputError, match="refused"), claim_record_dir(record):
+        raise InputError("refused")
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "mine").mkdir()
+    with pytest.raises(InputError, match="refused"), claim_record_dir(tmp_path / "mine"):
+        raise InputError("refused")
+    assert list((tmp_path / "mine").iterdir()) == []  # the user's folder stays, empty
+
+    def record_then_fail() -> None:
+        with claim_record_dir(record) as d:
+            (d / "telemetry.csv").write_text("t_s\n0.0\n")
+            raise InputError("late")
+
+    with pytest.raises(InputError, match="late"):
+        record_then_fail()
+    assert (record / "telemetry.csv").read_text() == "t_s\n0.0\n"
 
 
-def test_a_full_disk_stops_cleanly_keeps_whole_lines_and_names_the_file(tmp_path) -> None:
+@pytest.mark.parametrize(("file", "old", "new", "argv"), [
+    ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", ["run", "stiffen"]),
+    ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", ["calibrate", "zero"]),
+    ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", ["calibrate", "sweep"]),
+    ("calibration.yaml", "capstan_amplitude_rad: 0.7 ", "capstan_amplitude_rad: 2.5 ",
+     ["calibrate", "sweep"]),
+])
+def test_a_refused_recording_command_prints_its_error_and_writes_nothing(
+        file, old, new, argv, tmp_path, capsys) -> None:
+    """Every file is read (and refused) before the line naming the files in use, the
+    claim of the record folder and the first frame."""
+    folder = _config_dir(tmp_path)
+    _edit(folder / file, old, new)
     record = tmp_path / "rec"
-    proc = subprocess.run([sys.executable, "-m", "wristctl", "run", "square", "--record",
-                           str(record)], capture_output=True, text=True, env=_env(),
-                          preexec_fn=_limit_file_size, timeout=300)
-    assert proc.returncode == 1
-    assert "Traceback" not in proc.stderr + proc.stdout
-    assert f"RECORDING FAILED: could not write {record / 'telemetry.csv'}" in proc.stdout
-    summary = json.loads((record / "summary.json").read_text())
-    assert summary["final_state"] == "FAULT" and summary["complete"] is False
-    assert summary["faults"][0]["kind"] == "recording"
-    assert summary["transitions"][-1]["reason"].startswith("stopped and disabled")
-    with (record / "telemetry.csv").open(newline="") as f:
-        rows = list(csv.reader(f))
-    assert len({len(r) for r in rows}) == 1 and len(rows) - 1 == summary["recording"][
-        "rows_written"] > 0
-    frames = list(can.LogReader(str(record / "can.asc")))
-    assert len(frames) >= summary["recording"]["frames_written"] > 0
+    capsys.readouterr()
+    assert main([*argv, "--record", str(record), "--config-dir", str(folder)]) == 2
+    lines = [ln for ln in capsys.readouterr().err.splitlines()
+             if "planning the sweep grid" not in ln]  # a progress line before minutes of work
+    assert len(lines) == 1 and ": error: " in lines[0] and "configuration:" not in lines[0]
+    assert not record.exists()
 
 
 # -------------------------------------------------------------------- 3. Ctrl-C
@@ -235,6 +240,63 @@ def test_sigterm_during_a_computation_exits_143_with_one_line(tmp_path) -> None:
         proc.wait(timeout=10)
     assert proc.returncode == 143
     assert "interrupted by SIGTERM" in err and "Traceback" not in err
+
+
+def test_ctrl_c_at_seeded_random_moments_of_a_computation_exits_130(tmp_path) -> None:
+    """Wherever a SIGINT lands in `workspace` (inside a compiled solve, between two, in
+    the progress output) the command ends 130 with one line, never numba's SystemError.
+    The moments, counted from the first progress line, are seeded."""
+    rng = random.Random(25)
+    for delay in (0.0, *(rng.uniform(0.0, 0.4) for _ in range(2))):
+        proc = _start(["workspace", "--points", "1000"])
+        try:
+            _wait_for(proc, r"\(\d+/1000\)")
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=delay)  # where the signal lands; 1000 points take minutes
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=120)
+        finally:
+            proc.kill()
+            proc.wait(timeout=10)
+        assert proc.returncode == 130, (delay, err[-2000:])
+        assert "Traceback" not in err and "SystemError" not in err, (delay, err[-2000:])
+        assert "interrupted by SIGINT" in err
+
+
+_CHILD = """
+import importlib.abc, os, runpy, signal, sys
+sys.argv = ["wristctl", "config", "path"]
+if sys.argv[0] and "{when}" == "loading":  # the signal arrives while the CLI is imported
+    class Signal(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            if name == "wristctl.cli":
+                os.kill(os.getpid(), signal.SIGINT)
+            return None
+    sys.meta_path.insert(0, Signal())
+else:  # the signal arrives once the command has returned, on the way out
+    import wristctl.cli as cli
+    inner = cli.main
+    def main(argv=None):
+        code = inner(argv)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return code
+    cli.main = main
+runpy.run_module("wristctl", run_name="__main__")
+"""
+
+
+@pytest.mark.parametrize(("when", "code"), [("loading", 130), ("leaving", 143)])
+def test_a_signal_before_or_after_the_command_is_one_line_too(when, code) -> None:
+    """Outside the command's own handlers (the modules loading, the process leaving) a
+    stop signal is the shell's 128 + n with one line, not a KeyboardInterrupt
+    traceback or a silent kill."""
+    proc = subprocess.run([sys.executable, "-c", _CHILD.replace("{when}", when)],
+                          capture_output=True, text=True, env=_env(), timeout=120)
+    assert proc.returncode == code, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    assert f"wristctl: interrupted by {signal.Signals(code - 128).name}" in proc.stderr
+    if when == "leaving":
+        assert "wrist.yaml" in proc.stdout  # what the command printed is all there
 
 
 def test_an_interrupt_while_enabling_prints_its_summary(stiffen, tmp_path, capsys) -> None:
@@ -320,6 +382,13 @@ def _edit(path: Path, old: str, new: str) -> None:
      "transmission.capstan_radius_m", ["run", "stiffen", "--dry-run"]),
     ("wrist.yaml", "capstan_radius_m: 0.01", "capstan_radius_m: 1000",
      "transmission.capstan_radius_m", ["run", "stiffen", "--dry-run"]),
+    # A move Ruckig cannot plan (longer than its ~7.6e3 s): refused at load.
+    ("controller.yaml", "tilt: {max_velocity: 0.5,", "tilt: {max_velocity: 1.0e-6,",
+     "trajectory.task.tilt.max_velocity", ["run", "square", "--dry-run"]),
+    ("controller.yaml", "max_acceleration: 2.5,", "max_acceleration: 1.0e-9,",
+     "trajectory.task.tilt.max_acceleration", ["run", "square", "--dry-run"]),
+    ("controller.yaml", "M3: {max_velocity: 0.004,", "M3: {max_velocity: 1.0e-9,",
+     "trajectory.motors.M3.max_velocity", ["run", "stiffen", "--dry-run"]),
 ])
 def test_a_value_beyond_its_range_is_exit_2_naming_key_and_range(file, old, new, key, argv,
                                                                   tmp_path, capsys) -> None:
@@ -329,10 +398,30 @@ def test_a_value_beyond_its_range_is_exit_2_naming_key_and_range(file, old, new,
     capsys.readouterr()
     assert main([*argv, "--config-dir", str(folder)]) == 2
     err = capsys.readouterr().err.strip()
-    line = err.splitlines()[-1]  # after, at most, the line naming the files in use
-    assert "Traceback" not in err and ": error: " in line
-    assert key in line and "allowed:" in line
+    assert len(err.splitlines()) == 1, err  # not after the line naming the files in use
+    assert "Traceback" not in err and ": error: " in err
+    assert key in err and "allowed:" in err
     assert not (tmp_path / "rec").exists()
+
+
+def test_a_move_ruckig_cannot_plan_names_the_limit_to_raise(tmp_path) -> None:
+    """Within the ranges a move may still be too long for Ruckig (a stiffness jump of
+    1e8 N/m): the error names the scene key and the controller.yaml limit."""
+    from wristctl.control.plan import build_segments, plan_move
+    from wristctl.control.settings import load_controller_settings
+    from wristctl.errors import ConfigError
+    from wristctl.scenes import load_scene, resolve_limits
+
+    text = (Path(SRC).parent / "config" / "scenes" / "square.yaml").read_text()
+    path = tmp_path / "square.yaml"
+    path.write_text(text.replace("250.0", "100000000.0", 1))
+    scene = resolve_limits(load_scene(path), lambda azimuth, k: 0.4)
+    limits = load_controller_settings().task_limits
+    with pytest.raises(ConfigError) as info:
+        plan_move(build_segments(scene)[1], limits, [0.0, 0.0, 250.0])
+    assert info.value.key == "waypoints[0].stiffness_N_per_m"
+    assert "controller.yaml: trajectory.task.stiffness" in info.value.problem
+    assert "docs/configuration.md" in info.value.problem
 
 
 def test_an_unusual_capstan_radius_is_read_with_a_warning(tmp_path, capsys) -> None:
@@ -473,6 +562,8 @@ def test_a_sweep_beyond_the_motor_range_names_the_key(tmp_path, capsys) -> None:
     assert code == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "sweep.capstan_amplitude_rad" in line and "motor range M1" in line
+    assert "allowed: < 1.745329 rad (100 deg)" in line
+    assert not (tmp_path / "rec").exists()
 
 
 def test_a_virtual_bus_with_no_answer_says_where_it_came_from_and_why(monkeypatch,
