@@ -177,13 +177,15 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
 def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
     fc = load_tool("fault_campaign")
     out = tmp_path / "faults.json"
-    assert fc.main(["--scene", scenes["task"], "--out", str(out)]) == 0
+    # The process cases (children of their own) run in tests/test_fault_campaign.py.
+    assert fc.main(["--scene", scenes["task"], "--out", str(out), "--in-process-only"]) == 0
     doc = _load(out)
     from wristctl.testing.campaign import CASES
 
     assert [r["case"] for r in doc["results"]] == [c.name for c in CASES]
     for r in doc["results"]:
         assert r["faulted"] == r["expect_fault"] and r["recording_complete"], r
+        assert r["can_log_ok"] or r["case"] in fc.EXPECTED_UNSAFE_LOG, r["can_log"]
 
 
 def test_long_run(tmp_path: Path) -> None:

@@ -8,7 +8,7 @@ or a full disk, met by a ``python -m wristctl`` child), prints the table
 docs/performance.md carries, with the closing rule read from each case's CAN log, and
 writes JSON.
 
-Usage: ``python tools/fault_campaign.py [--scene NAME] [--out FILE]``
+Usage: ``python tools/fault_campaign.py [--scene NAME] [--out FILE] [--in-process-only]``
 """
 
 from __future__ import annotations
@@ -31,6 +31,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scene", default="diagonal", help="scene to run (default diagonal)")
     ap.add_argument("--out", default="bench-results/fault_campaign.json", help="JSON file")
+    ap.add_argument("--in-process-only", action="store_true",
+                    help="leave out the process cases (signals, a full disk: ~30 s)")
     args = ap.parse_args(argv)
     prepared = prepare(args.scene, table_progress=False)
     results = []
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['can_log']} |")
     print("\n| process case | exit status | final state | recording | CAN log at the end |\n"
           "|---|---|---|---|---|")
-    for pcase in PROCESS_CASES:
+    for pcase in () if args.in_process_only else PROCESS_CASES:
         with tempfile.TemporaryDirectory() as d:
             r = run_process_case(pcase, Path(d))
         r.pop("summary")
