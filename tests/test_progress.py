@@ -92,9 +92,10 @@ def test_calibrate_sweep_json_shows_progress_on_stderr(tmp_path, capsys) -> None
     assert json.loads(captured.out)["faults"] == []
     lines = captured.err.splitlines()
     assert lines and "\r" not in captured.err
-    assert lines[0].startswith("wristctl calibrate sweep: configuration: ")
-    lines = lines[1:]
+    # The plan is checked before the line naming the files the motion reads.
     assert lines[0] == "  planning the sweep grid and checking it offline"
+    assert lines[1].startswith("wristctl calibrate sweep: configuration: ")
+    lines = lines[1:]
     assert len(lines) >= 2
     assert all(re.fullmatch(r" +[\d.]+ / +[\d.]+ s  [A-Z]+", text) for text in lines[1:])
 
