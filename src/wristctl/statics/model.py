@@ -398,6 +398,28 @@ class EquilibriumResult:
         """Rest lengths of the tendons q1..q4 [m] (the input)."""
         return self.rest_length_all[self.model.geometry.tendons]
 
+    @property
+    def capped(self) -> NDArray[np.bool_]:
+        """True for the tendons q1..q4 held at their tension cap (``max_tension_N``):
+        the drive pays out, the tendon is a constant force; all False without caps."""
+        geom = self.model.geometry
+        t = geom.tendons
+        ev = self._sol.evaluation
+        return (ev.stretch[t] > 0.0) & (ev.active_stiffness[t] == 0.0) & geom.tension_only[t]
+
+    @property
+    def paid_out_rest_lengths(self) -> FloatArray:
+        """Rest lengths of the tendons q1..q4 after the drive paid out [m]: the input
+        where a tendon is below its cap, ``L − T_max/k`` (longer than the input) where
+        it is capped, so ``k (L − L0) = T_max``."""
+        geom = self.model.geometry
+        t = geom.tendons
+        capped = self.capped
+        out = self.rest_length_all[t].copy()
+        out[capped] = (self.lengths[t][capped]
+                       - geom.max_tension[t][capped] / geom.stiffness[t][capped])
+        return out
+
     # -- contact -------------------------------------------------------------
     @property
     def contact_forces(self) -> FloatArray:
@@ -569,7 +591,7 @@ class EquilibriumResult:
         """``dT/du``: tendon tensions per tendon rest length, shape (n_t, n_t) [N/m].
 
         ``T = k (L − L0)`` while taut, so ``dT/du = k (dL/du − I)``; zero rows for
-        slack tendons.
+        slack tendons and for tendons at their tension cap (a constant force).
         """
         k = self._sol.evaluation.active_stiffness[self.model.geometry.tendons]
         n = k.size
@@ -630,11 +652,20 @@ class EquilibriumResult:
             }
             for e in range(E)
         ]
+        # Only a capped mechanism's document names caps (the default's is unchanged).
+        paid = self.paid_out_rest_lengths
+        capped = self.capped
+        for j, e in enumerate(geom.tendons.tolist()):
+            if math.isfinite(geom.max_tension[e]):
+                doc["elements"][e].update(max_tension_N=float(geom.max_tension[e]),
+                                          capped=bool(capped[j]),
+                                          paid_out_rest_length_m=float(paid[j]))
         cs = geom.contacts
         points = self.contact_points_world()
         body_name = (*geom.free_bodies, geom.fixed_body)
         doc["contacts"] = {
             "penalty_stiffness_N_per_m": cs.stiffness,
+            "shapes": _contact_shapes(self.model.config.contact),
             "active": list(self.active_contacts),
             "pair_force_N": self.contact_pair_forces(),
             "points": [
@@ -702,3 +733,28 @@ _CYC2 = np.array([2, 0, 1])
 # Shared zero force and torque of an unloaded solve (never written: the solvers
 # copy their inputs).
 _ZERO3 = np.zeros(3)
+
+
+def _contact_shapes(spec: Any) -> dict[str, Any] | None:
+    """The body shapes the contacts were built from and how their outlines are sampled
+    (``statics --json``), so that a result can be checked on its own; None without a
+    contact model."""
+    if spec is None:
+        return None
+    round_ = spec.section == "round"
+    return {
+        "section": spec.section,
+        "outline_sampling": (f"{spec.rim_points} points on each round outline" if round_
+                             else "the 4 corners of each square outline"),
+        "rim_points": spec.rim_points if round_ else 4,
+        "faces": "infinite planes" if spec.face_band_m is None else
+                 f"finite, faded over the outer {spec.face_band_m} m of the radius",
+        "plates": [{"body": pl.body, "width_m": pl.width_m, "thickness_m": pl.thickness_m,
+                    "node_inset_m": pl.node_inset_m, "inner_face_z_m": pl.inner_face_z_m,
+                    "outer_face_z_m": pl.outer_face_z_m,
+                    **({} if round_ else {"corner_angle_deg": pl.corner_angle_deg})}
+                   for pl in spec.plates],
+        "carpal": {"body": spec.carpal.body, "width_m": spec.carpal.width_m,
+                   "height_m": spec.carpal.height_m,
+                   **({} if round_ else {"corner_angle_deg": spec.carpal.corner_angle_deg})},
+    }
