@@ -16,7 +16,7 @@ import can
 import pytest
 
 from wristctl.canbus import odrive
-from wristctl.canbus.odrive import AxisError, AxisState, Command
+from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feedback, layout, sdo
 
 BusFactory = Callable[..., can.BusABC]
 
@@ -81,29 +81,29 @@ class FakeODrive:
             self.bus.send(msg, timeout=0.1)
 
     def heartbeat(self) -> None:
-        self.send(odrive.encode_heartbeat(self.node_id, self.error, self.state))
+        self.send(feedback.encode_heartbeat(self.node_id, self.error, self.state))
 
     def encoder(self) -> None:
-        self.send(odrive.encode_encoder_estimates(self.node_id, self.position_rev,
+        self.send(feedback.encode_encoder_estimates(self.node_id, self.position_rev,
                                                   self.velocity_rev_s))
 
     def react(self, msg: can.Message) -> None:
-        node, cmd_id = odrive.split_arbitration_id(msg.arbitration_id)
+        node, cmd_id = layout.split_arbitration_id(msg.arbitration_id)
         if node != self.node_id or msg.is_extended_id:
             return
         self.received.append(msg)
         if msg.is_remote_frame:
             cmd = Command(cmd_id)
             answers = {
-                Command.HEARTBEAT: lambda: odrive.encode_heartbeat(self.node_id, self.error,
+                Command.HEARTBEAT: lambda: feedback.encode_heartbeat(self.node_id, self.error,
                                                                    self.state),
-                Command.GET_ERROR: lambda: odrive.encode_error_status(self.node_id, self.error,
+                Command.GET_ERROR: lambda: feedback.encode_error_status(self.node_id, self.error,
                                                                       self.error),
-                Command.GET_ENCODER_ESTIMATES: lambda: odrive.encode_encoder_estimates(
+                Command.GET_ENCODER_ESTIMATES: lambda: feedback.encode_encoder_estimates(
                     self.node_id, self.position_rev, self.velocity_rev_s),
-                Command.GET_IQ: lambda: odrive.encode_iq(self.node_id, 1.25, 1.0),
-                Command.GET_TORQUES: lambda: odrive.encode_torques(self.node_id, 0.5, 0.25),
-                Command.GET_VERSION: lambda: odrive.encode_version(
+                Command.GET_IQ: lambda: feedback.encode_iq(self.node_id, 1.25, 1.0),
+                Command.GET_TORQUES: lambda: feedback.encode_torques(self.node_id, 0.5, 0.25),
+                Command.GET_VERSION: lambda: feedback.encode_version(
                     self.node_id, self.hw_version, self.fw_version),
             }
             self.send(answers[cmd]())
@@ -112,13 +112,13 @@ class FakeODrive:
         if cmd is Command.CLEAR_ERRORS:
             self.error = 0
         elif cmd is Command.SET_CONTROLLER_MODE:
-            m = odrive.decode_set_controller_mode(msg)
+            m = commands.decode_set_controller_mode(msg)
             self.modes = (int(m.control_mode), int(m.input_mode))
         elif cmd is Command.SET_LIMITS:
-            lim = odrive.decode_set_limits(msg)
+            lim = commands.decode_set_limits(msg)
             self.limits = (lim.velocity_limit_rev_s, lim.current_limit_A)
         elif cmd is Command.SET_AXIS_STATE:
-            req = odrive.decode_set_axis_state(msg).state
+            req = commands.decode_set_axis_state(msg).state
             if req == AxisState.CLOSED_LOOP_CONTROL and self.closed_loop_error:
                 self.error |= self.closed_loop_error
                 self.state = AxisState.IDLE
@@ -127,15 +127,15 @@ class FakeODrive:
             for _ in range(self.heartbeats_per_request):
                 self.heartbeat()
         elif cmd is Command.SET_INPUT_POS:
-            sp = odrive.decode_set_input_pos(msg)
+            sp = commands.decode_set_input_pos(msg)
             self.position_rev = sp.position_rev
             self.velocity_rev_s = sp.velocity_ff_rev_s
         elif cmd is Command.RX_SDO:
-            req = odrive.decode_rx_sdo(msg)
+            req = sdo.decode_rx_sdo(msg)
             if req.opcode is odrive.SdoOpcode.WRITE:
                 self.sdo[req.endpoint_id] = req.value
             elif not self.sdo_silent:
-                self.send(odrive.encode_tx_sdo(self.node_id, req.endpoint_id,
+                self.send(sdo.encode_tx_sdo(self.node_id, req.endpoint_id,
                                                self.sdo.get(req.endpoint_id, bytes(4))))
         elif cmd is Command.ESTOP:
             self.error |= AxisError.ESTOP_REQUESTED

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import can
 import numpy as np
 
-from wristctl.canbus import mit, odrive
-from wristctl.canbus.odrive import Command
+from wristctl.canbus import mit
+from wristctl.canbus.odrive import Command, commands, feedback, layout
 from wristctl.config.motors import MotorsConfig
 
 #: Absolute tolerance of a float32 field in its own unit (rev, rev/s, A, N·m): far
@@ -124,26 +124,26 @@ def _dataclass_fields(decoded: object, tolerances: dict[str, Callable[[str, floa
 
 
 def _ff(name: str, value: float) -> Field:
-    return Field(name, value, odrive.FF_SCALE * (1 + 1e-9))
+    return Field(name, value, layout.FF_SCALE * (1 + 1e-9))
 
 
 _ODRIVE: dict[Command, tuple[Callable[[can.Message], object],
                              dict[str, Callable[[str, float], Field]]]] = {
-    Command.HEARTBEAT: (odrive.decode_heartbeat, {}),
-    Command.GET_ERROR: (odrive.decode_error_status, {}),
-    Command.SET_AXIS_STATE: (odrive.decode_set_axis_state, {}),
-    Command.SET_CONTROLLER_MODE: (odrive.decode_set_controller_mode, {}),
-    Command.CLEAR_ERRORS: (odrive.decode_clear_errors, {}),
-    Command.ESTOP: (odrive.decode_estop, {}),
-    Command.SET_INPUT_POS: (odrive.decode_set_input_pos,
+    Command.HEARTBEAT: (feedback.decode_heartbeat, {}),
+    Command.GET_ERROR: (feedback.decode_error_status, {}),
+    Command.SET_AXIS_STATE: (commands.decode_set_axis_state, {}),
+    Command.SET_CONTROLLER_MODE: (commands.decode_set_controller_mode, {}),
+    Command.CLEAR_ERRORS: (commands.decode_clear_errors, {}),
+    Command.ESTOP: (commands.decode_estop, {}),
+    Command.SET_INPUT_POS: (commands.decode_set_input_pos,
                             {"position_rev": _f32, "velocity_ff_rev_s": _ff,
                              "torque_ff_Nm": _ff}),
-    Command.GET_ENCODER_ESTIMATES: (odrive.decode_encoder_estimates,
+    Command.GET_ENCODER_ESTIMATES: (feedback.decode_encoder_estimates,
                                     {"position_rev": _f32, "velocity_rev_s": _f32}),
-    Command.GET_IQ: (odrive.decode_iq, {"iq_setpoint_A": _f32, "iq_measured_A": _f32}),
-    Command.GET_TORQUES: (odrive.decode_torques,
+    Command.GET_IQ: (feedback.decode_iq, {"iq_setpoint_A": _f32, "iq_measured_A": _f32}),
+    Command.GET_TORQUES: (feedback.decode_torques,
                           {"torque_target_Nm": _f32, "torque_estimate_Nm": _f32}),
-    Command.SET_LIMITS: (odrive.decode_set_limits,
+    Command.SET_LIMITS: (commands.decode_set_limits,
                          {"velocity_limit_rev_s": _f32, "current_limit_A": _f32}),
 }
 
@@ -200,7 +200,7 @@ class FrameMeaning:
                 return f"{head} MIT reply of {m.name}", _mit_fields(
                     mit.decode_reply(msg, ranges), ranges,
                     ("position_rad", "velocity_rad_s", "torque_Nm"))
-        node, cmd_id = odrive.split_arbitration_id(frame.arbitration_id)
+        node, cmd_id = layout.split_arbitration_id(frame.arbitration_id)
         if node in self._odrive_nodes:
             try:
                 cmd = Command(cmd_id)

@@ -19,7 +19,8 @@ from collections.abc import Callable
 import can
 
 from wristctl.canbus import odrive
-from wristctl.canbus.endpoints import load_endpoints
+from wristctl.canbus.odrive import sdo
+from wristctl.canbus.odrive.endpoints import load_endpoints
 
 NODE = 1  # M1 (a capstan): 0.05 motor turns stay well inside its range
 STEP_S = 0.01
@@ -43,8 +44,8 @@ def enable_watchdog(sdo_bus: can.BusABC, node: int, timeout_s: float) -> None:
     for path, value in (("axis0.config.watchdog_timeout", timeout_s),
                         ("axis0.config.enable_watchdog", True)):
         ep = eps[path]
-        sdo_bus.send(odrive.encode_rx_sdo(node, odrive.SdoOpcode.WRITE, ep.id,
-                                          odrive.pack_sdo_value(value, ep.type)))
+        sdo_bus.send(sdo.encode_rx_sdo(node, odrive.SdoOpcode.WRITE, ep.id,
+                                          sdo.pack_sdo_value(value, ep.type)))
 
 
 async def exercise(bus: can.BusABC, sdo_bus: can.BusABC) -> dict:

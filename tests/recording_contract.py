@@ -17,9 +17,8 @@ from pathlib import Path
 
 import can
 
-from wristctl.canbus import odrive
-from wristctl.canbus.endpoints import virtual_endpoints
-from wristctl.canbus.odrive import AxisState, Command
+from wristctl.canbus.odrive import AxisState, Command, commands, feedback, layout, sdo
+from wristctl.canbus.odrive.endpoints import virtual_endpoints
 from wristctl.config.motors import load_motors_config
 from wristctl.schema import validate_summary
 
@@ -47,16 +46,16 @@ def assert_watchdog_read_back_before_closed_loop(log: list[can.Message]) -> None
         read_back: dict[int, object] = {}
         armed_at = None
         for i, m in enumerate(log):
-            n, cmd = odrive.split_arbitration_id(m.arbitration_id)
+            n, cmd = layout.split_arbitration_id(m.arbitration_id)
             if n != node:
                 continue
             if m.is_rx and cmd == Command.TX_SDO:
-                sdo = odrive.decode_tx_sdo(m)
-                if sdo.endpoint_id in want:
-                    read_back[sdo.endpoint_id] = odrive.unpack_sdo_value(
-                        sdo.value, want[sdo.endpoint_id])
+                answer = sdo.decode_tx_sdo(m)
+                if answer.endpoint_id in want:
+                    read_back[answer.endpoint_id] = sdo.unpack_sdo_value(
+                        answer.value, want[answer.endpoint_id])
             if (not m.is_rx and cmd == Command.SET_AXIS_STATE
-                    and odrive.decode_set_axis_state(m).state == AxisState.CLOSED_LOOP_CONTROL):
+                    and commands.decode_set_axis_state(m).state == AxisState.CLOSED_LOOP_CONTROL):
                 armed_at = i
                 break
         assert armed_at is not None, f"node {node}: closed loop never requested"
@@ -69,9 +68,9 @@ def assert_watchdog_read_back_before_closed_loop(log: list[can.Message]) -> None
 def assert_every_odrive_idle_at_the_end(log: list[can.Message]) -> None:
     last: dict[int, AxisState] = {}
     for m in log:
-        n, cmd = odrive.split_arbitration_id(m.arbitration_id)
+        n, cmd = layout.split_arbitration_id(m.arbitration_id)
         if m.is_rx and cmd == Command.HEARTBEAT and not m.is_remote_frame:
-            last[n] = odrive.decode_heartbeat(m).axis_state
+            last[n] = feedback.decode_heartbeat(m).axis_state
     nodes = {m.node_id for m in load_motors_config().motors if m.protocol == "odrive"}
     assert {n: last.get(n) for n in nodes} == dict.fromkeys(nodes, AxisState.IDLE)
 

@@ -19,8 +19,8 @@ import yaml
 from conftest import DriveThread, FakeClock, FakeODrive, pump
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.driver import BusLoadError, MotorDriver
-from wristctl.canbus.endpoints import load_endpoints
-from wristctl.canbus.odrive import AxisError, AxisState, Command
+from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feedback, layout, sdo
+from wristctl.canbus.odrive.endpoints import load_endpoints
 from wristctl.config._schema import Where
 from wristctl.config.motors import MotorsConfig, load_mit_models, parse_motors_config
 from wristctl.errors import CommunicationError, DriveFault
@@ -56,7 +56,7 @@ def rig(virtual_bus, fake_clock) -> Iterator[Rig]:
 
 
 def sent_commands(drive: FakeODrive) -> list[Command]:
-    return [Command(odrive.split_arbitration_id(m.arbitration_id)[1]) for m in drive.received]
+    return [Command(layout.split_arbitration_id(m.arbitration_id)[1]) for m in drive.received]
 
 
 # ----------------------------------------------------------------------------- enable
@@ -84,12 +84,13 @@ def test_enable_sequence_and_confirmation_by_heartbeat(rig: Rig):
         # Firmware checked, then the watchdog (off as ODrive ships it) written over SDO
         # (timeout, then enable) and read back, before anything else.
         assert sent_commands(d) == [Command.GET_VERSION] + [Command.RX_SDO] * 4
-        sdo = [odrive.decode_rx_sdo(m) for m in d.received[1:5]]
-        assert [s.endpoint_id for s in sdo] == [eps["axis0.config.watchdog_timeout"].id,
+        reqs = [sdo.decode_rx_sdo(m) for m in d.received[1:5]]
+        assert [s.endpoint_id for s in reqs] == [eps["axis0.config.watchdog_timeout"].id,
                                                 eps["axis0.config.enable_watchdog"].id] * 2
-        assert [s.opcode for s in sdo] == [odrive.SdoOpcode.WRITE] * 2 + [odrive.SdoOpcode.READ] * 2
-        assert odrive.unpack_sdo_value(sdo[0].value, "float") == pytest.approx(0.2)
-        assert odrive.unpack_sdo_value(sdo[1].value, "bool") is True
+        assert [s.opcode for s in reqs] == ([odrive.SdoOpcode.WRITE] * 2
+                                            + [odrive.SdoOpcode.READ] * 2)
+        assert sdo.unpack_sdo_value(reqs[0].value, "float") == pytest.approx(0.2)
+        assert sdo.unpack_sdo_value(reqs[1].value, "bool") is True
         d.received.clear()
     check = rig.driver.drive_checks["M1"]
     assert check.armed and check.table_matches and check.watchdog_enabled is True
@@ -138,7 +139,7 @@ def test_enable_times_out_naming_the_silent_drive(virtual_bus):
                               match=r"no Get_Version answer within 0.5 s") as err:
             MotorDriver(host, cfg).enable(timeout_s=0.5)
         # Refused before anything was armed: no SDO write, no closed-loop request.
-        assert all(odrive.split_arbitration_id(m.arbitration_id)[1] == Command.GET_VERSION
+        assert all(layout.split_arbitration_id(m.arbitration_id)[1] == Command.GET_VERSION
                    for d in drives for m in d.received)
     assert "M2 (odrive id 2)" in str(err.value)
     assert "M1" not in str(err.value)
@@ -243,7 +244,7 @@ def test_malformed_and_unexpected_frames_are_counted_and_ignored(rig: Rig):
         can.Message(arbitration_id=0x21, data=bytes(7), is_extended_id=False),
         can.Message(arbitration_id=0x29, data=bytes(3), is_extended_id=False),
         can.Message(arbitration_id=0x29, is_remote_frame=True, dlc=8, is_extended_id=False),
-        odrive.encode_set_input_pos(1, 5.0),  # another host commanding M1
+        commands.encode_set_input_pos(1, 5.0),  # another host commanding M1
         can.Message(arbitration_id=0x35, data=bytes(8), is_extended_id=False),  # Get_Temperature
         can.Message(arbitration_id=0x3E, data=bytes(8), is_extended_id=False),  # cmd 0x1E
         can.Message(is_error_frame=True),
@@ -355,7 +356,7 @@ def test_setpoints_go_out_in_motor_units(rig: Rig):
     clamps = rig.driver.send_setpoints([0.5, -0.25, 0.004], [1.0, 0.0, 0.01], [0.2, 0.0, 50.0])
     assert clamps == {}
     pump(rig.drive_bus, rig.drives)
-    m1, m2, m3 = (odrive.decode_set_input_pos(d.received[-1]) for d in rig.drives)
+    m1, m2, m3 = (commands.decode_set_input_pos(d.received[-1]) for d in rig.drives)
     assert m1.position_rev == pytest.approx(0.5 / (2 * math.pi), rel=1e-6)
     assert m1.velocity_ff_rev_s == pytest.approx(1.0 / (2 * math.pi), abs=5e-4)
     assert m1.torque_ff_Nm == pytest.approx(0.2, abs=5e-4)
@@ -366,7 +367,7 @@ def test_setpoints_go_out_in_motor_units(rig: Rig):
     # A mapping works too, and the sign and offset of the config apply.
     rig.driver.send_setpoints({"M1": 0.0, "M2": 0.0, "M3": -0.006})
     pump(rig.drive_bus, rig.drives)
-    last = odrive.decode_set_input_pos(rig.drives[2].received[-1])
+    last = commands.decode_set_input_pos(rig.drives[2].received[-1])
     assert last.position_rev == pytest.approx(-3.0)
 
 
@@ -377,11 +378,11 @@ def test_sign_and_zero_offset_reach_the_wire(virtual_bus):
         drv = MotorDriver(host, config(doc))
         drv.start_streaming(100.0)
         drv.send_setpoints([math.pi / 4, 0.0, 0.0])
-        sp = odrive.decode_set_input_pos(drive_bus.recv(timeout=1.0))
+        sp = commands.decode_set_input_pos(drive_bus.recv(timeout=1.0))
         # turns = sign · gear · θ / 2π + offset = −4 · (1/8) + 0.75
         assert sp.position_rev == pytest.approx(0.25)
         # The estimate of that position maps back to the commanded joint angle.
-        drive_bus.send(odrive.encode_encoder_estimates(1, 0.25, 0.0))
+        drive_bus.send(feedback.encode_encoder_estimates(1, 0.25, 0.0))
         assert drv.handle(host.recv(timeout=1.0)) == "M1"
         assert drv.state("M1").position == pytest.approx(math.pi / 4)
 

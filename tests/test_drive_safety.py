@@ -13,15 +13,14 @@ import pytest
 from tests.recording_contract import frames
 
 from conftest import FakeClock, FakeODrive, pump
-from wristctl.canbus import odrive
 from wristctl.canbus.driver import (
     EndpointTableMismatch,
     MotorDriver,
     WatchdogNotArmed,
 )
 from wristctl.canbus.echo import EchoFilterBus, echoes_own_frames
-from wristctl.canbus.endpoints import load_endpoints, parse_endpoints, virtual_endpoints
-from wristctl.canbus.odrive import AxisState, Command
+from wristctl.canbus.odrive import AxisState, Command, commands, feedback, layout, sdo
+from wristctl.canbus.odrive.endpoints import load_endpoints, parse_endpoints, virtual_endpoints
 from wristctl.cli import main
 from wristctl.cli.bus_options import endpoint_choice
 from wristctl.config.motors import load_motors_config
@@ -101,11 +100,11 @@ def test_a_mismatched_table_is_refused_with_nothing_armed(tmp_path) -> None:
     assert str(table.source) in text and "firmware 0.6.11, hardware 3.6.56" in text
     assert "reports firmware 0.6.10, hardware 0.0.0" in text
     assert "docs.odriverobotics.com/releases/firmware" in text
-    sent = [(odrive.split_arbitration_id(m.arbitration_id), m) for m in frames(record)
+    sent = [(layout.split_arbitration_id(m.arbitration_id), m) for m in frames(record)
             if not m.is_rx]
     # Get_Version, then only IDLE: no SDO, no closed loop, no setpoint.
     assert {cmd for (_n, cmd), _m in sent} == {Command.GET_VERSION, Command.SET_AXIS_STATE}
-    assert {odrive.decode_set_axis_state(m).state for (_n, cmd), m in sent
+    assert {commands.decode_set_axis_state(m).state for (_n, cmd), m in sent
             if cmd == Command.SET_AXIS_STATE} == {AxisState.IDLE}
     summary = json.loads((record / "summary.json").read_text())
     validate_summary(summary)
@@ -128,7 +127,7 @@ def test_firmware_0_6_11_confirms_writes_and_the_read_back_takes_the_answer_afte
         n: ("0.6.11", True) for n in ("M1", "M2", "M3")}
     # Two TxSdo per endpoint and drive: the write's confirmation, then the read's answer.
     tx_sdo = [m for m in frames(record) if m.is_rx
-              and odrive.split_arbitration_id(m.arbitration_id)[1] == Command.TX_SDO]
+              and layout.split_arbitration_id(m.arbitration_id)[1] == Command.TX_SDO]
     assert len(tx_sdo) == 3 * 2 * 2
 
 
@@ -159,7 +158,7 @@ def test_a_drive_that_does_not_answer_the_read_back_is_not_armed(virtual_bus) ->
     drives[1].sdo_silent = True
     with host, bus, pytest.raises(WatchdogNotArmed, match=r"M2 \(odrive id 2\): no TxSdo"):
         driver.await_enabled(PumpClock(clock, bus, drives), 0.01, 0.2)
-    assert not any(odrive.split_arbitration_id(m.arbitration_id)[1] == Command.SET_AXIS_STATE
+    assert not any(layout.split_arbitration_id(m.arbitration_id)[1] == Command.SET_AXIS_STATE
                    for d in drives for m in d.received)
     assert driver.drive_checks["M1"].armed and not driver.drive_checks["M2"].armed
 
@@ -171,7 +170,7 @@ def test_a_drive_that_reads_back_another_value_is_not_armed(virtual_bus) -> None
 
     def clamps(msg: can.Message) -> None:  # a drive that keeps its own timeout
         real(msg)
-        drives[2].sdo[timeout_id] = odrive.pack_sdo_value(1.0, "float")
+        drives[2].sdo[timeout_id] = sdo.pack_sdo_value(1.0, "float")
 
     drives[2].react = clamps
     with host, bus, pytest.raises(WatchdogNotArmed, match=r"M3 .*reads 1\.0, wrote 0\.2"):
@@ -184,7 +183,7 @@ def test_no_drive_watchdog_sends_no_check_and_is_recorded(tmp_path) -> None:
     assert summary["drive_watchdog"]["checked"] is False
     assert "--no-drive-watchdog" in summary["drive_watchdog"]["reason"]
     validate_summary(summary)
-    cmds = {odrive.split_arbitration_id(m.arbitration_id)[1] for m in frames(tmp_path)
+    cmds = {layout.split_arbitration_id(m.arbitration_id)[1] for m in frames(tmp_path)
             if not m.is_rx}
     assert Command.RX_SDO not in cmds and Command.GET_VERSION not in cmds
 
@@ -220,10 +219,10 @@ def test_a_drive_that_never_confirms_idle_is_retried_then_estopped(virtual_bus) 
     assert report.confirmed == {"M1": True, "M2": False, "M3": True}
     assert report.unconfirmed == ("M2",)
     assert report.retried == ("M2",) and report.estopped == ("M2",)
-    sent_m2 = [odrive.split_arbitration_id(m.arbitration_id)[1] for m in drives[1].received]
+    sent_m2 = [layout.split_arbitration_id(m.arbitration_id)[1] for m in drives[1].received]
     assert sent_m2 == [Command.SET_AXIS_STATE, Command.SET_AXIS_STATE, Command.ESTOP]
     # The others got one IDLE each and confirmed it.
-    assert [odrive.split_arbitration_id(m.arbitration_id)[1]
+    assert [layout.split_arbitration_id(m.arbitration_id)[1]
             for m in drives[0].received] == [Command.SET_AXIS_STATE]
 
 
@@ -266,13 +265,13 @@ class _Echoing(can.BusABC):
 def test_echo_filter_drops_own_frames_and_keeps_the_peers() -> None:
     inner = _Echoing()
     with EchoFilterBus(inner) as bus:
-        sent = odrive.encode_set_input_pos(1, 0.5)
+        sent = commands.encode_set_input_pos(1, 0.5)
         bus.send(sent)
-        inner.queue.append(odrive.encode_heartbeat(1, 0, AxisState.IDLE))
-        bus.send(odrive.encode_set_axis_state(1, AxisState.IDLE))
+        inner.queue.append(feedback.encode_heartbeat(1, 0, AxisState.IDLE))
+        bus.send(commands.encode_set_axis_state(1, AxisState.IDLE))
         got = [bus.recv(timeout=0.0) for _ in range(2)]
         assert sent.channel is None  # the caller's frame is not changed
-    assert [odrive.split_arbitration_id(m.arbitration_id)[1] if m else None
+    assert [layout.split_arbitration_id(m.arbitration_id)[1] if m else None
             for m in got] == [Command.HEARTBEAT, None]
     assert bus.echoes == 2
     assert not echoes_own_frames(inner)
@@ -295,8 +294,8 @@ def test_sent_and_received_frames_are_one_channel_in_every_format(tmp_path) -> N
     inner = _Echoing()
     writer = can.ASCWriter(str(path))
     with RecordingBus(inner, writer, lambda: 1.0, channel=log_channel(_Named("can1"))) as bus:
-        bus.send(odrive.encode_set_axis_state(1, AxisState.IDLE))
-        rx = odrive.encode_heartbeat(1, 0, AxisState.IDLE)
+        bus.send(commands.encode_set_axis_state(1, AxisState.IDLE))
+        rx = feedback.encode_heartbeat(1, 0, AxisState.IDLE)
         rx.channel = "can1"  # as SocketCAN stamps a received frame
         inner.queue[:] = [rx]
         assert bus.recv(timeout=0.0) is not None

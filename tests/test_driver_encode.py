@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from wristctl.canbus import odrive
 from wristctl.canbus.axes import AxisAdapter, ODriveAxis
 from wristctl.canbus.driver import MotorDriver
+from wristctl.canbus.odrive import commands, feedback, layout
 from wristctl.config.motors import load_motors_config
 
 
@@ -38,9 +39,9 @@ def test_set_input_pos_matches_the_checked_encode(node, pos, vel, trq) -> None:
         want = checked_set_input_pos(node, pos, vel, trq)
     except ValueError as exc:
         with pytest.raises(ValueError, match=str(exc).split(" ")[0]):
-            odrive.encode_set_input_pos(node, pos, vel, trq)
+            commands.encode_set_input_pos(node, pos, vel, trq)
         return
-    msg = odrive.encode_set_input_pos(node, pos, vel, trq)
+    msg = commands.encode_set_input_pos(node, pos, vel, trq)
     assert bytes(msg.data) == want
     assert (msg.arbitration_id, msg.dlc, msg.is_extended_id, msg.is_remote_frame) == (
         node << 5 | 0x0C, 8, False, False)
@@ -49,7 +50,7 @@ def test_set_input_pos_matches_the_checked_encode(node, pos, vel, trq) -> None:
 @pytest.mark.parametrize("node", [-1, 64, 1.0, True])
 def test_set_input_pos_checks_the_node_id(node) -> None:
     with pytest.raises((ValueError, TypeError)):
-        odrive.encode_set_input_pos(node, 0.0)
+        commands.encode_set_input_pos(node, 0.0)
 
 
 @settings(max_examples=300, deadline=None)
@@ -61,7 +62,7 @@ def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e) -> None:
         p_ = min(max(p, spec.position_min), spec.position_max)
         v_ = max(-spec.velocity_limit, min(v, spec.velocity_limit))
         msg, clamped, nudged = axis.setpoint(p_, v_, e)
-        want = odrive.encode_set_input_pos(spec.node_id, spec.turns_from_joint(p_),
+        want = commands.encode_set_input_pos(spec.node_id, spec.turns_from_joint(p_),
                                            spec.turns_s_from_joint_velocity(v_),
                                            spec.torque_from_effort(e))
         assert bytes(msg.data) == bytes(want.data) and (clamped, nudged) == ((), ())
@@ -147,7 +148,7 @@ def test_handle_routes_like_the_general_path(msgs) -> None:
 def test_data_frame_is_the_constructors_message(data) -> None:
     """Every slot of can.Message gets the constructor's value (python-can may add
     slots: this names any the slot-by-slot fill leaves out)."""
-    got = odrive.data_frame(0x2C, data)
+    got = layout.data_frame(0x2C, data)
     want = can.Message(arbitration_id=0x2C, is_extended_id=False, dlc=len(data), data=data)
     slots = [s for s in can.Message.__slots__ if s != "__weakref__"]
     assert {s: getattr(got, s) for s in slots} == {s: getattr(want, s) for s in slots}
@@ -167,7 +168,7 @@ def test_encoder_frame_parse_is_the_codecs(which, data, ext, rtr, dlc) -> None:
                       is_extended_id=ext, is_remote_frame=rtr, dlc=dlc)
     axis = ODriveAxis(spec, lambda: 2.0, cfg)
     try:
-        _, pos, vel = odrive.unpack_encoder_estimates(msg)
+        _, pos, vel = feedback.unpack_encoder_estimates(msg)
     except ValueError as exc:
         with pytest.raises(ValueError, match=re.escape(str(exc))):
             axis._on_encoder(msg)

@@ -203,7 +203,7 @@ def test_sim_pose_csv_is_new_and_on_the_runs_time_base(tmp_path, capsys) -> None
 
     import can
 
-    from wristctl.canbus import odrive
+    from wristctl.canbus.odrive import commands
     from wristctl.pose import CsvPoseSource
 
     channel = f"edges-pose-{tmp_path.name}"
@@ -228,7 +228,7 @@ def test_sim_pose_csv_is_new_and_on_the_runs_time_base(tmp_path, capsys) -> None
                     break
             assert heartbeat is not None
             # The run starts now: its first command is the time base of the pose file.
-            host.send(odrive.encode_clear_errors(1))
+            host.send(commands.encode_clear_errors(1))
             host.send(can.Message(arbitration_id=1 << 5 | 0x07, data=struct.pack("<I", 8),
                                   is_extended_id=False))
         finally:

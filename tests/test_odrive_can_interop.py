@@ -13,8 +13,7 @@ import can
 import cantools
 import pytest
 
-from wristctl.canbus import odrive
-from wristctl.canbus.odrive import Command
+from wristctl.canbus.odrive import Command, layout
 from wristctl.clock import RealClock
 from wristctl.config.motors import load_motors_config
 from wristctl.paths import default_config_file
@@ -53,7 +52,7 @@ def test_every_message_matches_the_official_dbc(official, ours, cmd: Command) ->
     theirs = official.get_message_by_frame_id(int(cmd))  # Axis0
     assert theirs.name == f"Axis0_{theirs.name.split('_', 1)[1]}"
     for motor, node in NODES.items():
-        mine = ours.get_message_by_frame_id(odrive.arbitration_id(node, cmd))
+        mine = ours.get_message_by_frame_id(layout.arbitration_id(node, cmd))
         assert mine.name.split("_", 1)[1] == theirs.name.split("_", 1)[1]
         assert mine.name.startswith(f"{motor}_")
         assert (mine.length, mine.is_extended_frame) == (theirs.length, theirs.is_extended_frame)

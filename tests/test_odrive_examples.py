@@ -31,8 +31,8 @@ from collections.abc import Iterator
 import can
 import pytest
 
-from wristctl.canbus.endpoints import virtual_endpoints
 from wristctl.canbus.odrive import ControlMode, InputMode
+from wristctl.canbus.odrive.endpoints import virtual_endpoints
 from wristctl.clock import RealClock
 from wristctl.config.motors import load_motors_config
 from wristctl.paths import default_config_dir

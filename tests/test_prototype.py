@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wristctl.canbus import odrive
+from wristctl.canbus.odrive import feedback
 from wristctl.config._schema import Where
 from wristctl.errors import ConfigError
 from wristctl.sim.config import load_sim_config
@@ -176,22 +176,22 @@ def test_encoder_quantisation_step_is_the_resolution() -> None:
     layer = SensorLayer(SensorSpec(encoder_counts_per_rev=cpr), [1])
     rng = np.random.default_rng(0)
     true = rng.uniform(-3.0, 3.0, 500)
-    got = np.array([odrive.decode_encoder_estimates(layer.apply(
-        odrive.encode_encoder_estimates(1, float(x), 0.5))).position_rev for x in true])
+    got = np.array([feedback.decode_encoder_estimates(layer.apply(
+        feedback.encode_encoder_estimates(1, float(x), 0.5))).position_rev for x in true])
     counts = got * cpr
     assert np.allclose(counts, np.round(counts), atol=1e-3)
     assert np.max(np.abs(got - true)) <= 0.5 / cpr + 1e-6
     assert np.min(np.diff(np.unique(np.round(counts)))) == 1.0
     assert quantise_turns(0.123, 0) == 0.123
     # Other nodes' frames pass untouched.
-    other = odrive.encode_encoder_estimates(5, 0.123456, 0.0)
+    other = feedback.encode_encoder_estimates(5, 0.123456, 0.0)
     assert layer.apply(other) is other
 
 
 def test_iq_noise_has_the_configured_sigma_and_is_seeded() -> None:
     def draw(seed: int) -> np.ndarray:
         layer = SensorLayer(SensorSpec(iq_noise_std_A=0.02, seed=seed), [2])
-        return np.array([odrive.decode_iq(layer.apply(odrive.encode_iq(2, 0.3, 0.25)))
+        return np.array([feedback.decode_iq(layer.apply(feedback.encode_iq(2, 0.3, 0.25)))
                          .iq_measured_A for _ in range(4000)])
 
     a, b, c = draw(1), draw(1), draw(2)

@@ -12,7 +12,16 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from wristctl.canbus import mit, odrive
-from wristctl.canbus.odrive import AxisError, AxisState, Command, ControlMode, InputMode
+from wristctl.canbus.odrive import (
+    AxisError,
+    AxisState,
+    Command,
+    ControlMode,
+    InputMode,
+    commands,
+    feedback,
+    layout,
+)
 from wristctl.config.motors import load_mit_models, load_motors_config
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.mit_motor import VirtualMitMotor
@@ -28,13 +37,13 @@ def axis(**model_changes: object) -> VirtualODriveAxis:
     return VirtualODriveAxis(M1, model, t0=0.0)
 
 
-def heartbeats(frames: list[can.Message]) -> list[odrive.Heartbeat]:
-    return [odrive.decode_heartbeat(f) for f in frames
+def heartbeats(frames: list[can.Message]) -> list[feedback.Heartbeat]:
+    return [feedback.decode_heartbeat(f) for f in frames
             if f.arbitration_id & 0x1F == Command.HEARTBEAT]
 
 
 def enable(ax: VirtualODriveAxis, t: float = 0.0) -> None:
-    ax.handle(odrive.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), t)
+    ax.handle(commands.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), t)
     assert ax.state is AxisState.CLOSED_LOOP_CONTROL
 
 
@@ -43,7 +52,7 @@ def stream(ax: VirtualODriveAxis, t0: float, t1: float, pos: float, dt: float = 
     out = []
     t = t0
     while t < t1 - 1e-12:
-        out += ax.handle(odrive.encode_set_input_pos(1, pos, vel_ff, 0.0), t)
+        out += ax.handle(commands.encode_set_input_pos(1, pos, vel_ff, 0.0), t)
         t += dt
         out += ax.advance(t)
     return out
@@ -67,7 +76,7 @@ def test_enable_then_idle_and_heartbeat_reports_state() -> None:
     assert hb[-1].axis_state is AxisState.IDLE and hb[-1].axis_error == 0
     enable(ax, 0.05)
     assert heartbeats(stream(ax, 0.05, 0.25, 0.0))[-1].axis_state is AxisState.CLOSED_LOOP_CONTROL
-    ax.handle(odrive.encode_set_axis_state(1, AxisState.IDLE), 0.3)
+    ax.handle(commands.encode_set_axis_state(1, AxisState.IDLE), 0.3)
     assert ax.state is AxisState.IDLE
     assert heartbeats(ax.advance(0.5))[-1].axis_state is AxisState.IDLE
 
@@ -86,7 +95,7 @@ def test_position_feedback_lags_and_then_reaches_the_setpoint() -> None:
     v = 0.5
     t = 0.0
     while t < 0.5:
-        ax2.handle(odrive.encode_set_input_pos(1, v * t, 0.0, 0.0), t)
+        ax2.handle(commands.encode_set_input_pos(1, v * t, 0.0, 0.0), t)
         t += 0.001
         ax2.advance(t)
     lag = v * t - ax2.position_estimate
@@ -96,11 +105,11 @@ def test_position_feedback_lags_and_then_reaches_the_setpoint() -> None:
 def test_velocity_and_current_limits_bound_the_motion() -> None:
     ax = axis(overspeed_tolerance=0.0)
     enable(ax)
-    ax.handle(odrive.encode_set_limits(1, 0.5, 10.0), 0.0)
+    ax.handle(commands.encode_set_limits(1, 0.5, 10.0), 0.0)
     peak = 0.0
     t = 0.0
     while t < 0.5:
-        ax.handle(odrive.encode_set_input_pos(1, 10.0, 0.0, 0.0), t)
+        ax.handle(commands.encode_set_input_pos(1, 10.0, 0.0, 0.0), t)
         t += 0.005
         ax.advance(t)
         peak = max(peak, ax.velocity_turns_s)
@@ -109,8 +118,8 @@ def test_velocity_and_current_limits_bound_the_motion() -> None:
     assert ax.velocity_turns_s == pytest.approx(0.5, rel=1e-3)
     ax3 = axis()
     enable(ax3)
-    ax3.handle(odrive.encode_set_limits(1, 20.0, 0.5), 0.0)
-    ax3.handle(odrive.encode_set_input_pos(1, 1.0, 0.0, 0.0), 0.0)
+    ax3.handle(commands.encode_set_limits(1, 20.0, 0.5), 0.0)
+    ax3.handle(commands.encode_set_input_pos(1, 1.0, 0.0, 0.0), 0.0)
     ax3.advance(0.002)
     assert abs(ax3.torque_Nm) == pytest.approx(0.5 * SIM.odrive.torque_constant_Nm_per_A)
 
@@ -119,8 +128,8 @@ def test_overspeed_trips_velocity_limit_violation() -> None:
     ax = axis()
     enable(ax)
     # A torque feed-forward far beyond what the velocity loop can hold spins it out.
-    ax.handle(odrive.encode_set_limits(1, 0.2, 10.0), 0.0)
-    ax.handle(odrive.encode_set_input_pos(1, 0.0, 0.0, 30.0), 0.0)
+    ax.handle(commands.encode_set_limits(1, 0.2, 10.0), 0.0)
+    ax.handle(commands.encode_set_input_pos(1, 0.0, 0.0, 30.0), 0.0)
     ax.advance(0.05)
     assert ax.state is AxisState.IDLE
     assert ax.axis_error & AxisError.VELOCITY_LIMIT_VIOLATION
@@ -131,9 +140,9 @@ def test_iq_and_torque_answer_the_load() -> None:
     ax.load_torque_Nm = 0.05
     enable(ax)
     stream(ax, 0.0, 1.0, 0.0)
-    (iq_msg,) = ax.handle(odrive.request_iq(1), 1.0)
-    (tq_msg,) = ax.handle(odrive.request_torques(1), 1.0)
-    iq, tq = odrive.decode_iq(iq_msg), odrive.decode_torques(tq_msg)
+    (iq_msg,) = ax.handle(commands.request_iq(1), 1.0)
+    (tq_msg,) = ax.handle(commands.request_torques(1), 1.0)
+    iq, tq = feedback.decode_iq(iq_msg), feedback.decode_torques(tq_msg)
     # At rest the integrator holds the load: τ = load, Iq = τ / Kt.
     assert tq.torque_estimate_Nm == pytest.approx(0.05, rel=1e-3)
     assert iq.iq_measured_A == pytest.approx(0.05 / SIM.odrive.torque_constant_Nm_per_A, rel=1e-3)
@@ -142,15 +151,15 @@ def test_iq_and_torque_answer_the_load() -> None:
 
 def test_rtr_requests_are_answered_with_the_requested_frame() -> None:
     ax = axis()
-    for req, cmd in [(odrive.request_heartbeat(1), Command.HEARTBEAT),
-                     (odrive.request_error(1), Command.GET_ERROR),
-                     (odrive.request_encoder_estimates(1), Command.GET_ENCODER_ESTIMATES),
-                     (odrive.request_iq(1), Command.GET_IQ),
-                     (odrive.request_torques(1), Command.GET_TORQUES)]:
+    for req, cmd in [(commands.request_heartbeat(1), Command.HEARTBEAT),
+                     (commands.request_error(1), Command.GET_ERROR),
+                     (commands.request_encoder_estimates(1), Command.GET_ENCODER_ESTIMATES),
+                     (commands.request_iq(1), Command.GET_IQ),
+                     (commands.request_torques(1), Command.GET_TORQUES)]:
         (ans,) = ax.handle(req, 0.01)
         assert ans.arbitration_id == (1 << 5) | cmd and not ans.is_remote_frame
         assert ans.timestamp == 0.01
-    assert ax.handle(odrive.request_heartbeat(2), 0.01) == []  # another node's request
+    assert ax.handle(commands.request_heartbeat(2), 0.01) == []  # another node's request
     assert ax.counters.rtr_answered == 5
 
 
@@ -159,15 +168,15 @@ def test_errors_disarm_and_clear_errors_rearms() -> None:
     enable(ax)
     ax.raise_error(AxisError.DRV_FAULT, 0.1)
     assert ax.state is AxisState.IDLE
-    (err,) = ax.handle(odrive.request_error(1), 0.1)
-    status = odrive.decode_error_status(err)
+    (err,) = ax.handle(commands.request_error(1), 0.1)
+    status = feedback.decode_error_status(err)
     assert status.active_errors == AxisError.DRV_FAULT == status.disarm_reason
     hb = heartbeats(ax.advance(0.3))[-1]
     assert hb.axis_error & AxisError.DRV_FAULT
     assert hb.procedure_result == odrive.ProcedureResult.DISARMED
-    ax.handle(odrive.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), 0.3)
+    ax.handle(commands.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), 0.3)
     assert ax.state is AxisState.IDLE  # refuses to arm with an active error
-    ax.handle(odrive.encode_clear_errors(1), 0.31)
+    ax.handle(commands.encode_clear_errors(1), 0.31)
     assert ax.axis_error == 0
     enable(ax, 0.32)
 
@@ -175,7 +184,7 @@ def test_errors_disarm_and_clear_errors_rearms() -> None:
 def test_estop_raises_estop_requested() -> None:
     ax = axis()
     enable(ax)
-    ax.handle(odrive.encode_estop(1), 0.1)
+    ax.handle(commands.encode_estop(1), 0.1)
     assert ax.state is AxisState.IDLE and ax.axis_error == AxisError.ESTOP_REQUESTED
 
 
@@ -191,7 +200,7 @@ def test_watchdog_trips_when_commands_stop() -> None:
     # The trip happens at last command + timeout, and the heartbeat shows it.
     last_cmd = 0.495
     assert ax.next_event() > 0.75
-    hb_after = [odrive.decode_heartbeat(f) for f in frames
+    hb_after = [feedback.decode_heartbeat(f) for f in frames
                 if f.arbitration_id == 0x21 and f.timestamp > last_cmd + 0.1]
     assert hb_after and all(h.axis_error & AxisError.WATCHDOG_TIMER_EXPIRED for h in hb_after)
 
@@ -211,7 +220,7 @@ def test_reboot_is_silent_then_idle_with_errors_cleared(encoder: str, reads_zero
     ax.raise_error(AxisError.DRV_FAULT, 1.0)
     ax.reboot(1.0)
     assert ax.advance(1.49) == []  # silent while booting
-    assert ax.handle(odrive.request_heartbeat(1), 1.2) == []
+    assert ax.handle(commands.request_heartbeat(1), 1.2) == []
     frames = ax.advance(1.6)
     hb = heartbeats(frames)
     assert hb and hb[0].axis_state is AxisState.IDLE and hb[0].axis_error == 0
@@ -231,7 +240,7 @@ def test_reboot_command_from_the_host() -> None:
 
 def test_calibration_request_runs_and_returns_to_idle() -> None:
     ax = axis(calibration_time_s=0.3)
-    ax.handle(odrive.encode_set_axis_state(1, AxisState.FULL_CALIBRATION_SEQUENCE), 0.0)
+    ax.handle(commands.encode_set_axis_state(1, AxisState.FULL_CALIBRATION_SEQUENCE), 0.0)
     hb = heartbeats(ax.advance(0.15))[-1]
     assert hb.axis_state is AxisState.FULL_CALIBRATION_SEQUENCE
     assert hb.procedure_result == odrive.ProcedureResult.BUSY
@@ -245,28 +254,28 @@ def test_unsupported_control_mode_refuses_closed_loop_loudly() -> None:
                   (ControlMode.VOLTAGE_CONTROL, InputMode.PASSTHROUGH),
                   (ControlMode.POSITION_CONTROL, InputMode.MIRROR)):
         ax = axis()
-        ax.handle(odrive.encode_set_controller_mode(1, *modes), 0.0)
-        ax.handle(odrive.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), 0.0)
+        ax.handle(commands.encode_set_controller_mode(1, *modes), 0.0)
+        ax.handle(commands.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL), 0.0)
         assert ax.state is AxisState.IDLE and ax.axis_error & AxisError.BAD_CONFIG, modes
 
 
 def test_trap_traj_reaches_the_target_and_sets_trajectory_done() -> None:
     ax = axis()
-    ax.handle(odrive.encode_set_controller_mode(1, ControlMode.POSITION_CONTROL,
+    ax.handle(commands.encode_set_controller_mode(1, ControlMode.POSITION_CONTROL,
                                                 InputMode.TRAP_TRAJ), 0.0)
     enable(ax)
-    ax.handle(odrive.encode_set_input_pos(1, 1.0, 0.0, 0.0), 0.0)
+    ax.handle(commands.encode_set_input_pos(1, 1.0, 0.0, 0.0), 0.0)
     assert not ax.trajectory_done
     peak = 0.0
     t = 0.0
     while t < 0.15:  # keep the watchdog fed with a harmless RTR
-        ax.handle(odrive.request_heartbeat(1), t)
+        ax.handle(commands.request_heartbeat(1), t)
         t += 0.01
         ax.advance(t)
         peak = max(peak, ax.loop.vel_setpoint)
     assert peak <= SIM.odrive.trap_traj_velocity_rev_s + 1e-9
     while t < 1.0:
-        ax.handle(odrive.request_heartbeat(1), t)
+        ax.handle(commands.request_heartbeat(1), t)
         t += 0.01
         ax.advance(t)
     assert ax.trajectory_done
@@ -311,7 +320,7 @@ def test_streaming_setpoint_is_read_as_the_codec_decodes_it(payload: bytes,
     msg = can.Message(arbitration_id=(1 << 5) | Command.SET_INPUT_POS, is_extended_id=False,
                       data=payload)
     assert ax.handle(msg, 0.0) == []
-    want = odrive.decode_set_input_pos(msg)
+    want = commands.decode_set_input_pos(msg)
     got = (ax.loop.input_pos, ax.loop.input_vel, ax.loop.input_torque)
     assert struct.pack("<3d", *got) == struct.pack(
         "<3d", want.position_rev, want.velocity_ff_rev_s, want.torque_ff_Nm)
@@ -319,13 +328,13 @@ def test_streaming_setpoint_is_read_as_the_codec_decodes_it(payload: bytes,
     assert ax.counters.received == 1 and ax.counters.malformed == 0
 
 
-_F32 = st.floats(-odrive.FLOAT32_MAX, odrive.FLOAT32_MAX, allow_nan=False)
+_F32 = st.floats(-layout.FLOAT32_MAX, layout.FLOAT32_MAX, allow_nan=False)
 
 
-@given(st.integers(0, odrive.NODE_ID_MAX), _F32, _F32)
+@given(st.integers(0, layout.NODE_ID_MAX), _F32, _F32)
 def test_drive_frames_are_the_codecs(node: int, a: float, b: float) -> None:
-    for cmd, encode in ((Command.GET_ENCODER_ESTIMATES, odrive.encode_encoder_estimates),
-                        (Command.GET_IQ, odrive.encode_iq)):
+    for cmd, encode in ((Command.GET_ENCODER_ESTIMATES, feedback.encode_encoder_estimates),
+                        (Command.GET_IQ, feedback.encode_iq)):
         assert _fields(two_float_frame(node, cmd, a, b, encode)) == _fields(encode(node, a, b))
 
 
@@ -333,9 +342,9 @@ def test_drive_frames_are_the_codecs(node: int, a: float, b: float) -> None:
 def test_drive_frames_refuse_what_the_codec_refuses(bad: float) -> None:
     with pytest.raises(ValueError, match="position_rev"):
         two_float_frame(1, Command.GET_ENCODER_ESTIMATES, bad, 0.0,
-                        odrive.encode_encoder_estimates)
+                        feedback.encode_encoder_estimates)
     with pytest.raises(ValueError, match="iq_measured_A"):
-        two_float_frame(1, Command.GET_IQ, 0.0, bad, odrive.encode_iq)
+        two_float_frame(1, Command.GET_IQ, 0.0, bad, feedback.encode_iq)
 
 
 # ----------------------------------------------------------------------------- MIT
@@ -397,7 +406,7 @@ def test_queued_heating_is_the_heating_of_every_step() -> None:
         seen, t = [], 0.0
         for k in range(3000):
             if k % 7 == 0:
-                ax.handle(odrive.encode_set_input_pos(1, 0.05 * math.sin(0.01 * k), 0.0, 0.0), t)
+                ax.handle(commands.encode_set_input_pos(1, 0.05 * math.sin(0.01 * k), 0.0, 0.0), t)
             t += 0.0007 + 0.0003 * (k % 3)
             ax.load_torque_Nm = 0.2 * math.sin(0.003 * k)
             ax.advance(t)

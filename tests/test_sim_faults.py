@@ -8,8 +8,8 @@ import can
 import pytest
 
 from wristctl.canbus import odrive
-from wristctl.canbus.endpoints import load_endpoints
-from wristctl.canbus.odrive import AxisError, AxisState
+from wristctl.canbus.odrive import AxisError, AxisState, commands, feedback, sdo
+from wristctl.canbus.odrive.endpoints import load_endpoints
 from wristctl.clock import SimClock
 from wristctl.sim import FaultInjector, FaultyBus, VirtualWrist
 
@@ -46,15 +46,15 @@ def enable_all(host: can.BusABC) -> None:
         for path, value in (("axis0.config.watchdog_timeout", 0.2),
                             ("axis0.config.enable_watchdog", True)):
             ep = eps[path]
-            host.send(odrive.encode_rx_sdo(n, odrive.SdoOpcode.WRITE, ep.id,
-                                           odrive.pack_sdo_value(value, ep.type)))
-        host.send(odrive.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
+            host.send(sdo.encode_rx_sdo(n, odrive.SdoOpcode.WRITE, ep.id,
+                                           sdo.pack_sdo_value(value, ep.type)))
+        host.send(commands.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
 
 
 def keep_alive(host: can.BusABC) -> Callable[[], None]:
     def send() -> None:
         for n in (1, 2, 3):
-            host.send(odrive.encode_set_input_pos(n, 0.0, 0.0, 0.0))
+            host.send(commands.encode_set_input_pos(n, 0.0, 0.0, 0.0))
     return send
 
 
@@ -95,7 +95,7 @@ def test_delayed_commands_reach_the_drive_late(rig: tuple[can.BusABC, VirtualWri
                                                           SimClock]) -> None:
     host, wrist, clock = rig
     wrist.faults.delay(0.05, ids=0x27, direction="rx")
-    host.send(odrive.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL))
+    host.send(commands.encode_set_axis_state(1, AxisState.CLOSED_LOOP_CONTROL))
     clock.advance(0.049)
     assert wrist.drive("M1").state is AxisState.IDLE
     clock.advance(0.002)
@@ -116,7 +116,7 @@ def test_corrupt_flips_exactly_one_payload_bit(rig: tuple[can.BusABC, VirtualWri
 def test_rules_respect_their_time_window() -> None:
     inj = FaultInjector(seed=1)
     rule = inj.drop(start_s=1.0, stop_s=2.0)
-    msg = odrive.encode_heartbeat(1, 0, AxisState.IDLE)
+    msg = feedback.encode_heartbeat(1, 0, AxisState.IDLE)
     assert inj.process(msg, 0.5, "tx") is not None
     assert inj.process(msg, 1.5, "rx") is None
     assert inj.process(msg, 2.0, "tx") is not None
@@ -136,7 +136,7 @@ def test_silent_drive_sends_nothing_and_its_watchdog_trips(
     assert [m for _, m in got if m.arbitration_id >> 5 == 1]
     wrist.unsilence("M2")
     got = collect(host, clock, 0.2, command=keep_alive(host))
-    hb = [odrive.decode_heartbeat(m) for _, m in got if m.arbitration_id == 0x41]
+    hb = [feedback.decode_heartbeat(m) for _, m in got if m.arbitration_id == 0x41]
     assert hb and hb[-1].axis_error & AxisError.WATCHDOG_TIMER_EXPIRED
 
 
@@ -147,7 +147,7 @@ def test_drive_error_shows_in_heartbeat_and_disarms(
     collect(host, clock, 0.1, command=keep_alive(host))
     wrist.raise_error("M3", AxisError.DC_BUS_OVER_CURRENT)
     got = collect(host, clock, 0.15, command=keep_alive(host))
-    hb = [odrive.decode_heartbeat(m) for _, m in got if m.arbitration_id == 0x61]
+    hb = [feedback.decode_heartbeat(m) for _, m in got if m.arbitration_id == 0x61]
     assert hb[-1].axis_state is AxisState.IDLE
     assert hb[-1].axis_error == AxisError.DC_BUS_OVER_CURRENT
     assert "too much current" in odrive.describe_errors(int(hb[-1].axis_error))
@@ -158,23 +158,23 @@ def test_reboot_goes_silent_then_idle_and_re_zeroes(
     host, wrist, clock = rig
     enable_all(host)
     collect(host, clock, 1.0, command=lambda: host.send(
-        odrive.encode_set_input_pos(1, 0.02, 0.0, 0.0)))
+        commands.encode_set_input_pos(1, 0.02, 0.0, 0.0)))
     t_reboot = clock.now()
     wrist.reboot("M1")
     got = collect(host, clock, 0.7)
     node1 = [(t, m) for t, m in got if m.arbitration_id >> 5 == 1]
     first = node1[0][0]
     assert first == pytest.approx(t_reboot + 0.5, abs=1e-3)  # boot_time_s
-    hb = odrive.decode_heartbeat(next(m for _, m in node1 if m.arbitration_id == HB1))
+    hb = feedback.decode_heartbeat(next(m for _, m in node1 if m.arbitration_id == HB1))
     assert hb.axis_state is AxisState.IDLE and hb.axis_error == 0
-    enc = odrive.decode_encoder_estimates(next(m for _, m in node1 if m.arbitration_id == ENC1))
+    enc = feedback.decode_encoder_estimates(next(m for _, m in node1 if m.arbitration_id == ENC1))
     assert enc.position_rev == 0.0  # an incremental encoder starts from zero
     assert wrist.joint_positions()["M1"] == pytest.approx(0.02 * 6.283185307, abs=1e-4)
 
 
 def test_faulty_bus_send_raises_on_command(virtual_bus: Callable[..., can.BusABC]) -> None:
     with virtual_bus() as inner, virtual_bus() as peer, FaultyBus(inner) as bus:
-        msg = odrive.encode_estop(1)
+        msg = commands.encode_estop(1)
         bus.fail_sends(2)
         for _ in range(2):
             with pytest.raises(can.CanOperationError, match="injected"):
@@ -187,7 +187,7 @@ def test_faulty_bus_send_raises_on_command(virtual_bus: Callable[..., can.BusABC
         bus.heal()
         bus.send(msg)
         assert bus.send_failures == 3
-        peer.send(odrive.encode_heartbeat(1, 0, AxisState.IDLE))
+        peer.send(feedback.encode_heartbeat(1, 0, AxisState.IDLE))
         assert bus.recv(timeout=0.1) is not None  # receiving is untouched
 
 

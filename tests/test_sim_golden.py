@@ -39,7 +39,7 @@ import pytest
 from tests.frame_meaning import FrameMeaning, differences, parse_asc_line, parse_wrist_line
 
 from wristctl.canbus import mit, odrive
-from wristctl.canbus.odrive import AxisState
+from wristctl.canbus.odrive import AxisState, commands, layout
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.paths import CONFIG_DIR_ENV
@@ -99,7 +99,7 @@ def _scripted_host(host, clock: SimClock, motors: Path | None, seconds: float) -
     cfg = load_motors_config(motors)
     for m in cfg.motors:
         if m.protocol == "odrive":
-            host.send(odrive.encode_set_axis_state(m.node_id, AxisState.CLOSED_LOOP_CONTROL))
+            host.send(commands.encode_set_axis_state(m.node_id, AxisState.CLOSED_LOOP_CONTROL))
         else:
             host.send(mit.encode_enter(m.node_id))
     dt, k, w = 0.002, 0, 2.0 * math.pi * 1.0
@@ -108,7 +108,7 @@ def _scripted_host(host, clock: SimClock, motors: Path | None, seconds: float) -
         for j, m in enumerate(cfg.motors):
             a = (0.3 if j < 2 else 0.02) * math.sin(w * t + j)
             if m.protocol == "odrive":
-                host.send(odrive.encode_set_input_pos(m.node_id, a, 0.1 * math.cos(w * t), 0.0))
+                host.send(commands.encode_set_input_pos(m.node_id, a, 0.1 * math.cos(w * t), 0.0))
             else:
                 host.send(mit.encode_command(m.node_id, m.mit_model, a, 0.0, 20.0, 0.5,
                                              0.0).message)
@@ -185,8 +185,8 @@ def _frame_index(lines: list[str], arbitration_id: int, *, position: float | Non
     raise AssertionError(f"no frame 0x{arbitration_id:X} in the reference")
 
 
-SET_INPUT_POS_M1 = odrive.arbitration_id(1, odrive.Command.SET_INPUT_POS)
-HEARTBEAT_M2 = odrive.arbitration_id(2, odrive.Command.HEARTBEAT)
+SET_INPUT_POS_M1 = layout.arbitration_id(1, odrive.Command.SET_INPUT_POS)
+HEARTBEAT_M2 = layout.arbitration_id(2, odrive.Command.HEARTBEAT)
 
 
 def _set_input_pos(line: str) -> tuple[float, int, int]:

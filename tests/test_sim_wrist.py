@@ -330,7 +330,7 @@ def test_the_wrist_skips_only_plant_updates_the_plant_would_refuse() -> None:
 def test_frames_follow_a_node_id_reassigned_by_address() -> None:
     """The wrist looks owners up per arbitration id; an Address assignment moves a
     drive to another node id, and setpoints follow it there (not to the old id)."""
-    from wristctl.canbus import odrive
+    from wristctl.canbus.odrive import feedback
     from wristctl.sim.loopback import LoopbackChannel
 
     channel = LoopbackChannel("address")
@@ -342,7 +342,7 @@ def test_frames_follow_a_node_id_reassigned_by_address() -> None:
             client.set_state(1, CLOSED_LOOP)
             run_for(clock, client, 0.05, command=lambda _t: client.set_pos(1, 0.01))
             assert m1.loop.input_pos == pytest.approx(0.01)
-            host.send(odrive.encode_address(9, m1.serial_number))
+            host.send(feedback.encode_address(9, m1.serial_number))
             run_for(clock, client, 0.01)
             assert m1.node_id == 9
             unowned = wrist.counters.unowned

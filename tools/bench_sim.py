@@ -157,11 +157,10 @@ class Scene:
 
 
 def _motion(host: Any, clock: Any, seconds: float, rate_hz: float) -> int:
-    from wristctl.canbus import odrive
-    from wristctl.canbus.odrive import AxisState
+    from wristctl.canbus.odrive import AxisState, commands
 
     for n in (1, 2, 3):
-        host.send(odrive.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
+        host.send(commands.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
     dt = 1.0 / rate_hz
     received = 0
     k = 0
@@ -171,9 +170,9 @@ def _motion(host: Any, clock: Any, seconds: float, rate_hz: float) -> int:
         theta = 0.5 * math.sin(w * t)
         turns = theta / (2.0 * math.pi)
         vel = 0.5 * w * math.cos(w * t) / (2.0 * math.pi)
-        host.send(odrive.encode_set_input_pos(1, turns, vel, 0.0))
-        host.send(odrive.encode_set_input_pos(2, -turns, -vel, 0.0))
-        host.send(odrive.encode_set_input_pos(3, 1.5 * min(t, 1.0), 0.0, 0.0))
+        host.send(commands.encode_set_input_pos(1, turns, vel, 0.0))
+        host.send(commands.encode_set_input_pos(2, -turns, -vel, 0.0))
+        host.send(commands.encode_set_input_pos(3, 1.5 * min(t, 1.0), 0.0, 0.0))
         k += 1
         clock.sleep_until(k * dt)
         while host.recv(timeout=0.0) is not None:

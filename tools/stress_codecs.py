@@ -38,7 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from wristctl.canbus import mit, odrive
+from wristctl.canbus import mit
+from wristctl.canbus.odrive import commands, layout
 from wristctl.config.motors import TWO_PI, MotorSpec, load_mit_models, load_motors_config
 from wristctl.errors import EquilibriumError
 from wristctl.kinematics import ActuationMap, load_motor_limits
@@ -59,7 +60,7 @@ def odrive_position(rng: np.random.Generator, n: int) -> list[dict[str, Any]]:
         x = rng.uniform(10.0 ** e, 10.0 ** (e + 1), n) * rng.choice([-1.0, 1.0], n)
         errs, ulps = [], []
         for v in x.tolist():
-            d = odrive.decode_set_input_pos(odrive.encode_set_input_pos(NODE, v))
+            d = commands.decode_set_input_pos(commands.encode_set_input_pos(NODE, v))
             err = abs(d.position_rev - v)
             ulp = math.ulp(np.float32(abs(d.position_rev)))  # float32 spacing there
             errs.append(err)
@@ -73,10 +74,10 @@ def odrive_position(rng: np.random.Generator, n: int) -> list[dict[str, Any]]:
 
 def odrive_feedforward(rng: np.random.Generator, n: int) -> dict[str, Any]:
     """Vel_FF / Torque_FF int16 × 0.001: in-range error and edge behaviour."""
-    lsb = odrive.FF_SCALE
+    lsb = layout.FF_SCALE
     worst = 0.0
     for v in rng.uniform(-FF_EDGE, FF_EDGE, n).tolist():
-        d = odrive.decode_set_input_pos(odrive.encode_set_input_pos(NODE, 0.0, v, -v))
+        d = commands.decode_set_input_pos(commands.encode_set_input_pos(NODE, 0.0, v, -v))
         worst = max(worst, abs(d.velocity_ff_rev_s - v), abs(d.torque_ff_Nm + v))
     # 32.7675 and -32.7685 are ties in decimal but just inside in binary: they encode.
     must_encode = [FF_EDGE, -FF_EDGE, -32.768, 32.7674, -32.7684, 32.7675, -32.7685,
@@ -87,7 +88,7 @@ def odrive_feedforward(rng: np.random.Generator, n: int) -> dict[str, Any]:
         for field in ("velocity", "torque"):
             kw = {"velocity_ff_rev_s": v} if field == "velocity" else {"torque_ff_Nm": v}
             try:
-                d = odrive.decode_set_input_pos(odrive.encode_set_input_pos(NODE, 0.0, **kw))
+                d = commands.decode_set_input_pos(commands.encode_set_input_pos(NODE, 0.0, **kw))
                 got = d.velocity_ff_rev_s if field == "velocity" else d.torque_ff_Nm
                 ok = abs(got - v) <= 0.5 * lsb + 1e-12
                 edges.append({"value": v, "field": field, "expect": "encode",
@@ -99,7 +100,7 @@ def odrive_feedforward(rng: np.random.Generator, n: int) -> dict[str, Any]:
         for field in ("velocity", "torque"):
             kw = {"velocity_ff_rev_s": v} if field == "velocity" else {"torque_ff_Nm": v}
             try:
-                d = odrive.decode_set_input_pos(odrive.encode_set_input_pos(NODE, 0.0, **kw))
+                d = commands.decode_set_input_pos(commands.encode_set_input_pos(NODE, 0.0, **kw))
                 got = d.velocity_ff_rev_s if field == "velocity" else d.torque_ff_Nm
                 edges.append({"value": str(v), "field": field, "expect": "ValueError",
                               "got": got, "ok": False})
@@ -109,7 +110,7 @@ def odrive_feedforward(rng: np.random.Generator, n: int) -> dict[str, Any]:
     pos_edges = []
     for v in (3.4028234663852886e38, -3.4028234663852886e38, 3.5e38, math.nan):
         try:
-            d = odrive.decode_set_input_pos(odrive.encode_set_input_pos(NODE, v))
+            d = commands.decode_set_input_pos(commands.encode_set_input_pos(NODE, v))
             pos_edges.append({"value": str(v), "got": d.position_rev, "ok": v == d.position_rev})
         except ValueError:
             pos_edges.append({"value": str(v), "got": "ValueError",
@@ -164,7 +165,7 @@ def _quantisers(mit_models: dict[str, mit.MitRanges]) -> dict[str, Any]:
     def odrive_q(offset: float) -> Any:
         def q(turns: float) -> tuple[float, bool]:
             v = turns + offset
-            d = odrive.decode_set_input_pos(odrive.encode_set_input_pos(NODE, v))
+            d = commands.decode_set_input_pos(commands.encode_set_input_pos(NODE, v))
             return d.position_rev - offset, False
         return q
 

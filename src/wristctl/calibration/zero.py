@@ -70,8 +70,8 @@ from wristctl.canbus.driver import (
     ODriveState,
     ShutdownReport,
 )
-from wristctl.canbus.endpoints import EndpointTable
 from wristctl.canbus.odrive import AxisState, ControlMode
+from wristctl.canbus.odrive.endpoints import EndpointTable
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config

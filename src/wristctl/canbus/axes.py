@@ -25,7 +25,7 @@ import can
 
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.busload import FrameSpec
-from wristctl.canbus.odrive import AxisError, AxisState, Command
+from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feedback, layout, sdo
 from wristctl.errors import DriveFault
 
 if TYPE_CHECKING:
@@ -401,8 +401,8 @@ class ODriveAxis(AxisAdapter):
         super().__init__(spec, clock)
         self._config = config
         self._node = spec.node_id
-        self._setpoint_id = odrive.set_input_pos_id(spec.node_id)
-        self._encoder_id = odrive.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
+        self._setpoint_id = commands.set_input_pos_id(spec.node_id)
+        self._encoder_id = layout.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
         self._sdo_replies: dict[int, deque[tuple[int, bytes]]] = {}
         self._sdo_counts: dict[int, int] = {}
         self._idle_since_mark = False
@@ -424,7 +424,7 @@ class ODriveAxis(AxisAdapter):
 
     @staticmethod
     def cycle_frames(spec: MotorSpec) -> list[FrameSpec]:
-        return [FrameSpec(odrive.DLC[Command.SET_INPUT_POS])]
+        return [FrameSpec(layout.DLC[Command.SET_INPUT_POS])]
 
     def pending_text(self) -> str:
         s = self.state
@@ -435,7 +435,7 @@ class ODriveAxis(AxisAdapter):
 
     @staticmethod
     def background_frames(spec: MotorSpec) -> list[tuple[float, FrameSpec]]:
-        return [(rate, FrameSpec(odrive.DLC[odrive.CYCLIC_COMMANDS[kind]]))
+        return [(rate, FrameSpec(layout.DLC[layout.CYCLIC_COMMANDS[kind]]))
                 for kind, rate in spec.cyclic_rates_hz.items() if rate > 0.0]
 
     def enable_frames(self) -> list[tuple[can.Message, str]]:
@@ -443,28 +443,28 @@ class ODriveAxis(AxisAdapter):
         self.enable_mark = self.state.heartbeats
         self.disable_mark = None
         frames = [
-            (odrive.encode_clear_errors(spec.node_id), "Clear_Errors"),
-            (odrive.encode_set_controller_mode(spec.node_id, cfg.control_mode, cfg.input_mode),
+            (commands.encode_clear_errors(spec.node_id), "Clear_Errors"),
+            (commands.encode_set_controller_mode(spec.node_id, cfg.control_mode, cfg.input_mode),
              "Set_Controller_Mode"),
         ]
         if spec.current_limit_A is not None:
             vel = abs(spec.turns_s_from_joint_velocity(spec.velocity_limit))
-            frames.append((odrive.encode_set_limits(spec.node_id, vel, spec.current_limit_A),
+            frames.append((commands.encode_set_limits(spec.node_id, vel, spec.current_limit_A),
                            "Set_Limits"))
-        frames.append((odrive.encode_set_axis_state(spec.node_id, AxisState.CLOSED_LOOP_CONTROL),
+        frames.append((commands.encode_set_axis_state(spec.node_id, AxisState.CLOSED_LOOP_CONTROL),
                        "Set_Axis_State"))
         return frames
 
     def clear_frames(self) -> list[tuple[can.Message, str]]:
-        return [(odrive.encode_clear_errors(self.spec.node_id), "Clear_Errors")]
+        return [(commands.encode_clear_errors(self.spec.node_id), "Clear_Errors")]
 
     def disable_frame(self) -> can.Message:
         self._mark_disable()
-        return odrive.encode_set_axis_state(self.spec.node_id, AxisState.IDLE)
+        return commands.encode_set_axis_state(self.spec.node_id, AxisState.IDLE)
 
     def estop_frame(self) -> can.Message:
         self._mark_disable()
-        return odrive.encode_estop(self.spec.node_id)
+        return commands.encode_estop(self.spec.node_id)
 
     def _mark_disable(self) -> None:
         if self.disable_mark is None:
@@ -476,20 +476,20 @@ class ODriveAxis(AxisAdapter):
 
     def version_request(self) -> can.Message:
         """The RTR Get_Version request."""
-        return odrive.request_version(self.spec.node_id)
+        return commands.request_version(self.spec.node_id)
 
     def request_frames(self, cmds: Iterable[Command]) -> list[tuple[can.Message, str]]:
-        return [(odrive.encode_request(self.spec.node_id, cmd), f"{cmd.name} request")
+        return [(commands.encode_request(self.spec.node_id, cmd), f"{cmd.name} request")
                 for cmd in cmds]
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
-        return (odrive.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
+        return (commands.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
 
     def setpoint(self, p: float, v: float, e: float) -> Setpoint:
         """One cycle's Set_Input_Pos frame (see :meth:`AxisAdapter.setpoint`).
 
         The control tick's path in one call: the unit conversions and
-        :func:`odrive.encode_set_input_pos`'s fast path on plain floats, the same
+        :func:`commands.encode_set_input_pos`'s fast path on plain floats, the same
         operations in the same order (so the same bytes); anything it does not accept
         takes the checked path, which says what is wrong.
         """
@@ -498,14 +498,14 @@ class ODriveAxis(AxisAdapter):
             k = self._k_turns
             pos = k * p + self._offset_turns
             try:
-                vel = round(k * v / odrive.FF_SCALE)
-                trq = round(self._sign * e / self._k_torque / odrive.FF_SCALE)
+                vel = round(k * v / layout.FF_SCALE)
+                trq = round(self._sign * e / self._k_torque / layout.FF_SCALE)
             except OverflowError:  # a finite value that scales past the float range
                 vel = trq = _INT16_MAX + 1
-            if (abs(pos) <= odrive.FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
+            if (abs(pos) <= layout.FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
                     and _INT16_MIN <= trq <= _INT16_MAX):
-                return (odrive.data_frame(self._setpoint_id,
-                                          odrive.pack_set_input_pos(pos, vel, trq)), (), ())
+                return (layout.data_frame(self._setpoint_id,
+                                          commands.pack_set_input_pos(pos, vel, trq)), (), ())
         return super().setpoint(p, v, e)
 
     def feedback_count(self) -> int:
@@ -534,7 +534,7 @@ class ODriveAxis(AxisAdapter):
         self.state.frames += 1
 
     def _on_heartbeat(self, msg: can.Message) -> None:
-        hb = odrive.decode_heartbeat(msg)
+        hb = feedback.decode_heartbeat(msg)
         s = self.state
         s.axis_state = hb.axis_state
         s.axis_error = hb.axis_error
@@ -546,18 +546,18 @@ class ODriveAxis(AxisAdapter):
             self._idle_since_mark = True
 
     def _on_version(self, msg: can.Message) -> None:
-        v = odrive.decode_version(msg)
+        v = feedback.decode_version(msg)
         s = self.state
         s.hw_version, s.fw_version = v.hw_version, v.fw_version
         s.versions += 1
 
     def _on_tx_sdo(self, msg: can.Message) -> None:
-        sdo = odrive.decode_tx_sdo(msg)
-        eid = sdo.endpoint_id
+        answer = sdo.decode_tx_sdo(msg)
+        eid = answer.endpoint_id
         replies = self._sdo_replies.get(eid)
         if replies is None:
             replies = self._sdo_replies[eid] = deque(maxlen=_SDO_REPLIES_KEPT)
-        replies.append((int(sdo.status), sdo.value))
+        replies.append((int(answer.status), answer.value))
         self._sdo_counts[eid] = self._sdo_counts.get(eid, 0) + 1
 
     def sdo_count(self, endpoint_id: int) -> int:
@@ -580,25 +580,25 @@ class ODriveAxis(AxisAdapter):
             # What unpack_encoder_estimates checks, for this node's own frame.
             pos, vel = _unpack_two_floats(data)
         else:
-            _, pos, vel = odrive.unpack_encoder_estimates(msg)
+            _, pos, vel = feedback.unpack_encoder_estimates(msg)
         self._set_position(pos, vel)
 
     def _on_error(self, msg: can.Message) -> None:
-        err = odrive.decode_error_status(msg)
+        err = feedback.decode_error_status(msg)
         s = self.state
         s.active_errors = err.active_errors
         s.disarm_reason = err.disarm_reason
         s.t_error = self._clock()  # type: ignore[operator]
 
     def _on_iq(self, msg: can.Message) -> None:
-        _, sp, meas = odrive.unpack_iq(msg)
+        _, sp, meas = feedback.unpack_iq(msg)
         s = self.state
         s.iq_setpoint_A = sp
         s.iq_measured_A = meas
         s.t_iq = self._clock()  # type: ignore[operator]
 
     def _on_torques(self, msg: can.Message) -> None:
-        tq = odrive.decode_torques(msg)
+        tq = feedback.decode_torques(msg)
         s = self.state
         s.torque_target_Nm = tq.torque_target_Nm
         s.torque_estimate_Nm = tq.torque_estimate_Nm

@@ -17,8 +17,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from wristctl.canbus.odrive import (
-    CYCLIC_COMMANDS,
-    DLC,
     AxisError,
     AxisState,
     Command,
@@ -27,8 +25,8 @@ from wristctl.canbus.odrive import (
     ProcedureResult,
     RebootAction,
     SdoOpcode,
-    arbitration_id,
 )
+from wristctl.canbus.odrive.layout import CYCLIC_COMMANDS, DLC, arbitration_id
 
 HOST = "Host"
 

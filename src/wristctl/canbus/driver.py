@@ -49,13 +49,13 @@ from wristctl.canbus.axes import (
     adapter_class,
 )
 from wristctl.canbus.busload import FrameSpec, bus_load, max_rate_for_load
-from wristctl.canbus.endpoints import (
+from wristctl.canbus.odrive import Command, commands, layout, sdo
+from wristctl.canbus.odrive.endpoints import (
     REQUIRED_ENDPOINTS,
     EndpointTable,
     load_endpoints,
     version_text,
 )
-from wristctl.canbus.odrive import Command
 from wristctl.errors import CommunicationError, ConfigError, DriveFault, InputError
 
 if TYPE_CHECKING:
@@ -375,7 +375,7 @@ class MotorDriver:
         The drives' SDO endpoint table (``odrive_endpoints.json`` in use when None:
         the configuration folder's, else the virtual ODrive's, whose ids address
         nothing on a real drive); against real drives pass their firmware's
-        ``flat_endpoints.json`` (:func:`~wristctl.canbus.endpoints.load_endpoints`).
+        ``flat_endpoints.json`` (:func:`~wristctl.canbus.odrive.endpoints.load_endpoints`).
     drive_watchdog : bool
         Check the firmware against the table and arm the drives' watchdogs before
         closed loop (default).  False skips both (``--no-drive-watchdog``): the
@@ -447,8 +447,8 @@ class MotorDriver:
         # find through the MIT checks, the node, the command and the axis' handlers.
         self._odrive_routes: dict[int, tuple[ODriveAxis, Command, str]] = {}
         for node, a in self._odrive_by_node.items():
-            for cmd in odrive.DRIVE_TO_HOST:
-                aid = (node << odrive.CMD_ID_BITS) | int(cmd)
+            for cmd in layout.DRIVE_TO_HOST:
+                aid = (node << layout.CMD_ID_BITS) | int(cmd)
                 if (a.handles(cmd) and aid not in self._mit_by_host
                         and aid not in self._mit_ids):
                     self._odrive_routes[aid] = (a, cmd, a.spec.name)
@@ -588,15 +588,15 @@ class MotorDriver:
         if aid in self._mit_ids:
             c.foreign_commands += 1
             return None
-        axis = self._odrive_by_node.get(aid >> odrive.CMD_ID_BITS)
+        axis = self._odrive_by_node.get(aid >> layout.CMD_ID_BITS)
         if axis is None:
             c.unknown_id += 1
             return None
-        cmd = _COMMANDS.get(aid & odrive.CMD_ID_MASK)  # a dict: Command(...) costs a µs
+        cmd = _COMMANDS.get(aid & layout.CMD_ID_MASK)  # a dict: Command(...) costs a µs
         if cmd is None:
             c.unknown_id += 1
             return None
-        if cmd not in odrive.DRIVE_TO_HOST:
+        if cmd not in layout.DRIVE_TO_HOST:
             c.foreign_commands += 1
             return None
         if not axis.handles(cmd):
@@ -703,11 +703,11 @@ class MotorDriver:
         """
         cmds = []
         for k in kinds:
-            if k not in odrive.CYCLIC_COMMANDS:
+            if k not in layout.CYCLIC_COMMANDS:
                 raise ValueError(
-                    f"unknown feedback {k!r}; choose from {sorted(odrive.CYCLIC_COMMANDS)}"
+                    f"unknown feedback {k!r}; choose from {sorted(layout.CYCLIC_COMMANDS)}"
                 )
-            cmds.append(odrive.CYCLIC_COMMANDS[k])
+            cmds.append(layout.CYCLIC_COMMANDS[k])
         for axis in self._selected(names):
             for msg, what in axis.request_frames(cmds):
                 self._send(msg, f"{what} to {axis.where}")
@@ -746,7 +746,7 @@ class MotorDriver:
             raise RuntimeError("no endpoint table (drive_watchdog is off)")
         ep = self.endpoints[path]
         for a in self._odrive_axes():
-            self._send(odrive.encode_rx_sdo(a.spec.node_id, odrive.SdoOpcode.READ, ep.id),
+            self._send(sdo.encode_rx_sdo(a.spec.node_id, odrive.SdoOpcode.READ, ep.id),
                        f"RxSdo read {path} to {a.where}")
 
     def sdo_value(self, name: str, path: str) -> bool | int | float | None:
@@ -759,7 +759,7 @@ class MotorDriver:
         reply = axis.sdo_reply(ep.id, axis.sdo_count(ep.id) - 1)
         if reply is None or reply[0]:
             return None
-        return odrive.unpack_sdo_value(reply[1], ep.type)
+        return sdo.unpack_sdo_value(reply[1], ep.type)
 
     def _odrive_axes(self) -> list[ODriveAxis]:
         return [a for a in self._axis_list if isinstance(a, ODriveAxis)]
@@ -886,11 +886,11 @@ class MotorDriver:
                 want[(a.spec.name, ep.id)] = a.sdo_count(ep.id) + int(confirms)
             if arm:
                 for ep, value in ((ep_timeout, a.spec.watchdog_timeout_s), (ep_enable, True)):
-                    self._send(odrive.encode_rx_sdo(node, odrive.SdoOpcode.WRITE, ep.id,
-                                                    odrive.pack_sdo_value(value, ep.type)),
+                    self._send(sdo.encode_rx_sdo(node, odrive.SdoOpcode.WRITE, ep.id,
+                                                    sdo.pack_sdo_value(value, ep.type)),
                                f"watchdog RxSdo write {ep.path} to {a.where}")
             for ep in (ep_timeout, ep_enable):
-                self._send(odrive.encode_rx_sdo(node, odrive.SdoOpcode.READ, ep.id),
+                self._send(sdo.encode_rx_sdo(node, odrive.SdoOpcode.READ, ep.id),
                            f"watchdog RxSdo read {ep.path} to {a.where}")
         pairs = [(a, ep) for a in watched for ep in (ep_timeout, ep_enable)]
         t2, _ok = self._poll_until(
@@ -912,12 +912,12 @@ class MotorDriver:
                 if status:
                     why.append(f"{ep.path}: SDO error status {status}")
                     continue
-                values[ep.path] = odrive.unpack_sdo_value(raw, ep.type)
+                values[ep.path] = sdo.unpack_sdo_value(raw, ep.type)
             read_timeout = values.get(ep_timeout.path)
             read_enable = values.get(ep_enable.path)
             if arm and not why:
-                expected = odrive.unpack_sdo_value(
-                    odrive.pack_sdo_value(a.spec.watchdog_timeout_s, ep_timeout.type),
+                expected = sdo.unpack_sdo_value(
+                    sdo.pack_sdo_value(a.spec.watchdog_timeout_s, ep_timeout.type),
                     ep_timeout.type)
                 if read_timeout != expected:
                     why.append(f"{ep_timeout.path} reads {read_timeout!r}, wrote {expected!r}")
@@ -1009,7 +1009,7 @@ class MotorDriver:
                     self._send(frame, f"{what} to {a.where}")
                     if isinstance(a, ODriveAxis) and \
                             a.spec.cyclic_rates_hz.get("heartbeat", 0.0) <= 0.0:
-                        self._send(odrive.request_heartbeat(a.spec.node_id),
+                        self._send(commands.request_heartbeat(a.spec.node_id),
                                    f"Heartbeat request to {a.where}")
                 except CommunicationError as exc:
                     errors.append(str(exc))

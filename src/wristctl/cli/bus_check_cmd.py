@@ -16,13 +16,13 @@ from typing import Any
 import can
 
 from wristctl.canbus.driver import MotorDriver, ODriveState
-from wristctl.canbus.endpoints import (
+from wristctl.canbus.odrive import AxisState
+from wristctl.canbus.odrive.endpoints import (
     REQUIRED_ENDPOINTS,
     EndpointTable,
     load_endpoints,
     version_text,
 )
-from wristctl.canbus.odrive import AxisState
 from wristctl.cli.bus_options import VIRTUAL_HINT, add_bus_options, bus_config, open_bus
 from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float, print_json

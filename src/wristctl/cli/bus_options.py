@@ -367,7 +367,7 @@ def endpoint_choice(args: argparse.Namespace, real_bus: bool, command: str) -> t
     """
     import sys
 
-    from wristctl.canbus.endpoints import load_endpoints, virtual_endpoints
+    from wristctl.canbus.odrive.endpoints import load_endpoints, virtual_endpoints
 
     path = getattr(args, "endpoints", None)
     if getattr(args, "no_drive_watchdog", False):

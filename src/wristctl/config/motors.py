@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wristctl.canbus.mit import MIT_ID_MAX, MitRanges, ReplyLayout, ZeroFrame, id_limit
-from wristctl.canbus.odrive import NODE_ID_MAX, ControlMode, InputMode
+from wristctl.canbus.odrive import ControlMode, InputMode
+from wristctl.canbus.odrive.layout import NODE_ID_MAX
 from wristctl.config._schema import (
     Where,
     as_float,

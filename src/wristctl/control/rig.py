@@ -16,7 +16,7 @@ import can
 
 from wristctl.canbus.driver import MotorDriver
 from wristctl.canbus.echo import without_self_echo
-from wristctl.canbus.endpoints import EndpointTable, virtual_endpoints
+from wristctl.canbus.odrive.endpoints import EndpointTable, virtual_endpoints
 from wristctl.clock import Clock, RealClock, SimClock
 from wristctl.config.motors import MotorsConfig
 from wristctl.config.wrist import WristConfig

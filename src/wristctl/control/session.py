@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.canbus.driver import check_loop_rate
-from wristctl.canbus.endpoints import EndpointTable
+from wristctl.canbus.odrive.endpoints import EndpointTable
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (

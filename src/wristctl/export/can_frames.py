@@ -16,35 +16,35 @@ from typing import Any
 
 import can
 
-from wristctl.canbus import mit, odrive
-from wristctl.canbus.odrive import Command
+from wristctl.canbus import mit
+from wristctl.canbus.odrive import Command, commands, feedback, layout, sdo
 from wristctl.config.motors import MotorsConfig, MotorSpec
 
 # Host → drive data frames, by command.
 _TO_DRIVE: dict[Command, Callable[[can.Message], Any]] = {
-    Command.ESTOP: odrive.decode_estop,
-    Command.RX_SDO: odrive.decode_rx_sdo,
-    Command.SET_AXIS_STATE: odrive.decode_set_axis_state,
-    Command.SET_CONTROLLER_MODE: odrive.decode_set_controller_mode,
-    Command.SET_INPUT_POS: odrive.decode_set_input_pos,
-    Command.SET_LIMITS: odrive.decode_set_limits,
-    Command.CLEAR_ERRORS: odrive.decode_clear_errors,
-    Command.REBOOT: odrive.decode_reboot,
-    **{c: odrive.decode_float_command for c in odrive.FLOAT_COMMANDS},
+    Command.ESTOP: commands.decode_estop,
+    Command.RX_SDO: sdo.decode_rx_sdo,
+    Command.SET_AXIS_STATE: commands.decode_set_axis_state,
+    Command.SET_CONTROLLER_MODE: commands.decode_set_controller_mode,
+    Command.SET_INPUT_POS: commands.decode_set_input_pos,
+    Command.SET_LIMITS: commands.decode_set_limits,
+    Command.CLEAR_ERRORS: commands.decode_clear_errors,
+    Command.REBOOT: commands.decode_reboot,
+    **{c: commands.decode_float_command for c in commands.FLOAT_COMMANDS},
 }
 # Drive → host data frames, by command.
 _FROM_DRIVE: dict[Command, Callable[[can.Message], Any]] = {
-    Command.GET_VERSION: odrive.decode_version,
-    Command.HEARTBEAT: odrive.decode_heartbeat,
-    Command.GET_ERROR: odrive.decode_error_status,
-    Command.TX_SDO: odrive.decode_tx_sdo,
-    Command.ADDRESS: odrive.decode_address,
-    Command.GET_ENCODER_ESTIMATES: odrive.decode_encoder_estimates,
-    Command.GET_IQ: odrive.decode_iq,
-    Command.GET_TEMPERATURE: odrive.decode_temperature,
-    Command.GET_BUS_VOLTAGE_CURRENT: odrive.decode_bus_voltage_current,
-    Command.GET_TORQUES: odrive.decode_torques,
-    Command.GET_POWERS: odrive.decode_powers,
+    Command.GET_VERSION: feedback.decode_version,
+    Command.HEARTBEAT: feedback.decode_heartbeat,
+    Command.GET_ERROR: feedback.decode_error_status,
+    Command.TX_SDO: sdo.decode_tx_sdo,
+    Command.ADDRESS: feedback.decode_address,
+    Command.GET_ENCODER_ESTIMATES: feedback.decode_encoder_estimates,
+    Command.GET_IQ: feedback.decode_iq,
+    Command.GET_TEMPERATURE: feedback.decode_temperature,
+    Command.GET_BUS_VOLTAGE_CURRENT: feedback.decode_bus_voltage_current,
+    Command.GET_TORQUES: feedback.decode_torques,
+    Command.GET_POWERS: feedback.decode_powers,
 }
 
 
@@ -120,7 +120,7 @@ class FrameDecoder:
             return self._mit_reply_frame(msg)
         if not rx and arbitration_id in self._mit_command and not remote:
             return self._mit_command_frame(self._mit_command[arbitration_id], msg)
-        node, cmd_id = odrive.split_arbitration_id(arbitration_id)
+        node, cmd_id = layout.split_arbitration_id(arbitration_id)
         spec = self._odrive.get(node)
         if spec is None:
             return Decoded(None, None, None, {},
@@ -131,8 +131,8 @@ class FrameDecoder:
             return Decoded(spec.name, "odrive", None, {},
                            f"unknown CANSimple command 0x{cmd_id:02X}")
         try:
-            if not rx and odrive.is_request(msg):
-                _node, requested = odrive.decode_request(msg)
+            if not rx and commands.is_request(msg):
+                _node, requested = commands.decode_request(msg)
                 return Decoded(spec.name, "odrive", f"request {requested.name}", {})
             table = _FROM_DRIVE if rx else _TO_DRIVE
             decoder = table.get(cmd)

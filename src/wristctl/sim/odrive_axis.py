@@ -48,7 +48,7 @@ What it models (drive units: turns [rev], rev/s, N·m at the motor, A):
   broadcast id 0x3F answer with the node id and serial number (discovery); an
   Address data frame carrying this drive's serial number gives it a new node id.
 * **SDO.** RxSdo reads and writes the endpoints of ``config/odrive_endpoints.json``
-  (:mod:`wristctl.canbus.endpoints`) and calls its functions (``save_configuration``
+  (:mod:`wristctl.canbus.odrive.endpoints`) and calls its functions (``save_configuration``
   saves the configuration as Reboot with SAVE_CONFIGURATION does, without the
   reboot; ``get_adc_voltage(gpio)`` reads 0 V: nothing is wired to the virtual
   board's GPIOs).  A read, and a call with return values, is answered with TxSdo.
@@ -99,8 +99,6 @@ from typing import Any
 
 import can
 
-from wristctl.canbus import odrive
-from wristctl.canbus.endpoints import Endpoint, EndpointTable, virtual_endpoints
 from wristctl.canbus.odrive import (
     AxisError,
     AxisState,
@@ -111,7 +109,12 @@ from wristctl.canbus.odrive import (
     RebootAction,
     SdoOpcode,
     SdoStatus,
+    commands,
+    feedback,
+    layout,
+    sdo,
 )
+from wristctl.canbus.odrive.endpoints import Endpoint, EndpointTable, virtual_endpoints
 from wristctl.config.motors import CYCLIC_MESSAGES, MotorSpec
 from wristctl.sim.config import ODriveModelSpec
 
@@ -157,10 +160,10 @@ _POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
 # The frames of every cycle, coded here instead of through the codec's general entry
 # points (its argument checks, a dataclass per decoded frame and can.Message's keyword
 # constructor cost more than the rest of a frame's handling).  tests/test_sim_axis.py
-# checks them against odrive.decode_set_input_pos / encode_encoder_estimates / encode_iq.
+# checks them against commands.decode_set_input_pos / encode_encoder_estimates / encode_iq.
 _SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
-_FF_SCALE = odrive.FF_SCALE
-_FLOAT32_MAX = odrive.FLOAT32_MAX
+_FF_SCALE = layout.FF_SCALE
+_FLOAT32_MAX = layout.FLOAT32_MAX
 _unpack_input_pos = struct.Struct("<fhh").unpack_from
 _pack_two_floats = struct.Struct("<ff").pack
 
@@ -182,7 +185,7 @@ def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
     a, b : float
         The two fields, in the command's units (rev and rev/s, A …).
     encode : callable
-        The codec's encoder of ``cmd`` (``odrive.encode_encoder_estimates`` …).
+        The codec's encoder of ``cmd`` (``feedback.encode_encoder_estimates`` …).
 
     Returns
     -------
@@ -191,7 +194,7 @@ def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
     """
     if not (-_FLOAT32_MAX <= a <= _FLOAT32_MAX and -_FLOAT32_MAX <= b <= _FLOAT32_MAX):
         return encode(node_id, a, b)
-    return odrive.data_frame((node_id << odrive.CMD_ID_BITS) | cmd, _pack_two_floats(a, b))
+    return layout.data_frame((node_id << layout.CMD_ID_BITS) | cmd, _pack_two_floats(a, b))
 
 
 @dataclass
@@ -483,12 +486,12 @@ class VirtualODriveAxis:
         which the serial number in it selects whatever its id."""
         if msg.is_extended_id or msg.is_error_frame:
             return False
-        node = msg.arbitration_id >> odrive.CMD_ID_BITS
+        node = msg.arbitration_id >> layout.CMD_ID_BITS
         if node == self.node_id:
             return True
-        if (msg.arbitration_id & odrive.CMD_ID_MASK) != Command.ADDRESS:
+        if (msg.arbitration_id & layout.CMD_ID_MASK) != Command.ADDRESS:
             return False
-        return node == odrive.BROADCAST_NODE_ID or not odrive.is_request(msg)
+        return node == layout.BROADCAST_NODE_ID or not commands.is_request(msg)
 
     def handle(self, msg: can.Message, t: float) -> list[can.Message]:
         """React to one frame received at ``t`` [s]; return the answers.
@@ -509,8 +512,8 @@ class VirtualODriveAxis:
             return []
         self.counters.received += 1
         aid = msg.arbitration_id
-        if (aid & odrive.CMD_ID_MASK == _SET_INPUT_POS_ID and msg.dlc == 8
-                and not msg.is_remote_frame and aid <= odrive.STANDARD_ID_MAX
+        if (aid & layout.CMD_ID_MASK == _SET_INPUT_POS_ID and msg.dlc == 8
+                and not msg.is_remote_frame and aid <= layout.STANDARD_ID_MAX
                 and len(msg.data) == 8):
             # The streaming setpoint (every frame of a cycle): what _command does with
             # decode_set_input_pos, without the codec's dataclass.
@@ -523,14 +526,14 @@ class VirtualODriveAxis:
             if self.config.input_mode == _TRAP_TRAJ:
                 self.trajectory_done = False
             return []
-        cmd = _COMMANDS.get(aid & odrive.CMD_ID_MASK)
+        cmd = _COMMANDS.get(aid & layout.CMD_ID_MASK)
         if cmd is None:
             self.counters.malformed += 1
             return []
-        if odrive.is_request(msg):
+        if commands.is_request(msg):
             self._last_feed = t
             return self._answer_request(msg, t)
-        if cmd in odrive.DRIVE_TO_HOST:
+        if cmd in layout.DRIVE_TO_HOST:
             # Another drive with our node id, or the echo of our own frame (a bus such
             # as udp_multicast delivers a sender's frames back to it): the firmware
             # ignores it, and it does not feed the watchdog.
@@ -546,7 +549,7 @@ class VirtualODriveAxis:
 
     def _answer_request(self, msg: can.Message, t: float) -> list[can.Message]:
         try:
-            _node, cmd = odrive.decode_request(msg)
+            _node, cmd = commands.decode_request(msg)
         except ValueError:
             self.counters.malformed += 1
             return []
@@ -564,32 +567,32 @@ class VirtualODriveAxis:
     def _command(self, cmd: Command, msg: can.Message, t: float) -> list[can.Message]:
         loop, cfg = self.loop, self.config
         if cmd is _SET_INPUT_POS:
-            sp = odrive.decode_set_input_pos(msg)
+            sp = commands.decode_set_input_pos(msg)
             loop.input_pos = sp.position_rev
             loop.input_vel = sp.velocity_ff_rev_s
             loop.input_torque = sp.torque_ff_Nm
             if cfg.input_mode == _TRAP_TRAJ:
                 self.trajectory_done = False
-        elif cmd in odrive.FLOAT_COMMANDS:
-            self._float_command(odrive.decode_float_command(msg))
+        elif cmd in commands.FLOAT_COMMANDS:
+            self._float_command(commands.decode_float_command(msg))
         elif cmd is Command.SET_AXIS_STATE:
-            self._request_state(odrive.decode_set_axis_state(msg).state, t)
+            self._request_state(commands.decode_set_axis_state(msg).state, t)
         elif cmd is Command.SET_CONTROLLER_MODE:
-            modes = odrive.decode_set_controller_mode(msg)
+            modes = commands.decode_set_controller_mode(msg)
             self._set_modes(modes.control_mode, modes.input_mode)
         elif cmd is Command.SET_LIMITS:
-            lim = odrive.decode_set_limits(msg)
+            lim = commands.decode_set_limits(msg)
             _positive("Set_Limits", lim.velocity_limit_rev_s, lim.current_limit_A)
             cfg.velocity_limit, cfg.current_limit = lim.velocity_limit_rev_s, lim.current_limit_A
         elif cmd is Command.CLEAR_ERRORS:
-            odrive.decode_clear_errors(msg)
+            commands.decode_clear_errors(msg)
             self.active_errors = AxisError.NONE
             self.disarm_reason = AxisError.NONE
         elif cmd is Command.ESTOP:
-            odrive.decode_estop(msg)
+            commands.decode_estop(msg)
             self._fault(AxisError.ESTOP_REQUESTED)
         elif cmd is Command.REBOOT:
-            action = odrive.decode_reboot(msg).action
+            action = commands.decode_reboot(msg).action
             if action == RebootAction.ENTER_DFU_MODE:
                 self.counters.unsupported += 1
                 return []
@@ -599,17 +602,17 @@ class VirtualODriveAxis:
                 self._saved = _Config.defaults(self.model)
             self.reboot(t)
         elif cmd is Command.ADDRESS:
-            addr = odrive.decode_address(msg)
+            addr = feedback.decode_address(msg)
             if addr.serial_number == self.serial_number:
-                odrive.NodeAddress(addr.node_id)
+                layout.NodeAddress(addr.node_id)
                 self.node_id = addr.node_id
         elif cmd is Command.RX_SDO:
-            return self._sdo(odrive.decode_rx_sdo(msg), t)
+            return self._sdo(sdo.decode_rx_sdo(msg), t)
         else:
             self.counters.unsupported += 1
         return []
 
-    def _float_command(self, c: odrive.FloatCommand) -> None:
+    def _float_command(self, c: commands.FloatCommand) -> None:
         loop, cfg = self.loop, self.config
         cmd = c.command
         if cmd is Command.SET_INPUT_VEL:
@@ -660,7 +663,7 @@ class VirtualODriveAxis:
         record, attr, check = _RW_ENDPOINTS[path]
         setattr(self.config if record == "config" else self.loop, attr, check(ep.path, value))
 
-    def _sdo(self, req: odrive.Sdo, t: float) -> list[can.Message]:
+    def _sdo(self, req: sdo.Sdo, t: float) -> list[can.Message]:
         ep = self.endpoints.by_id.get(req.endpoint_id)
         status = SdoStatus.OK
         value = bytes(4)
@@ -682,7 +685,7 @@ class VirtualODriveAxis:
             status = SdoStatus.BAD_VALUE  # wider than an SDO frame's 4 value bytes
         elif req.opcode == SdoOpcode.READ:
             try:
-                value = odrive.pack_sdo_value(self._endpoint_value(ep), ep.type)
+                value = sdo.pack_sdo_value(self._endpoint_value(ep), ep.type)
             except KeyError:
                 status = SdoStatus.UNKNOWN_ENDPOINT
         elif req.opcode == SdoOpcode.WRITE:
@@ -690,8 +693,8 @@ class VirtualODriveAxis:
                 status = SdoStatus.READ_ONLY
             else:
                 try:
-                    self._write_endpoint(ep, odrive.unpack_sdo_value(req.value, ep.type))
-                    value = odrive.pack_sdo_value(self._endpoint_value(ep), ep.type)
+                    self._write_endpoint(ep, sdo.unpack_sdo_value(req.value, ep.type))
+                    value = sdo.pack_sdo_value(self._endpoint_value(ep), ep.type)
                 except KeyError:
                     status = SdoStatus.READ_ONLY
                 except ValueError:
@@ -703,7 +706,7 @@ class VirtualODriveAxis:
             self.counters.sdo_errors += 1
         elif not answer:
             return []
-        return self._out(odrive.encode_tx_sdo(self.node_id, req.endpoint_id, value, status), t)
+        return self._out(sdo.encode_tx_sdo(self.node_id, req.endpoint_id, value, status), t)
 
     def _call(self, ep: Endpoint, args: bytes) -> bytes:
         """Call function endpoint ``ep`` with the packed ``args``; its packed outputs.
@@ -715,8 +718,8 @@ class VirtualODriveAxis:
         ValueError
             Arguments or outputs that do not fit the 4 value bytes.
         """
-        in_fmt = "<" + "".join(odrive.SDO_TYPES[a.type][1:] for a in ep.inputs
-                               if a.type in odrive.SDO_TYPES)
+        in_fmt = "<" + "".join(sdo.SDO_TYPES[a.type][1:] for a in ep.inputs
+                               if a.type in sdo.SDO_TYPES)
         if len(in_fmt) - 1 != len(ep.inputs) or struct.calcsize(in_fmt) > 4:
             raise ValueError(f"{ep.path}: arguments {ep.inputs} do not fit an SDO frame")
         values = struct.unpack_from(in_fmt, bytes(args))
@@ -724,7 +727,7 @@ class VirtualODriveAxis:
         if fn is None:
             raise KeyError(ep.path)
         results = fn(self, *values)
-        out_fmt = "<" + "".join(odrive.SDO_TYPES[a.type][1:] for a in ep.outputs)
+        out_fmt = "<" + "".join(sdo.SDO_TYPES[a.type][1:] for a in ep.outputs)
         if struct.calcsize(out_fmt) > 4:
             raise ValueError(f"{ep.path}: outputs {ep.outputs} do not fit an SDO frame")
         return (struct.pack(out_fmt, *results[:len(ep.outputs)]) + bytes(4))[:4]
@@ -788,29 +791,29 @@ class VirtualODriveAxis:
         n = self.node_id
         m = self.model
         if cmd is _HEARTBEAT:
-            msg = odrive.encode_heartbeat(n, int(self.axis_error), int(self.state),
+            msg = feedback.encode_heartbeat(n, int(self.axis_error), int(self.state),
                                           int(self.procedure_result), self.trajectory_done)
         elif cmd is _GET_ENCODER_ESTIMATES:
             msg = two_float_frame(n, cmd, self.position_turns - self.encoder_offset_turns,
-                                  self.velocity_turns_s, odrive.encode_encoder_estimates)
+                                  self.velocity_turns_s, feedback.encode_encoder_estimates)
         elif cmd is _GET_IQ:
             iq = self.torque_Nm / m.torque_constant_Nm_per_A
-            msg = two_float_frame(n, cmd, iq, iq, odrive.encode_iq)
+            msg = two_float_frame(n, cmd, iq, iq, feedback.encode_iq)
         elif cmd is Command.GET_TORQUES:
-            msg = odrive.encode_torques(n, self.torque_Nm, self.torque_Nm)
+            msg = feedback.encode_torques(n, self.torque_Nm, self.torque_Nm)
         elif cmd is Command.GET_ERROR:
-            msg = odrive.encode_error_status(n, int(self.active_errors), int(self.disarm_reason))
+            msg = feedback.encode_error_status(n, int(self.active_errors), int(self.disarm_reason))
         elif cmd is Command.GET_VERSION:
-            msg = odrive.encode_version(n, m.hardware_version, m.firmware_version)
+            msg = feedback.encode_version(n, m.hardware_version, m.firmware_version)
         elif cmd is Command.GET_TEMPERATURE:
-            msg = odrive.encode_temperature(n, self.fet_temperature_C, self.motor_temperature_C)
+            msg = feedback.encode_temperature(n, self.fet_temperature_C, self.motor_temperature_C)
         elif cmd is Command.GET_BUS_VOLTAGE_CURRENT:
-            msg = odrive.encode_bus_voltage_current(
+            msg = feedback.encode_bus_voltage_current(
                 n, m.bus_voltage_V, self.electrical_power_W / m.bus_voltage_V)
         elif cmd is Command.GET_POWERS:
-            msg = odrive.encode_powers(n, self.electrical_power_W, self.mechanical_power_W)
+            msg = feedback.encode_powers(n, self.electrical_power_W, self.mechanical_power_W)
         elif cmd is Command.ADDRESS:
-            msg = odrive.encode_address(n, self.serial_number)
+            msg = feedback.encode_address(n, self.serial_number)
         else:  # decode_request only lets REQUESTABLE commands through
             raise AssertionError(f"no answer for {cmd!r}")
         msg.timestamp = t
@@ -884,7 +887,7 @@ class VirtualODriveAxis:
                 timers.count[kind] = math.floor((t - timers.start) * rate + _TIME_EPS * rate) + 1
                 timers.advanced()
                 if not self.silent:
-                    out.append(self._frame(odrive.CYCLIC_COMMANDS[kind], t))
+                    out.append(self._frame(layout.CYCLIC_COMMANDS[kind], t))
 
     # ----------------------------------------------------------------- motor model
     def _integrate(self, t_end: float) -> None:
@@ -1175,7 +1178,7 @@ def _padded(msg: can.Message, cmd: Command) -> can.Message:
     the DLC, so clients that send the 4-byte Set_Axis_State of the ODrive examples or
     an empty Clear_Errors work on the real drive; they must work here too.
     """
-    want = odrive.DLC.get(cmd)
+    want = layout.DLC.get(cmd)
     if want is None or msg.dlc == want:
         return msg
     data = (bytes(msg.data) + bytes(8))[:want]

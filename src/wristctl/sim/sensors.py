@@ -22,6 +22,7 @@ import can
 import numpy as np
 
 from wristctl.canbus import odrive
+from wristctl.canbus.odrive import feedback, layout
 from wristctl.config._schema import Where, as_float, as_int, as_mapping
 
 
@@ -88,17 +89,17 @@ class SensorLayer:
         """The frame as the drive's sensors would report it (a new one if altered)."""
         if msg.is_extended_id or msg.is_remote_frame or not self.spec.active:
             return msg
-        if msg.arbitration_id >> odrive.CMD_ID_BITS not in self.node_ids:
+        if msg.arbitration_id >> layout.CMD_ID_BITS not in self.node_ids:
             return msg
-        cmd = msg.arbitration_id & odrive.CMD_ID_MASK
+        cmd = msg.arbitration_id & layout.CMD_ID_MASK
         if cmd == odrive.Command.GET_ENCODER_ESTIMATES and self.spec.encoder_counts_per_rev:
-            est = odrive.decode_encoder_estimates(msg)
-            out = odrive.encode_encoder_estimates(
+            est = feedback.decode_encoder_estimates(msg)
+            out = feedback.encode_encoder_estimates(
                 est.node_id, quantise_turns(est.position_rev, self.spec.encoder_counts_per_rev),
                 est.velocity_rev_s)
         elif cmd == odrive.Command.GET_IQ and self.spec.iq_noise_std_A > 0.0:
-            iq = odrive.decode_iq(msg)
-            out = odrive.encode_iq(iq.node_id, iq.iq_setpoint_A,
+            iq = feedback.decode_iq(msg)
+            out = feedback.encode_iq(iq.node_id, iq.iq_setpoint_A,
                                    iq.iq_measured_A + float(self._rng.normal(
                                        0.0, self.spec.iq_noise_std_A)))
         else:

@@ -39,9 +39,9 @@ import can
 import numpy as np
 
 from wristctl.canbus import mit, odrive
-from wristctl.canbus.endpoints import virtual_endpoints
 from wristctl.canbus.mit import DamiaoStatus
-from wristctl.canbus.odrive import AxisError
+from wristctl.canbus.odrive import AxisError, layout
+from wristctl.canbus.odrive.endpoints import virtual_endpoints
 from wristctl.clock import Clock, RealClock, SimClock
 from wristctl.config.motors import TWO_PI, MotorsConfig, MotorSpec, load_motors_config
 from wristctl.config.wrist import WristConfig, load_wrist_config, overlaid
@@ -455,9 +455,9 @@ class VirtualWrist:
             return False
         aid = msg.arbitration_id
         for m in self.motors.motors:
-            if m.protocol == "odrive" and aid >> odrive.CMD_ID_BITS == m.node_id:
+            if m.protocol == "odrive" and aid >> layout.CMD_ID_BITS == m.node_id:
                 try:
-                    return odrive.Command(aid & odrive.CMD_ID_MASK) not in odrive.DRIVE_TO_HOST
+                    return odrive.Command(aid & layout.CMD_ID_MASK) not in layout.DRIVE_TO_HOST
                 except ValueError:
                     return False
             if m.protocol == "mit" and aid == m.node_id:
@@ -475,7 +475,7 @@ class VirtualWrist:
         """
         aid = msg.arbitration_id
         routable = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame
-                        or aid & odrive.CMD_ID_MASK == _ADDRESS
+                        or aid & layout.CMD_ID_MASK == _ADDRESS
                         or aid == mit.DAMIAO_REGISTER_ID)
         if not routable:
             self._owners.clear()

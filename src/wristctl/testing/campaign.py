@@ -16,7 +16,8 @@ from typing import Any
 
 import can
 
-from wristctl.canbus.odrive import Command, arbitration_id
+from wristctl.canbus.odrive import Command
+from wristctl.canbus.odrive.layout import arbitration_id
 from wristctl.clock import SimClock
 from wristctl.control.rig import start_virtual_wrist
 from wristctl.control.session import Prepared, open_scene, plant_for_scene

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from wristctl.canbus.odrive import SDO_TYPES
+from wristctl.canbus.odrive.sdo import SDO_TYPES
 from wristctl.errors import ConfigError
 from wristctl.paths import default_config_dir, default_config_file
 
