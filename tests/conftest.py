@@ -206,13 +206,19 @@ class DriveThread:
 
 
 class FakeClock:
-    """A clock tests advance by hand [s]."""
+    """A :class:`~wristctl.clock.Clock` tests advance by hand [s]; its waits only
+    move the time."""
+
+    simulated = True
 
     def __init__(self, t: float = 100.0) -> None:
         self.t = t
 
-    def __call__(self) -> float:
+    def now(self) -> float:
         return self.t
+
+    def sleep_until(self, deadline: float) -> None:
+        self.t = max(self.t, deadline)
 
     def advance(self, dt: float) -> None:
         self.t += dt

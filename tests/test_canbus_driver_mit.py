@@ -50,7 +50,7 @@ class Rig:
         """The motor answers every frame the host sent; the host takes in the answers."""
         for msg in iter(lambda: self.motor_bus.recv(timeout=0.0), None):
             self.seen.append(msg)
-            for reply in self.motor.handle(msg, self.clock()):
+            for reply in self.motor.handle(msg, self.clock.now()):
                 self.motor_bus.send(reply)
         self.driver.poll()
 
@@ -74,7 +74,7 @@ def make_rig(virtual_bus, fake_clock) -> Iterator:
         host, motor_bus = virtual_bus(), virtual_bus()
         stack.extend([host, motor_bus])
         vm = VirtualMitMotor(cfg.motors[0], replace(SIM.mit, timeout_s=timeout_s),
-                             t0=fake_clock())
+                             t0=fake_clock.now())
         return Rig(MotorDriver(host, cfg, clock=fake_clock), vm, motor_bus, fake_clock, [])
 
     yield make
@@ -90,7 +90,7 @@ def test_ak_error_code_and_temperature_reach_the_fault_text(make_rig):
     assert (s.mit_error, s.temperature_C, s.faulted, s.error_text) == (
         CubeMarsError.NONE, 25.0, False, "no error (driver 25 °C)")
     rig.motor.temperature_C = 92.0
-    rig.motor.raise_fault(CubeMarsError.OVER_TEMPERATURE, rig.clock())
+    rig.motor.raise_fault(CubeMarsError.OVER_TEMPERATURE, rig.clock.now())
     rig.driver.send_setpoints([0.2])
     rig.exchange()
     s = rig.driver.state("W")
@@ -152,7 +152,7 @@ def test_damiao_lost_communication_is_recovered_by_clear_error(make_rig):
 
 def test_clear_faults_sends_clear_error_to_damiao_and_nothing_to_cubemars(make_rig):
     rig = make_rig("DM4310")
-    rig.motor.raise_fault(DamiaoStatus.OVER_CURRENT, rig.clock())
+    rig.motor.raise_fault(DamiaoStatus.OVER_CURRENT, rig.clock.now())
     rig.driver.clear_faults()
     rig.exchange()
     assert rig.specials() == [SpecialCommand.CLEAR_ERROR]
@@ -190,7 +190,7 @@ class _ExchangeClock:
         self.rig.clock.t = max(self.rig.clock.t, deadline)
         for msg in iter(lambda: self.rig.motor_bus.recv(timeout=0.0), None):
             self.rig.seen.append(msg)
-            for reply in self.rig.motor.handle(msg, self.rig.clock()):
+            for reply in self.rig.motor.handle(msg, self.rig.clock.now()):
                 self.rig.motor_bus.send(reply)
 
 

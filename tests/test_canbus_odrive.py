@@ -155,24 +155,23 @@ def test_get_torques_golden():
 
 
 @pytest.mark.parametrize(
-    ("cmd", "maker", "arbitration_id"),
+    ("cmd", "arbitration_id"),
     [
-        (Command.HEARTBEAT, commands.request_heartbeat, 0x21),
-        (Command.GET_ERROR, commands.request_error, 0x23),
-        (Command.GET_ENCODER_ESTIMATES, commands.request_encoder_estimates, 0x29),
-        (Command.GET_IQ, commands.request_iq, 0x34),
-        (Command.GET_TORQUES, commands.request_torques, 0x3C),
+        (Command.HEARTBEAT, 0x21),
+        (Command.GET_ERROR, 0x23),
+        (Command.GET_ENCODER_ESTIMATES, 0x29),
+        (Command.GET_IQ, 0x34),
+        (Command.GET_TORQUES, 0x3C),
     ],
 )
-def test_rtr_requests(cmd, maker, arbitration_id):
-    msg = maker(1)
+def test_rtr_requests(cmd, arbitration_id):
+    msg = commands.encode_request(1, cmd)
     assert msg.is_remote_frame is True
     assert msg.is_extended_id is False
     assert msg.arbitration_id == arbitration_id
     assert msg.dlc == 8  # the answer's length
     assert bytes(msg.data) == b""
     assert commands.decode_request(msg) == (1, cmd)
-    assert commands.encode_request(1, cmd).equals(msg, timestamp_delta=None)
 
 
 def test_only_get_frames_are_requestable():
@@ -355,7 +354,7 @@ def test_address_version_and_reboot_golden():
     msg = feedback.encode_version(2, (4, 4, 58), (0, 6, 10))
     assert (msg.arbitration_id, bytes(msg.data).hex()) == (0x40, "0204043a00060a00")
     assert commands.encode_reboot(1, odrive.RebootAction.ERASE_CONFIGURATION).data == b"\x02"
-    req = commands.request_address()
+    req = commands.encode_request(layout.BROADCAST_NODE_ID, Command.ADDRESS)
     assert (req.arbitration_id, req.is_remote_frame) == (0x3F << 5 | 0x06, True)
 
 

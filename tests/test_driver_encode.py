@@ -1,5 +1,6 @@
-"""The per-cycle setpoint encode (one validation, a precompiled struct, folded
-conversion constants) gives the checked path's bytes and refuses what it refuses."""
+"""The per-cycle setpoint encode (one range check, a precompiled struct) gives the
+DBC's bytes and refuses what the frame cannot carry; the adapters and the driver's
+frame routes give the general paths' answers."""
 
 from __future__ import annotations
 
@@ -9,23 +10,34 @@ import struct
 import uuid
 
 import can
+import cantools
 import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from wristctl.canbus import odrive
-from wristctl.canbus.axes import AxisAdapter, ODriveAxis
+from conftest import FakeClock
+from wristctl.canbus.axes import ODriveAxis
 from wristctl.canbus.driver import MotorDriver
-from wristctl.canbus.odrive import commands, feedback, layout
+from wristctl.canbus.odrive import Command, commands, feedback, layout
 from wristctl.config.motors import load_motors_config
+from wristctl.paths import default_config_file
+
+INT16 = range(-(1 << 15), 1 << 15)
 
 
-def checked_set_input_pos(node: int, pos: float, vel: float, trq: float) -> bytes:
-    """Set_Input_Pos as the codec built it before the fast path: every field checked."""
-    data = struct.pack("<fhh", odrive._float32("position_rev", pos),
-                       odrive._fixed_int16("velocity_ff_rev_s", vel, "rev/s"),
-                       odrive._fixed_int16("torque_ff_Nm", trq, "N·m"))
-    return bytes(odrive._data(node, odrive.Command.SET_INPUT_POS, data).data)
+@pytest.fixture(scope="module")
+def set_input_pos_dbc() -> cantools.database.Message:
+    db = cantools.database.load_file(str(default_config_file("odrive_cansimple.dbc")),
+                                     database_format="dbc")
+    return db.get_message_by_frame_id(layout.arbitration_id(1, Command.SET_INPUT_POS))
+
+
+def fixed_raw(value: float) -> int | None:
+    """The int16 x 0.001 field of ``value`` rounded to nearest, None when it cannot carry it."""
+    scaled = value / layout.FF_SCALE
+    if not math.isfinite(scaled) or round(scaled) not in INT16:
+        return None
+    return round(scaled)
 
 
 anything = st.floats(allow_nan=True, allow_infinity=True)
@@ -34,17 +46,28 @@ anything = st.floats(allow_nan=True, allow_infinity=True)
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 63), st.one_of(anything, st.floats(-1e3, 1e3)),
        st.one_of(anything, st.floats(-40.0, 40.0)), st.one_of(anything, st.floats(-40.0, 40.0)))
-def test_set_input_pos_matches_the_checked_encode(node, pos, vel, trq) -> None:
-    try:
-        want = checked_set_input_pos(node, pos, vel, trq)
-    except ValueError as exc:
-        with pytest.raises(ValueError, match=str(exc).split(" ")[0]):
+@example(1, 0.0, 0.0, 1.797693134862316e305)  # finite, but past the float range once scaled
+@example(1, 3.5e38, 0.0, 0.0)  # finite, but past float32
+@example(1, 0.0, 32.7675, -32.7685)  # the int16 fields' edges, rounded
+def test_set_input_pos_is_the_dbc_frame_or_refused(set_input_pos_dbc, node, pos, vel,
+                                                   trq) -> None:
+    """Valid (finite, position within float32, feed-forwards within int16 x 0.001 once
+    rounded): cantools' bytes of the DBC message; otherwise a ValueError naming the field."""
+    raw_vel, raw_trq = fixed_raw(vel), fixed_raw(trq)
+    bad = [name for name, ok in (("position_rev", math.isfinite(pos)
+                                  and abs(pos) <= layout.FLOAT32_MAX),
+                                 ("velocity_ff_rev_s", raw_vel is not None),
+                                 ("torque_ff_Nm", raw_trq is not None)) if not ok]
+    if bad:
+        with pytest.raises(ValueError, match=bad[0]):
             commands.encode_set_input_pos(node, pos, vel, trq)
         return
     msg = commands.encode_set_input_pos(node, pos, vel, trq)
+    want = set_input_pos_dbc.encode({"Input_Pos": pos, "Vel_FF": raw_vel,
+                                     "Torque_FF": raw_trq}, scaling=False, strict=True)
     assert bytes(msg.data) == want
     assert (msg.arbitration_id, msg.dlc, msg.is_extended_id, msg.is_remote_frame) == (
-        node << 5 | 0x0C, 8, False, False)
+        layout.arbitration_id(node, Command.SET_INPUT_POS), 8, False, False)
 
 
 @pytest.mark.parametrize("node", [-1, 64, 1.0, True])
@@ -58,7 +81,7 @@ def test_set_input_pos_checks_the_node_id(node) -> None:
 def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e) -> None:
     cfg = load_motors_config()
     for spec in cfg.motors:
-        axis = ODriveAxis(spec, lambda: 0.0, cfg)
+        axis = ODriveAxis(spec, FakeClock(0.0), cfg)
         p_ = min(max(p, spec.position_min), spec.position_max)
         v_ = max(-spec.velocity_limit, min(v, spec.velocity_limit))
         msg, clamped, nudged = axis.setpoint(p_, v_, e)
@@ -71,7 +94,7 @@ def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e) -> None:
 def test_adapter_setpoint_refuses_with_the_limit_in_the_message() -> None:
     cfg = load_motors_config()
     spec = cfg.motors[0]
-    axis = ODriveAxis(spec, lambda: 0.0, cfg)
+    axis = ODriveAxis(spec, FakeClock(0.0), cfg)
     with pytest.raises(ValueError, match="outside its limits"):
         axis.setpoint(spec.position_max + 1.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="exceeds its limit"):
@@ -91,36 +114,12 @@ def test_mit_command_word_is_the_byte_layout(p, v, kp, kd, t) -> None:
     assert mit._pack_command(p, v, kp, kd, t) == want
 
 
-@settings(max_examples=300, deadline=None)
-@given(st.one_of(anything, st.floats(-2.0, 2.0)), st.one_of(anything, st.floats(-40.0, 40.0)),
-       st.one_of(anything, st.floats(-1e3, 1e3)))
-@example(0.0, 0.0, 1.797693134862316e305)  # finite, but past the float range once scaled
-def test_odrive_setpoint_fast_path_is_the_generic_path(p, v, e) -> None:
-    """ODriveAxis.setpoint (conversions and encode in one call) gives the bytes of the
-    generic adapter path and refuses what it refuses, for any float."""
-    cfg = load_motors_config()
-    for spec in cfg.motors:
-        if spec.protocol != "odrive":
-            continue
-        axis = ODriveAxis(spec, lambda: 0.0, cfg)
-        try:
-            want = AxisAdapter.setpoint(axis, p, v, e)
-        except (ValueError, OverflowError) as exc:
-            with pytest.raises(type(exc)):
-                axis.setpoint(p, v, e)
-            continue
-        msg, clamped, nudged = axis.setpoint(p, v, e)
-        assert bytes(msg.data) == bytes(want[0].data) and (clamped, nudged) == want[1:]
-        assert (msg.arbitration_id, msg.dlc, msg.is_extended_id, msg.is_remote_frame) == (
-            want[0].arbitration_id, want[0].dlc, False, False)
-
-
 frames = st.builds(
     lambda aid, data, ext, rtr, err: can.Message(
         arbitration_id=aid, data=data, is_extended_id=ext, is_remote_frame=rtr,
         is_error_frame=err, dlc=len(data)),
     st.one_of(st.integers(0, 0x7FF), st.sampled_from(
-        [(n << 5) | int(c) for n in range(8) for c in odrive.Command])),
+        [(n << 5) | int(c) for n in range(8) for c in Command])),
     st.binary(min_size=0, max_size=8), st.booleans(), st.just(False) | st.booleans(),
     st.just(False) | st.booleans())
 
@@ -135,8 +134,8 @@ def test_handle_routes_like_the_general_path(msgs) -> None:
     channel = f"wristctl-routes-{uuid.uuid4().hex}"  # handle() never touches the bus
     with can.Bus(interface="virtual", channel=channel) as a, \
             can.Bus(interface="virtual", channel=channel) as b:
-        fast = MotorDriver(a, cfg, clock=lambda: 1.0)
-        general = MotorDriver(b, cfg, clock=lambda: 1.0)
+        fast = MotorDriver(a, cfg, clock=FakeClock(1.0))
+        general = MotorDriver(b, cfg, clock=FakeClock(1.0))
         general._odrive_routes = {}
         for m in msgs:
             assert fast.handle(m) == general.handle(m)
@@ -166,7 +165,7 @@ def test_encoder_frame_parse_is_the_codecs(which, data, ext, rtr, dlc) -> None:
     other, cmd = which
     msg = can.Message(arbitration_id=((spec.node_id + other) << 5) | cmd, data=data,
                       is_extended_id=ext, is_remote_frame=rtr, dlc=dlc)
-    axis = ODriveAxis(spec, lambda: 2.0, cfg)
+    axis = ODriveAxis(spec, FakeClock(2.0), cfg)
     try:
         _, pos, vel = feedback.unpack_encoder_estimates(msg)
     except ValueError as exc:

@@ -140,8 +140,8 @@ def test_iq_and_torque_answer_the_load() -> None:
     ax.load_torque_Nm = 0.05
     enable(ax)
     stream(ax, 0.0, 1.0, 0.0)
-    (iq_msg,) = ax.handle(commands.request_iq(1), 1.0)
-    (tq_msg,) = ax.handle(commands.request_torques(1), 1.0)
+    (iq_msg,) = ax.handle(commands.encode_request(1, Command.GET_IQ), 1.0)
+    (tq_msg,) = ax.handle(commands.encode_request(1, Command.GET_TORQUES), 1.0)
     iq, tq = feedback.decode_iq(iq_msg), feedback.decode_torques(tq_msg)
     # At rest the integrator holds the load: τ = load, Iq = τ / Kt.
     assert tq.torque_estimate_Nm == pytest.approx(0.05, rel=1e-3)
@@ -151,15 +151,14 @@ def test_iq_and_torque_answer_the_load() -> None:
 
 def test_rtr_requests_are_answered_with_the_requested_frame() -> None:
     ax = axis()
-    for req, cmd in [(commands.request_heartbeat(1), Command.HEARTBEAT),
-                     (commands.request_error(1), Command.GET_ERROR),
-                     (commands.request_encoder_estimates(1), Command.GET_ENCODER_ESTIMATES),
-                     (commands.request_iq(1), Command.GET_IQ),
-                     (commands.request_torques(1), Command.GET_TORQUES)]:
+    for cmd in (Command.HEARTBEAT, Command.GET_ERROR, Command.GET_ENCODER_ESTIMATES,
+                Command.GET_IQ, Command.GET_TORQUES):
+        req = commands.encode_request(1, cmd)
         (ans,) = ax.handle(req, 0.01)
         assert ans.arbitration_id == (1 << 5) | cmd and not ans.is_remote_frame
         assert ans.timestamp == 0.01
-    assert ax.handle(commands.request_heartbeat(2), 0.01) == []  # another node's request
+    # another node's request
+    assert ax.handle(commands.encode_request(2, Command.HEARTBEAT), 0.01) == []
     assert ax.counters.rtr_answered == 5
 
 
@@ -168,7 +167,7 @@ def test_errors_disarm_and_clear_errors_rearms() -> None:
     enable(ax)
     ax.raise_error(AxisError.DRV_FAULT, 0.1)
     assert ax.state is AxisState.IDLE
-    (err,) = ax.handle(commands.request_error(1), 0.1)
+    (err,) = ax.handle(commands.encode_request(1, Command.GET_ERROR), 0.1)
     status = feedback.decode_error_status(err)
     assert status.active_errors == AxisError.DRV_FAULT == status.disarm_reason
     hb = heartbeats(ax.advance(0.3))[-1]
@@ -220,7 +219,7 @@ def test_reboot_is_silent_then_idle_with_errors_cleared(encoder: str, reads_zero
     ax.raise_error(AxisError.DRV_FAULT, 1.0)
     ax.reboot(1.0)
     assert ax.advance(1.49) == []  # silent while booting
-    assert ax.handle(commands.request_heartbeat(1), 1.2) == []
+    assert ax.handle(commands.encode_request(1, Command.HEARTBEAT), 1.2) == []
     frames = ax.advance(1.6)
     hb = heartbeats(frames)
     assert hb and hb[0].axis_state is AxisState.IDLE and hb[0].axis_error == 0
@@ -269,13 +268,13 @@ def test_trap_traj_reaches_the_target_and_sets_trajectory_done() -> None:
     peak = 0.0
     t = 0.0
     while t < 0.15:  # keep the watchdog fed with a harmless RTR
-        ax.handle(commands.request_heartbeat(1), t)
+        ax.handle(commands.encode_request(1, Command.HEARTBEAT), t)
         t += 0.01
         ax.advance(t)
         peak = max(peak, ax.loop.vel_setpoint)
     assert peak <= SIM.odrive.trap_traj_velocity_rev_s + 1e-9
     while t < 1.0:
-        ax.handle(commands.request_heartbeat(1), t)
+        ax.handle(commands.encode_request(1, Command.HEARTBEAT), t)
         t += 0.01
         ax.advance(t)
     assert ax.trajectory_done

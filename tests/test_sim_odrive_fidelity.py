@@ -81,7 +81,8 @@ def test_every_get_message_answers_rtr_and_an_empty_data_frame(cmd: Command, how
 
 def test_version_bus_power_and_temperature_answers_hold_their_physics() -> None:
     ax = axis()
-    ver = feedback.decode_version(ax.handle(commands.request_version(1), 0.0)[0])
+    ver = feedback.decode_version(
+        ax.handle(commands.encode_request(1, Command.GET_VERSION), 0.0)[0])
     assert ver.protocol_version == 2 and ver.fw_version == SIM.odrive.firmware_version
     enable(ax)
     # Hold 0.02 rev against a load: the motor supplies torque, the bus supplies power.
@@ -90,17 +91,19 @@ def test_version_bus_power_and_temperature_answers_hold_their_physics() -> None:
     tau = ax.torque_Nm
     assert tau == pytest.approx(0.3, rel=1e-3)  # the integrator carries the load at rest
     iq = tau / SIM.odrive.torque_constant_Nm_per_A
-    pw = feedback.decode_powers(ax.handle(commands.request_powers(1), t)[0])
+    pw = feedback.decode_powers(ax.handle(commands.encode_request(1, Command.GET_POWERS), t)[0])
     loss = 1.5 * SIM.odrive.phase_resistance_ohm * iq ** 2
     assert pw.electrical_power_W == pytest.approx(pw.mechanical_power_W + loss, rel=1e-5)
     assert abs(pw.mechanical_power_W) < 1e-3 * loss  # at rest: no mechanical work
-    bus = feedback.decode_bus_voltage_current(ax.handle(commands.request_bus_voltage_current(1), t)[0])
+    bus = feedback.decode_bus_voltage_current(
+        ax.handle(commands.encode_request(1, Command.GET_BUS_VOLTAGE_CURRENT), t)[0])
     assert bus.bus_voltage_V == SIM.odrive.bus_voltage_V
     assert bus.bus_current_A * bus.bus_voltage_V == pytest.approx(pw.electrical_power_W, rel=1e-5)
     # Heating: after a time constant the rise is 1 - 1/e of its steady state loss * R_th.
     t = run(ax, t, t + SIM.odrive.thermal_time_constant_s, lambda: commands.encode_set_input_pos(
         1, 0.02), dt=0.05)
-    temp = feedback.decode_temperature(ax.handle(commands.request_temperature(1), t)[0])
+    temp = feedback.decode_temperature(
+        ax.handle(commands.encode_request(1, Command.GET_TEMPERATURE), t)[0])
     rise = temp.motor_temperature_C - SIM.odrive.ambient_temperature_C
     steady = loss * SIM.odrive.motor_thermal_resistance_K_per_W
     assert rise == pytest.approx(steady * (1.0 - math.exp(-1.0)), rel=0.02)
@@ -203,7 +206,8 @@ def test_set_absolute_position_rereads_the_estimate_without_moving() -> None:
 
 def test_address_discovery_and_node_id_assignment() -> None:
     ax = axis()
-    (answer,) = ax.handle(commands.request_address(), 0.0)  # broadcast 0x3F
+    broadcast = commands.encode_request(layout.BROADCAST_NODE_ID, Command.ADDRESS)  # id 0x3F
+    (answer,) = ax.handle(broadcast, 0.0)
     addr = feedback.decode_address(answer)
     assert addr == feedback.Address(1, SIM.odrive.serial_number_base + 1)
     assert answer.arbitration_id == layout.arbitration_id(1, Command.ADDRESS)
@@ -211,8 +215,9 @@ def test_address_discovery_and_node_id_assignment() -> None:
     assert ax.node_id == 1
     ax.handle(feedback.encode_address(9, addr.serial_number), 0.0)
     assert ax.node_id == 9
-    assert ax.handle(commands.request_heartbeat(1), 0.0) == []
-    assert feedback.decode_heartbeat(ax.handle(commands.request_heartbeat(9), 0.0)[0]).node_id == 9
+    assert ax.handle(commands.encode_request(1, Command.HEARTBEAT), 0.0) == []
+    answer = ax.handle(commands.encode_request(9, Command.HEARTBEAT), 0.0)[0]
+    assert feedback.decode_heartbeat(answer).node_id == 9
 
 
 def sdo_read(ax: VirtualODriveAxis, path: str, t: float = 0.0) -> object:
@@ -358,7 +363,7 @@ def test_no_frame_stops_the_wrist_from_serving(virtual_bus: Callable[..., can.Bu
             pass
         for n, name in ((1, "M1"), (2, "M2"), (3, "M3")):
             node = wrist.drive(name).node_id  # a random Address frame may have renamed it
-            host.send(commands.request_heartbeat(node))
+            host.send(commands.encode_request(node, Command.HEARTBEAT))
             clock.advance(0.001)
             answers = []
             while (m := host.recv(0.0)) is not None:

@@ -29,6 +29,7 @@ from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feed
 from wristctl.errors import DriveFault
 
 if TYPE_CHECKING:
+    from wristctl.clock import Clock
     from wristctl.config.motors import MotorsConfig, MotorSpec
 
 TWO_PI = 2.0 * math.pi
@@ -217,7 +218,6 @@ def state_name(state: AxisState | int | None) -> str:
     return getattr(state, "name", str(state))
 
 
-_INT16_MIN, _INT16_MAX = -(1 << 15), (1 << 15) - 1
 # TxSdo answers kept per endpoint (a read-back needs the last few).
 _SDO_REPLIES_KEPT = 16
 _unpack_two_floats = struct.Struct("<ff").unpack
@@ -232,28 +232,23 @@ class AxisAdapter:
     Parameters
     ----------
     spec : MotorSpec
-    clock : callable
-        Returns the current time [s]; stamps the feedback.
+    clock : Clock
+        Stamps the feedback (:meth:`Clock.now`).
     """
 
     protocol = ""
 
-    def __init__(self, spec: MotorSpec, clock: object) -> None:
+    def __init__(self, spec: MotorSpec, clock: Clock) -> None:
         self.spec = spec
         self.state = self._new_state(spec)
         self.where = where(spec)
         self.setpoint_what = f"setpoint to {self.where}"
-        self._clock = clock
+        self._now = clock.now
         self.enable_mark: int | None = None  # feedback count at the enable request
         self.disable_mark: int | None = None  # feedback count at the disable request
-        # The setpoint's limits and joint → motor conversion, read once (spec is frozen).
+        # The setpoint's limits, read once (spec is frozen).
         self._pmin, self._pmax = spec.position_min, spec.position_max
         self._vlim = spec.velocity_limit
-        self._sign = spec.sign
-        self._k_turns = spec.sign * spec.turns_per_joint_unit
-        self._offset_turns = spec.zero_offset_turns
-        self._k_torque = TWO_PI * spec.turns_per_joint_unit
-        self._tpj = spec.turns_per_joint_unit
 
     @staticmethod
     def _new_state(spec: MotorSpec) -> MotorState:
@@ -312,25 +307,20 @@ class AxisAdapter:
         ValueError
             Outside the motor's position or velocity limit, or overflowing a field.
         """
-        if self._pmin <= p <= self._pmax and abs(v) <= self._vlim:
-            # The MotorSpec conversions on plain floats, constants folded (the same
-            # operations in the same order, so the same values).
-            k = self._k_turns
-            return self._encode(k * p + self._offset_turns, k * v,
-                                self._sign * e / self._k_torque)
         spec = self.spec
-        if not spec.position_min <= p <= spec.position_max:
+        if not self._pmin <= p <= self._pmax:
             u = spec.joint_unit
             raise ValueError(
                 f"position of {spec.name} = {p} {u} is outside its limits "
                 f"[{spec.position_min}, {spec.position_max}] {u}"
             )
-        if abs(v) > spec.velocity_limit:
+        if abs(v) > self._vlim:
             u = spec.joint_unit
             raise ValueError(
                 f"velocity of {spec.name} = {v} {u}/s exceeds its limit "
                 f"±{spec.velocity_limit} {u}/s"
             )
+        # MotorSpec's conversions, then the protocol's one checked encode.
         return self._encode(spec.turns_from_joint(p), spec.turns_s_from_joint_velocity(v),
                             spec.torque_from_effort(e))
 
@@ -369,11 +359,10 @@ class AxisAdapter:
         s = self.state
         s.position_turns = turns
         s.velocity_turns_s = turns_s
-        # MotorSpec.joint_from_turns / joint_velocity_from_turns_s on floats, inlined.
-        s.position = self._sign * (turns - self._offset_turns) / self._tpj
-        s.velocity = self._sign * turns_s / self._tpj
+        s.position = self.spec.joint_from_turns(turns)
+        s.velocity = self.spec.joint_velocity_from_turns_s(turns_s)
         s.position_updates += 1
-        s.t_position = self._clock()  # type: ignore[operator]
+        s.t_position = self._now()
         return s
 
 
@@ -383,7 +372,7 @@ class ODriveAxis(AxisAdapter):
     Parameters
     ----------
     spec : MotorSpec
-    clock : callable
+    clock : Clock
     config : MotorsConfig
         The controller and input modes sent at enable.
 
@@ -397,11 +386,10 @@ class ODriveAxis(AxisAdapter):
 
     protocol = "odrive"
 
-    def __init__(self, spec: MotorSpec, clock: object, config: MotorsConfig) -> None:
+    def __init__(self, spec: MotorSpec, clock: Clock, config: MotorsConfig) -> None:
         super().__init__(spec, clock)
         self._config = config
         self._node = spec.node_id
-        self._setpoint_id = commands.set_input_pos_id(spec.node_id)
         self._encoder_id = layout.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
         self._sdo_replies: dict[int, deque[tuple[int, bytes]]] = {}
         self._sdo_counts: dict[int, int] = {}
@@ -476,7 +464,7 @@ class ODriveAxis(AxisAdapter):
 
     def version_request(self) -> can.Message:
         """The RTR Get_Version request."""
-        return commands.request_version(self.spec.node_id)
+        return commands.encode_request(self.spec.node_id, Command.GET_VERSION)
 
     def request_frames(self, cmds: Iterable[Command]) -> list[tuple[can.Message, str]]:
         return [(commands.encode_request(self.spec.node_id, cmd), f"{cmd.name} request")
@@ -484,29 +472,6 @@ class ODriveAxis(AxisAdapter):
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         return (commands.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
-
-    def setpoint(self, p: float, v: float, e: float) -> Setpoint:
-        """One cycle's Set_Input_Pos frame (see :meth:`AxisAdapter.setpoint`).
-
-        The control tick's path in one call: the unit conversions and
-        :func:`commands.encode_set_input_pos`'s fast path on plain floats, the same
-        operations in the same order (so the same bytes); anything it does not accept
-        takes the checked path, which says what is wrong.
-        """
-        if type(p) is float and type(v) is float and type(e) is float and math.isfinite(e) \
-                and self._pmin <= p <= self._pmax and abs(v) <= self._vlim:
-            k = self._k_turns
-            pos = k * p + self._offset_turns
-            try:
-                vel = round(k * v / layout.FF_SCALE)
-                trq = round(self._sign * e / self._k_torque / layout.FF_SCALE)
-            except OverflowError:  # a finite value that scales past the float range
-                vel = trq = _INT16_MAX + 1
-            if (abs(pos) <= layout.FLOAT32_MAX and _INT16_MIN <= vel <= _INT16_MAX
-                    and _INT16_MIN <= trq <= _INT16_MAX):
-                return (layout.data_frame(self._setpoint_id,
-                                          commands.pack_set_input_pos(pos, vel, trq)), (), ())
-        return super().setpoint(p, v, e)
 
     def feedback_count(self) -> int:
         return self.state.heartbeats
@@ -541,7 +506,7 @@ class ODriveAxis(AxisAdapter):
         s.procedure_result = hb.procedure_result
         s.trajectory_done = hb.trajectory_done
         s.heartbeats += 1
-        s.t_heartbeat = self._clock()  # type: ignore[operator]
+        s.t_heartbeat = self._now()
         if self.disable_mark is not None and hb.axis_state == AxisState.IDLE:
             self._idle_since_mark = True
 
@@ -588,14 +553,14 @@ class ODriveAxis(AxisAdapter):
         s = self.state
         s.active_errors = err.active_errors
         s.disarm_reason = err.disarm_reason
-        s.t_error = self._clock()  # type: ignore[operator]
+        s.t_error = self._now()
 
     def _on_iq(self, msg: can.Message) -> None:
         _, sp, meas = feedback.unpack_iq(msg)
         s = self.state
         s.iq_setpoint_A = sp
         s.iq_measured_A = meas
-        s.t_iq = self._clock()  # type: ignore[operator]
+        s.t_iq = self._now()
 
     def _on_torques(self, msg: can.Message) -> None:
         tq = feedback.decode_torques(msg)
@@ -603,7 +568,7 @@ class ODriveAxis(AxisAdapter):
         s.torque_target_Nm = tq.torque_target_Nm
         s.torque_estimate_Nm = tq.torque_estimate_Nm
         s.effort = self.spec.effort_from_torque(tq.torque_estimate_Nm)
-        s.t_torques = self._clock()  # type: ignore[operator]
+        s.t_torques = self._now()
 
 
 class MitAxis(AxisAdapter):
@@ -611,11 +576,12 @@ class MitAxis(AxisAdapter):
 
     protocol = "mit"
 
-    def __init__(self, spec: MotorSpec, clock: object) -> None:
+    def __init__(self, spec: MotorSpec, clock: Clock) -> None:
         super().__init__(spec, clock)
         model = spec.mit_model
         assert model is not None and spec.kp_Nm_per_rad is not None
         assert spec.kd_Nm_s_per_rad is not None
+        self._kp, self._kd = spec.kp_Nm_per_rad, spec.kd_Nm_s_per_rad
         self.model = model
         self.damiao = model.reply_layout is mit.ReplyLayout.DAMIAO
         # The id a reply carries: DAMIAO sends only the low nibble back.
@@ -660,7 +626,7 @@ class MitAxis(AxisAdapter):
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         spec = self.spec
         enc = mit.encode_command(spec.node_id, self.model, turns * TWO_PI, turns_s * TWO_PI,
-                                 spec.kp_Nm_per_rad, spec.kd_Nm_s_per_rad,  # type: ignore[arg-type]
+                                 self._kp, self._kd,
                                  torque_Nm)
         return enc.message, enc.clamped, enc.nudged
 
@@ -693,7 +659,7 @@ class MitAxis(AxisAdapter):
         s.temperature_C = reply.temperature_C
         s.mos_temperature_C = reply.mos_temperature_C
         s.rotor_temperature_C = reply.rotor_temperature_C
-        s.t_torques = self._clock()  # type: ignore[operator]
+        s.t_torques = self._now()
         s.frames += 1
         return True
 

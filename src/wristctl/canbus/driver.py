@@ -56,10 +56,10 @@ from wristctl.canbus.odrive.endpoints import (
     load_endpoints,
     version_text,
 )
+from wristctl.clock import Clock, RealClock
 from wristctl.errors import CommunicationError, ConfigError, DriveFault, InputError
 
 if TYPE_CHECKING:
-    from wristctl.clock import Clock
     from wristctl.config.motors import MotorsConfig
 
 __all__ = ["BusLoadError", "DriveCheck", "DriverCounters", "EnableTimeout",
@@ -367,10 +367,11 @@ class MotorDriver:
         An open bus; the driver never closes it.
     config : MotorsConfig
         The motors, in the order of positional setpoint arrays.
-    clock : callable, optional
-        Returns the current time [s]; stamps feedback and judges staleness.
-        Defaults to ``time.monotonic``; pass a simulated clock in tests and
-        simulations.
+    clock : Clock, optional
+        Stamps feedback and judges staleness (:meth:`Clock.now`).  Default a
+        :class:`~wristctl.clock.RealClock`; pass the run's clock (a
+        :class:`~wristctl.clock.SimClock` in tests and simulations), the one its
+        waits (:meth:`await_enabled`, :meth:`shut_down`) are given.
     endpoints : EndpointTable, optional
         The drives' SDO endpoint table (``odrive_endpoints.json`` in use when None:
         the configuration folder's, else the virtual ODrive's, whose ids address
@@ -412,13 +413,14 @@ class MotorDriver:
         bus: can.BusABC,
         config: MotorsConfig,
         *,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Clock | None = None,
         endpoints: EndpointTable | None = None,
         drive_watchdog: bool = True,
     ) -> None:
         self._bus = bus
         self.config = config
-        self._clock = clock
+        self._clock: Clock = RealClock() if clock is None else clock
+        self._now = self._clock.now
         self.drive_watchdog = bool(drive_watchdog)
         self.endpoints: EndpointTable | None = None
         if self.drive_watchdog and any(m.protocol == "odrive" for m in config.motors):
@@ -428,9 +430,9 @@ class MotorDriver:
         self._axes: dict[str, AxisAdapter] = {}
         for m in config.motors:
             if m.protocol == "odrive":
-                self._axes[m.name] = ODriveAxis(m, clock, config)
+                self._axes[m.name] = ODriveAxis(m, self._clock, config)
             else:
-                self._axes[m.name] = MitAxis(m, clock)
+                self._axes[m.name] = MitAxis(m, self._clock)
         self._axis_list = tuple(self._axes.values())
         self._zeros = [0.0] * len(self._axis_list)
         self._shape = (len(self._axis_list),)  # of a per-motor array
@@ -471,14 +473,14 @@ class MotorDriver:
     def state(self, name: str, now: float | None = None) -> MotorState:
         """Snapshot of motor ``name``, with ``stale`` judged at ``now`` (default: clock)."""
         axis = self._axis(name)
-        t = self._clock() if now is None else now
+        t = self._now() if now is None else now
         s = axis.state
         stale = s.t_position is None or (t - s.t_position) > axis.spec.feedback_timeout_s
         return replace(s, stale=stale)
 
     def states(self, now: float | None = None) -> dict[str, MotorState]:
         """Snapshots of every motor, in configuration order."""
-        t = self._clock() if now is None else now
+        t = self._now() if now is None else now
         return {n: self.state(n, t) for n in self.names}
 
     def stale(self, now: float | None = None) -> tuple[str, ...]:
@@ -524,7 +526,7 @@ class MotorDriver:
         faulted : tuple of str
             Motors reporting an error.
         """
-        t = self._clock() if now is None else now
+        t = self._now() if now is None else now
         stale: list[str] = []
         faulted: list[str] = []
         for j, axis in enumerate(self._axis_list):
@@ -1009,7 +1011,7 @@ class MotorDriver:
                     self._send(frame, f"{what} to {a.where}")
                     if isinstance(a, ODriveAxis) and \
                             a.spec.cyclic_rates_hz.get("heartbeat", 0.0) <= 0.0:
-                        self._send(commands.request_heartbeat(a.spec.node_id),
+                        self._send(commands.encode_request(a.spec.node_id, Command.HEARTBEAT),
                                    f"Heartbeat request to {a.where}")
                 except CommunicationError as exc:
                     errors.append(str(exc))
@@ -1090,8 +1092,6 @@ class MotorDriver:
         EndpointTableMismatch, WatchdogNotArmed
             :meth:`verify_drives` refused (nothing was armed).
         """
-        from wristctl.clock import RealClock
-
         timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
         selected = [a.spec.name for a in self._selected(names)]
         self.verify_drives(RealClock(spin_s=0.0), _BLOCKING_POLL_S, timeout)

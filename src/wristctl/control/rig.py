@@ -119,7 +119,7 @@ def open_rig(stack: contextlib.ExitStack, motors: MotorsConfig, *,
     if logger is not None:
         bus = RecordingBus(bus, logger, clock.now, bus_channel)
         stack.callback(bus.shutdown)
-    driver = MotorDriver(bus, driver_motors or motors, clock=clock.now, endpoints=endpoints,
+    driver = MotorDriver(bus, driver_motors or motors, clock=clock, endpoints=endpoints,
                          drive_watchdog=drive_watchdog)
     return Rig(driver, clock, bus, wrist, pose_source)
 

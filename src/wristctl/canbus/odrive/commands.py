@@ -19,20 +19,18 @@ import can
 
 from wristctl.canbus.odrive.enums import AxisState, ControlMode, InputMode, RebootAction
 from wristctl.canbus.odrive.layout import (
-    BROADCAST_NODE_ID,
-    CMD_ID_BITS,
     CMD_ID_MASK,
     DLC,
     FF_SCALE,
     FLOAT32_MAX,
     INT16_MAX,
     INT16_MIN,
-    NODE_ID_MAX,
     REQUESTABLE,
     Command,
     arbitration_id,
     checked_node,
     command_frame,
+    data_frame,
     enum_or_int,
     fixed_int16,
     float32,
@@ -72,6 +70,10 @@ def encode_set_input_pos(
 ) -> can.Message:
     """Set_Input_Pos (0x0C): the position setpoint with feed-forwards.
 
+    The setpoint of every control cycle: one range check of the three fields, then
+    the precompiled struct; a value it refuses is checked again field by field for
+    the message.
+
     Parameters
     ----------
     node_id : int
@@ -87,43 +89,25 @@ def encode_set_input_pos(
     ------
     ValueError
         A value is not finite, or a feed-forward overflows its int16 field (values are
-        never wrapped or clamped).
+        never wrapped or clamped); or the node id is out of range.
     """
-    # The per-cycle path: one validation of plain floats, a precompiled struct.  Any
-    # value it does not accept takes the checked path below, which says what is wrong.
     try:
         pos = float(position_rev)
         vel = round(float(velocity_ff_rev_s) / FF_SCALE)
         trq = round(float(torque_ff_Nm) / FF_SCALE)
-    except (OverflowError, ValueError):  # ±inf, NaN
-        pass
-    else:
-        if (abs(pos) <= FLOAT32_MAX and INT16_MIN <= vel <= INT16_MAX
-                and INT16_MIN <= trq <= INT16_MAX and type(node_id) is int
-                and 0 <= node_id <= NODE_ID_MAX):
-            return can.Message(arbitration_id=(node_id << CMD_ID_BITS) | _SET_INPUT_POS_ID,
-                               is_extended_id=False, dlc=8,
-                               data=_SET_INPUT_POS.pack(pos, vel, trq))
-    pos = float32("position_rev", position_rev)
-    vel = fixed_int16("velocity_ff_rev_s", velocity_ff_rev_s, "rev/s")
-    trq = fixed_int16("torque_ff_Nm", torque_ff_Nm, "N·m")
-    return command_frame(node_id, Command.SET_INPUT_POS, _SET_INPUT_POS.pack(pos, vel, trq))
+        fits = (abs(pos) <= FLOAT32_MAX and INT16_MIN <= vel <= INT16_MAX
+                and INT16_MIN <= trq <= INT16_MAX)
+    except (OverflowError, ValueError):  # ±inf or NaN, before or after scaling
+        fits = False
+    if not fits:  # each field's own check raises, naming the field and its range
+        pos = float32("position_rev", position_rev)
+        vel = fixed_int16("velocity_ff_rev_s", velocity_ff_rev_s, "rev/s")
+        trq = fixed_int16("torque_ff_Nm", torque_ff_Nm, "N·m")
+    return data_frame(arbitration_id(node_id, Command.SET_INPUT_POS),
+                      _SET_INPUT_POS.pack(pos, vel, trq))
 
 
 _SET_INPUT_POS = struct.Struct("<fhh")
-
-
-_SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
-
-
-pack_set_input_pos = _SET_INPUT_POS.pack
-"""Set_Input_Pos's 8 data bytes from ``(position_rev float32, vel_ff int16, torque_ff
-int16)``, the raw fields already in range (what :func:`encode_set_input_pos` packs)."""
-
-
-def set_input_pos_id(node_id: int) -> int:
-    """The arbitration id of Set_Input_Pos to node ``node_id`` (0..63)."""
-    return arbitration_id(node_id, Command.SET_INPUT_POS)
 
 
 def encode_set_limits(
@@ -159,29 +143,9 @@ def encode_request(node_id: int, cmd: Command) -> can.Message:
     )
 
 
-def request_heartbeat(node_id: int) -> can.Message:
-    """RTR request for Heartbeat."""
-    return encode_request(node_id, Command.HEARTBEAT)
 
 
-def request_error(node_id: int) -> can.Message:
-    """RTR request for Get_Error."""
-    return encode_request(node_id, Command.GET_ERROR)
 
-
-def request_encoder_estimates(node_id: int) -> can.Message:
-    """RTR request for Get_Encoder_Estimates."""
-    return encode_request(node_id, Command.GET_ENCODER_ESTIMATES)
-
-
-def request_iq(node_id: int) -> can.Message:
-    """RTR request for Get_Iq."""
-    return encode_request(node_id, Command.GET_IQ)
-
-
-def request_torques(node_id: int) -> can.Message:
-    """RTR request for Get_Torques."""
-    return encode_request(node_id, Command.GET_TORQUES)
 
 
 @dataclass(frozen=True)
@@ -311,29 +275,9 @@ def decode_request(msg: can.Message) -> tuple[int, Command]:
 _REQUESTABLE_IDS = frozenset(int(c) for c in REQUESTABLE)
 
 
-def request_version(node_id: int) -> can.Message:
-    """RTR request for Get_Version."""
-    return encode_request(node_id, Command.GET_VERSION)
 
 
-def request_temperature(node_id: int) -> can.Message:
-    """RTR request for Get_Temperature."""
-    return encode_request(node_id, Command.GET_TEMPERATURE)
 
-
-def request_bus_voltage_current(node_id: int) -> can.Message:
-    """RTR request for Get_Bus_Voltage_Current."""
-    return encode_request(node_id, Command.GET_BUS_VOLTAGE_CURRENT)
-
-
-def request_powers(node_id: int) -> can.Message:
-    """RTR request for Get_Powers."""
-    return encode_request(node_id, Command.GET_POWERS)
-
-
-def request_address(node_id: int = BROADCAST_NODE_ID) -> can.Message:
-    """RTR request for Address; on node 0x3F (the default) every drive answers."""
-    return encode_request(node_id, Command.ADDRESS)
 
 
 def encode_set_input_vel(node_id: int, velocity_rev_s: float,
