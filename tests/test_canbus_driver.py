@@ -224,8 +224,8 @@ def test_staleness_follows_the_injected_clock(rig: Rig):
     assert rig.driver.stale(now=rig.clock.t + 1.0) == ("M1", "M2", "M3")
 
 
-def test_heartbeat_errors_are_decoded_and_raised_by_check_faults(rig: Rig):
-    rig.driver.check_faults()  # nothing reported yet
+def test_heartbeat_errors_are_decoded_into_the_state(rig: Rig):
+    assert not any(s.faulted for s in rig.driver.states().values())  # nothing reported yet
     rig.drives[1].error = AxisError.DC_BUS_UNDER_VOLTAGE | AxisError.WATCHDOG_TIMER_EXPIRED
     rig.drives[1].heartbeat()
     rig.driver.poll()
@@ -233,8 +233,7 @@ def test_heartbeat_errors_are_decoded_and_raised_by_check_faults(rig: Rig):
     assert s.faulted
     assert "DC_BUS_UNDER_VOLTAGE (DC bus voltage below" in s.error_text
     assert "WATCHDOG_TIMER_EXPIRED" in s.error_text
-    with pytest.raises(DriveFault, match=r"M2 \(odrive id 2\): DC_BUS_UNDER_VOLTAGE"):
-        rig.driver.check_faults()
+    assert [n for n, st in rig.driver.states().items() if st.faulted] == ["M2"]
 
 
 def test_malformed_and_unexpected_frames_are_counted_and_ignored(rig: Rig):
@@ -306,7 +305,7 @@ def test_send_failure_beyond_the_budget_is_a_communication_error(virtual_bus):
         drv = MotorDriver(flaky, cfg)
         msg = r"after 3 attempt\(s\).*Transmit buffer full"
         with pytest.raises(CommunicationError, match=msg) as err:
-            drv.disable(names=["M2"])
+            drv.request_feedback(("error",), names=["M2"])
         assert isinstance(err.value.__cause__, can.CanOperationError)
         assert drv.counters.send_failures == 1
         assert drv.counters.send_retries == 2
@@ -323,29 +322,30 @@ def test_a_full_virtual_queue_becomes_a_communication_error(virtual_bus):
         assert isinstance(err.value.__cause__, can.CanOperationError)
 
 
-def test_estop_tries_every_motor_before_reporting(virtual_bus):
-    with virtual_bus() as host, FlakyBus(host, 100) as flaky:
+def test_an_estop_shutdown_tries_every_motor_and_reports_what_failed(virtual_bus):
+    with virtual_bus() as host, FlakyBus(host, 1000) as flaky:
         drv = MotorDriver(flaky, config())
-        with pytest.raises(CommunicationError, match=r"e-stop incomplete: .*M1.*M2.*M3"):
-            drv.estop()
-        assert len(flaky.timeouts) == 9  # 3 motors × 3 attempts
+        report = drv.shut_down(FakeClock(), 0.01, estop=True)
+        assert report.unconfirmed == ("M1", "M2", "M3")
+        assert report.estopped == ("M1", "M2", "M3")
+        for n in ("M1", "M2", "M3"):
+            assert any(f"e-stop to {n}" in e for e in report.errors)
 
 
-def test_estop_and_disable_reach_the_drives(rig: Rig):
+def test_estop_and_disable_shutdowns_reach_the_drives(rig: Rig):
     rig.driver.request_enable()
     rig.exchange()
-    rig.driver.estop()
-    rig.exchange()
+    report = rig.driver.shut_down(PumpClock(rig), 0.01, estop=True)
+    assert report.unconfirmed == ()
     for name in rig.driver.names:
         s = rig.driver.state(name)
         assert s.axis_state is AxisState.IDLE
         assert s.axis_error & AxisError.ESTOP_REQUESTED
-    rig.driver.request_enable(names=["M1"])
+    rig.driver.request_enable()  # Clear_Errors first
     rig.exchange()
-    rig.driver.disable(names=["M1"])
-    pump(rig.drive_bus, rig.drives)
+    assert rig.driver.shut_down(PumpClock(rig), 0.01).unconfirmed == ()
     assert rig.drives[0].state is AxisState.IDLE
-    assert sent_commands(rig.drives[0])[-1] is Command.SET_AXIS_STATE
+    assert Command.ESTOP not in sent_commands(rig.drives[0])[-3:]
 
 
 # ----------------------------------------------------------------------------- streaming
@@ -406,7 +406,8 @@ def test_streaming_needs_an_accepted_rate(rig: Rig):
     with pytest.raises(RuntimeError, match="start_streaming"):
         rig.driver.send_setpoints([0.0, 0.0, 0.0])
     rig.driver.start_streaming(100.0)
-    rig.driver.stop_streaming()
+    rig.driver.send_setpoints([0.0, 0.0, 0.0])
+    rig.driver.shut_down(PumpClock(rig), 0.01)  # the end of a run ends the stream
     with pytest.raises(RuntimeError):
         rig.driver.send_setpoints([0.0, 0.0, 0.0])
 
@@ -426,7 +427,7 @@ def test_bus_load_refusal_states_the_load_and_the_rate_that_fits(rig: Rig):
     assert "91.5%" in str(e)
     assert "limit 80%" in str(e)
     assert "at most 1715 Hz fits" in str(e)
-    assert rig.driver.streaming_rate_hz == 1000.0  # the refused rate did not replace it
+    rig.driver.send_setpoints([0.0, 0.0, 0.0])  # the refused rate did not end the stream
 
 
 # ----------------------------------------------------------------------------- MIT

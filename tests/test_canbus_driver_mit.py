@@ -96,9 +96,6 @@ def test_ak_error_code_and_temperature_reach_the_fault_text(make_rig):
     s = rig.driver.state("W")
     assert s.faulted and s.mit_error is CubeMarsError.OVER_TEMPERATURE
     assert s.error_text == "error 1: over temperature (driver 92 °C)"
-    with pytest.raises(DriveFault, match=r"W \(mit id 5\): error 1: over temperature "
-                                         r"\(driver 92 °C\)"):
-        rig.driver.check_faults()
     # An enter frame re-arms a CubeMars motor.
     rig.enable()
     assert not rig.driver.state("W").faulted
@@ -140,27 +137,13 @@ def test_damiao_lost_communication_is_recovered_by_clear_error(make_rig):
     rig.exchange()
     s = rig.driver.state("W")
     assert s.faulted and s.mit_status is DamiaoStatus.COMMUNICATION_LOST
-    with pytest.raises(DriveFault, match=r"COMMUNICATION_LOST \(communication lost"):
-        rig.driver.check_faults()
+    assert "COMMUNICATION_LOST (communication lost" in s.error_text
     assert "MOS 25 °C, rotor 25 °C" in s.error_text
     rig.seen.clear()
     rig.enable()
     assert rig.specials() == [SpecialCommand.CLEAR_ERROR, SpecialCommand.ENTER_MOTOR_MODE]
     assert rig.driver.state("W").mit_status is DamiaoStatus.ENABLED
-    rig.driver.check_faults()
-
-
-def test_clear_faults_sends_clear_error_to_damiao_and_nothing_to_cubemars(make_rig):
-    rig = make_rig("DM4310")
-    rig.motor.raise_fault(DamiaoStatus.OVER_CURRENT, rig.clock.now())
-    rig.driver.clear_faults()
-    rig.exchange()
-    assert rig.specials() == [SpecialCommand.CLEAR_ERROR]
-    assert rig.driver.state("W").mit_status is DamiaoStatus.DISABLED
-    ak = make_rig("AK80-9")
-    ak.driver.clear_faults()
-    ak.exchange()
-    assert ak.seen == []
+    assert not rig.driver.state("W").faulted
 
 
 def test_command_that_would_alias_a_special_frame_is_nudged_and_counted(make_rig):

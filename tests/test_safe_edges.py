@@ -19,8 +19,9 @@ import numpy as np
 import pytest
 from tests.recording_contract import axis_states_sent
 
-from wristctl.canbus.driver import LoopRateError, check_loop_rate, loop_rate_range
+from wristctl.canbus.driver import LoopRateError
 from wristctl.canbus.odrive import AxisState
+from wristctl.canbus.stream import check_loop_rate, loop_rate_range
 from wristctl.cli import main
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config

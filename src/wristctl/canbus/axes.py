@@ -271,9 +271,6 @@ class AxisAdapter:
         """The enable sequence, with what each frame is; marks the request."""
         raise NotImplementedError
 
-    def clear_frames(self) -> list[tuple[can.Message, str]]:
-        """Frames that clear the drive's errors without enabling it."""
-        raise NotImplementedError
 
     def disable_frame(self) -> can.Message:
         """IDLE (ODrive) or exit motor mode (MIT); marks the request."""
@@ -443,8 +440,6 @@ class ODriveAxis(AxisAdapter):
                        "Set_Axis_State"))
         return frames
 
-    def clear_frames(self) -> list[tuple[can.Message, str]]:
-        return [(commands.encode_clear_errors(self.spec.node_id), "Clear_Errors")]
 
     def disable_frame(self) -> can.Message:
         self._mark_disable()
@@ -605,9 +600,6 @@ class MitAxis(AxisAdapter):
         frames.append((mit.encode_enter(node), "enter motor mode"))
         return frames
 
-    def clear_frames(self) -> list[tuple[can.Message, str]]:
-        # CubeMars firmware has no clear frame; the next enter frame clears its code.
-        return [(mit.encode_clear_error(self.spec.node_id), "clear error")] if self.damiao else []
 
     def disable_frame(self) -> can.Message:
         if self.disable_mark is None:

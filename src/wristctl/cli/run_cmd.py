@@ -82,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
-    from wristctl.canbus.driver import check_loop_rate
+    from wristctl.canbus.stream import check_loop_rate
     from wristctl.cli.config_cmd import announce
     from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene

@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import MotorDriver, ShutdownReport, check_loop_rate
+from wristctl.canbus.driver import MotorDriver, ShutdownReport
+from wristctl.canbus.stream import check_loop_rate
 from wristctl.clock import Clock
 from wristctl.control.plan import SafetyLimits, Segment, cone_reference
 from wristctl.control.predictor import StaticsPredictor

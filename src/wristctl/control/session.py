@@ -17,8 +17,8 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.canbus.driver import check_loop_rate
 from wristctl.canbus.odrive.endpoints import EndpointTable
+from wristctl.canbus.stream import check_loop_rate
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import (
