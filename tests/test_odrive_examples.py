@@ -12,7 +12,7 @@
   unmodified for a few seconds: VELOCITY_CONTROL with VEL_RAMP, a sawtooth of
   Set_Input_Vel.
 
-The drive is one :class:`~wristctl.sim.odrive_axis.VirtualODriveAxis` with no load,
+The drive is one :class:`~wristctl.sim.odrive.VirtualODriveAxis` with no load,
 served in real time by a thread that reacts to every frame and sends the cyclic ones
 (the drive is a pure state machine; the thread only moves frames).  Every wait is a
 bounded ``recv``; the demo runs under ``asyncio.wait_for``.
@@ -37,7 +37,7 @@ from wristctl.clock import RealClock
 from wristctl.config.motors import load_motors_config
 from wristctl.paths import default_config_dir
 from wristctl.sim.config import load_sim_config
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive import VirtualODriveAxis
 
 OPCODE_READ, OPCODE_WRITE = 0x00, 0x01
 FORMAT = {"bool": "?", "uint8": "B", "int8": "b", "uint16": "H", "int16": "h",

@@ -25,7 +25,8 @@ from wristctl.canbus.odrive import (
 from wristctl.config.motors import load_mit_models, load_motors_config
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.mit_motor import VirtualMitMotor
-from wristctl.sim.odrive_axis import VirtualODriveAxis, two_float_frame
+from wristctl.sim.odrive import VirtualODriveAxis
+from wristctl.sim.odrive.axis import two_float_frame
 
 SIM = load_sim_config()
 MOTORS = load_motors_config()

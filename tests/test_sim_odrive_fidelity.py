@@ -36,7 +36,7 @@ from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.sim import VirtualWrist
 from wristctl.sim.config import load_sim_config
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive import VirtualODriveAxis
 
 SIM = load_sim_config()
 M1 = load_motors_config().motor("M1")

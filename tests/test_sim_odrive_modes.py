@@ -17,7 +17,7 @@ from wristctl.canbus.odrive import (
 from wristctl.canbus.odrive.endpoints import virtual_endpoints
 from wristctl.config.motors import load_motors_config
 from wristctl.sim.config import load_sim_config
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive import VirtualODriveAxis
 
 N = 1
 

@@ -79,9 +79,12 @@ def _owner(filename: str) -> str | None:
     rel = path.rsplit("/wristctl/", 1)[1]
     if rel in OWNERS:
         return OWNERS[rel]
+    if rel.startswith("sim/odrive/"):
+        return "drives"  # the virtual ODrive (sim/odrive_axis.py in older trees)
     if rel.startswith("sim/"):
         return "wrist"  # the wrist's scheduling, faults, presets
-    if rel.startswith(("control/", "cli/")) or rel in ("canbus/driver.py", "trajectory.py"):
+    if rel.startswith(("control/", "cli/")) or rel in (
+            "canbus/driver.py", "canbus/stream.py", "canbus/lifecycle.py", "trajectory.py"):
         return "controller"
     return None
 

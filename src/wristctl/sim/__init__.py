@@ -12,7 +12,7 @@ from wristctl.sim.config import SimConfig, load_sim_config
 from wristctl.sim.faults import FaultInjector, FaultyBus, FrameRule
 from wristctl.sim.medium import MediumBus, MediumStats, SimMedium
 from wristctl.sim.mit_motor import VirtualMitMotor
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive import VirtualODriveAxis
 from wristctl.sim.plant import WristPlant
 from wristctl.sim.pose import CsvPoseSource, MocapStream, PoseSample, PoseSource, write_pose_csv
 from wristctl.sim.wrist import LoggedFrame, VirtualWrist

@@ -49,7 +49,7 @@ from wristctl.errors import ConfigError, EquilibriumError
 from wristctl.sim.config import SimConfig, load_sim_config
 from wristctl.sim.faults import FaultInjector
 from wristctl.sim.mit_motor import VirtualMitMotor
-from wristctl.sim.odrive_axis import VirtualODriveAxis
+from wristctl.sim.odrive import VirtualODriveAxis
 from wristctl.sim.plant import WristPlant
 from wristctl.sim.pose import MocapStream
 from wristctl.sim.prototype import build_plant

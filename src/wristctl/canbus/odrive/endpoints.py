@@ -9,7 +9,7 @@ Get_Version, that the drive runs that firmware (ODrive's ``can_param_access.py``
 example does the same).
 
 ``config/odrive_endpoints.json`` is the table of the virtual ODrive
-(:mod:`wristctl.sim.odrive_axis`): its ids start at 0xF001, above any firmware's,
+(:mod:`wristctl.sim.odrive`): its ids start at 0xF001, above any firmware's,
 so that a write by them to a real drive addresses nothing, and it says so with
 ``"virtual_drive": true``.  Against a real drive pass the ``flat_endpoints.json``
 ODrive publishes with each firmware release (``--endpoints FILE``, or the same file

@@ -189,8 +189,8 @@ class NodeAddress:
 
 def arbitration_id(node_id: int, cmd: Command) -> int:
     """Return ``node_id << 5 | cmd`` after checking the node id range."""
-    if type(node_id) is int and 0 <= node_id <= NODE_ID_MAX:  # the per-frame fast path
-        return (node_id << CMD_ID_BITS) | int(cmd)
+    if type(node_id) is int and 0 <= node_id <= NODE_ID_MAX:  # every frame's case
+        return (node_id << CMD_ID_BITS) | cmd  # int | IntEnum is an int, without int()
     return NodeAddress(node_id).arbitration_id(cmd)
 
 

@@ -48,10 +48,11 @@ What it models (drive units: turns [rev], rev/s, N·m at the motor, A):
   broadcast id 0x3F answer with the node id and serial number (discovery); an
   Address data frame carrying this drive's serial number gives it a new node id.
 * **SDO.** RxSdo reads and writes the endpoints of ``config/odrive_endpoints.json``
-  (:mod:`wristctl.canbus.odrive.endpoints`) and calls its functions (``save_configuration``
-  saves the configuration as Reboot with SAVE_CONFIGURATION does, without the
-  reboot; ``get_adc_voltage(gpio)`` reads 0 V: nothing is wired to the virtual
-  board's GPIOs).  A read, and a call with return values, is answered with TxSdo.
+  (:mod:`wristctl.canbus.odrive.endpoints`; :mod:`wristctl.sim.odrive.endpoints` serves
+  them) and calls its functions (``save_configuration`` saves the configuration as
+  Reboot with SAVE_CONFIGURATION does, without the reboot; ``get_adc_voltage(gpio)``
+  reads 0 V: nothing is wired to the virtual board's GPIOs).  A read, and a call with
+  return values, is answered with TxSdo.
   What else answers follows the firmware version the model reports
   (``firmware_version``): 0.6.11 and later confirm every write and call with a
   TxSdo (the value as stored, or the return values), 0.6.10 and earlier stay
@@ -93,9 +94,6 @@ import dataclasses
 import math
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from enum import IntEnum
-from typing import Any
 
 import can
 
@@ -107,64 +105,78 @@ from wristctl.canbus.odrive import (
     InputMode,
     ProcedureResult,
     RebootAction,
-    SdoOpcode,
-    SdoStatus,
     commands,
     feedback,
     layout,
     sdo,
 )
-from wristctl.canbus.odrive.endpoints import Endpoint, EndpointTable, virtual_endpoints
+from wristctl.canbus.odrive.endpoints import EndpointTable, virtual_endpoints
 from wristctl.config.motors import CYCLIC_MESSAGES, MotorSpec
 from wristctl.sim.config import ODriveModelSpec
+from wristctl.sim.odrive.cascade import MotorCascade
+from wristctl.sim.odrive.endpoints import EndpointServer
+from wristctl.sim.odrive.records import (
+    CALIBRATION_STATES,
+    AxisCounters,
+    ControllerLoop,
+    CyclicTimers,
+    DriveConfig,
+    modes_supported,
+    nonnegative,
+    positive,
+)
 
-_CALIBRATION_STATES = frozenset({
-    AxisState.FULL_CALIBRATION_SEQUENCE,
-    AxisState.MOTOR_CALIBRATION,
-    AxisState.ENCODER_INDEX_SEARCH,
-    AxisState.ENCODER_OFFSET_CALIBRATION,
-})
-# Input modes the model implements, per control mode.
-_SUPPORTED_MODES: dict[ControlMode, frozenset[InputMode]] = {
-    ControlMode.POSITION_CONTROL: frozenset({InputMode.PASSTHROUGH, InputMode.POS_FILTER,
-                                             InputMode.TRAP_TRAJ}),
-    ControlMode.VELOCITY_CONTROL: frozenset({InputMode.PASSTHROUGH, InputMode.VEL_RAMP}),
-    ControlMode.TORQUE_CONTROL: frozenset({InputMode.PASSTHROUGH, InputMode.TORQUE_RAMP}),
-}
-# The firmware's defaults of what the host's frames do not set (ODrive 0.6
-# controller config): ramp rates [rev/s², N·m/s] and the integrator limit [N·m].
-_VEL_RAMP_RATE_DEFAULT = 1.0
-_TORQUE_RAMP_RATE_DEFAULT = 0.01
-_VEL_INTEGRATOR_LIMIT_DEFAULT = math.inf
 # The first firmware that confirms SDO writes with a TxSdo.
 _CONFIRMS_WRITES_FROM = (0, 6, 11)
+
+
 # Two times closer than this are the same instant [s] (float rounding of k / rate).
 _TIME_EPS = 1e-9
+
+
 # Command of each command id (a dict look-up instead of the enum's constructor).
 _COMMANDS = {int(c): c for c in Command}
+
+
 # Members the stepping compares against at every sub-step and frame (looking an enum
 # member up on its class costs as much as a dozen float operations on Python 3.11).
 _CLOSED_LOOP = AxisState.CLOSED_LOOP_CONTROL
+
+
 _POSITION_CONTROL = ControlMode.POSITION_CONTROL
-_PASSTHROUGH = InputMode.PASSTHROUGH
+
+
 _TRAP_TRAJ = InputMode.TRAP_TRAJ
+
+
 _SET_INPUT_POS = Command.SET_INPUT_POS
+
+
 _HEARTBEAT = Command.HEARTBEAT
+
+
 _GET_ENCODER_ESTIMATES = Command.GET_ENCODER_ESTIMATES
+
+
 _GET_IQ = Command.GET_IQ
-# Heating steps queued before they are applied anyway (bounds the queue's memory).
-_HEAT_QUEUE_MAX = 1024
-# Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
-_POS_FILTER_BANDWIDTH = 2.0 * math.pi * 2.0
+
 
 # The frames of every cycle, coded here instead of through the codec's general entry
 # points (its argument checks, a dataclass per decoded frame and can.Message's keyword
 # constructor cost more than the rest of a frame's handling).  tests/test_sim_axis.py
 # checks them against commands.decode_set_input_pos / encode_encoder_estimates / encode_iq.
 _SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
+
+
 _FF_SCALE = layout.FF_SCALE
+
+
 _FLOAT32_MAX = layout.FLOAT32_MAX
+
+
 _unpack_input_pos = struct.Struct("<fhh").unpack_from
+
+
 _pack_two_floats = struct.Struct("<ff").pack
 
 
@@ -197,110 +209,7 @@ def two_float_frame(node_id: int, cmd: Command, a: float, b: float,
     return layout.data_frame((node_id << layout.CMD_ID_BITS) | cmd, _pack_two_floats(a, b))
 
 
-@dataclass
-class AxisCounters:
-    """What a virtual axis received and did not act on.
-
-    Attributes
-    ----------
-    received : int
-        Frames addressed to this node.
-    malformed : int
-        Frames the codec rejected (wrong DLC, unknown command id, bad RTR).
-    unsupported : int
-        Well-formed commands the model does not implement (e.g. Set_Input_Vel).
-    rtr_answered : int
-        Requests answered (RTR or empty data frames).
-    sdo_errors : int
-        SDO accesses answered with an error status.
-    watchdog_trips : int
-    reboots : int
-    """
-
-    received: int = 0
-    malformed: int = 0
-    unsupported: int = 0
-    rtr_answered: int = 0
-    sdo_errors: int = 0
-    watchdog_trips: int = 0
-    reboots: int = 0
-
-
-@dataclass
-class _Config:
-    """The drive's configuration: what a reboot restores from the saved copy."""
-
-    control_mode: ControlMode | int
-    input_mode: InputMode | int
-    pos_gain: float
-    vel_gain: float
-    vel_integrator_gain: float
-    velocity_limit: float
-    current_limit: float
-    traj_vel_limit: float
-    traj_accel_limit: float
-    traj_decel_limit: float
-    traj_inertia: float
-    enable_watchdog: bool
-    watchdog_timeout: float
-    vel_integrator_limit: float = _VEL_INTEGRATOR_LIMIT_DEFAULT
-    vel_ramp_rate: float = _VEL_RAMP_RATE_DEFAULT
-    torque_ramp_rate: float = _TORQUE_RAMP_RATE_DEFAULT
-
-    @classmethod
-    def defaults(cls, m: ODriveModelSpec) -> _Config:
-        return cls(ControlMode.POSITION_CONTROL, InputMode.PASSTHROUGH,
-                   m.position_bandwidth_rad_s, m.vel_gain, m.vel_integrator_gain,
-                   m.velocity_limit_rev_s, m.current_limit_A, m.trap_traj_velocity_rev_s,
-                   m.trap_traj_acceleration_rev_s2, m.trap_traj_acceleration_rev_s2, 0.0,
-                   m.enable_watchdog, m.watchdog_timeout_s)
-
-
-@dataclass
-class _Loop:
-    """Controller state that a reboot resets."""
-
-    input_pos: float = 0.0
-    input_vel: float = 0.0
-    input_torque: float = 0.0
-    pos_setpoint: float = 0.0  # after the input filter / trajectory
-    vel_setpoint: float = 0.0
-    torque_setpoint: float = 0.0  # the feed-forward the trajectory adds (inertia · accel)
-    integrator: float = 0.0
-
-
-@dataclass
-class _Timers:
-    """Cyclic messages: the k-th is due at ``start + k / rate`` (no accumulated drift)."""
-
-    start: float
-    rates: dict[str, float]
-    count: dict[str, int] = field(default_factory=dict)
-
-    _earliest: float | None = None
-
-    def due(self, kind: str) -> float:
-        return self.start + self.count[kind] / self.rates[kind]
-
-    def earliest(self) -> float:
-        """The next due time of any timer (cached: the scheduler asks many times per
-        frame, the counts change only when a frame is sent)."""
-        if self._earliest is None:
-            start, count = self.start, self.count
-            e = math.inf  # = min(due(k) for k in rates), with due written out
-            for k, rate in self.rates.items():
-                d = start + count[k] / rate
-                if d < e:
-                    e = d
-            self._earliest = e
-        return self._earliest
-
-    def advanced(self) -> None:
-        """Forget the cached :meth:`earliest` after a count changed."""
-        self._earliest = None
-
-
-class VirtualODriveAxis:
+class VirtualODriveAxis(MotorCascade, EndpointServer):
     """One emulated ODrive axis on CANSimple.
 
     Parameters
@@ -333,6 +242,7 @@ class VirtualODriveAxis:
         when a Get_Temperature or a reader asks.
     """
 
+
     def __init__(self, spec: MotorSpec, model: ODriveModelSpec, t0: float = 0.0,
                  position_turns: float = 0.0, endpoints: EndpointTable | None = None) -> None:
         if spec.protocol != "odrive":
@@ -344,7 +254,7 @@ class VirtualODriveAxis:
         self.endpoints = virtual_endpoints() if endpoints is None else endpoints
         self.confirms_writes = tuple(model.firmware_version) >= _CONFIRMS_WRITES_FROM
         self.counters = AxisCounters()
-        self._saved = _Config.defaults(model)
+        self._saved = DriveConfig.defaults(model)
         self._motor_temperature_C = self._fet_temperature_C = model.ambient_temperature_C
         # Heating not applied yet: (step duration [s], torque at its start [N·m]) pairs.
         self._heat_queue: list[tuple[float, float]] = []
@@ -358,7 +268,6 @@ class VirtualODriveAxis:
         self._t = float(t0)
         self._power_on(self._t)
 
-    # ----------------------------------------------------------------- lifecycle
     def _power_on(self, t: float) -> None:
         self.state: AxisState = AxisState.IDLE
         self.active_errors = AxisError.NONE
@@ -366,7 +275,7 @@ class VirtualODriveAxis:
         self.procedure_result: ProcedureResult = ProcedureResult.SUCCESS
         self.trajectory_done = True
         self.config = dataclasses.replace(self._saved)
-        self.loop = _Loop()
+        self.loop = ControllerLoop()
         self.loop.input_pos = self.loop.pos_setpoint = self.position_estimate
         self._last_feed = t
         self._procedure_end: float | None = None
@@ -374,7 +283,7 @@ class VirtualODriveAxis:
         self.torque_Nm = 0.0
         rates = self.spec.cyclic_rates_hz
         active = {k: float(rates[k]) for k in CYCLIC_MESSAGES if rates.get(k, 0.0) > 0.0}
-        self._timers = _Timers(t, active, dict.fromkeys(active, 0))
+        self._timers = CyclicTimers(t, active, dict.fromkeys(active, 0))
 
     def reboot(self, t: float) -> None:
         """Reboot at ``t`` [s]: silent for ``boot_time_s``, then IDLE, errors cleared.
@@ -394,30 +303,6 @@ class VirtualODriveAxis:
         self._power_on(t)
 
     @property
-    def motor_temperature_C(self) -> float:
-        """Motor temperature [°C] (first-order heating by the copper loss)."""
-        if self._heat_queue:
-            self._apply_heat()
-        return self._motor_temperature_C
-
-    @motor_temperature_C.setter
-    def motor_temperature_C(self, value: float) -> None:
-        self._apply_heat()
-        self._motor_temperature_C = value
-
-    @property
-    def fet_temperature_C(self) -> float:
-        """Inverter (FET) temperature [°C]."""
-        if self._heat_queue:
-            self._apply_heat()
-        return self._fet_temperature_C
-
-    @fet_temperature_C.setter
-    def fet_temperature_C(self, value: float) -> None:
-        self._apply_heat()
-        self._fet_temperature_C = value
-
-    @property
     def booting(self) -> bool:
         """True while the drive reboots (it neither listens nor talks)."""
         return self._booting_until is not None
@@ -431,31 +316,6 @@ class VirtualODriveAxis:
     def axis_error(self) -> AxisError:
         """Axis_Error of the heartbeat: ``active_errors | disarm_reason``."""
         return AxisError(self.active_errors | self.disarm_reason)
-
-    @property
-    def torque_limit_Nm(self) -> float:
-        """Torque the current limit allows [N·m]."""
-        return self.model.torque_constant_Nm_per_A * self.config.current_limit
-
-    @property
-    def iq_A(self) -> float:
-        """Quadrature current [A] (the current loop is ideal: τ / Kt)."""
-        return self.torque_Nm / self.model.torque_constant_Nm_per_A
-
-    @property
-    def mechanical_power_W(self) -> float:
-        """τ·ω at the rotor [W]."""
-        return self.torque_Nm * 2.0 * math.pi * self.velocity_turns_s
-
-    @property
-    def copper_loss_W(self) -> float:
-        """1.5·R·Iq² [W]."""
-        return 1.5 * self.model.phase_resistance_ohm * self.iq_A ** 2
-
-    @property
-    def electrical_power_W(self) -> float:
-        """Power drawn from the DC bus [W]: mechanical plus copper loss."""
-        return self.mechanical_power_W + self.copper_loss_W
 
     @property
     def watchdog_active(self) -> bool:
@@ -472,14 +332,13 @@ class VirtualODriveAxis:
     def _fault(self, bits: AxisError) -> None:
         self.active_errors |= bits
         self.disarm_reason |= bits
-        if self.state is AxisState.CLOSED_LOOP_CONTROL or self.state in _CALIBRATION_STATES:
+        if self.state is AxisState.CLOSED_LOOP_CONTROL or self.state in CALIBRATION_STATES:
             self.procedure_result = ProcedureResult.DISARMED
         self.state = AxisState.IDLE
         self._procedure_end = None
         self.loop.integrator = 0.0
         self.torque_Nm = 0.0
 
-    # ----------------------------------------------------------------- frames in
     def owns(self, msg: can.Message) -> bool:
         """True if ``msg`` is addressed to this node (standard id, node id match), or is
         an Address frame: a request on the broadcast id (discovery), or an assignment,
@@ -582,7 +441,7 @@ class VirtualODriveAxis:
             self._set_modes(modes.control_mode, modes.input_mode)
         elif cmd is Command.SET_LIMITS:
             lim = commands.decode_set_limits(msg)
-            _positive("Set_Limits", lim.velocity_limit_rev_s, lim.current_limit_A)
+            positive("Set_Limits", lim.velocity_limit_rev_s, lim.current_limit_A)
             cfg.velocity_limit, cfg.current_limit = lim.velocity_limit_rev_s, lim.current_limit_A
         elif cmd is Command.CLEAR_ERRORS:
             commands.decode_clear_errors(msg)
@@ -599,7 +458,7 @@ class VirtualODriveAxis:
             if action == RebootAction.SAVE_CONFIGURATION:
                 self._saved = dataclasses.replace(self.config)
             elif action == RebootAction.ERASE_CONFIGURATION:
-                self._saved = _Config.defaults(self.model)
+                self._saved = DriveConfig.defaults(self.model)
             self.reboot(t)
         elif cmd is Command.ADDRESS:
             addr = feedback.decode_address(msg)
@@ -620,21 +479,21 @@ class VirtualODriveAxis:
         elif cmd is Command.SET_INPUT_TORQUE:
             loop.input_torque = c.a
         elif cmd is Command.SET_TRAJ_VEL_LIMIT:
-            _positive(cmd.name, c.a)
+            positive(cmd.name, c.a)
             cfg.traj_vel_limit = c.a
         elif cmd is Command.SET_TRAJ_ACCEL_LIMITS:
-            _positive(cmd.name, c.a, c.b)
+            positive(cmd.name, c.a, c.b)
             cfg.traj_accel_limit, cfg.traj_decel_limit = c.a, c.b
         elif cmd is Command.SET_TRAJ_INERTIA:
-            _nonnegative(cmd.name, c.a)
+            nonnegative(cmd.name, c.a)
             cfg.traj_inertia = c.a
         elif cmd is Command.SET_ABSOLUTE_POSITION:
             self.set_absolute_position(c.a)
         elif cmd is Command.SET_POS_GAIN:
-            _nonnegative(cmd.name, c.a)
+            nonnegative(cmd.name, c.a)
             cfg.pos_gain = c.a
         else:  # SET_VEL_GAINS
-            _nonnegative(cmd.name, c.a, c.b)
+            nonnegative(cmd.name, c.a, c.b)
             cfg.vel_gain, cfg.vel_integrator_gain = c.a, c.b
 
     def set_absolute_position(self, position_rev: float) -> None:
@@ -645,98 +504,6 @@ class VirtualODriveAxis:
         self.loop.input_pos += delta
         self.loop.pos_setpoint += delta
 
-    # ----------------------------------------------------------------- SDO
-    def _endpoint_value(self, ep: Endpoint) -> bool | int | float:
-        path = ep.path.removeprefix("axis0.")
-        if path in _RW_ENDPOINTS:
-            record, attr, _check = _RW_ENDPOINTS[path]
-            value = getattr(self.config if record == "config" else self.loop, attr)
-            return int(value) if isinstance(value, IntEnum) else value
-        if path not in _RO_ENDPOINTS:
-            raise KeyError(ep.path)
-        return _RO_ENDPOINTS[path](self)
-
-    def _write_endpoint(self, ep: Endpoint, value: bool | int | float) -> None:
-        path = ep.path.removeprefix("axis0.")
-        if path not in _RW_ENDPOINTS:
-            raise KeyError(ep.path)
-        record, attr, check = _RW_ENDPOINTS[path]
-        setattr(self.config if record == "config" else self.loop, attr, check(ep.path, value))
-
-    def _sdo(self, req: sdo.Sdo, t: float) -> list[can.Message]:
-        ep = self.endpoints.by_id.get(req.endpoint_id)
-        status = SdoStatus.OK
-        value = bytes(4)
-        answer = True  # reads answer; writes and calls as the firmware version says
-        if ep is None:
-            status = SdoStatus.UNKNOWN_ENDPOINT
-        elif ep.is_function:
-            if req.opcode != SdoOpcode.WRITE:
-                status = SdoStatus.BAD_VALUE  # a function is called, not read
-            else:
-                try:
-                    value = self._call(ep, req.value)
-                except KeyError:
-                    status = SdoStatus.UNKNOWN_ENDPOINT
-                except ValueError:
-                    status = SdoStatus.BAD_VALUE
-                answer = bool(ep.outputs) or self.confirms_writes
-        elif not ep.sdo_value:
-            status = SdoStatus.BAD_VALUE  # wider than an SDO frame's 4 value bytes
-        elif req.opcode == SdoOpcode.READ:
-            try:
-                value = sdo.pack_sdo_value(self._endpoint_value(ep), ep.type)
-            except KeyError:
-                status = SdoStatus.UNKNOWN_ENDPOINT
-        elif req.opcode == SdoOpcode.WRITE:
-            if not ep.writable:
-                status = SdoStatus.READ_ONLY
-            else:
-                try:
-                    self._write_endpoint(ep, sdo.unpack_sdo_value(req.value, ep.type))
-                    value = sdo.pack_sdo_value(self._endpoint_value(ep), ep.type)
-                except KeyError:
-                    status = SdoStatus.READ_ONLY
-                except ValueError:
-                    status = SdoStatus.BAD_VALUE
-            answer = self.confirms_writes
-        else:
-            status = SdoStatus.BAD_VALUE
-        if status is not SdoStatus.OK:
-            self.counters.sdo_errors += 1
-        elif not answer:
-            return []
-        return self._out(sdo.encode_tx_sdo(self.node_id, req.endpoint_id, value, status), t)
-
-    def _call(self, ep: Endpoint, args: bytes) -> bytes:
-        """Call function endpoint ``ep`` with the packed ``args``; its packed outputs.
-
-        Raises
-        ------
-        KeyError
-            A function the model does not implement.
-        ValueError
-            Arguments or outputs that do not fit the 4 value bytes.
-        """
-        in_fmt = "<" + "".join(sdo.SDO_TYPES[a.type][1:] for a in ep.inputs
-                               if a.type in sdo.SDO_TYPES)
-        if len(in_fmt) - 1 != len(ep.inputs) or struct.calcsize(in_fmt) > 4:
-            raise ValueError(f"{ep.path}: arguments {ep.inputs} do not fit an SDO frame")
-        values = struct.unpack_from(in_fmt, bytes(args))
-        fn = _FUNCTIONS.get(ep.path)
-        if fn is None:
-            raise KeyError(ep.path)
-        results = fn(self, *values)
-        out_fmt = "<" + "".join(sdo.SDO_TYPES[a.type][1:] for a in ep.outputs)
-        if struct.calcsize(out_fmt) > 4:
-            raise ValueError(f"{ep.path}: outputs {ep.outputs} do not fit an SDO frame")
-        return (struct.pack(out_fmt, *results[:len(ep.outputs)]) + bytes(4))[:4]
-
-    def save_configuration(self) -> tuple[()]:
-        """The ``save_configuration`` function: what a reboot restores from now on."""
-        self._saved = dataclasses.replace(self.config)
-        return ()
-
     def _set_modes(self, control_mode: ControlMode | int, input_mode: InputMode | int) -> None:
         """Set_Controller_Mode: in closed loop a mode the model does not implement
         faults the axis (BAD_CONFIG); entering position control from another mode
@@ -746,7 +513,7 @@ class VirtualODriveAxis:
         cfg.control_mode, cfg.input_mode = control_mode, input_mode
         if self.state is not _CLOSED_LOOP:
             return
-        if not _modes_supported(control_mode, input_mode):
+        if not modes_supported(control_mode, input_mode):
             self._fault(AxisError.BAD_CONFIG)
             return
         if control_mode == _POSITION_CONTROL and before != _POSITION_CONTROL:
@@ -768,7 +535,7 @@ class VirtualODriveAxis:
             return
         if state == AxisState.CLOSED_LOOP_CONTROL:
             loop, cfg = self.loop, self.config
-            if not _modes_supported(cfg.control_mode, cfg.input_mode):
+            if not modes_supported(cfg.control_mode, cfg.input_mode):
                 self._fault(AxisError.BAD_CONFIG)
                 return
             loop.input_pos = loop.pos_setpoint = self.position_estimate
@@ -779,14 +546,13 @@ class VirtualODriveAxis:
             self.state = AxisState.CLOSED_LOOP_CONTROL
             self.procedure_result = ProcedureResult.SUCCESS
             self._last_feed = t
-        elif state in _CALIBRATION_STATES:
+        elif state in CALIBRATION_STATES:
             self.state = AxisState(state)
             self.procedure_result = ProcedureResult.BUSY
             self._procedure_end = t + self.model.calibration_time_s
         else:
             self.procedure_result = ProcedureResult.INVALID_STATE
 
-    # ----------------------------------------------------------------- frames out
     def _frame(self, cmd: Command, t: float) -> can.Message:
         n = self.node_id
         m = self.model
@@ -888,287 +654,6 @@ class VirtualODriveAxis:
                 timers.advanced()
                 if not self.silent:
                     out.append(self._frame(layout.CYCLIC_COMMANDS[kind], t))
-
-    # ----------------------------------------------------------------- motor model
-    def _integrate(self, t_end: float) -> None:
-        """Advance the rotor from the axis's time to ``t_end`` [s] in sub-steps of at
-        most ``max_step_s``.
-
-        The cascade of :meth:`_control` is written out inline for the PASSTHROUGH input
-        mode (the one a streaming host uses): the same operations in the same order,
-        without two method calls and a dozen attribute look-ups per sub-step.
-        """
-        m = self.model
-        two_pi_j = 2.0 * math.pi * m.rotor_inertia_kg_m2
-        h_max = m.max_step_s
-        t = self._t
-        dt = t_end - t
-        if not dt <= 0.0:  # the step's heating, queued (see motor_temperature_C)
-            queue = self._heat_queue
-            queue.append((dt, self.torque_Nm))
-            if len(queue) >= _HEAT_QUEUE_MAX:
-                self._apply_heat()
-        closed = self.state is _CLOSED_LOOP
-        if not closed and self.velocity_turns_s == 0.0:
-            self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
-            return
-        loop, cfg = self.loop, self.config
-        if closed and cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL:
-            loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
-            loop.torque_setpoint = loop.input_torque
-            pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
-            pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
-            vlim = cfg.velocity_limit
-            ilim = cfg.vel_integrator_limit
-            limit = m.torque_constant_Nm_per_A * cfg.current_limit
-            b, load, offset = m.viscous_friction_Nm_per_rev_s, self.load_torque_Nm, \
-                self.encoder_offset_turns
-            overspeed = (m.overspeed_tolerance * vlim if m.overspeed_tolerance > 0.0
-                         else math.inf)
-            pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
-            tau = self.torque_Nm
-            neg_vlim = -vlim
-            while t < t_end:
-                h = t_end - t
-                h = h if h < h_max else h_max  # = min(h_max, t_end - t)
-                v_cmd = pos_gain * (pos_sp - (pos - offset))
-                v_cmd += vel_sp
-                v_cmd = v_cmd if v_cmd < vlim else vlim  # = max(-vlim, min(vlim, v_cmd))
-                v_cmd = v_cmd if v_cmd > neg_vlim else neg_vlim
-                v_err = v_cmd - vel
-                tau = vel_gain * v_err + integ + tau_sp
-                if tau > limit or tau < -limit:  # = abs(tau) > limit
-                    tau = math.copysign(limit, tau)
-                else:
-                    integ += ki * v_err * h
-                    if integ > ilim or integ < -ilim:  # = abs(integ) > ilim
-                        integ = math.copysign(ilim, integ)
-                vel += (tau - load - b * vel) / two_pi_j * h
-                if vel > overspeed or vel < -overspeed:  # = abs(vel) > overspeed
-                    # Disarm; the remaining sub-steps are the disarmed rotor's.
-                    self.position_turns, self.velocity_turns_s = pos, vel
-                    self.torque_Nm, loop.integrator = tau, integ
-                    self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
-                    pos += vel * h
-                    t += h
-                    self.position_turns = pos
-                    self._integrate_disarmed(t, t_end)
-                    return
-                pos += vel * h
-                t += h
-            self.position_turns, self.velocity_turns_s = pos, vel
-            self.torque_Nm, loop.integrator = tau, integ
-            return
-        while t < t_end:
-            h = min(h_max, t_end - t)
-            if self.state is _CLOSED_LOOP:
-                tau = self._control(h)
-                acc = (tau - self.load_torque_Nm
-                       - m.viscous_friction_Nm_per_rev_s * self.velocity_turns_s) / two_pi_j
-                self.velocity_turns_s += acc * h
-                if (m.overspeed_tolerance > 0.0 and abs(self.velocity_turns_s)
-                        > m.overspeed_tolerance * self.config.velocity_limit):
-                    self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
-            else:
-                self._coast(h, two_pi_j)
-            self.position_turns += self.velocity_turns_s * h
-            t += h
-
-    def _integrate_disarmed(self, t: float, t_end: float) -> None:
-        """The disarmed rotor's sub-steps from ``t`` to ``t_end`` [s]."""
-        two_pi_j = 2.0 * math.pi * self.model.rotor_inertia_kg_m2
-        h_max = self.model.max_step_s
-        while t < t_end:
-            h = min(h_max, t_end - t)
-            self._coast(h, two_pi_j)
-            self.position_turns += self.velocity_turns_s * h
-            t += h
-
-    def _coast(self, h: float, two_pi_j: float) -> None:
-        """One disarmed sub-step: Coulomb friction decelerates the rotor to rest."""
-        self.torque_Nm = 0.0
-        dv = self.model.coulomb_friction_Nm / two_pi_j * h
-        v = self.velocity_turns_s
-        self.velocity_turns_s = 0.0 if abs(v) <= dv else v - math.copysign(dv, v)
-
-    def _apply_heat(self) -> None:
-        """Apply the queued heating steps in order and empty the queue: the first-order
-        heating of motor and inverter by the copper loss of each step's torque."""
-        queue = self._heat_queue
-        if not queue:
-            return
-        m = self.model
-        cache = self._heat_k
-        tau_th = m.thermal_time_constant_s
-        r, kt, amb = m.phase_resistance_ohm, m.torque_constant_Nm_per_A, m.ambient_temperature_C
-        r_motor, r_fet = m.motor_thermal_resistance_K_per_W, m.fet_thermal_resistance_K_per_W
-        motor, fet = self._motor_temperature_C, self._fet_temperature_C
-        for dt, torque in queue:
-            k = cache.get(dt)
-            if k is None:
-                if len(cache) > 64:
-                    cache.clear()
-                k = cache[dt] = 1.0 - math.exp(-dt / tau_th)
-            loss = 1.5 * r * (torque / kt) ** 2
-            motor = motor + k * (amb + r_motor * loss - motor)
-            fet = fet + k * (amb + r_fet * loss - fet)
-        self._motor_temperature_C, self._fet_temperature_C = motor, fet
-        queue.clear()
-
-    def _control(self, h: float) -> float:
-        loop, cfg = self.loop, self.config
-        self._update_setpoint(h)
-        limit = self.torque_limit_Nm
-        vlim = cfg.velocity_limit
-        if cfg.control_mode == ControlMode.TORQUE_CONTROL:
-            # The firmware's torque mode with its velocity limit: the torque is cut
-            # back to what the velocity gain allows near ±vel_limit.
-            vel = self.velocity_turns_s
-            t_max = (vlim - vel) * cfg.vel_gain
-            t_min = (-vlim - vel) * cfg.vel_gain
-            tau = max(t_min, min(t_max, loop.torque_setpoint))
-            tau = max(-limit, min(limit, tau))
-            self.torque_Nm = tau
-            return tau
-        v_cmd = loop.vel_setpoint
-        if cfg.control_mode == _POSITION_CONTROL:
-            v_cmd += cfg.pos_gain * (loop.pos_setpoint - self.position_estimate)
-        v_cmd = max(-vlim, min(vlim, v_cmd))
-        v_err = v_cmd - self.velocity_turns_s
-        tau = cfg.vel_gain * v_err + loop.integrator + loop.torque_setpoint
-        if abs(tau) > limit:
-            tau = math.copysign(limit, tau)
-        else:
-            integ = loop.integrator + cfg.vel_integrator_gain * v_err * h
-            ilim = cfg.vel_integrator_limit
-            loop.integrator = max(-ilim, min(ilim, integ))
-        self.torque_Nm = tau
-        return tau
-
-    def _update_setpoint(self, h: float) -> None:
-        loop, cfg = self.loop, self.config
-        mode = cfg.input_mode
-        if mode == InputMode.TRAP_TRAJ:
-            # A bang-bang tracker with the trajectory limits (acceleration while the
-            # speed grows, deceleration while it falls): the firmware planner's
-            # trapezoid for a target that does not change mid-move, with its torque
-            # feed-forward inertia · acceleration (input_torque is not used).
-            vmax, amax, dmax = cfg.traj_vel_limit, cfg.traj_accel_limit, cfg.traj_decel_limit
-            err = loop.input_pos - loop.pos_setpoint
-            v = loop.vel_setpoint
-            if abs(err) <= dmax * h * h and abs(v) <= dmax * h:
-                loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, 0.0
-                loop.torque_setpoint = 0.0
-                self.trajectory_done = True
-            else:
-                v_des = math.copysign(min(vmax, math.sqrt(2.0 * dmax * abs(err))), err)
-                rate = amax if (v_des * v >= 0.0 and abs(v_des) > abs(v)) else dmax
-                dv = max(-rate * h, min(rate * h, v_des - v))
-                loop.pos_setpoint += (v + dv) * h
-                loop.vel_setpoint = v + dv
-                loop.torque_setpoint = cfg.traj_inertia * dv / h
-        elif mode == InputMode.POS_FILTER:
-            # Second-order critically damped filter, the firmware's POS_FILTER.
-            bw = _POS_FILTER_BANDWIDTH
-            acc = bw * bw * (loop.input_pos - loop.pos_setpoint) - 2.0 * bw * loop.vel_setpoint
-            loop.vel_setpoint += acc * h
-            loop.pos_setpoint += loop.vel_setpoint * h
-            loop.torque_setpoint = loop.input_torque
-        elif mode == InputMode.VEL_RAMP:
-            step = cfg.vel_ramp_rate * h
-            loop.vel_setpoint += max(-step, min(step, loop.input_vel - loop.vel_setpoint))
-            loop.pos_setpoint = self.position_estimate
-            loop.torque_setpoint = loop.input_torque
-        elif mode == InputMode.TORQUE_RAMP:
-            step = cfg.torque_ramp_rate * h
-            loop.torque_setpoint += max(-step, min(step, loop.input_torque - loop.torque_setpoint))
-            loop.pos_setpoint, loop.vel_setpoint = self.position_estimate, 0.0
-        else:
-            loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
-            loop.torque_setpoint = loop.input_torque
-            if cfg.control_mode != _POSITION_CONTROL:
-                loop.pos_setpoint = self.position_estimate
-
-
-def _modes_supported(control_mode: ControlMode | int, input_mode: InputMode | int) -> bool:
-    """Whether the model implements ``input_mode`` in ``control_mode``."""
-    allowed = _SUPPORTED_MODES.get(control_mode)  # type: ignore[call-overload]
-    return allowed is not None and input_mode in allowed
-
-
-def _checked(what: str, values: tuple[float, ...], *, positive: bool) -> float:
-    """The first of ``values`` after checking all are finite and > 0 (``positive``) or
-    >= 0; ValueError naming ``what`` otherwise."""
-    ok = all(math.isfinite(v) and (v > 0.0 if positive else v >= 0.0) for v in values)
-    if not ok:
-        raise ValueError(f"{what}: values must be finite and {'>' if positive else '>='} 0, "
-                         f"got {values}")
-    return float(values[0])
-
-
-def _positive(what: str, *values: float) -> float:
-    return _checked(what, values, positive=True)
-
-
-def _nonnegative(what: str, *values: float) -> float:
-    return _checked(what, values, positive=False)
-
-
-def _limit(what: str, value: float) -> float:
-    """A limit: > 0, infinity (no limit) included."""
-    if not value > 0.0:
-        raise ValueError(f"{what} must be > 0 (inf: no limit), got {value}")
-    return float(value)
-
-
-def _finite_float(what: str, value: float) -> float:
-    if not math.isfinite(value):
-        raise ValueError(f"{what} must be finite, got {value}")
-    return float(value)
-
-
-# SDO endpoints the virtual drive serves (paths of config/odrive_endpoints.json without
-# "axis0."): writable ones as (record, attribute, check of the value written) ...
-_RW_ENDPOINTS: dict[str, tuple[str, str, Callable[[str, Any], Any]]] = {
-    "config.enable_watchdog": ("config", "enable_watchdog", lambda _w, v: bool(v)),
-    "config.watchdog_timeout": ("config", "watchdog_timeout", _nonnegative),
-    "controller.config.pos_gain": ("config", "pos_gain", _nonnegative),
-    "controller.config.vel_gain": ("config", "vel_gain", _nonnegative),
-    "controller.config.vel_integrator_gain": ("config", "vel_integrator_gain", _nonnegative),
-    "controller.config.vel_limit": ("config", "velocity_limit", _positive),
-    "controller.config.inertia": ("config", "traj_inertia", _nonnegative),
-    "controller.config.vel_integrator_limit": ("config", "vel_integrator_limit", _limit),
-    "controller.config.vel_ramp_rate": ("config", "vel_ramp_rate", _positive),
-    "controller.config.torque_ramp_rate": ("config", "torque_ramp_rate", _positive),
-    "controller.config.control_mode": ("config", "control_mode", lambda _w, v: ControlMode(v)),
-    "controller.config.input_mode": ("config", "input_mode", lambda _w, v: InputMode(v)),
-    "config.motor.current_soft_max": ("config", "current_limit", _positive),
-    "trap_traj.config.vel_limit": ("config", "traj_vel_limit", _positive),
-    "trap_traj.config.accel_limit": ("config", "traj_accel_limit", _positive),
-    "trap_traj.config.decel_limit": ("config", "traj_decel_limit", _positive),
-    "controller.input_pos": ("loop", "input_pos", _finite_float),
-    "controller.input_vel": ("loop", "input_vel", _finite_float),
-    "controller.input_torque": ("loop", "input_torque", _finite_float),
-}
-# ... and read-only ones as functions of the axis.
-_RO_ENDPOINTS: dict[str, Callable[[VirtualODriveAxis], bool | int | float]] = {
-    "config.motor.torque_constant": lambda a: a.model.torque_constant_Nm_per_A,
-    "pos_vel_mapper.pos_rel": lambda a: a.position_estimate,
-    "pos_vel_mapper.vel": lambda a: a.velocity_turns_s,
-    "current_state": lambda a: int(a.state),
-    "active_errors": lambda a: int(a.active_errors),
-    "disarm_reason": lambda a: int(a.disarm_reason),
-    "procedure_result": lambda a: int(a.procedure_result),
-    "vbus_voltage": lambda a: a.model.bus_voltage_V,
-    "ibus": lambda a: a.electrical_power_W / a.model.bus_voltage_V,
-}
-
-
-# ... and function endpoints as functions of the axis and the arguments.
-_FUNCTIONS: dict[str, Callable[..., tuple[Any, ...]]] = {
-    "save_configuration": lambda a: a.save_configuration(),
-    "get_adc_voltage": lambda _a, _gpio: (0.0,),  # nothing is wired to the GPIOs
-}
 
 
 def _padded(msg: can.Message, cmd: Command) -> can.Message:
