@@ -148,7 +148,6 @@ def test_bench_loop(tmp_path: Path, scenes: dict[str, str]) -> None:
     assert "skipped" not in inst, inst
     assert inst["cpu_p50_s"] > 0 and inst["loopback_mean_s"] > 0
     (skip,) = doc["skipping"]
-    assert skip["still_skipped"] == []
     assert skip["statics_solves_off"] > skip["statics_solves_on"]
     assert [r["rate_hz"] for r in doc["realtime"]][1] == 1000.0
     for r in doc["realtime"]:

@@ -19,10 +19,9 @@ Three parts, each measured in this run (the machine is noisy: medians and ratios
    mean, not a median);
 2. the same scenes with skipping off (``--skipping-scenes``; Ruckig replans idle
    axes, the safety check solves the statics every tick, the virtual wrist re-solves
-   at every step) side by side with skipping on.  The exact-solve predictor and the
-   plant's thresholds are composed here from public pieces; replanning idle axes
-   has no public switch, so it is had by replacing the controller's private
-   ``_planned_axes`` on the instance (skipped with a message where it is missing);
+   at every step) side by side with skipping on, all composed here from public
+   pieces: the exact-solve predictor, the plant's thresholds at 0, and the scene
+   declaring every axis among its ``moves`` (Ruckig plans the axes a scene moves);
 3. real-time lateness of the loop against the virtual wrist (real clock) at the
    default rate and at 1 kHz: p50/p99/max, overruns, command success rate.
 
@@ -50,7 +49,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _baseline import checkout, short_commit, tree_env
 from wristctl.control.session import open_scene, prepare, run_scene
-from wristctl.scenes import builtin_scene_names
+from wristctl.scenes import MOTOR_AXES, builtin_scene_names
 
 US = 1e6
 #: The scenes of part 2 (default): one per kind of work a scene can skip.
@@ -100,27 +99,24 @@ class SolveEveryTick:
                 tuple(q.tolist()))
 
 
-def _run_everything(name: str, prepared) -> tuple[dict, float, list[str]]:
+def _run_everything(name: str, prepared) -> tuple[dict, float]:
     """``name`` with skipping off: Ruckig replans idle axes, the safety check solves
     the statics every tick, the virtual wrist re-solves its plant at every step.
-    Returns the summary, the wall time and what could not be switched off."""
+    Returns the summary and the wall time."""
     from wristctl.sim import load_sim_config
 
     sim = load_sim_config()
     sim = dataclasses.replace(sim, plant=dataclasses.replace(
         sim.plant, recompute_threshold_m=0.0, pose_threshold_m=0.0, min_solve_interval_s=0.0))
-    p = dataclasses.replace(prepared, predictor=SolveEveryTick(
-        prepared.model, prepared.actuation, prepared.predictor.gravity))
-    kept: list[str] = []
+    # Every axis declared moving: Ruckig plans all three in every move.
+    p = dataclasses.replace(
+        prepared, scene=dataclasses.replace(prepared.scene, moves=MOTOR_AXES),
+        predictor=SolveEveryTick(prepared.model, prepared.actuation,
+                                 prepared.predictor.gravity))
     t0 = time.perf_counter()
     with open_scene(name, prepared=p, sim=sim) as run:
-        # No public switch: the controller's private planner mask, on this instance.
-        if hasattr(run.controller, "_planned_axes"):
-            run.controller._planned_axes = lambda task: None  # every axis, every move
-        else:
-            kept.append("idle axes not replanned (no Controller._planned_axes here)")
         summary = run.run(handle_signals=False)
-    return summary, time.perf_counter() - t0, kept
+    return summary, time.perf_counter() - t0
 
 
 STAGES = ("feedback", "safety", "trajectory", "ik", "limits", "send", "record")
@@ -309,12 +305,10 @@ def main(argv: list[str] | None = None) -> int:
         print("\n2. skipping what a scene does not need: off vs on")
         print(f"{'scene':12s} {'wall off':>8s} {'wall on':>8s} {'ratio':>6s} {'p50 off':>8s} "
               f"{'p50 on':>7s} {'ratio':>6s} {'solves off':>10s} {'solves on':>9s}")
-    kept_all: set[str] = set()
     for name in skipping:
         p = prepare(name, table_progress=False)
         on, w_on = _run(name, p)
-        off, w_off, kept = _run_everything(name, p)
-        kept_all.update(kept)
+        off, w_off = _run_everything(name, p)
         solves_on = on["virtual_wrist"]["plant_solves"] + on["statics_solves_in_loop"]
         solves_off = off["virtual_wrist"]["plant_solves"] + off["statics_solves_in_loop"]
         row = {"scene": name, "wall_off_s": w_off, "wall_on_s": w_on,
@@ -322,15 +316,12 @@ def main(argv: list[str] | None = None) -> int:
                "tick_p50_on_s": on["tick_compute_s"]["p50"],
                "tick_p99_off_s": off["tick_compute_s"]["p99"],
                "tick_p99_on_s": on["tick_compute_s"]["p99"],
-               "statics_solves_off": solves_off, "statics_solves_on": solves_on,
-               "still_skipped": kept}
+               "statics_solves_off": solves_off, "statics_solves_on": solves_on}
         skip_rows.append(row)
         print(f"{_label(name):12s} {w_off:8.2f} {w_on:8.2f} {w_off / w_on:6.1f} "
               f"{row['tick_p50_off_s'] * US:8.0f} {row['tick_p50_on_s'] * US:7.0f} "
               f"{row['tick_p50_off_s'] / row['tick_p50_on_s']:6.1f} {solves_off:10d} "
               f"{solves_on:9d}")
-    for why in sorted(kept_all):
-        print(f"   not switched off: {why}")
 
     realtime = []
     if not args.skip_realtime:

@@ -97,17 +97,13 @@ class ZeroFrame(str, Enum):
     ANY_MODE = "any_mode"
 
 
+# The special frames each vendor's firmware knows (every other 8-byte frame is a command).
 _SPECIALS = {
     ReplyLayout.CUBEMARS: frozenset({SpecialCommand.ENTER_MOTOR_MODE,
                                      SpecialCommand.EXIT_MOTOR_MODE,
                                      SpecialCommand.SET_ZERO}),
     ReplyLayout.DAMIAO: frozenset(SpecialCommand),
 }
-
-
-def special_commands(layout: ReplyLayout | str) -> frozenset[SpecialCommand]:
-    """The special frames a vendor's firmware knows (every other 8-byte frame is a command)."""
-    return _SPECIALS[ReplyLayout(layout)]
 
 
 def id_limit(layout: ReplyLayout | str) -> int:
