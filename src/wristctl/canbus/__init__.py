@@ -1,10 +1,13 @@
 """CAN layer: pure protocol codecs, bus-load arithmetic and the motor driver.
 
-* :mod:`wristctl.canbus.odrive` — ODrive CANSimple (firmware 0.6) frames;
+* :mod:`wristctl.canbus.odrive` — ODrive CANSimple (firmware 0.6) frames, SDO access and
+  the endpoint table;
 * :mod:`wristctl.canbus.mit` — MIT mini-cheetah frames (CubeMars AK, DAMIAO DM-J);
 * :mod:`wristctl.canbus.busload` — frame bit counts and bus load;
 * :mod:`wristctl.canbus.axes` — one adapter per protocol, and :class:`MotorState`;
-* :mod:`wristctl.canbus.driver` — :class:`MotorDriver` over any ``can.BusABC``;
+* :mod:`wristctl.canbus.driver` — :class:`MotorDriver` over any ``can.BusABC`` (its
+  setpoint stream in :mod:`~wristctl.canbus.stream`, its preflight, enable and shutdown
+  in :mod:`~wristctl.canbus.lifecycle`);
 * :mod:`wristctl.canbus.dbc` — the DBC text of the ODrive frames used.
 
 The name ``can`` belongs to python-can; this package is ``canbus``.  It needs nothing

@@ -103,11 +103,13 @@ def encode_set_input_pos(
         pos = float32("position_rev", position_rev)
         vel = fixed_int16("velocity_ff_rev_s", velocity_ff_rev_s, "rev/s")
         trq = fixed_int16("torque_ff_Nm", torque_ff_Nm, "N·m")
-    return data_frame(arbitration_id(node_id, Command.SET_INPUT_POS),
+    return data_frame(arbitration_id(node_id, _SET_INPUT_POS_CMD),
                       _SET_INPUT_POS.pack(pos, vel, trq))
 
 
 _SET_INPUT_POS = struct.Struct("<fhh")
+# Looked up once: an enum member's look-up on its class costs a tenth of the encode.
+_SET_INPUT_POS_CMD = Command.SET_INPUT_POS
 
 
 def encode_set_limits(

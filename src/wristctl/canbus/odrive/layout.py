@@ -202,6 +202,7 @@ def split_arbitration_id(arbitration_id: int) -> tuple[int, int]:
 
 
 def finite(name: str, value: float) -> float:
+    """``value`` as a float; ValueError naming field ``name`` when it is not finite."""
     x = float(value)
     if not math.isfinite(x):
         raise ValueError(f"{name} must be finite, got {x}")
@@ -209,6 +210,8 @@ def finite(name: str, value: float) -> float:
 
 
 def float32(name: str, value: float) -> float:
+    """``value`` for a float32 field ``name``: finite and within ±FLOAT32_MAX, else
+    ValueError."""
     x = finite(name, value)
     # struct would raise OverflowError; say what is allowed instead.
     if abs(x) > FLOAT32_MAX:
@@ -217,6 +220,8 @@ def float32(name: str, value: float) -> float:
 
 
 def uint32(name: str, value: int) -> int:
+    """``value`` for a u32 field ``name``: an int (not a bool) in [0, 2³² − 1], else
+    ValueError."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise ValueError(f"{name} must be an int, got {value!r}")
     if not 0 <= value <= UINT32_MAX:
@@ -225,6 +230,9 @@ def uint32(name: str, value: int) -> int:
 
 
 def fixed_int16(name: str, value: float, unit: str) -> int:
+    """The raw int16 of a ``FF_SCALE`` fixed-point field ``name`` (``value`` in
+    ``unit``, rounded to nearest); ValueError with the allowed range on overflow, never
+    wrapped."""
     x = finite(name, value)
     scaled = x / FF_SCALE  # ±inf for the largest finite values: an overflow too
     raw = round(scaled) if math.isfinite(scaled) else scaled
@@ -238,6 +246,7 @@ def fixed_int16(name: str, value: float, unit: str) -> int:
 
 
 def command_frame(node_id: int, cmd: Command, payload: bytes) -> can.Message:
+    """A standard data frame of ``cmd`` to node ``node_id`` (checked, 0..63)."""
     return can.Message(
         arbitration_id=arbitration_id(node_id, cmd),
         is_extended_id=False,
@@ -306,14 +315,19 @@ def checked_node(msg: can.Message, cmd: Command, *, node_id: int | None = None) 
 def float_pair_frame(
     node_id: int, cmd: Command, a: tuple[str, float], b: tuple[str, float]
 ) -> can.Message:
+    """A frame of two float32 fields, each given as ``(name, value)`` in the command's
+    units."""
     return command_frame(node_id, cmd, struct.pack("<ff", float32(*a), float32(*b)))
 
 
 def float_frame(node_id: int, cmd: Command, name: str, value: float) -> can.Message:
+    """A frame of one float32 field (then 4 zero bytes), in the command's units."""
     return command_frame(node_id, cmd, struct.pack("<fI", float32(name, value), 0))
 
 
 def enum_or_int(enum: type[IntEnum], value: int) -> IntEnum | int:
+    """``enum(value)``, or ``value`` itself when the enum does not name it (a newer
+    firmware's number stays readable)."""
     try:
         return enum(value)
     except ValueError:

@@ -90,6 +90,7 @@ class DriveConfig:
 
     @classmethod
     def defaults(cls, m: ODriveModelSpec) -> DriveConfig:
+        """The configuration of a drive as shipped (the model's defaults)."""
         return cls(ControlMode.POSITION_CONTROL, InputMode.PASSTHROUGH,
                    m.position_bandwidth_rad_s, m.vel_gain, m.vel_integrator_gain,
                    m.velocity_limit_rev_s, m.current_limit_A, m.trap_traj_velocity_rev_s,
@@ -121,6 +122,7 @@ class CyclicTimers:
     _earliest: float | None = None
 
     def due(self, kind: str) -> float:
+        """When the next message of ``kind`` is due [s]."""
         return self.start + self.count[kind] / self.rates[kind]
 
     def earliest(self) -> float:
@@ -158,10 +160,12 @@ def checked(what: str, values: tuple[float, ...], *, positive: bool) -> float:
 
 
 def positive(what: str, *values: float) -> float:
+    """The first of ``values`` after checking all are finite and > 0."""
     return checked(what, values, positive=True)
 
 
 def nonnegative(what: str, *values: float) -> float:
+    """The first of ``values`` after checking all are finite and >= 0."""
     return checked(what, values, positive=False)
 
 
@@ -173,6 +177,7 @@ def limit_value(what: str, value: float) -> float:
 
 
 def finite_value(what: str, value: float) -> float:
+    """``value`` as a float; ValueError naming ``what`` when it is not finite."""
     if not math.isfinite(value):
         raise ValueError(f"{what} must be finite, got {value}")
     return float(value)
