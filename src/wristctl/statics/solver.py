@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.errors import EquilibriumError
+from wristctl.statics.contact import face_weights
 from wristctl.statics.energy import Evaluation, Geometry, evaluate
 from wristctl.statics.rotations import small_rotation_matrix
 
@@ -253,16 +254,24 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
     not a descent direction the previous step is kept.  A body contact is the same
     kind of term in its penetration ``−g`` (:mod:`wristctl.statics.contact`), so a
     contact that the step closes (or opens) enters (or leaves) the model likewise.
-    Without slack elements or open contacts this costs nothing.
+    Without slack elements or open contacts this costs nothing.  A tendon at its
+    tension cap (taut, no axial stiffness: a constant force) is left out: its
+    slack/taut switch is not the model's ``½ k s²``, and the line search handles the
+    rare step that slackens it.
     """
     cs = geom.contacts
     stretch = np.concatenate((ev.stretch, -ev.contact.gap))
-    free = np.concatenate((~geom.compressive, np.ones(cs.size, dtype=bool)))
+    capped = (ev.stretch > 0.0) & (ev.active_stiffness == 0.0)
+    # With finite faces a contact's penalty is weighted by its face weight w (frozen
+    # at the current state for this model); a point off its face (w = 0) is no contact.
+    fw = face_weights(cs, ev.contact) if cs.size else None
+    k_contact = np.full(cs.size, cs.stiffness) if fw is None else cs.stiffness * fw[0]
+    free = np.concatenate((~geom.compressive & ~capped, k_contact > 0.0))
     taut = (stretch > 0.0) & free
     if not np.any(free & ~taut):
         return step
     b_all = np.concatenate((_length_gradients(geom, ev), -ev.contact.rows))
-    stiff = np.concatenate((geom.stiffness, np.full(cs.size, cs.stiffness)))
+    stiff = np.concatenate((geom.stiffness, k_contact))
     g = ev.gradient
     p = step
     for _ in range(_MAX_ACTIVATION_ROUNDS):
