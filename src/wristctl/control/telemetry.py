@@ -291,7 +291,6 @@ class TickRow:
         self.task = np.full(3, np.nan)
         self._kept: NDArray[np.float64] | None = None  # the recorder's copy, uncommitted
         self._q_cmd: tuple[float, ...] = (math.nan,) * 4  # commanded palm orientation
-        self._tilt_last: tuple[bytes, tuple[float, ...]] = (b"", ())  # task bytes → tilt
         self._last_pose_t = -math.inf
         self._pose_columns_set = True  # the pose columns hold a sample (NaN them when none)
 
@@ -338,10 +337,7 @@ class TickRow:
         else:
             *_, p_cmd, q_cmd = self.predictor.check_values(self.sp)
         if task and running and math.isfinite(rx):
-            key = self.task.tobytes()  # bit for bit: a zero's sign shows in the result
-            if key != self._tilt_last[0]:  # a dwell holds its target
-                self._tilt_last = (key, quaternion_from_tilt_floats(rx, ry))
-            q_cmd = self._tilt_last[1]
+            q_cmd = quaternion_from_tilt_floats(rx, ry)
         self._q_cmd = q_cmd
         r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
         r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
