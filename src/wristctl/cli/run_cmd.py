@@ -82,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
-    from wristctl.canbus.driver import check_loop_rate
+    from wristctl.canbus.stream import check_loop_rate
     from wristctl.cli.config_cmd import announce
     from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene
@@ -118,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     if args.mcap:
         check_mcap_output(args.mcap, overwrite=args.overwrite)
     apply_realtime_options(args, "run", real_time=real_bus or args.realtime)
+    # Every configuration file is read (and refused) before the line naming them.
+    plant, sim = virtual_plant(args) if not (real_bus or args.dry_run) else ((), None)
     prepared = prepare(args.scene, calibration=args.calibration)
     rate = args.rate or prepared.settings.rate_hz
     if args.dry_run:
@@ -149,7 +151,6 @@ def run(args: argparse.Namespace) -> int:
                     raise EnableTimeout(exc.missing, exc.timeout_s,
                                         hint=VIRTUAL_HINT) from exc
         else:
-            plant, sim = virtual_plant(args)
             summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
                                 plant=plant, sim=sim, calibration=args.calibration,
                                 realtime=args.realtime, progress=progress, prepared=prepared,
