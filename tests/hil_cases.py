@@ -2,7 +2,7 @@
 real processes on one CAN bus, in real time.
 
 Not collected by default (the file name does not start with ``test_``):
-``tests/test_hil_processes.py`` runs this file in a child pytest, either inside a
+``tests/test_sim_process.py`` runs this file in a child pytest, either inside a
 private network namespace on python-can's ``udp_multicast`` interface, or directly
 on SocketCAN ``vcan0`` where the kernel has one, or through an emulated slcan CAN–USB
 adapter (``wristctl sim --slcan``, a pseudo-terminal; python-can's ``slcan`` interface
@@ -50,7 +50,7 @@ CONTROLLER_PRIORITY = ["chrt", "-f", "30"] if CHRT else []
 RATE = ["--rate", "100" if BUS == "slcan" else "200"]
 pytestmark = pytest.mark.skipif(
     BUS not in ("udp_multicast", "vcan0", "slcan"),
-    reason="run by tests/test_hil_processes.py with WRISTCTL_HIL_BUS=udp_multicast|vcan0|slcan")
+    reason="run by tests/test_sim_process.py with WRISTCTL_HIL_BUS=udp_multicast|vcan0|slcan")
 # python-can's slcan waits 2 s after opening the port by default, for a real adapter
 # to boot; the emulated one is ready at once.
 SLCAN_ENV = dict(os.environ, CAN_CONFIG=json.dumps({"sleep_after_open": 0}))
@@ -167,7 +167,7 @@ def run_json(scene: Path, group: int, *extra: str) -> tuple[int, dict]:
 
 # Square (task space, both capstans) by default; the others take the same paths
 # across processes (cone: motor space, streamed; loaded-wave: the sim's own mount and
-# load) and run with -m slow, and every scene runs in process in tests/test_run_hil.py.
+# load) and run with -m slow, and every scene runs in process in tests/test_control_session.py.
 SCENES = ["square",
           *(pytest.param(n, marks=pytest.mark.slow)
             for n in ("cone", "loaded-wave", "diagonal", "stiffen", "wave"))]
@@ -197,7 +197,7 @@ FAULTS = [
 ]
 # A drive error by default (the fault a frame carries across); a silent drive runs by
 # default over slcan (below), a reboot with -m slow; all three run in process in
-# tests/test_fault_campaign.py.
+# tests/test_testing_campaign.py.
 UDP_FAULTS = [pytest.param(*f, id=f[0], marks=[] if f[1] == "drive error" else
                            [pytest.mark.slow]) for f in FAULTS]
 

@@ -134,7 +134,7 @@ def test_inverse_kinematics_reports_a_contact_as_the_limit(model) -> None:
     assert bound_by(ik, 0.0, 0.25, r.k_max_N_per_m, 1.0, "exact") == "body contact"
 
 
-# The targets of issue 12 on the shipped default config/wrist.yaml.  A target this
+# The targets on the shipped default config/wrist.yaml.  A target this
 # model does not reach is a strict xfail naming the conflict (docs/paper.md, *Reproducing
 # the paper*): it fails the suite the day it is reached, so the table gets updated.
 MISSED = {

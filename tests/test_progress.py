@@ -1,5 +1,5 @@
 """Progress on stderr: a rewritten line on a terminal, throttled whole lines elsewhere,
-and every long command shows it at once (issue 17, item 9)."""
+and every long command shows it at once."""
 
 from __future__ import annotations
 

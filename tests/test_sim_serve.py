@@ -1,5 +1,5 @@
 """The virtual-wrist server's parts (``wristctl sim``'s loop runs across processes in
-tests/test_hil_processes.py): which faults it accepts, the occlusion window and where
+tests/test_sim_process.py): which faults it accepts, the occlusion window and where
 each motion-capture sample goes."""
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 arguments, writing its JSON into ``tmp_path``; the JSON's structure is checked (keys,
 finite numbers, row counts), never a timing.
 
-Covered elsewhere: the stress tools (``tests/test_stress_smoke.py``).  Not here:
+Covered elsewhere: the stress tools (``tests/test_tools_stress.py``).  Not here:
 ``tools/tick_trace.py`` and ``tools/bench_hil.py``.  No ``--baseline`` runs (no git
 worktrees in the suite).  The tools that cannot be made cheap are marked ``slow``.
 """
@@ -176,7 +176,7 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
 def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
     fc = load_tool("fault_campaign")
     out = tmp_path / "faults.json"
-    # The process cases (children of their own) run in tests/test_fault_campaign.py.
+    # The process cases (children of their own) run in tests/test_testing_campaign.py.
     assert fc.main(["--scene", scenes["task"], "--out", str(out), "--in-process-only"]) == 0
     doc = _load(out)
     from wristctl.testing.campaign import CASES

@@ -221,7 +221,7 @@ class PoseModel:
     (warm), and on the compiled statics kernel all dwells of a recording are solved in
     one kernel call (:meth:`~wristctl.statics.backend.KernelSolver.solve_many`);
     :meth:`_predict_dwells` is the same prediction one ``model.equilibrium`` per dwell
-    (the numpy path; ``tests/test_kernel.py`` holds the two to 1e-12).  The model
+    (the numpy path; ``tests/test_statics_kernel.py`` holds the two to 1e-12).  The model
     arrays of an evaluation come from the parameters' overlay applied to the parsed
     configuration (:class:`_Patch`), not from re-parsing it.
 

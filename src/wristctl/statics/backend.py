@@ -5,7 +5,7 @@
 :func:`wristctl.statics.solver.solve_equilibrium`.  When numba cannot be imported the
 numpy path is used and a warning says so once on stderr.  Both paths take the same
 arguments, return the same :class:`~wristctl.statics.solver.Solution` and raise the
-same exceptions; ``tests/test_kernel.py`` holds them to the same equilibria.
+same exceptions; ``tests/test_statics_kernel.py`` holds them to the same equilibria.
 """
 
 from __future__ import annotations

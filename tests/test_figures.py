@@ -1,5 +1,5 @@
 """Plots of a recording: titled, with an error panel, legends beside the data, and no
-numerical noise drawn as motion; bad telemetry is a one-line error (issue 17)."""
+numerical noise drawn as motion; bad telemetry is a one-line error."""
 
 from __future__ import annotations
 

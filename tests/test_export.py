@@ -1,4 +1,4 @@
-"""``wristctl export --mcap`` and ``run --mcap``: a recording as one MCAP file (issue 30).
+"""``wristctl export --mcap`` and ``run --mcap``: a recording as one MCAP file.
 
 The files are read back with the ``mcap`` reader, as a viewer would: message counts
 equal the recording's rows and frames (the frames counted by python-can's own ASC
@@ -37,7 +37,7 @@ jsonschema = pytest.importorskip("jsonschema")
 # in about two seconds of simulated time.
 _SCENE = """\
 name: export_tilt
-description: two small tilts and back (tests/test_export_mcap.py)
+description: two small tilts and back (tests/test_export.py)
 space: task
 moves: [M1, M2, M3]
 stiffness_changes: false

@@ -1,4 +1,4 @@
-"""Bad input at the edges gets a one-line error naming what is wrong (issue 17).
+"""Bad input at the edges gets a one-line error naming what is wrong.
 
 Each case was a traceback (or silently accepted) before: a non-UTF-8 YAML file, CAN
 interfaces python-can knows but cannot open here, reStructuredText in ``--help``.

@@ -1,6 +1,6 @@
 """The control tick's plain-float paths give the values of the array paths they replace:
 the predictor's check values, the quaternion rotation, the tilt quaternion and the
-tracking swing (the nearest-point lookup: tests/test_nearest.py)."""
+tracking swing (the nearest-point lookup: tests/test_kinematics_nearest.py)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from wristctl.control.predictor import StaticsPredictor
 from wristctl.kinematics import ActuationMap
 from wristctl.statics import WristModel
 from wristctl.statics.rotations import (
+    angle_between,
     quaternion_from_tilt,
     quaternion_from_tilt_floats,
     rotate_quaternion,
@@ -26,6 +27,11 @@ from wristctl.statics.rotations import (
 @pytest.fixture(scope="module")
 def model() -> WristModel:
     return WristModel.from_config()
+
+
+@pytest.fixture(scope="module")
+def amap(model) -> ActuationMap:
+    return ActuationMap.from_config(model.config)
 
 
 @pytest.fixture(scope="module")
@@ -95,3 +101,37 @@ def test_tracking_swing_on_floats_is_the_array_version(p, q) -> None:
     assert sq == pytest.approx(quaternion_from_tilt(*tilt_q).tolist(), abs=1e-12)
     assert got == pytest.approx(want, abs=1e-7)  # acos near 1 amplifies rounding
     assert twist2 == pytest.approx(twist, abs=1e-12) or abs(abs(twist2) - math.pi) < 1e-9
+
+
+def test_predictor_matches_exact_statics_within_its_radius(model, amap) -> None:
+    pred = StaticsPredictor(model, amap, radius_m=3e-4)
+    rng = np.random.default_rng(3)
+    # Centres in the smooth part of the workspace of the default mechanism (no body
+    # contact within 2 mm there: see test_kinematics' validity box); across a contact's
+    # closing the statics has a kink and no second-order prediction holds.
+    centres = rng.uniform([-0.5, -0.5, -0.003], [0.5, 0.5, 0.003], size=(15, 3))
+    pred.prime(centres)
+    for c in centres:
+        m = c + rng.uniform(-1, 1, 3) * [0.02, 0.02, 1e-4]  # within 0.3 mm of rest length
+        T, L = pred.predict(m)
+        exact = model.equilibrium(amap.rest_lengths_from_motors(m))
+        assert np.max(np.abs(T - exact.tendon_tensions)) < 2e-3  # N, second order
+        # m, second order: the identified tendons (541 N/m) follow their rest lengths,
+        # so 0.3 mm off the linearisation costs up to 0.16 um (120 samples); stiff tendons
+        # (20 kN/m) hold 1e-7.  The remaining-length rule is 3 mm.
+        assert np.max(np.abs(L - exact.tendon_lengths)) < 3e-7
+        p, q = pred.palm_pose(m)
+        assert np.linalg.norm(p - exact.palm_position) < 1e-6  # m, second order
+        assert np.degrees(angle_between(q, exact.palm_quaternion)) < 2e-3
+
+
+def test_predictor_solves_only_outside_its_radius(model, amap) -> None:
+    pred = StaticsPredictor(model, amap, radius_m=3e-4)
+    pred.predict([0.0, 0.0, 0.0])
+    assert pred.solves == 1
+    pred.predict([0.01, 0.0, 0.0])  # 0.1 mm of tendon: answered from the same point
+    assert pred.solves == 1
+    pred.predict([0.1, 0.0, 0.0])  # 1 mm: a new linearisation
+    assert pred.solves == 2
+    pred.predict([0.0, 0.0, 0.0])
+    assert pred.solves == 2 and pred.points == 2

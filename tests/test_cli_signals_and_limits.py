@@ -1,5 +1,5 @@
-"""Safe at every edge, part 2: signals, bounds, concurrency and full disks never leave a
-drive armed or a recording lost.
+"""Signals, bounds, concurrency and full disks at the command line never leave a drive
+armed or a recording lost.
 
 Each check reads what a user would: the exit code, the message, the files of the
 recording and its CAN log.  Signals are real signals sent to a child process; the
@@ -79,7 +79,7 @@ def stiffen():
 
 
 # SIGHUP and SIGQUIT during `run --realtime`, and a full disk during a recording, are
-# cases of the fault campaign (tests/test_fault_campaign.py, PROCESS_CASES), checked
+# cases of the fault campaign (tests/test_testing_campaign.py, PROCESS_CASES), checked
 # there on their CAN logs with the other faults.
 
 
