@@ -290,7 +290,7 @@ def encode_set_input_vel(node_id: int, velocity_rev_s: float,
     ``input_vel`` and ``input_torque``).
     """
     return float_pair_frame(node_id, Command.SET_INPUT_VEL, ("velocity_rev_s", velocity_rev_s),
-                       ("torque_ff_Nm", torque_ff_Nm))
+                            ("torque_ff_Nm", torque_ff_Nm))
 
 
 def encode_set_input_torque(node_id: int, torque_Nm: float) -> can.Message:
@@ -308,14 +308,14 @@ def encode_set_traj_accel_limits(node_id: int, accel_rev_s2: float,
                                  decel_rev_s2: float) -> can.Message:
     """Set_Traj_Accel_Limits (0x12): TRAP_TRAJ acceleration and deceleration [rev/s²]."""
     return float_pair_frame(node_id, Command.SET_TRAJ_ACCEL_LIMITS, ("accel_rev_s2", accel_rev_s2),
-                       ("decel_rev_s2", decel_rev_s2))
+                            ("decel_rev_s2", decel_rev_s2))
 
 
 def encode_set_traj_inertia(node_id: int, inertia_Nm_per_rev_s2: float) -> can.Message:
     """Set_Traj_Inertia (0x13): TRAP_TRAJ torque feed-forward per acceleration
     [N·m/(rev/s²)]."""
     return float_frame(node_id, Command.SET_TRAJ_INERTIA, "inertia_Nm_per_rev_s2",
-                      inertia_Nm_per_rev_s2)
+                       inertia_Nm_per_rev_s2)
 
 
 def encode_set_absolute_position(node_id: int, position_rev: float) -> can.Message:
@@ -332,7 +332,7 @@ def encode_set_vel_gains(node_id: int, vel_gain: float,
                          vel_integrator_gain: float) -> can.Message:
     """Set_Vel_Gains (0x1B): ``vel_gain`` [N·m/(rev/s)], ``vel_integrator_gain`` [N·m/rev]."""
     return float_pair_frame(node_id, Command.SET_VEL_GAINS, ("vel_gain", vel_gain),
-                       ("vel_integrator_gain", vel_integrator_gain))
+                            ("vel_integrator_gain", vel_integrator_gain))
 
 
 def encode_reboot(node_id: int, action: RebootAction | int = RebootAction.REBOOT) -> can.Message:
