@@ -227,3 +227,19 @@ def test_run_cli_dry_run_and_bad_arguments(capsys) -> None:
     assert "built-in scenes are" in capsys.readouterr().err
     assert main(["run", "stiffen", "--plot"]) == 2
     assert "--record" in capsys.readouterr().err
+
+
+def test_a_prepared_scene_keeps_its_calibration_and_refuses_another(tmp_path) -> None:
+    """open_scene cannot ignore its calibration argument: a prepared scene carries the
+    overlays its model was built with, and a different set is refused."""
+    from wristctl.control.session import open_scene, prepare
+
+    cal = tmp_path / "cal.yaml"
+    cal.write_text("transmission:\n  corrections:\n    M1: {gain: 1, zero_offset_rad: 0.01}\n")
+    p = prepare("stiffen", calibration=[cal])
+    assert p.calibration == (str(cal),)
+    with pytest.raises(ValueError, match="not the one the prepared scene was built with"), \
+            open_scene("stiffen", prepared=p, calibration=[tmp_path / "other.yaml"]):
+        pass
+    with open_scene("stiffen", prepared=p) as run:
+        assert run.calibration == (str(cal),)

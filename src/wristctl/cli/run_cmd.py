@@ -141,8 +141,8 @@ def run(args: argparse.Namespace) -> int:
             with open_bus(args) as bus, open_pose_source(args) as poses:
                 try:
                     summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
-                                        record_dir=record, calibration=args.calibration,
-                                        progress=progress, prepared=prepared,
+                                        record_dir=record, progress=progress,
+                                        prepared=prepared,
                                         pose_source=poses, endpoints=endpoints,
                                         drive_watchdog=drive_watchdog)
                 except EnableTimeout as exc:
@@ -152,8 +152,8 @@ def run(args: argparse.Namespace) -> int:
                                         hint=VIRTUAL_HINT) from exc
         else:
             summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
-                                plant=plant, sim=sim, calibration=args.calibration,
-                                realtime=args.realtime, progress=progress, prepared=prepared,
+                                plant=plant, sim=sim, realtime=args.realtime,
+                                progress=progress, prepared=prepared,
                                 endpoints=endpoints, drive_watchdog=drive_watchdog)
     progress.close()
     if args.json:

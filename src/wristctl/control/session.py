@@ -90,6 +90,8 @@ class Prepared:
     ik: InverseKinematics | None = None
     planning_solves: int = 0
     """Statics solves the offline checks made (the predictor's count after them)."""
+    calibration: tuple[str, ...] = ()
+    """The calibration overlays the model was built with (recorded in the summary)."""
 
 
 def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike] = (),
@@ -153,7 +155,8 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
                        settings.synchronization, to_motors, predictor, ranges,
                        SafetyLimits.from_config(config))
     return Prepared(scene, config, model, amap, settings, motors, ranges, predictor, segments,
-                    to_motors, start_task, check, ik, planning_solves=predictor.solves)
+                    to_motors, start_task, check, ik, planning_solves=predictor.solves,
+                    calibration=tuple(str(c) for c in calibration))
 
 
 def task_path_samples(segments: list, start: FloatArray, limits: Any, synchronization: str,
@@ -305,7 +308,8 @@ def open_scene(
     plant : sequence of paths
         Overlays that make the virtual wrist differ from the model (``--plant``).
     calibration : sequence of paths
-        Calibration overlays for the controller's model (``--calibration``).
+        Calibration overlays for the controller's model (``--calibration``); with
+        ``prepared``, the ones it was prepared with (or none).
     progress : callable, optional
         ``progress(elapsed_s, total_s, state)`` about once per simulated second.
     prepared : Prepared, optional
@@ -327,7 +331,13 @@ def open_scene(
     LoopRateError
         ``rate_hz`` does not fit the bus load or the drives' watchdogs; nothing was
         sent and nothing written.
+    ValueError
+        ``calibration`` names other overlays than ``prepared`` was built with.
     """
+    if prepared is not None and calibration and \
+            tuple(str(c) for c in calibration) != prepared.calibration:
+        raise ValueError(f"open_scene: calibration {[str(c) for c in calibration]} is not the "
+                         f"one the prepared scene was built with {list(prepared.calibration)}")
     p = prepared or prepare(scene_ref, calibration=calibration)
     rate = float(rate_hz or p.settings.rate_hz)
     check_loop_rate(p.motors, rate)  # before a bus, a drive or a file is touched
@@ -351,7 +361,7 @@ def open_scene(
             pose_source=rig.pose_source, start_task=p.start_task, rate_hz=rate,
             total_s=p.check.duration_s, progress=progress,
         )
-        yield SceneRun(p, controller, rig, recorder, tuple(str(c) for c in calibration))
+        yield SceneRun(p, controller, rig, recorder, p.calibration)
 
 
 def run_scene(scene_ref: str | PathLike | Scene, *, handle_signals: bool = True,
