@@ -82,11 +82,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
-    from wristctl.canbus.stream import check_loop_rate
     from wristctl.cli.config_cmd import announce
-    from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene
-    from wristctl.control.settings import load_controller_settings
     from wristctl.outputs import check_record_dir, claim_record_dir
 
     if args.plot and not args.record:
@@ -111,7 +108,6 @@ def run(args: argparse.Namespace) -> int:
                          "always real time")
     if args.plot:
         require_plotting()
-    check_loop_rate(load_motors_config(), args.rate or load_controller_settings().rate_hz)
     endpoints, drive_watchdog = endpoint_choice(args, real_bus, "run")
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
@@ -120,8 +116,8 @@ def run(args: argparse.Namespace) -> int:
     apply_realtime_options(args, "run", real_time=real_bus or args.realtime)
     # Every configuration file is read (and refused) before the line naming them.
     plant, sim = virtual_plant(args) if not (real_bus or args.dry_run) else ((), None)
-    prepared = prepare(args.scene, calibration=args.calibration)
-    rate = args.rate or prepared.settings.rate_hz
+    prepared = prepare(args.scene, calibration=args.calibration, rate_hz=args.rate)
+    rate = prepared.rate_hz
     if args.dry_run:
         summary = plan_summary(prepared)
         if args.json:

@@ -37,7 +37,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver, ShutdownReport
-from wristctl.canbus.stream import check_loop_rate
 from wristctl.clock import Clock
 from wristctl.control.checks import FollowingCheck, LimitCheck, SafetyFault
 from wristctl.control.plan import SafetyLimits, Segment
@@ -215,14 +214,14 @@ class Controller:
         A stop request (:meth:`request_stop`) is honoured in every wait, enabling
         included; the summary then carries ``interrupted``.
 
+        The loop rate was checked against the bus and the drives' watchdogs when the
+        scene was prepared (:func:`wristctl.control.session.prepare`).
+
         Raises
         ------
-        LoopRateError
-            The loop rate does not fit the bus or the drives' watchdogs (nothing sent).
         WristError
             The drives could not be enabled.
         """
-        check_loop_rate(self.driver.config, self.rate_hz)
         self._t0 = self.clock.now()
         # Collected and frozen before any drive is armed: a full collection of this heap
         # takes longer than a tick (tens of ms under load), the drives' watchdog counts

@@ -92,15 +92,24 @@ class Prepared:
     """Statics solves the offline checks made (the predictor's count after them)."""
     calibration: tuple[str, ...] = ()
     """The calibration overlays the model was built with (recorded in the summary)."""
+    rate_hz: float = 0.0
+    """The loop rate [Hz], checked against the bus load and the drives' watchdogs."""
 
 
 def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike] = (),
             config_path: PathLike | None = None, settings_path: PathLike | None = None,
-            motors_path: PathLike | None = None, table_progress: bool = True) -> Prepared:
+            motors_path: PathLike | None = None, table_progress: bool = True,
+            rate_hz: float | None = None) -> Prepared:
     """Load and check everything for a scene, offline (this is ``--dry-run``).
+
+    ``rate_hz`` is the loop rate (``controller.yaml``'s when None); it is checked
+    against the bus load and the drives' watchdogs right after the configuration is
+    read, before any planning, and kept in :attr:`Prepared.rate_hz`.
 
     Raises
     ------
+    LoopRateError
+        The loop rate does not fit the bus or the drives' watchdogs.
     ConfigError
         A bad scene, configuration or calibration file.
     UnreachableTarget
@@ -118,6 +127,8 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
     if motors.names != ("M1", "M2", "M3"):
         raise ConfigError(motors.source, "motors", f"the controller drives M1, M2, M3 in this "
                           f"order; the file names {list(motors.names)}")
+    rate = float(rate_hz or settings.rate_hz)
+    check_loop_rate(motors, rate)  # before minutes of planning
     ranges = np.array([[m.position_min, m.position_max] for m in motors.motors])
     # Limit waypoints (the paper's "limit angle") take their tilt from this model.
     scene = resolve_limits(scene, limit_finder(
@@ -156,7 +167,7 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
                        SafetyLimits.from_config(config))
     return Prepared(scene, config, model, amap, settings, motors, ranges, predictor, segments,
                     to_motors, start_task, check, ik, planning_solves=predictor.solves,
-                    calibration=tuple(str(c) for c in calibration))
+                    calibration=tuple(str(c) for c in calibration), rate_hz=rate)
 
 
 def task_path_samples(segments: list, start: FloatArray, limits: Any, synchronization: str,
@@ -338,9 +349,10 @@ def open_scene(
             tuple(str(c) for c in calibration) != prepared.calibration:
         raise ValueError(f"open_scene: calibration {[str(c) for c in calibration]} is not the "
                          f"one the prepared scene was built with {list(prepared.calibration)}")
-    p = prepared or prepare(scene_ref, calibration=calibration)
-    rate = float(rate_hz or p.settings.rate_hz)
-    check_loop_rate(p.motors, rate)  # before a bus, a drive or a file is touched
+    p = prepared or prepare(scene_ref, calibration=calibration, rate_hz=rate_hz)
+    rate = float(rate_hz or p.rate_hz)
+    if rate != p.rate_hz:  # another rate than the prepared one: before a bus or a file
+        check_loop_rate(p.motors, rate)
     directory = Path(record_dir) if record_dir is not None else None
     recorder = Recorder(directory, p.settings.flush_rows, STATE_NAMES,
                         flush_interval_s=p.settings.flush_interval_s,
