@@ -22,7 +22,7 @@ and ``motors.yaml`` the references were recorded with, so a change of the defaul
 mechanism does not read as a change of the simulator.
 
 Regenerate (only after a deliberate, explained change of behaviour) with
-``python tests/test_sim_golden.py``.
+``python -m tests.test_sim_golden`` from the repository's root.
 """
 
 from __future__ import annotations
@@ -279,10 +279,14 @@ def main() -> int:
     for name, case in CASES.items():
         with tempfile.TemporaryDirectory() as d:
             lines = case(Path(d))
-        with gzip.open(DATA / f"{name}.txt.gz", "wt", encoding="utf-8", compresslevel=9,
-                       ) as fh:
-            fh.write("\n".join(lines) + "\n")
-        print(f"{name}: {len(lines)} lines")
+        text = "\n".join(lines) + "\n"
+        path = DATA / f"{name}.txt.gz"
+        if path.is_file() and gzip.decompress(path.read_bytes()).decode("utf-8") == text:
+            print(f"{name}: {len(lines)} lines, unchanged")
+            continue  # rewriting would change only the gzip header's time
+        with gzip.open(path, "wt", encoding="utf-8", compresslevel=9) as fh:
+            fh.write(text)
+        print(f"{name}: {len(lines)} lines, rewritten")
     return 0
 
 

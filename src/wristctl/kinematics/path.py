@@ -31,14 +31,18 @@ class PathInverse:
     tilt_radius_rad : float
         Largest tilt distance answered from a point.
     stiffness_radius : float
-        Largest relative stiffness distance answered from a point.
+        Largest relative stiffness distance answered from a point.  Where the loop
+        changes points the setpoint jumps by the first-order answer's error there,
+        second order in the radius: at 5 % a stiffness move jumped M3 by 36 µm, more
+        than a tick at the screw's velocity limit allows; 2 % keeps it a quarter of that
+        (and costs a point or two per scene).
     fd_step_m : float
         Screw step for the stiffness derivative [m] (the capstans use the same
         tendon travel).
     """
 
     def __init__(self, ik: InverseKinematics, *, tilt_radius_rad: float = 0.02,
-                 stiffness_radius: float = 0.05, fd_step_m: float = 2e-6) -> None:
+                 stiffness_radius: float = 0.02, fd_step_m: float = 2e-6) -> None:
         self.ik = ik
         self.tilt_radius_rad = float(tilt_radius_rad)
         self.stiffness_radius = float(stiffness_radius)
