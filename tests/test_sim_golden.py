@@ -22,7 +22,7 @@ and ``motors.yaml`` the references were recorded with, so a change of the defaul
 mechanism does not read as a change of the simulator.
 
 Regenerate (only after a deliberate, explained change of behaviour) with
-``python tests/test_sim_golden.py``.
+``python -m tests.test_sim_golden`` from the repository's root.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ import pytest
 from tests.frame_meaning import FrameMeaning, differences, parse_asc_line, parse_wrist_line
 
 from wristctl.canbus import mit, odrive
-from wristctl.canbus.odrive import AxisState
+from wristctl.canbus.odrive import AxisState, commands, layout
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.paths import CONFIG_DIR_ENV
@@ -99,7 +99,7 @@ def _scripted_host(host, clock: SimClock, motors: Path | None, seconds: float) -
     cfg = load_motors_config(motors)
     for m in cfg.motors:
         if m.protocol == "odrive":
-            host.send(odrive.encode_set_axis_state(m.node_id, AxisState.CLOSED_LOOP_CONTROL))
+            host.send(commands.encode_set_axis_state(m.node_id, AxisState.CLOSED_LOOP_CONTROL))
         else:
             host.send(mit.encode_enter(m.node_id))
     dt, k, w = 0.002, 0, 2.0 * math.pi * 1.0
@@ -108,7 +108,7 @@ def _scripted_host(host, clock: SimClock, motors: Path | None, seconds: float) -
         for j, m in enumerate(cfg.motors):
             a = (0.3 if j < 2 else 0.02) * math.sin(w * t + j)
             if m.protocol == "odrive":
-                host.send(odrive.encode_set_input_pos(m.node_id, a, 0.1 * math.cos(w * t), 0.0))
+                host.send(commands.encode_set_input_pos(m.node_id, a, 0.1 * math.cos(w * t), 0.0))
             else:
                 host.send(mit.encode_command(m.node_id, m.mit_model, a, 0.0, 20.0, 0.5,
                                              0.0).message)
@@ -185,8 +185,8 @@ def _frame_index(lines: list[str], arbitration_id: int, *, position: float | Non
     raise AssertionError(f"no frame 0x{arbitration_id:X} in the reference")
 
 
-SET_INPUT_POS_M1 = odrive.arbitration_id(1, odrive.Command.SET_INPUT_POS)
-HEARTBEAT_M2 = odrive.arbitration_id(2, odrive.Command.HEARTBEAT)
+SET_INPUT_POS_M1 = layout.arbitration_id(1, odrive.Command.SET_INPUT_POS)
+HEARTBEAT_M2 = layout.arbitration_id(2, odrive.Command.HEARTBEAT)
 
 
 def _set_input_pos(line: str) -> tuple[float, int, int]:
@@ -279,10 +279,14 @@ def main() -> int:
     for name, case in CASES.items():
         with tempfile.TemporaryDirectory() as d:
             lines = case(Path(d))
-        with gzip.open(DATA / f"{name}.txt.gz", "wt", encoding="utf-8", compresslevel=9,
-                       ) as fh:
-            fh.write("\n".join(lines) + "\n")
-        print(f"{name}: {len(lines)} lines")
+        text = "\n".join(lines) + "\n"
+        path = DATA / f"{name}.txt.gz"
+        if path.is_file() and gzip.decompress(path.read_bytes()).decode("utf-8") == text:
+            print(f"{name}: {len(lines)} lines, unchanged")
+            continue  # rewriting would change only the gzip header's time
+        with gzip.open(path, "wt", encoding="utf-8", compresslevel=9) as fh:
+            fh.write(text)
+        print(f"{name}: {len(lines)} lines, rewritten")
     return 0
 
 

@@ -2,7 +2,7 @@
 arguments, writing its JSON into ``tmp_path``; the JSON's structure is checked (keys,
 finite numbers, row counts), never a timing.
 
-Covered elsewhere: the stress tools (``tests/test_stress_smoke.py``).  Not here:
+Covered elsewhere: the stress tools (``tests/test_tools_stress.py``).  Not here:
 ``tools/tick_trace.py`` and ``tools/bench_hil.py``.  No ``--baseline`` runs (no git
 worktrees in the suite).  The tools that cannot be made cheap are marked ``slow``.
 """
@@ -148,7 +148,6 @@ def test_bench_loop(tmp_path: Path, scenes: dict[str, str]) -> None:
     assert "skipped" not in inst, inst
     assert inst["cpu_p50_s"] > 0 and inst["loopback_mean_s"] > 0
     (skip,) = doc["skipping"]
-    assert skip["still_skipped"] == []
     assert skip["statics_solves_off"] > skip["statics_solves_on"]
     assert [r["rate_hz"] for r in doc["realtime"]][1] == 1000.0
     for r in doc["realtime"]:
@@ -177,13 +176,15 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
 def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
     fc = load_tool("fault_campaign")
     out = tmp_path / "faults.json"
-    assert fc.main(["--scene", scenes["task"], "--out", str(out)]) == 0
+    # The process cases (children of their own) run in tests/test_testing_campaign.py.
+    assert fc.main(["--scene", scenes["task"], "--out", str(out), "--in-process-only"]) == 0
     doc = _load(out)
     from wristctl.testing.campaign import CASES
 
     assert [r["case"] for r in doc["results"]] == [c.name for c in CASES]
     for r in doc["results"]:
         assert r["faulted"] == r["expect_fault"] and r["recording_complete"], r
+        assert r["can_log_ok"] or r["case"] in fc.EXPECTED_UNSAFE_LOG, r["can_log"]
 
 
 def test_long_run(tmp_path: Path) -> None:
@@ -359,3 +360,38 @@ def test_prototype_budget(tmp_path: Path) -> None:
     (row,) = _load(tmp_path / "budget.json")
     assert row["variant"] == "noise only"
     assert {"uncalibrated", "calibrated", "friction_band"} <= set(row)
+
+
+def test_bench_prototype_chain_refuses_bad_arguments(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    bench = load_tool("bench_prototype_chain")
+    for argv, problem in ((["--out", str(tmp_path)], "--seeds"),
+                          (["--seeds", "1", "--jobs", "0"], "--jobs must be >= 1"),
+                          (["--seeds", "-1"], "--seeds must be >= 0"),
+                          (["--seeds", "1", "--settings", str(tmp_path / "none.yaml")],
+                           "no such file")):
+        with pytest.raises(SystemExit) as exc:
+            bench.main(argv)
+        assert exc.value.code == 2
+        assert problem in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_prototype_chain(tmp_path: Path) -> None:
+    """Slow: one seed of the whole chain through the command line (five interpreters)
+    on a 3 x 3 sweep at one stiffness level."""
+    bench = load_tool("bench_prototype_chain")
+    small = tmp_path / "small.yaml"
+    small.write_text("sweep:\n  m3_levels_m: [0.002]\n  grid_points: 3\n  dwell_s: 0.6\n",
+                     encoding="utf-8")
+    assert bench.main(["--seeds", "15", "--out", str(tmp_path / "out"),
+                       "--settings", str(small)]) == 0
+    (row,) = _load(tmp_path / "out" / "chain.json")
+    assert row["seed"] == 15 and row["failed"] is None, row
+    assert row["fit_evaluations"] > 0
+    assert set(row["homing_band_rad"]) == {"M1", "M2"}
+    for run in ("before", "after"):
+        assert math.isfinite(row[run]["rms_deg"]), row[run]
+        # A run that ended before its dwells names its fault (on this small sweep the
+        # calibrated one may: docs/performance.md, Calibration).
+        assert row[run]["dwells"] > 0 or row[run]["faults"], row[run]

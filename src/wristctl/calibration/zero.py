@@ -21,19 +21,23 @@ starts; the result does not depend on it.  The landmarks, in this order:
 * **M1, M2, centre**: where the antagonistic pair is balanced (Iq = 0), or, with a
   pose source, where the palm's tilt about the capstan's axis is zero (swing–twist).
   Both capstans are searched together by a bounded secant that starts from the
-  model's slope and keeps its sign.  Once the capstans are known, the M3 model
+  model's slope and keeps its sign.  Where friction holds the bracket open (within
+  ``step_rad`` and still outside the tolerance), the capstan crosses the landmark once
+  each way and takes the friction band's middle
+  (:class:`~wristctl.calibration.hysteresis.BandSearch`).  Once the capstans are known, the M3 model
   crossing is recomputed with the capstans where they really were during the M3
   search (a micrometre-sized correction).
 
 Every move is a position ramp no faster than ``speed_rad_s`` / ``speed_m_s``, streamed
 at ``rate_hz`` in closed-loop position control (the drives' watchdog stays fed); after
 each move the drives settle for ``settle_s``, then Iq (requested by RTR every tick)
-and the pose are averaged over ``average_s``.  Every tick checks the travel window,
-``max_current_A``, drive faults, the axis state and the freshness of position and Iq
-feedback; any violation, and any other exception, ends in a controlled stop (hold the
-last setpoints for ``hold_s``, then disable every drive) and a
-:class:`~wristctl.errors.CalibrationError` naming the motor, the limit and what was
-observed.  Settings: the ``zero:`` section of ``config/calibration.yaml``.
+and the pose are averaged over ``average_s``.  Every tick checks the position feedback
+as the control tick does (fresh, no drive error, finite:
+:class:`~wristctl.control.checks.FeedbackCheck`), then the axis state, the freshness of
+Iq, ``max_current_A`` and the travel window; any violation, and any other exception,
+ends in a controlled stop (hold the last setpoints for ``hold_s``, then disable every
+drive) and a :class:`~wristctl.errors.CalibrationError` naming the motor, the limit and
+what was observed.  Settings: the ``zero:`` section of ``config/calibration.yaml``.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ import contextlib
 import dataclasses
 import json
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -51,11 +55,11 @@ import can
 import numpy as np
 from numpy.typing import NDArray
 
+from wristctl.calibration.hysteresis import BandSearch
 from wristctl.calibration.landmarks import (
     BALANCED_IQ,
     ZERO_TILT,
     ModelLandmarks,
-    centring_signal,
     interpolate_crossing,
     model_landmarks,
     model_take_up,
@@ -63,6 +67,7 @@ from wristctl.calibration.landmarks import (
     screw_index,
 )
 from wristctl.calibration.settings import ZeroSettings, load_zero_settings
+from wristctl.calibration.zero_result import Centre, TakeUp, ZeroResult
 from wristctl.canbus.driver import (
     EnableTimeout,
     MotorDriver,
@@ -70,11 +75,12 @@ from wristctl.canbus.driver import (
     ODriveState,
     ShutdownReport,
 )
-from wristctl.canbus.endpoints import EndpointTable
 from wristctl.canbus.odrive import AxisState, ControlMode
+from wristctl.canbus.odrive.endpoints import EndpointTable
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
+from wristctl.control.checks import FeedbackCheck, SafetyFault
 from wristctl.control.rig import Rig, open_rig
 from wristctl.errors import CalibrationError, CommunicationError, ConfigError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
@@ -90,156 +96,6 @@ Progress = Callable[[str], None]
 # A capstan reading that moves against the model's slope by more than this many
 # tolerances is a sign error, not noise.
 _AGAINST_SLOPE_TOLERANCES = 3.0
-
-# ---------------------------------------------------------------------- results
-
-@dataclass(frozen=True)
-class TakeUp:
-    """The M3 landmark: where the screw's |Iq| rises through the threshold.
-
-    Attributes
-    ----------
-    motor : str
-    position_m : float
-        Measured crossing, interpolated [m of nut travel, joint coordinate].
-    model_position_m : float
-        The model's crossing in its own joint coordinates [m], with the capstans
-        where they really were during the search.
-    current_threshold_A : float
-    below_m, below_A, above_m, above_A : float
-        The settled readings that bracket the crossing: position [m] and |Iq| [A].
-    deepest_m : float
-        The furthest back-off position [m].
-    moves : int
-        Settled readings taken in the M3 search.
-    """
-
-    motor: str
-    position_m: float
-    model_position_m: float
-    current_threshold_A: float
-    below_m: float
-    below_A: float
-    above_m: float
-    above_A: float
-    deepest_m: float
-    moves: int
-
-
-@dataclass(frozen=True)
-class Centre:
-    """A capstan landmark: the balance angle (Iq = 0) or the zero-tilt angle.
-
-    Attributes
-    ----------
-    motor : str
-    method : str
-        ``"iq"`` or ``"pose"``.
-    position_rad : float
-        The landmark [rad]: the last settled angle corrected linearly by the residual
-        over the slope (a fraction of the tolerance).
-    measured_at_rad : float
-        The last settled angle [rad].
-    model_position_rad : float
-        The model's landmark in its own joint coordinates [rad].
-    residual : float
-        Signal at ``measured_at_rad``: Iq [A] or tilt [rad].
-    slope : float
-        Signal per capstan angle used last [A/rad or rad/rad].
-    moves : int
-        Settled readings taken after the first.
-    """
-
-    motor: str
-    method: str
-    position_rad: float
-    measured_at_rad: float
-    model_position_rad: float
-    residual: float
-    slope: float
-    moves: int
-
-
-@dataclass(frozen=True)
-class ZeroResult:
-    """What homing found.
-
-    Attributes
-    ----------
-    offsets : mapping str -> float
-        Per motor, the joint coordinate at which the tendons have their configured
-        rest lengths [rad for a capstan, m for the screw].
-    kinds : mapping str -> str
-        ``"capstan"`` or ``"screw"`` per motor.
-    take_up : TakeUp
-    centres : mapping str -> Centre
-    start : mapping str -> float
-        Measured positions when homing began [rad, m].
-    max_abs_iq_A : mapping str -> float
-        Largest |Iq| seen per motor [A].
-    final_iq_A : mapping str -> float
-        Settled Iq at the zero found, per motor [A].
-    final_tilt_rad : tuple of 2 float or None
-        Settled palm tilt ``(rx, ry)`` at the zero found, when a pose source exists.
-    duration_s : float
-        Clock time from the enable request to the disable [s].
-    """
-
-    offsets: Mapping[str, float]
-    kinds: Mapping[str, str]
-    take_up: TakeUp
-    centres: Mapping[str, Centre]
-    start: Mapping[str, float]
-    max_abs_iq_A: Mapping[str, float]
-    final_iq_A: Mapping[str, float]
-    final_tilt_rad: tuple[float, float] | None
-    duration_s: float
-
-    def overlay(self) -> dict[str, Any]:
-        """The ``wrist.yaml`` overlay carrying the offsets (gains are left alone)."""
-        return {"transmission": {"corrections": {
-            name: {_offset_key(self.kinds[name]): float(value)}
-            for name, value in self.offsets.items()
-        }}}
-
-    def to_json(self) -> dict[str, Any]:
-        """A JSON document of the result (SI units in every key)."""
-        t = self.take_up
-        return {
-            "offsets": self.overlay()["transmission"]["corrections"],
-            "take_up": {
-                "motor": t.motor, "position_m": t.position_m,
-                "model_position_m": t.model_position_m,
-                "current_threshold_A": t.current_threshold_A,
-                "below": {"position_m": t.below_m, "iq_A": t.below_A},
-                "above": {"position_m": t.above_m, "iq_A": t.above_A},
-                "deepest_m": t.deepest_m, "moves": t.moves,
-            },
-            "centres": {
-                n: {"method": c.method, "position_rad": c.position_rad,
-                    "measured_at_rad": c.measured_at_rad,
-                    "model_position_rad": c.model_position_rad,
-                    centring_signal(c.method).residual_key: c.residual,
-                    centring_signal(c.method).slope_key: c.slope,
-                    "moves": c.moves}
-                for n, c in self.centres.items()
-            },
-            "start": {n: {_unit_key("position", self.kinds[n]): v}
-                      for n, v in self.start.items()},
-            "max_abs_iq_A": dict(self.max_abs_iq_A),
-            "final_iq_A": dict(self.final_iq_A),
-            "final_tilt_rad": None if self.final_tilt_rad is None else list(self.final_tilt_rad),
-            "duration_s": self.duration_s,
-        }
-
-
-def _offset_key(kind: str) -> str:
-    return "zero_offset_rad" if kind == "capstan" else "zero_offset_m"
-
-
-def _unit_key(stem: str, kind: str) -> str:
-    return f"{stem}_rad" if kind == "capstan" else f"{stem}_m"
-
 
 def homing_motors_config(motors: MotorsConfig, settings: ZeroSettings) -> MotorsConfig:
     """``motors`` with each position window widened by the homing search's travel.
@@ -289,6 +145,9 @@ class _Homing:
         self.sp = np.zeros(n)
         self.start = np.zeros(n)
         self.max_abs_iq = np.zeros(n)
+        # The control tick's feedback check; homing guards its travel (:meth:`_check`)
+        # rather than a following error.
+        self.feedback = FeedbackCheck(driver, np.zeros(n), np.zeros(n), np.zeros(n))
         self.phase = "enable"
         self.streaming = False
         self._t = clock.now()
@@ -389,18 +248,15 @@ class _Homing:
 
     def _check(self) -> None:
         now = self.clock.now()
+        try:
+            self.feedback.fresh(now)  # the control tick's feedback check
+        except SafetyFault as exc:
+            raise self._feedback_error(exc, now) from exc
         for j, name in enumerate(self.names):
             s: MotorState = self.driver.state(name, now)
             spec = self.specs[j]
             u = spec.joint_unit
             during = f"during {self.phase}"
-            if s.faulted:
-                raise CalibrationError(f"{name}: drive fault {during}: {s.error_text}")
-            if s.stale:
-                age = "never" if s.t_position is None else f"{now - s.t_position:.3g} s ago"
-                raise CalibrationError(
-                    f"{name}: position feedback stale {during} (last {age}; "
-                    f"feedback_timeout_s = {spec.feedback_timeout_s} s)")
             odrive_state = isinstance(s, ODriveState)  # only ODrives report these
             if (odrive_state and s.axis_state is not None
                     and s.axis_state != AxisState.CLOSED_LOOP_CONTROL):
@@ -425,6 +281,20 @@ class _Homing:
                 raise CalibrationError(
                     f"{name}: at {s.position:.6g} {u}, beyond the max travel "
                     f"{self.travel[j]:.6g} {u} from the start {self.start[j]:.6g} {u} {during}")
+
+    def _feedback_error(self, exc: SafetyFault, now: float) -> CalibrationError:
+        """The feedback check's fault, said per motor as homing says it."""
+        name = exc.motors[0] if exc.motors else self.names[0]
+        s = self.driver.state(name, now)
+        during = f"during {self.phase}"
+        if exc.check == "drive error":
+            return CalibrationError(f"{name}: drive fault {during}: {s.error_text}")
+        if exc.check == "stale":
+            age = "never" if s.t_position is None else f"{now - s.t_position:.3g} s ago"
+            return CalibrationError(
+                f"{name}: position feedback stale {during} (last {age}; "
+                f"feedback_timeout_s = {self.specs[self.index(name)].feedback_timeout_s} s)")
+        return CalibrationError(f"{exc} {during}")
 
     def move_to(self, target: FloatArray) -> None:
         target = np.asarray(target, dtype=float)
@@ -530,14 +400,20 @@ class _Homing:
         slope = {n: model.slope[n] for n in capstans}
         prev: dict[str, tuple[float, float]] = {}
         side: dict[str, dict[bool, float]] = {n: {} for n in capstans}  # sign → angle
+        bands: dict[str, BandSearch] = {}  # capstans whose bracket friction holds open
+
+        def centred(n: str, f: float) -> bool:
+            return bands[n].done if n in bands else abs(f) < tol
+
         reading = self.read()
         for step in range(s.max_centring_steps + 1):
             f = {n: signal(reading, n) for n in capstans}
             x = {n: float(reading.position[self.index(n)]) for n in capstans}
-            if all(abs(f[n]) < tol for n in capstans):
+            if all(centred(n, f[n]) for n in capstans):
                 break
             if step == s.max_centring_steps:
-                worst = max(capstans, key=lambda n: abs(f[n]))
+                worst = max((n for n in capstans if not centred(n, f[n])),
+                            key=lambda n: abs(f[n]))
                 raise CalibrationError(
                     f"{worst}: not centred after max_centring_steps = {s.max_centring_steps}: "
                     f"{sig.label} = {f[worst]:.4g} {unit} at {x[worst]:.6g} rad "
@@ -545,24 +421,40 @@ class _Homing:
             goal = self.sp.copy()
             for n in capstans:
                 j = self.index(n)
-                side[n][f[n] > 0.0] = x[n]
-                if abs(f[n]) < tol:
+                if n not in bands:
+                    side[n][f[n] > 0.0] = x[n]
+                    a, b = sorted(side[n].values()) if len(side[n]) == 2 else (0.0, math.inf)
+                    if b - a < s.step_rad and abs(f[n]) >= tol:
+                        # Bracketed within a step yet not centred: friction holds the
+                        # palm on either side; measure the band and take its middle.
+                        bands[n] = BandSearch(model.slope[n], s.step_rad, f[n])
+                        self.say("capstan centring", f"{n}: {sig.label} stays at "
+                                 f"{f[n]:.3g} {unit} across [{a:.6g}, {b:.6g}] rad: "
+                                 "measuring the friction band")
+                if centred(n, f[n]):
                     continue  # hold it; the other axis may still move it
-                if n in prev and abs(x[n] - prev[n][0]) >= s.step_rad:
-                    measured = (f[n] - prev[n][1]) / (x[n] - prev[n][0])
-                    if measured * model.slope[n] > 0.0:
-                        slope[n] = measured
-                    elif abs(f[n] - prev[n][1]) > _AGAINST_SLOPE_TOLERANCES * tol:
-                        raise CalibrationError(
-                            f"{n}: {sig.label} went from {prev[n][1]:.4g} to "
-                            f"{f[n]:.4g} {unit} between {prev[n][0]:.6g} and {x[n]:.6g} rad, "
-                            f"against the model's slope {model.slope[n]:.4g} {unit}/rad "
-                            "(check the motor's sign in motors.yaml)")
-                nxt = x[n] - f[n] / slope[n]
-                if len(side[n]) == 2:  # bracketed: stay strictly inside, else bisect
-                    a, b = sorted(side[n].values())
-                    if not a < nxt < b:
-                        nxt = 0.5 * (a + b)
+                if n in bands:
+                    nxt = bands[n].next(x[n], f[n])
+                    if bands[n].done:  # raises for a band wider than the setting
+                        self.say("capstan centring", bands[n].report(
+                            n, sig.label, sig.unit, s.max_friction_band_rad))
+                else:
+                    if n in prev and abs(x[n] - prev[n][0]) >= s.step_rad:
+                        measured = (f[n] - prev[n][1]) / (x[n] - prev[n][0])
+                        if measured * model.slope[n] > 0.0:
+                            slope[n] = measured
+                        elif abs(f[n] - prev[n][1]) > _AGAINST_SLOPE_TOLERANCES * tol:
+                            raise CalibrationError(
+                                f"{n}: {sig.label} went from {prev[n][1]:.4g} to "
+                                f"{f[n]:.4g} {unit} between {prev[n][0]:.6g} and "
+                                f"{x[n]:.6g} rad, against the model's slope "
+                                f"{model.slope[n]:.4g} {unit}/rad "
+                                "(check the motor's sign in motors.yaml)")
+                    nxt = x[n] - f[n] / slope[n]
+                    if len(side[n]) == 2:  # bracketed: stay strictly inside, else bisect
+                        a, b = sorted(side[n].values())
+                        if not a < nxt < b:
+                            nxt = 0.5 * (a + b)
                 lo, hi = self.start[j] - self.travel[j], self.start[j] + self.travel[j]
                 at_lo, at_hi = self.sp[j] <= lo + 1e-12, self.sp[j] >= hi - 1e-12
                 if (nxt < lo and at_lo) or (nxt > hi and at_hi):
@@ -579,8 +471,10 @@ class _Homing:
         for n in capstans:
             j = self.index(n)
             xn, fn = float(reading.position[j]), signal(reading, n)
-            out[n] = Centre(n, sig.method, xn - fn / slope[n], xn, model.centre_rad[n], fn,
-                            slope[n], step)
+            band = bands.get(n)
+            out[n] = Centre(n, sig.method, xn - fn / slope[n] if band is None else
+                            band.centre_rad, xn, model.centre_rad[n], fn, slope[n], step,
+                            None if band is None else band.width_rad)
         return out, reading
 
 

@@ -107,11 +107,8 @@ def _kernel_compile_default(scene: Scene) -> Iterator[None]:
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
-    from wristctl.canbus.driver import check_loop_rate
     from wristctl.cli.config_cmd import announce
-    from wristctl.config.motors import load_motors_config
     from wristctl.control.session import plan_summary, prepare, run_scene
-    from wristctl.control.settings import load_controller_settings
     from wristctl.outputs import check_record_dir, claim_record_dir
     from wristctl.scenes import load_scene
 
@@ -137,17 +134,18 @@ def run(args: argparse.Namespace) -> int:
                          "always real time")
     if args.plot:
         require_plotting()
-    check_loop_rate(load_motors_config(), args.rate or load_controller_settings().rate_hz)
     endpoints, drive_watchdog = endpoint_choice(args, real_bus, "run")
     if args.record:
         check_record_dir(args.record, overwrite=args.overwrite)
     if args.mcap:
         check_mcap_output(args.mcap, overwrite=args.overwrite)
     apply_realtime_options(args, "run", real_time=real_bus or args.realtime)
+    # Every configuration file is read (and refused) before the line naming them.
+    plant, sim = virtual_plant(args) if not (real_bus or args.dry_run) else ((), None)
     scene = load_scene(args.scene)
     with _kernel_compile_default(scene):
-        prepared = prepare(scene, calibration=args.calibration)
-    rate = args.rate or prepared.settings.rate_hz
+        prepared = prepare(scene, calibration=args.calibration, rate_hz=args.rate)
+    rate = prepared.rate_hz
     if args.dry_run:
         summary = plan_summary(prepared)
         if args.json:
@@ -167,8 +165,8 @@ def run(args: argparse.Namespace) -> int:
             with open_bus(args) as bus, open_pose_source(args) as poses:
                 try:
                     summary = run_scene(prepared.scene, bus=bus, rate_hz=rate,
-                                        record_dir=record, calibration=args.calibration,
-                                        progress=progress, prepared=prepared,
+                                        record_dir=record, progress=progress,
+                                        prepared=prepared,
                                         pose_source=poses, endpoints=endpoints,
                                         drive_watchdog=drive_watchdog)
                 except EnableTimeout as exc:
@@ -177,10 +175,9 @@ def run(args: argparse.Namespace) -> int:
                     raise EnableTimeout(exc.missing, exc.timeout_s,
                                         hint=VIRTUAL_HINT) from exc
         else:
-            plant, sim = virtual_plant(args)
             summary = run_scene(prepared.scene, rate_hz=rate, record_dir=record,
-                                plant=plant, sim=sim, calibration=args.calibration,
-                                realtime=args.realtime, progress=progress, prepared=prepared,
+                                plant=plant, sim=sim, realtime=args.realtime,
+                                progress=progress, prepared=prepared,
                                 endpoints=endpoints, drive_watchdog=drive_watchdog)
     progress.close()
     if args.json:
@@ -234,7 +231,8 @@ def print_summary(s: dict) -> None:
     if tr:
         dwell = tr["max_at_dwell"]
         print(f"  tracking error: rms {tr['rms']:.4f} deg, max {tr['max']:.4f} deg, "
-              f"max at dwell {'n/a' if dwell is None else f'{dwell:.4f} deg'}")
+              "max at dwell " + ("none (no dwell completed)" if dwell is None
+                                 else f"{dwell:.4f} deg"))
     fe = ", ".join(f"{n} {value:.3g} {key.removeprefix('max_')}"
                    for n, v in s["following_error"].items()
                    for key, value in v.items() if key.startswith("max_"))
