@@ -24,7 +24,7 @@ BusFactory = Callable[..., can.BusABC]
 # The suite tests the kernel, compiled where a command needs it (CI reruns tests on an
 # empty numba cache for that): a command-line run in a subprocess must not hand the
 # statics to the numpy reference while a background process compiles
-# (statics/backend.py; tests/test_kernel_compile.py sets the mode it tests).
+# (statics/backend.py; tests/test_statics_compile.py sets the mode it tests).
 os.environ.setdefault("WRISTCTL_KERNEL_COMPILE", "foreground")
 
 
