@@ -26,10 +26,11 @@ def test_feedback_without_new_frames_is_checked_as_when_refilled(tmp_path, monke
     from wristctl.canbus.driver import MotorDriver
     from wristctl.control.session import open_scene, prepare
 
-    p = prepare("square")
-
     def run(folder: Path) -> dict:
-        with open_scene("square", prepared=p, record_dir=folder) as r:
+        # A scene prepared for each run: the first-order caches it holds (the
+        # predictor's and the path inverse's points and their last-served point) grow
+        # and move during a run, and the next run would start from where this one ended.
+        with open_scene("square", prepared=prepare("square"), record_dir=folder) as r:
             c, w = r.controller, r.rig.wrist
             if fault == "silence":
                 c.clock.call_at(c.clock.now() + 3.0, lambda: w.silence("M2"))

@@ -74,7 +74,13 @@ def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = ()) -> WristConfig
 
 @dataclass
 class Prepared:
-    """Everything a run needs before a bus exists (also the result of a dry run)."""
+    """Everything a run needs before a bus exists (also the result of a dry run).
+
+    Its first-order caches (the predictor's and the path inverse's points, and the
+    point that served last) grow and move during a run: a second run from the same
+    ``Prepared`` starts where the first ended, and may answer from other points (within
+    the same radii).  Prepare anew for a run that must repeat another bit for bit.
+    """
 
     scene: Scene
     config: WristConfig
