@@ -167,7 +167,7 @@ def run_json(scene: Path, group: int, *extra: str) -> tuple[int, dict]:
 
 # Square (task space, both capstans) by default; the others take the same paths
 # across processes (cone: motor space, streamed; loaded-wave: the sim's own mount and
-# load) and run with -m slow, and every scene runs in process in tests/test_control_session.py.
+# load) and run with -m slow, and every scene runs in process in tests/test_session.py.
 SCENES = ["square",
           *(pytest.param(n, marks=pytest.mark.slow)
             for n in ("cone", "loaded-wave", "diagonal", "stiffen", "wave"))]

@@ -30,12 +30,12 @@ from wristctl.calibration.zero import zero_session
 from wristctl.cli import main
 from wristctl.config.motors import load_motors_config
 from wristctl.config.wrist import load_wrist_config
-from wristctl.control.session import plant_for_scene, run_scene
 from wristctl.errors import CalibrationError
 from wristctl.kinematics import ActuationMap
 from wristctl.paths import default_config_dir
 from wristctl.pose import PoseSample, write_pose_csv
 from wristctl.scenes import load_scene
+from wristctl.session import plant_for_scene, run_scene
 from wristctl.statics import WristModel
 from wristctl.testing.dwells import synthetic_dwells
 

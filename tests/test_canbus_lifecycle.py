@@ -25,10 +25,10 @@ from wristctl.cli import main
 from wristctl.cli.bus_options import endpoint_choice
 from wristctl.config.motors import load_motors_config
 from wristctl.control.recorder import RecordingBus, log_channel
-from wristctl.control.session import prepare, run_scene
 from wristctl.errors import ConfigError, UsageError
 from wristctl.paths import default_config_dir
 from wristctl.schema import load_schema, validate_summary
+from wristctl.session import prepare, run_scene
 from wristctl.sim.config import load_sim_config
 
 TABLE = json.loads((default_config_dir() / "odrive_endpoints.json").read_text())
@@ -228,7 +228,7 @@ def test_a_drive_that_never_confirms_idle_is_retried_then_estopped(virtual_bus) 
 
 def test_an_unconfirmed_disable_ends_the_run_with_exit_1_naming_the_drive(tmp_path) -> None:
     from wristctl.cli.run_cmd import summary_exit_code
-    from wristctl.control.session import open_scene
+    from wristctl.session import open_scene
 
     with open_scene("stiffen", prepared=prepare("stiffen"), record_dir=tmp_path) as run:
         wrist, controller = run.rig.wrist, run.controller

@@ -25,9 +25,9 @@ from wristctl.canbus.stream import check_loop_rate, loop_rate_range
 from wristctl.cli import main
 from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
-from wristctl.control.session import open_scene, prepare, run_scene
 from wristctl.control.timing import DurationHistogram
 from wristctl.outputs import check_output_file, check_record_dir, partial_reason
+from wristctl.session import open_scene, prepare, run_scene
 
 
 @pytest.fixture(scope="module")

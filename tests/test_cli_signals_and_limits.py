@@ -27,10 +27,10 @@ from tests.recording_contract import axis_states_sent
 from wristctl.canbus.odrive import AxisState, Command
 from wristctl.cli import main
 from wristctl.cli.run_cmd import print_summary
-from wristctl.control.session import open_scene, prepare
 from wristctl.errors import InputError
 from wristctl.interrupts import SignalInterrupt, deferring, signals_interrupt
 from wristctl.outputs import LOCK_FILE, claim_record_dir
+from wristctl.session import open_scene, prepare
 
 SRC = str(Path(__file__).resolve().parent.parent / "src")
 

@@ -24,7 +24,7 @@ def test_feedback_without_new_frames_is_checked_as_when_refilled(tmp_path, monke
     import itertools
 
     from wristctl.canbus.driver import MotorDriver
-    from wristctl.control.session import open_scene, prepare
+    from wristctl.session import open_scene, prepare
 
     def run(folder: Path) -> dict:
         # A scene prepared for each run: the first-order caches it holds (the

@@ -107,8 +107,8 @@ def test_a_run_pauses_the_collector_during_motion_and_restores_it(monkeypatch) -
     and at each dwell's start; afterwards the collector is as it was."""
     from pathlib import Path
 
-    from wristctl.control.session import prepare, run_scene
     from wristctl.paths import CONFIG_DIR_ENV
+    from wristctl.session import prepare, run_scene
 
     data = Path(__file__).parent / "data" / "sim_golden"
     monkeypatch.setenv(CONFIG_DIR_ENV, str(data / "config"))  # the short scene's mechanism

@@ -21,13 +21,13 @@ import pytest
 
 from wristctl.cli import main
 from wristctl.config.motors import load_motors_config
-from wristctl.control.session import prepare, run_scene
 from wristctl.export import foxglove as fx
 from wristctl.export.can_frames import FrameDecoder
 from wristctl.export.scene import scene_rows
 from wristctl.export.writer import TOPICS, export_mcap
 from wristctl.kinematics import ActuationMap
 from wristctl.recordings import read_telemetry
+from wristctl.session import prepare, run_scene
 from wristctl.statics import WristModel
 
 mcap_reader = pytest.importorskip("mcap.reader")
@@ -327,7 +327,7 @@ def test_the_cli_says_the_scene_rate_and_writes_the_file(recording, tmp_path,
 def test_a_fault_shows_in_the_log_channel_where_it_happened(tmp_path) -> None:
     """A drive error 0.5 s into the run: the fault is an ERROR on ``/log`` at its time,
     the transition to FAULT a WARNING, and the export still has every row and frame."""
-    from wristctl.control.session import open_scene
+    from wristctl.session import open_scene
 
     scene = tmp_path / "export_tilt.yaml"
     scene.write_text(_SCENE, encoding="utf-8")

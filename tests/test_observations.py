@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from wristctl import observations as ob
-from wristctl.control.session import run_scene
 from wristctl.recordings import read_telemetry
+from wristctl.session import run_scene
 from wristctl.sim.presets import split_plant, virtual_sim_config
 
 

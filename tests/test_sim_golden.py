@@ -2,7 +2,7 @@
 
 The references in ``tests/data/sim_golden/`` are frame logs of the simulator:
 
-* ``run_*``: ``can.asc`` of :func:`~wristctl.control.session.run_scene` on the
+* ``run_*``: ``can.asc`` of :func:`~wristctl.session.run_scene` on the
   built-in virtual wrist (the controller's view of the bus), without its date lines
   and channel column (see :func:`_without_channel`),
   for the ODrive drives and for a mix of MIT motors (DAMIAO, CubeMars) and an ODrive;
@@ -73,7 +73,7 @@ def run_log(directory: Path, motors: Path | None) -> list[str]:
     when the run starts, inside the 0.1 s feedback timeout, since the ODrive's
     firmware check and watchdog read-back put the enter frames 4 ms after the start.)
     """
-    from wristctl.control.session import prepare, run_scene
+    from wristctl.session import prepare, run_scene
 
     prepared = prepare(SCENE, motors_path=motors, table_progress=False)
     record = directory / "rec"

@@ -8,7 +8,7 @@ import signal
 
 import pytest
 
-from wristctl.control.session import prepare
+from wristctl.session import prepare
 from wristctl.testing.campaign import CASES, PROCESS_CASES, run_case, run_process_case
 
 # Who cannot confirm the end: the drive cut off, every drive when no frame crosses the

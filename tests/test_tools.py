@@ -159,7 +159,7 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
     to first order: at a linearisation point the two agree closely."""
     import numpy as np
 
-    from wristctl.control.session import prepare
+    from wristctl.session import prepare
 
     bl = load_tool("bench_loop")
     p = prepare(scenes["motor"], table_progress=False)

@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(_inner(args.scene, args.rates, args.fifo)))
         return 0
 
-    from wristctl.control.session import prepare, run_scene
+    from wristctl.session import prepare, run_scene
 
     rows = []
     if "baseline" in args.setups:

@@ -48,8 +48,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _baseline import checkout, short_commit, tree_env
-from wristctl.control.session import open_scene, prepare, run_scene
 from wristctl.scenes import MOTOR_AXES, builtin_scene_names
+
+try:
+    from wristctl.session import open_scene, prepare, run_scene
+except ImportError:  # a baseline commit from before the session layer left control/
+    from wristctl.control.session import open_scene, prepare, run_scene
 
 US = 1e6
 #: The scenes of part 2 (default): one per kind of work a scene can skip.

@@ -128,7 +128,10 @@ class Scene:
     """One scene prepared once in the worker, run as ``wristctl run`` runs it."""
 
     def __init__(self, scene: str, rate_hz: float | None) -> None:
-        from wristctl.control.session import prepare
+        try:
+            from wristctl.session import prepare
+        except ImportError:  # a baseline from before the session layer left control/
+            from wristctl.control.session import prepare
 
         self.scene, self.rate_hz = scene, rate_hz
         self.prepared = prepare(scene, table_progress=False)
@@ -139,7 +142,10 @@ class Scene:
         import cProfile
         import pstats
 
-        from wristctl.control.session import open_scene
+        try:
+            from wristctl.session import open_scene
+        except ImportError:  # a baseline from before the session layer left control/
+            from wristctl.control.session import open_scene
 
         prof = cProfile.Profile() if profile else None
         t0, c0 = time.perf_counter(), time.process_time()

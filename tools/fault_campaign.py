@@ -19,7 +19,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wristctl.control.session import prepare
+from wristctl.session import prepare
 from wristctl.testing.campaign import CASES, PROCESS_CASES, run_case, run_process_case
 
 # The cases whose CAN log cannot show IDLE sent and confirmed by every drive: the host's

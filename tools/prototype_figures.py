@@ -35,9 +35,9 @@ from wristctl import observations as ob
 from wristctl.calibration.overlay import write_overlay
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.calibration.zero import zero_session
-from wristctl.control.session import run_scene
 from wristctl.figures.run import plot_recording
 from wristctl.recordings import read_telemetry
+from wristctl.session import run_scene
 from wristctl.sim.presets import split_plant, virtual_sim_config
 
 PANELS = {"stiffen": "displacement", "wave": "rotation", "square": "rotation"}

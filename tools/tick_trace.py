@@ -35,8 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from wristctl.control.session import open_scene, prepare
 from wristctl.scenes import builtin_scene_names
+
+try:
+    from wristctl.session import open_scene, prepare
+except ImportError:  # a baseline commit from before the session layer left control/
+    from wristctl.control.session import open_scene, prepare
 
 try:
     from wristctl.control.telemetry import STAGES

@@ -8,7 +8,7 @@ Progress never goes to stdout, so ``--json`` output stays clean.
 
 One helper for every command: :class:`ProgressLine` draws any text,
 :class:`SceneProgress` is the ``progress(elapsed_s, total_s, state)`` callable that
-:func:`wristctl.control.session.run_scene` and the calibration sweep take.
+:func:`wristctl.session.run_scene` and the calibration sweep take.
 """
 
 from __future__ import annotations

@@ -195,7 +195,7 @@ class PlannedSweep:
     document : dict
         The scene as written to ``scene.yaml`` beside the recording.
     prepared : Prepared
-        :func:`wristctl.control.session.prepare`'s result for the scene.
+        :func:`wristctl.session.prepare`'s result for the scene.
     """
 
     scene: Scene
@@ -223,7 +223,7 @@ def plan_sweep(
     CalibrationError
         See :func:`sweep_waypoints`.
     """
-    from wristctl.control.session import prepare  # the controller stack
+    from wristctl.session import prepare  # the controller stack
 
     model = WristModel.from_wrist_config(load_wrist_config(None, tuple(calibration)))
     motors = load_motors_config(motors_path)
@@ -266,7 +266,7 @@ def run_sweep(
     motors_path : str or Path, optional
         ``motors.yaml`` (built-in when None).
     progress : callable, optional
-        As for :func:`wristctl.control.session.run_scene`.
+        As for :func:`wristctl.session.run_scene`.
     clock : Clock, optional
     load : (mass [kg], point [m] in the palm frame), optional
         A known mass hung on the palm (see :func:`sweep_scene`).
@@ -275,7 +275,7 @@ def run_sweep(
     sim : SimConfig, optional
         The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
     endpoints : EndpointTable, optional
-        The drives' SDO endpoint table (:func:`~wristctl.control.session.open_scene`).
+        The drives' SDO endpoint table (:func:`~wristctl.session.open_scene`).
     drive_watchdog : bool
         Check the firmware and arm the drives' watchdogs before closed loop.
     pose_source : PoseSource, optional
@@ -289,7 +289,7 @@ def run_sweep(
     dict
         The run summary, with the sweep's levels under ``sweep``.
     """
-    from wristctl.control.session import run_scene  # the controller stack
+    from wristctl.session import run_scene  # the controller stack
 
     if planned is None:
         planned = plan_sweep(settings=settings, calibration=calibration,

@@ -81,11 +81,11 @@ from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
 from wristctl.control.checks import FeedbackCheck, SafetyFault
-from wristctl.control.rig import Rig, open_rig
 from wristctl.errors import CalibrationError, CommunicationError, ConfigError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.pose import PoseSource
+from wristctl.rig import Rig, open_rig
 from wristctl.statics import WristModel
 from wristctl.statics.rotations import swing_twist
 
@@ -711,7 +711,7 @@ def open_homing(
     sim : SimConfig, optional
         The built-in virtual wrist's ``sim.yaml`` (e.g. the ``prototype`` preset).
     endpoints : EndpointTable, optional
-        The drives' SDO endpoint table (:func:`~wristctl.control.rig.open_rig`).
+        The drives' SDO endpoint table (:func:`~wristctl.rig.open_rig`).
     drive_watchdog : bool
         Check the firmware and arm the drives' watchdogs before closed loop.
 

@@ -108,9 +108,9 @@ def _kernel_compile_default(scene: Scene) -> Iterator[None]:
 def run(args: argparse.Namespace) -> int:
     """Handle ``wristctl run``."""
     from wristctl.cli.config_cmd import announce
-    from wristctl.control.session import plan_summary, prepare, run_scene
     from wristctl.outputs import check_record_dir, claim_record_dir
     from wristctl.scenes import load_scene
+    from wristctl.session import plan_summary, prepare, run_scene
 
     if args.plot and not args.record:
         raise UsageError("--plot draws into the record folder: add --record DIR")

@@ -162,8 +162,8 @@ def run(args: argparse.Namespace) -> int:
     overlays, sim = virtual_plant(args, args.sim_config)
     plant = load_wrist_config(args.config, tuple(overlays))
     if args.scene is not None:
-        from wristctl.control.session import with_scene
         from wristctl.scenes import load_scene
+        from wristctl.session import with_scene
 
         plant = with_scene(plant, load_scene(args.scene))
 

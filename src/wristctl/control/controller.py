@@ -215,7 +215,7 @@ class Controller:
         included; the summary then carries ``interrupted``.
 
         The loop rate was checked against the bus and the drives' watchdogs when the
-        scene was prepared (:func:`wristctl.control.session.prepare`).
+        scene was prepared (:func:`wristctl.session.prepare`).
 
         Raises
         ------

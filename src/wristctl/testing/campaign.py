@@ -32,8 +32,8 @@ import wristctl
 from wristctl.canbus.odrive import Command
 from wristctl.canbus.odrive.layout import arbitration_id
 from wristctl.clock import SimClock
-from wristctl.control.rig import start_virtual_wrist
-from wristctl.control.session import Prepared, open_scene, plant_for_scene
+from wristctl.rig import start_virtual_wrist
+from wristctl.session import Prepared, open_scene, plant_for_scene
 from wristctl.sim import FaultyBus
 from wristctl.testing.canlog import check_disarmed
 

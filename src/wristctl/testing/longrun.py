@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from wristctl.control.session import open_scene, prepare
 from wristctl.scenes import load_scene
+from wristctl.session import open_scene, prepare
 from wristctl.statics.rotations import angle_between
 
 

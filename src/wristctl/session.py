@@ -38,7 +38,6 @@ from wristctl.control.plan import (
 )
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import Recorder
-from wristctl.control.rig import Rig, open_rig
 from wristctl.control.settings import ControllerSettings, load_controller_settings
 from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
@@ -46,6 +45,7 @@ from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
 from wristctl.kinematics.table import cache_dir
 from wristctl.pose import PoseSource
+from wristctl.rig import Rig, open_rig
 from wristctl.scenes import Scene, limit_finder, load_scene, resolve_limits
 from wristctl.statics import WristModel
 from wristctl.statics.backend import backend_in_use
@@ -341,7 +341,7 @@ def open_scene(
         The built-in virtual wrist's drive and motion-capture models (``sim.yaml``
         when None).
     endpoints : EndpointTable, optional
-        The drives' SDO endpoint table (:func:`~wristctl.control.rig.open_rig`).
+        The drives' SDO endpoint table (:func:`~wristctl.rig.open_rig`).
     drive_watchdog : bool
         Check the firmware and arm the drives' watchdogs before closed loop
         (False: ``--no-drive-watchdog``).

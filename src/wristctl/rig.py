@@ -1,7 +1,7 @@
 """One rig assembly: the drives' bus (a given one, or the built-in virtual wrist on an
 in-process channel), an optional recording of its frames, and the motor driver.
 
-``wristctl run`` (:func:`wristctl.control.session.run_scene`) and the homing
+``wristctl run`` (:func:`wristctl.session.run_scene`) and the homing
 (:func:`wristctl.calibration.zero.run_homing`) both open their rig here.
 """
 

@@ -18,10 +18,10 @@ import pytest
 from tests.recording_contract import assert_recording_contract
 
 from wristctl.clock import SimClock
-from wristctl.control.rig import start_virtual_wrist
-from wristctl.control.session import open_scene, plant_for_scene, prepare, run_scene
 from wristctl.kinematics import ActuationMap
+from wristctl.rig import start_virtual_wrist
 from wristctl.scenes import builtin_scene_names
+from wristctl.session import open_scene, plant_for_scene, prepare, run_scene
 from wristctl.sim import FaultyBus
 from wristctl.statics import WristModel
 
@@ -232,7 +232,7 @@ def test_run_cli_dry_run_and_bad_arguments(capsys) -> None:
 def test_a_prepared_scene_keeps_its_calibration_and_refuses_another(tmp_path) -> None:
     """open_scene cannot ignore its calibration argument: a prepared scene carries the
     overlays its model was built with, and a different set is refused."""
-    from wristctl.control.session import open_scene, prepare
+    from wristctl.session import open_scene, prepare
 
     cal = tmp_path / "cal.yaml"
     cal.write_text("transmission:\n  corrections:\n    M1: {gain: 1, zero_offset_rad: 0.01}\n")
