@@ -23,6 +23,7 @@ import sys
 from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any
 
+from wristctl.cli.common import positive_int
 from wristctl.errors import CommunicationError, UsageError
 
 if TYPE_CHECKING:
@@ -35,15 +36,6 @@ BUS_OPTIONS = ("interface", "channel", "bitrate")
 _MISSING_ARGUMENTS = re.compile(r"missing \d+ required (?:positional|keyword-only) "
                                 r"arguments?: (.+)$")
 
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}")
-    return value
 
 
 def add_bus_options(parser: argparse.ArgumentParser) -> None:
@@ -58,7 +50,7 @@ def add_bus_options(parser: argparse.ArgumentParser) -> None:
         help="python-can interface, e.g. socketcan, pcan, slcan, gs_usb, virtual",
     )
     group.add_argument("--channel", metavar="CHANNEL", help="channel, e.g. can0 or vcan0")
-    group.add_argument("--bitrate", metavar="BIT_S", type=_positive_int,
+    group.add_argument("--bitrate", metavar="BIT_S", type=positive_int,
                        help="nominal bit rate [bit/s], e.g. 1000000")
 
 

@@ -30,6 +30,17 @@ def positive_float(text: str) -> float:
     return x
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer > 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}")
+    return value
+
+
 def print_json(payload: Any) -> None:
     """Write ``payload`` as indented JSON to standard output."""
     json.dump(payload, sys.stdout, indent=2, allow_nan=False)

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 from wristctl.cli.bus_options import add_pose_option, open_pose_source
 from wristctl.cli.commands import command_help
-from wristctl.cli.common import positive_float, print_json
+from wristctl.cli.common import positive_float, positive_int, print_json
 from wristctl.errors import CommunicationError, UsageError
 
 if TYPE_CHECKING:
@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_pose_option(p)
     p.add_argument("--pose-csv", metavar="FILE",
                    help="read poses from a CSV file (t,px,py,pz,qw,qx,qy,qz; SI)")
-    p.add_argument("--samples", type=_positive_int, metavar="N",
+    p.add_argument("--samples", type=positive_int, metavar="N",
                    help="collect N samples, print them and stop")
     p.add_argument("--json", action="store_true",
                    help="print the samples as JSON (with --samples, or every row of a CSV)")
@@ -55,15 +55,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="live: stop after this many seconds (default: until Ctrl-C)")
     p.set_defaults(handler=run)
 
-
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if n <= 0:
-        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}")
-    return n
 
 
 def tilt_deg(sample: PoseSample) -> tuple[float, float, float]:
