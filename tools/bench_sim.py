@@ -166,7 +166,11 @@ class Scene:
 
 
 def _motion(host: Any, clock: Any, seconds: float, rate_hz: float) -> int:
-    from wristctl.canbus.odrive import AxisState, commands
+    from wristctl.canbus.odrive import AxisState
+    try:
+        from wristctl.canbus.odrive import commands
+    except ImportError:  # a baseline from before the codec package: one odrive module
+        from wristctl.canbus import odrive as commands
 
     for n in (1, 2, 3):
         host.send(commands.encode_set_axis_state(n, AxisState.CLOSED_LOOP_CONTROL))
