@@ -289,7 +289,11 @@ class TickRow:
         self.sp[:] = 0.0
         self.spv[:] = 0.0
         self.task = np.full(3, np.nan)
+        # Without a recording nobody reads the row's own columns: the tick fills only
+        # what the run's statistics use (the working arrays above and the tracking).
+        self._keeps = recorder.directory is not None
         self._kept: NDArray[np.float64] | None = None  # the recorder's copy, uncommitted
+        self._put = False  # a row was put (or, without a recording, counted) uncommitted
         self._q_cmd: tuple[float, ...] = (math.nan,) * 4  # commanded palm orientation
         self._last_pose_t = -math.inf
         self._pose_columns_set = True  # the pose columns hold a sample (NaN them when none)
@@ -315,41 +319,42 @@ class TickRow:
 
         The setpoint and feedback columns are the arrays the tick works in, so only the
         other columns are written here, value by value (a slice assignment from a list
-        costs more than a few element stores).
+        costs more than a few element stores).  Without a recording (the recorder has
+        no directory) no column is written: only a new pose sample's tracking error is
+        computed, from the commanded orientation of this tick, as with one.
         """
+        self._put = True
+        sample = None if self.pose_source is None else self.pose_source.latest(now)
+        new_sample = sample is not None and sample.t > self._last_pose_t
+        if not self._keeps:
+            if new_sample:
+                self._q_cmd = self._commanded(running)[1]
+                self._last_pose_t = sample.t
+                self._track(sample, dwell)
+            return
         r = self.row
         r[_C_T] = now - t0
         r[_C_STATE] = state
         r[_C_SEGMENT] = index
         r[_C_DWELL] = 1.0 if dwell else 0.0
-        task = self.task_space
-        rx = ry = math.nan
-        if task:
+        if self.task_space:
             rx, ry, k = self.task.tolist()
             r[_C_RX] = math.degrees(rx)
             r[_C_RY] = math.degrees(ry)
             r[_C_K] = k
-        # The commanded palm pose: what the model predicts for the commanded motors
-        # (task scenes command the orientation itself).
-        lim = self.limits
-        if running:
-            p_cmd, q_cmd = lim.p_pred, lim.q_pred
-        else:
-            *_, p_cmd, q_cmd = self.predictor.check_values(self.sp)
-        if task and running and math.isfinite(rx):
-            q_cmd = quaternion_from_tilt_floats(rx, ry)
+        p_cmd, q_cmd = self._commanded(running)
         self._q_cmd = q_cmd
         r[_C_PX], r[_C_PY], r[_C_PZ] = p_cmd
         r[_C_QW], r[_C_QX], r[_C_QY], r[_C_QZ] = q_cmd
+        lim = self.limits
         r[_C_TMIN] = lim.t_min
         r[_C_TMAX] = lim.t_max
         r[_C_LMIN] = lim.l_min
-        sample = None if self.pose_source is None else self.pose_source.latest(now)
         if sample is not None:
             r[_C_POSE_T] = sample.t - t0
             r[_C_PALM_PX], r[_C_PALM_PY], r[_C_PALM_PZ] = sample.position_m
             r[_C_PALM_QW], r[_C_PALM_QX], r[_C_PALM_QY], r[_C_PALM_QZ] = sample.quaternion_wxyz
-            if sample.t > self._last_pose_t:
+            if new_sample:
                 self._last_pose_t = sample.t
                 self._track(sample, dwell)
         elif self._pose_columns_set:
@@ -357,12 +362,29 @@ class TickRow:
         self._pose_columns_set = sample is not None
         self._kept = self.recorder.put(r)
 
+    def _commanded(self, running: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The commanded palm pose, position [m] and orientation (w, x, y, z): what the
+        model predicts for the commanded motors (task scenes command the orientation
+        itself)."""
+        if running:
+            lim = self.limits
+            p_cmd, q_cmd = lim.p_pred, lim.q_pred
+        else:
+            *_, p_cmd, q_cmd = self.predictor.check_values(self.sp)
+        if self.task_space and running:
+            rx, ry, _k = self.task.tolist()
+            if math.isfinite(rx):
+                q_cmd = quaternion_from_tilt_floats(rx, ry)
+        return p_cmd, q_cmd
+
     def commit(self, compute: float) -> None:
         """Commit the row :meth:`record` kept, with the tick's compute time [s]."""
-        if self._kept is not None:
-            self._kept[_C_COMPUTE] = compute
-            self.recorder.commit()
-            self._kept = None
+        if self._put:
+            if self._kept is not None:
+                self._kept[_C_COMPUTE] = compute
+                self._kept = None
+            self.recorder.commit()  # without a recording: counts the row
+            self._put = False
 
     def _track(self, sample: PoseSample, dwell: bool) -> None:
         """Tracking error of a new pose sample against the commanded orientation.
