@@ -223,10 +223,9 @@ class Controller:
             The drives could not be enabled.
         """
         self._t0 = self.clock.now()
-        # Collected and frozen before any drive is armed: a full collection of this heap
-        # takes longer than a tick (tens of ms under load), the drives' watchdog counts
-        # from closed loop.  Off until the run is over; young collections between
-        # segments only.
+        # Collected (young generations) and frozen before any drive is armed: the drives'
+        # watchdog counts from closed loop.  Off until the run is over; young collections
+        # between segments only.
         with CollectorPause() as self._gc:
             return self._enable_and_run()
 

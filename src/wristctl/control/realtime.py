@@ -4,10 +4,11 @@ The cyclic executive runs in CPython: a garbage collection can land inside a tic
 (tens of milliseconds for a large heap), the scheduler can run other work on its core,
 and a page fault can stall it.  These are the usual remedies, each optional:
 
-* :class:`CollectorPause`: collect once before the drives are armed, freeze what
-  survived (``gc.freeze``: the objects built before the run are never scanned again)
-  and switch the collector off for the run; collect the young generation only at
-  points where a pause does no harm (between segments), timing and counting each;
+* :class:`CollectorPause`: collect the young generations before the drives are
+  armed, freeze everything alive (``gc.freeze``: the objects built before the run are
+  never scanned again) and switch the collector off for the run; collect the young
+  generation only at points where a pause does no harm (between segments), timing and
+  counting each;
 * :func:`set_realtime_priority`: ``SCHED_FIFO`` at a given priority;
 * :func:`set_cpu_affinity`: pin the process to a set of CPUs (:func:`parse_cpu_list`
   reads the ``0,2-3`` notation of ``taskset`` and ``isolcpus``);
@@ -128,8 +129,13 @@ class CollectorPause:
     """The garbage collector off for a run, collections only where they are safe.
 
     Use as a context manager around the motion; call :meth:`collect` between segments.
-    On entry everything alive is collected once and frozen (never scanned again); on
-    exit the collector is unfrozen and restored to its previous state.
+    On entry the young generations are collected and everything alive is frozen (never
+    scanned again); on exit the collector is unfrozen and restored to its previous
+    state.  The old generation is not collected on entry: with the collector off until
+    the exit nothing scans it during the run, and a full collection of a prepared
+    scene's heap costs 20-35 ms (a tenth of a simulated run of ``square``) to find, as
+    a rule, nothing; what garbage it holds is frozen with it and collected as usual
+    once the run has unfrozen it.
 
     Parameters
     ----------
@@ -148,7 +154,7 @@ class CollectorPause:
 
     def __enter__(self) -> CollectorPause:
         self._was_enabled = gc.isenabled()
-        gc.collect()
+        gc.collect(1)
         gc.freeze()
         self.frozen_objects = gc.get_freeze_count()
         gc.disable()
