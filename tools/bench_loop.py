@@ -96,11 +96,20 @@ class SolveEveryTick:
         return (res.tendon_tensions.copy(), res.tendon_lengths.copy(), res.position("palm"),
                 res.quaternion("palm"))
 
+    def check_limits(self, motors):
+        """:meth:`StaticsPredictor.check_limits`'s answer, from an exact solve."""
+        prediction = self.evaluate(motors)
+        t, length = prediction[0], prediction[1]
+        return float(t.min()), float(t.max()), float(length.min()), prediction
+
+    def palm_of(self, prediction):
+        """:meth:`StaticsPredictor.palm_of` for :meth:`check_limits`' prediction."""
+        return tuple(prediction[2].tolist()), tuple(prediction[3].tolist())
+
     def check_values(self, motors):
         """:meth:`StaticsPredictor.check_values`'s answer, from an exact solve."""
-        t, length, p, q = self.evaluate(motors)
-        return (float(t.min()), float(t.max()), float(length.min()), tuple(p.tolist()),
-                tuple(q.tolist()))
+        t_min, t_max, l_min, prediction = self.check_limits(motors)
+        return (t_min, t_max, l_min, *self.palm_of(prediction))
 
 
 def _run_everything(name: str, prepared) -> tuple[dict, float]:

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver
 from wristctl.control.plan import SafetyLimits
-from wristctl.control.predictor import StaticsPredictor
+from wristctl.control.predictor import Prediction, StaticsPredictor
 from wristctl.errors import WristError
 
 FloatArray = NDArray[np.float64]
@@ -187,8 +187,6 @@ class LimitCheck:
     t_min, t_max, l_min : float
         Predicted smallest and largest tension [N] and smallest tendon length [m] of
         the last setpoint that reached the statics check (also of one it refused).
-    p_pred, q_pred : tuple of float
-        Its predicted palm position [m] and quaternion (w-x-y-z).
     """
 
     def __init__(self, names: tuple[str, ...], ranges: FloatArray,
@@ -197,8 +195,19 @@ class LimitCheck:
         self.ranges = tuple((float(lo), float(hi)) for lo, hi in ranges)
         self.predictor, self.safety = predictor, safety
         self.t_min = self.t_max = self.l_min = math.nan
-        self.p_pred: tuple[float, ...] = (math.nan,) * 3
-        self.q_pred: tuple[float, ...] = (math.nan,) * 4
+        self._prediction: Prediction | None = None  # of the last check
+        self._palm: tuple[tuple[float, ...], tuple[float, ...]] = (
+            (math.nan,) * 3, (math.nan,) * 4)
+
+    @property
+    def palm_pred(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The predicted palm position [m] and quaternion (w-x-y-z) of the last setpoint
+        that reached the statics check (NaN before any), computed when first asked:
+        most ticks never ask (only a recording or a tracking error does)."""
+        if self._prediction is not None:
+            self._palm = self.predictor.palm_of(self._prediction)
+            self._prediction = None
+        return self._palm
 
     def check(self, m: list[float], mv: list[float], sp: FloatArray) -> None:
         """Check the setpoint ``m`` (the same values as the array ``sp``) [joint units]
@@ -217,8 +226,8 @@ class LimitCheck:
             if not lo <= m[j] <= hi:
                 raise SafetyFault(f"{self.names[j]} setpoint {m[j]:.6g} outside "
                                   f"[{lo:.6g}, {hi:.6g}]")
-        (self.t_min, self.t_max, self.l_min, self.p_pred,
-         self.q_pred) = self.predictor.check_values(sp)
+        (self.t_min, self.t_max, self.l_min,
+         self._prediction) = self.predictor.check_limits(sp)
         t_lo, t_hi = self.safety.tension_window
         if self.t_min < t_lo or self.t_max > t_hi:
             T = self.predictor.evaluate(sp)[0]

@@ -21,6 +21,8 @@ from wristctl.statics import EquilibriumResult, WristModel
 from wristctl.statics.rotations import rotate_quaternion_floats
 
 FloatArray = NDArray[np.float64]
+Prediction = tuple[list[float], int]
+"""A first-order prediction: ``[T, L, r, φ]`` and the linearisation point it is from."""
 
 
 class StaticsPredictor:
@@ -80,18 +82,26 @@ class StaticsPredictor:
         self._quaternions.append(tuple(res.quaternion("palm").tolist()))
         return self.lookup.add(u)
 
-    def _prediction(self, u: FloatArray) -> tuple[list[float],
-                                                  tuple[float, float, float, float]]:
-        """``[T, L, r, φ]`` at rest lengths ``u`` as a list, and the palm quaternion;
-        solves and adds a point when none lies within the radius."""
+    def _linear(self, u: FloatArray) -> tuple[list[float], int]:
+        """``[T, L, r, φ]`` at rest lengths ``u`` as a list, and the point it is taken
+        from; solves and adds a point when none lies within the radius."""
         i = self.lookup.find(u)
         if i < 0:
             i = self._add(u)
         # ``.dot``: the same BLAS product as ``@`` at half the call cost.
-        y = (self._values[i] + self._jacobians[i].dot(u - self.lookup.point(i))).tolist()
+        return (self._values[i] + self._jacobians[i].dot(u - self.lookup.point(i))).tolist(), i
+
+    def _quaternion(self, y: list[float], i: int) -> tuple[float, float, float, float]:
+        """The palm quaternion of the prediction ``y`` from point ``i``."""
         n = self._n
-        return y, rotate_quaternion_floats(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5],
-                                           self._quaternions[i])
+        return rotate_quaternion_floats(y[2 * n + 3], y[2 * n + 4], y[2 * n + 5],
+                                        self._quaternions[i])
+
+    def _prediction(self, u: FloatArray) -> tuple[list[float],
+                                                  tuple[float, float, float, float]]:
+        """``[T, L, r, φ]`` at rest lengths ``u`` as a list, and the palm quaternion."""
+        y, i = self._linear(u)
+        return y, self._quaternion(y, i)
 
     def predict_rest(self, rest_lengths: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Tensions [N] and lengths [m] of the tendons for rest lengths ``u`` [m]."""
@@ -136,7 +146,7 @@ class StaticsPredictor:
         """What the control tick checks and records, as plain floats (one lookup).
 
         The prediction of :meth:`evaluate`, reduced to what the tick uses, without
-        building arrays.
+        building arrays: :meth:`check_limits`, then its :meth:`palm_of`.
 
         Parameters
         ----------
@@ -154,11 +164,41 @@ class StaticsPredictor:
         quaternion : tuple of float
             Palm orientation ``(w, x, y, z)``.
         """
+        t_min, t_max, l_min, prediction = self.check_limits(motors)
+        return (t_min, t_max, l_min, *self.palm_of(prediction))
+
+    def check_limits(self, motors: FloatArray) -> tuple[float, float, float, Prediction]:
+        """What the safety check compares with its limits (one lookup), and the
+        prediction they come from: its palm pose (:meth:`palm_of`) is computed only
+        when a caller needs it (a recording, a tracking error).
+
+        Parameters
+        ----------
+        motors : ndarray, shape (n_motors,)
+            Joint motor coordinates (finite; the caller checked them).
+
+        Returns
+        -------
+        t_min, t_max : float
+            Smallest and largest predicted tendon tension [N].
+        l_min : float
+            Smallest predicted tendon length [m].
+        prediction : Prediction
+            For :meth:`palm_of` (opaque).
+        """
         # No re-validation of the map's input in the tick: the caller checked it.
-        y, q = self._prediction(self._neutral + self._matrix.dot(motors))
-        n = self._n
+        prediction = self._linear(self._neutral + self._matrix.dot(motors))
+        y, n = prediction[0], self._n
         t = y[:n]
-        return min(t), max(t), min(y[n:2 * n]), tuple(y[2 * n:2 * n + 3]), q
+        return min(t), max(t), min(y[n:2 * n]), prediction
+
+    def palm_of(self, prediction: Prediction) -> tuple[tuple[float, float, float],
+                                                      tuple[float, float, float, float]]:
+        """The palm position [m] and orientation ``(w, x, y, z)`` of a prediction of
+        :meth:`check_limits`, as plain floats."""
+        y, i = prediction
+        n = self._n
+        return (y[2 * n], y[2 * n + 1], y[2 * n + 2]), self._quaternion(y, i)
 
     def palm_quaternion(self, motors: ArrayLike) -> FloatArray:
         """Palm orientation ``(w, x, y, z)`` predicted for joint motor coordinates."""

@@ -367,8 +367,7 @@ class TickRow:
         model predicts for the commanded motors (task scenes command the orientation
         itself)."""
         if running:
-            lim = self.limits
-            p_cmd, q_cmd = lim.p_pred, lim.q_pred
+            p_cmd, q_cmd = self.limits.palm_pred
         else:
             *_, p_cmd, q_cmd = self.predictor.check_values(self.sp)
         if self.task_space and running:
