@@ -606,10 +606,12 @@ class VirtualWrist:
         drives = self._drive_list
         plant = self.plant
         while True:
-            events = [d.next_event() for d in drives]
             # = max(self._t, min(t, self._next_event())), with min's and max's choices
+            events = []
             e = self._next_pose_t
-            for ev in events:
+            for d in drives:
+                ev = d.next_event()
+                events.append(ev)
                 if ev < e:
                     e = ev
             t_next = e if e < t else t

@@ -596,7 +596,9 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             t = self._procedure_end
         c = self.config
         if c.enable_watchdog and c.watchdog_timeout > 0.0 and self.state is _CLOSED_LOOP:
-            t = min(t, self._last_feed + c.watchdog_timeout)
+            w = self._last_feed + c.watchdog_timeout
+            if w < t:  # = min(t, w), without the call (asked ~7 times per segment)
+                t = w
         return t
 
     def advance(self, t: float, next_event: float | None = None) -> list[can.Message]:
