@@ -54,6 +54,28 @@ def test_check_values_are_evaluate_reduced(predictor) -> None:
         assert list(p2) == p.tolist() and list(q2) == q.tolist()
 
 
+def test_the_limit_check_asks_the_palm_pose_of_its_own_prediction(predictor) -> None:
+    """LimitCheck predicts the palm pose only when asked, from the prediction of its
+    last check, even after the predictor has answered another query meanwhile."""
+    from wristctl.control.checks import LimitCheck
+    from wristctl.control.plan import SafetyLimits
+
+    ranges = np.array([[-1.0, 1.0], [-1.0, 1.0], [-0.01, 0.01]])
+    lim = LimitCheck(("M1", "M2", "M3"), ranges, predictor,
+                     SafetyLimits(-1e9, 1e9, -1e9, 0.01))
+    assert all(math.isnan(v) for v in (*lim.palm_pred[0], *lim.palm_pred[1]))
+    m = np.array([0.2, -0.1, 0.001])
+    lim.check(m.tolist(), [0.0] * 3, m)
+    t_min, t_max, l_min, p, q = predictor.check_values(m)
+    assert [lim.t_min, lim.t_max, lim.l_min] == pytest.approx([t_min, t_max, l_min],
+                                                              rel=1e-12)
+    other = predictor.check_values(np.array([-0.2, 0.1, -0.001]))  # a query in between
+    assert not np.allclose(other[3], p, rtol=0.0, atol=1e-9)
+    got_p, got_q = lim.palm_pred
+    assert np.allclose(got_p, p, rtol=0.0, atol=1e-12)
+    assert np.allclose(got_q, q, rtol=0.0, atol=1e-12)
+
+
 finite = st.floats(-0.5, 0.5, allow_nan=False, allow_infinity=False)
 
 

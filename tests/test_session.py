@@ -200,6 +200,28 @@ def test_two_runs_on_the_simulated_clock_record_the_same_frames(prepared, tmp_pa
     assert fa == fb and len(fa) > 1000
 
 
+@pytest.mark.parametrize("name", ["square", "stiffen"])
+def test_a_run_without_a_recording_reports_what_a_recorded_run_does(name, tmp_path) -> None:
+    """Without a recording the tick fills no telemetry column and predicts the palm
+    pose only for a new pose sample: the summary's tracking errors, counts and
+    faults are those of the recorded run (a task scene and a motor scene; each run
+    from its own prepared scene, whose first-order caches move during a run)."""
+    recorded = run_scene(name, prepared=prepare(name), record_dir=tmp_path)
+    plain = run_scene(name, prepared=prepare(name))
+    assert plain["recording"]["directory"] is None
+    assert plain["recording"]["rows_written"] == recorded["recording"]["rows_written"]
+    for key in ("ticks", "sent", "final_state", "statics_solves_in_loop", "faults"):
+        assert plain.get(key) == recorded.get(key), key
+    a, b = plain["tracking_error_deg"], recorded["tracking_error_deg"]
+    assert a is not None and a["samples"] == b["samples"] > 100
+    # Plain float arithmetic on the same inputs: equal to rounding.
+    for key in ("rms", "max", "max_at_dwell", "twist_max_abs"):
+        assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12), key
+    assert a["at_dwell"] == pytest.approx(b["at_dwell"], rel=1e-9, abs=1e-12)
+    for motor, err in plain["following_error"].items():
+        assert err == pytest.approx(recorded["following_error"][motor], rel=1e-9, abs=1e-15)
+
+
 def test_plot_draws_the_papers_figures_from_a_recording(prepared, tmp_path) -> None:
     from wristctl.cli import main
 

@@ -328,7 +328,7 @@ class TickRow:
         new_sample = sample is not None and sample.t > self._last_pose_t
         if not self._keeps:
             if new_sample:
-                self._q_cmd = self._commanded(running)[1]
+                self._q_cmd = self._commanded(running, position=False)[1]
                 self._last_pose_t = sample.t
                 self._track(sample, dwell)
             return
@@ -362,19 +362,23 @@ class TickRow:
         self._pose_columns_set = sample is not None
         self._kept = self.recorder.put(r)
 
-    def _commanded(self, running: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    def _commanded(self, running: bool, position: bool = True
+                   ) -> tuple[tuple[float, ...] | None, tuple[float, ...]]:
         """The commanded palm pose, position [m] and orientation (w, x, y, z): what the
         model predicts for the commanded motors (task scenes command the orientation
-        itself)."""
+        itself; without ``position`` their position is None, the prediction unasked)."""
+        q_task = None
+        if self.task_space and running:
+            rx, ry, _k = self.task.tolist()
+            if math.isfinite(rx):
+                q_task = quaternion_from_tilt_floats(rx, ry)
+                if not position:
+                    return None, q_task
         if running:
             p_cmd, q_cmd = self.limits.palm_pred
         else:
             *_, p_cmd, q_cmd = self.predictor.check_values(self.sp)
-        if self.task_space and running:
-            rx, ry, _k = self.task.tolist()
-            if math.isfinite(rx):
-                q_cmd = quaternion_from_tilt_floats(rx, ry)
-        return p_cmd, q_cmd
+        return p_cmd, q_cmd if q_task is None else q_task
 
     def commit(self, compute: float) -> None:
         """Commit the row :meth:`record` kept, with the tick's compute time [s]."""
