@@ -23,7 +23,17 @@ zero:
   tilt_tolerance_rad: 0.0002      # M1/M2 with a pose source: zero tilt within this (0.03 deg of capstan)
   max_friction_band_rad: 0.035    # friction holds the secant's bracket open: measure the band, centre on its middle; wider than this (2 deg) fails
   max_centring_steps: 20          # moves the capstan centring may take (the secant, and the band's two crossings)
-  hold_s: 0.2                     # controlled stop: hold the last setpoints this long, then disable
+  # Controlled stop (the controller's): brake to rest within the ramp speeds and these
+  # limits, hold at rest for hold_s, then disable.  The controller's safety.stop values.
+  stop_acceleration_rad_s2: 20.0
+  stop_acceleration_m_s2: 0.04
+  stop_jerk_rad_s3: 400.0
+  stop_jerk_m_s3: 0.8
+  hold_s: 0.2
+  # The controller's timing rules at rate_hz: one wake-up later than max_stall_s, or
+  # max_consecutive_misses missed cycles in a row (0.1 s at 100 Hz), is a fault.
+  max_stall_s: 0.1
+  max_consecutive_misses: 10
   torque_constant_Nm_per_A: 0.083 # the drives' motors (Iq -> motor torque), for the model's take-up point
 
 sweep:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import signal
 from pathlib import Path
 from typing import Any
 
@@ -36,13 +37,17 @@ from wristctl.calibration.landmarks import (
 )
 from wristctl.calibration.settings import ZeroSettings, load_zero_settings
 from wristctl.calibration.zero import open_homing, zero_session
-from wristctl.canbus.odrive import AxisState, ProcedureResult
+from wristctl.canbus.odrive import AxisState, Command, ProcedureResult
+from wristctl.canbus.odrive.commands import decode_set_input_pos
+from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.config.wrist import load_wrist_config
-from wristctl.errors import CalibrationError, ConfigError
+from wristctl.errors import CalibrationError, ConfigError, Interrupted
+from wristctl.interrupts import StopFlag
 from wristctl.kinematics import ActuationMap
 from wristctl.paths import default_config_file
 from wristctl.statics import WristModel
+from wristctl.testing.canlog import frames
 
 TRUE = {"M1": 0.05, "M2": -0.035, "M3": 0.0005}
 CAPSTAN_TOL_RAD = math.radians(0.1)
@@ -263,6 +268,80 @@ def test_silent_drive_stops_the_others(tmp_path: Path) -> None:
     assert keep.wrist.drive("M1").counters.watchdog_trips == 1
 
 
+def _setpoints(directory: Path, motor: str, after_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and joint setpoints of one motor's Set_Input_Pos frames in the homing's
+    CAN log, from ``after_s`` on."""
+    spec = load_motors_config().motor(motor)
+    t, sp = [], []
+    for msg in frames(directory):
+        if (not msg.is_rx and msg.arbitration_id == (spec.node_id << 5 | Command.SET_INPUT_POS)
+                and msg.timestamp >= after_s):
+            t.append(msg.timestamp)
+            sp.append(spec.joint_from_turns(decode_set_input_pos(msg).position_rev))
+    return np.array(t), np.array(sp)
+
+
+def test_a_stop_during_a_ramp_brakes_within_the_stop_limits(tmp_path: Path) -> None:
+    """The controller's controlled stop: a stop request while M3 ramps at ``speed_m_s``
+    brakes it to rest within ``stop_acceleration_m_s2`` (a hold would drop the speed to
+    zero in one cycle, 0.2 m/s² at 100 Hz), then holds and disables."""
+    stop, at_s = StopFlag(), 1.0
+    keep = Wrist(lambda w: w.clock.call_at(at_s, lambda: stop(signal.SIGTERM)))
+    with pytest.raises(Interrupted, match="SIGTERM during M3 back-off"):
+        _zero(keep, plant=[_plant(tmp_path)], use_pose=False, stop=stop,
+              record_dir=tmp_path / "rec")
+    keep.assert_stopped()
+    s = load_zero_settings()
+    t, sp = _setpoints(tmp_path / "rec", "M3", at_s - 0.05)
+    v = np.diff(sp) / np.diff(t)
+    a = np.diff(v) / np.diff(t)[1:]
+    assert abs(v[0]) == pytest.approx(s.speed_m_s, rel=0.01)  # it was ramping
+    assert np.max(np.abs(a)) <= s.stop_acceleration_m_s2 * 1.01
+    braking = np.count_nonzero((np.abs(v) > 1e-9) & (np.abs(v) < 0.99 * s.speed_m_s))
+    assert braking >= 3  # over several cycles, not one
+    resting = t[1:][np.abs(v) <= 1e-9]
+    assert resting[-1] - resting[0] >= s.hold_s - 1.5 / s.rate_hz  # then the hold
+
+
+class _StallOnce(SimClock):
+    """A simulated clock judged like a real one whose wait for the first deadline after
+    ``at_s`` returns ``stall_s`` late (a preempted process)."""
+
+    def __init__(self, at_s: float, stall_s: float) -> None:
+        super().__init__()
+        self.simulated = False
+        self._at, self._stall = at_s, stall_s
+
+    def sleep_until(self, deadline: float) -> None:
+        if self._stall and deadline >= self._at:
+            deadline, self._stall = deadline + self._stall, 0.0
+        super().sleep_until(deadline)
+
+
+@pytest.mark.parametrize("stall_s", [0.035, 0.15])
+def test_homing_keeps_the_controllers_timing_rules(tmp_path: Path, stall_s: float) -> None:
+    """A stall skips the cycles it missed (no burst of late setpoints); one longer than
+    ``max_stall_s`` ends the homing in a controlled stop naming it."""
+    clock = _StallOnce(at_s=1.0, stall_s=stall_s)
+    keep = Wrist()
+    settings = _settings()
+    if stall_s > settings.max_stall_s:
+        with pytest.raises(CalibrationError, match=r"stalled for 15\d\.\d ms, more than "
+                                                   r"max_stall_s = 100 ms during M3 back-off"):
+            _zero(keep, plant=[_plant(tmp_path)], use_pose=False, clock=clock,
+                  record_dir=tmp_path / "rec")
+        keep.assert_stopped()
+        return
+    result = _zero(keep, plant=[_plant(tmp_path)], use_pose=False, clock=clock,
+                   record_dir=tmp_path / "rec")
+    timing = result.timing
+    assert timing is not None and timing["stalls"] == 1
+    assert timing["skipped_cycles"] == int(stall_s * settings.rate_hz)
+    t, _ = _setpoints(tmp_path / "rec", "M3", 0.0)
+    assert np.min(np.diff(t)) >= 0.5 / settings.rate_hz  # no catch-up burst
+    assert max(abs(e) for e in _errors(result.offsets).values()) < CAPSTAN_TOL_RAD
+
+
 # ---------------------------------------------------------------------- settings
 
 def _builtin() -> dict[str, Any]:
@@ -288,6 +367,8 @@ def test_other_sections_are_not_read(tmp_path: Path) -> None:
     ({"settle_s": -0.1}, "zero.settle_s", "must be > 0"),
     ({"max_travel_m": 0.0}, "zero.max_travel_m", "must be > 0"),
     ({"hold_s": -1.0}, "zero.hold_s", "must be >= 0"),
+    ({"stop_acceleration_m_s2": 0.0}, "zero.stop_acceleration_m_s2", "must be > 0"),
+    ({"max_consecutive_misses": 0}, "zero.max_consecutive_misses", ">= 1"),
     ({"max_centring_steps": 0}, "zero.max_centring_steps", "must be >= 1"),
     ({"max_centring_steps": 2.5}, "zero.max_centring_steps", "expected an integer"),
     ({"take_up_current_A": 7.0}, "zero.take_up_current_A", "below max_current_A"),

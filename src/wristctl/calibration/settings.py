@@ -23,6 +23,7 @@ from wristctl.config._schema import (
     merge_overlay,
 )
 from wristctl.paths import default_config_file
+from wristctl.trajectory import AxisLimits
 
 PathLike = str | Path
 
@@ -30,15 +31,18 @@ PathLike = str | Path
 
 _ZERO_HIGH = {"settle_s": 60.0, "average_s": 60.0, "rate_hz": 10_000.0, "max_current_A": 100.0,
               "max_travel_rad": 2 * 3.141592653589793, "max_travel_m": 0.05,
-              "max_friction_band_rad": 3.141592653589793}
+              "max_friction_band_rad": 3.141592653589793, "max_stall_s": 10.0,
+              "stop_acceleration_rad_s2": 1.0e4, "stop_acceleration_m_s2": 10.0,
+              "stop_jerk_rad_s3": 1.0e6, "stop_jerk_m_s3": 1.0e3}
 """Upper bounds of the homing's times, rate, current and travel (docs/configuration.md)."""
 _POSITIVE_FLOATS = (
     "step_rad", "step_m", "backoff_margin_m", "settle_s", "average_s", "rate_hz",
     "speed_rad_s", "speed_m_s", "max_travel_rad", "max_travel_m", "max_current_A",
     "take_up_current_A", "balance_tolerance_A", "tilt_tolerance_rad",
-    "max_friction_band_rad", "torque_constant_Nm_per_A",
+    "max_friction_band_rad", "torque_constant_Nm_per_A", "stop_acceleration_rad_s2",
+    "stop_acceleration_m_s2", "stop_jerk_rad_s3", "stop_jerk_m_s3", "max_stall_s",
 )
-_KEYS = (*_POSITIVE_FLOATS, "hold_s", "max_centring_steps")
+_KEYS = (*_POSITIVE_FLOATS, "hold_s", "max_centring_steps", "max_consecutive_misses")
 
 
 @dataclass(frozen=True)
@@ -75,8 +79,18 @@ class ZeroSettings:
         band wider than this [rad of capstan] is an error.
     torque_constant_Nm_per_A : float
         The drives' Kt, to predict the model's Iq [N·m/A].
+    stop_acceleration_rad_s2, stop_acceleration_m_s2 : float
+        Controlled stop: the brake's acceleration limit of every capstan [rad/s²] and
+        screw [m/s²] (the controller's :class:`~wristctl.control.segments.Stop`, with
+        the ramp speeds as velocity limits).
+    stop_jerk_rad_s3, stop_jerk_m_s3 : float
+        The brake's jerk limits [rad/s³, m/s³].
     hold_s : float
-        Controlled stop: hold the last setpoints this long before disabling [s].
+        Controlled stop: hold at rest this long after braking, then disable [s].
+    max_stall_s : float
+        One wake-up later than this is a timing fault [s] (the controller's rule).
+    max_consecutive_misses : int
+        This many missed cycles in a row is a timing fault.
     max_centring_steps : int
         Moves the capstan search may take.
     source : str
@@ -99,8 +113,14 @@ class ZeroSettings:
     tilt_tolerance_rad: float
     max_friction_band_rad: float
     torque_constant_Nm_per_A: float
+    stop_acceleration_rad_s2: float
+    stop_acceleration_m_s2: float
+    stop_jerk_rad_s3: float
+    stop_jerk_m_s3: float
+    max_stall_s: float
     hold_s: float
     max_centring_steps: int
+    max_consecutive_misses: int
     source: str
 
     def travel(self, kind: str) -> float:
@@ -110,6 +130,16 @@ class ZeroSettings:
     def speed(self, kind: str) -> float:
         """Ramp speed for a motor kind [rad/s or m/s]."""
         return self.speed_rad_s if kind == "capstan" else self.speed_m_s
+
+    def stop_limits(self, kinds: Sequence[str]) -> AxisLimits:
+        """The controlled stop's brake limits, one axis per motor kind: the ramp speed,
+        the stop acceleration and jerk [rad or m per s, s², s³]."""
+        capstan = [k == "capstan" for k in kinds]
+        return AxisLimits(
+            tuple(self.speed(k) for k in kinds),
+            tuple(self.stop_acceleration_rad_s2 if c else self.stop_acceleration_m_s2
+                  for c in capstan),
+            tuple(self.stop_jerk_rad_s3 if c else self.stop_jerk_m_s3 for c in capstan))
 
 
 def load_zero_settings(path: PathLike | None = None) -> ZeroSettings:
@@ -141,6 +171,9 @@ def parse_zero_settings(data: Any, where: Where) -> ZeroSettings:
     values["hold_s"] = as_float(spec["hold_s"], zw.key("hold_s"), nonnegative=True, high=10.0)
     values["max_centring_steps"] = as_int(spec["max_centring_steps"],
                                           zw.key("max_centring_steps"), low=1, high=1000)
+    values["max_consecutive_misses"] = as_int(spec["max_consecutive_misses"],
+                                              zw.key("max_consecutive_misses"), low=1,
+                                              high=1_000_000)
     if values["take_up_current_A"] >= values["max_current_A"]:
         raise zw.key("take_up_current_A").error(
             f"must be below max_current_A = {values['max_current_A']} A, got "

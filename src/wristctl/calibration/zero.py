@@ -34,10 +34,14 @@ each move the drives settle for ``settle_s``, then Iq (requested by RTR every ti
 and the pose are averaged over ``average_s``.  Every tick checks the position feedback
 as the control tick does (fresh, no drive error, finite:
 :class:`~wristctl.control.checks.FeedbackCheck`), then the axis state, the freshness of
-Iq, ``max_current_A`` and the travel window; any violation, and any other exception,
-ends in a controlled stop (hold the last setpoints for ``hold_s``, then disable every
-drive) and a :class:`~wristctl.errors.CalibrationError` naming the motor, the limit and
-what was observed.  Settings: the ``zero:`` section of ``config/calibration.yaml``.
+Iq, ``max_current_A`` and the travel window; the stream keeps the controller's timing
+rules (:class:`~wristctl.control.telemetry.Cycles`: a stall skips its cycles, one longer
+than ``max_stall_s`` or ``max_consecutive_misses`` missed cycles is a fault).  Any
+violation, and any other exception, ends in the controller's controlled stop (brake to
+rest within the stop limits, :class:`~wristctl.control.segments.Stop`, hold for
+``hold_s``, then disable every drive) and a :class:`~wristctl.errors.CalibrationError`
+naming the motor, the limit and what was observed.  Settings: the ``zero:`` section of
+``config/calibration.yaml``.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,6 +86,8 @@ from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
 from wristctl.config.wrist import load_wrist_config
 from wristctl.control.checks import FeedbackCheck, SafetyFault
+from wristctl.control.segments import Stop
+from wristctl.control.telemetry import Cycles, RunStats
 from wristctl.errors import CalibrationError, CommunicationError, ConfigError, Interrupted
 from wristctl.interrupts import StopFlag, signal_name
 from wristctl.kinematics.actuation import ActuationMap
@@ -143,6 +150,8 @@ class _Homing:
         self.dt = 1.0 / settings.rate_hz
         n = len(self.names)
         self.sp = np.zeros(n)
+        self.sent = np.zeros(n)  # the last command [joint units] and its velocity [/s]
+        self.velocity = np.zeros(n)
         self.start = np.zeros(n)
         self.max_abs_iq = np.zeros(n)
         # The control tick's feedback check; homing guards its travel (:meth:`_check`)
@@ -152,6 +161,12 @@ class _Homing:
         self.streaming = False
         self._t = clock.now()
         self.t_enable = self._t
+        # The controller's timing rules and counts (zero.json's ``timing``).
+        self.stats = RunStats()
+        self._simulated = bool(getattr(clock, "simulated", False))
+        self.cycles = Cycles(self.stats, settings.rate_hz, self._simulated,
+                             settings.max_stall_s, settings.max_consecutive_misses)
+        self._woke = time.perf_counter()
 
     def index(self, name: str) -> int:
         return self.names.index(name)
@@ -191,6 +206,7 @@ class _Homing:
         states = self.driver.states()
         self.sp = np.array([states[n].position for n in self.names], dtype=float)
         self.start = self.sp.copy()
+        self.sent = self.sp.copy()
         for j, spec in enumerate(self.specs):
             lo, hi = self.start[j] - self.travel[j], self.start[j] + self.travel[j]
             if lo < spec.position_min or hi > spec.position_max:
@@ -202,8 +218,9 @@ class _Homing:
                     "homing_motors_config()")
 
     def controlled_stop(self, check: bool = True) -> ShutdownReport:
-        """Hold the last setpoints for ``hold_s``, then disable with every drive's
-        confirmation (e-stop if the bus fails; :meth:`MotorDriver.shut_down`).
+        """Brake from the last command to rest (the controller's :class:`Stop`, within
+        the ramp speeds and the stop limits), hold for ``hold_s``, then disable with
+        every drive's confirmation (e-stop if the bus fails; :meth:`MotorDriver.shut_down`).
 
         Raises
         ------
@@ -213,12 +230,20 @@ class _Homing:
         """
         try:
             if self.streaming:
-                t_end = self.clock.now() + self.s.hold_s
-                while self.clock.now() < t_end - 1e-12:
-                    self.driver.send_setpoints(self.sp)
+                stop = Stop(self.s.stop_limits(self.kinds), self.dt,
+                            round(self.s.hold_s * self.s.rate_hz), dwell=False)
+                stop.start(0, self.sent, self.velocity)  # not a step that was never sent
+                k = 0
+                while True:
+                    k += 1
+                    done = stop.step(k)
+                    self.sp = stop.position.copy()
+                    self.driver.send_setpoints(self.sp, stop.velocity)
                     self._t = max(self._t, self.clock.now()) + self.dt
                     self.clock.sleep_until(self._t)
                     self.driver.poll(1024)  # nothing raises while stopping
+                    if done:
+                        break
         except CommunicationError:
             self.driver.shut_down(self.clock, self.dt, estop=True, t=self._t)
             raise
@@ -238,13 +263,34 @@ class _Homing:
                               f"{signal_name(self.stop.signum)} during {self.phase}")
 
     def tick(self, velocity: FloatArray | None = None) -> None:
+        """Command ``sp`` (with ``velocity`` [joint units/s] fed forward), wait for the
+        next cycle and check what came back."""
         self._honour_stop()
         self.driver.send_setpoints(self.sp, velocity)
+        self.sent[:] = self.sp
+        self.velocity[:] = 0.0 if velocity is None else velocity
         self.driver.request_feedback(("iq",))
-        self._t += self.dt
-        self.clock.sleep_until(self._t)
+        self._next_cycle()
         self.driver.poll(1024)
         self._check()
+
+    def _next_cycle(self) -> None:
+        """Sleep to the next deadline and book the cycle by the controller's rules: a
+        wake-up a period or more late skips the cycles it missed (the drives hold the
+        last setpoint), and a timing fault raises."""
+        compute = time.perf_counter() - self._woke
+        deadline = self._t + self.dt
+        self.clock.sleep_until(deadline)
+        self._woke = time.perf_counter()
+        late = behind = max(0.0, self.clock.now() - deadline)
+        if late >= self.dt and not self._simulated:
+            skipped = self.cycles.stall(late)
+            deadline += skipped * self.dt
+            behind = late - skipped * self.dt
+        self._t = deadline
+        self.cycles.running(self.cycles.book(self.stats.times.row(), compute, late, behind))
+        if self.cycles.fault is not None:
+            raise CalibrationError(f"{self.cycles.fault} during {self.phase}")
 
     def _check(self) -> None:
         now = self.clock.now()
@@ -588,6 +634,7 @@ def _run(h: _Homing, model: WristModel, actuation: ActuationMap,
         final_tilt_rad=None if final.tilt is None else (float(final.tilt[0]),
                                                         float(final.tilt[1])),
         duration_s=float(duration),
+        timing=h.stats.timing_report(),
     )
 
 

@@ -105,6 +105,9 @@ class ZeroResult:
         Settled palm tilt ``(rx, ry)`` at the zero found, when a pose source exists.
     duration_s : float
         Clock time from the enable request to the disable [s].
+    timing : dict, optional
+        The stream's cycle counts and times, as a run's summary reports them
+        (``ticks``, ``overruns``, ``stalls``, ``lateness_s`` … [s]).
     """
 
     offsets: Mapping[str, float]
@@ -116,6 +119,7 @@ class ZeroResult:
     final_iq_A: Mapping[str, float]
     final_tilt_rad: tuple[float, float] | None
     duration_s: float
+    timing: dict[str, Any] | None = None
 
     def overlay(self) -> dict[str, Any]:
         """The ``wrist.yaml`` overlay carrying the offsets (gains are left alone)."""
@@ -152,6 +156,7 @@ class ZeroResult:
             "final_iq_A": dict(self.final_iq_A),
             "final_tilt_rad": None if self.final_tilt_rad is None else list(self.final_tilt_rad),
             "duration_s": self.duration_s,
+            "timing": self.timing,
         }
 
 
