@@ -231,6 +231,24 @@ class FakeClock:
         self.t += dt
 
 
+class PumpClock:
+    """A driver's clock over a :class:`FakeClock`: each of the driver's waits advances
+    the fake time and then runs ``answer`` (the fake drives reply), deterministically;
+    nothing sleeps."""
+
+    simulated = True
+
+    def __init__(self, clock: FakeClock, answer: Callable[[], None]) -> None:
+        self.clock, self.answer = clock, answer
+
+    def now(self) -> float:
+        return self.clock.t
+
+    def sleep_until(self, deadline: float) -> None:
+        self.clock.t = max(self.clock.t, deadline)
+        self.answer()
+
+
 @pytest.fixture
 def fake_clock() -> FakeClock:
     return FakeClock()

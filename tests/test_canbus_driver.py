@@ -16,7 +16,7 @@ import can
 import pytest
 import yaml
 
-from conftest import DriveThread, FakeClock, FakeODrive, pump
+from conftest import DriveThread, FakeClock, FakeODrive, PumpClock, pump
 from wristctl.canbus import mit, odrive
 from wristctl.canbus.driver import BusLoadError, MotorDriver
 from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feedback, layout, sdo
@@ -52,7 +52,9 @@ def rig(virtual_bus, fake_clock) -> Iterator[Rig]:
     cfg = config()
     with virtual_bus() as host, virtual_bus() as drive_bus:
         drives = [FakeODrive(drive_bus, m.node_id) for m in cfg.motors]
-        yield Rig(host, drive_bus, drives, MotorDriver(host, cfg, clock=fake_clock), fake_clock)
+        # The driver's waits let the fake drives answer.
+        clock = PumpClock(fake_clock, lambda: pump(drive_bus, drives))
+        yield Rig(host, drive_bus, drives, MotorDriver(host, cfg, clock=clock), fake_clock)
 
 
 def sent_commands(drive: FakeODrive) -> list[Command]:
@@ -62,24 +64,9 @@ def sent_commands(drive: FakeODrive) -> list[Command]:
 # ----------------------------------------------------------------------------- enable
 
 
-class PumpClock:
-    """A Clock for the driver's waits: each sleep advances the fake clock and lets the
-    fake drives answer (deterministic, nothing sleeps)."""
-
-    def __init__(self, rig: Rig) -> None:
-        self.rig = rig
-
-    def now(self) -> float:
-        return self.rig.clock.t
-
-    def sleep_until(self, deadline: float) -> None:
-        self.rig.clock.t = max(self.rig.clock.t, deadline)
-        pump(self.rig.drive_bus, self.rig.drives)
-
-
 def test_enable_sequence_and_confirmation_by_heartbeat(rig: Rig):
     eps = load_endpoints()
-    rig.driver.verify_drives(PumpClock(rig), 0.01, 1.0)
+    rig.driver.verify_drives(0.01, 1.0)
     for d in rig.drives:
         # Firmware checked, then the watchdog (off as ODrive ships it) written over SDO
         # (timeout, then enable) and read back, before anything else.
@@ -324,8 +311,8 @@ def test_a_full_virtual_queue_becomes_a_communication_error(virtual_bus):
 
 def test_an_estop_shutdown_tries_every_motor_and_reports_what_failed(virtual_bus):
     with virtual_bus() as host, FlakyBus(host, 1000) as flaky:
-        drv = MotorDriver(flaky, config())
-        report = drv.shut_down(FakeClock(), 0.01, estop=True)
+        drv = MotorDriver(flaky, config(), clock=FakeClock())
+        report = drv.shut_down(0.01, estop=True)
         assert report.unconfirmed == ("M1", "M2", "M3")
         assert report.estopped == ("M1", "M2", "M3")
         for n in ("M1", "M2", "M3"):
@@ -335,7 +322,7 @@ def test_an_estop_shutdown_tries_every_motor_and_reports_what_failed(virtual_bus
 def test_estop_and_disable_shutdowns_reach_the_drives(rig: Rig):
     rig.driver.request_enable()
     rig.exchange()
-    report = rig.driver.shut_down(PumpClock(rig), 0.01, estop=True)
+    report = rig.driver.shut_down(0.01, estop=True)
     assert report.unconfirmed == ()
     for name in rig.driver.names:
         s = rig.driver.state(name)
@@ -343,7 +330,7 @@ def test_estop_and_disable_shutdowns_reach_the_drives(rig: Rig):
         assert s.axis_error & AxisError.ESTOP_REQUESTED
     rig.driver.request_enable()  # Clear_Errors first
     rig.exchange()
-    assert rig.driver.shut_down(PumpClock(rig), 0.01).unconfirmed == ()
+    assert rig.driver.shut_down(0.01).unconfirmed == ()
     assert rig.drives[0].state is AxisState.IDLE
     assert Command.ESTOP not in sent_commands(rig.drives[0])[-3:]
 
@@ -407,7 +394,7 @@ def test_streaming_needs_an_accepted_rate(rig: Rig):
         rig.driver.send_setpoints([0.0, 0.0, 0.0])
     rig.driver.start_streaming(100.0)
     rig.driver.send_setpoints([0.0, 0.0, 0.0])
-    rig.driver.shut_down(PumpClock(rig), 0.01)  # the end of a run ends the stream
+    rig.driver.shut_down(0.01)  # the end of a run ends the stream
     with pytest.raises(RuntimeError):
         rig.driver.send_setpoints([0.0, 0.0, 0.0])
 

@@ -11,6 +11,7 @@ import can
 import pytest
 import yaml
 
+from conftest import FakeClock, PumpClock
 from wristctl.canbus import mit
 from wristctl.canbus.driver import MotorDriver
 from wristctl.canbus.mit import CubeMarsError, DamiaoStatus, SpecialCommand
@@ -38,6 +39,15 @@ def config(model: str, **changes: object) -> MotorsConfig:
     return parse_motors_config(doc, Where("motors.yaml"), load_mit_models())
 
 
+def answer(motor_bus: can.BusABC, motor: VirtualMitMotor, clock: FakeClock,
+           seen: list[can.Message]) -> None:
+    """The motor answers every frame the host sent (kept in ``seen``)."""
+    for msg in iter(lambda: motor_bus.recv(timeout=0.0), None):
+        seen.append(msg)
+        for reply in motor.handle(msg, clock.now()):
+            motor_bus.send(reply)
+
+
 @dataclass
 class Rig:
     driver: MotorDriver
@@ -48,10 +58,7 @@ class Rig:
 
     def exchange(self) -> None:
         """The motor answers every frame the host sent; the host takes in the answers."""
-        for msg in iter(lambda: self.motor_bus.recv(timeout=0.0), None):
-            self.seen.append(msg)
-            for reply in self.motor.handle(msg, self.clock.now()):
-                self.motor_bus.send(reply)
+        answer(self.motor_bus, self.motor, self.clock, self.seen)
         self.driver.poll()
 
     def enable(self) -> None:
@@ -75,7 +82,10 @@ def make_rig(virtual_bus, fake_clock) -> Iterator:
         stack.extend([host, motor_bus])
         vm = VirtualMitMotor(cfg.motors[0], replace(SIM.mit, timeout_s=timeout_s),
                              t0=fake_clock.now())
-        return Rig(MotorDriver(host, cfg, clock=fake_clock), vm, motor_bus, fake_clock, [])
+        seen: list[can.Message] = []
+        # The driver's waits (its shut-down) let the motor answer.
+        clock = PumpClock(fake_clock, lambda: answer(motor_bus, vm, fake_clock, seen))
+        return Rig(MotorDriver(host, cfg, clock=clock), vm, motor_bus, fake_clock, seen)
 
     yield make
     for bus in stack:
@@ -160,28 +170,11 @@ def test_command_that_would_alias_a_special_frame_is_nudged_and_counted(make_rig
     assert rig.motor.zeroes_ignored == 0 and rig.motor._cmd is not None
 
 
-class _ExchangeClock:
-    """A Clock for the driver's bounded waits: each sleep lets the motor answer."""
-
-    def __init__(self, rig: Rig) -> None:
-        self.rig = rig
-
-    def now(self) -> float:
-        return self.rig.clock.t
-
-    def sleep_until(self, deadline: float) -> None:
-        self.rig.clock.t = max(self.rig.clock.t, deadline)
-        for msg in iter(lambda: self.rig.motor_bus.recv(timeout=0.0), None):
-            self.rig.seen.append(msg)
-            for reply in self.rig.motor.handle(msg, self.rig.clock.now()):
-                self.rig.motor_bus.send(reply)
-
-
 @pytest.mark.parametrize("model", ["AK80-9", "DM4310"])
 def test_the_end_is_confirmed_by_the_exit_frames_reply(make_rig, model) -> None:
     rig = make_rig(model)
     rig.enable()
-    report = rig.driver.shut_down(_ExchangeClock(rig), 0.002)
+    report = rig.driver.shut_down(0.002)
     assert report.confirmed == {"W": True} and not report.retried
     assert rig.specials()[-1] is SpecialCommand.EXIT_MOTOR_MODE
     assert not rig.motor.enabled
@@ -191,7 +184,7 @@ def test_a_motor_that_never_replies_to_exit_is_retried_and_reported(make_rig) ->
     rig = make_rig("DM4310")
     rig.enable()
     rig.motor.silent = True
-    report = rig.driver.shut_down(_ExchangeClock(rig), 0.002)
+    report = rig.driver.shut_down(0.002)
     assert report.unconfirmed == ("W",) and report.retried == ("W",)
     assert report.estopped == ("W",)
     assert rig.specials()[-3:] == [SpecialCommand.EXIT_MOTOR_MODE] * 3

@@ -12,7 +12,7 @@ import can
 import pytest
 from tests.recording_contract import frames
 
-from conftest import FakeClock, FakeODrive, pump
+from conftest import FakeClock, FakeODrive, PumpClock, pump
 from wristctl.canbus.driver import (
     EndpointTableMismatch,
     MotorDriver,
@@ -136,35 +136,22 @@ def _rig(virtual_bus, **fake: object):
     host, drive_bus = virtual_bus(), virtual_bus()
     drives = [FakeODrive(drive_bus, m.node_id, **fake) for m in cfg.motors]
     clock = FakeClock()
-    return host, drive_bus, drives, MotorDriver(host, cfg, clock=clock), clock
-
-
-class PumpClock:
-    """Each sleep advances the fake clock and lets the fake drives answer."""
-
-    def __init__(self, clock: FakeClock, bus: can.BusABC, drives: list[FakeODrive]) -> None:
-        self.clock, self.bus, self.drives = clock, bus, drives
-
-    def now(self) -> float:
-        return self.clock.t
-
-    def sleep_until(self, deadline: float) -> None:
-        self.clock.t = max(self.clock.t, deadline)
-        pump(self.bus, self.drives)
+    driver_clock = PumpClock(clock, lambda: pump(drive_bus, drives))  # its waits answer
+    return host, drive_bus, drives, MotorDriver(host, cfg, clock=driver_clock), clock
 
 
 def test_a_drive_that_does_not_answer_the_read_back_is_not_armed(virtual_bus) -> None:
-    host, bus, drives, driver, clock = _rig(virtual_bus)
+    host, bus, drives, driver, _ = _rig(virtual_bus)
     drives[1].sdo_silent = True
     with host, bus, pytest.raises(WatchdogNotArmed, match=r"M2 \(odrive id 2\): no TxSdo"):
-        driver.await_enabled(PumpClock(clock, bus, drives), 0.01, 0.2)
+        driver.await_enabled(0.01, 0.2)
     assert not any(layout.split_arbitration_id(m.arbitration_id)[1] == Command.SET_AXIS_STATE
                    for d in drives for m in d.received)
     assert driver.drive_checks["M1"].armed and not driver.drive_checks["M2"].armed
 
 
 def test_a_drive_that_reads_back_another_value_is_not_armed(virtual_bus) -> None:
-    host, bus, drives, driver, clock = _rig(virtual_bus)
+    host, bus, drives, driver, _ = _rig(virtual_bus)
     timeout_id = virtual_endpoints()["axis0.config.watchdog_timeout"].id
     real = drives[2].react
 
@@ -174,7 +161,7 @@ def test_a_drive_that_reads_back_another_value_is_not_armed(virtual_bus) -> None
 
     drives[2].react = clamps
     with host, bus, pytest.raises(WatchdogNotArmed, match=r"M3 .*reads 1\.0, wrote 0\.2"):
-        driver.await_enabled(PumpClock(clock, bus, drives), 0.01, 0.2)
+        driver.await_enabled(0.01, 0.2)
 
 
 def test_no_drive_watchdog_sends_no_check_and_is_recorded(tmp_path) -> None:
@@ -210,12 +197,12 @@ def test_the_virtual_table_is_refused_on_a_real_bus(tmp_path, capsys) -> None:
 # ------------------------------------------------------------------ the end of a run
 
 def test_a_drive_that_never_confirms_idle_is_retried_then_estopped(virtual_bus) -> None:
-    host, bus, drives, driver, clock = _rig(virtual_bus)
+    host, bus, drives, driver, _ = _rig(virtual_bus)
     for d in drives:
         d.state = AxisState.CLOSED_LOOP_CONTROL
     drives[1].silent = True  # M2 hears everything and answers nothing
     with host, bus:
-        report = driver.shut_down(PumpClock(clock, bus, drives), 0.01)
+        report = driver.shut_down(0.01)
     assert report.confirmed == {"M1": True, "M2": False, "M3": True}
     assert report.unconfirmed == ("M2",)
     assert report.retried == ("M2",) and report.estopped == ("M2",)

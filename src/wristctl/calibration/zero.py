@@ -190,7 +190,7 @@ class _Homing:
                 f"homing reads Iq over ODrive CANSimple; {others} use another protocol")
         self.t_enable = self._t = self.clock.now()
         try:
-            t = self.driver.await_enabled(self.clock, self.dt, cfg.enable_timeout_s,
+            t = self.driver.await_enabled(self.dt, cfg.enable_timeout_s,
                                           should_stop=lambda: bool(self.stop),
                                           max_frames=1024, t=self._t)
         except EnableTimeout as exc:
@@ -245,11 +245,11 @@ class _Homing:
                     if done:
                         break
         except CommunicationError:
-            self.driver.shut_down(self.clock, self.dt, estop=True, t=self._t)
+            self.driver.shut_down(self.dt, estop=True, t=self._t)
             raise
         finally:
             self.streaming = False
-        report = self.driver.shut_down(self.clock, self.dt, max_frames=1024, t=self._t)
+        report = self.driver.shut_down(self.dt, max_frames=1024, t=self._t)
         self._t = max(self._t, self.clock.now())
         if check and report.unconfirmed:
             raise CalibrationError(unconfirmed_text(report))

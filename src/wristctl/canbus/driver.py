@@ -164,13 +164,13 @@ class MotorDriver(DriveLifecycle, SetpointStream):
     Typical use by a controller::
 
         drv = MotorDriver(bus, cfg)
-        drv.enable()                     # or await_enabled(clock, period)
+        drv.enable()                     # or await_enabled(period)
         drv.start_streaming(rate_hz)     # refuses above max_bus_load (BusLoadError)
         every tick:
             drv.poll()
             states = drv.states()        # check .stale / .faulted
             drv.send_setpoints(q, qd, effort)
-        drv.shut_down(clock, period)     # IDLE confirmed by every drive (e-stop if not)
+        drv.shut_down(period)            # IDLE confirmed by every drive (e-stop if not)
     """
 
 

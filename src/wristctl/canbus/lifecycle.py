@@ -5,8 +5,9 @@ Get_Version and refuses (:class:`EndpointTableMismatch`) unless the endpoint tab
 ``fw_version`` (and ``hw_version`` where it has one) are the drive's; then it turns
 each ODrive's watchdog on over SDO with the motor's ``watchdog_timeout_s`` and reads
 it back (:class:`WatchdogNotArmed` when a drive does not confirm).
-:meth:`~DriveLifecycle.await_enabled` (any clock) and :meth:`~DriveLifecycle.enable`
-(blocking, wall time) send the enable sequence and wait for closed loop;
+:meth:`~DriveLifecycle.await_enabled` (on the driver's clock, real or simulated)
+and :meth:`~DriveLifecycle.enable` (blocking, wall time) send the enable sequence and
+wait for closed loop;
 :meth:`~DriveLifecycle.shut_down` ends a run with every drive's own confirmation that
 it is disarmed (:class:`ShutdownReport`).
 """
@@ -23,7 +24,7 @@ import can
 from wristctl.canbus.axes import AxisAdapter, ODriveAxis
 from wristctl.canbus.odrive import Command, commands, sdo
 from wristctl.canbus.odrive.endpoints import REQUIRED_ENDPOINTS, EndpointTable, version_text
-from wristctl.clock import Clock, RealClock
+from wristctl.clock import Clock
 from wristctl.errors import CommunicationError, ConfigError, DriveFault
 
 if TYPE_CHECKING:
@@ -170,6 +171,7 @@ class DriveLifecycle:
     drive_checks: dict[str, DriveCheck]
     last_shutdown: ShutdownReport | None
     _bus: can.BusABC
+    _clock: Clock  # every wait of the lifecycle
     _axes: dict[str, AxisAdapter]
     _axis_list: tuple[AxisAdapter, ...]
     _stream_rate_hz: float | None
@@ -233,7 +235,7 @@ class DriveLifecycle:
         """
         timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
         selected = [a.spec.name for a in self._selected(names)]
-        self.verify_drives(RealClock(spin_s=0.0), _BLOCKING_POLL_S, timeout)
+        self.verify_drives(_BLOCKING_POLL_S, timeout)
         self.request_enable(selected)
         deadline = time.monotonic() + timeout
         while True:
@@ -260,12 +262,12 @@ class DriveLifecycle:
         why = " | ".join(a.pending_text() for a in pending)
         raise DriveFault(f"not enabled within {timeout:.3g} s: {why}")
 
-    def await_enabled(self, clock: Clock, period_s: float, timeout_s: float | None = None, *,
+    def await_enabled(self, period_s: float, timeout_s: float | None = None, *,
                       should_stop: Callable[[], bool] | None = None,
                       max_frames: int = 256, t: float | None = None) -> float | None:
         """Verify the drives (:meth:`verify_drives`: firmware against the endpoint
-        table, watchdog armed and read back), request enable and wait on ``clock``,
-        one poll per period, for closed loop.
+        table, watchdog armed and read back), request enable and wait on the driver's
+        clock, one poll per period, for closed loop.
 
         The loop a controller runs on any clock (a simulated one included): every
         ``period_s`` it sleeps until the next deadline, drains the bus and judges the
@@ -273,10 +275,9 @@ class DriveLifecycle:
 
         Parameters
         ----------
-        clock : Clock
-            Real or simulated; the waits are :meth:`Clock.sleep_until`.
         period_s : float
-            Time between polls [s] (the loop period).
+            Time between polls [s] (the loop period); the waits are the driver's
+            :meth:`Clock.sleep_until`, real or simulated.
         timeout_s : float, optional
             Default ``config.enable_timeout_s``.
         should_stop : callable, optional
@@ -301,24 +302,24 @@ class DriveLifecycle:
             :meth:`verify_drives` refused (nothing was armed).
         """
         timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
-        checked = self.verify_drives(clock, period_s, timeout, should_stop=should_stop,
+        checked = self.verify_drives(period_s, timeout, should_stop=should_stop,
                                      max_frames=max_frames, t=t)
         if checked is None:
             return None
         t = checked
         self.request_enable()
-        now = clock.now()
+        now = self._clock.now()
         deadline = now + timeout
         while True:
             if should_stop is not None and should_stop():
                 return None
             t += period_s
-            clock.sleep_until(t)
+            self._clock.sleep_until(t)
             self.poll(max_frames)
             status = self.enable_status()  # raises DriveFault on error bits
             if all(status.values()) and not self.stale():
                 return t
-            if clock.now() > deadline:
+            if self._clock.now() > deadline:
                 missing = [n for n, ok in status.items() if not ok] or list(self.stale())
                 raise EnableTimeout(missing, timeout)
 
@@ -353,11 +354,11 @@ class DriveLifecycle:
     def _odrive_axes(self) -> list[ODriveAxis]:
         return [a for a in self._axis_list if isinstance(a, ODriveAxis)]
 
-    def _poll_until(self, clock: Clock, period_s: float, deadline: float,
+    def _poll_until(self, period_s: float, deadline: float,
                     done: Callable[[], bool], t: float,
                     should_stop: Callable[[], bool] | None, max_frames: int
                     ) -> tuple[float | None, bool]:
-        """Poll once per period on ``clock`` until ``done()`` or ``deadline`` [s].
+        """Poll once per period on the driver's clock until ``done()`` or ``deadline`` [s].
 
         Returns (last deadline waited for, done); (None, False) when ``should_stop``
         ended the wait.
@@ -367,13 +368,13 @@ class DriveLifecycle:
                 return t, True
             if should_stop is not None and should_stop():
                 return None, False
-            if clock.now() > deadline:
+            if self._clock.now() > deadline:
                 return t, False
-            t = max(t, clock.now() - period_s) + period_s
-            clock.sleep_until(t)
+            t = max(t, self._clock.now() - period_s) + period_s
+            self._clock.sleep_until(t)
             self.poll(max_frames)
 
-    def verify_drives(self, clock: Clock, period_s: float, timeout_s: float | None = None, *,
+    def verify_drives(self, period_s: float, timeout_s: float | None = None, *,
                       should_stop: Callable[[], bool] | None = None, max_frames: int = 256,
                       t: float | None = None, arm: bool = True) -> float | None:
         """Check every ODrive's firmware against the endpoint table, then arm and read
@@ -393,10 +394,8 @@ class DriveLifecycle:
 
         Parameters
         ----------
-        clock : Clock
-            The waits are :meth:`Clock.sleep_until`.
         period_s : float
-            Time between polls [s].
+            Time between polls [s] (the driver's :meth:`Clock.sleep_until`).
         timeout_s : float, optional
             Bound of each wait (default ``config.enable_timeout_s``).
         should_stop : callable, optional
@@ -424,7 +423,7 @@ class DriveLifecycle:
             (``arm``) A drive did not answer the read-back, or answered other values.
         """
         timeout = self.config.enable_timeout_s if timeout_s is None else float(timeout_s)
-        now = clock.now()
+        now = self._clock.now()
         t = now if t is None else t
         axes = self._odrive_axes()
         table = self.endpoints
@@ -434,7 +433,7 @@ class DriveLifecycle:
         for a in axes:
             self._send(a.version_request(), f"Get_Version request to {a.where}")
         t, ok = self._poll_until(
-            clock, period_s, now + timeout,
+            period_s, now + timeout,
             lambda: all(a.state.versions > marks[a.spec.name] for a in axes),
             t, should_stop, max_frames)
         if t is None:
@@ -455,10 +454,10 @@ class DriveLifecycle:
                 wrong.append(f"{a.where} reports firmware {fw}, hardware {hw}")
         if wrong:
             raise EndpointTableMismatch(table, wrong)
-        return self._watchdog_readback(clock, period_s, timeout, axes, table, should_stop,
+        return self._watchdog_readback(period_s, timeout, axes, table, should_stop,
                                        max_frames, t, arm)
 
-    def _watchdog_readback(self, clock: Clock, period_s: float, timeout: float,
+    def _watchdog_readback(self, period_s: float, timeout: float,
                            axes: list[ODriveAxis], table: EndpointTable,
                            should_stop: Callable[[], bool] | None, max_frames: int, t: float,
                            arm: bool) -> float | None:
@@ -483,7 +482,7 @@ class DriveLifecycle:
                            f"watchdog RxSdo read {ep.path} to {a.where}")
         pairs = [(a, ep) for a in watched for ep in (ep_timeout, ep_enable)]
         t2, _ok = self._poll_until(
-            clock, period_s, clock.now() + timeout,
+            period_s, self._clock.now() + timeout,
             lambda: all(a.sdo_count(ep.id) > want[(a.spec.name, ep.id)] for a, ep in pairs),
             t, should_stop, max_frames)
         if t2 is None:
@@ -551,7 +550,7 @@ class DriveLifecycle:
                    if (rate := a.spec.cyclic_rates_hz.get("heartbeat", 0.0)) > 0.0]
         return max([_MIN_CONFIRM_WAIT_S, *periods])
 
-    def shut_down(self, clock: Clock, period_s: float, *, estop: bool = False,
+    def shut_down(self, period_s: float, *, estop: bool = False,
                   max_frames: int = 1024, t: float | None = None) -> ShutdownReport:
         """End a run with every drive's own confirmation that it is disarmed.
 
@@ -567,9 +566,8 @@ class DriveLifecycle:
 
         Parameters
         ----------
-        clock : Clock
         period_s : float
-            Time between polls [s].
+            Time between polls [s] (the driver's :meth:`Clock.sleep_until`).
         estop : bool
             Start with the e-stop (an emergency) instead of IDLE.
         max_frames : int
@@ -584,7 +582,7 @@ class DriveLifecycle:
         self._stream_rate_hz = None
         wait = self.disable_wait_s()
         errors: list[str] = []
-        t = clock.now() if t is None else t
+        t = self._clock.now() if t is None else t
         for a in self._axis_list:
             a.disable_mark = None
 
@@ -602,14 +600,14 @@ class DriveLifecycle:
                     errors.append(str(exc))
 
         def wait_round(t: float) -> float:
-            deadline = clock.now() + wait
+            deadline = self._clock.now() + wait
             while True:
                 if all(a.disabled_confirmed() for a in self._axis_list):
                     return t
-                if clock.now() >= deadline:
+                if self._clock.now() >= deadline:
                     return t
-                t = max(t, clock.now() - period_s) + period_s
-                clock.sleep_until(t)
+                t = max(t, self._clock.now() - period_s) + period_s
+                self._clock.sleep_until(t)
                 try:
                     self.poll(max_frames)
                 except (can.CanError, CommunicationError) as exc:  # poll wraps CanError

@@ -279,7 +279,7 @@ class Controller:
     def _enable(self) -> bool:
         """Enable every drive and wait for closed loop; False when a stop was requested."""
         self._transition(State.ENABLING, "enable the drives")
-        if self.driver.await_enabled(self.clock, self.dt, self.settings.enable_timeout_s,
+        if self.driver.await_enabled(self.dt, self.settings.enable_timeout_s,
                                      should_stop=lambda: self._stop_reason is not None) is None:
             return False
         self.driver.start_streaming(self.rate_hz)
@@ -292,7 +292,7 @@ class Controller:
     def _shut_down(self, *, estop: bool) -> None:
         """IDLE (or e-stop) every drive and wait, bounded, for each to confirm; a drive
         that does not confirm after a retry and an e-stop is a fault naming it."""
-        report = self.driver.shut_down(self.clock, self.dt, estop=estop)
+        report = self.driver.shut_down(self.dt, estop=estop)
         self.shutdown = report
         for err in report.errors:
             self._record_fault("communication", f"while disabling: {err}")
