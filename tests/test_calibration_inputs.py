@@ -42,7 +42,7 @@ from wristctl.calibration.parameters import (
 )
 from wristctl.calibration.settings import load_calibration_settings
 from wristctl.cli import main
-from wristctl.config._schema import Where, load_yaml
+from wristctl.config import Where, load_yaml
 from wristctl.config.wrist import WristConfig, load_wrist_config, parse_wrist_config
 from wristctl.control.recorder import TELEMETRY_COLUMNS
 from wristctl.errors import CalibrationError, ConfigError

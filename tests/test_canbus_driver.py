@@ -21,7 +21,7 @@ from wristctl.canbus import mit, odrive
 from wristctl.canbus.driver import BusLoadError, MotorDriver
 from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feedback, layout, sdo
 from wristctl.canbus.odrive.endpoints import load_endpoints
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.motors import MotorsConfig, load_mit_models, parse_motors_config
 from wristctl.errors import CommunicationError, DriveFault
 from wristctl.paths import default_config_file

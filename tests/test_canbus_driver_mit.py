@@ -15,7 +15,7 @@ from conftest import FakeClock, PumpClock
 from wristctl.canbus import mit
 from wristctl.canbus.driver import MotorDriver
 from wristctl.canbus.mit import CubeMarsError, DamiaoStatus, SpecialCommand
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.motors import MotorsConfig, load_mit_models, parse_motors_config
 from wristctl.errors import DriveFault
 from wristctl.paths import default_config_file

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wristctl.canbus.odrive import ControlMode, InputMode
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.motors import (
     load_mit_models,
     load_motors_config,

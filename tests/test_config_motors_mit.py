@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from wristctl.canbus.mit import ZeroFrame
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.motors import load_mit_models, parse_motors_config
 from wristctl.errors import ConfigError
 from wristctl.paths import default_config_file

@@ -8,8 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from wristctl.config import default_config_file, load_wrist_config
-from wristctl.config._schema import Where, merge_overlay
+from wristctl.config import Where, default_config_file, load_wrist_config, merge_overlay
 from wristctl.errors import ConfigError
 from wristctl.statics import WristModel
 

@@ -10,7 +10,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.errors import ConfigError, UnreachableTarget
 from wristctl.scenes import (
     builtin_scene_names,

@@ -27,7 +27,7 @@ import yaml
 
 from wristctl.canbus import mit
 from wristctl.canbus.mit import CubeMarsError, DamiaoStatus, SpecialCommand
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.motors import MotorSpec, load_mit_models, parse_motors_config
 from wristctl.paths import default_config_file
 from wristctl.sim.config import load_sim_config

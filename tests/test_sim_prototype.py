@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from wristctl.canbus.odrive import feedback
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.errors import ConfigError
 from wristctl.sim.config import load_sim_config
 from wristctl.sim.plant import WristPlant

@@ -366,7 +366,7 @@ def _with_contact(model: WristModel, inset_m: float, section: str = "round") -> 
     """The default mechanism with plate/carpal shapes whose contacts close at ``inset_m``."""
     import copy
 
-    from wristctl.config._schema import Where
+    from wristctl.config import Where
     from wristctl.config.wrist import parse_wrist_config
 
     doc = copy.deepcopy(dict(model.config.raw))
@@ -383,7 +383,7 @@ def _without_contact(model: WristModel) -> WristModel:
     """The default mechanism with its body shapes removed (no contact at all)."""
     import copy
 
-    from wristctl.config._schema import Where
+    from wristctl.config import Where
     from wristctl.config.wrist import parse_wrist_config
 
     doc = copy.deepcopy(dict(model.config.raw))

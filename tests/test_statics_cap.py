@@ -19,7 +19,7 @@ import warnings
 import numpy as np
 import pytest
 
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.wrist import MAX_TENSION_N, WristConfig, parse_wrist_config
 from wristctl.errors import ConfigError
 from wristctl.statics import WristModel, backend

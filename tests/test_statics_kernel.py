@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.wrist import parse_wrist_config
 from wristctl.errors import EquilibriumError
 from wristctl.statics import WristModel, backend
