@@ -176,12 +176,14 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
 def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:
     fc = load_tool("fault_campaign")
     out = tmp_path / "faults.json"
-    # The process cases (children of their own) run in tests/test_testing_campaign.py.
-    assert fc.main(["--scene", scenes["task"], "--out", str(out), "--in-process-only"]) == 0
+    # Every case runs on its own in tests/test_testing_campaign.py (the process cases,
+    # children of their own, there too): the tool's table and verdicts on two, a run
+    # that completes and a fault whose CAN log cannot show every drive disarmed.
+    picked = ["feedback drop 1 %", "drive silent"]
+    assert fc.main(["--scene", scenes["task"], "--out", str(out), "--in-process-only",
+                    "--case", picked[0], "--case", picked[1]]) == 0
     doc = _load(out)
-    from wristctl.testing.campaign import CASES
-
-    assert [r["case"] for r in doc["results"]] == [c.name for c in CASES]
+    assert [r["case"] for r in doc["results"]] == picked
     for r in doc["results"]:
         assert r["faulted"] == r["expect_fault"] and r["recording_complete"], r
         assert r["can_log_ok"] or r["case"] in fc.EXPECTED_UNSAFE_LOG, r["can_log"]

@@ -33,12 +33,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="bench-results/fault_campaign.json", help="JSON file")
     ap.add_argument("--in-process-only", action="store_true",
                     help="leave out the process cases (signals, a full disk: ~30 s)")
+    names = [c.name for c in CASES]
+    ap.add_argument("--case", action="append", choices=names, metavar="NAME",
+                    help="run only this in-process case (repeatable; default every one: "
+                         + ", ".join(names) + ")")
     args = ap.parse_args(argv)
+    cases = [c for c in CASES if args.case is None or c.name in args.case]
     prepared = prepare(args.scene, table_progress=False)
     results = []
     print("| fault | detection | reaction | safe state after | data lost | CAN log at the end |\n"
           "|---|---|---|---|---|---|")
-    for case in CASES:
+    for case in cases:
         with tempfile.TemporaryDirectory() as d:
             r = run_case(case, prepared, Path(d))
         r.pop("summary")
