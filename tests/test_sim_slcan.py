@@ -3,6 +3,7 @@ with python-can's own ``slcan`` interface on the host side."""
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -14,15 +15,9 @@ from hypothesis import strategies as st
 
 from wristctl.canbus.busload import frame_bits
 from wristctl.canbus.slcan_host import AdapterError, SlcanHostBus
+from wristctl.canbus.slcan_lines import BELL, format_frame, parse_frame
 from wristctl.errors import CommunicationError
-from wristctl.sim.slcan import (
-    BELL,
-    SlcanAdapter,
-    SlcanPtyBus,
-    StatusFlag,
-    format_frame,
-    parse_frame,
-)
+from wristctl.sim.slcan import SlcanAdapter, SlcanPtyBus, StatusFlag
 
 
 def feed(adapter: SlcanAdapter, text: str, now: float = 0.0) -> tuple[bytes, list[can.Message]]:
@@ -114,6 +109,75 @@ def test_format_and_parse_are_inverse(msg: can.Message) -> None:
     assert (back.arbitration_id, back.is_extended_id, back.is_remote_frame, back.dlc,
             bytes(back.data)) == (msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame,
                                   msg.dlc, bytes(msg.data))
+
+
+def _key(m: can.Message) -> tuple:
+    return m.arbitration_id, m.is_extended_id, m.is_remote_frame, m.dlc, bytes(m.data)
+
+
+@given(frames, st.integers(0, 0xFFFF))
+def test_a_time_stamped_line_parses_to_the_same_frame(msg: can.Message, stamp: int) -> None:
+    line = format_frame(msg, stamp % 60_000)
+    assert _key(parse_frame(line, timestamp=True)) == _key(msg)
+    assert _key(parse_frame(line, timestamp=None)) == _key(msg)  # the host's reading
+    assert _key(parse_frame(format_frame(msg), timestamp=None)) == _key(msg)
+
+
+class _Port:
+    """A serial port handing over a byte stream in the chunks given (pyserial's calls)."""
+
+    def __init__(self, chunks: list[bytes]) -> None:
+        self.chunks = chunks
+        self.reads = 0
+
+    @property
+    def in_waiting(self) -> int:
+        return len(self.chunks[0]) if self.chunks else 0
+
+    def read(self, n: int) -> bytes:
+        self.reads += 1
+        chunk = self.chunks.pop(0)
+        assert n == len(chunk)  # asked for what was waiting
+        return chunk
+
+    def fileno(self) -> int:
+        raise AssertionError("recv(timeout=0) with bytes waiting never waits")
+
+
+class _Inner:
+    def __init__(self, port: _Port) -> None:
+        self.serialPortOrig = port
+
+    def shutdown(self) -> None:
+        pass
+
+
+@given(st.lists(frames, max_size=6), st.lists(st.integers(0, 400), max_size=8),
+       st.data())
+def test_the_host_reads_whole_lines_however_the_port_splits_them(
+        sent: list[can.Message], cuts: list[int], data: st.DataObject) -> None:
+    """Frames come out as the adapter wrote them, in order, from a stream cut anywhere;
+    the replies between them are skipped, BELL and garbage lines are counted."""
+    noise = [b"\r", b"z\r", b"Z\r", b"\a", b"q?\r", b"t12\r"]
+    stream, bells, garbage = b"", 0, 0
+    for msg in sent:
+        extra = data.draw(st.lists(st.sampled_from(noise), max_size=3))
+        bells += extra.count(b"\a")
+        garbage += sum(e in (b"q?\r", b"t12\r") for e in extra)
+        stream += b"".join(extra) + format_frame(msg).encode("ascii") + b"\r"
+    ends = sorted({c % (len(stream) + 1) for c in cuts} | {0, len(stream)})
+    chunks = [stream[a:b] for a, b in itertools.pairwise(ends) if b > a]
+    port, n_chunks = _Port(chunks), len(chunks)
+    host = SlcanHostBus(_Inner(port), "/dev/fake")  # type: ignore[arg-type]
+    try:
+        got = []
+        while (m := host.recv(timeout=0.0)) is not None:
+            got.append(m)
+        assert [_key(m) for m in got] == [_key(m) for m in sent]
+        assert (host.refused, host.malformed) == (bells, garbage)
+        assert port.reads == n_chunks  # one read per chunk, never a byte at a time
+    finally:
+        host.shutdown()
 
 
 # ------------------------------------------------------------ the terminal

@@ -2,9 +2,10 @@
 arguments, writing its JSON into ``tmp_path``; the JSON's structure is checked (keys,
 finite numbers, row counts), never a timing.
 
-Covered elsewhere: the stress tools (``tests/test_tools_stress.py``).  Not here:
-``tools/tick_trace.py`` and ``tools/bench_hil.py``.  No ``--baseline`` runs (no git
-worktrees in the suite).  The tools that cannot be made cheap are marked ``slow``.
+Covered elsewhere: the stress tools (``tests/test_tools_stress.py``).  ``bench_hil``
+runs in real time, across processes: its smoke test is marked ``hil``.  No
+``--baseline`` runs (no git worktrees in the suite).  The tools that cannot be made
+cheap are marked ``slow``.
 """
 
 from __future__ import annotations
@@ -171,6 +172,33 @@ def test_bench_loop_solve_every_tick_matches_the_predictor(scenes: dict[str, str
     assert t_min == pytest.approx(a_min, rel=1e-6) and t_max == pytest.approx(a_max, rel=1e-6)
     assert l_min == pytest.approx(al_min, abs=1e-9)
     assert np.allclose(pos, apos, atol=1e-9) and np.allclose(q, aq, atol=1e-9)
+
+
+def test_tick_trace(tmp_path: Path, scenes: dict[str, str]) -> None:
+    tt = load_tool("tick_trace")
+    out = tmp_path / "trace.json"
+    assert tt.main([scenes["motor"], "--record", "--out", str(out)]) == 0
+    (row,) = _load(out).values()
+    assert row["ticks"] > 0 and 0 < row["cpu_p50_us"] <= row["cpu_p99_us"] <= row["cpu_max_us"]
+    assert set(row["stage_median_us"]) == set(tt.STAGES)
+    assert row["stage_median_us"]["ik"] == {"slow": None, "rest": None}  # a motor scene
+    assert sum(v["ticks"] for v in row["cpu_by_frames_us"].values()) == row["ticks"]
+    assert row["loop"]["faults"] == []
+
+
+@pytest.mark.hil
+def test_bench_hil(tmp_path: Path, scenes: dict[str, str]) -> None:
+    """In process and behind the emulated slcan adapter, at one rate (the numbers depend
+    on the machine: only the rows and their counts are checked)."""
+    bh = load_tool("bench_hil")
+    out = tmp_path / "hil.json"
+    assert bh.main(["--scene", scenes["motor"], "--rates", "200", "--setups", "baseline",
+                    "slcan", "--out", str(out)]) == 0
+    rows = _load(out)["rows"]
+    assert [r["setup"] for r in rows][:2] == ["in process (baseline)", "slcan (pty)"]
+    for r in rows:
+        assert r["rate_hz"] == 200 and r["ticks"] > 0 and r["faults"] == [], r
+        assert r["tracking_max_at_dwell_deg"] is not None
 
 
 def test_fault_campaign(tmp_path: Path, scenes: dict[str, str]) -> None:

@@ -13,7 +13,8 @@ time in three set-ups, side by side in one run:
    30), where permitted (root outside a user namespace);
 4. **slcan**: the drives behind the emulated CAN–USB adapter (``wristctl sim
    --slcan``, a pseudo-terminal), python-can's ``slcan`` interface in the controller;
-   no namespace needed.
+   no namespace needed; then the same under SCHED_FIFO where permitted (the wrist
+   ``chrt -f 20``, the controller ``--rt-priority 30``).
 
 Reported per run: tick lateness and compute p50/p99/max [µs], overruns, the longest
 run of consecutive misses, command success rate, faults, tracking error, and the
@@ -82,7 +83,7 @@ def _inner(scene: str, rates: list[float], fifo: bool) -> list[dict]:
     return rows
 
 
-def _slcan(scene: str, rates: list[float]) -> list[dict]:
+def _slcan(scene: str, rates: list[float], fifo: bool) -> list[dict]:
     """Every rate with the wrist behind the emulated slcan adapter (no namespace)."""
     from wristctl.sim.process import SimProcess
 
@@ -92,16 +93,18 @@ def _slcan(scene: str, rates: list[float]) -> list[dict]:
     rows = []
     for rate in rates:
         before = os.getloadavg()[0]
-        with SimProcess(["--slcan", link, "--pose-udp", POSE]) as sim:
+        with SimProcess(["--slcan", link, "--pose-udp", POSE],
+                        prefix=["chrt", "-f", "20"] if fifo else ()) as sim:
             proc = subprocess.run([sys.executable, "-m", "wristctl", "run", scene,
                                    "--interface", "slcan", "--channel", link, "--pose-udp",
-                                   POSE, "--rate", str(rate), "--json",
-                                   NO_DRIVE_WATCHDOG],
+                                   POSE, "--rate", str(rate), "--json", NO_DRIVE_WATCHDOG,
+                                   *(["--rt-priority", "30"] if fifo else [])],
                                   capture_output=True, text=True, timeout=300, env=env)
             log = sim.stop()
         if proc.returncode not in (0, 1):
             raise RuntimeError(f"wristctl run failed ({proc.returncode}): {proc.stderr[-2000:]}")
-        row = _row("slcan (pty)", rate, json.loads(proc.stdout), before, os.getloadavg()[0])
+        row = _row("slcan (pty), SCHED_FIFO" if fifo else "slcan (pty)", rate,
+                   json.loads(proc.stdout), before, os.getloadavg()[0])
         adapter = [line for line in log.splitlines() if "slcan adapter:" in line]
         row["adapter"] = adapter[-1].split("slcan adapter: ", 1)[-1] if adapter else None
         rows.append(row)
@@ -184,7 +187,11 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print("chrt -f is not permitted here: no SCHED_FIFO runs", file=sys.stderr)
     if "slcan" in args.setups:
-        rows += _slcan(args.scene, args.rates)
+        rows += _slcan(args.scene, args.rates, fifo=False)
+        if _fifo_permitted([]):
+            rows += _slcan(args.scene, args.rates, fifo=True)
+        else:
+            print("chrt -f is not permitted here: no SCHED_FIFO slcan runs", file=sys.stderr)
     print(f"{args.scene}, real clock; {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}; load = 1-min load average before>after")
     _print(rows)

@@ -183,8 +183,7 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
     return {
         "ticks": len(cpu), "cpu_p50_us": float(np.median(cpu) * US),
         "cpu_p99_us": float(p99 * US), "cpu_max_us": float(cpu.max() * US),
-        "stage_median_us": {k: {"slow": float(np.nanmedian(t[k][slow]) * US),
-                                "rest": float(np.nanmedian(t[k][rest]) * US)}
+        "stage_median_us": {k: {"slow": _median_us(t[k][slow]), "rest": _median_us(t[k][rest])}
                             for k in STAGES},
         "share": {k: {"slow": float(t[k][slow].mean()), "rest": float(t[k][rest].mean())}
                   for k in ("frames", "pred_moved", "pred_solve", "path_moved", "path_solve",
@@ -207,6 +206,12 @@ def report(name: str, t: dict[str, np.ndarray]) -> dict:
                       "p99.9": float(np.nanpercentile(t["record"], 99.9) * US),
                       "max": float(np.nanmax(t["record"]) * US)},
     }
+
+
+def _median_us(x: np.ndarray) -> float | None:
+    """Median [us] of a stage's times; None where the stage never ran (all NaN)."""
+    x = x[~np.isnan(x)]
+    return float(np.median(x) * US) if x.size else None
 
 
 def main(argv: list[str] | None = None) -> int:

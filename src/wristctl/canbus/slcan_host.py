@@ -1,17 +1,24 @@
 """The host side of an slcan (LAWICEL) CAN–USB adapter: python-can's ``slcan`` bus,
-with two things a controller needs from it.
+with what a controller needs from it.
 
-python-can's :class:`can.interfaces.slcan.slcanBus` returns ``None`` from
-``recv(timeout=0)`` for every reply line it reads that is not a frame (the ``\\r``,
-``z\\r`` or ``Z\\r`` an adapter answers to each transmitted frame), so a caller that
-drains "until None" stops at the first reply with the frames behind it still
-waiting: at a 200 Hz loop with three commands per cycle the feedback falls further
-behind every cycle.  :class:`SlcanHostBus` keeps reading while the serial port has
-bytes waiting, so ``recv(timeout=0)`` returns None only when nothing is left; and
-it waits for bytes itself (``select`` on the port), because python-can's read of an
-empty port blocks for the port's own timeout (1 ms) even under ``timeout=0``: a
-controller polling once per cycle lost a millisecond per cycle (measured: tick
-compute p50 3.9 ms at 200 Hz against 0.46 ms over udp_multicast).
+python-can's :class:`can.interfaces.slcan.slcanBus` opens the port, sets the bit rate,
+opens and closes the channel and transmits; :class:`SlcanHostBus` wraps it, unchanged,
+and receives itself, for three measured problems of python-can's receive:
+
+* it reads the port one byte per pyserial call: 134–142 µs of CPU per received frame,
+  which at 1 kHz with three drives is most of the cycle.  :class:`SlcanHostBus`
+  reads every byte waiting in one call and splits the lines with the project's slcan
+  codec (:mod:`wristctl.canbus.slcan_lines`, the one the emulated adapter speaks);
+* ``recv(timeout=0)`` returns ``None`` for every reply line (the ``\r``, ``z\r``
+  or ``Z\r`` an adapter answers to each transmitted frame), so a caller that drains
+  "until None" stopped at the first reply with frames still waiting behind it; here
+  None means nothing is left;
+* its read of an empty port blocks for the port's own timeout (1 ms) even under
+  ``timeout=0``; here the wait is a ``select`` on the port.
+
+It also counts what python-can throws away: BELL (the adapter refused a command, e.g.
+its transmit buffer is full) in :attr:`SlcanHostBus.refused`, and lines that are
+neither a frame nor a reply in :attr:`SlcanHostBus.malformed`.
 
 And its errors name the adapter: a port that fails (the adapter unplugged, its
 terminal closed) raises :class:`AdapterError` ("slcan adapter PATH: ...") with the
@@ -20,8 +27,8 @@ a ``can.CanOperationError`` for python-can's callers and a
 :class:`~wristctl.errors.CommunicationError` for wristctl's (the controller then
 records a communication fault and stops what it can reach).
 After such a failure :meth:`~SlcanHostBus.shutdown` closes the port without the
-``C`` command it can no longer send.  The wrapped bus is python-can's, unchanged;
-:func:`wristctl.cli.bus_options.open_bus` wraps every ``--interface slcan`` bus.
+``C`` command it can no longer send.  :func:`wristctl.cli.bus_options.open_bus` wraps
+every ``--interface slcan`` bus.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from typing import Any
 
 import can
 
+from wristctl.canbus.slcan_lines import parse_frame
 from wristctl.errors import CommunicationError
 
 
@@ -57,6 +65,9 @@ class SlcanHostBus(can.BusABC):
     def __init__(self, inner: can.BusABC, channel: str, **kwargs: Any) -> None:
         self._inner = inner
         self.lost: BaseException | None = None
+        self._pending = bytearray()  # bytes read, not yet a whole line
+        self.refused = 0  #: BELL lines: the adapter refused a command
+        self.malformed = 0  #: lines neither a frame nor a reply
         self.channel_info = f"slcan adapter {channel}"
         super().__init__(channel=channel, **kwargs)
 
@@ -76,21 +87,48 @@ class SlcanHostBus(can.BusABC):
         port = self._port()
         try:
             while True:
-                if port.in_waiting == 0:
-                    # Wait here, not in python-can: its read of an empty port blocks for
-                    # the port's own timeout (1 ms) even when asked not to wait.
-                    remaining = None if deadline is None else deadline - time.monotonic()
-                    if remaining is not None and remaining <= 0.0:
-                        return None, False
-                    ready, _, _ = select.select([port.fileno()], [], [], remaining)
-                    if not ready:
-                        return None, False
-                msg = self._inner.recv(timeout=0.0)
+                msg = self._next_frame()
                 if msg is not None:
                     return msg, False
-                # None: a reply line (not a frame) was read, or a frame is incomplete
+                waiting = port.in_waiting
+                if waiting:
+                    self._pending += port.read(waiting)  # one call for every byte waiting
+                    continue
+                remaining = None if deadline is None else deadline - time.monotonic()
+                if remaining is not None and remaining <= 0.0:
+                    return None, False
+                ready, _, _ = select.select([port.fileno()], [], [], remaining)
+                if not ready:
+                    return None, False
         except (can.CanError, OSError, ValueError) as exc:  # ValueError: a closed port
             raise self._failed(exc, "receive") from exc
+
+    def _next_frame(self) -> can.Message | None:
+        """The first frame among the whole lines read; replies are skipped, BELL and
+        malformed lines counted.  None when no whole frame line is left."""
+        pending = self._pending
+        while pending:
+            cr, bell = pending.find(b"\r"), pending.find(b"\a")
+            end = cr if bell < 0 or 0 <= cr < bell else bell
+            if end < 0:
+                return None  # the rest of a line is still on its way
+            line = bytes(pending[:end])
+            del pending[:end + 1]
+            if end == bell:
+                self.refused += 1
+                continue
+            if line[:1] not in (b"t", b"T", b"r", b"R"):
+                if line not in (b"", b"z", b"Z"):  # done, frame queued
+                    self.malformed += 1
+                continue
+            try:
+                msg = parse_frame(line.decode("ascii"), timestamp=None)
+            except (ValueError, UnicodeDecodeError):
+                self.malformed += 1
+                continue
+            msg.timestamp = time.time()  # as python-can stamps a received slcan frame
+            return msg
+        return None
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Transmit through the adapter (errors name it).

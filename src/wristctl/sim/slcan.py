@@ -50,9 +50,7 @@ from dataclasses import dataclass, field
 import can
 
 from wristctl.canbus.busload import frame_bits
-
-BELL = b"\a"
-CR = b"\r"
+from wristctl.canbus.slcan_lines import BELL, CR, format_frame, parse_frame
 
 BITRATES: dict[str, int] = {
     "S0": 10_000, "S1": 20_000, "S2": 50_000, "S3": 100_000, "S4": 125_000,
@@ -286,61 +284,6 @@ class SlcanAdapter:
         self.counters.rx_frames -= 1
         self.counters.rx_overrun += 1
         self.flags |= StatusFlag.DATA_OVERRUN | StatusFlag.RX_FIFO_FULL
-
-
-def parse_frame(line: str) -> can.Message:
-    """``tiiildd…``, ``Tiiiiiiiildd…``, ``riiil`` or ``Riiiiiiiil`` → a message.
-
-    Raises
-    ------
-    ValueError
-        Wrong length for the DLC, an identifier out of range, a non-hex digit.
-    """
-    kind = line[0]
-    extended = kind in "TR"
-    remote = kind in "rR"
-    n_id = 8 if extended else 3
-    if len(line) < 1 + n_id + 1:
-        raise ValueError(f"frame too short: {line!r}")
-    try:
-        can_id = int(line[1:1 + n_id], 16)
-        dlc = int(line[1 + n_id], 10)
-    except ValueError:
-        raise ValueError(f"identifier and DLC must be hex and a digit 0-8: {line!r}") from None
-    if can_id > (0x1FFFFFFF if extended else 0x7FF):
-        raise ValueError(f"identifier 0x{can_id:X} out of range for a "
-                         f"{'29' if extended else '11'}-bit frame")
-    if not 0 <= dlc <= 8:
-        raise ValueError(f"DLC must be 0..8, got {dlc}")
-    body = line[2 + n_id:]
-    if remote:
-        if body:
-            raise ValueError(f"a remote frame carries no data: {line!r}")
-        data = b""
-    else:
-        if len(body) != 2 * dlc:
-            raise ValueError(f"DLC {dlc} needs {2 * dlc} hex digits, got {len(body)}")
-        try:
-            data = bytes.fromhex(body)
-        except ValueError:
-            raise ValueError(f"data must be hex digits: {body!r}") from None
-    return can.Message(arbitration_id=can_id, is_extended_id=extended, is_remote_frame=remote,
-                       dlc=dlc, data=data)
-
-
-def format_frame(msg: can.Message, timestamp_ms: int | None = None) -> str:
-    """The slcan line of a classical frame (without the CR), optionally time-stamped."""
-    if msg.is_fd:
-        raise ValueError("an slcan adapter carries classical CAN frames only, not CAN FD")
-    if msg.is_remote_frame:
-        text = (f"R{msg.arbitration_id:08X}{msg.dlc}" if msg.is_extended_id
-                else f"r{msg.arbitration_id:03X}{msg.dlc}")
-    else:
-        text = (f"T{msg.arbitration_id:08X}{msg.dlc}" if msg.is_extended_id
-                else f"t{msg.arbitration_id:03X}{msg.dlc}") + bytes(msg.data).hex().upper()
-    if timestamp_ms is not None:
-        text += f"{timestamp_ms:04X}"
-    return text
 
 
 class AdapterUnplugged(can.CanOperationError):
