@@ -155,6 +155,11 @@ class PlateSpec:
     corner_angle_deg : float
         Square section only: direction of a corner from +x (45: edges along x and y;
         0: corners on the axes, where the default tendon nodes sit).
+    opening_diameter_m : float
+        0 (the default): the carpal's end sits in a pocket and stops on the far face;
+        > 0: an annular plate with a through-opening of this diameter: no far face for
+        the carpal's end, and the opening's wall is a contact for the carpal's side
+        and end (round section only) [m].
     """
 
     body: str
@@ -163,6 +168,7 @@ class PlateSpec:
     node_inset_m: float
     facing: float
     corner_angle_deg: float = 45.0
+    opening_diameter_m: float = 0.0
 
     @property
     def inner_face_z_m(self) -> float:
@@ -687,7 +693,8 @@ def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Co
         if name not in names:
             raise w.error(f"unknown body {name!r}; bodies: {names}")
         p = as_mapping(items[name], w, required=("width_m", "thickness_m", "node_inset_m",
-                                                 "facing"), optional=("corner_angle_deg",))
+                                                 "facing"),
+                       optional=("corner_angle_deg", "opening_diameter_m"))
         thickness = as_float(p["thickness_m"], w.key("thickness_m"), positive=True)
         facing = as_float(p["facing"], w.key("facing"))
         if facing not in (1.0, -1.0):
@@ -702,12 +709,17 @@ def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Co
             facing=facing,
             corner_angle_deg=as_float(p.get("corner_angle_deg", 45.0),
                                       w.key("corner_angle_deg")),
+            opening_diameter_m=as_float(p.get("opening_diameter_m", 0.0),
+                                        w.key("opening_diameter_m"), nonnegative=True),
         ))
     cw = where.key("carpal")
     c = as_mapping(spec["carpal"], cw, required=("body", "width_m", "height_m"),
                    optional=("corner_angle_deg",))
     carpal_body = as_str(c["body"], cw.key("body"),
                          choices=[n for n in names if n not in items])
+    carpal_width = as_float(c["width_m"], cw.key("width_m"), positive=True)
+    for plate in plates:
+        _check_opening(plate, spec["section"], carpal_width, pw.key(plate.body))
     return ContactSpec(
         stiffness_N_per_m=as_float(spec["stiffness_N_per_m"], where.key("stiffness_N_per_m"),
                                    positive=True),
@@ -717,13 +729,29 @@ def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Co
         plates=(plates[0], plates[1]),
         carpal=CarpalSpec(
             body=carpal_body,
-            width_m=as_float(c["width_m"], cw.key("width_m"), positive=True),
+            width_m=carpal_width,
             height_m=as_float(c["height_m"], cw.key("height_m"), positive=True),
             corner_angle_deg=as_float(c.get("corner_angle_deg", 45.0),
                                       cw.key("corner_angle_deg")),
         ),
         face_band_m=_face_band(spec, where, plates),
     )
+
+
+def _check_opening(plate: PlateSpec, section: Any, carpal_width_m: float,
+                   where: Where) -> None:
+    """A through-opening is round and lies between the carpal and the plate's rim."""
+    d = plate.opening_diameter_m
+    if d == 0.0:
+        return
+    w = where.key("opening_diameter_m")
+    if section != "round":
+        raise w.error("a through-opening is implemented for round sections only "
+                      "(section: round); remove opening_diameter_m or set it to 0")
+    if not carpal_width_m < d < plate.width_m:
+        raise w.error(f"must lie between the carpal's width ({carpal_width_m} m: the carpal "
+                      f"passes through it) and the plate's width ({plate.width_m} m), "
+                      f"got {d} m; 0 is a pocket with a bottom")
 
 
 def _face_band(spec: Mapping[str, Any], where: Where, plates: list[PlateSpec]

@@ -23,6 +23,18 @@ with ``a = R_A a_local`` (world lever).  A body index equal to ``n_free`` is the
 body, whose coordinates are the world's.  All functions are pure and vectorised over
 contacts (flat arrays, no objects) so that a compiled kernel can replace them.
 
+A contact may instead be a point against a cylinder fixed in body B (a plate's
+through-opening, or the carpal's round side): the axis is ``n = R_B n₀`` through B's
+origin, ``s = |y|² − (n·y)²`` the point's squared distance from it, ``ρ = √s`` and
+``g = σ (ρ − R)`` (``R`` in ``offset``; ``σ`` = +1: the point stays outside, −1:
+inside).  With ``p = n·y`` (the plane gap above, whose derivatives are listed)::
+
+    ∂s/∂q = 2 y·∂y/∂q − 2 p ∂p/∂q,   ∂g/∂q = σ ∂s/∂q / (2ρ)
+    ∇²s = 2 J_yᵀJ_y + 2 Y_A − 2 ∇p∇pᵀ − 2 p ∇²p,   ∇²g = σ ∇²s/(2ρ) − σ ∇g∇gᵀ/ρ
+
+(``J_y = [I, −[a]×]`` at A, ``[−I, 0]`` at B; ``Y_A = ½(y aᵀ + a yᵀ) − (y·a) I`` on
+A's rotation.)  The penalty, its force and the solver's treatment are those of a plane.
+
 The contact set of the default mechanism comes from the body shapes of the paper's
 Table 2 (:func:`contacts_from_shapes`).
 """
@@ -69,6 +81,9 @@ class ContactSet:
     face_band_m : float
         Width of the band inside the face's rim over which a point's force fades to 0
         [m] (with ``face_radius``).
+    cylinder : ndarray, shape (C,), optional
+        ``σ`` of a point-on-cylinder contact (+1 outside, −1 inside; ``offset`` holds
+        its radius) and 0 for a point-on-plane one; None: planes only.
     """
 
     pair_names: tuple[str, ...]
@@ -81,6 +96,7 @@ class ContactSet:
     stiffness: float
     face_radius: FloatArray | None = None
     face_band_m: float = 0.0
+    cylinder: FloatArray | None = None
 
     @property
     def size(self) -> int:
@@ -148,17 +164,66 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatAr
     a = np.einsum("cij,cj->ci", R_full[cs.point_body], cs.point_local)
     n = np.einsum("cij,cj->ci", R_full[cs.plane_body], cs.normal_local)
     y = r_full[cs.point_body] + a - r_full[cs.plane_body]
-    gap = np.einsum("ci,ci->c", n, y) - cs.offset
-    C = cs.size
+    p = np.einsum("ci,ci->c", n, y)
+    gap = p - cs.offset
+    cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder)
+    if cyl is not None and cyl.size:
+        sigma = cs.cylinder[cyl]
+        rho = _axis_distance(y[cyl], p[cyl])
+        gap[cyl] = sigma * (rho - cs.offset[cyl])
     if not derivatives:
         return ContactKinematics(gap, n, a, y, np.zeros((0, 6 * nb)))
+    rows = _plane_rows(cs.point_body, cs.plane_body, n, a, y, nb)
+    if cyl is not None and cyl.size:
+        srows = _s_rows_of(cs.point_body[cyl], cs.plane_body[cyl], a[cyl], y[cyl], p[cyl],
+                           rows[cyl], nb)
+        rows[cyl] = (sigma / (2.0 * rho))[:, None] * srows
+    return ContactKinematics(gap, n, a, y, rows)
+
+
+def _axis_distance(y: FloatArray, p: FloatArray) -> FloatArray:
+    """``ρ = √(|y|² − p²)`` [m] (clamped above 0: the axis itself is never reached by a
+    contact point, whose radius is the carpal's or the opening's)."""
+    return np.sqrt(np.maximum(np.einsum("ci,ci->c", y, y) - p * p, 1e-24))
+
+
+def _plane_rows(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], n: FloatArray,
+                a: FloatArray, y: FloatArray, nb: int) -> FloatArray:
+    """``∂(n·y)/∂q`` per contact, shape (C, 6·nb)."""
+    C = n.shape[0]
     rows = np.zeros((C, nb + 1, 6))
     idx = np.arange(C)
-    rows[idx, cs.point_body, :3] += n
-    rows[idx, cs.point_body, 3:] += _cross(a, n)
-    rows[idx, cs.plane_body, :3] -= n
-    rows[idx, cs.plane_body, 3:] += _cross(n, y)
-    return ContactKinematics(gap, n, a, y, rows[:, :nb].reshape(C, 6 * nb))
+    rows[idx, point_body, :3] += n
+    rows[idx, point_body, 3:] += _cross(a, n)
+    rows[idx, plane_body, :3] -= n
+    rows[idx, plane_body, 3:] += _cross(n, y)
+    return rows[:, :nb].reshape(C, 6 * nb)
+
+
+def _s_rows_of(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], a: FloatArray,
+               y: FloatArray, p: FloatArray, prows: FloatArray, nb: int) -> FloatArray:
+    """``∂s/∂q = 2 y·∂y/∂q − 2 p ∂p/∂q``, shape (C, 6·nb) (``prows``: ``∂p/∂q``)."""
+    C = y.shape[0]
+    rows = np.zeros((C, nb + 1, 6))
+    idx = np.arange(C)
+    rows[idx, point_body, :3] += 2.0 * y
+    rows[idx, point_body, 3:] += 2.0 * _cross(a, y)
+    rows[idx, plane_body, :3] -= 2.0 * y
+    return rows[:, :nb].reshape(C, 6 * nb) - 2.0 * p[:, None] * prows
+
+
+def push_directions(cs: ContactSet, ck: ContactKinematics) -> FloatArray:
+    """World direction of each contact's force on its point, shape (C, 3): the plane's
+    normal, or ``σ`` times the cylinder's radial direction at the point."""
+    out = ck.normal.copy()
+    if cs.cylinder is not None:
+        cyl = np.flatnonzero(cs.cylinder)
+        if cyl.size:
+            y, n = ck.offset_from_plane_body[cyl], ck.normal[cyl]
+            p = np.einsum("ci,ci->c", n, y)
+            radial = y - p[:, None] * n
+            out[cyl] = (cs.cylinder[cyl] / _axis_distance(y, p))[:, None] * radial
+    return out
 
 
 def no_contact_kinematics(n_free: int) -> ContactKinematics:
@@ -217,15 +282,9 @@ def contact_energy(cs: ContactSet, gap: FloatArray,
 def _s_rows(cs: ContactSet, ck: ContactKinematics, n_free: int) -> FloatArray:
     """``∂s/∂q`` of :func:`face_weights`' ``s``, shape (C, 6·n_free):
     ``2 y·∂y/∂q − 2 (n·y) ∂g/∂q``."""
-    nb, C = n_free, cs.size
-    y, a = ck.offset_from_plane_body, ck.lever
+    y = ck.offset_from_plane_body
     q = np.einsum("ci,ci->c", ck.normal, y)
-    rows = np.zeros((C, nb + 1, 6))
-    idx = np.arange(C)
-    rows[idx, cs.point_body, :3] += 2.0 * y
-    rows[idx, cs.point_body, 3:] += 2.0 * _cross(a, y)
-    rows[idx, cs.plane_body, :3] -= 2.0 * y
-    return rows[:, :nb].reshape(C, 6 * nb) - 2.0 * q[:, None] * ck.rows
+    return _s_rows_of(cs.point_body, cs.plane_body, ck.lever, y, q, ck.rows, n_free)
 
 
 def contact_gradient(ck: ContactKinematics, forces: FloatArray,
@@ -304,6 +363,8 @@ def contact_hessian(cs: ContactSet, ck: ContactKinematics, forces: FloatArray,
                         ya = np.outer(y[c], a[c])
                         Hf[o:o + 3, o:o + 3] += m * (0.5 * (ya + ya.T)
                                                      - float(y[c] @ a[c]) * _EYE3)
+        if cs.cylinder is not None:
+            coef = _cylinder_hessian(cs, ck, act, f, coef, Hf, nb)
         H[:nb, :, :nb, :] = Hf.reshape(nb, 6, nb, 6)
         outer_na = n[:, :, None] * a[:, None, :]
         outer_ny = y[:, :, None] * n[:, None, :]
@@ -322,6 +383,43 @@ def contact_hessian(cs: ContactSet, ck: ContactKinematics, forces: FloatArray,
             np.add.at(H, (i, si, j, sj), w * blk)
             np.add.at(H, (j, sj, i, si), w * blk.transpose(0, 2, 1))
     return H[:nb, :, :nb, :].reshape(6 * nb, 6 * nb)
+
+
+def _cylinder_hessian(cs: ContactSet, ck: ContactKinematics, act: NDArray[np.intp],
+                      f: FloatArray, coef: FloatArray, Hf: FloatArray, nb: int
+                      ) -> FloatArray:
+    """Add the curvature of the active point-on-cylinder contacts to ``Hf`` (the
+    module docstring's ``∇²g`` times ``−f``, but for its ``∇²p`` part) and return the
+    coefficients of the plane-curvature blocks (``−f`` for planes, ``f σ p/ρ`` for
+    cylinders, whose ``−2 p ∇²p`` term in ``∇²s`` has the plane's blocks)."""
+    sel = np.flatnonzero(cs.cylinder[act])
+    if not sel.size:
+        return coef
+    coef = coef.copy()
+    ci = act[sel]
+    sigma = cs.cylinder[ci]
+    n, a, y = ck.normal[ci], ck.lever[ci], ck.offset_from_plane_body[ci]
+    A, B = cs.point_body[ci], cs.plane_body[ci]
+    p = np.einsum("ci,ci->c", n, y)
+    rho = _axis_distance(y, p)
+    fk = f[sel]
+    m = -fk * sigma / (2.0 * rho)
+    prows = _plane_rows(A, B, n, a, y, nb)
+    grows = ck.rows[ci]
+    Hf += (grows.T * (fk * sigma / rho)) @ grows - (prows.T * (2.0 * m)) @ prows
+    for j in range(sel.size):
+        Jy = np.zeros((3, nb + 1, 6))
+        Jy[:, A[j], :3] += _EYE3
+        Jy[:, A[j], 3:] -= skew(a[j])
+        Jy[:, B[j], :3] -= _EYE3
+        Jyf = Jy[:, :nb].reshape(3, 6 * nb)
+        Hf += 2.0 * m[j] * (Jyf.T @ Jyf)
+        if A[j] < nb:
+            o = 6 * A[j] + 3
+            ya = np.outer(y[j], a[j])
+            Hf[o:o + 3, o:o + 3] += 2.0 * m[j] * (0.5 * (ya + ya.T) - float(y[j] @ a[j]) * _EYE3)
+    coef[sel] = fk * sigma * p / rho
+    return coef
 
 
 # -- contact sets from body shapes ------------------------------------------------
@@ -368,8 +466,14 @@ def contacts_from_shapes(spec: ContactSpec, body_index: dict[str, int],
     * ``<palm>-<forearm>``: the rim of each plate's inner face against the other
       plate's inner face (both ways, so that a tilt onto either edge is caught);
     * ``carpal-<plate>``: the outline of the carpal's end face on that plate's side
-      against the plate's far face (the carpal reaches through the plate's opening,
-      Δh > 0, and its end stops on the plate's back).
+      against the plate's far face (the carpal reaches into a pocket in the plate,
+      Δh > 0, and its end stops on the pocket's bottom); for a plate with a
+      through-opening (``opening_diameter_m`` > 0) no far face, but the opening's wall:
+      its edge at the plate's inner face (``rim_points`` points) against the carpal's
+      round side, and the carpal's end outline against the wall.  Both are infinite
+      cylinders (as the faces are infinite planes): the edge lies along the carpal's
+      side and its end inside the opening while the carpal spans the gap between the
+      plates, which its height h_c does by a wide margin in Table 2's mechanism.
 
     Parameters
     ----------
@@ -381,31 +485,41 @@ def contacts_from_shapes(spec: ContactSpec, body_index: dict[str, int],
     """
     section, rim_points, carpal = spec.section, spec.rim_points, spec.carpal
     names: list[str] = []
-    rows: list[tuple[int, int, int, FloatArray, FloatArray, float]] = []
+    rows: list[tuple[int, int, int, FloatArray, FloatArray, float, float, float]] = []
+    radius = {plate.body: 0.5 * plate.width_m for plate in spec.plates}
 
     def add(name: str, point_body: str, points: FloatArray, plane_body: str,
-            normal_z: float, plane_z: float) -> None:
+            normal_z: float, offset: float, sigma: float = 0.0) -> None:
         if name not in names:
             names.append(name)
         pb, qb = body_index.get(point_body, n_free), body_index.get(plane_body, n_free)
         normal = np.array([0.0, 0.0, normal_z])
+        # A face's radius for finite faces (a cylinder has no face: weight 1).
+        face = radius.get(plane_body, math.inf) if sigma == 0.0 else math.inf
         for p in points:
-            rows.append((names.index(name), pb, qb, p, normal, normal_z * plane_z))
+            rows.append((names.index(name), pb, qb, p, normal, offset, sigma, face))
 
     first, second = spec.plates
     for a, b in ((second, first), (first, second)):
         rim = section_points(section, a.width_m, a.inner_face_z_m, rim_points,
                              a.corner_angle_deg)
-        add(f"{second.body}-{first.body}", a.body, rim, b.body, b.facing, b.inner_face_z_m)
+        add(f"{second.body}-{first.body}", a.body, rim, b.body, b.facing,
+            b.facing * b.inner_face_z_m)
     for plate in spec.plates:
         # The end of the carpal on this plate's side: −h_c/2 for the forearm (+z facing).
         z_end = -plate.facing * 0.5 * carpal.height_m
         end = section_points(section, carpal.width_m, z_end, rim_points,
                              carpal.corner_angle_deg)
-        add(f"{carpal.body}-{plate.body}", carpal.body, end, plate.body, plate.facing,
-            plate.outer_face_z_m)
-    radius = {plate.body: 0.5 * plate.width_m for plate in spec.plates}
-    plane_names = {body_index.get(plate.body, n_free): plate.body for plate in spec.plates}
+        pair = f"{carpal.body}-{plate.body}"
+        if plate.opening_diameter_m == 0.0:
+            add(pair, carpal.body, end, plate.body, plate.facing,
+                plate.facing * plate.outer_face_z_m)
+            continue
+        edge = section_points("round", plate.opening_diameter_m, plate.inner_face_z_m,
+                              rim_points)
+        add(pair, plate.body, edge, carpal.body, 1.0, 0.5 * carpal.width_m, 1.0)
+        add(pair, carpal.body, end, plate.body, 1.0, 0.5 * plate.opening_diameter_m, -1.0)
+    cylinder = np.array([r[6] for r in rows], dtype=float)
     return ContactSet(
         pair_names=tuple(names),
         pair=np.array([r[0] for r in rows], dtype=np.intp),
@@ -416,6 +530,7 @@ def contacts_from_shapes(spec: ContactSpec, body_index: dict[str, int],
         offset=np.array([r[5] for r in rows], dtype=float),
         stiffness=spec.stiffness_N_per_m,
         face_radius=(None if spec.face_band_m is None else
-                     np.array([radius[plane_names[r[2]]] for r in rows], dtype=float)),
+                     np.array([r[7] for r in rows], dtype=float)),
         face_band_m=0.0 if spec.face_band_m is None else spec.face_band_m,
+        cylinder=cylinder if np.any(cylinder) else None,
     )

@@ -24,7 +24,8 @@ Arrays of a model (:func:`pack` builds them once per geometry as two flat buffer
 
     end_body (2E,) int64, end_local (2E, 3), stiffness (E,), compressive (E,) bool,
     mass (nb,), com_local (nb, 3), c_point_body (C,) int64, c_plane_body (C,) int64,
-    c_point_local (C, 3), c_normal_local (C, 3), c_offset (C,), max_tension (E,)
+    c_point_local (C, 3), c_normal_local (C, 3), c_offset (C,), max_tension (E,),
+    c_cylinder (C,)
 
 and the scalars ``palm`` (index of the palm) and ``kc`` (contact stiffness [N/m]).
 """
@@ -240,7 +241,7 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
     end_body, end_local, stiffness, compressive, mass, com_local = (
         arrays[0], arrays[1], arrays[2], arrays[3], arrays[4], arrays[5])
     cpb, cqb, cpl, cnl, coff = arrays[6], arrays[7], arrays[8], arrays[9], arrays[10]
-    max_tension = arrays[11]
+    max_tension, cyl = arrays[11], arrays[12]
     nb = r.shape[0]
     E = stiffness.shape[0]
     C = coff.shape[0]
@@ -343,6 +344,30 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
             rows[c, 6 * ib + 3] += n1 * y2 - n2 * y1
             rows[c, 6 * ib + 4] += n2 * y0 - n0 * y2
             rows[c, 6 * ib + 5] += n0 * y1 - n1 * y0
+        sg = cyl[c]
+        if sg != 0.0:
+            # A point on a cylinder (contact.py): p = n·y, ρ = √(|y|² − p²),
+            # g = σ (ρ − R), ∂g/∂q = σ (2 y·∂y/∂q − 2 p ∂p/∂q) / (2ρ); rows hold ∂p/∂q.
+            pp = g + coff[c]
+            rho = math.sqrt(max(y0 * y0 + y1 * y1 + y2 * y2 - pp * pp, 1e-24))
+            g = sg * (rho - coff[c])
+            gap[c] = g
+            h = sg / rho
+            if ia < nb:
+                o = 6 * ia
+                rows[c, o + 0] = h * (y0 - pp * rows[c, o + 0])
+                rows[c, o + 1] = h * (y1 - pp * rows[c, o + 1])
+                rows[c, o + 2] = h * (y2 - pp * rows[c, o + 2])
+                rows[c, o + 3] = h * (a1 * y2 - a2 * y1 - pp * rows[c, o + 3])
+                rows[c, o + 4] = h * (a2 * y0 - a0 * y2 - pp * rows[c, o + 4])
+                rows[c, o + 5] = h * (a0 * y1 - a1 * y0 - pp * rows[c, o + 5])
+            if ib < nb:
+                o = 6 * ib
+                rows[c, o + 0] = h * (-y0 - pp * rows[c, o + 0])
+                rows[c, o + 1] = h * (-y1 - pp * rows[c, o + 1])
+                rows[c, o + 2] = h * (-y2 - pp * rows[c, o + 2])
+                for j in range(3, 6):
+                    rows[c, o + j] = -h * pp * rows[c, o + j]
         fc[c] = kc * max(-g, 0.0)
         p = min(g, 0.0)
         pen += p * p
@@ -387,7 +412,7 @@ def _evaluate(arrays, palm, kc, r, R, rest, gravity, force, torque, evb):
 def _hessian(arrays, kc, evb):
     """Exact Hessian of an evaluation (flat buffer ``evb``), energy.Evaluation.hessian."""
     end_body = arrays[0]
-    cpb, cqb = arrays[6], arrays[7]
+    cpb, cqb, coff, cyl = arrays[6], arrays[7], arrays[10], arrays[12]
     nb = arrays[4].shape[0]
     E = arrays[2].shape[0]
     (_g, _e, arms, L, _s, T, u, k_act, M, _gap, normal, lever, y, rows,
@@ -465,6 +490,9 @@ def _hessian(arrays, kc, evb):
         n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
         na = n0 * lever[c, 0] + n1 * lever[c, 1] + n2 * lever[c, 2]
         ny = n0 * y[c, 0] + n1 * y[c, 1] + n2 * y[c, 2]
+        if cyl[c] != 0.0:
+            w = _cylinder_curvature(H, c, ia, ib, nb, f, cyl[c], coff[c], normal, lever, y,
+                                    rows)
         if ia < nb:
             o = 6 * ia + 3
             for i in range(3):
@@ -506,6 +534,59 @@ def _hessian(arrays, kc, evb):
                         H[o + i, oa + j] += w * h
                         H[oa + j, o + i] += w * h
     return H
+
+
+@njit(cache=True, error_model="numpy")
+def _cylinder_curvature(H, c, ia, ib, nb, f, sg, radius, normal, lever, y, rows):
+    """Add ``−f ∇²g`` of point-on-cylinder contact ``c`` to ``H`` but for its ``∇²p``
+    part (contact.py's docstring) and return that part's coefficient ``f σ p/ρ``, with
+    which the plane's curvature blocks of ``p = n·y`` are added by the caller."""
+    n = H.shape[0]
+    y0, y1, y2 = y[c, 0], y[c, 1], y[c, 2]
+    a0, a1, a2 = lever[c, 0], lever[c, 1], lever[c, 2]
+    n0, n1, n2 = normal[c, 0], normal[c, 1], normal[c, 2]
+    pp = n0 * y0 + n1 * y1 + n2 * y2
+    rho = math.sqrt(max(y0 * y0 + y1 * y1 + y2 * y2 - pp * pp, 1e-24))
+    m = -f * sg / (2.0 * rho)
+    # ∂p/∂q (the plane rows) and J_y (3 × n): I, −[a]× at A; −I at B.
+    prow = np.zeros(n)
+    Jy = np.zeros((3, n))
+    if ia < nb:
+        o = 6 * ia
+        prow[o + 0], prow[o + 1], prow[o + 2] = n0, n1, n2
+        prow[o + 3] = a1 * n2 - a2 * n1
+        prow[o + 4] = a2 * n0 - a0 * n2
+        prow[o + 5] = a0 * n1 - a1 * n0
+        for i in range(3):
+            Jy[i, o + i] = 1.0
+        Jy[0, o + 4], Jy[0, o + 5] = a2, -a1
+        Jy[1, o + 3], Jy[1, o + 5] = -a2, a0
+        Jy[2, o + 3], Jy[2, o + 4] = a1, -a0
+    if ib < nb:
+        o = 6 * ib
+        prow[o + 0], prow[o + 1], prow[o + 2] = -n0, -n1, -n2
+        prow[o + 3] = n1 * y2 - n2 * y1
+        prow[o + 4] = n2 * y0 - n0 * y2
+        prow[o + 5] = n0 * y1 - n1 * y0
+        for i in range(3):
+            Jy[i, o + i] = -1.0
+    cg = f * sg / rho
+    for i in range(n):
+        gi, pi = rows[c, i], prow[i]
+        j0, j1, j2 = Jy[0, i], Jy[1, i], Jy[2, i]
+        for j in range(n):
+            H[i, j] += (cg * gi * rows[c, j] - 2.0 * m * pi * prow[j]
+                        + 2.0 * m * (j0 * Jy[0, j] + j1 * Jy[1, j] + j2 * Jy[2, j]))
+    if ia < nb:
+        o = 6 * ia + 3
+        ya = y0 * a0 + y1 * a1 + y2 * a2
+        for i in range(3):
+            for j in range(3):
+                h = 0.5 * (y[c, i] * lever[c, j] + lever[c, i] * y[c, j])
+                if i == j:
+                    h -= ya
+                H[o + i, o + j] += 2.0 * m * h
+    return f * sg * pp / rho
 
 
 # -- the Newton iteration (solver.py) -------------------------------------------
@@ -1080,8 +1161,10 @@ def _unpack(mf, mi):
     coff = mf[f:f + C]
     f += C
     max_tension = mf[f:f + E]
+    f += E
+    cyl = mf[f:f + C]
     return (end_body, end_local, stiffness, compressive, mass, com_local, cpb, cqb, cpl,
-            cnl, coff, max_tension)
+            cnl, coff, max_tension, cyl)
 
 
 # -- entry points for derived quantities and checks ------------------------------
@@ -1169,6 +1252,7 @@ def pack(geom) -> tuple[np.ndarray, np.ndarray]:
         np.asarray(cs.normal_local, dtype=float).ravel(),
         np.asarray(cs.offset, dtype=float).ravel(),
         np.asarray(geom.max_tension, dtype=float).ravel(),
+        np.zeros(C) if cs.cylinder is None else np.asarray(cs.cylinder, dtype=float),
     ))
     return np.ascontiguousarray(mf), np.ascontiguousarray(mi)
 

@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from wristctl.config.wrist import WristConfig, load_wrist_config
 from wristctl.errors import ConfigError, EquilibriumError
 from wristctl.statics.backend import KernelSolver, solver_for
+from wristctl.statics.contact import push_directions
 from wristctl.statics.energy import Geometry, rest_length_sensitivity
 from wristctl.statics.rotations import (
     matrix_from_quaternion,
@@ -662,6 +663,7 @@ class EquilibriumResult:
                                           paid_out_rest_length_m=float(paid[j]))
         cs = geom.contacts
         points = self.contact_points_world()
+        push = push_directions(cs, ev.contact)
         body_name = (*geom.free_bodies, geom.fixed_body)
         doc["contacts"] = {
             "penalty_stiffness_N_per_m": cs.stiffness,
@@ -673,7 +675,7 @@ class EquilibriumResult:
                  "point_body": body_name[cs.point_body[c]],
                  "plane_body": body_name[cs.plane_body[c]],
                  "point_world_m": points[c].tolist(),
-                 "normal_world": ev.contact.normal[c].tolist(),
+                 "normal_world": push[c].tolist(),
                  "force_N": float(self.contact_forces[c])}
                 for c in np.flatnonzero(self.contact_forces > 0.0)
             ],
@@ -752,7 +754,10 @@ def _contact_shapes(spec: Any) -> dict[str, Any] | None:
         "plates": [{"body": pl.body, "width_m": pl.width_m, "thickness_m": pl.thickness_m,
                     "node_inset_m": pl.node_inset_m, "inner_face_z_m": pl.inner_face_z_m,
                     "outer_face_z_m": pl.outer_face_z_m,
-                    **({} if round_ else {"corner_angle_deg": pl.corner_angle_deg})}
+                    **({} if round_ else {"corner_angle_deg": pl.corner_angle_deg}),
+                    # Only a plate with a through-opening names it (no pocket bottom).
+                    **({"opening_diameter_m": pl.opening_diameter_m}
+                       if pl.opening_diameter_m else {})}
                    for pl in spec.plates],
         "carpal": {"body": spec.carpal.body, "width_m": spec.carpal.width_m,
                    "height_m": spec.carpal.height_m,
