@@ -167,3 +167,35 @@ def test_paper_target(rep, key, request) -> None:
         request.applymarker(pytest.mark.xfail(reason=MISSED[key], strict=True))
     row = {r["key"]: r for r in rep.rows()}[key]
     assert row["pass"], f"{row['label']}: model {row['model']} against paper {row['paper']}"
+
+
+def test_the_corners_reading_of_table_2() -> None:
+    """Tendon nodes on the corners of the 50 mm square, carpal nodes on the corners of its
+    20 x 20 x 60 mm box, round plates through the nodes with through-openings, the cap
+    on the four tendons; the carpal node height is the box's, whatever is asked."""
+    from wristctl.config.wrist import load_wrist_config
+    from wristctl.paper import TABLE2, Unstated, table2_document, table2_model
+
+    base = dict(load_wrist_config().raw)
+    p = Unstated("corners", 856.0, 0.026, 0.02, 0.0083, 1e6, 14.0, 0.05)
+    doc = table2_document(base, p)
+    r = math.hypot(*doc["nodes"]["N1"]["position_m"][:2])
+    assert r == pytest.approx(0.5 * TABLE2["w_m"] * math.sqrt(2.0), rel=1e-12)
+    n9 = doc["nodes"]["N9"]["position_m"]
+    assert n9 == pytest.approx([0.01, 0.01, -0.03], abs=1e-12)  # a corner of the box
+    plates = doc["contact"]["plates"]
+    assert all(pl["width_m"] == pytest.approx(2.0 * r) for pl in plates.values())
+    assert all(pl["opening_diameter_m"] == 0.05 for pl in plates.values())
+    tendons = [e for e in doc["elements"] if e["kind"] == "tendon"]
+    assert all(e["max_tension_N"] == 14.0 for e in tendons)
+    assert all("max_tension_N" not in e for e in doc["elements"] if e["kind"] != "tendon")
+    m = table2_model(base, p)
+    assert m.geometry.contacts.cylinder is not None
+    # No cap asked: no cap written; a corners reading needs its openings.
+    plain = table2_document(base, Unstated("corners", 856.0, 0.026, 0.03, 0.0083,
+                                           opening_diameter_m=0.05))
+    assert all("max_tension_N" not in e for e in plain["elements"])
+    with pytest.raises(ValueError, match="opening_diameter_m"):
+        table2_document(base, Unstated("corners", 856.0, 0.026, 0.03, 0.0083))
+    with pytest.raises(ValueError, match="section must be one of"):
+        table2_document(base, Unstated("hexagon"))

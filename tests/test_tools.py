@@ -330,13 +330,28 @@ def test_identify_paper(tmp_path: Path) -> None:
     the identifiability screen and the rendering all run (``--write-config`` not)."""
     ip = load_tool("identify_paper")
     out = tmp_path / "identify.json"
-    assert ip.main(["--starts", "1", "--max-nfev", "1", "--sections", "round",
-                    "--out", str(out)]) == 0
+    cfg = tmp_path / "wrist_corners.yaml"
+    assert ip.main(["--starts", "1", "--max-nfev", "1", "--generations", "1", "--popsize",
+                    "2", "--profile-nfev", "1", "--sections", "corners", "--out", str(out),
+                    "--write-config", str(cfg)]) == 0
     doc = json.loads(out.read_text(encoding="utf-8"))  # residuals may be nan by design
     (fit,) = doc["fits"]
-    assert fit["section"] == "round"
-    assert set(fit["parameters"]) == set(doc["free"]) == set(fit["std"])
+    assert fit["section"] == "corners"
+    assert set(fit["parameters"]) == set(fit["free"]) == set(fit["std"]) == set(
+        fit["profile"]) == set(doc["readings"]["corners"]["free"])
+    assert "carpal_node_height_m" not in fit["free"]  # the box's corners fix it
+    assert "sag_mm" not in fit["residuals_in_tolerances"]  # the prototype's, not fitted
     assert math.isfinite(fit["cost"])
+    for p in fit["profile"].values():  # the interval holds the minimum
+        assert p["lo"] <= p["value"] <= p["hi"]
+    # The written mechanism loads and is the fitted one.
+    from wristctl.config.wrist import load_wrist_config
+
+    wc = load_wrist_config(cfg)
+    assert all(pl.opening_diameter_m == 0.05 for pl in wc.contact.plates)
+    q1 = next(e for e in wc.elements if e.name == "q1")
+    assert q1.stiffness_N_per_m == pytest.approx(
+        fit["parameters"]["tendon_stiffness_N_per_m"], rel=1e-5)
 
 
 # ----------------------------------------------------------------- the virtual prototype

@@ -493,16 +493,24 @@ TABLE2 = {
 }
 
 
+READINGS = ("round", "square", "corners")
+"""The readings of Table 2's widths (:class:`Unstated`'s ``section``)."""
+
+
 @dataclass(frozen=True)
 class Unstated:
     """The parameters the paper does not state (what :func:`table2_document` needs).
 
     Attributes
     ----------
-    section : {"round", "square"}
+    section : {"round", "square", "corners"}
         Table 2's w and w_c read as diameters (nodes on the rim, the outer ones on the
-        axes and the carpal ones at 45°) or as square sides (nodes on the corners:
-        radius ``w/√2``, ``w_c/√2``).
+        axes and the carpal ones at 45°), as square sides (nodes on the corners:
+        radius ``w/√2``, ``w_c/√2``, square plates), or as the corners reading: the
+        tendon nodes on the corners of the w square, the carpal's on the corners of its
+        w_c × w_c × h_c box (so at ``h_c/2``, whatever ``carpal_node_height_m``), round
+        plates through the nodes (diameter ``w√2``) with through-openings
+        (``opening_diameter_m`` required) and a round carpal through its corners.
     tendon_stiffness_N_per_m : float
         Effective stiffness of an active tendon.
     spring_free_length_m : float
@@ -515,6 +523,10 @@ class Unstated:
         other plate (sets the palm–forearm gap and, with h, where the carpal stops).
     contact_stiffness_N_per_m : float
         Penalty stiffness of the contacts (model error ``f / k_c``).
+    max_tension_N : float or None
+        Tension cap of the four tendons (NTRT's actuator limit; None: no cap) [N].
+    opening_diameter_m : float
+        Through-opening of both plates (0: a pocket with a bottom) [m].
     """
 
     section: str = "round"
@@ -523,10 +535,12 @@ class Unstated:
     carpal_node_height_m: float = 0.03
     node_inset_m: float = 0.0
     contact_stiffness_N_per_m: float = 1e6
+    max_tension_N: float | None = None
+    opening_diameter_m: float = 0.0
 
     def node_radii_m(self) -> tuple[float, float]:
         """Radius of the outer (tendon) nodes and of the carpal nodes [m]."""
-        f = math.sqrt(2.0) if self.section == "square" else 1.0
+        f = 1.0 if self.section == "round" else math.sqrt(2.0)
         return 0.5 * TABLE2["w_m"] * f, 0.5 * TABLE2["w_c_m"] * f
 
 
@@ -538,8 +552,12 @@ def table2_document(base: dict[str, Any], p: Unstated) -> dict[str, Any]:
     """
     import copy
 
-    if p.section not in ("round", "square"):
-        raise ValueError(f"section must be 'round' or 'square', got {p.section!r}")
+    if p.section not in READINGS:
+        raise ValueError(f"section must be one of {READINGS}, got {p.section!r}")
+    corners = p.section == "corners"
+    if corners and not p.opening_diameter_m > 0.0:
+        raise ValueError("the corners reading has through-openings: opening_diameter_m "
+                         f"must be > 0, got {p.opening_diameter_m}")
     doc = copy.deepcopy(dict(base))
     R, rc = p.node_radii_m()
     outer = {"N1": 90.0, "N2": 180.0, "N3": 270.0, "N4": 0.0}
@@ -548,15 +566,19 @@ def table2_document(base: dict[str, Any], p: Unstated) -> dict[str, Any]:
         xy = [R * math.cos(math.radians(deg)), R * math.sin(math.radians(deg))]
         nodes[name]["position_m"] = [*xy, 0.0]
         nodes[f"N{i + 5}"]["position_m"] = [*xy, 0.0]
+    zc = 0.5 * TABLE2["h_c_m"] if corners else p.carpal_node_height_m
     for j in range(4):
         a = math.radians(45.0 + 90.0 * j)
         xy = [rc * math.cos(a), rc * math.sin(a)]
-        nodes[f"N{9 + j}"]["position_m"] = [*xy, -p.carpal_node_height_m]
-        nodes[f"N{13 + j}"]["position_m"] = [*xy, p.carpal_node_height_m]
+        nodes[f"N{9 + j}"]["position_m"] = [*xy, -zc]
+        nodes[f"N{13 + j}"]["position_m"] = [*xy, zc]
     for el in doc["elements"]:
         if el["kind"] == "tendon":
             el["stiffness_N_per_m"] = p.tendon_stiffness_N_per_m
             el["rest_length_m"] = TABLE2["q_n_m"]
+            el.pop("max_tension_N", None)
+            if p.max_tension_N is not None:
+                el["max_tension_N"] = p.max_tension_N
         else:
             el["stiffness_N_per_m"] = TABLE2["S_N_per_m"]
             el["rest_length_m"] = p.spring_free_length_m
@@ -569,14 +591,18 @@ def table2_document(base: dict[str, Any], p: Unstated) -> dict[str, Any]:
     bodies["forearm"]["com_m"] = [0.0, 0.0, p.node_inset_m - 0.5 * h]
     # Square plates carry the tendon nodes on their corners (on the axes); the
     # carpal's corners are where its nodes are (45°).
-    plate = {"width_m": TABLE2["w_m"], "thickness_m": h, "node_inset_m": p.node_inset_m,
-             "corner_angle_deg": 0.0}
+    # The corners reading's round plates and carpal pass through their corner nodes.
+    plate = {"width_m": 2.0 * R if corners else TABLE2["w_m"], "thickness_m": h,
+             "node_inset_m": p.node_inset_m, "corner_angle_deg": 0.0}
+    if p.opening_diameter_m:
+        plate["opening_diameter_m"] = p.opening_diameter_m
     doc["contact"] = {
-        "stiffness_N_per_m": p.contact_stiffness_N_per_m, "section": p.section,
+        "stiffness_N_per_m": p.contact_stiffness_N_per_m,
+        "section": "round" if corners else p.section,
         "rim_points": 24,
         "plates": {"forearm": {**plate, "facing": 1}, "palm": {**plate, "facing": -1}},
-        "carpal": {"body": "carpal", "width_m": TABLE2["w_c_m"], "height_m": TABLE2["h_c_m"],
-                   "corner_angle_deg": 45.0},
+        "carpal": {"body": "carpal", "width_m": 2.0 * rc if corners else TABLE2["w_c_m"],
+                   "height_m": TABLE2["h_c_m"], "corner_angle_deg": 45.0},
     }
     return doc
 
