@@ -16,9 +16,9 @@ zero:
   backoff_margin_m: 0.0005        # M3 backs off this far past the predicted take-up (and steps back by it)
   step_rad: 0.005                 # capstans: a measured slope needs a move of at least this (0.29 deg)
   max_travel_rad: 0.35            # capstan search window either side of the start (20 deg)
-  max_travel_m: 0.012             # screw search window from the start (the default wrist.yaml goes slack at -5.2 mm)
+  max_travel_m: 0.012             # screw search window from the start (the default wrist.yaml goes slack at -10.0 mm)
   max_current_A: 6.0              # any |Iq| above this aborts the procedure
-  take_up_current_A: 0.02         # M3 |Iq| landmark: tendons at about 0.65 N each, 3.8 mm below neutral (neutral: 0.073 A, wrist.yaml)
+  take_up_current_A: 0.02         # M3 |Iq| landmark: tendons at about 0.65 N each, 6.6 mm below neutral (neutral: 0.084 A, wrist.yaml)
   balance_tolerance_A: 0.0003     # M1/M2 balanced below this |Iq| (slope ~0.4 A/rad at neutral: 0.04 deg)
   tilt_tolerance_rad: 0.0002      # M1/M2 with a pose source: zero tilt within this (0.03 deg of capstan)
   max_friction_band_rad: 0.035    # friction holds the secant's bracket open: measure the band, centre on its middle; wider than this (2 deg) fails

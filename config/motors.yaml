@@ -7,13 +7,13 @@
 # YAML 1.1 (PyYAML) reads 2.0e4 as a string: write 20000.0 or 2.0e+4.
 #
 # Ranges, derived from the workspace of the default wrist.yaml (the identified Table 2
-# model; `wristctl workspace` without motor limits): the mechanism's own limits (body
+# model; `wristctl workspace --no-motor-limits`): the mechanism's own limits (body
 # contact, minimum tension, 3 mm of tendon) bind before the motors do.  The largest
-# capstan angle on that boundary is 89 deg (tilt about x at 250 N/m, where the range
-# of motion is widest: 31 deg); +-100 deg leaves 11 deg of margin (1.9 mm of tendon).
-# The screw spans the zero-tilt stiffness range, -4.8 mm (183 N/m, minimum tension)
-# to +9.9 mm (684 N/m, palm-forearm contact), with 1.2 and 2.1 mm of margin; at
-# +12 mm the tendons keep 30 - 2 x 12 = 6 mm of rest length.
+# capstan angle on that boundary is 157 deg (tilt 45 deg about x at 120 N/m, where the
+# range of motion is widest); +-170 deg leaves 13 deg of margin (2.2 mm of tendon).
+# The screw spans the zero-tilt stiffness range, -8.8 mm (25 N/m, minimum tension) to
+# +12.0 mm (1625 N/m, palm-forearm contact), with 1.2 and 1.0 mm of margin; at +13 mm
+# the tendons keep 30 - 2 x 13 = 4 mm of rest length.
 
 bus:
   bitrate_bit_s: 1000000
@@ -35,7 +35,7 @@ motors:
     gear_ratio: 1.0
     sign: 1
     zero_offset_turns: 0.0
-    position_limits_rad: [-1.745329252, 1.745329252]   # +-100 deg: see "Ranges" below
+    position_limits_rad: [-2.967059728, 2.967059728]   # +-170 deg: see "Ranges" below
     velocity_limit_rad_s: 12.0
     current_limit_A: 10.0
     feedback_timeout_s: 0.1
@@ -49,7 +49,7 @@ motors:
     gear_ratio: 1.0
     sign: 1
     zero_offset_turns: 0.0
-    position_limits_rad: [-1.745329252, 1.745329252]    # +-100 deg, as M1
+    position_limits_rad: [-2.967059728, 2.967059728]    # +-170 deg, as M1
     velocity_limit_rad_s: 12.0
     current_limit_A: 10.0
     feedback_timeout_s: 0.1
@@ -63,7 +63,7 @@ motors:
     lead_m_per_rev: 0.002
     sign: 1
     zero_offset_turns: 0.0
-    position_limits_m: [-0.006, 0.012]   # see "Ranges" above
+    position_limits_m: [-0.010, 0.013]   # see "Ranges" above
     velocity_limit_m_s: 0.02     # 10 rev/s at the motor
     current_limit_A: 10.0
     feedback_timeout_s: 0.1

@@ -1,16 +1,21 @@
-# wristctl default mechanism: the 3-motor suspended-tubercle tensegrity wrist of the
-# paper, its Table 2 with the parameters the paper does not state identified from the
-# paper's own numbers (section 4's NTRT results with the stiffness labels of 4.3 read
-# as N/cm, and the 9.5 mm self-weight sag of section 5.2) by tools/identify_paper.py,
-# which writes this file: do not edit the values by hand, re-run the tool.  Every
-# value carries its provenance: paper (Table 2 or a section), identified (from which
-# numbers, ± a standard uncertainty with each target's tolerance as its σ), or
-# assumed (docs/configuration.md lists them); `wristctl paper` compares this model
-# with the paper (docs/paper.md).
-# Table 2's w, w_c read as diameters (section: round; the other reading fits
-# worse, docs/paper.md).  Calibration (`wristctl calibrate fit`) overlays measured
-# values on top of this file.
-# At these values: cone 33.74 deg, limits 32.24 / 31.05 deg, sag 8.887 mm (all: wristctl paper).
+# wristctl mechanism: the 3-motor suspended-tubercle tensegrity wrist of the paper,
+# its Table 2 with the parameters the paper does not state identified from section
+# 4's NTRT results (the stiffness labels of 4.3 read as N/cm, each stiffness under a
+# 0.1 N and a 1 N test load, no contact resting at neutral in any stiffness state) by
+# tools/identify_paper.py, which writes this file: do not edit the values by hand,
+# re-run the tool.  The 9.5 mm sag of section 5.2 is the prototype's and is not
+# fitted here (config/plants/prototype.yaml).  Every value carries its provenance:
+# paper (Table 2 or a section), identified (from which numbers, with the interval
+# of its profile, each target's tolerance as σ), or assumed (docs/configuration.md
+# lists them); `wristctl paper` compares this model with the paper (docs/paper.md).
+# Reading (corners): the corners reading of Table 2: tendon nodes on the corners of
+# the w square, carpal nodes on the corners of its w_c x w_c x h_c box, round plates
+# through the nodes with through-openings (no pocket bottom).
+# It meets 13 of the 17 targets `wristctl paper` judges (cost 13.10);
+# reading round: 9 of 17 (cost 26.56)
+# reading round-open: 9 of 17 (cost 28.07)
+# Calibration (`wristctl calibrate fit`) overlays measured values on top of this file.
+# At these values: cone 33.53 deg, limits 32.24 / 34.16 deg, sag 9.017 mm (all: wristctl paper).
 #
 # SI units throughout: m, kg, N, N/m, N s/m, m/s^2.  Node coordinates are in the
 # frame of the body that carries them; see the README's Conventions for the frames.
@@ -23,7 +28,7 @@ bodies:
   forearm:
     fixed: true
     mass_kg: 0.35   # assumed; a fixed body's mass does not enter the statics
-    com_m: [0, 0, -0.0035457]   # plate centre: node inset - h/2 (Table 2 h, identified inset)
+    com_m: [0, 0, -0.00675644]   # plate centre: node inset - h/2 (Table 2 h, identified inset)
     assembly_position_m: [0, 0, 0]   # solver cold start (any nearby pose)
     assembly_quaternion_wxyz: [1, 0, 0, 0]
   carpal:
@@ -35,66 +40,69 @@ bodies:
   palm:
     fixed: false
     mass_kg: 0.163   # Table 2, m_p
-    com_m: [0, 0, 0.0035457]   # plate centre: h/2 - node inset (Table 2 h, identified inset)
+    com_m: [0, 0, 0.00675644]   # plate centre: h/2 - node inset (Table 2 h, identified inset)
     assembly_position_m: [0, 0, 0.03]   # solver cold start (any nearby pose)
     assembly_quaternion_wxyz: [1, 0, 0, 0]
 
-# Tendon nodes on the plates' rims: N1 +y, N2 -x, N3 -y, N4 +x (forearm) and N5..N8
-# above them on the palm, in each plate's node plane.  Carpal nodes at 45, 135, 225,
-# 315 deg: N9..N12 below its centre, N13..N16 above (paper Fig. 3 topology).
+# Tendon nodes on the plates' corners: N1 +y, N2 -x, N3 -y, N4 +x (forearm) and
+# N5..N8 above them on the palm, in each plate's node plane.  Carpal nodes at 45,
+# 135, 225, 315 deg: N9..N12 below its centre, N13..N16 above (paper Fig. 3 topology).
 nodes:
-  N1: {body: forearm, position_m: [0, 0.025, 0]}   # radius 25 mm = w/2 (Table 2)
-  N2: {body: forearm, position_m: [-0.025, 0, 0]}   # radius 25 mm = w/2 (Table 2)
-  N3: {body: forearm, position_m: [0, -0.025, 0]}   # radius 25 mm = w/2 (Table 2)
-  N4: {body: forearm, position_m: [0.025, 0, 0]}   # radius 25 mm = w/2 (Table 2)
-  N5: {body: palm, position_m: [0, 0.025, 0]}   # radius 25 mm = w/2 (Table 2)
-  N6: {body: palm, position_m: [-0.025, 0, 0]}   # radius 25 mm = w/2 (Table 2)
-  N7: {body: palm, position_m: [0, -0.025, 0]}   # radius 25 mm = w/2 (Table 2)
-  N8: {body: palm, position_m: [0.025, 0, 0]}   # radius 25 mm = w/2 (Table 2)
-  N9: {body: carpal, position_m: [0.00707107, 0.00707107, -0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N10: {body: carpal, position_m: [-0.00707107, 0.00707107, -0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N11: {body: carpal, position_m: [-0.00707107, -0.00707107, -0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N12: {body: carpal, position_m: [0.00707107, -0.00707107, -0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N13: {body: carpal, position_m: [0.00707107, 0.00707107, 0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N14: {body: carpal, position_m: [-0.00707107, 0.00707107, 0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N15: {body: carpal, position_m: [-0.00707107, -0.00707107, 0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
-  N16: {body: carpal, position_m: [0.00707107, -0.00707107, 0.0211135]}   # radius 10 mm = w_c/2 (Table 2); height identified by tools/identify_paper.py from the stiffness (± 0.051 mm)
+  N1: {body: forearm, position_m: [0, 0.0353553, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N2: {body: forearm, position_m: [-0.0353553, 0, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N3: {body: forearm, position_m: [0, -0.0353553, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N4: {body: forearm, position_m: [0.0353553, 0, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N5: {body: palm, position_m: [0, 0.0353553, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N6: {body: palm, position_m: [-0.0353553, 0, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N7: {body: palm, position_m: [0, -0.0353553, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N8: {body: palm, position_m: [0.0353553, 0, 0]}   # radius 35.36 mm = w/2 x sqrt 2 (Table 2)
+  N9: {body: carpal, position_m: [0.01, 0.01, -0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N10: {body: carpal, position_m: [-0.01, 0.01, -0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N11: {body: carpal, position_m: [-0.01, -0.01, -0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N12: {body: carpal, position_m: [0.01, -0.01, -0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N13: {body: carpal, position_m: [0.01, 0.01, 0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N14: {body: carpal, position_m: [-0.01, 0.01, 0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N15: {body: carpal, position_m: [-0.01, -0.01, 0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
+  N16: {body: carpal, position_m: [0.01, -0.01, 0.03]}   # radius 14.14 mm = w_c/2 x sqrt 2, height h_c/2: a corner of the carpal's box (Table 2)
 
 # q1..q4: active tendons, forearm node to the palm node above it; the rest length is
 # the neutral q_n and is what the motors change.  q5..q12: forearm node to the two
 # lower carpal nodes 45 deg either side of it; q13..q20: palm node to the two upper
 # carpal nodes likewise.  damping is for dynamics only.
+# max_tension_N: NTRT's actuator stops shortening a tendon at this tension and
+# pays out above it (statics.md, Tension cap); identified by tools/identify_paper.py from the limits
+# (-2.1/+2.8 N, profile; NTRT's default is 10 N, assumed units).
 elements:
-  - {name: q1, kind: tendon, nodes: [N1, N5], stiffness_N_per_m: 541.553, rest_length_m: 0.03, tension_only: true}   # stiffness identified by tools/identify_paper.py from axial stiffness and sag (± 57 N/m); rest length q_n (Table 2)
-  - {name: q2, kind: tendon, nodes: [N2, N6], stiffness_N_per_m: 541.553, rest_length_m: 0.03, tension_only: true}   # stiffness identified by tools/identify_paper.py from axial stiffness and sag (± 57 N/m); rest length q_n (Table 2)
-  - {name: q3, kind: tendon, nodes: [N3, N7], stiffness_N_per_m: 541.553, rest_length_m: 0.03, tension_only: true}   # stiffness identified by tools/identify_paper.py from axial stiffness and sag (± 57 N/m); rest length q_n (Table 2)
-  - {name: q4, kind: tendon, nodes: [N4, N8], stiffness_N_per_m: 541.553, rest_length_m: 0.03, tension_only: true}   # stiffness identified by tools/identify_paper.py from axial stiffness and sag (± 57 N/m); rest length q_n (Table 2)
-  - {name: q5, kind: spring, nodes: [N1, N9], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q6, kind: spring, nodes: [N1, N10], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q7, kind: spring, nodes: [N2, N10], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q8, kind: spring, nodes: [N2, N11], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q9, kind: spring, nodes: [N3, N11], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q10, kind: spring, nodes: [N3, N12], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q11, kind: spring, nodes: [N4, N12], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q12, kind: spring, nodes: [N4, N9], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q13, kind: spring, nodes: [N5, N13], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q14, kind: spring, nodes: [N5, N14], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q15, kind: spring, nodes: [N6, N14], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q16, kind: spring, nodes: [N6, N15], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q17, kind: spring, nodes: [N7, N15], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q18, kind: spring, nodes: [N7, N16], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q19, kind: spring, nodes: [N8, N16], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
-  - {name: q20, kind: spring, nodes: [N8, N13], stiffness_N_per_m: 800, rest_length_m: 0.0100582, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from radial stiffness and sag (± 0.53 mm)
+  - {name: q1, kind: tendon, nodes: [N1, N5], stiffness_N_per_m: 830.638, rest_length_m: 0.03, tension_only: true, max_tension_N: 15.5126}   # stiffness identified by tools/identify_paper.py from the axial stiffness (-85/+1.3e+02 N/m, profile); rest length q_n (Table 2)
+  - {name: q2, kind: tendon, nodes: [N2, N6], stiffness_N_per_m: 830.638, rest_length_m: 0.03, tension_only: true, max_tension_N: 15.5126}   # stiffness identified by tools/identify_paper.py from the axial stiffness (-85/+1.3e+02 N/m, profile); rest length q_n (Table 2)
+  - {name: q3, kind: tendon, nodes: [N3, N7], stiffness_N_per_m: 830.638, rest_length_m: 0.03, tension_only: true, max_tension_N: 15.5126}   # stiffness identified by tools/identify_paper.py from the axial stiffness (-85/+1.3e+02 N/m, profile); rest length q_n (Table 2)
+  - {name: q4, kind: tendon, nodes: [N4, N8], stiffness_N_per_m: 830.638, rest_length_m: 0.03, tension_only: true, max_tension_N: 15.5126}   # stiffness identified by tools/identify_paper.py from the axial stiffness (-85/+1.3e+02 N/m, profile); rest length q_n (Table 2)
+  - {name: q5, kind: spring, nodes: [N1, N9], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q6, kind: spring, nodes: [N1, N10], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q7, kind: spring, nodes: [N2, N10], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q8, kind: spring, nodes: [N2, N11], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q9, kind: spring, nodes: [N3, N11], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q10, kind: spring, nodes: [N3, N12], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q11, kind: spring, nodes: [N4, N12], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q12, kind: spring, nodes: [N4, N9], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q13, kind: spring, nodes: [N5, N13], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q14, kind: spring, nodes: [N5, N14], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q15, kind: spring, nodes: [N6, N14], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q16, kind: spring, nodes: [N6, N15], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q17, kind: spring, nodes: [N7, N15], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q18, kind: spring, nodes: [N7, N16], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q19, kind: spring, nodes: [N8, N16], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
+  - {name: q20, kind: spring, nodes: [N8, N13], stiffness_N_per_m: 800, rest_length_m: 0.0254489, tension_only: true, damping_N_s_per_m: 10}   # S and C (Table 2); free length identified by tools/identify_paper.py from the radial stiffness (-0.82/+0.58 mm, profile)
 
 # Body shapes for contact (statics/contact.py): Table 2's plates and carpal.
 contact:
   stiffness_N_per_m: 1.0e+06   # assumed penalty: penetration = force / 1e6 N/m
-  section: round   # reading of w, w_c (diameters)
+  section: round   # widths are diameters
   rim_points: 24   # assumed outline sampling
   plates:
-    forearm: {width_m: 0.05, thickness_m: 0.03, node_inset_m: 0.0114543, facing: 1, corner_angle_deg: 0}   # w, h: Table 2; inset identified by tools/identify_paper.py from the limits and the ROM (± 0.2 mm)
-    palm: {width_m: 0.05, thickness_m: 0.03, node_inset_m: 0.0114543, facing: -1, corner_angle_deg: 0}   # w, h: Table 2; inset identified by tools/identify_paper.py from the limits and the ROM (± 0.2 mm)
-  carpal: {body: carpal, width_m: 0.02, height_m: 0.06, corner_angle_deg: 45}   # w_c, h_c: Table 2
+    forearm: {width_m: 0.0707107, thickness_m: 0.03, node_inset_m: 0.00824356, facing: 1, corner_angle_deg: 0, opening_diameter_m: 0.05}   # round through the corner nodes: w x sqrt 2 (Table 2 w); through-opening assumed (annular parts, paper 5.1; no experiment loads its wall); h: Table 2; inset identified by tools/identify_paper.py from the limits and the ROM (-0.31/+0.77 mm, profile)
+    palm: {width_m: 0.0707107, thickness_m: 0.03, node_inset_m: 0.00824356, facing: -1, corner_angle_deg: 0, opening_diameter_m: 0.05}   # round through the corner nodes: w x sqrt 2 (Table 2 w); through-opening assumed (annular parts, paper 5.1; no experiment loads its wall); h: Table 2; inset identified by tools/identify_paper.py from the limits and the ROM (-0.31/+0.77 mm, profile)
+  carpal: {body: carpal, width_m: 0.0282843, height_m: 0.06, corner_angle_deg: 45}   # round through the box's corners: w_c x sqrt 2; h_c: Table 2
 
 # Joint-side transmission (paper section 5.1, Fig. 11).  The motor-side units (gear
 # ratio, screw lead, sign, zero offset) are per drive in motors.yaml, whose ranges

@@ -40,9 +40,17 @@ from wristctl.statics import WristModel
 from wristctl.testing.dwells import synthetic_dwells
 
 PLANT = default_config_dir() / "plants" / "perturbed.yaml"
+def _element(doc: dict, name: str) -> dict:
+    return next(e for e in doc["elements"] if e["name"] == name)
+
+
+# The plant's values (perturbed.yaml) and, for what it leaves alone, the default's.
+_PLANT_DOC = load_wrist_config(None, (PLANT,)).raw
 TRUE_VALUES = {
     "M1.gain": 0.92, "M2.gain": 1.05, "M3.gain": 0.85,
-    "springs.stiffness": 880.0, "tendons.stiffness": 433.2, "springs.free_length": 0.0100582,
+    "springs.stiffness": float(_element(_PLANT_DOC, "q5")["stiffness_N_per_m"]),
+    "tendons.stiffness": float(_element(_PLANT_DOC, "q1")["stiffness_N_per_m"]),
+    "springs.free_length": float(_element(_PLANT_DOC, "q5")["rest_length_m"]),
 }
 TRUE_OFFSETS = {"M1.zero_offset": 0.05, "M2.zero_offset": -0.035, "M3.zero_offset": 0.0005}
 
@@ -267,9 +275,11 @@ def test_cli_fit_writes_an_overlay_that_run_ik_and_statics_load(calibrated, tmp_
 def test_node_offsets_that_couple_the_axes_are_identified(tmp_path) -> None:
     """Palm nodes off their nominal place couple tilt about x into y (the paper's
     cross-talk); with ``node_offsets`` the fit finds them and explains the coupling."""
+    nodes = {n.name: n.position_m for n in load_wrist_config().nodes}
+    n5, n8 = np.array(nodes["N5"]), np.array(nodes["N8"])  # on +y and +x
     true = write_overlay(tmp_path / "nodes.yaml", {"nodes": {
-        "N5": {"position_m": [0.0008, 0.025, 0.0]},
-        "N8": {"position_m": [0.025, -0.0006, 0.0]}}}, ["asymmetric palm"])
+        "N5": {"position_m": (n5 + [0.0008, 0.0, 0.0]).tolist()},
+        "N8": {"position_m": (n8 + [0.0, -0.0006, 0.0]).tolist()}}}, ["asymmetric palm"])
     data = synthetic_dwells(load_wrist_config(None, (true,)), _grid())
     nominal = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
     result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8),
@@ -288,8 +298,8 @@ def test_rehoming_with_the_fitted_model_finds_the_screw_zero(calibrated) -> None
     the take-up landmark no longer carries the unknown gain's error."""
     first = zero_session(plant=[calibrated["plant"]])
     again = zero_session(plant=[calibrated["plant"]], calibration=[calibrated["cal"]])
-    # Nominal model: off by the gain (0.36 mm on the default wrist.yaml, whose take-up
-    # lies 3.8 mm below neutral; 70 times the 5 um the calibrated model reaches).
+    # Nominal model: off by the gain (the take-up lies millimetres below neutral, so a
+    # 15 % gain error moves it by far more than the 5 um the calibrated model reaches).
     assert abs(first.offsets["M3"] - 0.0005) > 2.5e-4
     assert again.offsets["M3"] == pytest.approx(0.0005, abs=5e-6)
     for name in ("M1", "M2"):

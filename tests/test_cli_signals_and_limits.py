@@ -560,14 +560,14 @@ def test_a_drive_reporting_every_error_makes_a_short_line() -> None:
 
 def test_a_sweep_beyond_the_motor_range_names_the_key(tmp_path, capsys) -> None:
     folder = _config_dir(tmp_path)
-    _edit(folder / "calibration.yaml", "capstan_amplitude_rad: 0.7 ", "capstan_amplitude_rad: 2.5 ")
+    _edit(folder / "calibration.yaml", "capstan_amplitude_rad: 0.7 ", "capstan_amplitude_rad: 3.1 ")
     capsys.readouterr()
     code = main(["calibrate", "sweep", "--record", str(tmp_path / "rec"), "--config-dir",
                  str(folder)])
     assert code == 2
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert "sweep.capstan_amplitude_rad" in line and "motor range M1" in line
-    assert "allowed: < 1.745329 rad (100 deg)" in line
+    assert "allowed: < 2.96706 rad (170 deg)" in line
     assert not (tmp_path / "rec").exists()
 
 

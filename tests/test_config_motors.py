@@ -46,12 +46,12 @@ def test_defaults():
     assert (cfg.control_mode, cfg.input_mode) == (ControlMode.POSITION_CONTROL,
                                                   InputMode.PASSTHROUGH)
     m1, _, m3 = cfg.motors
-    # +-100 deg: derived from the default wrist.yaml's workspace (motors.yaml comment)
-    assert m1.position_max == pytest.approx(math.radians(100))
+    # +-170 deg: derived from the default wrist.yaml's workspace (motors.yaml comment)
+    assert m1.position_max == pytest.approx(math.radians(170))
     assert m1.turns_per_joint_unit == pytest.approx(1 / (2 * math.pi))
     assert m3.lead_m_per_rev == 0.002
     assert m3.turns_per_joint_unit == pytest.approx(500.0)
-    assert (m3.position_min, m3.position_max) == (-0.006, 0.012)
+    assert (m3.position_min, m3.position_max) == (-0.010, 0.013)
     assert all(m.feedback_timeout_s == 0.1 for m in cfg.motors)
     assert m1.cyclic_rates_hz["heartbeat"] == 10.0
 

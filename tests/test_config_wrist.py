@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 import pytest
@@ -247,7 +248,8 @@ PAPER = default_config_file("wrist.yaml")  # the identified Table 2 model
     [
         (lambda c: c["plates"]["palm"].__setitem__("facing", 0.5),
          "contact.plates.palm.facing", "must be +1 or -1"),
-        (lambda c: c.__setitem__("section", "hexagon"),
+        (lambda c: c.__setitem__("section", "hexagon") or [
+            p.pop("opening_diameter_m", None) for p in c["plates"].values()],
          "contact.section", "choose one of ['round', 'square']"),
         (lambda c: c["plates"].pop("forearm"),
          "contact.plates", "one on the fixed body 'forearm'"),
@@ -270,9 +272,17 @@ def test_invalid_contact_shapes_name_the_key_and_the_rule(tmp_path, mutate, key,
 
 
 def test_the_default_config_reads_table_2_and_carries_contact() -> None:
+    # The corners reading: round plates and carpal through the nodes on the corners of
+    # Table 2's w = 50 mm square and w_c = 20 mm box (x sqrt 2), h and h_c as printed.
     cfg = load_wrist_config(PAPER)
-    assert cfg.contact is not None and cfg.contact.section in ("round", "square")
+    assert cfg.contact is not None and cfg.contact.section == "round"
     assert [p.body for p in cfg.contact.plates] == ["forearm", "palm"]
-    assert cfg.contact.plates[0].width_m == 0.05 and cfg.contact.plates[0].thickness_m == 0.03
-    assert (cfg.contact.carpal.width_m, cfg.contact.carpal.height_m) == (0.02, 0.06)
+    plate = cfg.contact.plates[0]
+    assert plate.width_m == pytest.approx(0.05 * math.sqrt(2), rel=1e-5)  # 6 digits
+    assert plate.thickness_m == 0.03 and 0.0 < plate.opening_diameter_m < plate.width_m
+    assert cfg.contact.carpal.width_m == pytest.approx(0.02 * math.sqrt(2), rel=1e-5)
+    assert cfg.contact.carpal.height_m == 0.06
+    nodes = {n.name: n for n in cfg.nodes}
+    assert math.hypot(*nodes["N1"].position_m[:2]) == pytest.approx(plate.width_m / 2, rel=1e-5)
+    assert list(nodes["N13"].position_m) == pytest.approx([0.01, 0.01, 0.03])
     assert load_wrist_config().source == cfg.source  # the default is the paper's model

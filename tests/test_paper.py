@@ -138,25 +138,16 @@ def test_inverse_kinematics_reports_a_contact_as_the_limit(model) -> None:
 # model does not reach is a strict xfail naming the conflict (docs/paper.md, *Reproducing
 # the paper*): it fails the suite the day it is reached, so the table gets updated.
 MISSED = {
-    "cone_deflection_deg": "the contact that stops the single limit also clips the cone; "
-                           "cone and single limit cannot both sit 1 deg from the paper",
-    "double_limit_deg": "rigid round plates stop single and double at one rim contact; "
-                        "the paper's 2.4 deg spread needs a compliant or non-round stop "
-                        "(a 12-gon outline meets it, 34.09 deg, but moves the cone to "
-                        "34.69 deg)",
-    "axial_10_N_per_m": "at 10 mm the carpal end rests on the forearm: radial growth and axial "
-                        "stiffness at 10 mm conflict without a lateral carpal contact",
-    "radial_35_N_per_m": "traded against the sag and the radial growth (23 % high)",
-    "double_above_single": "see double_limit_deg",
-    "radial_35_1N_N_per_m": "as radial_35_N_per_m, under 1 N (24 % high)",
-    "radial_10_1N_N_per_m": "at 10 mm the carpal's end rests on the bottom of the forearm's "
-                            "pocket with 0.18 N: 1 N lifts it off, and the stiffness halves "
-                            "(1043 N/m against 1853 under 0.1 N)",
-    "rom_at_1300_deg": "the radial stiffness jumps from 544 N/m at 13 mm to 1853 N/m at 10 mm "
-                       "where the carpal comes to rest on the forearm: 1300 N/m lies in the "
-                       "jump, and the ROM read there is 2.4 deg",
-    "rom_monotone": "below 10 mm a tendon's rest length reaches 0 before any new contact, "
-                    "and the ROM grows again (2.8 deg at 8 mm against 1.4 deg at 10 mm)",
+    "radial_10_N_per_m": "no contact rests at neutral, and the springs and tendons alone give "
+                         "1098 N/m at 10 mm (-37 %); the network reaches 1744 N/m only with "
+                         "tendons about 2300 N/m, which more than double the axial stiffness "
+                         "(docs/paper.md, Identification)",
+    "radial_10_1N_N_per_m": "as radial_10_N_per_m: the same 1098 N/m under 1 N (no resting "
+                            "contact, so the test load does not matter)",
+    "radial_growth": "follows radial_10_N_per_m: x7.4 against x10.7 (-31 %)",
+    "rom_at_1300_deg": "Fig. 10's curve is smooth and monotone, but its stiffness is low "
+                       "at every rest length (as radial_10_N_per_m): 4.3 deg at 1098 N/m "
+                       "(10 mm), 2.1 deg at 1269 N/m (8 mm), so 1.9 deg at 1300 N/m",
 }
 
 

@@ -171,7 +171,7 @@ def test_limit_waypoints_take_their_tilt_from_the_model_limit() -> None:
 
 def test_the_limit_scenes_follow_the_default_model() -> None:
     # The amplitudes are the model's limits, not numbers in the files: on the default
-    # mechanism the square goes to 0.8 of the ~31 deg limit about x at 250 N/m, and
+    # mechanism the square goes to 0.8 of the ~35 deg limit about x at 250 N/m, and
     # the wave's amplitudes fall as its stiffness rises (paper 5.2 b-d).
     from wristctl.config.motors import load_motors_config
     from wristctl.statics import WristModel
@@ -182,7 +182,7 @@ def test_the_limit_scenes_follow_the_default_model() -> None:
                                   for m in motors.motors}, iterations=8)
     square = resolve_limits(load_scene("square"), finder)
     rx = math.degrees(square.waypoints[1].tilt_rad[0])
-    assert 20.0 < rx < 27.0
+    assert 24.0 < rx < 31.0
     assert square.waypoints[1].tilt_rad[0] == pytest.approx(
         0.8 * square.waypoints[1].limit_tilt_rad, rel=1e-12)
     wave = resolve_limits(load_scene("wave"), finder)

@@ -287,10 +287,12 @@ def test_cli_json_is_the_result_json(model, capsys) -> None:
         "wrench", "elements", "contacts", "stiffness",
     }
     assert set(doc["bodies"]) == {"forearm", "carpal", "palm"}
-    assert set(doc["elements"][0]) == {
-        "name", "kind", "bodies", "endpoints_world_m", "length_m", "rest_length_m",
-        "stiffness_N_per_m", "tension_N", "slack",
-    }
+    plain = {"name", "kind", "bodies", "endpoints_world_m", "length_m", "rest_length_m",
+             "stiffness_N_per_m", "tension_N", "slack"}
+    # The default's tendons carry NTRT's tension cap (statics.md, Tension cap).
+    assert set(doc["elements"][0]) == plain | {"max_tension_N", "capped",
+                                               "paid_out_rest_length_m"}
+    assert set(doc["elements"][4]) == plain  # a spring has no cap
     assert set(doc["stiffness"]) == {"matrix_6x6", "axial_N_per_m", "radial_x_N_per_m",
                                      "radial_y_N_per_m", "radial_diag_N_per_m"}
 

@@ -16,6 +16,8 @@ import copy
 import math
 import warnings
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -28,6 +30,9 @@ from wristctl.statics.rotations import matrix_from_rotation_vector
 
 MM = 1e-3
 CAP_N = 10.0  # NTRT's default, 1000 units in a centimetre world
+# The default mechanism carries an identified cap; the cap's own properties are tested
+# on a mechanism without one (the round reading with a pocket, pinned for tests).
+ROUND_POCKET = Path(__file__).parent / "data" / "round_pocket" / "wrist.yaml"
 
 
 def _capped_config(base: WristConfig, cap: float | None, names=("q1", "q2", "q3", "q4")
@@ -41,8 +46,9 @@ def _capped_config(base: WristConfig, cap: float | None, names=("q1", "q2", "q3"
 
 @pytest.fixture(scope="module")
 def models() -> dict[str, WristModel]:
-    """The default model, its capped twin (kernel), and the capped twin on numpy."""
-    plain = WristModel.from_config()
+    """The round reading with a pocket (no cap: the pinned ROUND_POCKET file), its capped
+    twin (kernel), and the capped twin on numpy."""
+    plain = WristModel.from_config(ROUND_POCKET)
     capped = WristModel.from_wrist_config(_capped_config(plain.config, CAP_N))
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv(backend.ENV_VAR, "numpy")

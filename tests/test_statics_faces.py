@@ -13,6 +13,8 @@ from __future__ import annotations
 import copy
 import math
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -26,6 +28,9 @@ from wristctl.statics.rotations import matrix_from_rotation_vector
 
 MM = 1e-3
 BAND = 0.2 * MM
+# Finite faces are tested on the round reading with a pocket (its plates are the same
+# width, its carpal stops 15 mm inside the faces), pinned for tests.
+ROUND_POCKET = Path(__file__).parent / "data" / "round_pocket" / "wrist.yaml"
 
 
 def _faces(base: WristModel, band: float | None, **contact) -> WristModel:
@@ -37,7 +42,7 @@ def _faces(base: WristModel, band: float | None, **contact) -> WristModel:
 
 @pytest.fixture(scope="module")
 def models() -> dict[str, WristModel]:
-    plain = WristModel.from_config()
+    plain = WristModel.from_config(ROUND_POCKET)
     return {"plain": plain, "faces": _faces(plain, BAND)}
 
 

@@ -12,6 +12,7 @@ wall point is radial; ``statics --json`` names the opening.
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +27,8 @@ from wristctl.statics.rotations import matrix_from_rotation_vector
 
 MM = 1e-3
 OPENING = 21 * MM  # 0.5 mm of clearance around the 20 mm carpal
+# The round reading with a pocket (pinned for tests): the openings replace its bottom.
+ROUND_POCKET = Path(__file__).parent / "data" / "round_pocket" / "wrist.yaml"
 
 
 def _opened(base: WristModel, diameter, plates=("forearm", "palm"), **contact):
@@ -38,7 +41,7 @@ def _opened(base: WristModel, diameter, plates=("forearm", "palm"), **contact):
 
 @pytest.fixture(scope="module")
 def models() -> dict[str, WristModel]:
-    plain = WristModel.from_config()
+    plain = WristModel.from_config(ROUND_POCKET)
     cfg = _opened(plain, OPENING)
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv(backend.ENV_VAR, "numpy")
@@ -50,7 +53,10 @@ def _carpal(m: WristModel) -> int:
     return m.geometry.free_bodies.index("carpal")
 
 
-def test_the_default_keeps_the_pocket_bottom(models) -> None:
+def test_zero_keeps_the_pocket_bottom_and_the_default_has_openings(models) -> None:
+    default = WristModel.from_config()  # the corners reading: annular plates
+    assert all(p.opening_diameter_m > 0.0 for p in default.config.contact.plates)
+    assert default.geometry.contacts.cylinder is not None and default.kernel is not None
     plain = models["plain"]
     assert all(p.opening_diameter_m == 0.0 for p in plain.config.contact.plates)
     assert plain.geometry.contacts.cylinder is None

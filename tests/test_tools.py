@@ -296,7 +296,10 @@ def test_bench_kinematics(tmp_path: Path) -> None:
     for r in doc["rows"]:
         assert r["calls"] == 5 and 0 <= r["failures"] <= 5
         if r["method"] == "exact":
-            assert r["failures"] == 0 and r["orientation_max_deg"] == 0.0
+            # Against itself in another order: the same solutions, up to where the
+            # warm-started solves stop (1.7e-6 deg on the default; the table's errors
+            # are hundredths of a degree).
+            assert r["failures"] == 0 and r["orientation_max_deg"] < 1e-4
 
 
 def test_bench_table(tmp_path: Path) -> None:

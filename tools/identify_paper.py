@@ -43,6 +43,7 @@ import json
 import math
 import platform
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -463,7 +464,8 @@ def write_config(path: Path, base: dict, fit: dict, others: list[dict] | None = 
         "# paper (Table 2 or a section), identified (from which numbers, with the interval",
         "# of its profile, each target's tolerance as σ), or assumed (docs/configuration.md",
         "# lists them); `wristctl paper` compares this model with the paper (docs/paper.md).",
-        f"# Reading ({reading}): {_READING_TEXT[reading]}.",
+        *textwrap.wrap(f"Reading ({reading}): {_READING_TEXT[reading]}.", 86,
+                       initial_indent="# ", subsequent_indent="# "),
         f"# It meets {fit.get('met', '?')} of the {fit.get('judged', '?')} targets `wristctl "
         f"paper` judges (cost {fit['cost']:.2f});",
         *[f"# reading {o['section']}: {o.get('met', '?')} of {o.get('judged', '?')} "
@@ -676,6 +678,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--radial-reach", action="store_true",
                     help="also search each reading for the highest radial stiffness at "
                          "10 mm without a resting contact")
+    ap.add_argument("--from", dest="from_json", type=Path, metavar="JSON",
+                    help="no identification: write the configurations (--write-config, "
+                         "--write-readings) from the fits of an earlier run's JSON")
     ap.add_argument("--no-fit", action="store_true",
                     help="no search, no least squares: evaluate and render at --start or "
                          "at the current wrist.yaml's parameters")
@@ -700,6 +705,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"... {msg}", file=sys.stderr, flush=True)
 
     fits = []
+    if args.from_json is not None:
+        fits = json.loads(args.from_json.read_text(encoding="utf-8"))["fits"]
+        args.sections = []
     for reading in args.sections:
         st = None
         if start is not None:
@@ -732,6 +740,9 @@ def main(argv: list[str] | None = None) -> int:
                   f"{f['residuals_in_tolerances'][t.key]:10.2f}")
     reach = ([radial_reach(base, f["section"], say) for f in fits] if args.radial_reach
              else None)
+    if args.from_json is not None:
+        _write(args, ap, base, fits)
+        return 0
     doc = {"tool": "identify_paper", "python": platform.python_version(),
            "bounds": {k: list(v) for k, v in BOUNDS.items()}, "readings": {
                k: {"section": v[0], "opening_diameter_m": v[1], "free": list(v[2])}
@@ -740,6 +751,13 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2, allow_nan=True))
     print(f"\nwritten {args.out}")
+    _write(args, ap, base, fits)
+    return 0
+
+
+def _write(args: argparse.Namespace, ap: argparse.ArgumentParser, base: dict,
+           fits: list[dict]) -> None:
+    """--write-config and --write-readings."""
     if args.write_config:
         chosen = fits[0] if args.default is None else next(
             (f for f in fits if f["section"] == args.default), None)
@@ -753,7 +771,6 @@ def main(argv: list[str] | None = None) -> int:
             path = args.write_readings / f"wrist_{f['section']}.yaml"
             write_config(path, base, f, [o for o in fits if o is not f])
             print(f"reading {f['section']} written to {path}")
-    return 0
 
 
 if __name__ == "__main__":

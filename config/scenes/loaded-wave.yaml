@@ -3,11 +3,11 @@
 # gravity) falls as the joint stiffens.  As on the rig: the motors are commanded
 # directly, M3 is held fixed during every wave and between waves shortens q1..q4 by
 # the paper's 4.2 mm (2.1 mm of nut travel, pulley ratio 2), M1 stays at zero (the
-# small roll that the sideways load causes is left in, as on the prototype: about 6 deg
-# with the default wrist.yaml).  The wave amplitudes (M2 at 37.5, 25, 15 deg: about 12,
-# 8 and 5 deg of tilt about y with the default wrist.yaml, statics) stay well inside
-# the +-100 deg capstan range and the contact-free workspace, and fall with the
-# stiffness as the paper's do; the palm centre sags 11.7, 10.2 and 8.7 mm at the three
+# small roll that the sideways load causes is left in, as on the prototype: about 2.5 deg
+# with the default wrist.yaml).  The wave amplitudes (M2 at 37.5, 25, 15 deg: about 9.5,
+# 6 and 3.5 deg of tilt about y with the default wrist.yaml, statics) stay well inside
+# the +-170 deg capstan range and the contact-free workspace, and fall with the
+# stiffness as the paper's do; the palm centre sags 12.0, 9.3 and 7.1 mm at the three
 # screw positions (9.5 mm of self-weight sag in the paper without the 100 g).  The
 # load exists in the simulated plant and in the model the controller uses; gravity
 # points along -y of the forearm frame.

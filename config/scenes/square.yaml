@@ -6,7 +6,7 @@
 # (tensions, 3 mm of tendon, body contact, motor ranges), found when the scene is
 # prepared for a model.  The 0.8 keeps a fifth of the limit as margin for the path
 # between waypoints and the plant's dynamics.  250 N/m: near the neutral stiffness
-# (256 N/m), where Fig. 10 of the paper has its widest range of motion (~30 deg).
+# (247 N/m), where Fig. 10 of the paper has its widest range of motion (~30 deg).
 name: square
 description: the four symmetric limit tilts in turn, then neutral
 space: task

@@ -2,7 +2,7 @@
 # goes to tilt_fraction_of_limit of the model's limit about +y and -y at its stiffness
 # (see square.yaml), so the amplitude falls as the stiffness rises, as in the paper;
 # at least 3 mm of every tendon remains (a constraint of the limit, and checked on
-# every command).  The stiffnesses span the model's range at neutral (183-684 N/m,
+# every command).  The stiffnesses lie in the model's range at neutral (25-1625 N/m,
 # `wristctl workspace --tilt-deg 0 0`).
 name: wave
 description: waves about y with stiffness rising and amplitude falling each cycle
