@@ -278,8 +278,9 @@ def test_node_offsets_that_couple_the_axes_are_identified(tmp_path) -> None:
     nodes = {n.name: n.position_m for n in load_wrist_config().nodes}
     n5, n8 = np.array(nodes["N5"]), np.array(nodes["N8"])  # on +y and +x
     true = write_overlay(tmp_path / "nodes.yaml", {"nodes": {
-        "N5": {"position_m": (n5 + [0.0008, 0.0, 0.0]).tolist()},
-        "N8": {"position_m": (n8 + [0.0, -0.0006, 0.0]).tolist()}}}, ["asymmetric palm"])
+        "N5": {"position_m": (n5 + np.array([0.0008, 0.0, 0.0])).tolist()},
+        "N8": {"position_m": (n8 + np.array([0.0, -0.0006, 0.0])).tolist()}}},
+        ["asymmetric palm"])
     data = synthetic_dwells(load_wrist_config(None, (true,)), _grid())
     nominal = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8))
     result = fit([data], load_wrist_config(), options=FitOptions(min_dwells=8),

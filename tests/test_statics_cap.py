@@ -15,7 +15,6 @@ from __future__ import annotations
 import copy
 import math
 import warnings
-
 from pathlib import Path
 
 import numpy as np
