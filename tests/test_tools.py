@@ -186,6 +186,18 @@ def test_tick_trace(tmp_path: Path, scenes: dict[str, str]) -> None:
     assert row["loop"]["faults"] == []
 
 
+def test_bench_slcan(tmp_path: Path) -> None:
+    bs = load_tool("bench_slcan")
+    out = tmp_path / "slcan.json"
+    assert bs.main(["--bursts", "5", "--burst", "3", "--repeat", "2", "--out", str(out)]) == 0
+    doc = _load(out)
+    assert list(doc["peers"]) == list(bs.PEERS)
+    for peer in doc["peers"].values():
+        assert peer["frames"] == 5 * 3 * 2 and peer["wrong_or_missing"] == 0
+        assert len(peer["rounds_us_per_frame"]) == 2 and peer["median_us_per_frame"] > 0
+    assert doc["ratio"] > 0
+
+
 @pytest.mark.hil
 def test_bench_hil(tmp_path: Path, scenes: dict[str, str]) -> None:
     """In process and behind the emulated slcan adapter, at one rate (the numbers depend
