@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wristctl.config._schema import Where
+from wristctl.config import Where
 from wristctl.config.wrist import parse_wrist_config
 from wristctl.errors import ConfigError
 from wristctl.statics import WristModel, backend, kernel
