@@ -161,9 +161,12 @@ class Problem:
         return np.array([BOUNDS[n][2] for n in self.free])
 
     def params(self, x: np.ndarray) -> dict[str, float]:
+        """The held and the free parameters at ``x`` (SI units) by name."""
         return {**self.held, **dict(zip(self.free, (float(v) for v in x), strict=True))}
 
     def run(self, x: np.ndarray) -> tuple[np.ndarray, Reproduction | None]:
+        """Residuals and the experiments at ``x`` (SI); a model that cannot be built or
+        run gives the fixed large miss and None."""
         try:
             rep = reproduce(table2_model(self.base, unstated(self.reading, self.params(x))))
         except (WristError, ValueError):
@@ -171,9 +174,11 @@ class Problem:
         return residuals_of(rep), rep
 
     def fun(self, z: np.ndarray) -> np.ndarray:
+        """Residuals at scaled coordinates ``z`` (clipped into the bounds)."""
         return self.run(np.clip(z * self.scale, self.lower, self.upper))[0]
 
     def fit(self, x0: np.ndarray, max_nfev: int) -> np.ndarray:
+        """``least_squares`` from ``x0`` (SI) within the bounds; the minimum (SI)."""
         z0 = np.clip(x0, self.lower, self.upper) / self.scale
         res = least_squares(self.fun, z0, bounds=(self.lower / self.scale,
                                                   self.upper / self.scale),
@@ -262,6 +267,33 @@ def identify(base: dict, reading: str, starts: int, seed: int, say,
              start: dict[str, float] | None = None, max_nfev: int = 12,
              fit: bool = True, profiles: bool = True, profile_nfev: int = 6,
              generations: int = 0, popsize: int = 10) -> dict:
+    """Identify one reading: the starts, the global search, the least squares, the
+    screen and the profiles.
+
+    Parameters
+    ----------
+    base : dict
+        The wrist document supplying what Table 2 does not touch.
+    reading : str
+        A key of :data:`READINGS`.
+    starts, seed : int
+        Random starts and the seed of the starts and the global search.
+    say : callable
+        Progress lines (stderr).
+    start : dict, optional
+        A start besides the random ones, SI values by parameter name.
+    max_nfev, profile_nfev : int
+        Function evaluations of the least squares and of each profile point's re-fit.
+    fit, profiles : bool
+        False: evaluate at the best start only / no profiles.
+    generations, popsize : int
+        Of the differential evolution (0 generations: none).
+
+    Returns
+    -------
+    dict
+        The fit's JSON record (parameters in SI units, residuals in tolerances).
+    """
     problem = Problem(base, reading, READINGS[reading][2])
     rng = np.random.default_rng(seed)
     best = None
