@@ -138,9 +138,9 @@ def _scene_file(tmp_path, name: str, old: str, new: str):
      "waypoint 1 (waypoints[1].limit_azimuth_deg = 0 deg, waypoints[0].stiffness_N_per_m = "
      "1e+08 N/m)"),
     ("stiffen", "m3_mm: 8.4", "m3_mm: 84000.0",
-     "waypoints[4].m3_mm = 84000 mm needs M3 = 84000 mm; allowed [-6, 12] mm"),
+     "waypoints[4].m3_mm = 84000 mm needs M3 = 84000 mm; allowed [-10, 13] mm"),
     ("cone", "amplitude_mm: 8.0", "amplitude_mm: 80.0",
-     "pattern.amplitude_mm = 80 mm needs M1 = 458.366 deg; allowed [-100, 100] deg"),
+     "pattern.amplitude_mm = 80 mm needs M1 = 458.366 deg; allowed [-170, 170] deg"),
 ])
 def test_an_unreachable_waypoint_is_named_with_the_value_written(tmp_path, name, old, new,
                                                                  named, capsys) -> None:
