@@ -138,25 +138,16 @@ def test_inverse_kinematics_reports_a_contact_as_the_limit(model) -> None:
 # model does not reach is a strict xfail naming the conflict (docs/paper.md, *Reproducing
 # the paper*): it fails the suite the day it is reached, so the table gets updated.
 MISSED = {
-    "cone_deflection_deg": "the contact that stops the single limit also clips the cone; "
-                           "cone and single limit cannot both sit 1 deg from the paper",
-    "double_limit_deg": "rigid round plates stop single and double at one rim contact; "
-                        "the paper's 2.4 deg spread needs a compliant or non-round stop "
-                        "(a 12-gon outline meets it, 34.09 deg, but moves the cone to "
-                        "34.69 deg)",
-    "axial_10_N_per_m": "at 10 mm the carpal end rests on the forearm: radial growth and axial "
-                        "stiffness at 10 mm conflict without a lateral carpal contact",
-    "radial_35_N_per_m": "traded against the sag and the radial growth (23 % high)",
-    "double_above_single": "see double_limit_deg",
-    "radial_35_1N_N_per_m": "as radial_35_N_per_m, under 1 N (24 % high)",
-    "radial_10_1N_N_per_m": "at 10 mm the carpal's end rests on the bottom of the forearm's "
-                            "pocket with 0.18 N: 1 N lifts it off, and the stiffness halves "
-                            "(1043 N/m against 1853 under 0.1 N)",
-    "rom_at_1300_deg": "the radial stiffness jumps from 544 N/m at 13 mm to 1853 N/m at 10 mm "
-                       "where the carpal comes to rest on the forearm: 1300 N/m lies in the "
-                       "jump, and the ROM read there is 2.4 deg",
-    "rom_monotone": "below 10 mm a tendon's rest length reaches 0 before any new contact, "
-                    "and the ROM grows again (2.8 deg at 8 mm against 1.4 deg at 10 mm)",
+    "radial_10_N_per_m": "no contact rests at neutral, and the springs and tendons alone give "
+                         "1098 N/m at 10 mm (-37 %); the network reaches 1744 N/m only with "
+                         "tendons about 2300 N/m, which more than double the axial stiffness "
+                         "(docs/paper.md, Identification)",
+    "radial_10_1N_N_per_m": "as radial_10_N_per_m: the same 1098 N/m under 1 N (no resting "
+                            "contact, so the test load does not matter)",
+    "radial_growth": "follows radial_10_N_per_m: x7.4 against x10.7 (-31 %)",
+    "rom_at_1300_deg": "Fig. 10's curve is smooth and monotone, but its stiffness is low "
+                       "at every rest length (as radial_10_N_per_m): 4.3 deg at 1098 N/m "
+                       "(10 mm), 2.1 deg at 1269 N/m (8 mm), so 1.9 deg at 1300 N/m",
 }
 
 
@@ -167,3 +158,35 @@ def test_paper_target(rep, key, request) -> None:
         request.applymarker(pytest.mark.xfail(reason=MISSED[key], strict=True))
     row = {r["key"]: r for r in rep.rows()}[key]
     assert row["pass"], f"{row['label']}: model {row['model']} against paper {row['paper']}"
+
+
+def test_the_corners_reading_of_table_2() -> None:
+    """Tendon nodes on the corners of the 50 mm square, carpal nodes on the corners of its
+    20 x 20 x 60 mm box, round plates through the nodes with through-openings, the cap
+    on the four tendons; the carpal node height is the box's, whatever is asked."""
+    from wristctl.config.wrist import load_wrist_config
+    from wristctl.paper import TABLE2, Unstated, table2_document, table2_model
+
+    base = dict(load_wrist_config().raw)
+    p = Unstated("corners", 856.0, 0.026, 0.02, 0.0083, 1e6, 14.0, 0.05)
+    doc = table2_document(base, p)
+    r = math.hypot(*doc["nodes"]["N1"]["position_m"][:2])
+    assert r == pytest.approx(0.5 * TABLE2["w_m"] * math.sqrt(2.0), rel=1e-12)
+    n9 = doc["nodes"]["N9"]["position_m"]
+    assert n9 == pytest.approx([0.01, 0.01, -0.03], abs=1e-12)  # a corner of the box
+    plates = doc["contact"]["plates"]
+    assert all(pl["width_m"] == pytest.approx(2.0 * r) for pl in plates.values())
+    assert all(pl["opening_diameter_m"] == 0.05 for pl in plates.values())
+    tendons = [e for e in doc["elements"] if e["kind"] == "tendon"]
+    assert all(e["max_tension_N"] == 14.0 for e in tendons)
+    assert all("max_tension_N" not in e for e in doc["elements"] if e["kind"] != "tendon")
+    m = table2_model(base, p)
+    assert m.geometry.contacts.cylinder is not None
+    # No cap asked: no cap written; a corners reading needs its openings.
+    plain = table2_document(base, Unstated("corners", 856.0, 0.026, 0.03, 0.0083,
+                                           opening_diameter_m=0.05))
+    assert all("max_tension_N" not in e for e in plain["elements"])
+    with pytest.raises(ValueError, match="opening_diameter_m"):
+        table2_document(base, Unstated("corners", 856.0, 0.026, 0.03, 0.0083))
+    with pytest.raises(ValueError, match="section must be one of"):
+        table2_document(base, Unstated("hexagon"))
