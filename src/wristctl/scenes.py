@@ -493,7 +493,8 @@ def limit_finder(model: WristModel,
     of the inverse kinematics holding (tensions, remaining tendon length, body
     contact, stability, and the motor ranges when given), by bisection to
     ``LIMIT_SEARCH_RAD / 2**iterations`` (0.015 deg at 12).  Each query starts from
-    neutral on a fresh solver, so the answer does not depend on the order of queries.
+    neutral (the solver's warm start forgotten), so the answer does not depend on the
+    order of queries.
 
     Results are kept per (azimuth, stiffness) for the process and, with ``cache_dir``,
     on disk as ``limit-tilt-<key>.json`` (a search is ~0.1-1 s of exact solves; a
@@ -506,9 +507,17 @@ def limit_finder(model: WristModel,
     from wristctl.kinematics import InverseKinematics
 
     memo: dict[tuple[float, float], float] = {}
+    solvers: list[InverseKinematics] = []
 
     def search(azimuth_rad: float, stiffness_N_per_m: float) -> float:
-        ik = InverseKinematics(model, motor_limits=motor_limits, progress=False)
+        # One solver for every query, its warm start forgotten before each: a search
+        # starts from neutral as on a new solver, and the neutral state and the
+        # zero-tilt stiffness profile (the model's alone) are solved once.
+        if not solvers:
+            solvers.append(InverseKinematics(model, motor_limits=motor_limits,
+                                             progress=False))
+        ik = solvers[0]
+        ik.exact.forget_warm_start()
         return float(ik.max_tilt(azimuth_rad, stiffness_N_per_m,
                                  limit_rad=LIMIT_SEARCH_RAD, iterations=iterations))
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Iterator
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -150,6 +151,26 @@ class ExactSolver(RangeSearching):
             parts[motor_range(name)] = g / s
         return min(parts, key=lambda key: parts[key])
 
+    @contextlib.contextmanager
+    def kept_warm_start(self) -> Iterator[None]:
+        """A block whose solves leave the warm start as it was.
+
+        :meth:`solve` starts from the last solution (and its Broyden row), and the
+        stiffness-range search marches from it: a caller that solves on the side (the
+        limit search's margin along a ray) restores both when the block ends.
+        """
+        saved = self._last, self._k_row
+        try:
+            yield
+        finally:
+            self._last, self._k_row = saved
+
+    def forget_warm_start(self) -> None:
+        """Solve and search from neutral from now on, as a new solver does (the
+        neutral state, the zero-tilt stiffness profile and the screw window, which
+        depend only on the model, are kept)."""
+        self._last, self._k_row = None, None
+
     @property
     def neutral(self) -> State:
         """The state at zero motor coordinates."""
@@ -200,7 +221,8 @@ class ExactSolver(RangeSearching):
         return row
 
     def solve(self, tilt: ArrayLike, log_k: float, *, start: State | None = None,
-              guess: ArrayLike | None = None) -> State:
+              guess: ArrayLike | None = None, max_iterations: int = _MAX_ITERATIONS
+              ) -> State:
         """Motor state whose tilt is ``tilt`` [rad] and radial stiffness ``exp(log_k)`` [N/m].
 
         Parameters
@@ -209,6 +231,10 @@ class ExactSolver(RangeSearching):
             Where to start (warm); the previous solution, else neutral.
         guess : array_like, optional
             A predicted solution; reached from ``start`` by continuation first.
+        max_iterations : int
+            Newton iterations before giving up (with ``start``: a caller that only
+            needs to know whether a nearby target converges quickly, as the limit
+            search along a ray, stops early).
 
         Raises
         ------
@@ -218,7 +244,7 @@ class ExactSolver(RangeSearching):
         target = np.asarray(tilt, dtype=float)
         state = start if start is not None else (self._last or self.neutral)
         try:
-            return self._solve_from(target, log_k, state, guess, self._k_row)
+            return self._solve_from(target, log_k, state, guess, self._k_row, max_iterations)
         except NoSolution:
             if start is not None:
                 raise
@@ -228,23 +254,42 @@ class ExactSolver(RangeSearching):
         if state is not self.neutral:
             with contextlib.suppress(NoSolution):
                 return self._solve_from(target, log_k, self.neutral, guess, None)
-        state = self._solve_on_screw(target, log_k)
+        state = self.solve_on_screw(target, log_k)
         self._last, self._k_row = state, None
         return state
 
-    def _solve_on_screw(self, target: FloatArray, log_k: float) -> State:
-        """The tilt held at each screw position, and an Illinois search on the screw.
+    def solve_on_screw(self, tilt: ArrayLike, log_k: float, start: State | None = None
+                       ) -> State:
+        """:meth:`solve` by holding the tilt at each screw position, and an Illinois
+        search on the screw.
 
         The fallback of :meth:`solve` where Newton does not converge: log K rises
         steeply where a contact closes (the contact's penalty stiffness), so a secant
         row can step over the target for ever; at a fixed tilt log K rises with the
         screw travel, so a bracket found by marching cannot miss.
+
+        Parameters
+        ----------
+        tilt : array_like, shape (2,)
+            [rad].
+        log_k : float
+            Natural log of the radial stiffness [N/m].
+        start : State, optional
+            Where the march along the screw begins (its screw position, the tilt
+            reached from it); neutral when None.
+
+        Raises
+        ------
+        NoSolution
+            No screw position in :meth:`d3_window` reaches the stiffness at the tilt.
         """
+        target = np.asarray(tilt, dtype=float)
         j = self._screw[0]
         lo, hi = self.d3_window()
-        # March from the tilt at the neutral screw position towards the target's side
+        # March from the tilt at the start's screw position towards the target's side
         # in 1 mm steps (halved where a step fails) until log K crosses the target.
-        here = self.solve_tilt(target, float(self.neutral.motors[j]), self.neutral)
+        start = self.neutral if start is None else start
+        here = self.solve_tilt(target, float(start.motors[j]), start)
         up = here.log_k < log_k
         step = 1e-3 if up else -1e-3
         sa = sb = here
@@ -294,7 +339,8 @@ class ExactSolver(RangeSearching):
         raise NoSolution("no screw position reaches the stiffness at this tilt")
 
     def _solve_from(self, target: FloatArray, log_k: float, state: State,
-                    guess: ArrayLike | None, k_row: FloatArray | None) -> State:
+                    guess: ArrayLike | None, k_row: FloatArray | None,
+                    max_iterations: int = _MAX_ITERATIONS) -> State:
         """Newton from ``state`` (see :meth:`solve`)."""
         if guess is None:
             guess = self.predict(target, log_k, state)
@@ -303,7 +349,7 @@ class ExactSolver(RangeSearching):
         with contextlib.suppress(NoSolution):
             state = self.reach(np.asarray(guess, dtype=float), state)
         k_row = k_row if k_row is not None else self._initial_k_row(state)
-        for _ in range(_MAX_ITERATIONS):
+        for _ in range(max_iterations):
             r = np.concatenate([state.tilt - target, [state.log_k - log_k]])
             if (np.max(np.abs(r[:2])) <= TILT_TOLERANCE_RAD
                     and abs(r[2]) <= LOG_STIFFNESS_TOLERANCE):
@@ -333,7 +379,7 @@ class ExactSolver(RangeSearching):
             k_row = k_row + ((new.log_k - state.log_k) - k_row @ step) * dz / (dz @ dz) \
                 * self._scale
             state = new
-        raise NoSolution(f"no convergence in {_MAX_ITERATIONS} iterations")
+        raise NoSolution(f"no convergence in {max_iterations} iterations")
 
     # -- predictor -----------------------------------------------------------
     def _zero_tilt_profile(self) -> tuple[FloatArray, FloatArray]:

@@ -53,6 +53,7 @@ from wristctl.kinematics.targets import (
     orientation_from_quaternion,
     orientation_from_tilt,
 )
+from wristctl.kinematics.tilt_limit import bisect_tilt, largest_tilt
 from wristctl.statics.model import EquilibriumResult, WristModel
 from wristctl.statics.rotations import angle_between
 
@@ -417,9 +418,16 @@ class InverseKinematics:
                  limit_rad: float = math.radians(90.0), iterations: int = 12) -> float:
         """Largest tilt [rad] along azimuth ``direction_rad`` reachable at a stiffness.
 
-        The tilt is ``s·(cos a, sin a)``; bisection on ``s`` in ``[0, limit_rad]``
+        The tilt is ``s·(cos a, sin a)``; the largest ``s`` on the grid of a bisection
+        on ``[0, limit_rad]`` (``iterations`` halvings, resolution
+        ``limit_rad / 2**iterations``) where the stiffness range holds the stiffness,
         assuming the reachable tilts along a ray form an interval from zero.  Returns
         NaN when the stiffness is not reachable even at zero tilt.
+
+        With ``method="exact"`` and a stiffness in N/m, most of the bisection's
+        probes are answered by the margin of the exact inverse along the ray and the
+        two it ends between by the stiffness range (:mod:`.tilt_limit`): the same
+        answer for a few percent of the range searches.
         """
         st = as_stiffness_target(stiffness, level)
         u = np.array([math.cos(direction_rad), math.sin(direction_rad)])
@@ -429,18 +437,10 @@ class InverseKinematics:
             return (not r.empty) and r.contains(st.resolve(r.k_min_N_per_m, r.k_max_N_per_m),
                                                 1e-12)
 
-        if not ok(0.0):
-            return math.nan
-        if ok(limit_rad):
-            return limit_rad
-        lo, hi = 0.0, limit_rad
-        for _ in range(iterations):
-            mid = 0.5 * (lo + hi)
-            if ok(mid):
-                lo = mid
-            else:
-                hi = mid
-        return lo
+        if method == "exact" and st.radial_N_per_m is not None:
+            return largest_tilt(self.exact, direction_rad, st.radial_N_per_m, ok,
+                                limit_rad, iterations)
+        return bisect_tilt(ok, limit_rad, iterations)
 
     # -- errors ---------------------------------------------------------------------
     def _nearest_error(self, tilt: FloatArray, st: StiffnessTarget,
