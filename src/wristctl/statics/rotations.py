@@ -15,6 +15,20 @@ FloatArray = NDArray[np.float64]
 _EYE3 = np.eye(3)
 
 
+def cross_rows(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise ``a × b`` of two arrays of shape (n, 3).
+
+    ``np.cross``'s products and differences in its order (the same floats), without
+    its axis handling, which costs several times the arithmetic on a few rows (the
+    numpy reference solve forms the elements' length gradients with it every step).
+    """
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 def skew(v: ArrayLike) -> FloatArray:
     """Cross-product matrices ``[v]×`` of vectors ``v``, shape ``(..., 3)`` → ``(..., 3, 3)``."""
     v = np.asarray(v, dtype=float)

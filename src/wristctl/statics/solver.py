@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from wristctl.errors import EquilibriumError
 from wristctl.statics.contact import face_weights
 from wristctl.statics.energy import Evaluation, Geometry, evaluate
-from wristctl.statics.rotations import small_rotation_matrix
+from wristctl.statics.rotations import cross_rows, small_rotation_matrix
 
 FloatArray = NDArray[np.float64]
 
@@ -313,7 +313,7 @@ def _length_gradients(geom: Geometry, ev: Evaluation) -> FloatArray:
     for sign, ends in ((-1.0, idx), (1.0, idx + E)):
         body = geom.end_body[ends]
         rows[idx, body, :3] += sign * u
-        rows[idx, body, 3:] += sign * np.cross(arms[ends], u)
+        rows[idx, body, 3:] += sign * cross_rows(arms[ends], u)
     return rows[:, :nb].reshape(E, 6 * nb)
 
 
