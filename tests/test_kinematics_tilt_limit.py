@@ -82,23 +82,23 @@ def test_the_limit_is_the_bisection_s_within_its_resolution(
     want = plain_bisection(model, motor_limits, a, k)
     assert 0.0 < want < LIMIT_SEARCH_RAD  # a limit inside the search, not at its ends
     ranges = []
-    original = InverseKinematics.stiffness_range
-
-    def counted(self, orientation, **kw):
-        ranges.append(np.asarray(orientation, dtype=float))
-        return original(self, orientation, **kw)
-
-    monkeypatch.setattr(InverseKinematics, "stiffness_range", counted)
     ik = InverseKinematics(model, motor_limits=motor_limits, progress=False)
+    original = ik.exact.search_range
+
+    def counted(tilt, *args, **kw):
+        ranges.append(np.asarray(tilt, dtype=float))
+        return original(tilt, *args, **kw)
+
+    monkeypatch.setattr(ik.exact, "search_range", counted)
     got = ik.max_tilt(a, k, limit_rad=LIMIT_SEARCH_RAD, iterations=ITERATIONS)
+    monkeypatch.undo()
     assert abs(got - want) <= TOLERANCE_RAD
     # Reachable where it says, and not one grid step further.
-    monkeypatch.setattr(InverseKinematics, "stiffness_range", original)
     holds = contains(ik, a, k)
     assert holds(got) and not holds(got + TOLERANCE_RAD)
-    # The bisection probes the range 14 times; this search at zero tilt and at the two
-    # grid points it ends between, twice that where its first prediction missed.
-    assert len(ranges) <= 5
+    # The bisection searches the range 14 times; this search at the two grid points it
+    # ends between, twice that where its first prediction missed.
+    assert len(ranges) <= 4
 
 
 def test_a_stiffness_unreachable_at_zero_tilt_has_no_limit(models, motor_limits) -> None:

@@ -42,7 +42,13 @@ from wristctl.kinematics.constraints import (
     margins,
     motor_range,
 )
-from wristctl.kinematics.exact import ExactSolver, NoSolution, State, StiffnessRange
+from wristctl.kinematics.exact import (
+    ExactSolver,
+    NoSolution,
+    RangeSearch,
+    State,
+    StiffnessRange,
+)
 from wristctl.kinematics.linear import LinearMethod, fit_linear
 from wristctl.kinematics.table import KinematicsTable, TableResolution
 from wristctl.kinematics.targets import (
@@ -438,8 +444,21 @@ class InverseKinematics:
                                                 1e-12)
 
         if method == "exact" and st.radial_N_per_m is not None:
-            return largest_tilt(self.exact, direction_rad, st.radial_N_per_m, ok,
-                                limit_rad, iterations)
+            k = st.radial_N_per_m
+            step = limit_rad / 2.0**iterations
+            last: list[tuple[float, RangeSearch]] = []
+
+            def in_range(s: float) -> bool:
+                # A probe one grid step from the last one starts its screw samples
+                # from that search's (the table build's continuation, with its check
+                # that both follow the same branch).
+                warm = last[0][1] if last and abs(s - last[0][0]) <= 1.5 * step else None
+                found = self.exact.search_range(s * u, warm=warm)
+                last[:] = [(s, found)]
+                return found.range.contains(k, 1e-12)
+
+            return largest_tilt(self.exact, direction_rad, k, in_range, limit_rad,
+                                iterations)
         return bisect_tilt(ok, limit_rad, iterations)
 
     # -- errors ---------------------------------------------------------------------

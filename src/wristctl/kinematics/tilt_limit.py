@@ -15,9 +15,13 @@ Illinois steps, each inverse solve warm-started from the solution at the feasibl
 of the bracket (a continuation along the ray; the order of the solves is fixed, so
 the answer does not depend on what was solved before), replays the bisection's
 decisions against the bracket, and checks the two grid points the bisection would end
-between with the range search itself.  When that check disagrees (the margin and the
-range part ways: another equilibrium branch, a range that is not an interval), the
-bisection runs on the range search as before, reusing the answers it already has.
+between with the range search itself.  A Newton solve that fails counts as
+infeasible (beyond the limit the inverse mostly has no solution); when the check
+disagrees, the prediction runs again with a march along the screw wherever Newton
+fails (it circles where a contact closes, on the feasible side too), and when the
+check disagrees again (the margin and the range part ways: another equilibrium
+branch, a range that is not an interval), the bisection runs on the range search as
+before, reusing the answers it already has.
 """
 
 from __future__ import annotations
@@ -77,7 +81,8 @@ def largest_tilt(exact: ExactSolver, direction_rad: float, stiffness_N_per_m: fl
                  in_range: Callable[[float], bool], limit_rad: float, iterations: int
                  ) -> float:
     """:func:`bisect_tilt` of ``in_range`` along azimuth ``direction_rad``, probing
-    ``in_range`` at two or three tilts instead of ``iterations + 2``.
+    ``in_range`` at the two tilts the bisection ends between (four where the first
+    prediction misses) instead of ``iterations + 2``.
 
     Parameters
     ----------
@@ -111,8 +116,9 @@ def largest_tilt(exact: ExactSolver, direction_rad: float, stiffness_N_per_m: fl
             known[s] = bool(in_range(s))
         return known[s]
 
-    if not holds(0.0):
-        return math.nan
+    # The bisection asks first whether zero holds; where the prediction ends above
+    # zero, the tilt it checks holding answers that too (the tilts that hold form an
+    # interval from zero, the bisection's own premise).
     # First with Newton alone (a failure counts as infeasible: beyond the limit the
     # inverse mostly has no solution, and the march along the screw that would tell
     # is the costlier part); where that prediction does not check out, with the
@@ -126,6 +132,9 @@ def largest_tilt(exact: ExactSolver, direction_rad: float, stiffness_N_per_m: fl
         if hi is None:  # the margin holds at the limit itself
             if holds(limit_rad):
                 return limit_rad
+        elif lo == 0.0:
+            if not holds(hi):
+                return 0.0 if holds(0.0) else math.nan
         elif holds(lo) and not holds(hi):
             return lo
     return bisect_tilt(holds, limit_rad, iterations)
