@@ -169,32 +169,44 @@ def _predicted_bracket(exact: ExactSolver, direction_rad: float, log_k: float,
     fa, sa = margin(0.0, exact.neutral)
     if sa is None or fa < 0.0:
         return None, None
+    # The far end is taken as infeasible without a solve (a limit beyond the search is
+    # rare, and a solve there the costliest: the replay below checks it).  Illinois on
+    # [a, b] once both ends have a margin: regula falsi that halves the weight of an
+    # end kept twice; before that (the far end has no solution, no margin to
+    # interpolate), the secant through the last two feasible points, extrapolated,
+    # and a bisection step before there are two.
     a, b = 0.0, limit_rad
-    fb, _ = margin(b, sa)
-    if fb >= 0.0:
-        return limit_rad, None
-    # Illinois on [a, b]: regula falsi that halves the weight of an end kept twice;
-    # a bisection step where the far end has no solution (no margin to interpolate).
     h = limit_rad / 2.0 ** iterations
-    wa, wb, side = fa, fb, 0
+    wa, wb, side = fa, -math.inf, 0
+    before: tuple[float, float] | None = None  # the feasible point before a
     for _ in range(_MAX_ILLINOIS_STEPS):
         if b - a <= h:
             break
         c = 0.5 * (a + b)
         if math.isfinite(wb) and wa != wb:
             c = b - wb * (b - a) / (wb - wa)
-            # Keep the step inside, off the ends: a kink of the margin (a change of
-            # the binding constraint) can put the secant's root at an end.
-            c = min(max(c, a + 1e-3 * (b - a)), b - 1e-3 * (b - a))
+        elif before is not None and fa < before[1]:
+            c = a - fa * (a - before[0]) / (fa - before[1])
+        # Keep the step inside, off the ends (a kink of the margin, a change of the
+        # binding constraint, can put the secant's root at an end), and a quarter of
+        # a grid step from them: a step that lands on the right side closes the
+        # bracket instead of creeping up on the root.  An extrapolation that
+        # reaches the far end bisects instead: clamped there, it would creep down
+        # from an end with no solution.
+        off = max(1e-3 * (b - a), 0.25 * h)
+        if not math.isfinite(wb) and c >= b - off:
+            c = 0.5 * (a + b)
+        c = min(max(c, a + off), b - off)
         fc, sc = margin(c, sa)
         if fc >= 0.0:
             assert sc is not None
+            before = (a, fa)
             a, fa, sa, wa = c, fc, sc, fc
             if side == 1:
                 wb *= 0.5
             side = 1
         else:
-            b, fb, wb = c, fc, fc
+            b, wb = c, fc
             if side == -1:
                 wa *= 0.5
             side = -1
@@ -213,4 +225,6 @@ def _predicted_bracket(exact: ExactSolver, direction_rad: float, log_k: float,
                 a, sa, lo = mid, sm, mid
             else:
                 b, hi = mid, mid
+    if hi == limit_rad and margin(limit_rad, sa)[0] >= 0.0:
+        return limit_rad, None
     return lo, hi
