@@ -36,6 +36,7 @@ def main(argv: list[str]) -> int:
     t0, c0 = time.perf_counter(), time.process_time()
     print(f"wristctl compile worker (pid {os.getpid()}): compiling the statics kernel "
           f"into numba's cache, started {time.strftime('%Y-%m-%d %H:%M:%S')}", flush=True)
+    _lower_autogroup()
     from wristctl.paths import default_config_dir
     from wristctl.statics.model import WristModel
 
@@ -46,6 +47,28 @@ def main(argv: list[str]) -> int:
     print(f"done: {time.perf_counter() - t0:.1f} s wall, {time.process_time() - c0:.1f} s "
           "CPU", flush=True)
     return 0
+
+
+def _lower_autogroup() -> None:
+    """Give this process's autogroup the lowest priority too, where Linux has them.
+
+    The worker runs in a session of its own, and with autogroup scheduling (Linux's
+    ``CONFIG_SCHED_AUTOGROUP``, on where ``/proc/sys/kernel/sched_autogroup_enabled``
+    is 1) a session is a group of its own, which the scheduler weighs against the
+    command's group as an equal: a nice value ranks a process only within its group.
+    The group's own nice value is ``/proc/self/autogroup`` (sched(7)); raising it is
+    allowed to any process.  Without autogroups the file is missing and ``nice``
+    alone ranks the worker; the log says which.
+    """
+    path = "/proc/self/autogroup"
+    try:
+        with open(path, "w", encoding="ascii") as fh:
+            fh.write("19")
+    except OSError as exc:
+        print(f"autogroup priority left as it is ({path}: {exc.strerror or exc}); "
+              "the process runs at nice 19", flush=True)
+        return
+    print("autogroup nice 19 (the command's session keeps the processor)", flush=True)
 
 
 if __name__ == "__main__":
