@@ -497,12 +497,13 @@ def limit_finder(model: WristModel,
     order of queries.
 
     Results are kept per (azimuth, stiffness) for the process and, with ``cache_dir``,
-    on disk as ``limit-tilt-<key>.json`` (a search is ~0.1-1 s of exact solves; a
-    scene's run repeats the same few): the key hashes the configuration content, the
-    motor limits, the query (computed floats as whole multiples of 1e-12 rad and
-    1e-9 N/m, so another CPU's last bits give the same key), the search's settings and
-    the source of the statics and kinematics that compute the answer, so a changed
-    model or solver never reads an old answer.
+    on disk as ``limit-tilt-<key>.json`` (a search is a few hundred exact solves,
+    tenths of a second on the numpy reference; a scene's run repeats the same few):
+    the key hashes the configuration content, the motor limits, the query (computed
+    floats as whole multiples of 1e-12 rad and 1e-9 N/m, so another CPU's last bits
+    give the same key), the search's settings and the source of the statics and
+    kinematics that compute the answer, so a changed model or solver never reads an
+    old answer.
     """
     from wristctl.kinematics import InverseKinematics
 

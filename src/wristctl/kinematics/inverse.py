@@ -430,10 +430,10 @@ class InverseKinematics:
         assuming the reachable tilts along a ray form an interval from zero.  Returns
         NaN when the stiffness is not reachable even at zero tilt.
 
-        With ``method="exact"`` and a stiffness in N/m, most of the bisection's
-        probes are answered by the margin of the exact inverse along the ray and the
-        two it ends between by the stiffness range (:mod:`.tilt_limit`): the same
-        answer for a few percent of the range searches.
+        With ``method="exact"`` and a stiffness in N/m, the bisection's probes are
+        answered by the margin of the exact inverse along the ray and only the two it
+        ends between by the stiffness range (:mod:`.tilt_limit`): the same answer
+        with two range searches instead of ``iterations + 2``.
         """
         st = as_stiffness_target(stiffness, level)
         u = np.array([math.cos(direction_rad), math.sin(direction_rad)])
