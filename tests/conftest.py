@@ -18,6 +18,7 @@ import pytest
 
 from wristctl.canbus import odrive
 from wristctl.canbus.odrive import AxisError, AxisState, Command, commands, feedback, layout, sdo
+from wristctl.clock import SimClock
 
 BusFactory = Callable[..., can.BusABC]
 
@@ -229,6 +230,22 @@ class FakeClock:
 
     def advance(self, dt: float) -> None:
         self.t += dt
+
+
+class StallingClock(SimClock):
+    """A simulated clock judged like a real one (``simulated`` False: the tick's
+    compute counts) that stalls once: the wait for the first deadline after ``at_s``
+    returns ``stall_s`` late, as a preempted process does."""
+
+    def __init__(self, at_s: float, stall_s: float) -> None:
+        super().__init__()
+        self.simulated = False
+        self._at, self._stall = at_s, stall_s
+
+    def sleep_until(self, deadline: float) -> None:
+        if self._stall and deadline >= self._at:
+            deadline, self._stall = deadline + self._stall, 0.0
+        super().sleep_until(deadline)
 
 
 class PumpClock:

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import StallingClock
 from wristctl.calibration.landmarks import (
     BALANCED_IQ,
     ZERO_TILT,
@@ -39,7 +40,6 @@ from wristctl.calibration.settings import ZeroSettings, load_zero_settings
 from wristctl.calibration.zero import open_homing, zero_session
 from wristctl.canbus.odrive import AxisState, Command, ProcedureResult
 from wristctl.canbus.odrive.commands import decode_set_input_pos
-from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.config.wrist import load_wrist_config
 from wristctl.errors import CalibrationError, ConfigError, Interrupted
@@ -310,26 +310,11 @@ def test_a_stop_during_a_ramp_brakes_within_the_stop_limits(tmp_path: Path) -> N
     assert resting[-1] - resting[0] >= s.hold_s - 1.5 / s.rate_hz  # then the hold
 
 
-class _StallOnce(SimClock):
-    """A simulated clock judged like a real one whose wait for the first deadline after
-    ``at_s`` returns ``stall_s`` late (a preempted process)."""
-
-    def __init__(self, at_s: float, stall_s: float) -> None:
-        super().__init__()
-        self.simulated = False
-        self._at, self._stall = at_s, stall_s
-
-    def sleep_until(self, deadline: float) -> None:
-        if self._stall and deadline >= self._at:
-            deadline, self._stall = deadline + self._stall, 0.0
-        super().sleep_until(deadline)
-
-
 @pytest.mark.parametrize("stall_s", [0.035, 0.15])
 def test_homing_keeps_the_controllers_timing_rules(tmp_path: Path, stall_s: float) -> None:
     """A stall skips the cycles it missed (no burst of late setpoints); one longer than
     ``max_stall_s`` ends the homing in a controlled stop naming it."""
-    clock = _StallOnce(at_s=1.0, stall_s=stall_s)
+    clock = StallingClock(at_s=1.0, stall_s=stall_s)
     keep = Wrist()
     settings = _settings()
     if stall_s > settings.max_stall_s:

@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from tests.recording_contract import axis_states_sent
 
+from conftest import StallingClock
 from wristctl.canbus.driver import LoopRateError
 from wristctl.canbus.odrive import AxisState
 from wristctl.canbus.stream import check_loop_rate, loop_rate_range
 from wristctl.cli import main
-from wristctl.clock import SimClock
 from wristctl.config.motors import load_motors_config
 from wristctl.control.timing import DurationHistogram
 from wristctl.outputs import check_output_file, check_record_dir, partial_reason
@@ -346,26 +346,10 @@ def test_an_interrupted_homing_stops_disarms_and_raises_interrupted(tmp_path) ->
 # ------------------------------------------------------------------ stalls
 
 
-class _StallingClock(SimClock):
-    """A simulated clock judged like a real one (``simulated`` False: the tick's
-    compute counts) that stalls once: the wait for the first deadline after ``at_s``
-    returns ``stall_s`` late, as a preempted process does."""
-
-    def __init__(self, at_s: float, stall_s: float) -> None:
-        super().__init__()
-        self.simulated = False
-        self._at, self._stall = at_s, stall_s
-
-    def sleep_until(self, deadline: float) -> None:
-        if self._stall and deadline >= self._at:
-            deadline, self._stall = deadline + self._stall, 0.0
-        super().sleep_until(deadline)
-
-
 @pytest.mark.parametrize(("stall_s", "faults"), [(0.0405, False), (0.15, True)])
 def test_a_stall_skips_the_cycles_it_missed_and_only_a_long_one_is_a_fault(
         stall_s, faults, stiffen, tmp_path) -> None:
-    clock = _StallingClock(at_s=3.0, stall_s=stall_s)
+    clock = StallingClock(at_s=3.0, stall_s=stall_s)
     summary = run_scene("stiffen", prepared=stiffen, clock=clock, record_dir=tmp_path)
     assert summary["stalls"] >= 1
     assert summary["skipped_cycles"] >= round(stall_s * 500) - 1  # no burst of late commands
