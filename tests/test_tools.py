@@ -205,9 +205,9 @@ def test_bench_hil(tmp_path: Path, scenes: dict[str, str]) -> None:
     bh = load_tool("bench_hil")
     out = tmp_path / "hil.json"
     assert bh.main(["--scene", scenes["motor"], "--rates", "200", "--setups", "baseline",
-                    "slcan", "--out", str(out)]) == 0
+                    "slcan", "--no-fifo", "--out", str(out)]) == 0
     rows = _load(out)["rows"]
-    assert [r["setup"] for r in rows][:2] == ["in process (baseline)", "slcan (pty)"]
+    assert [r["setup"] for r in rows] == ["in process (baseline)", "slcan (pty)"]
     for r in rows:
         assert r["rate_hz"] == 200 and r["ticks"] > 0 and r["faults"] == [], r
         assert r["tracking_max_at_dwell_deg"] is not None

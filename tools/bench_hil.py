@@ -22,7 +22,7 @@ machine's load average before and after (the build machine is shared: read the
 numbers with it).  Prints a table and writes JSON.
 
 Usage: ``python tools/bench_hil.py [--scene square] [--rates 500 1000] [--out FILE]
-[--setups baseline udp_multicast slcan]``
+[--setups baseline udp_multicast slcan] [--no-fifo]``
 """
 
 from __future__ import annotations
@@ -157,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="bench-results/hil.json", help="JSON output file")
     ap.add_argument("--setups", nargs="+", choices=SETUPS, default=list(SETUPS),
                     help="which set-ups to run (default: all)")
+    ap.add_argument("--no-fifo", action="store_true",
+                    help="leave out the SCHED_FIFO runs (default: run them where permitted)")
     ap.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -182,13 +184,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"no udp_multicast runs: {reason}", file=sys.stderr)
     else:
         rows += _cross_process(prefix, args.scene, args.rates, fifo=False)
-        if _fifo_permitted(prefix):
+        if args.no_fifo:
+            pass
+        elif _fifo_permitted(prefix):
             rows += _cross_process(prefix, args.scene, args.rates, fifo=True)
         else:
             print("chrt -f is not permitted here: no SCHED_FIFO runs", file=sys.stderr)
     if "slcan" in args.setups:
         rows += _slcan(args.scene, args.rates, fifo=False)
-        if _fifo_permitted([]):
+        if args.no_fifo:
+            pass
+        elif _fifo_permitted([]):
             rows += _slcan(args.scene, args.rates, fifo=True)
         else:
             print("chrt -f is not permitted here: no SCHED_FIFO slcan runs", file=sys.stderr)
