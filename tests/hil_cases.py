@@ -202,6 +202,27 @@ UDP_FAULTS = [pytest.param(*f, id=f[0], marks=[] if f[1] == "drive error" else
                            [pytest.mark.slow]) for f in FAULTS]
 
 
+def assert_drive_fault_reported(faults: list[dict], fault: str, kind: str, who: str) -> None:
+    """The run reported the injected drive fault as the in-process campaign does.
+
+    On the real clock a drive gone quiet (silenced, or rebooting for 0.5 s) is seen by
+    whichever detector fires first, as when the sim is killed: stale feedback after
+    0.1 s, or the following error of that drive, whose frozen feedback the moving
+    setpoint leaves behind (0.15 rad at 2 rad/s: 0.075 s).  A drive that disarms on an
+    error races its following error against its next heartbeat (10 Hz) the same way;
+    the drive error is then reported during the controlled stop.
+    """
+    motor = fault.rsplit(":", 1)[-1]
+    detail = faults[0]["detail"]
+    following = re.fullmatch(rf"following error of {motor}: 0\.1\d* exceeds 0\.15 "
+                             r"\(joint units\)", detail)
+    if kind == "stale feedback":
+        assert ("stale feedback" in detail and who in detail) or following, faults
+    else:
+        assert (kind in detail and who in detail) or following, faults
+        assert any(kind in f["detail"] and who in f["detail"] for f in faults), faults
+
+
 @pytest.mark.parametrize(("fault", "kind", "who"), UDP_FAULTS)
 def test_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: str, who: str,
                                                        sim_factory, tmp_path: Path) -> None:
@@ -210,8 +231,7 @@ def test_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: str, wh
     log = sim.stop()
     assert "injected" in log
     assert rc == 1 and summary["final_state"] == "FAULT"
-    first = summary["faults"][0]
-    assert kind in first["detail"] and who in first["detail"], first
+    assert_drive_fault_reported(summary["faults"], fault, kind, who)
     # As in process: a controlled stop (decelerate, hold, disable), then FAULT.
     assert summary["transitions"][-1]["new"] == "FAULT"
     assert "STOPPING" in [t["new"] for t in summary["transitions"]]
@@ -486,16 +506,7 @@ def test_slcan_drive_faults_end_in_the_in_process_safe_state(fault: str, kind: s
     log = sim.stop()
     assert "injected" in log
     assert rc == 1 and summary["final_state"] == "FAULT"
-    detail = summary["faults"][0]["detail"]
-    if kind == "stale feedback":
-        # A drive gone quiet (silenced, or rebooting for 0.5 s) is seen by whichever
-        # detector fires first on the real clock, as when the sim is killed: stale
-        # feedback after 0.1 s, or the following error of that drive, whose frozen
-        # feedback the moving setpoint leaves behind (0.15 rad at 2 rad/s: 0.075 s).
-        assert ("stale feedback" in detail and who in detail) or re.fullmatch(
-            rf"following error of {who}: 0\.1\d* exceeds 0\.15 \(joint units\)", detail), detail
-    else:
-        assert kind in detail and who in detail, detail
+    assert_drive_fault_reported(summary["faults"], fault, kind, who)
     assert summary["transitions"][-1]["new"] == "FAULT"
     assert "STOPPING" in [t["new"] for t in summary["transitions"]]
 

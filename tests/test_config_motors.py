@@ -91,6 +91,9 @@ def test_yaml_exponent_without_sign_is_a_string_and_is_rejected(tmp_path: Path):
          "motors[0].cyclic_rates_hz.encoder_estimates", "> 0 Hz"),
         ({"cyclic_rates_hz": {"temperature": 1.0}}, "motors[0].cyclic_rates_hz.temperature",
          "unknown key"),
+        ({"cyclic_rates_hz": {"heartbeat": 4.0, "encoder_estimates": 200.0},
+          "watchdog_timeout_s": 0.2}, "motors[0].watchdog_timeout_s",
+         "expires before the heartbeat that confirms closed loop"),
     ],
 )
 def test_motor_errors(changes, key, message):

@@ -155,6 +155,37 @@ def test_drive_faults_end_in_a_controlled_stop_with_the_recording_intact(
     _assert_complete_recording(tmp_path, summary)
 
 
+@pytest.mark.parametrize("after_s", [2.0, 3.0, 4.0, 5.0])
+def test_a_drive_error_behind_a_following_error_is_reported_too(after_s, tmp_path) -> None:
+    """A drive that disarms under a moving setpoint shows a following error about as
+    soon as its next heartbeat reports the error; whichever check trips first, the run
+    reports the drive error once, naming the drive and its error bits.  Heartbeats at
+    1 Hz (the watchdog and the enable wait lengthened to match) make the following
+    error come first at some of these times, the drive error at others."""
+    import yaml
+
+    from wristctl.paths import default_config_dir
+
+    motors = yaml.safe_load((default_config_dir() / "motors.yaml").read_text())
+    motors["enable"]["timeout_s"] = 3.0
+    for m in motors["motors"]:
+        m["cyclic_rates_hz"]["heartbeat"] = 1.0
+        m["watchdog_timeout_s"] = 2.0
+    path = tmp_path / "motors.yaml"
+    path.write_text(yaml.safe_dump(motors))
+    prepared = prepare("diagonal", motors_path=path)
+    with open_scene("diagonal", prepared=prepared) as run:
+        c, w = run.controller, run.rig.wrist
+        c.clock.call_at(c.clock.now() + after_s, lambda: w.raise_error("M1"))
+        summary = run.run(handle_signals=False)
+    assert summary["final_state"] == "FAULT"
+    faults = summary["faults"]
+    assert "M1" in faults[0]["detail"]
+    named = [f for f in faults if "drive error" in f["detail"] and "M1: DRV_FAULT" in f["detail"]]
+    assert len(named) == 1, faults
+    assert all(f["t_s"] >= faults[0]["t_s"] for f in faults)
+
+
 def test_failing_sends_end_in_an_emergency_stop_with_the_recording_intact(prepared,
                                                                           tmp_path) -> None:
     # The built-in virtual wrist with a fault-injecting bus on the host's end.

@@ -421,6 +421,16 @@ def _parse_motor(value: Any, w: Where, mit_models: Mapping[str, MitRanges]) -> M
         watchdog_timeout_s=as_float(spec.get("watchdog_timeout_s", 0.0),
                                     w.key("watchdog_timeout_s"), low=0.0, high=60.0),
     )
+    heartbeat_hz = cyclic.get("heartbeat", 0.0)
+    if motor.watchdog_timeout_s > 0.0 and heartbeat_hz > 0.0 \
+            and 1.0 / heartbeat_hz >= motor.watchdog_timeout_s:
+        # Entering closed loop starts the drive's watchdog; the host streams only once
+        # a heartbeat has confirmed closed loop, which can take a heartbeat period.
+        raise w.key("watchdog_timeout_s").error(
+            f"{motor.watchdog_timeout_s:g} s expires before the heartbeat that confirms "
+            f"closed loop can arrive (every {1.0 / heartbeat_hz:g} s at cyclic_rates_hz."
+            f"heartbeat {heartbeat_hz:g} Hz): make the heartbeat period shorter than the "
+            "watchdog timeout")
     if protocol == "mit":
         motor = _with_mit(motor, spec, w, mit_models)
     return motor

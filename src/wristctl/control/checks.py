@@ -116,11 +116,12 @@ class FeedbackCheck:
         self.seen, self.positions = seen, fb
         return fb
 
-    def record_only(self, now: float) -> None:
+    def record_only(self, now: float) -> tuple[str, ...]:
         """Fill the arrays without checking (a stop never raises on its feedback); the
-        next check checks them again."""
-        self.driver.feedback_into(self.fb, self.fbv, self.iq, now)
+        next check checks them again.  Returns the motors reporting a drive error."""
+        faulted = self.driver.feedback_into(self.fb, self.fbv, self.iq, now)[1]
         self.seen = -1
+        return faulted
 
 
 class FollowingCheck(FeedbackCheck):

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver, ShutdownReport
 from wristctl.clock import Clock
-from wristctl.control.checks import FollowingCheck, LimitCheck, SafetyFault
+from wristctl.control.checks import FollowingCheck, LimitCheck, SafetyFault, first_errors
 from wristctl.control.plan import SafetyLimits, Segment
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.realtime import CollectorPause
@@ -144,6 +144,7 @@ class Controller:
         self.state = State.DISCONNECTED
         self.transitions: list[Transition] = []
         self.faults: list[dict[str, Any]] = []
+        self._reported_drive_errors: set[str] = set()  # by the stop's feedback, or first
         self.stats = st = RunStats()
         self._stop_reason: str | None = None
         self._stop_requests = 0  # every request counts: one during the final hold ends it
@@ -354,7 +355,8 @@ class Controller:
             try:
                 done = self._tick(segment)
             except SafetyFault as exc:
-                self._controlled_stop(str(exc), fault=True, during=segment)
+                self._controlled_stop(str(exc), fault=True, during=segment,
+                                      known=exc.motors if exc.check == "drive error" else ())
                 return False
             except CommunicationError as exc:
                 self._record_fault("communication", str(exc))
@@ -461,13 +463,20 @@ class Controller:
                             "state": self.state.name})
 
     def _controlled_stop(self, reason: str, *, fault: bool, kind: str = "safety",
-                         during: TickSegment | None = None) -> None:
+                         during: TickSegment | None = None,
+                         known: tuple[str, ...] = ()) -> None:
         """Follow a :class:`~wristctl.control.segments.Stop` from the last command that
         was checked and sent (the one that tripped a check never left), then disable.
 
         ``during`` is the segment the stop interrupts (None: the scene is complete).  A
         stop request that arrives during the stop (after the one that began it, if
         any) ends the hold at once: the drives are disabled as soon as they rest.
+
+        A drive error that a heartbeat reports during the stop is a fault of its own
+        (``known``: the motors whose drive error began it): the check that tripped
+        first need not be the cause.  A drive that disarms under a moving setpoint
+        shows a following error within about as long as its next heartbeat takes
+        (100 ms at 10 Hz), so either can come first on any rig.
         """
         if fault:
             self._record_fault(kind, reason)
@@ -477,6 +486,7 @@ class Controller:
         self._spv[:] = self._sent_spv
         stop = Stop.of(self.settings, self.rate_hz, dwell=during is not None and during.dwell)
         stop.start(self._k, self._sp, self._spv)
+        self._reported_drive_errors = set(known)
         t_fault = self.clock.now()
         try:
             while True:
@@ -492,7 +502,10 @@ class Controller:
             self._emergency(str(exc))
             return
         self._shut_down(estop=False)
-        self.stop_time_s = self.clock.now() - t_fault
+        now = self.clock.now()
+        self._report_drive_errors([n for n in self.driver.names
+                                   if self.driver.state(n, now).faulted], now, "while disabling")
+        self.stop_time_s = now - t_fault
         self._transition(State.FAULT if fault else State.READY,
                          f"stopped and disabled ({reason})")
 
@@ -505,11 +518,21 @@ class Controller:
         held = stop.step(self._k)
         self._sp[:] = stop.position
         self._spv[:] = stop.velocity
-        self._feedback.record_only(now)
+        faulted = self._feedback.record_only(now)
+        if faulted:
+            self._report_drive_errors(faulted, now, "during the controlled stop")
         clipped = np.clip(self._sp, self.motor_ranges[:, 0], self.motor_ranges[:, 1])
         self.driver.send_setpoints(clipped, self._spv)
         self._tel.record(self._t0, now, int(self.state), False, stop.index, stop.dwell)
         return held
+
+    def _report_drive_errors(self, faulted: Iterable[str], now: float, when: str) -> None:
+        """Record a fault for each drive in ``faulted`` whose error is not reported yet."""
+        new = [n for n in faulted if n not in self._reported_drive_errors]
+        if new:
+            self._reported_drive_errors.update(new)
+            texts = [f"{n}: {first_errors(self.driver.state(n, now).error_text)}" for n in new]
+            self._record_fault("drive error", f"drive error {when}: {'; '.join(texts)}")
 
     def _emergency(self, reason: str) -> None:
         """The bus cannot carry a controlled stop: e-stop what can be reached."""
