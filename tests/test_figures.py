@@ -111,3 +111,39 @@ def test_run_json_plot_keeps_stdout_pure_json(tmp_path, capsys) -> None:
     captured = capsys.readouterr()
     assert json.loads(captured.out)["scene"] == "stiffen"
     assert f"wrote {tmp_path / 'rec' / 'displacement.png'}" in captured.err
+
+
+def test_equilibrium_drawing_outlines_the_plates_and_their_openings() -> None:
+    """Every plate face is outlined, and a plate with a through-opening has its rim
+    drawn (dotted) on both faces, at the opening's radius about the plate's axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    from wristctl.figures.equilibrium import draw_equilibrium
+    from wristctl.statics import WristModel
+
+    model = WristModel.from_config()
+    eq = model.equilibrium(np.full(4, 0.030))
+    ax = plt.figure().add_subplot(projection="3d")
+    draw_equilibrium(ax, eq)
+    plates = model.config.contact.plates
+    opened = [p for p in plates if p.opening_diameter_m > 0.0]
+    assert opened, "the default wrist.yaml has through-openings"
+    rims = [ln for ln in ax.get_lines() if ln.get_linestyle() == ":"]
+    assert len(rims) == 2 * len(opened)
+    geom = model.geometry
+    for plate, pair in zip(opened, (rims[i:i + 2] for i in range(0, len(rims), 2)),
+                           strict=True):
+        if plate.body in geom.free_bodies:
+            i = geom.free_bodies.index(plate.body)
+            r, R = eq.positions[i], eq.rotations[i]
+        else:
+            r, R = np.zeros(3), np.eye(3)
+        for line in pair:
+            x, y, z = (np.asarray(v) for v in line.get_data_3d())
+            local = (np.column_stack((x, y, z)) * 1e-3 - r) @ R  # the plate's frame
+            assert np.allclose(np.hypot(local[:, 0], local[:, 1]),
+                               0.5 * plate.opening_diameter_m, rtol=1e-9, atol=1e-9)
+    plt.close("all")

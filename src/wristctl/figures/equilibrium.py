@@ -16,8 +16,9 @@ def draw_equilibrium(ax: Any, eq: EquilibriumResult, *, title: str | None = None
     """Draw ``eq`` into a 3D axes (mm); returns the ScalarMappable of the tension colours.
 
     Tendons are solid lines, springs dashed, both coloured by tension (slack grey);
-    the plate outlines and the carpal's end outlines are drawn from the contact shapes
-    when the configuration has them; contact points that carry load are red crosses.
+    the plate outlines (a through-opening's rim dotted) and the carpal's end outlines
+    are drawn from the contact shapes when the configuration has them; contact points
+    that carry load are red crosses.
     """
     from matplotlib.cm import ScalarMappable
     from matplotlib.colors import Normalize
@@ -72,6 +73,11 @@ def _draw_outlines(ax: Any, eq: EquilibriumResult) -> None:
             w = (r + p @ R.T) * 1e3
             w = np.vstack((w, w[:1]))
             ax.plot(w[:, 0], w[:, 1], w[:, 2], color="0.35", lw=1.0)
+            if plate.opening_diameter_m > 0.0:  # a through-opening: its rim on each face
+                p = section_points("round", plate.opening_diameter_m, z, 48)
+                w = (r + p @ R.T) * 1e3
+                w = np.vstack((w, w[:1]))
+                ax.plot(w[:, 0], w[:, 1], w[:, 2], color="0.35", lw=0.8, ls=":")
     c = spec.carpal
     r, R = pose(c.body)
     for z in (-0.5 * c.height_m, 0.5 * c.height_m):
