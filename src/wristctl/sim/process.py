@@ -111,16 +111,20 @@ class SimProcess:
                            f"{''.join(self.lines)}{self._partial}")
 
     def stop(self, timeout_s: float = 15.0) -> str:
-        """SIGTERM, wait at most ``timeout_s``, SIGKILL if still running; return stderr."""
+        """SIGTERM, wait at most ``timeout_s``, SIGKILL if still running; return stderr
+        (ending in a line that says so when the process had to be killed)."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
+        killed = ""
         try:
             _out, err = self.proc.communicate(timeout=timeout_s)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             _out, err = self.proc.communicate(timeout=timeout_s)
+            killed = (f"[SimProcess: killed; wristctl sim did not exit within {timeout_s:g} s "
+                      "of SIGTERM]\n")
         self._sel.close()
-        return "".join(self.lines) + self._partial + (err or "")
+        return "".join(self.lines) + self._partial + (err or "") + killed
 
     def kill(self) -> None:
         """SIGKILL now (a lost bus) and reap the process."""
