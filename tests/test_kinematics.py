@@ -246,6 +246,27 @@ def test_constraints_are_named_by_the_enum(ik: InverseKinematics) -> None:
     assert [str(k) for k in ik.actuation.motor_kinds] == ["capstan", "capstan", "screw"]
 
 
+@pytest.mark.parametrize("tilt_rad", [(0.0, 0.0), (0.3, 0.0), (-0.2, 0.25), (0.1, -0.35)])
+def test_range_bounds_lie_on_the_constraint_that_binds(ik: InverseKinematics,
+                                                       tilt_rad: tuple[float, float]) -> None:
+    """Each bound of the screw range is a feasible state within the search's 1e-10 m
+    of an infeasible one: a probe 3e-10 m further out violates the binding constraint
+    (a closing contact, a slack tendon), whichever way the search got there."""
+    ex = ik.exact
+    tilt = np.array(tilt_rad)
+    found = ex.search_range(tilt)
+    assert not found.range.empty
+    j = ex._screw[0]
+    for state, outward, binding in ((found.low, -1.0, found.range.binding_min),
+                                    (found.high, 1.0, found.range.binding_max)):
+        assert state is not None and ex.score(state) >= 0.0
+        if str(binding).startswith("motor range"):
+            continue  # the window's end, not a constraint
+        beyond = ex.solve_tilt(tilt, float(state.motors[j]) + outward * 3e-10, state)
+        assert ex.score(beyond) < 0.0, (binding, ex.margins(beyond))
+        assert ex.binding(beyond) == binding
+
+
 def test_maximum_tension(tmp_path) -> None:
     overlay = tmp_path / "low_tension.yaml"
     # The default's tendons carry a few newtons; 3 N binds before the contact does.

@@ -343,7 +343,12 @@ class RangeSearching:
         the penetration of the contact's penalty, which hardly moves, so the step is
         the secant through the last two feasible points (bisection until there are
         two), and once it moves less than the tolerance a probe just past the
-        feasible point closes the bracket.
+        feasible point closes the bracket.  A secant step that lands just beyond the
+        contact (it lands close to the root: the gap is nearly linear in the screw) is
+        followed by a probe a hundredth of the bracket back inside (at least 0.9 of
+        the tolerance), not at its middle: the next secant then extrapolates from a
+        feasible point close to the root, and the bracket shrinks a hundredfold per
+        pair of probes instead of halving.
         """
         j = self._screw[0]
         tol = 1e-10
@@ -353,11 +358,13 @@ class RangeSearching:
         wa, wb = fa, fb  # Illinois weights
         prev: tuple[float, float] | None = None  # the feasible point before a
         side = 0
+        overshot = False  # the last probe was a secant step that landed past the contact
         for _ in range(60):
             if abs(b - a) <= tol:
                 break
             c = math.nan
             from_state = sa
+            secant = False
             if near is not None:
                 c = float(near.motors[j]) if guess is None else guess
                 if not min(a, b) < c < max(a, b):
@@ -365,17 +372,21 @@ class RangeSearching:
                 from_state, near = near, None
             elif not kink:
                 c = b - wb * (b - a) / (wb - wa) if wb != wa else c
+            elif overshot:
+                c = b + math.copysign(max(0.9 * tol, 0.01 * abs(a - b)), a - b)
             elif prev is not None and fa != prev[1]:
                 c = a - fa * (a - prev[0]) / (fa - prev[1])
                 if abs(c - a) < 0.5 * tol:
                     c = a + math.copysign(0.9 * tol, b - a)
+                secant = True
             if not min(a, b) < c < max(a, b):
-                c = 0.5 * (a + b)
+                c, secant = 0.5 * (a + b), False
             try:
                 sc = self.solve_tilt(tilt, c, from_state)
                 fc, kc = self._score_kink(sc)
             except NoSolution:
                 sc, fc, kc = None, -1.0, False
+            overshot = secant and fc < 0.0 and kc
             if fc >= 0.0:
                 assert sc is not None
                 prev = (a, fa)
