@@ -9,6 +9,7 @@ by how much; the controller answers it with a controlled stop.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,6 +80,7 @@ class FeedbackCheck:
         # (-1: never, or unchecked), and their positions as floats.
         self.seen = -1
         self.positions: list[float] = []
+        self._reported: set[str] = set()  # drives whose error is reported as a fault
 
     def fresh(self, now: float) -> list[float]:
         """Fill the arrays and check the feedback at ``now`` [s, clock]; returns the
@@ -116,12 +118,36 @@ class FeedbackCheck:
         self.seen, self.positions = seen, fb
         return fb
 
-    def record_only(self, now: float) -> tuple[str, ...]:
+    def record_only(self, now: float) -> str | None:
         """Fill the arrays without checking (a stop never raises on its feedback); the
-        next check checks them again.  Returns the motors reporting a drive error."""
+        next check checks them again.  Returns :meth:`new_drive_errors` of the drives
+        reporting an error."""
         faulted = self.driver.feedback_into(self.fb, self.fbv, self.iq, now)[1]
         self.seen = -1
-        return faulted
+        return self.new_drive_errors(now, faulted) if faulted else None
+
+    def reported(self, motors: Iterable[str]) -> None:
+        """Count the errors of ``motors`` as reported (a drive-error fault named them)."""
+        self._reported.update(motors)
+
+    def new_drive_errors(self, now: float, faulted: Iterable[str] | None = None) -> str | None:
+        """The errors of the drives in ``faulted`` (default: every drive reporting one
+        at ``now`` [s, clock]) not reported before, as ``"M1: DRV_FAULT (…)"``, each
+        drive once; None when there are none.
+
+        After a check trips, a drive error is news for the controlled stop: a drive
+        that disarms under a moving setpoint shows a following error about as soon as
+        its next heartbeat (100 ms at 10 Hz) reports the error, so either can come
+        first on any rig, and the check that tripped first need not be the cause.
+        """
+        d = self.driver
+        if faulted is None:
+            faulted = [n for n in d.names if d.state(n, now).faulted]
+        new = [n for n in faulted if n not in self._reported]
+        if not new:
+            return None
+        self._reported.update(new)
+        return "; ".join(f"{n}: {first_errors(d.state(n, now).error_text)}" for n in new)
 
 
 class FollowingCheck(FeedbackCheck):

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from wristctl.canbus.driver import MotorDriver, ShutdownReport
 from wristctl.clock import Clock
-from wristctl.control.checks import FollowingCheck, LimitCheck, SafetyFault, first_errors
+from wristctl.control.checks import FollowingCheck, LimitCheck, SafetyFault
 from wristctl.control.plan import SafetyLimits, Segment
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.realtime import CollectorPause
@@ -144,7 +144,6 @@ class Controller:
         self.state = State.DISCONNECTED
         self.transitions: list[Transition] = []
         self.faults: list[dict[str, Any]] = []
-        self._reported_drive_errors: set[str] = set()  # by the stop's feedback, or first
         self.stats = st = RunStats()
         self._stop_reason: str | None = None
         self._stop_requests = 0  # every request counts: one during the final hold ends it
@@ -158,8 +157,7 @@ class Controller:
         self.stop_time_s: float | None = None
         self.shutdown: ShutdownReport | None = None  # how the drives confirmed the end
         self.summary: dict[str, Any] | None = None  # written at the end, also on a raise
-        self._t0 = 0.0
-        self._t_start = 0.0  # clock time of tick 0 of the motion
+        self._t0 = self._t_start = 0.0  # clock times of the run's start and motion's tick 0
         self._k = 0  # ticks since _t_start
         self._times_row = np.full(len(TIMES), np.nan)  # the running tick's durations
         self._limits = LimitCheck(driver.names, self.motor_ranges, predictor, safety)
@@ -176,8 +174,7 @@ class Controller:
 
     @property
     def _sp_sent(self) -> FloatArray:
-        """The last setpoint that passed every check and left [joint units], as an array
-        (a copy; :mod:`wristctl.testing.longrun` reads it)."""
+        """The last setpoint sent [joint units], a copy (:mod:`wristctl.testing.longrun`)."""
         return np.array(self._sent_sp)
 
     # ----------------------------------------------------------------- control
@@ -207,16 +204,14 @@ class Controller:
     def run(self) -> dict[str, Any]:
         """Enable, run the scene, stop; returns the summary (also in ``summary.json``).
 
-        Everything that can be checked before enabling is checked first (the loop
-        rate against the bus load and the drives' watchdogs), so a refused run sends
-        no frame.  A fault during motion does not raise: it ends in a controlled stop
-        (or an e-stop when the bus itself failed) and the summary lists it.  A failure
-        while enabling disables every drive and raises after the recording is closed.
-        A stop request (:meth:`request_stop`) is honoured in every wait, enabling
-        included; the summary then carries ``interrupted``.
-
-        The loop rate was checked against the bus and the drives' watchdogs when the
-        scene was prepared (:func:`wristctl.session.prepare`).
+        What can be checked before enabling was checked when the scene was prepared
+        (:func:`wristctl.session.prepare`: the loop rate against the bus load and the
+        drives' watchdogs), so a refused run sends no frame.  A fault during motion
+        does not raise: it ends in a controlled stop (or an e-stop when the bus itself
+        failed) and the summary lists it.  A failure while enabling disables every
+        drive and raises after the recording is closed.  A stop request
+        (:meth:`request_stop`) is honoured in every wait, enabling included; the
+        summary then carries ``interrupted``.
 
         Raises
         ------
@@ -292,8 +287,7 @@ class Controller:
     def _shut_down(self, *, estop: bool) -> None:
         """IDLE (or e-stop) every drive and wait, bounded, for each to confirm; a drive
         that does not confirm after a retry and an e-stop is a fault naming it."""
-        report = self.driver.shut_down(self.dt, estop=estop)
-        self.shutdown = report
+        report = self.shutdown = self.driver.shut_down(self.dt, estop=estop)
         for err in report.errors:
             self._record_fault("communication", f"while disabling: {err}")
         if report.unconfirmed:
@@ -355,8 +349,8 @@ class Controller:
             try:
                 done = self._tick(segment)
             except SafetyFault as exc:
-                self._controlled_stop(str(exc), fault=True, during=segment,
-                                      known=exc.motors if exc.check == "drive error" else ())
+                self._feedback.reported(exc.motors if exc.check == "drive error" else ())
+                self._controlled_stop(str(exc), fault=True, during=segment)
                 return False
             except CommunicationError as exc:
                 self._record_fault("communication", str(exc))
@@ -459,24 +453,18 @@ class Controller:
 
     # ------------------------------------------------------------------ stop
     def _record_fault(self, kind: str, detail: str) -> None:
-        self.faults.append({"t_s": self._now(), "kind": kind, "detail": detail,
-                            "state": self.state.name})
+        self.faults.append(dict(t_s=self._now(), kind=kind, detail=detail, state=self.state.name))
 
     def _controlled_stop(self, reason: str, *, fault: bool, kind: str = "safety",
-                         during: TickSegment | None = None,
-                         known: tuple[str, ...] = ()) -> None:
+                         during: TickSegment | None = None) -> None:
         """Follow a :class:`~wristctl.control.segments.Stop` from the last command that
         was checked and sent (the one that tripped a check never left), then disable.
 
         ``during`` is the segment the stop interrupts (None: the scene is complete).  A
         stop request that arrives during the stop (after the one that began it, if
-        any) ends the hold at once: the drives are disabled as soon as they rest.
-
-        A drive error that a heartbeat reports during the stop is a fault of its own
-        (``known``: the motors whose drive error began it): the check that tripped
-        first need not be the cause.  A drive that disarms under a moving setpoint
-        shows a following error within about as long as its next heartbeat takes
-        (100 ms at 10 Hz), so either can come first on any rig.
+        any) ends the hold at once: the drives are disabled as soon as they rest.  A
+        drive error first reported during the stop or the disabling is a fault too
+        (:meth:`~wristctl.control.checks.FeedbackCheck.new_drive_errors`).
         """
         if fault:
             self._record_fault(kind, reason)
@@ -486,7 +474,6 @@ class Controller:
         self._spv[:] = self._sent_spv
         stop = Stop.of(self.settings, self.rate_hz, dwell=during is not None and during.dwell)
         stop.start(self._k, self._sp, self._spv)
-        self._reported_drive_errors = set(known)
         t_fault = self.clock.now()
         try:
             while True:
@@ -503,8 +490,8 @@ class Controller:
             return
         self._shut_down(estop=False)
         now = self.clock.now()
-        self._report_drive_errors([n for n in self.driver.names
-                                   if self.driver.state(n, now).faulted], now, "while disabling")
+        if errors := self._feedback.new_drive_errors(now):
+            self._record_fault("drive error", f"drive error while disabling: {errors}")
         self.stop_time_s = now - t_fault
         self._transition(State.FAULT if fault else State.READY,
                          f"stopped and disabled ({reason})")
@@ -518,21 +505,12 @@ class Controller:
         held = stop.step(self._k)
         self._sp[:] = stop.position
         self._spv[:] = stop.velocity
-        faulted = self._feedback.record_only(now)
-        if faulted:
-            self._report_drive_errors(faulted, now, "during the controlled stop")
+        if errors := self._feedback.record_only(now):
+            self._record_fault("drive error", f"drive error during the controlled stop: {errors}")
         clipped = np.clip(self._sp, self.motor_ranges[:, 0], self.motor_ranges[:, 1])
         self.driver.send_setpoints(clipped, self._spv)
         self._tel.record(self._t0, now, int(self.state), False, stop.index, stop.dwell)
         return held
-
-    def _report_drive_errors(self, faulted: Iterable[str], now: float, when: str) -> None:
-        """Record a fault for each drive in ``faulted`` whose error is not reported yet."""
-        new = [n for n in faulted if n not in self._reported_drive_errors]
-        if new:
-            self._reported_drive_errors.update(new)
-            texts = [f"{n}: {first_errors(self.driver.state(n, now).error_text)}" for n in new]
-            self._record_fault("drive error", f"drive error {when}: {'; '.join(texts)}")
 
     def _emergency(self, reason: str) -> None:
         """The bus cannot carry a controlled stop: e-stop what can be reached."""
