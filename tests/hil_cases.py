@@ -195,8 +195,8 @@ FAULTS = [
     ("1.0:error:M1", "drive error", "DRV_FAULT"),
     ("1.0:reboot:M2", "stale feedback", "M2"),
 ]
-# A drive error by default (the fault a frame carries across); a silent drive runs by
-# default over slcan (below), a reboot with -m slow; all three run in process in
+# A drive error by default (the fault a frame carries across); a silent drive and a
+# reboot with -m slow, here and over slcan (below); all three run in process in
 # tests/test_testing_campaign.py.
 UDP_FAULTS = [pytest.param(*f, id=f[0], marks=[] if f[1] == "drive error" else
                            [pytest.mark.slow]) for f in FAULTS]
