@@ -73,3 +73,33 @@ def test_sim_without_a_bus_says_how_to_name_one(capsys: pytest.CaptureFixture[st
     rc = main(["sim", "--duration", "0.1"])
     assert rc == 2
     assert "--interface" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGINT", "SIGHUP"])
+def test_a_stop_signal_ends_the_sim_with_its_report(sig: str) -> None:
+    """Any stop signal ends ``wristctl sim`` through its serving loop: exit 0 with the
+    closing report, which the HIL cases read.  The handler only sets a flag (a lock
+    taken in a handler, as ``threading.Event.set`` takes one, can deadlock)."""
+    import signal
+
+    from wristctl.sim.process import SimProcess
+
+    sim = SimProcess(["--interface", "virtual", "--channel",
+                      f"wristctl-signal-{uuid.uuid4().hex}", "--duration", "60"])
+    sim.proc.send_signal(getattr(signal, sig))
+    try:
+        sim.proc.wait(timeout=15.0)
+    finally:
+        log = sim.stop()
+    assert sim.proc.returncode == 0, log
+    assert "wristctl sim: stopped after" in log and "killed" not in log, log
+
+
+def test_stop_flag_is_polled_as_an_event() -> None:
+    from wristctl.interrupts import StopFlag
+
+    flag = StopFlag()
+    assert not flag.is_set() and not flag.wait(0.0)
+    flag(15)
+    flag(2)  # a later signal does not replace the first
+    assert flag.is_set() and flag.wait(10.0) and flag.signum == 15  # no sleep once set

@@ -19,6 +19,7 @@ import contextlib
 import functools
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
@@ -160,4 +161,21 @@ class StopFlag:
             self.signum = int(signum)
 
     def __bool__(self) -> bool:
+        return self.signum is not None
+
+    def is_set(self) -> bool:
+        """Whether a stop was requested (as :meth:`threading.Event.is_set`)."""
+        return self.signum is not None
+
+    def wait(self, timeout: float) -> bool:
+        """Sleep ``timeout`` [s] unless a stop was requested; whether one was.
+
+        The pacing wait of a polling loop, where a :class:`threading.Event` would be
+        set from the handler: ``Event.set`` takes a lock, and a signal that arrives
+        while the main thread holds that lock inside ``Event.wait`` deadlocks the
+        process.  A signal cuts the sleep short only by the handler's return (PEP 475),
+        so the loop sees the request within ``timeout``.
+        """
+        if self.signum is None:
+            time.sleep(timeout)
         return self.signum is not None

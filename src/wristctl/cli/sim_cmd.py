@@ -23,11 +23,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import signal
 import sys
-import threading
 from collections.abc import Callable, Iterator
-from types import FrameType
 from typing import Any, TextIO
 
 from wristctl.cli.bus_options import add_bus_options, add_sim_option, open_bus, virtual_plant
@@ -35,6 +32,7 @@ from wristctl.cli.commands import command_help
 from wristctl.cli.common import positive_float
 from wristctl.cli.config_cmd import announce
 from wristctl.errors import UsageError
+from wristctl.interrupts import StopFlag, signals_request_stop
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -167,18 +165,15 @@ def run(args: argparse.Namespace) -> int:
 
         plant = with_scene(plant, load_scene(args.scene))
 
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
+    # A stop signal only sets a flag, which the serving loop polls (a lock taken in a
+    # signal handler, as Event.set takes one, can deadlock the process).
+    stop = StopFlag()
 
     def log(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
     outputs = PoseOutputs(csv_file=_open_new(args.pose_csv, args.overwrite)
                           if args.pose_csv else None)
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, on_signal) if in_main else None
     try:
         with _open_slcan(args) if args.slcan is not None else open_bus(args) as bus:
             wrist = VirtualWrist(bus, plant=plant, clock=RealClock(),
@@ -202,21 +197,17 @@ def run(args: argparse.Namespace) -> int:
                          f"{getattr(args, 'channel', None) or bus.channel_info}")
             if args.pose_udp is not None:
                 where += f", poses to udp {args.pose_udp[0]}:{args.pose_udp[1]}"
-            try:
-                announce("sim")
-                with _unplug_expected(lambda: server.report.unplugged), wrist:
-                    log(f"wristctl sim: serving {names} on {where}; Ctrl-C or SIGTERM stops")
-                    server.run(stop)
-            except KeyboardInterrupt:
-                pass  # Ctrl-C is the normal way to stop; the with block shut down cleanly
+            announce("sim")
+            with signals_request_stop(stop), \
+                    _unplug_expected(lambda: server.report.unplugged), wrist:
+                log(f"wristctl sim: serving {names} on {where}; Ctrl-C or SIGTERM stops")
+                server.run(stop)
             _print_report(args, wrist, server.report, bus)
     finally:
         if outputs.csv_file is not None:
             outputs.csv_file.close()
         if outputs.publisher is not None:
             outputs.publisher.close()
-        if in_main:
-            signal.signal(signal.SIGTERM, previous)
     return 0
 
 

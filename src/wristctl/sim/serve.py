@@ -11,10 +11,9 @@ bus and the files, and prints; what the loop did is a :class:`ServeReport`.
 from __future__ import annotations
 
 import csv
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 from wristctl.pose import CSV_COLUMNS
 from wristctl.sim.wrist import VirtualWrist
@@ -119,6 +118,15 @@ def occluded(t: float, t_armed: float, occlusion: tuple[float, float]) -> bool:
     return start <= t < start + occlusion[1]
 
 
+class StopRequest(Protocol):
+    """What :meth:`Server.run` polls: a :class:`threading.Event` set by another thread,
+    or a :class:`~wristctl.interrupts.StopFlag` set by a signal handler."""
+
+    def is_set(self) -> bool: ...
+
+    def wait(self, timeout: float) -> bool: ...
+
+
 class Server:
     """The loop of a virtual-wrist process.
 
@@ -175,7 +183,7 @@ class Server:
         wait = 0.25 * wrist.mocap.period_s if outputs.publisher is not None else 0.05
         self.wait_s = min(wait, 0.002) if self.pending else wait
 
-    def run(self, stop: threading.Event) -> ServeReport:
+    def run(self, stop: StopRequest) -> ServeReport:
         """Serve until ``stop`` is set, the duration has passed or the adapter was
         unplugged; returns (and keeps in :attr:`report`) what was done."""
         wrist, rep = self.wrist, self.report
