@@ -143,27 +143,9 @@ class StaticsPredictor:
     def check_values(self, motors: FloatArray) -> tuple[float, float, float,
                                                         tuple[float, float, float],
                                                         tuple[float, float, float, float]]:
-        """What the control tick checks and records, as plain floats (one lookup).
-
-        The prediction of :meth:`evaluate`, reduced to what the tick uses, without
-        building arrays: :meth:`check_limits`, then its :meth:`palm_of`.
-
-        Parameters
-        ----------
-        motors : ndarray, shape (n_motors,)
-            Joint motor coordinates (finite; the caller checked them).
-
-        Returns
-        -------
-        t_min, t_max : float
-            Smallest and largest predicted tendon tension [N].
-        l_min : float
-            Smallest predicted tendon length [m].
-        position : tuple of float
-            Palm position [m], 3 values.
-        quaternion : tuple of float
-            Palm orientation ``(w, x, y, z)``.
-        """
+        """:meth:`check_limits` and its :meth:`palm_of` in one call, as plain floats:
+        ``(t_min, t_max, l_min, position, quaternion)`` in N, N, m, m and (w, x, y, z),
+        for joint motor coordinates ``motors`` (finite; the caller checked them)."""
         t_min, t_max, l_min, prediction = self.check_limits(motors)
         return (t_min, t_max, l_min, *self.palm_of(prediction))
 
