@@ -40,7 +40,8 @@ sweep:
   # A grid of capstan angles at each stiffness level (screw travel), each held for a
   # dwell.  Corners are shrunk until the nominal model keeps every limit with margin.
   m3_levels_m: [-0.002, 0.002, 0.006]
-  capstan_amplitude_rad: 0.7      # 40 deg; the grid is {-1, -0.5, 0, 0.5, 1} x this
+  capstan_amplitude_rad: 1.9      # 109 deg; the grid is {-1, -0.5, 0, 0.5, 1} x this; spans the
+                                  # +-30 deg of tilt the scenes use (a fit extrapolates poorly)
   grid_points: 5                  # per capstan axis (odd, so that the centre is measured)
   tension_margin: 0.8             # corners keep tensions within this fraction of the window
   dwell_s: 1.0
@@ -54,3 +55,4 @@ fit:
   position_weight_per_mm: 1.0     # 1 mm of palm position
   identifiability_threshold: 0.01 # a parameter whose Jacobian column lies within this sine (0.6 deg) of the earlier ones is held
   max_relative_uncertainty: 0.5   # a parameter known worse than this is reported as unidentifiable
+  tilt_correction: true           # also fit what the model still gets wrong about the tilt (docs/calibration.md)

@@ -190,7 +190,7 @@ def test_a_claim_refused_before_anything_was_recorded_leaves_nothing(tmp_path) -
     ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", ["run", "stiffen"]),
     ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", ["calibrate", "zero"]),
     ("sim.yaml", "max_step_s: 0.001", "max_step_s: 1.0e-12", ["calibrate", "sweep"]),
-    ("calibration.yaml", "capstan_amplitude_rad: 0.7 ", "capstan_amplitude_rad: 2.5 ",
+    ("calibration.yaml", "capstan_amplitude_rad: 1.9 ", "capstan_amplitude_rad: 2.5 ",
      ["calibrate", "sweep"]),
 ])
 def test_a_refused_recording_command_prints_its_error_and_writes_nothing(
@@ -560,7 +560,7 @@ def test_a_drive_reporting_every_error_makes_a_short_line() -> None:
 
 def test_a_sweep_beyond_the_motor_range_names_the_key(tmp_path, capsys) -> None:
     folder = _config_dir(tmp_path)
-    _edit(folder / "calibration.yaml", "capstan_amplitude_rad: 0.7 ", "capstan_amplitude_rad: 3.1 ")
+    _edit(folder / "calibration.yaml", "capstan_amplitude_rad: 1.9 ", "capstan_amplitude_rad: 3.1 ")
     capsys.readouterr()
     code = main(["calibrate", "sweep", "--record", str(tmp_path / "rec"), "--config-dir",
                  str(folder)])

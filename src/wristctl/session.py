@@ -21,6 +21,7 @@ from wristctl.canbus.odrive.endpoints import EndpointTable
 from wristctl.canbus.stream import check_loop_rate
 from wristctl.clock import Clock
 from wristctl.config.motors import MotorsConfig, load_motors_config
+from wristctl.config.tilt_correction import aimed
 from wristctl.config.wrist import (
     WristConfig,
     load_wrist_config,
@@ -162,6 +163,7 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
 
             def to_motors(x: FloatArray) -> FloatArray:
                 return ik.motors(x[:2], float(x[2]), method=method)[0]
+        to_motors = aimed(to_motors, config.tilt_correction)  # the calibration's correction
     else:
         check_waypoints(scene, ranges, config.transmission.capstan_radius_m)
 

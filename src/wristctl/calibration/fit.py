@@ -21,6 +21,10 @@ Identifiability is decided twice:
 * after the fit, statistically: the covariance ``σ² (JᵀJ)⁻¹`` (σ² from the residual)
   gives each parameter's standard uncertainty; one known worse than
   ``max_relative_uncertainty`` of its scale is held and the fit repeated.
+
+What the fitted model still gets wrong about the tilt is then fitted as a smooth
+correction (:mod:`wristctl.calibration.correction`), written into the overlay's
+``tilt_correction:`` section unless ``tilt_correction`` is off.
 """
 
 from __future__ import annotations
@@ -36,10 +40,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from wristctl.calibration.correction import CorrectionFit, fit_tilt_correction, sweep_residuals
 from wristctl.calibration.dwells import Dwells
 from wristctl.calibration.identifiability import screen, standard_uncertainties
 from wristctl.calibration.parameters import Parameter, catalogue, select
 from wristctl.calibration.pose_model import PoseModel
+from wristctl.config.tilt_correction import SECTION
 from wristctl.config.wrist import WristConfig
 from wristctl.errors import CalibrationDataError, CalibrationError
 
@@ -67,6 +73,8 @@ class FitOptions:
         of the parameters accepted before it.
     max_relative_uncertainty : float
         A parameter whose standard uncertainty exceeds this times its scale is held.
+    tilt_correction : bool
+        Also fit the residual tilt correction (:mod:`wristctl.calibration.correction`).
     """
 
     min_dwells: int = 8
@@ -74,6 +82,7 @@ class FitOptions:
     position_weight_per_mm: float = 1.0
     identifiability_threshold: float = 0.01
     max_relative_uncertainty: float = 0.5
+    tilt_correction: bool = True
 
 
 @dataclass
@@ -126,6 +135,10 @@ class FitResult:
     evaluations: int
     wall_s: float
     overlay: dict[str, Any] = field(default_factory=dict)
+    correction: CorrectionFit | None = None
+    """The residual tilt correction's fit (None: not fitted, see ``correction_note``)."""
+    correction_note: str = ""
+    """Why no correction was fitted, or which dwells it left out."""
 
     @property
     def identified(self) -> list[ParameterEstimate]:
@@ -151,8 +164,17 @@ class FitResult:
             "residual_before": vars(self.before), "residual_after": vars(self.after),
             "parameters": [p.to_json() for p in self.parameters],
             "evaluations": self.evaluations, "wall_s": self.wall_s,
-            "overlay": self.overlay,
+            "overlay": self.overlay, "tilt_correction": self._correction_json(),
         }
+
+    def _correction_json(self) -> dict[str, Any]:
+        c = self.correction
+        out: dict[str, Any] = {"fitted": c is not None, "note": self.correction_note}
+        if c is not None:
+            best = c.correction
+            out.update(residual_rms_rad=c.residual_rms_rad, largest_rad=c.largest_rad,
+                       section=None if best is None else best.to_yaml())
+        return out
 
     def table(self) -> str:
         """The report as text: residuals, then one line per parameter."""
@@ -181,6 +203,10 @@ class FitResult:
             lines.append("held parameters keep their configured values; where those are "
                          "wrong, the identified ones absorb the error (a denser sweep, or "
                          "measuring them directly, helps)")
+        if self.correction is not None:
+            lines.append(self.correction.describe())
+        if self.correction_note:
+            lines.append(self.correction_note)
         return "\n".join(lines)
 
 
@@ -273,8 +299,29 @@ def fit(
     overlay = copy.deepcopy(base_overlay) if base_overlay else {}
     for j in free:
         params[j].write(overlay, float(x[j]))
+    overlay.pop(SECTION, None)  # a base calibration's correction belongs to its own fit
+    correction, note = (_correction(model.config(x), recordings) if opts.tilt_correction
+                        else (None, "tilt correction: off (fit.tilt_correction)"))
+    if correction is not None:
+        say(correction.describe())
+        if correction.correction is not None:
+            overlay[SECTION] = correction.correction.to_yaml()
     return FitResult(estimates, before, after, n_dwells, [r.source for r in recordings],
-                     model.evaluations, time.perf_counter() - started, overlay)
+                     model.evaluations, time.perf_counter() - started, overlay,
+                     correction, note)
+
+
+def _correction(config: WristConfig, recordings: Sequence[Dwells]
+                ) -> tuple[CorrectionFit | None, str]:
+    """The residual tilt correction of the fitted model, and a note on what it left out
+    (or why there is none)."""
+    tilt, k, r, left_out = sweep_residuals(config, recordings)
+    note = (f"tilt correction: {left_out} dwell(s) of recordings with another mount or a "
+            "hung load left out") if left_out else ""
+    if tilt.shape[0] < 2 or not (np.ptp(tilt, axis=0) > 0.0).all():
+        return None, (f"tilt correction: none ({tilt.shape[0]} dwell(s) mounted as the "
+                      "configuration, not spanning both tilt axes)")
+    return fit_tilt_correction(tilt, k, r), note
 
 
 def _solve(model: PoseModel, start: FloatArray, scale: FloatArray, free: list[int],

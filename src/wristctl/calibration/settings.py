@@ -15,6 +15,7 @@ from typing import Any
 from wristctl.calibration.fit import FitOptions
 from wristctl.config._schema import (
     Where,
+    as_bool,
     as_float,
     as_int,
     as_list,
@@ -295,7 +296,7 @@ def parse_calibration_settings(data: Any, where: Where) -> CalibrationSettings:
     f = as_mapping(top["fit"], fw, required=(
         "min_dwells", "min_pose_samples_per_dwell", "max_clock_mismatch_s",
         "orientation_weight_per_deg", "position_weight_per_mm", "identifiability_threshold",
-        "max_relative_uncertainty"))
+        "max_relative_uncertainty"), optional=("tilt_correction",))
     fit = FitOptions(
         min_dwells=as_int(f["min_dwells"], fw.key("min_dwells"), low=1),
         orientation_weight_per_deg=as_float(f["orientation_weight_per_deg"],
@@ -306,6 +307,7 @@ def parse_calibration_settings(data: Any, where: Where) -> CalibrationSettings:
                                            fw.key("identifiability_threshold"), positive=True),
         max_relative_uncertainty=as_float(f["max_relative_uncertainty"],
                                           fw.key("max_relative_uncertainty"), positive=True),
+        tilt_correction=as_bool(f.get("tilt_correction", True), fw.key("tilt_correction")),
     )
     return CalibrationSettings(
         source=where.source, zero=zero, sweep=sweep, fit=fit,

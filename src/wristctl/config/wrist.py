@@ -25,6 +25,7 @@ from wristctl.config._schema import (
     load_yaml,
     merge_overlay,
 )
+from wristctl.config.tilt_correction import TiltCorrection, parse_tilt_correction
 from wristctl.paths import default_config_file
 
 ELEMENT_KINDS = ("tendon", "spring")
@@ -249,6 +250,8 @@ class WristConfig:
     """The parsed document, kept so that overlays can be applied to it."""
     contact: ContactSpec | None = None
     """Body shapes for contact; None: the bodies pass through each other."""
+    tilt_correction: TiltCorrection | None = None
+    """A calibration's residual tilt correction (docs/calibration.md); the statics ignore it."""
 
     def body(self, name: str) -> BodySpec:
         """Return the body called ``name``."""
@@ -327,7 +330,11 @@ def _with_overlays(data: Any, sources: list[str],
                    overlays: Sequence[str | Path]) -> tuple[Any, list[str]]:
     for overlay in overlays:
         odata, owhere = load_yaml(overlay)
+        # A calibration's own section, not in wrist.yaml: replaced whole, never merged.
+        fix = isinstance(odata, dict) and "tilt_correction" in odata
+        extra = {"tilt_correction": odata.pop("tilt_correction")} if fix else {}
         data = merge_overlay(data, odata, owhere)
+        data = {**data, **extra} if fix else data
         sources.append(owhere.source)
     return data, sources
 
@@ -411,7 +418,7 @@ def parse_wrist_config(data: Any, where: Where) -> WristConfig:
         data,
         where,
         required=("bodies", "nodes", "elements", "transmission", "limits"),
-        optional=("gravity_m_s2", "solver", "contact"),
+        optional=("gravity_m_s2", "solver", "contact", "tilt_correction"),
     )
     gravity = (
         as_vector(top["gravity_m_s2"], where.key("gravity_m_s2"), 3)
@@ -428,18 +435,12 @@ def parse_wrist_config(data: Any, where: Where) -> WristConfig:
     solver = _parse_solver(top.get("solver", {}), where.key("solver"))
     contact = (_parse_contact(top["contact"], where.key("contact"), bodies)
                if "contact" in top else None)
+    correction = (parse_tilt_correction(top["tilt_correction"], where.key("tilt_correction"))
+                  if "tilt_correction" in top else None)
     return WristConfig(
-        source=where.source,
-        gravity_m_s2=gravity,  # type: ignore[arg-type]
-        bodies=bodies,
-        nodes=nodes,
-        elements=elements,
-        transmission=transmission,
-        limits=limits,
-        solver=solver,
-        raw=data,
-        contact=contact,
-    )
+        source=where.source, gravity_m_s2=gravity,  # type: ignore[arg-type]
+        bodies=bodies, nodes=nodes, elements=elements, transmission=transmission,
+        limits=limits, solver=solver, raw=data, contact=contact, tilt_correction=correction)
 
 
 # Plausibility ranges of a desk-sized tendon-driven wrist (docs/configuration.md):
