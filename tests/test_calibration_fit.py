@@ -211,6 +211,17 @@ def test_sweep_then_fit_recovers_every_identifiable_parameter(calibrated) -> Non
     assert result.after.orientation_rms_deg < 0.01 * result.before.orientation_rms_deg
 
 
+def test_an_in_family_plant_leaves_no_tilt_correction_to_speak_of(calibrated) -> None:
+    """The perturbed plant is inside the fit's family: what the fit leaves is solver
+    and encoder noise, and a correction of it (if cross-validation keeps one) is far
+    below the 0.01 deg the square's dwells are held to here."""
+    c = calibrated["result"].correction
+    assert c is not None  # it was fitted, and says so in the report
+    assert c.residual_rms_rad < math.radians(0.005)
+    assert c.largest_rad < math.radians(0.005)
+    assert "tilt correction" in calibrated["result"].table()
+
+
 def test_square_tracks_at_least_five_times_better_with_the_calibration(calibrated) -> None:
     before = run_scene("square", plant=[calibrated["plant"]])
     after = run_scene("square", plant=[calibrated["plant"]], calibration=[calibrated["cal"]])

@@ -14,8 +14,10 @@ through the command line, as the README gives it:
 
 Per seed it reports the square's tracking error before and after (RMS and worst dwell
 [deg]), the friction band homing measured per capstan (``zero.json``; "–" where the
-secant centred within the tolerance), the fit's model evaluations, and a step that
-failed or a run that ended in a fault, with its message.  Prints a Markdown table and
+secant centred within the tolerance), the fit's model evaluations, its pose residual
+after the fit, the tilt correction's residual → cross-validated residual [deg] ("none"
+where the fit wrote none), and a step that failed or a run that ended in a fault,
+with its message.  Prints a Markdown table and
 writes ``chain.json`` into ``--out``.  ``--settings FILE`` passes a settings overlay
 to every step (e.g. a smaller sweep for a smoke test); the figures in
 docs/performance.md use none.
@@ -91,6 +93,7 @@ def chain(seed: int, root: Path, settings: Path | None = None) -> dict[str, Any]
         row["fit_residual_after_deg"] = report["residual_after"]["orientation_rms_deg"]
         row["fit_parameters"] = {p["name"]: p["value"] for p in report["parameters"]
                                  if p["status"] == "identified"}
+        row["tilt_correction"] = report.get("tilt_correction")
         row["after"] = _tracking(json.loads(_run(
             "after", ["run", "square", *plant, "--calibration", "fit.yaml", "--json"], d,
             check=False)))
@@ -112,11 +115,23 @@ def _run_text(r: dict[str, Any] | None) -> str:
     return text
 
 
+def _correction_text(c: dict[str, Any] | None) -> str:
+    """Tilt correction: residual → cross-validated residual [deg], or none."""
+    if not c or not c.get("fitted"):
+        return "–"
+    section = c.get("section")
+    if section is None:
+        return f"none ({math.degrees(c['residual_rms_rad']):.3f})"
+    return (f"{math.degrees(section['residual_rms_rad']):.3f} → "
+            f"{math.degrees(section['cv_rms_rad']):.3f}")
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     """The Markdown table of :func:`chain` rows."""
     out = ["| seed | before rms / worst dwell [deg] | after rms / worst dwell [deg] | "
-           "homing band M1, M2 [deg] | fit evaluations |",
-           "|---|---|---|---|---|"]
+           "homing band M1, M2 [deg] | fit evaluations | fit residual after [deg] | "
+           "tilt correction: residual → CV [deg] |",
+           "|---|---|---|---|---|---|---|"]
     for r in rows:
         bands = r.get("homing_band_rad")
         band = "–" if bands is None else ", ".join(
@@ -124,8 +139,10 @@ def table(rows: list[dict[str, Any]]) -> str:
         after = _run_text(r.get("after"))
         if r["failed"]:
             after = f"{r['failed']['step']} failed: {r['failed']['message']}"
+        res = r.get("fit_residual_after_deg")
         out.append(f"| {r['seed']} | {_run_text(r['before'])} | {after} | {band} | "
-                   f"{r.get('fit_evaluations', '–')} |")
+                   f"{r.get('fit_evaluations', '–')} | {_deg(res)} | "
+                   f"{_correction_text(r.get('tilt_correction'))} |")
     return "\n".join(out)
 
 
