@@ -116,6 +116,20 @@ def test_the_aim_is_a_fixed_point_and_lands_on_the_target() -> None:
         landed = a + c(float(a[0]), float(a[1]), 300.0)
         assert np.abs(landed - target).max() < 1e-10
         assert np.abs(a - target).max() > 1e-5  # it did move the aim
+        # From another start (the loop starts from the last tick's correction): the
+        # same fixed point, to the tolerance.
+        b = c.aim(target[0], target[1], 300.0, start=(target[0] + 0.01, target[1] - 0.01))
+        assert np.abs(b - a).max() < 1e-9
+
+
+def test_one_point_evaluation_is_the_vectorised_one() -> None:
+    c = _correction()
+    rng = np.random.default_rng(4)
+    t = rng.uniform(-0.7, 0.7, size=(50, 2))  # inside and outside the domain
+    k = np.exp(rng.uniform(math.log(100.0), math.log(3000.0), size=50))
+    one = np.array([c.at(float(a), float(b), float(kk)) for (a, b), kk in zip(t, k, strict=True)])
+    # Sums of the same terms in another order: equal to rounding of a 0.3 deg sum.
+    assert np.allclose(one, c.evaluate(t, k), rtol=0.0, atol=1e-15)
 
 
 def test_an_aim_that_cannot_contract_is_an_error() -> None:

@@ -78,6 +78,19 @@ class TiltCorrection:
         e = np.array(self.terms, dtype=np.intp).reshape(-1, 3)
         object.__setattr__(self, "_exponents", e)
         object.__setattr__(self, "_top", int(e.max(initial=0)))
+        # Plain-float copies for the control loop's one-point evaluations, where
+        # numpy's per-call cost exceeds the arithmetic.
+        object.__setattr__(self, "_rows", [
+            (int(i), int(j), int(k), float(a), float(b))
+            for (i, j, k), (a, b) in zip(self.terms, self.coefficients_rad.tolist(),
+                                         strict=True)])
+        # u = clamp(x * scale + offset): per input, from its domain.
+        spans = [self.tilt_x_domain_rad, self.tilt_y_domain_rad]
+        if self.stiffness_domain_N_per_m is not None:
+            lo, hi = self.stiffness_domain_N_per_m
+            spans.append((math.log(lo), math.log(hi)))
+        object.__setattr__(self, "_affine", [(2.0 / (hi - lo), -(lo + hi) / (hi - lo))
+                                             for lo, hi in spans])
 
     @property
     def degree(self) -> int:
@@ -126,16 +139,44 @@ class TiltCorrection:
 
     def __call__(self, rx: float, ry: float, stiffness_N_per_m: float) -> FloatArray:
         """The correction at one model tilt [rad] and stiffness [N/m]: shape (2,) [rad]."""
-        return self.evaluate(np.array([[rx, ry]]), np.array([stiffness_N_per_m]))[0]
+        return np.array(self.at(rx, ry, stiffness_N_per_m))
+
+    def at(self, rx: float, ry: float, stiffness_N_per_m: float) -> tuple[float, float]:
+        """:meth:`evaluate` at one point, on plain floats (about 10 µs): (x, y) [rad]."""
+        aff = self._affine
+        u = min(1.0, max(-1.0, rx * aff[0][0] + aff[0][1]))
+        v = min(1.0, max(-1.0, ry * aff[1][0] + aff[1][1]))
+        w = 0.0
+        if len(aff) == 3:
+            lo = self.stiffness_domain_N_per_m[0]  # type: ignore[index]
+            w = min(1.0, max(-1.0, math.log(max(stiffness_N_per_m, lo)) * aff[2][0]
+                             + aff[2][1]))
+        pu, pv, pw = [1.0], [1.0], [1.0]
+        for _ in range(self._top):
+            pu.append(pu[-1] * u)
+            pv.append(pv[-1] * v)
+            pw.append(pw[-1] * w)
+        cx = cy = 0.0
+        for i, j, k, a, b in self._rows:
+            m = pu[i] * pv[j] * pw[k]
+            cx += a * m
+            cy += b * m
+        size = math.hypot(cx, cy)
+        if size > self.max_correction_rad:
+            f = self.max_correction_rad / size
+            cx, cy = cx * f, cy * f
+        return cx, cy
 
     def aim(self, rx: float, ry: float, stiffness_N_per_m: float, *,
-            tolerance_rad: float = 1e-12, max_iterations: int = 50) -> FloatArray:
+            start: tuple[float, float] | None = None, tolerance_rad: float = 1e-10,
+            max_iterations: int = 50) -> FloatArray:
         """The model tilt ``a`` [rad] whose corrected tilt is the target:
         ``a + c(a, K) = (rx, ry)``.
 
-        A fixed-point iteration ``a ← target − c(a, K)`` from ``a = target``; it
-        contracts wherever the correction's slope is below 1 (a smooth correction of a
-        fraction of a degree over tens of degrees has slopes of a few hundredths).
+        A fixed-point iteration ``a ← target − c(a, K)`` from ``start`` (default: the
+        target); it contracts wherever the correction's slope is below 1 (a smooth
+        correction of a fraction of a degree over tens of degrees has slopes of a few
+        hundredths).
 
         Raises
         ------
@@ -143,13 +184,13 @@ class TiltCorrection:
             No convergence within ``max_iterations`` (the correction is not a
             contraction there: a malformed calibration).
         """
-        target = np.array([rx, ry], dtype=float)
-        a = target.copy()
+        ax, ay = (rx, ry) if start is None else start
         for _ in range(max_iterations):
-            nxt = target - self(float(a[0]), float(a[1]), stiffness_N_per_m)
-            if float(np.max(np.abs(nxt - a))) <= tolerance_rad:
-                return nxt
-            a = nxt
+            cx, cy = self.at(ax, ay, stiffness_N_per_m)
+            nx, ny = rx - cx, ry - cy
+            if max(abs(nx - ax), abs(ny - ay)) <= tolerance_rad:
+                return np.array([nx, ny])
+            ax, ay = nx, ny
         raise CalibrationError(
             f"{SECTION}: aiming at tilt ({math.degrees(rx):.4g}, {math.degrees(ry):.4g}) deg "
             f"did not converge in {max_iterations} iterations (the correction's slope "
@@ -268,14 +309,20 @@ def aimed(to_motors: Callable[[FloatArray], FloatArray],
     Returns
     -------
     callable
-        ``x ↦ to_motors((a_x, a_y, K))`` with ``a`` from :meth:`TiltCorrection.aim`.
+        ``x ↦ to_motors((a_x, a_y, K))`` with ``a`` from :meth:`TiltCorrection.aim`,
+        started from the previous call's correction (the loop's setpoints move little
+        between ticks: one or two iterations).
     """
     if correction is None:
         return to_motors
 
+    last: list[tuple[float, float]] = []  # the last correction: the next aim's start
+
     def corrected(x: FloatArray) -> FloatArray:
         rx, ry, k = (float(v) for v in x)
-        a = correction.aim(rx, ry, k)
+        start = (rx - last[0][0], ry - last[0][1]) if last else None
+        a = correction.aim(rx, ry, k, start=start)
+        last[:] = [(rx - float(a[0]), ry - float(a[1]))]
         return to_motors(np.array([a[0], a[1], k]))
 
     return corrected
