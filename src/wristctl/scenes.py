@@ -37,6 +37,7 @@ from wristctl.config._schema import (
     as_vector,
     load_yaml,
 )
+from wristctl.disk_cache import cached_json, quantized, solver_source_digest
 from wristctl.paths import scene_dirs, user_file
 
 if TYPE_CHECKING:
@@ -529,70 +530,24 @@ def limit_finder(model: WristModel,
                 memo[key] = search(azimuth_rad, stiffness_N_per_m)
             else:
                 doc = {"config": model.config.raw,
-                       "gravity_nm_s2": [round(float(g) / 1e-9) for g in model.default_gravity],
+                       "gravity_nm_s2": quantized(model.default_gravity, 1e-9),
                        "motor_limits": None if motor_limits is None
                        else {k: list(v) for k, v in sorted(motor_limits.items())},
                        "azimuth_prad": round(azimuth_rad / 1e-12),
                        "stiffness_nN_per_m": round(stiffness_N_per_m / 1e-9),
                        "iterations": iterations, "search_rad": LIMIT_SEARCH_RAD,
-                       "version": LIMIT_CACHE_VERSION, "source": _solver_source_digest()}
-                memo[key] = _cached(cache_dir, "limit-tilt", doc,
-                                    lambda: search(azimuth_rad, stiffness_N_per_m))
+                       "version": LIMIT_CACHE_VERSION, "source": solver_source_digest()}
+                memo[key] = cached_json(
+                    cache_dir, "limit-tilt", doc, lambda: search(azimuth_rad, stiffness_N_per_m),
+                    _nan_as_null, _null_as_nan, "the limit-tilt search")[0]
         return memo[key]
 
     return limit_tilt
 
 
-def _solver_source_digest() -> str:
-    """SHA-256 of the statics and kinematics sources (what a cached answer came from)."""
-    import hashlib
-
-    import wristctl.kinematics
-    import wristctl.statics
-
-    h = hashlib.sha256()
-    for package in (wristctl.statics, wristctl.kinematics):
-        for path in sorted(Path(package.__file__).parent.glob("*.py")):
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
-    return h.hexdigest()
+def _nan_as_null(value: float) -> float | None:
+    return None if math.isnan(value) else value
 
 
-def _cached(folder: Path, prefix: str, doc: dict[str, Any], compute: Callable[[], float]
-            ) -> float:
-    """``compute()``, kept in ``folder/<prefix>-<sha256 of doc>.json`` (NaN as null).
-
-    An unreadable entry is computed again and replaced; a folder that cannot be
-    written keeps the answer for this process only.
-    """
-    import hashlib
-    import json
-    import os
-    import sys
-    import tempfile
-
-    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
-    key = hashlib.sha256(text.encode()).hexdigest()
-    path = folder / f"{prefix}-{key[:24]}.json"
-    try:
-        entry = json.loads(path.read_text(encoding="utf-8"))
-        if entry.get("key") == key:
-            value = entry["value"]
-            return math.nan if value is None else float(value)
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        pass  # missing or unreadable: compute it (and replace the entry)
-    value = compute()
-    tmp = None
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{prefix}-", dir=folder)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump({"key": key, "value": None if math.isnan(value) else value}, fh)
-        os.replace(tmp, path)
-    except OSError as exc:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
-        sys.stderr.write(f"wristctl: cannot cache the {prefix} search in {folder} "
-                         f"({exc.strerror or exc}); it runs again next time (set "
-                         "WRISTCTL_CACHE_DIR to a writable folder)\n")
-    return value
+def _null_as_nan(value: float | None) -> float:
+    return math.nan if value is None else float(value)

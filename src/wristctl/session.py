@@ -39,11 +39,11 @@ from wristctl.control.plan import (
 from wristctl.control.predictor import StaticsPredictor
 from wristctl.control.recorder import Recorder
 from wristctl.control.settings import ControllerSettings, load_controller_settings
+from wristctl.disk_cache import cache_dir
 from wristctl.errors import ConfigError
 from wristctl.interrupts import signal_name, signals_request_stop
 from wristctl.kinematics import ActuationMap, InverseKinematics
 from wristctl.kinematics.path import PathInverse
-from wristctl.kinematics.table import cache_dir
 from wristctl.pose import PoseSource
 from wristctl.rig import Rig, open_rig
 from wristctl.scenes import Scene, limit_finder, load_scene, resolve_limits
@@ -155,7 +155,8 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
         limits, start = settings.task_limits, start_task
         if scene.ik_method == "path":
             path_ik = PathInverse(ik)
-            path_ik.prime(task_path_samples(segments, start, limits, settings.synchronization))
+            path_ik.prime(task_path_samples(segments, start, limits, settings.synchronization),
+                          cache_dir=cache_dir())
             to_motors = path_ik.motors
         else:
             method = scene.ik_method

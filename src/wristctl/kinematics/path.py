@@ -11,9 +11,12 @@ further than the radius from every point is solved exactly and added.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wristctl.disk_cache import cached_json, quantized, solver_source_digest
 from wristctl.kinematics.forward import tilt_motor_jacobian
 from wristctl.kinematics.inverse import InverseKinematics
 from wristctl.kinematics.nearest import NearestPoints
@@ -98,7 +101,80 @@ class PathInverse:
             i = self.add(x)
         return self._m[i] + self._Jinv[i].dot(x - self.lookup.point(i))  # `@`'s product
 
-    def prime(self, samples: ArrayLike) -> None:
-        """Solve along a path given as task points in path order (before motion)."""
-        for x in np.asarray(samples, dtype=float):
-            self.motors(x)
+    def prime(self, samples: ArrayLike, *, cache_dir: Path | None = None) -> bool:
+        """Solve along a path given as task points in path order (before motion).
+
+        With ``cache_dir``, a path inverse that holds no point yet keeps what priming
+        made (each point, its motors and inverse Jacobian) in ``path-<key>.json``
+        there, and the next run of the same path reads it back instead of solving
+        again (a scene's path is a hundred exact solves with their derivatives, tenths
+        of a second).  The key hashes the configuration content, gravity, the
+        limits, the radii and the step, the samples (as whole multiples of 1e-12 rad
+        and 1e-9 N/m, so another CPU's last bits give the same key) and the source
+        of the statics and kinematics (:mod:`wristctl.disk_cache`).  A point read
+        back is the one that was solved: the loop's answers are the same either way.
+
+        Returns
+        -------
+        bool
+            True when the points were read from ``cache_dir``.
+
+        Raises
+        ------
+        UnreachableTarget
+            A sample violates a constraint (nothing is cached).
+        """
+        xs = np.asarray(samples, dtype=float)
+        if xs.ndim != 2 or xs.shape[1] != 3:
+            raise ValueError(f"samples must have shape (n, 3), got {xs.shape}")
+
+        def solve_all() -> dict[str, list]:
+            for x in xs:
+                self.motors(x)
+            return self._held()
+
+        if cache_dir is None or self.points:
+            solve_all()
+            return False
+        doc = {"config": self.ik.model.config.raw,
+               "gravity_nm_s2": quantized(self.ik.gravity, 1e-9),
+               "limits": self.ik.limits.to_json(),
+               "radii": [self.tilt_radius_rad, self.stiffness_radius],
+               "fd_step_m": self.fd_step_m,
+               "tilt_prad": quantized(xs[:, :2].ravel(), 1e-12),
+               "stiffness_nN_per_m": quantized(xs[:, 2], 1e-9),
+               "version": PATH_CACHE_VERSION, "source": solver_source_digest()}
+        held, from_disk = cached_json(cache_dir, "path", doc, solve_all, _same,
+                                      _checked_held, "the primed path")
+        if from_disk:
+            for x, m, jinv in zip(held["points"], held["motors"], held["jinv"], strict=True):
+                self._m.append(m)
+                self._Jinv.append(jinv)
+                self.lookup.add(x)
+        return from_disk
+
+    def _held(self) -> dict[str, list]:
+        """The points held, their motors and inverse Jacobians, as JSON lists."""
+        return {"points": [self.lookup.point(i).tolist() for i in range(self.points)],
+                "motors": [m.tolist() for m in self._m],
+                "jinv": [j.tolist() for j in self._Jinv]}
+
+
+#: Bumped when what :meth:`PathInverse.prime` keeps on disk changes meaning.
+PATH_CACHE_VERSION = 1
+
+
+def _same(held: dict[str, list]) -> dict[str, list]:
+    return held
+
+
+def _checked_held(value: dict[str, list]) -> dict[str, list]:
+    """A cache entry's points, or ValueError when it is not one."""
+    arrays = {k: np.array(value[k], dtype=float) for k in ("points", "motors", "jinv")}
+    n = len(arrays["points"])
+    shapes = tuple(a.shape for a in arrays.values())
+    if n == 0 or shapes != ((n, 3), (n, 3), (n, 3, 3)):
+        raise ValueError(f"not a primed path: shapes {shapes}")
+    if not all(np.all(np.isfinite(a)) for a in arrays.values()):
+        raise ValueError("not a primed path: a value is not finite")
+    return {k: list(a) for k, a in arrays.items()}

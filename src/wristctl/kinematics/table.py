@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wristctl.disk_cache import cache_dir
 from wristctl.errors import UnreachableTarget
 from wristctl.kinematics.actuation import ActuationMap
 from wristctl.kinematics.constraints import Constraint, ConstraintName, Limits, motor_range
@@ -88,12 +89,6 @@ def _cache_problem(folder: Path) -> str | None:
     except OSError as exc:
         return str(exc.strerror or exc)
     return None
-
-
-def cache_dir() -> Path:
-    """``$WRISTCTL_CACHE_DIR`` if set, else ``~/.cache/wristctl``."""
-    env = os.environ.get("WRISTCTL_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "wristctl"
 
 
 def config_hash(model: WristModel, resolution: TableResolution,
