@@ -52,7 +52,10 @@ class NearestPoints:
         self._relative = rel.tolist() if rel.any() else None
         self._rows: list[FloatArray] = []
         self._floats: list[list[float]] = []
-        self._cols = np.empty((r.size, 0))
+        # Columns are the points; the store doubles when full, so adding a point costs
+        # a column copy, not a copy of every point (a plan's check adds hundreds).
+        self._store = np.empty((r.size, 16))
+        self._cols = self._store[:, :0]
         self.hint = -1
         """The point that served the last query (-1 before any)."""
 
@@ -67,10 +70,18 @@ class NearestPoints:
         """Keep ``x`` as a new point; returns its index (also the new :attr:`hint`)."""
         p = np.array(x, dtype=float)
         p.flags.writeable = False
+        n = len(self._rows)
+        if p.shape != (self._store.shape[0],):
+            raise ValueError(f"a point must have shape {(self._store.shape[0],)}, got {p.shape}")
+        if n == self._store.shape[1]:
+            grown = np.empty((self._store.shape[0], 2 * n))
+            grown[:, :n] = self._store
+            self._store = grown
+        self._store[:, n] = p
+        self._cols = self._store[:, :n + 1]
         self._rows.append(p)
         self._floats.append(p.tolist())
-        self._cols = np.ascontiguousarray(np.vstack(self._rows).T)
-        self.hint = len(self._rows) - 1
+        self.hint = n
         return self.hint
 
     def serves(self, i: int, x: list[float]) -> bool:
