@@ -82,7 +82,8 @@ def test_bench_sim(tmp_path: Path, scenes: dict[str, str]) -> None:
     bs = load_tool("bench_sim")
     out = tmp_path / "sim.json"
     assert bs.main(["--scene", scenes["motor"], "--repeat", "1", "--seconds", "0.2",
-                    "--rate", "200", "--substep-calls", "50", "--out", str(out)]) == 0
+                    "--rate", "200", "--substep-calls", "50", "--e2e-runs", "1",
+                    "--out", str(out)]) == 0
     doc = _load(out)
     assert doc["baseline"] is None
     assert list(doc["trees"]) == ["tree"]
@@ -103,6 +104,9 @@ def test_bench_sim(tmp_path: Path, scenes: dict[str, str]) -> None:
         assert "error" not in r, r
         assert r["frames"] > 0 and r["host_received"] > 0 and r["solves"] >= 1
     assert 0 < rows[-1]["bus_load"] < 1
+    e2e = doc["end_to_end"]["median"]["tree"]
+    assert e2e["runs"] == 1 and e2e["sim_s"] == pytest.approx(m["sim_s"], abs=0.01)
+    assert e2e["wall_s"] > 0 and e2e["cpu_s"] > 0 and e2e["backend"] in ("numba", "numpy")
     assert set(doc["three_axis_substep_us"]) >= {"scalar_us", "numpy_us"}
 
 

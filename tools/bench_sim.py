@@ -28,13 +28,18 @@ the error in the JSON.
    python-can's ``virtual`` interface and on the timing-model :class:`SimMedium` at
    1 Mbit/s: simulated seconds per wall second, CPU µs per simulated ms, equilibrium
    solves, frames and, for the medium, bus load and queueing delay;
-3. in this process, one sub-step of the drives' cascade for three axes as scalar
+3. the command a user types, end to end: ``python -m wristctl run <scene> --json`` in a
+   fresh interpreter per run (start-up, the kernel's load from numba's cache, the
+   preparation and the loop), ``--e2e-runs`` runs per tree interleaved after one
+   warm-up run each (the kernel's and wristctl's caches filled): wall and CPU time
+   (user + system of the process) and the factor faster than real time;
+4. in this process, one sub-step of the drives' cascade for three axes as scalar
    Python, 3-element numpy arrays and a numba kernel (independent of the tree).
 
 Prints tables and writes JSON.
 
 Usage: ``python tools/bench_sim.py [--scene square] [--repeat 3] [--seconds 20]
-[--rate 500] [--baseline REV] [--out FILE]``
+[--rate 500] [--e2e-runs 5] [--baseline REV] [--out FILE]``
 """
 
 from __future__ import annotations
@@ -304,8 +309,9 @@ class Worker:
 
 
 @contextlib.contextmanager
-def workers(baseline: str | None) -> Iterator[dict[str, Worker]]:
-    """A worker on this tree (``"tree"``) and, with ``baseline``, one on that commit."""
+def workers(baseline: str | None) -> Iterator[tuple[dict[str, Worker], dict[str, Path]]]:
+    """A worker on this tree (``"tree"``) and, with ``baseline``, one on that commit;
+    and the trees' folders."""
     with contextlib.ExitStack() as stack:
         trees = {"tree": ROOT}
         if baseline:
@@ -314,7 +320,7 @@ def workers(baseline: str | None) -> Iterator[dict[str, Worker]]:
         for name, tree in trees.items():
             ws[name] = Worker(tree)
             stack.callback(ws[name].close)
-        yield ws
+        yield ws, trees
 
 
 def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -369,8 +375,74 @@ def part2(ws: dict[str, Worker], seconds: float, rate_hz: float, repeat: int
     return rows
 
 
-# ----------------------------------------------------------------- 3. three drives at once
-def part3(number: int = 20000) -> dict[str, float]:
+# ----------------------------------------------------------------- 3. end to end
+def _cli_run(tree: Path, scene: str) -> dict[str, Any]:
+    """One ``python -m wristctl run <scene> --json`` on ``tree``: wall, CPU, summary."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "wristctl", "run", scene, "--json"],
+                         env=tree_env(tree), cwd=str(tree), capture_output=True, text=True,
+                         check=False)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if out.returncode != 0:
+        return {"error": f"exit {out.returncode}: {out.stderr.strip().splitlines()[-1:]}"}
+    summary = json.loads(out.stdout)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall_s": wall, "cpu_s": cpu, "sim_s": summary["duration_s"],
+            "state": summary.get("final_state"), "backend": summary.get("statics_backend")}
+
+
+def part3_e2e(trees: dict[str, Path], scene: str, runs: int) -> dict[str, Any]:
+    """Per tree, ``runs`` fresh command-line runs interleaved after one warm-up each."""
+    for tree in trees.values():
+        _cli_run(tree, scene)  # fills the limit-search and path caches of the tree
+    got: dict[str, list[dict[str, Any]]] = {n: [] for n in trees}
+    for _ in range(runs):
+        for n, tree in trees.items():
+            got[n].append(_cli_run(tree, scene))
+    med: dict[str, Any] = {}
+    for n, rs in got.items():
+        ok = [r for r in rs if "error" not in r]
+        if not ok:
+            med[n] = {"error": rs[0]["error"]}
+            continue
+        sim_s = ok[0]["sim_s"]
+        wall = statistics.median(r["wall_s"] for r in ok)
+        cpu = statistics.median(r["cpu_s"] for r in ok)
+        med[n] = {"sim_s": sim_s, "wall_s": wall, "cpu_s": cpu, "best_wall_s": min(
+            r["wall_s"] for r in ok), "realtime_factor": sim_s / wall,
+            "cpu_realtime_factor": sim_s / cpu, "backend": ok[0]["backend"], "runs": len(ok)}
+    return {"scene": scene, "runs": got, "median": med}
+
+
+def print_part3(p: dict[str, Any], names: list[str], runs: int) -> None:
+    """The end-to-end table, with a ratio row per baseline."""
+    print(f"\n3. python -m wristctl run {p['scene']} --json, fresh interpreters, medians of "
+          f"{runs}, interleaved (after one warm-up run each)")
+    print(f"{'tree':14s} {'wall s':>7s} {'best s':>7s} {'x real':>7s} {'cpu s':>7s} "
+          f"{'x real cpu':>10s}  backend")
+    med = p["median"]
+    for n in names:
+        m = med[n]
+        if "error" in m:
+            print(f"{n[:14]:14s} {'-':>7s}  ({m['error']})")
+            continue
+        print(f"{n[:14]:14s} {m['wall_s']:7.2f} {m['best_wall_s']:7.2f} "
+              f"{m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} {m['cpu_realtime_factor']:10.1f}"
+              f"  {m['backend']}")
+    for base in names[1:]:
+        t, b = med["tree"], med[base]
+        if "error" not in t and "error" not in b:
+            print(f"{'tree/' + base:14s} {_ratio(t['wall_s'], b['wall_s']):>7s} "
+                  f"{_ratio(t['best_wall_s'], b['best_wall_s']):>7s} {'':7s} "
+                  f"{_ratio(t['cpu_s'], b['cpu_s']):>7s}   (< 1: this tree is faster)")
+
+
+# ----------------------------------------------------------------- 4. three drives at once
+def part4(number: int = 20000) -> dict[str, float]:
     """µs per sub-step of the position/velocity cascade for three axes: scalar Python
     (as the drive models run it), 3-element numpy arrays, and a numba kernel called
     from Python (its dispatch included), on the same numbers."""
@@ -516,6 +588,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="host setpoint rate of part 2 [Hz] (default 500)")
     ap.add_argument("--substep-calls", type=int, default=20000,
                     help="timed calls per variant in part 3 (default 20000)")
+    ap.add_argument("--e2e-runs", type=int, default=5,
+                    help="fresh command-line runs per tree in part 3 (default 5; 0 skips it)")
     ap.add_argument("--baseline", metavar="REV", default=None,
                     help="also measure this commit (e.g. main), checked out in a temporary "
                          "git worktree, interleaved in the same run (default: none, this "
@@ -529,6 +603,8 @@ def main(argv: list[str] | None = None) -> int:
             return worker(sys.stdin, proto)
         finally:
             sys.stdout = proto
+    if args.e2e_runs < 0:
+        ap.error(f"--e2e-runs must be at least 0, got {args.e2e_runs}")
     for name in ("repeat", "substep_calls"):
         if getattr(args, name) < 1:
             ap.error(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
@@ -543,7 +619,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             ap.error(str(e))
 
-    with workers(args.baseline) as ws:
+    with workers(args.baseline) as (ws, trees):
         names = list(ws)
         where = {n: w.ask(op="hello")["wristctl"] for n, w in ws.items()}
         print(f"{platform.processor() or platform.machine()}, Python "
@@ -554,14 +630,18 @@ def main(argv: list[str] | None = None) -> int:
         print_part1(p1, names, args.repeat)
         rows = part2(ws, args.seconds, args.rate, args.repeat)
         print_part2(rows, names, args.seconds, args.rate, args.repeat)
-    p3 = part3(args.substep_calls)
-    print("\n3. one sub-step of the cascade for three axes, us: "
-          + ", ".join(f"{k.removesuffix('_us')} {v:.2f}" for k, v in p3.items())
+        p3 = part3_e2e(trees, args.scene, args.e2e_runs) if args.e2e_runs else None
+        if p3 is not None:
+            print_part3(p3, names, args.e2e_runs)
+    p4 = part4(args.substep_calls)
+    print("\n4. one sub-step of the cascade for three axes, us: "
+          + ", ".join(f"{k.removesuffix('_us')} {v:.2f}" for k, v in p4.items())
           + " (numba: the state already in arrays, dispatch included; the models would "
           "also pay to move their state in and out)")
     doc = {"python": sys.version.split()[0], "machine": platform.machine(),
            "baseline": args.baseline, "baseline_commit": base_commit if args.baseline else None,
-           "trees": where, "run_scene": p1, "scripted": rows, "three_axis_substep_us": p3}
+           "trees": where, "run_scene": p1, "scripted": rows, "end_to_end": p3,
+           "three_axis_substep_us": p4}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     print(f"wrote {args.out}")
