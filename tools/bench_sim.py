@@ -425,14 +425,9 @@ def print_part3(p: dict[str, Any], names: list[str], runs: int) -> None:
     print(f"{'tree':14s} {'wall s':>7s} {'best s':>7s} {'x real':>7s} {'cpu s':>7s} "
           f"{'x real cpu':>10s}  backend")
     med = p["median"]
-    for n in names:
-        m = med[n]
-        if "error" in m:
-            print(f"{n[:14]:14s} {'-':>7s}  ({m['error']})")
-            continue
-        print(f"{n[:14]:14s} {m['wall_s']:7.2f} {m['best_wall_s']:7.2f} "
-              f"{m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} {m['cpu_realtime_factor']:10.1f}"
-              f"  {m['backend']}")
+    _print_rows(med, names, lambda m: (
+        f"{m['wall_s']:7.2f} {m['best_wall_s']:7.2f} {m['realtime_factor']:7.1f} "
+        f"{m['cpu_s']:7.2f} {m['cpu_realtime_factor']:10.1f}  {m['backend']}"))
     for base in names[1:]:
         t, b = med["tree"], med[base]
         if "error" not in t and "error" not in b:
@@ -511,6 +506,14 @@ def part4(number: int = 20000) -> dict[str, float]:
 
 
 
+def _print_rows(med: dict[str, dict[str, Any]], names: list[str],
+                cells: Callable[[dict[str, Any]], str]) -> None:
+    """One row per tree: its name and ``cells`` of its medians, or the error it had."""
+    for n in names:
+        m = med[n]
+        print(f"{n[:14]:14s} " + (f"{'-':>7s}  ({m['error']})" if "error" in m else cells(m)))
+
+
 def _ratio(a: float, b: float) -> str:
     """``a / b``, or "-" where b is below what the tables show (0.05)."""
     return f"{a / b:.2f}" if abs(b) >= 0.05 else "-"
@@ -524,13 +527,9 @@ def print_part1(p1: dict[str, Any], names: list[str], repeat: int) -> None:
           "interleaved")
     print(f"{'tree':14s} {'wall s':>7s} {'x real':>7s} {'cpu s':>7s} {'x real cpu':>10s} "
           f"{'cpu us/sim ms':>13s}")
-    for n in names:
-        m = med[n]
-        if "error" in m:
-            print(f"{n[:14]:14s} {'-':>7s}  ({m['error']})")
-            continue
-        print(f"{n[:14]:14s} {m['wall_s']:7.2f} {m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} "
-              f"{m['cpu_realtime_factor']:10.1f} {m['cpu_us_per_sim_ms']:13.1f}")
+    _print_rows(med, names, lambda m: (
+        f"{m['wall_s']:7.2f} {m['realtime_factor']:7.1f} {m['cpu_s']:7.2f} "
+        f"{m['cpu_realtime_factor']:10.1f} {m['cpu_us_per_sim_ms']:13.1f}"))
     cols = [*PARTS, "sim total", "total"]
     print("\n   split (cProfile shares x the median cpu time), us per simulated ms")
     print(f"{'tree':14s} " + " ".join(f"{c[:10]:>10s}" for c in cols))
