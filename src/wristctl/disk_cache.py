@@ -79,7 +79,8 @@ def cached_json(folder: Path, prefix: str, doc: dict[str, Any], compute: Callabl
     -------
     answer, from_disk : (T, bool)
         An unreadable entry is computed again and replaced; a folder that cannot be
-        written keeps the answer for this process only, and says so on stderr.
+        written keeps the answer for this process only, and says so on stderr (once
+        per folder).
     """
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=repr)
     key = hashlib.sha256(text.encode()).hexdigest()
@@ -101,7 +102,14 @@ def cached_json(folder: Path, prefix: str, doc: dict[str, Any], compute: Callabl
     except OSError as exc:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
-        sys.stderr.write(f"wristctl: cannot cache {what} in {folder} "
-                         f"({exc.strerror or exc}); it is computed again next time (set "
-                         "WRISTCTL_CACHE_DIR to a writable folder)\n")
+        if folder not in _UNWRITABLE:  # said once per folder: a run caches several
+            _UNWRITABLE.add(folder)
+            sys.stderr.write(f"wristctl: cannot cache {what} in {folder} "
+                             f"({exc.strerror or exc}); this run's answers are computed "
+                             "again next time (set WRISTCTL_CACHE_DIR to a writable "
+                             "folder)\n")
     return value, False
+
+
+#: Cache folders this process could not write (each is reported once).
+_UNWRITABLE: set[Path] = set()
