@@ -4,11 +4,11 @@ against a cached run measured in the same tool run.
 
 A fresh machine is an empty numba cache (``NUMBA_CACHE_DIR``) and an empty wristctl
 cache (``WRISTCTL_CACHE_DIR``: the limit-tilt searches a task scene's limit waypoints
-need, ``scenes.limit_finder``, and its primed path, ``PathInverse.prime``), both new temporary folders for every run.  Each run is
-a fresh interpreter running ``python -m wristctl run square --json`` in a temporary
-working folder; reported: its wall and CPU time (user + system of the process and its
-waited-for children) and the backend its summary names (``statics_backend``).  The
-options:
+need, ``scenes.limit_finder``, and its primed path, ``PathInverse.prime``), both new
+temporary folders for every run.  Each run is a fresh interpreter running ``python -m
+wristctl run square --json`` in a temporary working folder; reported: its wall and CPU
+time (user + system of the process and its waited-for children) and the backend its
+summary names (``statics_backend``).  The options:
 
 * ``cached``: the baseline, both caches filled by a run before.
 * ``compile in the foreground`` (``WRISTCTL_KERNEL_COMPILE=foreground``), at numba's
