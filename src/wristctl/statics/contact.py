@@ -191,12 +191,14 @@ def _plane_rows(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], n: F
                 a: FloatArray, y: FloatArray, nb: int) -> FloatArray:
     """``∂(n·y)/∂q`` per contact, shape (C, 6·nb)."""
     C = n.shape[0]
+    # A contact's two bodies differ, so each block is written once: assigned, not
+    # added (a fancy-indexed ``+=`` gathers, adds and scatters).
     rows = np.zeros((C, nb + 1, 6))
     idx = np.arange(C)
-    rows[idx, point_body, :3] += n
-    rows[idx, point_body, 3:] += _cross(a, n)
-    rows[idx, plane_body, :3] -= n
-    rows[idx, plane_body, 3:] += _cross(n, y)
+    rows[idx, point_body, :3] = n
+    rows[idx, point_body, 3:] = _cross(a, n)
+    rows[idx, plane_body, :3] = -n
+    rows[idx, plane_body, 3:] = _cross(n, y)
     return rows[:, :nb].reshape(C, 6 * nb)
 
 
@@ -206,9 +208,9 @@ def _s_rows_of(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], a: Fl
     C = y.shape[0]
     rows = np.zeros((C, nb + 1, 6))
     idx = np.arange(C)
-    rows[idx, point_body, :3] += 2.0 * y
-    rows[idx, point_body, 3:] += 2.0 * _cross(a, y)
-    rows[idx, plane_body, :3] -= 2.0 * y
+    rows[idx, point_body, :3] = 2.0 * y  # assigned: see _plane_rows
+    rows[idx, point_body, 3:] = 2.0 * _cross(a, y)
+    rows[idx, plane_body, :3] = -(2.0 * y)
     return rows[:, :nb].reshape(C, 6 * nb) - 2.0 * p[:, None] * prows
 
 
