@@ -294,6 +294,12 @@ def test_bench_first_run_ratios_and_cache_census(tmp_path: Path) -> None:
                  "kernel._dot-102.py311.1.nbc", "wristctl-compile.log"):
         (folder / name).write_text("", encoding="utf-8")
     assert bf.compiled_entries(tmp_path) == {"kernel._dot": 1, "kernel.solve": 2}
+    row = {"runs": [{"wall_s": 3.0, "cpu_s": 2.0, "backend": "numpy", "worker_cpu_s": None},
+                    {"wall_s": 1.0, "cpu_s": 4.0, "backend": "numpy", "worker_cpu_s": 9.0},
+                    {"wall_s": 2.0, "cpu_s": 3.0, "backend": "numba"}]}
+    bf.summarise(row)
+    assert (row["median_wall_s"], row["median_cpu_s"]) == (2.0, 3.0)
+    assert row["median_worker_cpu_s"] == 9.0 and row["backends"] == ["numba", "numpy"]
 
 
 def test_bench_tools_refuse_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:

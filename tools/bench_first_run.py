@@ -23,7 +23,8 @@ summary names (``statics_backend``).  The options:
   worker's CPU (from its log) is reported apart, and the tool waits for the worker's
   lock to be released before the next run, so that runs never overlap.
 
-Medians over ``--runs`` fresh runs per option (default 3); ratios are against the
+Medians over ``--runs`` fresh runs per option (default 3), taken round-robin (run k of
+every option before run k + 1 of any); ratios are against the
 cached run's median.  ``--dry`` prints the table's rows and writes the JSON without
 running anything (the smoke test).
 
@@ -143,33 +144,35 @@ def solve_time(env: dict[str, str], solves: int) -> float:
     return float(json.loads(out.stdout.strip().splitlines()[-1])["solve_s"])
 
 
-def measure(row: dict[str, Any], base: dict[str, str], runs: int, scene: str,
-            solves: int, cached: tuple[str, str]) -> dict[str, Any]:
-    """All runs of one option."""
-    results = []
-    for _ in range(runs):
-        with tempfile.TemporaryDirectory(prefix="wristctl-fresh-") as fresh:
-            if row["fresh"]:
-                numba_dir, own_dir = Path(fresh) / "numba", Path(fresh) / "wristctl"
-            else:
-                numba_dir, own_dir = (Path(p) for p in cached)
-            numba_dir.mkdir(exist_ok=True)
-            env = {**base, **row["env"], "NUMBA_CACHE_DIR": str(numba_dir),
-                   "WRISTCTL_CACHE_DIR": str(own_dir)}
-            r = run_command(env, scene)
-            if row.get("background"):
-                r["worker_cpu_s"] = wait_for_worker(numba_dir)
-            if row["fresh"] and "opt" in row:
-                r["compiled"] = compiled_entries(numba_dir)
-            results.append(r)
-            if row["fresh"] and "opt" in row and len(results) == runs:
+def measure_once(row: dict[str, Any], base: dict[str, str], scene: str, solves: int,
+                 cached: tuple[str, str], last: bool) -> None:
+    """One run of one option, appended to ``row["runs"]``; after the ``last`` run of a
+    compiling option, the warm-solve probe on the cache it filled."""
+    with tempfile.TemporaryDirectory(prefix="wristctl-fresh-") as fresh:
+        if row["fresh"]:
+            numba_dir, own_dir = Path(fresh) / "numba", Path(fresh) / "wristctl"
+        else:
+            numba_dir, own_dir = (Path(p) for p in cached)
+        numba_dir.mkdir(exist_ok=True)
+        env = {**base, **row["env"], "NUMBA_CACHE_DIR": str(numba_dir),
+               "WRISTCTL_CACHE_DIR": str(own_dir)}
+        r = run_command(env, scene)
+        if row.get("background"):
+            r["worker_cpu_s"] = wait_for_worker(numba_dir)
+        if row["fresh"] and "opt" in row:
+            r["compiled"] = compiled_entries(numba_dir)
+            if last:
                 row["solve_us"] = 1e6 * solve_time(env, solves)
-    row["runs"] = results
+        row.setdefault("runs", []).append(r)
+
+
+def summarise(row: dict[str, Any]) -> None:
+    """The medians of ``row``'s runs and the backends they named, into ``row``."""
+    results = row.get("runs", [])
     for key in ("wall_s", "cpu_s", "worker_cpu_s"):
         values = [r[key] for r in results if r.get(key) is not None]
         row[f"median_{key}"] = statistics.median(values) if values else None
     row["backends"] = sorted({str(r["backend"]) for r in results})
-    return row
 
 
 def table(rows: list[dict[str, Any]]) -> list[str]:
@@ -224,11 +227,16 @@ def main(argv: list[str] | None = None) -> int:
             run_command({**base, "NUMBA_CACHE_DIR": str(numba_dir),
                          "WRISTCTL_CACHE_DIR": str(own_dir),
                          "WRISTCTL_KERNEL_COMPILE": "foreground"}, args.scene)  # fill both
-            for row in rows:
-                print(f"... {row['option']}", file=sys.stderr, flush=True)
-                measure(row, base, args.runs, args.scene, args.solves,
-                        (str(numba_dir), str(own_dir)))
-                write(args, rows, load0, table(rows))  # what is measured so far
+            # Round-robin: run k of every option before run k + 1 of any, so a change
+            # of the machine's speed during the tool's run weighs on every option alike.
+            for k in range(args.runs):
+                for row in rows:
+                    print(f"... run {k + 1} of {args.runs}: {row['option']}", file=sys.stderr,
+                          flush=True)
+                    measure_once(row, base, args.scene, args.solves,
+                                 (str(numba_dir), str(own_dir)), last=k == args.runs - 1)
+                    summarise(row)
+                    write(args, rows, load0, table(rows))  # what is measured so far
     load = os.getloadavg()
     lines = table(rows)
     print("\n".join(lines))
