@@ -533,8 +533,8 @@ def limit_finder(model: WristModel,
                        "gravity_nm_s2": quantized(model.default_gravity, 1e-9),
                        "motor_limits": None if motor_limits is None
                        else {k: list(v) for k, v in sorted(motor_limits.items())},
-                       "azimuth_prad": round(azimuth_rad / 1e-12),
-                       "stiffness_nN_per_m": round(stiffness_N_per_m / 1e-9),
+                       "azimuth_prad": quantized([azimuth_rad], 1e-12)[0],
+                       "stiffness_nN_per_m": quantized([stiffness_N_per_m], 1e-9)[0],
                        "iterations": iterations, "search_rad": LIMIT_SEARCH_RAD,
                        "version": LIMIT_CACHE_VERSION, "source": solver_source_digest()}
                 memo[key] = cached_json(
