@@ -14,6 +14,7 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -319,27 +320,61 @@ def test_the_fit_batch_predicts_the_per_dwell_poses_and_fits_the_same() -> None:
         assert abs(a.value - b.value) <= 1e-6 * p.scale
 
 
-def test_a_cold_kernel_cache_is_announced(tmp_path: Path) -> None:
-    """The first use compiles for many seconds: it is cold while an entry point's numba
-    index is missing or older than the kernel's source, warm once every index is newer."""
+def _load_cached_module(path: Path, name: str) -> Any:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_cold_kernel_cache_is_numbas_own_verdict(tmp_path: Path) -> None:
+    """Cold until numba has compiled an entry point for this machine and this source;
+    warm after, also when the source file is rewritten unchanged (a reinstall, a
+    checkout: numba stamps its index with the source's digest, not its time), cold again
+    when the source changes.  A real cached numba function stands in for the kernel."""
     from types import SimpleNamespace
 
-    source = tmp_path / "kernel.py"
-    source.write_text("# kernel\n")
+    source = tmp_path / "tiny_kernel.py"
+    text = "from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + 1.0\n"
+    source.write_text(text)
 
-    def entry(name: str) -> SimpleNamespace:
-        cache_file = SimpleNamespace(_index_path=str(tmp_path / f"kernel.{name}.nbi"))
-        return SimpleNamespace(_cache=SimpleNamespace(_cache_file=cache_file,
-                                                      cache_path=str(tmp_path)))
+    def as_kernel(module: Any) -> SimpleNamespace:
+        return SimpleNamespace(__file__=str(source),
+                               **{n: module.f for n in backend._ENTRY_POINTS})
 
-    fake = SimpleNamespace(__file__=str(source), **{n: entry(n) for n in backend._ENTRY_POINTS})
-    assert backend.kernel_cache_is_cold(fake) == (True, str(tmp_path))
-    for n in backend._ENTRY_POINTS:
-        (tmp_path / f"kernel.{n}.nbi").write_text("index")
-        os.utime(tmp_path / f"kernel.{n}.nbi", (source.stat().st_mtime + 10,) * 2)
-    assert backend.kernel_cache_is_cold(fake) == (False, str(tmp_path))
-    os.utime(source, (source.stat().st_mtime + 20,) * 2)  # the source changed
-    assert backend.kernel_cache_is_cold(fake)[0]
+    module = _load_cached_module(source, "tiny_kernel_a")
+    cold, folder = backend.kernel_cache_is_cold(as_kernel(module))
+    assert cold and Path(folder).parent == tmp_path
+    assert module.f(1.0) == 2.0  # compiles and writes the cache
+    assert backend.kernel_cache_is_cold(as_kernel(module)) == (False, folder)
+    later = source.stat().st_mtime + 100
+    source.write_text(text)
+    os.utime(source, (later, later))
+    again = _load_cached_module(source, "tiny_kernel_b")
+    assert backend.kernel_cache_is_cold(as_kernel(again)) == (False, folder)
+    source.write_text(text.replace("1.0", "2.0"))
+    changed = _load_cached_module(source, "tiny_kernel_c")
+    assert backend.kernel_cache_is_cold(as_kernel(changed))[0]
     no_cache = SimpleNamespace(__file__=str(source),
                                **{n: SimpleNamespace() for n in backend._ENTRY_POINTS})
     assert backend.kernel_cache_is_cold(no_cache) == (False, "")
+
+
+def test_an_overload_for_another_machine_or_bytecode_is_not_cached() -> None:
+    """numba keys an overload by (signature, code generator, (bytecode digest, closure
+    digest)): only this machine's code generator and this bytecode count."""
+    import hashlib
+
+    def f(x: float) -> float:
+        return x + 1.0
+
+    code = hashlib.sha256(f.__code__.co_code).hexdigest()
+    here = ("x86_64-unknown-linux-gnu", "znver5", "+avx2")
+    generic = ("x86_64-unknown-linux-gnu", "generic", "")
+    entry = ("(float64,)", here, (code, "closure"))
+    assert backend.overload_is_cached({entry: "f.1.nbc"}, here, f)
+    assert not backend.overload_is_cached({entry: "f.1.nbc"}, generic, f)
+    assert not backend.overload_is_cached({("(float64,)", here, ("0" * 64, "")): "x"}, here, f)
+    assert not backend.overload_is_cached({}, here, f)

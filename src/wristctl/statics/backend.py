@@ -10,6 +10,7 @@ same exceptions; ``tests/test_statics_kernel.py`` holds them to the same equilib
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 from collections.abc import Callable
@@ -452,21 +453,39 @@ def kernel_cache_is_cold(kernel: Any) -> tuple[bool, str]:
     """Whether numba will compile the kernel's entry points (rather than load them),
     and the folder it caches them in.
 
-    An entry point is cold when numba's cache index for it is missing or older than
-    ``kernel.py`` (numba then compiles and rewrites it).  When numba's cache cannot be
-    located, the answer is ``(False, "")``: nothing is claimed.
+    The answer is numba's own test of its cache: an entry point is warm when its index
+    was written by this numba for this very source (numba stamps the index with a digest
+    of the source file, not its modification time: a reinstall or a checkout that
+    rewrites ``kernel.py`` unchanged keeps the cache) and holds an overload for this
+    machine's code generator (CPU name and features) and this function's bytecode.
+    When numba's cache cannot be read this way, the answer is ``(False, "")``: nothing
+    is claimed.
     """
-    source_mtime = os.stat(kernel.__file__).st_mtime
     folder = ""
     for name in _ENTRY_POINTS:
-        cache = getattr(getattr(kernel, name), "_cache", None)
-        index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
-        if index is None:
+        dispatcher = getattr(kernel, name)
+        cache = getattr(dispatcher, "_cache", None)
+        load_index = getattr(getattr(cache, "_cache_file", None), "_load_index", None)
+        if load_index is None:
             return False, ""
         folder = str(cache.cache_path)
-        if not os.path.exists(index) or os.stat(index).st_mtime < source_mtime:
+        machine = dispatcher.targetctx.codegen().magic_tuple()
+        if not overload_is_cached(load_index(), machine, dispatcher.py_func):
             return True, folder
     return False, folder
+
+
+def overload_is_cached(overloads: dict, machine: tuple, py_func: Callable) -> bool:
+    """Whether numba's cache index ``overloads`` (as its ``_load_index`` returns it:
+    empty when stale) holds a compiled overload of ``py_func`` for the code generator
+    ``machine`` (``codegen.magic_tuple()``).
+
+    numba keys an overload by ``(signature, magic tuple, (sha256 of the bytecode,
+    sha256 of the closure))``; the kernel's functions have no closure.
+    """
+    code = hashlib.sha256(py_func.__code__.co_code).hexdigest()
+    return any(len(key) == 3 and key[1] == machine and key[2][0] == code
+               for key in overloads)
 
 
 def _announce_compile() -> None:
