@@ -41,6 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the PNGs an earlier --plot left in DIR")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON (SI)")
+    p.add_argument("--friction", metavar="MU", type=float, default=None,
+                   help="run the experiments with Coulomb friction MU >= 0 at the contacts "
+                        "(contact.friction_coefficient; solved on the numpy reference, "
+                        "slower)")
     p.set_defaults(handler=run)
 
 
@@ -53,9 +57,14 @@ def run(args: argparse.Namespace) -> int:
         check_plot_dir(Path(args.plot), args.overwrite)
     # The default wrist.yaml is the identified Table 2 model (tools/identify_paper.py).
     model = WristModel.from_config(args.config, tuple(args.calibration))
+    if args.friction is not None:
+        model = WristModel.from_wrist_config(with_friction(model.config, args.friction))
     rep = reproduce(model, progress=None if args.json else _progress)
     rows = rep.rows()
+    contact = model.config.contact
     doc: dict[str, Any] = {"config": model.config.source, "rows": rows,
+                           "friction_coefficient": contact.friction_coefficient
+                           if contact is not None else None,
                            "stiffness_unit_note": "section 4.3 values read as N/cm",
                            "curves": curves(rep)}
     if args.plot:
@@ -68,6 +77,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(doc)
         return 0
     print(f"configuration: {model.config.source}")
+    if contact is not None and contact.friction_coefficient > 0.0:
+        print(f"contact friction: mu = {contact.friction_coefficient:g}, full slip at "
+              f"{contact.friction_slip_m * 1e3:g} mm")
     print(f"{'quantity':44s} {'unit':>4s} {'paper':>10s} {'model':>10s} {'ratio':>7s} "
           f"{'target':>9s}  pass")
     for r in rows:
@@ -81,6 +93,31 @@ def run(args: argparse.Namespace) -> int:
     for p in doc.get("plots", []):
         print(f"plot written to {p}")
     return 0
+
+
+def with_friction(config: Any, mu: float) -> Any:
+    """``config`` (a :class:`~wristctl.config.wrist.WristConfig`) with
+    ``contact.friction_coefficient = mu``, validated as the file would be.
+
+    Raises
+    ------
+    UsageError
+        The configuration has no ``contact`` section.
+    ConfigError
+        ``mu`` is not allowed (negative, not finite), naming the key.
+    """
+    import copy
+
+    from wristctl.cli import UsageError
+    from wristctl.config import Where
+    from wristctl.config.wrist import parse_wrist_config
+
+    doc = copy.deepcopy(dict(config.raw))
+    if "contact" not in doc:
+        raise UsageError(f"--friction {mu:g}: {config.source} has no contact section, so "
+                         "there is no contact to carry friction")
+    doc["contact"] = {**doc["contact"], "friction_coefficient": mu}
+    return parse_wrist_config(doc, Where(f"{config.source} with --friction {mu:g}"))
 
 
 def _progress(msg: str) -> None:

@@ -212,6 +212,8 @@ class ContactSpec:
         Finite plate faces: a contact point farther than the plate's radius from its
         axis carries no force, fading out smoothly over this band inside the rim [m];
         None (the default): every plate face is an infinite plane.
+    friction_coefficient, friction_slip_m : float
+        Coulomb's μ at the contacts (0: none) and its full-slip distance ε [m].
     """
 
     stiffness_N_per_m: float
@@ -220,6 +222,8 @@ class ContactSpec:
     plates: tuple[PlateSpec, PlateSpec]
     carpal: CarpalSpec
     face_band_m: float | None = None
+    friction_coefficient: float = 0.0
+    friction_slip_m: float = 1e-4
 
 
 SECTIONS = ("round", "square")
@@ -680,7 +684,8 @@ def _parse_limits(value: Any, where: Where) -> LimitsSpec:
 def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> ContactSpec:
     spec = as_mapping(value, where, required=("stiffness_N_per_m", "section", "plates",
                                               "carpal"),
-                       optional=("rim_points", "face_band_m"))
+                       optional=("rim_points", "face_band_m", "friction_coefficient",
+                                 "friction_slip_m"))
     names = [b.name for b in bodies]
     fixed = next(b.name for b in bodies if b.fixed)
     pw = where.key("plates")
@@ -736,6 +741,10 @@ def _parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Co
                                       cw.key("corner_angle_deg")),
         ),
         face_band_m=_face_band(spec, where, plates),
+        friction_coefficient=as_float(spec.get("friction_coefficient", 0.0),
+                                      where.key("friction_coefficient"), nonnegative=True),
+        friction_slip_m=as_float(spec.get("friction_slip_m", 1e-4),
+                                 where.key("friction_slip_m"), positive=True),
     )
 
 
@@ -776,16 +785,12 @@ def _parse_solver(value: Any, where: Where) -> SolverSpec:
         value, where, optional=("force_tolerance_N", "moment_tolerance_Nm", "max_iterations")
     )
     return SolverSpec(
-        force_tolerance_N=as_float(
-            spec.get("force_tolerance_N", 1e-9), where.key("force_tolerance_N"), positive=True
-        ),
-        moment_tolerance_Nm=as_float(
-            spec.get("moment_tolerance_Nm", 1e-10), where.key("moment_tolerance_Nm"),
-            positive=True,
-        ),
-        max_iterations=as_int(
-            spec.get("max_iterations", 60), where.key("max_iterations"), low=1, high=10_000
-        ),
+        force_tolerance_N=as_float(spec.get("force_tolerance_N", 1e-9),
+                                   where.key("force_tolerance_N"), positive=True),
+        moment_tolerance_Nm=as_float(spec.get("moment_tolerance_Nm", 1e-10),
+                                     where.key("moment_tolerance_Nm"), positive=True),
+        max_iterations=as_int(spec.get("max_iterations", 60), where.key("max_iterations"),
+                              low=1, high=10_000),
     )
 
 

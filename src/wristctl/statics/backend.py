@@ -78,7 +78,7 @@ def solver_for(geom: Geometry) -> SolveFunction:
     ValueError
         ``WRISTCTL_STATICS`` or ``WRISTCTL_KERNEL_COMPILE`` holds a value not allowed.
     """
-    global _defer_to_numpy, _faces_warned
+    global _defer_to_numpy, _faces_warned, _friction_warned
     background = _compiles_in_background()
     name = backend_name()
     if name == "numba" and not os.environ.get(ENV_VAR, "").strip():
@@ -96,6 +96,14 @@ def solver_for(geom: Geometry) -> SolveFunction:
             sys.stderr.write("wristctl: finite plate faces (contact.face_band_m) are solved "
                              "on the numpy reference path (the compiled kernel has infinite "
                              "planes only; slower)\n")
+        name = "numpy"
+    if name == "numba" and geom.contacts.friction_coefficient > 0.0:
+        # Friction likewise (statics.md, Friction).
+        if not _friction_warned:
+            _friction_warned = True
+            sys.stderr.write("wristctl: contact friction (contact.friction_coefficient > 0) "
+                             "is solved on the numpy reference path (the compiled kernel "
+                             "has no friction; slower)\n")
         name = "numpy"
     _HANDED_OUT.add(name)
     if name == "numpy":
@@ -208,6 +216,7 @@ def start_background_compile() -> bool:
 
 
 _faces_warned = False
+_friction_warned = False
 
 
 class KernelSolver:
@@ -573,6 +582,7 @@ class KernelEvaluation(Evaluation):
         self._solver = solver
         self._B = None
         self._H = None
+        self.friction = None  # the kernel has no friction (a friction model solves on numpy)
 
     gradient = _field("gradient")
     ends_world = _field("ends")

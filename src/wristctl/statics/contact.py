@@ -84,6 +84,10 @@ class ContactSet:
     cylinder : ndarray, shape (C,), optional
         ``σ`` of a point-on-cylinder contact (+1 outside, −1 inside; ``offset`` holds
         its radius) and 0 for a point-on-plane one; None: planes only.
+    friction_coefficient : float
+        Coulomb's ``μ`` of every contact (0: no friction, :mod:`wristctl.statics.friction`).
+    friction_slip_m : float
+        The slip at which friction is fully developed ``ε`` [m].
     """
 
     pair_names: tuple[str, ...]
@@ -97,6 +101,8 @@ class ContactSet:
     face_radius: FloatArray | None = None
     face_band_m: float = 0.0
     cylinder: FloatArray | None = None
+    friction_coefficient: float = 0.0
+    friction_slip_m: float = 1e-4
 
     @property
     def size(self) -> int:
@@ -173,7 +179,7 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatAr
         gap[cyl] = sigma * (rho - cs.offset[cyl])
     if not derivatives:
         return ContactKinematics(gap, n, a, y, np.zeros((0, 6 * nb)))
-    rows = _plane_rows(cs.point_body, cs.plane_body, n, a, y, nb)
+    rows = plane_rows(cs.point_body, cs.plane_body, n, a, y, nb)
     if cyl is not None and cyl.size:
         srows = _s_rows_of(cs.point_body[cyl], cs.plane_body[cyl], a[cyl], y[cyl], p[cyl],
                            rows[cyl], nb)
@@ -187,9 +193,10 @@ def _axis_distance(y: FloatArray, p: FloatArray) -> FloatArray:
     return np.sqrt(np.maximum(np.einsum("ci,ci->c", y, y) - p * p, 1e-24))
 
 
-def _plane_rows(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], n: FloatArray,
-                a: FloatArray, y: FloatArray, nb: int) -> FloatArray:
-    """``∂(n·y)/∂q`` per contact, shape (C, 6·nb)."""
+def plane_rows(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], n: FloatArray,
+               a: FloatArray, y: FloatArray, nb: int) -> FloatArray:
+    """``∂(n·y)/∂q`` per contact, shape (C, 6·nb), for any direction ``n`` (C, 3) fixed
+    in the plane body (a normal, or a tangent for friction)."""
     C = n.shape[0]
     # A contact's two bodies differ, so each block is written once: assigned, not
     # added (a fancy-indexed ``+=`` gathers, adds and scatters).
@@ -208,7 +215,7 @@ def _s_rows_of(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], a: Fl
     C = y.shape[0]
     rows = np.zeros((C, nb + 1, 6))
     idx = np.arange(C)
-    rows[idx, point_body, :3] = 2.0 * y  # assigned: see _plane_rows
+    rows[idx, point_body, :3] = 2.0 * y  # assigned: see plane_rows
     rows[idx, point_body, 3:] = 2.0 * _cross(a, y)
     rows[idx, plane_body, :3] = -(2.0 * y)
     return rows[:, :nb].reshape(C, 6 * nb) - 2.0 * p[:, None] * prows
@@ -368,23 +375,40 @@ def contact_hessian(cs: ContactSet, ck: ContactKinematics, forces: FloatArray,
         if cs.cylinder is not None:
             coef = _cylinder_hessian(cs, ck, act, f, coef, Hf, nb)
         H[:nb, :, :nb, :] = Hf.reshape(nb, 6, nb, 6)
-        outer_na = n[:, :, None] * a[:, None, :]
-        outer_ny = y[:, :, None] * n[:, None, :]
-        haa = 0.5 * (outer_na + outer_na.transpose(0, 2, 1)) - na[:, None, None] * _EYE3
-        hbb = 0.5 * (outer_ny + outer_ny.transpose(0, 2, 1)) - ny[:, None, None] * _EYE3
-        nx = skew(n)
-        hba = na[:, None, None] * _EYE3 - a[:, :, None] * n[:, None, :]
-        w = coef[:, None, None]
-        np.add.at(H, (A, slice(3, 6), A, slice(3, 6)), w * haa)
-        np.add.at(H, (B, slice(3, 6), B, slice(3, 6)), w * hbb)
-        for (i, si), (j, sj), blk in (
-            ((B, slice(3, 6)), (A, slice(0, 3)), nx),
-            ((B, slice(3, 6)), (B, slice(0, 3)), -nx),
-            ((B, slice(3, 6)), (A, slice(3, 6)), hba),
-        ):
-            np.add.at(H, (i, si, j, sj), w * blk)
-            np.add.at(H, (j, sj, i, si), w * blk.transpose(0, 2, 1))
+        add_plane_curvature(H, A, B, n, a, y, coef, na, ny)
     return H[:nb, :, :nb, :].reshape(6 * nb, 6 * nb)
+
+
+def add_plane_curvature(H: FloatArray, A: NDArray[np.intp], B: NDArray[np.intp],
+                        n: FloatArray, a: FloatArray, y: FloatArray, coef: FloatArray,
+                        na: FloatArray | None = None, ny: FloatArray | None = None) -> None:
+    """Add ``Σ coef ∇²(n·y)`` (the module docstring's second derivatives) to ``H``.
+
+    ``H`` has shape (n_free + 1, 6, n_free + 1, 6) (the last body is the fixed one,
+    dropped by the caller); ``n`` (C, 3) is any direction fixed in body B (a plane's
+    normal, or a friction tangent), ``a`` the levers, ``y = x − r_B``, ``coef`` (C,);
+    ``na``, ``ny`` are ``n·a`` and ``n·y`` when the caller has them.
+    """
+    if na is None:
+        na = np.einsum("ci,ci->c", n, a)
+    if ny is None:
+        ny = np.einsum("ci,ci->c", n, y)
+    outer_na = n[:, :, None] * a[:, None, :]
+    outer_ny = y[:, :, None] * n[:, None, :]
+    haa = 0.5 * (outer_na + outer_na.transpose(0, 2, 1)) - na[:, None, None] * _EYE3
+    hbb = 0.5 * (outer_ny + outer_ny.transpose(0, 2, 1)) - ny[:, None, None] * _EYE3
+    nx = skew(n)
+    hba = na[:, None, None] * _EYE3 - a[:, :, None] * n[:, None, :]
+    w = coef[:, None, None]
+    np.add.at(H, (A, slice(3, 6), A, slice(3, 6)), w * haa)
+    np.add.at(H, (B, slice(3, 6), B, slice(3, 6)), w * hbb)
+    for (i, si), (j, sj), blk in (
+        ((B, slice(3, 6)), (A, slice(0, 3)), nx),
+        ((B, slice(3, 6)), (B, slice(0, 3)), -nx),
+        ((B, slice(3, 6)), (A, slice(3, 6)), hba),
+    ):
+        np.add.at(H, (i, si, j, sj), w * blk)
+        np.add.at(H, (j, sj, i, si), w * blk.transpose(0, 2, 1))
 
 
 def _cylinder_hessian(cs: ContactSet, ck: ContactKinematics, act: NDArray[np.intp],
@@ -406,7 +430,7 @@ def _cylinder_hessian(cs: ContactSet, ck: ContactKinematics, act: NDArray[np.int
     rho = _axis_distance(y, p)
     fk = f[sel]
     m = -fk * sigma / (2.0 * rho)
-    prows = _plane_rows(A, B, n, a, y, nb)
+    prows = plane_rows(A, B, n, a, y, nb)
     grows = ck.rows[ci]
     Hf += (grows.T * (fk * sigma / rho)) @ grows - (prows.T * (2.0 * m)) @ prows
     for j in range(sel.size):
@@ -535,4 +559,6 @@ def contacts_from_shapes(spec: ContactSpec, body_index: dict[str, int],
                      np.array([r[7] for r in rows], dtype=float)),
         face_band_m=0.0 if spec.face_band_m is None else spec.face_band_m,
         cylinder=cylinder if np.any(cylinder) else None,
+        friction_coefficient=spec.friction_coefficient,
+        friction_slip_m=spec.friction_slip_m,
     )

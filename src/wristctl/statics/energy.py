@@ -45,6 +45,7 @@ from wristctl.statics.contact import (
     face_weights,
     no_contact_kinematics,
 )
+from wristctl.statics.friction import FrictionState, FrictionTerms, friction_terms
 from wristctl.statics.rotations import skew
 
 FloatArray = NDArray[np.float64]
@@ -199,11 +200,15 @@ class Evaluation:
         Gaps [m] and their derivatives of the body contacts.
     contact_forces : ndarray, shape (C,)
         Contact force magnitudes [N] (≥ 0; > 0 exactly where a contact is active).
+    friction : FrictionTerms or None
+        The contacts' friction at this state (:mod:`wristctl.statics.friction`), None
+        for a solve without it; its energy and gradient are in the totals above.
     """
 
     __slots__ = (
         "_B", "_H", "_M", "_arms", "_geom", "active_stiffness", "contact", "contact_forces",
-        "directions", "ends_world", "energy", "gradient", "lengths", "stretch", "tensions",
+        "directions", "ends_world", "energy", "friction", "gradient", "lengths", "stretch",
+        "tensions",
     )
 
     def __init__(self, geom: Geometry, energy: float, gradient: FloatArray,
@@ -224,6 +229,7 @@ class Evaluation:
         self._M = M
         self.contact = contact
         self.contact_forces = contact_forces
+        self.friction: FrictionTerms | None = None
         self._B: FloatArray | None = None
         self._H: FloatArray | None = None
 
@@ -271,6 +277,8 @@ class Evaluation:
                 cs = geom.contacts
                 H += contact_hessian(cs, self.contact, self.contact_forces, nb,
                                      face_weights(cs, self.contact))
+            if self.friction is not None:
+                H += self.friction.hessian(nb)
             self._H = H
         return self._H
 
@@ -316,6 +324,7 @@ def evaluate(
     torque: FloatArray,
     *,
     gradient: bool = True,
+    friction: FrictionState | None = None,
 ) -> Evaluation:
     """Energy and (when ``gradient``) its gradient; the Hessian follows on demand.
 
@@ -334,6 +343,10 @@ def evaluate(
         External force at the palm frame origin [N] and torque [N·m], world frame.
     gradient : bool
         False for an energy-only evaluation (line search).
+    friction : FrictionState, optional
+        The solve's frozen friction inputs
+        (:func:`~wristctl.statics.friction.friction_state`); None: no friction terms
+        (not even their arithmetic).
 
     Returns
     -------
@@ -372,9 +385,15 @@ def evaluate(
         ck = geom.no_contact
         fc = ck.gap
         fw = None
+    ft = None
+    if friction is not None:
+        ft = friction_terms(friction, geom.contacts, rotations, ck, gradient)
+        energy += ft.energy
     if not gradient:
-        return Evaluation(geom, energy, np.empty(0), ends, arms, L, stretch, T, u, k_act, None,
-                          ck, fc)
+        ev = Evaluation(geom, energy, np.empty(0), ends, arms, L, stretch, T, u, k_act, None,
+                        ck, fc)
+        ev.friction = ft
+        return ev
     f = T[:, None] * u  # ∂V/∂d_e
     F = np.concatenate((-f, f))  # ∂V/∂x at each end
     # Per body M = Σ F aᵀ (weight included): its skew part is the moment Σ a × F and
@@ -391,7 +410,11 @@ def evaluate(
     g = grad.reshape(-1)
     if fc.size:
         g += contact_gradient(ck, fc, geom.contacts, fw)
-    return Evaluation(geom, energy, g, ends, arms, L, stretch, T, u, k_act, M, ck, fc)
+    ev = Evaluation(geom, energy, g, ends, arms, L, stretch, T, u, k_act, M, ck, fc)
+    if ft is not None:
+        g += ft.gradient
+        ev.friction = ft
+    return ev
 
 
 def rest_length_sensitivity(geom: Geometry, ev: Evaluation) -> FloatArray:

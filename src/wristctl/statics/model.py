@@ -16,6 +16,7 @@ from wristctl.errors import ConfigError, EquilibriumError
 from wristctl.statics.backend import KernelSolver, solver_for
 from wristctl.statics.contact import push_directions
 from wristctl.statics.energy import Geometry, rest_length_sensitivity
+from wristctl.statics.friction import friction_state
 from wristctl.statics.rotations import (
     matrix_from_quaternion,
     quaternion_from_matrix,
@@ -152,7 +153,11 @@ class WristModel:
             ``(Fx, Fy, Fz, Tx, Ty, Tz)`` at the palm frame origin [N, N·m], world frame.
         start : EquilibriumResult or Solution, optional
             Warm start (a result, or a solver :class:`~wristctl.statics.solver.Solution`
-            such as a row of a batch); the assembly pose when None.
+            such as a row of a batch); the assembly pose when None.  With contact
+            friction (``contact.friction_coefficient`` > 0) it is also the friction's
+            history: each contact loaded at ``start`` sticks to its anchor there (its
+            point, or the anchor ``start`` itself carried), with ``start``'s normal
+            force (:mod:`wristctl.statics.friction`); a cold start has no friction.
 
         Returns
         -------
@@ -214,8 +219,16 @@ class WristModel:
                 r0, R0, hint = ((self._assembly_positions, self._assembly_rotations, None)
                                 if begin is None else
                                 (begin.positions, begin.rotations, begin.last_hessian))
-                sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
-                                  self.options, hint, escape_saddles=escape)
+                cs = self.geometry.contacts
+                if begin is not None and cs.friction_coefficient > 0.0:
+                    ev0 = begin.evaluation
+                    fs = friction_state(cs, begin.rotations, ev0.contact, ev0.contact_forces,
+                                        ev0.friction)
+                    sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
+                                      self.options, hint, escape_saddles=escape, friction=fs)
+                else:
+                    sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
+                                      self.options, hint, escape_saddles=escape)
         except EquilibriumError as exc:
             sol = None
             if start is None and escape_saddles and not self._in_continuation:

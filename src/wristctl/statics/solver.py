@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from wristctl.errors import EquilibriumError
 from wristctl.statics.contact import face_weights
 from wristctl.statics.energy import Evaluation, Geometry, evaluate
+from wristctl.statics.friction import FrictionState
 from wristctl.statics.rotations import cross_rows, small_rotation_matrix
 
 FloatArray = NDArray[np.float64]
@@ -77,6 +78,7 @@ def solve_equilibrium(
     options: SolverOptions,
     hessian_hint: FloatArray | None = None,
     escape_saddles: bool = True,
+    friction: FrictionState | None = None,
 ) -> Solution:
     """Find the stable equilibrium nearest (downhill of) the start state.
 
@@ -102,6 +104,10 @@ def solve_equilibrium(
         :class:`~wristctl.statics.model.WristModel` escapes on cold starts only (a
         warm start follows a branch whose loss of stability the caller must see, and
         the configuration check asks whether the assembly neutral itself is stable).
+    friction : FrictionState, optional
+        The contacts' lagged friction (:mod:`wristctl.statics.friction`): anchors,
+        bases and sliding forces frozen for this solve, so it stays a minimisation.
+        None: none (not even its arithmetic).
 
     Returns
     -------
@@ -116,7 +122,7 @@ def solve_equilibrium(
     r = np.array(positions, dtype=float)
     R = np.array(rotations, dtype=float)
     nb = geom.n_free
-    ev = evaluate(geom, r, R, rest_length, gravity, force, torque)
+    ev = evaluate(geom, r, R, rest_length, gravity, force, torque, friction=friction)
     tol_f, tol_m = options.force_tolerance_N, options.moment_tolerance_Nm
     palm_rot = slice(6 * geom.palm + 3, 6 * geom.palm + 6)
     H = hessian_hint
@@ -133,7 +139,8 @@ def solve_equilibrium(
                         f"converged to a saddle point after {iteration} iterations and "
                         f"{escapes} escape(s): no iterations left to leave it"
                     )
-                escaped = _escape_saddle(geom, r, R, ev, rest_length, gravity, force, torque)
+                escaped = _escape_saddle(geom, r, R, ev, rest_length, gravity, force, torque,
+                                         friction)
             if escaped is None:
                 return Solution(r, R, ev, iteration, res_f, res_m, H)
             escapes += 1
@@ -155,7 +162,8 @@ def solve_equilibrium(
             r_t, R_t = _apply(r, R, alpha * step, nb)
             torque_work = alpha * float(np.dot(torque, step[palm_rot]))
             full = alpha == 1.0
-            ev_t = evaluate(geom, r_t, R_t, rest_length, gravity, force, torque, gradient=full)
+            ev_t = evaluate(geom, r_t, R_t, rest_length, gravity, force, torque, gradient=full,
+                            friction=friction)
             decrease = ev_t.energy - torque_work - ev.energy
             if decrease <= _ARMIJO * alpha * slope + noise:
                 accepted = True
@@ -173,7 +181,7 @@ def solve_equilibrium(
             )
         r, R = r_t, R_t
         ev = ev_t if ev_t.gradient.size else evaluate(
-            geom, r, R, rest_length, gravity, force, torque
+            geom, r, R, rest_length, gravity, force, torque, friction=friction
         )
     raise EquilibriumError(
         f"no equilibrium after {options.max_iterations} iterations: residual force "
@@ -201,6 +209,7 @@ def _negative_curvature(H: FloatArray) -> FloatArray | None:
 def _escape_saddle(
     geom: Geometry, r: FloatArray, R: FloatArray, ev: Evaluation, rest_length: FloatArray,
     gravity: FloatArray, force: FloatArray, torque: FloatArray,
+    friction: FrictionState | None = None,
 ) -> tuple[FloatArray, FloatArray, Evaluation] | None:
     """Leave a converged saddle point along the direction of negative curvature.
 
@@ -226,13 +235,15 @@ def _escape_saddle(
         best = None
         for d in (v, -v):
             r_t, R_t = _apply(r, R, d, nb)
-            e_t = evaluate(geom, r_t, R_t, rest_length, gravity, force, torque, gradient=False)
+            e_t = evaluate(geom, r_t, R_t, rest_length, gravity, force, torque, gradient=False,
+                           friction=friction)
             change = e_t.energy - float(np.dot(torque, d[palm_rot])) - ev.energy
             if change < -noise and (best is None or change < best[0]):
                 best = (change, r_t, R_t)
         if best is not None:
             _, r_t, R_t = best
-            return r_t, R_t, evaluate(geom, r_t, R_t, rest_length, gravity, force, torque)
+            return r_t, R_t, evaluate(geom, r_t, R_t, rest_length, gravity, force, torque,
+                                      friction=friction)
         v = 0.5 * v
     return None
 
