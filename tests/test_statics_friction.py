@@ -13,6 +13,7 @@ give two equilibria with friction and one without; bad values are refused naming
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 
 import numpy as np
@@ -256,3 +257,16 @@ def test_bad_friction_values_are_refused_naming_the_key(models, key, value, word
     with pytest.raises(ConfigError) as exc:
         _friction(models["plain"], **{key: value})
     assert key in str(exc.value) and words in str(exc.value)
+
+
+def test_cli_paper_runs_with_friction_and_refuses_a_bad_coefficient(capsys) -> None:
+    from wristctl.cli import main as cli_main
+
+    assert cli_main(["paper", "--config", str(ROUND_POCKET), "--friction", "1",
+                     "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["friction_coefficient"] == 1.0
+    assert {r["key"] for r in doc["rows"]} >= {"cone_deflection_deg", "radial_10_N_per_m"}
+    assert cli_main(["paper", "--config", str(ROUND_POCKET), "--friction", "-0.5"]) != 0
+    err = capsys.readouterr().err
+    assert "friction_coefficient" in err and ">= 0" in err

@@ -2,11 +2,13 @@
 
 The incremental-potential form of quasi-static friction (as IPC's lagged friction):
 each solve takes, per contact that is loaded at its *start state*, a stick anchor
-``z₀`` (the contact point in the plane body's frame at the start), a tangent basis
-``T`` (3 × 2, in the plane body's frame, at the start: the plane's two in-plane
-directions, or the cylinder's axis and circumference at the point) and the start's
-normal force ``λ`` (the contact's penalty force, face weight included).  All three are
-frozen during the solve, so the solve stays an energy minimisation.  The slip is the
+``z₀`` in the plane body's frame (where the contact point lies at the start, or, when
+the start's own solve anchored the contact, where the start's friction force carries
+over: :func:`friction_state`), a tangent basis ``T`` (3 × 2, in the plane body's
+frame, at the start: the plane's two in-plane directions, or the cylinder's axis and
+circumference at the point) and the start's normal force ``λ`` (the contact's penalty
+force, face weight included).  All three are frozen during the solve, so the solve
+stays an energy minimisation.  The slip is the
 contact point's displacement from its anchor in the plane body's frame, on that basis::
 
     u = Tᵀ (R_Bᵀ y − z₀),   y = x − r_B   (2 components) [m]
