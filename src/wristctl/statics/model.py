@@ -764,6 +764,9 @@ def _contact_shapes(spec: Any) -> dict[str, Any] | None:
         "rim_points": spec.rim_points if round_ else 4,
         "faces": "infinite planes" if spec.face_band_m is None else
                  f"finite, faded over the outer {spec.face_band_m} m of the radius",
+        # Only a model with friction names it (the default's document is unchanged).
+        **({"friction_coefficient": spec.friction_coefficient,
+            "friction_slip_m": spec.friction_slip_m} if spec.friction_coefficient else {}),
         "plates": [{"body": pl.body, "width_m": pl.width_m, "thickness_m": pl.thickness_m,
                     "node_inset_m": pl.node_inset_m, "inner_face_z_m": pl.inner_face_z_m,
                     "outer_face_z_m": pl.outer_face_z_m,
