@@ -504,17 +504,13 @@ class EquilibriumResult:
     @cached_property
     def _hessian_inverse(self) -> FloatArray:
         """``H⁻¹`` (mixed m/N, rad/(N·m) units): one LU factorisation of the Hessian,
-        shared by :attr:`radial_stiffness` and
-        :meth:`palm_rotation_sensitivity`.  LAPACK's ``getrf``/``getri`` directly
-        (3 µs for the 12 × 12 Hessian against 7 µs through ``np.linalg.inv``'s
-        checks); a singular Hessian raises ``np.linalg.LinAlgError`` as there."""
-        lapack = _lapack()
-        lu, piv, info = lapack.dgetrf(self.hessian)
-        if info == 0:
-            inv, info = lapack.dgetri(lu, piv)
-        if info != 0:
-            raise np.linalg.LinAlgError("singular Hessian")
-        return inv
+        shared by :attr:`radial_stiffness` and :meth:`palm_rotation_sensitivity`
+        (``np.linalg.inv``: scipy's ``getrf``/``getri`` save 3 µs a call on the 12 × 12
+        Hessian, and importing ``scipy.linalg`` for them costs 0.2–0.3 s of every
+        command's start, for a hundred calls in a cached run, a few thousand (milliseconds)
+        in a limit search); a singular Hessian raises
+        ``np.linalg.LinAlgError``."""
+        return np.linalg.inv(self.hessian)
 
     @cached_property
     def _compliance(self) -> FloatArray:
@@ -688,20 +684,6 @@ class EquilibriumResult:
             "radial_diag_N_per_m": float(1.0 / (_BISECTOR @ c @ _BISECTOR)),
         }
         return doc
-
-
-def _lapack() -> Any:
-    """``scipy.linalg.lapack``, imported on first use (scipy.linalg takes a tenth of a
-    second to import, and only the table build's lean stiffness needs it)."""
-    global _LAPACK
-    if _LAPACK is None:
-        from scipy.linalg import lapack
-
-        _LAPACK = lapack
-    return _LAPACK
-
-
-_LAPACK: Any = None
 
 
 def _vector(value: ArrayLike, n: int, name: str, nonnegative: bool = False) -> FloatArray:
