@@ -50,7 +50,7 @@ def backend_name() -> str:
     if wanted == "numpy":
         return "numpy"
     try:
-        import wristctl.statics.kernel  # noqa: F401
+        import_kernel()
     except ImportError as exc:
         if not _warned:
             _warned = True
@@ -60,6 +60,41 @@ def backend_name() -> str:
             )
         return "numpy"
     return "numba"
+
+
+#: The module numba's BLAS probe imports (see :func:`import_kernel`).
+_SCIPY_BLAS = "scipy.linalg.cython_blas"
+
+
+def import_kernel() -> Any:
+    """The compiled kernel's module, numba's CPU target imported without its BLAS probe.
+
+    numba's array maths (``numba.np.arraymath``, imported when the first cached
+    function loads) asks at import whether BLAS is there by importing
+    ``scipy.linalg.cython_blas``, and with it all of ``scipy.linalg``: 0.2–0.3 s of
+    every command's start, for BLAS the kernel never calls (its linear algebra is its
+    own: no ``np.dot``, ``@`` or ``np.linalg`` inside it).  So that module is imported
+    here with the probe's import refused (a ``None`` entry in ``sys.modules``, Python's
+    own way to block one), which numba reads as "no BLAS" and which changes only how
+    it would compile ``np.convolve``/``np.correlate`` (a loop instead of a BLAS inner
+    product).  The entry is removed at once: a later ``import scipy.linalg`` (the
+    table build's LAPACK, the calibration fit) imports it as usual.  When scipy's BLAS
+    or numba's array maths was imported before, nothing is changed.
+
+    Raises
+    ------
+    ImportError
+        numba cannot be imported.
+    """
+    if "numba.np.arraymath" not in sys.modules and _SCIPY_BLAS not in sys.modules:
+        sys.modules[_SCIPY_BLAS] = None  # type: ignore[assignment]
+        try:
+            import numba.np.arraymath  # noqa: F401
+        finally:
+            del sys.modules[_SCIPY_BLAS]
+    from wristctl.statics import kernel
+
+    return kernel
 
 
 def solver_for(geom: Geometry) -> SolveFunction:
@@ -153,8 +188,7 @@ def start_background_compile() -> bool:
     import subprocess
     import threading
 
-    from wristctl.statics import kernel
-
+    kernel = import_kernel()
     cold, folder = kernel_cache_is_cold(kernel)
     if not cold:
         return False
@@ -495,8 +529,7 @@ def _announce_compile() -> None:
     if _announced:
         return
     _announced = True
-    from wristctl.statics import kernel  # the module itself: numba's dispatchers
-
+    kernel = import_kernel()  # the module itself: numba's dispatchers
     cold, folder = kernel_cache_is_cold(kernel)
     if cold:
         sys.stderr.write(
@@ -665,9 +698,7 @@ _DEFERRING: _DeferringKernel | None = None
 def _kernel_module() -> Any:
     global _DEFERRING
     if _DEFERRING is None:
-        from wristctl.statics import kernel
-
-        _DEFERRING = _DeferringKernel(kernel)
+        _DEFERRING = _DeferringKernel(import_kernel())
     return _DEFERRING
 
 
