@@ -51,8 +51,14 @@ def checkout(rev: str) -> Iterator[Path]:
 
 def tree_env(tree: Path, **extra: str) -> dict[str, str]:
     """This process's environment with ``PYTHONPATH=<tree>/src`` (and ``extra``), so a
-    subprocess imports that tree's wristctl and finds that tree's ``config/``."""
-    env = {k: v for k, v in os.environ.items() if k != "WRISTCTL_CONFIG_DIR"}
+    subprocess imports that tree's wristctl and finds that tree's ``config/``, and
+    writes bytecode as an installed package has it."""
+    # PYTHONDONTWRITEBYTECODE is dropped: an installed wristctl has its bytecode (pip
+    # compiles it at install); with the variable set, every module changed since the
+    # last bytecode was written compiles from source at every start, a cost no user
+    # pays (a tree's first run writes it).
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("WRISTCTL_CONFIG_DIR", "PYTHONDONTWRITEBYTECODE")}
     env["PYTHONPATH"] = str(tree / "src")
     env.update(extra)
     return env
