@@ -10,8 +10,10 @@ numba's cache) once per test run: the module-scoped models share one process.
 from __future__ import annotations
 
 import copy
+import json
 import math
 import os
+import subprocess
 import sys
 from pathlib import Path
 from typing import Any
@@ -378,3 +380,24 @@ def test_an_overload_for_another_machine_or_bytecode_is_not_cached() -> None:
     assert not backend.overload_is_cached({entry: "f.1.nbc"}, generic, f)
     assert not backend.overload_is_cached({("(float64,)", here, ("0" * 64, "")): "x"}, here, f)
     assert not backend.overload_is_cached({}, here, f)
+
+
+def test_the_kernel_imports_without_scipy_linalg() -> None:
+    """numba's BLAS probe is refused at the kernel's import (0.2-0.3 s of every start):
+    numba's CPU target loads its registries (what the first cached function's load
+    does) without importing ``scipy.linalg``, and a later ``import
+    scipy.linalg`` works as usual.  In a fresh interpreter (the probe runs once)."""
+    probe = (
+        "import sys, json\n"
+        "from wristctl.statics import backend\n"
+        "backend.import_kernel()\n"
+        "from numba.core.registry import cpu_target\n"
+        "cpu_target.target_context.refresh()\n"
+        "before = 'scipy.linalg' in sys.modules\n"
+        "import scipy.linalg\n"
+        "print(json.dumps({'before': before,\n"
+        "                  'lu': scipy.linalg.lu_factor([[2.0]])[0].tolist()}))\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, timeout=120)
+    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    assert doc == {"before": False, "lu": [[2.0]]}

@@ -92,9 +92,10 @@ def import_kernel() -> Any:
             import numba.np.arraymath  # noqa: F401
         finally:
             del sys.modules[_SCIPY_BLAS]
-    from wristctl.statics import kernel
+    import importlib
 
-    return kernel
+    # By its full name, so that an import that fails (or is blocked) raises here.
+    return importlib.import_module("wristctl.statics.kernel")
 
 
 def solver_for(geom: Geometry) -> SolveFunction:
