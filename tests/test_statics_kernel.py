@@ -382,22 +382,22 @@ def test_an_overload_for_another_machine_or_bytecode_is_not_cached() -> None:
     assert not backend.overload_is_cached({}, here, f)
 
 
-def test_the_kernel_imports_without_scipy_linalg() -> None:
-    """numba's BLAS probe is refused at the kernel's import (0.2-0.3 s of every start):
-    numba's CPU target loads its registries (what the first cached function's load
-    does) without importing ``scipy.linalg``, and a later ``import
-    scipy.linalg`` works as usual.  In a fresh interpreter (the probe runs once)."""
+def test_the_kernel_imports_without_scipy_linalg_or_cffi() -> None:
+    """numba's BLAS and cffi probes are refused at the kernel's import (0.3-0.4 s of
+    every start): numba's CPU target loads its registries (what the first cached
+    function's load does) without importing ``scipy.linalg`` or ``cffi``, and a later
+    import of either works as usual.  In a fresh interpreter (the probes run once)."""
     probe = (
         "import sys, json\n"
         "from wristctl.statics import backend\n"
         "backend.import_kernel()\n"
         "from numba.core.registry import cpu_target\n"
         "cpu_target.target_context.refresh()\n"
-        "before = 'scipy.linalg' in sys.modules\n"
-        "import scipy.linalg\n"
-        "print(json.dumps({'before': before,\n"
+        "before = [m for m in ('scipy.linalg', 'cffi') if m in sys.modules]\n"
+        "import cffi, scipy.linalg\n"
+        "print(json.dumps({'before': before, 'ffi': cffi.FFI().sizeof('int'),\n"
         "                  'lu': scipy.linalg.lu_factor([[2.0]])[0].tolist()}))\n")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, timeout=120)
     doc = json.loads(out.stdout.strip().splitlines()[-1])
-    assert doc == {"before": False, "lu": [[2.0]]}
+    assert doc == {"before": [], "ffi": 4, "lu": [[2.0]]}

@@ -62,38 +62,43 @@ def backend_name() -> str:
     return "numba"
 
 
-#: The module numba's BLAS probe imports (see :func:`import_kernel`).
-_SCIPY_BLAS = "scipy.linalg.cython_blas"
+#: numba's modules that probe for an optional library at import, with the module
+#: each probe imports (see :func:`import_kernel`).
+_NUMBA_PROBES = {"numba.np.arraymath": "scipy.linalg.cython_blas",
+                 "numba.core.typing.cffi_utils": "cffi"}
 
 
 def import_kernel() -> Any:
-    """The compiled kernel's module, numba's CPU target imported without its BLAS probe.
+    """The compiled kernel's module, numba's optional-library probes refused.
 
-    numba's array maths (``numba.np.arraymath``, imported when the first cached
-    function loads) asks at import whether BLAS is there by importing
-    ``scipy.linalg.cython_blas``, and with it all of ``scipy.linalg``: 0.2–0.3 s of
-    every command's start, for BLAS the kernel never calls (its linear algebra is its
-    own: no ``np.dot``, ``@`` or ``np.linalg`` inside it).  So that module is imported
-    here with the probe's import refused (a ``None`` entry in ``sys.modules``, Python's
-    own way to block one), which numba reads as "no BLAS" and which changes only how
-    it would compile ``np.convolve``/``np.correlate`` (a loop instead of a BLAS inner
-    product).  The entry is removed at once: a later ``import scipy.linalg`` (the
-    table build's LAPACK, the calibration fit) imports it as usual.  When scipy's BLAS
-    or numba's array maths was imported before, nothing is changed.
+    Two of numba's modules, imported when the first cached function loads, probe at
+    import for libraries the kernel never uses: its array maths imports
+    ``scipy.linalg.cython_blas`` (and with it all of ``scipy.linalg``) to ask whether
+    BLAS is there, its typing imports ``cffi`` (and ``pycparser``) to type cffi
+    functions.  Together 0.3–0.4 s of every command's start; the kernel does its own
+    linear algebra (no ``np.dot``, ``@`` or ``np.linalg`` inside it) and calls no cffi
+    function.  So those two modules are imported here with the probes' imports refused
+    (a ``None`` entry in ``sys.modules``, Python's own way to block one): numba then
+    compiles ``np.convolve``/``np.correlate`` with a loop instead of a BLAS inner
+    product and cannot type cffi functions, in this process only.  The entries are
+    removed at once: a later ``import scipy.linalg`` or ``import cffi`` works as usual.
+    A probe whose library was imported before is left alone.
 
     Raises
     ------
     ImportError
         numba cannot be imported.
     """
-    if "numba.np.arraymath" not in sys.modules and _SCIPY_BLAS not in sys.modules:
-        sys.modules[_SCIPY_BLAS] = None  # type: ignore[assignment]
-        try:
-            import numba.np.arraymath  # noqa: F401
-        finally:
-            del sys.modules[_SCIPY_BLAS]
     import importlib
 
+    for module, probe in _NUMBA_PROBES.items():
+        if module in sys.modules or probe in sys.modules:
+            continue
+        sys.modules[probe] = None  # type: ignore[assignment]
+        try:
+            importlib.import_module(module)
+        finally:
+            del sys.modules[probe]
     # By its full name, so that an import that fails (or is blocked) raises here.
     return importlib.import_module("wristctl.statics.kernel")
 
