@@ -50,7 +50,7 @@ def backend_name() -> str:
     if wanted == "numpy":
         return "numpy"
     try:
-        import wristctl.statics.kernel  # noqa: F401
+        import_kernel()
     except ImportError as exc:
         if not _warned:
             _warned = True
@@ -60,6 +60,47 @@ def backend_name() -> str:
             )
         return "numpy"
     return "numba"
+
+
+#: numba's modules that probe for an optional library at import, with the module
+#: each probe imports (see :func:`import_kernel`).
+_NUMBA_PROBES = {"numba.np.arraymath": "scipy.linalg.cython_blas",
+                 "numba.core.typing.cffi_utils": "cffi"}
+
+
+def import_kernel() -> Any:
+    """The compiled kernel's module, numba's optional-library probes refused.
+
+    Two of numba's modules, imported when the first cached function loads, probe at
+    import for libraries the kernel never uses: its array maths imports
+    ``scipy.linalg.cython_blas`` (and with it all of ``scipy.linalg``) to ask whether
+    BLAS is there, its typing imports ``cffi`` (and ``pycparser``) to type cffi
+    functions.  Together 0.3–0.4 s of every command's start; the kernel does its own
+    linear algebra (no ``np.dot``, ``@`` or ``np.linalg`` inside it) and calls no cffi
+    function.  So those two modules are imported here with the probes' imports refused
+    (a ``None`` entry in ``sys.modules``, Python's own way to block one): numba then
+    compiles ``np.convolve``/``np.correlate`` with a loop instead of a BLAS inner
+    product and cannot type cffi functions, in this process only.  The entries are
+    removed at once: a later ``import scipy.linalg`` or ``import cffi`` works as usual.
+    A probe whose library was imported before is left alone.
+
+    Raises
+    ------
+    ImportError
+        numba cannot be imported.
+    """
+    import importlib
+
+    for module, probe in _NUMBA_PROBES.items():
+        if module in sys.modules or probe in sys.modules:
+            continue
+        sys.modules[probe] = None  # type: ignore[assignment]
+        try:
+            importlib.import_module(module)
+        finally:
+            del sys.modules[probe]
+    # By its full name, so that an import that fails (or is blocked) raises here.
+    return importlib.import_module("wristctl.statics.kernel")
 
 
 def solver_for(geom: Geometry) -> SolveFunction:
@@ -161,8 +202,7 @@ def start_background_compile() -> bool:
     import subprocess
     import threading
 
-    from wristctl.statics import kernel
-
+    kernel = import_kernel()
     cold, folder = kernel_cache_is_cold(kernel)
     if not cold:
         return False
@@ -504,8 +544,7 @@ def _announce_compile() -> None:
     if _announced:
         return
     _announced = True
-    from wristctl.statics import kernel  # the module itself: numba's dispatchers
-
+    kernel = import_kernel()  # the module itself: numba's dispatchers
     cold, folder = kernel_cache_is_cold(kernel)
     if cold:
         sys.stderr.write(
@@ -675,9 +714,7 @@ _DEFERRING: _DeferringKernel | None = None
 def _kernel_module() -> Any:
     global _DEFERRING
     if _DEFERRING is None:
-        from wristctl.statics import kernel
-
-        _DEFERRING = _DeferringKernel(kernel)
+        _DEFERRING = _DeferringKernel(import_kernel())
     return _DEFERRING
 
 
