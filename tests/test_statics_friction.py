@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +83,23 @@ def test_zero_friction_is_the_frictionless_model(models) -> None:
 def test_friction_solves_on_the_numpy_reference_and_says_so(models) -> None:
     assert models["friction"].kernel is None
     assert "numpy" in backend.backend_in_use().split("+")
+    # Said once on stderr, in a process of its own (the notice is once per process).
+    script = ("import copy, sys\n"
+              "from wristctl.config import Where\n"
+              "from wristctl.config.wrist import load_wrist_config, parse_wrist_config\n"
+              "from wristctl.statics import WristModel, backend\n"
+              f"doc = copy.deepcopy(dict(load_wrist_config({str(ROUND_POCKET)!r}).raw))\n"
+              "doc['contact']['friction_coefficient'] = 1.0\n"
+              "for _ in range(2):\n"
+              "    WristModel.from_wrist_config(parse_wrist_config(doc, Where('t')))\n"
+              "print(backend.backend_in_use())\n")
+    # The kernel asked for by name: only the friction routes the model to numpy.
+    env = {**os.environ, "WRISTCTL_STATICS": "numba"}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=env, timeout=300, check=True)
+    assert done.stdout.strip() == "numpy"
+    assert done.stderr.count("contact friction (contact.friction_coefficient > 0) is "
+                             "solved on the numpy reference") == 1
 
 
 def test_a_cold_start_has_no_friction(models) -> None:
