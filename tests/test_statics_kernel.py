@@ -348,8 +348,9 @@ def test_a_cold_kernel_cache_is_numbas_own_verdict(tmp_path: Path) -> None:
 
     module = _load_cached_module(source, "tiny_kernel_a")
     cold, folder = backend.kernel_cache_is_cold(as_kernel(module))
-    assert cold and Path(folder).parent == tmp_path
+    assert cold and folder  # beside the source, or under NUMBA_CACHE_DIR when set
     assert module.f(1.0) == 2.0  # compiles and writes the cache
+    assert Path(folder).is_dir()
     assert backend.kernel_cache_is_cold(as_kernel(module)) == (False, folder)
     later = source.stat().st_mtime + 100
     source.write_text(text)
@@ -388,16 +389,21 @@ def test_the_kernel_imports_without_scipy_linalg_or_cffi() -> None:
     function's load does) without importing ``scipy.linalg`` or ``cffi``, and a later
     import of either works as usual.  In a fresh interpreter (the probes run once)."""
     probe = (
-        "import sys, json\n"
+        "import importlib.util, sys, json\n"
         "from wristctl.statics import backend\n"
         "backend.import_kernel()\n"
         "from numba.core.registry import cpu_target\n"
         "cpu_target.target_context.refresh()\n"
         "before = [m for m in ('scipy.linalg', 'cffi') if m in sys.modules]\n"
-        "import cffi, scipy.linalg\n"
-        "print(json.dumps({'before': before, 'ffi': cffi.FFI().sizeof('int'),\n"
+        "import scipy.linalg\n"
+        "ffi = None\n"
+        "if importlib.util.find_spec('cffi') is not None:  # optional: not a dependency\n"
+        "    import cffi\n"
+        "    ffi = cffi.FFI().sizeof('int')\n"
+        "print(json.dumps({'before': before, 'ffi': ffi,\n"
         "                  'lu': scipy.linalg.lu_factor([[2.0]])[0].tolist()}))\n")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, timeout=120)
     doc = json.loads(out.stdout.strip().splitlines()[-1])
-    assert doc == {"before": [], "ffi": 4, "lu": [[2.0]]}
+    assert doc["before"] == [] and doc["lu"] == [[2.0]]
+    assert doc["ffi"] in (None, 4)

@@ -74,8 +74,9 @@ def import_kernel() -> Any:
     Two of numba's modules, imported when the first cached function loads, probe at
     import for libraries the kernel never uses: its array maths imports
     ``scipy.linalg.cython_blas`` (and with it all of ``scipy.linalg``) to ask whether
-    BLAS is there, its typing imports ``cffi`` (and ``pycparser``) to type cffi
-    functions.  Together 0.3–0.4 s of every command's start; the kernel does its own
+    BLAS is there (0.2–0.3 s), its typing imports ``cffi`` and ``pycparser`` where they
+    are installed (they are not wristctl's dependencies; 0.06–0.09 s) to type cffi
+    functions: up to 0.4 s of every command's start.  The kernel does its own
     linear algebra (no ``np.dot``, ``@`` or ``np.linalg`` inside it) and calls no cffi
     function.  So those two modules are imported here with the probes' imports refused
     (a ``None`` entry in ``sys.modules``, Python's own way to block one): numba then
