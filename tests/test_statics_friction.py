@@ -290,3 +290,23 @@ def test_cli_paper_runs_with_friction_and_refuses_a_bad_coefficient(capsys) -> N
     assert cli_main(["paper", "--config", str(ROUND_POCKET), "--friction", "-0.5"]) != 0
     err = capsys.readouterr().err
     assert "friction_coefficient" in err and ">= 0" in err
+
+
+def test_cli_statics_says_a_single_solve_has_no_friction(tmp_path, capsys) -> None:
+    """``wristctl statics`` is one solve from the assembly pose: with friction on it
+    says that friction acts through a history and that this answer has none."""
+    import yaml
+
+    from wristctl.cli import main as cli_main
+
+    doc = yaml.safe_load(ROUND_POCKET.read_text())
+    doc["contact"]["friction_coefficient"] = MU
+    path = tmp_path / "wrist.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    assert cli_main(["statics", "--config", str(path), "--tendons", "0", "30", "60",
+                     "30", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert "single solve from the assembly pose has none" in captured.err
+    assert json.loads(captured.out)["palm"]["position_m"]
+    assert cli_main(["statics", "--config", str(ROUND_POCKET), "--json"]) == 0
+    assert "friction" not in capsys.readouterr().err

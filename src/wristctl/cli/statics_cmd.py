@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -99,6 +100,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         rest = None if args.tendons is None else np.array(args.tendons) * 1e-3
     wrench = None if args.wrench is None else np.array(args.wrench)
+    if model.geometry.contacts.friction_coefficient > 0.0:
+        # Friction is path-dependent: it acts through a warm start's anchors, and one
+        # solve from the assembly pose has none (statics.md, Friction).
+        sys.stderr.write("wristctl statics: contact friction acts through a solve's history "
+                         "(its warm start); this single solve from the assembly pose has "
+                         "none, so it is the frictionless equilibrium (statics.md, "
+                         "Friction)\n")
     result = model.equilibrium(rest, gravity=args.gravity, wrench=wrench)
     if args.json:
         print_json(result.to_json())
