@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from wristctl.config.wrist import ContactSpec
+from wristctl.config.contact import ContactSpec
 from wristctl.statics.rotations import skew
 
 FloatArray = NDArray[np.float64]
