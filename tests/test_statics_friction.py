@@ -279,6 +279,16 @@ def test_bad_friction_values_are_refused_naming_the_key(models, key, value, word
     assert key in str(exc.value) and words in str(exc.value)
 
 
+@pytest.mark.parametrize(("key", "value"), [("friction_coefficient", 3.0),
+                                          ("friction_slip_m", 0.1)])
+def test_unusual_friction_values_are_read_with_a_warning(models, key, value) -> None:
+    """Inside the hard bounds but outside the plausible range (0.1 m written for
+    0.1 mm): read, with a warning naming the key."""
+    with pytest.warns(UserWarning, match=f"contact.{key}.*unusual"):
+        model = _friction(models["plain"], **{key: value})
+    assert getattr(model.geometry.contacts, key) == value
+
+
 def test_cli_paper_runs_with_friction_and_refuses_a_bad_coefficient(capsys) -> None:
     from wristctl.cli import main as cli_main
 

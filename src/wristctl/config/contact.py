@@ -176,10 +176,15 @@ def parse_contact(value: Any, where: Where, bodies: tuple[BodySpec, ...]) -> Con
                                       cw.key("corner_angle_deg")),
         ),
         face_band_m=_face_band(spec, where, plates),
+        # Plausible: dry friction of printed parts and metals (μ up to about 1.5), and a
+        # full-slip distance between a micrometre and a few millimetres (0.1 written
+        # for 0.1 mm is 100 mm).
         friction_coefficient=as_float(spec.get("friction_coefficient", 0.0),
-                                      where.key("friction_coefficient"), nonnegative=True),
+                                      where.key("friction_coefficient"), nonnegative=True,
+                                      plausible=(0.0, 1.5)),
         friction_slip_m=as_float(spec.get("friction_slip_m", 1e-4),
-                                 where.key("friction_slip_m"), positive=True),
+                                 where.key("friction_slip_m"), positive=True,
+                                 plausible=(1e-6, 5e-3)),
     )
 
 
