@@ -147,6 +147,16 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return out
 
 
+def with_fixed_body(rotations: FloatArray) -> FloatArray:
+    """Body → world rotations with the fixed body's (the identity) appended, shape
+    (n_free + 1, 3, 3): a body index ``n_free`` is the fixed body."""
+    nb = rotations.shape[0]
+    out = np.empty((nb + 1, 3, 3))
+    out[:nb] = rotations
+    out[nb] = _EYE3
+    return out
+
+
 def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatArray,
                        derivatives: bool = True) -> ContactKinematics:
     """Gaps and (when ``derivatives``) ``∂g/∂q`` of every contact.
@@ -164,9 +174,7 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatAr
     nb = positions.shape[0]
     r_full = np.zeros((nb + 1, 3))
     r_full[:nb] = positions
-    R_full = np.empty((nb + 1, 3, 3))
-    R_full[:nb] = rotations
-    R_full[nb] = _EYE3
+    R_full = with_fixed_body(rotations)
     a = np.einsum("cij,cj->ci", R_full[cs.point_body], cs.point_local)
     n = np.einsum("cij,cj->ci", R_full[cs.plane_body], cs.normal_local)
     y = r_full[cs.point_body] + a - r_full[cs.plane_body]

@@ -44,10 +44,10 @@ from wristctl.statics.contact import (
     ContactSet,
     add_plane_curvature,
     plane_rows,
+    with_fixed_body,
 )
 
 FloatArray = NDArray[np.float64]
-_EYE3 = np.eye(3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,11 +136,7 @@ def friction_state(cs: ContactSet, rotations: FloatArray, contact: ContactKinema
     idx = np.flatnonzero(forces > 0.0)
     if not idx.size or cs.friction_coefficient <= 0.0:
         return None
-    nb = rotations.shape[0]
-    R_full = np.empty((nb + 1, 3, 3))
-    R_full[:nb] = rotations
-    R_full[nb] = _EYE3
-    RB = R_full[cs.plane_body[idx]]
+    RB = with_fixed_body(rotations)[cs.plane_body[idx]]
     z = np.einsum("cji,cj->ci", RB, contact.offset_from_plane_body[idx])
     n0 = cs.normal_local[idx]
     tangent = _plane_tangents(n0)
@@ -237,12 +233,9 @@ def friction_terms(fs: FrictionState, cs: ContactSet, rotations: FloatArray,
         False for an energy-only evaluation (line search).
     """
     nb = rotations.shape[0]
-    R_full = np.empty((nb + 1, 3, 3))
-    R_full[:nb] = rotations
-    R_full[nb] = _EYE3
     idx = fs.index
     y = ck.offset_from_plane_body[idx]
-    RB = R_full[cs.plane_body[idx]]
+    RB = with_fixed_body(rotations)[cs.plane_body[idx]]
     tau = RB @ fs.tangent  # (K, 3, 2): world tangents
     u = np.einsum("cik,ci->ck", tau, y) - np.einsum("cik,ci->ck", fs.tangent, fs.anchor)
     s = np.sqrt(np.einsum("ck,ck->c", u, u))

@@ -220,15 +220,13 @@ class WristModel:
                                 if begin is None else
                                 (begin.positions, begin.rotations, begin.last_hessian))
                 cs = self.geometry.contacts
+                history = {}  # a friction model's inputs from its start (numpy only)
                 if begin is not None and cs.friction_coefficient > 0.0:
                     ev0 = begin.evaluation
-                    fs = friction_state(cs, begin.rotations, ev0.contact, ev0.contact_forces,
-                                        ev0.friction)
-                    sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
-                                      self.options, hint, escape_saddles=escape, friction=fs)
-                else:
-                    sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
-                                      self.options, hint, escape_saddles=escape)
+                    history["friction"] = friction_state(
+                        cs, begin.rotations, ev0.contact, ev0.contact_forces, ev0.friction)
+                sol = self._solve(self.geometry, rest, g, force, torque, r0, R0,
+                                  self.options, hint, escape_saddles=escape, **history)
         except EquilibriumError as exc:
             sol = None
             if start is None and escape_saddles and not self._in_continuation:
