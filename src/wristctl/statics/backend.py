@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from wristctl.errors import EquilibriumError
 from wristctl.interrupts import deferring
-from wristctl.statics.contact import ContactKinematics
+from wristctl.statics.contact import ContactKinematics, ContactSet
 from wristctl.statics.energy import Evaluation, Geometry
 from wristctl.statics.solver import Solution, SolverOptions, solve_equilibrium
 
@@ -120,7 +120,7 @@ def solver_for(geom: Geometry) -> SolveFunction:
     ValueError
         ``WRISTCTL_STATICS`` or ``WRISTCTL_KERNEL_COMPILE`` holds a value not allowed.
     """
-    global _defer_to_numpy, _faces_warned, _friction_warned
+    global _defer_to_numpy
     background = _compiles_in_background()
     name = backend_name()
     if name == "numba" and not os.environ.get(ENV_VAR, "").strip():
@@ -130,23 +130,15 @@ def solver_for(geom: Geometry) -> SolveFunction:
             _defer_to_numpy = start_background_compile()
         if _defer_to_numpy:
             name = "numpy"
-    if name == "numba" and geom.contacts.face_radius is not None:
-        # Finite plate faces exist on the reference only (statics.md, Finite plate
-        # faces): such a model solves there, and says so once.
-        if not _faces_warned:
-            _faces_warned = True
-            sys.stderr.write("wristctl: finite plate faces (contact.face_band_m) are solved "
-                             "on the numpy reference path (the compiled kernel has infinite "
-                             "planes only; slower)\n")
-        name = "numpy"
-    if name == "numba" and geom.contacts.friction_coefficient > 0.0:
-        # Friction likewise (statics.md, Friction).
-        if not _friction_warned:
-            _friction_warned = True
-            sys.stderr.write("wristctl: contact friction (contact.friction_coefficient > 0) "
-                             "is solved on the numpy reference path (the compiled kernel "
-                             "has no friction; slower)\n")
-        name = "numpy"
+    if name == "numba":
+        missing = _kernel_lacks(geom.contacts)
+        if missing:
+            # Physics the kernel does not have solves on the reference, which says so
+            # once per feature (statics.md, Finite plate faces and Friction).
+            for notice in sorted(missing - _REFERENCE_ONLY_SAID):
+                sys.stderr.write(f"wristctl: {notice}\n")
+            _REFERENCE_ONLY_SAID.update(missing)
+            name = "numpy"
     _HANDED_OUT.add(name)
     if name == "numpy":
         return solve_equilibrium
@@ -256,8 +248,20 @@ def start_background_compile() -> bool:
     return True
 
 
-_faces_warned = False
-_friction_warned = False
+#: The notices :func:`solver_for` has given (each once per process).
+_REFERENCE_ONLY_SAID: set[str] = set()
+
+
+def _kernel_lacks(cs: ContactSet) -> set[str]:
+    """A notice per contact physics of ``cs`` that the compiled kernel does not have."""
+    out = set()
+    if cs.face_radius is not None:
+        out.add("finite plate faces (contact.face_band_m) are solved on the numpy "
+                "reference path (the compiled kernel has infinite planes only; slower)")
+    if cs.friction_coefficient > 0.0:
+        out.add("contact friction (contact.friction_coefficient > 0) is solved on the numpy "
+                "reference path (the compiled kernel has no friction; slower)")
+    return out
 
 
 class KernelSolver:
