@@ -90,6 +90,7 @@ What it models (drive units: turns [rev], rev/s, N·m at the motor, A):
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import math
 import struct
@@ -237,9 +238,10 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         hold them [N·m]; set by the plant.
     motor_temperature_C, fet_temperature_C : float
         Motor and inverter temperature [°C].  The heating of each integration step is
-        queued (its duration and the torque at its start) and applied, in order, when
-        a temperature is read or the queue is long: the same arithmetic, paid only
-        when a Get_Temperature or a reader asks.
+        queued (its duration and the torque at its start, two doubles) and applied, in
+        order, when a temperature is read or 65 536 steps are queued: the same
+        arithmetic, paid only when a Get_Temperature or a reader asks (or once per
+        queue-full in a long run).
     """
 
 
@@ -250,14 +252,16 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         self.spec = spec
         self.node_id = spec.node_id
         self.model = model
+        self._rotor_constants()
         self.serial_number = model.serial_number_base + spec.node_id
         self.endpoints = virtual_endpoints() if endpoints is None else endpoints
         self.confirms_writes = tuple(model.firmware_version) >= _CONFIRMS_WRITES_FROM
         self.counters = AxisCounters()
         self._saved = DriveConfig.defaults(model)
         self._motor_temperature_C = self._fet_temperature_C = model.ambient_temperature_C
-        # Heating not applied yet: (step duration [s], torque at its start [N·m]) pairs.
-        self._heat_queue: list[tuple[float, float]] = []
+        # Heating not applied yet: each step's duration [s] and torque at its start [N·m].
+        self._heat_dt = array.array("d")
+        self._heat_torque = array.array("d")
         self.position_turns = float(position_turns)
         self.velocity_turns_s = 0.0
         self.load_torque_Nm = 0.0

@@ -7,6 +7,7 @@ whose state it steps (see that module for what is modelled).
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Callable
 
@@ -25,8 +26,10 @@ _POSITION_CONTROL = ControlMode.POSITION_CONTROL
 _PASSTHROUGH = InputMode.PASSTHROUGH
 
 
-# Heating steps queued before they are applied anyway (bounds the queue's memory).
-_HEAT_QUEUE_MAX = 1024
+# Heating steps queued before they are applied anyway: bounds the queue's memory (two
+# doubles a step, 1 MiB per drive) while a run of a minute or more of motion at the
+# usual 500 Hz-1 kHz segments never applies it unless a temperature is read.
+_HEAT_QUEUE_MAX = 1 << 16
 
 
 # Pos filter bandwidth of the firmware's POS_FILTER input mode [rad/s] (its default).
@@ -48,16 +51,27 @@ class MotorCascade:
     trajectory_done: bool
     position_estimate: float
     _t: float
-    _heat_queue: list[tuple[float, float]]
+    _heat_dt: array.array[float]
+    _heat_torque: array.array[float]
     _heat_k: dict[float, float]
     _motor_temperature_C: float
     _fet_temperature_C: float
     _fault: Callable[[AxisError], None]
+    #: The model's constants every integration reads: (2π·J [kg·m²], the longest
+    #: sub-step [s], the viscous friction [N·m per rev/s], Kt [N·m/A], the overspeed
+    #: tolerance), set once by :meth:`_rotor_constants` (the model is frozen).
+    _rotor: tuple[float, float, float, float, float]
+
+    def _rotor_constants(self) -> None:
+        m = self.model
+        self._rotor = (2.0 * math.pi * m.rotor_inertia_kg_m2, m.max_step_s,
+                       m.viscous_friction_Nm_per_rev_s, m.torque_constant_Nm_per_A,
+                       m.overspeed_tolerance)
 
     @property
     def motor_temperature_C(self) -> float:
         """Motor temperature [°C] (first-order heating by the copper loss)."""
-        if self._heat_queue:
+        if self._heat_dt:
             self._apply_heat()
         return self._motor_temperature_C
 
@@ -69,7 +83,7 @@ class MotorCascade:
     @property
     def fet_temperature_C(self) -> float:
         """Inverter (FET) temperature [°C]."""
-        if self._heat_queue:
+        if self._heat_dt:
             self._apply_heat()
         return self._fet_temperature_C
 
@@ -111,15 +125,14 @@ class MotorCascade:
         mode (the one a streaming host uses): the same operations in the same order,
         without two method calls and a dozen attribute look-ups per sub-step.
         """
-        m = self.model
-        two_pi_j = 2.0 * math.pi * m.rotor_inertia_kg_m2
-        h_max = m.max_step_s
+        two_pi_j, h_max, b, kt, tolerance = self._rotor
         t = self._t
         dt = t_end - t
         if not dt <= 0.0:  # the step's heating, queued (see motor_temperature_C)
-            queue = self._heat_queue
-            queue.append((dt, self.torque_Nm))
-            if len(queue) >= _HEAT_QUEUE_MAX:
+            steps = self._heat_dt
+            steps.append(dt)
+            self._heat_torque.append(self.torque_Nm)
+            if len(steps) >= _HEAT_QUEUE_MAX:
                 self._apply_heat()
         closed = self.state is _CLOSED_LOOP
         if not closed and self.velocity_turns_s == 0.0:
@@ -133,11 +146,9 @@ class MotorCascade:
             pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
             vlim = cfg.velocity_limit
             ilim = cfg.vel_integrator_limit
-            limit = m.torque_constant_Nm_per_A * cfg.current_limit
-            b, load, offset = m.viscous_friction_Nm_per_rev_s, self.load_torque_Nm, \
-                self.encoder_offset_turns
-            overspeed = (m.overspeed_tolerance * vlim if m.overspeed_tolerance > 0.0
-                         else math.inf)
+            limit = kt * cfg.current_limit
+            load, offset = self.load_torque_Nm, self.encoder_offset_turns
+            overspeed = tolerance * vlim if tolerance > 0.0 else math.inf
             pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
             tau = self.torque_Nm
             neg_vlim = -vlim
@@ -176,11 +187,10 @@ class MotorCascade:
             h = min(h_max, t_end - t)
             if self.state is _CLOSED_LOOP:
                 tau = self._control(h)
-                acc = (tau - self.load_torque_Nm
-                       - m.viscous_friction_Nm_per_rev_s * self.velocity_turns_s) / two_pi_j
+                acc = (tau - self.load_torque_Nm - b * self.velocity_turns_s) / two_pi_j
                 self.velocity_turns_s += acc * h
-                if (m.overspeed_tolerance > 0.0 and abs(self.velocity_turns_s)
-                        > m.overspeed_tolerance * self.config.velocity_limit):
+                if (tolerance > 0.0 and abs(self.velocity_turns_s)
+                        > tolerance * self.config.velocity_limit):
                     self._fault(AxisError.VELOCITY_LIMIT_VIOLATION)
             else:
                 self._coast(h, two_pi_j)
@@ -189,8 +199,7 @@ class MotorCascade:
 
     def _integrate_disarmed(self, t: float, t_end: float) -> None:
         """The disarmed rotor's sub-steps from ``t`` to ``t_end`` [s]."""
-        two_pi_j = 2.0 * math.pi * self.model.rotor_inertia_kg_m2
-        h_max = self.model.max_step_s
+        two_pi_j, h_max = self._rotor[:2]
         while t < t_end:
             h = min(h_max, t_end - t)
             self._coast(h, two_pi_j)
@@ -207,8 +216,8 @@ class MotorCascade:
     def _apply_heat(self) -> None:
         """Apply the queued heating steps in order and empty the queue: the first-order
         heating of motor and inverter by the copper loss of each step's torque."""
-        queue = self._heat_queue
-        if not queue:
+        steps = self._heat_dt
+        if not steps:
             return
         m = self.model
         cache = self._heat_k
@@ -216,7 +225,7 @@ class MotorCascade:
         r, kt, amb = m.phase_resistance_ohm, m.torque_constant_Nm_per_A, m.ambient_temperature_C
         r_motor, r_fet = m.motor_thermal_resistance_K_per_W, m.fet_thermal_resistance_K_per_W
         motor, fet = self._motor_temperature_C, self._fet_temperature_C
-        for dt, torque in queue:
+        for dt, torque in zip(steps, self._heat_torque):  # noqa: B905 (same length)
             k = cache.get(dt)
             if k is None:
                 if len(cache) > 64:
@@ -226,7 +235,8 @@ class MotorCascade:
             motor = motor + k * (amb + r_motor * loss - motor)
             fet = fet + k * (amb + r_fet * loss - fet)
         self._motor_temperature_C, self._fet_temperature_C = motor, fet
-        queue.clear()
+        del steps[:]
+        del self._heat_torque[:]
 
     def _control(self, h: float) -> float:
         loop, cfg = self.loop, self.config
