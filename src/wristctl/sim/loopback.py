@@ -37,11 +37,6 @@ class LoopbackChannel:
         with self._lock:
             self._buses = tuple(b for b in self._buses if b is not bus)
 
-    def _deliver(self, sender: LoopbackBus, msg: can.Message) -> None:
-        for bus in self._buses:
-            if bus is sender and not bus.receive_own_messages:
-                continue
-            bus._put(received_copy(msg, self.name))
 
 
 _new_message = can.Message.__new__
@@ -87,19 +82,25 @@ class LoopbackBus(can.BusABC):
         self.channel_info = f"loopback {channel.name}"
         super().__init__(channel=channel.name)
 
-    def _put(self, msg: can.Message) -> None:
-        # A reader counts itself as waiting (under the condition) before it checks the
-        # queue, so a reader that is not counted yet will see this frame.
-        self._queue.append(msg)
-        if self._waiters:
-            with self._ready:
-                self._ready.notify()
-
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Deliver a copy of ``msg`` to every other endpoint."""
+        """Deliver a copy of ``msg`` to every other endpoint.
+
+        Each receiver gets a frame of its own (:func:`received_copy`): python-can lets
+        a sender reuse or restamp its message after ``send``, and a receiver's flags
+        (``is_rx``, ``channel``) are not the sender's.
+        """
         if self._closed:
             raise can.CanOperationError(f"{self.channel_info} is shut down")
-        self._channel._deliver(self, msg)
+        channel = self._channel
+        for bus in channel._buses:
+            if bus is self and not bus.receive_own_messages:
+                continue
+            bus._queue.append(received_copy(msg, channel.name))
+            # A reader counts itself as waiting (under the condition) before it checks
+            # the queue, so a reader that is not counted yet will see this frame.
+            if bus._waiters:
+                with bus._ready:
+                    bus._ready.notify()
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
         """Next frame, waiting up to ``timeout`` s (``BusABC.recv`` when filters are set)."""

@@ -289,7 +289,7 @@ class VirtualWrist:
                 return self
             self._started = True
             if isinstance(self.clock, SimClock):
-                self.clock.add_pump(self._pump)
+                self.clock.add_pump(self._tick)
                 self._schedule_wakeup()
             else:
                 self._stop.clear()
@@ -311,7 +311,7 @@ class VirtualWrist:
                 return
             self._started = False
             if isinstance(self.clock, SimClock):
-                self.clock.remove_pump(self._pump)
+                self.clock.remove_pump(self._tick)
             thread, self._thread = self._thread, None
         if thread is not None:
             self._stop.set()
@@ -387,9 +387,6 @@ class VirtualWrist:
             self._schedule_wakeup()
 
     # ----------------------------------------------------------------- serving
-    def _pump(self, t: float) -> None:
-        self._tick(t)
-
     def _run(self) -> None:
         try:
             while not self._stop.is_set():
@@ -400,53 +397,60 @@ class VirtualWrist:
             self.error = exc
 
     def _tick(self, t: float, first: can.Message | None = None) -> None:
+        """Serve the bus at ``t``: take every waiting frame (``first`` and the rest),
+        advance to ``t``, dispatch the frames due and send what falls due (the clock's
+        pump, called with ``t`` alone)."""
         with self._lock:
-            recv = self.bus.recv
-            msg = first if first is not None else recv(timeout=0.0)
-            received = msg is not None
-            now: list[can.Message] = []  # frames to dispatch at t, after the held ones
-            while msg is not None:
-                self._receive(msg, t, now)
-                msg = recv(timeout=0.0)
-            if not received and t <= self._t and self._next_wakeup() > t:
-                # Pumps run again at the same instant for every clock event (the timing
-                # model schedules several per frame); with nothing new there is no work.
-                return
+            msg = first if first is not None else self.bus.recv(timeout=0.0)
+            if msg is None:
+                if t <= self._t and self._next_wakeup() > t:
+                    # Pumps run again at the same instant for every clock event (the
+                    # timing model schedules several per frame); nothing new, no work.
+                    return
+                now: list[can.Message] = []
+            else:
+                now = self._receive(msg, t)
             out: list[can.Message] = []
             self._advance(t, out)
             held = self._held
             while held and held[0][0] <= t:
                 _rel, _seq, direction, frame = heapq.heappop(held)
                 if direction == "rx":
-                    self._dispatch(frame, t, out)
+                    self._dispatch((frame,), t, out)
                 else:
                     self._send_now(frame, t)
-            for frame in now:
-                self._dispatch(frame, t, out)
+            if now:
+                self._dispatch(now, t, out)
             for frame in out:
                 self._send(frame, t)
             if self._simulated:
                 self._schedule_wakeup()
 
-    def _receive(self, msg: can.Message, t: float, now: list[can.Message]) -> None:
-        """Count and log ``msg``; queue it for dispatch at ``t`` (in ``now``) or, if a
-        fault rule delays it, in the held frames.
+    def _receive(self, msg: can.Message, t: float) -> list[can.Message]:
+        """Take ``msg`` and every frame waiting behind it: count and log each; return
+        those to dispatch at ``t``, in order (a frame a fault rule delays goes to the
+        held frames instead).
 
         Frames held from earlier all sort before the ones received now (their release
         time is at most ``t``, their sequence number smaller), so dispatching the due
-        held frames first and then ``now`` is the order of one queue.
+        held frames first and then the returned ones is the order of one queue.
         """
-        self.counters.rx += 1
-        if self.first_command_t is None and self._is_host_command(msg):
-            self.first_command_t = t
-        if self.record:
-            self.frame_log.append(LoggedFrame.of(t, "rx", msg))
-        if not self.faults.rules:
-            now.append(msg)
-            return
-        fate = self.faults.process(msg, t, "rx")
-        if fate is not None:
-            heapq.heappush(self._held, (fate[0], next(self._seq), "rx", fate[1]))
+        recv, counters, record = self.bus.recv, self.counters, self.record
+        now: list[can.Message] = []
+        while msg is not None:
+            counters.rx += 1
+            if self.first_command_t is None and self._is_host_command(msg):
+                self.first_command_t = t
+            if record:
+                self.frame_log.append(LoggedFrame.of(t, "rx", msg))
+            if not self.faults.rules:
+                now.append(msg)
+            else:
+                fate = self.faults.process(msg, t, "rx")
+                if fate is not None:
+                    heapq.heappush(self._held, (fate[0], next(self._seq), "rx", fate[1]))
+            msg = recv(timeout=0.0)
+        return now
 
     def _is_host_command(self, msg: can.Message) -> bool:
         """A data frame a host sends to one of the drives (not a request, not the echo of
@@ -464,8 +468,10 @@ class VirtualWrist:
                 return True
         return False
 
-    def _dispatch(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
-        """Hand ``msg`` to every drive that owns it; all are at ``t`` already.
+    def _dispatch(self, frames: Sequence[can.Message], t: float,
+                  out: list[can.Message]) -> None:
+        """Hand each of ``frames`` to every drive that owns it, in order; all drives are
+        at ``t`` already.
 
         Who owns a plain data frame (standard id, not an ODrive Address frame or the
         DAMIAO register id, whose owners depend on the payload) depends on its id
@@ -473,33 +479,40 @@ class VirtualWrist:
         node id (an Address assignment), so it is routed by ``owns`` and forgets the
         look-ups.
         """
-        aid = msg.arbitration_id
-        routable = not (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame
+        owners_of, deaf, counters = self._owners, self._deaf, self.counters
+        for msg in frames:
+            aid = msg.arbitration_id
+            owners = owners_of.get(aid)
+            if owners is None or msg.is_extended_id or msg.is_error_frame \
+                    or msg.is_remote_frame:
+                # (a plain data frame's id is in the look-ups only once it was routed)
+                if (msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame
                         or aid & layout.CMD_ID_MASK == _ADDRESS
-                        or aid == mit.DAMIAO_REGISTER_ID)
-        if not routable:
-            self._owners.clear()
-            owned = False
-            for name, d in self.drives.items():
-                if not d.owns(msg):
+                        or aid == mit.DAMIAO_REGISTER_ID):
+                    self._route(msg, t, out)
                     continue
-                owned = True
-                if name not in self._deaf:
+                owners = owners_of[aid] = tuple(
+                    (name, d) for name, d in self.drives.items() if d.owns(msg))
+            if not owners:
+                counters.unowned += 1
+                continue
+            for name, d in owners:
+                if name not in deaf:
                     out.extend(d.handle_owned(msg, t))
-            if not owned:
-                self.counters.unowned += 1
-            return
-        owners = self._owners.get(aid)
-        if owners is None:
-            owners = self._owners[aid] = tuple(
-                (name, d) for name, d in self.drives.items() if d.owns(msg))
-        if not owners:
-            self.counters.unowned += 1
-            return
-        deaf = self._deaf
-        for name, d in owners:
-            if name not in deaf:
+
+    def _route(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
+        """Hand ``msg``, a frame whose owners may depend on its payload, to every drive
+        that owns it, and forget the owners looked up per id."""
+        self._owners.clear()
+        owned = False
+        for name, d in self.drives.items():
+            if not d.owns(msg):
+                continue
+            owned = True
+            if name not in self._deaf:
                 out.extend(d.handle_owned(msg, t))
+        if not owned:
+            self.counters.unowned += 1
 
     def _send(self, msg: can.Message, t: float) -> None:
         msg = self.sensors.apply(msg)
