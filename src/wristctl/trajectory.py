@@ -248,10 +248,16 @@ class OnlineTrajectory:
         self._out = OutputParameter(limits.dofs)
         self.position = np.array(self._inp.current_position)
         self.velocity = np.zeros(limits.dofs)
-        self.acceleration = np.zeros(limits.dofs)
         self.braking = False
         self.finished = True
         self.calculations = 0  # how often Ruckig actually (re)planned
+
+    @property
+    def acceleration(self) -> FloatArray:
+        """The acceleration of the last cycle [axis units/s²] (zero at rest and after
+        :meth:`reset`), a new array: Ruckig's state the next cycle starts from, read
+        when asked (the control tick never reads it)."""
+        return np.array(self._inp.current_acceleration)
 
     def set_target(self, target: ArrayLike, velocity: ArrayLike | None = None) -> None:
         """Move towards ``target`` (ending with ``velocity``, zero by default)."""
@@ -277,7 +283,6 @@ class OnlineTrajectory:
         self._inp.current_acceleration = [0.0] * n
         self.position[:] = self._inp.current_position
         self.velocity[:] = self._inp.current_velocity
-        self.acceleration[:] = 0.0
 
     def brake(self) -> None:
         """Decelerate every axis to rest within the limits (velocity interface)."""
@@ -308,7 +313,6 @@ class OnlineTrajectory:
             self.calculations += 1
         self.position[:] = out.new_position
         self.velocity[:] = out.new_velocity
-        self.acceleration[:] = out.new_acceleration
         out.pass_to_input(self._inp)
         self.finished = result == Result.Finished
         return self.finished
