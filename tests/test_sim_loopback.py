@@ -67,3 +67,23 @@ def test_a_reader_blocked_in_recv_wakes_for_a_frame() -> None:
         thread.join(30.0)
         assert not thread.is_alive()
         assert got and got[0] is not None and got[0].arbitration_id == 5
+
+
+def test_each_receiver_owns_its_frame_whatever_the_sender_does_after_send() -> None:
+    """Why the channel copies: python-can lets a sender restamp or retarget its message
+    after ``send`` (the virtual wrist stamps each frame it sends), and a receiver's
+    flags are not the sender's; each receiver gets a frame of its own."""
+    channel = LoopbackChannel("own")
+    with channel.connect() as a, channel.connect() as b, channel.connect() as c:
+        msg = can.Message(timestamp=1.0, arbitration_id=0x21, data=b"\x01\x02",
+                          is_extended_id=False, is_rx=False)
+        a.send(msg)
+        msg.timestamp, msg.arbitration_id, msg.channel = 2.0, 0x22, "elsewhere"
+        got_b, got_c = b.recv(timeout=0.0), c.recv(timeout=0.0)
+        assert got_b is not msg and got_c is not msg and got_b is not got_c
+        for got in (got_b, got_c):
+            assert (got.timestamp, got.arbitration_id, got.channel, got.is_rx) == (
+                1.0, 0x21, "own", True)
+            assert bytes(got.data) == b"\x01\x02"
+        got_b.timestamp = 3.0  # a receiver's change is its own
+        assert got_c.timestamp == 1.0
