@@ -386,7 +386,7 @@ class ODriveAxis(AxisAdapter):
     def __init__(self, spec: MotorSpec, clock: Clock, config: MotorsConfig) -> None:
         super().__init__(spec, clock)
         self._config = config
-        self._node = spec.node_id
+        self._setpoint_id = layout.arbitration_id(spec.node_id, Command.SET_INPUT_POS)
         self._encoder_id = layout.arbitration_id(spec.node_id, Command.GET_ENCODER_ESTIMATES)
         self._sdo_replies: dict[int, deque[tuple[int, bytes]]] = {}
         self._sdo_counts: dict[int, int] = {}
@@ -466,7 +466,8 @@ class ODriveAxis(AxisAdapter):
                 for cmd in cmds]
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
-        return (commands.encode_set_input_pos(self._node, turns, turns_s, torque_Nm), (), ())
+        return (commands.set_input_pos_frame(self._setpoint_id, turns, turns_s, torque_Nm),
+                (), ())
 
     def feedback_count(self) -> int:
         return self.state.heartbeats

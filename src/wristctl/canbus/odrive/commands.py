@@ -70,10 +70,6 @@ def encode_set_input_pos(
 ) -> can.Message:
     """Set_Input_Pos (0x0C): the position setpoint with feed-forwards.
 
-    The setpoint of every control cycle: one range check of the three fields, then
-    the precompiled struct; a value it refuses is checked again field by field for
-    the message.
-
     Parameters
     ----------
     node_id : int
@@ -91,6 +87,20 @@ def encode_set_input_pos(
         A value is not finite, or a feed-forward overflows its int16 field (values are
         never wrapped or clamped); or the node id is out of range.
     """
+    return set_input_pos_frame(arbitration_id(node_id, _SET_INPUT_POS_CMD), position_rev,
+                               velocity_ff_rev_s, torque_ff_Nm)
+
+
+def set_input_pos_frame(setpoint_id: int, position_rev: float, velocity_ff_rev_s: float,
+                        torque_ff_Nm: float) -> can.Message:
+    """:func:`encode_set_input_pos` for a node whose Set_Input_Pos id ``setpoint_id``
+    (``arbitration_id(node_id, Command.SET_INPUT_POS)``) the caller checked once: the
+    setpoint of every control cycle.
+
+    One range check of the three fields, then the precompiled struct; a value it
+    refuses is checked again field by field for the message (units and errors as
+    :func:`encode_set_input_pos`).
+    """
     try:
         pos = float(position_rev)
         vel = round(float(velocity_ff_rev_s) / FF_SCALE)
@@ -103,8 +113,7 @@ def encode_set_input_pos(
         pos = float32("position_rev", position_rev)
         vel = fixed_int16("velocity_ff_rev_s", velocity_ff_rev_s, "rev/s")
         trq = fixed_int16("torque_ff_Nm", torque_ff_Nm, "N·m")
-    return data_frame(arbitration_id(node_id, _SET_INPUT_POS_CMD),
-                      _SET_INPUT_POS.pack(pos, vel, trq))
+    return data_frame(setpoint_id, _SET_INPUT_POS.pack(pos, vel, trq))
 
 
 _SET_INPUT_POS = struct.Struct("<fhh")
