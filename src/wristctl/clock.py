@@ -84,7 +84,9 @@ class SimClock:
     def __init__(self, start: float = 0.0) -> None:
         self._now = float(start)
         self.simulated = True
-        self._pumps: list[Callable[[float], None]] = []
+        # Replaced, never mutated: a pump that adds or removes one while the pumps run
+        # does not change the round in progress.
+        self._pumps: tuple[Callable[[float], None], ...] = ()
         self._events: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = itertools.count()
         self._advancing = False
@@ -95,12 +97,14 @@ class SimClock:
 
     def add_pump(self, pump: Callable[[float], None]) -> None:
         """Run ``pump(t)`` whenever the clock advances to ``t``."""
-        self._pumps.append(pump)
+        self._pumps = (*self._pumps, pump)
 
     def remove_pump(self, pump: Callable[[float], None]) -> None:
         """Stop running ``pump`` (no error if it was not registered)."""
         if pump in self._pumps:
-            self._pumps.remove(pump)
+            pumps = list(self._pumps)
+            pumps.remove(pump)
+            self._pumps = tuple(pumps)
 
     def call_at(self, when: float, callback: Callable[[], None]) -> None:
         """Run ``callback()`` when the clock reaches ``when`` [s]."""
@@ -131,6 +135,6 @@ class SimClock:
 
     def _set(self, t: float) -> None:
         self._now = t
-        for pump in tuple(self._pumps):
+        for pump in self._pumps:
             pump(t)
 

@@ -410,7 +410,8 @@ class Controller:
         d.poll()
         now = self.clock.now()
         t1 = clock()
-        self._feedback.check(now, self._sp.tolist())
+        last = self._sp.tolist()  # the last setpoint, which nothing below changes until sp
+        self._feedback.check(now, last)
         t2 = clock()
         done = segment.step(self._k)
         t3 = clock()
@@ -425,7 +426,7 @@ class Controller:
         sp = motors.tolist()
         if task:  # over the cycles since the last command (more than one after a stall)
             f = self.rate_hz / (1 + self._cycles.coasted)
-            spv = [(a - b) * f for a, b in zip(sp, self._sp.tolist())]  # noqa: B905
+            spv = [(a - b) * f for a, b in zip(sp, last)]  # noqa: B905
         else:
             spv = segment.velocity.tolist()
         self._sp[:] = motors
