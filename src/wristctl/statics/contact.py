@@ -44,6 +44,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -109,6 +110,12 @@ class ContactSet:
         """Number of contacts C."""
         return int(self.pair.size)
 
+    @cached_property
+    def point_radius(self) -> FloatArray:
+        """``|a|``, each point's distance from its body's origin [m] (the world lever's
+        length, which no rotation changes), shape (C,)."""
+        return np.sqrt(np.einsum("ci,ci->c", self.point_local, self.point_local))
+
     @classmethod
     def empty(cls) -> ContactSet:
         """No contacts (a configuration without a ``contact`` section)."""
@@ -116,34 +123,142 @@ class ContactSet:
         return cls((), z, z, z, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), 0.0)
 
 
-@dataclass(frozen=True)
 class ContactKinematics:
     """Gaps and their first derivatives at one state.
 
-    Attributes
+    A contact's gap depends on the coordinates of two bodies only, so its derivative
+    ``∂g/∂q`` is two blocks of six numbers (:meth:`blocks_of`).  Most contacts of a
+    state are open: a solve needs the dense rows of the closed ones (:meth:`rows_of`)
+    and the rates along a step of the contacts that step can reach
+    (:meth:`within_reach`, :meth:`gap_change`), so derivatives are computed for the
+    contacts asked about only, and the dense rows of all (:attr:`rows`) when asked.
+
+    Parameters
     ----------
     gap : ndarray, shape (C,)
         Signed gap [m] (negative: penetration).
     normal, lever, offset_from_plane_body : ndarray, shape (C, 3)
         World normal ``n``, world lever ``a`` of the point about its body origin (the
         world position for the fixed body), and ``y = x − r_B``.
-    rows : ndarray, shape (C, 6·n_free)
-        ``∂g/∂q`` (shape (0, 6·n_free) for an energy-only evaluation).
+    rows : ndarray, shape (C, 6·n_free), optional
+        ``∂g/∂q`` when already known (a compiled kernel's); else ``contacts`` and
+        ``n_free`` are given and the derivatives follow from them.
+    contacts : ContactSet, optional
+    n_free : int, optional
     """
 
-    gap: FloatArray
-    normal: FloatArray
-    lever: FloatArray
-    offset_from_plane_body: FloatArray
-    rows: FloatArray
+    __slots__ = ("_cs", "_n_free", "_rows", "gap", "lever", "normal", "offset_from_plane_body")
+
+    def __init__(self, gap: FloatArray, normal: FloatArray, lever: FloatArray,
+                 offset_from_plane_body: FloatArray, rows: FloatArray | None = None,
+                 contacts: ContactSet | None = None, n_free: int | None = None) -> None:
+        if rows is None and (contacts is None or n_free is None):
+            raise ValueError("ContactKinematics needs its rows, or the contacts and n_free "
+                             "they follow from")
+        self.gap = gap
+        self.normal = normal
+        self.lever = lever
+        self.offset_from_plane_body = offset_from_plane_body
+        self._rows = rows
+        self._cs = contacts
+        self._n_free = n_free
+
+    @property
+    def n_free(self) -> int:
+        """Number of free bodies of the coordinates ``q`` (6 each)."""
+        return self._rows.shape[1] // 6 if self._rows is not None else int(self._n_free or 0)
+
+    @property
+    def rows(self) -> FloatArray:
+        """``∂g/∂q`` of every contact, shape (C, 6·n_free)."""
+        if self._rows is None:
+            self._rows = self.rows_of(np.arange(self.gap.size))
+        return self._rows
+
+    def blocks_of(self, index: NDArray[np.intp]) -> FloatArray:
+        """``∂g/∂q`` of the contacts ``index`` with respect to their point body's
+        coordinates (``[:, 0]``) and their plane body's (``[:, 1]``), shape
+        (len(index), 2, 6) [1 per m of translation, m per rad of rotation]: the module
+        docstring's derivatives."""
+        cs = self._cs
+        if cs is None:
+            raise ValueError("kinematics built from rows have no blocks")
+        n, a, y = self.normal[index], self.lever[index], self.offset_from_plane_body[index]
+        blk = np.empty((n.shape[0], 2, 6))
+        blk[:, 0, :3] = n
+        blk[:, 1, :3] = -n
+        # a × n and n × y in one row-wise product
+        blk[:, :, 3:] = _cross(np.stack((a, n), axis=1), np.stack((n, y), axis=1))
+        cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder[index])
+        if cyl is not None and cyl.size:
+            # ∂g/∂q = σ/(2ρ) (2 y·∂y/∂q − 2 p ∂p/∂q), ∂p/∂q the plane's blocks above.
+            yc = y[cyl]
+            p = np.einsum("ci,ci->c", n[cyl], yc)
+            s = np.zeros((cyl.size, 2, 6))
+            s[:, 0, :3] = 2.0 * yc
+            s[:, 0, 3:] = 2.0 * _cross(a[cyl], yc)
+            s[:, 1, :3] = -(2.0 * yc)
+            scale = cs.cylinder[index[cyl]] / (2.0 * _axis_distance(yc, p))
+            blk[cyl] = scale[:, None, None] * (s - 2.0 * p[:, None, None] * blk[cyl])
+        return blk
+
+    def rows_of(self, index: NDArray[np.intp]) -> FloatArray:
+        """``∂g/∂q`` of the contacts ``index``, shape (len(index), 6·n_free)."""
+        if self._rows is not None:
+            return self._rows[index]
+        cs, nb = self._cs, self.n_free
+        assert cs is not None  # the constructor's check
+        blk = self.blocks_of(index)
+        k = np.arange(blk.shape[0])
+        # A contact's two bodies differ, so each block is written once: assigned, not
+        # added (a fancy-indexed ``+=`` gathers, adds and scatters).
+        rows = np.zeros((k.size, nb + 1, 6))
+        rows[k, cs.point_body[index]] = blk[:, 0]
+        rows[k, cs.plane_body[index]] = blk[:, 1]
+        return rows[:, :nb].reshape(k.size, 6 * nb)
+
+    def within_reach(self, step: FloatArray) -> NDArray[np.intp]:
+        """The contacts whose linear gap change along ``step`` (shape (6·n_free,)) can
+        reach their gap: the closed ones, and the open ones the step may close.
+
+        ``|∂g/∂q · step| ≤ |δr_A| + |δφ_A| |a| + |δr_B| + |δφ_B| |y|`` (for a cylinder
+        too, whose ``|p| ≤ |y|``), each body's translation and rotation taken from the
+        step; a contact whose gap exceeds that bound stays open to first order.
+        """
+        cs = self._cs
+        if cs is None:
+            return np.arange(self.gap.size)  # rows given: no bodies to bound with
+        nb = self.n_free
+        moves = np.zeros((nb + 1, 2))  # per body |δr|, |δφ|; row n_free: the fixed one
+        q = step.reshape(nb, 2, 3)
+        moves[:nb] = np.sqrt(np.einsum("bki,bki->bk", q, q))
+        point, plane = moves[cs.point_body], moves[cs.plane_body]
+        y = self.offset_from_plane_body
+        reach = (point[:, 0] + point[:, 1] * cs.point_radius + plane[:, 0]
+                 + plane[:, 1] * np.sqrt(np.einsum("ci,ci->c", y, y)))
+        return np.flatnonzero(self.gap <= reach)
+
+    def gap_change(self, step: FloatArray, index: NDArray[np.intp]) -> FloatArray:
+        """``∂g/∂q · step`` of the contacts ``index`` [m]: their gaps' linear change
+        along a step of the coordinates (shape (6·n_free,))."""
+        if self._rows is not None:
+            return self._rows[index] @ step
+        cs, nb = self._cs, self.n_free
+        assert cs is not None
+        moves = np.zeros((nb + 1, 6))  # row n_free: the fixed body, which does not move
+        moves[:nb] = step.reshape(nb, 6)
+        blk = self.blocks_of(index)
+        return (np.einsum("ck,ck->c", blk[:, 0], moves[cs.point_body[index]])
+                + np.einsum("ck,ck->c", blk[:, 1], moves[cs.plane_body[index]]))
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise ``a × b`` for shape (C, 3) (``np.cross`` costs more than the maths here)."""
+    """Row-wise ``a × b`` over the last axis, of length 3 (``np.cross`` costs more than
+    the maths here)."""
     out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 
@@ -157,9 +272,9 @@ def with_fixed_body(rotations: FloatArray) -> FloatArray:
     return out
 
 
-def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatArray,
-                       derivatives: bool = True) -> ContactKinematics:
-    """Gaps and (when ``derivatives``) ``∂g/∂q`` of every contact.
+def contact_kinematics(cs: ContactSet, positions: FloatArray,
+                       rotations: FloatArray) -> ContactKinematics:
+    """Gaps of every contact, with their derivatives on demand.
 
     Parameters
     ----------
@@ -168,8 +283,6 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatAr
         Body origins [m].
     rotations : ndarray, shape (n_free, 3, 3)
         Body → world rotations.
-    derivatives : bool
-        False for an energy-only evaluation (line search): ``rows`` is then empty.
     """
     nb = positions.shape[0]
     r_full = np.zeros((nb + 1, 3))
@@ -182,17 +295,8 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray, rotations: FloatAr
     gap = p - cs.offset
     cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder)
     if cyl is not None and cyl.size:
-        sigma = cs.cylinder[cyl]
-        rho = _axis_distance(y[cyl], p[cyl])
-        gap[cyl] = sigma * (rho - cs.offset[cyl])
-    if not derivatives:
-        return ContactKinematics(gap, n, a, y, np.zeros((0, 6 * nb)))
-    rows = plane_rows(cs.point_body, cs.plane_body, n, a, y, nb)
-    if cyl is not None and cyl.size:
-        srows = _s_rows_of(cs.point_body[cyl], cs.plane_body[cyl], a[cyl], y[cyl], p[cyl],
-                           rows[cyl], nb)
-        rows[cyl] = (sigma / (2.0 * rho))[:, None] * srows
-    return ContactKinematics(gap, n, a, y, rows)
+        gap[cyl] = cs.cylinder[cyl] * (_axis_distance(y[cyl], p[cyl]) - cs.offset[cyl])
+    return ContactKinematics(gap, n, a, y, contacts=cs, n_free=nb)
 
 
 def _axis_distance(y: FloatArray, p: FloatArray) -> FloatArray:
@@ -310,12 +414,13 @@ def contact_gradient(ck: ContactKinematics, forces: FloatArray,
                      ) -> FloatArray:
     """``∂V_c/∂q = −Σ f ∂g/∂q`` (+ ``Σ ½ k_c min(0, g)² ∂w/∂s ∂s/∂q`` with finite
     faces: ``cs`` and ``weights`` from :func:`face_weights`), shape (6·n_free,)."""
-    g = -(forces @ ck.rows)
+    act = np.flatnonzero(forces)
+    g = -(forces[act] @ ck.rows_of(act)) if act.size else np.zeros(6 * ck.n_free)
     if weights is not None and cs is not None:
         pen = np.minimum(ck.gap, 0.0)
         c = 0.5 * cs.stiffness * pen * pen * weights[1]
         if np.any(c != 0.0):
-            g += c @ _s_rows(cs, ck, ck.rows.shape[1] // 6)
+            g += c @ _s_rows(cs, ck, ck.n_free)
     return g
 
 
@@ -337,7 +442,7 @@ def contact_hessian(cs: ContactSet, ck: ContactKinematics, forces: FloatArray,
     H = np.zeros((nb + 1, 6, nb + 1, 6))
     if act.size:
         kc = cs.stiffness
-        rows = ck.rows[act]
+        rows = ck.rows_of(act)
         f = forces[act]
         n, a, y = ck.normal[act], ck.lever[act], ck.offset_from_plane_body[act]
         A, B = cs.point_body[act], cs.plane_body[act]
@@ -439,7 +544,7 @@ def _cylinder_hessian(cs: ContactSet, ck: ContactKinematics, act: NDArray[np.int
     fk = f[sel]
     m = -fk * sigma / (2.0 * rho)
     prows = plane_rows(A, B, n, a, y, nb)
-    grows = ck.rows[ci]
+    grows = ck.rows_of(ci)
     Hf += (grows.T * (fk * sigma / rho)) @ grows - (prows.T * (2.0 * m)) @ prows
     for j in range(sel.size):
         Jy = np.zeros((3, nb + 1, 6))

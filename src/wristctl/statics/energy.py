@@ -376,7 +376,7 @@ def evaluate(
     energy -= float(force @ positions[geom.palm])
     u = d / np.maximum(L, 1e-15)[:, None]
     if geom.contacts.size:
-        ck = contact_kinematics(geom.contacts, positions, rotations, gradient)
+        ck = contact_kinematics(geom.contacts, positions, rotations)
         fw = face_weights(geom.contacts, ck)  # None: infinite planes
         wc = None if fw is None else fw[0]
         fc = contact_forces(geom.contacts, ck.gap, wc)

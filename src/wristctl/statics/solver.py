@@ -281,32 +281,66 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
     taut = (stretch > 0.0) & free
     if not np.any(free & ~taut):
         return step
-    b_all = np.concatenate((_length_gradients(geom, ev), -ev.contact.rows))
     stiff = np.concatenate((geom.stiffness, k_contact))
     g = ev.gradient
+    E = geom.n_elements
     p = step
+    rate = _stretch_rates(geom, ev, p)
     for _ in range(_MAX_ACTIVATION_ROUNDS):
-        predicted = (stretch + b_all @ p > 0.0) & free
+        change = stretch + rate
+        predicted = (change > 0.0) & free
         on = predicted & ~taut  # slack now, taut along the step: add ½k(s + bᵀp)²
-        off = taut & ~predicted & (stretch + b_all @ p < -stretch)  # clearly slack
+        off = taut & ~predicted & (change < -stretch)  # clearly slack
         if not (np.any(on) or np.any(off)):
             break
-        sign = np.where(on, 1.0, -1.0)[on | off]
-        k = stiff[on | off] * sign
-        b = b_all[on | off]
+        sel = np.flatnonzero(on | off)
+        k = stiff[sel] * np.where(on[sel], 1.0, -1.0)
+        # b = ∂(stretch)/∂q of the elements and contacts that switch (sel is sorted:
+        # elements first), only theirs: most of a state's contacts are open.
+        parts = []
+        if sel[0] < E:
+            parts.append(_length_gradients(geom, ev)[sel[sel < E]])
+        if sel[-1] >= E:
+            parts.append(-ev.contact.rows_of(sel[sel >= E] - E))
+        b = parts[0] if len(parts) == 1 else np.concatenate(parts)
         A = J + (b.T * k) @ b
-        rhs = -(g + (k * stretch[on | off]) @ b)
+        rhs = -(g + (k * stretch[sel]) @ b)
         try:
             q = np.linalg.solve(A, rhs)
         except np.linalg.LinAlgError:
             break
         if not (np.all(np.isfinite(q)) and float(g @ q) < 0.0):
             break
-        if np.array_equal(predicted, (stretch + b_all @ q > 0.0) & free):
-            p = q
-            break
+        rate_q = _stretch_rates(geom, ev, q)
         p = q
+        if np.array_equal(predicted, (stretch + rate_q > 0.0) & free):
+            break
+        rate = rate_q
     return p
+
+
+def _stretch_rates(geom: Geometry, ev: Evaluation, step: FloatArray) -> FloatArray:
+    """Linear change along ``step`` of every element's stretch [m] and every contact's
+    penetration ``−g`` [m], shape (E + C,): ``∂L_e/∂q · step`` (:func:`_length_gradients`
+    without forming it) and ``−∂g/∂q · step``, but 0 for a contact the step cannot
+    reach (:meth:`~wristctl.statics.contact.ContactKinematics.within_reach`: it is
+    open and stays open to first order, which 0 predicts as well)."""
+    nb = geom.n_free
+    moves = np.zeros((nb + 1, 6))  # row n_free: the fixed body
+    moves[:nb] = step.reshape(nb, 6)
+    m = moves[geom.end_body]  # (2E, 6): each end's body's move
+    # An end x = r + a moves by δr + δφ × a (a: the world arm; the fixed body's ends
+    # do not move, their row of ``moves`` is zero).
+    dx = m[:, :3] + cross_rows(m[:, 3:], ev._arms)
+    E = geom.n_elements
+    length = np.einsum("ei,ei->e", ev.directions, dx[E:] - dx[:E])
+    if not geom.contacts.size:
+        return length
+    contact = np.zeros(geom.contacts.size)
+    near = ev.contact.within_reach(step)
+    if near.size:
+        contact[near] = -ev.contact.gap_change(step, near)
+    return np.concatenate((length, contact))
 
 
 def _length_gradients(geom: Geometry, ev: Evaluation) -> FloatArray:
