@@ -24,7 +24,7 @@ import pytest
 from wristctl.config import Where
 from wristctl.config.wrist import parse_wrist_config
 from wristctl.errors import EquilibriumError
-from wristctl.statics import WristModel, backend
+from wristctl.statics import WristModel, backend, kernel_cache
 from wristctl.statics.energy import evaluate
 from wristctl.statics.rotations import matrix_from_rotation_vector
 from wristctl.statics.solver import SolverOptions, solve_equilibrium
@@ -344,25 +344,25 @@ def test_a_cold_kernel_cache_is_numbas_own_verdict(tmp_path: Path) -> None:
 
     def as_kernel(module: Any) -> SimpleNamespace:
         return SimpleNamespace(__file__=str(source),
-                               **{n: module.f for n in backend._ENTRY_POINTS})
+                               **{n: module.f for n in kernel_cache.ENTRY_POINTS})
 
     module = _load_cached_module(source, "tiny_kernel_a")
-    cold, folder = backend.kernel_cache_is_cold(as_kernel(module))
+    cold, folder = kernel_cache.kernel_cache_is_cold(as_kernel(module))
     assert cold and folder  # beside the source, or under NUMBA_CACHE_DIR when set
     assert module.f(1.0) == 2.0  # compiles and writes the cache
     assert Path(folder).is_dir()
-    assert backend.kernel_cache_is_cold(as_kernel(module)) == (False, folder)
+    assert kernel_cache.kernel_cache_is_cold(as_kernel(module)) == (False, folder)
     later = source.stat().st_mtime + 100
     source.write_text(text)
     os.utime(source, (later, later))
     again = _load_cached_module(source, "tiny_kernel_b")
-    assert backend.kernel_cache_is_cold(as_kernel(again)) == (False, folder)
+    assert kernel_cache.kernel_cache_is_cold(as_kernel(again)) == (False, folder)
     source.write_text(text.replace("1.0", "2.0"))
     changed = _load_cached_module(source, "tiny_kernel_c")
-    assert backend.kernel_cache_is_cold(as_kernel(changed))[0]
+    assert kernel_cache.kernel_cache_is_cold(as_kernel(changed))[0]
     no_cache = SimpleNamespace(__file__=str(source),
-                               **{n: SimpleNamespace() for n in backend._ENTRY_POINTS})
-    assert backend.kernel_cache_is_cold(no_cache) == (False, "")
+                               **{n: SimpleNamespace() for n in kernel_cache.ENTRY_POINTS})
+    assert kernel_cache.kernel_cache_is_cold(no_cache) == (False, "")
 
 
 def test_an_overload_for_another_machine_or_bytecode_is_not_cached() -> None:
@@ -377,10 +377,10 @@ def test_an_overload_for_another_machine_or_bytecode_is_not_cached() -> None:
     here = ("x86_64-unknown-linux-gnu", "znver5", "+avx2")
     generic = ("x86_64-unknown-linux-gnu", "generic", "")
     entry = ("(float64,)", here, (code, "closure"))
-    assert backend.overload_is_cached({entry: "f.1.nbc"}, here, f)
-    assert not backend.overload_is_cached({entry: "f.1.nbc"}, generic, f)
-    assert not backend.overload_is_cached({("(float64,)", here, ("0" * 64, "")): "x"}, here, f)
-    assert not backend.overload_is_cached({}, here, f)
+    assert kernel_cache.overload_is_cached({entry: "f.1.nbc"}, here, f)
+    assert not kernel_cache.overload_is_cached({entry: "f.1.nbc"}, generic, f)
+    assert not kernel_cache.overload_is_cached({("(float64,)", here, ("0" * 64, "")): "x"}, here, f)
+    assert not kernel_cache.overload_is_cached({}, here, f)
 
 
 def test_the_kernel_imports_without_scipy_linalg_or_cffi() -> None:

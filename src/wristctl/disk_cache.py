@@ -92,23 +92,34 @@ def cached_json(folder: Path, prefix: str, doc: dict[str, Any], compute: Callabl
     except (OSError, ValueError, KeyError, TypeError, IndexError, AttributeError):
         pass  # missing or unreadable: compute it (and replace the entry)
     value = compute()
+    write_entry(folder, path.name, {"key": key, "value": encode(value)}, what,
+                "this run's answers are computed again next time")
+    return value, False
+
+
+def write_entry(folder: Path, name: str, value: Any, what: str, consequence: str) -> bool:
+    """Write ``value`` as JSON to ``folder/name`` at once (a temporary file renamed over
+    it, so a reader never sees half of it); False when the folder cannot be written,
+    which is said on stderr once per folder (``what`` cannot be cached there, and the
+    ``consequence``).
+    """
     tmp = None
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{prefix}-", dir=folder)
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}-", dir=folder)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump({"key": key, "value": encode(value)}, fh)
-        os.replace(tmp, path)
+            json.dump(value, fh)
+        os.replace(tmp, folder / name)
+        return True
     except OSError as exc:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
         if folder not in _UNWRITABLE:  # said once per folder: a run caches several
             _UNWRITABLE.add(folder)
             sys.stderr.write(f"wristctl: cannot cache {what} in {folder} "
-                             f"({exc.strerror or exc}); this run's answers are computed "
-                             "again next time (set WRISTCTL_CACHE_DIR to a writable "
-                             "folder)\n")
-    return value, False
+                             f"({exc.strerror or exc}); {consequence} (set "
+                             "WRISTCTL_CACHE_DIR to a writable folder)\n")
+        return False
 
 
 #: Cache folders this process could not write (each is reported once).

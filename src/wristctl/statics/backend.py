@@ -10,7 +10,6 @@ same exceptions; ``tests/test_statics_kernel.py`` holds them to the same equilib
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
 from collections.abc import Callable
@@ -23,6 +22,11 @@ from wristctl.errors import EquilibriumError
 from wristctl.interrupts import deferring
 from wristctl.statics.contact import ContactKinematics, ContactSet
 from wristctl.statics.energy import Evaluation, Geometry
+from wristctl.statics.kernel_cache import (
+    kernel_cache_is_cold,
+    note_warm_cache,
+    start_background_compile,
+)
 from wristctl.statics.solver import Solution, SolverOptions, solve_equilibrium
 
 FloatArray = NDArray[np.float64]
@@ -110,7 +114,8 @@ def solver_for(geom: Geometry) -> SolveFunction:
     Under ``WRISTCTL_KERNEL_COMPILE=background`` (``wristctl run``'s default) with
     ``WRISTCTL_STATICS`` unset, a process that finds numba's cache of the kernel cold
     at its first model solves on the numpy reference for its whole life (every later
-    model too), and :func:`start_background_compile` fills the cache for the next one.
+    model too), and :func:`~wristctl.statics.kernel_cache.start_background_compile`
+    fills the cache for the next one.
 
     Returns a callable with the signature of
     :func:`~wristctl.statics.solver.solve_equilibrium`.
@@ -122,14 +127,12 @@ def solver_for(geom: Geometry) -> SolveFunction:
     """
     global _defer_to_numpy
     background = _compiles_in_background()
-    name = backend_name()
-    if name == "numba" and not os.environ.get(ENV_VAR, "").strip():
+    if _defer_to_numpy is None and background and not os.environ.get(ENV_VAR, "").strip():
         # Decided once: every later model of the process (the virtual wrist's plant,
-        # built after the scene's) solves where the first one did.
-        if _defer_to_numpy is None and background:
-            _defer_to_numpy = start_background_compile()
-        if _defer_to_numpy:
-            name = "numpy"
+        # built after the scene's) solves where the first one did.  Before numba is
+        # imported: on a cache never seen warm (kernel_cache.warm_stamp) it is not.
+        _defer_to_numpy = start_background_compile(import_kernel)
+    name = "numpy" if _defer_to_numpy else backend_name()
     if name == "numba":
         missing = _kernel_lacks(geom.contacts)
         if missing:
@@ -169,83 +172,6 @@ def _compiles_in_background() -> bool:
     if mode not in COMPILE_MODES:
         raise ValueError(f"{COMPILE_ENV_VAR} must be one of {COMPILE_MODES}, got {mode!r}")
     return mode == "background"
-
-
-#: Files in numba's cache folder of the kernel: the lock a compile holds for its
-#: lifetime, and the compile worker's output.
-COMPILE_LOCK = "wristctl-compile.lock"
-COMPILE_LOG = "wristctl-compile.log"
-
-
-def start_background_compile() -> bool:
-    """When the kernel's cache is cold, start a process that fills it (unless another
-    command's compile is running) and say so on stderr; True when this process should
-    solve on the numpy reference meanwhile.
-
-    The compile worker (:mod:`wristctl.statics.compile_worker`) holds an exclusive
-    ``flock`` on ``wristctl-compile.lock`` in the cache folder for its whole life: of
-    two commands starting at once, one starts the compile, the other sees the lock
-    held and starts none.  The worker runs in a session of its own at the lowest
-    priority, writing to ``wristctl-compile.log`` there; this process reaps it when
-    it ends first (a thread waits for it), else it is left to finish its compile.
-    When the cache folder cannot be written, False: the kernel compiles in this
-    process, in the foreground, with the usual notice.
-    """
-    import fcntl
-    import subprocess
-    import threading
-
-    kernel = import_kernel()
-    cold, folder = kernel_cache_is_cold(kernel)
-    if not cold:
-        return False
-    try:
-        os.makedirs(folder, exist_ok=True)
-        fd = os.open(os.path.join(folder, COMPILE_LOCK), os.O_RDWR | os.O_CREAT, 0o644)
-    except OSError as exc:
-        sys.stderr.write(f"wristctl: cannot compile the statics kernel in the background "
-                         f"({folder}: {exc.strerror or exc}); compiling it now\n")
-        return False
-    log_path = os.path.join(folder, COMPILE_LOG)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            sys.stderr.write(
-                "wristctl: the statics kernel is compiling once for this machine, in another "
-                f"wristctl process (log: {log_path}; cached in {folder}); this run solves on "
-                "the numpy reference meanwhile (the same equilibria to 1e-12 m)\n")
-            sys.stderr.flush()
-            return True
-        # The worker runs in the cache folder (the command's folder may be removed
-        # before the compile ends, and numba asks for the working folder), so it
-        # imports this very wristctl by absolute path.
-        import wristctl
-
-        package_root = os.path.dirname(os.path.dirname(os.path.abspath(wristctl.__file__)))
-        paths = [package_root] + [os.path.abspath(p) for p in
-                                  os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
-        try:
-            with open(log_path, "w", encoding="utf-8") as log:
-                proc = subprocess.Popen(
-                    [sys.executable, "-m", "wristctl.statics.compile_worker", str(fd)],
-                    stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                    pass_fds=(fd,), start_new_session=True, cwd=folder, env=env)
-        except OSError as exc:
-            sys.stderr.write(f"wristctl: cannot start the background compile of the statics "
-                             f"kernel ({exc.strerror or exc}); compiling it now\n")
-            return False
-    finally:
-        os.close(fd)  # the worker's copy keeps the lock
-    threading.Thread(target=proc.wait, name="wristctl-compile-reaper", daemon=True).start()
-    sys.stderr.write(
-        "wristctl: the statics kernel compiles once for this machine, in a background "
-        f"process (pid {proc.pid}, 15-30 s of CPU at low priority; cached in {folder}, log "
-        f"{log_path}); this run solves on the numpy reference meanwhile (the same "
-        "equilibria to 1e-12 m), later runs load the kernel\n")
-    sys.stderr.flush()
-    return True
 
 
 #: The notices :func:`solver_for` has given (each once per process).
@@ -299,6 +225,7 @@ class KernelSolver:
                 != kernel.ev_size(nb, E, C)):  # the kernel does not check its indices
             raise AssertionError("kernel.layout and kernel.ev_size disagree")
         _load_lazy_entry_points(self)
+        self._cache_noted = False  # see solve_prepared
 
     def __call__(
         self,
@@ -373,6 +300,11 @@ class KernelSolver:
         )
         if status:
             raise EquilibriumError(_message(status, iterations, escapes, res_f, res_m, options))
+        if not self._cache_noted:
+            # Every entry point a command uses has now been loaded or compiled: leave
+            # the warm stamp for the next command's cold test (kernel_cache).
+            self._cache_noted = True
+            note_warm_cache(self._kernel)
         v = self._views
         evaluation = KernelEvaluation(self.geometry, energy, buf, v, has_H_ev, self)
         if not has_H_last:
@@ -499,47 +431,7 @@ class KernelSolver:
 _LOADED: set[str] = set()
 
 
-_ENTRY_POINTS = ("solve", "condensed_stiffness", "final_hessian")
 _announced = False
-
-
-def kernel_cache_is_cold(kernel: Any) -> tuple[bool, str]:
-    """Whether numba will compile the kernel's entry points (rather than load them),
-    and the folder it caches them in.
-
-    The answer is numba's own test of its cache: an entry point is warm when its index
-    was written by this numba for this very source (numba stamps the index with a digest
-    of the source file, not its modification time: a reinstall or a checkout that
-    rewrites ``kernel.py`` unchanged keeps the cache) and holds an overload for this
-    machine's code generator (CPU name and features) and this function's bytecode.
-    When numba's cache cannot be read this way, the answer is ``(False, "")``: nothing
-    is claimed.
-    """
-    folder = ""
-    for name in _ENTRY_POINTS:
-        dispatcher = getattr(kernel, name)
-        cache = getattr(dispatcher, "_cache", None)
-        load_index = getattr(getattr(cache, "_cache_file", None), "_load_index", None)
-        if load_index is None:
-            return False, ""
-        folder = str(cache.cache_path)
-        machine = dispatcher.targetctx.codegen().magic_tuple()
-        if not overload_is_cached(load_index(), machine, dispatcher.py_func):
-            return True, folder
-    return False, folder
-
-
-def overload_is_cached(overloads: dict, machine: tuple, py_func: Callable) -> bool:
-    """Whether numba's cache index ``overloads`` (as its ``_load_index`` returns it:
-    empty when stale) holds a compiled overload of ``py_func`` for the code generator
-    ``machine`` (``codegen.magic_tuple()``).
-
-    numba keys an overload by ``(signature, magic tuple, (sha256 of the bytecode,
-    sha256 of the closure))``; the kernel's functions have no closure.
-    """
-    code = hashlib.sha256(py_func.__code__.co_code).hexdigest()
-    return any(len(key) == 3 and key[1] == machine and key[2][0] == code
-               for key in overloads)
 
 
 def _announce_compile() -> None:

@@ -1,14 +1,16 @@
 """Fill numba's cache with the statics kernel, in a process of its own.
 
 ``python -m wristctl.statics.compile_worker LOCK_FD`` is what
-:func:`wristctl.statics.backend.start_background_compile` runs while a command that found
+:func:`wristctl.statics.kernel_cache.start_background_compile` runs while a command that found
 the cache cold solves on the numpy reference: it compiles the entry points a command
 uses (``solve``, ``condensed_stiffness``, ``final_hessian``) by building the built-in
 model on the kernel, then exits.  ``LOCK_FD`` is an inherited descriptor of the compile
 lock file, locked (``flock``) by the parent: the lock lasts as long as this process, so
 a second command that starts meanwhile sees it held and starts no second compile.
-Its output goes to the log file the parent opened (``wristctl-compile.log`` in the
-cache folder); it runs at the lowest CPU priority, so that the command it serves
+Its output goes to the log file the parent opened (``wristctl-compile.log`` in
+wristctl's cache folder), which ends with numba's cache folder; it leaves the warm
+stamp (:func:`wristctl.statics.kernel_cache.warm_stamp`) that tells the next command
+to load the kernel.  It runs at the lowest CPU priority, so that the command it serves
 keeps the processor.
 """
 
@@ -44,8 +46,19 @@ def main(argv: list[str]) -> int:
     # entry points a loop reaches lazily (``condensed_stiffness``, ``final_hessian``).
     # The built-in model: the compiled types do not depend on the geometry.
     WristModel.from_config(default_config_dir() / "wrist.yaml")
+    from wristctl.statics import kernel
+    from wristctl.statics.kernel_cache import kernel_cache_is_cold, record_warm_cache, warm_stamp
+
+    cold, folder = kernel_cache_is_cold(kernel)
+    if cold:  # numba compiled in memory only
+        print(f"numba could not cache the kernel (in {folder or 'its cache folder'}): every "
+              "command compiles it again", flush=True)
+        return 1
+    stamp = warm_stamp()
+    if stamp is not None:
+        record_warm_cache(stamp, folder)
     print(f"done: {time.perf_counter() - t0:.1f} s wall, {time.process_time() - c0:.1f} s "
-          "CPU", flush=True)
+          f"CPU; cached in {folder}", flush=True)
     return 0
 
 
