@@ -111,6 +111,11 @@ class ContactSet:
         return int(self.pair.size)
 
     @cached_property
+    def index(self) -> NDArray[np.intp]:
+        """``0 … C−1``, the contacts' own index (for picking one body's value each)."""
+        return np.arange(self.size)
+
+    @cached_property
     def point_radius(self) -> FloatArray:
         """``|a|``, each point's distance from its body's origin [m] (the world lever's
         length, which no rotation changes), shape (C,)."""
@@ -147,7 +152,8 @@ class ContactKinematics:
     n_free : int, optional
     """
 
-    __slots__ = ("_cs", "_n_free", "_rows", "gap", "lever", "normal", "offset_from_plane_body")
+    __slots__ = ("_blocks", "_cs", "_n_free", "_rows", "gap", "lever", "normal",
+                 "offset_from_plane_body")
 
     def __init__(self, gap: FloatArray, normal: FloatArray, lever: FloatArray,
                  offset_from_plane_body: FloatArray, rows: FloatArray | None = None,
@@ -162,6 +168,7 @@ class ContactKinematics:
         self._rows = rows
         self._cs = contacts
         self._n_free = n_free
+        self._blocks: tuple[FloatArray, NDArray[np.bool_]] | None = None  # values, known
 
     @property
     def n_free(self) -> int:
@@ -179,28 +186,21 @@ class ContactKinematics:
         """``∂g/∂q`` of the contacts ``index`` with respect to their point body's
         coordinates (``[:, 0]``) and their plane body's (``[:, 1]``), shape
         (len(index), 2, 6) [1 per m of translation, m per rad of rotation]: the module
-        docstring's derivatives."""
+        docstring's derivatives.  Each contact's are computed once (a solve step asks
+        for overlapping sets: the closed contacts' gradient and Hessian, the
+        activation step's reach)."""
         cs = self._cs
         if cs is None:
             raise ValueError("kinematics built from rows have no blocks")
-        n, a, y = self.normal[index], self.lever[index], self.offset_from_plane_body[index]
-        blk = np.empty((n.shape[0], 2, 6))
-        blk[:, 0, :3] = n
-        blk[:, 1, :3] = -n
-        # a × n and n × y in one row-wise product
-        blk[:, :, 3:] = _cross(np.stack((a, n), axis=1), np.stack((n, y), axis=1))
-        cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder[index])
-        if cyl is not None and cyl.size:
-            # ∂g/∂q = σ/(2ρ) (2 y·∂y/∂q − 2 p ∂p/∂q), ∂p/∂q the plane's blocks above.
-            yc = y[cyl]
-            p = np.einsum("ci,ci->c", n[cyl], yc)
-            s = np.zeros((cyl.size, 2, 6))
-            s[:, 0, :3] = 2.0 * yc
-            s[:, 0, 3:] = 2.0 * _cross(a[cyl], yc)
-            s[:, 1, :3] = -(2.0 * yc)
-            scale = cs.cylinder[index[cyl]] / (2.0 * _axis_distance(yc, p))
-            blk[cyl] = scale[:, None, None] * (s - 2.0 * p[:, None, None] * blk[cyl])
-        return blk
+        if self._blocks is None:
+            self._blocks = (np.empty((self.gap.size, 2, 6)), np.zeros(self.gap.size, bool))
+        blocks, known = self._blocks
+        missing = index[~known[index]]
+        if missing.size:
+            blocks[missing] = _blocks(cs, missing, self.normal[missing], self.lever[missing],
+                                      self.offset_from_plane_body[missing])
+            known[missing] = True
+        return blocks[index]
 
     def rows_of(self, index: NDArray[np.intp]) -> FloatArray:
         """``∂g/∂q`` of the contacts ``index``, shape (len(index), 6·n_free)."""
@@ -252,6 +252,29 @@ class ContactKinematics:
                 + np.einsum("ck,ck->c", blk[:, 1], moves[cs.plane_body[index]]))
 
 
+def _blocks(cs: ContactSet, index: NDArray[np.intp], n: FloatArray, a: FloatArray,
+            y: FloatArray) -> FloatArray:
+    """:meth:`ContactKinematics.blocks_of` of the contacts ``index``, whose normals,
+    levers and offsets are ``n``, ``a``, ``y``."""
+    blk = np.empty((n.shape[0], 2, 6))
+    blk[:, 0, :3] = n
+    blk[:, 1, :3] = -n
+    # a × n and n × y in one row-wise product
+    blk[:, :, 3:] = _cross(np.stack((a, n), axis=1), np.stack((n, y), axis=1))
+    cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder[index])
+    if cyl is not None and cyl.size:
+        # ∂g/∂q = σ/(2ρ) (2 y·∂y/∂q − 2 p ∂p/∂q), ∂p/∂q the plane's blocks above.
+        yc = y[cyl]
+        p = np.einsum("ci,ci->c", n[cyl], yc)
+        s = np.zeros((cyl.size, 2, 6))
+        s[:, 0, :3] = 2.0 * yc
+        s[:, 0, 3:] = 2.0 * _cross(a[cyl], yc)
+        s[:, 1, :3] = -(2.0 * yc)
+        scale = cs.cylinder[index[cyl]] / (2.0 * _axis_distance(yc, p))
+        blk[cyl] = scale[:, None, None] * (s - 2.0 * p[:, None, None] * blk[cyl])
+    return blk
+
+
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """Row-wise ``a × b`` over the last axis, of length 3 (``np.cross`` costs more than
     the maths here)."""
@@ -288,8 +311,11 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray,
     r_full = np.zeros((nb + 1, 3))
     r_full[:nb] = positions
     R_full = with_fixed_body(rotations)
-    a = np.einsum("cij,cj->ci", R_full[cs.point_body], cs.point_local)
-    n = np.einsum("cij,cj->ci", R_full[cs.plane_body], cs.normal_local)
+    # Every point and normal turned by each body's rotation, then each one's own
+    # picked: a product over the bodies costs less than gathering a matrix per contact.
+    Rt = R_full.transpose(0, 2, 1)
+    a = (cs.point_local @ Rt)[cs.point_body, cs.index]
+    n = (cs.normal_local @ Rt)[cs.plane_body, cs.index]
     y = r_full[cs.point_body] + a - r_full[cs.plane_body]
     p = np.einsum("ci,ci->c", n, y)
     gap = p - cs.offset
@@ -513,15 +539,21 @@ def add_plane_curvature(H: FloatArray, A: NDArray[np.intp], B: NDArray[np.intp],
     nx = skew(n)
     hba = na[:, None, None] * _EYE3 - a[:, :, None] * n[:, None, :]
     w = coef[:, None, None]
-    np.add.at(H, (A, slice(3, 6), A, slice(3, 6)), w * haa)
-    np.add.at(H, (B, slice(3, 6), B, slice(3, 6)), w * hbb)
-    for (i, si), (j, sj), blk in (
-        ((B, slice(3, 6)), (A, slice(0, 3)), nx),
-        ((B, slice(3, 6)), (B, slice(0, 3)), -nx),
-        ((B, slice(3, 6)), (A, slice(3, 6)), hba),
-    ):
-        np.add.at(H, (i, si, j, sj), w * blk)
-        np.add.at(H, (j, sj, i, si), w * blk.transpose(0, 2, 1))
+    # Every contact's eight 3×3 blocks in one scattered sum: H as (body, translation
+    # or rotation, 3, body, translation or rotation, 3).  Rows: the (φ_A, φ_A) and
+    # (φ_B, φ_B) blocks, then (φ_B, r_A), (φ_B, r_B), (φ_B, φ_A) and their transposes.
+    rot, tr = 1, 0
+    w_nx, w_hba = w * nx, w * hba
+    values = np.concatenate((w * haa, w * hbb, w_nx, -w_nx, w_hba,
+                             w_nx.transpose(0, 2, 1), -w_nx.transpose(0, 2, 1),
+                             w_hba.transpose(0, 2, 1)))
+    rows = np.concatenate((A, B, B, B, B, A, B, A))
+    cols = np.concatenate((A, B, A, B, A, B, B, B))
+    kinds = np.repeat(np.array([[rot, rot], [rot, rot], [rot, tr], [rot, tr], [rot, rot],
+                                [tr, rot], [tr, rot], [rot, rot]]), A.size, axis=0)
+    nb1 = H.shape[0]
+    np.add.at(H.reshape(nb1, 2, 3, nb1, 2, 3),
+              (rows, kinds[:, 0], slice(None), cols, kinds[:, 1], slice(None)), values)
 
 
 def _cylinder_hessian(cs: ContactSet, ck: ContactKinematics, act: NDArray[np.intp],
