@@ -653,10 +653,11 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             earliest = timers.earliest()
         if earliest > t + _TIME_EPS:
             return  # no cyclic message is due (the common case between frames)
+        start, count, horizon = timers.start, timers.count, t + _TIME_EPS
         for kind, rate in timers.rates.items():
-            if timers.due(kind) <= t + _TIME_EPS:
+            if start + count[kind] / rate <= horizon:  # = timers.due(kind), written out
                 # Catch up without a burst if the caller skipped periods (real-time lag).
-                timers.count[kind] = math.floor((t - timers.start) * rate + _TIME_EPS * rate) + 1
+                count[kind] = math.floor((t - start) * rate + _TIME_EPS * rate) + 1
                 timers.advanced()
                 if not self.silent:
                     out.append(self._frame(layout.CYCLIC_COMMANDS[kind], t))
