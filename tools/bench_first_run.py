@@ -158,7 +158,7 @@ def measure_once(row: dict[str, Any], base: dict[str, str], scene: str, solves: 
                "WRISTCTL_CACHE_DIR": str(own_dir)}
         r = run_command(env, scene)
         if row.get("background"):
-            r["worker_cpu_s"] = wait_for_worker(numba_dir)
+            r["worker_cpu_s"] = wait_for_worker(own_dir)  # its lock and log are there
         if row["fresh"] and "opt" in row:
             r["compiled"] = compiled_entries(numba_dir)
             if last:

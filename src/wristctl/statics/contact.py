@@ -116,6 +116,13 @@ class ContactSet:
         return np.arange(self.size)
 
     @cached_property
+    def signed_offset(self) -> FloatArray:
+        """The offset each gap is measured from [m]: ``n₀·p₀`` of a plane, ``σ R`` of a
+        cylinder (``g = σ ρ − σ R``), shape (C,)."""
+        return self.offset if self.cylinder is None else np.where(
+            self.cylinder == 0.0, self.offset, self.cylinder * self.offset)
+
+    @cached_property
     def point_radius(self) -> FloatArray:
         """``|a|``, each point's distance from its body's origin [m] (the world lever's
         length, which no rotation changes), shape (C,)."""
@@ -318,10 +325,13 @@ def contact_kinematics(cs: ContactSet, positions: FloatArray,
     n = (cs.normal_local @ Rt)[cs.plane_body, cs.index]
     y = r_full[cs.point_body] + a - r_full[cs.plane_body]
     p = np.einsum("ci,ci->c", n, y)
-    gap = p - cs.offset
-    cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder)
-    if cyl is not None and cyl.size:
-        gap[cyl] = cs.cylinder[cyl] * (_axis_distance(y[cyl], p[cyl]) - cs.offset[cyl])
+    if cs.cylinder is None:
+        gap = p - cs.offset
+    else:
+        # Both kinds' gaps for every contact, each kept where it applies: cheaper than
+        # picking the cylinders out and putting them back.
+        gap = np.where(cs.cylinder == 0.0, p, cs.cylinder * _axis_distance(y, p))
+        gap -= cs.signed_offset
     return ContactKinematics(gap, n, a, y, contacts=cs, n_free=nb)
 
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -116,6 +117,27 @@ class Geometry:
     def n_elements(self) -> int:
         """Number of elements."""
         return len(self.element_names)
+
+    @cached_property
+    def has_tension_caps(self) -> bool:
+        """Whether any element has a finite ``max_tension`` (else the cap is never
+        looked at)."""
+        return bool(np.isfinite(self.max_tension).any())
+
+    @cached_property
+    def switch_stiffness(self) -> FloatArray:
+        """The stiffness of every one-sided term, the elements' then the contacts'
+        [N/m], shape (E + C,) (the solver's activation step)."""
+        return np.concatenate((self.stiffness, np.full(self.contacts.size,
+                                                       self.contacts.stiffness)))
+
+    @cached_property
+    def switchable(self) -> NDArray[np.bool_]:
+        """Which terms of :attr:`switch_stiffness` turn on and off (tension-only
+        elements; contacts of positive stiffness), without tension caps or finite
+        faces, shape (E + C,)."""
+        return np.concatenate((self.tension_only, np.full(self.contacts.size,
+                                                          self.contacts.stiffness > 0.0)))
 
     @classmethod
     def from_config(cls, config: WristConfig, palm: str = "palm") -> Geometry:
@@ -361,8 +383,8 @@ def evaluate(
     k_act = np.where((stretch > 0.0) | geom.compressive, geom.stiffness, 0.0)
     T = k_act * stretch
     elastic = 0.5 * float(T @ stretch)
-    capped = geom.max_tension < T
-    if capped.any():
+    capped = geom.max_tension < T if geom.has_tension_caps else None
+    if capped is not None and capped.any():
         # Capped tendons: constant force T_max, energy T_max (s − T_max/(2k)) (the
         # quadratic's value and slope at the cap), no axial stiffness.
         tm, kc_ = geom.max_tension[capped], geom.stiffness[capped]
@@ -372,7 +394,7 @@ def evaluate(
         k_act = np.where(capped, 0.0, k_act)
     com_arm = np.einsum("bij,bj->bi", rotations, geom.com_local)
     weight = geom.mass[:, None] * gravity  # m g per body, the gravity force [N]
-    energy = elastic - float(np.sum(weight * (positions + com_arm)))
+    energy = elastic - float(np.einsum("bi,bi->", weight, positions + com_arm))
     energy -= float(force @ positions[geom.palm])
     u = d / np.maximum(L, 1e-15)[:, None]
     if geom.contacts.size:

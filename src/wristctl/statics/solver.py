@@ -14,6 +14,7 @@ continuation fallback exist, is in ``docs/stress.md``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,11 @@ class Solution:
     last_hessian: FloatArray | None
     """The Hessian of the last Newton step (one iterate before the solution), kept
     as the first-step Hessian of a warm start from this solution."""
+
+
+#: The energy's rounding floor per joule of energy: an Armijo test below it compares
+#: rounding errors.
+_NOISE = 64.0 * float(np.finfo(float).eps)
 
 
 def residuals(gradient: FloatArray) -> tuple[float, float]:
@@ -129,7 +135,7 @@ def solve_equilibrium(
     escapes = 0
     for iteration in range(options.max_iterations + 1):
         res_f, res_m = residuals(ev.gradient)
-        if not (np.isfinite(res_f) and np.isfinite(res_m)):
+        if not (math.isfinite(res_f) and math.isfinite(res_m)):
             raise EquilibriumError(f"non-finite residual after {iteration} iterations")
         if res_f <= tol_f and res_m <= tol_m:
             escaped = None
@@ -155,7 +161,7 @@ def solve_equilibrium(
         step = _cap(step, nb)
         slope = float(np.dot(ev.gradient, step))
         # Energy noise floor: below it an Armijo test compares rounding errors.
-        noise = 64.0 * np.finfo(float).eps * (abs(ev.energy) + 1e-3)
+        noise = _NOISE * (abs(ev.energy) + 1e-3)
         alpha = 1.0
         accepted = False
         for _ in range(_MAX_BACKTRACKS):
@@ -230,7 +236,7 @@ def _escape_saddle(
     nb = geom.n_free
     palm_rot = slice(6 * geom.palm + 3, 6 * geom.palm + 6)
     v = _cap(vec * 1e6, nb)  # the longest step the caps allow along v
-    noise = 64.0 * np.finfo(float).eps * (abs(ev.energy) + 1e-3)
+    noise = _NOISE * (abs(ev.energy) + 1e-3)
     for _ in range(30):
         best = None
         for d in (v, -v):
@@ -272,16 +278,19 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
     """
     cs = geom.contacts
     stretch = np.concatenate((ev.stretch, -ev.contact.gap))
-    capped = (ev.stretch > 0.0) & (ev.active_stiffness == 0.0)
     # With finite faces a contact's penalty is weighted by its face weight w (frozen
     # at the current state for this model); a point off its face (w = 0) is no contact.
     fw = face_weights(cs, ev.contact) if cs.size else None
-    k_contact = np.full(cs.size, cs.stiffness) if fw is None else cs.stiffness * fw[0]
-    free = np.concatenate((~geom.compressive & ~capped, k_contact > 0.0))
+    if fw is None and not geom.has_tension_caps:
+        stiff, free = geom.switch_stiffness, geom.switchable  # constants of the geometry
+    else:
+        capped = (ev.stretch > 0.0) & (ev.active_stiffness == 0.0)
+        k_contact = np.full(cs.size, cs.stiffness) if fw is None else cs.stiffness * fw[0]
+        free = np.concatenate((~geom.compressive & ~capped, k_contact > 0.0))
+        stiff = np.concatenate((geom.stiffness, k_contact))
     taut = (stretch > 0.0) & free
     if not np.any(free & ~taut):
         return step
-    stiff = np.concatenate((geom.stiffness, k_contact))
     g = ev.gradient
     E = geom.n_elements
     p = step
