@@ -396,6 +396,27 @@ def test_mit_motor_load_torque_and_timeout() -> None:
     assert motor.status == mit.DamiaoStatus.COMMUNICATION_LOST and not motor.enabled
 
 
+def test_heating_past_a_full_queue_is_the_heating_of_every_step() -> None:
+    # More steps than the queue holds (65 536) without a read: the full queue is applied
+    # on the way, in order, and the end reads the bits of a run read every 5 000 steps.
+    def run(read_every: int | None) -> tuple[float, float]:
+        ax = axis()
+        enable(ax)
+        t = 0.0
+        for k in range(70_000):
+            if k % 7 == 0:
+                ax.handle(commands.encode_set_input_pos(1, 0.05 * math.sin(0.01 * k)), t)
+            t += 0.001
+            ax.advance(t)
+            if read_every and k % read_every == 0:
+                assert ax.motor_temperature_C >= SIM.odrive.ambient_temperature_C
+        return ax.motor_temperature_C, ax.fet_temperature_C
+
+    unread, read = run(None), run(5_000)
+    assert unread == read
+    assert unread[0] > SIM.odrive.ambient_temperature_C
+
+
 def test_queued_heating_is_the_heating_of_every_step() -> None:
     # The axis queues each step's heating and applies it when a temperature is read:
     # reading after every step (a queue of one) and once at the end give the same

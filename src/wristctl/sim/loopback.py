@@ -38,7 +38,6 @@ class LoopbackChannel:
             self._buses = tuple(b for b in self._buses if b is not bus)
 
 
-
 _new_message = can.Message.__new__
 
 

@@ -27,8 +27,9 @@ _PASSTHROUGH = InputMode.PASSTHROUGH
 
 
 # Heating steps queued before they are applied anyway: bounds the queue's memory (two
-# doubles a step, 1 MiB per drive) while a run of a minute or more of motion at the
-# usual 500 Hz-1 kHz segments never applies it unless a temperature is read.
+# doubles a step, 1 MiB per drive).  A streaming host reads no temperature, so a run
+# with less than about 100 s of motion at 500 Hz (~620 steps per simulated second in
+# square) never applies it.
 _HEAT_QUEUE_MAX = 1 << 16
 
 
