@@ -128,6 +128,11 @@ class ContactSet:
         length, which no rotation changes), shape (C,)."""
         return np.sqrt(np.einsum("ci,ci->c", self.point_local, self.point_local))
 
+    @cached_property
+    def point_radius_max(self) -> float:
+        """The largest :attr:`point_radius` [m] (0 without contacts)."""
+        return float(self.point_radius.max()) if self.size else 0.0
+
     @classmethod
     def empty(cls) -> ContactSet:
         """No contacts (a configuration without a ``contact`` section)."""
@@ -159,7 +164,7 @@ class ContactKinematics:
     n_free : int, optional
     """
 
-    __slots__ = ("_blocks", "_cs", "_n_free", "_rows", "gap", "lever", "normal",
+    __slots__ = ("_blocks", "_cs", "_extent", "_n_free", "_rows", "gap", "lever", "normal",
                  "offset_from_plane_body")
 
     def __init__(self, gap: FloatArray, normal: FloatArray, lever: FloatArray,
@@ -176,6 +181,7 @@ class ContactKinematics:
         self._cs = contacts
         self._n_free = n_free
         self._blocks: tuple[FloatArray, NDArray[np.bool_]] | None = None  # values, known
+        self._extent: tuple[float, FloatArray] | None = None  # smallest gap, |y| each
 
     @property
     def n_free(self) -> int:
@@ -230,7 +236,9 @@ class ContactKinematics:
 
         ``|∂g/∂q · step| ≤ |δr_A| + |δφ_A| |a| + |δr_B| + |δφ_B| |y|`` (for a cylinder
         too, whose ``|p| ≤ |y|``), each body's translation and rotation taken from the
-        step; a contact whose gap exceeds that bound stays open to first order.
+        step; a contact whose gap exceeds that bound stays open to first order.  The
+        same bound with the largest body moves and levers is tried first: a step far
+        short of the nearest contact (most of a solve's) needs no per-contact bound.
         """
         cs = self._cs
         if cs is None:
@@ -239,10 +247,17 @@ class ContactKinematics:
         moves = np.zeros((nb + 1, 2))  # per body |δr|, |δφ|; row n_free: the fixed one
         q = step.reshape(nb, 2, 3)
         moves[:nb] = np.sqrt(np.einsum("bki,bki->bk", q, q))
+        if self._extent is None:
+            y2 = np.einsum("ci,ci->c", self.offset_from_plane_body,
+                           self.offset_from_plane_body)
+            self._extent = (float(self.gap.min()), np.sqrt(y2))
+        nearest, y_norm = self._extent
+        t_max, r_max = moves.max(axis=0).tolist()
+        if nearest > 2.0 * t_max + r_max * (cs.point_radius_max + float(y_norm.max())):
+            return _NONE
         point, plane = moves[cs.point_body], moves[cs.plane_body]
-        y = self.offset_from_plane_body
         reach = (point[:, 0] + point[:, 1] * cs.point_radius + plane[:, 0]
-                 + plane[:, 1] * np.sqrt(np.einsum("ci,ci->c", y, y)))
+                 + plane[:, 1] * y_norm)
         return np.flatnonzero(self.gap <= reach)
 
     def gap_change(self, step: FloatArray, index: NDArray[np.intp]) -> FloatArray:
@@ -257,6 +272,10 @@ class ContactKinematics:
         blk = self.blocks_of(index)
         return (np.einsum("ck,ck->c", blk[:, 0], moves[cs.point_body[index]])
                 + np.einsum("ck,ck->c", blk[:, 1], moves[cs.plane_body[index]]))
+
+
+#: No contacts (an index array).
+_NONE = np.zeros(0, dtype=np.intp)
 
 
 def _blocks(cs: ContactSet, index: NDArray[np.intp], n: FloatArray, a: FloatArray,

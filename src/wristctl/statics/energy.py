@@ -134,8 +134,8 @@ class Geometry:
     @cached_property
     def switchable(self) -> NDArray[np.bool_]:
         """Which terms of :attr:`switch_stiffness` turn on and off (tension-only
-        elements; contacts of positive stiffness), without tension caps or finite
-        faces, shape (E + C,)."""
+        elements; contacts of positive stiffness), before a state's tension caps and
+        face weights take some out, shape (E + C,)."""
         return np.concatenate((self.tension_only, np.full(self.contacts.size,
                                                           self.contacts.stiffness > 0.0)))
 

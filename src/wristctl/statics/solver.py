@@ -281,13 +281,16 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
     # With finite faces a contact's penalty is weighted by its face weight w (frozen
     # at the current state for this model); a point off its face (w = 0) is no contact.
     fw = face_weights(cs, ev.contact) if cs.size else None
-    if fw is None and not geom.has_tension_caps:
+    if fw is None:
         stiff, free = geom.switch_stiffness, geom.switchable  # constants of the geometry
     else:
+        stiff = np.concatenate((geom.stiffness, cs.stiffness * fw[0]))
+        free = np.concatenate((geom.tension_only, stiff[geom.n_elements:] > 0.0))
+    if geom.has_tension_caps:
         capped = (ev.stretch > 0.0) & (ev.active_stiffness == 0.0)
-        k_contact = np.full(cs.size, cs.stiffness) if fw is None else cs.stiffness * fw[0]
-        free = np.concatenate((~geom.compressive & ~capped, k_contact > 0.0))
-        stiff = np.concatenate((geom.stiffness, k_contact))
+        if capped.any():
+            free = free.copy()
+            free[:geom.n_elements] &= ~capped
     taut = (stretch > 0.0) & free
     if not np.any(free & ~taut):
         return step
