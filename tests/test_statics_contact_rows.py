@@ -120,3 +120,21 @@ def test_kinematics_from_rows_answer_from_them(model) -> None:
         given.blocks_of(index)
     with pytest.raises(ValueError, match="needs its rows"):
         type(lazy)(lazy.gap, lazy.normal, lazy.lever, lazy.offset_from_plane_body)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_largest_gap_change_bounds_every_contacts_rate(model, seed) -> None:
+    cs = model.geometry.contacts
+    rng = np.random.default_rng(300 + seed)
+    for pos, rot in _states(model, seed):
+        ck = contact_kinematics(cs, pos, rot)
+        rows = ck.rows
+        for scale in (1e-6, 1e-4, 1e-2):
+            step = rng.normal(0.0, scale, rows.shape[1])
+            q = step.reshape(-1, 2, 3)
+            t_max, r_max = np.sqrt((q * q).sum(axis=2)).max(axis=0)
+            bound = ck.largest_gap_change(float(t_max), float(r_max))
+            rates = np.abs(rows @ step)
+            assert rates.max() <= bound
+            # and it is a bound of the right size, not a vacuous one
+            assert bound <= 50.0 * rates.max()

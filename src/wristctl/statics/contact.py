@@ -164,7 +164,7 @@ class ContactKinematics:
     n_free : int, optional
     """
 
-    __slots__ = ("_blocks", "_cs", "_extent", "_n_free", "_rows", "gap", "lever", "normal",
+    __slots__ = ("_blocks", "_cs", "_n_free", "_rows", "_y_norm", "gap", "lever", "normal",
                  "offset_from_plane_body")
 
     def __init__(self, gap: FloatArray, normal: FloatArray, lever: FloatArray,
@@ -181,7 +181,7 @@ class ContactKinematics:
         self._cs = contacts
         self._n_free = n_free
         self._blocks: tuple[FloatArray, NDArray[np.bool_]] | None = None  # values, known
-        self._extent: tuple[float, FloatArray] | None = None  # smallest gap, |y| each
+        self._y_norm: FloatArray | None = None
 
     @property
     def n_free(self) -> int:
@@ -247,18 +247,31 @@ class ContactKinematics:
         moves = np.zeros((nb + 1, 2))  # per body |δr|, |δφ|; row n_free: the fixed one
         q = step.reshape(nb, 2, 3)
         moves[:nb] = np.sqrt(np.einsum("bki,bki->bk", q, q))
-        if self._extent is None:
-            y2 = np.einsum("ci,ci->c", self.offset_from_plane_body,
-                           self.offset_from_plane_body)
-            self._extent = (float(self.gap.min()), np.sqrt(y2))
-        nearest, y_norm = self._extent
         t_max, r_max = moves.max(axis=0).tolist()
-        if nearest > 2.0 * t_max + r_max * (cs.point_radius_max + float(y_norm.max())):
+        if self.gap.min() > self.largest_gap_change(t_max, r_max):
             return _NONE
+        y_norm = self._y_norms()
         point, plane = moves[cs.point_body], moves[cs.plane_body]
         reach = (point[:, 0] + point[:, 1] * cs.point_radius + plane[:, 0]
                  + plane[:, 1] * y_norm)
         return np.flatnonzero(self.gap <= reach)
+
+    def largest_gap_change(self, translation_m: float, rotation_rad: float) -> float:
+        """A bound on every contact's linear gap change [m] along a step that moves no
+        body by more than ``translation_m`` nor turns one by more than
+        ``rotation_rad``: :meth:`within_reach`'s bound with the longest levers."""
+        cs = self._cs
+        if cs is None:
+            return math.inf  # rows given: no levers to bound with
+        y_max = float(self._y_norms().max()) if self.gap.size else 0.0
+        return 2.0 * translation_m + rotation_rad * (cs.point_radius_max + y_max)
+
+    def _y_norms(self) -> FloatArray:
+        """``|y|`` of every contact [m], computed once."""
+        if self._y_norm is None:
+            y = self.offset_from_plane_body
+            self._y_norm = np.sqrt(np.einsum("ci,ci->c", y, y))
+        return self._y_norm
 
     def gap_change(self, step: FloatArray, index: NDArray[np.intp]) -> FloatArray:
         """``∂g/∂q · step`` of the contacts ``index`` [m]: their gaps' linear change

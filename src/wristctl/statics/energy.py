@@ -125,6 +125,13 @@ class Geometry:
         return bool(np.isfinite(self.max_tension).any())
 
     @cached_property
+    def lever_max(self) -> float:
+        """The longest lever of an element end on a free body about its origin [m]
+        (0 when no end is on one)."""
+        free = self.end_local[self.end_body < self.n_free]
+        return float(np.sqrt((free * free).sum(axis=1)).max()) if free.size else 0.0
+
+    @cached_property
     def switch_stiffness(self) -> FloatArray:
         """The stiffness of every one-sided term, the elements' then the contacts'
         [N/m], shape (E + C,) (the solver's activation step)."""

@@ -292,7 +292,7 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
             free = free.copy()
             free[:geom.n_elements] &= ~capped
     taut = (stretch > 0.0) & free
-    if not np.any(free & ~taut):
+    if not (free & ~taut).any() or _none_can_switch(geom, ev, step, stretch, free):
         return step
     g = ev.gradient
     E = geom.n_elements
@@ -329,6 +329,36 @@ def _activation_step(geom: Geometry, ev: Evaluation, J: FloatArray,
             break
         rate = rate_q
     return p
+
+
+#: Relative margin of :func:`_none_can_switch`'s bounds over the rates the full test
+#: computes (exact bounds, rounded rates).
+_BOUND_MARGIN = 1.0 + 1e-9
+
+
+def _none_can_switch(geom: Geometry, ev: Evaluation, step: FloatArray,
+                     stretch: FloatArray, free: NDArray[np.bool_]) -> bool:
+    """Whether no term of the activation step can switch along ``step``.
+
+    Each term's linear rate is bounded by the step's largest body translation ``t``
+    and rotation ``r``: an element's ``|u·(δx_b − δx_a)| ≤ 2 (t + r ℓ)`` (``ℓ`` the
+    longest lever of an end on a free body; the fixed body's ends do not move), a
+    contact's by :meth:`~wristctl.statics.contact.ContactKinematics.largest_gap_change`.
+    A slack term switches on only if its rate exceeds ``−s``, a taut one off only if
+    its rate is below ``−2s``: when every free term is further from switching than
+    its bound, the full test would predict no switch either.
+    """
+    nb = geom.n_free
+    q = step.reshape(nb, 2, 3)
+    t_max, r_max = np.sqrt(np.einsum("bki,bki->bk", q, q)).max(axis=0).tolist()
+    distance = np.where(free, np.where(stretch > 0.0, 2.0 * stretch, -stretch), np.inf)
+    E = geom.n_elements
+    if E and float(distance[:E].min()) <= 2.0 * (t_max + r_max * geom.lever_max) * _BOUND_MARGIN:
+        return False
+    if distance.size > E:
+        bound = ev.contact.largest_gap_change(t_max, r_max) * _BOUND_MARGIN
+        return float(distance[E:].min()) > bound
+    return True
 
 
 def _stretch_rates(geom: Geometry, ev: Evaluation, step: FloatArray) -> FloatArray:
