@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wristctl.config.contact import ContactSpec
-from wristctl.statics.rotations import skew
+from wristctl.statics.rotations import cross_rows, skew
 
 FloatArray = NDArray[np.float64]
 _EYE3 = np.eye(3)
@@ -219,16 +219,10 @@ class ContactKinematics:
         """``∂g/∂q`` of the contacts ``index``, shape (len(index), 6·n_free)."""
         if self._rows is not None:
             return self._rows[index]
-        cs, nb = self._cs, self.n_free
+        cs = self._cs
         assert cs is not None  # the constructor's check
-        blk = self.blocks_of(index)
-        k = np.arange(blk.shape[0])
-        # A contact's two bodies differ, so each block is written once: assigned, not
-        # added (a fancy-indexed ``+=`` gathers, adds and scatters).
-        rows = np.zeros((k.size, nb + 1, 6))
-        rows[k, cs.point_body[index]] = blk[:, 0]
-        rows[k, cs.plane_body[index]] = blk[:, 1]
-        return rows[:, :nb].reshape(k.size, 6 * nb)
+        return _rows_from_blocks(cs.point_body[index], cs.plane_body[index],
+                                 self.blocks_of(index), self.n_free)
 
     def within_reach(self, step: FloatArray) -> NDArray[np.intp]:
         """The contacts whose linear gap change along ``step`` (shape (6·n_free,)) can
@@ -295,33 +289,51 @@ def _blocks(cs: ContactSet, index: NDArray[np.intp], n: FloatArray, a: FloatArra
             y: FloatArray) -> FloatArray:
     """:meth:`ContactKinematics.blocks_of` of the contacts ``index``, whose normals,
     levers and offsets are ``n``, ``a``, ``y``."""
-    blk = np.empty((n.shape[0], 2, 6))
-    blk[:, 0, :3] = n
-    blk[:, 1, :3] = -n
-    # a × n and n × y in one row-wise product
-    blk[:, :, 3:] = _cross(np.stack((a, n), axis=1), np.stack((n, y), axis=1))
+    blk = _plane_blocks(n, a, y)
     cyl = None if cs.cylinder is None else np.flatnonzero(cs.cylinder[index])
     if cyl is not None and cyl.size:
         # ∂g/∂q = σ/(2ρ) (2 y·∂y/∂q − 2 p ∂p/∂q), ∂p/∂q the plane's blocks above.
         yc = y[cyl]
         p = np.einsum("ci,ci->c", n[cyl], yc)
-        s = np.zeros((cyl.size, 2, 6))
-        s[:, 0, :3] = 2.0 * yc
-        s[:, 0, 3:] = 2.0 * _cross(a[cyl], yc)
-        s[:, 1, :3] = -(2.0 * yc)
         scale = cs.cylinder[index[cyl]] / (2.0 * _axis_distance(yc, p))
-        blk[cyl] = scale[:, None, None] * (s - 2.0 * p[:, None, None] * blk[cyl])
+        blk[cyl] = scale[:, None, None] * (_squared_distance_blocks(a[cyl], yc)
+                                           - 2.0 * p[:, None, None] * blk[cyl])
     return blk
 
 
-def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise ``a × b`` over the last axis, of length 3 (``np.cross`` costs more than
-    the maths here)."""
-    out = np.empty_like(a)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+def _plane_blocks(n: FloatArray, a: FloatArray, y: FloatArray) -> FloatArray:
+    """``∂(n·y)/∂q`` per contact as its point body's and plane body's blocks, shape
+    (C, 2, 6), for any direction ``n`` fixed in the plane body (the module docstring's
+    first derivatives)."""
+    blk = np.empty((n.shape[0], 2, 6))
+    blk[:, 0, :3] = n
+    blk[:, 1, :3] = -n
+    # a × n and n × y in one row-wise product
+    blk[:, :, 3:] = cross_rows(np.stack((a, n), axis=1), np.stack((n, y), axis=1))
+    return blk
+
+
+def _squared_distance_blocks(a: FloatArray, y: FloatArray) -> FloatArray:
+    """``∂|y|²/∂q = 2 y·∂y/∂q`` as blocks, shape (C, 2, 6) (``y`` does not turn with the
+    plane body)."""
+    blk = np.zeros((y.shape[0], 2, 6))
+    blk[:, 0, :3] = 2.0 * y
+    blk[:, 0, 3:] = 2.0 * cross_rows(a, y)
+    blk[:, 1, :3] = -(2.0 * y)
+    return blk
+
+
+def _rows_from_blocks(point_body: NDArray[np.intp], plane_body: NDArray[np.intp],
+                      blocks: FloatArray, nb: int) -> FloatArray:
+    """Dense rows, shape (C, 6·nb), of per-contact blocks (C, 2, 6)."""
+    C = blocks.shape[0]
+    k = np.arange(C)
+    # A contact's two bodies differ, so each block is written once: assigned, not
+    # added (a fancy-indexed ``+=`` gathers, adds and scatters).
+    rows = np.zeros((C, nb + 1, 6))
+    rows[k, point_body] = blocks[:, 0]
+    rows[k, plane_body] = blocks[:, 1]
+    return rows[:, :nb].reshape(C, 6 * nb)
 
 
 def with_fixed_body(rotations: FloatArray) -> FloatArray:
@@ -377,28 +389,14 @@ def plane_rows(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], n: Fl
                a: FloatArray, y: FloatArray, nb: int) -> FloatArray:
     """``∂(n·y)/∂q`` per contact, shape (C, 6·nb), for any direction ``n`` (C, 3) fixed
     in the plane body (a normal, or a tangent for friction)."""
-    C = n.shape[0]
-    # A contact's two bodies differ, so each block is written once: assigned, not
-    # added (a fancy-indexed ``+=`` gathers, adds and scatters).
-    rows = np.zeros((C, nb + 1, 6))
-    idx = np.arange(C)
-    rows[idx, point_body, :3] = n
-    rows[idx, point_body, 3:] = _cross(a, n)
-    rows[idx, plane_body, :3] = -n
-    rows[idx, plane_body, 3:] = _cross(n, y)
-    return rows[:, :nb].reshape(C, 6 * nb)
+    return _rows_from_blocks(point_body, plane_body, _plane_blocks(n, a, y), nb)
 
 
 def _s_rows_of(point_body: NDArray[np.intp], plane_body: NDArray[np.intp], a: FloatArray,
                y: FloatArray, p: FloatArray, prows: FloatArray, nb: int) -> FloatArray:
     """``∂s/∂q = 2 y·∂y/∂q − 2 p ∂p/∂q``, shape (C, 6·nb) (``prows``: ``∂p/∂q``)."""
-    C = y.shape[0]
-    rows = np.zeros((C, nb + 1, 6))
-    idx = np.arange(C)
-    rows[idx, point_body, :3] = 2.0 * y  # assigned: see plane_rows
-    rows[idx, point_body, 3:] = 2.0 * _cross(a, y)
-    rows[idx, plane_body, :3] = -(2.0 * y)
-    return rows[:, :nb].reshape(C, 6 * nb) - 2.0 * p[:, None] * prows
+    return (_rows_from_blocks(point_body, plane_body, _squared_distance_blocks(a, y), nb)
+            - 2.0 * p[:, None] * prows)
 
 
 def push_directions(cs: ContactSet, ck: ContactKinematics) -> FloatArray:

@@ -24,6 +24,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -92,10 +93,9 @@ def warm_stamp() -> Path | None:
     spec = importlib.util.find_spec("numba")
     if spec is None or spec.origin is None:
         return None
-    kernel = Path(__file__).with_name("kernel.py")
     st = os.stat(spec.origin)
     doc = {
-        "kernel": [str(kernel), hashlib.sha256(kernel.read_bytes()).hexdigest()],
+        "kernel": _kernel_source(),
         "numba": [spec.origin, st.st_size, st.st_mtime_ns],
         "python": [sys.version, sys.implementation.cache_tag],
         "cpu": cpu_identity(),
@@ -104,6 +104,14 @@ def warm_stamp() -> Path | None:
     }
     key = hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
     return cache_dir() / f"kernel-warm-{key[:24]}.json"
+
+
+@cache
+def _kernel_source() -> list[str]:
+    """The kernel's path and source digest (read once: a running process's source
+    does not change)."""
+    kernel = Path(__file__).with_name("kernel.py")
+    return [str(kernel), hashlib.sha256(kernel.read_bytes()).hexdigest()]
 
 
 def cpu_identity() -> str:

@@ -16,16 +16,17 @@ _EYE3 = np.eye(3)
 
 
 def cross_rows(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise ``a × b`` of two arrays of shape (n, 3).
+    """Row-wise ``a × b`` of two arrays of one shape (…, 3), over the last axis.
 
     ``np.cross``'s products and differences in its order (the same floats), without
     its axis handling, which costs several times the arithmetic on a few rows (the
-    numpy reference solve forms the elements' length gradients with it every step).
+    numpy reference solve forms the elements' length gradients and the contacts'
+    derivatives with it every step).
     """
     out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 
