@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import struct
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -249,6 +249,10 @@ class AxisAdapter:
         # The setpoint's limits, read once (spec is frozen).
         self._pmin, self._pmax = spec.position_min, spec.position_max
         self._vlim = spec.velocity_limit
+        # MotorSpec.joint_from_turns' and joint_velocity_from_turns_s' coefficients, read
+        # once: the feedback applies them in their operation order (the same floats).
+        self._sign, self._zero = spec.sign, spec.zero_offset_turns
+        self._tpj = spec.turns_per_joint_unit
 
     @staticmethod
     def _new_state(spec: MotorSpec) -> MotorState:
@@ -347,17 +351,17 @@ class AxisAdapter:
         """Why the drive is not (yet) enabled, for the timeout's message."""
         return f"{self.where} in state {state_name(None)}, {self.state.error_text}"
 
-    def measured_iq(self) -> float | None:
-        """The newest measured Iq [A]; None where never received or not reported."""
-        return None
-
     # -- feedback
     def _set_position(self, turns: float, turns_s: float) -> MotorState:
+        """Keep a position feedback: motor ``turns`` and ``turns_s`` [rev/s] (floats) and
+        their joint values, as MotorSpec.joint_from_turns and
+        joint_velocity_from_turns_s compute them (inline: two calls per frame)."""
         s = self.state
         s.position_turns = turns
         s.velocity_turns_s = turns_s
-        s.position = self.spec.joint_from_turns(turns)
-        s.velocity = self.spec.joint_velocity_from_turns_s(turns_s)
+        sign, tpj = self._sign, self._tpj
+        s.position = sign * (turns - self._zero) / tpj
+        s.velocity = sign * turns_s / tpj
         s.position_updates += 1
         s.t_position = self._now()
         return s
@@ -414,9 +418,6 @@ class ODriveAxis(AxisAdapter):
     def pending_text(self) -> str:
         s = self.state
         return f"{self.where} in state {state_name(s.axis_state)}, {s.error_text}"
-
-    def measured_iq(self) -> float | None:
-        return self.state.iq_measured_A
 
     @staticmethod
     def background_frames(spec: MotorSpec) -> list[tuple[float, FrameSpec]]:
@@ -484,7 +485,7 @@ class ODriveAxis(AxisAdapter):
         return cmd in self._handlers
 
     def on_frame(self, cmd: Command, msg: can.Message) -> None:
-        """Parse one of the drive's frames.
+        """Parse one of the drive's frames (:meth:`parser` of ``cmd``).
 
         Raises
         ------
@@ -492,7 +493,12 @@ class ODriveAxis(AxisAdapter):
             The codec rejected the frame (DLC, content).
         """
         self._handlers[cmd](msg)
-        self.state.frames += 1
+
+    def parser(self, cmd: Command) -> Callable[[can.Message], None]:
+        """The parser of ``cmd`` (a drive → host frame this axis :meth:`handles`): it
+        updates the state and counts the frame, or raises ValueError as :meth:`on_frame`
+        (the driver resolves it once per arbitration id)."""
+        return self._handlers[cmd]
 
     def _on_heartbeat(self, msg: can.Message) -> None:
         hb = feedback.decode_heartbeat(msg)
@@ -503,6 +509,7 @@ class ODriveAxis(AxisAdapter):
         s.trajectory_done = hb.trajectory_done
         s.heartbeats += 1
         s.t_heartbeat = self._now()
+        s.frames += 1
         if self.disable_mark is not None and hb.axis_state == AxisState.IDLE:
             self._idle_since_mark = True
 
@@ -511,6 +518,7 @@ class ODriveAxis(AxisAdapter):
         s = self.state
         s.hw_version, s.fw_version = v.hw_version, v.fw_version
         s.versions += 1
+        s.frames += 1
 
     def _on_tx_sdo(self, msg: can.Message) -> None:
         answer = sdo.decode_tx_sdo(msg)
@@ -520,6 +528,7 @@ class ODriveAxis(AxisAdapter):
             replies = self._sdo_replies[eid] = deque(maxlen=_SDO_REPLIES_KEPT)
         replies.append((int(answer.status), answer.value))
         self._sdo_counts[eid] = self._sdo_counts.get(eid, 0) + 1
+        self.state.frames += 1
 
     def sdo_count(self, endpoint_id: int) -> int:
         """TxSdo answers received for ``endpoint_id`` so far."""
@@ -542,7 +551,7 @@ class ODriveAxis(AxisAdapter):
             pos, vel = _unpack_two_floats(data)
         else:
             _, pos, vel = feedback.unpack_encoder_estimates(msg)
-        self._set_position(pos, vel)
+        self._set_position(pos, vel).frames += 1
 
     def _on_error(self, msg: can.Message) -> None:
         err = feedback.decode_error_status(msg)
@@ -550,6 +559,7 @@ class ODriveAxis(AxisAdapter):
         s.active_errors = err.active_errors
         s.disarm_reason = err.disarm_reason
         s.t_error = self._now()
+        s.frames += 1
 
     def _on_iq(self, msg: can.Message) -> None:
         _, sp, meas = feedback.unpack_iq(msg)
@@ -557,6 +567,7 @@ class ODriveAxis(AxisAdapter):
         s.iq_setpoint_A = sp
         s.iq_measured_A = meas
         s.t_iq = self._now()
+        s.frames += 1
 
     def _on_torques(self, msg: can.Message) -> None:
         tq = feedback.decode_torques(msg)
@@ -565,6 +576,7 @@ class ODriveAxis(AxisAdapter):
         s.torque_estimate_Nm = tq.torque_estimate_Nm
         s.effort = self.spec.effort_from_torque(tq.torque_estimate_Nm)
         s.t_torques = self._now()
+        s.frames += 1
 
 
 class MitAxis(AxisAdapter):

@@ -34,7 +34,7 @@ raised as :class:`~wristctl.errors.CommunicationError` carrying the underlying e
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -200,6 +200,11 @@ class MotorDriver(DriveLifecycle, SetpointStream):
             else:
                 self._axes[m.name] = MitAxis(m, self._clock)
         self._axis_list = tuple(self._axes.values())
+        # What feedback_into and stale_at read per motor, gathered once: the live state
+        # record, the feedback timeout [s] and whether the drive reports Iq (an ODrive's
+        # Get_Iq; an MIT reply carries none).
+        self._feedback = tuple((a.state, a.spec.feedback_timeout_s, isinstance(a, ODriveAxis))
+                               for a in self._axis_list)
         self._zeros = [0.0] * len(self._axis_list)
         self._shape = (len(self._axis_list),)  # of a per-motor array
         self._odrive_by_node = {a.spec.node_id: a for a in self._axis_list
@@ -211,15 +216,16 @@ class MotorDriver(DriveLifecycle, SetpointStream):
                 assert a.spec.host_id is not None
                 self._mit_by_host.setdefault(a.spec.host_id, []).append(a)
                 self._mit_ids.add(a.spec.node_id)
-        # Every standard id an ODrive axis parses, resolved once: what handle() would
-        # find through the MIT checks, the node, the command and the axis' handlers.
-        self._odrive_routes: dict[int, tuple[ODriveAxis, Command, str]] = {}
+        # Every standard id an ODrive axis parses, resolved once to its parser: what
+        # handle() would find through the MIT checks, the node, the command and the
+        # axis' handlers.
+        self._odrive_routes: dict[int, tuple[Callable[[can.Message], None], str]] = {}
         for node, a in self._odrive_by_node.items():
             for cmd in layout.DRIVE_TO_HOST:
                 aid = (node << layout.CMD_ID_BITS) | int(cmd)
                 if (a.handles(cmd) and aid not in self._mit_by_host
                         and aid not in self._mit_ids):
-                    self._odrive_routes[aid] = (a, cmd, a.spec.name)
+                    self._odrive_routes[aid] = (a.parser(cmd), a.spec.name)
         self._counters = DriverCounters()
         self._stream_rate_hz: float | None = None
 
@@ -264,12 +270,12 @@ class MotorDriver(DriveLifecycle, SetpointStream):
     def stale_at(self, now: float) -> tuple[str, ...]:
         """Names of the motors whose position feedback is missing or older than their
         timeout at ``now`` [s] (:meth:`feedback_into`'s staleness, alone)."""
-        stale: list[str] = []
-        for axis in self._axis_list:
-            s = axis.state
-            if s.t_position is None or (now - s.t_position) > axis.spec.feedback_timeout_s:
-                stale.append(s.name)
-        return tuple(stale)
+        stale = ()
+        for s, timeout, _ in self._feedback:
+            t = s.t_position
+            if t is None or (now - t) > timeout:
+                stale += (s.name,)
+        return stale
 
     def feedback_into(self, position: np.ndarray, velocity: np.ndarray, iq: np.ndarray,
                       now: float | None = None) -> tuple[tuple[str, ...], tuple[str, ...]]:
@@ -291,19 +297,21 @@ class MotorDriver(DriveLifecycle, SetpointStream):
             Motors reporting an error.
         """
         t = self._now() if now is None else now
-        stale: list[str] = []
-        faulted: list[str] = []
-        for j, axis in enumerate(self._axis_list):
-            s = axis.state  # the live record: read, never handed out
-            if s.t_position is None or (t - s.t_position) > axis.spec.feedback_timeout_s:
-                stale.append(s.name)
+        stale = faulted = ()
+        nan = np.nan
+        for j, (s, timeout, has_iq) in enumerate(self._feedback):
+            # s is the live record: read, never handed out.
+            tp = s.t_position
+            if tp is None or (t - tp) > timeout:
+                stale += (s.name,)
             if s.faulted:
-                faulted.append(s.name)
-            position[j] = np.nan if s.position is None else s.position
-            velocity[j] = np.nan if s.velocity is None else s.velocity
-            i_q = axis.measured_iq()
-            iq[j] = np.nan if i_q is None else i_q
-        return tuple(stale), tuple(faulted)
+                faulted += (s.name,)
+            p, v = s.position, s.velocity
+            position[j] = nan if p is None else p
+            velocity[j] = nan if v is None else v
+            i_q = s.iq_measured_A if has_iq else None
+            iq[j] = nan if i_q is None else i_q
+        return stale, faulted
 
     def _axis(self, name: str) -> AxisAdapter:
         try:
@@ -333,9 +341,9 @@ class MotorDriver(DriveLifecycle, SetpointStream):
         aid = msg.arbitration_id
         route = self._odrive_routes.get(aid)
         if route is not None:  # the cyclic feedback: one lookup instead of five
-            axis, cmd, name = route
+            parse, name = route
             try:
-                axis.on_frame(cmd, msg)
+                parse(msg)
             except ValueError:
                 c.wrong_dlc += 1
                 return None
