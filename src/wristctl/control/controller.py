@@ -67,6 +67,7 @@ class State(IntEnum):
 
 
 STATE_NAMES = tuple(s.name for s in State)
+_RUNNING = int(State.RUNNING)  # the state a running tick records
 _FEEDBACK, _SAFETY, _TRAJECTORY, _IK, _LIMITS, _SEND, _RECORD = (
     TIMES.index(n) for n in TIMES[2:])
 
@@ -159,6 +160,8 @@ class Controller:
         self.summary: dict[str, Any] | None = None  # written at the end, also on a raise
         self._t0 = self._t_start = 0.0  # clock times of the run's start and motion's tick 0
         self._k = 0  # ticks since _t_start
+        self._t_done = 0.0  # time.perf_counter() at the end of the last running tick
+        self._progress_every = max(1, round(self.rate_hz))  # ticks between progress calls
         self._times_row = np.full(len(TIMES), np.nan)  # the running tick's durations
         self._limits = LimitCheck(driver.names, self.motor_ranges, predictor, safety)
         self._tel = tel = TickRow(recorder, predictor, self._limits, pose_source, st,
@@ -338,7 +341,7 @@ class Controller:
         while True:
             self._k += 1
             late = self._sleep_tick(self._k)
-            t_start = time.perf_counter()
+            t_start = t_tick = time.perf_counter()
             behind = late
             if late >= self.dt and not self._simulated_clock:
                 # A stall: step the segment through the cycles it skipped, uncommanded
@@ -346,8 +349,9 @@ class Controller:
                 n = self._cycles.stall(late)
                 self._k = segment.coast(self._k, n)
                 behind = late - n * self.dt
+                t_tick = time.perf_counter()  # the feedback stage starts after the coast
             try:
-                done = self._tick(segment)
+                done = self._tick(segment, t_tick)
             except SafetyFault as exc:
                 self._feedback.reported(exc.motors if exc.check == "drive error" else ())
                 self._controlled_stop(str(exc), fault=True, during=segment)
@@ -356,7 +360,12 @@ class Controller:
                 self._record_fault("communication", str(exc))
                 self._emergency(str(exc))
                 return False
-            self._account(time.perf_counter() - t_start, late, behind)
+            # Book the running tick: ``late`` is when it woke against its deadline (the
+            # lateness statistics), ``behind`` how late it still was after skipping
+            # cycles a stall missed (the miss rule).
+            self._cycles.running(self._book(self._t_done - t_start, late, behind))
+            if self.progress is not None and self.stats.ticks % self._progress_every == 0:
+                self.progress(self._now(), self.total_s or math.nan, self.state.name)
             if self._stopped(segment):
                 return False
             if done:
@@ -376,15 +385,6 @@ class Controller:
             return False
         return True
 
-    def _account(self, compute: float, late: float, behind: float) -> None:
-        """Book a running tick: ``late`` is when it woke against its deadline [s] (the
-        lateness statistics), ``behind`` how late it still was after skipping cycles a
-        stall missed (the miss rule)."""
-        missed = self._book(compute, late, behind)
-        self._cycles.running(missed)
-        if self.progress is not None and self.stats.ticks % max(1, round(self.rate_hz)) == 0:
-            self.progress(self._now(), self.total_s or math.nan, self.state.name)
-
     def _book(self, compute: float, late: float, behind: float) -> bool:
         """The bookkeeping every tick shares, stopping ones included: count it, keep its
         durations and telemetry row; True when its command was missed."""
@@ -393,8 +393,10 @@ class Controller:
         return missed
 
     # ------------------------------------------------------------------ tick
-    def _tick(self, segment: TickSegment) -> bool:
-        """One checked tick of a running segment; True once the segment is done.
+    def _tick(self, segment: TickSegment, t0: float) -> bool:
+        """One checked tick of a running segment, begun at ``t0`` (``time.perf_counter``,
+        the compute's start); True once the segment is done.  The end of its compute
+        is ``_t_done``.
 
         Raises
         ------
@@ -406,11 +408,12 @@ class Controller:
         d = self.driver
         r = self._times_row = self.stats.times.row()
         clock = time.perf_counter
-        t0 = clock()
         d.poll()
         now = self.clock.now()
         t1 = clock()
-        last = self._sp.tolist()  # the last setpoint, which nothing below changes until sp
+        # The last setpoint, as floats: what _sp held since it left (a running tick
+        # begins only after one that passed and sent, or after the enable).
+        last = self._sent_sp
         self._feedback.check(now, last)
         t2 = clock()
         done = segment.step(self._k)
@@ -427,10 +430,12 @@ class Controller:
         if task:  # over the cycles since the last command (more than one after a stall)
             f = self.rate_hz / (1 + self._cycles.coasted)
             spv = [(a - b) * f for a, b in zip(sp, last)]  # noqa: B905
+            self._spv[:] = spv
         else:
-            spv = segment.velocity.tolist()
+            velocity = segment.velocity
+            spv = velocity.tolist()
+            self._spv[:] = velocity  # an array's copy costs less than a list's
         self._sp[:] = motors
-        self._spv[:] = spv
         self._limits.check(sp, spv, self._sp)
         t5 = clock()
         try:
@@ -439,9 +444,8 @@ class Controller:
             raise SafetyFault(f"setpoint refused by the driver: {exc}") from exc
         self._sent_sp, self._sent_spv = sp, spv  # fresh lists: kept, not copied
         t6 = clock()
-        self._tel.record(self._t0, now, int(self.state), self.state == State.RUNNING,
-                         segment.index, segment.dwell)
-        t7 = clock()
+        self._tel.record(self._t0, now, _RUNNING, True, segment.index, segment.dwell)
+        t7 = self._t_done = clock()
         r[_FEEDBACK] = t1 - t0
         r[_SAFETY] = t2 - t1
         r[_TRAJECTORY] = t3 - t2

@@ -98,14 +98,16 @@ class RowBlock:
 
     def __init__(self, rows: int, columns: int, sink: Callable[[np.ndarray], None]) -> None:
         self._rows = np.full((rows, columns), np.nan)
+        # One view per row, made once: a row's index and NaN fill cost more than the
+        # tick's stores into it; the block is NaN-filled again in one step once drained.
+        self._views = list(self._rows)
         self._n = 0
         self._sink = sink
 
     def row(self) -> np.ndarray:
-        """The next row (NaN-filled); fill the columns that apply, then :meth:`commit`."""
-        r = self._rows[self._n]
-        r.fill(np.nan)
-        return r
+        """The next row (NaN-filled); fill the columns that apply, then :meth:`commit`.
+        Until it is committed the same row is handed out again, as it was filled."""
+        return self._views[self._n]
 
     def put(self, values: np.ndarray) -> np.ndarray:
         """Copy a whole row into the next slot and return it (commit it afterwards)."""
@@ -120,10 +122,15 @@ class RowBlock:
             self.drain()
 
     def drain(self) -> int:
-        """Hand on the rows written so far; returns how many."""
+        """Hand on the rows written so far, then NaN-fill them for reuse; returns how
+        many."""
         n, self._n = self._n, 0
         if n:
-            self._sink(self._rows[:n])
+            done = self._rows[:n]
+            try:
+                self._sink(done)
+            finally:
+                done.fill(np.nan)
         return n
 
 
