@@ -4,6 +4,7 @@ frame routes give the general paths' answers."""
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 import struct
@@ -11,7 +12,9 @@ import uuid
 
 import can
 import cantools
+import numpy as np
 import pytest
+import yaml
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
@@ -19,10 +22,12 @@ from conftest import FakeClock
 from wristctl.canbus.axes import ODriveAxis
 from wristctl.canbus.driver import MotorDriver
 from wristctl.canbus.odrive import Command, commands, feedback, layout
-from wristctl.config.motors import load_motors_config
+from wristctl.config import Where
+from wristctl.config.motors import load_mit_models, load_motors_config, parse_motors_config
 from wristctl.paths import default_config_file
 
 INT16 = range(-(1 << 15), 1 << 15)
+MOTORS_YAML = yaml.safe_load(default_config_file("motors.yaml").read_text())
 
 
 @pytest.fixture(scope="module")
@@ -176,3 +181,34 @@ def test_encoder_frame_parse_is_the_codecs(which, data, ext, rtr, dlc) -> None:
     s = axis.state
     assert struct.pack("<dd", s.position_turns, s.velocity_turns_s) == struct.pack(
         "<dd", pos, vel)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-1e4, 1e4, width=32), st.floats(-1e3, 1e3, width=32),
+       st.sampled_from([1, -1]), st.floats(-5.0, 5.0))
+def test_encoder_feedback_is_the_motor_spec_conversion(pos, vel, sign, offset) -> None:
+    """An encoder estimate that reaches the state through MotorDriver.handle carries
+    MotorSpec's joint position and velocity, the same floats (plain Python arithmetic
+    in the same order), for either sign and any zero offset; the frame is counted once."""
+    doc = copy.deepcopy(MOTORS_YAML)
+    for m in doc["motors"]:
+        m.update(sign=sign, zero_offset_turns=offset)
+    cfg = parse_motors_config(doc, Where("motors.yaml"), load_mit_models())
+    channel = f"wristctl-encoder-{uuid.uuid4().hex}"  # handle() never touches the bus
+    with can.Bus(interface="virtual", channel=channel) as bus:
+        drv = MotorDriver(bus, cfg, clock=FakeClock(1.0))
+        for spec in cfg.motors:
+            msg = feedback.encode_encoder_estimates(spec.node_id, pos, vel)
+            assert drv.handle(msg) == spec.name
+            s = drv.state(spec.name, 1.0)
+            turns, turns_s = struct.unpack("<ff", bytes(msg.data))
+            assert (s.position_turns, s.velocity_turns_s) == (turns, turns_s)
+            want = (spec.joint_from_turns(turns), spec.joint_velocity_from_turns_s(turns_s))
+            assert struct.pack("<dd", s.position, s.velocity) == struct.pack("<dd", *want)
+            assert (s.frames, s.position_updates, s.t_position) == (1, 1, 1.0)
+        # The tick's arrays hold the same values (Iq: none received yet).
+        fb, fbv, iq = np.zeros(3), np.zeros(3), np.zeros(3)
+        assert drv.feedback_into(fb, fbv, iq, 1.0) == ((), ())
+        assert fb.tolist() == [drv.state(n).position for n in cfg.names]
+        assert fbv.tolist() == [drv.state(n).velocity for n in cfg.names]
+        assert np.isnan(iq).all()

@@ -400,16 +400,17 @@ class MotorDriver(DriveLifecycle, SetpointStream):
             The bus failed to deliver a frame (naming the bus).
         """
         n = 0
+        recv, handle = self._bus.recv, self.handle
         while n < max_frames:
             try:
-                msg = self._bus.recv(timeout=0.0)
+                msg = recv(timeout=0.0)
             except can.CanError as exc:  # e.g. a malformed udp_multicast datagram
                 raise CommunicationError(
                     f"receiving from {getattr(self._bus, 'channel_info', 'the bus')}: {exc}"
                 ) from exc
             if msg is None:
                 break
-            self.handle(msg)
+            handle(msg)
             n += 1
         return n
 

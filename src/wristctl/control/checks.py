@@ -58,6 +58,25 @@ def first_errors(text: str, keep: int = 3) -> str:
     return "; ".join(parts[:keep]) + f"; and {len(parts) - keep} more"
 
 
+def all_finite(a: list[float], b: list[float]) -> bool:
+    """Whether every value of ``a`` and ``b`` is finite.
+
+    A NaN or an infinity makes the sum of all values non-finite (NaN propagates, and
+    opposite infinities give NaN), so one sum decides for the finite lists the tick
+    checks; only a non-finite sum, which finite values give when it overflows, is
+    decided value by value.
+
+    Parameters
+    ----------
+    a, b : list of float
+        Any values (the checks pass positions and velocities, in joint units).
+    """
+    if math.isfinite(sum(a) + sum(b)):
+        return True
+    finite = math.isfinite
+    return all(map(finite, a)) and all(map(finite, b))
+
+
 class FeedbackCheck:
     """Fill the feedback arrays from the driver and check that the feedback is fresh,
     free of drive errors and finite (:meth:`fresh`).
@@ -111,8 +130,7 @@ class FeedbackCheck:
             raise SafetyFault(f"drive error: {'; '.join(texts)}", "drive error", faulted)
         # Scalar checks: numpy's per-call overhead dominates on three values.
         fb, fbv = self.fb.tolist(), self.fbv.tolist()
-        finite = math.isfinite
-        if not (all(map(finite, fb)) and all(map(finite, fbv))):
+        if not all_finite(fb, fbv):
             raise SafetyFault(f"non-finite feedback: positions {fb}, velocities {fbv}",
                               "non-finite feedback", d.names)
         self.seen, self.positions = seen, fb
@@ -246,8 +264,7 @@ class LimitCheck:
             A non-finite value, a motor outside its range, a predicted tension outside
             the window or a tendon shorter than the minimum.
         """
-        finite = math.isfinite
-        if not (all(map(finite, m)) and all(map(finite, mv))):
+        if not all_finite(m, mv):
             raise SafetyFault(f"non-finite setpoint {m}")
         for j, (lo, hi) in enumerate(self.ranges):
             if not lo <= m[j] <= hi:
