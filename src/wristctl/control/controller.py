@@ -420,7 +420,7 @@ class Controller:
         t3 = clock()
         task = segment.task
         if task:
-            self._task[:] = segment.position
+            self._task[...] = segment.position
             motors = self.to_motors(segment.position)
         else:
             motors = segment.position
@@ -430,12 +430,12 @@ class Controller:
         if task:  # over the cycles since the last command (more than one after a stall)
             f = self.rate_hz / (1 + self._cycles.coasted)
             spv = [(a - b) * f for a, b in zip(sp, last)]  # noqa: B905
-            self._spv[:] = spv
+            self._spv[...] = spv
         else:
             velocity = segment.velocity
             spv = velocity.tolist()
-            self._spv[:] = velocity  # an array's copy costs less than a list's
-        self._sp[:] = motors
+            self._spv[...] = velocity  # an array's copy costs less than a list's
+        self._sp[...] = motors  # [...]: no slice object, numpy's shortest copy
         self._limits.check(sp, spv, self._sp)
         t5 = clock()
         try:
@@ -508,8 +508,8 @@ class Controller:
         self.driver.poll()
         now = self.clock.now()
         held = stop.step(self._k)
-        self._sp[:] = stop.position
-        self._spv[:] = stop.velocity
+        self._sp[...] = stop.position
+        self._spv[...] = stop.velocity
         if errors := self._feedback.record_only(now):
             self._record_fault("drive error", f"drive error during the controlled stop: {errors}")
         clipped = np.clip(self._sp, self.motor_ranges[:, 0], self.motor_ranges[:, 1])
