@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from wristctl.control.checks import LimitCheck, SafetyFault, all_finite
+from wristctl.control.plan import SafetyLimits
 
 
 def _telemetry_without_compute(directory: Path) -> list[dict[str, str]]:
@@ -73,7 +74,9 @@ def test_a_setpoint_with_a_nan_or_an_infinity_is_refused_as_non_finite() -> None
     check, naming it; finite values far outside the range overflow the sum and are
     refused for the range."""
     ranges = np.array([[-1.0, 1.0]] * 3)
-    check = LimitCheck(("M1", "M2", "M3"), ranges, predictor=None, safety=None)
+    safety = SafetyLimits(tension_min_N=1.0, tension_max_N=50.0, min_length_m=0.01,
+                          capstan_radius_m=0.01)
+    check = LimitCheck(("M1", "M2", "M3"), ranges, predictor=None, safety=safety)
     with pytest.raises(SafetyFault, match=r"non-finite setpoint \[0.0, nan, 0.0\]"):
         check.check([0.0, math.nan, 0.0], [0.0] * 3, np.zeros(3))
     with pytest.raises(SafetyFault, match="non-finite setpoint"):

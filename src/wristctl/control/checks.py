@@ -239,6 +239,9 @@ class LimitCheck:
         self.names = names
         self.ranges = tuple((float(lo), float(hi)) for lo, hi in ranges)
         self.predictor, self.safety = predictor, safety
+        # The limits, read once (SafetyLimits is frozen).
+        self._tension_window = safety.tension_window
+        self._min_length = safety.min_length_m
         self.t_min = self.t_max = self.l_min = math.nan
         self._prediction: Prediction | None = None  # of the last check
         self._palm: tuple[tuple[float, ...], tuple[float, ...]] = (
@@ -272,11 +275,11 @@ class LimitCheck:
                                   f"[{lo:.6g}, {hi:.6g}]")
         (self.t_min, self.t_max, self.l_min,
          self._prediction) = self.predictor.check_limits(sp)
-        t_lo, t_hi = self.safety.tension_window
+        t_lo, t_hi = self._tension_window
         if self.t_min < t_lo or self.t_max > t_hi:
             T = self.predictor.evaluate(sp)[0]
             raise SafetyFault(f"predicted tendon tensions {np.round(T, 3).tolist()} N outside "
                               f"[{t_lo}, {t_hi}] N")
-        if self.l_min < self.safety.min_length_m:
+        if self.l_min < self._min_length:
             raise SafetyFault(f"predicted tendon length {self.l_min * 1e3:.3f} mm below "
-                              f"{self.safety.min_length_m * 1e3:.3f} mm")
+                              f"{self._min_length * 1e3:.3f} mm")
