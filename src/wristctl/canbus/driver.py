@@ -270,7 +270,7 @@ class MotorDriver(DriveLifecycle, SetpointStream):
     def stale_at(self, now: float) -> tuple[str, ...]:
         """Names of the motors whose position feedback is missing or older than their
         timeout at ``now`` [s] (:meth:`feedback_into`'s staleness, alone)."""
-        stale = ()
+        stale: tuple[str, ...] = ()
         for s, timeout, _ in self._feedback:
             t = s.t_position
             if t is None or (now - t) > timeout:
@@ -297,7 +297,8 @@ class MotorDriver(DriveLifecycle, SetpointStream):
             Motors reporting an error.
         """
         t = self._now() if now is None else now
-        stale = faulted = ()
+        stale: tuple[str, ...] = ()
+        faulted: tuple[str, ...] = ()
         nan = np.nan
         for j, (s, timeout, has_iq) in enumerate(self._feedback):
             # s is the live record: read, never handed out.
