@@ -157,3 +157,23 @@ def test_predictor_solves_only_outside_its_radius(model, amap) -> None:
     assert pred.solves == 2
     pred.predict([0.0, 0.0, 0.0])
     assert pred.solves == 2 and pred.points == 2
+
+
+def test_a_repeated_check_is_answered_as_its_lookup_would(model, amap) -> None:
+    """The same motors twice give the same answer; another lookup in between moves the
+    lookup's hint, and the repeated question is then answered from where it moved."""
+    radius = 3e-4
+    pred = StaticsPredictor(model, amap, radius_m=radius)
+    gain = float(np.max(np.abs(amap.matrix[:, 0])))  # rest length per rad of M1
+    a = np.zeros(3)
+    b = np.array([1.5 * radius / gain, 0.0, 0.0])  # beyond one radius of a
+    q = 0.5 * (a + b)  # within one radius of both
+    pred.prime(np.array([a, b]))
+    assert pred.points == 2
+    first = pred.check_limits(q)[:3]  # from b, the point that served last
+    assert pred.check_limits(q)[:3] == first
+    pred.evaluate(a)  # the hint moves to a
+    again = pred.check_limits(q)[:3]
+    T, L, _, _ = pred.evaluate(q)  # a lookup of q from where the hint is now
+    assert again == (T.min(), T.max(), L.min())
+    assert again != first  # two points' first-order answers: the test can tell them apart

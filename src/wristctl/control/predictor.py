@@ -60,6 +60,11 @@ class StaticsPredictor:
         self._jacobians: list[FloatArray] = []  # J_i = d[T, L, r, phi]/du
         self._quaternions: list[tuple[float, float, float, float]] = []  # q_i, plain floats
         self._last: EquilibriumResult | None = None
+        # The last check_limits question and answer: a held setpoint (a dwell) asks the
+        # same motors every tick.  Any other lookup may move the lookup's hint, after
+        # which the same question could be answered from another point: it forgets.
+        self._last_check: tuple[list[float], tuple[float, float, float, Prediction]] | None \
+            = None
         self._n = n
         self.solves = 0
 
@@ -69,6 +74,7 @@ class StaticsPredictor:
         return len(self.lookup)
 
     def _add(self, u: FloatArray) -> int:
+        self._last_check = None
         res = self.model.equilibrium(u, gravity=self.gravity, start=self._last)
         self._last = res
         self.solves += 1
@@ -85,6 +91,7 @@ class StaticsPredictor:
     def _linear(self, u: FloatArray) -> tuple[list[float], int]:
         """``[T, L, r, φ]`` at rest lengths ``u`` as a list, and the point it is taken
         from; solves and adds a point when none lies within the radius."""
+        self._last_check = None
         i = self.lookup.find(u)
         if i < 0:
             i = self._add(u)
@@ -152,7 +159,9 @@ class StaticsPredictor:
     def check_limits(self, motors: FloatArray) -> tuple[float, float, float, Prediction]:
         """What the safety check compares with its limits (one lookup), and the
         prediction they come from: its palm pose (:meth:`palm_of`) is computed only
-        when a caller needs it (a recording, a tracking error).
+        when a caller needs it (a recording, a tracking error).  The same motors as
+        the last question get the last answer (a held setpoint asks every tick) unless
+        another lookup came between.
 
         Parameters
         ----------
@@ -168,11 +177,17 @@ class StaticsPredictor:
         prediction : Prediction
             For :meth:`palm_of` (opaque).
         """
+        key = motors.tolist()
+        last = self._last_check
+        if last is not None and last[0] == key:
+            return last[1]  # (== is False for NaN: a NaN question is always asked)
         # No re-validation of the map's input in the tick: the caller checked it.
         prediction = self._linear(self._neutral + self._matrix.dot(motors))
         y, n = prediction[0], self._n
         t = y[:n]
-        return min(t), max(t), min(y[n:2 * n]), prediction
+        answer = min(t), max(t), min(y[n:2 * n]), prediction
+        self._last_check = key, answer
+        return answer
 
     def palm_of(self, prediction: Prediction) -> tuple[tuple[float, float, float],
                                                       tuple[float, float, float, float]]:
@@ -194,6 +209,7 @@ class StaticsPredictor:
         motor_samples : array_like, shape (n, n_motors)
             Motor coordinates along the path, in path order.
         """
+        self._last_check = None
         for m in np.asarray(motor_samples, dtype=float):
             u = self.actuation.rest_lengths_from_motors(m)
             if self.lookup.find(u) < 0:
