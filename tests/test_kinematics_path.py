@@ -91,3 +91,26 @@ def test_a_primed_path_is_read_back_from_disk_with_the_same_answers(model, ik, t
 def test_samples_of_the_wrong_shape_are_refused(ik) -> None:
     with pytest.raises(ValueError, match=r"shape \(n, 3\)"):
         PathInverse(ik).prime(np.zeros((4, 2)))
+
+
+def test_a_repeated_question_gets_a_copy_and_a_new_point_is_used(model, ik) -> None:
+    """Asked the same point twice, the path inverse answers equal, separate arrays; a
+    point added in between serves the question as it does in a path holding it alone."""
+    k = model.neutral.radial_stiffness
+    x = np.array([math.radians(4.0), 0.0, k])
+    path = PathInverse(ik)
+    first = path.motors(x)
+    second = path.motors(x)
+    assert second.tolist() == first.tolist() and second is not first
+    second[0] += 1.0  # the caller's array: the next answer is not changed by it
+    assert path.motors(x).tolist() == first.tolist()
+    near = x + np.array([0.01, 0.0, 0.0])  # within the 0.02 rad radius of x
+    path.add(near)
+    alone = PathInverse(ik)
+    alone.add(near)
+    # The two exact solutions at `near` started from different states: they agree to
+    # the solver's convergence, far inside the first-order error that tells the
+    # answer from `near` apart from the one from `x`.
+    answer = path.motors(x)
+    assert np.max(np.abs(answer - alone.motors(x))) < 1e-9
+    assert np.max(np.abs(answer - first)) > 1e-7

@@ -55,6 +55,9 @@ class PathInverse:
         """The solved task points ``(rx, ry, K)`` and which one served last."""
         self._m: list[FloatArray] = []
         self._Jinv: list[FloatArray] = []
+        # The last question and its answer: a held target (a dwell) asks the same point
+        # every tick.  Adding a point forgets it (the new point may serve the question).
+        self._last: tuple[list[float], FloatArray] | None = None
         self.solves = 0
 
     @property
@@ -71,6 +74,7 @@ class PathInverse:
             The point violates a constraint (named, with the nearest reachable value).
         """
         x = np.asarray(x, dtype=float)
+        self._last = None
         res = self.ik.solve(x[:2], float(x[2]), method="exact")
         self.solves += 1
         eq, m = res.equilibrium, res.motors
@@ -97,12 +101,19 @@ class PathInverse:
 
     def motors(self, x: ArrayLike) -> FloatArray:
         """Motor coordinates for task point ``x`` (first order from the nearest point;
-        a point further than the radii from every one is solved and added)."""
+        a point further than the radii from every one is solved and added; the same
+        point as the last question gets a copy of the last answer)."""
         x = np.asarray(x, dtype=float)
+        key = x.tolist()
+        last = self._last
+        if last is not None and last[0] == key:  # (never for NaN: NaN == NaN is False)
+            return last[1].copy()
         i = self.lookup.find(x)
         if i < 0:
             i = self.add(x)
-        return self._m[i] + self._Jinv[i].dot(x - self.lookup.point(i))  # `@`'s product
+        m = self._m[i] + self._Jinv[i].dot(x - self.lookup.point(i))  # `@`'s product
+        self._last = key, m.copy()
+        return m
 
     def prime(self, samples: ArrayLike, *, cache_dir: Path | None = None) -> bool:
         """Solve along a path given as task points in path order (before motion).
@@ -150,6 +161,7 @@ class PathInverse:
         held, from_disk = cached_json(cache_dir, "path", doc, solve_all, _same,
                                       _checked_held, "the primed path")
         if from_disk:
+            self._last = None
             for x, m, jinv in zip(held["points"], held["motors"], held["jinv"], strict=True):
                 self._m.append(m)
                 self._Jinv.append(jinv)
