@@ -93,3 +93,46 @@ def test_reset_continues_from_a_moving_state() -> None:
     np.testing.assert_allclose(traj.velocity, 0.0, atol=1e-12)
     with pytest.raises(ValueError, match="velocity must be finite"):
         traj.reset([0.0, 0.0, 0.0], [np.nan, 0.0, 0.0])
+
+
+def test_a_hold_at_the_target_asks_ruckig_no_more_and_the_next_move_plans(monkeypatch) -> None:
+    """Once a cycle at the target leaves the state unchanged, the hold's cycles keep it
+    without calling Ruckig; a new target plans from it as from that state at rest."""
+    import wristctl.trajectory as trajectory
+
+    calls = []
+
+    class CountingRuckig(trajectory.Ruckig):
+        def update(self, inp, out):
+            calls.append(1)
+            return super().update(inp, out)
+
+    monkeypatch.setattr(trajectory, "Ruckig", CountingRuckig)
+    traj = OnlineTrajectory(LIMITS, 0.002, [0.0, 0.0, 0.0])
+    traj.set_target([0.3, -0.2, 0.001])
+    while not traj.step():
+        pass
+    held = traj.position.copy()
+    for _ in range(3):
+        assert traj.step()
+    before = len(calls)
+    for _ in range(500):
+        assert traj.step()
+        assert traj.position.tolist() == held.tolist()
+        assert np.all(np.abs(traj.velocity) < 1e-12)
+    assert len(calls) == before  # the hold's cycles were not asked
+    # The next move starts from the hold, as a planner set there at rest does.
+    goal = [-0.1, 0.25, -0.0005]
+    traj.set_target(goal)
+    fresh = OnlineTrajectory(LIMITS, 0.002, held)
+    fresh.set_target(goal)
+    for _ in range(400):
+        done, fresh_done = traj.step(), fresh.step()
+        assert done == fresh_done
+        assert np.allclose(traj.position, fresh.position, rtol=0.0, atol=1e-12)
+    assert len(calls) > before + 400 - 1
+    # reset and brake start asking again.
+    traj.reset(held)
+    n = len(calls)
+    traj.step()
+    assert len(calls) == n + 1

@@ -250,6 +250,10 @@ class OnlineTrajectory:
         self.velocity = np.zeros(limits.dofs)
         self.braking = False
         self.finished = True
+        # Finished with a cycle that left the state as it found it: Ruckig's next cycles
+        # return that state again until the input changes (a dwell's hold), so they are
+        # not asked.  Every change of the input (set_target, reset, brake) clears it.
+        self._settled = False
         self.calculations = 0  # how often Ruckig actually (re)planned
 
     @property
@@ -266,7 +270,7 @@ class OnlineTrajectory:
         self._inp.target_position = _vector(target, n, "target")
         self._inp.target_velocity = _vector(velocity, n, "target_velocity")
         self.braking = False
-        self.finished = False
+        self.finished = self._settled = False
 
     def reset(self, position: ArrayLike, velocity: ArrayLike | None = None) -> None:
         """Continue from this state: ``position`` [axis units], ``velocity`` [units/s]
@@ -281,6 +285,7 @@ class OnlineTrajectory:
         self._inp.current_position = _vector(position, n, "position")
         self._inp.current_velocity = _vector(velocity, n, "velocity")
         self._inp.current_acceleration = [0.0] * n
+        self._settled = False
         self.position[:] = self._inp.current_position
         self.velocity[:] = self._inp.current_velocity
 
@@ -292,16 +297,21 @@ class OnlineTrajectory:
         self._inp.target_acceleration = [0.0] * n
         self._inp.enabled = [True] * n
         self.braking = True
-        self.finished = False
+        self.finished = self._settled = False
 
     def step(self) -> bool:
         """Advance one cycle; returns True once the target (or rest) is reached.
+
+        Once a finished cycle has left the state unchanged, the cycles after it are
+        that state again and Ruckig is not called until the input changes.
 
         Raises
         ------
         TrajectoryError
             Ruckig returned an error result.
         """
+        if self._settled:
+            return True
         result, detail = _call(self._otg.update, self._inp, self._out)
         if result not in _OK:
             raise TrajectoryError(
@@ -311,8 +321,14 @@ class OnlineTrajectory:
         out = self._out
         if out.new_calculation:
             self.calculations += 1
-        self.position[:] = out.new_position
-        self.velocity[:] = out.new_velocity
-        out.pass_to_input(self._inp)
+        position, velocity = out.new_position, out.new_velocity
+        self.position[:] = position
+        self.velocity[:] = velocity
         self.finished = result == Result.Finished
+        if self.finished:  # (before the state passes on: the cycle's start is compared)
+            inp = self._inp
+            self._settled = (position == inp.current_position
+                             and velocity == inp.current_velocity
+                             and out.new_acceleration == inp.current_acceleration)
+        out.pass_to_input(self._inp)
         return self.finished
