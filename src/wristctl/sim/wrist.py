@@ -255,7 +255,9 @@ class VirtualWrist:
         self._next_pose_t = self.mocap.next_capture_time(t0)
         self._held: list[tuple[float, int, str, can.Message]] = []  # delayed frames
         self._seq = itertools.count()
-        self._wakeups: set[float] = set()
+        # Wake-up times scheduled on the clock and not passed yet, as a heap: the
+        # earliest is dropped first as time passes.
+        self._wakeups: list[float] = []
         self._started = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -498,7 +500,9 @@ class VirtualWrist:
                 continue
             for name, d in owners:
                 if name not in deaf:
-                    out.extend(d.handle_owned(msg, t))
+                    answers = d.handle_owned(msg, t)
+                    if answers:
+                        out.extend(answers)
 
     def _route(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
         """Hand ``msg``, a frame whose owners may depend on its payload, to every drive
@@ -601,37 +605,35 @@ class VirtualWrist:
         if not self._simulated or not self._started:
             return
         now = self.clock.now()
-        if self._wakeups and min(self._wakeups) <= now:
-            self._wakeups = {w for w in self._wakeups if w > now}
+        wakeups = self._wakeups
+        while wakeups and wakeups[0] <= now:
+            heapq.heappop(wakeups)
         t = self._next_wakeup()
-        if math.isfinite(t) and t not in self._wakeups:
-            self._wakeups.add(t)
-            self.clock.call_at(max(t, now), _noop)
+        if t not in wakeups and math.isfinite(t):
+            heapq.heappush(wakeups, t)
+            self.clock.call_at(t if t > now else now, _noop)
 
     def _advance(self, t: float, out: list[can.Message] | None = None) -> None:
         """Advance drives, plant and motion capture to ``t``, in segments at events.
 
         Each segment ends at the earliest event of a drive or of the motion capture
-        (or at ``t``); the drives' events are asked once per segment and handed to
-        their ``advance``.
+        (or at ``t``).
         """
         sink: list[can.Message] = [] if out is None else out
         drives = self._drive_list
         plant = self.plant
         while True:
             # = max(self._t, min(t, self._next_event())), with min's and max's choices
-            events = []
             e = self._next_pose_t
             for d in drives:
                 ev = d.next_event()
-                events.append(ev)
                 if ev < e:
                     e = ev
             t_next = e if e < t else t
             if not t_next > self._t:
                 t_next = self._t
-            for d, ev in zip(drives, events, strict=True):
-                frames = d.advance(t_next, ev)
+            for d in drives:
+                frames = d.advance(t_next)  # (each drive keeps the event it was asked)
                 if frames:
                     sink.extend(frames)
             self._t = t_next
@@ -702,8 +704,10 @@ class VirtualWrist:
         if self._solved_joint is None:
             return False
         bound = 0.0
-        for g, ref, joint in zip(self._rest_gain, self._solved_joint, self._joints(),
-                                 strict=True):
+        # (each joint as _joints computes it, without building its list)
+        for (d, odrv, sign, off, tpj), g, ref in zip(self._plant_axes, self._rest_gain,
+                                                     self._solved_joint, strict=True):
+            joint = sign * ((d.position_turns if odrv else d.position_rad / TWO_PI) - off) / tpj
             bound += g * abs(joint - ref)
         thr = plant.forced_threshold_m if force else plant.threshold_m
         # The margin covers the rounding of the plant's own rest-length arithmetic.

@@ -269,11 +269,16 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         self.encoder_offset_turns = 0.0
         self.silent = False
         self._heat_k: dict[float, float] = {}  # heating factor of a step [s] (cached exp)
+        # next_event() as last computed, None once something it reads may have changed
+        # (the state, a timer, a procedure, the boot, the watchdog's feed or settings):
+        # the wrist asks it for every segment and every wake-up, several times per
+        # control cycle, and it changes only when a frame is handled or sent.
+        self._next_at: float | None = None
         self._t = float(t0)
         self._power_on(self._t)
 
     def _power_on(self, t: float) -> None:
-        self.state: AxisState = AxisState.IDLE
+        self.state = AxisState.IDLE
         self.active_errors = AxisError.NONE
         self.disarm_reason = AxisError.NONE
         self.procedure_result: ProcedureResult = ProcedureResult.SUCCESS
@@ -288,6 +293,7 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         rates = self.spec.cyclic_rates_hz
         active = {k: float(rates[k]) for k in CYCLIC_MESSAGES if rates.get(k, 0.0) > 0.0}
         self._timers = CyclicTimers(t, active, dict.fromkeys(active, 0))
+        self._next_at = None
 
     def reboot(self, t: float) -> None:
         """Reboot at ``t`` [s]: silent for ``boot_time_s``, then IDLE, errors cleared.
@@ -300,11 +306,22 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         self.state = AxisState.UNDEFINED
         self.torque_Nm = 0.0
         self._booting_until = t + self.model.boot_time_s
+        self._next_at = None
 
     def _finish_boot(self, t: float) -> None:
         if self.model.encoder == "incremental":
             self.encoder_offset_turns = self.position_turns
         self._power_on(t)
+
+    @property
+    def state(self) -> AxisState:
+        """The axis state (Axis_State of the heartbeat)."""
+        return self._state
+
+    @state.setter
+    def state(self, value: AxisState) -> None:
+        self._state = value
+        self._next_at = None  # the watchdog runs in closed loop only
 
     @property
     def booting(self) -> bool:
@@ -340,6 +357,7 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             self.procedure_result = ProcedureResult.DISARMED
         self.state = AxisState.IDLE
         self._procedure_end = None
+        self._next_at = None
         self.loop.integrator = 0.0
         self.torque_Nm = 0.0
 
@@ -379,7 +397,12 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
                 and not msg.is_remote_frame and aid <= layout.STANDARD_ID_MAX
                 and len(msg.data) == 8):
             # The streaming setpoint (every frame of a cycle): what _command does with
-            # decode_set_input_pos, without the codec's dataclass.
+            # decode_set_input_pos, without the codec's dataclass.  The feed moves the
+            # watchdog's deadline later: the cached next event stays unless it was
+            # that deadline.
+            nx = self._next_at
+            if nx is not None and not nx < self._last_feed + self.config.watchdog_timeout:
+                self._next_at = None
             self._last_feed = t
             pos, vel, trq = _unpack_input_pos(msg.data)
             loop = self.loop
@@ -395,6 +418,7 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             return []
         if commands.is_request(msg):
             self._last_feed = t
+            self._next_at = None
             return self._answer_request(msg, t)
         if cmd in layout.DRIVE_TO_HOST:
             # Another drive with our node id, or the echo of our own frame (a bus such
@@ -408,6 +432,9 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         except ValueError:
             # The firmware drops frames it cannot parse; count them for the tests.
             self.counters.malformed += 1
+        finally:
+            # A command may change the state, a procedure or the watchdog's settings.
+            self._next_at = None
         return []
 
     def _answer_request(self, msg: can.Message, t: float) -> list[can.Message]:
@@ -530,6 +557,7 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
                 self.procedure_result = ProcedureResult.SUCCESS
             self.state = AxisState.IDLE
             self._procedure_end = None
+            self._next_at = None
             self.loop.integrator = 0.0
             self.torque_Nm = 0.0
             return
@@ -550,10 +578,12 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             self.state = AxisState.CLOSED_LOOP_CONTROL
             self.procedure_result = ProcedureResult.SUCCESS
             self._last_feed = t
+            self._next_at = None
         elif state in CALIBRATION_STATES:
             self.state = AxisState(state)
             self.procedure_result = ProcedureResult.BUSY
             self._procedure_end = t + self.model.calibration_time_s
+            self._next_at = None
         else:
             self.procedure_result = ProcedureResult.INVALID_STATE
 
@@ -590,19 +620,28 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
         return msg
 
     def next_event(self) -> float:
-        """Earliest time [s] at which the axis sends a frame or changes state on its own."""
+        """Earliest time [s] at which the axis sends a frame or changes state on its own.
+
+        Kept from one call to the next until a frame, an event, a state change or a
+        reboot changes what it depends on (the watchdog's settings change by a frame:
+        SDO); a caller that writes ``config`` directly sees the change at the axis's
+        next frame or event.
+        """
+        t = self._next_at
+        if t is not None:
+            return t
         if self._booting_until is not None:
-            return self._booting_until  # a booting drive has no timers running
-        t = self._timers._earliest
-        if t is None:
+            t = self._booting_until  # a booting drive has no timers running
+        else:
             t = self._timers.earliest()
-        if self._procedure_end is not None and self._procedure_end < t:
-            t = self._procedure_end
-        c = self.config
-        if c.enable_watchdog and c.watchdog_timeout > 0.0 and self.state is _CLOSED_LOOP:
-            w = self._last_feed + c.watchdog_timeout
-            if w < t:  # = min(t, w), without the call (asked ~7 times per segment)
-                t = w
+            if self._procedure_end is not None and self._procedure_end < t:
+                t = self._procedure_end
+            c = self.config
+            if c.enable_watchdog and c.watchdog_timeout > 0.0 and self._state is _CLOSED_LOOP:
+                w = self._last_feed + c.watchdog_timeout
+                if w < t:  # = min(t, w), without the call
+                    t = w
+        self._next_at = t
         return t
 
     def advance(self, t: float, next_event: float | None = None) -> list[can.Message]:
@@ -610,12 +649,13 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
 
         Each frame carries the state at its due time and ``timestamp`` = that time.
         Times before the axis's current time are ignored (the axis never goes back).
-        ``next_event`` is :meth:`next_event` if the caller has just asked it [s] (the
-        virtual wrist asks every drive once per segment to find the segment's end).
+        ``next_event`` is :meth:`next_event` if the caller has just asked it [s].
         """
         now = t if t > self._t else self._t
         if next_event is None:
-            next_event = self.next_event()
+            next_event = self._next_at
+            if next_event is None:
+                next_event = self.next_event()
         if now + _TIME_EPS < next_event:
             # Nothing falls due up to t (the common case): only the motor moves.
             if t > self._t:
@@ -639,9 +679,11 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             if t < self._booting_until:
                 return
             self._booting_until = None
+            self._next_at = None
             self._finish_boot(t)
         if self._procedure_end is not None and t >= self._procedure_end:
             self._procedure_end = None
+            self._next_at = None
             self.state = AxisState.IDLE
             self.procedure_result = ProcedureResult.SUCCESS
         if self.watchdog_active and t >= self._last_feed + self.config.watchdog_timeout:
@@ -659,6 +701,7 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
                 # Catch up without a burst if the caller skipped periods (real-time lag).
                 count[kind] = math.floor((t - start) * rate + _TIME_EPS * rate) + 1
                 timers.advanced()
+                self._next_at = None
                 if not self.silent:
                     out.append(self._frame(layout.CYCLIC_COMMANDS[kind], t))
 
