@@ -44,6 +44,7 @@ class MotorCascade:
     config: DriveConfig
     loop: ControllerLoop
     state: AxisState
+    _state: AxisState  # what the state property reads, without its call
     position_turns: float
     velocity_turns_s: float
     load_torque_Nm: float
@@ -126,7 +127,7 @@ class MotorCascade:
         mode (the one a streaming host uses): the same operations in the same order,
         without two method calls and a dozen attribute look-ups per sub-step.
         """
-        two_pi_j, h_max, b, kt, tolerance = self._rotor
+        two_pi_j, h_max, b, _kt, tolerance = self._rotor
         t = self._t
         dt = t_end - t
         if not dt <= 0.0:  # the step's heating, queued (see motor_temperature_C)
@@ -135,24 +136,22 @@ class MotorCascade:
             self._heat_torque.append(self.torque_Nm)
             if len(steps) >= _HEAT_QUEUE_MAX:
                 self._apply_heat()
-        closed = self.state is _CLOSED_LOOP
+        closed = self._state is _CLOSED_LOOP
         if not closed and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
             return
         loop, cfg = self.loop, self.config
-        if closed and cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL:
-            loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
-            loop.torque_setpoint = loop.input_torque
-            pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
-            pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
-            vlim = cfg.velocity_limit
-            ilim = cfg.vel_integrator_limit
-            limit = kt * cfg.current_limit
+        derived = cfg.cascade
+        if derived is None:
+            derived = self._derive(cfg)
+        if closed and derived[0]:
+            _, pos_gain, vel_gain, ki, vlim, neg_vlim, ilim, limit, overspeed = derived
+            pos_sp = loop.pos_setpoint = loop.input_pos
+            vel_sp = loop.vel_setpoint = loop.input_vel
+            tau_sp = loop.torque_setpoint = loop.input_torque
             load, offset = self.load_torque_Nm, self.encoder_offset_turns
-            overspeed = tolerance * vlim if tolerance > 0.0 else math.inf
             pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
             tau = self.torque_Nm
-            neg_vlim = -vlim
             while t < t_end:
                 h = t_end - t
                 h = h if h < h_max else h_max  # = min(h_max, t_end - t)
@@ -186,7 +185,7 @@ class MotorCascade:
             return
         while t < t_end:
             h = min(h_max, t_end - t)
-            if self.state is _CLOSED_LOOP:
+            if self._state is _CLOSED_LOOP:
                 tau = self._control(h)
                 acc = (tau - self.load_torque_Nm - b * self.velocity_turns_s) / two_pi_j
                 self.velocity_turns_s += acc * h
@@ -197,6 +196,20 @@ class MotorCascade:
                 self._coast(h, two_pi_j)
             self.position_turns += self.velocity_turns_s * h
             t += h
+
+    def _derive(self, cfg: DriveConfig) -> tuple:
+        """What :meth:`_integrate` reads of ``cfg``, kept on it until a field changes:
+        (PASSTHROUGH position control?, pos_gain, vel_gain, vel_integrator_gain, the
+        velocity limit and its negative [rev/s], the integrator limit, the torque limit
+        [N·m], the overspeed threshold [rev/s])."""
+        tolerance, kt = self._rotor[4], self._rotor[3]
+        vlim = cfg.velocity_limit
+        derived = (cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL,
+                   cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain, vlim, -vlim,
+                   cfg.vel_integrator_limit, kt * cfg.current_limit,
+                   tolerance * vlim if tolerance > 0.0 else math.inf)
+        cfg.cascade = derived
+        return derived
 
     def _integrate_disarmed(self, t: float, t_end: float) -> None:
         """The disarmed rotor's sub-steps from ``t`` to ``t_end`` [s]."""

@@ -69,7 +69,12 @@ class AxisCounters:
 
 @dataclass
 class DriveConfig:
-    """The drive's configuration: what a reboot restores from the saved copy."""
+    """The drive's configuration: what a reboot restores from the saved copy.
+
+    ``cascade`` holds what the motor model derives from it for its integration (set
+    by the model, None until then); writing any field clears it, so it never
+    outlives the values it was derived from.
+    """
 
     control_mode: ControlMode | int
     input_mode: InputMode | int
@@ -87,6 +92,12 @@ class DriveConfig:
     vel_integrator_limit: float = VEL_INTEGRATOR_LIMIT_DEFAULT
     vel_ramp_rate: float = VEL_RAMP_RATE_DEFAULT
     torque_ramp_rate: float = TORQUE_RAMP_RATE_DEFAULT
+    cascade: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+        if name != "cascade":
+            object.__setattr__(self, "cascade", None)
 
     @classmethod
     def defaults(cls, m: ODriveModelSpec) -> DriveConfig:
