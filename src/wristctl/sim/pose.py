@@ -109,10 +109,19 @@ class MocapStream:
 
     def latest(self, t: float | None = None) -> PoseSample | None:
         """The newest sample with ``capture time + latency ≤ t``."""
-        horizon = self._now(t) - self.latency_s
+        horizon = self._now(t) - self.latency_s + 1e-12
+        samples = self._samples
+        if samples:
+            # Samples are kept in capture order, and a reader polls at least as often
+            # as they become available: the newest one is nearly always the answer.
+            # (Reading the last item of a deque is atomic; the loop below needs the
+            # lock against a capture in another thread.)
+            newest = samples[-1]
+            if newest.t <= horizon:
+                return newest
         with self._lock:
-            for s in reversed(self._samples):
-                if s.t <= horizon + 1e-12:
+            for s in reversed(samples):
+                if s.t <= horizon:
                     return s
         return None
 
