@@ -118,12 +118,13 @@ class SimClock:
                 "must not wait on the clock it is driven by"
             )
         self._advancing = True
+        events = self._events
         try:
-            while self._events and self._events[0][0] <= deadline:
-                when, _, callback = heapq.heappop(self._events)
-                self._set(max(when, self._now))
+            while events and events[0][0] <= deadline:
+                when, _, callback = heapq.heappop(events)
+                self._set(self._now if self._now > when else when)  # = max(when, now)
                 callback()
-            self._set(max(deadline, self._now))
+            self._set(self._now if self._now > deadline else deadline)
         finally:
             self._advancing = False
 

@@ -611,7 +611,7 @@ class VirtualWrist:
         t = self._next_wakeup()
         if t not in wakeups and math.isfinite(t):
             heapq.heappush(wakeups, t)
-            self.clock.call_at(t if t > now else now, _noop)
+            self.clock.call_at(now if now > t else t, _noop)  # = max(t, now)
 
     def _advance(self, t: float, out: list[can.Message] | None = None) -> None:
         """Advance drives, plant and motion capture to ``t``, in segments at events.

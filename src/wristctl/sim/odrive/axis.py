@@ -172,6 +172,12 @@ _SET_INPUT_POS_ID = int(Command.SET_INPUT_POS)
 _FF_SCALE = layout.FF_SCALE
 
 
+_CMD_ID_MASK = layout.CMD_ID_MASK
+
+
+_STANDARD_ID_MAX = layout.STANDARD_ID_MAX
+
+
 _FLOAT32_MAX = layout.FLOAT32_MAX
 
 
@@ -393,8 +399,8 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             return []
         self.counters.received += 1
         aid = msg.arbitration_id
-        if (aid & layout.CMD_ID_MASK == _SET_INPUT_POS_ID and msg.dlc == 8
-                and not msg.is_remote_frame and aid <= layout.STANDARD_ID_MAX
+        if (aid & _CMD_ID_MASK == _SET_INPUT_POS_ID and msg.dlc == 8
+                and not msg.is_remote_frame and aid <= _STANDARD_ID_MAX
                 and len(msg.data) == 8):
             # The streaming setpoint (every frame of a cycle): what _command does with
             # decode_set_input_pos, without the codec's dataclass.  The feed moves the
@@ -686,7 +692,9 @@ class VirtualODriveAxis(MotorCascade, EndpointServer):
             self._next_at = None
             self.state = AxisState.IDLE
             self.procedure_result = ProcedureResult.SUCCESS
-        if self.watchdog_active and t >= self._last_feed + self.config.watchdog_timeout:
+        c = self.config
+        if (c.enable_watchdog and c.watchdog_timeout > 0.0 and self._state is _CLOSED_LOOP
+                and t >= self._last_feed + c.watchdog_timeout):  # = watchdog_active and ...
             self.counters.watchdog_trips += 1
             self._fault(AxisError.WATCHDOG_TIMER_EXPIRED)
         timers = self._timers
