@@ -70,6 +70,7 @@ class WristPlant:
         self.gravity = None if gravity is None else np.asarray(gravity, dtype=float)
         self.solves = 0
         self._rest = self.actuation.neutral.copy()
+        self._rest_list: list[float] = self._rest.tolist()  # (compared at every update)
         self.joint = np.zeros(self.actuation.n_motors)
         self.result: EquilibriumResult = self._solve(self._rest, None)
 
@@ -127,7 +128,7 @@ class WristPlant:
             rest = amap.rest_lengths_from_motors(self.joint)  # raises its ValueError
         # = float(np.max(np.abs(rest - self._rest))) on four floats (rest is finite)
         moved = 0.0
-        for a, b in zip(rest.tolist(), self._rest.tolist(), strict=True):
+        for a, b in zip(rest.tolist(), self._rest_list, strict=True):
             d = abs(a - b)
             if d > moved:
                 moved = d
@@ -135,6 +136,7 @@ class WristPlant:
             return False
         self.result = self._solve(rest, self.result)
         self._rest = rest
+        self._rest_list = rest.tolist()
         if t is not None:
             self._last_solve_t = t
         return True

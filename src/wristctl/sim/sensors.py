@@ -82,12 +82,13 @@ class SensorLayer:
 
     def __init__(self, spec: SensorSpec, node_ids: Iterable[int]) -> None:
         self.spec = spec
+        self._active = spec.active  # (the spec is frozen; asked for every frame sent)
         self.node_ids = frozenset(int(n) for n in node_ids)
         self._rng = np.random.default_rng(spec.seed)
 
     def apply(self, msg: can.Message) -> can.Message:
         """The frame as the drive's sensors would report it (a new one if altered)."""
-        if msg.is_extended_id or msg.is_remote_frame or not self.spec.active:
+        if not self._active or msg.is_extended_id or msg.is_remote_frame:
             return msg
         if msg.arbitration_id >> layout.CMD_ID_BITS not in self.node_ids:
             return msg

@@ -438,6 +438,7 @@ class VirtualWrist:
         held frames first and then the returned ones is the order of one queue.
         """
         recv, counters, record = self.bus.recv, self.counters, self.record
+        rules = self.faults.rules  # (the injector's list, changed in place)
         now: list[can.Message] = []
         while msg is not None:
             counters.rx += 1
@@ -445,7 +446,7 @@ class VirtualWrist:
                 self.first_command_t = t
             if record:
                 self.frame_log.append(LoggedFrame.of(t, "rx", msg))
-            if not self.faults.rules:
+            if not rules:
                 now.append(msg)
             else:
                 fate = self.faults.process(msg, t, "rx")
@@ -675,7 +676,8 @@ class VirtualWrist:
         """
         if self._loads_set and self._plant_would_refuse(force, t):
             return
-        joint = self._plant_joint()
+        joints = self._joints()
+        joint = np.array(joints)
         try:
             solved = self.plant.update(joint, force=force, t=t)
         except (ValueError, EquilibriumError) as exc:
@@ -684,7 +686,7 @@ class VirtualWrist:
             self._plant_fault(joint, exc, self._t if t is None else t)
             return
         if solved:
-            self._solved_joint = [float(j) for j in joint]
+            self._solved_joint = joints  # (the floats joint was made of)
             if t is not None:
                 self._solved_t = t
         if solved or not self._loads_set:
@@ -692,9 +694,9 @@ class VirtualWrist:
         if not solved and self._loads_set:
             return
         self._loads_set = True
-        for spec, effort in zip(self._plant_specs, self.plant.joint_efforts().tolist(),
-                                strict=True):
-            self.drives[spec.name].load_torque_Nm = float(spec.torque_from_effort(effort))
+        for (d, *_), spec, effort in zip(self._plant_axes, self._plant_specs,
+                                         self.plant.joint_efforts().tolist(), strict=True):
+            d.load_torque_Nm = float(spec.torque_from_effort(effort))
 
     def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
         """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
