@@ -145,7 +145,8 @@ class MotorCascade:
         if derived is None:
             derived = self._derive(cfg)
         if closed and derived[0]:
-            _, pos_gain, vel_gain, ki, vlim, neg_vlim, ilim, limit, overspeed = derived
+            (_, pos_gain, vel_gain, ki, vlim, neg_vlim, ilim, neg_ilim, limit, neg_limit,
+             overspeed, neg_overspeed) = derived
             pos_sp = loop.pos_setpoint = loop.input_pos
             vel_sp = loop.vel_setpoint = loop.input_vel
             tau_sp = loop.torque_setpoint = loop.input_torque
@@ -161,14 +162,14 @@ class MotorCascade:
                 v_cmd = v_cmd if v_cmd > neg_vlim else neg_vlim
                 v_err = v_cmd - vel
                 tau = vel_gain * v_err + integ + tau_sp
-                if tau > limit or tau < -limit:  # = abs(tau) > limit
+                if tau > limit or tau < neg_limit:  # = abs(tau) > limit
                     tau = math.copysign(limit, tau)
                 else:
                     integ += ki * v_err * h
-                    if integ > ilim or integ < -ilim:  # = abs(integ) > ilim
+                    if integ > ilim or integ < neg_ilim:  # = abs(integ) > ilim
                         integ = math.copysign(ilim, integ)
                 vel += (tau - load - b * vel) / two_pi_j * h
-                if vel > overspeed or vel < -overspeed:  # = abs(vel) > overspeed
+                if vel > overspeed or vel < neg_overspeed:  # = abs(vel) > overspeed
                     # Disarm; the remaining sub-steps are the disarmed rotor's.
                     self.position_turns, self.velocity_turns_s = pos, vel
                     self.torque_Nm, loop.integrator = tau, integ
@@ -200,14 +201,15 @@ class MotorCascade:
     def _derive(self, cfg: DriveConfig) -> tuple:
         """What :meth:`_integrate` reads of ``cfg``, kept on it until a field changes:
         (PASSTHROUGH position control?, pos_gain, vel_gain, vel_integrator_gain, the
-        velocity limit and its negative [rev/s], the integrator limit, the torque limit
-        [N·m], the overspeed threshold [rev/s])."""
+        velocity limit [rev/s], the integrator limit, the torque limit [N·m] and the
+        overspeed threshold [rev/s], each followed by its negative)."""
         tolerance, kt = self._rotor[4], self._rotor[3]
-        vlim = cfg.velocity_limit
+        vlim, ilim = cfg.velocity_limit, cfg.vel_integrator_limit
+        limit = kt * cfg.current_limit
+        overspeed = tolerance * vlim if tolerance > 0.0 else math.inf
         derived = (cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL,
                    cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain, vlim, -vlim,
-                   cfg.vel_integrator_limit, kt * cfg.current_limit,
-                   tolerance * vlim if tolerance > 0.0 else math.inf)
+                   ilim, -ilim, limit, -limit, overspeed, -overspeed)
         cfg.cascade = derived
         return derived
 
