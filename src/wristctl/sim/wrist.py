@@ -588,16 +588,13 @@ class VirtualWrist:
             return float(d.spec.joint_from_turns(float(d.position_turns)))
         return float(d.spec.joint_from_turns(float(d.position_rad) / TWO_PI))
 
-    def _next_event(self) -> float:
+    def _next_wakeup(self) -> float:
+        """The earliest event of a drive, the motion capture or a held frame [s]."""
         t = self._next_pose_t
         for d in self._drive_list:
             e = d.next_event()
             if e < t:
                 t = e
-        return t
-
-    def _next_wakeup(self) -> float:
-        t = self._next_event()
         if self._held:
             t = min(t, self._held[0][0])
         return t
@@ -624,7 +621,7 @@ class VirtualWrist:
         drives = self._drive_list
         plant = self.plant
         while True:
-            # = max(self._t, min(t, self._next_event())), with min's and max's choices
+            # = max(self._t, min(t, earliest drive or pose event)), min's and max's choices
             e = self._next_pose_t
             for d in drives:
                 ev = d.next_event()
