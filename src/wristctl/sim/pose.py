@@ -81,15 +81,16 @@ class MocapStream:
 
     def capture(self, t: float, position_m: ArrayLike, quaternion_wxyz: ArrayLike) -> PoseSample:
         """Record the true pose at capture time ``t`` [s]; return the (noisy) sample."""
-        p = np.asarray(position_m, dtype=float).copy()
+        p = np.asarray(position_m, dtype=float)
         q = np.asarray(quaternion_wxyz, dtype=float)
         if self.position_noise_std_m > 0.0:
-            p += self._rng.normal(0.0, self.position_noise_std_m, 3)
+            p = p + self._rng.normal(0.0, self.position_noise_std_m, 3)  # (a new array)
         if self.orientation_noise_std_rad > 0.0:
             R = matrix_from_rotation_vector(
                 self._rng.normal(0.0, self.orientation_noise_std_rad, 3))
             q = quaternion_from_matrix(R @ matrix_from_quaternion(q))
-        sample = PoseSample(float(t), (float(p[0]), float(p[1]), float(p[2])), _normalised(q))
+        x, y, z = p.tolist()
+        sample = PoseSample(float(t), (x, y, z), _normalised(q))
         with self._lock:
             self._samples.append(sample)
             self.captured += 1
