@@ -249,6 +249,9 @@ class AxisAdapter:
         # The setpoint's limits, read once (spec is frozen).
         self._pmin, self._pmax = spec.position_min, spec.position_max
         self._vlim = spec.velocity_limit
+        # The last setpoint's values and what they encoded to: a held setpoint (a
+        # dwell) repeats them every cycle, and the encode depends on nothing else.
+        self._last_setpoint: tuple[float, float, float, Setpoint] | None = None
 
     @staticmethod
     def _new_state(spec: MotorSpec) -> MotorState:
@@ -299,11 +302,18 @@ class AxisAdapter:
             Joint position [rad or m], velocity [rad/s or m/s] and effort [N·m at
             the capstan or N on the nut], finite.
 
+        The same values as the last cycle's give a new frame equal to its frame (a
+        value equal to the last one is taken for it: a signed zero keeps the last sign).
+
         Raises
         ------
         ValueError
             Outside the motor's position or velocity limit, or overflowing a field.
         """
+        last = self._last_setpoint
+        if last is not None and p == last[0] and v == last[1] and e == last[2]:
+            msg, clamped, nudged = last[3]
+            return layout.data_frame(msg.arbitration_id, msg.data), clamped, nudged
         spec = self.spec
         if not self._pmin <= p <= self._pmax:
             u = spec.joint_unit
@@ -318,8 +328,10 @@ class AxisAdapter:
                 f"±{spec.velocity_limit} {u}/s"
             )
         # MotorSpec's conversions, then the protocol's one checked encode.
-        return self._encode(spec.turns_from_joint(p), spec.turns_s_from_joint_velocity(v),
-                            spec.torque_from_effort(e))
+        out = self._encode(spec.turns_from_joint(p), spec.turns_s_from_joint_velocity(v),
+                           spec.torque_from_effort(e))
+        self._last_setpoint = p, v, e, out
+        return out
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         raise NotImplementedError
