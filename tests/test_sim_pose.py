@@ -37,6 +37,10 @@ def test_mocap_latency_and_samples_since() -> None:
     assert stream.latest(0.04) is None
     latest = stream.latest(0.5)
     assert latest is not None and latest.t == pytest.approx(27 / 60)  # ≤ 0.45 s
+    newest = stream.latest(1.05)  # the newest sample is available from 1.05 s on
+    assert newest is not None and newest.t == pytest.approx(1.0)
+    older = stream.latest(1.05 - 1e-6)
+    assert older is not None and older.t == pytest.approx(59 / 60)
     new = stream.samples(since=0.2, until=0.5)
     assert [s.t for s in new] == pytest.approx([k / 60 for k in range(13, 28)])
     with pytest.raises(ValueError, match="clock"):
