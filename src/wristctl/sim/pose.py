@@ -81,15 +81,16 @@ class MocapStream:
 
     def capture(self, t: float, position_m: ArrayLike, quaternion_wxyz: ArrayLike) -> PoseSample:
         """Record the true pose at capture time ``t`` [s]; return the (noisy) sample."""
-        p = np.asarray(position_m, dtype=float).copy()
+        p = np.asarray(position_m, dtype=float)
         q = np.asarray(quaternion_wxyz, dtype=float)
         if self.position_noise_std_m > 0.0:
-            p += self._rng.normal(0.0, self.position_noise_std_m, 3)
+            p = p + self._rng.normal(0.0, self.position_noise_std_m, 3)  # (a new array)
         if self.orientation_noise_std_rad > 0.0:
             R = matrix_from_rotation_vector(
                 self._rng.normal(0.0, self.orientation_noise_std_rad, 3))
             q = quaternion_from_matrix(R @ matrix_from_quaternion(q))
-        sample = PoseSample(float(t), (float(p[0]), float(p[1]), float(p[2])), _normalised(q))
+        x, y, z = p.tolist()
+        sample = PoseSample(float(t), (x, y, z), _normalised(q))
         with self._lock:
             self._samples.append(sample)
             self.captured += 1
@@ -109,10 +110,19 @@ class MocapStream:
 
     def latest(self, t: float | None = None) -> PoseSample | None:
         """The newest sample with ``capture time + latency ≤ t``."""
-        horizon = self._now(t) - self.latency_s
+        horizon = self._now(t) - self.latency_s + 1e-12
+        samples = self._samples
+        if samples:
+            # Samples are kept in capture order, and a reader polls at least as often
+            # as they become available: the newest one is nearly always the answer.
+            # (Reading the last item of a deque is atomic; the loop below needs the
+            # lock against a capture in another thread.)
+            newest = samples[-1]
+            if newest.t <= horizon:
+                return newest
         with self._lock:
-            for s in reversed(self._samples):
-                if s.t <= horizon + 1e-12:
+            for s in reversed(samples):
+                if s.t <= horizon:
                     return s
         return None
 
