@@ -255,7 +255,9 @@ class VirtualWrist:
         self._next_pose_t = self.mocap.next_capture_time(t0)
         self._held: list[tuple[float, int, str, can.Message]] = []  # delayed frames
         self._seq = itertools.count()
-        self._wakeups: set[float] = set()
+        # Wake-up times scheduled on the clock and not passed yet, as a heap: the
+        # earliest is dropped first as time passes.
+        self._wakeups: list[float] = []
         self._started = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -436,6 +438,7 @@ class VirtualWrist:
         held frames first and then the returned ones is the order of one queue.
         """
         recv, counters, record = self.bus.recv, self.counters, self.record
+        rules = self.faults.rules  # (the injector's list, changed in place)
         now: list[can.Message] = []
         while msg is not None:
             counters.rx += 1
@@ -443,7 +446,7 @@ class VirtualWrist:
                 self.first_command_t = t
             if record:
                 self.frame_log.append(LoggedFrame.of(t, "rx", msg))
-            if not self.faults.rules:
+            if not rules:
                 now.append(msg)
             else:
                 fate = self.faults.process(msg, t, "rx")
@@ -498,7 +501,9 @@ class VirtualWrist:
                 continue
             for name, d in owners:
                 if name not in deaf:
-                    out.extend(d.handle_owned(msg, t))
+                    answers = d.handle_owned(msg, t)
+                    if answers:
+                        out.extend(answers)
 
     def _route(self, msg: can.Message, t: float, out: list[can.Message]) -> None:
         """Hand ``msg``, a frame whose owners may depend on its payload, to every drive
@@ -583,16 +588,13 @@ class VirtualWrist:
             return float(d.spec.joint_from_turns(float(d.position_turns)))
         return float(d.spec.joint_from_turns(float(d.position_rad) / TWO_PI))
 
-    def _next_event(self) -> float:
+    def _next_wakeup(self) -> float:
+        """The earliest event of a drive, the motion capture or a held frame [s]."""
         t = self._next_pose_t
         for d in self._drive_list:
             e = d.next_event()
             if e < t:
                 t = e
-        return t
-
-    def _next_wakeup(self) -> float:
-        t = self._next_event()
         if self._held:
             t = min(t, self._held[0][0])
         return t
@@ -601,37 +603,35 @@ class VirtualWrist:
         if not self._simulated or not self._started:
             return
         now = self.clock.now()
-        if self._wakeups and min(self._wakeups) <= now:
-            self._wakeups = {w for w in self._wakeups if w > now}
+        wakeups = self._wakeups
+        while wakeups and wakeups[0] <= now:
+            heapq.heappop(wakeups)
         t = self._next_wakeup()
-        if math.isfinite(t) and t not in self._wakeups:
-            self._wakeups.add(t)
-            self.clock.call_at(max(t, now), _noop)
+        if t not in wakeups and math.isfinite(t):
+            heapq.heappush(wakeups, t)
+            self.clock.call_at(now if now > t else t, _noop)  # = max(t, now)
 
     def _advance(self, t: float, out: list[can.Message] | None = None) -> None:
         """Advance drives, plant and motion capture to ``t``, in segments at events.
 
         Each segment ends at the earliest event of a drive or of the motion capture
-        (or at ``t``); the drives' events are asked once per segment and handed to
-        their ``advance``.
+        (or at ``t``).
         """
         sink: list[can.Message] = [] if out is None else out
         drives = self._drive_list
         plant = self.plant
         while True:
-            # = max(self._t, min(t, self._next_event())), with min's and max's choices
-            events = []
+            # = max(self._t, min(t, earliest drive or pose event)), min's and max's choices
             e = self._next_pose_t
             for d in drives:
                 ev = d.next_event()
-                events.append(ev)
                 if ev < e:
                     e = ev
             t_next = e if e < t else t
             if not t_next > self._t:
                 t_next = self._t
-            for d, ev in zip(drives, events, strict=True):
-                frames = d.advance(t_next, ev)
+            for d in drives:
+                frames = d.advance(t_next)  # (each drive keeps the event it was asked)
                 if frames:
                     sink.extend(frames)
             self._t = t_next
@@ -673,7 +673,8 @@ class VirtualWrist:
         """
         if self._loads_set and self._plant_would_refuse(force, t):
             return
-        joint = self._plant_joint()
+        joints = self._joints()
+        joint = np.array(joints)
         try:
             solved = self.plant.update(joint, force=force, t=t)
         except (ValueError, EquilibriumError) as exc:
@@ -682,7 +683,7 @@ class VirtualWrist:
             self._plant_fault(joint, exc, self._t if t is None else t)
             return
         if solved:
-            self._solved_joint = [float(j) for j in joint]
+            self._solved_joint = joints  # (the floats joint was made of)
             if t is not None:
                 self._solved_t = t
         if solved or not self._loads_set:
@@ -690,9 +691,9 @@ class VirtualWrist:
         if not solved and self._loads_set:
             return
         self._loads_set = True
-        for spec, effort in zip(self._plant_specs, self.plant.joint_efforts().tolist(),
-                                strict=True):
-            self.drives[spec.name].load_torque_Nm = float(spec.torque_from_effort(effort))
+        for (d, *_), spec, effort in zip(self._plant_axes, self._plant_specs,
+                                         self.plant.joint_efforts().tolist(), strict=True):
+            d.load_torque_Nm = float(spec.torque_from_effort(effort))
 
     def _plant_would_refuse(self, force: bool, t: float | None) -> bool:
         """True if :meth:`WristPlant.update` would not solve now (see :meth:`_update_plant`)."""
@@ -702,8 +703,10 @@ class VirtualWrist:
         if self._solved_joint is None:
             return False
         bound = 0.0
-        for g, ref, joint in zip(self._rest_gain, self._solved_joint, self._joints(),
-                                 strict=True):
+        # (each joint as _joints computes it, without building its list)
+        for (d, odrv, sign, off, tpj), g, ref in zip(self._plant_axes, self._rest_gain,
+                                                     self._solved_joint, strict=True):
+            joint = sign * ((d.position_turns if odrv else d.position_rad / TWO_PI) - off) / tpj
             bound += g * abs(joint - ref)
         thr = plant.forced_threshold_m if force else plant.threshold_m
         # The margin covers the rounding of the plant's own rest-length arithmetic.

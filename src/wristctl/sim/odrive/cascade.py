@@ -44,6 +44,7 @@ class MotorCascade:
     config: DriveConfig
     loop: ControllerLoop
     state: AxisState
+    _state: AxisState  # what the state property reads, without its call
     position_turns: float
     velocity_turns_s: float
     load_torque_Nm: float
@@ -126,7 +127,7 @@ class MotorCascade:
         mode (the one a streaming host uses): the same operations in the same order,
         without two method calls and a dozen attribute look-ups per sub-step.
         """
-        two_pi_j, h_max, b, kt, tolerance = self._rotor
+        two_pi_j, h_max, b, _kt, tolerance = self._rotor
         t = self._t
         dt = t_end - t
         if not dt <= 0.0:  # the step's heating, queued (see motor_temperature_C)
@@ -135,24 +136,23 @@ class MotorCascade:
             self._heat_torque.append(self.torque_Nm)
             if len(steps) >= _HEAT_QUEUE_MAX:
                 self._apply_heat()
-        closed = self.state is _CLOSED_LOOP
+        closed = self._state is _CLOSED_LOOP
         if not closed and self.velocity_turns_s == 0.0:
             self.torque_Nm = 0.0  # a disarmed rotor at rest stays at rest
             return
         loop, cfg = self.loop, self.config
-        if closed and cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL:
-            loop.pos_setpoint, loop.vel_setpoint = loop.input_pos, loop.input_vel
-            loop.torque_setpoint = loop.input_torque
-            pos_sp, vel_sp, tau_sp = loop.pos_setpoint, loop.vel_setpoint, loop.torque_setpoint
-            pos_gain, vel_gain, ki = cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain
-            vlim = cfg.velocity_limit
-            ilim = cfg.vel_integrator_limit
-            limit = kt * cfg.current_limit
+        derived = cfg.cascade
+        if derived is None:
+            derived = self._derive(cfg)
+        if closed and derived[0]:
+            (_, pos_gain, vel_gain, ki, vlim, neg_vlim, ilim, neg_ilim, limit, neg_limit,
+             overspeed, neg_overspeed) = derived
+            pos_sp = loop.pos_setpoint = loop.input_pos
+            vel_sp = loop.vel_setpoint = loop.input_vel
+            tau_sp = loop.torque_setpoint = loop.input_torque
             load, offset = self.load_torque_Nm, self.encoder_offset_turns
-            overspeed = tolerance * vlim if tolerance > 0.0 else math.inf
             pos, vel, integ = self.position_turns, self.velocity_turns_s, loop.integrator
             tau = self.torque_Nm
-            neg_vlim = -vlim
             while t < t_end:
                 h = t_end - t
                 h = h if h < h_max else h_max  # = min(h_max, t_end - t)
@@ -162,14 +162,14 @@ class MotorCascade:
                 v_cmd = v_cmd if v_cmd > neg_vlim else neg_vlim
                 v_err = v_cmd - vel
                 tau = vel_gain * v_err + integ + tau_sp
-                if tau > limit or tau < -limit:  # = abs(tau) > limit
+                if tau > limit or tau < neg_limit:  # = abs(tau) > limit
                     tau = math.copysign(limit, tau)
                 else:
                     integ += ki * v_err * h
-                    if integ > ilim or integ < -ilim:  # = abs(integ) > ilim
+                    if integ > ilim or integ < neg_ilim:  # = abs(integ) > ilim
                         integ = math.copysign(ilim, integ)
                 vel += (tau - load - b * vel) / two_pi_j * h
-                if vel > overspeed or vel < -overspeed:  # = abs(vel) > overspeed
+                if vel > overspeed or vel < neg_overspeed:  # = abs(vel) > overspeed
                     # Disarm; the remaining sub-steps are the disarmed rotor's.
                     self.position_turns, self.velocity_turns_s = pos, vel
                     self.torque_Nm, loop.integrator = tau, integ
@@ -186,7 +186,7 @@ class MotorCascade:
             return
         while t < t_end:
             h = min(h_max, t_end - t)
-            if self.state is _CLOSED_LOOP:
+            if self._state is _CLOSED_LOOP:
                 tau = self._control(h)
                 acc = (tau - self.load_torque_Nm - b * self.velocity_turns_s) / two_pi_j
                 self.velocity_turns_s += acc * h
@@ -197,6 +197,21 @@ class MotorCascade:
                 self._coast(h, two_pi_j)
             self.position_turns += self.velocity_turns_s * h
             t += h
+
+    def _derive(self, cfg: DriveConfig) -> tuple:
+        """What :meth:`_integrate` reads of ``cfg``, kept on it until a field changes:
+        (PASSTHROUGH position control?, pos_gain, vel_gain, vel_integrator_gain, the
+        velocity limit [rev/s], the integrator limit, the torque limit [N·m] and the
+        overspeed threshold [rev/s], each followed by its negative)."""
+        tolerance, kt = self._rotor[4], self._rotor[3]
+        vlim, ilim = cfg.velocity_limit, cfg.vel_integrator_limit
+        limit = kt * cfg.current_limit
+        overspeed = tolerance * vlim if tolerance > 0.0 else math.inf
+        derived = (cfg.input_mode == _PASSTHROUGH and cfg.control_mode == _POSITION_CONTROL,
+                   cfg.pos_gain, cfg.vel_gain, cfg.vel_integrator_gain, vlim, -vlim,
+                   ilim, -ilim, limit, -limit, overspeed, -overspeed)
+        cfg.cascade = derived
+        return derived
 
     def _integrate_disarmed(self, t: float, t_end: float) -> None:
         """The disarmed rotor's sub-steps from ``t`` to ``t_end`` [s]."""
