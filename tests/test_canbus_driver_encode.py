@@ -214,45 +214,22 @@ def test_encoder_feedback_is_the_motor_spec_conversion(pos, vel, sign, offset) -
         assert np.isnan(iq).all()
 
 
-def _mit_spec():
-    """An AK80-9 on the built-in configuration's bus (as tests/test_canbus_driver_mit.py)."""
-    import yaml
-
-    from wristctl.config import Where
-    from wristctl.config.motors import load_mit_models, parse_motors_config
-
-    doc = yaml.safe_load(default_config_file("motors.yaml").read_text())
-    doc["motors"] = [{
-        "name": "W", "protocol": "mit", "node_id": 5, "host_id": 0x15, "model": "AK80-9",
-        "transmission": "capstan", "gear_ratio": 1.0, "sign": 1,
-        "position_limits_rad": [-12.5, 12.5], "velocity_limit_rad_s": 10.0,
-        "kp_Nm_per_rad": 20.0, "kd_Nm_s_per_rad": 0.5, "feedback_timeout_s": 0.05}]
-    return parse_motors_config(doc, Where("motors.yaml"), load_mit_models()).motors[0]
-
-
-@settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from([0.0, 0.25, -0.5, 1.0]),
-                          st.sampled_from([0.0, 0.3, -1.0]), st.sampled_from([0.0, 0.1])),
-                min_size=2, max_size=12))
-def test_a_repeated_setpoint_is_a_new_frame_equal_to_a_fresh_encode(cycles) -> None:
-    """An axis asked the same values as its last cycle (a held setpoint) sends a frame of
-    its own with the bytes, flags and clamp report a fresh adapter encodes (positions as
-    fractions of the axis's upper limit, the MIT field's edge included)."""
-    from wristctl.canbus.axes import MitAxis
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5),
+       st.sampled_from([1, -1]), st.floats(-3.0, 3.0))
+def test_adapter_setpoint_converts_as_motor_spec_for_any_sign_and_offset(p, v, e, sign,
+                                                                         offset) -> None:
+    """The setpoint's inline joint-to-motor conversion is MotorSpec's, bit for bit."""
+    from dataclasses import replace
 
     cfg = load_motors_config()
-    axes = [(lambda s=s: ODriveAxis(s, FakeClock(0.0), cfg)) for s in cfg.motors[:1]]
-    axes.append(lambda: MitAxis(_mit_spec(), FakeClock(0.0)))
-    for make in axes:
-        axis, sent = make(), []
-        for frac, v, e in cycles:
-            p = frac * axis.spec.position_max
-            msg, clamped, nudged = axis.setpoint(p, v, e)
-            fresh, f_clamped, f_nudged = make().setpoint(p, v, e)
-            assert all(msg is not m for m in sent)
-            sent.append(msg)
-            assert (bytes(msg.data), msg.arbitration_id, msg.dlc, msg.is_extended_id,
-                    msg.is_remote_frame, msg.is_error_frame) == (
-                bytes(fresh.data), fresh.arbitration_id, fresh.dlc, fresh.is_extended_id,
-                fresh.is_remote_frame, fresh.is_error_frame)
-            assert (clamped, nudged) == (f_clamped, f_nudged)
+    for base in cfg.motors:
+        spec = replace(base, sign=sign, zero_offset_turns=offset)
+        axis = ODriveAxis(spec, FakeClock(0.0), cfg)
+        p_ = min(max(p, spec.position_min), spec.position_max)
+        v_ = max(-spec.velocity_limit, min(v, spec.velocity_limit))
+        msg, _, _ = axis.setpoint(p_, v_, e)
+        want = commands.encode_set_input_pos(spec.node_id, spec.turns_from_joint(p_),
+                                           spec.turns_s_from_joint_velocity(v_),
+                                           spec.torque_from_effort(e))
+        assert bytes(msg.data) == bytes(want.data)

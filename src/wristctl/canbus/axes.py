@@ -249,13 +249,12 @@ class AxisAdapter:
         # The setpoint's limits, read once (spec is frozen).
         self._pmin, self._pmax = spec.position_min, spec.position_max
         self._vlim = spec.velocity_limit
-        # MotorSpec.joint_from_turns' and joint_velocity_from_turns_s' coefficients, read
-        # once: the feedback applies them in their operation order (the same floats).
+        # MotorSpec's joint <-> motor coefficients, read once: the setpoint and the
+        # feedback apply them in MotorSpec's operation order (the same floats).
         self._sign, self._zero = spec.sign, spec.zero_offset_turns
         self._tpj = spec.turns_per_joint_unit
-        # The last setpoint's values and what they encoded to: a held setpoint (a
-        # dwell) repeats them every cycle, and the encode depends on nothing else.
-        self._last_setpoint: tuple[float, float, float, Setpoint] | None = None
+        self._turns_per_joint = spec.sign * spec.turns_per_joint_unit
+        self._turn_radians = TWO_PI * spec.turns_per_joint_unit
 
     @staticmethod
     def _new_state(spec: MotorSpec) -> MotorState:
@@ -306,36 +305,27 @@ class AxisAdapter:
             Joint position [rad or m], velocity [rad/s or m/s] and effort [N·m at
             the capstan or N on the nut], finite.
 
-        The same values as the last cycle's give a new frame equal to its frame (a
-        value equal to the last one is taken for it: a signed zero keeps the last sign).
-
         Raises
         ------
         ValueError
             Outside the motor's position or velocity limit, or overflowing a field.
         """
-        last = self._last_setpoint
-        if last is not None and p == last[0] and v == last[1] and e == last[2]:
-            msg, clamped, nudged = last[3]
-            return layout.data_frame(msg.arbitration_id, msg.data), clamped, nudged
-        spec = self.spec
         if not self._pmin <= p <= self._pmax:
-            u = spec.joint_unit
+            spec, u = self.spec, self.spec.joint_unit
             raise ValueError(
                 f"position of {spec.name} = {p} {u} is outside its limits "
                 f"[{spec.position_min}, {spec.position_max}] {u}"
             )
         if abs(v) > self._vlim:
-            u = spec.joint_unit
+            spec, u = self.spec, self.spec.joint_unit
             raise ValueError(
                 f"velocity of {spec.name} = {v} {u}/s exceeds its limit "
                 f"±{spec.velocity_limit} {u}/s"
             )
-        # MotorSpec's conversions, then the protocol's one checked encode.
-        out = self._encode(spec.turns_from_joint(p), spec.turns_s_from_joint_velocity(v),
-                           spec.torque_from_effort(e))
-        self._last_setpoint = p, v, e, out
-        return out
+        # MotorSpec.turns_from_joint, turns_s_from_joint_velocity and torque_from_effort
+        # inline (their operations in their order), then the protocol's checked encode.
+        k = self._turns_per_joint
+        return self._encode(k * p + self._zero, k * v, self._sign * e / self._turn_radians)
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         raise NotImplementedError
