@@ -219,8 +219,7 @@ def test_encoder_feedback_is_the_motor_spec_conversion(pos, vel, sign, offset) -
        st.sampled_from([1, -1]), st.floats(-3.0, 3.0))
 def test_adapter_setpoint_converts_as_motor_spec_for_any_sign_and_offset(p, v, e, sign,
                                                                          offset) -> None:
-    """An axis's setpoint frame is Set_Input_Pos of MotorSpec's joint-to-motor
-    conversions, bit for bit, for either sign and any zero offset."""
+    """The setpoint's inline joint-to-motor conversion is MotorSpec's, bit for bit."""
     from dataclasses import replace
 
     cfg = load_motors_config()

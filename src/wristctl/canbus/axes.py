@@ -249,6 +249,12 @@ class AxisAdapter:
         # The setpoint's limits, read once (spec is frozen).
         self._pmin, self._pmax = spec.position_min, spec.position_max
         self._vlim = spec.velocity_limit
+        # MotorSpec's joint <-> motor coefficients, read once: the setpoint and the
+        # feedback apply them in MotorSpec's operation order (the same floats).
+        self._sign, self._zero = spec.sign, spec.zero_offset_turns
+        self._tpj = spec.turns_per_joint_unit
+        self._turns_per_joint = spec.sign * spec.turns_per_joint_unit
+        self._turn_radians = TWO_PI * spec.turns_per_joint_unit
 
     @staticmethod
     def _new_state(spec: MotorSpec) -> MotorState:
@@ -316,11 +322,10 @@ class AxisAdapter:
                 f"velocity of {spec.name} = {v} {u}/s exceeds its limit "
                 f"±{spec.velocity_limit} {u}/s"
             )
-        # MotorSpec's conversions (the one joint -> motor path), then the protocol's one
-        # checked encode.
-        spec = self.spec
-        return self._encode(spec.turns_from_joint(p), spec.turns_s_from_joint_velocity(v),
-                            spec.torque_from_effort(e))
+        # MotorSpec.turns_from_joint, turns_s_from_joint_velocity and torque_from_effort
+        # inline (their operations in their order), then the protocol's checked encode.
+        k = self._turns_per_joint
+        return self._encode(k * p + self._zero, k * v, self._sign * e / self._turn_radians)
 
     def _encode(self, turns: float, turns_s: float, torque_Nm: float) -> Setpoint:
         raise NotImplementedError
@@ -351,13 +356,14 @@ class AxisAdapter:
     # -- feedback
     def _set_position(self, turns: float, turns_s: float) -> MotorState:
         """Keep a position feedback: motor ``turns`` and ``turns_s`` [rev/s] (floats) and
-        their joint values (MotorSpec's motor -> joint conversions, the one path)."""
+        their joint values, as MotorSpec.joint_from_turns and
+        joint_velocity_from_turns_s compute them (inline: two calls per frame)."""
         s = self.state
         s.position_turns = turns
         s.velocity_turns_s = turns_s
-        spec = self.spec
-        s.position = spec.joint_from_turns(turns)
-        s.velocity = spec.joint_velocity_from_turns_s(turns_s)
+        sign, tpj = self._sign, self._tpj
+        s.position = sign * (turns - self._zero) / tpj
+        s.velocity = sign * turns_s / tpj
         s.position_updates += 1
         s.t_position = self._now()
         return s
