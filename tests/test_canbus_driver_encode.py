@@ -5,6 +5,7 @@ frame routes give the general paths' answers."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 import struct
@@ -82,10 +83,14 @@ def test_set_input_pos_checks_the_node_id(node) -> None:
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5))
-def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e) -> None:
+@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5),
+       st.sampled_from([1, -1]), st.floats(-3.0, 3.0))
+def test_adapter_setpoint_is_the_motor_spec_conversion(p, v, e, sign, offset) -> None:
+    """The setpoint's inline joint-to-motor conversion is MotorSpec's, bit for bit, for
+    either sign and any zero offset."""
     cfg = load_motors_config()
-    for spec in cfg.motors:
+    for base in cfg.motors:
+        spec = dataclasses.replace(base, sign=sign, zero_offset_turns=offset)
         axis = ODriveAxis(spec, FakeClock(0.0), cfg)
         p_ = min(max(p, spec.position_min), spec.position_max)
         v_ = max(-spec.velocity_limit, min(v, spec.velocity_limit))
@@ -212,24 +217,3 @@ def test_encoder_feedback_is_the_motor_spec_conversion(pos, vel, sign, offset) -
         assert fb.tolist() == [drv.state(n).position for n in cfg.names]
         assert fbv.tolist() == [drv.state(n).velocity for n in cfg.names]
         assert np.isnan(iq).all()
-
-
-@settings(max_examples=200, deadline=None)
-@given(st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-0.5, 0.5),
-       st.sampled_from([1, -1]), st.floats(-3.0, 3.0))
-def test_adapter_setpoint_converts_as_motor_spec_for_any_sign_and_offset(p, v, e, sign,
-                                                                         offset) -> None:
-    """The setpoint's inline joint-to-motor conversion is MotorSpec's, bit for bit."""
-    from dataclasses import replace
-
-    cfg = load_motors_config()
-    for base in cfg.motors:
-        spec = replace(base, sign=sign, zero_offset_turns=offset)
-        axis = ODriveAxis(spec, FakeClock(0.0), cfg)
-        p_ = min(max(p, spec.position_min), spec.position_max)
-        v_ = max(-spec.velocity_limit, min(v, spec.velocity_limit))
-        msg, _, _ = axis.setpoint(p_, v_, e)
-        want = commands.encode_set_input_pos(spec.node_id, spec.turns_from_joint(p_),
-                                           spec.turns_s_from_joint_velocity(v_),
-                                           spec.torque_from_effort(e))
-        assert bytes(msg.data) == bytes(want.data)
