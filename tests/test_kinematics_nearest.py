@@ -44,9 +44,9 @@ def test_find_is_the_nearest_point_within_the_radius(n, seed, relative_last) -> 
 
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3),
-       st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3))
-def test_the_plain_float_test_agrees_with_the_array_distance(p, x) -> None:
-    lookup = NearestPoints([0.3, 0.5, 0.2])
+       st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), st.booleans())
+def test_the_plain_float_test_agrees_with_the_array_distance(p, x, relative_last) -> None:
+    lookup = NearestPoints([0.3, 0.5, 0.2], relative=[False, False, relative_last])
     lookup.add(p)
     d = lookup.distances(np.array(x))[0]
     if abs(d - 1.0) > 1e-12:  # away from the boundary, where rounding may differ

@@ -91,6 +91,8 @@ def test_a_primed_path_is_read_back_from_disk_with_the_same_answers(model, ik, t
 def test_samples_of_the_wrong_shape_are_refused(ik) -> None:
     with pytest.raises(ValueError, match=r"shape \(n, 3\)"):
         PathInverse(ik).prime(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        PathInverse(ik).motors(np.zeros(2))
 
 
 def test_a_repeated_question_gets_a_copy_and_a_new_point_is_used(model, ik) -> None:

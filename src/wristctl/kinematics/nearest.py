@@ -49,7 +49,11 @@ class NearestPoints:
         self.radius = r
         self.relative = rel
         self._radius = r.tolist()
-        self._relative = rel.tolist() if rel.any() else None
+        # With a relative coordinate, the radius of coordinate j is a_j + b_j·|x_j|:
+        # (r_j, 0), or (0, r_j) where relative (adding or multiplying by zero is exact).
+        self._radius_terms = ([(0.0, rj) if relj else (rj, 0.0)
+                               for rj, relj in zip(self._radius, rel.tolist(), strict=True)]
+                              if rel.any() else None)
         self._rows: list[FloatArray] = []
         self._floats: list[list[float]] = []
         # Columns are the points; the store doubles when full, so adding a point costs
@@ -86,23 +90,31 @@ class NearestPoints:
 
     def serves(self, i: int, x: list[float]) -> bool:
         """Does point ``i`` lie within the radius of query ``x`` (plain floats)?"""
-        radii = self._radius
-        if self._relative is not None:
-            radii = [r * abs(q) if rel else r
-                     for r, q, rel in zip(radii, x, self._relative, strict=True)]
-        # map in C: |x_j - p_j| <= r_j for every j (False for NaN).
-        return all(map(le, map(abs, map(sub, x, self._floats[i])), radii))
+        terms = self._radius_terms
+        if terms is None:  # map in C: |x_j - p_j| <= r_j for every j (False for NaN)
+            return all(map(le, map(abs, map(sub, x, self._floats[i])), self._radius))
+        # Radii that scale with the query: a scalar loop costs half of building them
+        # (and half of all() over a generator).
+        for q, p, (a, b) in zip(x, self._floats[i], terms):  # noqa: B905, SIM110
+            if not abs(q - p) <= a + b * abs(q):  # (False for NaN)
+                return False
+        return True
+
+    def point_floats(self, i: int) -> list[float]:
+        """Point ``i`` as plain floats (not to be changed)."""
+        return self._floats[i]
 
     def distances(self, x: FloatArray) -> FloatArray:
         """The scaled distance of every point to ``x`` (shape ``(len(self),)``)."""
         r = np.where(self.relative, self.radius * np.abs(x), self.radius)
         return np.maximum.reduce(np.abs(self._cols - x[:, None]) / r[:, None], axis=0)
 
-    def find(self, x: FloatArray) -> int:
+    def find(self, x: FloatArray, floats: list[float] | None = None) -> int:
         """The point that serves ``x``: the last one if it still does, else the nearest
-        within the radius; -1 when none does.  A found point becomes the :attr:`hint`."""
+        within the radius; -1 when none does.  A found point becomes the :attr:`hint`.
+        ``floats`` is ``x.tolist()`` where the caller has it already."""
         i = self.hint
-        if i >= 0 and self.serves(i, x.tolist()):
+        if i >= 0 and self.serves(i, x.tolist() if floats is None else floats):
             return i
         if not self._rows:
             return -1

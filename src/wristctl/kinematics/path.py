@@ -53,11 +53,12 @@ class PathInverse:
         self.lookup = NearestPoints([tilt_radius_rad, tilt_radius_rad, stiffness_radius],
                                     relative=[False, False, True])
         """The solved task points ``(rx, ry, K)`` and which one served last."""
-        self._m: list[FloatArray] = []
-        self._Jinv: list[FloatArray] = []
+        # Per point, as plain floats: its motors and the rows of its inverse Jacobian.
+        self._m: list[list[float]] = []
+        self._Jinv: list[list[list[float]]] = []
         # The last question and its answer: a held target (a dwell) asks the same point
         # every tick.  Adding a point forgets it (the new point may serve the question).
-        self._last: tuple[list[float], FloatArray] | None = None
+        self._last: tuple[list[float], list[float]] | None = None
         self.solves = 0
 
     @property
@@ -95,25 +96,41 @@ class PathInverse:
             kp = self.ik.model.equilibrium(amap.rest_lengths_from_motors(m + dm),
                                            gravity=self.ik.gravity, start=eq).radial_stiffness
             J[2, j] = (kp - k0) / steps[j]
-        self._m.append(m.copy())
-        self._Jinv.append(np.linalg.inv(J))
+        self._m.append(m.tolist())
+        self._Jinv.append(np.linalg.inv(J).tolist())
         return self.lookup.add(x)
 
     def motors(self, x: ArrayLike) -> FloatArray:
         """Motor coordinates for task point ``x`` (first order from the nearest point;
         a point further than the radii from every one is solved and added; the same
-        point as the last question gets a copy of the last answer)."""
+        point as the last question gets a copy of the last answer).
+
+        Raises
+        ------
+        ValueError
+            ``x`` is not one point ``(rx [rad], ry [rad], K [N/m])``.
+        UnreachableTarget
+            A point to add violates a constraint (see :meth:`add`).
+        """
         x = np.asarray(x, dtype=float)
+        if x.shape != (3,):
+            raise ValueError(f"a task point (rx, ry, K) has shape (3,), got {x.shape}")
         key = x.tolist()
         last = self._last
         if last is not None and last[0] == key:  # (never for NaN: NaN == NaN is False)
-            return last[1].copy()
-        i = self.lookup.find(x)
+            return np.array(last[1])
+        i = self.lookup.find(x, key)
         if i < 0:
             i = self.add(x)
-        m = self._m[i] + self._Jinv[i].dot(x - self.lookup.point(i))  # `@`'s product
-        self._last = key, m.copy()
-        return m
+        # m_i + J_i⁻¹ (x - x_i) on plain floats, each row summed left to right: on three
+        # values numpy's per-call cost exceeds the arithmetic, and the result's bits are
+        # the same on every CPU (a BLAS product's order of operations is its own).
+        p0, p1, p2 = self.lookup.point_floats(i)
+        d0, d1, d2 = key[0] - p0, key[1] - p1, key[2] - p2
+        m = [mj + (r0 * d0 + r1 * d1 + r2 * d2)
+             for mj, (r0, r1, r2) in zip(self._m[i], self._Jinv[i])]  # noqa: B905 (3 and 3)
+        self._last = key, m
+        return np.array(m)
 
     def prime(self, samples: ArrayLike, *, cache_dir: Path | None = None) -> bool:
         """Solve along a path given as task points in path order (before motion).
@@ -163,16 +180,16 @@ class PathInverse:
         if from_disk:
             self._last = None
             for x, m, jinv in zip(held["points"], held["motors"], held["jinv"], strict=True):
-                self._m.append(m)
-                self._Jinv.append(jinv)
+                self._m.append(m.tolist())
+                self._Jinv.append(jinv.tolist())
                 self.lookup.add(x)
         return from_disk
 
     def _held(self) -> dict[str, list]:
         """The points held, their motors and inverse Jacobians, as JSON lists."""
         return {"points": [self.lookup.point(i).tolist() for i in range(self.points)],
-                "motors": [m.tolist() for m in self._m],
-                "jinv": [j.tolist() for j in self._Jinv]}
+                "motors": [list(m) for m in self._m],
+                "jinv": [[list(row) for row in j] for j in self._Jinv]}
 
 
 #: Bumped when what :meth:`PathInverse.prime` keeps on disk changes meaning.
