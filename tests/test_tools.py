@@ -91,7 +91,7 @@ def test_bench_sim(tmp_path: Path, scenes: dict[str, str]) -> None:
     p1 = doc["run_scene"]
     m = p1["median"]["tree"]
     assert m["sim_s"] > 0 and m["wall_s"] > 0 and m["cpu_us_per_sim_ms"] > 0
-    assert len(p1["runs"]["tree"]) == 1
+    assert len(p1["runs"]["tree"]) == 1 and p1["paired"] == {}  # no baseline, no pairs
     split = p1["split_us_per_ms"]["tree"]
     parts = sum(split[p] for p in bs.PARTS)
     assert parts == pytest.approx(split["total"], rel=1e-9)
@@ -108,6 +108,20 @@ def test_bench_sim(tmp_path: Path, scenes: dict[str, str]) -> None:
     assert e2e["runs"] == 1 and e2e["sim_s"] == pytest.approx(m["sim_s"], abs=0.01)
     assert e2e["wall_s"] > 0 and e2e["cpu_s"] > 0 and e2e["backend"] in ("numba", "numpy")
     assert set(doc["three_axis_substep_us"]) >= {"scalar_us", "numpy_us"}
+
+
+def test_bench_sim_pairs_each_run_with_the_baseline_run_beside_it() -> None:
+    """The ratio of each interleaved pair, not of sorted runs: a drift the two runs of
+    a pair share cancels in its ratio."""
+    bs = load_tool("bench_sim")
+    tree = [{"cpu_s": c} for c in (1.0, 2.0, 0.9, 1.8, 1.1)]  # the machine drifts
+    base = [{"cpu_s": c} for c in (2.0, 4.0, 1.5, 3.6, 2.2)]  # by a factor of two
+    pr = bs.paired_ratios(tree, base)
+    assert pr["pairs"] == 5 and pr["ratios"] == sorted(pr["ratios"])
+    assert pr["median"] == pytest.approx(0.5) and pr["max"] == pytest.approx(0.6)
+    assert pr["min"] == pytest.approx(0.5) and pr["q1"] == pytest.approx(0.5)
+    one = bs.paired_ratios(tree[:1], base[:1])
+    assert one["q1"] == one["median"] == one["q3"] == pytest.approx(0.5)
 
 
 def test_bench_sim_split_charges_shared_code_to_its_callers() -> None:

@@ -358,7 +358,23 @@ def part1(ws: dict[str, Worker], scene: str, repeat: int, rate: float | None
         split["sim total"] = sum(split[p] for p in SIM_PARTS)
         split["total"] = per_ms
         out["split_us_per_ms"][n] = split
+    out["paired"] = {base: paired_ratios(runs["tree"], runs[base])
+                     for base in list(ws)[1:] if "error" not in prep["tree"]
+                     and "error" not in prep[base]}
     return out
+
+
+def paired_ratios(tree: list[dict[str, Any]], base: list[dict[str, Any]]) -> dict[str, Any]:
+    """The CPU ratio tree/baseline of each interleaved pair of runs, summarised.
+
+    On a machine whose speed drifts, a pair (two runs a second apart) shares the
+    drift that the two medians do not: the pairs' quartiles say how far the ratio of
+    medians can be trusted.
+    """
+    r = sorted(t["cpu_s"] / b["cpu_s"] for t, b in zip(tree, base, strict=True))
+    q1, _, q3 = statistics.quantiles(r, n=4) if len(r) > 1 else (r[0],) * 3
+    return {"pairs": len(r), "median": statistics.median(r), "q1": q1, "q3": q3,
+            "min": r[0], "max": r[-1], "ratios": r}
 
 
 def part2(ws: dict[str, Worker], seconds: float, rate_hz: float, repeat: int
@@ -543,6 +559,10 @@ def print_part1(p1: dict[str, Any], names: list[str], repeat: int) -> None:
             continue
         print(f"{'tree/' + base:14s} " + " ".join(f"{_ratio(t[c], b[c]):>10s}" for c in cols)
               + "   (cpu per simulated ms: < 1 means this tree is cheaper)")
+    for base, pr in p1.get("paired", {}).items():
+        print(f"   tree/{base} cpu, pair by pair ({pr['pairs']} interleaved pairs): median "
+              f"{pr['median']:.3f}, quartiles {pr['q1']:.3f}-{pr['q3']:.3f}, range "
+              f"{pr['min']:.3f}-{pr['max']:.3f}")
 
 
 def print_part2(rows: list[dict[str, Any]], names: list[str], seconds: float, rate: float,
