@@ -86,3 +86,21 @@ def test_a_simulated_run_sees_a_failed_write_at_a_fixed_row(tmp_path, monkeypatc
     rec.close()
     assert seen_at == 16 and "telemetry.csv" in rec.error
     assert rec.report()["rows_written"] == 0
+
+
+def test_without_a_directory_every_row_is_counted_and_none_lost() -> None:
+    # No file: one reused slot; rows beyond any ring's capacity are still counted.
+    rec = Recorder(None, flush_rows=4, state_names=("IDLE",), buffer_rows=8)
+    values = np.full(len(TELEMETRY_COLUMNS), 1.0)
+    for i in range(25):
+        if i % 2:
+            row = rec.row()
+            assert np.isnan(row).all()  # a fresh row whatever the last one held
+            row[COLUMN["t_s"]] = i
+        else:
+            assert (rec.put(values) == values).all()
+        rec.commit()
+    rec.close()
+    report = rec.report()
+    assert report["rows_written"] == 25 and report["rows_lost"] == 0
+    assert report["directory"] is None and rec.can_logger is None

@@ -296,3 +296,18 @@ def test_a_prepared_scene_keeps_its_calibration_and_refuses_another(tmp_path) ->
         pass
     with open_scene("stiffen", prepared=p) as run:
         assert run.calibration == (str(cal),)
+    # The calibrated model is not the plant's file: the plant reads wrist.yaml itself.
+    assert p.wrist_yaml is None
+
+
+def test_the_plant_of_a_prepared_scene_is_wrist_yaml_as_read_from_disk() -> None:
+    """A model built from wrist.yaml alone hands its parse to the virtual wrist: the
+    plant is the one a fresh read gives, with a --plant overlay on top as well."""
+    from wristctl.session import prepare
+
+    p = prepare("stiffen")
+    assert p.wrist_yaml is not None
+    perturbed = Path(__file__).resolve().parents[1] / "config" / "plants" / "perturbed.yaml"
+    for overlays in ((), (perturbed,)):
+        assert plant_for_scene(p.scene, overlays, p.wrist_yaml) == \
+            plant_for_scene(p.scene, overlays)

@@ -63,14 +63,17 @@ def with_scene(config: WristConfig, scene: Scene) -> WristConfig:
                    label=f"scene {scene.name}")
 
 
-def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = ()) -> WristConfig:
+def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = (),
+                    wrist_yaml: WristConfig | None = None) -> WristConfig:
     """The virtual wrist's true mechanism for a scene: ``wrist.yaml``, the ``--plant``
     overlays, then the scene's mount and load.
 
     The overlays come first so that a load hung on a plant whose palm differs adds to
     that palm instead of being overwritten by it; the mount is the scene's.
+    ``wrist_yaml`` is the built-in ``wrist.yaml`` as already parsed (None: read it).
     """
-    return with_scene(overlaid(load_wrist_config(), plant), scene)
+    base = load_wrist_config() if wrist_yaml is None else wrist_yaml
+    return with_scene(overlaid(base, plant), scene)
 
 
 @dataclass
@@ -102,6 +105,10 @@ class Prepared:
     """The calibration overlays the model was built with (recorded in the summary)."""
     rate_hz: float = 0.0
     """The loop rate [Hz], checked against the bus load and the drives' watchdogs."""
+    wrist_yaml: WristConfig | None = None
+    """The built-in ``wrist.yaml`` as parsed for the model, when the model was built from
+    it alone (no ``config_path``, no calibration): the virtual wrist's plant starts from
+    the same file, so it is not read and parsed again."""
 
 
 def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike] = (),
@@ -177,7 +184,8 @@ def prepare(scene_ref: str | PathLike | Scene, *, calibration: Sequence[PathLike
                        SafetyLimits.from_config(config))
     return Prepared(scene, config, model, amap, settings, motors, ranges, predictor, segments,
                     to_motors, start_task, check, ik, planning_solves=predictor.solves,
-                    calibration=tuple(str(c) for c in calibration), rate_hz=rate)
+                    calibration=tuple(str(c) for c in calibration), rate_hz=rate,
+                    wrist_yaml=base if config_path is None and not calibration else None)
 
 
 def task_path_samples(segments: list, start: FloatArray, limits: Any, synchronization: str,
@@ -373,7 +381,8 @@ def open_scene(
         stack.callback(recorder.close)
         rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
                        spin_s=p.settings.spin_s,
-                       plant=plant_for_scene(p.scene, plant) if bus is None else None,
+                       plant=plant_for_scene(p.scene, plant, p.wrist_yaml) if bus is None
+                       else None,
                        sim=sim, logger=recorder.can_logger, pose_source=pose_source,
                        name="wristctl-run", endpoints=endpoints,
                        drive_watchdog=drive_watchdog)

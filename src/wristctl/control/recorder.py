@@ -263,6 +263,7 @@ class Recorder:
         The longest time between two writes [s] (wall clock).
     buffer_rows : int, optional
         Ring capacity [rows] (default 16 × ``flush_rows``); as many frames may wait.
+        Without a ``directory`` the ring has one row (each is counted as committed).
     """
 
     def __init__(self, directory: Path | None, flush_rows: int,
@@ -272,6 +273,10 @@ class Recorder:
             raise ValueError(f"need flush_rows >= 1 and flush_interval_s > 0, got "
                              f"{flush_rows}, {flush_interval_s}")
         cap = max(int(buffer_rows or 16 * flush_rows), flush_rows)
+        if directory is None:
+            # Nothing reads a row without a file: one slot, reused, where a ring would
+            # fault in (NaN-fill) megabytes before the run for nothing.
+            cap = 1
         self.directory = directory
         self._ring = np.full((cap, len(TELEMETRY_COLUMNS)), np.nan)
         self._spill = np.full(len(TELEMETRY_COLUMNS), np.nan)  # a row with no room
