@@ -311,3 +311,6 @@ def test_the_plant_of_a_prepared_scene_is_wrist_yaml_as_read_from_disk() -> None
     for overlays in ((), (perturbed,)):
         assert plant_for_scene(p.scene, overlays, p.wrist_yaml) == \
             plant_for_scene(p.scene, overlays)
+    with open_scene("stiffen", prepared=p) as run:  # the model's config, not a new parse
+        assert run.rig.wrist.plant.model.config is p.config
+        assert p.config == plant_for_scene(p.scene)

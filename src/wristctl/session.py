@@ -76,6 +76,15 @@ def plant_for_scene(scene: Scene, plant: Sequence[PathLike] = (),
     return with_scene(overlaid(base, plant), scene)
 
 
+def _plant(p: Prepared, overlays: Sequence[PathLike]) -> WristConfig:
+    """The virtual wrist's mechanism for a prepared scene: the model's own
+    configuration when both are ``wrist.yaml`` under the scene's mount (nothing
+    parsed again), else :func:`plant_for_scene`."""
+    if not overlays and p.wrist_yaml is not None:
+        return p.config  # = with_scene(p.wrist_yaml, p.scene), built by prepare
+    return plant_for_scene(p.scene, overlays, p.wrist_yaml)
+
+
 @dataclass
 class Prepared:
     """Everything a run needs before a bus exists (also the result of a dry run).
@@ -381,8 +390,7 @@ def open_scene(
         stack.callback(recorder.close)
         rig = open_rig(stack, p.motors, bus=bus, clock=clock, realtime=realtime,
                        spin_s=p.settings.spin_s,
-                       plant=plant_for_scene(p.scene, plant, p.wrist_yaml) if bus is None
-                       else None,
+                       plant=_plant(p, plant) if bus is None else None,
                        sim=sim, logger=recorder.can_logger, pose_source=pose_source,
                        name="wristctl-run", endpoints=endpoints,
                        drive_watchdog=drive_watchdog)
