@@ -272,11 +272,9 @@ class Recorder:
         if flush_rows < 1 or not flush_interval_s > 0:
             raise ValueError(f"need flush_rows >= 1 and flush_interval_s > 0, got "
                              f"{flush_rows}, {flush_interval_s}")
-        cap = max(int(buffer_rows or 16 * flush_rows), flush_rows)
-        if directory is None:
-            # Nothing reads a row without a file: one slot, reused, where a ring would
-            # fault in (NaN-fill) megabytes before the run for nothing.
-            cap = 1
+        # Nothing reads a row without a file: one slot, reused, where a ring would fault
+        # in (NaN-fill) megabytes before the run for nothing.
+        cap = 1 if directory is None else max(int(buffer_rows or 16 * flush_rows), flush_rows)
         self.directory = directory
         self._ring = np.full((cap, len(TELEMETRY_COLUMNS)), np.nan)
         self._spill = np.full(len(TELEMETRY_COLUMNS), np.nan)  # a row with no room
