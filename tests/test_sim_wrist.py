@@ -24,6 +24,7 @@ from wristctl.clock import RealClock, SimClock
 from wristctl.kinematics import ActuationMap
 from wristctl.paths import default_config_file
 from wristctl.sim import SimMedium, VirtualWrist
+from wristctl.sim.loopback import LoopbackChannel
 from wristctl.statics import WristModel
 
 # ---------------------------------------------------------------- the doc client
@@ -278,6 +279,42 @@ def test_two_runs_on_the_simulated_clock_give_identical_frame_logs() -> None:
     b = frame_run("wristctl-det-b")
     assert len(a) > 2000
     assert a == b
+
+
+def _setpoint_after(sleeps: list[float], probe_s: float) -> tuple[list[float], float, float]:
+    """Arm M1 at 0, send it a setpoint at 13.7 ms (between the drives' cyclic frames),
+    then sleep the host by ``sleeps`` and to ``probe_s`` after the send: the frame log's
+    reception times of the setpoint, and M1's velocity [rev/s] and position [rev]."""
+    channel = LoopbackChannel("setpoint-timing")
+    clock = SimClock()
+    with channel.connect() as host, channel.connect() as wbus, \
+            VirtualWrist(wbus, clock=clock, record=True) as wrist:
+        client = DocClient(host)
+        client.set_state(1, CLOSED_LOOP)
+        clock.sleep_until(0.0137)
+        client.set_pos(1, 0.02)
+        sent = clock.now()
+        for dt in sleeps:
+            clock.advance(dt)
+        clock.sleep_until(sent + probe_s)
+        rx = [f.t for f in wrist.frame_log
+              if f.direction == "rx" and f.arbitration_id == 1 << 5 | SET_INPUT_POS]
+        m1 = wrist.drive("M1")
+        return [t - sent for t in rx], m1.velocity_turns_s, m1.position_turns
+
+
+def test_a_setpoint_acts_at_the_instant_it_is_sent_whatever_the_host_sleeps_next() -> None:
+    """On the simulated clock a frame reaches the drive when the host sends it, not at
+    the wrist's next event: the rotor is moving 0.2 ms after the send, and one long
+    sleep, many short ones or a sleep straight to the next cyclic frame dispatch it at
+    the same instant."""
+    rx, velocity, _ = _setpoint_after([], 0.0002)
+    assert rx == [0.0]
+    assert velocity > 0.0  # towards the setpoint (0.02 rev from rest at 0)
+    for sleeps in ([], [0.0011] * 30, [0.0003] * 100, [0.0013]):
+        rx, _, position = _setpoint_after(sleeps, 0.05)
+        assert rx == [0.0], sleeps
+        assert 0.0 < position < 0.04, sleeps
 
 
 def test_real_clock_smoke(pair: tuple[can.BusABC, can.BusABC]) -> None:

@@ -206,6 +206,7 @@ class VirtualWrist:
 
         t0 = self.clock.now()
         self._t = t0
+        self._served_from = t0  # the clock's time at start() (the simulated clock's)
         joint0 = dict(initial_joint or {})
         unknown = sorted(set(joint0) - set(self.motors.names))
         if unknown:
@@ -291,6 +292,7 @@ class VirtualWrist:
                 return self
             self._started = True
             if isinstance(self.clock, SimClock):
+                self._served_from = self.clock.now()  # (see _tick)
                 self.clock.add_pump(self._tick)
                 self._schedule_wakeup()
             else:
@@ -401,18 +403,36 @@ class VirtualWrist:
     def _tick(self, t: float, first: can.Message | None = None) -> None:
         """Serve the bus at ``t``: take every waiting frame (``first`` and the rest),
         advance to ``t``, dispatch the frames due and send what falls due (the clock's
-        pump, called with ``t`` alone)."""
+        pump, called with ``t`` alone).
+
+        On a simulated clock the frames waiting at a pump were sent at the instant the
+        wrist last served: the clock runs its pumps at every instant it stops at, and
+        a host (or a callback) runs only after them.  They are dispatched there,
+        before the drives move on, as a real drive applies a setpoint when it arrives
+        (a bus's wire time is :class:`~wristctl.sim.medium.SimMedium`'s to model,
+        which delivers at the frame's arrival).  A real clock's thread is woken by
+        the arrival itself, at ``t``.  Frames that were waiting when the wrist
+        started serving are dispatched at that instant.
+        """
         with self._lock:
             msg = first if first is not None else self.bus.recv(timeout=0.0)
+            out: list[can.Message] = []
             if msg is None:
                 if t <= self._t and self._next_wakeup() > t:
                     # Pumps run again at the same instant for every clock event (the
                     # timing model schedules several per frame); nothing new, no work.
                     return
                 now: list[can.Message] = []
+            elif self._simulated:
+                if self._t < self._served_from:  # the first pump after a late start
+                    self._advance(self._served_from, out)
+                sent = self._t
+                arrived = self._receive(msg, sent)
+                if arrived:
+                    self._dispatch(arrived, sent, out)
+                now = []
             else:
                 now = self._receive(msg, t)
-            out: list[can.Message] = []
             self._advance(t, out)
             held = self._held
             while held and held[0][0] <= t:
