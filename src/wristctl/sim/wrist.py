@@ -8,8 +8,9 @@ or MIT) on a python-can bus and moves the simulated mechanism with them:
     and tendon tensions → load torque on each drive (Iq, torque feedback, lag).
 
 On a :class:`~wristctl.clock.SimClock` it is a clock pump: whenever simulated time
-advances it drains ``bus.recv(timeout=0)``, advances drives and plant to the new
-time and sends the frames that fell due; it also schedules clock events at its own
+advances it drains ``bus.recv(timeout=0)`` (each frame acting at the instant it was
+sent), advances drives and plant to the new time and sends the frames that fell due;
+it also schedules clock events at its own
 due times (cyclic frames, pose samples, watchdog expiry), so frames leave exactly on
 time whatever step the host's loop takes.  No threads, no wall time, no unseeded
 randomness: two runs give the same frames in the same order.  With a real clock (the
