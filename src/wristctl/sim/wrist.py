@@ -417,12 +417,12 @@ class VirtualWrist:
         """
         with self._lock:
             msg = first if first is not None else self.bus.recv(timeout=0.0)
+            if msg is None and t <= self._t and self._next_wakeup() > t:
+                # Pumps run again at the same instant for every clock event (the timing
+                # model schedules several per frame); nothing new, no work.
+                return
             out: list[can.Message] = []
             if msg is None:
-                if t <= self._t and self._next_wakeup() > t:
-                    # Pumps run again at the same instant for every clock event (the
-                    # timing model schedules several per frame); nothing new, no work.
-                    return
                 now: list[can.Message] = []
             elif self._simulated:
                 if self._t < self._served_from:  # the first pump after a late start
